@@ -1,0 +1,420 @@
+//! The city file (`city.json`, format 1; see `docs/city-format.md`): parsing and validation.
+//!
+//! Every error names the file, the JSON path (`buildings[3].footprint`) and, for errors found
+//! while parsing, the line and column. Limits are checked before anything is allocated for
+//! the grid.
+
+use std::fmt;
+use std::path::Path;
+
+use geo::{LineString, Polygon, Validation};
+use serde::{Deserialize, Serialize};
+
+/// City format version this build reads.
+pub const CITY_FORMAT: u32 = 1;
+/// Largest grid side, cells.
+pub const MAX_SIDE: u32 = 16_384;
+/// Largest total number of cells over all floors (the solver and the skyroad pass keep about
+/// 40 bytes per cell of the floors in flight and 8 bytes per cell of every floor).
+pub const MAX_TOTAL_CELLS: u64 = 1 << 26;
+/// Most floors.
+pub const MAX_FLOORS: u32 = 64;
+/// Most vertices in one footprint.
+pub const MAX_VERTICES: usize = 100_000;
+
+/// A horizontal axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Axis {
+    /// East-west.
+    #[serde(rename = "x")]
+    X,
+    /// North-south.
+    #[serde(rename = "y")]
+    Y,
+}
+
+/// The grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    /// Cells along x.
+    pub nx: u32,
+    /// Cells along y.
+    pub ny: u32,
+    /// Cell side, metres.
+    pub cell_m: f64,
+}
+
+/// The floors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Floors {
+    /// Number of floors.
+    pub count: u32,
+    /// Altitude of floor 1, metres.
+    pub first_altitude_m: f64,
+    /// Vertical spacing, metres.
+    pub spacing_m: f64,
+    /// Nominal direction of floor 1; floors alternate.
+    pub first_direction: Axis,
+}
+
+/// Skyroad parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SkyroadParams {
+    /// Stream value on the psi_min side.
+    pub psi_min: f64,
+    /// Stream value on the psi_max side.
+    pub psi_max: f64,
+    /// Minimum skyroad width, metres.
+    pub min_width_m: f64,
+    /// Target segment length along the flow, metres.
+    pub segment_length_m: f64,
+    /// Horizontal clearance added around every keep-out footprint, metres.
+    pub clearance_m: f64,
+}
+
+/// A building: keep-out on every floor at or below its height.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Building {
+    /// Outline `[[x, y], ...]`, metres; closing point optional.
+    pub footprint: Vec<[f64; 2]>,
+    /// Height, metres.
+    pub height_m: f64,
+}
+
+/// A no-fly volume: keep-out on every floor with `floor_m <= altitude <= ceiling_m`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoFly {
+    /// Outline, metres.
+    pub footprint: Vec<[f64; 2]>,
+    /// Lower bound, metres.
+    pub floor_m: f64,
+    /// Upper bound, metres.
+    pub ceiling_m: f64,
+}
+
+/// A city, as in `city.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct City {
+    /// Must be [`CITY_FORMAT`].
+    pub format: u32,
+    /// Optional name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Grid.
+    pub grid: Grid,
+    /// Floors.
+    pub floors: Floors,
+    /// Skyroad parameters.
+    pub skyroads: SkyroadParams,
+    /// Buildings.
+    pub buildings: Vec<Building>,
+    /// No-fly volumes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub no_fly: Vec<NoFly>,
+}
+
+/// A city that failed to load.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CityError {
+    /// The file.
+    pub file: String,
+    /// JSON path of the offending value (empty for the whole document).
+    pub path: String,
+    /// 1-based line and column, when the parser knows them.
+    pub position: Option<(usize, usize)>,
+    /// What is wrong and what was expected.
+    pub message: String,
+}
+
+impl fmt::Display for CityError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some((line, col)) = self.position {
+            write!(f, ":{line}:{col}")?;
+        }
+        if !self.path.is_empty() {
+            write!(f, ": {}", self.path)?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for CityError {}
+
+impl City {
+    /// Reads and validates a city file.
+    pub fn load(path: &Path) -> Result<Self, CityError> {
+        let file = path.display().to_string();
+        let text = std::fs::read(path).map_err(|e| CityError {
+            file: file.clone(),
+            path: String::new(),
+            position: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text, &file)
+    }
+
+    /// Parses and validates city JSON; `file` names the source in errors.
+    pub fn parse(text: &[u8], file: &str) -> Result<Self, CityError> {
+        let mut de = serde_json::Deserializer::from_slice(text);
+        let city: City = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let inner = e.inner();
+            let position = (inner.line() > 0).then(|| (inner.line(), inner.column()));
+            let path = e.path().to_string();
+            let mut message = inner.to_string();
+            // serde_json appends " at line L column C"; the position is already shown.
+            if let Some(cut) = message.rfind(" at line ") {
+                message.truncate(cut);
+            }
+            if text.iter().all(u8::is_ascii_whitespace) {
+                message = "file is empty, expected a JSON object".into();
+            }
+            CityError {
+                file: file.to_string(),
+                path: if path == "." { String::new() } else { path },
+                position,
+                message,
+            }
+        })?;
+        de.end().map_err(|e| CityError {
+            file: file.to_string(),
+            path: String::new(),
+            position: Some((e.line(), e.column())),
+            message: "trailing characters after the city object".into(),
+        })?;
+        city.validate().map_err(|(path, message)| CityError {
+            file: file.to_string(),
+            path,
+            position: None,
+            message,
+        })?;
+        Ok(city)
+    }
+
+    /// Width and height of the domain, metres.
+    pub fn extent_m(&self) -> (f64, f64) {
+        (
+            f64::from(self.grid.nx) * self.grid.cell_m,
+            f64::from(self.grid.ny) * self.grid.cell_m,
+        )
+    }
+
+    /// Altitude of floor index `h` (0-based).
+    pub fn altitude(&self, h: u32) -> f64 {
+        self.floors.first_altitude_m + f64::from(h) * self.floors.spacing_m
+    }
+
+    /// Checks every semantic rule; the error is `(json path, message)`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let err = |p: &str, m: String| Err((p.to_string(), m));
+        if self.format != CITY_FORMAT {
+            return err(
+                "format",
+                format!(
+                    "unsupported city format {} (this build reads format {CITY_FORMAT})",
+                    self.format
+                ),
+            );
+        }
+        let g = &self.grid;
+        for (name, v) in [("grid.nx", g.nx), ("grid.ny", g.ny)] {
+            if !(3..=MAX_SIDE).contains(&v) {
+                return err(name, format!("expected 3..={MAX_SIDE} cells, got {v}"));
+            }
+        }
+        positive("grid.cell_m", g.cell_m)?;
+        let f = &self.floors;
+        if !(1..=MAX_FLOORS).contains(&f.count) {
+            return err(
+                "floors.count",
+                format!("expected 1..={MAX_FLOORS} floors, got {}", f.count),
+            );
+        }
+        let total = u64::from(g.nx) * u64::from(g.ny) * u64::from(f.count);
+        if total > MAX_TOTAL_CELLS {
+            return err(
+                "grid",
+                format!(
+                    "{} x {} cells x {} floors = {total} cells exceeds the limit of {MAX_TOTAL_CELLS}; use a coarser cell_m",
+                    g.nx, g.ny, f.count
+                ),
+            );
+        }
+        non_negative("floors.first_altitude_m", f.first_altitude_m)?;
+        positive("floors.spacing_m", f.spacing_m)?;
+        let s = &self.skyroads;
+        finite("skyroads.psi_min", s.psi_min)?;
+        finite("skyroads.psi_max", s.psi_max)?;
+        if s.psi_min >= s.psi_max {
+            return err(
+                "skyroads.psi_max",
+                format!(
+                    "psi_max ({}) must be greater than psi_min ({})",
+                    s.psi_max, s.psi_min
+                ),
+            );
+        }
+        positive("skyroads.min_width_m", s.min_width_m)?;
+        positive("skyroads.segment_length_m", s.segment_length_m)?;
+        non_negative("skyroads.clearance_m", s.clearance_m)?;
+        let (w, h) = self.extent_m();
+        if s.min_width_m > w.min(h) / 2.0 {
+            return err(
+                "skyroads.min_width_m",
+                format!(
+                    "min_width_m ({}) leaves no room for two skyroads in a {w} x {h} m domain (at most {})",
+                    s.min_width_m,
+                    w.min(h) / 2.0
+                ),
+            );
+        }
+        if s.segment_length_m < g.cell_m {
+            return err(
+                "skyroads.segment_length_m",
+                format!(
+                    "segment_length_m ({}) must be at least one cell ({} m)",
+                    s.segment_length_m, g.cell_m
+                ),
+            );
+        }
+        if s.segment_length_m > w.max(h) {
+            return err(
+                "skyroads.segment_length_m",
+                format!(
+                    "segment_length_m ({}) is longer than the domain ({} m)",
+                    s.segment_length_m,
+                    w.max(h)
+                ),
+            );
+        }
+        for (i, b) in self.buildings.iter().enumerate() {
+            let p = format!("buildings[{i}]");
+            footprint(&format!("{p}.footprint"), &b.footprint, w, h)?;
+            positive(&format!("{p}.height_m"), b.height_m)?;
+        }
+        for (i, z) in self.no_fly.iter().enumerate() {
+            let p = format!("no_fly[{i}]");
+            footprint(&format!("{p}.footprint"), &z.footprint, w, h)?;
+            non_negative(&format!("{p}.floor_m"), z.floor_m)?;
+            finite(&format!("{p}.ceiling_m"), z.ceiling_m)?;
+            if z.ceiling_m < z.floor_m {
+                return err(
+                    &format!("{p}.ceiling_m"),
+                    format!(
+                        "ceiling_m ({}) is below floor_m ({})",
+                        z.ceiling_m, z.floor_m
+                    ),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+fn finite(path: &str, v: f64) -> Result<(), (String, String)> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err((path.into(), format!("expected a finite number, got {v}")))
+    }
+}
+
+fn positive(path: &str, v: f64) -> Result<(), (String, String)> {
+    finite(path, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err((path.into(), format!("expected a positive number, got {v}")))
+    }
+}
+
+fn non_negative(path: &str, v: f64) -> Result<(), (String, String)> {
+    finite(path, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err((path.into(), format!("expected a number >= 0, got {v}")))
+    }
+}
+
+/// The footprint as a closed geo polygon (no validation).
+pub fn polygon(points: &[[f64; 2]]) -> Polygon<f64> {
+    Polygon::new(
+        LineString::from(points.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>()),
+        vec![],
+    )
+}
+
+fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String, String)> {
+    let e = |m: String| Err((path.to_string(), m));
+    let mut n = pts.len();
+    if n >= 2 && pts.first() == pts.last() {
+        n -= 1;
+    }
+    if n < 3 {
+        return e(format!("polygon needs at least 3 points, got {n}"));
+    }
+    if n > MAX_VERTICES {
+        return e(format!(
+            "polygon has {n} points, more than the limit of {MAX_VERTICES}"
+        ));
+    }
+    for (k, p) in pts.iter().enumerate() {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return Err((
+                format!("{path}[{k}]"),
+                "expected finite coordinates".into(),
+            ));
+        }
+    }
+    if let Err(v) = polygon(pts).check_validation() {
+        return e(format!("invalid polygon: {v}"));
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in pts {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    if x1 <= 0.0 || y1 <= 0.0 || x0 >= w || y0 >= h {
+        return e(format!(
+            "footprint [{x0}, {x1}] x [{y0}, {y1}] m lies outside the grid [0, {w}] x [0, {h}] m"
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub const VALID: &str = r#"{ "format": 1, "name": "t",
+      "grid": { "nx": 20, "ny": 20, "cell_m": 5.0 },
+      "floors": { "count": 2, "first_altitude_m": 12.5, "spacing_m": 12.5, "first_direction": "x" },
+      "skyroads": { "psi_min": 0.0, "psi_max": 1.0, "min_width_m": 10.0, "segment_length_m": 25.0, "clearance_m": 2.5 },
+      "buildings": [ { "footprint": [[20, 20], [40, 20], [40, 40], [20, 40]], "height_m": 30.0 } ] }"#;
+
+    #[test]
+    fn valid_city_parses() {
+        let c = City::parse(VALID.as_bytes(), "t.json").unwrap();
+        assert_eq!(c.grid.nx, 20);
+        assert_eq!(c.floors.first_direction, Axis::X);
+        assert!(c.no_fly.is_empty());
+    }
+
+    #[test]
+    fn parse_errors_carry_path_and_position() {
+        let bad = VALID.replace("\"nx\": 20", "\"nx\": \"20\"");
+        let e = City::parse(bad.as_bytes(), "t.json").unwrap_err();
+        assert_eq!(e.path, "grid.nx");
+        assert_eq!(e.position.map(|p| p.0), Some(2));
+        assert!(e.to_string().starts_with("t.json:2:"), "{e}");
+    }
+}

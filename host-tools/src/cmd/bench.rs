@@ -1,0 +1,108 @@
+//! `host-tools bench laplace --size N --floors F [--peer pyamg|spsolve] [--json]`.
+//!
+//! Solves F floors of N x N cells with 15% random rectangular keep-out (the floors in
+//! parallel, as `build-graph` does), and, with `--peer`, the first floor with the named Python
+//! peer on the same machine in the same run, so the ratio is fair on a noisy machine.
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::laplace::{bench_problem, SolveOptions};
+
+/// Figures of one run.
+#[derive(Debug, Serialize)]
+pub struct LaplaceBench {
+    /// Grid side.
+    pub size: usize,
+    /// Floors.
+    pub floors: usize,
+    /// Threads used for the floors.
+    pub threads: usize,
+    /// Wall time for all floors, seconds.
+    pub ours_total_s: f64,
+    /// Median single-floor solve time inside the parallel run, seconds.
+    pub ours_floor_s: f64,
+    /// Most CG iterations.
+    pub iterations: usize,
+    /// Worst relative residual.
+    pub rel_residual: f64,
+    /// Peer name.
+    pub peer: Option<String>,
+    /// Peer's time for one floor, seconds.
+    pub peer_floor_s: Option<f64>,
+    /// Peer's residual.
+    pub peer_rel_residual: Option<f64>,
+    /// `peer_floor_s / ours_floor_s`: single floor against single floor, one core each.
+    pub ratio_per_floor: Option<f64>,
+    /// `peer_floor_s * floors / ours_total_s`: the whole job, the peer being single-threaded.
+    pub ratio_total: Option<f64>,
+}
+
+/// Runs the Laplace benchmark.
+pub fn laplace(size: usize, floors: usize, tol: f64, peer: Option<&str>) -> anyhow::Result<LaplaceBench> {
+    if !(16..=8192).contains(&size) {
+        bail!("--size must be 16..=8192, got {size}");
+    }
+    if !(1..=64).contains(&floors) {
+        bail!("--floors must be 1..=64, got {floors}");
+    }
+    let opts = SolveOptions { rel_tol: tol, ..Default::default() };
+    let problems: Vec<_> = (0..floors).map(|f| bench_problem(size, 0.15, f as u64)).collect();
+    let first = problems[0].clone();
+    let start = Instant::now();
+    let reports: Vec<_> = problems
+        .into_par_iter()
+        .map(|mut p| p.solve(&opts))
+        .collect::<Result<_, _>>()?;
+    let ours_total_s = start.elapsed().as_secs_f64();
+    let mut per: Vec<f64> = reports.iter().map(|r| r.seconds).collect();
+    per.sort_by(f64::total_cmp);
+    let ours_floor_s = per[per.len() / 2];
+    let mut out = LaplaceBench {
+        size,
+        floors,
+        threads: rayon::current_num_threads(),
+        ours_total_s,
+        ours_floor_s,
+        iterations: reports.iter().map(|r| r.iterations).max().unwrap_or(0),
+        rel_residual: reports.iter().map(|r| r.rel_residual).fold(0.0, f64::max),
+        peer: None,
+        peer_floor_s: None,
+        peer_rel_residual: None,
+        ratio_per_floor: None,
+        ratio_total: None,
+    };
+    if let Some(peer) = peer {
+        let dir = tempfile::tempdir()?;
+        let shape = [size as u64, size as u64];
+        let fixed: Vec<u8> = first.fixed.iter().map(|&f| u8::from(f)).collect();
+        std::fs::write(dir.path().join("fixed.npy"), super::npy_bytes(shape, &fixed)?)?;
+        std::fs::write(dir.path().join("values.npy"), super::npy_bytes(shape, &first.values)?)?;
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
+        let o = Command::new("python3")
+            .arg(&script)
+            .arg(dir.path())
+            .arg(peer)
+            .arg(tol.to_string())
+            .output()
+            .context("running python3 for the peer (install: pip install numpy scipy pyamg)")?;
+        if !o.status.success() {
+            bail!(
+                "peer {peer} failed (install: pip install numpy scipy pyamg): {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+        let t = v["seconds"].as_f64().context("peer printed no seconds")?;
+        out.peer = Some(peer.to_string());
+        out.peer_floor_s = Some(t);
+        out.peer_rel_residual = v["rel_residual"].as_f64();
+        out.ratio_per_floor = Some(t / ours_floor_s);
+        out.ratio_total = Some(t * floors as f64 / ours_total_s);
+    }
+    Ok(out)
+}

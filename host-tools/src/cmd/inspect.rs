@@ -1,0 +1,126 @@
+//! `host-tools inspect GRAPH.bin [--json]`.
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use serde::Serialize;
+use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN};
+use skyroad_shared::GraphView;
+
+/// What `inspect` reports.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Inspection {
+    /// Format version of the blob.
+    pub format_version: u16,
+    /// File size in bytes (what goes into flash).
+    pub bytes: usize,
+    /// CRC-32 of the blob: the graph's identity.
+    pub crc: String,
+    /// SHA-256 of the source city, hex.
+    pub city_sha256: String,
+    /// Grid `[nx, ny]`.
+    pub grid: [u32; 2],
+    /// Cell size, metres.
+    pub cell_m: f32,
+    /// Floors.
+    pub floors: u16,
+    /// Skyroads.
+    pub skyroads: u32,
+    /// Segments.
+    pub segments: u32,
+    /// Directed edges.
+    pub edges: u32,
+    /// Strongly connected components.
+    pub components: u32,
+    /// Segments in the largest component.
+    pub largest_component: u32,
+    /// Whether the whole graph is one component.
+    pub strongly_connected: bool,
+    /// Narrowest skyroad, metres.
+    pub min_width_m: f32,
+    /// Segments per floor, bottom up.
+    pub segments_per_floor: Vec<u32>,
+    /// Cul-de-sac segments.
+    pub cul_de_sacs: u32,
+    /// Bytes of the blob that are the cell map (the firmware may leave them out of flash).
+    pub cell_map_bytes: usize,
+}
+
+/// Reads and validates a graph file.
+pub fn load(path: &Path) -> anyhow::Result<Vec<u8>> {
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(bytes)
+}
+
+/// Summarises a validated graph.
+pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
+    let h = g.header();
+    let mut per_floor = vec![0u32; usize::from(h.floors)];
+    let mut comp_size = vec![0u32; h.components as usize];
+    let mut cul = 0;
+    for s in (0..h.segments).filter_map(|i| g.segment(i)) {
+        per_floor[usize::from(s.floor)] += 1;
+        comp_size[s.component as usize] += 1;
+        cul += u32::from(s.flags & Segment::FLAG_CUL_DE_SAC != 0);
+    }
+    Inspection {
+        format_version: h.format_version,
+        bytes,
+        crc: format!("{:#010x}", h.crc),
+        city_sha256: h.city_hash.iter().fold(String::new(), |mut s, b| {
+            let _ = write!(s, "{b:02x}");
+            s
+        }),
+        grid: [h.nx, h.ny],
+        cell_m: h.cell_m,
+        floors: h.floors,
+        skyroads: h.skyroads,
+        segments: h.segments,
+        edges: h.edges,
+        components: h.components,
+        largest_component: comp_size.iter().copied().max().unwrap_or(0),
+        strongly_connected: h.components == 1,
+        min_width_m: h.min_width_m,
+        segments_per_floor: per_floor,
+        cul_de_sacs: cul,
+        cell_map_bytes: h.nx as usize * h.ny as usize * usize::from(h.floors) * 4,
+    }
+}
+
+/// Runs the command; returns the text to print.
+pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
+    let bytes = load(path)?;
+    let g = GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let i = inspect(&g, bytes.len());
+    if json {
+        return Ok(serde_json::to_string_pretty(&i)? + "\n");
+    }
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{}: graph format {} (this build reads {FORMAT_VERSION}), {} bytes ({} header, {} cell map), crc {}",
+        path.display(),
+        i.format_version,
+        i.bytes,
+        HEADER_LEN,
+        i.cell_map_bytes,
+        i.crc
+    );
+    let _ = writeln!(
+        out,
+        "grid {} x {} cells of {} m, {} floors; {} skyroads, {} segments {:?}, {} edges",
+        i.grid[0], i.grid[1], i.cell_m, i.floors, i.skyroads, i.segments, i.segments_per_floor, i.edges
+    );
+    let _ = writeln!(
+        out,
+        "{} component(s), largest {} segments{}; min skyroad width {:.2} m; {} cul-de-sacs",
+        i.components,
+        i.largest_component,
+        if i.strongly_connected { " (strongly connected)" } else { "" },
+        i.min_width_m,
+        i.cul_de_sacs
+    );
+    let _ = writeln!(out, "city sha256 {}", i.city_sha256);
+    Ok(out)
+}

@@ -1,0 +1,51 @@
+//! One function per CLI command. `main.rs` only parses arguments; tests call these directly.
+pub mod bench;
+pub mod build_graph;
+pub mod export;
+pub mod gen_city;
+pub mod inspect;
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::Context;
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same directory, renamed over
+/// the target only once everything is written and synced. On any failure nothing is left.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = staged(path, bytes)?;
+    tmp.persist(path)
+        .with_context(|| format!("{}: cannot rename into place", path.display()))?;
+    Ok(())
+}
+
+/// A synced temporary file beside `path` holding `bytes`, to be persisted later; dropped
+/// (and deleted) if the caller fails before that.
+pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<tempfile::NamedTempFile> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".host-tools-")
+        .tempfile_in(dir)
+        .with_context(|| format!("{}: cannot create a temporary file", dir.display()))?;
+    tmp.write_all(bytes)
+        .and_then(|()| tmp.as_file().sync_all())
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(tmp)
+}
+
+/// A `.npy` file (C order) holding `data` with the given shape.
+pub fn npy_bytes<T: npyz::AutoSerialize + Clone>(shape: [u64; 2], data: &[T]) -> anyhow::Result<Vec<u8>> {
+    use npyz::WriterBuilder;
+    let mut out = Vec::new();
+    let mut w = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(&shape)
+        .writer(&mut out)
+        .begin_nd()?;
+    w.extend(data.iter().cloned())?;
+    w.finish()?;
+    Ok(out)
+}

@@ -1,0 +1,142 @@
+//! Keep-out cells per floor and their zones (paper: keep-out subspace R_h).
+//!
+//! A building is keep-out on floor h when `height_m >= z_h`; a no-fly volume when
+//! `floor_m <= z_h <= ceiling_m`. Both are grown by `clearance_m`. A cell is keep-out when any
+//! point of it could lie within the clearance of the footprint: its centre lies inside the
+//! footprint, or within `clearance_m + cell_m * sqrt(2) / 2` of its outline. This errs on the
+//! safe side by at most half a cell diagonal.
+//!
+//! Keep-out cells split into 4-connected zones, numbered 1.. per floor.
+
+use geo::{Contains, Distance, Euclidean, Point, Polygon};
+
+use crate::city::{polygon, City};
+
+/// Cells covered by one footprint, row-major indices.
+fn rasterize(city: &City, footprint: &[[f64; 2]]) -> Vec<u32> {
+    let g = &city.grid;
+    let c = g.cell_m;
+    let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
+    let poly: Polygon<f64> = polygon(footprint);
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in footprint {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let clamp = |v: f64, n: u32| (v / c).floor().clamp(0.0, f64::from(n) - 1.0) as u32;
+    let (ix0, ix1) = (clamp(x0 - reach, g.nx), clamp(x1 + reach, g.nx));
+    let (iy0, iy1) = (clamp(y0 - reach, g.ny), clamp(y1 + reach, g.ny));
+    let mut out = Vec::new();
+    for iy in iy0..=iy1 {
+        for ix in ix0..=ix1 {
+            let p = Point::new((f64::from(ix) + 0.5) * c, (f64::from(iy) + 0.5) * c);
+            if poly.contains(&p) || Euclidean.distance(&p, poly.exterior()) <= reach {
+                out.push(iy * g.nx + ix);
+            }
+        }
+    }
+    out
+}
+
+/// The keep-out geometry of a city, rasterised once for all floors.
+pub struct KeepOut {
+    /// Per cell, the tallest building covering it (0 for none).
+    height: Vec<f64>,
+    /// Per no-fly volume, its cells and `[floor_m, ceiling_m]`.
+    no_fly: Vec<(Vec<u32>, f64, f64)>,
+}
+
+/// One floor's keep-out cells.
+#[derive(Clone, Debug)]
+pub struct FloorKeepOut {
+    /// Per cell: 0 keep-in, `k > 0` keep-out zone `k`.
+    pub zone: Vec<u32>,
+    /// Zone `k` is `zones[k - 1]`.
+    pub zones: Vec<Zone>,
+}
+
+/// A 4-connected keep-out zone.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Zone {
+    /// Number of cells.
+    pub cells: usize,
+    /// Centroid of the cell centres, metres.
+    pub centroid: [f64; 2],
+}
+
+impl KeepOut {
+    /// Rasterises every footprint of the city.
+    pub fn new(city: &City) -> Self {
+        let n = city.grid.nx as usize * city.grid.ny as usize;
+        let mut height = vec![0.0f64; n];
+        for b in &city.buildings {
+            for i in rasterize(city, &b.footprint) {
+                let h = &mut height[i as usize];
+                *h = h.max(b.height_m);
+            }
+        }
+        let no_fly = city
+            .no_fly
+            .iter()
+            .map(|z| (rasterize(city, &z.footprint), z.floor_m, z.ceiling_m))
+            .collect();
+        Self { height, no_fly }
+    }
+
+    /// Keep-out cells and zones at altitude `z`.
+    pub fn floor(&self, city: &City, z: f64) -> FloorKeepOut {
+        let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
+        let mut blocked: Vec<bool> = self.height.iter().map(|&h| h >= z).collect();
+        for (cells, lo, hi) in &self.no_fly {
+            if *lo <= z && z <= *hi {
+                for &i in cells {
+                    blocked[i as usize] = true;
+                }
+            }
+        }
+        let mut zone = vec![0u32; nx * ny];
+        let mut zones = Vec::new();
+        let mut stack = Vec::new();
+        let c = city.grid.cell_m;
+        for start in 0..nx * ny {
+            if !blocked[start] || zone[start] != 0 {
+                continue;
+            }
+            let id = zones.len() as u32 + 1;
+            zone[start] = id;
+            stack.push(start);
+            let (mut count, mut sx, mut sy) = (0usize, 0.0f64, 0.0f64);
+            while let Some(i) = stack.pop() {
+                let (ix, iy) = (i % nx, i / nx);
+                count += 1;
+                sx += (ix as f64 + 0.5) * c;
+                sy += (iy as f64 + 0.5) * c;
+                let mut visit = |j: usize| {
+                    if blocked[j] && zone[j] == 0 {
+                        zone[j] = id;
+                        stack.push(j);
+                    }
+                };
+                if ix > 0 {
+                    visit(i - 1);
+                }
+                if ix + 1 < nx {
+                    visit(i + 1);
+                }
+                if iy > 0 {
+                    visit(i - nx);
+                }
+                if iy + 1 < ny {
+                    visit(i + nx);
+                }
+            }
+            zones.push(Zone {
+                cells: count,
+                centroid: [sx / count as f64, sy / count as f64],
+            });
+        }
+        FloorKeepOut { zone, zones }
+    }
+}

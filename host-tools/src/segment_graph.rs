@@ -1,0 +1,349 @@
+//! The whole pipeline for a city: per floor keep-out -> psi -> skyroads -> segments (floors in
+//! parallel), then the directed graph G_glob(V, E) of the paper and its strongly connected
+//! components, as a [`GraphData`] ready for `graph.bin`.
+//!
+//! Edges (paper, "Structuring the Transportation Network"):
+//! - rule 1: along a skyroad, from a segment to the touching segments downstream only;
+//! - rule 2: touching skyroads of one floor run opposite ways (by band order, see
+//!   [`crate::skyroads`]);
+//! - rule 3: no edge between two skyroads of one floor;
+//! - rule 4 and passing zones: adjacent floors are orthogonal, and segments of adjacent floors
+//!   whose cells overlap are joined both ways.
+//!
+//! Reachability is computed (Tarjan's SCC, via petgraph), never assumed: components are
+//! numbered by decreasing size and stored per segment.
+
+use std::time::Instant;
+
+use petgraph::graph::DiGraph;
+use rayon::prelude::*;
+use skyroad_shared::graph::encode::GraphData;
+use skyroad_shared::graph::{Floor, NO_SEGMENT};
+use skyroad_shared::{Direction, Segment};
+
+use crate::city::City;
+use crate::keepout::{FloorKeepOut, KeepOut};
+use crate::laplace::{LaplaceError, SolveOptions};
+use crate::segments::{cut, FloorSegments};
+use crate::skyroads::{extract, BandInput, FloorSkyroads};
+use crate::stream::{floor_direction, solve_floor, StreamField};
+
+/// Everything computed for one floor.
+#[derive(Clone, Debug)]
+pub struct FloorResult {
+    /// Altitude, metres.
+    pub altitude_m: f64,
+    /// Nominal direction n1.
+    pub direction: Direction,
+    /// Keep-out cells and zones.
+    pub keepout: FloorKeepOut,
+    /// psi and the solver report.
+    pub field: StreamField,
+    /// Bands and skyroads.
+    pub skyroads: FloorSkyroads,
+    /// Segments and along-skyroad edges (floor-local ids).
+    pub segments: FloorSegments,
+    /// Global id of the floor's first segment.
+    pub first_segment: u32,
+    /// Global id of the floor's first skyroad.
+    pub first_skyroad: u32,
+}
+
+/// Figures about a build, for the summary line and `inspect`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Summary {
+    /// Floors.
+    pub floors: usize,
+    /// Skyroads.
+    pub skyroads: usize,
+    /// Segments.
+    pub segments: usize,
+    /// Directed edges.
+    pub edges: usize,
+    /// Of which vertical (passing zones).
+    pub vertical_edges: usize,
+    /// Strongly connected components.
+    pub components: usize,
+    /// Segments in the largest component.
+    pub largest_component: usize,
+    /// Whether every segment reaches every other.
+    pub strongly_connected: bool,
+    /// Narrowest skyroad, metres.
+    pub min_width_m: f64,
+    /// Worst relative residual of the Laplace solves.
+    pub worst_residual: f64,
+    /// Most CG iterations on one floor.
+    pub max_iterations: usize,
+    /// Fraction of keep-in cells covered by segments.
+    pub coverage: f64,
+    /// Keep-in cells left out in gaps narrower than the minimum width.
+    pub narrow_cells: usize,
+    /// Segments with no way on along their floor (cul-de-sacs).
+    pub cul_de_sacs: usize,
+    /// Streamline levels merged away to meet the minimum width.
+    pub merged_levels: usize,
+    /// Seconds in the floor pipelines (solve, skyroads, segments).
+    pub floor_seconds: f64,
+    /// Seconds for the whole build.
+    pub total_seconds: f64,
+}
+
+/// A built graph.
+pub struct Built {
+    /// The graph, ready to encode.
+    pub data: GraphData,
+    /// Per-floor intermediate results.
+    pub floors: Vec<FloorResult>,
+    /// Figures.
+    pub summary: Summary,
+}
+
+/// Why a build failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The Laplace solve was given a malformed problem (a bug, reported not hidden).
+    #[error("floor {floor}: {source}")]
+    Laplace {
+        /// Floor, 1-based.
+        floor: u32,
+        /// Cause.
+        source: LaplaceError,
+    },
+    /// The Laplace solve did not reach the tolerance.
+    #[error("floor {floor}: Laplace solve stopped at relative residual {residual:.3e} after {iterations} iterations (tolerance {tol:.1e})")]
+    NotConverged {
+        /// Floor, 1-based.
+        floor: u32,
+        /// Residual reached.
+        residual: f64,
+        /// Iterations used.
+        iterations: usize,
+        /// Tolerance asked.
+        tol: f64,
+    },
+    /// More segments or edges than the format holds.
+    #[error("the graph has {0} segments or edges, more than graph.bin can index (u32)")]
+    TooLarge(usize),
+}
+
+/// Runs the whole pipeline.
+pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Built, BuildError> {
+    let start = Instant::now();
+    let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
+    let keepout = KeepOut::new(city);
+    let sk = &city.skyroads;
+    let per_floor: Vec<Result<FloorResult, BuildError>> = (0..city.floors.count)
+        .into_par_iter()
+        .map(|h| {
+            let z = city.altitude(h);
+            let n1 = floor_direction(city, h);
+            let ko = keepout.floor(city, z);
+            let field = solve_floor(city, n1, &ko, opts).map_err(|source| BuildError::Laplace {
+                floor: h + 1,
+                source,
+            })?;
+            if !field.report.converged {
+                return Err(BuildError::NotConverged {
+                    floor: h + 1,
+                    residual: field.report.rel_residual,
+                    iterations: field.report.iterations,
+                    tol: opts.rel_tol,
+                });
+            }
+            let skyroads = extract(&BandInput {
+                nx,
+                ny,
+                cell_m: city.grid.cell_m,
+                n1,
+                psi: &field.psi,
+                zone: &ko.zone,
+                zone_psi: &field.zone_psi,
+                psi_min: sk.psi_min,
+                psi_max: sk.psi_max,
+                min_width_m: sk.min_width_m,
+            });
+            let segments = cut(
+                &skyroads,
+                nx,
+                ny,
+                city.grid.cell_m,
+                sk.segment_length_m,
+                sk.min_width_m,
+            );
+            Ok(FloorResult {
+                altitude_m: z,
+                direction: n1,
+                keepout: ko,
+                field,
+                skyroads,
+                segments,
+                first_segment: 0,
+                first_skyroad: 0,
+            })
+        })
+        .collect();
+    let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let floor_seconds = start.elapsed().as_secs_f64();
+
+    let (mut next_seg, mut next_road) = (0usize, 0usize);
+    for f in &mut floors {
+        f.first_segment = u32::try_from(next_seg).map_err(|_| BuildError::TooLarge(next_seg))?;
+        f.first_skyroad = u32::try_from(next_road).map_err(|_| BuildError::TooLarge(next_road))?;
+        next_seg += f.segments.segments.len();
+        next_road += f.skyroads.pieces.len();
+    }
+    let n_seg = next_seg;
+    if n_seg >= NO_SEGMENT as usize {
+        return Err(BuildError::TooLarge(n_seg));
+    }
+
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    let mut has_floor_successor = vec![false; n_seg];
+    for f in &floors {
+        for &(a, b) in &f.segments.edges {
+            let a = f.first_segment + a;
+            edges.push((a, f.first_segment + b));
+            has_floor_successor[a as usize] = true;
+        }
+    }
+    let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
+        NO_SEGMENT => NO_SEGMENT,
+        s => f.first_segment + s,
+    };
+    let mut vertical = Vec::new();
+    for pair in floors.windows(2) {
+        let (lo, hi) = (&pair[0], &pair[1]);
+        for i in 0..nx * ny {
+            let (a, b) = (global(lo, i), global(hi, i));
+            if a != NO_SEGMENT && b != NO_SEGMENT {
+                vertical.push((a, b));
+                vertical.push((b, a));
+            }
+        }
+    }
+    vertical.sort_unstable();
+    vertical.dedup();
+    let vertical_edges = vertical.len();
+    edges.extend(vertical);
+    edges.sort_unstable();
+    edges.dedup();
+    let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
+
+    // Strongly connected components, numbered by decreasing size.
+    let mut g = DiGraph::<(), ()>::with_capacity(n_seg, edges.len());
+    for _ in 0..n_seg {
+        g.add_node(());
+    }
+    g.extend_with_edges(edges.iter().copied());
+    let mut sccs = petgraph::algo::tarjan_scc(&g);
+    for c in &mut sccs {
+        c.sort_unstable();
+    }
+    sccs.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    let mut component = vec![0u32; n_seg];
+    for (k, c) in sccs.iter().enumerate() {
+        for v in c {
+            component[v.index()] = k as u32;
+        }
+    }
+
+    let mut segments = Vec::with_capacity(n_seg);
+    let mut cul_de_sacs = 0;
+    for (h, f) in floors.iter().enumerate() {
+        for (k, s) in f.segments.segments.iter().enumerate() {
+            let id = f.first_segment as usize + k;
+            let piece = &f.skyroads.pieces[s.piece as usize];
+            let dead = !has_floor_successor[id] && !s.at_outflow;
+            cul_de_sacs += usize::from(dead);
+            segments.push(Segment {
+                floor: h as u16,
+                direction: piece.direction,
+                flags: if dead { Segment::FLAG_CUL_DE_SAC } else { 0 },
+                skyroad: f.first_skyroad + s.piece,
+                component: component[id],
+                cells: s.cells,
+                center: [s.center[0] as f32, s.center[1] as f32, f.altitude_m as f32],
+            });
+        }
+    }
+    let mut edge_offsets = Vec::with_capacity(n_seg + 1);
+    let mut e = 0usize;
+    for s in 0..n_seg as u32 {
+        edge_offsets.push(e as u32);
+        while e < edges.len() && edges[e].0 == s {
+            e += 1;
+        }
+    }
+    edge_offsets.push(n_edges);
+    let edge_targets: Vec<u32> = edges.iter().map(|&(_, b)| b).collect();
+    let mut cell_map = Vec::with_capacity(nx * ny * floors.len());
+    for f in &floors {
+        cell_map.extend((0..nx * ny).map(|i| global(f, i)));
+    }
+    let min_width_m = floors
+        .iter()
+        .map(|f| f.skyroads.min_width_m)
+        .fold(f64::INFINITY, f64::min);
+    let min_width_m = if min_width_m.is_finite() {
+        min_width_m
+    } else {
+        0.0
+    };
+    let keep_in: usize = floors.iter().map(|f| f.skyroads.keep_in).sum();
+    let covered = cell_map.iter().filter(|&&c| c != NO_SEGMENT).count();
+    let data = GraphData {
+        city_hash,
+        nx: city.grid.nx,
+        ny: city.grid.ny,
+        cell_m: city.grid.cell_m as f32,
+        floors: floors
+            .iter()
+            .map(|f| Floor {
+                altitude_m: f.altitude_m as f32,
+                direction: f.direction,
+            })
+            .collect(),
+        skyroads: next_road as u32,
+        segments,
+        edge_offsets,
+        edge_targets,
+        components: sccs.len() as u32,
+        min_width_m: min_width_m as f32,
+        cell_map,
+    };
+    let summary = Summary {
+        floors: floors.len(),
+        skyroads: next_road,
+        segments: n_seg,
+        edges: edges.len(),
+        vertical_edges,
+        components: sccs.len(),
+        largest_component: sccs.first().map_or(0, Vec::len),
+        strongly_connected: sccs.len() == 1,
+        min_width_m,
+        worst_residual: floors
+            .iter()
+            .map(|f| f.field.report.rel_residual)
+            .fold(0.0, f64::max),
+        max_iterations: floors
+            .iter()
+            .map(|f| f.field.report.iterations)
+            .max()
+            .unwrap_or(0),
+        coverage: if keep_in == 0 {
+            0.0
+        } else {
+            covered as f64 / keep_in as f64
+        },
+        narrow_cells: floors.iter().map(|f| f.skyroads.narrow_cells).sum(),
+        cul_de_sacs,
+        merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
+        floor_seconds,
+        total_seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok(Built {
+        data,
+        floors,
+        summary,
+    })
+}

@@ -1,0 +1,317 @@
+//! Cutting skyroads into segments along their flow (the nodes of the graph, the paper's V).
+//!
+//! Slicing along n1 would leave slivers where a skyroad bends around a building, so each
+//! skyroad is cut by arc length along itself instead: the geodesic distance inside the
+//! skyroad (8-connected, chamfer weights 10/14, no corner cutting) from its upstream end. The
+//! cells with `floor(distance / segment_length_m)` equal form a slab; each connected part of a
+//! slab is a segment. Parts smaller than half a minimal segment (half `segment_length_m` by
+//! `min_width_m`) are merged into the neighbour of the same skyroad they share most boundary
+//! with, so segments are connected, do not overlap, and have even lengths.
+//!
+//! The order of segments along a skyroad is their mean geodesic distance from the upstream
+//! end; edges go from a segment to each touching segment of the same skyroad further
+//! downstream (rule 1), which can be two at a fork.
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+
+use skyroad_shared::Direction;
+
+use crate::skyroads::{components, FloorSkyroads, NONE};
+
+/// One segment of a floor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentInfo {
+    /// Skyroad (floor-local piece index).
+    pub piece: u32,
+    /// Number of cells.
+    pub cells: u32,
+    /// Mean cell centre, metres.
+    pub center: [f64; 2],
+    /// Mean distance from the skyroad's upstream end, metres: the order along the skyroad.
+    pub order: f64,
+    /// Some cell lies on the domain side the skyroad flows out through.
+    pub at_outflow: bool,
+}
+
+/// The segments of one floor.
+#[derive(Clone, Debug)]
+pub struct FloorSegments {
+    /// Per cell, the floor-local segment id or [`NONE`].
+    pub seg: Vec<u32>,
+    /// Segments, sorted by (skyroad, order).
+    pub segments: Vec<SegmentInfo>,
+    /// Directed edges along skyroads, floor-local ids, sorted and unique.
+    pub edges: Vec<(u32, u32)>,
+}
+
+struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    fn new(n: usize, sizes: Vec<u32>) -> Self {
+        Self {
+            parent: (0..n as u32).collect(),
+            size: sizes,
+        }
+    }
+    fn find(&mut self, mut a: u32) -> u32 {
+        while self.parent[a as usize] != a {
+            let p = self.parent[a as usize];
+            self.parent[a as usize] = self.parent[p as usize];
+            a = p;
+        }
+        a
+    }
+    fn union_into(&mut self, small: u32, big: u32) {
+        let (s, b) = (self.find(small), self.find(big));
+        if s != b {
+            self.parent[s as usize] = b;
+            self.size[b as usize] += self.size[s as usize];
+        }
+    }
+}
+
+/// Geodesic distance (chamfer units: 10 per cell step) from each piece's upstream end.
+fn upstream_distance(sky: &FloorSkyroads, nx: usize, ny: usize) -> Vec<u32> {
+    let n = nx * ny;
+    let proj = |i: usize, d: Direction| {
+        let v = d.vector();
+        (i % nx) as i64 * i64::from(v[0]) + (i / nx) as i64 * i64::from(v[1])
+    };
+    let mut min_proj = vec![i64::MAX; sky.pieces.len()];
+    for i in 0..n {
+        let p = sky.piece[i];
+        if p != NONE {
+            let m = &mut min_proj[p as usize];
+            *m = (*m).min(proj(i, sky.pieces[p as usize].direction));
+        }
+    }
+    let mut dist = vec![u32::MAX; n];
+    let mut heap = BinaryHeap::new();
+    for i in 0..n {
+        let p = sky.piece[i];
+        if p != NONE && proj(i, sky.pieces[p as usize].direction) == min_proj[p as usize] {
+            dist[i] = 0;
+            heap.push(Reverse((0u32, i as u32)));
+        }
+    }
+    let same = |i: usize, j: usize| sky.piece[j] == sky.piece[i];
+    while let Some(Reverse((d, i))) = heap.pop() {
+        let i = i as usize;
+        if d > dist[i] {
+            continue;
+        }
+        let (ix, iy) = ((i % nx) as isize, (i / nx) as isize);
+        for (dx, dy) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let (jx, jy) = (ix + dx, iy + dy);
+            if jx < 0 || jy < 0 || jx >= nx as isize || jy >= ny as isize {
+                continue;
+            }
+            let j = jy as usize * nx + jx as usize;
+            if !same(i, j) {
+                continue;
+            }
+            let diagonal = dx != 0 && dy != 0;
+            if diagonal {
+                let a = iy as usize * nx + jx as usize;
+                let b = jy as usize * nx + ix as usize;
+                if !same(i, a) || !same(i, b) {
+                    continue;
+                }
+            }
+            let nd = d + if diagonal { 14 } else { 10 };
+            if nd < dist[j] {
+                dist[j] = nd;
+                heap.push(Reverse((nd, j as u32)));
+            }
+        }
+    }
+    dist
+}
+
+/// Cuts the skyroads of one floor into segments.
+pub fn cut(
+    sky: &FloorSkyroads,
+    nx: usize,
+    ny: usize,
+    cell_m: f64,
+    segment_length_m: f64,
+    min_width_m: f64,
+) -> FloorSegments {
+    let n = nx * ny;
+    let dist = upstream_distance(sky, nx, ny);
+    let to_m = |d: u32| f64::from(d) / 10.0 * cell_m;
+    let slab = |d: u32| (to_m(d) / segment_length_m).floor() as u32;
+    // Label cells by (piece, slab).
+    let mut max_slab = vec![0u32; sky.pieces.len()];
+    for i in 0..n {
+        if sky.piece[i] != NONE {
+            let m = &mut max_slab[sky.piece[i] as usize];
+            *m = (*m).max(slab(dist[i]));
+        }
+    }
+    let mut offset = Vec::with_capacity(max_slab.len());
+    let mut acc = 0u32;
+    for m in &max_slab {
+        offset.push(acc);
+        acc += m + 1;
+    }
+    let key: Vec<u32> = (0..n)
+        .map(|i| match sky.piece[i] {
+            NONE => NONE,
+            p => offset[p as usize] + slab(dist[i]),
+        })
+        .collect();
+    let (raw, _) = components(&key, nx, ny);
+    let raw_count = raw.iter().filter(|&&r| r != NONE).max().map_or(0, |&m| m + 1) as usize;
+    let mut sizes = vec![0u32; raw_count];
+    for &r in &raw {
+        if r != NONE {
+            sizes[r as usize] += 1;
+        }
+    }
+    // Shared boundary between raw parts of the same piece.
+    let mut shared: HashMap<(u32, u32), u32> = HashMap::new();
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            if raw[i] == NONE {
+                continue;
+            }
+            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
+                .into_iter()
+                .flatten()
+            {
+                if raw[j] != NONE && raw[j] != raw[i] && sky.piece[j] == sky.piece[i] {
+                    let k = (raw[i].min(raw[j]), raw[i].max(raw[j]));
+                    *shared.entry(k).or_default() += 1;
+                }
+            }
+        }
+    }
+    let cells_per_len = segment_length_m / cell_m;
+    let cells_per_width = (min_width_m / cell_m).max(1.0);
+    let small = (0.5 * cells_per_len * cells_per_width).round().max(2.0) as u32;
+    let mut uf = UnionFind::new(raw_count, sizes);
+    let mut pairs: Vec<((u32, u32), u32)> = shared.into_iter().collect();
+    pairs.sort_unstable();
+    for _ in 0..16 {
+        let mut best: HashMap<u32, (u32, u32)> = HashMap::new();
+        for &((a, b), c) in &pairs {
+            let (ra, rb) = (uf.find(a), uf.find(b));
+            if ra == rb {
+                continue;
+            }
+            for (s, t) in [(ra, rb), (rb, ra)] {
+                if uf.size[s as usize] < small {
+                    let e = best.entry(s).or_insert((t, 0));
+                    if c > e.1 || (c == e.1 && t < e.0) {
+                        *e = (t, c);
+                    }
+                }
+            }
+        }
+        if best.is_empty() {
+            break;
+        }
+        let mut order: Vec<(u32, u32)> = best.into_iter().map(|(s, (t, _))| (s, t)).collect();
+        order.sort_unstable_by_key(|&(s, _)| (uf.size[s as usize], s));
+        for (s, t) in order {
+            if uf.find(s) == s && uf.size[s as usize] < small {
+                uf.union_into(s, t);
+            }
+        }
+    }
+    // Final segments: per root, stats; ids sorted by (piece, order).
+    let mut stats: HashMap<u32, (u32, u32, f64, f64, f64, bool)> = HashMap::new();
+    let outflow = |i: usize, d: Direction| match d {
+        Direction::PlusX => i % nx == nx - 1,
+        Direction::MinusX => i % nx == 0,
+        Direction::PlusY => i / nx == ny - 1,
+        Direction::MinusY => i / nx == 0,
+    };
+    let mut root = vec![NONE; n];
+    for i in 0..n {
+        if raw[i] == NONE {
+            continue;
+        }
+        let r = uf.find(raw[i]);
+        root[i] = r;
+        let p = sky.piece[i];
+        let e = stats.entry(r).or_insert((p, 0, 0.0, 0.0, 0.0, false));
+        e.1 += 1;
+        e.2 += ((i % nx) as f64 + 0.5) * cell_m;
+        e.3 += ((i / nx) as f64 + 0.5) * cell_m;
+        e.4 += to_m(dist[i]);
+        e.5 |= outflow(i, sky.pieces[p as usize].direction);
+    }
+    let mut list: Vec<(u32, SegmentInfo)> = stats
+        .into_iter()
+        .map(|(r, (piece, cells, sx, sy, sd, at_outflow))| {
+            let c = f64::from(cells);
+            (
+                r,
+                SegmentInfo {
+                    piece,
+                    cells,
+                    center: [sx / c, sy / c],
+                    order: sd / c,
+                    at_outflow,
+                },
+            )
+        })
+        .collect();
+    list.sort_by(|a, b| {
+        (a.1.piece, a.1.order, a.0)
+            .partial_cmp(&(b.1.piece, b.1.order, b.0))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut id_of = HashMap::new();
+    for (k, (r, _)) in list.iter().enumerate() {
+        id_of.insert(*r, k as u32);
+    }
+    let seg: Vec<u32> = root
+        .iter()
+        .map(|&r| if r == NONE { NONE } else { id_of[&r] })
+        .collect();
+    let segments: Vec<SegmentInfo> = list.into_iter().map(|(_, s)| s).collect();
+    let mut edges = Vec::new();
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            if seg[i] == NONE {
+                continue;
+            }
+            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
+                .into_iter()
+                .flatten()
+            {
+                let (a, b) = (seg[i], seg[j]);
+                if b == NONE || a == b || sky.piece[i] != sky.piece[j] {
+                    continue;
+                }
+                // Ids are sorted by (piece, order): the lower id is upstream.
+                edges.push((a.min(b), a.max(b)));
+            }
+        }
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    FloorSegments {
+        seg,
+        segments,
+        edges,
+    }
+}

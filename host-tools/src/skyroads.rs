@@ -1,0 +1,608 @@
+//! Skyroads of one floor: bands between chosen streamline levels of psi, each at least
+//! `min_width_m` wide everywhere (paper: "Safety", Delta_min).
+//!
+//! 1. Keep-in cells in gaps narrower than `min_width_m` are left out (no band could be wide
+//!    enough there), repeated until stable.
+//! 2. Levels: every keep-out zone's psi_o (so each zone is wrapped by skyroads on both sides),
+//!    plus uniform levels spaced for bands of 1.25 x `min_width_m` in undisturbed flow.
+//! 3. Band `k` holds the cells with `levels[k-1] <= psi < levels[k]`. Each round measures every
+//!    band's width on the grid and removes levels: for a band thinner than `min_width_m`, one of
+//!    its two bounding levels (a uniform one before a zone one; otherwise the side whose
+//!    neighbour is thinner), and where two cells touch across more than one level (a band
+//!    pinched to nothing), all but one of the levels between them. Merging a zone's level is
+//!    safe: the zone's outline is itself a streamline, so the band forks around it.
+//! 4. Any cell still narrower than the minimum is left out, and skyroads are the 4-connected
+//!    pieces of the bands. Band `k` flows along +n1 when `k` is even and -n1 when odd, so
+//!    touching skyroads always run opposite ways (rule 2): decided by band order, never by the
+//!    order pieces are found.
+//!
+//! Width is measured as the chord of the band through each cell along 4 grid directions (the
+//! two axes and the two diagonals) and the minimum taken; for a straight band at any angle
+//! this is within 8% above its true width (worst at 22.5 degrees). Chords that leave the
+//! domain through the inflow or outflow side are open (the band continues beyond).
+
+use skyroad_shared::Direction;
+
+/// Cell label for "no band".
+pub const NONE: u32 = u32::MAX;
+
+/// One skyroad: a connected piece of one band.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Piece {
+    /// Band index, counted from the psi_min side.
+    pub band: u32,
+    /// Direction of travel.
+    pub direction: Direction,
+    /// Number of cells.
+    pub cells: usize,
+    /// Narrowest chord, metres.
+    pub min_width_m: f64,
+}
+
+/// The skyroads of one floor.
+#[derive(Clone, Debug)]
+pub struct FloorSkyroads {
+    /// Per cell, the band index or [`NONE`].
+    pub band: Vec<u32>,
+    /// Per cell, the piece (skyroad, floor-local index) or [`NONE`].
+    pub piece: Vec<u32>,
+    /// The pieces.
+    pub pieces: Vec<Piece>,
+    /// Interior streamline levels kept, ascending.
+    pub levels: Vec<f64>,
+    /// Levels removed to meet the minimum width.
+    pub merged_levels: usize,
+    /// Keep-in cells on the floor.
+    pub keep_in: usize,
+    /// Keep-in cells left out because the gap is narrower than the minimum width.
+    pub narrow_cells: usize,
+    /// Narrowest skyroad on the floor, metres (infinite if the floor has none).
+    pub min_width_m: f64,
+}
+
+/// Inputs of the extraction for one floor.
+pub struct BandInput<'a> {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Cell side, metres.
+    pub cell_m: f64,
+    /// Nominal direction n1.
+    pub n1: Direction,
+    /// psi per cell.
+    pub psi: &'a [f64],
+    /// Per cell, keep-out zone (0 keep-in).
+    pub zone: &'a [u32],
+    /// psi_o per zone.
+    pub zone_psi: &'a [f64],
+    /// Boundary stream values.
+    pub psi_min: f64,
+    /// Boundary stream values.
+    pub psi_max: f64,
+    /// Minimum width, metres.
+    pub min_width_m: f64,
+}
+
+/// Which sides of a window are open: `[x low, x high, y low, y high]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sides(pub [bool; 4]);
+
+impl Sides {
+    /// The inflow and outflow sides of a floor with nominal direction `n1` are open.
+    pub fn of_floor(n1: Direction) -> Self {
+        let x = n1.is_parallel(Direction::PlusX);
+        Self([x, x, !x, !x])
+    }
+}
+
+/// Per cell, the shortest chord (metres) through it of the run of cells with the same class,
+/// over the axes and diagonals. `INFINITY` for cells of class [`NONE`]; a chord that leaves
+/// the domain through an open side does not count (the band goes on beyond it).
+pub fn chord_widths(
+    cls: &[u32],
+    nx: usize,
+    ny: usize,
+    cell_m: f64,
+    open: Sides,
+    diagonals: bool,
+) -> Vec<f64> {
+    const OPEN: u32 = 1 << 31;
+    let n = nx * ny;
+    let mut best = vec![f64::INFINITY; n];
+    let mut fwd = vec![0u32; n];
+    let dirs: [(isize, isize, f64); 4] = [
+        (1, 0, 1.0),
+        (0, 1, 1.0),
+        (1, 1, std::f64::consts::SQRT_2),
+        (1, -1, std::f64::consts::SQRT_2),
+    ];
+    for &(dx, dy, step) in &dirs[..if diagonals { 4 } else { 2 }] {
+        // Visiting order such that cell - d comes before cell.
+        let rows: Vec<usize> = if dy >= 0 {
+            (0..ny).collect()
+        } else {
+            (0..ny).rev().collect()
+        };
+        let run = |ix: usize, iy: usize, sgn: isize, table: &[u32]| -> u32 {
+            let i = iy * nx + ix;
+            let (px, py) = (ix as isize - sgn * dx, iy as isize - sgn * dy);
+            let exits = [px < 0, px >= nx as isize, py < 0, py >= ny as isize];
+            if exits.iter().any(|&e| e) {
+                let through_open = exits.iter().zip(open.0).any(|(&e, o)| e && o);
+                return 1 | if through_open { OPEN } else { 0 };
+            }
+            let p = py as usize * nx + px as usize;
+            if cls[p] == cls[i] {
+                let prev = table[p];
+                (prev & !OPEN) + 1 | (prev & OPEN)
+            } else {
+                1
+            }
+        };
+        for &iy in &rows {
+            for ix in 0..nx {
+                let v = if cls[iy * nx + ix] == NONE {
+                    0
+                } else {
+                    run(ix, iy, 1, &fwd)
+                };
+                fwd[iy * nx + ix] = v;
+            }
+        }
+        let mut bwd = vec![0u32; n];
+        for &iy in rows.iter().rev() {
+            for ix in (0..nx).rev() {
+                let i = iy * nx + ix;
+                if cls[i] == NONE {
+                    continue;
+                }
+                let b = run(ix, iy, -1, &bwd);
+                bwd[i] = b;
+                let f = fwd[i];
+                if (f | b) & OPEN != 0 {
+                    continue;
+                }
+                let cells = (f & !OPEN) + (b & !OPEN) - 1;
+                best[i] = best[i].min(f64::from(cells) * step * cell_m);
+            }
+        }
+    }
+    best
+}
+
+/// 4-connected components of equal labels (ignoring [`NONE`]); returns per-cell component
+/// and each component's label.
+pub fn components(cls: &[u32], nx: usize, ny: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut comp = vec![NONE; nx * ny];
+    let mut labels = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..nx * ny {
+        if cls[start] == NONE || comp[start] != NONE {
+            continue;
+        }
+        let id = labels.len() as u32;
+        labels.push(cls[start]);
+        comp[start] = id;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (ix, iy) = (i % nx, i / nx);
+            let mut visit = |j: usize| {
+                if cls[j] == cls[i] && comp[j] == NONE {
+                    comp[j] = id;
+                    stack.push(j);
+                }
+            };
+            if ix > 0 {
+                visit(i - 1);
+            }
+            if ix + 1 < nx {
+                visit(i + 1);
+            }
+            if iy > 0 {
+                visit(i - nx);
+            }
+            if iy + 1 < ny {
+                visit(i + nx);
+            }
+        }
+    }
+    (comp, labels)
+}
+
+/// Per cell, the width of its band there: the smaller of the band's chords along the two
+/// axes (what the grid holds) and the stream-tube width `(psi_hi - psi_lo) / |grad psi|` of the
+/// band's psi range (the true perpendicular width of the tube in the continuum, which the
+/// chords overestimate for oblique bands). Diagonal chords are not used for bands: on a
+/// 2-cell-wide band every staircase step of the raster would read as one cell.
+fn band_widths(inp: &BandInput<'_>, band: &[u32], levels: &[Level]) -> Vec<f64> {
+    let (nx, ny, c) = (inp.nx, inp.ny, inp.cell_m);
+    let mut w = chord_widths(band, nx, ny, c, Sides::of_floor(inp.n1), false);
+    for i in 0..nx * ny {
+        if band[i] == NONE {
+            continue;
+        }
+        let k = band[i] as usize;
+        let lo = if k == 0 { inp.psi_min } else { levels[k - 1].psi };
+        let hi = levels.get(k).map_or(inp.psi_max, |l| l.psi);
+        let g = grad_norm(inp, i);
+        if g > 0.0 {
+            w[i] = w[i].min((hi - lo) / g);
+        }
+    }
+    w
+}
+
+/// `|grad psi|` at cell `i` (per metre), central differences, one-sided at the domain edge.
+fn grad_norm(inp: &BandInput<'_>, i: usize) -> f64 {
+    let (nx, ny, c, psi) = (inp.nx, inp.ny, inp.cell_m, inp.psi);
+    let (ix, iy) = (i % nx, i / nx);
+    let (xl, xr) = (ix.saturating_sub(1), (ix + 1).min(nx - 1));
+    let (yl, yr) = (iy.saturating_sub(1), (iy + 1).min(ny - 1));
+    let gx = (psi[iy * nx + xr] - psi[iy * nx + xl]) / ((xr - xl).max(1) as f64 * c);
+    let gy = (psi[yr * nx + ix] - psi[yl * nx + ix]) / ((yr - yl).max(1) as f64 * c);
+    (gx * gx + gy * gy).sqrt()
+}
+
+/// Usable cells sorted by psi, to measure one candidate band on its bounding box only.
+struct SortedCells {
+    idx: Vec<u32>,
+    psi: Vec<f64>,
+    grad: Vec<f64>,
+}
+
+impl SortedCells {
+    fn new(inp: &BandInput<'_>, usable: &[bool]) -> Self {
+        let mut idx: Vec<u32> = (0..usable.len() as u32).filter(|&i| usable[i as usize]).collect();
+        idx.sort_by(|&a, &b| inp.psi[a as usize].total_cmp(&inp.psi[b as usize]));
+        let psi = idx.iter().map(|&i| inp.psi[i as usize]).collect();
+        let grad = idx.iter().map(|&i| grad_norm(inp, i as usize)).collect();
+        Self { idx, psi, grad }
+    }
+
+    /// Whether the band `lo <= psi < hi` (`psi <= hi` for the top band) has cells and is at
+    /// least the minimum width everywhere, measured as in [`band_widths`].
+    fn band_ok(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> bool {
+        let a = self.psi.partition_point(|&p| p < lo);
+        let b = if top {
+            self.psi.len()
+        } else {
+            self.psi.partition_point(|&p| p < hi)
+        };
+        if a >= b {
+            return false;
+        }
+        let nx = inp.nx;
+        let cells = &self.idx[a..b];
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for &i in cells {
+            let (x, y) = (i as usize % nx, i as usize / nx);
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
+        }
+        let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut cls = vec![NONE; w * h];
+        for &i in cells {
+            let (x, y) = (i as usize % nx, i as usize / nx);
+            cls[(y - y0) * w + x - x0] = 0;
+        }
+        let floor = Sides::of_floor(inp.n1).0;
+        let open = Sides([
+            floor[0] && x0 == 0,
+            floor[1] && x1 + 1 == nx,
+            floor[2] && y0 == 0,
+            floor[3] && y1 + 1 == inp.ny,
+        ]);
+        let chords = chord_widths(&cls, w, h, inp.cell_m, open, false);
+        cells.iter().zip(&self.grad[a..b]).all(|(&i, &g)| {
+            let (x, y) = (i as usize % nx, i as usize / nx);
+            let tube = if g > 0.0 { (hi - lo) / g } else { f64::INFINITY };
+            chords[(y - y0) * w + x - x0].min(tube) >= inp.min_width_m
+        })
+    }
+}
+
+/// Adds levels inside the bands between the current levels wherever both parts stay at least
+/// the minimum width: scanning up from each band's lower level in steps of a quarter of the
+/// minimum width (in undisturbed flow), the first level that leaves a wide enough band below
+/// and above is taken.
+fn subdivide(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
+    let sorted = SortedCells::new(inp, usable);
+    let span = inp.psi_max - inp.psi_min;
+    let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
+        inp.ny
+    } else {
+        inp.nx
+    } as f64
+        * inp.cell_m;
+    let step = span * 0.25 * inp.min_width_m / extent_n2;
+    let mut bounds: Vec<f64> = vec![inp.psi_min];
+    bounds.extend(levels.iter().map(|l| l.psi));
+    bounds.push(inp.psi_max);
+    let zone_psi: Vec<f64> = inp
+        .zone_psi
+        .iter()
+        .copied()
+        .filter(|&z| z > inp.psi_min && z < inp.psi_max)
+        .collect();
+    let mut out = Vec::with_capacity(levels.len());
+    for (k, pair) in bounds.windows(2).enumerate() {
+        let (a, b) = (pair[0], pair[1]);
+        let top = k + 2 == bounds.len();
+        if k > 0 {
+            out.push(levels[k - 1]);
+        }
+        // Candidates: uniform steps, and the merged zones' own levels (a zone wrapped by a
+        // level is preferred; its outline is a streamline).
+        let mut cands: Vec<f64> = zone_psi
+            .iter()
+            .copied()
+            .filter(|&z| z > a + 2.0 * step && z < b - 2.0 * step)
+            .collect();
+        let mut c = a + 4.0 * step;
+        while c < b - 2.0 * step {
+            cands.push(c);
+            c += step;
+        }
+        cands.sort_by(f64::total_cmp);
+        let mut lo = a;
+        for &c in &cands {
+            if c < lo + 2.0 * step {
+                continue;
+            }
+            if sorted.band_ok(inp, lo, c, false) && sorted.band_ok(inp, c, b, top) {
+                out.push(Level { psi: c, zone: zone_psi.contains(&c) });
+                lo = c;
+            }
+        }
+    }
+    *levels = out;
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Level {
+    psi: f64,
+    zone: bool,
+}
+
+fn label_bands(inp: &BandInput<'_>, usable: &[bool], levels: &[Level]) -> Vec<u32> {
+    inp.psi
+        .iter()
+        .zip(usable)
+        .map(|(&p, &u)| {
+            if u {
+                levels.partition_point(|l| l.psi <= p) as u32
+            } else {
+                NONE
+            }
+        })
+        .collect()
+}
+
+const MAX_ROUNDS: usize = 10_000;
+
+/// Removes levels until every band is at least the minimum width and no two touching cells
+/// are more than one band apart.
+fn merge(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
+    let (nx, ny) = (inp.nx, inp.ny);
+    let n = nx * ny;
+    for _ in 0..MAX_ROUNDS {
+        let band = label_bands(inp, usable, levels);
+        let w = band_widths(inp, &band, levels);
+        let nb = levels.len() + 1;
+        let mut band_w = vec![f64::INFINITY; nb];
+        for i in 0..n {
+            if band[i] != NONE {
+                let b = &mut band_w[band[i] as usize];
+                *b = b.min(w[i]);
+            }
+        }
+        let mut remove = vec![false; levels.len()];
+        // Pinches: neighbours more than one band apart.
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let i = iy * nx + ix;
+                if band[i] == NONE {
+                    continue;
+                }
+                for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
+                    .into_iter()
+                    .flatten()
+                {
+                    if band[j] == NONE {
+                        continue;
+                    }
+                    let (lo, hi) = (band[i].min(band[j]) as usize, band[i].max(band[j]) as usize);
+                    if hi - lo < 2 || (lo..hi).filter(|&l| !remove[l]).count() < 2 {
+                        continue;
+                    }
+                    // Keep one level between them, a zone's if there is one.
+                    let keep = (lo..hi).find(|&l| levels[l].zone).unwrap_or(lo);
+                    for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
+                        if l != keep {
+                            *r = true;
+                        }
+                    }
+                }
+            }
+        }
+        // Thin bands, thinnest first.
+        let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
+        thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
+        for b in thin {
+            // Band b lies between levels b-1 (below) and b (above).
+            let below = b.checked_sub(1);
+            let above = (b < levels.len()).then_some(b);
+            if below.is_some_and(|l| remove[l]) || above.is_some_and(|l| remove[l]) {
+                continue;
+            }
+            let pick = match (below, above) {
+                (Some(l), Some(u)) => {
+                    if levels[l].zone != levels[u].zone {
+                        if levels[l].zone {
+                            u
+                        } else {
+                            l
+                        }
+                    } else if band_w[b - 1] <= band_w[b + 1] {
+                        l
+                    } else {
+                        u
+                    }
+                }
+                (Some(l), None) => l,
+                (None, Some(u)) => u,
+                (None, None) => continue,
+            };
+            remove[pick] = true;
+        }
+        if !remove.iter().any(|&r| r) {
+            break;
+        }
+        let mut k = 0;
+        levels.retain(|_| {
+            let keep = !remove[k];
+            k += 1;
+            keep
+        });
+    }
+
+}
+
+/// Extracts the skyroads of one floor.
+pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
+    let (nx, ny) = (inp.nx, inp.ny);
+    let n = nx * ny;
+    let gaps = |cls: &[u32]| chord_widths(cls, nx, ny, inp.cell_m, Sides::of_floor(inp.n1), true);
+    let keep_in = inp.zone.iter().filter(|&&z| z == 0).count();
+
+    // 1. Gaps too narrow for any skyroad.
+    let mut usable: Vec<bool> = inp.zone.iter().map(|&z| z == 0).collect();
+    loop {
+        let cls: Vec<u32> = usable.iter().map(|&u| if u { 0 } else { NONE }).collect();
+        let w = gaps(&cls);
+        let mut changed = false;
+        for i in 0..n {
+            if usable[i] && w[i] < inp.min_width_m {
+                usable[i] = false;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let narrow_cells = keep_in - usable.iter().filter(|&&u| u).count();
+
+    // 2. Candidate levels.
+    let span = inp.psi_max - inp.psi_min;
+    let eps = 1e-9 * span;
+    let mut levels: Vec<Level> = Vec::new();
+    let mut seen_zone = vec![false; inp.zone_psi.len()];
+    for &z in inp.zone {
+        if z != 0 {
+            seen_zone[z as usize - 1] = true;
+        }
+    }
+    for (k, &p) in inp.zone_psi.iter().enumerate() {
+        if seen_zone[k] && p > inp.psi_min + eps && p < inp.psi_max - eps {
+            levels.push(Level { psi: p, zone: true });
+        }
+    }
+    levels.sort_by(|a, b| a.psi.total_cmp(&b.psi).then(b.zone.cmp(&a.zone)));
+    levels.dedup_by(|b, a| (b.psi - a.psi).abs() <= eps);
+    let candidates = levels.len();
+
+    // 3. Merge zone levels until every band is wide enough and none is pinched out; then
+    //    add levels inside each band where the width allows; then check once more.
+    merge(inp, &usable, &mut levels);
+    let zone_levels_kept = levels.len();
+    subdivide(inp, &usable, &mut levels);
+    let added = levels.len() - zone_levels_kept;
+    merge(inp, &usable, &mut levels);
+
+    // 4. Whatever is still too narrow stays out; then the pieces.
+    let mut band = label_bands(inp, &usable, &levels);
+    loop {
+        let w = band_widths(inp, &band, &levels);
+        let mut changed = false;
+        for i in 0..n {
+            if band[i] != NONE && w[i] < inp.min_width_m {
+                band[i] = NONE;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let w = band_widths(inp, &band, &levels);
+    let (piece, piece_band) = components(&band, nx, ny);
+    let mut pieces: Vec<Piece> = piece_band
+        .iter()
+        .map(|&b| Piece {
+            band: b,
+            direction: if b % 2 == 0 {
+                inp.n1
+            } else {
+                inp.n1.opposite()
+            },
+            cells: 0,
+            min_width_m: f64::INFINITY,
+        })
+        .collect();
+    for i in 0..n {
+        if piece[i] != NONE {
+            let p = &mut pieces[piece[i] as usize];
+            p.cells += 1;
+            p.min_width_m = p.min_width_m.min(w[i]);
+        }
+    }
+    let covered = band.iter().filter(|&&b| b != NONE).count();
+    let min_width_m = pieces
+        .iter()
+        .map(|p| p.min_width_m)
+        .fold(f64::INFINITY, f64::min);
+    FloorSkyroads {
+        band,
+        piece,
+        pieces,
+        levels: levels.iter().map(|l| l.psi).collect(),
+        merged_levels: candidates + added - levels.len(),
+        keep_in,
+        narrow_cells: narrow_cells + (keep_in - narrow_cells - covered),
+        min_width_m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chords_of_a_horizontal_band() {
+        // 6 x 5 grid, rows 1..=2 are class 0, others class 1; x sides open.
+        let (nx, ny) = (6, 5);
+        let cls: Vec<u32> = (0..nx * ny)
+            .map(|i| if (1..=2).contains(&(i / nx)) { 0 } else { 1 })
+            .collect();
+        let w = chord_widths(&cls, nx, ny, 1.0, Sides([true, true, false, false]), true);
+        for ix in 0..nx {
+            assert_eq!(w[nx + ix], 2.0, "cell ({ix}, 1)");
+        }
+        // Class 1 at the bottom row: one cell tall.
+        assert_eq!(w[2], 1.0);
+    }
+
+    #[test]
+    fn closed_sides_bound_the_chord() {
+        let cls = vec![0u32; 9];
+        let w = chord_widths(&cls, 3, 3, 2.0, Sides([false; 4]), true);
+        assert_eq!(w[4], 6.0);
+        assert_eq!(w[0], 2.0 * std::f64::consts::SQRT_2);
+        let open = chord_widths(&cls, 3, 3, 2.0, Sides([true; 4]), true);
+        assert!(open.iter().all(|v| v.is_infinite()));
+    }
+}

@@ -1,0 +1,130 @@
+//! The stream function psi of one floor: boundary conditions (paper Eq. 2a-2b), keep-out zone
+//! constants (Assumption 1), and the Laplace solve.
+//!
+//! With n1 the floor's nominal direction and n2 = n1 turned 90 degrees counter-clockwise, let
+//! `s(r) = r . n2`. The sides where `s` is smallest and largest hold `psi_min` and `psi_max`;
+//! the inflow and outflow sides are linear in `s` (Eq. 2a, 2b; `r_A`, `r_B` are the cell
+//! centres at the ends of the inflow side). A keep-out zone holds the value of that same
+//! linear function at its centroid (Assumption 1: the line through the centroid parallel to
+//! n1 meets both ends at one stream value).
+//!
+//! Where a keep-out zone reaches the outer ring of the grid, the keep-out value wins: the cell
+//! cannot be flown, so it must not carry a boundary streamline. The resulting jump on the
+//! boundary is a fan of streamlines from one point, which the skyroad width check then merges.
+
+use skyroad_shared::Direction;
+
+use crate::city::{Axis, City};
+use crate::keepout::FloorKeepOut;
+use crate::laplace::{LaplaceError, Problem, SolveOptions, SolveReport};
+
+/// Nominal direction of floor index `h` (0-based): floors alternate, starting from
+/// `first_direction`.
+pub fn floor_direction(city: &City, h: u32) -> Direction {
+    let first = match city.floors.first_direction {
+        Axis::X => Direction::PlusX,
+        Axis::Y => Direction::PlusY,
+    };
+    if h % 2 == 0 {
+        first
+    } else {
+        first.ccw()
+    }
+}
+
+/// The linear stream value of Eq. 2 / Assumption 1 at a point.
+#[derive(Clone, Copy, Debug)]
+pub struct LinearPsi {
+    n2: [f64; 2],
+    s_min: f64,
+    s_max: f64,
+    psi_min: f64,
+    psi_max: f64,
+}
+
+impl LinearPsi {
+    /// For a floor with nominal direction `n1`.
+    pub fn new(city: &City, n1: Direction) -> Self {
+        let v = n1.ccw().vector();
+        let n2 = [f64::from(v[0]), f64::from(v[1])];
+        let c = city.grid.cell_m;
+        let (w, h) = (f64::from(city.grid.nx) * c, f64::from(city.grid.ny) * c);
+        // Extremes of r . n2 over the cell centres of the grid.
+        let corners = [
+            [0.5 * c, 0.5 * c],
+            [w - 0.5 * c, 0.5 * c],
+            [0.5 * c, h - 0.5 * c],
+            [w - 0.5 * c, h - 0.5 * c],
+        ];
+        let s = corners.map(|p| p[0] * n2[0] + p[1] * n2[1]);
+        Self {
+            n2,
+            s_min: s.iter().copied().fold(f64::INFINITY, f64::min),
+            s_max: s.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            psi_min: city.skyroads.psi_min,
+            psi_max: city.skyroads.psi_max,
+        }
+    }
+
+    /// psi at point `r` (metres), clamped to `[psi_min, psi_max]`.
+    pub fn at(&self, r: [f64; 2]) -> f64 {
+        let s = r[0] * self.n2[0] + r[1] * self.n2[1];
+        let t = ((s - self.s_min) / (self.s_max - self.s_min)).clamp(0.0, 1.0);
+        self.psi_min + t * (self.psi_max - self.psi_min)
+    }
+}
+
+/// psi on one floor.
+#[derive(Clone, Debug)]
+pub struct StreamField {
+    /// psi per cell, row-major `[iy * nx + ix]`.
+    pub psi: Vec<f64>,
+    /// psi_o of zone `k` is `zone_psi[k - 1]`.
+    pub zone_psi: Vec<f64>,
+    /// The solver's report.
+    pub report: SolveReport,
+    /// The Dirichlet problem that was solved (for checks and `--psi-dir`).
+    pub fixed: Vec<bool>,
+}
+
+/// Builds the floor's Dirichlet problem and solves it.
+pub fn solve_floor(
+    city: &City,
+    n1: Direction,
+    keepout: &FloorKeepOut,
+    opts: &SolveOptions,
+) -> Result<StreamField, LaplaceError> {
+    let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
+    let c = city.grid.cell_m;
+    let lin = LinearPsi::new(city, n1);
+    let zone_psi: Vec<f64> = keepout.zones.iter().map(|z| lin.at(z.centroid)).collect();
+    let mut fixed = vec![false; nx * ny];
+    let mut values = vec![0.0; nx * ny];
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            let ring = ix == 0 || iy == 0 || ix + 1 == nx || iy + 1 == ny;
+            let z = keepout.zone[i];
+            fixed[i] = ring || z != 0;
+            // Free cells start from uniform flow, a good first guess.
+            values[i] = if z != 0 {
+                zone_psi[z as usize - 1]
+            } else {
+                lin.at([(ix as f64 + 0.5) * c, (iy as f64 + 0.5) * c])
+            };
+        }
+    }
+    let mut problem = Problem {
+        nx,
+        ny,
+        fixed,
+        values,
+    };
+    let report = problem.solve(opts)?;
+    Ok(StreamField {
+        psi: problem.values,
+        zone_psi,
+        report,
+        fixed: problem.fixed,
+    })
+}

@@ -1,0 +1,27 @@
+//! Shared by the skyroad C-UTM host tools and firmware: the `graph.bin` segment-graph format.
+//!
+//! - [`graph`]: the versioned binary layout and [`GraphView`], a zero-copy, allocation-free
+//!   reader that validates a blob once (magic, version, length, CRC-32, every index) so that
+//!   its accessors cannot fail afterwards.
+//! - `graph::encode` (feature `std`): the host-side writer.
+//!
+//! The crate is `no_std` unless the `std` feature is on, never allocates in the decoder, and
+//! has no `unsafe`. Nothing reachable from a byte blob panics.
+//!
+//! ```
+//! use skyroad_shared::graph::{GraphView, GraphError};
+//! assert_eq!(GraphView::from_bytes(b"not a graph").err(), Some(GraphError::Truncated { needed: 88, got: 11 }));
+//! ```
+#![cfg_attr(not(any(test, feature = "std")), no_std)]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+pub mod graph;
+
+pub use graph::{Direction, GraphError, GraphView, Segment, SegmentId};
