@@ -78,6 +78,8 @@ pub struct Summary {
     pub coverage: f64,
     /// Keep-in cells left out in gaps narrower than the minimum width.
     pub narrow_cells: usize,
+    /// Keep-in cells left out as dead water (near-stagnant pockets).
+    pub dead_cells: usize,
     /// Segments with no way on along their floor (cul-de-sacs).
     pub cul_de_sacs: usize,
     /// Streamline levels merged away to meet the minimum width.
@@ -164,6 +166,8 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
             });
             let segments = cut(
                 &skyroads,
+                &field.psi,
+                n1,
                 nx,
                 ny,
                 city.grid.cell_m,
@@ -336,6 +340,7 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
             covered as f64 / keep_in as f64
         },
         narrow_cells: floors.iter().map(|f| f.skyroads.narrow_cells).sum(),
+        dead_cells: floors.iter().map(|f| f.skyroads.dead_cells).sum(),
         cul_de_sacs,
         merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
         floor_seconds,

@@ -8,9 +8,9 @@
 //! `min_width_m`) are merged into the neighbour of the same skyroad they share most boundary
 //! with, so segments are connected, do not overlap, and have even lengths.
 //!
-//! The order of segments along a skyroad is their mean geodesic distance from the upstream
-//! end; edges go from a segment to each touching segment of the same skyroad further
-//! downstream (rule 1), which can be two at a fork.
+//! Edges join touching segments of the same skyroad in the direction the skyroad's flow
+//! crosses their shared boundary (rule 1), which can give two successors at a fork; they are
+//! kept acyclic, so motion along a skyroad is one-way even where the flow recirculates.
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
@@ -72,6 +72,102 @@ impl UnionFind {
             self.size[b as usize] += self.size[s as usize];
         }
     }
+}
+
+/// Net flow between touching segments of one skyroad, in its direction of travel, summed
+/// over their shared cell faces. From psi (u = dpsi/dy, v = -dpsi/dx, which is +n1 in
+/// undisturbed flow): the flow through a face is the difference of psi at its two corners.
+fn face_fluxes(
+    sky: &FloorSkyroads,
+    seg: &[u32],
+    psi: &[f64],
+    n1: Direction,
+    nx: usize,
+    ny: usize,
+) -> HashMap<(u32, u32), f64> {
+    let p = |x: usize, y: usize| psi[y.min(ny - 1) * nx + x.min(nx - 1)];
+    // psi at the corner (x - 1/2, y - 1/2), cells clamped to the grid.
+    let corner = |x: usize, y: usize| {
+        let (xl, yl) = (x.saturating_sub(1), y.saturating_sub(1));
+        0.25 * (p(x, y) + p(xl, y) + p(x, yl) + p(xl, yl))
+    };
+    let mut flux: HashMap<(u32, u32), f64> = HashMap::new();
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            let a = seg[i];
+            if a == NONE {
+                continue;
+            }
+            let faces = [
+                (ix + 1 < nx).then(|| (i + 1, corner(ix + 1, iy + 1) - corner(ix + 1, iy))),
+                (iy + 1 < ny).then(|| (i + nx, corner(ix, iy + 1) - corner(ix + 1, iy + 1))),
+            ];
+            for (j, q) in faces.into_iter().flatten() {
+                let b = seg[j];
+                if b == NONE || b == a || sky.piece[j] != sky.piece[i] {
+                    continue;
+                }
+                let q = if sky.pieces[sky.piece[i] as usize].direction == n1 { q } else { -q };
+                let (lo, hi, q) = if a < b { (a, b, q) } else { (b, a, -q) };
+                *flux.entry((lo, hi)).or_default() += q;
+            }
+        }
+    }
+    flux
+}
+
+/// Along-skyroad edges oriented by the flow between the two segments (rule 1: motion goes
+/// where the skyroad's flow goes). Kept acyclic: edges are added strongest flow first and one
+/// that would close a cycle (a recirculating pocket) is left out.
+fn orient_edges(
+    sky: &FloorSkyroads,
+    seg: &[u32],
+    segments: &[SegmentInfo],
+    psi: &[f64],
+    n1: Direction,
+    nx: usize,
+    ny: usize,
+) -> Vec<(u32, u32)> {
+    let flux = face_fluxes(sky, seg, psi, n1, nx, ny);
+    let mut cand: Vec<(u32, u32, f64)> = flux
+        .into_iter()
+        .map(|((a, b), q)| {
+            // No net flow (a face along a streamline): fall back on the order along the skyroad.
+            let forward = q > 0.0 || (q == 0.0 && segments[a as usize].order <= segments[b as usize].order);
+            if forward { (a, b, q.abs()) } else { (b, a, q.abs()) }
+        })
+        .collect();
+    cand.sort_by(|x, y| y.2.total_cmp(&x.2).then((x.0, x.1).cmp(&(y.0, y.1))));
+    let mut out: Vec<Vec<u32>> = vec![Vec::new(); segments.len()];
+    let mut edges = Vec::with_capacity(cand.len());
+    let mut stack = Vec::new();
+    let mut mark = vec![u32::MAX; segments.len()];
+    for (k, &(a, b, _)) in cand.iter().enumerate() {
+        // Would a -> b close a cycle, i.e. does b already reach a?
+        stack.clear();
+        stack.push(b);
+        mark[b as usize] = k as u32;
+        let mut cycle = false;
+        while let Some(x) = stack.pop() {
+            if x == a {
+                cycle = true;
+                break;
+            }
+            for &y in &out[x as usize] {
+                if mark[y as usize] != k as u32 {
+                    mark[y as usize] = k as u32;
+                    stack.push(y);
+                }
+            }
+        }
+        if !cycle {
+            out[a as usize].push(b);
+            edges.push((a, b));
+        }
+    }
+    edges.sort_unstable();
+    edges
 }
 
 /// Geodesic distance (chamfer units: 10 per cell step) from each piece's upstream end.
@@ -142,8 +238,11 @@ fn upstream_distance(sky: &FloorSkyroads, nx: usize, ny: usize) -> Vec<u32> {
 }
 
 /// Cuts the skyroads of one floor into segments.
+#[allow(clippy::too_many_arguments)]
 pub fn cut(
     sky: &FloorSkyroads,
+    psi: &[f64],
+    n1: Direction,
     nx: usize,
     ny: usize,
     cell_m: f64,
@@ -287,28 +386,7 @@ pub fn cut(
         .map(|&r| if r == NONE { NONE } else { id_of[&r] })
         .collect();
     let segments: Vec<SegmentInfo> = list.into_iter().map(|(_, s)| s).collect();
-    let mut edges = Vec::new();
-    for iy in 0..ny {
-        for ix in 0..nx {
-            let i = iy * nx + ix;
-            if seg[i] == NONE {
-                continue;
-            }
-            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
-                .into_iter()
-                .flatten()
-            {
-                let (a, b) = (seg[i], seg[j]);
-                if b == NONE || a == b || sky.piece[i] != sky.piece[j] {
-                    continue;
-                }
-                // Ids are sorted by (piece, order): the lower id is upstream.
-                edges.push((a.min(b), a.max(b)));
-            }
-        }
-    }
-    edges.sort_unstable();
-    edges.dedup();
+    let edges = orient_edges(sky, &seg, &segments, psi, n1, nx, ny);
     FloorSegments {
         seg,
         segments,

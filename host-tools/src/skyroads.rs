@@ -23,6 +23,9 @@
 
 use skyroad_shared::Direction;
 
+/// Cells whose `|grad psi|` is below this fraction of the undisturbed flow's are dead water.
+pub const DEAD_WATER: f64 = 0.1;
+
 /// Cell label for "no band".
 pub const NONE: u32 = u32::MAX;
 
@@ -56,6 +59,9 @@ pub struct FloorSkyroads {
     pub keep_in: usize,
     /// Keep-in cells left out because the gap is narrower than the minimum width.
     pub narrow_cells: usize,
+    /// Keep-in cells left out as dead water (`|grad psi|` below [`DEAD_WATER`] of the
+    /// undisturbed flow's).
+    pub dead_cells: usize,
     /// Narrowest skyroad on the floor, metres (infinite if the floor has none).
     pub min_width_m: f64,
 }
@@ -478,8 +484,14 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     let gaps = |cls: &[u32]| chord_widths(cls, nx, ny, inp.cell_m, Sides::of_floor(inp.n1), true);
     let keep_in = inp.zone.iter().filter(|&&z| z == 0).count();
 
-    // 1. Gaps too narrow for any skyroad.
-    let mut usable: Vec<bool> = inp.zone.iter().map(|&z| z == 0).collect();
+    // 1. Dead water (a pocket where the flow nearly stops: no channel, a skyroad there would
+    //    dead-end at a wall), then gaps too narrow for any skyroad.
+    let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) { ny } else { nx } as f64 * inp.cell_m;
+    let still = DEAD_WATER * (inp.psi_max - inp.psi_min) / extent_n2;
+    let mut usable: Vec<bool> = (0..n)
+        .map(|i| inp.zone[i] == 0 && grad_norm(inp, i) >= still)
+        .collect();
+    let dead_cells = keep_in - usable.iter().filter(|&&u| u).count();
     loop {
         let cls: Vec<u32> = usable.iter().map(|&u| if u { 0 } else { NONE }).collect();
         let w = gaps(&cls);
@@ -494,7 +506,6 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
             break;
         }
     }
-    let narrow_cells = keep_in - usable.iter().filter(|&&u| u).count();
 
     // 2. Candidate levels.
     let span = inp.psi_max - inp.psi_min;
@@ -572,7 +583,8 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
         levels: levels.iter().map(|l| l.psi).collect(),
         merged_levels: candidates + added - levels.len(),
         keep_in,
-        narrow_cells: narrow_cells + (keep_in - narrow_cells - covered),
+        narrow_cells: keep_in - dead_cells - covered,
+        dead_cells,
         min_width_m,
     }
 }

@@ -33,7 +33,7 @@ pub struct Outcome {
     pub crc: u32,
     /// Human-readable summary.
     pub report: String,
-    /// Warnings (also in the report).
+    /// Warnings, for stderr.
     pub warnings: Vec<String>,
 }
 
@@ -98,11 +98,12 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     );
     let _ = writeln!(
         report,
-        "skyroads: min width {:.2} m (required {} m), cover {:.1}% of keep-in cells ({} cells in narrower gaps), {} levels merged",
+        "skyroads: min width {:.2} m (required {} m), cover {:.1}% of keep-in cells ({} cells in narrower gaps, {} dead water), {} levels merged",
         s.min_width_m,
         city.skyroads.min_width_m,
         100.0 * s.coverage,
         s.narrow_cells,
+        s.dead_cells,
         s.merged_levels
     );
     let _ = writeln!(
@@ -110,9 +111,6 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, total {:.3} s",
         s.worst_residual, s.max_iterations, s.floor_seconds, s.total_seconds
     );
-    for w in &warnings {
-        let _ = writeln!(report, "warning: {w}");
-    }
     let _ = writeln!(
         report,
         "wrote {} ({} bytes, crc {crc:#010x})",

@@ -1,0 +1,410 @@
+//! The paper's rules, checked on the example city and on generated ones, from the encoded
+//! `graph.bin` (through the no_std `GraphView`) with checks written independently of the
+//! builder.
+
+use std::collections::{HashSet, VecDeque};
+use std::path::Path;
+
+use host_tools::city::City;
+use host_tools::gen_city::{generate, GenOptions};
+use host_tools::laplace::SolveOptions;
+use host_tools::segment_graph::{build, Built};
+use skyroad_shared::graph::encode::encode;
+use skyroad_shared::{GraphView, SegmentId};
+
+fn example() -> City {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json");
+    City::load(&path).expect("example city is valid")
+}
+
+fn built(city: &City) -> (Built, Vec<u8>) {
+    let b = build(city, [0; 32], &SolveOptions::default()).expect("build succeeds");
+    let bytes = encode(&b.data).expect("encodes");
+    (b, bytes)
+}
+
+/// Every check of this file on one city.
+fn check_all(city: &City) {
+    let (b, bytes) = built(city);
+    let g = GraphView::from_bytes(&bytes).expect("valid blob");
+    check_laplace(city, &b);
+    check_edges(city, &g);
+    check_flow(city, &b, &g);
+    check_touching_skyroads_opposite(&g);
+    check_min_width(city, &g);
+    check_no_keepout(&b, &g);
+    check_segments_connected(&g);
+    check_reachability(&g);
+}
+
+/// psi satisfies the discrete Laplace equation on free cells, Eq. 2 on the outer ring, and
+/// Assumption 1 on every keep-out zone.
+fn check_laplace(city: &City, b: &Built) {
+    let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
+    let c = city.grid.cell_m;
+    let (pmin, pmax) = (city.skyroads.psi_min, city.skyroads.psi_max);
+    for (h, f) in b.floors.iter().enumerate() {
+        let psi = &f.field.psi;
+        let scale = pmax - pmin;
+        let n2 = f.direction.ccw().vector();
+        let s = |ix: usize, iy: usize| {
+            (ix as f64 + 0.5) * c * f64::from(n2[0]) + (iy as f64 + 0.5) * c * f64::from(n2[1])
+        };
+        let corners = [s(0, 0), s(nx - 1, 0), s(0, ny - 1), s(nx - 1, ny - 1)];
+        let smin = corners.iter().copied().fold(f64::INFINITY, f64::min);
+        let smax = corners.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let linear = |ix, iy| pmin + (s(ix, iy) - smin) / (smax - smin) * scale;
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let i = iy * nx + ix;
+                let zone = f.keepout.zone[i];
+                let ring = ix == 0 || iy == 0 || ix + 1 == nx || iy + 1 == ny;
+                if zone != 0 {
+                    let z = &f.keepout.zones[zone as usize - 1];
+                    // Assumption 1: the straight line along n1 through the centroid.
+                    let cx = z.centroid[0] * f64::from(n2[0]) + z.centroid[1] * f64::from(n2[1]);
+                    let want = pmin + ((cx - smin) / (smax - smin)).clamp(0.0, 1.0) * scale;
+                    assert!((psi[i] - want).abs() < 1e-12, "floor {h} zone {zone} cell {i}");
+                } else if ring {
+                    assert!((psi[i] - linear(ix, iy)).abs() < 1e-12, "floor {h} ring cell ({ix}, {iy})");
+                } else {
+                    let r = 4.0 * psi[i] - psi[i - 1] - psi[i + 1] - psi[i - nx] - psi[i + nx];
+                    assert!(r.abs() < 1e-7 * scale, "floor {h} cell ({ix}, {iy}): residual {r}");
+                }
+            }
+        }
+        assert!(f.field.report.rel_residual <= 1e-8, "floor {h}: {:?}", f.field.report);
+    }
+}
+
+/// Motion along a skyroad follows the flow: across the faces shared by the two ends of an
+/// along-skyroad edge, the net flow (from psi: u = dpsi/dy, v = -dpsi/dx, reversed on skyroads
+/// running against n1) goes from the first to the second.
+fn check_flow(city: &City, b: &Built, g: &GraphView<'_>) {
+    let (nx, ny) = (city.grid.nx as i64, city.grid.ny as i64);
+    for (h, f) in b.floors.iter().enumerate() {
+        let psi = |x: i64, y: i64| f.field.psi[(y.clamp(0, ny - 1) * nx + x.clamp(0, nx - 1)) as usize];
+        // psi at the corner (x - 1/2, y - 1/2).
+        let corner = |x: i64, y: i64| 0.25 * (psi(x, y) + psi(x - 1, y) + psi(x, y - 1) + psi(x - 1, y - 1));
+        let seg = |x: i64, y: i64| g.cell_segment(h as u16, x as u32, y as u32);
+        let mut flux = std::collections::HashMap::<(u32, u32), f64>::new();
+        for y in 0..ny {
+            for x in 0..nx {
+                let Some(a) = seg(x, y) else { continue };
+                // East face: flow in +x is psi(top) - psi(bottom); north face: -(right - left).
+                for (bx, by, q) in [
+                    (x + 1, y, corner(x + 1, y + 1) - corner(x + 1, y)),
+                    (x, y + 1, -(corner(x + 1, y + 1) - corner(x, y + 1))),
+                ] {
+                    if bx >= nx || by >= ny {
+                        continue;
+                    }
+                    let Some(bseg) = seg(bx, by) else { continue };
+                    if bseg != a {
+                        *flux.entry((a, bseg)).or_default() += q;
+                        *flux.entry((bseg, a)).or_default() -= q;
+                    }
+                }
+            }
+        }
+        let scale = (city.skyroads.psi_max - city.skyroads.psi_min) / (nx.max(ny) as f64);
+        for (&(a, bseg), &q) in &flux {
+            let sa = g.segment(a).unwrap();
+            if sa.skyroad != g.segment(bseg).unwrap().skyroad || !g.successors(a).any(|s| s == bseg) {
+                continue;
+            }
+            let forward = if sa.direction == f.direction { q } else { -q };
+            assert!(forward > -0.05 * scale, "floor {} edge {a}->{bseg} runs against the flow ({forward:.3e})", h + 1);
+        }
+    }
+}
+
+fn cells_of(g: &GraphView<'_>, s: SegmentId) -> Vec<(u32, u32)> {
+    let h = g.header();
+    let f = g.segment(s).unwrap().floor;
+    let mut out = Vec::new();
+    for iy in 0..h.ny {
+        for ix in 0..h.nx {
+            if g.cell_segment(f, ix, iy) == Some(s) {
+                out.push((ix, iy));
+            }
+        }
+    }
+    out
+}
+
+fn touches(a: &[(u32, u32)], b: &[(u32, u32)]) -> bool {
+    let set: HashSet<_> = b.iter().copied().collect();
+    a.iter().any(|&(x, y)| {
+        [(x + 1, y), (x.wrapping_sub(1), y), (x, y + 1), (x, y.wrapping_sub(1))]
+            .iter()
+            .any(|c| set.contains(c))
+    })
+}
+
+/// Rules 1, 3, 4 and the passing zones.
+fn check_edges(city: &City, g: &GraphView<'_>) {
+    let n = g.segment_count();
+    let mut edge_set = HashSet::new();
+    for a in 0..n {
+        for b in g.successors(a) {
+            edge_set.insert((a, b));
+        }
+    }
+    // Adjacent floors are orthogonal (rule 4).
+    for f in 1..g.floor_count() {
+        let (lo, hi) = (g.floor(f - 1).unwrap(), g.floor(f).unwrap());
+        assert!(!lo.direction.is_parallel(hi.direction), "floors {f} and {}", f + 1);
+        assert!((hi.altitude_m - lo.altitude_m - city.floors.spacing_m as f32).abs() < 1e-3);
+    }
+    let cells: Vec<Vec<(u32, u32)>> = (0..n).map(|s| cells_of(g, s)).collect();
+    for &(a, b) in &edge_set {
+        let (sa, sb) = (g.segment(a).unwrap(), g.segment(b).unwrap());
+        assert_ne!(a, b, "self loop at {a}");
+        if sa.floor == sb.floor {
+            // Rule 3: never between skyroads of one floor; rule 1: one way.
+            assert_eq!(sa.skyroad, sb.skyroad, "lateral edge {a}->{b}");
+            assert!(!edge_set.contains(&(b, a)), "two-way edge inside skyroad {a}<->{b}");
+            assert!(touches(&cells[a as usize], &cells[b as usize]), "edge {a}->{b} between segments that do not touch");
+        } else {
+            assert_eq!(sa.floor.abs_diff(sb.floor), 1, "edge {a}->{b} skips a floor");
+            assert!(edge_set.contains(&(b, a)), "passing zone {a}->{b} is one-way");
+            let sa_cells: HashSet<_> = cells[a as usize].iter().copied().collect();
+            assert!(cells[b as usize].iter().any(|c| sa_cells.contains(c)), "vertical edge {a}->{b} without overlap");
+        }
+    }
+    // Every overlap of adjacent floors is a passing zone.
+    let h = g.header();
+    for f in 1..h.floors {
+        for iy in 0..h.ny {
+            for ix in 0..h.nx {
+                if let (Some(a), Some(b)) = (g.cell_segment(f - 1, ix, iy), g.cell_segment(f, ix, iy)) {
+                    assert!(edge_set.contains(&(a, b)) && edge_set.contains(&(b, a)));
+                }
+            }
+        }
+    }
+    // No cycle inside a skyroad (rule 1): follow same-skyroad edges from each segment.
+    for s in 0..n {
+        let road = g.segment(s).unwrap().skyroad;
+        let mut seen = HashSet::new();
+        let mut q = VecDeque::from([s]);
+        while let Some(x) = q.pop_front() {
+            for y in g.successors(x) {
+                if g.segment(y).unwrap().skyroad == road {
+                    assert_ne!(y, s, "cycle through segment {s} inside skyroad {road}");
+                    if seen.insert(y) {
+                        q.push_back(y);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Rule 2: skyroads that touch on a floor run opposite ways.
+fn check_touching_skyroads_opposite(g: &GraphView<'_>) {
+    let h = g.header();
+    for f in 0..h.floors {
+        let n1 = g.floor(f).unwrap().direction;
+        for iy in 0..h.ny {
+            for ix in 0..h.nx {
+                let Some(a) = g.cell_segment(f, ix, iy) else { continue };
+                let sa = g.segment(a).unwrap();
+                assert!(sa.direction.is_parallel(n1), "segment {a} is not along its floor");
+                for (jx, jy) in [(ix + 1, iy), (ix, iy + 1)] {
+                    let Some(b) = g.cell_segment(f, jx, jy) else { continue };
+                    let sb = g.segment(b).unwrap();
+                    if sa.skyroad != sb.skyroad {
+                        assert_eq!(sa.direction.opposite(), sb.direction, "skyroads {} and {} touch at ({ix}, {iy}) but run the same way", sa.skyroad, sb.skyroad);
+                    } else {
+                        assert_eq!(sa.direction, sb.direction);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Every skyroad cell has a run of its own skyroad of at least min_width along both axes
+/// (runs that leave through the floor's open inflow/outflow sides are not bounded).
+fn check_min_width(city: &City, g: &GraphView<'_>) {
+    let h = g.header();
+    let need = city.skyroads.min_width_m;
+    assert!(f64::from(h.min_width_m) >= need - 1e-6, "header min width {}", h.min_width_m);
+    let road = |f: u16, x: i64, y: i64| {
+        if x < 0 || y < 0 || x >= i64::from(h.nx) || y >= i64::from(h.ny) {
+            return None;
+        }
+        g.cell_segment(f, x as u32, y as u32).map(|s| g.segment(s).unwrap().skyroad)
+    };
+    for f in 0..h.floors {
+        let along_x = g.floor(f).unwrap().direction.is_parallel(skyroad_shared::Direction::PlusX);
+        for iy in 0..i64::from(h.ny) {
+            for ix in 0..i64::from(h.nx) {
+                let Some(r) = road(f, ix, iy) else { continue };
+                for (dx, dy, open) in [(1i64, 0i64, along_x), (0, 1, !along_x)] {
+                    let (mut len, mut escaped) = (1i64, false);
+                    for sgn in [1i64, -1] {
+                        let mut k = 1;
+                        loop {
+                            let (x, y) = (ix + sgn * k * dx, iy + sgn * k * dy);
+                            if x < 0 || y < 0 || x >= i64::from(h.nx) || y >= i64::from(h.ny) {
+                                escaped |= open;
+                                break;
+                            }
+                            if road(f, x, y) != Some(r) {
+                                break;
+                            }
+                            len += 1;
+                            k += 1;
+                        }
+                    }
+                    let width = len as f64 * city.grid.cell_m;
+                    assert!(escaped || width >= need - 1e-9, "floor {} cell ({ix}, {iy}) skyroad {r}: {width} m along ({dx}, {dy})", f + 1);
+                }
+            }
+        }
+    }
+}
+
+fn check_no_keepout(b: &Built, g: &GraphView<'_>) {
+    let h = g.header();
+    let mut covered = 0usize;
+    let mut keep_in = 0usize;
+    for (f, fl) in b.floors.iter().enumerate() {
+        for iy in 0..h.ny {
+            for ix in 0..h.nx {
+                let i = (iy * h.nx + ix) as usize;
+                let seg = g.cell_segment(f as u16, ix, iy);
+                if fl.keepout.zone[i] != 0 {
+                    assert_eq!(seg, None, "keep-out cell ({ix}, {iy}) of floor {} in a segment", f + 1);
+                } else {
+                    keep_in += 1;
+                    covered += usize::from(seg.is_some());
+                }
+            }
+        }
+    }
+    // Skyroads cover the keep-in airspace but for gaps narrower than the minimum width.
+    assert!(covered as f64 >= 0.9 * keep_in as f64, "coverage {covered} / {keep_in}");
+}
+
+fn check_segments_connected(g: &GraphView<'_>) {
+    for s in 0..g.segment_count() {
+        let cells = cells_of(g, s);
+        assert!(!cells.is_empty(), "segment {s} has no cells");
+        assert_eq!(cells.len() as u32, g.segment(s).unwrap().cells);
+        let set: HashSet<_> = cells.iter().copied().collect();
+        let mut seen = HashSet::from([cells[0]]);
+        let mut q = VecDeque::from([cells[0]]);
+        while let Some((x, y)) = q.pop_front() {
+            for c in [(x + 1, y), (x.wrapping_sub(1), y), (x, y + 1), (x, y.wrapping_sub(1))] {
+                if set.contains(&c) && seen.insert(c) {
+                    q.push_back(c);
+                }
+            }
+        }
+        assert_eq!(seen.len(), cells.len(), "segment {s} is not connected");
+    }
+}
+
+/// Components recomputed by forward and backward search, independent of the builder.
+fn check_reachability(g: &GraphView<'_>) {
+    let n = g.segment_count() as usize;
+    let mut rev = vec![Vec::new(); n];
+    for a in 0..n as u32 {
+        for b in g.successors(a) {
+            rev[b as usize].push(a);
+        }
+    }
+    let reach = |start: u32, fwd: bool| {
+        let mut seen = vec![false; n];
+        seen[start as usize] = true;
+        let mut q = VecDeque::from([start]);
+        while let Some(x) = q.pop_front() {
+            let next: Vec<u32> = if fwd { g.successors(x).collect() } else { rev[x as usize].clone() };
+            for y in next {
+                if !seen[y as usize] {
+                    seen[y as usize] = true;
+                    q.push_back(y);
+                }
+            }
+        }
+        seen
+    };
+    // Component 0 is the largest; its members are exactly those both reaching and reached
+    // from any one member.
+    let root = (0..n as u32).find(|&s| g.component(s) == Some(0)).expect("a component 0");
+    let (f, b) = (reach(root, true), reach(root, false));
+    for s in 0..n {
+        let in_scc = f[s] && b[s];
+        assert_eq!(in_scc, g.component(s as u32) == Some(0), "segment {s}");
+    }
+    let strongly = g.header().components == 1;
+    assert_eq!(strongly, f.iter().all(|&x| x) && b.iter().all(|&x| x));
+}
+
+#[test]
+fn example_city_obeys_every_rule() {
+    let city = example();
+    check_all(&city);
+    let (b, _) = built(&city);
+    assert!(b.summary.strongly_connected, "{:?}", b.summary);
+    assert!(b.summary.skyroads >= 8 * 3, "{:?}", b.summary);
+}
+
+#[test]
+fn generated_cities_obey_every_rule() {
+    for seed in [2, 3, 11] {
+        let city = generate(&GenOptions { seed, nx: 64, ny: 80, buildings: 18 });
+        check_all(&city);
+    }
+}
+
+#[test]
+fn zones_touching_the_edge_and_no_fly_volumes() {
+    let mut city = generate(&GenOptions { seed: 5, nx: 60, ny: 60, buildings: 10 });
+    // A building across the south-west corner and a no-fly box on floors 2-3 at the east edge.
+    city.buildings.push(host_tools::city::Building {
+        footprint: vec![[-10.0, -10.0], [40.0, -10.0], [40.0, 30.0], [-10.0, 30.0]],
+        height_m: 60.0,
+    });
+    city.no_fly.push(host_tools::city::NoFly {
+        footprint: vec![[250.0, 100.0], [320.0, 100.0], [320.0, 180.0], [250.0, 180.0]],
+        floor_m: 20.0,
+        ceiling_m: 40.0,
+    });
+    city.validate().unwrap();
+    check_all(&city);
+    let (b, _) = built(&city);
+    // The no-fly box is keep-out on floors 2 and 3 (25 m, 37.5 m) only.
+    let cell = |f: usize| b.floors[f].keepout.zone[(140 / 5) * 60 + 285 / 5];
+    assert_eq!(cell(0), 0);
+    assert_ne!(cell(1), 0);
+    assert_ne!(cell(2), 0);
+    assert_eq!(cell(3), 0);
+}
+
+#[test]
+fn an_empty_city_is_uniform_flow_with_equal_bands() {
+    let mut city = generate(&GenOptions { seed: 1, nx: 40, ny: 30, buildings: 0 });
+    city.floors.count = 2;
+    let (b, bytes) = built(&city);
+    for f in &b.floors {
+        assert_eq!(f.field.report.iterations, 0, "uniform flow is the initial guess and exact");
+    }
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    check_edges(&city, &g);
+    check_min_width(&city, &g);
+    // Floor 1 runs along x over 150 m of y: bands of at least 10 m, many of them.
+    assert!(b.floors[0].skyroads.pieces.len() >= 10, "{}", b.floors[0].skyroads.pieces.len());
+}
+
+#[test]
+fn builds_are_deterministic() {
+    let city = generate(&GenOptions { seed: 9, nx: 50, ny: 50, buildings: 8 });
+    let (_, a) = built(&city);
+    let (_, b) = built(&city);
+    assert_eq!(a, b);
+}
