@@ -367,10 +367,7 @@ fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String
     }
     for (k, p) in pts.iter().enumerate() {
         if !(p[0].is_finite() && p[1].is_finite()) {
-            return Err((
-                format!("{path}[{k}]"),
-                "expected finite coordinates".into(),
-            ));
+            return Err((format!("{path}[{k}]"), "expected finite coordinates".into()));
         }
     }
     if let Err(v) = polygon(pts).check_validation() {

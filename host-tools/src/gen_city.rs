@@ -33,7 +33,10 @@ impl Default for GenOptions {
 }
 
 fn shape(rng: &mut ChaCha8Rng, cx: f64, cy: f64, size: f64) -> Vec<[f64; 2]> {
-    let (a, b) = (size * rng.random_range(0.5..1.0), size * rng.random_range(0.5..1.0));
+    let (a, b) = (
+        size * rng.random_range(0.5..1.0),
+        size * rng.random_range(0.5..1.0),
+    );
     match rng.random_range(0..5) {
         0 => vec![
             [cx - a / 2.0, cy - b / 2.0],
@@ -116,9 +119,9 @@ pub fn generate(opts: &GenOptions) -> City {
             .iter()
             .map(|p| ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt())
             .fold(0.0, f64::max);
-        let crowded = placed.iter().any(|&(c, r)| {
-            ((c[0] - cx).powi(2) + (c[1] - cy).powi(2)).sqrt() < r + radius + 22.0
-        });
+        let crowded = placed
+            .iter()
+            .any(|&(c, r)| ((c[0] - cx).powi(2) + (c[1] - cy).powi(2)).sqrt() < r + radius + 22.0);
         if crowded {
             continue;
         }

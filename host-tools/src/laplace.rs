@@ -31,7 +31,7 @@ impl Default for SolveOptions {
         Self {
             rel_tol: 1e-8,
             max_iters: 200,
-            smooth_sweeps: 1,
+            smooth_sweeps: 2,
         }
     }
 }
@@ -99,8 +99,8 @@ pub enum LaplaceError {
 struct Level {
     nx: usize,
     ny: usize,
-    /// 1 for free cells, 0 for fixed and padding.
-    mask: Vec<f32>,
+    /// 1 for free cells, 0 for fixed and padding (u8: the smoother is bandwidth-bound).
+    mask: Vec<u8>,
     /// Right-hand side.
     b: Vec<f32>,
     /// Solution / correction.
@@ -113,7 +113,7 @@ impl Level {
     fn stride(&self) -> usize {
         padded(self.nx)
     }
-    fn new(nx: usize, ny: usize, mask: Vec<f32>) -> Self {
+    fn new(nx: usize, ny: usize, mask: Vec<u8>) -> Self {
         let n = padded(nx) * padded(ny);
         Self {
             nx,
@@ -138,31 +138,29 @@ struct Hierarchy {
 }
 
 const COARSEST: usize = 6;
+/// Residual reduction asked of each f32 inner solve.
+const INNER_REDUCTION: f64 = 1e-4;
+/// Most refinement steps.
+const MAX_REFINEMENTS: usize = 12;
 const COARSE_SWEEPS: usize = 40;
 
 impl Hierarchy {
     fn new(nx: usize, ny: usize, free: &[bool], sweeps: usize) -> Self {
         let s = padded(nx);
-        let mut mask = vec![0.0f32; s * padded(ny)];
+        let mut mask = vec![0u8; s * padded(ny)];
         for iy in 0..ny {
             for ix in 0..nx {
-                if free[iy * nx + ix] {
-                    mask[(iy + 1) * s + ix + 1] = 1.0;
-                }
+                mask[(iy + 1) * s + ix + 1] = u8::from(free[iy * nx + ix]);
             }
         }
         let mut levels = vec![Level::new(nx, ny, mask)];
-        loop {
-            let Some(fine) = levels.last() else { break };
-            if fine.nx.min(fine.ny) <= COARSEST {
-                break;
-            }
+        while let Some(fine) = levels.last().filter(|f| f.nx.min(f.ny) > COARSEST) {
             let (cnx, cny) = (fine.nx.div_ceil(2), fine.ny.div_ceil(2));
             let (fs, cs) = (fine.stride(), padded(cnx));
-            let mut cmask = vec![0.0f32; cs * padded(cny)];
+            let mut cmask = vec![0u8; cs * padded(cny)];
             for cy in 0..cny {
                 for cx in 0..cnx {
-                    let mut all = 1.0f32;
+                    let mut all = 1u8;
                     for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                         let (fx, fy) = (2 * cx + dx, 2 * cy + dy);
                         if fx < fine.nx && fy < fine.ny {
@@ -177,54 +175,51 @@ impl Hierarchy {
         Self { levels, sweeps }
     }
 
-    /// `z = M^-1 r` for the padded fine-level residual `r`.
-    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+    /// `z = M^-1 r` for the padded fine-level residual `r` (z's old contents are discarded;
+    /// `r` is lent to the fine level as its right-hand side and handed back unchanged).
+    fn apply(&mut self, r: &mut Vec<f32>, z: &mut Vec<f32>) {
         let Some(l0) = self.levels.first_mut() else {
             return;
         };
-        for (b, &v) in l0.b.iter_mut().zip(r) {
-            *b = v as f32;
-        }
-        l0.x.fill(0.0);
+        std::mem::swap(&mut l0.b, r);
         self.vcycle(0);
-        let l0 = &self.levels[0];
-        for (zi, &v) in z.iter_mut().zip(&l0.x) {
-            *zi = f64::from(v);
-        }
+        let l0 = &mut self.levels[0];
+        std::mem::swap(&mut l0.b, r);
+        std::mem::swap(&mut l0.x, z);
     }
 
+    /// One V-cycle on level `k` from a zero initial guess (whatever `x` holds is ignored).
     fn vcycle(&mut self, k: usize) {
         if k + 1 == self.levels.len() {
             let l = &mut self.levels[k];
-            for _ in 0..COARSE_SWEEPS {
-                rb_sweep(l, 0);
-                rb_sweep(l, 1);
+            for i in 0..COARSE_SWEEPS {
+                rb_sweep(l, 0, i == 0, false);
+                rb_sweep(l, 1, false, false);
             }
             return;
         }
         {
             let l = &mut self.levels[k];
-            for _ in 0..self.sweeps {
-                rb_sweep(l, 0);
+            let n = self.sweeps.max(1);
+            for i in 0..n {
+                rb_sweep(l, 0, i == 0, i + 1 == n);
             }
-            residual(l);
         }
         let (fine, coarse) = self.levels.split_at_mut(k + 1);
-        let (f, c) = (&fine[k], &mut coarse[0]);
-        restrict(f, c);
-        c.x.fill(0.0);
+        restrict(&fine[k], &mut coarse[0]);
         self.vcycle(k + 1);
         let (fine, coarse) = self.levels.split_at_mut(k + 1);
         prolong_add(&coarse[0], &mut fine[k]);
         let l = &mut self.levels[k];
-        for _ in 0..self.sweeps {
-            rb_sweep(l, 1);
+        for _ in 0..self.sweeps.max(1) {
+            rb_sweep(l, 1, false, false);
         }
     }
 }
 
-/// Relaxes the cells of padded row `iy` with `(ix + iy) % 2 == color`.
-fn relax_row(l: &mut Level, iy: usize, color: usize) {
+/// Relaxes the cells of padded row `iy` with `(ix + iy) % 2 == color`; with `zero`, as if
+/// every other cell were 0 (the first half sweep from a zero guess, whatever `x` holds).
+fn relax_row(l: &mut Level, iy: usize, color: usize, zero: bool) {
     let s = l.stride();
     let (before, rest) = l.x.split_at_mut(iy * s);
     let (cur, after) = rest.split_at_mut(s);
@@ -232,43 +227,88 @@ fn relax_row(l: &mut Level, iy: usize, color: usize) {
     let down = &after[..s];
     let b = &l.b[iy * s..(iy + 1) * s];
     let m = &l.mask[iy * s..(iy + 1) * s];
-    let mut i = 1 + ((color + iy + 1) % 2);
-    while i <= l.nx {
-        let v = 0.25 * (b[i] + cur[i - 1] + cur[i + 1] + up[i] + down[i]);
-        cur[i] = v * m[i];
-        i += 2;
+    // Cells of this colour start at padded index `a` and alternate; walk the row as pairs
+    // (this colour, the other) so the loop vectorises. Pairs past `nx` are padding, masked 0.
+    let a = 1 + ((color + iy + 1) % 2);
+    if zero {
+        for (pair, (bb, mm)) in cur[a..]
+            .chunks_exact_mut(2)
+            .zip(b[a..].chunks_exact(2).zip(m[a..].chunks_exact(2)))
+        {
+            pair[0] = 0.25 * bb[0] * f32::from(mm[0]);
+        }
+        return;
     }
+    let mut left = cur[a - 1];
+    for ((pair, (u, d)), (bb, mm)) in cur[a..]
+        .chunks_exact_mut(2)
+        .zip(up[a..].chunks_exact(2).zip(down[a..].chunks_exact(2)))
+        .zip(b[a..].chunks_exact(2).zip(m[a..].chunks_exact(2)))
+    {
+        let v = 0.25 * (bb[0] + left + pair[1] + u[0] + d[0]);
+        pair[0] = v * f32::from(mm[0]);
+        left = pair[1];
+    }
+    // The stride is even, so with `a = 1` the row's last cell (padding) has no pair: it
+    // stays 0.
 }
 
 /// One red-black Gauss-Seidel sweep, `first` colour then the other, in a single pass over
 /// memory: row `iy` gets its first-colour update, then row `iy - 1` (whose neighbours are now
-/// all up to date) its second-colour one. Same result as two separate half sweeps.
-fn rb_sweep(l: &mut Level, first: usize) {
+/// all up to date) its second-colour one. Same result as two separate half sweeps. `zero`
+/// starts from a zero guess; `with_residual` also leaves `r = b - A x` behind, row `iy - 2`
+/// being final once row `iy - 1` is.
+fn rb_sweep(l: &mut Level, first: usize, zero: bool, with_residual: bool) {
     let second = 1 - first;
-    for iy in 1..=l.ny + 1 {
-        if iy <= l.ny {
-            relax_row(l, iy, first);
+    let ny = l.ny;
+    for iy in 1..=ny + 2 {
+        if iy <= ny {
+            relax_row(l, iy, first, zero);
         }
-        if iy >= 2 {
-            relax_row(l, iy - 1, second);
+        if (2..=ny + 1).contains(&iy) {
+            relax_row(l, iy - 1, second, false);
+        }
+        if with_residual && (3..=ny + 2).contains(&iy) {
+            residual_row(l, iy - 2);
         }
     }
 }
 
-/// `r = b - A x` on free cells, 0 elsewhere.
-fn residual(l: &mut Level) {
+/// `(A x)_i` for padded row cells `i = 1..=nx`, given the rows above, at and below.
+#[inline(always)]
+fn stencil<'a, T>(
+    up: &'a [T],
+    cur: &'a [T],
+    down: &'a [T],
+    nx: usize,
+) -> impl Iterator<Item = T> + 'a
+where
+    T: Copy + std::ops::Mul<Output = T> + std::ops::Sub<Output = T> + From<f32> + 'a,
+{
+    let four = T::from(4.0);
+    cur.windows(3)
+        .zip(&up[1..])
+        .zip(&down[1..])
+        .take(nx)
+        .map(move |((w, &u), &d)| four * w[1] - w[0] - w[2] - u - d)
+}
+
+/// `r = b - A x` on the free cells of padded row `iy`, 0 elsewhere.
+fn residual_row(l: &mut Level, iy: usize) {
     let s = l.stride();
-    for iy in 1..=l.ny {
-        let row = iy * s;
-        let x = &l.x[row - s..row + 2 * s];
-        let (up, cur, down) = (&x[..s], &x[s..2 * s], &x[2 * s..]);
-        let b = &l.b[row..row + s];
-        let m = &l.mask[row..row + s];
-        let r = &mut l.r[row..row + s];
-        for i in 1..=l.nx {
-            let ax = 4.0 * cur[i] - cur[i - 1] - cur[i + 1] - up[i] - down[i];
-            r[i] = (b[i] - ax) * m[i];
-        }
+    let row = iy * s;
+    let x = &l.x[row - s..row + 2 * s];
+    let (up, cur, down) = (&x[..s], &x[s..2 * s], &x[2 * s..]);
+    let b = &l.b[row..row + s];
+    let m = &l.mask[row..row + s];
+    let r = &mut l.r[row..row + s];
+    for (((ri, ax), bi), mi) in r[1..]
+        .iter_mut()
+        .zip(stencil(up, cur, down, l.nx))
+        .zip(&b[1..])
+        .zip(&m[1..])
+    {
+        *ri = (bi - ax) * f32::from(*mi);
     }
 }
 
@@ -289,7 +329,7 @@ fn restrict(f: &Level, c: &mut Level) {
             }
         }
         for (o, m) in out.iter_mut().zip(&c.mask[cy * cs..(cy + 1) * cs]) {
-            *o *= m;
+            *o *= f32::from(*m);
         }
     }
 }
@@ -308,15 +348,15 @@ fn prolong_add(c: &Level, f: &mut Level) {
                 let (c0, s0) = (mid[cx], side[cx]);
                 let lo = 0.5625 * c0 + 0.1875 * (mid[cx - 1] + s0) + 0.0625 * side[cx - 1];
                 let hi = 0.5625 * c0 + 0.1875 * (mid[cx + 1] + s0) + 0.0625 * side[cx + 1];
-                x[2 * cx - 1] += lo * m[2 * cx - 1];
-                x[2 * cx] += hi * m[2 * cx];
+                x[2 * cx - 1] += lo * f32::from(m[2 * cx - 1]);
+                x[2 * cx] += hi * f32::from(m[2 * cx]);
             }
         }
     }
 }
 
 /// `y = A x` on the padded fine grid (f64); returns `x . y`.
-fn apply_a(nx: usize, ny: usize, mask: &[f32], x: &[f64], y: &mut [f64]) -> f64 {
+fn apply_a(nx: usize, ny: usize, mask: &[u8], x: &[f64], y: &mut [f64]) -> f64 {
     let s = padded(nx);
     let mut dot = 0.0;
     for iy in 1..=ny {
@@ -325,17 +365,139 @@ fn apply_a(nx: usize, ny: usize, mask: &[f32], x: &[f64], y: &mut [f64]) -> f64 
         let (up, cur, down) = (&xs[..s], &xs[s..2 * s], &xs[2 * s..]);
         let m = &mask[row..row + s];
         let ys = &mut y[row..row + s];
-        for i in 1..=nx {
-            let v = (4.0 * cur[i] - cur[i - 1] - cur[i + 1] - up[i] - down[i]) * f64::from(m[i]);
-            ys[i] = v;
-            dot += v * cur[i];
+        for ((yi, ax), mi) in ys[1..]
+            .iter_mut()
+            .zip(stencil(up, cur, down, nx))
+            .zip(&m[1..])
+        {
+            *yi = ax * f64::from(*mi);
         }
+        dot += dot64(&ys[1..=nx], &cur[1..=nx]);
+    }
+    dot
+}
+
+/// `y = A x` on the padded fine grid (f32); returns `x . y` accumulated in f64.
+fn apply_a32(nx: usize, ny: usize, mask: &[u8], x: &[f32], y: &mut [f32]) -> f64 {
+    let s = padded(nx);
+    let mut dot = 0.0f64;
+    for iy in 1..=ny {
+        let row = iy * s;
+        let xs = &x[row - s..row + 2 * s];
+        let (up, cur, down) = (&xs[..s], &xs[s..2 * s], &xs[2 * s..]);
+        let m = &mask[row..row + s];
+        let ys = &mut y[row..row + s];
+        for ((yi, ax), mi) in ys[1..]
+            .iter_mut()
+            .zip(stencil(up, cur, down, nx))
+            .zip(&m[1..])
+        {
+            *yi = ax * f32::from(*mi);
+        }
+        dot += dot32(&ys[1..=nx], &cur[1..=nx]);
     }
     dot
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    dot64(a, b)
+}
+
+/// Dot product in 8 independent lanes, so it vectorises (a single accumulator cannot be
+/// reordered under strict floating point).
+fn dot64(a: &[f64], b: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            lanes[k] += x[k] * y[k];
+        }
+    }
+    lanes.iter().sum::<f64>() + tail
+}
+
+/// f32 dot product, 8 lanes per block of 1024, blocks summed in f64.
+fn dot32(a: &[f32], b: &[f32]) -> f64 {
+    a.chunks(1024)
+        .zip(b.chunks(1024))
+        .map(|(x, y)| {
+            let mut lanes = [0.0f32; 8];
+            let (cx, cy) = (x.chunks_exact(8), y.chunks_exact(8));
+            let tail: f32 = cx
+                .remainder()
+                .iter()
+                .zip(cy.remainder())
+                .map(|(p, q)| p * q)
+                .sum();
+            for (p, q) in cx.zip(cy) {
+                for k in 0..8 {
+                    lanes[k] += p[k] * q[k];
+                }
+            }
+            f64::from(lanes.iter().sum::<f32>() + tail)
+        })
+        .sum()
+}
+
+/// Inner solve of refinement: `A e ~= r` by f32 PCG (standard Fletcher-Reeves beta) from
+/// `e = 0`, until the residual drops by `reduction` or `max_iters` pass. Returns iterations.
+#[allow(clippy::too_many_arguments)]
+fn inner_pcg(
+    mg: &mut Hierarchy,
+    mask: &[u8],
+    nx: usize,
+    ny: usize,
+    r: &mut Vec<f32>,
+    e: &mut [f32],
+    work: &mut InnerWork,
+    reduction: f64,
+    max_iters: usize,
+) -> usize {
+    let InnerWork { z, p, q } = work;
+    e.fill(0.0);
+    let r0 = dot32(r, r).sqrt();
+    let stop = reduction * r0;
+    mg.apply(r, z);
+    p.copy_from_slice(z);
+    let mut rz = dot32(r, z);
+    let mut it = 0;
+    while it < max_iters {
+        it += 1;
+        let pq = apply_a32(nx, ny, mask, p, q);
+        if pq <= 0.0 || !pq.is_finite() {
+            break;
+        }
+        let alpha = (rz / pq) as f32;
+        for (((ei, ri), pi), qi) in e.iter_mut().zip(r.iter_mut()).zip(p.iter()).zip(q.iter()) {
+            *ei += alpha * pi;
+            *ri -= alpha * qi;
+        }
+        let rr = dot32(r, r);
+        if rr.sqrt() <= stop {
+            break;
+        }
+        mg.apply(r, z);
+        let rz_new = dot32(r, z);
+        let beta = (rz_new / rz) as f32;
+        rz = rz_new;
+        for (pi, zi) in p.iter_mut().zip(z.iter()) {
+            *pi = zi + beta * *pi;
+        }
+    }
+    it
+}
+
+/// Scratch vectors of the inner solve.
+struct InnerWork {
+    z: Vec<f32>,
+    p: Vec<f32>,
+    q: Vec<f32>,
 }
 
 impl Problem {
@@ -415,51 +577,45 @@ impl Problem {
             }
         }
         let bnorm = dot(&b, &b).sqrt();
-        let mut r = vec![0.0f64; n];
-        let mut q = vec![0.0f64; n];
-        apply_a(nx, ny, &mask, &x, &mut q);
-        for ((ri, bi), qi) in r.iter_mut().zip(&b).zip(&q) {
-            *ri = bi - qi;
-        }
-        let mut rnorm = dot(&r, &r).sqrt();
         let target = opts.rel_tol * bnorm;
+        // Iterative refinement: the residual and the solution in f64, the correction from an
+        // f32 MG-PCG solve, which moves half the bytes of an f64 one. Each inner solve cuts
+        // the residual by INNER_REDUCTION; a few outer steps reach any tolerance f64 allows.
+        let mut q = vec![0.0f64; n];
+        let mut r32 = vec![0.0f32; n];
+        let mut e32 = vec![0.0f32; n];
+        let mut work = InnerWork {
+            z: vec![0.0f32; n],
+            p: vec![0.0f32; n],
+            q: vec![0.0f32; n],
+        };
         let mut iterations = 0;
-        if rnorm > target {
-            let mut z = vec![0.0f64; n];
-            let mut z_old = vec![0.0f64; n];
-            mg.apply(&r, &mut z);
-            let mut p = z.clone();
-            let mut rz = dot(&r, &z);
-            while iterations < opts.max_iters && rnorm > target {
-                iterations += 1;
-                let pq = apply_a(nx, ny, &mask, &p, &mut q);
-                if pq <= 0.0 || !pq.is_finite() {
-                    break;
-                }
-                let alpha = rz / pq;
-                let mut rr = 0.0;
-                for (((xi, ri), pi), qi) in x.iter_mut().zip(r.iter_mut()).zip(&p).zip(&q) {
-                    *xi += alpha * pi;
-                    *ri -= alpha * qi;
-                    rr += *ri * *ri;
-                }
-                rnorm = rr.sqrt();
-                if rnorm <= target {
-                    break;
-                }
-                std::mem::swap(&mut z, &mut z_old);
-                mg.apply(&r, &mut z);
-                let (mut rz_new, mut rz_old) = (0.0, 0.0);
-                for ((ri, zi), zo) in r.iter().zip(&z).zip(&z_old) {
-                    rz_new += ri * zi;
-                    rz_old += ri * zo;
-                }
-                // Flexible (Polak-Ribiere) beta: robust to the f32 preconditioner.
-                let beta = (rz_new - rz_old) / rz;
-                rz = rz_new;
-                for (pi, zi) in p.iter_mut().zip(&z) {
-                    *pi = zi + beta * *pi;
-                }
+        for _ in 0..MAX_REFINEMENTS {
+            apply_a(nx, ny, &mask, &x, &mut q);
+            let mut rr = 0.0;
+            for ((r, bi), qi) in r32.iter_mut().zip(&b).zip(&q) {
+                let v = bi - qi;
+                rr += v * v;
+                *r = v as f32;
+            }
+            if rr.sqrt() <= target || iterations >= opts.max_iters {
+                break;
+            }
+            // Never ask the inner solve for more than f32 can give, nor for less than needed.
+            let reduction = (target / rr.sqrt()).clamp(INNER_REDUCTION, 0.5);
+            iterations += inner_pcg(
+                &mut mg,
+                &mask,
+                nx,
+                ny,
+                &mut r32,
+                &mut e32,
+                &mut work,
+                reduction,
+                opts.max_iters - iterations,
+            );
+            for (xi, ei) in x.iter_mut().zip(&e32) {
+                *xi += f64::from(*ei);
             }
         }
         for iy in 1..ny - 1 {
@@ -486,6 +642,45 @@ impl Problem {
             levels: mg.levels.len(),
             seconds: start.elapsed().as_secs_f64(),
         })
+    }
+}
+
+/// A benchmark floor: `n x n` cells, linear boundary values, and random rectangular keep-out
+/// zones (4-60 cells a side, each at its centroid's psi, Assumption 1) until `fraction` of the
+/// cells are keep-out. Deterministic for a seed.
+pub fn bench_problem(n: usize, fraction: f64, seed: u64) -> Problem {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut fixed = vec![false; n * n];
+    let mut values = vec![0.0; n * n];
+    for iy in 0..n {
+        for ix in 0..n {
+            let i = iy * n + ix;
+            values[i] = iy as f64 / (n - 1) as f64;
+            fixed[i] = ix == 0 || iy == 0 || ix + 1 == n || iy + 1 == n;
+        }
+    }
+    let target = (n * n) as f64 * fraction.clamp(0.0, 0.9);
+    let side = (n / 4).clamp(5, 60);
+    let mut count = 0usize;
+    while (count as f64) < target {
+        let (w, h) = (rng.random_range(4..side), rng.random_range(4..side));
+        let (x0, y0) = (rng.random_range(1..n - w), rng.random_range(1..n - h));
+        let v = (y0 as f64 + h as f64 / 2.0) / (n - 1) as f64;
+        for iy in y0..y0 + h {
+            for ix in x0..x0 + w {
+                let i = iy * n + ix;
+                count += usize::from(!fixed[i]);
+                fixed[i] = true;
+                values[i] = v;
+            }
+        }
+    }
+    Problem {
+        nx: n,
+        ny: n,
+        fixed,
+        values,
     }
 }
 
@@ -589,43 +784,5 @@ mod tests {
             p.solve(&SolveOptions::default()),
             Err(LaplaceError::OpenBoundary { ix: 1, iy: 0 })
         );
-    }
-}
-/// A benchmark floor: `n x n` cells, linear boundary values, and random rectangular keep-out
-/// zones (4-60 cells a side, each at its centroid's psi, Assumption 1) until `fraction` of the
-/// cells are keep-out. Deterministic for a seed.
-pub fn bench_problem(n: usize, fraction: f64, seed: u64) -> Problem {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut fixed = vec![false; n * n];
-    let mut values = vec![0.0; n * n];
-    for iy in 0..n {
-        for ix in 0..n {
-            let i = iy * n + ix;
-            values[i] = iy as f64 / (n - 1) as f64;
-            fixed[i] = ix == 0 || iy == 0 || ix + 1 == n || iy + 1 == n;
-        }
-    }
-    let target = (n * n) as f64 * fraction.clamp(0.0, 0.9);
-    let side = (n / 4).clamp(5, 60);
-    let mut count = 0usize;
-    while (count as f64) < target {
-        let (w, h) = (rng.random_range(4..side), rng.random_range(4..side));
-        let (x0, y0) = (rng.random_range(1..n - w), rng.random_range(1..n - h));
-        let v = (y0 as f64 + h as f64 / 2.0) / (n - 1) as f64;
-        for iy in y0..y0 + h {
-            for ix in x0..x0 + w {
-                let i = iy * n + ix;
-                count += usize::from(!fixed[i]);
-                fixed[i] = true;
-                values[i] = v;
-            }
-        }
-    }
-    Problem {
-        nx: n,
-        ny: n,
-        fixed,
-        values,
     }
 }

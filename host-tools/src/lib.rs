@@ -5,8 +5,8 @@
 //! (bands) -> `segments` -> `segment_graph` (edges, reachability, `graph.bin`).
 //! The `cmd` module holds one function per CLI command, callable from tests.
 pub mod city;
-pub mod gen_city;
 pub mod cmd;
+pub mod gen_city;
 pub mod keepout;
 pub mod laplace;
 pub mod segment_graph;

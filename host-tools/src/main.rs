@@ -9,7 +9,11 @@ use host_tools::gen_city::GenOptions;
 use host_tools::laplace::SolveOptions;
 
 #[derive(Parser)]
-#[command(name = "host-tools", version, about = "Skyroad C-UTM host tools: build, inspect and export skyroad segment graphs")]
+#[command(
+    name = "host-tools",
+    version,
+    about = "Skyroad C-UTM host tools: build, inspect and export skyroad segment graphs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -99,7 +103,13 @@ enum Bench {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::BuildGraph { city, out, psi_dir, tol, max_iters } => {
+        Command::BuildGraph {
+            city,
+            out,
+            psi_dir,
+            tol,
+            max_iters,
+        } => {
             if !(tol > 0.0 && tol < 1.0) {
                 anyhow::bail!("--tol must be in (0, 1), got {tol}");
             }
@@ -108,7 +118,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 city,
                 out,
                 psi_dir,
-                solve: SolveOptions { rel_tol: tol, max_iters, ..Default::default() },
+                solve: SolveOptions {
+                    rel_tol: tol,
+                    max_iters,
+                    ..Default::default()
+                },
             })?;
             print!("{}", o.report);
             for w in &o.warnings {
@@ -117,13 +131,36 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Inspect { graph, json } => print!("{}", cmd::inspect::run(&graph, json)?),
         Command::Export { graph, out } => cmd::export::run(&graph, &out)?,
-        Command::GenCity { seed, nx, ny, buildings, out } => {
-            let text = cmd::gen_city::run(&GenOptions { seed, nx, ny, buildings }, out.as_deref())?;
+        Command::GenCity {
+            seed,
+            nx,
+            ny,
+            buildings,
+            out,
+        } => {
+            let text = cmd::gen_city::run(
+                &GenOptions {
+                    seed,
+                    nx,
+                    ny,
+                    buildings,
+                },
+                out.as_deref(),
+            )?;
             if out.is_none() {
                 print!("{text}");
             }
         }
-        Command::Bench { what: Bench::Laplace { size, floors, tol, peer, json } } => {
+        Command::Bench {
+            what:
+                Bench::Laplace {
+                    size,
+                    floors,
+                    tol,
+                    peer,
+                    json,
+                },
+        } => {
             let b = cmd::bench::laplace(size, floors, tol, peer.as_deref())?;
             if json {
                 println!("{}", serde_json::to_string(&b)?);
@@ -132,7 +169,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "laplace {n} x {n}, {f} floors, {t} threads: {tot:.3} s total, {pf:.3} s median floor, {it} CG iterations max, residual {r:.2e}",
                     n = b.size, f = b.floors, t = b.threads, tot = b.ours_total_s, pf = b.ours_floor_s, it = b.iterations, r = b.rel_residual
                 );
-                if let (Some(p), Some(t), Some(rf), Some(rt)) = (&b.peer, b.peer_floor_s, b.ratio_per_floor, b.ratio_total) {
+                if let (Some(p), Some(t), Some(rf), Some(rt)) =
+                    (&b.peer, b.peer_floor_s, b.ratio_per_floor, b.ratio_total)
+                {
                     println!("peer {p}: {t:.3} s per floor; ours is {rf:.1}x faster per floor, {rt:.1}x on the whole job");
                 }
             }

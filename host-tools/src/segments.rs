@@ -108,7 +108,11 @@ fn face_fluxes(
                 if b == NONE || b == a || sky.piece[j] != sky.piece[i] {
                     continue;
                 }
-                let q = if sky.pieces[sky.piece[i] as usize].direction == n1 { q } else { -q };
+                let q = if sky.pieces[sky.piece[i] as usize].direction == n1 {
+                    q
+                } else {
+                    -q
+                };
                 let (lo, hi, q) = if a < b { (a, b, q) } else { (b, a, -q) };
                 *flux.entry((lo, hi)).or_default() += q;
             }
@@ -134,8 +138,13 @@ fn orient_edges(
         .into_iter()
         .map(|((a, b), q)| {
             // No net flow (a face along a streamline): fall back on the order along the skyroad.
-            let forward = q > 0.0 || (q == 0.0 && segments[a as usize].order <= segments[b as usize].order);
-            if forward { (a, b, q.abs()) } else { (b, a, q.abs()) }
+            let forward =
+                q > 0.0 || (q == 0.0 && segments[a as usize].order <= segments[b as usize].order);
+            if forward {
+                (a, b, q.abs())
+            } else {
+                (b, a, q.abs())
+            }
         })
         .collect();
     cand.sort_by(|x, y| y.2.total_cmp(&x.2).then((x.0, x.1).cmp(&(y.0, y.1))));
@@ -187,10 +196,10 @@ fn upstream_distance(sky: &FloorSkyroads, nx: usize, ny: usize) -> Vec<u32> {
     }
     let mut dist = vec![u32::MAX; n];
     let mut heap = BinaryHeap::new();
-    for i in 0..n {
+    for (i, d) in dist.iter_mut().enumerate() {
         let p = sky.piece[i];
         if p != NONE && proj(i, sky.pieces[p as usize].direction) == min_proj[p as usize] {
-            dist[i] = 0;
+            *d = 0;
             heap.push(Reverse((0u32, i as u32)));
         }
     }
@@ -274,7 +283,11 @@ pub fn cut(
         })
         .collect();
     let (raw, _) = components(&key, nx, ny);
-    let raw_count = raw.iter().filter(|&&r| r != NONE).max().map_or(0, |&m| m + 1) as usize;
+    let raw_count = raw
+        .iter()
+        .filter(|&&r| r != NONE)
+        .max()
+        .map_or(0, |&m| m + 1) as usize;
     let mut sizes = vec![0u32; raw_count];
     for &r in &raw {
         if r != NONE {

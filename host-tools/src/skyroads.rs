@@ -113,64 +113,55 @@ pub fn chord_widths(
     open: Sides,
     diagonals: bool,
 ) -> Vec<f64> {
-    const OPEN: u32 = 1 << 31;
-    let n = nx * ny;
-    let mut best = vec![f64::INFINITY; n];
-    let mut fwd = vec![0u32; n];
+    let mut best = vec![f64::INFINITY; nx * ny];
     let dirs: [(isize, isize, f64); 4] = [
         (1, 0, 1.0),
         (0, 1, 1.0),
         (1, 1, std::f64::consts::SQRT_2),
         (1, -1, std::f64::consts::SQRT_2),
     ];
+    let (w, h) = (nx as isize, ny as isize);
+    let inside = |x: isize, y: isize| x >= 0 && y >= 0 && x < w && y < h;
+    // Leaving the grid from (x, y) by (dx, dy): through an open side?
+    let exits_open = |x: isize, y: isize, dx: isize, dy: isize| {
+        let (px, py) = (x + dx, y + dy);
+        (px < 0 && open.0[0])
+            || (px >= w && open.0[1])
+            || (py < 0 && open.0[2])
+            || (py >= h && open.0[3])
+    };
+    let mut line: Vec<usize> = Vec::with_capacity(nx.max(ny));
     for &(dx, dy, step) in &dirs[..if diagonals { 4 } else { 2 }] {
-        // Visiting order such that cell - d comes before cell.
-        let rows: Vec<usize> = if dy >= 0 {
-            (0..ny).collect()
-        } else {
-            (0..ny).rev().collect()
-        };
-        let run = |ix: usize, iy: usize, sgn: isize, table: &[u32]| -> u32 {
-            let i = iy * nx + ix;
-            let (px, py) = (ix as isize - sgn * dx, iy as isize - sgn * dy);
-            let exits = [px < 0, px >= nx as isize, py < 0, py >= ny as isize];
-            if exits.iter().any(|&e| e) {
-                let through_open = exits.iter().zip(open.0).any(|(&e, o)| e && o);
-                return 1 | if through_open { OPEN } else { 0 };
+        // Every line of this direction starts at a cell whose predecessor is off the grid.
+        let starts = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| !inside(x - dx, y - dy));
+        for (x0, y0) in starts {
+            line.clear();
+            let (mut x, mut y) = (x0, y0);
+            while inside(x, y) {
+                line.push(y as usize * nx + x as usize);
+                x += dx;
+                y += dy;
             }
-            let p = py as usize * nx + px as usize;
-            if cls[p] == cls[i] {
-                let prev = table[p];
-                (prev & !OPEN) + 1 | (prev & OPEN)
-            } else {
-                1
-            }
-        };
-        for &iy in &rows {
-            for ix in 0..nx {
-                let v = if cls[iy * nx + ix] == NONE {
-                    0
-                } else {
-                    run(ix, iy, 1, &fwd)
-                };
-                fwd[iy * nx + ix] = v;
-            }
-        }
-        let mut bwd = vec![0u32; n];
-        for &iy in rows.iter().rev() {
-            for ix in (0..nx).rev() {
-                let i = iy * nx + ix;
-                if cls[i] == NONE {
-                    continue;
+            let (xe, ye) = (x - dx, y - dy);
+            let open_start = exits_open(x0, y0, -dx, -dy);
+            let open_end = exits_open(xe, ye, dx, dy);
+            let mut start = 0;
+            while start < line.len() {
+                let c = cls[line[start]];
+                let mut end = start + 1;
+                while end < line.len() && cls[line[end]] == c {
+                    end += 1;
                 }
-                let b = run(ix, iy, -1, &bwd);
-                bwd[i] = b;
-                let f = fwd[i];
-                if (f | b) & OPEN != 0 {
-                    continue;
+                let escapes = (start == 0 && open_start) || (end == line.len() && open_end);
+                if c != NONE && !escapes {
+                    let width = (end - start) as f64 * step * cell_m;
+                    for &i in &line[start..end] {
+                        best[i] = best[i].min(width);
+                    }
                 }
-                let cells = (f & !OPEN) + (b & !OPEN) - 1;
-                best[i] = best[i].min(f64::from(cells) * step * cell_m);
+                start = end;
             }
         }
     }
@@ -229,7 +220,11 @@ fn band_widths(inp: &BandInput<'_>, band: &[u32], levels: &[Level]) -> Vec<f64> 
             continue;
         }
         let k = band[i] as usize;
-        let lo = if k == 0 { inp.psi_min } else { levels[k - 1].psi };
+        let lo = if k == 0 {
+            inp.psi_min
+        } else {
+            levels[k - 1].psi
+        };
         let hi = levels.get(k).map_or(inp.psi_max, |l| l.psi);
         let g = grad_norm(inp, i);
         if g > 0.0 {
@@ -259,7 +254,9 @@ struct SortedCells {
 
 impl SortedCells {
     fn new(inp: &BandInput<'_>, usable: &[bool]) -> Self {
-        let mut idx: Vec<u32> = (0..usable.len() as u32).filter(|&i| usable[i as usize]).collect();
+        let mut idx: Vec<u32> = (0..usable.len() as u32)
+            .filter(|&i| usable[i as usize])
+            .collect();
         idx.sort_by(|&a, &b| inp.psi[a as usize].total_cmp(&inp.psi[b as usize]));
         let psi = idx.iter().map(|&i| inp.psi[i as usize]).collect();
         let grad = idx.iter().map(|&i| grad_norm(inp, i as usize)).collect();
@@ -267,8 +264,9 @@ impl SortedCells {
     }
 
     /// Whether the band `lo <= psi < hi` (`psi <= hi` for the top band) has cells and is at
-    /// least the minimum width everywhere, measured as in [`band_widths`].
-    fn band_ok(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> bool {
+    /// least the minimum width everywhere, measured as in [`band_widths`]. On failure, the
+    /// highest psi among the cells that are too narrow (`lo` for an empty band).
+    fn band_check(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> Result<(), f64> {
         let a = self.psi.partition_point(|&p| p < lo);
         let b = if top {
             self.psi.len()
@@ -276,7 +274,21 @@ impl SortedCells {
             self.psi.partition_point(|&p| p < hi)
         };
         if a >= b {
-            return false;
+            return Err(lo);
+        }
+        let worst = |bad: &mut dyn Iterator<Item = f64>| {
+            bad.fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))))
+        };
+        // The stream-tube width first: cheap, and where the flow squeezes it settles most
+        // candidates before any chord is measured.
+        let tube_floor = (hi - lo) / inp.min_width_m;
+        let mut thin = self.grad[a..b]
+            .iter()
+            .zip(&self.psi[a..b])
+            .filter(|(&g, _)| g > tube_floor)
+            .map(|(_, &p)| p);
+        if let Some(p) = worst(&mut thin) {
+            return Err(p);
         }
         let nx = inp.nx;
         let cells = &self.idx[a..b];
@@ -302,11 +314,18 @@ impl SortedCells {
             floor[3] && y1 + 1 == inp.ny,
         ]);
         let chords = chord_widths(&cls, w, h, inp.cell_m, open, false);
-        cells.iter().zip(&self.grad[a..b]).all(|(&i, &g)| {
-            let (x, y) = (i as usize % nx, i as usize / nx);
-            let tube = if g > 0.0 { (hi - lo) / g } else { f64::INFINITY };
-            chords[(y - y0) * w + x - x0].min(tube) >= inp.min_width_m
-        })
+        let mut thin = cells
+            .iter()
+            .zip(&self.psi[a..b])
+            .filter(|(&i, _)| {
+                let (x, y) = (i as usize % nx, i as usize / nx);
+                chords[(y - y0) * w + x - x0] < inp.min_width_m
+            })
+            .map(|(_, &p)| p);
+        match worst(&mut thin) {
+            Some(p) => Err(p),
+            None => Ok(()),
+        }
     }
 }
 
@@ -354,13 +373,25 @@ fn subdivide(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
         }
         cands.sort_by(f64::total_cmp);
         let mut lo = a;
+        // Raising the level only shrinks the band above it, so a cell too narrow there stays
+        // too narrow for every level up to its own psi: those candidates are skipped.
+        let mut hopeless_below = f64::NEG_INFINITY;
         for &c in &cands {
-            if c < lo + 2.0 * step {
+            if c < lo + 2.0 * step || c <= hopeless_below {
                 continue;
             }
-            if sorted.band_ok(inp, lo, c, false) && sorted.band_ok(inp, c, b, top) {
-                out.push(Level { psi: c, zone: zone_psi.contains(&c) });
-                lo = c;
+            if sorted.band_check(inp, lo, c, false).is_err() {
+                continue;
+            }
+            match sorted.band_check(inp, c, b, top) {
+                Ok(()) => {
+                    out.push(Level {
+                        psi: c,
+                        zone: zone_psi.contains(&c),
+                    });
+                    lo = c;
+                }
+                Err(p) => hopeless_below = p,
             }
         }
     }
@@ -474,7 +505,6 @@ fn merge(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
             keep
         });
     }
-
 }
 
 /// Extracts the skyroads of one floor.
@@ -486,7 +516,12 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
 
     // 1. Dead water (a pocket where the flow nearly stops: no channel, a skyroad there would
     //    dead-end at a wall), then gaps too narrow for any skyroad.
-    let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) { ny } else { nx } as f64 * inp.cell_m;
+    let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
+        ny
+    } else {
+        nx
+    } as f64
+        * inp.cell_m;
     let still = DEAD_WATER * (inp.psi_max - inp.psi_min) / extent_n2;
     let mut usable: Vec<bool> = (0..n)
         .map(|i| inp.zone[i] == 0 && grad_norm(inp, i) >= still)

@@ -614,7 +614,11 @@ impl<'a> GraphView<'a> {
             skyroad: u32_at(b, off + 4),
             component: u32_at(b, off + 8),
             cells: u32_at(b, off + 12),
-            center: [f32_at(b, off + 16), f32_at(b, off + 20), f32_at(b, off + 24)],
+            center: [
+                f32_at(b, off + 16),
+                f32_at(b, off + 20),
+                f32_at(b, off + 24),
+            ],
         })
     }
 
@@ -669,7 +673,9 @@ impl<'a> GraphView<'a> {
         }
         let mut best: Option<(u16, f32)> = None;
         for f in 0..h.floors {
-            let d = self.floor(f).map_or(f32::INFINITY, |fl| (fl.altitude_m - z).abs());
+            let d = self
+                .floor(f)
+                .map_or(f32::INFINITY, |fl| (fl.altitude_m - z).abs());
             if best.is_none_or(|(_, bd)| d < bd) {
                 best = Some((f, d));
             }
@@ -816,6 +822,12 @@ pub mod encode {
 }
 
 #[cfg(test)]
+#[allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 mod tests {
     use super::encode::*;
     use super::*;
@@ -857,22 +869,7 @@ mod tests {
             components: 1,
             min_width_m: 2.0,
             cell_map: vec![
-                0,
-                0,
-                1,
-                1,
-                NO_SEGMENT,
-                NO_SEGMENT,
-                NO_SEGMENT,
-                NO_SEGMENT,
-                2,
-                2,
-                2,
-                2,
-                2,
-                2,
-                2,
-                2,
+                0, 0, 1, 1, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, 2, 2, 2, 2, 2, 2, 2, 2,
             ],
         };
         encode(&data).expect("sample graph is valid")

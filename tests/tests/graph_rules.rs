@@ -64,16 +64,29 @@ fn check_laplace(city: &City, b: &Built) {
                     // Assumption 1: the straight line along n1 through the centroid.
                     let cx = z.centroid[0] * f64::from(n2[0]) + z.centroid[1] * f64::from(n2[1]);
                     let want = pmin + ((cx - smin) / (smax - smin)).clamp(0.0, 1.0) * scale;
-                    assert!((psi[i] - want).abs() < 1e-12, "floor {h} zone {zone} cell {i}");
+                    assert!(
+                        (psi[i] - want).abs() < 1e-12,
+                        "floor {h} zone {zone} cell {i}"
+                    );
                 } else if ring {
-                    assert!((psi[i] - linear(ix, iy)).abs() < 1e-12, "floor {h} ring cell ({ix}, {iy})");
+                    assert!(
+                        (psi[i] - linear(ix, iy)).abs() < 1e-12,
+                        "floor {h} ring cell ({ix}, {iy})"
+                    );
                 } else {
                     let r = 4.0 * psi[i] - psi[i - 1] - psi[i + 1] - psi[i - nx] - psi[i + nx];
-                    assert!(r.abs() < 1e-7 * scale, "floor {h} cell ({ix}, {iy}): residual {r}");
+                    assert!(
+                        r.abs() < 1e-7 * scale,
+                        "floor {h} cell ({ix}, {iy}): residual {r}"
+                    );
                 }
             }
         }
-        assert!(f.field.report.rel_residual <= 1e-8, "floor {h}: {:?}", f.field.report);
+        assert!(
+            f.field.report.rel_residual <= 1e-8,
+            "floor {h}: {:?}",
+            f.field.report
+        );
     }
 }
 
@@ -83,9 +96,11 @@ fn check_laplace(city: &City, b: &Built) {
 fn check_flow(city: &City, b: &Built, g: &GraphView<'_>) {
     let (nx, ny) = (city.grid.nx as i64, city.grid.ny as i64);
     for (h, f) in b.floors.iter().enumerate() {
-        let psi = |x: i64, y: i64| f.field.psi[(y.clamp(0, ny - 1) * nx + x.clamp(0, nx - 1)) as usize];
+        let psi =
+            |x: i64, y: i64| f.field.psi[(y.clamp(0, ny - 1) * nx + x.clamp(0, nx - 1)) as usize];
         // psi at the corner (x - 1/2, y - 1/2).
-        let corner = |x: i64, y: i64| 0.25 * (psi(x, y) + psi(x - 1, y) + psi(x, y - 1) + psi(x - 1, y - 1));
+        let corner =
+            |x: i64, y: i64| 0.25 * (psi(x, y) + psi(x - 1, y) + psi(x, y - 1) + psi(x - 1, y - 1));
         let seg = |x: i64, y: i64| g.cell_segment(h as u16, x as u32, y as u32);
         let mut flux = std::collections::HashMap::<(u32, u32), f64>::new();
         for y in 0..ny {
@@ -110,11 +125,16 @@ fn check_flow(city: &City, b: &Built, g: &GraphView<'_>) {
         let scale = (city.skyroads.psi_max - city.skyroads.psi_min) / (nx.max(ny) as f64);
         for (&(a, bseg), &q) in &flux {
             let sa = g.segment(a).unwrap();
-            if sa.skyroad != g.segment(bseg).unwrap().skyroad || !g.successors(a).any(|s| s == bseg) {
+            if sa.skyroad != g.segment(bseg).unwrap().skyroad || !g.successors(a).any(|s| s == bseg)
+            {
                 continue;
             }
             let forward = if sa.direction == f.direction { q } else { -q };
-            assert!(forward > -0.05 * scale, "floor {} edge {a}->{bseg} runs against the flow ({forward:.3e})", h + 1);
+            assert!(
+                forward > -0.05 * scale,
+                "floor {} edge {a}->{bseg} runs against the flow ({forward:.3e})",
+                h + 1
+            );
         }
     }
 }
@@ -136,9 +156,14 @@ fn cells_of(g: &GraphView<'_>, s: SegmentId) -> Vec<(u32, u32)> {
 fn touches(a: &[(u32, u32)], b: &[(u32, u32)]) -> bool {
     let set: HashSet<_> = b.iter().copied().collect();
     a.iter().any(|&(x, y)| {
-        [(x + 1, y), (x.wrapping_sub(1), y), (x, y + 1), (x, y.wrapping_sub(1))]
-            .iter()
-            .any(|c| set.contains(c))
+        [
+            (x + 1, y),
+            (x.wrapping_sub(1), y),
+            (x, y + 1),
+            (x, y.wrapping_sub(1)),
+        ]
+        .iter()
+        .any(|c| set.contains(c))
     })
 }
 
@@ -154,7 +179,11 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
     // Adjacent floors are orthogonal (rule 4).
     for f in 1..g.floor_count() {
         let (lo, hi) = (g.floor(f - 1).unwrap(), g.floor(f).unwrap());
-        assert!(!lo.direction.is_parallel(hi.direction), "floors {f} and {}", f + 1);
+        assert!(
+            !lo.direction.is_parallel(hi.direction),
+            "floors {f} and {}",
+            f + 1
+        );
         assert!((hi.altitude_m - lo.altitude_m - city.floors.spacing_m as f32).abs() < 1e-3);
     }
     let cells: Vec<Vec<(u32, u32)>> = (0..n).map(|s| cells_of(g, s)).collect();
@@ -164,13 +193,29 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
         if sa.floor == sb.floor {
             // Rule 3: never between skyroads of one floor; rule 1: one way.
             assert_eq!(sa.skyroad, sb.skyroad, "lateral edge {a}->{b}");
-            assert!(!edge_set.contains(&(b, a)), "two-way edge inside skyroad {a}<->{b}");
-            assert!(touches(&cells[a as usize], &cells[b as usize]), "edge {a}->{b} between segments that do not touch");
+            assert!(
+                !edge_set.contains(&(b, a)),
+                "two-way edge inside skyroad {a}<->{b}"
+            );
+            assert!(
+                touches(&cells[a as usize], &cells[b as usize]),
+                "edge {a}->{b} between segments that do not touch"
+            );
         } else {
-            assert_eq!(sa.floor.abs_diff(sb.floor), 1, "edge {a}->{b} skips a floor");
-            assert!(edge_set.contains(&(b, a)), "passing zone {a}->{b} is one-way");
+            assert_eq!(
+                sa.floor.abs_diff(sb.floor),
+                1,
+                "edge {a}->{b} skips a floor"
+            );
+            assert!(
+                edge_set.contains(&(b, a)),
+                "passing zone {a}->{b} is one-way"
+            );
             let sa_cells: HashSet<_> = cells[a as usize].iter().copied().collect();
-            assert!(cells[b as usize].iter().any(|c| sa_cells.contains(c)), "vertical edge {a}->{b} without overlap");
+            assert!(
+                cells[b as usize].iter().any(|c| sa_cells.contains(c)),
+                "vertical edge {a}->{b} without overlap"
+            );
         }
     }
     // Every overlap of adjacent floors is a passing zone.
@@ -178,7 +223,9 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
     for f in 1..h.floors {
         for iy in 0..h.ny {
             for ix in 0..h.nx {
-                if let (Some(a), Some(b)) = (g.cell_segment(f - 1, ix, iy), g.cell_segment(f, ix, iy)) {
+                if let (Some(a), Some(b)) =
+                    (g.cell_segment(f - 1, ix, iy), g.cell_segment(f, ix, iy))
+                {
                     assert!(edge_set.contains(&(a, b)) && edge_set.contains(&(b, a)));
                 }
             }
@@ -209,14 +256,27 @@ fn check_touching_skyroads_opposite(g: &GraphView<'_>) {
         let n1 = g.floor(f).unwrap().direction;
         for iy in 0..h.ny {
             for ix in 0..h.nx {
-                let Some(a) = g.cell_segment(f, ix, iy) else { continue };
+                let Some(a) = g.cell_segment(f, ix, iy) else {
+                    continue;
+                };
                 let sa = g.segment(a).unwrap();
-                assert!(sa.direction.is_parallel(n1), "segment {a} is not along its floor");
+                assert!(
+                    sa.direction.is_parallel(n1),
+                    "segment {a} is not along its floor"
+                );
                 for (jx, jy) in [(ix + 1, iy), (ix, iy + 1)] {
-                    let Some(b) = g.cell_segment(f, jx, jy) else { continue };
+                    let Some(b) = g.cell_segment(f, jx, jy) else {
+                        continue;
+                    };
                     let sb = g.segment(b).unwrap();
                     if sa.skyroad != sb.skyroad {
-                        assert_eq!(sa.direction.opposite(), sb.direction, "skyroads {} and {} touch at ({ix}, {iy}) but run the same way", sa.skyroad, sb.skyroad);
+                        assert_eq!(
+                            sa.direction.opposite(),
+                            sb.direction,
+                            "skyroads {} and {} touch at ({ix}, {iy}) but run the same way",
+                            sa.skyroad,
+                            sb.skyroad
+                        );
                     } else {
                         assert_eq!(sa.direction, sb.direction);
                     }
@@ -231,15 +291,24 @@ fn check_touching_skyroads_opposite(g: &GraphView<'_>) {
 fn check_min_width(city: &City, g: &GraphView<'_>) {
     let h = g.header();
     let need = city.skyroads.min_width_m;
-    assert!(f64::from(h.min_width_m) >= need - 1e-6, "header min width {}", h.min_width_m);
+    assert!(
+        f64::from(h.min_width_m) >= need - 1e-6,
+        "header min width {}",
+        h.min_width_m
+    );
     let road = |f: u16, x: i64, y: i64| {
         if x < 0 || y < 0 || x >= i64::from(h.nx) || y >= i64::from(h.ny) {
             return None;
         }
-        g.cell_segment(f, x as u32, y as u32).map(|s| g.segment(s).unwrap().skyroad)
+        g.cell_segment(f, x as u32, y as u32)
+            .map(|s| g.segment(s).unwrap().skyroad)
     };
     for f in 0..h.floors {
-        let along_x = g.floor(f).unwrap().direction.is_parallel(skyroad_shared::Direction::PlusX);
+        let along_x = g
+            .floor(f)
+            .unwrap()
+            .direction
+            .is_parallel(skyroad_shared::Direction::PlusX);
         for iy in 0..i64::from(h.ny) {
             for ix in 0..i64::from(h.nx) {
                 let Some(r) = road(f, ix, iy) else { continue };
@@ -261,7 +330,11 @@ fn check_min_width(city: &City, g: &GraphView<'_>) {
                         }
                     }
                     let width = len as f64 * city.grid.cell_m;
-                    assert!(escaped || width >= need - 1e-9, "floor {} cell ({ix}, {iy}) skyroad {r}: {width} m along ({dx}, {dy})", f + 1);
+                    assert!(
+                        escaped || width >= need - 1e-9,
+                        "floor {} cell ({ix}, {iy}) skyroad {r}: {width} m along ({dx}, {dy})",
+                        f + 1
+                    );
                 }
             }
         }
@@ -278,7 +351,12 @@ fn check_no_keepout(b: &Built, g: &GraphView<'_>) {
                 let i = (iy * h.nx + ix) as usize;
                 let seg = g.cell_segment(f as u16, ix, iy);
                 if fl.keepout.zone[i] != 0 {
-                    assert_eq!(seg, None, "keep-out cell ({ix}, {iy}) of floor {} in a segment", f + 1);
+                    assert_eq!(
+                        seg,
+                        None,
+                        "keep-out cell ({ix}, {iy}) of floor {} in a segment",
+                        f + 1
+                    );
                 } else {
                     keep_in += 1;
                     covered += usize::from(seg.is_some());
@@ -287,7 +365,10 @@ fn check_no_keepout(b: &Built, g: &GraphView<'_>) {
         }
     }
     // Skyroads cover the keep-in airspace but for gaps narrower than the minimum width.
-    assert!(covered as f64 >= 0.9 * keep_in as f64, "coverage {covered} / {keep_in}");
+    assert!(
+        covered as f64 >= 0.9 * keep_in as f64,
+        "coverage {covered} / {keep_in}"
+    );
 }
 
 fn check_segments_connected(g: &GraphView<'_>) {
@@ -299,7 +380,12 @@ fn check_segments_connected(g: &GraphView<'_>) {
         let mut seen = HashSet::from([cells[0]]);
         let mut q = VecDeque::from([cells[0]]);
         while let Some((x, y)) = q.pop_front() {
-            for c in [(x + 1, y), (x.wrapping_sub(1), y), (x, y + 1), (x, y.wrapping_sub(1))] {
+            for c in [
+                (x + 1, y),
+                (x.wrapping_sub(1), y),
+                (x, y + 1),
+                (x, y.wrapping_sub(1)),
+            ] {
                 if set.contains(&c) && seen.insert(c) {
                     q.push_back(c);
                 }
@@ -323,7 +409,11 @@ fn check_reachability(g: &GraphView<'_>) {
         seen[start as usize] = true;
         let mut q = VecDeque::from([start]);
         while let Some(x) = q.pop_front() {
-            let next: Vec<u32> = if fwd { g.successors(x).collect() } else { rev[x as usize].clone() };
+            let next: Vec<u32> = if fwd {
+                g.successors(x).collect()
+            } else {
+                rev[x as usize].clone()
+            };
             for y in next {
                 if !seen[y as usize] {
                     seen[y as usize] = true;
@@ -335,7 +425,9 @@ fn check_reachability(g: &GraphView<'_>) {
     };
     // Component 0 is the largest; its members are exactly those both reaching and reached
     // from any one member.
-    let root = (0..n as u32).find(|&s| g.component(s) == Some(0)).expect("a component 0");
+    let root = (0..n as u32)
+        .find(|&s| g.component(s) == Some(0))
+        .expect("a component 0");
     let (f, b) = (reach(root, true), reach(root, false));
     for s in 0..n {
         let in_scc = f[s] && b[s];
@@ -357,21 +449,36 @@ fn example_city_obeys_every_rule() {
 #[test]
 fn generated_cities_obey_every_rule() {
     for seed in [2, 3, 11] {
-        let city = generate(&GenOptions { seed, nx: 64, ny: 80, buildings: 18 });
+        let city = generate(&GenOptions {
+            seed,
+            nx: 64,
+            ny: 80,
+            buildings: 18,
+        });
         check_all(&city);
     }
 }
 
 #[test]
 fn zones_touching_the_edge_and_no_fly_volumes() {
-    let mut city = generate(&GenOptions { seed: 5, nx: 60, ny: 60, buildings: 10 });
+    let mut city = generate(&GenOptions {
+        seed: 5,
+        nx: 60,
+        ny: 60,
+        buildings: 10,
+    });
     // A building across the south-west corner and a no-fly box on floors 2-3 at the east edge.
     city.buildings.push(host_tools::city::Building {
         footprint: vec![[-10.0, -10.0], [40.0, -10.0], [40.0, 30.0], [-10.0, 30.0]],
         height_m: 60.0,
     });
     city.no_fly.push(host_tools::city::NoFly {
-        footprint: vec![[250.0, 100.0], [320.0, 100.0], [320.0, 180.0], [250.0, 180.0]],
+        footprint: vec![
+            [250.0, 100.0],
+            [320.0, 100.0],
+            [320.0, 180.0],
+            [250.0, 180.0],
+        ],
         floor_m: 20.0,
         ceiling_m: 40.0,
     });
@@ -388,22 +495,39 @@ fn zones_touching_the_edge_and_no_fly_volumes() {
 
 #[test]
 fn an_empty_city_is_uniform_flow_with_equal_bands() {
-    let mut city = generate(&GenOptions { seed: 1, nx: 40, ny: 30, buildings: 0 });
+    let mut city = generate(&GenOptions {
+        seed: 1,
+        nx: 40,
+        ny: 30,
+        buildings: 0,
+    });
     city.floors.count = 2;
     let (b, bytes) = built(&city);
     for f in &b.floors {
-        assert_eq!(f.field.report.iterations, 0, "uniform flow is the initial guess and exact");
+        assert_eq!(
+            f.field.report.iterations, 0,
+            "uniform flow is the initial guess and exact"
+        );
     }
     let g = GraphView::from_bytes(&bytes).unwrap();
     check_edges(&city, &g);
     check_min_width(&city, &g);
     // Floor 1 runs along x over 150 m of y: bands of at least 10 m, many of them.
-    assert!(b.floors[0].skyroads.pieces.len() >= 10, "{}", b.floors[0].skyroads.pieces.len());
+    assert!(
+        b.floors[0].skyroads.pieces.len() >= 10,
+        "{}",
+        b.floors[0].skyroads.pieces.len()
+    );
 }
 
 #[test]
 fn builds_are_deterministic() {
-    let city = generate(&GenOptions { seed: 9, nx: 50, ny: 50, buildings: 8 });
+    let city = generate(&GenOptions {
+        seed: 9,
+        nx: 50,
+        ny: 50,
+        buildings: 8,
+    });
     let (_, a) = built(&city);
     let (_, b) = built(&city);
     assert_eq!(a, b);

@@ -43,15 +43,25 @@ pub struct LaplaceBench {
 }
 
 /// Runs the Laplace benchmark.
-pub fn laplace(size: usize, floors: usize, tol: f64, peer: Option<&str>) -> anyhow::Result<LaplaceBench> {
+pub fn laplace(
+    size: usize,
+    floors: usize,
+    tol: f64,
+    peer: Option<&str>,
+) -> anyhow::Result<LaplaceBench> {
     if !(16..=8192).contains(&size) {
         bail!("--size must be 16..=8192, got {size}");
     }
     if !(1..=64).contains(&floors) {
         bail!("--floors must be 1..=64, got {floors}");
     }
-    let opts = SolveOptions { rel_tol: tol, ..Default::default() };
-    let problems: Vec<_> = (0..floors).map(|f| bench_problem(size, 0.15, f as u64)).collect();
+    let opts = SolveOptions {
+        rel_tol: tol,
+        ..Default::default()
+    };
+    let problems: Vec<_> = (0..floors)
+        .map(|f| bench_problem(size, 0.15, f as u64))
+        .collect();
     let first = problems[0].clone();
     let start = Instant::now();
     let reports: Vec<_> = problems
@@ -80,8 +90,14 @@ pub fn laplace(size: usize, floors: usize, tol: f64, peer: Option<&str>) -> anyh
         let dir = tempfile::tempdir()?;
         let shape = [size as u64, size as u64];
         let fixed: Vec<u8> = first.fixed.iter().map(|&f| u8::from(f)).collect();
-        std::fs::write(dir.path().join("fixed.npy"), super::npy_bytes(shape, &fixed)?)?;
-        std::fs::write(dir.path().join("values.npy"), super::npy_bytes(shape, &first.values)?)?;
+        std::fs::write(
+            dir.path().join("fixed.npy"),
+            super::npy_bytes(shape, &fixed)?,
+        )?;
+        std::fs::write(
+            dir.path().join("values.npy"),
+            super::npy_bytes(shape, &first.values)?,
+        )?;
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
         let o = Command::new("python3")
             .arg(&script)

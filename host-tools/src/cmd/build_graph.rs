@@ -50,13 +50,17 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     // Stage every output first; rename them into place only when all are ready.
     let mut staged = Vec::new();
     if let Some(dir) = &opts.psi_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
         let shape = [u64::from(city.grid.ny), u64::from(city.grid.nx)];
         for (h, f) in built.floors.iter().enumerate() {
             let psi = dir.join(format!("floor-{}-psi.npy", h + 1));
             let ko = dir.join(format!("floor-{}-keepout.npy", h + 1));
             let zone: Vec<i32> = f.keepout.zone.iter().map(|&z| z as i32).collect();
-            staged.push((super::staged(&psi, &super::npy_bytes(shape, &f.field.psi)?)?, psi));
+            staged.push((
+                super::staged(&psi, &super::npy_bytes(shape, &f.field.psi)?)?,
+                psi,
+            ));
             staged.push((super::staged(&ko, &super::npy_bytes(shape, &zone)?)?, ko));
         }
     }
@@ -94,7 +98,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.vertical_edges,
         s.components,
         if s.components == 1 { "" } else { "s" },
-        if s.strongly_connected { " (strongly connected)" } else { "" }
+        if s.strongly_connected {
+            " (strongly connected)"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         report,

@@ -106,7 +106,8 @@ pub fn export(g: &GraphView<'_>) -> Export {
 /// Runs the command.
 pub fn run(graph: &Path, out: &Path) -> anyhow::Result<()> {
     let bytes = super::inspect::load(graph)?;
-    let g = GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", graph.display()))?;
+    let g =
+        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", graph.display()))?;
     let text = serde_json::to_vec(&export(&g))?;
     super::write_atomic(out, &text)
 }

@@ -91,7 +91,8 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
 /// Runs the command; returns the text to print.
 pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
     let bytes = load(path)?;
-    let g = GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let g =
+        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let i = inspect(&g, bytes.len());
     if json {
         return Ok(serde_json::to_string_pretty(&i)? + "\n");
@@ -110,14 +111,25 @@ pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
     let _ = writeln!(
         out,
         "grid {} x {} cells of {} m, {} floors; {} skyroads, {} segments {:?}, {} edges",
-        i.grid[0], i.grid[1], i.cell_m, i.floors, i.skyroads, i.segments, i.segments_per_floor, i.edges
+        i.grid[0],
+        i.grid[1],
+        i.cell_m,
+        i.floors,
+        i.skyroads,
+        i.segments,
+        i.segments_per_floor,
+        i.edges
     );
     let _ = writeln!(
         out,
         "{} component(s), largest {} segments{}; min skyroad width {:.2} m; {} cul-de-sacs",
         i.components,
         i.largest_component,
-        if i.strongly_connected { " (strongly connected)" } else { "" },
+        if i.strongly_connected {
+            " (strongly connected)"
+        } else {
+            ""
+        },
         i.min_width_m,
         i.cul_de_sacs
     );

@@ -37,7 +37,10 @@ pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<tempfile::NamedTempFi
 }
 
 /// A `.npy` file (C order) holding `data` with the given shape.
-pub fn npy_bytes<T: npyz::AutoSerialize + Clone>(shape: [u64; 2], data: &[T]) -> anyhow::Result<Vec<u8>> {
+pub fn npy_bytes<T: npyz::AutoSerialize + Clone>(
+    shape: [u64; 2],
+    data: &[T],
+) -> anyhow::Result<Vec<u8>> {
     use npyz::WriterBuilder;
     let mut out = Vec::new();
     let mut w = npyz::WriteOptions::new()

@@ -1,0 +1,134 @@
+//! The `host-tools` binary as users run it: exit codes, the JSON forms tests and tools rely on.
+use std::path::Path;
+use std::process::Command;
+
+fn host_tools() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-tools"))
+}
+
+fn example() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json")
+}
+
+#[test]
+fn build_inspect_export_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("paper-91.graph.bin");
+    let o = host_tools()
+        .arg("build-graph")
+        .arg(example())
+        .arg("-o")
+        .arg(&graph)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    for word in [
+        "floors",
+        "skyroads",
+        "segments",
+        "edges",
+        "component",
+        "min width",
+        "residual",
+        "wrote",
+    ] {
+        assert!(text.contains(word), "summary lacks {word}: {text}");
+    }
+
+    let o = host_tools()
+        .arg("inspect")
+        .arg(&graph)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in [
+        "format_version",
+        "floors",
+        "skyroads",
+        "segments",
+        "edges",
+        "components",
+        "strongly_connected",
+        "min_width_m",
+    ] {
+        assert!(v.get(key).is_some(), "inspect --json lacks {key}");
+    }
+    assert_eq!(v["format_version"], 1);
+    assert_eq!(v["floors"], 8);
+    assert!(v["min_width_m"].as_f64().unwrap() >= 10.0);
+
+    let json = dir.path().join("graph.json");
+    let o = host_tools()
+        .arg("export")
+        .arg(&graph)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(e["grid"]["nx"], 91);
+    assert_eq!(e["grid"]["cell_m"], 5.0);
+    let floors = e["floors"].as_array().unwrap();
+    assert_eq!(floors.len(), 8);
+    assert_eq!(floors[0]["index"], 1);
+    assert_eq!(floors[0]["direction"], serde_json::json!([1, 0]));
+    assert_eq!(floors[1]["direction"], serde_json::json!([0, 1]));
+    let segs = e["segments"].as_array().unwrap();
+    assert_eq!(segs.len() as u64, v["segments"].as_u64().unwrap());
+    for (i, s) in segs.iter().enumerate() {
+        assert_eq!(s["id"], i);
+        assert_eq!(s["center"].as_array().unwrap().len(), 3);
+        assert!(!s["cells"].as_array().unwrap().is_empty());
+    }
+    assert_eq!(
+        e["edges"].as_array().unwrap().len() as u64,
+        v["edges"].as_u64().unwrap()
+    );
+    assert_eq!(e["components"].as_array().unwrap().len(), segs.len());
+}
+
+#[test]
+fn bad_city_exits_non_zero_with_a_message_and_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let city = dir.path().join("bad.json");
+    std::fs::write(&city, r#"{"format": 1}"#).unwrap();
+    let graph = dir.path().join("out.bin");
+    let o = host_tools()
+        .arg("build-graph")
+        .arg(&city)
+        .arg("-o")
+        .arg(&graph)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(
+        err.contains("bad.json") && err.contains("missing field `grid`"),
+        "{err}"
+    );
+    assert!(!graph.exists());
+}
+
+#[test]
+fn gen_city_is_deterministic_and_valid() {
+    let run = || {
+        host_tools()
+            .args(["gen-city", "--seed", "3", "--buildings", "25"])
+            .output()
+            .unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert!(a.status.success());
+    assert_eq!(a.stdout, b.stdout);
+    let city = host_tools::city::City::parse(&a.stdout, "gen").unwrap();
+    assert_eq!(city.buildings.len(), 25);
+    let top = city.altitude(city.floors.count - 1);
+    assert!(
+        city.buildings.iter().any(|b| b.height_m > top),
+        "some building taller than the top floor"
+    );
+}
