@@ -107,6 +107,8 @@ struct Level {
     x: Vec<f32>,
     /// Residual scratch.
     r: Vec<f32>,
+    /// Relaxed values of one colour of one row.
+    row_tmp: Vec<f32>,
 }
 
 impl Level {
@@ -122,6 +124,7 @@ impl Level {
             b: vec![0.0; n],
             x: vec![0.0; n],
             r: vec![0.0; n],
+            row_tmp: vec![0.0; padded(nx) / 2],
         }
     }
 }
@@ -193,27 +196,20 @@ impl Hierarchy {
         if k + 1 == self.levels.len() {
             let l = &mut self.levels[k];
             for i in 0..COARSE_SWEEPS {
-                rb_sweep(l, 0, i == 0, false);
-                rb_sweep(l, 1, false, false);
+                smooth(l, 0, 1, i == 0, false);
+                smooth(l, 1, 1, false, false);
             }
             return;
         }
         {
-            let l = &mut self.levels[k];
-            let n = self.sweeps.max(1);
-            for i in 0..n {
-                rb_sweep(l, 0, i == 0, i + 1 == n);
-            }
+            smooth(&mut self.levels[k], 0, self.sweeps.max(1), true, true);
         }
         let (fine, coarse) = self.levels.split_at_mut(k + 1);
         restrict(&fine[k], &mut coarse[0]);
         self.vcycle(k + 1);
         let (fine, coarse) = self.levels.split_at_mut(k + 1);
         prolong_add(&coarse[0], &mut fine[k]);
-        let l = &mut self.levels[k];
-        for _ in 0..self.sweeps.max(1) {
-            rb_sweep(l, 1, false, false);
-        }
+        smooth(&mut self.levels[k], 1, self.sweeps.max(1), false, false);
     }
 }
 
@@ -228,7 +224,7 @@ fn relax_row(l: &mut Level, iy: usize, color: usize, zero: bool) {
     let b = &l.b[iy * s..(iy + 1) * s];
     let m = &l.mask[iy * s..(iy + 1) * s];
     // Cells of this colour start at padded index `a` and alternate; walk the row as pairs
-    // (this colour, the other) so the loop vectorises. Pairs past `nx` are padding, masked 0.
+    // (this colour, the other). Pairs past `nx` are padding, masked 0.
     let a = 1 + ((color + iy + 1) % 2);
     if zero {
         for (pair, (bb, mm)) in cur[a..]
@@ -239,37 +235,48 @@ fn relax_row(l: &mut Level, iy: usize, color: usize, zero: bool) {
         }
         return;
     }
-    let mut left = cur[a - 1];
-    for ((pair, (u, d)), (bb, mm)) in cur[a..]
-        .chunks_exact_mut(2)
+    // New values into a row buffer from read-only neighbours (no loop-carried value), then
+    // written back.
+    let tmp = &mut l.row_tmp;
+    for ((((t, lr), (u, d)), bb), (mm, rr)) in tmp
+        .iter_mut()
+        .zip(cur[a - 1..].chunks_exact(2))
         .zip(up[a..].chunks_exact(2).zip(down[a..].chunks_exact(2)))
-        .zip(b[a..].chunks_exact(2).zip(m[a..].chunks_exact(2)))
+        .zip(b[a..].chunks_exact(2))
+        .zip(m[a..].chunks_exact(2).zip(cur[a + 1..].chunks(2)))
     {
-        let v = 0.25 * (bb[0] + left + pair[1] + u[0] + d[0]);
-        pair[0] = v * f32::from(mm[0]);
-        left = pair[1];
+        *t = 0.25 * (bb[0] + lr[0] + rr[0] + u[0] + d[0]) * f32::from(mm[0]);
+    }
+    for (pair, t) in cur[a..].chunks_exact_mut(2).zip(tmp.iter()) {
+        pair[0] = *t;
     }
     // The stride is even, so with `a = 1` the row's last cell (padding) has no pair: it
     // stays 0.
 }
 
-/// One red-black Gauss-Seidel sweep, `first` colour then the other, in a single pass over
-/// memory: row `iy` gets its first-colour update, then row `iy - 1` (whose neighbours are now
-/// all up to date) its second-colour one. Same result as two separate half sweeps. `zero`
-/// starts from a zero guess; `with_residual` also leaves `r = b - A x` behind, row `iy - 2`
-/// being final once row `iy - 1` is.
-fn rb_sweep(l: &mut Level, first: usize, zero: bool, with_residual: bool) {
+/// `sweeps` red-black Gauss-Seidel sweeps (each `first` colour, then the other) in one pass
+/// over memory. Within a sweep, row `iy` gets its first-colour update, then row `iy - 1`
+/// (whose neighbours are now up to date) its second-colour one; sweep `k + 1` trails sweep
+/// `k` by two rows, and with `with_residual`, `r = b - A x` trails the last sweep by one
+/// more. The result is exactly that of separate half sweeps, for a fraction of the memory
+/// traffic. `zero` starts from a zero guess (whatever `x` holds is ignored).
+fn smooth(l: &mut Level, first: usize, sweeps: usize, zero: bool, with_residual: bool) {
     let second = 1 - first;
-    let ny = l.ny;
-    for iy in 1..=ny + 2 {
-        if iy <= ny {
-            relax_row(l, iy, first, zero);
+    let ny = l.ny as isize;
+    let lag = 2 * sweeps as isize;
+    let in_rows = |r: isize| (1..=ny).contains(&r);
+    for t in 1..=ny + lag {
+        for k in 0..sweeps as isize {
+            let r = t - 2 * k;
+            if in_rows(r) {
+                relax_row(l, r as usize, first, zero && k == 0);
+            }
+            if in_rows(r - 1) {
+                relax_row(l, (r - 1) as usize, second, false);
+            }
         }
-        if (2..=ny + 1).contains(&iy) {
-            relax_row(l, iy - 1, second, false);
-        }
-        if with_residual && (3..=ny + 2).contains(&iy) {
-            residual_row(l, iy - 2);
+        if with_residual && in_rows(t - lag) {
+            residual_row(l, (t - lag) as usize);
         }
     }
 }
