@@ -437,13 +437,41 @@ fn check_reachability(g: &GraphView<'_>) {
     assert_eq!(strongly, f.iter().all(|&x| x) && b.iter().all(|&x| x));
 }
 
+/// Segments are cut along the flow at about `segment_length_m`: the median extent of a
+/// segment along its direction of travel is within 40% of it.
+fn check_segment_lengths(city: &City, g: &GraphView<'_>) {
+    let mut extents: Vec<f64> = (0..g.segment_count())
+        .map(|s| {
+            let axis_x = g
+                .segment(s)
+                .unwrap()
+                .direction
+                .is_parallel(skyroad_shared::Direction::PlusX);
+            let coords: Vec<u32> = cells_of(g, s)
+                .iter()
+                .map(|&(x, y)| if axis_x { x } else { y })
+                .collect();
+            let (lo, hi) = (coords.iter().min().unwrap(), coords.iter().max().unwrap());
+            f64::from(hi - lo + 1) * city.grid.cell_m
+        })
+        .collect();
+    extents.sort_by(f64::total_cmp);
+    let median = extents[extents.len() / 2];
+    let want = city.skyroads.segment_length_m;
+    assert!(
+        (0.6 * want..=1.4 * want).contains(&median),
+        "median segment extent {median} m for {want} m"
+    );
+}
+
 #[test]
 fn example_city_obeys_every_rule() {
     let city = example();
     check_all(&city);
-    let (b, _) = built(&city);
+    let (b, bytes) = built(&city);
     assert!(b.summary.strongly_connected, "{:?}", b.summary);
     assert!(b.summary.skyroads >= 8 * 3, "{:?}", b.summary);
+    check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
 }
 
 #[test]
