@@ -1,0 +1,573 @@
+//! Bounded A* over the accessible segments (paper Eq. 4-6).
+//!
+//! Heuristic and transition cost are the Euclidean distance between segment centres, so the
+//! heuristic is consistent and the first time the goal is popped its cost is optimal.
+//!
+//! Working memory is [`SearchScratch`], fixed in advance by the const generic `N` (the most
+//! segments the graph may have, at most 65 535): 12 bytes per segment (f-score, parent, heap
+//! slot, heap position, search stamp). Nothing is allocated; a search never panics; the time
+//! is bounded by an expansion budget.
+
+use heapless::Vec;
+use skyroad_shared::GraphView;
+
+/// A segment index as the firmware stores it (graphs of up to 65 535 segments).
+pub type Seg = u16;
+
+const NONE: u16 = u16::MAX;
+/// `pos` value of a node that was popped (closed).
+const CLOSED: u16 = u16::MAX;
+
+/// Which end of a request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum End {
+    /// The start segment.
+    Start,
+    /// The goal segment.
+    Goal,
+}
+
+/// Why a search found no path.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum SearchError {
+    /// The id is not a segment of the graph.
+    NotASegment(End),
+    /// The segment is closed or held by another flight.
+    Inaccessible(End),
+    /// Start and goal lie in different strongly connected components of the whole graph:
+    /// no path will ever exist (answered from the stored component ids, without searching).
+    DifferentComponents,
+    /// No path through the accessible segments now.
+    NoPath,
+    /// A path exists but has more segments than the path capacity.
+    PathTooLong {
+        /// Segments on the path.
+        needed: usize,
+        /// Path capacity.
+        capacity: usize,
+    },
+    /// The expansion budget ran out.
+    BudgetExhausted {
+        /// Expansions made.
+        expansions: u32,
+    },
+    /// The graph has more segments than the scratch was sized for.
+    GraphTooLarge {
+        /// Segments in the graph.
+        segments: u32,
+        /// Scratch capacity.
+        capacity: usize,
+    },
+}
+
+impl core::fmt::Display for SearchError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotASegment(e) => write!(f, "{e:?} is not a segment"),
+            Self::Inaccessible(e) => write!(f, "{e:?} segment is closed or held"),
+            Self::DifferentComponents => write!(f, "start and goal are never connected"),
+            Self::NoPath => write!(f, "no path through the accessible segments now"),
+            Self::PathTooLong { needed, capacity } => {
+                write!(f, "path of {needed} segments exceeds capacity {capacity}")
+            }
+            Self::BudgetExhausted { expansions } => {
+                write!(f, "search budget exhausted after {expansions} expansions")
+            }
+            Self::GraphTooLarge { segments, capacity } => {
+                write!(
+                    f,
+                    "graph of {segments} segments exceeds capacity {capacity}"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for SearchError {}
+
+/// A path found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Found {
+    /// Sum of edge costs, metres.
+    pub cost: f32,
+    /// Nodes expanded.
+    pub expansions: u32,
+}
+
+/// Working memory of the A*, 12 bytes per segment. Lives in a static on the MCU.
+#[derive(Clone)]
+pub struct SearchScratch<const N: usize> {
+    /// f = g + h of each visited node.
+    f: [f32; N],
+    parent: [u16; N],
+    /// Binary heap of node ids ordered by `f`.
+    heap: [u16; N],
+    /// Position of each node in `heap`, or [`CLOSED`].
+    pos: [u16; N],
+    /// Search in which the node was last touched; other values mean unvisited.
+    stamp: [u16; N],
+    generation: u16,
+    len: usize,
+}
+
+impl<const N: usize> Default for SearchScratch<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn center(g: &GraphView<'_>, s: Seg) -> [f32; 3] {
+    g.center(u32::from(s)).unwrap_or([0.0; 3])
+}
+
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    libm::sqrtf(dx * dx + dy * dy + dz * dz)
+}
+
+impl<const N: usize> SearchScratch<N> {
+    /// Fresh scratch (`const`, so it can initialise a static).
+    pub const fn new() -> Self {
+        Self {
+            f: [0.0; N],
+            parent: [NONE; N],
+            heap: [0; N],
+            pos: [0; N],
+            stamp: [0; N],
+            generation: 0,
+            len: 0,
+        }
+    }
+
+    /// Bytes of RAM this scratch occupies.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    fn visited(&self, n: u16) -> bool {
+        self.stamp.get(usize::from(n)) == Some(&self.generation)
+    }
+
+    fn key(&self, n: u16) -> f32 {
+        self.f.get(usize::from(n)).copied().unwrap_or(f32::INFINITY)
+    }
+
+    fn heap_at(&self, i: usize) -> u16 {
+        self.heap.get(i).copied().unwrap_or(NONE)
+    }
+
+    fn place(&mut self, i: usize, n: u16) {
+        if let Some(h) = self.heap.get_mut(i) {
+            *h = n;
+        }
+        if let Some(p) = self.pos.get_mut(usize::from(n)) {
+            *p = i as u16;
+        }
+    }
+
+    fn sift_up(&mut self, mut i: usize) {
+        let n = self.heap_at(i);
+        let k = self.key(n);
+        while i > 0 {
+            let parent = (i - 1) / 2;
+            let pn = self.heap_at(parent);
+            if self.key(pn) <= k {
+                break;
+            }
+            self.place(i, pn);
+            i = parent;
+        }
+        self.place(i, n);
+    }
+
+    fn sift_down(&mut self, mut i: usize) {
+        let n = self.heap_at(i);
+        let k = self.key(n);
+        loop {
+            let l = 2 * i + 1;
+            if l >= self.len {
+                break;
+            }
+            let r = l + 1;
+            let c = if r < self.len && self.key(self.heap_at(r)) < self.key(self.heap_at(l)) {
+                r
+            } else {
+                l
+            };
+            let cn = self.heap_at(c);
+            if self.key(cn) >= k {
+                break;
+            }
+            self.place(i, cn);
+            i = c;
+        }
+        self.place(i, n);
+    }
+
+    fn push_or_decrease(&mut self, n: u16, f: f32, parent: u16) {
+        let idx = usize::from(n);
+        let fresh = !self.visited(n);
+        if let (Some(fs), Some(ps), Some(st)) = (
+            self.f.get_mut(idx),
+            self.parent.get_mut(idx),
+            self.stamp.get_mut(idx),
+        ) {
+            *fs = f;
+            *ps = parent;
+            *st = self.generation;
+        }
+        if fresh {
+            let i = self.len;
+            self.len += 1;
+            self.place(i, n);
+            self.sift_up(i);
+        } else {
+            let i = usize::from(self.pos.get(idx).copied().unwrap_or(0));
+            self.sift_up(i);
+        }
+    }
+
+    fn pop(&mut self) -> Option<u16> {
+        if self.len == 0 {
+            return None;
+        }
+        let top = self.heap_at(0);
+        self.len -= 1;
+        if self.len > 0 {
+            let last = self.heap_at(self.len);
+            self.place(0, last);
+            self.sift_down(0);
+        }
+        if let Some(p) = self.pos.get_mut(usize::from(top)) {
+            *p = CLOSED;
+        }
+        Some(top)
+    }
+
+    fn begin(&mut self) {
+        self.len = 0;
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            // Stamps wrapped: clear them once every 65 535 searches.
+            self.stamp = [0; N];
+            self.generation = 1;
+        }
+    }
+
+    /// Finds an optimal path from `start` to `goal` through segments for which `accessible`
+    /// is true (the paper's G(W, X)); writes it, start and goal included, into `path`.
+    pub fn search<const P: usize>(
+        &mut self,
+        g: &GraphView<'_>,
+        start: u32,
+        goal: u32,
+        accessible: impl Fn(Seg) -> bool,
+        budget: u32,
+        path: &mut Vec<Seg, P>,
+    ) -> Result<Found, SearchError> {
+        let n = g.segment_count();
+        if n as usize > N || n > u32::from(u16::MAX) {
+            return Err(SearchError::GraphTooLarge {
+                segments: n,
+                capacity: N,
+            });
+        }
+        let (Ok(s), Ok(t)) = (u16::try_from(start), u16::try_from(goal)) else {
+            let which = if u16::try_from(start).is_err() {
+                End::Start
+            } else {
+                End::Goal
+            };
+            return Err(SearchError::NotASegment(which));
+        };
+        if start >= n {
+            return Err(SearchError::NotASegment(End::Start));
+        }
+        if goal >= n {
+            return Err(SearchError::NotASegment(End::Goal));
+        }
+        if !accessible(s) {
+            return Err(SearchError::Inaccessible(End::Start));
+        }
+        if !accessible(t) {
+            return Err(SearchError::Inaccessible(End::Goal));
+        }
+        if g.component(start) != g.component(goal) {
+            return Err(SearchError::DifferentComponents);
+        }
+        path.clear();
+        self.begin();
+        let goal_c = center(g, t);
+        self.push_or_decrease(s, dist(center(g, s), goal_c), NONE);
+        let mut expansions = 0u32;
+        while let Some(cur) = self.pop() {
+            if cur == t {
+                return self.finish(s, t, expansions, path);
+            }
+            if expansions >= budget {
+                return Err(SearchError::BudgetExhausted { expansions });
+            }
+            expansions += 1;
+            let cc = center(g, cur);
+            let g_cur = self.key(cur) - dist(cc, goal_c);
+            for nb in g.successors(u32::from(cur)) {
+                let Ok(nb) = u16::try_from(nb) else { continue };
+                if !accessible(nb) {
+                    continue;
+                }
+                let closed = self.visited(nb) && self.pos.get(usize::from(nb)) == Some(&CLOSED);
+                if closed {
+                    continue;
+                }
+                let nc = center(g, nb);
+                let f_new = g_cur + dist(cc, nc) + dist(nc, goal_c);
+                if !self.visited(nb) || f_new < self.key(nb) {
+                    self.push_or_decrease(nb, f_new, cur);
+                }
+            }
+        }
+        Err(SearchError::NoPath)
+    }
+
+    fn finish<const P: usize>(
+        &self,
+        s: u16,
+        t: u16,
+        expansions: u32,
+        path: &mut Vec<Seg, P>,
+    ) -> Result<Found, SearchError> {
+        let mut len = 1usize;
+        let mut x = t;
+        while x != s {
+            x = self.parent.get(usize::from(x)).copied().unwrap_or(s);
+            len += 1;
+            if len > N {
+                break;
+            }
+        }
+        if len > P {
+            return Err(SearchError::PathTooLong {
+                needed: len,
+                capacity: P,
+            });
+        }
+        // Walk back again, filling the path from its end.
+        path.clear();
+        for _ in 0..len {
+            let _ = path.push(0);
+        }
+        let mut x = t;
+        for i in (0..len).rev() {
+            if let Some(p) = path.get_mut(i) {
+                *p = x;
+            }
+            x = self.parent.get(usize::from(x)).copied().unwrap_or(s);
+        }
+        Ok(Found {
+            cost: self.key(t),
+            expansions,
+        })
+    }
+}
+
+#[cfg(test)]
+#[allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+pub(crate) mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use skyroad_shared::graph::encode::{encode, GraphData};
+    use skyroad_shared::graph::Floor;
+    use skyroad_shared::{Direction, Segment};
+    extern crate std;
+    use std::vec::Vec as StdVec;
+
+    /// A random graph blob: `n` segments at random centres, random directed edges. Every
+    /// segment is in component 0 so the component shortcut never hides a search.
+    pub fn random_graph(n: usize, edges: &[(u16, u16)], centres: &[[f32; 2]]) -> StdVec<u8> {
+        let mut adj: StdVec<StdVec<u32>> = std::vec![StdVec::new(); n];
+        for &(a, b) in edges {
+            let (a, b) = (usize::from(a) % n, usize::from(b) % n);
+            if a != b && !adj[a].contains(&(b as u32)) {
+                adj[a].push(b as u32);
+            }
+        }
+        let mut offsets = std::vec![0u32];
+        let mut targets = StdVec::new();
+        for row in &mut adj {
+            row.sort_unstable();
+            targets.extend_from_slice(row);
+            offsets.push(targets.len() as u32);
+        }
+        let data = GraphData {
+            city_hash: [0; 32],
+            nx: 1,
+            ny: 1,
+            cell_m: 1.0,
+            floors: std::vec![Floor {
+                altitude_m: 10.0,
+                direction: Direction::PlusX
+            }],
+            skyroads: n as u32,
+            segments: (0..n)
+                .map(|i| Segment {
+                    floor: 0,
+                    direction: Direction::PlusX,
+                    flags: 0,
+                    skyroad: i as u32,
+                    component: 0,
+                    cells: 1,
+                    center: [
+                        centres[i % centres.len()][0],
+                        centres[i % centres.len()][1],
+                        10.0,
+                    ],
+                })
+                .collect(),
+            edge_offsets: offsets,
+            edge_targets: targets,
+            components: 1,
+            min_width_m: 1.0,
+            cell_map: std::vec![skyroad_shared::graph::NO_SEGMENT],
+        };
+        encode(&data).unwrap()
+    }
+
+    /// Textbook Dijkstra over the accessible graph, O(n^2), for reference.
+    pub fn dijkstra(g: &GraphView<'_>, s: u32, t: u32, ok: &dyn Fn(u32) -> bool) -> Option<f32> {
+        let n = g.segment_count() as usize;
+        let mut d = std::vec![f32::INFINITY; n];
+        let mut done = std::vec![false; n];
+        d[s as usize] = 0.0;
+        loop {
+            let u = (0..n)
+                .filter(|&i| !done[i] && d[i].is_finite())
+                .min_by(|&a, &b| d[a].total_cmp(&d[b]))?;
+            if u as u32 == t {
+                return Some(d[u]);
+            }
+            done[u] = true;
+            for v in g.successors(u as u32) {
+                if ok(v) {
+                    let w = dist(g.center(u as u32).unwrap(), g.center(v).unwrap());
+                    if d[u] + w < d[v as usize] {
+                        d[v as usize] = d[u] + w;
+                    }
+                }
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn cost_equals_dijkstra(
+            n in 2usize..60,
+            edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 0..300),
+            centres in proptest::collection::vec((0f32..500.0, 0f32..500.0), 1..60),
+            blocked in proptest::collection::vec(any::<bool>(), 60),
+            s in any::<u16>(), t in any::<u16>(),
+        ) {
+            let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+            let bytes = random_graph(n, &edges, &centres);
+            let g = GraphView::from_bytes(&bytes).unwrap();
+            let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
+            let ok = |v: u32| v == s || v == t || !blocked[v as usize];
+            let mut scratch = SearchScratch::<64>::new();
+            let mut path: Vec<Seg, 64> = Vec::new();
+            let ours = scratch.search(&g, s, t, |v| ok(u32::from(v)), 10_000, &mut path);
+            match (ours, dijkstra(&g, s, t, &ok)) {
+                (Ok(found), Some(best)) => {
+                    prop_assert!((found.cost - best).abs() <= 1e-3 * (1.0 + best), "{} vs {}", found.cost, best);
+                    // The path follows edges through accessible segments from s to t.
+                    prop_assert_eq!(u32::from(path[0]), s);
+                    prop_assert_eq!(u32::from(*path.last().unwrap()), t);
+                    let mut cost = 0.0;
+                    for w in path.windows(2) {
+                        prop_assert!(g.successors(u32::from(w[0])).any(|x| x == u32::from(w[1])));
+                        prop_assert!(ok(u32::from(w[1])));
+                        cost += dist(g.center(u32::from(w[0])).unwrap(), g.center(u32::from(w[1])).unwrap());
+                    }
+                    prop_assert!((cost - best).abs() <= 1e-3 * (1.0 + best));
+                }
+                (Err(SearchError::NoPath), None) => {}
+                (o, d) => prop_assert!(false, "ours {:?} reference {:?}", o, d),
+            }
+        }
+    }
+
+    #[test]
+    fn typed_outcomes() {
+        let centres = [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]];
+        let bytes = random_graph(4, &[(0, 1), (1, 2), (2, 3)], &centres);
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut sc = SearchScratch::<8>::new();
+        let mut path: Vec<Seg, 8> = Vec::new();
+        let all = |_| true;
+        assert_eq!(
+            sc.search(&g, 9, 1, all, 100, &mut path),
+            Err(SearchError::NotASegment(End::Start))
+        );
+        assert_eq!(
+            sc.search(&g, 0, 70_000, all, 100, &mut path),
+            Err(SearchError::NotASegment(End::Goal))
+        );
+        assert_eq!(
+            sc.search(&g, 0, 3, |v| v != 0, 100, &mut path),
+            Err(SearchError::Inaccessible(End::Start))
+        );
+        assert_eq!(
+            sc.search(&g, 0, 3, |v| v != 3, 100, &mut path),
+            Err(SearchError::Inaccessible(End::Goal))
+        );
+        assert_eq!(
+            sc.search(&g, 0, 3, |v| v != 2, 100, &mut path),
+            Err(SearchError::NoPath)
+        );
+        assert_eq!(
+            sc.search(&g, 3, 0, all, 100, &mut path),
+            Err(SearchError::NoPath)
+        );
+        assert_eq!(
+            sc.search(&g, 0, 3, all, 1, &mut path),
+            Err(SearchError::BudgetExhausted { expansions: 1 })
+        );
+        let mut short: Vec<Seg, 3> = Vec::new();
+        assert_eq!(
+            sc.search(&g, 0, 3, all, 100, &mut short),
+            Err(SearchError::PathTooLong {
+                needed: 4,
+                capacity: 3
+            })
+        );
+        let f = sc.search(&g, 0, 3, all, 100, &mut path).unwrap();
+        assert_eq!(path.as_slice(), &[0, 1, 2, 3]);
+        assert!((f.cost - 30.0).abs() < 1e-4);
+        let mut tiny = SearchScratch::<2>::new();
+        assert_eq!(
+            tiny.search(&g, 0, 3, all, 100, &mut path),
+            Err(SearchError::GraphTooLarge {
+                segments: 4,
+                capacity: 2
+            })
+        );
+        // Stamps wrap without stale state.
+        for _ in 0..70_000u32 {
+            sc.search(&g, 0, 1, all, 100, &mut path).unwrap();
+        }
+        assert_eq!(
+            sc.search(&g, 0, 3, all, 100, &mut path).unwrap().expansions,
+            3
+        );
+    }
+
+    #[test]
+    fn scratch_is_twelve_bytes_per_segment() {
+        const { assert!(SearchScratch::<16_384>::BYTES <= 12 * 16_384 + 16) };
+    }
+}

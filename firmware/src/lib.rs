@@ -1,0 +1,23 @@
+//! The firmware side of skyroad C-UTM: the supervisor of the paper's Algorithm 1 and the
+//! bounded A* it allocates paths with, over a precomputed segment graph read in place
+//! through [`skyroad_shared::GraphView`].
+//!
+//! `no_std`, no `alloc`, no `unsafe`, no panic reachable from input. Every capacity is a
+//! const generic or a named constant, and exceeding one is a typed error. The same code runs
+//! on the ground-station MCU, in `host-tools`, and in the tests.
+#![cfg_attr(not(test), no_std)]
+#![deny(missing_docs)]
+#![forbid(unsafe_code)]
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+pub mod astar;
+
+pub use astar::{SearchError, SearchScratch, Seg};
+pub mod supervisor;
+
+pub use supervisor::{Config, Event, Outbox, Request, RequestReply, Supervisor};

@@ -1,0 +1,1139 @@
+//! The C-UTM supervisor: the paper's Algorithm 1 with Rules 1 and 2 and Eq. 3.
+//!
+//! State: the step `k`; per segment its owner (the allocated set W-bar) and whether it is
+//! closed (anomalies, removed from V); the flights; the queue of requests waiting for a path.
+//! The accessible set W is every segment neither owned nor closed, and the A* searches the
+//! edges between accessible segments (the paper's X).
+//!
+//! The supervisor does no I/O: commands and the current step come in as arguments, replies
+//! come back as values and events go into a caller-provided [`Outbox`].
+//!
+//! - **Requests** are tried the moment they arrive. One that finds no path now either waits in
+//!   the queue (ordered by submission step, ties by arrival) and is retried at every release,
+//!   in that order, until `max_wait` steps have passed since its submission, or is rejected at
+//!   once ([`NoPathPolicy`]; the default waits [`DEFAULT_MAX_WAIT`] steps). A waiting request
+//!   never blocks a later one that can be served: the waiting ones lack a path, not a turn.
+//! - **Allocation** reserves every segment of the optimal path; `T_max = ceil(alpha * L)` for a
+//!   path of `L` segments (Rule 1; `alpha = 1` is the paper's one step per segment) and the
+//!   flight's `T_check = k + T_max` joins the set T_check (Eq. 3).
+//! - **Release** (Rule 2): at `k mod N_T == 0` and at every `k` in T_check, the completed
+//!   segments of every flight leave W-bar. A flight still flying at or after its T_check is
+//!   overdue: its remaining segments stay reserved and an overdue event goes out at that
+//!   release and every later one until it arrives or is cancelled.
+//! - **Anomalies** close segments (ids or a 3D box); every flight whose remaining path crosses
+//!   one is told. Reopening returns them to V.
+//!
+//! Memory: see [`Supervisor::BYTES`]; it is `12 * SEGS` for the A* scratch, `SEGS` for the
+//! owner/closed byte per segment, and about `2 * PATH + 40` per flight.
+
+use heapless::Vec;
+use skyroad_shared::GraphView;
+
+use crate::astar::{End, SearchError, SearchScratch, Seg};
+
+/// Discrete time step k.
+pub type Tick = u32;
+/// Identifier of a UAS (unique among flights in the airspace).
+pub type UasId = u32;
+
+/// Default N_T: release every 50 steps, as in the paper's simulation.
+pub const DEFAULT_N_T: Tick = 50;
+/// Default longest wait of a request that found no path.
+pub const DEFAULT_MAX_WAIT: Tick = 50;
+/// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
+const CLOSED_BIT: u8 = 0x80;
+const OWNER_MASK: u8 = 0x7f;
+/// Most flights the owner byte can name.
+pub const MAX_FLIGHTS: usize = 127;
+
+/// What to do with a request that finds no path now.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum NoPathPolicy {
+    /// Reject it at once.
+    RejectNow,
+    /// Keep it queued and retry at each release until `max_wait` steps after submission.
+    Wait {
+        /// Longest wait, steps.
+        max_wait: Tick,
+    },
+}
+
+/// Supervisor settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Config {
+    /// N_T, the release period (>= 1).
+    pub n_t: Tick,
+    /// alpha >= 1: steps allowed per path segment.
+    pub alpha: f32,
+    /// Requests without a path now.
+    pub no_path: NoPathPolicy,
+    /// Most A* expansions per search.
+    pub search_budget: u32,
+}
+
+impl Config {
+    /// The defaults: N_T = 50, alpha = 1, wait up to 50 steps, unbounded search (the graph
+    /// bounds it).
+    pub const DEFAULT: Self = Self {
+        n_t: DEFAULT_N_T,
+        alpha: 1.0,
+        no_path: NoPathPolicy::Wait {
+            max_wait: DEFAULT_MAX_WAIT,
+        },
+        search_budget: u32::MAX,
+    };
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// A request to use the airspace.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Request {
+    /// The UAS.
+    pub uas: UasId,
+    /// Start segment.
+    pub start: u32,
+    /// Goal segment.
+    pub goal: u32,
+    /// Step at which it was submitted.
+    pub submitted: Tick,
+}
+
+/// Why a request was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum Rejected {
+    /// Every flight slot is in use.
+    FlightsFull,
+    /// The waiting queue is full.
+    QueueFull,
+    /// This UAS already has a flight or a waiting request.
+    DuplicateUas,
+    /// The request's submission step lies in the future.
+    SubmittedInFuture,
+    /// No path and the policy does not wait (or the wait ran out).
+    NoPath,
+    /// The search itself refused (segment ids, components, path capacity, budget).
+    Search(SearchError),
+}
+
+/// Why a command other than a request was refused. Nothing changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum CommandError {
+    /// No flight of this UAS.
+    UnknownFlight,
+    /// The flight has arrived or was cancelled.
+    NotFlying,
+    /// Progress went backwards.
+    Backwards {
+        /// Segments completed so far.
+        completed: u16,
+    },
+    /// Progress beyond the end of the path.
+    BeyondPath {
+        /// Path length.
+        len: u16,
+    },
+    /// A segment id outside the graph.
+    NotASegment(u32),
+    /// Time went backwards.
+    TimeWentBackwards {
+        /// The supervisor's step.
+        now: Tick,
+    },
+    /// The graph given is not the one attached.
+    WrongGraph,
+}
+
+/// Capacity problems found when attaching a graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum CapacityError {
+    /// More segments than `SEGS`.
+    Segments {
+        /// In the graph.
+        graph: u32,
+        /// Capacity.
+        capacity: usize,
+    },
+    /// `FLIGHTS` above [`MAX_FLIGHTS`].
+    Flights,
+    /// A setting out of range (`n_t == 0`, `alpha < 1` or not finite).
+    Config,
+}
+
+/// A flight.
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Flight<const PATH: usize> {
+    /// The request it serves.
+    pub request: Request,
+    /// Its allocated path, start and goal included.
+    pub path: Vec<Seg, PATH>,
+    /// Segments completed (reported progress).
+    pub completed: u16,
+    /// Segments already released (`<= completed`).
+    pub released: u16,
+    /// Step of allocation.
+    pub t_alloc: Tick,
+    /// Rule 1.
+    pub t_max: Tick,
+    /// `t_alloc + t_max` (Eq. 3).
+    pub t_check: Tick,
+    /// Arrived (all segments completed) or cancelled.
+    pub done: bool,
+    /// Still flying at or after its T_check.
+    pub overdue: bool,
+}
+
+/// What the supervisor tells the world outside replies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Event {
+    /// A waiting request got its path.
+    Allocated {
+        /// The UAS.
+        uas: UasId,
+        /// Step of allocation.
+        t_alloc: Tick,
+        /// Rule 1.
+        t_max: Tick,
+        /// Eq. 3.
+        t_check: Tick,
+    },
+    /// A waiting request gave up.
+    Rejected {
+        /// The UAS.
+        uas: UasId,
+        /// Why.
+        reason: Rejected,
+    },
+    /// Completed segments of a flight left W-bar.
+    Released {
+        /// The UAS.
+        uas: UasId,
+        /// How many.
+        segments: u16,
+    },
+    /// A flight is still flying at or after its T_check.
+    Overdue {
+        /// The UAS.
+        uas: UasId,
+        /// Its T_check.
+        t_check: Tick,
+    },
+    /// A closed segment lies on the remaining path of a flight.
+    PathBlocked {
+        /// The UAS.
+        uas: UasId,
+        /// The first closed segment ahead.
+        segment: Seg,
+    },
+}
+
+/// Where events go. A full outbox hands the event back; the supervisor counts it as lost in
+/// its [`StepReport`] rather than dropping it silently.
+pub trait Outbox {
+    /// Queues an event.
+    fn push(&mut self, e: Event) -> Result<(), Event>;
+}
+
+impl<const N: usize> Outbox for Vec<Event, N> {
+    fn push(&mut self, e: Event) -> Result<(), Event> {
+        Vec::push(self, e)
+    }
+}
+
+/// The reply to a request.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum RequestReply {
+    /// A path was reserved.
+    Allocated {
+        /// Rule 1.
+        t_max: Tick,
+        /// Eq. 3.
+        t_check: Tick,
+        /// Segments on the path.
+        len: u16,
+    },
+    /// No path now; waiting in the queue.
+    Queued,
+    /// Refused.
+    Rejected(Rejected),
+}
+
+/// What one call to [`Supervisor::step`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StepReport {
+    /// Whether this step was a release step.
+    pub released: bool,
+    /// Segments returned to W.
+    pub segments_released: u32,
+    /// Waiting requests served.
+    pub served: u32,
+    /// Events the outbox could not take.
+    pub lost_events: u32,
+}
+
+/// What closing or reopening did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AreaReport {
+    /// Segments whose state changed.
+    pub changed: u32,
+    /// Events the outbox could not take.
+    pub lost_events: u32,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Waiting {
+    request: Request,
+    seq: u32,
+}
+
+/// The supervisor, with its capacities in the type: `SEGS` segments, `FLIGHTS` flights (at
+/// most [`MAX_FLIGHTS`]), `PATH` segments per path, `QUEUE` waiting requests.
+#[derive(Clone)]
+pub struct Supervisor<
+    const SEGS: usize,
+    const FLIGHTS: usize,
+    const PATH: usize,
+    const QUEUE: usize,
+> {
+    cfg: Config,
+    k: Tick,
+    graph_crc: Option<u32>,
+    owner: [u8; SEGS],
+    flights: [Option<Flight<PATH>>; FLIGHTS],
+    queue: Vec<Waiting, QUEUE>,
+    arrivals: u32,
+    scratch: SearchScratch<SEGS>,
+}
+
+impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: usize>
+    Supervisor<SEGS, FLIGHTS, PATH, QUEUE>
+{
+    /// RAM taken by this configuration, bytes.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    const NO_FLIGHT: Option<Flight<PATH>> = None;
+
+    /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
+    /// Call [`Supervisor::attach`] before use.
+    pub const fn new(cfg: Config) -> Self {
+        Self {
+            cfg,
+            k: 0,
+            graph_crc: None,
+            owner: [0; SEGS],
+            flights: [Self::NO_FLIGHT; FLIGHTS],
+            queue: Vec::new(),
+            arrivals: 0,
+            scratch: SearchScratch::new(),
+        }
+    }
+
+    /// Checks that the graph fits the capacities and the settings are sane, and resets the
+    /// state to Algorithm 1's initial conditions (k = 0, W-bar empty, W = V, T_check empty).
+    pub fn attach(&mut self, g: &GraphView<'_>) -> Result<(), CapacityError> {
+        if g.segment_count() as usize > SEGS || g.segment_count() > u32::from(u16::MAX) {
+            return Err(CapacityError::Segments {
+                graph: g.segment_count(),
+                capacity: SEGS,
+            });
+        }
+        if FLIGHTS > MAX_FLIGHTS {
+            return Err(CapacityError::Flights);
+        }
+        if self.cfg.n_t == 0 || !(self.cfg.alpha >= 1.0 && self.cfg.alpha.is_finite()) {
+            return Err(CapacityError::Config);
+        }
+        self.k = 0;
+        self.owner = [0; SEGS];
+        self.flights = [Self::NO_FLIGHT; FLIGHTS];
+        self.queue.clear();
+        self.arrivals = 0;
+        self.graph_crc = Some(g.header().crc);
+        Ok(())
+    }
+
+    fn check_graph(&self, g: &GraphView<'_>) -> Result<(), CommandError> {
+        if self.graph_crc == Some(g.header().crc) {
+            Ok(())
+        } else {
+            Err(CommandError::WrongGraph)
+        }
+    }
+
+    /// The current step.
+    pub fn now(&self) -> Tick {
+        self.k
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The flights in the airspace (or arrived and not yet fully released).
+    pub fn flights(&self) -> impl Iterator<Item = &Flight<PATH>> {
+        self.flights.iter().flatten()
+    }
+
+    /// The flight of a UAS.
+    pub fn flight(&self, uas: UasId) -> Option<&Flight<PATH>> {
+        self.flights().find(|f| f.request.uas == uas)
+    }
+
+    /// Requests waiting for a path, in the order they will be retried.
+    pub fn waiting(&self) -> impl Iterator<Item = &Request> {
+        self.queue.iter().map(|w| &w.request)
+    }
+
+    /// The flight holding a segment, if any (W-bar).
+    pub fn owner_of(&self, s: Seg) -> Option<UasId> {
+        let o = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
+        if o == 0 {
+            return None;
+        }
+        self.flights
+            .get(usize::from(o - 1))
+            .and_then(|f| f.as_ref())
+            .map(|f| f.request.uas)
+    }
+
+    /// Whether a segment is closed (removed from V).
+    pub fn is_closed(&self, s: Seg) -> bool {
+        self.owner
+            .get(usize::from(s))
+            .is_some_and(|o| o & CLOSED_BIT != 0)
+    }
+
+    /// Whether a segment is accessible (in W): neither held nor closed.
+    pub fn is_accessible(&self, s: Seg) -> bool {
+        self.owner.get(usize::from(s)) == Some(&0)
+    }
+
+    /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
+    pub fn is_release_step(&self, k: Tick) -> bool {
+        k % self.cfg.n_t == 0 || self.flights().any(|f| f.t_check == k)
+    }
+
+    fn slot_of(&self, uas: UasId) -> Option<usize> {
+        self.flights
+            .iter()
+            .position(|f| f.as_ref().is_some_and(|f| f.request.uas == uas))
+    }
+
+    /// A request arrives (at the current step). Tried at once; see the module docs.
+    pub fn submit(
+        &mut self,
+        g: &GraphView<'_>,
+        req: Request,
+    ) -> Result<RequestReply, CommandError> {
+        self.check_graph(g)?;
+        if req.submitted > self.k {
+            return Ok(RequestReply::Rejected(Rejected::SubmittedInFuture));
+        }
+        if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
+            return Ok(RequestReply::Rejected(Rejected::DuplicateUas));
+        }
+        match self.try_allocate(g, req) {
+            Ok((t_max, t_check, len)) => Ok(RequestReply::Allocated {
+                t_max,
+                t_check,
+                len,
+            }),
+            Err(r @ (Rejected::NoPath | Rejected::FlightsFull)) => match self.cfg.no_path {
+                NoPathPolicy::RejectNow => Ok(RequestReply::Rejected(r)),
+                NoPathPolicy::Wait { .. } => {
+                    let w = Waiting {
+                        request: req,
+                        seq: self.arrivals,
+                    };
+                    // Sorted by (submission step, arrival): insert after every earlier one.
+                    let at = self
+                        .queue
+                        .iter()
+                        .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
+                        .unwrap_or(self.queue.len());
+                    if self.queue.insert(at, w).is_err() {
+                        return Ok(RequestReply::Rejected(Rejected::QueueFull));
+                    }
+                    self.arrivals = self.arrivals.wrapping_add(1);
+                    Ok(RequestReply::Queued)
+                }
+            },
+            Err(r) => Ok(RequestReply::Rejected(r)),
+        }
+    }
+
+    /// A* and reservation; on any error nothing changed.
+    fn try_allocate(
+        &mut self,
+        g: &GraphView<'_>,
+        req: Request,
+    ) -> Result<(Tick, Tick, u16), Rejected> {
+        let slot = self
+            .flights
+            .iter()
+            .position(Option::is_none)
+            .ok_or(Rejected::FlightsFull)?;
+        let mut path: Vec<Seg, PATH> = Vec::new();
+        let owner = &self.owner;
+        let accessible = |s: Seg| owner.get(usize::from(s)) == Some(&0);
+        match self.scratch.search(
+            g,
+            req.start,
+            req.goal,
+            accessible,
+            self.cfg.search_budget,
+            &mut path,
+        ) {
+            Ok(_) => {}
+            Err(SearchError::NoPath) => return Err(Rejected::NoPath),
+            // A held start or goal may free up later: treat like no path now.
+            Err(SearchError::Inaccessible(End::Start | End::Goal)) if !self.closed_end(req) => {
+                return Err(Rejected::NoPath)
+            }
+            Err(e) => return Err(Rejected::Search(e)),
+        }
+        let len = path.len() as u16;
+        let t_max = libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick;
+        let t_check = self.k.saturating_add(t_max);
+        for &s in &path {
+            if let Some(o) = self.owner.get_mut(usize::from(s)) {
+                *o = slot as u8 + 1;
+            }
+        }
+        if let Some(f) = self.flights.get_mut(slot) {
+            *f = Some(Flight {
+                request: req,
+                path,
+                completed: 0,
+                released: 0,
+                t_alloc: self.k,
+                t_max,
+                t_check,
+                done: false,
+                overdue: false,
+            });
+        }
+        Ok((t_max, t_check, len))
+    }
+
+    fn closed_end(&self, req: Request) -> bool {
+        let closed = |s: u32| u16::try_from(s).is_ok_and(|s| self.is_closed(s));
+        closed(req.start) || closed(req.goal)
+    }
+
+    /// A flight reports the number of its path segments completed.
+    pub fn progress(&mut self, uas: UasId, completed: u16) -> Result<(), CommandError> {
+        let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
+        let f = self
+            .flights
+            .get_mut(slot)
+            .and_then(Option::as_mut)
+            .ok_or(CommandError::UnknownFlight)?;
+        if f.done {
+            return Err(CommandError::NotFlying);
+        }
+        let len = f.path.len() as u16;
+        if completed < f.completed {
+            return Err(CommandError::Backwards {
+                completed: f.completed,
+            });
+        }
+        if completed > len {
+            return Err(CommandError::BeyondPath { len });
+        }
+        f.completed = completed;
+        Ok(())
+    }
+
+    /// A flight reached its goal: every segment counts as completed and leaves W-bar at the
+    /// next release.
+    pub fn arrived(&mut self, uas: UasId) -> Result<(), CommandError> {
+        let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
+        let f = self
+            .flights
+            .get_mut(slot)
+            .and_then(Option::as_mut)
+            .ok_or(CommandError::UnknownFlight)?;
+        if f.done {
+            return Err(CommandError::NotFlying);
+        }
+        f.completed = f.path.len() as u16;
+        f.done = true;
+        Ok(())
+    }
+
+    /// A flight or a waiting request is withdrawn: its segments return to W at once.
+    pub fn cancel(&mut self, uas: UasId) -> Result<(), CommandError> {
+        if let Some(i) = self.queue.iter().position(|w| w.request.uas == uas) {
+            self.queue.remove(i);
+            return Ok(());
+        }
+        let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
+        self.free_slot(slot);
+        Ok(())
+    }
+
+    fn free_slot(&mut self, slot: usize) {
+        let tag = slot as u8 + 1;
+        if let Some(Some(f)) = self.flights.get(slot) {
+            for &s in &f.path {
+                if let Some(o) = self.owner.get_mut(usize::from(s)) {
+                    if *o & OWNER_MASK == tag {
+                        *o &= CLOSED_BIT;
+                    }
+                }
+            }
+        }
+        if let Some(f) = self.flights.get_mut(slot) {
+            *f = None;
+        }
+    }
+
+    /// Closes segments (an anomaly): they leave V until reopened. Every flight whose remaining
+    /// path crosses one gets a [`Event::PathBlocked`].
+    pub fn close(
+        &mut self,
+        segments: impl IntoIterator<Item = u32> + Clone,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.set_closed(segments, true, out)
+    }
+
+    /// Reopens segments.
+    pub fn reopen(
+        &mut self,
+        segments: impl IntoIterator<Item = u32> + Clone,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.set_closed(segments, false, out)
+    }
+
+    fn set_closed(
+        &mut self,
+        segments: impl IntoIterator<Item = u32> + Clone,
+        close: bool,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        // Validate every id first so a bad one changes nothing.
+        for s in segments.clone() {
+            if s as usize >= SEGS || self.graph_crc.is_none() {
+                return Err(CommandError::NotASegment(s));
+            }
+        }
+        let mut changed = 0;
+        for s in segments {
+            if let Some(o) = self.owner.get_mut(s as usize) {
+                let was = *o & CLOSED_BIT != 0;
+                if was != close {
+                    changed += 1;
+                }
+                if close {
+                    *o |= CLOSED_BIT;
+                } else {
+                    *o &= OWNER_MASK;
+                }
+            }
+        }
+        let mut lost_events = 0;
+        if close {
+            for f in self.flights.iter().flatten().filter(|f| !f.done) {
+                let ahead = f.path.get(usize::from(f.completed)..).unwrap_or(&[]);
+                if let Some(&segment) = ahead.iter().find(|&&s| self.is_closed(s)) {
+                    let e = Event::PathBlocked {
+                        uas: f.request.uas,
+                        segment,
+                    };
+                    lost_events += u32::from(out.push(e).is_err());
+                }
+            }
+        }
+        Ok(AreaReport {
+            changed,
+            lost_events,
+        })
+    }
+
+    /// Closes every segment whose centre lies in the box `[min, max]` (metres).
+    pub fn close_box(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.check_graph(g)?;
+        let inside = move |s: &u32| {
+            g.center(*s).is_some_and(|c| {
+                (0..3).all(|i| {
+                    c.get(i)
+                        .zip(min.get(i))
+                        .zip(max.get(i))
+                        .is_some_and(|((c, lo), hi)| lo <= c && c <= hi)
+                })
+            })
+        };
+        self.close((0..g.segment_count()).filter(inside), out)
+    }
+
+    /// Advances to step `k` and runs Algorithm 1 for it: release (Rule 2) if `k` is a release
+    /// step, overdue alerts, then the waiting requests in order.
+    pub fn step(
+        &mut self,
+        g: &GraphView<'_>,
+        k: Tick,
+        out: &mut impl Outbox,
+    ) -> Result<StepReport, CommandError> {
+        self.check_graph(g)?;
+        if k < self.k {
+            return Err(CommandError::TimeWentBackwards { now: self.k });
+        }
+        self.k = k;
+        let mut report = StepReport::default();
+        if !self.is_release_step(k) {
+            return Ok(report);
+        }
+        report.released = true;
+        let emit = |out: &mut dyn Outbox, e: Event| u32::from(out.push(e).is_err());
+        let mut lost = 0;
+        for slot in 0..FLIGHTS {
+            let tag = slot as u8 + 1;
+            let Some(Some(f)) = self.flights.get_mut(slot) else {
+                continue;
+            };
+            let (from, to) = (usize::from(f.released), usize::from(f.completed));
+            let mut freed = 0u16;
+            for &s in f.path.get(from..to).unwrap_or(&[]) {
+                if let Some(o) = self.owner.get_mut(usize::from(s)) {
+                    if *o & OWNER_MASK == tag {
+                        *o &= CLOSED_BIT;
+                        freed += 1;
+                    }
+                }
+            }
+            f.released = f.completed;
+            if freed > 0 {
+                report.segments_released += u32::from(freed);
+                lost += emit(
+                    out,
+                    Event::Released {
+                        uas: f.request.uas,
+                        segments: freed,
+                    },
+                );
+            }
+            if !f.done && k >= f.t_check {
+                f.overdue = true;
+                lost += emit(
+                    out,
+                    Event::Overdue {
+                        uas: f.request.uas,
+                        t_check: f.t_check,
+                    },
+                );
+            }
+            // A finished flight keeps its slot until its T_check, which stays a release step.
+            let finished = f.done && usize::from(f.released) == f.path.len() && k >= f.t_check;
+            if finished {
+                if let Some(slot) = self.flights.get_mut(slot) {
+                    *slot = None;
+                }
+            }
+        }
+        // Waiting requests, in submission order.
+        let mut i = 0;
+        while let Some(w) = self.queue.get(i).copied() {
+            match self.try_allocate(g, w.request) {
+                Ok((t_max, t_check, _)) => {
+                    self.queue.remove(i);
+                    report.served += 1;
+                    lost += emit(
+                        out,
+                        Event::Allocated {
+                            uas: w.request.uas,
+                            t_alloc: k,
+                            t_max,
+                            t_check,
+                        },
+                    );
+                }
+                Err(r) => {
+                    let max_wait = match self.cfg.no_path {
+                        NoPathPolicy::Wait { max_wait } => max_wait,
+                        NoPathPolicy::RejectNow => 0,
+                    };
+                    let expired = k.saturating_sub(w.request.submitted) >= max_wait;
+                    let hopeless = !matches!(r, Rejected::NoPath | Rejected::FlightsFull);
+                    if expired || hopeless {
+                        self.queue.remove(i);
+                        let reason = if hopeless { r } else { Rejected::NoPath };
+                        lost += emit(
+                            out,
+                            Event::Rejected {
+                                uas: w.request.uas,
+                                reason,
+                            },
+                        );
+                    } else {
+                        i += 1;
+                    }
+                }
+            }
+        }
+        report.lost_events = lost;
+        Ok(report)
+    }
+}
+
+#[cfg(test)]
+#[allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
+mod tests {
+    use super::*;
+    use crate::astar::tests::random_graph;
+    use proptest::prelude::*;
+    extern crate std;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    type Sup = Supervisor<64, 4, 32, 4>;
+    type Events = Vec<Event, 64>;
+
+    /// Two parallel one-way lines 0->1->2->3 and 4->5->6->7 joined at both ends (3->4, 7->0).
+    fn ring() -> StdVec<u8> {
+        let c: StdVec<[f32; 2]> = (0..8)
+            .map(|i| [10.0 * (i % 4) as f32, 10.0 * (i / 4) as f32])
+            .collect();
+        random_graph(
+            8,
+            &[
+                (0, 1),
+                (1, 2),
+                (2, 3),
+                (3, 4),
+                (4, 5),
+                (5, 6),
+                (6, 7),
+                (7, 0),
+            ],
+            &c,
+        )
+    }
+
+    fn req(uas: u32, start: u32, goal: u32, submitted: Tick) -> Request {
+        Request {
+            uas,
+            start,
+            goal,
+            submitted,
+        }
+    }
+
+    #[test]
+    fn allocate_release_and_retry() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 10,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = Events::new();
+        s.step(&g, 1, &mut ev).unwrap();
+        assert_eq!(
+            s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 4,
+                t_check: 5,
+                len: 4
+            }
+        );
+        for seg in 0..4 {
+            assert_eq!(s.owner_of(seg), Some(1));
+        }
+        // Segment 2 is held: a second flight through it must wait.
+        assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+        s.progress(1, 3).unwrap();
+        assert_eq!(
+            s.progress(1, 2),
+            Err(CommandError::Backwards { completed: 3 })
+        );
+        s.progress(1, 4).unwrap();
+        assert_eq!(s.progress(1, 5), Err(CommandError::BeyondPath { len: 4 }));
+        assert_eq!(s.progress(9, 1), Err(CommandError::UnknownFlight));
+        // Step 4 is no release step: nothing moves.
+        let r = s.step(&g, 4, &mut ev).unwrap();
+        assert!(!r.released);
+        assert_eq!(s.owner_of(2), Some(1));
+        // Step 5 is UAS 1's T_check: its 4 completed segments are released, it has not
+        // reported arrival so it is overdue, and the waiting UAS 2 is served.
+        let r = s.step(&g, 5, &mut ev).unwrap();
+        assert!(r.released);
+        assert_eq!(r.segments_released, 4);
+        assert_eq!(r.served, 1);
+        assert!(ev.contains(&Event::Overdue { uas: 1, t_check: 5 }));
+        assert!(ev.contains(&Event::Allocated {
+            uas: 2,
+            t_alloc: 5,
+            t_max: 3,
+            t_check: 8
+        }));
+        assert_eq!(s.flight(2).unwrap().path.as_slice(), &[2, 3, 4]);
+        s.progress(2, 1).unwrap();
+        s.arrived(1).unwrap();
+        assert_eq!(s.arrived(1), Err(CommandError::NotFlying));
+        assert_eq!(s.progress(1, 4), Err(CommandError::NotFlying));
+        ev.clear();
+        s.step(&g, 8, &mut ev).unwrap();
+        assert!(s.flight(1).is_none(), "finished and released flights leave");
+        assert_eq!(
+            s.owner_of(2),
+            None,
+            "completed segment of UAS 2 released at its T_check"
+        );
+        assert_eq!(s.owner_of(3), Some(2), "the rest stays reserved");
+        assert!(ev.contains(&Event::Overdue { uas: 2, t_check: 8 }));
+    }
+
+    #[test]
+    fn close_reopen_and_blocked_paths() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config::DEFAULT));
+        s.attach(&g).unwrap();
+        let mut ev = Events::new();
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        let r = s.close([2u32, 6], &mut ev).unwrap();
+        assert_eq!(r.changed, 2);
+        assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 1, segment: 2 }]);
+        assert!(s.is_closed(2) && s.owner_of(2) == Some(1));
+        assert_eq!(
+            s.close([99u32], &mut ev),
+            Err(CommandError::NotASegment(99))
+        );
+        assert!(!s.is_closed(99 % 8), "a bad id changes nothing");
+        // 4 -> 7 needs 6, closed: a closed end is final, a closed middle is no path.
+        assert_eq!(
+            s.submit(&g, req(2, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::Search(SearchError::Inaccessible(End::Start)))
+        );
+        assert_eq!(s.submit(&g, req(3, 4, 7, 0)).unwrap(), RequestReply::Queued);
+        s.reopen([6u32], &mut ev).unwrap();
+        s.cancel(1).unwrap();
+        assert_eq!(s.owner_of(0), None);
+        let r = s.step(&g, 50, &mut ev).unwrap();
+        assert_eq!(r.served, 1);
+        assert_eq!(s.flight(3).unwrap().path.as_slice(), &[4, 5, 6, 7]);
+    }
+
+    #[test]
+    fn capacity_errors_change_nothing() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Supervisor::<64, 2, 32, 1>::new(Config::DEFAULT));
+        s.attach(&g).unwrap();
+        s.submit(&g, req(1, 0, 1, 0)).unwrap();
+        s.submit(&g, req(2, 4, 5, 0)).unwrap();
+        // Flights full: queued (it may get a slot later); then the queue is full.
+        assert_eq!(s.submit(&g, req(3, 2, 3, 0)).unwrap(), RequestReply::Queued);
+        let before = s.clone();
+        assert_eq!(
+            s.submit(&g, req(4, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::QueueFull)
+        );
+        assert_eq!(
+            s.submit(&g, req(1, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::DuplicateUas)
+        );
+        assert_eq!(
+            s.submit(&g, req(5, 6, 7, 3)).unwrap(),
+            RequestReply::Rejected(Rejected::SubmittedInFuture)
+        );
+        assert!(s.owner == before.owner && s.flights == before.flights && s.queue == before.queue);
+        // A path longer than PATH is refused with its length.
+        let mut small = Box::new(Supervisor::<64, 2, 3, 1>::new(Config::DEFAULT));
+        small.attach(&g).unwrap();
+        assert_eq!(
+            small.submit(&g, req(1, 0, 5, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::Search(SearchError::PathTooLong {
+                needed: 6,
+                capacity: 3
+            }))
+        );
+        assert!((0..8).all(|x| small.is_accessible(x)));
+        let mut tiny = Box::new(Supervisor::<4, 2, 3, 1>::new(Config::DEFAULT));
+        assert_eq!(
+            tiny.attach(&g),
+            Err(CapacityError::Segments {
+                graph: 8,
+                capacity: 4
+            })
+        );
+    }
+
+    #[test]
+    fn sizes_are_pinned() {
+        // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256.
+        type Big = Supervisor<16_384, 64, 256, 64>;
+        const { assert!(Big::BYTES <= 256 * 1024) };
+        // Pinned (on a 64-bit host) so growth is noticed; update the README's memory table
+        // with them.
+        std::println!(
+            "Big {} scratch {} flight {}",
+            Big::BYTES,
+            SearchScratch::<16_384>::BYTES,
+            core::mem::size_of::<Flight<256>>()
+        );
+        assert_eq!(Big::BYTES, 250_176);
+    }
+
+    #[derive(Clone, Debug)]
+    enum Op {
+        Submit { uas: u8, start: u8, goal: u8 },
+        Progress { uas: u8, by: u8 },
+        Arrive { uas: u8 },
+        Cancel { uas: u8 },
+        Close { seg: u8 },
+        Reopen { seg: u8 },
+        Advance { steps: u8 },
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            4 => (any::<u8>(), any::<u8>(), any::<u8>()).prop_map(|(uas, start, goal)| Op::Submit { uas: uas % 12, start, goal }),
+            4 => (any::<u8>(), 0u8..4).prop_map(|(uas, by)| Op::Progress { uas: uas % 12, by }),
+            1 => any::<u8>().prop_map(|uas| Op::Arrive { uas: uas % 12 }),
+            1 => any::<u8>().prop_map(|uas| Op::Cancel { uas: uas % 12 }),
+            1 => any::<u8>().prop_map(|seg| Op::Close { seg }),
+            1 => any::<u8>().prop_map(|seg| Op::Reopen { seg }),
+            4 => (1u8..8).prop_map(|steps| Op::Advance { steps }),
+        ]
+    }
+
+    /// The invariants of the issue, checked after every operation.
+    fn check(s: &Supervisor<40, 6, 40, 4>, g: &GraphView<'_>) -> Result<(), TestCaseError> {
+        // No segment is owned by two flights; every held segment belongs to a flight's
+        // unreleased part of its path, and vice versa.
+        let mut held = [None::<u32>; 40];
+        for f in s.flights() {
+            prop_assert_eq!(f.t_check, f.t_alloc + f.t_max);
+            prop_assert!(f.released <= f.completed && usize::from(f.completed) <= f.path.len());
+            for w in f.path.windows(2) {
+                prop_assert!(
+                    g.successors(u32::from(w[0])).any(|x| x == u32::from(w[1])),
+                    "path leaves the edges"
+                );
+            }
+            prop_assert_eq!(u32::from(f.path[0]), f.request.start);
+            prop_assert_eq!(u32::from(*f.path.last().unwrap()), f.request.goal);
+            for &seg in &f.path[usize::from(f.released)..] {
+                prop_assert!(
+                    held[usize::from(seg)].is_none(),
+                    "segment {} held twice",
+                    seg
+                );
+                held[usize::from(seg)] = Some(f.request.uas);
+            }
+        }
+        for seg in 0..g.segment_count() as u16 {
+            prop_assert_eq!(s.owner_of(seg), held[usize::from(seg)]);
+        }
+        // Waiting requests stay in submission order.
+        let w: StdVec<_> = s.waiting().map(|r| r.submitted).collect();
+        prop_assert!(w.windows(2).all(|p| p[0] <= p[1]));
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        #[test]
+        fn random_traffic_keeps_the_invariants(
+            n in 4usize..40,
+            edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 10..200),
+            ops in proptest::collection::vec(op(), 1..120),
+        ) {
+            let centres: StdVec<[f32; 2]> = (0..n).map(|i| [(i * 37 % 100) as f32, (i * 53 % 100) as f32]).collect();
+            let bytes = random_graph(n, &edges, &centres);
+            let g = GraphView::from_bytes(&bytes).unwrap();
+            let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, ..Config::DEFAULT }));
+            s.attach(&g).unwrap();
+            let mut k = 0;
+            for op in ops {
+                let mut ev = Vec::<Event, 64>::new();
+                let before = s.clone();
+                match op {
+                    Op::Submit { uas, start, goal } => {
+                        let r = req(u32::from(uas), u32::from(start) % n as u32, u32::from(goal) % n as u32, k);
+                        let accessible_before: StdVec<bool> = (0..n as u16).map(|x| before.is_accessible(x)).collect();
+                        match s.submit(&g, r).unwrap() {
+                            RequestReply::Allocated { len, t_max, t_check } => {
+                                let f = s.flight(r.uas).unwrap();
+                                prop_assert_eq!(usize::from(len), f.path.len());
+                                prop_assert_eq!(t_check, k + t_max);
+                                // Allocated through segments that were accessible.
+                                prop_assert!(f.path.iter().all(|&x| accessible_before[usize::from(x)]));
+                            }
+                            RequestReply::Queued | RequestReply::Rejected(_) => {
+                                prop_assert!(s.owner == before.owner && s.flights == before.flights);
+                            }
+                        }
+                    }
+                    Op::Progress { uas, by } => {
+                        let done = s.flight(u32::from(uas)).map_or(0, |f| f.completed);
+                        if s.progress(u32::from(uas), done.saturating_add(u16::from(by))).is_err() {
+                            prop_assert!(s.owner == before.owner && s.flights == before.flights);
+                        }
+                    }
+                    Op::Arrive { uas } => { let _ = s.arrived(u32::from(uas)); }
+                    Op::Cancel { uas } => { let _ = s.cancel(u32::from(uas)); }
+                    Op::Close { seg } => { let _ = s.close([u32::from(seg) % n as u32], &mut ev); }
+                    Op::Reopen { seg } => { let _ = s.reopen([u32::from(seg) % n as u32], &mut ev); }
+                    Op::Advance { steps } => {
+                        for _ in 0..steps {
+                            k += 1;
+                            let was_release = before.is_release_step(k) || s.is_release_step(k);
+                            let snapshot = s.clone();
+                            let r = s.step(&g, k, &mut ev).unwrap();
+                            prop_assert_eq!(r.released, was_release);
+                            if !r.released {
+                                prop_assert!(s.owner == snapshot.owner);
+                            }
+                            // Only completed segments are released.
+                            for f in snapshot.flights() {
+                                for &seg in &f.path[usize::from(f.completed)..] {
+                                    if let Some(now) = s.flight(f.request.uas) {
+                                        prop_assert_eq!(s.owner_of(seg), Some(now.request.uas));
+                                    }
+                                }
+                            }
+                            ev.clear();
+                        }
+                    }
+                }
+                check(&s, &g)?;
+            }
+        }
+    }
+}
