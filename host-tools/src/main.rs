@@ -81,6 +81,20 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// The firmware's bounded A* against the `pathfinding` crate's astar on one graph.
+    Astar {
+        /// The graph file.
+        graph: PathBuf,
+        /// Number of random reachable start/goal pairs.
+        #[arg(long, default_value_t = 1000)]
+        queries: usize,
+        /// RNG seed for the pairs.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Laplace solver on random floors with 15% keep-out.
     Laplace {
         /// Grid side, cells.
@@ -149,6 +163,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )?;
             if out.is_none() {
                 print!("{text}");
+            }
+        }
+        Command::Bench {
+            what:
+                Bench::Astar {
+                    graph,
+                    queries,
+                    seed,
+                    json,
+                },
+        } => {
+            let b = cmd::bench::astar(&graph, queries, seed)?;
+            if json {
+                println!("{}", serde_json::to_string(&b)?);
+            } else {
+                println!(
+                    "astar on {} segments, {} queries: ours {:.1} us median, pathfinding {:.1} us median, ratio {:.2}, costs match: {}",
+                    b.segments, b.queries, b.ours_median_us, b.pathfinding_median_us, b.ratio, b.costs_match
+                );
             }
         }
         Command::Bench {

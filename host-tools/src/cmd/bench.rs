@@ -122,3 +122,91 @@ pub fn laplace(
     }
     Ok(out)
 }
+
+/// Figures of `bench astar`.
+#[derive(Debug, Serialize)]
+pub struct AstarBench {
+    /// Queries run.
+    pub queries: usize,
+    /// Segments in the graph.
+    pub segments: u32,
+    /// Median time of the firmware's A*, microseconds.
+    pub ours_median_us: f64,
+    /// Median time of `pathfinding::directed::astar::astar`, microseconds.
+    pub pathfinding_median_us: f64,
+    /// `pathfinding_median_us / ours_median_us`.
+    pub ratio: f64,
+    /// Every query found the same cost (within 1e-4 relative) with both.
+    pub costs_match: bool,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// Random reachable start/goal pairs (seeded), each solved by the firmware's bounded A* and by
+/// the `pathfinding` crate's `astar` on the same graph with the same costs and heuristic.
+pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBench> {
+    use ordered_float::OrderedFloat;
+    use rand::{Rng, SeedableRng};
+    use skyroad_firmware::astar::{SearchScratch, Seg};
+    use skyroad_shared::GraphView;
+
+    let bytes = super::inspect::load(graph)?;
+    let g =
+        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", graph.display()))?;
+    let n = g.segment_count();
+    if n < 2 || n > u32::from(u16::MAX) {
+        bail!(
+            "{}: bench astar needs 2..=65535 segments, the graph has {n}",
+            graph.display()
+        );
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let pairs: Vec<(u32, u32)> =
+        std::iter::repeat_with(|| (rng.random_range(0..n), rng.random_range(0..n)))
+            .filter(|&(s, t)| s != t && g.component(s) == g.component(t))
+            .take(queries)
+            .collect();
+    let centre = |s: u32| g.center(s).unwrap_or([0.0; 3]);
+    let d = |a: [f32; 3], b: [f32; 3]| {
+        let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+        (x * x + y * y + z * z).sqrt()
+    };
+    let mut scratch: Box<SearchScratch<65_535>> = Box::new(SearchScratch::new());
+    let mut path: heapless::Vec<Seg, 4096> = heapless::Vec::new();
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    let mut costs_match = true;
+    for &(s, t) in &pairs {
+        let t0 = Instant::now();
+        let a = scratch.search(&g, s, t, |_| true, u32::MAX, &mut path);
+        ours.push(t0.elapsed().as_secs_f64() * 1e6);
+        let goal = centre(t);
+        let t0 = Instant::now();
+        let b = pathfinding::directed::astar::astar(
+            &s,
+            |&x| {
+                let cx = centre(x);
+                g.successors(x)
+                    .map(move |y| (y, OrderedFloat(d(cx, centre(y)))))
+            },
+            |&x| OrderedFloat(d(centre(x), goal)),
+            |&x| x == t,
+        );
+        theirs.push(t0.elapsed().as_secs_f64() * 1e6);
+        match (a, b) {
+            (Ok(f), Some((_, c))) => costs_match &= (f.cost - c.0).abs() <= 1e-4 * (1.0 + c.0),
+            _ => costs_match = false,
+        }
+    }
+    let (o, p) = (median(&mut ours), median(&mut theirs));
+    Ok(AstarBench {
+        queries: pairs.len(),
+        segments: n,
+        ours_median_us: o,
+        pathfinding_median_us: p,
+        ratio: p / o,
+        costs_match,
+    })
+}
