@@ -21,3 +21,9 @@ pub use astar::{SearchError, SearchScratch, Seg};
 pub mod supervisor;
 
 pub use supervisor::{Config, Event, Outbox, Request, RequestReply, Supervisor};
+
+/// The reference configuration of the issue: 16 384 segments, 64 flights, paths of up to 256
+/// segments, 64 waiting requests. Checked at compile time, on every target, to fit 256 KiB
+/// with the A* scratch included.
+pub type ReferenceSupervisor = Supervisor<16_384, 64, 256, 64>;
+const _: () = assert!(ReferenceSupervisor::BYTES <= 256 * 1024);

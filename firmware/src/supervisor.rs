@@ -146,6 +146,8 @@ pub enum CommandError {
     },
     /// A segment id outside the graph.
     NotASegment(u32),
+    /// The segment is not on the rest of the flight's path.
+    NotOnPath(u32),
     /// Time went backwards.
     TimeWentBackwards {
         /// The supervisor's step.
@@ -564,6 +566,29 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         Ok(())
     }
 
+    /// A flight reports the segment it is in: every segment before it on the path counts as
+    /// completed. The segment must lie on the path at or after the last reported position.
+    pub fn progress_at(&mut self, uas: UasId, segment: u32) -> Result<(), CommandError> {
+        let f = self.flight(uas).ok_or(CommandError::UnknownFlight)?;
+        if f.done {
+            return Err(CommandError::NotFlying);
+        }
+        let from = usize::from(f.completed);
+        let ahead = f.path.get(from..).unwrap_or(&[]);
+        let Some(i) = ahead.iter().position(|&s| u32::from(s) == segment) else {
+            // On the path but behind: backwards; elsewhere: not on the path.
+            let behind = f.path.iter().take(from).any(|&s| u32::from(s) == segment);
+            return Err(if behind {
+                CommandError::Backwards {
+                    completed: f.completed,
+                }
+            } else {
+                CommandError::NotOnPath(segment)
+            });
+        };
+        self.progress(uas, (from + i) as u16)
+    }
+
     /// A flight reached its goal: every segment counts as completed and leaves W-bar at the
     /// next release.
     pub fn arrived(&mut self, uas: UasId) -> Result<(), CommandError> {
@@ -941,6 +966,21 @@ mod tests {
         );
         assert_eq!(s.submit(&g, req(3, 4, 7, 0)).unwrap(), RequestReply::Queued);
         s.reopen([6u32], &mut ev).unwrap();
+        // Progress by position: in segment 2 means 0 and 1 are done.
+        s.progress_at(1, 2).unwrap();
+        assert_eq!(s.flight(1).unwrap().completed, 2);
+        assert_eq!(
+            s.progress_at(1, 1),
+            Err(CommandError::Backwards { completed: 2 })
+        );
+        assert_eq!(s.progress_at(1, 6), Err(CommandError::NotOnPath(6)));
+        // A box around segments 5 and 6 (centres (10, 10) and (20, 10), z = 10).
+        let r = s
+            .close_box(&g, [5.0, 5.0, 0.0], [25.0, 15.0, 20.0], &mut ev)
+            .unwrap();
+        assert_eq!(r.changed, 2);
+        assert!(s.is_closed(5) && s.is_closed(6) && !s.is_closed(4));
+        s.reopen([5u32, 6], &mut ev).unwrap();
         s.cancel(1).unwrap();
         assert_eq!(s.owner_of(0), None);
         let r = s.step(&g, 50, &mut ev).unwrap();
