@@ -175,6 +175,58 @@ pub enum CapacityError {
     Config,
 }
 
+impl core::fmt::Display for Rejected {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::FlightsFull => write!(f, "every flight slot is in use"),
+            Self::QueueFull => write!(f, "the waiting queue is full"),
+            Self::DuplicateUas => write!(f, "this UAS already has a flight or a waiting request"),
+            Self::SubmittedInFuture => write!(f, "submission step lies in the future"),
+            Self::NoPath => write!(f, "no path through the accessible segments"),
+            Self::Search(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for Rejected {}
+
+impl core::fmt::Display for CommandError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::UnknownFlight => write!(f, "no flight of this UAS"),
+            Self::NotFlying => write!(f, "the flight has arrived or was cancelled"),
+            Self::Backwards { completed } => {
+                write!(
+                    f,
+                    "progress went backwards ({completed} segments already completed)"
+                )
+            }
+            Self::BeyondPath { len } => write!(f, "progress beyond the path of {len} segments"),
+            Self::NotASegment(s) => write!(f, "{s} is not a segment"),
+            Self::NotOnPath(s) => write!(f, "segment {s} is not on the rest of the path"),
+            Self::TimeWentBackwards { now } => write!(f, "time went backwards (now {now})"),
+            Self::WrongGraph => write!(f, "not the graph the supervisor was attached to"),
+        }
+    }
+}
+
+impl core::error::Error for CommandError {}
+
+impl core::fmt::Display for CapacityError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Segments { graph, capacity } => write!(
+                f,
+                "the graph has {graph} segments, the supervisor holds {capacity}; raise SEGS"
+            ),
+            Self::Flights => write!(f, "FLIGHTS exceeds {MAX_FLIGHTS}"),
+            Self::Config => write!(f, "n_t must be >= 1 and alpha a finite number >= 1"),
+        }
+    }
+}
+
+impl core::error::Error for CapacityError {}
+
 /// A flight.
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
