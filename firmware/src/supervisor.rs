@@ -594,17 +594,23 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         closed(req.start) || closed(req.goal)
     }
 
-    /// A flight reports the number of its path segments completed.
-    pub fn progress(&mut self, uas: UasId, completed: u16) -> Result<(), CommandError> {
-        let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
+    /// The flight of `uas`, if it is still flying.
+    fn flying_mut(&mut self, uas: UasId) -> Result<&mut Flight<PATH>, CommandError> {
         let f = self
             .flights
-            .get_mut(slot)
-            .and_then(Option::as_mut)
+            .iter_mut()
+            .flatten()
+            .find(|f| f.request.uas == uas)
             .ok_or(CommandError::UnknownFlight)?;
         if f.done {
             return Err(CommandError::NotFlying);
         }
+        Ok(f)
+    }
+
+    /// A flight reports the number of its path segments completed.
+    pub fn progress(&mut self, uas: UasId, completed: u16) -> Result<(), CommandError> {
+        let f = self.flying_mut(uas)?;
         let len = f.path.len() as u16;
         if completed < f.completed {
             return Err(CommandError::Backwards {
@@ -644,15 +650,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     /// A flight reached its goal: every segment counts as completed and leaves W-bar at the
     /// next release.
     pub fn arrived(&mut self, uas: UasId) -> Result<(), CommandError> {
-        let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
-        let f = self
-            .flights
-            .get_mut(slot)
-            .and_then(Option::as_mut)
-            .ok_or(CommandError::UnknownFlight)?;
-        if f.done {
-            return Err(CommandError::NotFlying);
-        }
+        let f = self.flying_mut(uas)?;
         f.completed = f.path.len() as u16;
         f.done = true;
         Ok(())

@@ -11,6 +11,7 @@
 use geo::{Contains, Distance, Euclidean, Point, Polygon};
 
 use crate::city::{polygon, City};
+use crate::grid::{components, NONE};
 
 /// Cells covered by one footprint, row-major indices.
 fn rasterize(city: &City, footprint: &[[f64; 2]]) -> Vec<u32> {
@@ -96,47 +97,27 @@ impl KeepOut {
                 }
             }
         }
-        let mut zone = vec![0u32; nx * ny];
-        let mut zones = Vec::new();
-        let mut stack = Vec::new();
+        let cls: Vec<u32> = blocked.iter().map(|&b| if b { 0 } else { NONE }).collect();
+        let (comp, labels) = components(&cls, nx, ny);
         let c = city.grid.cell_m;
-        for start in 0..nx * ny {
-            if !blocked[start] || zone[start] != 0 {
-                continue;
+        let mut acc = vec![(0usize, 0.0f64, 0.0f64); labels.len()];
+        let mut zone = vec![0u32; nx * ny];
+        for (i, &k) in comp.iter().enumerate() {
+            if k != NONE {
+                zone[i] = k + 1;
+                let a = &mut acc[k as usize];
+                a.0 += 1;
+                a.1 += ((i % nx) as f64 + 0.5) * c;
+                a.2 += ((i / nx) as f64 + 0.5) * c;
             }
-            let id = zones.len() as u32 + 1;
-            zone[start] = id;
-            stack.push(start);
-            let (mut count, mut sx, mut sy) = (0usize, 0.0f64, 0.0f64);
-            while let Some(i) = stack.pop() {
-                let (ix, iy) = (i % nx, i / nx);
-                count += 1;
-                sx += (ix as f64 + 0.5) * c;
-                sy += (iy as f64 + 0.5) * c;
-                let mut visit = |j: usize| {
-                    if blocked[j] && zone[j] == 0 {
-                        zone[j] = id;
-                        stack.push(j);
-                    }
-                };
-                if ix > 0 {
-                    visit(i - 1);
-                }
-                if ix + 1 < nx {
-                    visit(i + 1);
-                }
-                if iy > 0 {
-                    visit(i - nx);
-                }
-                if iy + 1 < ny {
-                    visit(i + nx);
-                }
-            }
-            zones.push(Zone {
-                cells: count,
-                centroid: [sx / count as f64, sy / count as f64],
-            });
         }
+        let zones = acc
+            .iter()
+            .map(|&(cells, sx, sy)| Zone {
+                cells,
+                centroid: [sx / cells as f64, sy / cells as f64],
+            })
+            .collect();
         FloorKeepOut { zone, zones }
     }
 }

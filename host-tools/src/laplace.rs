@@ -362,8 +362,28 @@ fn prolong_add(c: &Level, f: &mut Level) {
     }
 }
 
-/// `y = A x` on the padded fine grid (f64); returns `x . y`.
-fn apply_a(nx: usize, ny: usize, mask: &[u8], x: &[f64], y: &mut [f64]) -> f64 {
+/// The two precisions the solver works in: f64 for the outer residual, f32 inside.
+trait Real:
+    Copy + std::ops::Mul<Output = Self> + std::ops::Sub<Output = Self> + From<f32> + From<u8>
+{
+    /// Dot product accumulated in f64.
+    fn dot(a: &[Self], b: &[Self]) -> f64;
+}
+
+impl Real for f64 {
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        dot64(a, b)
+    }
+}
+
+impl Real for f32 {
+    fn dot(a: &[f32], b: &[f32]) -> f64 {
+        dot32(a, b)
+    }
+}
+
+/// `y = A x` on the padded fine grid (fixed cells give 0); returns `x . y`.
+fn apply_a<T: Real>(nx: usize, ny: usize, mask: &[u8], x: &[T], y: &mut [T]) -> f64 {
     let s = padded(nx);
     let mut dot = 0.0;
     for iy in 1..=ny {
@@ -372,36 +392,14 @@ fn apply_a(nx: usize, ny: usize, mask: &[u8], x: &[f64], y: &mut [f64]) -> f64 {
         let (up, cur, down) = (&xs[..s], &xs[s..2 * s], &xs[2 * s..]);
         let m = &mask[row..row + s];
         let ys = &mut y[row..row + s];
-        for ((yi, ax), mi) in ys[1..]
+        for ((yi, ax), &mi) in ys[1..]
             .iter_mut()
             .zip(stencil(up, cur, down, nx))
             .zip(&m[1..])
         {
-            *yi = ax * f64::from(*mi);
+            *yi = ax * T::from(mi);
         }
-        dot += dot64(&ys[1..=nx], &cur[1..=nx]);
-    }
-    dot
-}
-
-/// `y = A x` on the padded fine grid (f32); returns `x . y` accumulated in f64.
-fn apply_a32(nx: usize, ny: usize, mask: &[u8], x: &[f32], y: &mut [f32]) -> f64 {
-    let s = padded(nx);
-    let mut dot = 0.0f64;
-    for iy in 1..=ny {
-        let row = iy * s;
-        let xs = &x[row - s..row + 2 * s];
-        let (up, cur, down) = (&xs[..s], &xs[s..2 * s], &xs[2 * s..]);
-        let m = &mask[row..row + s];
-        let ys = &mut y[row..row + s];
-        for ((yi, ax), mi) in ys[1..]
-            .iter_mut()
-            .zip(stencil(up, cur, down, nx))
-            .zip(&m[1..])
-        {
-            *yi = ax * f32::from(*mi);
-        }
-        dot += dot32(&ys[1..=nx], &cur[1..=nx]);
+        dot += T::dot(&ys[1..=nx], &cur[1..=nx]);
     }
     dot
 }
@@ -476,7 +474,7 @@ fn inner_pcg(
     let mut it = 0;
     while it < max_iters {
         it += 1;
-        let pq = apply_a32(nx, ny, mask, p, q);
+        let pq = apply_a(nx, ny, mask, p, q);
         if pq <= 0.0 || !pq.is_finite() {
             break;
         }

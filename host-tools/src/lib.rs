@@ -7,6 +7,7 @@
 pub mod city;
 pub mod cmd;
 pub mod gen_city;
+pub mod grid;
 pub mod keepout;
 pub mod laplace;
 pub mod segment_graph;
