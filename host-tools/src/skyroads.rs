@@ -131,11 +131,15 @@ pub fn chord_widths(
     };
     let mut line: Vec<usize> = Vec::with_capacity(nx.max(ny));
     for &(dx, dy, step) in &dirs[..if diagonals { 4 } else { 2 }] {
-        // Every line of this direction starts at a cell whose predecessor is off the grid.
-        let starts = (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .filter(|&(x, y)| !inside(x - dx, y - dy));
-        for (x0, y0) in starts {
+        // Every line of this direction starts at a cell whose predecessor is off the grid:
+        // on the column x = 0 (unless dx = 0) and on the row the direction enters from.
+        let entry_row = if dy > 0 { 0 } else { h - 1 };
+        let column = (0..h).filter(move |_| dx != 0).map(|y| (0, y));
+        let row = (0..w)
+            .filter(move |&x| dy != 0 && !(dx != 0 && x == 0))
+            .map(move |x| (x, entry_row));
+        for (x0, y0) in column.chain(row) {
+            debug_assert!(!inside(x0 - dx, y0 - dy));
             line.clear();
             let (mut x, mut y) = (x0, y0);
             while inside(x, y) {
@@ -172,7 +176,7 @@ pub fn chord_widths(
 /// band's psi range (the true perpendicular width of the tube in the continuum, which the
 /// chords overestimate for oblique bands). Diagonal chords are not used for bands: on a
 /// 2-cell-wide band every staircase step of the raster would read as one cell.
-fn band_widths(inp: &BandInput<'_>, band: &[u32], levels: &[Level]) -> Vec<f64> {
+fn band_widths(inp: &BandInput<'_>, grad: &[f64], band: &[u32], levels: &[Level]) -> Vec<f64> {
     let (nx, ny, c) = (inp.nx, inp.ny, inp.cell_m);
     let mut w = chord_widths(band, nx, ny, c, Sides::of_floor(inp.n1), false);
     for i in 0..nx * ny {
@@ -186,7 +190,7 @@ fn band_widths(inp: &BandInput<'_>, band: &[u32], levels: &[Level]) -> Vec<f64> 
             levels[k - 1].psi
         };
         let hi = levels.get(k).map_or(inp.psi_max, |l| l.psi);
-        let g = grad_norm(inp, i);
+        let g = grad[i];
         if g > 0.0 {
             w[i] = w[i].min((hi - lo) / g);
         }
@@ -213,13 +217,13 @@ struct SortedCells {
 }
 
 impl SortedCells {
-    fn new(inp: &BandInput<'_>, usable: &[bool]) -> Self {
+    fn new(inp: &BandInput<'_>, grad: &[f64], usable: &[bool]) -> Self {
         let mut idx: Vec<u32> = (0..usable.len() as u32)
             .filter(|&i| usable[i as usize])
             .collect();
         idx.sort_by(|&a, &b| inp.psi[a as usize].total_cmp(&inp.psi[b as usize]));
         let psi = idx.iter().map(|&i| inp.psi[i as usize]).collect();
-        let grad = idx.iter().map(|&i| grad_norm(inp, i as usize)).collect();
+        let grad = idx.iter().map(|&i| grad[i as usize]).collect();
         Self { idx, psi, grad }
     }
 
@@ -293,8 +297,8 @@ impl SortedCells {
 /// the minimum width: scanning up from each band's lower level in steps of a quarter of the
 /// minimum width (in undisturbed flow), the first level that leaves a wide enough band below
 /// and above is taken.
-fn subdivide(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
-    let sorted = SortedCells::new(inp, usable);
+fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Level>) {
+    let sorted = SortedCells::new(inp, grad, usable);
     let span = inp.psi_max - inp.psi_min;
     let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
         inp.ny
@@ -382,12 +386,12 @@ const MAX_ROUNDS: usize = 10_000;
 
 /// Removes levels until every band is at least the minimum width and no two touching cells
 /// are more than one band apart.
-fn merge(inp: &BandInput<'_>, usable: &[bool], levels: &mut Vec<Level>) {
+fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Level>) {
     let (nx, ny) = (inp.nx, inp.ny);
     let n = nx * ny;
     for _ in 0..MAX_ROUNDS {
         let band = label_bands(inp, usable, levels);
-        let w = band_widths(inp, &band, levels);
+        let w = band_widths(inp, grad, &band, levels);
         let nb = levels.len() + 1;
         let mut band_w = vec![f64::INFINITY; nb];
         for i in 0..n {
@@ -483,8 +487,9 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     } as f64
         * inp.cell_m;
     let still = DEAD_WATER * (inp.psi_max - inp.psi_min) / extent_n2;
+    let grad: Vec<f64> = (0..n).map(|i| grad_norm(inp, i)).collect();
     let mut usable: Vec<bool> = (0..n)
-        .map(|i| inp.zone[i] == 0 && grad_norm(inp, i) >= still)
+        .map(|i| inp.zone[i] == 0 && grad[i] >= still)
         .collect();
     let dead_cells = keep_in - usable.iter().filter(|&&u| u).count();
     loop {
@@ -523,16 +528,16 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
 
     // 3. Merge zone levels until every band is wide enough and none is pinched out; then
     //    add levels inside each band where the width allows; then check once more.
-    merge(inp, &usable, &mut levels);
+    merge(inp, &grad, &usable, &mut levels);
     let zone_levels_kept = levels.len();
-    subdivide(inp, &usable, &mut levels);
+    subdivide(inp, &grad, &usable, &mut levels);
     let added = levels.len() - zone_levels_kept;
-    merge(inp, &usable, &mut levels);
+    merge(inp, &grad, &usable, &mut levels);
 
     // 4. Whatever is still too narrow stays out; then the pieces.
     let mut band = label_bands(inp, &usable, &levels);
     loop {
-        let w = band_widths(inp, &band, &levels);
+        let w = band_widths(inp, &grad, &band, &levels);
         let mut changed = false;
         for i in 0..n {
             if band[i] != NONE && w[i] < inp.min_width_m {
@@ -544,7 +549,7 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
             break;
         }
     }
-    let w = band_widths(inp, &band, &levels);
+    let w = band_widths(inp, &grad, &band, &levels);
     let (piece, piece_band) = components(&band, nx, ny);
     let mut pieces: Vec<Piece> = piece_band
         .iter()
