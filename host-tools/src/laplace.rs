@@ -562,23 +562,35 @@ impl Problem {
         let mut mg = Hierarchy::new(nx, ny, &free, opts.smooth_sweeps);
         let mask = mg.levels[0].mask.clone();
 
-        // b_i = sum of fixed neighbours' values; x = initial guess on free cells.
+        // b_i = sum of fixed neighbours' values; x = initial guess on free cells. Row-wise on
+        // slices; the outer ring is fixed, so every free cell has all four neighbours.
         let mut b = vec![0.0f64; n];
         let mut x = vec![0.0f64; n];
+        let (fixed, values) = (&self.fixed, &self.values);
         for iy in 1..ny - 1 {
+            let row = iy * nx;
+            let (f_up, f_cur, f_down) = (
+                &fixed[row - nx..row],
+                &fixed[row..row + nx],
+                &fixed[row + nx..row + 2 * nx],
+            );
+            let (v_up, v_cur, v_down) = (
+                &values[row - nx..row],
+                &values[row..row + nx],
+                &values[row + nx..row + 2 * nx],
+            );
+            let prow = (iy + 1) * s + 1;
+            let (b_row, x_row) = (&mut b[prow..prow + nx], &mut x[prow..prow + nx]);
+            let pick = |f: bool, v: f64| if f { v } else { 0.0 };
             for ix in 1..nx - 1 {
-                let i = iy * nx + ix;
-                if self.fixed[i] {
+                if f_cur[ix] {
                     continue;
                 }
-                let mut acc = 0.0;
-                for j in [i - 1, i + 1, i - nx, i + nx] {
-                    if self.fixed[j] {
-                        acc += self.values[j];
-                    }
-                }
-                b[pad(ix, iy)] = acc;
-                x[pad(ix, iy)] = self.values[i];
+                b_row[ix] = pick(f_cur[ix - 1], v_cur[ix - 1])
+                    + pick(f_cur[ix + 1], v_cur[ix + 1])
+                    + pick(f_up[ix], v_up[ix])
+                    + pick(f_down[ix], v_down[ix]);
+                x_row[ix] = v_cur[ix];
             }
         }
         let bnorm = dot(&b, &b).sqrt();
@@ -595,7 +607,10 @@ impl Problem {
             q: vec![0.0f32; n],
         };
         let mut iterations = 0;
-        for _ in 0..MAX_REFINEMENTS {
+        // The true residual `||b - A x||` of the current x, once measured (never the CG
+        // recurrence's estimate).
+        let mut measured: Option<f64> = None;
+        for _ in 0..=MAX_REFINEMENTS {
             apply_a(nx, ny, &mask, &x, &mut q);
             let mut rr = 0.0;
             for ((r, bi), qi) in r32.iter_mut().zip(&b).zip(&q) {
@@ -603,11 +618,13 @@ impl Problem {
                 rr += v * v;
                 *r = v as f32;
             }
-            if rr.sqrt() <= target || iterations >= opts.max_iters {
+            let rnorm = rr.sqrt();
+            measured = Some(rnorm);
+            if rnorm <= target || iterations >= opts.max_iters {
                 break;
             }
             // Never ask the inner solve for more than f32 can give, nor for less than needed.
-            let reduction = (target / rr.sqrt()).clamp(INNER_REDUCTION, 0.5);
+            let reduction = (target / rnorm).clamp(INNER_REDUCTION, 0.5);
             iterations += inner_pcg(
                 &mut mg,
                 &mask,
@@ -622,6 +639,7 @@ impl Problem {
             for (xi, ei) in x.iter_mut().zip(&e32) {
                 *xi += f64::from(*ei);
             }
+            measured = None;
         }
         for iy in 1..ny - 1 {
             for ix in 1..nx - 1 {
@@ -631,14 +649,15 @@ impl Problem {
                 }
             }
         }
-        // The true residual, recomputed rather than trusted from the recurrence.
-        apply_a(nx, ny, &mask, &x, &mut q);
-        let true_r: f64 = b
-            .iter()
-            .zip(&q)
-            .map(|(bi, qi)| (bi - qi) * (bi - qi))
-            .sum::<f64>()
-            .sqrt();
+        // Measured after the last correction unless the refinement ran out of steps.
+        let true_r = measured.unwrap_or_else(|| {
+            apply_a(nx, ny, &mask, &x, &mut q);
+            b.iter()
+                .zip(&q)
+                .map(|(bi, qi)| (bi - qi) * (bi - qi))
+                .sum::<f64>()
+                .sqrt()
+        });
         let rel = if bnorm > 0.0 { true_r / bnorm } else { 0.0 };
         Ok(SolveReport {
             iterations,
