@@ -107,8 +107,10 @@ struct Level {
     x: Vec<f32>,
     /// Residual scratch.
     r: Vec<f32>,
-    /// Relaxed values of one colour of one row.
+    /// One row of relaxed values.
     row_tmp: Vec<f32>,
+    /// 1.0 on the cells of each colour of a row (index `a - 1` for colour start `a`).
+    pattern: [Vec<f32>; 2],
 }
 
 impl Level {
@@ -124,7 +126,11 @@ impl Level {
             b: vec![0.0; n],
             x: vec![0.0; n],
             r: vec![0.0; n],
-            row_tmp: vec![0.0; padded(nx) / 2],
+            row_tmp: vec![0.0; padded(nx)],
+            pattern: [
+                (0..padded(nx)).map(|i| (i % 2 == 1) as u8 as f32).collect(),
+                (0..padded(nx)).map(|i| (i % 2 == 0) as u8 as f32).collect(),
+            ],
         }
     }
 }
@@ -223,35 +229,34 @@ fn relax_row(l: &mut Level, iy: usize, color: usize, zero: bool) {
     let down = &after[..s];
     let b = &l.b[iy * s..(iy + 1) * s];
     let m = &l.mask[iy * s..(iy + 1) * s];
-    // Cells of this colour start at padded index `a` and alternate; walk the row as pairs
-    // (this colour, the other). Pairs past `nx` are padding, masked 0.
+    // Cells of this colour are the padded indices with the parity of `a`. Every cell of the
+    // row is relaxed into a row buffer, and blended with its old value by a 0/1 colour
+    // pattern: contiguous, branch-free, so it vectorises (twice the arithmetic of touching
+    // one colour, for a quarter of the instructions).
     let a = 1 + ((color + iy + 1) % 2);
+    let nx = l.nx;
+    let pat = &l.pattern[a - 1][1..=nx];
+    let tmp = &mut l.row_tmp[1..=nx];
+    let m = &m[1..=nx];
+    let b = &b[1..=nx];
     if zero {
-        for (pair, (bb, mm)) in cur[a..]
-            .chunks_exact_mut(2)
-            .zip(b[a..].chunks_exact(2).zip(m[a..].chunks_exact(2)))
-        {
-            pair[0] = 0.25 * bb[0] * f32::from(mm[0]);
+        for ((t, (&bb, &mm)), &p) in tmp.iter_mut().zip(b.iter().zip(m)).zip(pat) {
+            *t = p * 0.25 * bb * f32::from(mm);
         }
-        return;
+        // Cells of the other colour become 0, as the zero guess says.
+    } else {
+        let (c, u, d) = (&cur[..=nx + 1], &up[1..=nx], &down[1..=nx]);
+        for (((t, w), (&uu, &dd)), ((&bb, &mm), &p)) in tmp
+            .iter_mut()
+            .zip(c.windows(3))
+            .zip(u.iter().zip(d))
+            .zip(b.iter().zip(m).zip(pat))
+        {
+            let relaxed = 0.25 * (bb + w[0] + w[2] + uu + dd) * f32::from(mm);
+            *t = w[1] + p * (relaxed - w[1]);
+        }
     }
-    // New values into a row buffer from read-only neighbours (no loop-carried value), then
-    // written back.
-    let tmp = &mut l.row_tmp;
-    for ((((t, lr), (u, d)), bb), (mm, rr)) in tmp
-        .iter_mut()
-        .zip(cur[a - 1..].chunks_exact(2))
-        .zip(up[a..].chunks_exact(2).zip(down[a..].chunks_exact(2)))
-        .zip(b[a..].chunks_exact(2))
-        .zip(m[a..].chunks_exact(2).zip(cur[a + 1..].chunks(2)))
-    {
-        *t = 0.25 * (bb[0] + lr[0] + rr[0] + u[0] + d[0]) * f32::from(mm[0]);
-    }
-    for (pair, t) in cur[a..].chunks_exact_mut(2).zip(tmp.iter()) {
-        pair[0] = *t;
-    }
-    // The stride is even, so with `a = 1` the row's last cell (padding) has no pair: it
-    // stays 0.
+    cur[1..=nx].copy_from_slice(tmp);
 }
 
 /// `sweeps` red-black Gauss-Seidel sweeps (each `first` colour, then the other) in one pass
@@ -479,11 +484,7 @@ fn inner_pcg(
             break;
         }
         let alpha = (rz / pq) as f32;
-        for (((ei, ri), pi), qi) in e.iter_mut().zip(r.iter_mut()).zip(p.iter()).zip(q.iter()) {
-            *ei += alpha * pi;
-            *ri -= alpha * qi;
-        }
-        let rr = dot32(r, r);
+        let rr = axpy_pair_norm(alpha, p, q, e, r);
         if rr.sqrt() <= stop {
             break;
         }
@@ -496,6 +497,34 @@ fn inner_pcg(
         }
     }
     it
+}
+
+/// `e += alpha p; r -= alpha q`, returning `r . r` (f64 over blocks, 8 f32 lanes within), in
+/// one pass.
+fn axpy_pair_norm(alpha: f32, p: &[f32], q: &[f32], e: &mut [f32], r: &mut [f32]) -> f64 {
+    let mut total = 0.0f64;
+    for (((eb, rb), pb), qb) in e
+        .chunks_mut(1024)
+        .zip(r.chunks_mut(1024))
+        .zip(p.chunks(1024))
+        .zip(q.chunks(1024))
+    {
+        let mut lanes = [0.0f32; 8];
+        for (((ec, rc), pc), qc) in eb
+            .chunks_mut(8)
+            .zip(rb.chunks_mut(8))
+            .zip(pb.chunks(8))
+            .zip(qb.chunks(8))
+        {
+            for k in 0..ec.len() {
+                ec[k] += alpha * pc[k];
+                rc[k] -= alpha * qc[k];
+                lanes[k] += rc[k] * rc[k];
+            }
+        }
+        total += f64::from(lanes.iter().sum::<f32>());
+    }
+    total
 }
 
 /// Scratch vectors of the inner solve.
