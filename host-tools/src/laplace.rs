@@ -15,6 +15,8 @@
 
 use std::time::Instant;
 
+use multiversion::multiversion;
+
 /// Solver settings.
 #[derive(Clone, Copy, Debug)]
 pub struct SolveOptions {
@@ -154,19 +156,34 @@ const MAX_REFINEMENTS: usize = 12;
 const COARSE_SWEEPS: usize = 40;
 
 impl Hierarchy {
-    fn new(nx: usize, ny: usize, free: &[bool], sweeps: usize) -> Self {
+    /// Builds the levels for `free`, reusing the buffers of `spare` levels of the same shape
+    /// (the floors of a city share a grid; fresh pages cost more than the solve's arithmetic).
+    fn new(nx: usize, ny: usize, free: &[bool], sweeps: usize, spare: Vec<Level>) -> Self {
+        let mut spare = spare.into_iter();
+        let mut level = |nx: usize, ny: usize| {
+            match spare.next() {
+                Some(mut l) if l.nx == nx && l.ny == ny => {
+                    // Only the mask carries over from one problem to the next: x is ignored by
+                    // the zero-guess first sweep, b and r are written before they are read,
+                    // and the ghost cells of every buffer are never written.
+                    l.mask.fill(0);
+                    l
+                }
+                _ => Level::new(nx, ny, vec![0u8; padded(nx) * padded(ny)]),
+            }
+        };
         let s = padded(nx);
-        let mut mask = vec![0u8; s * padded(ny)];
+        let mut l0 = level(nx, ny);
         for iy in 0..ny {
             for ix in 0..nx {
-                mask[(iy + 1) * s + ix + 1] = u8::from(free[iy * nx + ix]);
+                l0.mask[(iy + 1) * s + ix + 1] = u8::from(free[iy * nx + ix]);
             }
         }
-        let mut levels = vec![Level::new(nx, ny, mask)];
+        let mut levels = vec![l0];
         while let Some(fine) = levels.last().filter(|f| f.nx.min(f.ny) > COARSEST) {
             let (cnx, cny) = (fine.nx.div_ceil(2), fine.ny.div_ceil(2));
             let (fs, cs) = (fine.stride(), padded(cnx));
-            let mut cmask = vec![0u8; cs * padded(cny)];
+            let mut coarse = level(cnx, cny);
             for cy in 0..cny {
                 for cx in 0..cnx {
                     let mut all = 1u8;
@@ -176,10 +193,10 @@ impl Hierarchy {
                             all = all.min(fine.mask[(fy + 1) * fs + fx + 1]);
                         }
                     }
-                    cmask[(cy + 1) * cs + cx + 1] = all;
+                    coarse.mask[(cy + 1) * cs + cx + 1] = all;
                 }
             }
-            levels.push(Level::new(cnx, cny, cmask));
+            levels.push(coarse);
         }
         Self { levels, sweeps }
     }
@@ -221,6 +238,7 @@ impl Hierarchy {
 
 /// Relaxes the cells of padded row `iy` with `(ix + iy) % 2 == color`; with `zero`, as if
 /// every other cell were 0 (the first half sweep from a zero guess, whatever `x` holds).
+#[multiversion(targets("x86_64+avx2"))]
 fn relax_row(l: &mut Level, iy: usize, color: usize, zero: bool) {
     let s = l.stride();
     let (before, rest) = l.x.split_at_mut(iy * s);
@@ -306,6 +324,7 @@ where
 }
 
 /// `r = b - A x` on the free cells of padded row `iy`, 0 elsewhere.
+#[multiversion(targets("x86_64+avx2"))]
 fn residual_row(l: &mut Level, iy: usize) {
     let s = l.stride();
     let row = iy * s;
@@ -327,6 +346,7 @@ fn residual_row(l: &mut Level, iy: usize) {
 /// Coarse right-hand side: transpose of bilinear prolongation applied to the fine residual.
 /// Coarse padded cell `C` gathers fine padded cells `2C - 2 ..= 2C + 1` in each axis with
 /// weights `1/4, 3/4, 3/4, 1/4`.
+#[multiversion(targets("x86_64+avx2"))]
 fn restrict(f: &Level, c: &mut Level) {
     const W: [f32; 4] = [0.25, 0.75, 0.75, 0.25];
     let (fs, cs) = (f.stride(), c.stride());
@@ -348,6 +368,7 @@ fn restrict(f: &Level, c: &mut Level) {
 
 /// `x_fine += P x_coarse` (bilinear), masked to free fine cells. Fine padded cell `2C - 1`
 /// leans on coarse cell `C - 1`, fine `2C` on `C + 1` (weights 9/16, 3/16, 3/16, 1/16).
+#[multiversion(targets("x86_64+avx2"))]
 fn prolong_add(c: &Level, f: &mut Level) {
     let (fs, cs) = (f.stride(), c.stride());
     for cy in 1..=c.ny {
@@ -388,6 +409,7 @@ impl Real for f32 {
 }
 
 /// `y = A x` on the padded fine grid (fixed cells give 0); returns `x . y`.
+#[multiversion(targets("x86_64+avx2"))]
 fn apply_a<T: Real>(nx: usize, ny: usize, mask: &[u8], x: &[T], y: &mut [T]) -> f64 {
     let s = padded(nx);
     let mut dot = 0.0;
@@ -415,6 +437,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Dot product in 8 independent lanes, so it vectorises (a single accumulator cannot be
 /// reordered under strict floating point).
+#[multiversion(targets("x86_64+avx2"))]
 fn dot64(a: &[f64], b: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
@@ -433,6 +456,7 @@ fn dot64(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// f32 dot product, 8 lanes per block of 1024, blocks summed in f64.
+#[multiversion(targets("x86_64+avx2"))]
 fn dot32(a: &[f32], b: &[f32]) -> f64 {
     a.chunks(1024)
         .zip(b.chunks(1024))
@@ -492,15 +516,14 @@ fn inner_pcg(
         let rz_new = dot32(r, z);
         let beta = (rz_new / rz) as f32;
         rz = rz_new;
-        for (pi, zi) in p.iter_mut().zip(z.iter()) {
-            *pi = zi + beta * *pi;
-        }
+        xpby(z, beta, p);
     }
     it
 }
 
 /// `e += alpha p; r -= alpha q`, returning `r . r` (f64 over blocks, 8 f32 lanes within), in
 /// one pass.
+#[multiversion(targets("x86_64+avx2"))]
 fn axpy_pair_norm(alpha: f32, p: &[f32], q: &[f32], e: &mut [f32], r: &mut [f32]) -> f64 {
     let mut total = 0.0f64;
     for (((eb, rb), pb), qb) in e
@@ -525,6 +548,46 @@ fn axpy_pair_norm(alpha: f32, p: &[f32], q: &[f32], e: &mut [f32], r: &mut [f32]
         total += f64::from(lanes.iter().sum::<f32>());
     }
     total
+}
+
+/// `p = z + beta p`.
+#[multiversion(targets("x86_64+avx2"))]
+fn xpby(z: &[f32], beta: f32, p: &mut [f32]) {
+    for (pi, zi) in p.iter_mut().zip(z) {
+        *pi = zi + beta * *pi;
+    }
+}
+
+/// Buffers kept by each thread between solves, so the next floor of the same grid reuses
+/// them instead of faulting in fresh zeroed pages.
+#[derive(Default)]
+struct Spare {
+    levels: Vec<Level>,
+    f64s: Vec<Vec<f64>>,
+    f32s: Vec<Vec<f32>>,
+}
+
+thread_local! {
+    static SPARE: std::cell::RefCell<Spare> = std::cell::RefCell::new(Spare::default());
+}
+
+/// A zeroed vector of `n` elements, reusing `v` when it has that length.
+fn zeroed<T: Copy + Default>(v: Option<Vec<T>>, n: usize) -> Vec<T> {
+    match v {
+        Some(mut v) if v.len() == n => {
+            v.fill(T::default());
+            v
+        }
+        _ => vec![T::default(); n],
+    }
+}
+
+/// A vector of `n` elements whose contents the caller overwrites before reading, reusing `v`.
+fn scratch<T: Copy + Default>(v: Option<Vec<T>>, n: usize) -> Vec<T> {
+    match v {
+        Some(v) if v.len() == n => v,
+        _ => vec![T::default(); n],
+    }
 }
 
 /// Scratch vectors of the inner solve.
@@ -588,13 +651,21 @@ impl Problem {
         let n = s * padded(ny);
         let pad = |ix: usize, iy: usize| (iy + 1) * s + ix + 1;
         let free: Vec<bool> = self.fixed.iter().map(|f| !f).collect();
-        let mut mg = Hierarchy::new(nx, ny, &free, opts.smooth_sweeps);
+        let mut spare = SPARE.with(|c| std::mem::take(&mut *c.borrow_mut()));
+        let mut mg = Hierarchy::new(
+            nx,
+            ny,
+            &free,
+            opts.smooth_sweeps,
+            std::mem::take(&mut spare.levels),
+        );
+        let (mut f64s, mut f32s) = (spare.f64s.into_iter(), spare.f32s.into_iter());
         let mask = mg.levels[0].mask.clone();
 
         // b_i = sum of fixed neighbours' values; x = initial guess on free cells. Row-wise on
         // slices; the outer ring is fixed, so every free cell has all four neighbours.
-        let mut b = vec![0.0f64; n];
-        let mut x = vec![0.0f64; n];
+        let mut b = zeroed(f64s.next(), n);
+        let mut x = zeroed(f64s.next(), n);
         let (fixed, values) = (&self.fixed, &self.values);
         for iy in 1..ny - 1 {
             let row = iy * nx;
@@ -627,13 +698,14 @@ impl Problem {
         // Iterative refinement: the residual and the solution in f64, the correction from an
         // f32 MG-PCG solve, which moves half the bytes of an f64 one. Each inner solve cuts
         // the residual by INNER_REDUCTION; a few outer steps reach any tolerance f64 allows.
-        let mut q = vec![0.0f64; n];
-        let mut r32 = vec![0.0f32; n];
-        let mut e32 = vec![0.0f32; n];
+        // Ghost cells of these are never written, so reused ones still hold 0 there.
+        let mut q = scratch(f64s.next(), n);
+        let mut r32 = scratch(f32s.next(), n);
+        let mut e32 = scratch(f32s.next(), n);
         let mut work = InnerWork {
-            z: vec![0.0f32; n],
-            p: vec![0.0f32; n],
-            q: vec![0.0f32; n],
+            z: scratch(f32s.next(), n),
+            p: scratch(f32s.next(), n),
+            q: scratch(f32s.next(), n),
         };
         let mut iterations = 0;
         // The true residual `||b - A x||` of the current x, once measured (never the CG
@@ -688,11 +760,19 @@ impl Problem {
                 .sqrt()
         });
         let rel = if bnorm > 0.0 { true_r / bnorm } else { 0.0 };
+        let levels = mg.levels.len();
+        SPARE.with(|c| {
+            *c.borrow_mut() = Spare {
+                levels: mg.levels,
+                f64s: vec![b, x, q],
+                f32s: vec![r32, e32, work.z, work.p, work.q],
+            }
+        });
         Ok(SolveReport {
             iterations,
             rel_residual: rel,
             converged: rel <= opts.rel_tol * 1.01 || true_r == 0.0,
-            levels: mg.levels.len(),
+            levels,
             seconds: start.elapsed().as_secs_f64(),
         })
     }
@@ -827,6 +907,24 @@ mod tests {
         assert!(rep.iterations < 40, "{rep:?}");
         // Residual is small in the discrete-equation sense too.
         assert!(p.max_abs_residual(&p.values) < 1e-6);
+    }
+
+    #[test]
+    fn reused_buffers_give_the_same_answer() {
+        // Solve A then B on this thread (B reuses A's buffers), and B alone on a fresh thread.
+        let mut a = problem(65, 48, 1, 12);
+        let b = problem(65, 48, 2, 12);
+        a.solve(&SolveOptions::default()).unwrap();
+        let mut reused = b.clone();
+        reused.solve(&SolveOptions::default()).unwrap();
+        let fresh = std::thread::spawn(move || {
+            let mut b = b;
+            b.solve(&SolveOptions::default()).unwrap();
+            b
+        })
+        .join()
+        .unwrap();
+        assert_eq!(reused.values, fresh.values);
     }
 
     #[test]
