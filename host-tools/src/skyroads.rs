@@ -229,8 +229,16 @@ impl SortedCells {
 
     /// Whether the band `lo <= psi < hi` (`psi <= hi` for the top band) has cells and is at
     /// least the minimum width everywhere, measured as in [`band_widths`]. On failure, the
-    /// highest psi among the cells that are too narrow (`lo` for an empty band).
-    fn band_check(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> Result<(), f64> {
+    /// highest psi among the cells that are too narrow (`lo` for an empty band); with
+    /// `first_only`, the search stops at the first narrow run and the psi is only a bound.
+    fn band_check(
+        &self,
+        inp: &BandInput<'_>,
+        lo: f64,
+        hi: f64,
+        top: bool,
+        first_only: bool,
+    ) -> Result<(), f64> {
         let a = self.psi.partition_point(|&p| p < lo);
         let b = if top {
             self.psi.len()
@@ -265,28 +273,64 @@ impl SortedCells {
             y1 = y1.max(y);
         }
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
-        let mut cls = vec![NONE; w * h];
+        let mut inside = vec![false; w * h];
         for &i in cells {
             let (x, y) = (i as usize % nx, i as usize / nx);
-            cls[(y - y0) * w + x - x0] = 0;
+            inside[(y - y0) * w + x - x0] = true;
         }
         let floor = Sides::of_floor(inp.n1).0;
-        let open = Sides([
+        // A run that reaches the grid's edge on an open side is not bounded there.
+        let open = [
             floor[0] && x0 == 0,
             floor[1] && x1 + 1 == nx,
             floor[2] && y0 == 0,
             floor[3] && y1 + 1 == inp.ny,
-        ]);
-        let chords = chord_widths(&cls, w, h, inp.cell_m, open, false);
-        let mut thin = cells
-            .iter()
-            .zip(&self.psi[a..b])
-            .filter(|(&i, _)| {
-                let (x, y) = (i as usize % nx, i as usize / nx);
-                chords[(y - y0) * w + x - x0] < inp.min_width_m
-            })
-            .map(|(_, &p)| p);
-        match worst(&mut thin) {
+        ];
+        // The same measure as `chord_widths` along the two axes, walked run by run: every
+        // run of band cells shorter than the minimum (and closed at both ends) fails, and
+        // with it each of its cells. `first_only` stops at the first such run.
+        let psi_at = |wx: usize, wy: usize| inp.psi[(y0 + wy) * nx + x0 + wx];
+        let mut worst_psi: Option<f64> = None;
+        let lines = [(w, h, true), (h, w, false)];
+        for (len, count, along_x) in lines {
+            for line in 0..count {
+                let at = |k: usize| if along_x { (k, line) } else { (line, k) };
+                let mut k = 0;
+                while k < len {
+                    let (cx, cy) = at(k);
+                    if !inside[cy * w + cx] {
+                        k += 1;
+                        continue;
+                    }
+                    let start = k;
+                    while k < len && {
+                        let (cx, cy) = at(k);
+                        inside[cy * w + cx]
+                    } {
+                        k += 1;
+                    }
+                    let (lo_open, hi_open) = if along_x {
+                        (open[0], open[1])
+                    } else {
+                        (open[2], open[3])
+                    };
+                    let escapes = (start == 0 && lo_open) || (k == len && hi_open);
+                    if !escapes && (k - start) as f64 * inp.cell_m < inp.min_width_m {
+                        let m = (start..k)
+                            .map(|j| {
+                                let (cx, cy) = at(j);
+                                psi_at(cx, cy)
+                            })
+                            .fold(f64::NEG_INFINITY, f64::max);
+                        worst_psi = Some(worst_psi.map_or(m, |w| w.max(m)));
+                        if first_only {
+                            return Err(m);
+                        }
+                    }
+                }
+            }
+        }
+        match worst_psi {
             Some(p) => Err(p),
             None => Ok(()),
         }
@@ -344,10 +388,10 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
             if c < lo + 2.0 * step || c <= hopeless_below {
                 continue;
             }
-            if sorted.band_check(inp, lo, c, false).is_err() {
+            if sorted.band_check(inp, lo, c, false, true).is_err() {
                 continue;
             }
-            match sorted.band_check(inp, c, b, top) {
+            match sorted.band_check(inp, c, b, top, false) {
                 Ok(()) => {
                     out.push(Level {
                         psi: c,
