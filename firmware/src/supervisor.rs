@@ -879,12 +879,6 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
 }
 
 #[cfg(test)]
-#[allow(
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::indexing_slicing,
-    clippy::panic
-)]
 mod tests {
     use super::*;
     use crate::astar::tests::random_graph;

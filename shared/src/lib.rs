@@ -21,6 +21,16 @@
     clippy::panic,
     clippy::indexing_slicing
 )]
+// Tests may panic: that is how they fail.
+#![cfg_attr(
+    test,
+    allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
 
 pub mod graph;
 
