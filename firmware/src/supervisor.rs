@@ -483,7 +483,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
     pub fn is_release_step(&self, k: Tick) -> bool {
-        k % self.cfg.n_t == 0 || self.flights().any(|f| f.t_check == k)
+        k.checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
     }
 
     fn slot_of(&self, uas: UasId) -> Option<usize> {
@@ -1075,6 +1075,23 @@ mod tests {
                 capacity: 4
             })
         );
+    }
+
+    #[test]
+    fn an_unattached_supervisor_refuses_without_panicking() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 0,
+            alpha: f32::NAN,
+            ..Config::DEFAULT
+        }));
+        assert!(!s.is_release_step(7));
+        let mut ev = Events::new();
+        assert_eq!(s.step(&g, 1, &mut ev), Err(CommandError::WrongGraph));
+        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        assert_eq!(s.attach(&g), Err(CapacityError::Config));
+        assert_eq!(s.close([1u32], &mut ev), Err(CommandError::NotASegment(1)));
     }
 
     #[test]
