@@ -370,6 +370,8 @@ pub struct Supervisor<
     cfg: Config,
     k: Tick,
     graph_crc: Option<u32>,
+    /// Segments of the attached graph (`<= SEGS`).
+    segments: u32,
     owner: [u8; SEGS],
     flights: [Option<Flight<PATH>>; FLIGHTS],
     queue: Vec<Waiting, QUEUE>,
@@ -392,6 +394,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             cfg,
             k: 0,
             graph_crc: None,
+            segments: 0,
             owner: [0; SEGS],
             flights: [Self::NO_FLIGHT; FLIGHTS],
             queue: Vec::new(),
@@ -421,6 +424,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         self.queue.clear();
         self.arrivals = 0;
         self.graph_crc = Some(g.header().crc);
+        self.segments = g.segment_count();
         Ok(())
     }
 
@@ -710,7 +714,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     ) -> Result<AreaReport, CommandError> {
         // Validate every id first so a bad one changes nothing.
         for s in segments.clone() {
-            if s as usize >= SEGS || self.graph_crc.is_none() {
+            if s >= self.segments {
                 return Err(CommandError::NotASegment(s));
             }
         }

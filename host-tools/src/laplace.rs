@@ -431,10 +431,6 @@ fn apply_a<T: Real>(nx: usize, ny: usize, mask: &[u8], x: &[T], y: &mut [T]) -> 
     dot
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    dot64(a, b)
-}
-
 /// Dot product in 8 independent lanes, so it vectorises (a single accumulator cannot be
 /// reordered under strict floating point).
 #[multiversion(targets("x86_64+avx2"))]
@@ -693,7 +689,7 @@ impl Problem {
                 x_row[ix] = v_cur[ix];
             }
         }
-        let bnorm = dot(&b, &b).sqrt();
+        let bnorm = dot64(&b, &b).sqrt();
         let target = opts.rel_tol * bnorm;
         // Iterative refinement: the residual and the solution in f64, the correction from an
         // f32 MG-PCG solve, which moves half the bytes of an f64 one. Each inner solve cuts

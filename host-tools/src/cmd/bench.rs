@@ -151,11 +151,9 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
     use ordered_float::OrderedFloat;
     use rand::{Rng, SeedableRng};
     use skyroad_firmware::astar::{SearchScratch, Seg};
-    use skyroad_shared::GraphView;
 
     let bytes = super::inspect::load(graph)?;
-    let g =
-        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", graph.display()))?;
+    let g = super::inspect::view(graph, &bytes)?;
     let n = g.segment_count();
     if n < 2 || n > u32::from(u16::MAX) {
         bail!(

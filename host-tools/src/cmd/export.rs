@@ -106,8 +106,7 @@ pub fn export(g: &GraphView<'_>) -> Export {
 /// Runs the command.
 pub fn run(graph: &Path, out: &Path) -> anyhow::Result<()> {
     let bytes = super::inspect::load(graph)?;
-    let g =
-        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", graph.display()))?;
+    let g = super::inspect::view(graph, &bytes)?;
     let text = serde_json::to_vec(&export(&g))?;
     super::write_atomic(out, &text)
 }

@@ -46,11 +46,14 @@ pub struct Inspection {
     pub cell_map_bytes: usize,
 }
 
-/// Reads and validates a graph file.
+/// Reads a graph file (validate it with [`view`]).
 pub fn load(path: &Path) -> anyhow::Result<Vec<u8>> {
-    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(bytes)
+    std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))
+}
+
+/// Validates a graph read from `path`, once; errors name the file.
+pub fn view<'a>(path: &Path, bytes: &'a [u8]) -> anyhow::Result<GraphView<'a>> {
+    GraphView::from_bytes(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 /// Summarises a validated graph.
@@ -91,8 +94,7 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
 /// Runs the command; returns the text to print.
 pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
     let bytes = load(path)?;
-    let g =
-        GraphView::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let g = view(path, &bytes)?;
     let i = inspect(&g, bytes.len());
     if json {
         return Ok(serde_json::to_string_pretty(&i)? + "\n");
