@@ -217,9 +217,13 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
     let mut vertical = Vec::new();
     for pair in floors.windows(2) {
         let (lo, hi) = (&pair[0], &pair[1]);
+        let pair = |i: usize| (global(lo, i), global(hi, i));
         for i in 0..nx * ny {
-            let (a, b) = (global(lo, i), global(hi, i));
-            if a != NO_SEGMENT && b != NO_SEGMENT {
+            let (a, b) = pair(i);
+            // Segments are connected sets of cells, so most pairs repeat the pair of the cell
+            // to the west or to the south: those are skipped here, the rest deduplicated below.
+            let seen = (i % nx > 0 && pair(i - 1) == (a, b)) || (i >= nx && pair(i - nx) == (a, b));
+            if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
                 vertical.push((a, b));
                 vertical.push((b, a));
             }

@@ -12,8 +12,7 @@
 //! crosses their shared boundary (rule 1), which can give two successors at a fork; they are
 //! kept acyclic, so motion along a skyroad is one-way even where the flow recirculates.
 
-use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
 
 use skyroad_shared::Direction;
 
@@ -194,54 +193,66 @@ fn upstream_distance(sky: &FloorSkyroads, nx: usize, ny: usize) -> Vec<u32> {
             *m = (*m).min(proj(i, sky.pieces[p as usize].direction));
         }
     }
+    // Dijkstra with a bucket queue (Dial): edge weights are 10 and 14, so a ring of 15
+    // buckets indexed by distance modulo 15 holds every tentative distance in flight.
+    const RING: usize = 15;
     let mut dist = vec![u32::MAX; n];
-    let mut heap = BinaryHeap::new();
+    let mut buckets: [Vec<u32>; RING] = Default::default();
+    let mut pending = 0usize;
     for (i, d) in dist.iter_mut().enumerate() {
         let p = sky.piece[i];
         if p != NONE && proj(i, sky.pieces[p as usize].direction) == min_proj[p as usize] {
             *d = 0;
-            heap.push(Reverse((0u32, i as u32)));
+            buckets[0].push(i as u32);
+            pending += 1;
         }
     }
     let same = |i: usize, j: usize| sky.piece[j] == sky.piece[i];
-    while let Some(Reverse((d, i))) = heap.pop() {
-        let i = i as usize;
-        if d > dist[i] {
-            continue;
-        }
-        let (ix, iy) = ((i % nx) as isize, (i / nx) as isize);
-        for (dx, dy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
-            let (jx, jy) = (ix + dx, iy + dy);
-            if jx < 0 || jy < 0 || jx >= nx as isize || jy >= ny as isize {
+    let mut d = 0u32;
+    while pending > 0 {
+        let slot = d as usize % RING;
+        while let Some(i) = buckets[slot].pop() {
+            pending -= 1;
+            let i = i as usize;
+            if dist[i] != d {
                 continue;
             }
-            let j = jy as usize * nx + jx as usize;
-            if !same(i, j) {
-                continue;
-            }
-            let diagonal = dx != 0 && dy != 0;
-            if diagonal {
-                let a = iy as usize * nx + jx as usize;
-                let b = jy as usize * nx + ix as usize;
-                if !same(i, a) || !same(i, b) {
+            let (ix, iy) = ((i % nx) as isize, (i / nx) as isize);
+            for (dx, dy) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let (jx, jy) = (ix + dx, iy + dy);
+                if jx < 0 || jy < 0 || jx >= nx as isize || jy >= ny as isize {
                     continue;
                 }
-            }
-            let nd = d + if diagonal { 14 } else { 10 };
-            if nd < dist[j] {
-                dist[j] = nd;
-                heap.push(Reverse((nd, j as u32)));
+                let j = jy as usize * nx + jx as usize;
+                if !same(i, j) {
+                    continue;
+                }
+                let diagonal = dx != 0 && dy != 0;
+                if diagonal {
+                    let a = iy as usize * nx + jx as usize;
+                    let b = jy as usize * nx + ix as usize;
+                    if !same(i, a) || !same(i, b) {
+                        continue;
+                    }
+                }
+                let nd = d + if diagonal { 14 } else { 10 };
+                if nd < dist[j] {
+                    dist[j] = nd;
+                    buckets[nd as usize % RING].push(j as u32);
+                    pending += 1;
+                }
             }
         }
+        d += 1;
     }
     dist
 }
@@ -347,7 +358,8 @@ pub fn cut(
         }
     }
     // Final segments: per root, stats; ids sorted by (piece, order).
-    let mut stats: HashMap<u32, (u32, u32, f64, f64, f64, bool)> = HashMap::new();
+    // Sums first (centre and order), divided by the cell count below.
+    let mut stats: Vec<Option<SegmentInfo>> = vec![None; raw_count];
     let outflow = |i: usize, d: Direction| match d {
         Direction::PlusX => i % nx == nx - 1,
         Direction::MinusX => i % nx == 0,
@@ -362,27 +374,28 @@ pub fn cut(
         let r = uf.find(raw[i]);
         root[i] = r;
         let p = sky.piece[i];
-        let e = stats.entry(r).or_insert((p, 0, 0.0, 0.0, 0.0, false));
-        e.1 += 1;
-        e.2 += ((i % nx) as f64 + 0.5) * cell_m;
-        e.3 += ((i / nx) as f64 + 0.5) * cell_m;
-        e.4 += to_m(dist[i]);
-        e.5 |= outflow(i, sky.pieces[p as usize].direction);
+        let e = stats[r as usize].get_or_insert(SegmentInfo {
+            piece: p,
+            cells: 0,
+            center: [0.0; 2],
+            order: 0.0,
+            at_outflow: false,
+        });
+        e.cells += 1;
+        e.center[0] += ((i % nx) as f64 + 0.5) * cell_m;
+        e.center[1] += ((i / nx) as f64 + 0.5) * cell_m;
+        e.order += to_m(dist[i]);
+        e.at_outflow |= outflow(i, sky.pieces[p as usize].direction);
     }
     let mut list: Vec<(u32, SegmentInfo)> = stats
         .into_iter()
-        .map(|(r, (piece, cells, sx, sy, sd, at_outflow))| {
-            let c = f64::from(cells);
-            (
-                r,
-                SegmentInfo {
-                    piece,
-                    cells,
-                    center: [sx / c, sy / c],
-                    order: sd / c,
-                    at_outflow,
-                },
-            )
+        .enumerate()
+        .filter_map(|(r, st)| st.map(|st| (r as u32, st)))
+        .map(|(r, mut st)| {
+            let c = f64::from(st.cells);
+            st.center = [st.center[0] / c, st.center[1] / c];
+            st.order /= c;
+            (r, st)
         })
         .collect();
     list.sort_by(|a, b| {
@@ -390,13 +403,13 @@ pub fn cut(
             .partial_cmp(&(b.1.piece, b.1.order, b.0))
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let mut id_of = HashMap::new();
+    let mut id_of = vec![NONE; raw_count];
     for (k, (r, _)) in list.iter().enumerate() {
-        id_of.insert(*r, k as u32);
+        id_of[*r as usize] = k as u32;
     }
     let seg: Vec<u32> = root
         .iter()
-        .map(|&r| if r == NONE { NONE } else { id_of[&r] })
+        .map(|&r| if r == NONE { NONE } else { id_of[r as usize] })
         .collect();
     let segments: Vec<SegmentInfo> = list.into_iter().map(|(_, s)| s).collect();
     let edges = orient_edges(sky, &seg, &segments, psi, n1, nx, ny);

@@ -214,6 +214,8 @@ struct SortedCells {
     idx: Vec<u32>,
     psi: Vec<f64>,
     grad: Vec<f64>,
+    /// psi per cell of the floor, NaN where not usable (so no band contains it).
+    masked: Vec<f64>,
 }
 
 impl SortedCells {
@@ -224,20 +226,31 @@ impl SortedCells {
         idx.sort_by(|&a, &b| inp.psi[a as usize].total_cmp(&inp.psi[b as usize]));
         let psi = idx.iter().map(|&i| inp.psi[i as usize]).collect();
         let grad = idx.iter().map(|&i| grad[i as usize]).collect();
-        Self { idx, psi, grad }
+        let masked = usable
+            .iter()
+            .zip(inp.psi)
+            .map(|(&u, &p)| if u { p } else { f64::NAN })
+            .collect();
+        Self {
+            idx,
+            psi,
+            grad,
+            masked,
+        }
     }
 
     /// Whether the band `lo <= psi < hi` (`psi <= hi` for the top band) has cells and is at
     /// least the minimum width everywhere, measured as in [`band_widths`]. On failure, the
-    /// highest psi among the cells that are too narrow (`lo` for an empty band); with
-    /// `first_only`, the search stops at the first narrow run and the psi is only a bound.
+    /// highest psi among the cells that are too narrow (`lo` for an empty band). With
+    /// `first_only` (a hint cell, kept between calls), the search stops at the first narrow
+    /// run and the psi is only a bound.
     fn band_check(
         &self,
         inp: &BandInput<'_>,
         lo: f64,
         hi: f64,
         top: bool,
-        first_only: bool,
+        first_only: Option<&mut Option<u32>>,
     ) -> Result<(), f64> {
         let a = self.psi.partition_point(|&p| p < lo);
         let b = if top {
@@ -262,70 +275,40 @@ impl SortedCells {
         if let Some(p) = worst(&mut thin) {
             return Err(p);
         }
-        let nx = inp.nx;
-        let cells = &self.idx[a..b];
-        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
-        for &i in cells {
-            let (x, y) = (i as usize % nx, i as usize / nx);
-            x0 = x0.min(x);
-            y0 = y0.min(y);
-            x1 = x1.max(x);
-            y1 = y1.max(y);
+        // The same measure as `chord_widths` along the two axes, walked run by run from each
+        // run's first cell (its predecessor is outside the band), so only the band's own
+        // cells are visited: every run shorter than the minimum (and closed at both ends)
+        // fails, and with it each of its cells. In `first_only` mode the search stops at the
+        // first such run, and the run found last time is tried first: the lower band of the
+        // scan in `subdivide` only grows, so where it was too narrow it mostly still is.
+        let in_band = |j: usize| {
+            let p = self.masked[j];
+            p >= lo && (top || p < hi)
+        };
+        if let Some(Some(h)) = first_only.as_deref() {
+            let h = *h as usize;
+            if in_band(h) {
+                for axis in [Axis::X, Axis::Y] {
+                    let first = self.run_start(inp, h, axis, &in_band);
+                    if let Some(m) = self.short_run(inp, first, axis, &in_band) {
+                        return Err(m);
+                    }
+                }
+            }
         }
-        let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
-        let mut inside = vec![false; w * h];
-        for &i in cells {
-            let (x, y) = (i as usize % nx, i as usize / nx);
-            inside[(y - y0) * w + x - x0] = true;
-        }
-        let floor = Sides::of_floor(inp.n1).0;
-        // A run that reaches the grid's edge on an open side is not bounded there.
-        let open = [
-            floor[0] && x0 == 0,
-            floor[1] && x1 + 1 == nx,
-            floor[2] && y0 == 0,
-            floor[3] && y1 + 1 == inp.ny,
-        ];
-        // The same measure as `chord_widths` along the two axes, walked run by run: every
-        // run of band cells shorter than the minimum (and closed at both ends) fails, and
-        // with it each of its cells. `first_only` stops at the first such run.
-        let psi_at = |wx: usize, wy: usize| inp.psi[(y0 + wy) * nx + x0 + wx];
         let mut worst_psi: Option<f64> = None;
-        let lines = [(w, h, true), (h, w, false)];
-        for (len, count, along_x) in lines {
-            for line in 0..count {
-                let at = |k: usize| if along_x { (k, line) } else { (line, k) };
-                let mut k = 0;
-                while k < len {
-                    let (cx, cy) = at(k);
-                    if !inside[cy * w + cx] {
-                        k += 1;
-                        continue;
-                    }
-                    let start = k;
-                    while k < len && {
-                        let (cx, cy) = at(k);
-                        inside[cy * w + cx]
-                    } {
-                        k += 1;
-                    }
-                    let (lo_open, hi_open) = if along_x {
-                        (open[0], open[1])
-                    } else {
-                        (open[2], open[3])
-                    };
-                    let escapes = (start == 0 && lo_open) || (k == len && hi_open);
-                    if !escapes && (k - start) as f64 * inp.cell_m < inp.min_width_m {
-                        let m = (start..k)
-                            .map(|j| {
-                                let (cx, cy) = at(j);
-                                psi_at(cx, cy)
-                            })
-                            .fold(f64::NEG_INFINITY, f64::max);
-                        worst_psi = Some(worst_psi.map_or(m, |w| w.max(m)));
-                        if first_only {
-                            return Err(m);
-                        }
+        for &i in &self.idx[a..b] {
+            let i = i as usize;
+            for axis in [Axis::X, Axis::Y] {
+                let (s, stride) = axis.coord(inp.nx, i);
+                if s > 0 && in_band(i - stride) {
+                    continue;
+                }
+                if let Some(m) = self.short_run(inp, i, axis, &in_band) {
+                    worst_psi = Some(worst_psi.map_or(m, |w| w.max(m)));
+                    if let Some(hint) = first_only {
+                        *hint = Some(i as u32);
+                        return Err(m);
                     }
                 }
             }
@@ -333,6 +316,64 @@ impl SortedCells {
         match worst_psi {
             Some(p) => Err(p),
             None => Ok(()),
+        }
+    }
+
+    /// The first cell of the run along `axis` through band cell `i`.
+    fn run_start(
+        &self,
+        inp: &BandInput<'_>,
+        mut i: usize,
+        axis: Axis,
+        in_band: &impl Fn(usize) -> bool,
+    ) -> usize {
+        let (mut s, stride) = axis.coord(inp.nx, i);
+        while s > 0 && in_band(i - stride) {
+            i -= stride;
+            s -= 1;
+        }
+        i
+    }
+
+    /// For the run along `axis` starting at band cell `i`: `Some(highest psi on it)` when it
+    /// is shorter than the minimum width and closed at both ends, `None` when it is fine.
+    fn short_run(
+        &self,
+        inp: &BandInput<'_>,
+        i: usize,
+        axis: Axis,
+        in_band: &impl Fn(usize) -> bool,
+    ) -> Option<f64> {
+        let floor = Sides::of_floor(inp.n1).0;
+        let (s, stride) = axis.coord(inp.nx, i);
+        let (len, lo_open, hi_open) = match axis {
+            Axis::X => (inp.nx, floor[0], floor[1]),
+            Axis::Y => (inp.ny, floor[2], floor[3]),
+        };
+        let mut k = s + 1;
+        let mut m = self.masked[i];
+        while k < len && in_band(i + (k - s) * stride) {
+            m = m.max(self.masked[i + (k - s) * stride]);
+            k += 1;
+        }
+        let escapes = (s == 0 && lo_open) || (k == len && hi_open);
+        (!escapes && (k - s) as f64 * inp.cell_m < inp.min_width_m).then_some(m)
+    }
+}
+
+/// A grid axis along which band runs are measured.
+#[derive(Clone, Copy)]
+enum Axis {
+    X,
+    Y,
+}
+
+impl Axis {
+    /// Cell `i`'s coordinate along the axis, and the index stride of one step along it.
+    fn coord(self, nx: usize, i: usize) -> (usize, usize) {
+        match self {
+            Axis::X => (i % nx, 1),
+            Axis::Y => (i / nx, nx),
         }
     }
 }
@@ -384,20 +425,25 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
         // Raising the level only shrinks the band above it, so a cell too narrow there stays
         // too narrow for every level up to its own psi: those candidates are skipped.
         let mut hopeless_below = f64::NEG_INFINITY;
+        let mut hint = None;
         for &c in &cands {
             if c < lo + 2.0 * step || c <= hopeless_below {
                 continue;
             }
-            if sorted.band_check(inp, lo, c, false, true).is_err() {
+            if sorted
+                .band_check(inp, lo, c, false, Some(&mut hint))
+                .is_err()
+            {
                 continue;
             }
-            match sorted.band_check(inp, c, b, top, false) {
+            match sorted.band_check(inp, c, b, top, None) {
                 Ok(()) => {
                     out.push(Level {
                         psi: c,
                         zone: zone_psi.contains(&c),
                     });
                     lo = c;
+                    hint = None;
                 }
                 Err(p) => hopeless_below = p,
             }

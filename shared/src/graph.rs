@@ -53,8 +53,17 @@ pub const NO_SEGMENT: u32 = u32::MAX;
 /// Offset of the first byte covered by the CRC.
 const CRC_START: usize = 20;
 
+/// The CRC's lookup table: slice-by-16 (16 KiB, about 8x faster) with the `std` feature,
+/// where graphs are encoded and checked by the megabyte; the 1 KiB byte-wise table on the
+/// firmware, which checks its graph once at start-up.
+#[cfg(feature = "std")]
+pub type CrcTable = crc::Table<16>;
+/// The CRC's lookup table (see the `std` variant).
+#[cfg(not(feature = "std"))]
+pub type CrcTable = crc::Table<1>;
+
 /// CRC used by the graph format (and by the wire protocol): CRC-32/ISO-HDLC, the zlib one.
-pub const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+pub const CRC32: crc::Crc<u32, CrcTable> = crc::Crc::<u32, CrcTable>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Index of a segment in the graph, `0..segment_count`.
 pub type SegmentId = u32;
