@@ -28,8 +28,10 @@
 pub mod astar;
 
 pub use astar::{SearchError, SearchScratch, Seg};
+pub mod link;
 pub mod supervisor;
 
+pub use link::Link;
 pub use supervisor::{Config, Event, Outbox, Request, RequestReply, Supervisor};
 
 /// The reference configuration of the issue: 16 384 segments, 64 flights, paths of up to 256

@@ -273,10 +273,12 @@ pub enum Event {
         /// Why.
         reason: Rejected,
     },
-    /// Completed segments of a flight left W-bar.
+    /// Completed segments of a flight left W-bar: path positions `from .. from + segments`.
     Released {
         /// The UAS.
         uas: UasId,
+        /// Position on the path of the first segment released.
+        from: u16,
         /// How many.
         segments: u16,
     },
@@ -760,17 +762,34 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
         self.check_graph(g)?;
-        let inside = move |s: &u32| {
-            g.center(*s).is_some_and(|c| {
-                (0..3).all(|i| {
-                    c.get(i)
-                        .zip(min.get(i))
-                        .zip(max.get(i))
-                        .is_some_and(|((c, lo), hi)| lo <= c && c <= hi)
-                })
+        self.close((0..g.segment_count()).filter(in_box(g, min, max)), out)
+    }
+
+    /// Reopens every segment whose centre lies in the box `[min, max]` (metres).
+    pub fn reopen_box(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.check_graph(g)?;
+        self.reopen((0..g.segment_count()).filter(in_box(g, min, max)), out)
+    }
+
+    /// Segments reserved (W-bar) and closed, over the attached graph.
+    pub fn occupancy(&self) -> (u32, u32) {
+        let n = self.segments as usize;
+        self.owner
+            .get(..n)
+            .unwrap_or(&[])
+            .iter()
+            .fold((0, 0), |(r, c), &o| {
+                (
+                    r + u32::from(o & OWNER_MASK != 0),
+                    c + u32::from(o & CLOSED_BIT != 0),
+                )
             })
-        };
-        self.close((0..g.segment_count()).filter(inside), out)
     }
 
     /// Advances to step `k` and runs Algorithm 1 for it: release (Rule 2) if `k` is a release
@@ -815,6 +834,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                     out,
                     Event::Released {
                         uas: f.request.uas,
+                        from: from as u16,
                         segments: freed,
                     },
                 );
@@ -879,6 +899,24 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
         report.lost_events = lost;
         Ok(report)
+    }
+}
+
+/// Whether a segment's centre lies in the box `[min, max]`.
+fn in_box<'a>(
+    g: &'a GraphView<'_>,
+    min: [f32; 3],
+    max: [f32; 3],
+) -> impl Fn(&u32) -> bool + Clone + 'a {
+    move |s: &u32| {
+        g.center(*s).is_some_and(|c| {
+            (0..3).all(|i| {
+                c.get(i)
+                    .zip(min.get(i))
+                    .zip(max.get(i))
+                    .is_some_and(|((c, lo), hi)| lo <= c && c <= hi)
+            })
+        })
     }
 }
 

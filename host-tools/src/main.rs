@@ -72,11 +72,155 @@ enum Command {
         #[arg(short, long)]
         out: Option<PathBuf>,
     },
+    /// Run the paper's C-UTM scenario against a ground station over a link.
+    Simulate {
+        /// The graph file (must be the one the ground station runs).
+        graph: PathBuf,
+        /// UAS, one random request each (ignored with --requests).
+        #[arg(long, default_value_t = 20)]
+        uas: u32,
+        /// Steps to simulate.
+        #[arg(long, default_value_t = 500)]
+        steps: u32,
+        /// N_T: release travelled segments every this many steps.
+        #[arg(long, default_value_t = 50)]
+        clear_every: u32,
+        /// Seed of the random requests, delays and link faults.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Requests from CSV (`uas,t_request,start,goal`) instead of random ones.
+        #[arg(long)]
+        requests: Option<PathBuf>,
+        /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
+        #[arg(long, default_value = "sim")]
+        link: String,
+        /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay).
+        #[arg(long, default_value_t = 0.0)]
+        fault_rate: f64,
+        /// Probability per step that a flying UAS is held back (exercises overdue handling).
+        #[arg(long, default_value_t = 0.0)]
+        late_rate: f64,
+        /// Write the flight log (JSON) here.
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
+    /// Send commands to a ground station by hand; prints each reply as a JSON line.
+    Link {
+        /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
+        #[arg(long, default_value = "sim")]
+        link: String,
+        /// The graph (required by --link sim; checked against the device otherwise).
+        #[arg(long)]
+        graph: Option<PathBuf>,
+        /// A JSON-lines file of commands (serde form: "Status", {"Tick":{"k":5}}, ...).
+        #[arg(long)]
+        file: Option<PathBuf>,
+        /// One command.
+        #[command(subcommand)]
+        command: Option<LinkCommand>,
+    },
     /// Benchmarks against named peers.
     Bench {
         #[command(subcommand)]
         what: Bench,
     },
+}
+
+#[derive(Subcommand)]
+enum LinkCommand {
+    /// Open a session; print the device's identity and capacities.
+    Hello,
+    /// Counters.
+    Status,
+    /// Ask for a path.
+    Submit {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+        /// Start segment.
+        #[arg(long)]
+        start: u32,
+        /// Goal segment.
+        #[arg(long)]
+        goal: u32,
+        /// Submission step [default: 0].
+        #[arg(long, default_value_t = 0)]
+        at: u32,
+    },
+    /// Report segments completed.
+    Progress {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+        /// Segments completed.
+        #[arg(long)]
+        completed: u16,
+    },
+    /// Report arrival.
+    Arrived {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+    /// Withdraw a flight or request.
+    Cancel {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+    /// Close segments (comma-separated ids).
+    Close {
+        /// Segment ids, e.g. 3,4,5.
+        #[arg(value_delimiter = ',')]
+        segments: Vec<u32>,
+    },
+    /// Reopen segments (comma-separated ids).
+    Reopen {
+        /// Segment ids.
+        #[arg(value_delimiter = ',')]
+        segments: Vec<u32>,
+    },
+    /// Advance the clock to step K.
+    Tick {
+        /// The step.
+        k: u32,
+    },
+    /// One flight with its path.
+    Flight {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+}
+
+fn link_command(c: LinkCommand) -> anyhow::Result<skyroad_shared::protocol::Command> {
+    use skyroad_shared::protocol::{Area, Command as C, Endpoint, MAX_AREA_IDS};
+    let ids = |v: Vec<u32>| {
+        heapless::Vec::<u32, MAX_AREA_IDS>::from_slice(&v)
+            .map_err(|()| anyhow::anyhow!("at most {MAX_AREA_IDS} segment ids per command"))
+    };
+    Ok(match c {
+        LinkCommand::Hello => C::Hello,
+        LinkCommand::Status => C::Status,
+        LinkCommand::Submit {
+            uas,
+            start,
+            goal,
+            at,
+        } => C::Submit {
+            uas,
+            start: Endpoint::Segment(start),
+            goal: Endpoint::Segment(goal),
+            submitted: at,
+        },
+        LinkCommand::Progress { uas, completed } => C::Progress { uas, completed },
+        LinkCommand::Arrived { uas } => C::Arrived { uas },
+        LinkCommand::Cancel { uas } => C::Cancel { uas },
+        LinkCommand::Close { segments } => C::Close(Area::Segments(ids(segments)?)),
+        LinkCommand::Reopen { segments } => C::Reopen(Area::Segments(ids(segments)?)),
+        LinkCommand::Tick { k } => C::Tick { k },
+        LinkCommand::Flight { uas } => C::GetFlight { uas },
+    })
 }
 
 #[derive(Subcommand)]
@@ -163,6 +307,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             )?;
             if out.is_none() {
                 print!("{text}");
+            }
+        }
+        Command::Simulate {
+            graph,
+            uas,
+            steps,
+            clear_every,
+            seed,
+            requests,
+            link,
+            fault_rate,
+            late_rate,
+            log,
+        } => {
+            let o = cmd::simulate::run(&cmd::simulate::Options {
+                graph,
+                scenario: host_tools::simulate::ScenarioConfig {
+                    uas,
+                    steps,
+                    clear_every,
+                    seed,
+                    late_rate,
+                    fault_rate,
+                },
+                requests,
+                link,
+                log,
+            })?;
+            print!("{}", o.report);
+        }
+        Command::Link {
+            link,
+            graph,
+            file,
+            command,
+        } => {
+            let mut cmds = match &file {
+                Some(f) => cmd::link::read_commands(f)?,
+                None => Vec::new(),
+            };
+            if let Some(c) = command {
+                cmds.push(link_command(c)?);
+            }
+            if cmds.is_empty() {
+                anyhow::bail!("give a command or --file COMMANDS.jsonl");
+            }
+            for line in cmd::link::run(&link, graph.as_deref(), &cmds)? {
+                println!("{line}");
             }
         }
         Command::Bench {

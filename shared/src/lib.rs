@@ -1,5 +1,9 @@
-//! Shared by the skyroad C-UTM host tools and firmware: the `graph.bin` segment-graph format.
+//! Shared by the skyroad C-UTM host tools and firmware: the `graph.bin` segment-graph format
+//! and the serial-link protocol.
 //!
+//! - [`protocol`]: every message on the link, and the capacities both sides are built with.
+//! - [`frame`]: postcard payload, version byte and CRC-32 in a COBS frame ended by `0x00`;
+//!   a fixed-buffer [`frame::FrameReader`] that resynchronises after garbage.
 //! - [`graph`]: the versioned binary layout and [`GraphView`], a zero-copy, allocation-free
 //!   reader that validates a blob once (magic, version, length, CRC-32, every index) so that
 //!   its accessors cannot fail afterwards.
@@ -32,6 +36,8 @@
     )
 )]
 
+pub mod frame;
 pub mod graph;
+pub mod protocol;
 
 pub use graph::{Direction, GraphError, GraphView, Segment, SegmentId};

@@ -4,6 +4,8 @@ pub mod build_graph;
 pub mod export;
 pub mod gen_city;
 pub mod inspect;
+pub mod link;
+pub mod simulate;
 
 use std::io::Write;
 use std::path::Path;

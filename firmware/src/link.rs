@@ -1,0 +1,481 @@
+//! The link handler: bytes from the serial link in, the supervisor driven, frames out.
+//!
+//! [`Link::receive`] takes bytes as they arrive, in any chunks, into a fixed buffer
+//! ([`skyroad_shared::frame::FrameReader`]); each complete frame is checked (COBS, CRC,
+//! version, decoding) and answered. A frame that fails any check gets a
+//! [`DeviceMsg::Error`] and changes nothing; an oversized one is dropped up to the next
+//! delimiter; garbage between frames costs at most the frame it lands in.
+//!
+//! - **Sessions.** [`Command::Hello`] opens one (and forgets the request ids of the previous
+//!   one); any other command before it gets [`LinkError::NoSession`]. The supervisor's state
+//!   survives new sessions: a host that reconnects finds its flights where it left them.
+//! - **Idempotency.** The encoded replies to the last [`REPLY_CACHE`] request ids are kept. A
+//!   command with a remembered id (a retry after a lost reply) gets that reply again, byte
+//!   for byte after a fresh sequence number, and is not executed again; an older, forgotten
+//!   id gets [`LinkError::StaleRequest`].
+//! - **Events** from the supervisor queue here (at most [`EVENT_QUEUE`]; beyond that they are
+//!   counted as lost in the status) and ride on the next replies, [`MAX_EVENTS`] per reply,
+//!   with the count still pending. Because replies are cached, a retried command hands back
+//!   the same events: none is lost or repeated with a lossy link.
+//!
+//! Memory: see [`Link::BYTES`]: the receive buffer ([`MAX_FRAME`]), the reply cache
+//! (`REPLY_CACHE * MAX_PAYLOAD`) and the event queue. Sending needs about 2 KiB of stack.
+
+use heapless::{Deque, Vec};
+use skyroad_shared::frame::{
+    frame_parts, from_payload, request_id_of, to_payload, FrameReader, MAX_FRAME, MAX_PAYLOAD,
+};
+use skyroad_shared::graph::FORMAT_VERSION;
+use skyroad_shared::protocol::{
+    Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
+    LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_EVENTS, MAX_PATH,
+    PROTOCOL_VERSION,
+};
+use skyroad_shared::GraphView;
+
+use crate::astar::SearchError;
+use crate::supervisor::{
+    CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Supervisor,
+};
+
+/// Replies remembered for retries.
+pub const REPLY_CACHE: usize = 4;
+/// Events queued between replies.
+pub const EVENT_QUEUE: usize = 128;
+
+/// Firmware version reported by hello.
+pub const FIRMWARE_VERSION: [u8; 3] = [0, 1, 0];
+
+/// Where frames go: the UART transmit queue. A full queue refuses the whole frame (it is
+/// counted, and the host's retry gets the cached reply).
+pub trait Tx {
+    /// Queues one whole frame.
+    fn send(&mut self, frame: &[u8]) -> Result<(), TxFull>;
+}
+
+/// The transmit queue had no room for the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TxFull;
+
+impl<const N: usize> Tx for Vec<u8, N> {
+    fn send(&mut self, frame: &[u8]) -> Result<(), TxFull> {
+        self.extend_from_slice(frame).map_err(|_| TxFull)
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Cached {
+    req_id: u32,
+    msg: Vec<u8, MAX_PAYLOAD>,
+}
+
+/// The supervisor's events, waiting for the next reply.
+#[derive(Clone, Debug)]
+struct EventQueue {
+    q: Deque<Event, EVENT_QUEUE>,
+    lost: u32,
+}
+
+impl Outbox for EventQueue {
+    fn push(&mut self, e: Event) -> Result<(), Event> {
+        self.q.push_back(e).inspect_err(|_| {
+            self.lost = self.lost.saturating_add(1);
+        })
+    }
+}
+
+/// Counters of the link.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct LinkStats {
+    /// Frames acted on.
+    pub frames_ok: u32,
+    /// Frames rejected.
+    pub frames_bad: u32,
+    /// Replies answered from the cache.
+    pub retries: u32,
+    /// Frames the transmit queue refused.
+    pub tx_dropped: u32,
+}
+
+/// Session state, apart from the receive buffer so both can be borrowed at once.
+#[derive(Clone, Debug)]
+struct Session {
+    seq: u32,
+    open: bool,
+    last_req: Option<u32>,
+    cache: Deque<Cached, REPLY_CACHE>,
+    events: EventQueue,
+    stats: LinkStats,
+}
+
+/// The link handler. `const fn new`, so it can live in a static next to the supervisor.
+#[derive(Clone, Debug)]
+pub struct Link {
+    rx: FrameReader<MAX_FRAME>,
+    session: Session,
+}
+
+impl Default for Link {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Link {
+    /// RAM taken, bytes.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    /// A link with no session.
+    pub const fn new() -> Self {
+        Self {
+            rx: FrameReader::new(),
+            session: Session {
+                seq: 0,
+                open: false,
+                last_req: None,
+                cache: Deque::new(),
+                events: EventQueue {
+                    q: Deque::new(),
+                    lost: 0,
+                },
+                stats: LinkStats {
+                    frames_ok: 0,
+                    frames_bad: 0,
+                    retries: 0,
+                    tx_dropped: 0,
+                },
+            },
+        }
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> LinkStats {
+        self.session.stats
+    }
+
+    /// Events waiting for a reply.
+    pub fn pending_events(&self) -> usize {
+        self.session.events.q.len()
+    }
+
+    /// Takes received bytes; answers every frame they complete through `tx`.
+    pub fn receive<const S: usize, const F: usize, const P: usize, const Q: usize>(
+        &mut self,
+        sup: &mut Supervisor<S, F, P, Q>,
+        g: &GraphView<'_>,
+        bytes: &[u8],
+        tx: &mut impl Tx,
+    ) {
+        let session = &mut self.session;
+        self.rx
+            .feed(bytes, |frame| session.handle(frame, sup, g, tx));
+    }
+}
+
+impl Session {
+    fn handle<const S: usize, const F: usize, const P: usize, const Q: usize>(
+        &mut self,
+        frame: Result<&[u8], LinkError>,
+        sup: &mut Supervisor<S, F, P, Q>,
+        g: &GraphView<'_>,
+        tx: &mut impl Tx,
+    ) {
+        let payload = match frame {
+            Ok(p) => p,
+            Err(e) => return self.refuse(None, e, tx),
+        };
+        let hf: HostFrame = match from_payload(payload) {
+            Ok(hf) => hf,
+            Err(e) => return self.refuse(request_id_of(payload), e, tx),
+        };
+        let req_id = hf.req_id;
+        if let Command::Hello = hf.cmd {
+            // Always executed (it only opens a session), never answered from the cache: a
+            // new host may reuse request ids of the previous one.
+            self.open = true;
+            self.cache.clear();
+            self.last_req = None;
+        } else if !self.open {
+            return self.refuse(Some(req_id), LinkError::NoSession, tx);
+        } else if let Some(c) = self.cache.iter().find(|c| c.req_id == req_id) {
+            let msg = c.msg.clone();
+            self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
+            self.stats.retries = self.stats.retries.wrapping_add(1);
+            return self.send(&msg, tx);
+        } else if self.last_req.is_some_and(|last| req_id <= last) {
+            return self.refuse(Some(req_id), LinkError::StaleRequest, tx);
+        }
+        self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
+        let reply = self.execute(hf.cmd, sup, g);
+        let mut events = Vec::new();
+        while events.len() < MAX_EVENTS {
+            let Some(e) = self.events.q.pop_front() else {
+                break;
+            };
+            // Cannot fail: the loop stops at capacity.
+            let _ = events.push(wire_event(e));
+        }
+        let msg = DeviceMsg::Reply {
+            req_id,
+            reply,
+            events,
+            pending: self.events.q.len() as u16,
+        };
+        let mut buf = [0u8; MAX_PAYLOAD];
+        let Ok(n) = to_payload(&msg, &mut buf) else {
+            return self.refuse(Some(req_id), LinkError::Capacity, tx);
+        };
+        let bytes = buf.get(..n).unwrap_or(&[]);
+        let Ok(cached) = Vec::from_slice(bytes) else {
+            return self.refuse(Some(req_id), LinkError::Capacity, tx);
+        };
+        if self.cache.is_full() {
+            self.cache.pop_front();
+        }
+        // Cannot fail: one slot was just made.
+        let _ = self.cache.push_back(Cached {
+            req_id,
+            msg: cached,
+        });
+        self.last_req = Some(req_id);
+        self.send(bytes, tx);
+    }
+
+    fn refuse(&mut self, req_id: Option<u32>, error: LinkError, tx: &mut impl Tx) {
+        self.stats.frames_bad = self.stats.frames_bad.wrapping_add(1);
+        let mut buf = [0u8; 16];
+        if let Ok(n) = to_payload(&DeviceMsg::Error { req_id, error }, &mut buf) {
+            self.send(buf.get(..n).unwrap_or(&[]), tx);
+        }
+    }
+
+    /// Sends a message after a fresh sequence number.
+    fn send(&mut self, msg: &[u8], tx: &mut impl Tx) {
+        let mut seq = [0u8; 5];
+        let Ok(n) = to_payload(&self.seq, &mut seq) else {
+            return;
+        };
+        self.seq = self.seq.wrapping_add(1);
+        let mut out = [0u8; MAX_FRAME];
+        let sent = frame_parts(&[seq.get(..n).unwrap_or(&[]), msg], &mut out)
+            .ok()
+            .and_then(|len| out.get(..len))
+            .map(|frame| tx.send(frame));
+        if sent != Some(Ok(())) {
+            self.stats.tx_dropped = self.stats.tx_dropped.wrapping_add(1);
+        }
+    }
+
+    fn execute<const S: usize, const F: usize, const P: usize, const Q: usize>(
+        &mut self,
+        cmd: Command,
+        sup: &mut Supervisor<S, F, P, Q>,
+        g: &GraphView<'_>,
+    ) -> Reply {
+        let ack = |r: Result<(), CommandError>| match r {
+            Ok(()) => Reply::Ack,
+            Err(e) => Reply::Refused(refusal(e)),
+        };
+        let out = &mut self.events;
+        match cmd {
+            Command::Hello => Reply::Hello(HelloInfo {
+                protocol: PROTOCOL_VERSION,
+                firmware: FIRMWARE_VERSION,
+                graph_format: FORMAT_VERSION,
+                graph_crc: g.header().crc,
+                city_hash: g.header().city_hash,
+                segments: g.segment_count(),
+                n_t: sup.config().n_t,
+                capacity: Capacity {
+                    segments: S as u32,
+                    flights: F as u16,
+                    path: P.min(MAX_PATH) as u16,
+                    queue: Q as u16,
+                    events: EVENT_QUEUE as u16,
+                },
+            }),
+            Command::Submit {
+                uas,
+                start,
+                goal,
+                submitted,
+            } => {
+                let (Some(start), Some(goal)) = (endpoint(g, start), endpoint(g, goal)) else {
+                    return Reply::Rejected(RejectReason::NoSuchSegment);
+                };
+                let req = Request {
+                    uas,
+                    start,
+                    goal,
+                    submitted,
+                };
+                match sup.submit(g, req) {
+                    Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
+                        path: sup.flight(uas).map(wire_path).unwrap_or_default(),
+                        t_max,
+                        t_check,
+                    },
+                    Ok(RequestReply::Queued) => Reply::Queued,
+                    Ok(RequestReply::Rejected(r)) => Reply::Rejected(reject_reason(r)),
+                    Err(e) => Reply::Refused(refusal(e)),
+                }
+            }
+            Command::Progress { uas, completed } => ack(sup.progress(uas, completed)),
+            Command::ProgressAt { uas, segment } => ack(sup.progress_at(uas, segment)),
+            Command::Arrived { uas } => ack(sup.arrived(uas)),
+            Command::Cancel { uas } => ack(sup.cancel(uas)),
+            Command::Close(Area::Segments(ids)) => area(sup.close(ids.iter().copied(), out)),
+            Command::Reopen(Area::Segments(ids)) => area(sup.reopen(ids.iter().copied(), out)),
+            Command::Close(Area::Box { min, max }) => area(sup.close_box(g, min, max, out)),
+            Command::Reopen(Area::Box { min, max }) => area(sup.reopen_box(g, min, max, out)),
+            Command::Tick { k } => match sup.step(g, k, out) {
+                Ok(r) => Reply::Stepped {
+                    released: r.released,
+                    segments_released: r.segments_released,
+                    served: r.served,
+                },
+                Err(e) => Reply::Refused(refusal(e)),
+            },
+            Command::Status => {
+                let (reserved, closed) = sup.occupancy();
+                Reply::Status(StatusInfo {
+                    k: sup.now(),
+                    flights: sup.flights().count() as u16,
+                    waiting: sup.waiting().count() as u16,
+                    reserved,
+                    closed,
+                    lost_events: self.events.lost,
+                    frames_ok: self.stats.frames_ok,
+                    frames_bad: self.stats.frames_bad,
+                })
+            }
+            Command::GetFlight { uas } => {
+                if let Some(f) = sup.flight(uas) {
+                    Reply::Flight(flight_info(f, sup.now()))
+                } else if let Some(r) = sup.waiting().find(|r| r.uas == uas) {
+                    Reply::Flight(FlightInfo {
+                        uas,
+                        state: FlightState::Waiting,
+                        start: r.start,
+                        goal: r.goal,
+                        submitted: r.submitted,
+                        t_alloc: 0,
+                        t_max: 0,
+                        t_check: 0,
+                        completed: 0,
+                        released: 0,
+                        path: Vec::new(),
+                    })
+                } else {
+                    Reply::Refused(Refusal::UnknownFlight)
+                }
+            }
+            Command::Poll => Reply::Ack,
+        }
+    }
+}
+
+fn area(r: Result<crate::supervisor::AreaReport, CommandError>) -> Reply {
+    match r {
+        Ok(a) => Reply::Area { changed: a.changed },
+        Err(e) => Reply::Refused(refusal(e)),
+    }
+}
+
+fn endpoint(g: &GraphView<'_>, e: Endpoint) -> Option<u32> {
+    match e {
+        Endpoint::Segment(s) => (s < g.segment_count()).then_some(s),
+        Endpoint::Point([x, y, z]) => g.locate(x, y, z),
+    }
+}
+
+fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
+    f.path.iter().copied().take(MAX_PATH).collect()
+}
+
+fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
+    let state = if f.done {
+        FlightState::Done
+    } else if f.overdue || now >= f.t_check {
+        FlightState::Overdue
+    } else {
+        FlightState::Flying
+    };
+    FlightInfo {
+        uas: f.request.uas,
+        state,
+        start: f.request.start,
+        goal: f.request.goal,
+        submitted: f.request.submitted,
+        t_alloc: f.t_alloc,
+        t_max: f.t_max,
+        t_check: f.t_check,
+        completed: f.completed,
+        released: f.released,
+        path: wire_path(f),
+    }
+}
+
+fn wire_event(e: Event) -> WireEvent {
+    match e {
+        Event::Allocated {
+            uas,
+            t_alloc,
+            t_max,
+            t_check,
+        } => WireEvent::Allocated {
+            uas,
+            t_alloc,
+            t_max,
+            t_check,
+        },
+        Event::Rejected { uas, reason } => WireEvent::Rejected {
+            uas,
+            reason: reject_reason(reason),
+        },
+        Event::Released {
+            uas,
+            from,
+            segments,
+        } => WireEvent::Released {
+            uas,
+            from,
+            count: segments,
+        },
+        Event::Overdue { uas, t_check } => WireEvent::Overdue { uas, t_check },
+        Event::PathBlocked { uas, segment } => WireEvent::PathBlocked { uas, segment },
+    }
+}
+
+fn reject_reason(r: Rejected) -> RejectReason {
+    match r {
+        Rejected::FlightsFull => RejectReason::FlightsFull,
+        Rejected::QueueFull => RejectReason::QueueFull,
+        Rejected::DuplicateUas => RejectReason::DuplicateUas,
+        Rejected::SubmittedInFuture => RejectReason::SubmittedInFuture,
+        Rejected::NoPath => RejectReason::NoPath,
+        Rejected::Search(e) => match e {
+            SearchError::NotASegment(_) => RejectReason::NoSuchSegment,
+            SearchError::Inaccessible(_) => RejectReason::Closed,
+            SearchError::DifferentComponents => RejectReason::Unreachable,
+            SearchError::NoPath => RejectReason::NoPath,
+            SearchError::PathTooLong { .. } => RejectReason::PathTooLong,
+            SearchError::BudgetExhausted { .. } => RejectReason::BudgetExhausted,
+            SearchError::GraphTooLarge { .. } => RejectReason::GraphTooLarge,
+        },
+    }
+}
+
+fn refusal(e: CommandError) -> Refusal {
+    match e {
+        CommandError::UnknownFlight => Refusal::UnknownFlight,
+        CommandError::NotFlying => Refusal::NotFlying,
+        CommandError::Backwards { completed } => Refusal::Backwards { completed },
+        CommandError::BeyondPath { len } => Refusal::BeyondPath { len },
+        CommandError::NotASegment(s) => Refusal::NotASegment(s),
+        CommandError::NotOnPath(s) => Refusal::NotOnPath(s),
+        CommandError::TimeWentBackwards { now } => Refusal::TimeWentBackwards { now },
+        _ => Refusal::Internal,
+    }
+}

@@ -1,0 +1,211 @@
+//! A typed client: one command at a time, retransmitted under the same request id until its
+//! reply arrives, so a lossy link never makes the device execute a command twice.
+
+use std::io;
+use std::time::{Duration, Instant};
+
+use skyroad_shared::frame::{encode, from_payload, FrameReader, MAX_FRAME};
+use skyroad_shared::protocol::{
+    Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, WireEvent,
+};
+
+use super::Transport;
+
+/// A reply with the events that came with it (and with the polls it took to drain them).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Answer {
+    /// The reply.
+    pub reply: Reply,
+    /// Events, oldest first.
+    pub events: Vec<WireEvent>,
+}
+
+/// Why a command got no reply.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The transport failed.
+    #[error("link: {0}")]
+    Io(#[from] io::Error),
+    /// No reply after every attempt.
+    #[error("no reply after {attempts} attempts ({timeout:?} each)")]
+    Timeout {
+        /// Attempts made.
+        attempts: u32,
+        /// Wait per attempt.
+        timeout: Duration,
+    },
+    /// The device refused the frame for a reason a retry cannot fix.
+    #[error("ground station: {0}")]
+    Device(LinkError),
+    /// The command does not fit in a frame.
+    #[error("command too large for a frame")]
+    TooLarge,
+}
+
+/// Counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClientStats {
+    /// Commands completed.
+    pub commands: u64,
+    /// Frames sent, retries included.
+    pub frames_sent: u64,
+    /// Retransmissions.
+    pub retransmissions: u64,
+    /// Bytes sent.
+    pub bytes_sent: u64,
+    /// Bytes received.
+    pub bytes_received: u64,
+    /// Frames received that could not be read (corrupted on the way back).
+    pub bad_frames: u64,
+}
+
+/// The client over a transport.
+pub struct Client<T> {
+    t: T,
+    seq: u32,
+    next_req: u32,
+    rx: FrameReader<MAX_FRAME>,
+    /// Wait for a reply before retransmitting (ignored by synchronous transports).
+    pub timeout: Duration,
+    /// Attempts per command before giving up.
+    pub max_attempts: u32,
+    stats: ClientStats,
+}
+
+impl<T: Transport> Client<T> {
+    /// A client with a 200 ms timeout and 20 attempts (enough for a UART; the simulated link
+    /// sets more, as its fault rates are harsh).
+    pub fn new(t: T) -> Self {
+        let max_attempts = if t.synchronous() { 100_000 } else { 20 };
+        Self {
+            t,
+            seq: 0,
+            next_req: 1,
+            rx: FrameReader::new(),
+            timeout: Duration::from_millis(200),
+            max_attempts,
+            stats: ClientStats::default(),
+        }
+    }
+
+    /// The transport.
+    pub fn transport(&self) -> &T {
+        &self.t
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> ClientStats {
+        self.stats
+    }
+
+    /// Opens a session; returns the device's identity and capacities.
+    pub fn hello(&mut self) -> Result<HelloInfo, ClientError> {
+        match self.call(Command::Hello)?.reply {
+            Reply::Hello(h) => Ok(h),
+            _ => Err(ClientError::Device(LinkError::BadMessage)),
+        }
+    }
+
+    /// Sends a command and waits for its reply; then polls until no event is pending.
+    pub fn call(&mut self, cmd: Command) -> Result<Answer, ClientError> {
+        let (reply, mut events, mut pending) = self.exchange(&cmd)?;
+        while pending > 0 {
+            let (_, more, p) = self.exchange(&Command::Poll)?;
+            events.extend(more);
+            pending = p;
+        }
+        self.stats.commands += 1;
+        Ok(Answer { reply, events })
+    }
+
+    fn exchange(&mut self, cmd: &Command) -> Result<(Reply, Vec<WireEvent>, u16), ClientError> {
+        let req_id = self.next_req;
+        self.next_req = self.next_req.wrapping_add(1);
+        let mut frame = [0u8; MAX_FRAME + 1];
+        let mut buf = [0u8; 4096];
+        for attempt in 0..self.max_attempts {
+            let msg = HostFrame {
+                seq: self.seq,
+                req_id,
+                cmd: cmd.clone(),
+            };
+            self.seq = self.seq.wrapping_add(1);
+            // A retry starts with a delimiter: it ends whatever half-frame the device holds.
+            let lead = usize::from(attempt > 0);
+            let n = encode(&msg, &mut frame[lead..]).map_err(|_| ClientError::TooLarge)?;
+            if lead == 1 {
+                frame[0] = 0;
+            }
+            self.t.send(&frame[..lead + n])?;
+            self.stats.frames_sent += 1;
+            self.stats.bytes_sent += (lead + n) as u64;
+            if attempt > 0 {
+                self.stats.retransmissions += 1;
+            }
+            let deadline = Instant::now() + self.timeout;
+            let mut garbled = false;
+            loop {
+                let wait = if garbled {
+                    Duration::from_millis(20)
+                } else {
+                    deadline.saturating_duration_since(Instant::now())
+                };
+                let got = self.t.recv(&mut buf, wait)?;
+                if got == 0 {
+                    if self.t.synchronous() || garbled || Instant::now() >= deadline {
+                        break;
+                    }
+                    continue;
+                }
+                self.stats.bytes_received += got as u64;
+                let (mut reply, mut error, mut bad) = (None, None, 0);
+                self.rx.feed(&buf[..got], |f| {
+                    let Some(frame) = f.ok().and_then(|p| from_payload::<DeviceFrame>(p).ok())
+                    else {
+                        bad += 1;
+                        return;
+                    };
+                    match frame.msg {
+                        DeviceMsg::Reply {
+                            req_id: id,
+                            reply: r,
+                            events,
+                            pending,
+                        } if id == req_id && reply.is_none() => {
+                            reply = Some((r, events.into_iter().collect(), pending));
+                        }
+                        DeviceMsg::Error {
+                            req_id: id,
+                            error: e,
+                        } if id == Some(req_id) || id.is_none() => {
+                            error = Some(e);
+                        }
+                        // A late reply to an earlier command, or a duplicate.
+                        _ => {}
+                    }
+                });
+                self.stats.bad_frames += bad;
+                if let Some(r) = reply {
+                    self.rx.reset();
+                    return Ok(r);
+                }
+                match error {
+                    Some(
+                        e @ (LinkError::VersionMismatch { .. }
+                        | LinkError::NoSession
+                        | LinkError::StaleRequest
+                        | LinkError::Capacity),
+                    ) => return Err(ClientError::Device(e)),
+                    // Our frame (or garbage before it) arrived damaged: retry soon.
+                    Some(_) => garbled = true,
+                    None if bad > 0 => garbled = true,
+                    None => {}
+                }
+            }
+        }
+        Err(ClientError::Timeout {
+            attempts: self.max_attempts,
+            timeout: self.timeout,
+        })
+    }
+}

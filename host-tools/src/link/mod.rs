@@ -1,0 +1,140 @@
+//! The host end of the serial link: byte transports and a typed client.
+//!
+//! - [`Transport`]: bytes out, bytes in with a timeout. [`open`] makes one from a `--link`
+//!   spec: `sim` (the firmware library in-process behind an in-memory link, with optional
+//!   fault injection), `tcp:HOST:PORT`, `unix:PATH`, `serial:/dev/ttyX[@BAUD]`.
+//! - [`Client`]: one command at a time (stop and wait), with timeouts and retransmission under
+//!   the same request id, so the device executes it once whatever the link loses.
+
+pub mod client;
+pub mod sim;
+
+use std::io::{self, Read, Write};
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use skyroad_shared::GraphView;
+
+pub use client::{Answer, Client, ClientError, ClientStats};
+pub use sim::{Faults, SimLink};
+
+/// A byte link to a ground station.
+pub trait Transport {
+    /// Sends bytes.
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()>;
+    /// Receives what has arrived, waiting up to `timeout`; `Ok(0)` when nothing came.
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<usize>;
+    /// Whether a `recv` that returns nothing means the reply is lost for sure (an in-process
+    /// link answers synchronously), so the client may retry without waiting.
+    fn synchronous(&self) -> bool {
+        false
+    }
+}
+
+impl<T: Transport + ?Sized> Transport for Box<T> {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        (**self).send(bytes)
+    }
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
+        (**self).recv(buf, timeout)
+    }
+    fn synchronous(&self) -> bool {
+        (**self).synchronous()
+    }
+}
+
+/// A stream socket or serial port.
+struct Stream<S> {
+    s: S,
+    set_timeout: fn(&mut S, Duration) -> io::Result<()>,
+}
+
+impl<S: Read + Write> Transport for Stream<S> {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.s.write_all(bytes)?;
+        self.s.flush()
+    }
+
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
+        (self.set_timeout)(&mut self.s, timeout.max(Duration::from_millis(1)))?;
+        match self.s.read(buf) {
+            Ok(0) => Err(io::Error::new(
+                io::ErrorKind::UnexpectedEof,
+                "the ground station closed the link",
+            )),
+            Ok(n) => Ok(n),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
+            {
+                Ok(0)
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// Default serial speed.
+pub const DEFAULT_BAUD: u32 = 115_200;
+
+/// Opens a transport from a `--link` spec. `graph` and `cfg` are what the `sim` ground
+/// station runs; `faults` applies to `sim` only.
+pub fn open<'g>(
+    spec: &str,
+    graph: GraphView<'g>,
+    cfg: skyroad_firmware::Config,
+    faults: Option<Faults>,
+) -> anyhow::Result<Box<dyn Transport + 'g>> {
+    if spec == "sim" {
+        return Ok(Box::new(SimLink::new(graph, cfg, faults)?));
+    }
+    if faults.is_some() {
+        bail!("--fault-rate only applies to --link sim (a real link brings its own faults)");
+    }
+    open_device(spec)
+}
+
+/// Opens a link to a real (or emulated) ground station: every spec but `sim`.
+pub fn open_device(spec: &str) -> anyhow::Result<Box<dyn Transport>> {
+    if spec == "sim" {
+        bail!("--link sim needs a graph to run");
+    }
+    if let Some(addr) = spec.strip_prefix("tcp:") {
+        let s = std::net::TcpStream::connect(addr)
+            .with_context(|| format!("--link {spec}: cannot connect"))?;
+        s.set_nodelay(true)?;
+        return Ok(Box::new(Stream {
+            s,
+            set_timeout: |s, t| s.set_read_timeout(Some(t)),
+        }));
+    }
+    if let Some(path) = spec.strip_prefix("unix:") {
+        let s = std::os::unix::net::UnixStream::connect(path)
+            .with_context(|| format!("--link {spec}: cannot connect"))?;
+        return Ok(Box::new(Stream {
+            s,
+            set_timeout: |s, t| s.set_read_timeout(Some(t)),
+        }));
+    }
+    if let Some(dev) = spec.strip_prefix("serial:") {
+        let (path, baud) = match dev.rsplit_once('@') {
+            Some((p, b)) => (
+                p,
+                b.parse::<u32>()
+                    .with_context(|| format!("--link {spec}: baud rate {b:?} is not a number"))?,
+            ),
+            None => (dev, DEFAULT_BAUD),
+        };
+        let port = serialport::new(path, baud)
+            .timeout(Duration::from_millis(100))
+            .open()
+            .with_context(|| format!("--link {spec}: cannot open {path}"))?;
+        return Ok(Box::new(Stream {
+            s: port,
+            set_timeout: |s, t| s.set_timeout(t).map_err(io::Error::from),
+        }));
+    }
+    bail!("--link {spec:?}: expected sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]")
+}

@@ -1,0 +1,142 @@
+//! `--link sim`: the firmware's own link handler and supervisor, in-process, behind an
+//! in-memory byte link that can drop, flip, duplicate and delay bytes.
+
+use std::collections::VecDeque;
+use std::io;
+use std::time::Duration;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use skyroad_firmware::link::{Tx, TxFull};
+use skyroad_firmware::{Config, Link, ReferenceSupervisor};
+use skyroad_shared::GraphView;
+
+use super::Transport;
+
+/// Byte faults: each byte, in each direction, is hit with probability `rate`; a hit byte is
+/// dropped, has one bit flipped, is duplicated, or is delayed to the end of its chunk, with
+/// equal odds.
+#[derive(Clone, Debug)]
+pub struct Faults {
+    rate: f64,
+    rng: ChaCha8Rng,
+    /// Bytes hit so far, per kind: dropped, flipped, duplicated, delayed.
+    pub hits: [u64; 4],
+}
+
+impl Faults {
+    /// Faults at `rate` per byte from a seed (deterministic).
+    pub fn new(rate: f64, seed: u64) -> Self {
+        Self {
+            rate,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_fa17),
+            hits: [0; 4],
+        }
+    }
+
+    fn apply(&mut self, bytes: &[u8], out: &mut Vec<u8>) {
+        let mut held = Vec::new();
+        for &b in bytes {
+            if self.rate <= 0.0 || self.rng.random::<f64>() >= self.rate {
+                out.push(b);
+                continue;
+            }
+            let kind = self.rng.random_range(0..4usize);
+            self.hits[kind] += 1;
+            match kind {
+                0 => {}
+                1 => out.push(b ^ (1 << self.rng.random_range(0..8))),
+                2 => out.extend_from_slice(&[b, b]),
+                _ => held.push(b),
+            }
+        }
+        out.extend_from_slice(&held);
+    }
+}
+
+struct Bytes<'a>(&'a mut Vec<u8>);
+
+impl Tx for Bytes<'_> {
+    fn send(&mut self, frame: &[u8]) -> Result<(), TxFull> {
+        self.0.extend_from_slice(frame);
+        Ok(())
+    }
+}
+
+/// The in-process ground station: the reference firmware configuration over `graph`.
+pub struct SimLink<'g> {
+    graph: GraphView<'g>,
+    sup: Box<ReferenceSupervisor>,
+    link: Box<Link>,
+    faults: Option<Faults>,
+    to_host: VecDeque<u8>,
+    scratch: Vec<u8>,
+}
+
+impl<'g> SimLink<'g> {
+    /// A ground station running `graph` with settings `cfg`, fresh from reset.
+    pub fn new(graph: GraphView<'g>, cfg: Config, faults: Option<Faults>) -> anyhow::Result<Self> {
+        let mut sup = Box::new(ReferenceSupervisor::new(cfg));
+        sup.attach(&graph)
+            .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
+        Ok(Self {
+            graph,
+            sup,
+            link: Box::new(Link::new()),
+            faults,
+            to_host: VecDeque::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The supervisor behind the link (for tests that check its state directly).
+    pub fn supervisor(&self) -> &ReferenceSupervisor {
+        &self.sup
+    }
+
+    /// The link handler's counters.
+    pub fn link(&self) -> &Link {
+        &self.link
+    }
+
+    /// Fault counters, if faults are on.
+    pub fn faults(&self) -> Option<&Faults> {
+        self.faults.as_ref()
+    }
+}
+
+impl Transport for SimLink<'_> {
+    fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        let mut inbound = Vec::with_capacity(bytes.len());
+        match &mut self.faults {
+            Some(f) => f.apply(bytes, &mut inbound),
+            None => inbound.extend_from_slice(bytes),
+        }
+        let mut out = std::mem::take(&mut self.scratch);
+        out.clear();
+        self.link
+            .receive(&mut self.sup, &self.graph, &inbound, &mut Bytes(&mut out));
+        match &mut self.faults {
+            Some(f) => {
+                let mut hit = Vec::with_capacity(out.len());
+                f.apply(&out, &mut hit);
+                self.to_host.extend(hit);
+            }
+            None => self.to_host.extend(&out),
+        }
+        self.scratch = out;
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8], _timeout: Duration) -> io::Result<usize> {
+        let n = buf.len().min(self.to_host.len());
+        for (slot, b) in buf.iter_mut().zip(self.to_host.drain(..n)) {
+            *slot = b;
+        }
+        Ok(n)
+    }
+
+    fn synchronous(&self) -> bool {
+        true
+    }
+}

@@ -1,0 +1,555 @@
+//! The paper's C-UTM scenario ("Simulation results", Table 1), driven entirely through the
+//! link: UAS submit requests, fly one segment per step along their allocated paths and report
+//! progress; the clock ticks from the host. Every decision is the ground station's.
+//!
+//! Per step `k`: (1) every flight allocated before `k` advances one segment (unless the delay
+//! model holds it back) and reports its progress, or its arrival at the goal; (2) `Tick(k)`
+//! runs Algorithm 1 (release at `k mod N_T == 0` and at each T_check, then the waiting
+//! requests); (3) the requests submitted at `k` go out, in UAS order.
+
+use std::collections::BTreeMap;
+
+use anyhow::{bail, Context};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use skyroad_shared::protocol::{Command, Endpoint, Refusal, Reply, WireEvent};
+use skyroad_shared::GraphView;
+
+use crate::link::{Client, Transport};
+
+/// One request of the scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RequestSpec {
+    /// The UAS.
+    pub uas: u32,
+    /// Step of submission.
+    pub t_request: u32,
+    /// Start segment.
+    pub start: u32,
+    /// Goal segment.
+    pub goal: u32,
+}
+
+/// Scenario settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioConfig {
+    /// UAS (one request each) when requests are drawn at random.
+    pub uas: u32,
+    /// Steps simulated.
+    pub steps: u32,
+    /// N_T of the ground station (checked against its hello).
+    pub clear_every: u32,
+    /// Seed of the random requests and of the delay model.
+    pub seed: u64,
+    /// Probability per step that a flying UAS is held back (0: always on time).
+    pub late_rate: f64,
+    /// Byte fault rate of the simulated link (recorded; applied by the link).
+    pub fault_rate: f64,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            uas: 20,
+            steps: 500,
+            clear_every: 50,
+            seed: 1,
+            late_rate: 0.0,
+            fault_rate: 0.0,
+        }
+    }
+}
+
+/// Random requests: start and goal drawn from the largest strongly connected component (so a
+/// path exists in the empty airspace), submission steps uniform over the first 90% of the run.
+pub fn random_requests(g: &GraphView<'_>, cfg: &ScenarioConfig) -> Vec<RequestSpec> {
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&s| g.component(s) == Some(0))
+        .collect();
+    let last = (u64::from(cfg.steps) * 9 / 10).max(1) as u32;
+    let mut reqs: Vec<RequestSpec> = (0..cfg.uas)
+        .map(|uas| {
+            let start = main[rng.random_range(0..main.len())];
+            let mut goal = start;
+            while goal == start && main.len() > 1 {
+                goal = main[rng.random_range(0..main.len())];
+            }
+            RequestSpec {
+                uas: uas + 1,
+                t_request: rng.random_range(0..last),
+                start,
+                goal,
+            }
+        })
+        .collect();
+    reqs.sort_by_key(|r| (r.t_request, r.uas));
+    reqs
+}
+
+/// Reads requests from CSV: a header `uas,t_request,start,goal`, then one request per line.
+pub fn read_requests(path: &std::path::Path) -> anyhow::Result<Vec<RequestSpec>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    match lines.next() {
+        Some((_, h))
+            if h.split(',')
+                .map(str::trim)
+                .eq(["uas", "t_request", "start", "goal"]) => {}
+        _ => bail!(
+            "{}:1: expected the header `uas,t_request,start,goal`",
+            path.display()
+        ),
+    }
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        if f.len() != 4 {
+            bail!(
+                "{}:{}: expected 4 fields, got {}",
+                path.display(),
+                i + 1,
+                f.len()
+            );
+        }
+        let num = |k: usize, name: &str| {
+            f[k].parse::<u32>().with_context(|| {
+                format!(
+                    "{}:{}: {name}: expected a non-negative integer, got {:?}",
+                    path.display(),
+                    i + 1,
+                    f[k]
+                )
+            })
+        };
+        out.push(RequestSpec {
+            uas: num(0, "uas")?,
+            t_request: num(1, "t_request")?,
+            start: num(2, "start")?,
+            goal: num(3, "goal")?,
+        });
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for r in &out {
+        if !seen.insert(r.uas) {
+            bail!("{}: UAS {} appears twice", path.display(), r.uas);
+        }
+    }
+    out.sort_by_key(|r| (r.t_request, r.uas));
+    Ok(out)
+}
+
+/// How a flight ended (or where it stands when the run stops).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Not yet submitted.
+    Pending,
+    /// Waiting for a path.
+    Waiting,
+    /// Flying.
+    Flying,
+    /// Reached its goal.
+    Arrived,
+    /// Refused.
+    Rejected,
+}
+
+/// One flight in the log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlightLog {
+    /// The UAS.
+    pub uas: u32,
+    /// Step of submission.
+    pub t_request: u32,
+    /// Start segment.
+    pub start: u32,
+    /// Goal segment.
+    pub goal: u32,
+    /// Outcome.
+    pub status: Status,
+    /// Why it was refused.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Step of allocation.
+    pub t_alloc: Option<u32>,
+    /// Allocated path.
+    pub path: Vec<u16>,
+    /// Rule 1.
+    pub t_max: Option<u32>,
+    /// Eq. 3.
+    pub t_check: Option<u32>,
+    /// Step of arrival.
+    pub t_arrive: Option<u32>,
+}
+
+/// Kind of a logged event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// A path was reserved.
+    Allocate,
+    /// Travelled segments left W-bar.
+    Release,
+    /// A request was refused.
+    Reject,
+    /// A flight passed its T_check.
+    Overdue,
+    /// Airspace closed.
+    Close,
+    /// Airspace reopened.
+    Reopen,
+}
+
+/// One logged event.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EventLog {
+    /// Step.
+    pub k: u32,
+    /// Kind.
+    pub kind: EventKind,
+    /// The UAS concerned.
+    pub uas: Option<u32>,
+    /// Segments concerned (the path on allocate; the segments released on release).
+    pub segments: Vec<u16>,
+}
+
+/// The whole run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimLog {
+    /// Settings.
+    pub config: ScenarioConfig,
+    /// Flights, by UAS.
+    pub flights: Vec<FlightLog>,
+    /// Events, in order.
+    pub events: Vec<EventLog>,
+    /// Reserved segments (W-bar) after each step.
+    pub reserved: Vec<u32>,
+}
+
+impl SimLog {
+    /// Flights served (allocated at some point).
+    pub fn served(&self) -> usize {
+        self.flights.iter().filter(|f| f.t_alloc.is_some()).count()
+    }
+
+    /// Flights refused.
+    pub fn rejected(&self) -> usize {
+        self.flights
+            .iter()
+            .filter(|f| f.status == Status::Rejected)
+            .count()
+    }
+
+    /// Mean wait (allocation step minus request step) over served flights.
+    pub fn mean_wait(&self) -> f64 {
+        let w: Vec<f64> = self
+            .flights
+            .iter()
+            .filter_map(|f| f.t_alloc.map(|a| f64::from(a - f.t_request)))
+            .collect();
+        if w.is_empty() {
+            0.0
+        } else {
+            w.iter().sum::<f64>() / w.len() as f64
+        }
+    }
+
+    /// The paper's Table 1 (UAS, T_request, T_max, T_check) with wait and outcome, and totals.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{:>6} {:>9} {:>6} {:>7} {:>5}  outcome",
+            "UAS", "T_request", "T_max", "T_check", "wait"
+        );
+        let mut rows: Vec<&FlightLog> = self.flights.iter().collect();
+        rows.sort_by_key(|f| (f.t_request, f.uas));
+        let opt = |v: Option<u32>| v.map_or("-".to_string(), |v| v.to_string());
+        for f in rows {
+            let outcome = match (f.status, &f.reason) {
+                (Status::Rejected, Some(r)) => format!("rejected: {r}"),
+                (st, _) => format!("{st:?}").to_lowercase(),
+            };
+            let _ = writeln!(
+                s,
+                "{:>6} {:>9} {:>6} {:>7} {:>5}  {}",
+                f.uas,
+                f.t_request,
+                opt(f.t_max),
+                opt(f.t_check),
+                opt(f.t_alloc.map(|a| a - f.t_request)),
+                outcome
+            );
+        }
+        let r = &self.reserved;
+        let (max, mean) = (
+            r.iter().copied().max().unwrap_or(0),
+            r.iter().map(|&v| f64::from(v)).sum::<f64>() / r.len().max(1) as f64,
+        );
+        let _ = writeln!(
+            s,
+            "served {} of {}, rejected {}, mean wait {:.2} steps; reserved segments: mean {:.1}, max {}",
+            self.served(),
+            self.flights.len(),
+            self.rejected(),
+            self.mean_wait(),
+            mean,
+            max
+        );
+        s
+    }
+}
+
+struct Flying {
+    path: Vec<u16>,
+    t_alloc: u32,
+    completed: u16,
+    released: u16,
+    arrived: bool,
+}
+
+/// Runs the scenario over `client` (a session must not be open yet: this sends hello and
+/// checks the ground station runs `g` with N_T = `cfg.clear_every`).
+pub fn run<T: Transport>(
+    client: &mut Client<T>,
+    g: &GraphView<'_>,
+    cfg: &ScenarioConfig,
+    requests: &[RequestSpec],
+) -> anyhow::Result<SimLog> {
+    let hello = client.hello().context("hello")?;
+    if hello.graph_crc != g.header().crc || hello.city_hash != g.header().city_hash {
+        bail!(
+            "the ground station runs another graph (crc {:#010x}, this file {:#010x}): flash the graph given here or pass the one on the device",
+            hello.graph_crc,
+            g.header().crc
+        );
+    }
+    if hello.n_t != cfg.clear_every {
+        bail!(
+            "the ground station releases every {} steps, --clear-every asks for {}",
+            hello.n_t,
+            cfg.clear_every
+        );
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xde1a_7000);
+    let mut flights: BTreeMap<u32, FlightLog> = requests
+        .iter()
+        .map(|r| {
+            (
+                r.uas,
+                FlightLog {
+                    uas: r.uas,
+                    t_request: r.t_request,
+                    start: r.start,
+                    goal: r.goal,
+                    status: Status::Pending,
+                    reason: None,
+                    t_alloc: None,
+                    path: Vec::new(),
+                    t_max: None,
+                    t_check: None,
+                    t_arrive: None,
+                },
+            )
+        })
+        .collect();
+    let mut flying: BTreeMap<u32, Flying> = BTreeMap::new();
+    let mut events = Vec::new();
+    let mut reserved_log = Vec::with_capacity(cfg.steps as usize);
+    let mut reserved: u32 = 0;
+    let mut next = 0usize;
+    for k in 0..cfg.steps {
+        // (1) Movement and progress.
+        for (&uas, f) in flying.iter_mut() {
+            if f.arrived || f.t_alloc >= k {
+                continue;
+            }
+            if cfg.late_rate > 0.0 && rng.random::<f64>() < cfg.late_rate {
+                continue;
+            }
+            let len = f.path.len() as u16;
+            f.completed = (f.completed + 1).min(len);
+            let cmd = if f.completed == len {
+                f.arrived = true;
+                let fl = flights.get_mut(&uas).context("flight log")?;
+                fl.status = Status::Arrived;
+                fl.t_arrive = Some(k);
+                Command::Arrived { uas }
+            } else {
+                Command::Progress {
+                    uas,
+                    completed: f.completed,
+                }
+            };
+            match client.call(cmd)?.reply {
+                Reply::Ack => {}
+                other => bail!("step {k}: UAS {uas}: progress refused: {other:?}"),
+            }
+        }
+        // (2) The clock.
+        let answer = client.call(Command::Tick { k })?;
+        if let Reply::Refused(r) = answer.reply {
+            bail!("step {k}: tick refused: {r}");
+        }
+        for e in answer.events {
+            match e {
+                WireEvent::Released { uas, from, count } => {
+                    let f = flying
+                        .get_mut(&uas)
+                        .context("release of an unknown flight")?;
+                    let segs = f
+                        .path
+                        .get(usize::from(from)..usize::from(from) + usize::from(count))
+                        .context("release beyond the path")?
+                        .to_vec();
+                    f.released = from + count;
+                    reserved -= u32::from(count);
+                    events.push(EventLog {
+                        k,
+                        kind: EventKind::Release,
+                        uas: Some(uas),
+                        segments: segs,
+                    });
+                }
+                WireEvent::Overdue { uas, .. } => events.push(EventLog {
+                    k,
+                    kind: EventKind::Overdue,
+                    uas: Some(uas),
+                    segments: Vec::new(),
+                }),
+                WireEvent::Allocated {
+                    uas,
+                    t_alloc,
+                    t_max,
+                    t_check,
+                } => {
+                    let path = match client.call(Command::GetFlight { uas })?.reply {
+                        Reply::Flight(info) => info.path.to_vec(),
+                        other => bail!("step {k}: flight {uas}: {other:?}"),
+                    };
+                    allocate(
+                        &mut flights,
+                        &mut flying,
+                        &mut events,
+                        &mut reserved,
+                        uas,
+                        path,
+                        (t_alloc, t_max, t_check),
+                    )?;
+                }
+                WireEvent::Rejected { uas, reason } => {
+                    let fl = flights.get_mut(&uas).context("unknown UAS")?;
+                    fl.status = Status::Rejected;
+                    fl.reason = Some(reason.to_string());
+                    events.push(EventLog {
+                        k,
+                        kind: EventKind::Reject,
+                        uas: Some(uas),
+                        segments: Vec::new(),
+                    });
+                }
+                WireEvent::PathBlocked { .. } => {}
+            }
+        }
+        // A flight leaves once arrived and fully released.
+        flying.retain(|_, f| !(f.arrived && usize::from(f.released) == f.path.len()));
+        // (3) New requests.
+        while let Some(r) = requests.get(next).filter(|r| r.t_request == k) {
+            next += 1;
+            let cmd = Command::Submit {
+                uas: r.uas,
+                start: Endpoint::Segment(r.start),
+                goal: Endpoint::Segment(r.goal),
+                submitted: k,
+            };
+            let answer = client.call(cmd)?;
+            match answer.reply {
+                Reply::Allocated {
+                    path,
+                    t_max,
+                    t_check,
+                } => allocate(
+                    &mut flights,
+                    &mut flying,
+                    &mut events,
+                    &mut reserved,
+                    r.uas,
+                    path.to_vec(),
+                    (k, t_max, t_check),
+                )?,
+                Reply::Queued => {
+                    flights.get_mut(&r.uas).context("unknown UAS")?.status = Status::Waiting;
+                }
+                Reply::Rejected(reason) => {
+                    let fl = flights.get_mut(&r.uas).context("unknown UAS")?;
+                    fl.status = Status::Rejected;
+                    fl.reason = Some(reason.to_string());
+                    events.push(EventLog {
+                        k,
+                        kind: EventKind::Reject,
+                        uas: Some(r.uas),
+                        segments: Vec::new(),
+                    });
+                }
+                Reply::Refused(Refusal::TimeWentBackwards { now }) => {
+                    bail!("step {k}: the ground station is already at step {now}: reset it")
+                }
+                other => bail!("step {k}: UAS {}: unexpected reply {other:?}", r.uas),
+            }
+        }
+        while requests.get(next).is_some_and(|r| r.t_request < k) {
+            next += 1;
+        }
+        reserved_log.push(reserved);
+    }
+    Ok(SimLog {
+        config: cfg.clone(),
+        flights: flights.into_values().collect(),
+        events,
+        reserved: reserved_log,
+    })
+}
+
+fn allocate(
+    flights: &mut BTreeMap<u32, FlightLog>,
+    flying: &mut BTreeMap<u32, Flying>,
+    events: &mut Vec<EventLog>,
+    reserved: &mut u32,
+    uas: u32,
+    path: Vec<u16>,
+    (t_alloc, t_max, t_check): (u32, u32, u32),
+) -> anyhow::Result<()> {
+    let fl = flights
+        .get_mut(&uas)
+        .context("allocation for an unknown UAS")?;
+    fl.status = Status::Flying;
+    fl.t_alloc = Some(t_alloc);
+    fl.t_max = Some(t_max);
+    fl.t_check = Some(t_check);
+    fl.path = path.clone();
+    *reserved += path.len() as u32;
+    events.push(EventLog {
+        k: t_alloc,
+        kind: EventKind::Allocate,
+        uas: Some(uas),
+        segments: path.clone(),
+    });
+    flying.insert(
+        uas,
+        Flying {
+            path,
+            t_alloc,
+            completed: 0,
+            released: 0,
+            arrived: false,
+        },
+    );
+    Ok(())
+}

@@ -1,0 +1,284 @@
+//! Framing: how a message becomes bytes on the serial link and back.
+//!
+//! ```text
+//! frame   = COBS(version | payload | crc32_le(version | payload)) 0x00
+//! payload = postcard(HostFrame) or postcard(DeviceFrame)
+//! ```
+//!
+//! The CRC is CRC-32/ISO-HDLC (the zlib one, [`crate::graph::CRC32`]) over the version byte
+//! and the payload, stored little-endian. COBS removes every zero byte, so `0x00` only ever
+//! ends a frame: a receiver that joins mid-stream or loses bytes resynchronises at the next
+//! delimiter. Empty frames (two delimiters in a row) are ignored, so a sender may start with
+//! a delimiter to flush a half-received frame at the other end.
+//!
+//! [`FrameReader`] takes bytes in any chunks with a fixed buffer and hands each complete
+//! frame's payload, or the [`LinkError`] that spoiled it, to a callback. Nothing here
+//! allocates or panics.
+
+use heapless::Vec;
+use serde::{de::DeserializeOwned, Serialize};
+
+use crate::graph::CRC32;
+use crate::protocol::{LinkError, PROTOCOL_VERSION};
+
+/// Largest payload (postcard bytes of one frame, before version and CRC).
+pub const MAX_PAYLOAD: usize = 1024;
+/// Largest frame after COBS decoding: version byte, payload, CRC.
+pub const MAX_DECODED: usize = 1 + MAX_PAYLOAD + 4;
+/// Largest frame on the wire, delimiter included.
+pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_DECODED) + 1;
+
+/// Why a frame could not be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EncodeError {
+    /// The message is larger than [`MAX_PAYLOAD`] or the output buffer.
+    TooLarge,
+}
+
+impl core::fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "message larger than a frame ({MAX_PAYLOAD} payload bytes)"
+        )
+    }
+}
+
+impl core::error::Error for EncodeError {}
+
+/// Serialises `msg` with postcard into `out`; returns the payload length.
+pub fn to_payload<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
+    let cap = out.len().min(MAX_PAYLOAD);
+    let out = out.get_mut(..cap).ok_or(EncodeError::TooLarge)?;
+    postcard::to_slice(msg, out)
+        .map(|s| s.len())
+        .map_err(|_| EncodeError::TooLarge)
+}
+
+/// Builds a frame from payload pieces (concatenated: postcard is a concatenation of fields,
+/// so a cached encoding of a message can follow a fresh sequence number). Returns the frame
+/// length, delimiter included.
+pub fn frame_parts(parts: &[&[u8]], out: &mut [u8]) -> Result<usize, EncodeError> {
+    let len: usize = parts.iter().map(|p| p.len()).sum();
+    if len > MAX_PAYLOAD || out.len() < cobs::max_encoding_length(len + 5) + 1 {
+        return Err(EncodeError::TooLarge);
+    }
+    let mut digest = CRC32.digest();
+    let mut enc = cobs::CobsEncoder::new(out);
+    let version = [PROTOCOL_VERSION];
+    digest.update(&version);
+    enc.push(&version).map_err(|_| EncodeError::TooLarge)?;
+    for p in parts {
+        digest.update(p);
+        enc.push(p).map_err(|_| EncodeError::TooLarge)?;
+    }
+    enc.push(&digest.finalize().to_le_bytes())
+        .map_err(|_| EncodeError::TooLarge)?;
+    let n = enc.finalize();
+    let end = out.get_mut(n).ok_or(EncodeError::TooLarge)?;
+    *end = 0;
+    Ok(n + 1)
+}
+
+/// Serialises `msg` and frames it into `out`; returns the frame length.
+pub fn encode<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let n = to_payload(msg, &mut payload)?;
+    frame_parts(&[payload.get(..n).unwrap_or(&[])], out)
+}
+
+/// Decodes a payload that must be exactly one `T` (trailing bytes are an error).
+pub fn from_payload<T: DeserializeOwned>(payload: &[u8]) -> Result<T, LinkError> {
+    match postcard::take_from_bytes::<T>(payload) {
+        Ok((v, [])) => Ok(v),
+        _ => Err(LinkError::BadMessage),
+    }
+}
+
+/// The request id of a host payload whose command did not decode (its first two fields are
+/// the sequence number and the request id), so the error reply can name it.
+pub fn request_id_of(payload: &[u8]) -> Option<u32> {
+    postcard::take_from_bytes::<(u32, u32)>(payload)
+        .ok()
+        .map(|((_, id), _)| id)
+}
+
+/// Reassembles frames from a byte stream with a fixed buffer of `N` bytes (at least
+/// [`MAX_FRAME`] to receive every valid frame).
+#[derive(Clone, Debug, Default)]
+pub struct FrameReader<const N: usize = MAX_FRAME> {
+    buf: Vec<u8, N>,
+    overflow: bool,
+}
+
+impl<const N: usize> FrameReader<N> {
+    /// An empty reader.
+    pub const fn new() -> Self {
+        Self {
+            buf: Vec::new(),
+            overflow: false,
+        }
+    }
+
+    /// Bytes of a frame received so far.
+    pub fn partial(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Forgets a half-received frame.
+    pub fn reset(&mut self) {
+        self.buf.clear();
+        self.overflow = false;
+    }
+
+    /// Takes bytes; for each frame they complete, calls `on_frame` with its payload (version
+    /// and CRC checked and removed) or with the error that spoiled it.
+    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<&[u8], LinkError>)) {
+        for &b in bytes {
+            if b != 0 {
+                if !self.overflow && self.buf.push(b).is_err() {
+                    self.overflow = true;
+                }
+                continue;
+            }
+            if self.overflow {
+                on_frame(Err(LinkError::Oversized));
+            } else if !self.buf.is_empty() {
+                on_frame(check(&mut self.buf));
+            }
+            self.reset();
+        }
+    }
+}
+
+/// COBS-decodes a frame in place and checks its length, CRC and version.
+fn check(buf: &mut [u8]) -> Result<&[u8], LinkError> {
+    let n = cobs::decode_in_place(buf).map_err(|_| LinkError::BadCobs)?;
+    let decoded = buf.get(..n).ok_or(LinkError::BadCobs)?;
+    if n < 5 {
+        return Err(LinkError::Truncated);
+    }
+    let (body, crc) = decoded.split_at(n - 4);
+    let stored = u32::from_le_bytes([
+        crc.first().copied().unwrap_or(0),
+        crc.get(1).copied().unwrap_or(0),
+        crc.get(2).copied().unwrap_or(0),
+        crc.get(3).copied().unwrap_or(0),
+    ]);
+    if CRC32.checksum(body) != stored {
+        return Err(LinkError::BadCrc);
+    }
+    match body.split_first() {
+        Some((&PROTOCOL_VERSION, payload)) => Ok(payload),
+        _ => Err(LinkError::VersionMismatch {
+            device: PROTOCOL_VERSION,
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::protocol::{Command, HostFrame};
+
+    fn frames(bytes: &[u8]) -> std::vec::Vec<Result<std::vec::Vec<u8>, LinkError>> {
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut got = std::vec::Vec::new();
+        r.feed(bytes, |f| got.push(f.map(|p| p.to_vec())));
+        got
+    }
+
+    #[test]
+    fn a_frame_round_trips_in_any_chunking() {
+        let msg = HostFrame {
+            seq: 7,
+            req_id: 300,
+            cmd: Command::Tick { k: 0 },
+        };
+        let mut out = [0u8; MAX_FRAME];
+        let n = encode(&msg, &mut out).unwrap();
+        assert_eq!(out[n - 1], 0);
+        assert!(!out[..n - 1].contains(&0));
+        for chunk in 1..=n {
+            let mut r = FrameReader::<MAX_FRAME>::new();
+            let mut got = std::vec::Vec::new();
+            for c in out[..n].chunks(chunk) {
+                r.feed(c, |f| {
+                    got.push(from_payload::<HostFrame>(f.unwrap()).unwrap())
+                });
+            }
+            assert_eq!(got, std::slice::from_ref(&msg));
+        }
+    }
+
+    #[test]
+    fn every_corruption_kind_is_named() {
+        let msg = HostFrame {
+            seq: 1,
+            req_id: 2,
+            cmd: Command::Status,
+        };
+        let mut out = [0u8; MAX_FRAME];
+        let n = encode(&msg, &mut out).unwrap();
+        // A flipped payload bit: CRC.
+        let mut bad = out[..n].to_vec();
+        bad[3] ^= 0x10;
+        if bad[3] == 0 {
+            bad[3] = 0x55;
+        }
+        assert!(matches!(
+            frames(&bad)[..],
+            [Err(LinkError::BadCrc | LinkError::BadCobs)]
+        ));
+        // Too short.
+        assert_eq!(frames(&[3, 1, 2, 0]), [Err(LinkError::Truncated)]);
+        // A COBS code pointing past the end.
+        assert_eq!(frames(&[9, 1, 2, 0]), [Err(LinkError::BadCobs)]);
+        // Oversized: dropped up to the delimiter, and the next frame still arrives.
+        let mut long = std::vec![1u8; MAX_FRAME + 10];
+        long.push(0);
+        long.extend_from_slice(&out[..n]);
+        let got = frames(&long);
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0], Err(LinkError::Oversized));
+        assert_eq!(from_payload::<HostFrame>(got[1].as_ref().unwrap()), Ok(msg));
+        // Another version with a valid CRC.
+        let mut other = [0u8; 16];
+        let body = [PROTOCOL_VERSION + 1, 0, 0, 9];
+        let mut whole = body.to_vec();
+        whole.extend_from_slice(&CRC32.checksum(&body).to_le_bytes());
+        let m = cobs::encode(&whole, &mut other);
+        let mut f = other[..m].to_vec();
+        f.push(0);
+        assert_eq!(
+            frames(&f),
+            [Err(LinkError::VersionMismatch {
+                device: PROTOCOL_VERSION
+            })]
+        );
+        // Delimiters alone are no frames.
+        assert!(frames(&[0, 0, 0]).is_empty());
+    }
+
+    #[test]
+    fn trailing_bytes_and_unknown_variants_are_bad_messages() {
+        let msg = HostFrame {
+            seq: 1,
+            req_id: 2,
+            cmd: Command::Status,
+        };
+        let mut p = [0u8; 64];
+        let n = to_payload(&msg, &mut p).unwrap();
+        assert_eq!(from_payload::<HostFrame>(&p[..n]), Ok(msg));
+        assert_eq!(
+            from_payload::<HostFrame>(&p[..n + 1]),
+            Err(LinkError::BadMessage)
+        );
+        // Variant 99 of Command does not exist.
+        assert_eq!(
+            from_payload::<HostFrame>(&[1, 2, 99]),
+            Err(LinkError::BadMessage)
+        );
+        assert_eq!(request_id_of(&[1, 2, 99]), Some(2));
+    }
+}

@@ -1,0 +1,484 @@
+//! The wire protocol between a host and the ground station: every message that crosses the
+//! serial link, with the capacities both sides are built with. `docs/protocol.md` specifies
+//! the same thing for clients in other languages; its hex examples are checked against this
+//! module by a test.
+//!
+//! - The host sends [`HostFrame`]s: a frame sequence number, a request id and a [`Command`].
+//! - The ground station sends [`DeviceFrame`]s: its own sequence number and either a reply to
+//!   a request id (with the events that happened since the last reply, oldest first) or a
+//!   link-level [`LinkError`].
+//! - A command repeated with the same request id (a retry after a lost reply) gets the very
+//!   same reply again and is never executed twice.
+//!
+//! Framing (CRC, COBS, delimiter, version byte) lives in [`crate::frame`].
+
+// Fixed-capacity messages (no heap to box into) make some variants far larger than others;
+// that is the price of no allocation, and the largest size is what the buffers are sized for.
+#![allow(clippy::large_enum_variant)]
+
+use heapless::Vec;
+use serde::{Deserialize, Serialize};
+
+/// Protocol version, the first byte of every frame. Bumped on any change to the messages.
+pub const PROTOCOL_VERSION: u8 = 1;
+/// Most segments in a path carried by a message (the firmware's path capacity may be lower).
+pub const MAX_PATH: usize = 256;
+/// Most segment ids in one close or reopen command.
+pub const MAX_AREA_IDS: usize = 64;
+/// Most events carried by one reply; the rest wait for the next reply (see `pending`).
+pub const MAX_EVENTS: usize = 8;
+
+/// Segment id as carried on the wire.
+pub type WireSeg = u16;
+
+/// A host-to-device frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HostFrame {
+    /// Frame sequence number, incremented by the host for every frame it sends (retries too).
+    pub seq: u32,
+    /// Request id: the same for every retry of one command, increasing between commands.
+    pub req_id: u32,
+    /// The command.
+    pub cmd: Command,
+}
+
+/// A device-to-host frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DeviceFrame {
+    /// Frame sequence number, incremented by the device for every frame it sends.
+    pub seq: u32,
+    /// The message.
+    pub msg: DeviceMsg,
+}
+
+/// Where a flight starts or ends.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Endpoint {
+    /// A segment id.
+    Segment(u32),
+    /// A point in metres (x east, y north, z altitude): the segment holding the cell under it
+    /// on the floor nearest `z`.
+    Point([f32; 3]),
+}
+
+/// Part of the airspace.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Area {
+    /// These segments.
+    Segments(Vec<u32, MAX_AREA_IDS>),
+    /// Every segment whose centre lies in the box `[min, max]`, metres.
+    Box {
+        /// Lower corner.
+        min: [f32; 3],
+        /// Upper corner.
+        max: [f32; 3],
+    },
+}
+
+/// What the host asks. The variant order is the wire format: append only.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Command {
+    /// Opens a session: the device answers [`Reply::Hello`]. Must come first.
+    Hello,
+    /// A UAS asks for a path.
+    Submit {
+        /// The UAS.
+        uas: u32,
+        /// Start.
+        start: Endpoint,
+        /// Goal.
+        goal: Endpoint,
+        /// Step of submission (`<=` the device's current step).
+        submitted: u32,
+    },
+    /// Segments of its path completed so far.
+    Progress {
+        /// The UAS.
+        uas: u32,
+        /// Segments completed.
+        completed: u16,
+    },
+    /// The segment the UAS is in now.
+    ProgressAt {
+        /// The UAS.
+        uas: u32,
+        /// Segment id.
+        segment: u32,
+    },
+    /// The UAS reached its goal.
+    Arrived {
+        /// The UAS.
+        uas: u32,
+    },
+    /// Withdraws a flight or a waiting request.
+    Cancel {
+        /// The UAS.
+        uas: u32,
+    },
+    /// Closes airspace (an anomaly).
+    Close(Area),
+    /// Reopens airspace.
+    Reopen(Area),
+    /// Advances the clock to step `k` and runs Algorithm 1 for it.
+    Tick {
+        /// The new step.
+        k: u32,
+    },
+    /// Counters.
+    Status,
+    /// One flight, with its path.
+    GetFlight {
+        /// The UAS.
+        uas: u32,
+    },
+    /// Nothing: fetches pending events.
+    Poll,
+}
+
+/// What the device sends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum DeviceMsg {
+    /// The answer to a command.
+    Reply {
+        /// The command's request id.
+        req_id: u32,
+        /// The answer.
+        reply: Reply,
+        /// Events since the previous reply, oldest first.
+        events: Vec<WireEvent, MAX_EVENTS>,
+        /// Events still queued on the device after these (send [`Command::Poll`]).
+        pending: u16,
+    },
+    /// A frame that could not be acted on. Nothing changed.
+    Error {
+        /// The request id, when the frame was readable enough to tell.
+        req_id: Option<u32>,
+        /// What was wrong.
+        error: LinkError,
+    },
+}
+
+/// The answer to a command.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Reply {
+    /// Session open.
+    Hello(HelloInfo),
+    /// A path was reserved.
+    Allocated {
+        /// The path, start and goal included.
+        path: Vec<WireSeg, MAX_PATH>,
+        /// Rule 1.
+        t_max: u32,
+        /// Eq. 3.
+        t_check: u32,
+    },
+    /// No path now: waiting; an [`WireEvent::Allocated`] or [`WireEvent::Rejected`] follows.
+    Queued,
+    /// The request was refused.
+    Rejected(RejectReason),
+    /// Done.
+    Ack,
+    /// Close or reopen done.
+    Area {
+        /// Segments whose state changed.
+        changed: u32,
+    },
+    /// Tick done.
+    Stepped {
+        /// Whether the step was a release step.
+        released: bool,
+        /// Segments returned to W.
+        segments_released: u32,
+        /// Waiting requests served.
+        served: u32,
+    },
+    /// Counters.
+    Status(StatusInfo),
+    /// One flight.
+    Flight(FlightInfo),
+    /// The command was refused; nothing changed.
+    Refused(Refusal),
+}
+
+/// The device's identity and capacities.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HelloInfo {
+    /// [`PROTOCOL_VERSION`] of the device.
+    pub protocol: u8,
+    /// Firmware version, major, minor, patch.
+    pub firmware: [u8; 3],
+    /// Format version of the graph in flash.
+    pub graph_format: u16,
+    /// CRC of the graph in flash (its header field).
+    pub graph_crc: u32,
+    /// SHA-256 of the city file the graph was built from.
+    pub city_hash: [u8; 32],
+    /// Segments in the graph.
+    pub segments: u32,
+    /// N_T, the supervisor's release period.
+    pub n_t: u32,
+    /// Capacities: segments, flights, path length, waiting requests, queued events.
+    pub capacity: Capacity,
+}
+
+/// The device's capacities.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Capacity {
+    /// Segments.
+    pub segments: u32,
+    /// Flights at once.
+    pub flights: u16,
+    /// Segments per path.
+    pub path: u16,
+    /// Waiting requests.
+    pub queue: u16,
+    /// Events queued between replies.
+    pub events: u16,
+}
+
+/// Counters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StatusInfo {
+    /// Current step.
+    pub k: u32,
+    /// Flights (flying, or arrived and not yet released).
+    pub flights: u16,
+    /// Waiting requests.
+    pub waiting: u16,
+    /// Segments reserved (W-bar).
+    pub reserved: u32,
+    /// Segments closed.
+    pub closed: u32,
+    /// Events lost because the event queue was full.
+    pub lost_events: u32,
+    /// Frames received and acted on.
+    pub frames_ok: u32,
+    /// Frames rejected (COBS, CRC, version, decoding, oversized).
+    pub frames_bad: u32,
+}
+
+/// State of a flight.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FlightState {
+    /// Waiting for a path.
+    Waiting,
+    /// Flying within its T_check.
+    Flying,
+    /// Flying past its T_check.
+    Overdue,
+    /// Arrived; segments not yet all released.
+    Done,
+}
+
+/// One flight.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlightInfo {
+    /// The UAS.
+    pub uas: u32,
+    /// State.
+    pub state: FlightState,
+    /// Start segment.
+    pub start: u32,
+    /// Goal segment.
+    pub goal: u32,
+    /// Submission step.
+    pub submitted: u32,
+    /// Allocation step (0 while waiting).
+    pub t_alloc: u32,
+    /// Rule 1 (0 while waiting).
+    pub t_max: u32,
+    /// Eq. 3 (0 while waiting).
+    pub t_check: u32,
+    /// Segments completed.
+    pub completed: u16,
+    /// Segments released.
+    pub released: u16,
+    /// The path (empty while waiting).
+    pub path: Vec<WireSeg, MAX_PATH>,
+}
+
+/// Something that happened on the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireEvent {
+    /// A waiting request got its path (fetch it with [`Command::GetFlight`]).
+    Allocated {
+        /// The UAS.
+        uas: u32,
+        /// Step of allocation.
+        t_alloc: u32,
+        /// Rule 1.
+        t_max: u32,
+        /// Eq. 3.
+        t_check: u32,
+    },
+    /// A waiting request gave up.
+    Rejected {
+        /// The UAS.
+        uas: u32,
+        /// Why.
+        reason: RejectReason,
+    },
+    /// Path segments `from .. from + count` of a flight left W-bar.
+    Released {
+        /// The UAS.
+        uas: u32,
+        /// Index on the path of the first segment released.
+        from: u16,
+        /// Segments released.
+        count: u16,
+    },
+    /// A flight is still flying at or after its T_check.
+    Overdue {
+        /// The UAS.
+        uas: u32,
+        /// Its T_check.
+        t_check: u32,
+    },
+    /// A closed segment lies on the remaining path of a flight.
+    PathBlocked {
+        /// The UAS.
+        uas: u32,
+        /// The first closed segment ahead.
+        segment: WireSeg,
+    },
+}
+
+/// Why a request was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RejectReason {
+    /// Every flight slot is in use.
+    FlightsFull,
+    /// The waiting queue is full.
+    QueueFull,
+    /// This UAS already has a flight or a waiting request.
+    DuplicateUas,
+    /// The submission step lies in the future.
+    SubmittedInFuture,
+    /// No path (and the wait, if any, ran out).
+    NoPath,
+    /// The start or goal is not a segment, or no segment lies at the point given.
+    NoSuchSegment,
+    /// The start or goal is closed.
+    Closed,
+    /// Start and goal are in different strongly connected components: never reachable.
+    Unreachable,
+    /// The path is longer than the path capacity.
+    PathTooLong,
+    /// The search's expansion budget ran out.
+    BudgetExhausted,
+    /// The graph is larger than the device was built for.
+    GraphTooLarge,
+}
+
+/// Why a command was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Refusal {
+    /// No flight of this UAS.
+    UnknownFlight,
+    /// The flight has arrived or was cancelled.
+    NotFlying,
+    /// Progress went backwards.
+    Backwards {
+        /// Segments completed so far.
+        completed: u16,
+    },
+    /// Progress beyond the end of the path.
+    BeyondPath {
+        /// Path length.
+        len: u16,
+    },
+    /// A segment id outside the graph.
+    NotASegment(u32),
+    /// The segment is not on the rest of the flight's path.
+    NotOnPath(u32),
+    /// Time went backwards.
+    TimeWentBackwards {
+        /// The device's step.
+        now: u32,
+    },
+    /// The device's own state was inconsistent (a firmware bug; please report it).
+    Internal,
+}
+
+/// A frame the device could not act on. Nothing changed on the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LinkError {
+    /// The bytes between two delimiters are not valid COBS.
+    BadCobs,
+    /// The CRC does not match.
+    BadCrc,
+    /// Too short to hold a version byte and a CRC.
+    Truncated,
+    /// The frame's protocol version is not the device's.
+    VersionMismatch {
+        /// The device's [`PROTOCOL_VERSION`].
+        device: u8,
+    },
+    /// The payload does not decode as a [`HostFrame`] (unknown variant, bad field, trailing
+    /// bytes, a list over its capacity).
+    BadMessage,
+    /// Longer than the largest frame; dropped up to the next delimiter.
+    Oversized,
+    /// A command before [`Command::Hello`].
+    NoSession,
+    /// A request id older than the last one and no longer remembered.
+    StaleRequest,
+    /// The reply would not fit in a frame.
+    Capacity,
+}
+
+impl core::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BadCobs => write!(f, "frame is not valid COBS"),
+            Self::BadCrc => write!(f, "frame CRC mismatch"),
+            Self::Truncated => write!(f, "frame too short"),
+            Self::VersionMismatch { device } => write!(
+                f,
+                "protocol version mismatch: the device speaks version {device}, this host {PROTOCOL_VERSION}"
+            ),
+            Self::BadMessage => write!(f, "frame payload does not decode"),
+            Self::Oversized => write!(f, "frame longer than the largest frame"),
+            Self::NoSession => write!(f, "no session: send hello first"),
+            Self::StaleRequest => write!(f, "request id older than the last one"),
+            Self::Capacity => write!(f, "reply does not fit in a frame"),
+        }
+    }
+}
+
+impl core::error::Error for LinkError {}
+
+impl core::fmt::Display for RejectReason {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::FlightsFull => "every flight slot is in use",
+            Self::QueueFull => "the waiting queue is full",
+            Self::DuplicateUas => "this UAS already has a flight or a waiting request",
+            Self::SubmittedInFuture => "submission step lies in the future",
+            Self::NoPath => "no path through the accessible segments",
+            Self::NoSuchSegment => "no such segment",
+            Self::Closed => "start or goal is closed",
+            Self::Unreachable => "goal unreachable from start",
+            Self::PathTooLong => "path longer than the path capacity",
+            Self::BudgetExhausted => "search budget exhausted",
+            Self::GraphTooLarge => "graph larger than the device's capacity",
+        })
+    }
+}
+
+impl core::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::UnknownFlight => write!(f, "no flight of this UAS"),
+            Self::NotFlying => write!(f, "the flight has arrived or was cancelled"),
+            Self::Backwards { completed } => {
+                write!(f, "progress went backwards ({completed} already completed)")
+            }
+            Self::BeyondPath { len } => write!(f, "progress beyond the path of {len} segments"),
+            Self::NotASegment(s) => write!(f, "{s} is not a segment"),
+            Self::NotOnPath(s) => write!(f, "segment {s} is not on the rest of the path"),
+            Self::TimeWentBackwards { now } => write!(f, "time went backwards (now {now})"),
+            Self::Internal => write!(f, "internal error on the device"),
+        }
+    }
+}
