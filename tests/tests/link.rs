@@ -1,0 +1,677 @@
+//! The serial link end to end: the host client and the firmware link handler over the
+//! in-memory link, clean and with byte faults; every malformed frame kind; retries.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::OnceLock;
+
+use host_tools::city::City;
+use host_tools::laplace::SolveOptions;
+use host_tools::link::{Client, Faults, SimLink};
+use host_tools::segment_graph::build;
+use host_tools::simulate::{random_requests, run, EventKind, ScenarioConfig, SimLog, Status};
+use skyroad_firmware::link::Link;
+use skyroad_firmware::{Config, ReferenceSupervisor};
+use skyroad_shared::frame::{
+    encode, frame_parts, from_payload, to_payload, FrameReader, MAX_FRAME, MAX_PAYLOAD,
+};
+use skyroad_shared::graph::encode::encode as encode_graph;
+use skyroad_shared::graph::CRC32;
+use skyroad_shared::protocol::{
+    Area, Capacity, Command, DeviceFrame, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo,
+    HostFrame, LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_AREA_IDS,
+    MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
+};
+use skyroad_shared::GraphView;
+
+fn paper_graph() -> &'static [u8] {
+    static G: OnceLock<Vec<u8>> = OnceLock::new();
+    G.get_or_init(|| {
+        let city =
+            City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
+                .unwrap();
+        let built = build(&city, [7; 32], &SolveOptions::default()).unwrap();
+        encode_graph(&built.data).unwrap()
+    })
+}
+
+fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
+    let link = SimLink::new(g, Config::DEFAULT, faults).unwrap();
+    let mut client = Client::new(link);
+    let reqs = random_requests(&g, cfg);
+    let log = run(&mut client, &g, cfg, &reqs).unwrap();
+    (log, client.stats().retransmissions)
+}
+
+/// Replays the log's events: no segment is ever held by two flights, every served flight is
+/// allocated exactly once, and releases only free what the flight holds.
+fn check_exclusive(log: &SimLog) {
+    let mut owner: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut allocations: BTreeMap<u32, usize> = BTreeMap::new();
+    for e in &log.events {
+        let uas = e.uas.unwrap();
+        match e.kind {
+            EventKind::Allocate => {
+                *allocations.entry(uas).or_default() += 1;
+                for s in &e.segments {
+                    if let Some(o) = owner.insert(*s, uas) {
+                        panic!("step {}: segment {s} allocated to {uas}, held by {o}", e.k);
+                    }
+                }
+            }
+            EventKind::Release => {
+                for s in &e.segments {
+                    assert_eq!(owner.remove(s), Some(uas), "step {}: release of {s}", e.k);
+                }
+            }
+            _ => {}
+        }
+    }
+    for f in &log.flights {
+        let n = allocations.get(&f.uas).copied().unwrap_or(0);
+        assert_eq!(
+            n,
+            usize::from(f.t_alloc.is_some()),
+            "UAS {} allocations",
+            f.uas
+        );
+    }
+}
+
+#[test]
+fn faults_change_no_decision_over_ten_thousand_requests() {
+    let clean_cfg = ScenarioConfig {
+        uas: 10_000,
+        steps: 50_000,
+        seed: 11,
+        ..ScenarioConfig::default()
+    };
+    let (clean, clean_retx) = simulate(&clean_cfg);
+    assert_eq!(clean_retx, 0);
+    assert_eq!(clean.flights.len(), 10_000);
+    // The scenario is busy enough to matter: most are served, some wait.
+    assert!(clean.served() > 9_000, "served {}", clean.served());
+    check_exclusive(&clean);
+    let faulty_cfg = ScenarioConfig {
+        fault_rate: 0.01,
+        ..clean_cfg.clone()
+    };
+    let (faulty, retx) = simulate(&faulty_cfg);
+    assert!(
+        retx > 1_000,
+        "only {retx} retransmissions: faults not exercised"
+    );
+    assert_eq!(faulty.flights, clean.flights);
+    assert_eq!(faulty.events, clean.events);
+    check_exclusive(&faulty);
+}
+
+#[test]
+fn the_paper_scenario_over_the_link_obeys_algorithm_1() {
+    let cfg = ScenarioConfig::default();
+    let (log, _) = simulate(&cfg);
+    assert_eq!(log.flights.len(), 20);
+    check_exclusive(&log);
+    for f in &log.flights {
+        if let (Some(a), Some(m), Some(c)) = (f.t_alloc, f.t_max, f.t_check) {
+            assert_eq!(c, a + m, "Eq. 3 for UAS {}", f.uas);
+            assert_eq!(m as usize, f.path.len(), "Rule 1 with alpha = 1");
+            assert_eq!(f.path.first(), Some(&(f.start as u16)));
+            assert_eq!(f.path.last(), Some(&(f.goal as u16)));
+        }
+    }
+    // Releases happen only at multiples of N_T and at T_check steps.
+    let checks: Vec<u32> = log.flights.iter().filter_map(|f| f.t_check).collect();
+    for e in log.events.iter().filter(|e| e.kind == EventKind::Release) {
+        assert!(e.k % 50 == 0 || checks.contains(&e.k), "release at {}", e.k);
+    }
+    // Same seed, same log.
+    assert_eq!(simulate(&cfg).0, log);
+}
+
+#[test]
+fn late_flights_are_reported_overdue_and_keep_their_segments() {
+    let cfg = ScenarioConfig {
+        uas: 60,
+        steps: 1500,
+        late_rate: 0.3,
+        seed: 5,
+        ..ScenarioConfig::default()
+    };
+    let (log, _) = simulate(&cfg);
+    check_exclusive(&log);
+    let overdue: Vec<_> = log
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::Overdue)
+        .collect();
+    assert!(!overdue.is_empty());
+    for e in overdue {
+        let f = log.flights.iter().find(|f| Some(f.uas) == e.uas).unwrap();
+        assert!(e.k >= f.t_check.unwrap());
+        assert!(f.t_arrive.is_none_or(|t| t > f.t_check.unwrap()));
+    }
+    // Late, not lost: every served flight arrives unless it started near the end.
+    for f in log.flights.iter().filter(|f| f.t_alloc.is_some()) {
+        let (a, m) = (f.t_alloc.unwrap(), f.t_max.unwrap());
+        assert!(
+            f.status == Status::Arrived || a + 4 * m > cfg.steps,
+            "UAS {}",
+            f.uas
+        );
+    }
+}
+
+// ---- the link handler directly, frame by frame ----
+
+struct Station {
+    sup: Box<ReferenceSupervisor>,
+    link: Box<Link>,
+    g: GraphView<'static>,
+    seq: u32,
+}
+
+impl Station {
+    fn new() -> Self {
+        let g = GraphView::from_bytes(paper_graph()).unwrap();
+        let mut sup = Box::new(ReferenceSupervisor::new(Config::DEFAULT));
+        sup.attach(&g).unwrap();
+        Self {
+            sup,
+            link: Box::new(Link::new()),
+            g,
+            seq: 0,
+        }
+    }
+
+    fn raw(&mut self, bytes: &[u8]) -> Vec<DeviceFrame> {
+        let mut out = heapless::Vec::<u8, 8192>::new();
+        self.link.receive(&mut self.sup, &self.g, bytes, &mut out);
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut frames = Vec::new();
+        r.feed(&out, |f| {
+            frames.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+        });
+        assert_eq!(r.partial(), 0);
+        frames
+    }
+
+    fn frame(&mut self, req_id: u32, cmd: Command) -> Vec<u8> {
+        let mut buf = [0u8; MAX_FRAME];
+        let n = encode(
+            &HostFrame {
+                seq: self.seq,
+                req_id,
+                cmd,
+            },
+            &mut buf,
+        )
+        .unwrap();
+        self.seq += 1;
+        buf[..n].to_vec()
+    }
+
+    fn call(&mut self, req_id: u32, cmd: Command) -> DeviceMsg {
+        let f = self.frame(req_id, cmd);
+        let mut got = self.raw(&f);
+        assert_eq!(got.len(), 1);
+        got.remove(0).msg
+    }
+
+    /// Everything observable about the supervisor: the step, and the rest.
+    fn state(&self) -> (u32, String) {
+        let flights: Vec<_> = self.sup.flights().cloned().collect();
+        let waiting: Vec<_> = self.sup.waiting().copied().collect();
+        let owners: Vec<_> = (0..self.g.segment_count() as u16)
+            .map(|i| (self.sup.owner_of(i), self.sup.is_closed(i)))
+            .collect();
+        (
+            self.sup.now(),
+            format!("{owners:?} {flights:?} {waiting:?}"),
+        )
+    }
+}
+
+fn reply(m: DeviceMsg) -> Reply {
+    match m {
+        DeviceMsg::Reply { reply, .. } => reply,
+        other => panic!("not a reply: {other:?}"),
+    }
+}
+
+fn error(m: DeviceMsg) -> (Option<u32>, LinkError) {
+    match m {
+        DeviceMsg::Error { req_id, error } => (req_id, error),
+        other => panic!("not an error: {other:?}"),
+    }
+}
+
+fn submit(uas: u32, start: u32, goal: u32) -> Command {
+    Command::Submit {
+        uas,
+        start: Endpoint::Segment(start),
+        goal: Endpoint::Segment(goal),
+        submitted: 0,
+    }
+}
+
+/// Two segments of the largest component with a path between them.
+fn pair(s: &Station) -> (u32, u32) {
+    let main: Vec<u32> = (0..s.g.segment_count())
+        .filter(|&i| s.g.component(i) == Some(0))
+        .collect();
+    (main[0], main[main.len() / 2])
+}
+
+#[test]
+fn commands_before_hello_are_refused() {
+    let mut s = Station::new();
+    let before = s.state();
+    assert_eq!(
+        error(s.call(1, Command::Status)),
+        (Some(1), LinkError::NoSession)
+    );
+    let (a, b) = pair(&s);
+    assert_eq!(
+        error(s.call(2, submit(1, a, b))),
+        (Some(2), LinkError::NoSession)
+    );
+    assert_eq!(s.state(), before);
+    match reply(s.call(3, Command::Hello)) {
+        Reply::Hello(h) => {
+            assert_eq!(h.protocol, PROTOCOL_VERSION);
+            assert_eq!(h.graph_crc, s.g.header().crc);
+            assert_eq!(h.city_hash, [7; 32]);
+            assert_eq!(h.segments, s.g.segment_count());
+            assert_eq!(h.n_t, 50);
+            assert_eq!(h.capacity.segments, 16_384);
+            assert_eq!(h.capacity.path, 256);
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_retried_command_gets_the_same_reply_and_one_allocation() {
+    let mut s = Station::new();
+    reply(s.call(1, Command::Hello));
+    let (a, b) = pair(&s);
+    let f = s.frame(2, submit(9, a, b));
+    let first = s.raw(&f);
+    let after_first = s.state();
+    assert!(matches!(
+        reply(first[0].msg.clone()),
+        Reply::Allocated { .. }
+    ));
+    // The same frame again (a retry), and the same command under a fresh frame sequence.
+    let again = s.raw(&f);
+    let f2 = s.frame(2, submit(9, a, b));
+    let third = s.raw(&f2);
+    assert_eq!(again[0].msg, first[0].msg);
+    assert_eq!(third[0].msg, first[0].msg);
+    assert!(again[0].seq > first[0].seq && third[0].seq > again[0].seq);
+    assert_eq!(s.state(), after_first);
+    assert_eq!(s.sup.flights().count(), 1);
+    // A new request id for the same UAS is a new command: rejected as a duplicate.
+    assert_eq!(
+        reply(s.call(3, submit(9, a, b))),
+        Reply::Rejected(RejectReason::DuplicateUas)
+    );
+    // An old id, no longer remembered, is stale; nothing runs.
+    for id in 4..4 + 8 {
+        reply(s.call(id, Command::Status));
+    }
+    assert_eq!(
+        error(s.call(2, submit(9, a, b))),
+        (Some(2), LinkError::StaleRequest)
+    );
+    assert_eq!(s.state(), after_first);
+}
+
+#[test]
+fn every_malformed_frame_kind_gets_its_error_and_changes_nothing() {
+    let mut s = Station::new();
+    reply(s.call(1, Command::Hello));
+    let (a, b) = pair(&s);
+    reply(s.call(2, submit(5, a, b)));
+    let before = s.state();
+    let good = s.frame(3, Command::Tick { k: 60 });
+
+    // Bad CRC: one flipped payload bit, in a frame that is valid COBS.
+    let mut p = [0u8; 32];
+    let n = to_payload(
+        &HostFrame {
+            seq: 5,
+            req_id: 3,
+            cmd: Command::Tick { k: 60 },
+        },
+        &mut p,
+    )
+    .unwrap();
+    let mut flipped = raw_frame(PROTOCOL_VERSION, &p[..n]);
+    // [code, version, seq = 5, ...]: 5 ^ 4 = 1 keeps the COBS valid.
+    assert_eq!(flipped[2], 5);
+    flipped[2] ^= 0x04;
+    assert_eq!(
+        error(s.raw(&flipped)[0].msg.clone()),
+        (None, LinkError::BadCrc)
+    );
+
+    // Bad COBS: a code byte pointing past the delimiter.
+    assert_eq!(
+        error(s.raw(&[0x30, 1, 2, 3, 0])[0].msg.clone()),
+        (None, LinkError::BadCobs)
+    );
+    // Truncated: fewer than version + CRC.
+    assert_eq!(
+        error(s.raw(&[3, 1, 2, 0])[0].msg.clone()),
+        (None, LinkError::Truncated)
+    );
+    // Cut short: the first half of a good frame, then its delimiter.
+    let mut cut = good[..good.len() / 2].to_vec();
+    cut.push(0);
+    assert!(matches!(
+        error(s.raw(&cut)[0].msg.clone()),
+        (
+            None,
+            LinkError::BadCrc | LinkError::BadCobs | LinkError::Truncated
+        )
+    ));
+
+    // Unknown variant: a valid frame whose command tag does not exist (request id kept).
+    let mut body = [0u8; 16];
+    let n = to_payload(&(0u32, 44u32), &mut body).unwrap();
+    body[n] = 200; // Command variant 200
+    let mut f = [0u8; MAX_FRAME];
+    let m = frame_parts(&[&body[..n + 1]], &mut f).unwrap();
+    assert_eq!(
+        error(s.raw(&f[..m])[0].msg.clone()),
+        (Some(44), LinkError::BadMessage)
+    );
+
+    // Oversized: dropped up to the delimiter.
+    let mut long = vec![0x55u8; MAX_FRAME + 100];
+    long.push(0);
+    assert_eq!(
+        error(s.raw(&long)[0].msg.clone()),
+        (None, LinkError::Oversized)
+    );
+
+    // Wrong version, valid CRC.
+    assert_eq!(
+        error(
+            s.raw(&raw_frame(PROTOCOL_VERSION + 1, &p[..n]))[0]
+                .msg
+                .clone()
+        ),
+        (
+            None,
+            LinkError::VersionMismatch {
+                device: PROTOCOL_VERSION
+            }
+        )
+    );
+
+    // Garbage without any delimiter, then the good frame: the garbage spoils only itself.
+    let mut junk = vec![0x13u8; 40];
+    junk.push(0);
+    junk.extend_from_slice(&good);
+    let got = s.raw(&junk);
+    assert_eq!(got.len(), 2);
+    assert!(matches!(got[0].msg, DeviceMsg::Error { req_id: None, .. }));
+    assert_eq!(s.sup.now(), 60, "the good frame after garbage is served");
+    // Apart from the tick, nothing changed.
+    assert_eq!(s.state().1, before.1);
+    match reply(s.call(46, Command::Status)) {
+        Reply::Status(st) => assert_eq!(st.frames_bad, 8),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// A frame built by hand, as a client in another language would: version byte, payload, CRC,
+/// then COBS and the delimiter.
+fn raw_frame(version: u8, payload: &[u8]) -> Vec<u8> {
+    let mut body = vec![version];
+    body.extend_from_slice(payload);
+    body.extend_from_slice(&CRC32.checksum(&body).to_le_bytes());
+    let mut out = Vec::new();
+    let mut code_at = 0;
+    out.push(1);
+    for &b in &body {
+        if b == 0 {
+            code_at = out.len();
+            out.push(1);
+        } else {
+            out.push(b);
+            out[code_at] += 1;
+            if out[code_at] == 0xff {
+                code_at = out.len();
+                out.push(1);
+            }
+        }
+    }
+    out.push(0);
+    out
+}
+
+#[test]
+fn arbitrary_chunking_and_interleaved_garbage_are_survived() {
+    let mut s = Station::new();
+    reply(s.call(1, Command::Hello));
+    let mut stream = Vec::new();
+    for k in 0..50u32 {
+        stream.extend_from_slice(&s.frame(2 + k, Command::Tick { k }));
+        if k % 7 == 3 {
+            stream.extend_from_slice(&[0x42, 0x99, 0x17]); // garbage before the next frame
+        }
+    }
+    let mut replies = Vec::new();
+    let mut out = heapless::Vec::<u8, 65536>::new();
+    for chunk in stream.chunks(1 + (stream.len() % 13)) {
+        s.link.receive(&mut s.sup, &s.g, chunk, &mut out);
+    }
+    let mut r = FrameReader::<MAX_FRAME>::new();
+    r.feed(&out, |f| {
+        replies.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+    });
+    let served: Vec<u32> = replies
+        .iter()
+        .filter_map(|m| match m {
+            DeviceMsg::Reply { req_id, .. } => Some(*req_id),
+            _ => None,
+        })
+        .collect();
+    // Garbage spoils at most the frame it lands in: exactly the frames after it are lost.
+    let lost = (0..50u32).filter(|k| k % 7 == 4).count();
+    assert_eq!(served.len(), 50 - lost);
+    assert_eq!(s.sup.now(), 49);
+}
+
+// ---- messages ----
+
+fn max_path() -> heapless::Vec<u16, MAX_PATH> {
+    (0..MAX_PATH as u16).map(|i| u16::MAX - i).collect()
+}
+
+fn every_command() -> Vec<Command> {
+    let ids: heapless::Vec<u32, MAX_AREA_IDS> =
+        (0..MAX_AREA_IDS as u32).map(|i| u32::MAX - i).collect();
+    vec![
+        Command::Hello,
+        submit(u32::MAX, 0, u32::MAX),
+        Command::Submit {
+            uas: 1,
+            start: Endpoint::Point([1.5, -2.0, f32::MAX]),
+            goal: Endpoint::Point([0.0; 3]),
+            submitted: u32::MAX,
+        },
+        Command::Progress {
+            uas: 3,
+            completed: u16::MAX,
+        },
+        Command::ProgressAt {
+            uas: 3,
+            segment: 77,
+        },
+        Command::Arrived { uas: 4 },
+        Command::Cancel { uas: 5 },
+        Command::Close(Area::Segments(ids.clone())),
+        Command::Reopen(Area::Segments(ids)),
+        Command::Close(Area::Box {
+            min: [0.0, 1.0, 2.0],
+            max: [3.0, 4.0, 5.0],
+        }),
+        Command::Reopen(Area::Box {
+            min: [0.0; 3],
+            max: [1e9; 3],
+        }),
+        Command::Tick { k: u32::MAX },
+        Command::Status,
+        Command::GetFlight { uas: 6 },
+        Command::Poll,
+    ]
+}
+
+fn every_reply() -> Vec<Reply> {
+    vec![
+        Reply::Hello(HelloInfo {
+            protocol: PROTOCOL_VERSION,
+            firmware: [1, 2, 3],
+            graph_format: 1,
+            graph_crc: u32::MAX,
+            city_hash: [0xff; 32],
+            segments: u32::MAX,
+            n_t: 50,
+            capacity: Capacity {
+                segments: u32::MAX,
+                flights: u16::MAX,
+                path: u16::MAX,
+                queue: u16::MAX,
+                events: u16::MAX,
+            },
+        }),
+        Reply::Allocated {
+            path: max_path(),
+            t_max: u32::MAX,
+            t_check: u32::MAX,
+        },
+        Reply::Queued,
+        Reply::Rejected(RejectReason::GraphTooLarge),
+        Reply::Ack,
+        Reply::Area { changed: u32::MAX },
+        Reply::Stepped {
+            released: true,
+            segments_released: u32::MAX,
+            served: u32::MAX,
+        },
+        Reply::Status(StatusInfo {
+            k: u32::MAX,
+            flights: u16::MAX,
+            waiting: u16::MAX,
+            reserved: u32::MAX,
+            closed: u32::MAX,
+            lost_events: u32::MAX,
+            frames_ok: u32::MAX,
+            frames_bad: u32::MAX,
+        }),
+        Reply::Flight(FlightInfo {
+            uas: u32::MAX,
+            state: FlightState::Overdue,
+            start: u32::MAX,
+            goal: u32::MAX,
+            submitted: u32::MAX,
+            t_alloc: u32::MAX,
+            t_max: u32::MAX,
+            t_check: u32::MAX,
+            completed: u16::MAX,
+            released: u16::MAX,
+            path: max_path(),
+        }),
+        Reply::Refused(Refusal::TimeWentBackwards { now: u32::MAX }),
+        Reply::Refused(Refusal::Internal),
+    ]
+}
+
+fn max_events() -> heapless::Vec<WireEvent, MAX_EVENTS> {
+    (0..MAX_EVENTS)
+        .map(|_| WireEvent::Allocated {
+            uas: u32::MAX,
+            t_alloc: u32::MAX,
+            t_max: u32::MAX,
+            t_check: u32::MAX,
+        })
+        .collect()
+}
+
+#[test]
+fn every_message_round_trips_and_the_largest_fits_a_frame() {
+    let mut buf = [0u8; MAX_FRAME];
+    for (i, cmd) in every_command().into_iter().enumerate() {
+        let m = HostFrame {
+            seq: u32::MAX,
+            req_id: i as u32,
+            cmd,
+        };
+        let n = encode(&m, &mut buf).unwrap_or_else(|e| panic!("{m:?}: {e}"));
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut got = Vec::new();
+        r.feed(&buf[..n], |f| {
+            got.push(from_payload::<HostFrame>(f.unwrap()).unwrap())
+        });
+        assert_eq!(got, [m]);
+    }
+    let mut largest = 0;
+    for reply in every_reply() {
+        let m = DeviceFrame {
+            seq: u32::MAX,
+            msg: DeviceMsg::Reply {
+                req_id: u32::MAX,
+                reply,
+                events: max_events(),
+                pending: u16::MAX,
+            },
+        };
+        let mut p = [0u8; MAX_PAYLOAD];
+        largest = largest.max(to_payload(&m, &mut p).unwrap_or_else(|e| panic!("{m:?}: {e}")));
+        let n = encode(&m, &mut buf).unwrap();
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut got = Vec::new();
+        r.feed(&buf[..n], |f| {
+            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+        });
+        assert_eq!(got, [m]);
+    }
+    for error in [
+        LinkError::BadCobs,
+        LinkError::BadCrc,
+        LinkError::Truncated,
+        LinkError::VersionMismatch { device: 255 },
+        LinkError::BadMessage,
+        LinkError::Oversized,
+        LinkError::NoSession,
+        LinkError::StaleRequest,
+        LinkError::Capacity,
+    ] {
+        let m = DeviceFrame {
+            seq: 1,
+            msg: DeviceMsg::Error {
+                req_id: Some(u32::MAX),
+                error,
+            },
+        };
+        let n = encode(&m, &mut buf).unwrap();
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut got = Vec::new();
+        r.feed(&buf[..n], |f| {
+            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+        });
+        assert_eq!(got, [m]);
+    }
+    assert!(largest <= MAX_PAYLOAD, "largest reply {largest} bytes");
+    assert!(
+        largest > MAX_PAYLOAD / 2,
+        "MAX_PAYLOAD is far too generous: {largest}"
+    );
+}
