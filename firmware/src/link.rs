@@ -479,3 +479,20 @@ fn refusal(e: CommandError) -> Refusal {
         _ => Refusal::Internal,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_is_as_documented() {
+        // Receive buffer + 4 cached replies of up to MAX_PAYLOAD + 128 queued events.
+        let event = core::mem::size_of::<Event>();
+        std::println!("Link::BYTES = {}, Event = {event} B", Link::BYTES);
+        assert!(
+            Link::BYTES <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
+        );
+        // The host figure, pinned so a change shows up here and in the README.
+        assert_eq!(Link::BYTES, 9_400);
+    }
+}

@@ -239,6 +239,23 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// `simulate` through the in-process link: time, cost per command, bytes per allocation.
+    Simulate {
+        /// The graph file.
+        graph: PathBuf,
+        /// UAS.
+        #[arg(long, default_value_t = 1000)]
+        uas: u32,
+        /// Steps.
+        #[arg(long, default_value_t = 10_000)]
+        steps: u32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Laplace solver on random floors with 15% keep-out.
     Laplace {
         /// Grid side, cells.
@@ -373,6 +390,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!(
                     "astar on {} segments, {} queries: ours {:.1} us median, pathfinding {:.1} us median, ratio {:.2}, costs match: {}",
                     b.segments, b.queries, b.ours_median_us, b.pathfinding_median_us, b.ratio, b.costs_match
+                );
+            }
+        }
+        Command::Bench {
+            what:
+                Bench::Simulate {
+                    graph,
+                    uas,
+                    steps,
+                    seed,
+                    json,
+                },
+        } => {
+            let b = cmd::bench::simulate(&graph, uas, steps, seed)?;
+            if json {
+                println!("{}", serde_json::to_string(&b)?);
+            } else {
+                println!(
+                    "simulate {} UAS x {} steps over the sim link: {:.3} s ({} commands, {:.2} us each); allocation exchange {:.1} bytes mean, {} max = {:.2} ms at 115200 baud",
+                    b.uas, b.steps, b.seconds, b.commands, b.us_per_command, b.bytes_per_allocation, b.max_bytes_per_allocation, b.round_trip_ms_115200
                 );
             }
         }

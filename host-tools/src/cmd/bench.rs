@@ -208,3 +208,102 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
         costs_match,
     })
 }
+
+/// Figures of `bench simulate`.
+#[derive(Debug, Serialize)]
+pub struct SimulateBench {
+    /// UAS.
+    pub uas: u32,
+    /// Steps.
+    pub steps: u32,
+    /// Wall time of the whole scenario through the `sim` link (one thread), seconds.
+    pub seconds: f64,
+    /// Commands sent.
+    pub commands: u64,
+    /// Microseconds per command (encode, frame, the firmware's handling, decode).
+    pub us_per_command: f64,
+    /// Flights allocated on submission (reply carries the path).
+    pub allocations: usize,
+    /// Mean bytes on the wire per allocation: the submit frame and its reply.
+    pub bytes_per_allocation: f64,
+    /// Largest allocation exchange, bytes.
+    pub max_bytes_per_allocation: usize,
+    /// Mean wire time of an allocation round trip at 115200 baud 8N1 (10 bits per byte),
+    /// milliseconds; the firmware's compute time comes on top.
+    pub round_trip_ms_115200: f64,
+    /// Bytes sent and received in the whole run.
+    pub bytes_total: u64,
+}
+
+/// Runs `simulate` with `uas` random requests over `steps` steps on `graph` and measures it.
+pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result<SimulateBench> {
+    use skyroad_shared::frame::{encode, MAX_FRAME};
+    use skyroad_shared::protocol::{
+        Command as C, DeviceFrame, DeviceMsg, Endpoint, HostFrame, Reply,
+    };
+
+    let bytes = super::inspect::load(graph)?;
+    let g = super::inspect::view(graph, &bytes)?;
+    let cfg = crate::simulate::ScenarioConfig {
+        uas,
+        steps,
+        seed,
+        ..Default::default()
+    };
+    let reqs = crate::simulate::random_requests(&g, &cfg);
+    let link = crate::link::SimLink::new(g, skyroad_firmware::Config::DEFAULT, None)?;
+    let mut client = crate::link::Client::new(link);
+    let t = Instant::now();
+    let log = crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+    let seconds = t.elapsed().as_secs_f64();
+    let st = client.stats();
+    // The exchange of each allocation made on submission, re-encoded with sequence numbers
+    // and ids of a long run (5-byte varints: the worst case).
+    let mut sizes = Vec::new();
+    let mut buf = [0u8; MAX_FRAME];
+    for f in log
+        .flights
+        .iter()
+        .filter(|f| f.t_alloc == Some(f.t_request))
+    {
+        let cmd = HostFrame {
+            seq: u32::MAX,
+            req_id: u32::MAX,
+            cmd: C::Submit {
+                uas: f.uas,
+                start: Endpoint::Segment(f.start),
+                goal: Endpoint::Segment(f.goal),
+                submitted: f.t_request,
+            },
+        };
+        let reply = DeviceFrame {
+            seq: u32::MAX,
+            msg: DeviceMsg::Reply {
+                req_id: u32::MAX,
+                reply: Reply::Allocated {
+                    path: f.path.iter().copied().collect(),
+                    t_max: f.t_max.unwrap_or(0),
+                    t_check: f.t_check.unwrap_or(0),
+                },
+                events: heapless::Vec::new(),
+                pending: 0,
+            },
+        };
+        let a = encode(&cmd, &mut buf)?;
+        let b = encode(&reply, &mut buf)?;
+        sizes.push(a + b);
+    }
+    let mean = sizes.iter().sum::<usize>() as f64 / sizes.len().max(1) as f64;
+    Ok(SimulateBench {
+        uas,
+        steps,
+        seconds,
+        commands: st.commands,
+        us_per_command: seconds * 1e6 / st.commands.max(1) as f64,
+        allocations: sizes.len(),
+        bytes_per_allocation: mean,
+        max_bytes_per_allocation: sizes.iter().copied().max().unwrap_or(0),
+        round_trip_ms_115200: mean * 10.0 / 115_200.0 * 1e3,
+        bytes_total: st.bytes_sent + st.bytes_received,
+    })
+}

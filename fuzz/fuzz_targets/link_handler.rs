@@ -1,0 +1,59 @@
+//! The firmware link handler, with a supervisor behind it, on arbitrary bytes: never panics,
+//! and the supervisor stays consistent. A session is opened first so commands reach the
+//! supervisor. Inputs starting with an even byte go to the handler raw, in chunks; the others
+//! are cut at `0xff` into payloads that are framed properly (valid COBS and CRC), so the
+//! fuzzer gets past the checksum into decoding and execution.
+#![no_main]
+use std::sync::OnceLock;
+
+use host_tools::city::City;
+use host_tools::laplace::SolveOptions;
+use host_tools::segment_graph::build;
+use libfuzzer_sys::fuzz_target;
+use skyroad_firmware::link::Link;
+use skyroad_firmware::{Config, Supervisor};
+use skyroad_shared::frame::{encode, frame_parts, MAX_FRAME};
+use skyroad_shared::graph::encode::encode as encode_graph;
+use skyroad_shared::protocol::{Command, HostFrame};
+use skyroad_shared::GraphView;
+
+fn graph() -> &'static [u8] {
+    static G: OnceLock<Vec<u8>> = OnceLock::new();
+    G.get_or_init(|| {
+        let city = City::parse(include_bytes!("../seeds/tiny-city.json"), "tiny-city.json")
+            .expect("seed city parses");
+        let built = build(&city, [0; 32], &SolveOptions::default()).expect("seed city builds");
+        encode_graph(&built.data).expect("seed graph encodes")
+    })
+}
+
+fuzz_target!(|data: &[u8]| {
+    let g = GraphView::from_bytes(graph()).expect("seed graph is valid");
+    let mut sup = Box::new(Supervisor::<256, 8, 64, 8>::new(Config::DEFAULT));
+    sup.attach(&g).expect("seed graph fits");
+    let mut link = Box::new(Link::new());
+    let mut out = heapless::Vec::<u8, 65536>::new();
+    let mut hello = [0u8; MAX_FRAME];
+    let n = encode(&HostFrame { seq: 0, req_id: 0, cmd: Command::Hello }, &mut hello).expect("hello fits");
+    link.receive(&mut sup, &g, &hello[..n], &mut out);
+    let Some((&mode, rest)) = data.split_first() else { return };
+    if mode % 2 == 0 {
+        let chunk = usize::from(mode / 2).max(1);
+        for c in rest.chunks(chunk) {
+            out.clear();
+            link.receive(&mut sup, &g, c, &mut out);
+        }
+    } else {
+        for payload in rest.split(|&b| b == 0xff) {
+            let mut f = [0u8; MAX_FRAME];
+            if let Ok(n) = frame_parts(&[payload], &mut f) {
+                out.clear();
+                link.receive(&mut sup, &g, &f[..n], &mut out);
+            }
+        }
+    }
+    let (reserved, closed) = sup.occupancy();
+    assert!(reserved <= g.segment_count() && closed <= g.segment_count());
+    let held: usize = sup.flights().map(|f| f.path.len()).sum();
+    assert!(reserved as usize <= held);
+});

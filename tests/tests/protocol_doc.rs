@@ -1,0 +1,228 @@
+//! `docs/protocol.md` cannot drift: every example frame in it is re-encoded here and compared
+//! byte for byte, and every variant index it lists is checked against the encoder.
+
+use std::path::Path;
+
+use skyroad_shared::frame::{encode, to_payload, MAX_FRAME, MAX_PAYLOAD};
+use skyroad_shared::protocol::{
+    Area, Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Reply, WireEvent,
+};
+
+fn hex(b: &[u8]) -> String {
+    b.iter()
+        .map(|x| format!("{x:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
+    fn both<T: serde::Serialize>(m: &T) -> (Vec<u8>, Vec<u8>) {
+        let mut p = [0u8; MAX_PAYLOAD];
+        let n = to_payload(m, &mut p).unwrap();
+        let mut f = [0u8; MAX_FRAME];
+        let k = encode(m, &mut f).unwrap();
+        (p[..n].to_vec(), f[..k].to_vec())
+    }
+    let host = |seq, req_id, cmd| both(&HostFrame { seq, req_id, cmd });
+    let dev = |seq, msg| both(&DeviceFrame { seq, msg });
+    let mut v = Vec::new();
+    let mut add = |name, (p, f): (Vec<u8>, Vec<u8>)| v.push((name, p, f));
+    add("hello", host(0, 1, Command::Hello));
+    add(
+        "submit",
+        host(
+            1,
+            2,
+            Command::Submit {
+                uas: 7,
+                start: Endpoint::Segment(12),
+                goal: Endpoint::Segment(300),
+                submitted: 8,
+            },
+        ),
+    );
+    add(
+        "submit-point",
+        host(
+            2,
+            3,
+            Command::Submit {
+                uas: 8,
+                start: Endpoint::Point([10.0, 20.0, 12.5]),
+                goal: Endpoint::Segment(5),
+                submitted: 9,
+            },
+        ),
+    );
+    add("tick", host(3, 4, Command::Tick { k: 50 }));
+    add(
+        "close",
+        host(
+            4,
+            5,
+            Command::Close(Area::Segments(heapless::Vec::from_slice(&[3, 4]).unwrap())),
+        ),
+    );
+    add(
+        "allocated",
+        dev(
+            1,
+            DeviceMsg::Reply {
+                req_id: 2,
+                reply: Reply::Allocated {
+                    path: heapless::Vec::from_slice(&[12, 13, 140, 300]).unwrap(),
+                    t_max: 4,
+                    t_check: 12,
+                },
+                events: heapless::Vec::new(),
+                pending: 0,
+            },
+        ),
+    );
+    add(
+        "stepped",
+        dev(
+            3,
+            DeviceMsg::Reply {
+                req_id: 4,
+                reply: Reply::Stepped {
+                    released: true,
+                    segments_released: 2,
+                    served: 0,
+                },
+                events: heapless::Vec::from_slice(&[WireEvent::Released {
+                    uas: 7,
+                    from: 0,
+                    count: 2,
+                }])
+                .unwrap(),
+                pending: 0,
+            },
+        ),
+    );
+    add(
+        "error",
+        dev(
+            4,
+            DeviceMsg::Error {
+                req_id: None,
+                error: LinkError::BadCrc,
+            },
+        ),
+    );
+    v
+}
+
+#[test]
+fn the_example_frames_in_the_protocol_doc_are_what_the_code_sends() {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    let lines: Vec<&str> = doc.lines().collect();
+    // To regenerate after a protocol change: PRINT_EXAMPLES=1 cargo test --test protocol_doc
+    if std::env::var_os("PRINT_EXAMPLES").is_some() {
+        for (name, payload, frame) in examples() {
+            println!(
+                "example {name}\npayload  {}\nframe    {}\n",
+                hex(&payload),
+                hex(&frame)
+            );
+        }
+    }
+    for (name, payload, frame) in examples() {
+        let at = lines
+            .iter()
+            .position(|l| l.trim() == format!("example {name}"))
+            .unwrap_or_else(|| {
+                panic!(
+                    "docs/protocol.md lacks `example {name}`; it should read:\nexample {name}\npayload  {}\nframe    {}",
+                    hex(&payload),
+                    hex(&frame)
+                )
+            });
+        let field = |key: &str| {
+            lines[at + 1..]
+                .iter()
+                .take(3)
+                .find_map(|l| l.trim().strip_prefix(key))
+                .map(|s| s.trim().to_string())
+                .unwrap_or_else(|| panic!("example {name}: no `{key}` line"))
+        };
+        assert_eq!(field("payload"), hex(&payload), "example {name}: payload");
+        assert_eq!(field("frame"), hex(&frame), "example {name}: frame");
+    }
+}
+
+/// The variant indices the doc's tables give, as the encoder writes them.
+#[test]
+fn variant_indices_match_the_doc() {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    let tag = |cmd: Command| {
+        let mut p = [0u8; 512];
+        let n = to_payload(
+            &HostFrame {
+                seq: 0,
+                req_id: 0,
+                cmd,
+            },
+            &mut p,
+        )
+        .unwrap();
+        assert!(n >= 3);
+        p[2]
+    };
+    let ids = heapless::Vec::new;
+    let cases = [
+        ("Hello", tag(Command::Hello)),
+        (
+            "Submit",
+            tag(Command::Submit {
+                uas: 0,
+                start: Endpoint::Segment(0),
+                goal: Endpoint::Segment(0),
+                submitted: 0,
+            }),
+        ),
+        (
+            "Progress",
+            tag(Command::Progress {
+                uas: 0,
+                completed: 0,
+            }),
+        ),
+        (
+            "ProgressAt",
+            tag(Command::ProgressAt { uas: 0, segment: 0 }),
+        ),
+        ("Arrived", tag(Command::Arrived { uas: 0 })),
+        ("Cancel", tag(Command::Cancel { uas: 0 })),
+        ("Close", tag(Command::Close(Area::Segments(ids())))),
+        ("Reopen", tag(Command::Reopen(Area::Segments(ids())))),
+        ("Tick", tag(Command::Tick { k: 0 })),
+        ("Status", tag(Command::Status)),
+        ("GetFlight", tag(Command::GetFlight { uas: 0 })),
+        ("Poll", tag(Command::Poll)),
+    ];
+    for (name, t) in cases {
+        let row = format!("| {t} | `{name}`");
+        assert!(
+            doc.contains(&row),
+            "docs/protocol.md: no row starting `{row}`"
+        );
+    }
+}
+
+#[test]
+fn sizes_and_crc_are_as_documented() {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    assert!(doc.contains(&format!("`MAX_PAYLOAD` = {MAX_PAYLOAD} bytes")));
+    assert!(doc.contains(&format!("`MAX_FRAME` = {MAX_FRAME} bytes")));
+    assert_eq!(
+        skyroad_shared::graph::CRC32.checksum(b"123456789"),
+        0xCBF4_3926
+    );
+}
