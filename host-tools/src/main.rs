@@ -100,6 +100,10 @@ enum Command {
         /// Probability per step that a flying UAS is held back (exercises overdue handling).
         #[arg(long, default_value_t = 0.0)]
         late_rate: f64,
+        /// Close the segments in a box from step FROM until step UNTIL
+        /// (`FROM:UNTIL:x0,y0,z0,x1,y1,z1`, metres; repeatable).
+        #[arg(long = "close")]
+        closures: Vec<host_tools::simulate::Closure>,
         /// Write the flight log (JSON) here.
         #[arg(long)]
         log: Option<PathBuf>,
@@ -336,6 +340,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             link,
             fault_rate,
             late_rate,
+            closures,
             log,
         } => {
             let o = cmd::simulate::run(&cmd::simulate::Options {
@@ -347,6 +352,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     seed,
                     late_rate,
                     fault_rate,
+                    closures,
                 },
                 requests,
                 link,

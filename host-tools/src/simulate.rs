@@ -13,7 +13,7 @@ use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use skyroad_shared::protocol::{Command, Endpoint, Refusal, Reply, WireEvent};
+use skyroad_shared::protocol::{Area, Command, Endpoint, Refusal, Reply, WireEvent};
 use skyroad_shared::GraphView;
 
 use crate::link::{Client, Transport};
@@ -46,6 +46,57 @@ pub struct ScenarioConfig {
     pub late_rate: f64,
     /// Byte fault rate of the simulated link (recorded; applied by the link).
     pub fault_rate: f64,
+    /// Anomalies: airspace closed for a while.
+    #[serde(default)]
+    pub closures: Vec<Closure>,
+}
+
+/// An anomaly: the segments whose centres lie in a box are closed at step `from` and
+/// reopened at step `until`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Closure {
+    /// Step of closing.
+    pub from: u32,
+    /// Step of reopening.
+    pub until: u32,
+    /// Lower corner, metres.
+    pub min: [f32; 3],
+    /// Upper corner, metres.
+    pub max: [f32; 3],
+}
+
+impl std::str::FromStr for Closure {
+    type Err = String;
+
+    /// `FROM:UNTIL:x0,y0,z0,x1,y1,z1`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("{s:?}: expected FROM:UNTIL:x0,y0,z0,x1,y1,z1");
+        let mut parts = s.split(':');
+        let (Some(a), Some(b), Some(c), None) =
+            (parts.next(), parts.next(), parts.next(), parts.next())
+        else {
+            return Err(bad());
+        };
+        let from: u32 = a.trim().parse().map_err(|_| bad())?;
+        let until: u32 = b.trim().parse().map_err(|_| bad())?;
+        let v: Vec<f32> = c
+            .split(',')
+            .map(|x| x.trim().parse::<f32>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| bad())?;
+        if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+            return Err(bad());
+        }
+        if until <= from {
+            return Err(format!("{s:?}: UNTIL must come after FROM"));
+        }
+        Ok(Self {
+            from,
+            until,
+            min: [v[0], v[1], v[2]],
+            max: [v[3], v[4], v[5]],
+        })
+    }
 }
 
 impl Default for ScenarioConfig {
@@ -57,6 +108,7 @@ impl Default for ScenarioConfig {
             seed: 1,
             late_rate: 0.0,
             fault_rate: 0.0,
+            closures: Vec::new(),
         }
     }
 }
@@ -460,6 +512,45 @@ pub fn run<T: Transport>(
         }
         // A flight leaves once arrived and fully released.
         flying.retain(|_, f| !(f.arrived && usize::from(f.released) == f.path.len()));
+        // Anomalies, after the clock: closed from `from`, reopened at `until`.
+        for c in &cfg.closures {
+            let (cmd, kind) = if c.from == k {
+                (
+                    Command::Close(Area::Box {
+                        min: c.min,
+                        max: c.max,
+                    }),
+                    EventKind::Close,
+                )
+            } else if c.until == k {
+                (
+                    Command::Reopen(Area::Box {
+                        min: c.min,
+                        max: c.max,
+                    }),
+                    EventKind::Reopen,
+                )
+            } else {
+                continue;
+            };
+            match client.call(cmd)?.reply {
+                Reply::Area { .. } => {}
+                other => bail!("step {k}: closing airspace: {other:?}"),
+            }
+            let inside = |s: &u32| {
+                g.center(*s)
+                    .is_some_and(|p| (0..3).all(|i| c.min[i] <= p[i] && p[i] <= c.max[i]))
+            };
+            events.push(EventLog {
+                k,
+                kind,
+                uas: None,
+                segments: (0..g.segment_count())
+                    .filter(inside)
+                    .map(|s| s as u16)
+                    .collect(),
+            });
+        }
         // (3) New requests.
         while let Some(r) = requests.get(next).filter(|r| r.t_request == k) {
             next += 1;

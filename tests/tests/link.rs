@@ -51,7 +51,10 @@ fn check_exclusive(log: &SimLog) {
     let mut owner: BTreeMap<u16, u32> = BTreeMap::new();
     let mut allocations: BTreeMap<u32, usize> = BTreeMap::new();
     for e in &log.events {
-        let uas = e.uas.unwrap();
+        let Some(uas) = e.uas else {
+            assert!(matches!(e.kind, EventKind::Close | EventKind::Reopen));
+            continue;
+        };
         match e.kind {
             EventKind::Allocate => {
                 *allocations.entry(uas).or_default() += 1;
@@ -674,4 +677,209 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
         largest > MAX_PAYLOAD / 2,
         "MAX_PAYLOAD is far too generous: {largest}"
     );
+}
+
+// ---- transports and commands ----
+
+/// A ground station on a unix socket: the firmware link handler behind a real stream.
+fn serve_unix(path: &Path) -> std::thread::JoinHandle<()> {
+    use std::io::{Read, Write};
+    let listener = std::os::unix::net::UnixListener::bind(path).unwrap();
+    std::thread::spawn(move || {
+        let mut st = Station::new();
+        let (mut sock, _) = listener.accept().unwrap();
+        let mut buf = [0u8; 512];
+        loop {
+            let n = match sock.read(&mut buf) {
+                Ok(0) | Err(_) => return,
+                Ok(n) => n,
+            };
+            let mut out = heapless::Vec::<u8, 8192>::new();
+            st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
+            if sock.write_all(&out).is_err() {
+                return;
+            }
+        }
+    })
+}
+
+#[test]
+fn the_scenario_over_a_unix_socket_matches_the_sim_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock = dir.path().join("station.sock");
+    let server = serve_unix(&sock);
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let t = host_tools::link::open_device(&format!("unix:{}", sock.display())).unwrap();
+    let mut client = Client::new(t);
+    let cfg = ScenarioConfig::default();
+    let reqs = random_requests(&g, &cfg);
+    let over_socket = run(&mut client, &g, &cfg, &reqs).unwrap();
+    drop(client);
+    server.join().unwrap();
+    assert_eq!(over_socket, simulate(&cfg).0);
+}
+
+#[test]
+fn the_link_command_answers_in_json_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    std::fs::write(&graph, paper_graph()).unwrap();
+    let cmds = dir.path().join("cmds.jsonl");
+    std::fs::write(
+        &cmds,
+        "# a comment\n\"Status\"\n{\"Submit\":{\"uas\":3,\"start\":{\"Segment\":0},\"goal\":{\"Segment\":999999},\"submitted\":0}}\n{\"Tick\":{\"k\":50}}\n",
+    )
+    .unwrap();
+    let list = host_tools::cmd::link::read_commands(&cmds).unwrap();
+    let lines = host_tools::cmd::link::run("sim", Some(&graph), &list).unwrap();
+    assert_eq!(lines.len(), 4, "hello first, then the three commands");
+    let v: Vec<serde_json::Value> = lines
+        .iter()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(v[0]["reply"]["Hello"]["segments"].as_u64().unwrap() > 0);
+    assert_eq!(v[1]["reply"]["Status"]["k"], 0);
+    assert_eq!(v[2]["reply"]["Rejected"], "NoSuchSegment");
+    assert_eq!(v[3]["reply"]["Stepped"]["released"], true);
+    // A bad line names the file and the line.
+    std::fs::write(&cmds, "\"Status\"\n{\"Tick\":{}}\n").unwrap();
+    let e = format!(
+        "{:#}",
+        host_tools::cmd::link::read_commands(&cmds).unwrap_err()
+    );
+    assert!(e.contains("cmds.jsonl:2: not a command"), "{e}");
+    // sim without a graph is refused with the reason.
+    let e = format!(
+        "{:#}",
+        host_tools::cmd::link::run("sim", None, &list).unwrap_err()
+    );
+    assert!(e.contains("--graph"), "{e}");
+    let e = format!(
+        "{:#}",
+        host_tools::link::open_device("carrier-pigeon")
+            .err()
+            .unwrap()
+    );
+    assert!(e.contains("expected sim, tcp:HOST:PORT"), "{e}");
+}
+
+#[test]
+fn simulate_reads_requests_and_refuses_bad_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    std::fs::write(&graph, paper_graph()).unwrap();
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    let csv = dir.path().join("req.csv");
+    std::fs::write(
+        &csv,
+        format!(
+            "uas,t_request,start,goal\n1,3,{},{}\n2,3,{},{}\n",
+            main[0], main[40], main[5], main[80]
+        ),
+    )
+    .unwrap();
+    let log_path = dir.path().join("log.json");
+    let opts = host_tools::cmd::simulate::Options {
+        graph: graph.clone(),
+        scenario: ScenarioConfig {
+            steps: 200,
+            ..ScenarioConfig::default()
+        },
+        requests: Some(csv.clone()),
+        link: "sim".into(),
+        log: Some(log_path.clone()),
+    };
+    let out = host_tools::cmd::simulate::run(&opts).unwrap();
+    assert_eq!(out.log.flights.len(), 2);
+    assert!(out.report.contains("served 2 of 2"), "{}", out.report);
+    let log: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&log_path).unwrap()).unwrap();
+    for key in [
+        "uas",
+        "t_request",
+        "start",
+        "goal",
+        "status",
+        "t_alloc",
+        "path",
+        "t_max",
+        "t_check",
+        "t_arrive",
+    ] {
+        assert!(log["flights"][0].get(key).is_some(), "flights[0].{key}");
+    }
+    assert_eq!(log["events"][0]["kind"], "allocate");
+    for (text, want) in [
+        ("uas,start\n", "expected the header"),
+        (
+            "uas,t_request,start,goal\n1,2,3\n",
+            "req.csv:2: expected 4 fields, got 3",
+        ),
+        (
+            "uas,t_request,start,goal\n1,x,3,4\n",
+            "req.csv:2: t_request: expected a non-negative integer",
+        ),
+        (
+            "uas,t_request,start,goal\n1,2,3,4\n1,5,6,7\n",
+            "UAS 1 appears twice",
+        ),
+    ] {
+        std::fs::write(&csv, text).unwrap();
+        let _ = std::fs::remove_file(&log_path);
+        let e = format!("{:#}", host_tools::cmd::simulate::run(&opts).unwrap_err());
+        assert!(e.contains(want), "{text:?}: {e}");
+        assert!(!log_path.exists(), "no log after a failure");
+    }
+}
+
+#[test]
+fn closed_airspace_is_avoided_until_reopened() {
+    let closure: host_tools::simulate::Closure = "100:400:0,0,0,200,455,40".parse().unwrap();
+    let cfg = ScenarioConfig {
+        uas: 200,
+        steps: 600,
+        seed: 3,
+        closures: vec![closure],
+        ..ScenarioConfig::default()
+    };
+    let (log, _) = simulate(&cfg);
+    check_exclusive(&log);
+    let closed: Vec<u16> = log
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Close)
+        .map(|e| e.segments.clone())
+        .unwrap();
+    assert!(closed.len() > 50, "{} segments closed", closed.len());
+    let reopened = log
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::Reopen)
+        .unwrap();
+    assert_eq!((reopened.k, &reopened.segments), (400, &closed));
+    let mut during = 0;
+    let mut after = 0;
+    for e in log.events.iter().filter(|e| e.kind == EventKind::Allocate) {
+        let crosses = e.segments.iter().any(|s| closed.contains(s));
+        if (100..400).contains(&e.k) {
+            during += 1;
+            assert!(
+                !crosses,
+                "step {}: UAS {:?} routed through closed airspace",
+                e.k, e.uas
+            );
+        } else if e.k >= 400 {
+            after += usize::from(crosses);
+        }
+    }
+    assert!(during > 50);
+    assert!(after > 0, "reopened airspace is used again");
+    // Requests from or to the closed box are refused while it is closed.
+    assert!(log
+        .flights
+        .iter()
+        .any(|f| f.status == Status::Rejected && (100..400).contains(&f.t_request)));
 }
