@@ -126,7 +126,50 @@ fn center(g: &GraphView<'_>, s: Seg) -> [f32; 3] {
 
 fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
-    libm::sqrtf(dx * dx + dy * dy + dz * dz)
+    sqrt(dx * dx + dy * dy + dz * dz)
+}
+
+/// The FPU's square root: libm's portable one costs a few hundred instructions on a
+/// Cortex-M4, which made it most of an A* search (measured with `bench firmware`). Both are
+/// correctly rounded IEEE square roots, so the results are bit-identical on every target.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+use fpu::sqrt;
+
+/// VSQRT.F32. `asm!` cannot name FPU registers on a single-precision FPU (its `sreg` class
+/// wants the double-precision `vfp2` feature), so the instruction lives in a two-line
+/// function with the hard-float calling convention.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+mod fpu {
+    #![allow(unsafe_code)]
+
+    core::arch::global_asm!(
+        ".section .text.skyroad_vsqrt,\"ax\",%progbits",
+        ".global skyroad_vsqrt",
+        ".type skyroad_vsqrt,%function",
+        ".thumb_func",
+        ".fpu fpv4-sp-d16",
+        "skyroad_vsqrt:",
+        "vsqrt.f32 s0, s0",
+        "bx lr",
+        ".size skyroad_vsqrt, . - skyroad_vsqrt",
+    );
+
+    extern "C" {
+        fn skyroad_vsqrt(x: f32) -> f32;
+    }
+
+    pub(super) fn sqrt(x: f32) -> f32 {
+        // SAFETY: `skyroad_vsqrt` is VSQRT.F32 on s0 and a return: it reads its argument,
+        // touches no memory and no other register, and follows the hard-float AAPCS
+        // (argument and result in s0) that `extern "C"` means on eabihf targets, all of which
+        // have the FPU it needs.
+        unsafe { skyroad_vsqrt(x) }
+    }
+}
+
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+fn sqrt(x: f32) -> f32 {
+    libm::sqrtf(x)
 }
 
 impl<const N: usize> SearchScratch<N> {

@@ -101,6 +101,8 @@ pub struct LinkStats {
 /// Session state, apart from the receive buffer so both can be borrowed at once.
 #[derive(Clone, Debug)]
 struct Session {
+    /// Cost of the last command other than `Cost`: (execute, whole frame).
+    cost: (u32, u32),
     seq: u32,
     open: bool,
     last_req: Option<u32>,
@@ -131,6 +133,7 @@ impl Link {
         Self {
             rx: FrameReader::new(),
             session: Session {
+                cost: (0, 0),
                 seq: 0,
                 open: false,
                 last_req: None,
@@ -167,9 +170,22 @@ impl Link {
         bytes: &[u8],
         tx: &mut impl Tx,
     ) {
+        self.receive_timed(sup, g, bytes, tx, &mut || 0);
+    }
+
+    /// [`Link::receive`] with a clock (any monotonic counter, wrapping): the cost of each
+    /// command is measured with it and answered by [`Command::Cost`].
+    pub fn receive_timed<const S: usize, const F: usize, const P: usize, const Q: usize>(
+        &mut self,
+        sup: &mut Supervisor<S, F, P, Q>,
+        g: &GraphView<'_>,
+        bytes: &[u8],
+        tx: &mut impl Tx,
+        clock: &mut dyn FnMut() -> u32,
+    ) {
         let session = &mut self.session;
         self.rx
-            .feed(bytes, |frame| session.handle(frame, sup, g, tx));
+            .feed(bytes, |frame| session.handle(frame, sup, g, tx, clock));
     }
 }
 
@@ -180,7 +196,9 @@ impl Session {
         sup: &mut Supervisor<S, F, P, Q>,
         g: &GraphView<'_>,
         tx: &mut impl Tx,
+        clock: &mut dyn FnMut() -> u32,
     ) {
+        let t0 = clock();
         let payload = match frame {
             Ok(p) => p,
             Err(e) => return self.refuse(None, e, tx),
@@ -207,7 +225,10 @@ impl Session {
             return self.refuse(Some(req_id), LinkError::StaleRequest, tx);
         }
         self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
+        let measured = !matches!(hf.cmd, Command::Cost);
+        let t1 = clock();
         let reply = self.execute(hf.cmd, sup, g);
+        let t2 = clock();
         let mut events = Vec::new();
         while events.len() < MAX_EVENTS {
             let Some(e) = self.events.q.pop_front() else {
@@ -240,6 +261,9 @@ impl Session {
         });
         self.last_req = Some(req_id);
         self.send(bytes, tx);
+        if measured {
+            self.cost = (t2.wrapping_sub(t1), clock().wrapping_sub(t0));
+        }
     }
 
     fn refuse(&mut self, req_id: Option<u32>, error: LinkError, tx: &mut impl Tx) {
@@ -372,6 +396,10 @@ impl Session {
                 }
             }
             Command::Poll => Reply::Ack,
+            Command::Cost => Reply::Cost {
+                execute: self.cost.0,
+                frame: self.cost.1,
+            },
         }
     }
 }
@@ -493,6 +521,6 @@ mod tests {
             Link::BYTES <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(Link::BYTES, 9_400);
+        assert_eq!(Link::BYTES, 9_408);
     }
 }

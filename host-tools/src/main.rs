@@ -260,6 +260,27 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The firmware in QEMU under -icount shift=0: Cortex-M4 instructions per allocation,
+    /// per release step and per frame over the paper scenario.
+    Firmware {
+        /// The graph file (the one built into the firmware).
+        graph: PathBuf,
+        /// The firmware ELF [default: the board's release build].
+        #[arg(long)]
+        elf: Option<PathBuf>,
+        /// UAS.
+        #[arg(long, default_value_t = 20)]
+        uas: u32,
+        /// Steps.
+        #[arg(long, default_value_t = 500)]
+        steps: u32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Laplace solver on random floors with 15% keep-out.
     Laplace {
         /// Grid side, cells.
@@ -417,6 +438,41 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "simulate {} UAS x {} steps over the sim link: {:.3} s ({} commands, {:.2} us each); allocation exchange {:.1} bytes mean, {} max = {:.2} ms at 115200 baud",
                     b.uas, b.steps, b.seconds, b.commands, b.us_per_command, b.bytes_per_allocation, b.max_bytes_per_allocation, b.round_trip_ms_115200
                 );
+            }
+        }
+        Command::Bench {
+            what:
+                Bench::Firmware {
+                    graph,
+                    elf,
+                    uas,
+                    steps,
+                    seed,
+                    json,
+                },
+        } => {
+            let elf = elf.unwrap_or_else(host_tools::link::qemu::default_elf);
+            let b = cmd::bench::firmware(&graph, &elf, uas, steps, seed)?;
+            if json {
+                println!("{}", serde_json::to_string(&b)?);
+            } else {
+                let row = |name: &str, f: &cmd::bench::CostFigures| {
+                    println!(
+                        "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
+                        f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
+                    )
+                };
+                row("allocation", &b.allocation);
+                row("release step", &b.release_step);
+                row("frame", &b.frame);
+                println!(
+                    "budget per allocation {} instructions: {}",
+                    b.allocation_budget,
+                    if b.within_budget { "met" } else { "EXCEEDED" }
+                );
+            }
+            if !b.within_budget {
+                anyhow::bail!("an allocation exceeded the budget");
             }
         }
         Command::Bench {

@@ -640,16 +640,21 @@ impl<'a> GraphView<'a> {
     }
 
     /// Centre of segment `id` in metres (O(1)), or `None` if out of range.
+    #[inline]
     pub fn center(&self, id: SegmentId) -> Option<[f32; 3]> {
-        if id >= self.header.segments {
-            return None;
-        }
-        let off = id as usize * SEGMENT_RECORD_LEN + 16;
-        let b = self.segments;
-        Some([f32_at(b, off), f32_at(b, off + 4), f32_at(b, off + 8)])
+        // The segment section holds exactly `segments` records, so this one bounds check
+        // also rejects an id out of range. The A* calls this once per edge it relaxes.
+        let off = (id as usize).checked_mul(SEGMENT_RECORD_LEN)? + 16;
+        let (c, _) = self.segments.get(off..)?.split_first_chunk::<12>()?;
+        Some([
+            f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+            f32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+            f32::from_le_bytes([c[8], c[9], c[10], c[11]]),
+        ])
     }
 
     /// Segments reachable in one move from `id`, ascending; empty if `id` is out of range.
+    #[inline]
     pub fn successors(&self, id: SegmentId) -> Successors<'a> {
         if id >= self.header.segments {
             return Successors { bytes: &[] };
@@ -706,6 +711,7 @@ pub struct Successors<'a> {
 impl Iterator for Successors<'_> {
     type Item = SegmentId;
 
+    #[inline]
     fn next(&mut self) -> Option<SegmentId> {
         let (head, tail) = self.bytes.split_first_chunk::<4>()?;
         self.bytes = tail;

@@ -133,6 +133,8 @@ pub enum Command {
     },
     /// Nothing: fetches pending events.
     Poll,
+    /// What the previous command cost the device ([`Reply::Cost`]).
+    Cost,
 }
 
 /// What the device sends.
@@ -198,6 +200,14 @@ pub enum Reply {
     Flight(FlightInfo),
     /// The command was refused; nothing changed.
     Refused(Refusal),
+    /// What the previous command (not a `Cost`) cost, in the device clock's units: Cortex-M
+    /// instructions on the QEMU board under `-icount shift=0`, 0 where there is no clock.
+    Cost {
+        /// Executing the command (the supervisor's work).
+        execute: u32,
+        /// The whole frame: decoding, executing, encoding and queueing the reply.
+        frame: u32,
+    },
 }
 
 /// The device's identity and capacities.

@@ -534,6 +534,7 @@ fn every_command() -> Vec<Command> {
         Command::Status,
         Command::GetFlight { uas: 6 },
         Command::Poll,
+        Command::Cost,
     ]
 }
 
@@ -594,6 +595,10 @@ fn every_reply() -> Vec<Reply> {
         }),
         Reply::Refused(Refusal::TimeWentBackwards { now: u32::MAX }),
         Reply::Refused(Refusal::Internal),
+        Reply::Cost {
+            execute: u32::MAX,
+            frame: u32::MAX,
+        },
     ]
 }
 

@@ -204,6 +204,7 @@ fn variant_indices_match_the_doc() {
         ("Status", tag(Command::Status)),
         ("GetFlight", tag(Command::GetFlight { uas: 0 })),
         ("Poll", tag(Command::Poll)),
+        ("Cost", tag(Command::Cost)),
     ];
     for (name, t) in cases {
         let row = format!("| {t} | `{name}`");

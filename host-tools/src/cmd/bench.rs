@@ -307,3 +307,95 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
         bytes_total: st.bytes_sent + st.bytes_received,
     })
 }
+
+/// One cost distribution, Cortex-M4 instructions.
+#[derive(Debug, Serialize)]
+pub struct CostFigures {
+    /// Samples.
+    pub count: usize,
+    /// Median.
+    pub median: u32,
+    /// Worst.
+    pub worst: u32,
+    /// Median at 168 MHz, one instruction per cycle, microseconds.
+    pub median_us_168mhz: f64,
+    /// Worst at 168 MHz, microseconds.
+    pub worst_us_168mhz: f64,
+}
+
+impl CostFigures {
+    fn of(mut v: Vec<u32>) -> Self {
+        v.sort_unstable();
+        let median = v.get(v.len() / 2).copied().unwrap_or(0);
+        let worst = v.last().copied().unwrap_or(0);
+        Self {
+            count: v.len(),
+            median,
+            worst,
+            median_us_168mhz: f64::from(median) / 168.0,
+            worst_us_168mhz: f64::from(worst) / 168.0,
+        }
+    }
+}
+
+/// Figures of `bench firmware`.
+#[derive(Debug, Serialize)]
+pub struct FirmwareBench {
+    /// The ELF run.
+    pub elf: String,
+    /// Executing a submit that allocated a path (A* and reservation).
+    pub allocation: CostFigures,
+    /// Executing a tick that was a release step (Rule 2, overdue checks, waiting requests).
+    pub release_step: CostFigures,
+    /// Handling one received frame end to end (decode, execute, encode, queue), any command.
+    pub frame: CostFigures,
+    /// The budget per allocation, instructions.
+    pub allocation_budget: u32,
+    /// Whether the worst allocation is within it.
+    pub within_budget: bool,
+}
+
+/// Instructions an allocation may cost on the example city (about 6 ms at 168 MHz).
+pub const ALLOCATION_BUDGET: u32 = 1_000_000;
+
+/// Runs the paper scenario against the firmware in QEMU under `-icount shift=0` and collects
+/// what every command cost in Cortex-M4 instructions.
+pub fn firmware(
+    graph: &Path,
+    elf: &Path,
+    uas: u32,
+    steps: u32,
+    seed: u64,
+) -> anyhow::Result<FirmwareBench> {
+    let bytes = super::inspect::load(graph)?;
+    let g = super::inspect::view(graph, &bytes)?;
+    let cfg = crate::simulate::ScenarioConfig {
+        uas,
+        steps,
+        seed,
+        ..Default::default()
+    };
+    let reqs = crate::simulate::random_requests(&g, &cfg);
+    let q = crate::link::Qemu::start(elf, true)?;
+    let mut client = crate::link::Client::new(q);
+    client.profile = true;
+    crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+    let costs = client.costs();
+    let pick = |f: &dyn Fn(&crate::link::CostSample) -> bool| {
+        CostFigures::of(costs.iter().filter(|c| f(c)).map(|c| c.execute).collect())
+    };
+    let allocation = pick(&|c| c.allocated);
+    let release_step = pick(&|c| c.released);
+    let frame = CostFigures::of(costs.iter().map(|c| c.frame).collect());
+    if allocation.count == 0 || allocation.median == 0 {
+        bail!("no allocation was measured: is this firmware built with a clock?");
+    }
+    Ok(FirmwareBench {
+        elf: elf.display().to_string(),
+        within_budget: allocation.worst <= ALLOCATION_BUDGET,
+        allocation,
+        release_step,
+        frame,
+        allocation_budget: ALLOCATION_BUDGET,
+    })
+}

@@ -59,8 +59,26 @@ pub struct ClientStats {
     pub bad_frames: u64,
 }
 
+/// What one command cost the device (`Command::Cost` after it), with what it did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct CostSample {
+    /// Variant of the command.
+    pub command: &'static str,
+    /// A submit answered with a path.
+    pub allocated: bool,
+    /// A tick that was a release step.
+    pub released: bool,
+    /// Executing it, device clock units.
+    pub execute: u32,
+    /// The whole frame, device clock units.
+    pub frame: u32,
+}
+
 /// The client over a transport.
 pub struct Client<T> {
+    /// After each command, ask the device what it cost and keep the sample.
+    pub profile: bool,
+    costs: Vec<CostSample>,
     t: T,
     seq: u32,
     next_req: u32,
@@ -78,6 +96,8 @@ impl<T: Transport> Client<T> {
     pub fn new(t: T) -> Self {
         let max_attempts = if t.synchronous() { 100_000 } else { 20 };
         Self {
+            profile: false,
+            costs: Vec::new(),
             t,
             seq: 0,
             next_req: 1,
@@ -98,17 +118,40 @@ impl<T: Transport> Client<T> {
         self.stats
     }
 
-    /// Opens a session; returns the device's identity and capacities.
+    /// Opens a session; returns the device's identity and capacities. Waits at least 2 s
+    /// per attempt: a device just out of reset checks its graph's CRC first.
     pub fn hello(&mut self) -> Result<HelloInfo, ClientError> {
-        match self.call(Command::Hello)?.reply {
+        let t = self.timeout;
+        self.timeout = t.max(Duration::from_secs(2));
+        let r = self.call(Command::Hello);
+        self.timeout = t;
+        match r?.reply {
             Reply::Hello(h) => Ok(h),
             _ => Err(ClientError::Device(LinkError::BadMessage)),
         }
     }
 
+    /// The cost samples gathered with [`Client::profile`] on.
+    pub fn costs(&self) -> &[CostSample] {
+        &self.costs
+    }
+
     /// Sends a command and waits for its reply; then polls until no event is pending.
     pub fn call(&mut self, cmd: Command) -> Result<Answer, ClientError> {
         let (reply, mut events, mut pending) = self.exchange(&cmd)?;
+        if self.profile && !matches!(cmd, Command::Cost) {
+            if let (Reply::Cost { execute, frame }, more, p) = self.exchange(&Command::Cost)? {
+                events.extend(more);
+                pending = p;
+                self.costs.push(CostSample {
+                    command: command_name(&cmd),
+                    allocated: matches!(reply, Reply::Allocated { .. }),
+                    released: matches!(reply, Reply::Stepped { released: true, .. }),
+                    execute,
+                    frame,
+                });
+            }
+        }
         while pending > 0 {
             let (_, more, p) = self.exchange(&Command::Poll)?;
             events.extend(more);
@@ -207,5 +250,24 @@ impl<T: Transport> Client<T> {
             attempts: self.max_attempts,
             timeout: self.timeout,
         })
+    }
+}
+
+/// The variant name of a command.
+pub fn command_name(c: &Command) -> &'static str {
+    match c {
+        Command::Hello => "hello",
+        Command::Submit { .. } => "submit",
+        Command::Progress { .. } => "progress",
+        Command::ProgressAt { .. } => "progress_at",
+        Command::Arrived { .. } => "arrived",
+        Command::Cancel { .. } => "cancel",
+        Command::Close(_) => "close",
+        Command::Reopen(_) => "reopen",
+        Command::Tick { .. } => "tick",
+        Command::Status => "status",
+        Command::GetFlight { .. } => "get_flight",
+        Command::Poll => "poll",
+        Command::Cost => "cost",
     }
 }

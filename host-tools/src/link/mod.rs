@@ -7,6 +7,7 @@
 //!   the same request id, so the device executes it once whatever the link loses.
 
 pub mod client;
+pub mod qemu;
 pub mod sim;
 
 use std::io::{self, Read, Write};
@@ -15,7 +16,8 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use skyroad_shared::GraphView;
 
-pub use client::{Answer, Client, ClientError, ClientStats};
+pub use client::{Answer, Client, ClientError, ClientStats, CostSample};
+pub use qemu::Qemu;
 pub use sim::{Faults, SimLink};
 
 /// A byte link to a ground station.
@@ -44,9 +46,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
 }
 
 /// A stream socket or serial port.
-struct Stream<S> {
-    s: S,
-    set_timeout: fn(&mut S, Duration) -> io::Result<()>,
+pub(crate) struct Stream<S> {
+    pub(crate) s: S,
+    pub(crate) set_timeout: fn(&mut S, Duration) -> io::Result<()>,
 }
 
 impl<S: Read + Write> Transport for Stream<S> {
@@ -101,6 +103,12 @@ pub fn open_device(spec: &str) -> anyhow::Result<Box<dyn Transport>> {
     if spec == "sim" {
         bail!("--link sim needs a graph to run");
     }
+    if spec == "qemu" || spec.starts_with("qemu:") {
+        let elf = spec
+            .strip_prefix("qemu:")
+            .map_or_else(qemu::default_elf, std::path::PathBuf::from);
+        return Ok(Box::new(Qemu::start(&elf, false)?));
+    }
     if let Some(addr) = spec.strip_prefix("tcp:") {
         let s = std::net::TcpStream::connect(addr)
             .with_context(|| format!("--link {spec}: cannot connect"))?;
@@ -136,5 +144,5 @@ pub fn open_device(spec: &str) -> anyhow::Result<Box<dyn Transport>> {
             set_timeout: |s, t| s.set_timeout(t).map_err(io::Error::from),
         }));
     }
-    bail!("--link {spec:?}: expected sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]")
+    bail!("--link {spec:?}: expected sim, qemu[:ELF], tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]")
 }

@@ -1,0 +1,206 @@
+//! The skyroad C-UTM ground station on QEMU's `mps2-an386` (Cortex-M4F, ARM AN386).
+//!
+//! The graph is in flash (`include_bytes!`, chosen at build time, see `build.rs`); the
+//! supervisor ([`ReferenceSupervisor`]) and the link handler live in statics handed out once.
+//! The main loop polls CMSDK APB UART0 (0x4000_4000): received bytes go to the link handler in
+//! chunks; replies queue in a transmit ring that drains whenever the UART can take a byte, so
+//! the link never blocks the supervisor and a slow line never loses a reply.
+//!
+//! SysTick runs free on the core clock; with QEMU's `-icount shift=0` one tick is 40
+//! instructions, so the link handler's cost figures ([`Command::Cost`]) are instructions.
+//!
+//! Logs are defmt, over semihosting (feature `semihosting`, the default, for QEMU) or RTT
+//! (feature `rtt`, real hardware). A panic or a HardFault logs and ends QEMU with a non-zero
+//! status (semihosting exit), so a test never hangs; on hardware (`rtt`) it resets the MCU.
+//!
+//! [`Command::Cost`]: skyroad_shared::protocol::Command::Cost
+#![no_std]
+#![no_main]
+
+use core::ptr::{read_volatile, write_volatile};
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m_rt::{entry, exception, ExceptionFrame};
+use heapless::Deque;
+use skyroad_firmware::link::{Tx, TxFull};
+use skyroad_firmware::{Config, Link, ReferenceSupervisor};
+use skyroad_shared::GraphView;
+use static_cell::ConstStaticCell;
+
+#[cfg(feature = "rtt")]
+use defmt_rtt as _;
+#[cfg(all(feature = "semihosting", not(feature = "rtt")))]
+use defmt_semihosting as _;
+
+/// The graph in flash.
+static GRAPH: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/graph.bin"));
+
+static SUPERVISOR: ConstStaticCell<ReferenceSupervisor> =
+    ConstStaticCell::new(ReferenceSupervisor::new(Config::DEFAULT));
+static LINK: ConstStaticCell<Link> = ConstStaticCell::new(Link::new());
+static TX_RING: ConstStaticCell<TxRing> = ConstStaticCell::new(TxRing(Deque::new()));
+
+/// Bytes waiting for the UART: room for several of the largest frames.
+const TX_RING_BYTES: usize = 4096;
+
+/// Instructions per SysTick tick under `-icount shift=0` (25 MHz SysTick, 1 GHz virtual).
+const INSTRUCTIONS_PER_TICK: u32 = 40;
+
+struct TxRing(Deque<u8, TX_RING_BYTES>);
+
+impl Tx for TxRing {
+    fn send(&mut self, frame: &[u8]) -> Result<(), TxFull> {
+        if self.0.capacity() - self.0.len() < frame.len() {
+            return Err(TxFull);
+        }
+        for &b in frame {
+            // Cannot fail: the room was checked.
+            let _ = self.0.push_back(b);
+        }
+        Ok(())
+    }
+}
+
+/// CMSDK APB UART (ARM DDI 0479).
+struct Uart {
+    base: usize,
+}
+
+impl Uart {
+    const DATA: usize = 0x00;
+    const STATE: usize = 0x04;
+    const CTRL: usize = 0x08;
+    const BAUDDIV: usize = 0x10;
+    const STATE_TX_FULL: u32 = 1 << 0;
+    const STATE_RX_FULL: u32 = 1 << 1;
+    const CTRL_TX_EN: u32 = 1 << 0;
+    const CTRL_RX_EN: u32 = 1 << 1;
+
+    /// UART0 at 115200 baud from the 25 MHz peripheral clock.
+    fn uart0() -> Self {
+        let u = Self { base: 0x4000_4000 };
+        u.write(Self::BAUDDIV, 25_000_000 / 115_200);
+        u.write(Self::CTRL, Self::CTRL_TX_EN | Self::CTRL_RX_EN);
+        u
+    }
+
+    fn read(&self, off: usize) -> u32 {
+        // SAFETY: a register of the UART0 block, a valid MMIO address on this board.
+        unsafe { read_volatile((self.base + off) as *const u32) }
+    }
+
+    fn write(&self, off: usize, v: u32) {
+        // SAFETY: as above.
+        unsafe { write_volatile((self.base + off) as *mut u32, v) }
+    }
+
+    fn rx_byte(&self) -> Option<u8> {
+        (self.read(Self::STATE) & Self::STATE_RX_FULL != 0).then(|| self.read(Self::DATA) as u8)
+    }
+
+    fn tx_ready(&self) -> bool {
+        self.read(Self::STATE) & Self::STATE_TX_FULL == 0
+    }
+}
+
+/// A wrapping instruction counter from the free-running 24-bit SysTick.
+struct Clock {
+    last: u32,
+    ticks: u32,
+}
+
+impl Clock {
+    fn now(&mut self) -> u32 {
+        let cur = cortex_m::peripheral::SYST::get_current();
+        // SysTick counts down from 0xff_ffff.
+        let elapsed = self.last.wrapping_sub(cur) & 0x00ff_ffff;
+        self.last = cur;
+        self.ticks = self.ticks.wrapping_add(elapsed);
+        self.ticks.wrapping_mul(INSTRUCTIONS_PER_TICK)
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    let mut cp = cortex_m::Peripherals::take().unwrap_or_else(|| fail("peripherals taken"));
+    cp.SYST.set_clock_source(SystClkSource::Core);
+    cp.SYST.set_reload(0x00ff_ffff);
+    cp.SYST.clear_current();
+    cp.SYST.enable_counter();
+
+    let g = match GraphView::from_bytes(GRAPH) {
+        Ok(g) => g,
+        Err(e) => fail_with("graph in flash is invalid", e),
+    };
+    let sup = SUPERVISOR.take();
+    if let Err(e) = sup.attach(&g) {
+        fail_with("graph does not fit the supervisor", e);
+    }
+    let link = LINK.take();
+    let tx = TX_RING.take();
+    defmt::info!(
+        "skyroad ground station: graph crc {=u32:#010x}, {=u32} segments, {=u32} edges; RAM: supervisor {=usize} B, link {=usize} B; flash: graph {=usize} B",
+        g.header().crc,
+        g.segment_count(),
+        g.edge_count(),
+        ReferenceSupervisor::BYTES,
+        Link::BYTES,
+        GRAPH.len()
+    );
+    let uart = Uart::uart0();
+    let mut clock = Clock {
+        last: cortex_m::peripheral::SYST::get_current(),
+        ticks: 0,
+    };
+    let mut chunk = [0u8; 64];
+    loop {
+        let mut n = 0;
+        while n < chunk.len() {
+            match uart.rx_byte() {
+                Some(b) => {
+                    chunk[n] = b;
+                    n += 1;
+                }
+                None => break,
+            }
+        }
+        if n > 0 {
+            link.receive_timed(sup, &g, &chunk[..n], tx, &mut || clock.now());
+        }
+        while uart.tx_ready() {
+            match tx.0.pop_front() {
+                Some(b) => uart.write(Uart::DATA, u32::from(b)),
+                None => break,
+            }
+        }
+    }
+}
+
+fn fail(what: &str) -> ! {
+    defmt::error!("fatal: {=str}", what);
+    stop()
+}
+
+fn fail_with(what: &str, e: impl defmt::Format) -> ! {
+    defmt::error!("fatal: {=str}: {}", what, e);
+    stop()
+}
+
+/// Ends the run: QEMU exits non-zero (semihosting); real hardware resets.
+fn stop() -> ! {
+    #[cfg(not(feature = "rtt"))]
+    cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
+    cortex_m::peripheral::SCB::sys_reset()
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    defmt::error!("panic: {}", defmt::Display2Format(info));
+    stop()
+}
+
+#[exception]
+unsafe fn HardFault(ef: &ExceptionFrame) -> ! {
+    defmt::error!("HardFault at pc {=u32:#010x}", ef.pc());
+    stop()
+}
