@@ -1,0 +1,238 @@
+//! The real firmware binary in QEMU's mps2-an386, over its emulated UART. These need
+//! `qemu-system-arm` and the ELF built by `scripts/build-firmware` (with the example graph);
+//! `scripts/test-all` builds both and runs them with `--ignored`. Paths: the ELF from
+//! `SKYROAD_FIRMWARE_ELF` (default: the board's release build), the graph in it from
+//! `SKYROAD_GRAPH` (default: `target/graphs/paper-91.graph.bin`).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use host_tools::link::{qemu::default_elf, Client, Qemu, SimLink, Transport};
+use host_tools::simulate::{random_requests, run, ScenarioConfig};
+use skyroad_firmware::Config;
+use skyroad_shared::frame::{encode, from_payload, FrameReader, MAX_FRAME};
+use skyroad_shared::protocol::{
+    Command, DeviceFrame, DeviceMsg, Endpoint, FlightState, HostFrame, LinkError, Reply,
+    PROTOCOL_VERSION,
+};
+use skyroad_shared::GraphView;
+
+const NEEDS: &str = "needs qemu-system-arm and scripts/build-firmware; scripts/test-all runs it";
+
+fn graph_bytes() -> Vec<u8> {
+    let p = std::env::var_os("SKYROAD_GRAPH").map_or_else(
+        || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/graphs/paper-91.graph.bin"),
+        PathBuf::from,
+    );
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e} ({NEEDS})", p.display()))
+}
+
+fn start() -> Qemu {
+    Qemu::start(&default_elf(), false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"))
+}
+
+#[test]
+#[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
+fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 40,
+        steps: 600,
+        seed: 9,
+        late_rate: 0.05,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg);
+    let mut in_qemu = Client::new(start());
+    let emulated = run(&mut in_qemu, &g, &cfg, &reqs).unwrap();
+    let mut sim = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
+    let hosted = run(&mut sim, &g, &cfg, &reqs).unwrap();
+    assert!(emulated.served() > 30, "served {}", emulated.served());
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(emulated.events, hosted.events);
+}
+
+/// Sends raw bytes and collects the device's frames until `want` have come.
+fn exchange(q: &mut Qemu, bytes: &[u8], want: usize) -> Vec<DeviceMsg> {
+    q.send(bytes).unwrap();
+    let mut r = FrameReader::<MAX_FRAME>::new();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 2048];
+    for _ in 0..100 {
+        if got.len() >= want {
+            break;
+        }
+        let n = q.recv(&mut buf, Duration::from_millis(100)).unwrap();
+        r.feed(&buf[..n], |f| {
+            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+        });
+    }
+    assert_eq!(got.len(), want, "frames from the device");
+    got
+}
+
+fn frame(req_id: u32, cmd: Command) -> Vec<u8> {
+    let mut b = [0u8; MAX_FRAME];
+    let n = encode(
+        &HostFrame {
+            seq: req_id,
+            req_id,
+            cmd,
+        },
+        &mut b,
+    )
+    .unwrap();
+    b[..n].to_vec()
+}
+
+#[test]
+#[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
+fn garbage_and_malformed_frames_get_errors_and_the_firmware_keeps_serving() {
+    let mut q = start();
+    // Garbage before the session, with a delimiter: an error, no state.
+    let got = exchange(&mut q, &[0x37, 0x99, 0x12, 0x00], 1);
+    assert!(matches!(got[0], DeviceMsg::Error { req_id: None, .. }));
+    // A command before hello.
+    let got = exchange(&mut q, &frame(1, Command::Status), 1);
+    assert_eq!(
+        got[0],
+        DeviceMsg::Error {
+            req_id: Some(1),
+            error: LinkError::NoSession
+        }
+    );
+    let got = exchange(&mut q, &frame(2, Command::Hello), 1);
+    assert!(
+        matches!(&got[0], DeviceMsg::Reply { reply: Reply::Hello(h), .. } if h.protocol == PROTOCOL_VERSION)
+    );
+    // A flipped bit.
+    let mut bad = frame(3, Command::Tick { k: 5 });
+    bad[3] ^= 0x01;
+    if bad[3] == 0 {
+        bad[3] = 0x7f;
+    }
+    let got = exchange(&mut q, &bad, 1);
+    assert!(matches!(
+        got[0],
+        DeviceMsg::Error {
+            error: LinkError::BadCrc | LinkError::BadCobs | LinkError::Truncated,
+            ..
+        }
+    ));
+    // An oversized run of bytes.
+    let mut long = vec![0x42u8; MAX_FRAME * 3];
+    long.push(0);
+    let got = exchange(&mut q, &long, 1);
+    assert_eq!(
+        got[0],
+        DeviceMsg::Error {
+            req_id: None,
+            error: LinkError::Oversized
+        }
+    );
+    // Garbage glued to the front of a good frame spoils that frame only; the next is served.
+    let mut glued = vec![0x11, 0x22];
+    glued.extend(frame(4, Command::Tick { k: 5 }));
+    glued.extend(frame(5, Command::Tick { k: 6 }));
+    let got = exchange(&mut q, &glued, 2);
+    assert!(matches!(got[0], DeviceMsg::Error { .. }));
+    assert!(matches!(
+        got[1],
+        DeviceMsg::Reply {
+            req_id: 5,
+            reply: Reply::Stepped { .. },
+            ..
+        }
+    ));
+    // Still serving, and counting.
+    let mut c = Client::new(&mut q);
+    c.hello().unwrap();
+    match c.call(Command::Status).unwrap().reply {
+        Reply::Status(s) => {
+            assert_eq!(
+                s.k, 6,
+                "the tick before the garbage never ran, the one after did"
+            );
+            assert_eq!(s.frames_bad, 5);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        q.exited().unwrap().is_none(),
+        "QEMU still running: {}",
+        q.stderr()
+    );
+}
+
+#[test]
+#[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
+fn a_reconnect_mid_flight_keeps_the_allocation() {
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&s| g.component(s) == Some(0))
+        .collect();
+    let (a, b) = (main[3], main[main.len() / 3]);
+    let mut q = start();
+    let path = {
+        let mut c = Client::new(&mut q);
+        c.hello().unwrap();
+        let r = c
+            .call(Command::Submit {
+                uas: 77,
+                start: Endpoint::Segment(a),
+                goal: Endpoint::Segment(b),
+                submitted: 0,
+            })
+            .unwrap();
+        let Reply::Allocated { path, .. } = r.reply else {
+            panic!("{:?}", r.reply)
+        };
+        c.call(Command::Tick { k: 1 }).unwrap();
+        c.call(Command::Progress {
+            uas: 77,
+            completed: 1,
+        })
+        .unwrap();
+        path
+    };
+    // The host goes away and comes back (a new process would do the same).
+    q.disconnect();
+    std::thread::sleep(Duration::from_millis(100));
+    q.connect().unwrap();
+    let mut c = Client::new(&mut q);
+    c.hello().unwrap();
+    let Reply::Flight(f) = c.call(Command::GetFlight { uas: 77 }).unwrap().reply else {
+        panic!("flight lost")
+    };
+    assert_eq!(f.path, path);
+    assert_eq!((f.state, f.completed), (FlightState::Flying, 1));
+    // A second request for the same UAS is still a duplicate: the allocation stands.
+    let r = c
+        .call(Command::Submit {
+            uas: 77,
+            start: Endpoint::Segment(a),
+            goal: Endpoint::Segment(b),
+            submitted: 1,
+        })
+        .unwrap();
+    assert!(matches!(r.reply, Reply::Rejected(_)), "{:?}", r.reply);
+    // And it completes: arrival, then release at the next N_T multiple.
+    c.call(Command::Arrived { uas: 77 }).unwrap();
+    let a = c.call(Command::Tick { k: 50 }).unwrap();
+    assert!(
+        matches!(a.reply, Reply::Stepped { released: true, .. }),
+        "{:?}",
+        a.reply
+    );
+    let released: u16 = a
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            skyroad_shared::protocol::WireEvent::Released { uas: 77, count, .. } => Some(*count),
+            _ => None,
+        })
+        .sum();
+    assert_eq!(usize::from(released), path.len());
+}
