@@ -600,6 +600,15 @@ pub fn run<T: Transport>(
         }
         reserved_log.push(reserved);
     }
+    // The log is only the device's decisions if no event was lost on the way.
+    if let Reply::Status(st) = client.call(Command::Status)?.reply {
+        if st.lost_events > 0 {
+            bail!(
+                "the ground station lost {} events (its event queue overflowed): the log is incomplete",
+                st.lost_events
+            );
+        }
+    }
     Ok(SimLog {
         config: cfg.clone(),
         flights: flights.into_values().collect(),
