@@ -765,7 +765,7 @@ fn the_link_command_answers_in_json_lines() {
             .err()
             .unwrap()
     );
-    assert!(e.contains("expected sim, tcp:HOST:PORT"), "{e}");
+    assert!(e.contains("expected sim, qemu[:ELF], tcp:HOST:PORT"), "{e}");
 }
 
 #[test]
