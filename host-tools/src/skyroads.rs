@@ -129,8 +129,36 @@ pub fn chord_widths(
             || (py < 0 && open.0[2])
             || (py >= h && open.0[3])
     };
+    // The axes directly: rows are contiguous, columns a fixed stride apart.
+    for (count, len, along, across, lo_open, hi_open) in [
+        (ny, nx, 1, nx, open.0[0], open.0[1]),
+        (nx, ny, nx, 1, open.0[2], open.0[3]),
+    ] {
+        for line in 0..count {
+            let base = line * across;
+            let mut start = 0;
+            while start < len {
+                let c = cls[base + start * along];
+                let mut end = start + 1;
+                while end < len && cls[base + end * along] == c {
+                    end += 1;
+                }
+                let escapes = (start == 0 && lo_open) || (end == len && hi_open);
+                if c != NONE && !escapes {
+                    let width = (end - start) as f64 * cell_m;
+                    for k in start..end {
+                        let b = &mut best[base + k * along];
+                        if width < *b {
+                            *b = width;
+                        }
+                    }
+                }
+                start = end;
+            }
+        }
+    }
     let mut line: Vec<usize> = Vec::with_capacity(nx.max(ny));
-    for &(dx, dy, step) in &dirs[..if diagonals { 4 } else { 2 }] {
+    for &(dx, dy, step) in &dirs[2..if diagonals { 4 } else { 2 }] {
         // Every line of this direction starts at a cell whose predecessor is off the grid:
         // on the column x = 0 (unless dx = 0) and on the row the direction enters from.
         let entry_row = if dy > 0 { 0 } else { h - 1 };
@@ -290,7 +318,8 @@ impl SortedCells {
             if in_band(h) {
                 for axis in [Axis::X, Axis::Y] {
                     let first = self.run_start(inp, h, axis, &in_band);
-                    if let Some(m) = self.short_run(inp, first, axis, &in_band) {
+                    let at = axis.coord(inp.nx, first);
+                    if let Some(m) = self.short_run(inp, first, at, axis, &in_band) {
                         return Err(m);
                     }
                 }
@@ -299,12 +328,12 @@ impl SortedCells {
         let mut worst_psi: Option<f64> = None;
         for &i in &self.idx[a..b] {
             let i = i as usize;
-            for axis in [Axis::X, Axis::Y] {
-                let (s, stride) = axis.coord(inp.nx, i);
+            let (x, y) = (i % inp.nx, i / inp.nx);
+            for (axis, s, stride) in [(Axis::X, x, 1), (Axis::Y, y, inp.nx)] {
                 if s > 0 && in_band(i - stride) {
                     continue;
                 }
-                if let Some(m) = self.short_run(inp, i, axis, &in_band) {
+                if let Some(m) = self.short_run(inp, i, (s, stride), axis, &in_band) {
                     worst_psi = Some(worst_psi.map_or(m, |w| w.max(m)));
                     if let Some(hint) = first_only {
                         *hint = Some(i as u32);
@@ -317,6 +346,78 @@ impl SortedCells {
             Some(p) => Err(p),
             None => Ok(()),
         }
+    }
+
+    /// [`SortedCells::band_check`] of the growing band `lo <= psi < hi` in `subdivide`'s
+    /// scan, given that `lo <= psi < from` passed: only the cells with `from <= psi < hi` can
+    /// fail now. The old cells' tube width only grew with `hi`, and a run of old cells alone
+    /// is a run the earlier check passed, so every new failure is a run through a new cell;
+    /// each such run is measured once, from its first new cell. `hint` as in `band_check`.
+    fn lower_check(
+        &self,
+        inp: &BandInput<'_>,
+        lo: f64,
+        from: f64,
+        hi: f64,
+        hint: &mut Option<u32>,
+    ) -> Result<(), f64> {
+        let a = self.psi.partition_point(|&p| p < from.max(lo));
+        let b = self.psi.partition_point(|&p| p < hi);
+        if self.psi.partition_point(|&p| p < lo) >= b {
+            return Err(lo);
+        }
+        let tube_floor = (hi - lo) / inp.min_width_m;
+        let thin = self.grad[a..b]
+            .iter()
+            .zip(&self.psi[a..b])
+            .filter(|(&g, _)| g > tube_floor)
+            .map(|(_, &p)| p)
+            .fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))));
+        if let Some(p) = thin {
+            return Err(p);
+        }
+        let in_band = |j: usize| {
+            let p = self.masked[j];
+            p >= lo && p < hi
+        };
+        let is_new = |j: usize| self.masked[j] >= from;
+        if let Some(h) = *hint {
+            let h = h as usize;
+            if in_band(h) {
+                for axis in [Axis::X, Axis::Y] {
+                    let first = self.run_start(inp, h, axis, &in_band);
+                    let at = axis.coord(inp.nx, first);
+                    if let Some(m) = self.short_run(inp, first, at, axis, &in_band) {
+                        return Err(m);
+                    }
+                }
+            }
+        }
+        for &i in &self.idx[a..b] {
+            let i = i as usize;
+            let (x, y) = (i % inp.nx, i / inp.nx);
+            for (axis, s, stride) in [(Axis::X, x, 1), (Axis::Y, y, inp.nx)] {
+                // Back to the run's start, unless an earlier new cell of the run owns it.
+                let (mut j, mut t) = (i, s);
+                let mut owned = false;
+                while t > 0 && in_band(j - stride) {
+                    j -= stride;
+                    t -= 1;
+                    if is_new(j) {
+                        owned = true;
+                        break;
+                    }
+                }
+                if owned {
+                    continue;
+                }
+                if let Some(m) = self.short_run(inp, j, (t, stride), axis, &in_band) {
+                    *hint = Some(j as u32);
+                    return Err(m);
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The first cell of the run along `axis` through band cell `i`.
@@ -341,20 +442,31 @@ impl SortedCells {
         &self,
         inp: &BandInput<'_>,
         i: usize,
+        (s, stride): (usize, usize),
         axis: Axis,
         in_band: &impl Fn(usize) -> bool,
     ) -> Option<f64> {
         let floor = Sides::of_floor(inp.n1).0;
-        let (s, stride) = axis.coord(inp.nx, i);
         let (len, lo_open, hi_open) = match axis {
             Axis::X => (inp.nx, floor[0], floor[1]),
             Axis::Y => (inp.ny, floor[2], floor[3]),
         };
+        // A run that reaches `enough` cells is wide enough whatever follows: stop there.
+        let mut enough = 1;
+        while (enough as f64) * inp.cell_m < inp.min_width_m {
+            enough += 1;
+        }
         let mut k = s + 1;
         let mut m = self.masked[i];
-        while k < len && in_band(i + (k - s) * stride) {
-            m = m.max(self.masked[i + (k - s) * stride]);
+        while k < len && k - s < enough && in_band(i + (k - s) * stride) {
+            let v = self.masked[i + (k - s) * stride];
+            if v > m {
+                m = v;
+            }
             k += 1;
+        }
+        if k - s >= enough {
+            return None;
         }
         let escapes = (s == 0 && lo_open) || (k == len && hi_open);
         (!escapes && (k - s) as f64 * inp.cell_m < inp.min_width_m).then_some(m)
@@ -426,16 +538,16 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
         // too narrow for every level up to its own psi: those candidates are skipped.
         let mut hopeless_below = f64::NEG_INFINITY;
         let mut hint = None;
+        // The lower band [lo, passed) is known to be wide enough.
+        let mut passed = lo;
         for &c in &cands {
             if c < lo + 2.0 * step || c <= hopeless_below {
                 continue;
             }
-            if sorted
-                .band_check(inp, lo, c, false, Some(&mut hint))
-                .is_err()
-            {
+            if sorted.lower_check(inp, lo, passed, c, &mut hint).is_err() {
                 continue;
             }
+            passed = c;
             match sorted.band_check(inp, c, b, top, None) {
                 Ok(()) => {
                     out.push(Level {
@@ -443,6 +555,7 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
                         zone: zone_psi.contains(&c),
                     });
                     lo = c;
+                    passed = c;
                     hint = None;
                 }
                 Err(p) => hopeless_below = p,
