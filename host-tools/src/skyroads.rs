@@ -269,17 +269,8 @@ impl SortedCells {
 
     /// Whether the band `lo <= psi < hi` (`psi <= hi` for the top band) has cells and is at
     /// least the minimum width everywhere, measured as in [`band_widths`]. On failure, the
-    /// highest psi among the cells that are too narrow (`lo` for an empty band). With
-    /// `first_only` (a hint cell, kept between calls), the search stops at the first narrow
-    /// run and the psi is only a bound.
-    fn band_check(
-        &self,
-        inp: &BandInput<'_>,
-        lo: f64,
-        hi: f64,
-        top: bool,
-        first_only: Option<&mut Option<u32>>,
-    ) -> Result<(), f64> {
+    /// highest psi among the cells that are too narrow (`lo` for an empty band).
+    fn band_check(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> Result<(), f64> {
         let a = self.psi.partition_point(|&p| p < lo);
         let b = if top {
             self.psi.len()
@@ -306,25 +297,11 @@ impl SortedCells {
         // The same measure as `chord_widths` along the two axes, walked run by run from each
         // run's first cell (its predecessor is outside the band), so only the band's own
         // cells are visited: every run shorter than the minimum (and closed at both ends)
-        // fails, and with it each of its cells. In `first_only` mode the search stops at the
-        // first such run, and the run found last time is tried first: the lower band of the
-        // scan in `subdivide` only grows, so where it was too narrow it mostly still is.
+        // fails, and with it each of its cells.
         let in_band = |j: usize| {
             let p = self.masked[j];
             p >= lo && (top || p < hi)
         };
-        if let Some(Some(h)) = first_only.as_deref() {
-            let h = *h as usize;
-            if in_band(h) {
-                for axis in [Axis::X, Axis::Y] {
-                    let first = self.run_start(inp, h, axis, &in_band);
-                    let at = axis.coord(inp.nx, first);
-                    if let Some(m) = self.short_run(inp, first, at, axis, &in_band) {
-                        return Err(m);
-                    }
-                }
-            }
-        }
         let mut worst_psi: Option<f64> = None;
         for &i in &self.idx[a..b] {
             let i = i as usize;
@@ -335,10 +312,6 @@ impl SortedCells {
                 }
                 if let Some(m) = self.short_run(inp, i, (s, stride), axis, &in_band) {
                     worst_psi = Some(worst_psi.map_or(m, |w| w.max(m)));
-                    if let Some(hint) = first_only {
-                        *hint = Some(i as u32);
-                        return Err(m);
-                    }
                 }
             }
         }
@@ -352,7 +325,10 @@ impl SortedCells {
     /// scan, given that `lo <= psi < from` passed: only the cells with `from <= psi < hi` can
     /// fail now. The old cells' tube width only grew with `hi`, and a run of old cells alone
     /// is a run the earlier check passed, so every new failure is a run through a new cell;
-    /// each such run is measured once, from its first new cell. `hint` as in `band_check`.
+    /// each such run is measured once, from its first new cell. The search stops at the first
+    /// narrow run (the psi returned is then only a bound); `hint` keeps that run's first cell
+    /// between calls and is tried first, since where the band was too narrow it mostly still
+    /// is.
     fn lower_check(
         &self,
         inp: &BandInput<'_>,
@@ -548,7 +524,7 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
                 continue;
             }
             passed = c;
-            match sorted.band_check(inp, c, b, top, None) {
+            match sorted.band_check(inp, c, b, top) {
                 Ok(()) => {
                     out.push(Level {
                         psi: c,
