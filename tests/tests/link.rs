@@ -709,6 +709,42 @@ fn serve_unix(path: &Path) -> std::thread::JoinHandle<()> {
 }
 
 #[test]
+fn the_scenario_over_tcp_matches_the_sim_link() {
+    use std::io::{Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = std::thread::spawn(move || {
+        let mut st = Station::new();
+        let (mut sock, _) = listener.accept().unwrap();
+        let mut buf = [0u8; 512];
+        loop {
+            let n = match sock.read(&mut buf) {
+                Ok(0) | Err(_) => return,
+                Ok(n) => n,
+            };
+            let mut out = heapless::Vec::<u8, 8192>::new();
+            st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
+            if sock.write_all(&out).is_err() {
+                return;
+            }
+        }
+    });
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let t = host_tools::link::open_device(&format!("tcp:{addr}")).unwrap();
+    let mut client = Client::new(t);
+    let cfg = ScenarioConfig {
+        uas: 10,
+        steps: 300,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg);
+    let over_tcp = run(&mut client, &g, &cfg, &reqs).unwrap();
+    drop(client);
+    server.join().unwrap();
+    assert_eq!(over_tcp, simulate(&cfg).0);
+}
+
+#[test]
 fn the_scenario_over_a_unix_socket_matches_the_sim_link() {
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("station.sock");
