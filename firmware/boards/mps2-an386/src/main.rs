@@ -2,9 +2,10 @@
 //!
 //! The graph is in flash (`include_bytes!`, chosen at build time, see `build.rs`); the
 //! supervisor ([`ReferenceSupervisor`]) and the link handler live in statics handed out once.
-//! The main loop polls CMSDK APB UART0 (0x4000_4000): received bytes go to the link handler in
-//! chunks; replies queue in a transmit ring that drains whenever the UART can take a byte, so
-//! the link never blocks the supervisor and a slow line never loses a reply.
+//! CMSDK APB UART0 (0x4000_4000) receives by interrupt (IRQ 0) into a ring, so bytes that
+//! arrive while the supervisor searches are kept; the main loop hands them to the link
+//! handler in chunks, and replies queue in a transmit ring that drains whenever the UART can
+//! take a byte. The core sleeps (WFI) when there is nothing to do.
 //!
 //! SysTick runs free on the core clock; with QEMU's `-icount shift=0` one tick is 40
 //! instructions, so the link handler's cost figures ([`Command::Cost`]) are instructions.
@@ -17,10 +18,14 @@
 #![no_std]
 #![no_main]
 
+use core::cell::RefCell;
 use core::ptr::{read_volatile, write_volatile};
+use core::sync::atomic::{AtomicU32, Ordering};
 
+use cortex_m::interrupt::InterruptNumber;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::{entry, exception, ExceptionFrame};
+use critical_section::Mutex;
 use heapless::Deque;
 use skyroad_firmware::link::{Tx, TxFull};
 use skyroad_firmware::{Config, Link, ReferenceSupervisor};
@@ -42,6 +47,24 @@ static TX_RING: ConstStaticCell<TxRing> = ConstStaticCell::new(TxRing(Deque::new
 
 /// Bytes waiting for the UART: room for several of the largest frames.
 const TX_RING_BYTES: usize = 4096;
+/// Bytes received and not yet handled: a whole largest frame and then some.
+const RX_RING_BYTES: usize = 2048;
+
+/// Filled by the UART0 RX interrupt, emptied by the main loop.
+static RX_RING: Mutex<RefCell<Deque<u8, RX_RING_BYTES>>> = Mutex::new(RefCell::new(Deque::new()));
+/// Bytes lost because the RX ring was full.
+static RX_OVERRUNS: AtomicU32 = AtomicU32::new(0);
+
+/// UART0's receive interrupt on mps2-an386 (QEMU `hw/arm/mps2.c`: RX 0, TX 1).
+#[derive(Clone, Copy)]
+struct Uart0Rx;
+
+// SAFETY: 0 is a valid external interrupt number of this device.
+unsafe impl InterruptNumber for Uart0Rx {
+    fn number(self) -> u16 {
+        0
+    }
+}
 
 /// Instructions per SysTick tick under `-icount shift=0` (25 MHz SysTick, 1 GHz virtual).
 const INSTRUCTIONS_PER_TICK: u32 = 40;
@@ -70,18 +93,26 @@ impl Uart {
     const DATA: usize = 0x00;
     const STATE: usize = 0x04;
     const CTRL: usize = 0x08;
+    const INTCLEAR: usize = 0x0c;
     const BAUDDIV: usize = 0x10;
     const STATE_TX_FULL: u32 = 1 << 0;
     const STATE_RX_FULL: u32 = 1 << 1;
     const CTRL_TX_EN: u32 = 1 << 0;
     const CTRL_RX_EN: u32 = 1 << 1;
+    const CTRL_RX_INT_EN: u32 = 1 << 3;
+    const INT_RX: u32 = 1 << 1;
 
-    /// UART0 at 115200 baud from the 25 MHz peripheral clock.
-    fn uart0() -> Self {
-        let u = Self { base: 0x4000_4000 };
-        u.write(Self::BAUDDIV, 25_000_000 / 115_200);
-        u.write(Self::CTRL, Self::CTRL_TX_EN | Self::CTRL_RX_EN);
-        u
+    const fn uart0() -> Self {
+        Self { base: 0x4000_4000 }
+    }
+
+    /// 115200 baud from the 25 MHz peripheral clock, RX interrupt on.
+    fn enable(&self) {
+        self.write(Self::BAUDDIV, 25_000_000 / 115_200);
+        self.write(
+            Self::CTRL,
+            Self::CTRL_TX_EN | Self::CTRL_RX_EN | Self::CTRL_RX_INT_EN,
+        );
     }
 
     fn read(&self, off: usize) -> u32 {
@@ -148,22 +179,36 @@ fn main() -> ! {
         GRAPH.len()
     );
     let uart = Uart::uart0();
+    uart.enable();
+    // SAFETY: the handler (`DefaultHandler` below) only touches the RX ring under a critical
+    // section and the UART's RX registers, which the main loop does not read.
+    unsafe { cortex_m::peripheral::NVIC::unmask(Uart0Rx) };
     let mut clock = Clock {
         last: cortex_m::peripheral::SYST::get_current(),
         ticks: 0,
     };
     let mut chunk = [0u8; 64];
+    let mut overruns = 0;
     loop {
-        let mut n = 0;
-        while n < chunk.len() {
-            match uart.rx_byte() {
-                Some(b) => {
-                    chunk[n] = b;
-                    n += 1;
-                }
-                None => break,
-            }
+        let lost = RX_OVERRUNS.load(Ordering::Relaxed);
+        if lost != overruns {
+            defmt::warn!("RX ring full: {=u32} bytes lost so far", lost);
+            overruns = lost;
         }
+        let n = critical_section::with(|cs| {
+            let mut rx = RX_RING.borrow_ref_mut(cs);
+            let mut n = 0;
+            while n < chunk.len() {
+                match rx.pop_front() {
+                    Some(b) => {
+                        chunk[n] = b;
+                        n += 1;
+                    }
+                    None => break,
+                }
+            }
+            n
+        });
         if n > 0 {
             link.receive_timed(sup, &g, &chunk[..n], tx, &mut || clock.now());
         }
@@ -173,7 +218,36 @@ fn main() -> ! {
                 None => break,
             }
         }
+        // Sleep until the next byte, unless there is work: with interrupts masked, so a byte
+        // that arrives between the check and the WFI still wakes it.
+        cortex_m::interrupt::disable();
+        let idle =
+            tx.0.is_empty() && critical_section::with(|cs| RX_RING.borrow_ref(cs).is_empty());
+        if idle {
+            cortex_m::asm::wfi();
+        }
+        // SAFETY: re-enables what was disabled just above; nothing here relies on it staying off.
+        unsafe { cortex_m::interrupt::enable() };
     }
+}
+
+/// External interrupts: UART0 RX moves every received byte into the RX ring.
+#[exception]
+unsafe fn DefaultHandler(irqn: i16) {
+    if irqn != 0 {
+        defmt::warn!("unexpected interrupt {=i16}", irqn);
+        return;
+    }
+    let uart = Uart::uart0();
+    uart.write(Uart::INTCLEAR, Uart::INT_RX);
+    critical_section::with(|cs| {
+        let mut rx = RX_RING.borrow_ref_mut(cs);
+        while let Some(b) = uart.rx_byte() {
+            if rx.push_back(b).is_err() {
+                RX_OVERRUNS.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    });
 }
 
 fn fail(what: &str) -> ! {
