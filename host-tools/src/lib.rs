@@ -11,6 +11,7 @@ pub mod grid;
 pub mod keepout;
 pub mod laplace;
 pub mod link;
+pub mod render;
 pub mod segment_graph;
 pub mod segments;
 pub mod simulate;

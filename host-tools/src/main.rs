@@ -123,6 +123,65 @@ enum Command {
         #[command(subcommand)]
         command: Option<LinkCommand>,
     },
+    /// The main job: build the example city's graph, run the paper scenario, draw it.
+    Demo {
+        /// Output directory.
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+        /// The city.
+        #[arg(long, default_value = "examples/paper-91.json")]
+        city: PathBuf,
+        /// UAS.
+        #[arg(long, default_value_t = 20)]
+        uas: u32,
+        /// Steps.
+        #[arg(long, default_value_t = 500)]
+        steps: u32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Picture width, pixels.
+        #[arg(long, default_value_t = 2600)]
+        width: u32,
+        /// Picture height, pixels.
+        #[arg(long, default_value_t = 1100)]
+        height: u32,
+    },
+    /// Draw a graph (one floor, all floors) or a run (at a step, or every step).
+    Render {
+        /// The graph file.
+        graph: PathBuf,
+        /// One floor (1-based).
+        #[arg(long, conflicts_with_all = ["all_floors", "log"])]
+        floor: Option<u16>,
+        /// All floors in a grid.
+        #[arg(long, conflicts_with = "log")]
+        all_floors: bool,
+        /// A simulate log, with --at K or --frames DIR.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// The step to draw.
+        #[arg(long, requires = "log")]
+        at: Option<u32>,
+        /// One picture per step (see --every) into this directory.
+        #[arg(long, requires = "log", conflicts_with = "at")]
+        frames: Option<PathBuf>,
+        /// With --frames: every this many steps.
+        #[arg(long, default_value_t = 1)]
+        every: u32,
+        /// The city the graph was built from: streamlines and buildings (checked by hash).
+        #[arg(long)]
+        city: Option<PathBuf>,
+        /// Output file, .png or .svg.
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+        /// Width, pixels.
+        #[arg(long, default_value_t = 1200)]
+        width: u32,
+        /// Height, pixels.
+        #[arg(long, default_value_t = 1000)]
+        height: u32,
+    },
     /// Benchmarks against named peers.
     Bench {
         #[command(subcommand)]
@@ -381,6 +440,64 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             })?;
             print!("{}", o.report);
         }
+        Command::Demo {
+            out,
+            city,
+            uas,
+            steps,
+            seed,
+            width,
+            height,
+        } => {
+            check_size(width, height)?;
+            let o = cmd::demo::run(
+                &city,
+                &out,
+                &host_tools::simulate::ScenarioConfig {
+                    uas,
+                    steps,
+                    seed,
+                    ..Default::default()
+                },
+                host_tools::render::Size { width, height },
+            )?;
+            print!("{}", o.report);
+        }
+        Command::Render {
+            graph,
+            floor,
+            all_floors,
+            log,
+            at,
+            frames,
+            every,
+            city,
+            out,
+            width,
+            height,
+        } => {
+            use cmd::render::What;
+            check_size(width, height)?;
+            let what = match (floor, all_floors, log, at, frames) {
+                (Some(h), false, None, None, None) => What::Floor(h),
+                (None, true, None, None, None) => What::AllFloors,
+                (None, false, Some(l), Some(k), None) => What::At(l, k),
+                (None, false, Some(l), None, Some(d)) => What::Frames(l, d, every),
+                _ => anyhow::bail!(
+                    "give one of --floor H, --all-floors, --log LOG --at K, --log LOG --frames DIR"
+                ),
+            };
+            println!(
+                "{}",
+                cmd::render::run(
+                    &graph,
+                    city.as_deref(),
+                    &what,
+                    out.as_deref(),
+                    host_tools::render::Size { width, height }
+                )?
+            );
+        }
         Command::Link {
             link,
             graph,
@@ -500,6 +617,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             }
         }
+    }
+    Ok(())
+}
+
+fn check_size(width: u32, height: u32) -> anyhow::Result<()> {
+    if !(200..=8000).contains(&width) || !(200..=8000).contains(&height) {
+        anyhow::bail!("--width and --height must be 200..=8000 pixels, got {width} x {height}");
     }
     Ok(())
 }

@@ -238,6 +238,9 @@ pub struct FlightLog {
     pub t_check: Option<u32>,
     /// Step of arrival.
     pub t_arrive: Option<u32>,
+    /// The step at which each path segment was completed (for pictures of the run).
+    #[serde(default)]
+    pub moves: Vec<u32>,
 }
 
 /// Kind of a logged event.
@@ -408,6 +411,7 @@ pub fn run<T: Transport>(
                     t_max: None,
                     t_check: None,
                     t_arrive: None,
+                    moves: Vec::new(),
                 },
             )
         })
@@ -428,6 +432,7 @@ pub fn run<T: Transport>(
             }
             let len = f.path.len() as u16;
             f.completed = (f.completed + 1).min(len);
+            flights.get_mut(&uas).context("flight log")?.moves.push(k);
             let cmd = if f.completed == len {
                 f.arrived = true;
                 let fl = flights.get_mut(&uas).context("flight log")?;

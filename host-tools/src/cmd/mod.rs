@@ -1,10 +1,12 @@
 //! One function per CLI command. `main.rs` only parses arguments; tests call these directly.
 pub mod bench;
 pub mod build_graph;
+pub mod demo;
 pub mod export;
 pub mod gen_city;
 pub mod inspect;
 pub mod link;
+pub mod render;
 pub mod simulate;
 
 use std::io::Write;

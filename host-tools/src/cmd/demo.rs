@@ -1,0 +1,172 @@
+//! `host-tools demo [--out DIR] [--city CITY.json]`: the main job. Builds the graph of a city,
+//! runs the paper's scenario through the `sim` link, prints Table 1, and writes the graph,
+//! the log, pictures at the paper's moments and a `summary.md` that links them.
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use sha2::{Digest, Sha256};
+use skyroad_firmware::Config;
+use skyroad_shared::graph::encode::encode;
+use skyroad_shared::GraphView;
+
+use crate::city::City;
+use crate::laplace::SolveOptions;
+use crate::link::{Client, SimLink};
+use crate::render::{self, Scene, Size};
+use crate::simulate::{random_requests, run as run_scenario, ScenarioConfig};
+
+/// What the demo produced.
+#[derive(Debug)]
+pub struct Outcome {
+    /// Everything printed: build summary, Table 1, the files written.
+    pub report: String,
+    /// Files written, in `out`.
+    pub files: Vec<PathBuf>,
+}
+
+/// Runs the demo.
+pub fn run(
+    city_path: &Path,
+    out: &Path,
+    scenario: &ScenarioConfig,
+    size: Size,
+) -> anyhow::Result<Outcome> {
+    let bar = ProgressBar::new(6);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    bar.set_message("building the skyroad graph");
+    let text = std::fs::read(city_path).with_context(|| {
+        format!(
+            "{}: cannot read (give another with --city)",
+            city_path.display()
+        )
+    })?;
+    let city = City::parse(&text, &city_path.display().to_string())?;
+    let hash: [u8; 32] = Sha256::digest(&text).into();
+    let built = crate::segment_graph::build(&city, hash, &SolveOptions::default())?;
+    let bytes = encode(&built.data).context("encoding graph.bin")?;
+    let graph_path = out.join("graph.bin");
+    super::write_atomic(&graph_path, &bytes)?;
+    let g = GraphView::from_bytes(&bytes).context("the graph just built")?;
+    bar.inc(1);
+
+    bar.set_message("running the scenario");
+    let reqs = random_requests(&g, scenario);
+    let link = SimLink::new(
+        g,
+        Config {
+            n_t: scenario.clear_every,
+            ..Config::DEFAULT
+        },
+        None,
+    )?;
+    let mut client = Client::new(link);
+    let log = run_scenario(&mut client, &g, scenario, &reqs)?;
+    let log_path = out.join("log.json");
+    super::simulate::write_log(&log_path, &log)?;
+    bar.inc(1);
+
+    let scene = Scene {
+        graph: g,
+        psi: Some(built.floors.iter().map(|f| f.field.psi.clone()).collect()),
+        city: Some(&city),
+    };
+    // The paper's moments: the first request after 200, the release at 250, the next T_check.
+    let t_request = log
+        .flights
+        .iter()
+        .map(|f| f.t_request)
+        .filter(|&t| t > 200)
+        .min();
+    let t_clear = 250.min(scenario.steps.saturating_sub(1));
+    let t_check = log
+        .flights
+        .iter()
+        .filter_map(|f| f.t_check)
+        .filter(|&t| t > t_clear)
+        .min();
+    let mut pictures = vec![(
+        "all-floors.png".to_string(),
+        "Fixed skyroads across all levels".to_string(),
+        None,
+    )];
+    if let Some(k) = t_request {
+        pictures.push((
+            format!("at-{k}-request.png"),
+            format!("k = {k}: the first T_request after 200"),
+            Some(k),
+        ));
+    }
+    pictures.push((
+        format!("at-{t_clear}-clear.png"),
+        format!("k = {t_clear}: T_clear (N_T = {})", scenario.clear_every),
+        Some(t_clear),
+    ));
+    if let Some(k) = t_check {
+        pictures.push((
+            format!("at-{k}-check.png"),
+            format!("k = {k}: the next T_check"),
+            Some(k),
+        ));
+    }
+    let mut files = vec![graph_path.clone(), log_path.clone()];
+    for (name, _, k) in &pictures {
+        bar.set_message(format!("drawing {name}"));
+        let path = out.join(name);
+        match k {
+            None => render::all_floors(&scene, &path, size)?,
+            Some(k) => render::at_step(&scene, &log, *k, &path, size)?,
+        }
+        files.push(path);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+
+    let s = &built.summary;
+    let mut report = String::new();
+    let _ = writeln!(
+        report,
+        "{}: {} floors, {} skyroads, {} segments, {} edges, {} component{}",
+        city.name.as_deref().unwrap_or("city"),
+        s.floors,
+        s.skyroads,
+        s.segments,
+        s.edges,
+        s.components,
+        if s.components == 1 {
+            " (strongly connected)"
+        } else {
+            "s"
+        }
+    );
+    let table = log.table();
+    report.push_str(&table);
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# skyroad C-UTM demo: {}\n",
+        city.name.as_deref().unwrap_or("city")
+    );
+    let _ = writeln!(md, "City `{}`; graph [`graph.bin`](graph.bin): {} floors, {} skyroads, {} segments, {} edges, {} component(s).\n", city_path.display(), s.floors, s.skyroads, s.segments, s.edges, s.components);
+    let _ = writeln!(
+        md,
+        "Scenario: {} UAS, {} steps, N_T = {}, seed {}; log [`log.json`](log.json).\n",
+        scenario.uas, scenario.steps, scenario.clear_every, scenario.seed
+    );
+    let _ = writeln!(md, "```text\n{table}```\n");
+    for (name, what, _) in &pictures {
+        let _ = writeln!(md, "## {what}\n\n![{what}]({name})\n");
+    }
+    let summary = out.join("summary.md");
+    super::write_atomic(&summary, md.as_bytes())?;
+    files.push(summary);
+    for f in &files {
+        let _ = writeln!(report, "wrote {}", f.display());
+    }
+    Ok(Outcome { report, files })
+}

@@ -1,0 +1,96 @@
+//! `host-tools render GRAPH.bin ...`: pictures of a graph and of a run.
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use sha2::{Digest, Sha256};
+
+use crate::city::City;
+use crate::laplace::SolveOptions;
+use crate::render::{self, Scene, Size};
+use crate::simulate::SimLog;
+
+/// What to draw.
+#[derive(Clone, Debug)]
+pub enum What {
+    /// One floor, 1-based.
+    Floor(u16),
+    /// Every floor.
+    AllFloors,
+    /// A run at step K.
+    At(PathBuf, u32),
+    /// A run, one picture per `every` steps into a directory.
+    Frames(PathBuf, PathBuf, u32),
+}
+
+/// psi per floor of `city`, after checking it is the city `graph` was built from.
+pub fn psi_of(
+    city_path: &Path,
+    city: &City,
+    graph_hash: [u8; 32],
+) -> anyhow::Result<Vec<Vec<f64>>> {
+    let text = std::fs::read(city_path)
+        .with_context(|| format!("{}: cannot read", city_path.display()))?;
+    let hash: [u8; 32] = Sha256::digest(&text).into();
+    if hash != graph_hash {
+        bail!(
+            "{}: not the city this graph was built from (its SHA-256 differs from the graph's)",
+            city_path.display()
+        );
+    }
+    let built = crate::segment_graph::build(city, hash, &SolveOptions::default())?;
+    Ok(built.floors.into_iter().map(|f| f.field.psi).collect())
+}
+
+/// Reads a `simulate --log` file.
+pub fn read_log(path: &Path) -> anyhow::Result<SimLog> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a simulate log", path.display()))
+}
+
+/// Runs `render`; returns what was written.
+pub fn run(
+    graph: &Path,
+    city: Option<&Path>,
+    what: &What,
+    out: Option<&Path>,
+    size: Size,
+) -> anyhow::Result<String> {
+    let bytes = super::inspect::load(graph)?;
+    let g = super::inspect::view(graph, &bytes)?;
+    let loaded = match city {
+        Some(p) => Some(City::load(p)?),
+        None => None,
+    };
+    let psi = match (city, &loaded) {
+        (Some(p), Some(c)) => Some(psi_of(p, c, g.header().city_hash)?),
+        _ => None,
+    };
+    let scene = Scene {
+        graph: g,
+        psi,
+        city: loaded.as_ref(),
+    };
+    let need_out = || out.context("give the output file with -o OUT.png or OUT.svg");
+    Ok(match what {
+        What::Floor(h) => {
+            let h = h.checked_sub(1).context("--floor counts from 1")?;
+            render::floor(&scene, h, need_out()?, size)?;
+            format!("wrote {}", need_out()?.display())
+        }
+        What::AllFloors => {
+            render::all_floors(&scene, need_out()?, size)?;
+            format!("wrote {}", need_out()?.display())
+        }
+        What::At(log, k) => {
+            let log = read_log(log)?;
+            render::at_step(&scene, &log, *k, need_out()?, size)?;
+            format!("wrote {}", need_out()?.display())
+        }
+        What::Frames(log, dir, every) => {
+            let log = read_log(log)?;
+            let n = render::frames(&scene, &log, dir, *every, size)?;
+            format!("wrote {n} pictures into {}", dir.display())
+        }
+    })
+}
