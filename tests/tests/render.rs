@@ -164,6 +164,17 @@ fn a_run_is_drawn_differently_at_different_steps() {
     let (a, b) = (decode(&p1), decode(&p2));
     assert!(colours(&a) > 20);
     assert_ne!(a, b, "steps {k1} and {k2} look the same");
+    // The same run drawn again is the same picture, byte for byte.
+    let p1b = dir.path().join("k1-again.png");
+    render(
+        &graph,
+        Some(&city),
+        &What::At(log_path.clone(), k1),
+        Some(&p1b),
+        size,
+    )
+    .unwrap();
+    assert_eq!(std::fs::read(&p1).unwrap(), std::fs::read(&p1b).unwrap());
     // Frames: one per step asked for, each decodable.
     let frames = dir.path().join("frames");
     render(

@@ -30,8 +30,11 @@ pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<tempfile::NamedTempFi
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
+    // Like any new file (0666 less the umask), not tempfile's private 0600: the outputs are
+    // meant to be read by other tools and users.
     let mut tmp = tempfile::Builder::new()
         .prefix(".host-tools-")
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
         .tempfile_in(dir)
         .with_context(|| format!("{}: cannot create a temporary file", dir.display()))?;
     tmp.write_all(bytes)
