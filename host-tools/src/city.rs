@@ -81,6 +81,9 @@ pub struct SkyroadParams {
 pub struct Building {
     /// Outline `[[x, y], ...]`, metres; closing point optional.
     pub footprint: Vec<[f64; 2]>,
+    /// Courtyards: rings inside the outline that are not part of the building (optional).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub holes: Vec<Vec<[f64; 2]>>,
     /// Height, metres.
     pub height_m: f64,
 }
@@ -296,6 +299,17 @@ impl City {
         for (i, b) in self.buildings.iter().enumerate() {
             let p = format!("buildings[{i}]");
             footprint(&format!("{p}.footprint"), &b.footprint, w, h)?;
+            for (k, hole) in b.holes.iter().enumerate() {
+                footprint(&format!("{p}.holes[{k}]"), hole, w, h)?;
+            }
+            if !b.holes.is_empty() {
+                if let Err(v) = polygon_with_holes(&b.footprint, &b.holes).check_validation() {
+                    return err(
+                        &format!("{p}.holes"),
+                        format!("invalid polygon with holes: {v}"),
+                    );
+                }
+            }
             positive(&format!("{p}.height_m"), b.height_m)?;
         }
         for (i, z) in self.no_fly.iter().enumerate() {
@@ -345,10 +359,14 @@ fn non_negative(path: &str, v: f64) -> Result<(), (String, String)> {
 
 /// The footprint as a closed geo polygon (no validation).
 pub fn polygon(points: &[[f64; 2]]) -> Polygon<f64> {
-    Polygon::new(
-        LineString::from(points.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>()),
-        vec![],
-    )
+    polygon_with_holes(points, &[])
+}
+
+/// A footprint with its holes as a geo polygon (no validation).
+pub fn polygon_with_holes(points: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Polygon<f64> {
+    let ring =
+        |pts: &[[f64; 2]]| LineString::from(pts.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>());
+    Polygon::new(ring(points), holes.iter().map(|h| ring(h)).collect())
 }
 
 fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String, String)> {

@@ -138,6 +138,7 @@ pub fn generate(opts: &GenOptions) -> City {
             .map(|p| [(p[0] * 10.0).round() / 10.0, (p[1] * 10.0).round() / 10.0])
             .collect();
         buildings.push(Building {
+            holes: Vec::new(),
             footprint: fp,
             height_m,
         });

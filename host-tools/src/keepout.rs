@@ -10,15 +10,15 @@
 
 use geo::{Contains, Distance, Euclidean, Point, Polygon};
 
-use crate::city::{polygon, City};
+use crate::city::{polygon_with_holes, City};
 use crate::grid::{components, NONE};
 
-/// Cells covered by one footprint, row-major indices.
-fn rasterize(city: &City, footprint: &[[f64; 2]]) -> Vec<u32> {
+/// Cells covered by one footprint (less its holes), row-major indices.
+fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
     let g = &city.grid;
     let c = g.cell_m;
     let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
-    let poly: Polygon<f64> = polygon(footprint);
+    let poly: Polygon<f64> = polygon_with_holes(footprint, holes);
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in footprint {
         x0 = x0.min(p[0]);
@@ -33,7 +33,9 @@ fn rasterize(city: &City, footprint: &[[f64; 2]]) -> Vec<u32> {
     for iy in iy0..=iy1 {
         for ix in ix0..=ix1 {
             let p = Point::new((f64::from(ix) + 0.5) * c, (f64::from(iy) + 0.5) * c);
-            if poly.contains(&p) || Euclidean.distance(&p, poly.exterior()) <= reach {
+            // Inside the outline and not in a hole, or near any ring (a courtyard's edge too).
+            let near = |ring: &geo::LineString<f64>| Euclidean.distance(&p, ring) <= reach;
+            if poly.contains(&p) || near(poly.exterior()) || poly.interiors().iter().any(near) {
                 out.push(iy * g.nx + ix);
             }
         }
@@ -73,7 +75,7 @@ impl KeepOut {
         let n = city.grid.nx as usize * city.grid.ny as usize;
         let mut height = vec![0.0f64; n];
         for b in &city.buildings {
-            for i in rasterize(city, &b.footprint) {
+            for i in rasterize(city, &b.footprint, &b.holes) {
                 let h = &mut height[i as usize];
                 *h = h.max(b.height_m);
             }
@@ -81,7 +83,7 @@ impl KeepOut {
         let no_fly = city
             .no_fly
             .iter()
-            .map(|z| (rasterize(city, &z.footprint), z.floor_m, z.ceiling_m))
+            .map(|z| (rasterize(city, &z.footprint, &[]), z.floor_m, z.ceiling_m))
             .collect();
         Self { height, no_fly }
     }

@@ -8,6 +8,7 @@ pub mod city;
 pub mod cmd;
 pub mod gen_city;
 pub mod grid;
+pub mod import;
 pub mod keepout;
 pub mod laplace;
 pub mod link;

@@ -54,6 +54,62 @@ enum Command {
         #[arg(long = "json")]
         out: PathBuf,
     },
+    /// Turn building footprints in GeoJSON (EPSG:4326) into a city file.
+    ImportGeojson {
+        /// Buildings: Polygons or MultiPolygons with a height property.
+        buildings: PathBuf,
+        /// Output city file.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Grid resolution, metres.
+        #[arg(long, default_value_t = 2.0)]
+        cell_m: f64,
+        /// Only this area: lon0,lat0,lon1,lat1 (degrees); the grid's origin is its SW corner.
+        #[arg(long, value_delimiter = ',', num_args = 4)]
+        bbox: Option<Vec<f64>>,
+        /// Height property [default: the first of height, height_m, render_height_m].
+        #[arg(long)]
+        height_prop: Option<String>,
+        /// Unit of the height property.
+        #[arg(long, value_parser = ["m", "ft"], default_value = "m")]
+        height_unit: String,
+        /// Number-of-storeys property, used when a building has no height.
+        #[arg(long)]
+        levels_prop: Option<String>,
+        /// Storey height, metres.
+        #[arg(long, default_value_t = 3.0)]
+        level_height_m: f64,
+        /// Height for buildings with none [default: skip them, and count them].
+        #[arg(long, conflicts_with = "skip_missing")]
+        default_height_m: Option<f64>,
+        /// Skip buildings with no height (the default; counted in the report).
+        #[arg(long)]
+        skip_missing: bool,
+        /// No-fly volumes: GeoJSON polygons with floor_m and ceiling_m properties.
+        #[arg(long)]
+        no_fly: Option<PathBuf>,
+        /// City name.
+        #[arg(long)]
+        name: Option<String>,
+        /// Floors.
+        #[arg(long, default_value_t = 8)]
+        floors: u32,
+        /// Altitude of floor 1, metres.
+        #[arg(long, default_value_t = 12.5)]
+        first_altitude_m: f64,
+        /// Floor spacing, metres.
+        #[arg(long, default_value_t = 12.5)]
+        spacing_m: f64,
+        /// Minimum skyroad width, metres.
+        #[arg(long, default_value_t = 10.0)]
+        min_width_m: f64,
+        /// Segment length, metres.
+        #[arg(long, default_value_t = 25.0)]
+        segment_length_m: f64,
+        /// Clearance around keep-out, metres.
+        #[arg(long, default_value_t = 2.5)]
+        clearance_m: f64,
+    },
     /// Generate a synthetic city like the paper's.
     GenCity {
         /// RNG seed.
@@ -390,6 +446,54 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Inspect { graph, json } => print!("{}", cmd::inspect::run(&graph, json)?),
         Command::Export { graph, out } => cmd::export::run(&graph, &out)?,
+        Command::ImportGeojson {
+            buildings,
+            out,
+            cell_m,
+            bbox,
+            height_prop,
+            height_unit,
+            levels_prop,
+            level_height_m,
+            default_height_m,
+            skip_missing: _,
+            no_fly,
+            name,
+            floors,
+            first_altitude_m,
+            spacing_m,
+            min_width_m,
+            segment_length_m,
+            clearance_m,
+        } => {
+            let (mut fl, mut sk) = host_tools::import::default_settings();
+            fl.count = floors;
+            fl.first_altitude_m = first_altitude_m;
+            fl.spacing_m = spacing_m;
+            sk.min_width_m = min_width_m;
+            sk.segment_length_m = segment_length_m;
+            sk.clearance_m = clearance_m;
+            let report = cmd::import_geojson::run(
+                &buildings,
+                no_fly.as_deref(),
+                &out,
+                &host_tools::import::ImportOptions {
+                    name,
+                    cell_m,
+                    bbox: bbox.map(|b| [b[0], b[1], b[2], b[3]]),
+                    heights: host_tools::import::HeightRules {
+                        prop: height_prop,
+                        feet: height_unit == "ft",
+                        levels_prop,
+                        level_height_m,
+                        default_height_m,
+                    },
+                    floors: fl,
+                    skyroads: sk,
+                },
+            )?;
+            println!("{report}\nwrote {}", out.display());
+        }
         Command::GenCity {
             seed,
             nx,

@@ -497,6 +497,7 @@ fn zones_touching_the_edge_and_no_fly_volumes() {
     });
     // A building across the south-west corner and a no-fly box on floors 2-3 at the east edge.
     city.buildings.push(host_tools::city::Building {
+        holes: Vec::new(),
         footprint: vec![[-10.0, -10.0], [40.0, -10.0], [40.0, 30.0], [-10.0, 30.0]],
         height_m: 60.0,
     });

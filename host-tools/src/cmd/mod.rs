@@ -4,6 +4,7 @@ pub mod build_graph;
 pub mod demo;
 pub mod export;
 pub mod gen_city;
+pub mod import_geojson;
 pub mod inspect;
 pub mod link;
 pub mod render;

@@ -1,0 +1,33 @@
+//! `host-tools import-geojson BUILDINGS.geojson -o CITY.json [...]`.
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::import::{import, ImportOptions, ImportReport};
+
+/// Imports, writes the city atomically, and returns the report.
+pub fn run(
+    buildings: &Path,
+    no_fly: Option<&Path>,
+    out: &Path,
+    opts: &ImportOptions,
+) -> anyhow::Result<ImportReport> {
+    let text = std::fs::read_to_string(buildings)
+        .with_context(|| format!("{}: cannot read", buildings.display()))?;
+    let nf = match no_fly {
+        Some(p) => Some((
+            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?,
+            p.display().to_string(),
+        )),
+        None => None,
+    };
+    let (city, report) = import(
+        &text,
+        &buildings.display().to_string(),
+        nf.as_ref().map(|(t, f)| (t.as_str(), f.as_str())),
+        opts,
+    )?;
+    let json = serde_json::to_string_pretty(&city).context("encoding the city")?;
+    super::write_atomic(out, json.as_bytes())?;
+    Ok(report)
+}

@@ -1,0 +1,476 @@
+//! Building footprints from GeoJSON (EPSG:4326 lon/lat) to a city file.
+//!
+//! Coordinates are projected with a transverse Mercator on WGS84 centred on the area
+//! (`proj4rs`): within a few kilometres its scale error is far below a millimetre per metre.
+//! The grid's origin is the south-west corner of the area: the data's bounding box, or
+//! `bbox`. Polygons and MultiPolygons are imported with their holes; everything else, and
+//! every feature that cannot be used, is counted in the report with the reason.
+
+use std::collections::BTreeMap;
+
+use anyhow::{bail, Context};
+use geo::Validation;
+use geojson::{GeoJson, Geometry, Value};
+use proj4rs::Proj;
+use serde_json::{Map, Value as Json};
+
+use crate::city::{
+    polygon_with_holes, Axis, Building, City, Floors, Grid, NoFly, SkyroadParams as Skyroads,
+    CITY_FORMAT, MAX_TOTAL_CELLS,
+};
+
+/// Where heights come from.
+#[derive(Clone, Debug)]
+pub struct HeightRules {
+    /// Property holding the height; `None`: the first of `height`, `height_m`,
+    /// `render_height_m` present.
+    pub prop: Option<String>,
+    /// Its unit: metres (`false`) or feet (`true`).
+    pub feet: bool,
+    /// Property holding the number of storeys, used when there is no height.
+    pub levels_prop: Option<String>,
+    /// Storey height, metres.
+    pub level_height_m: f64,
+    /// Height for buildings with none; `None`: such buildings are skipped.
+    pub default_height_m: Option<f64>,
+}
+
+impl Default for HeightRules {
+    fn default() -> Self {
+        Self {
+            prop: None,
+            feet: false,
+            levels_prop: None,
+            level_height_m: 3.0,
+            default_height_m: None,
+        }
+    }
+}
+
+/// Import settings.
+#[derive(Clone, Debug)]
+pub struct ImportOptions {
+    /// City name.
+    pub name: Option<String>,
+    /// Grid resolution, metres.
+    pub cell_m: f64,
+    /// `[lon0, lat0, lon1, lat1]`: only this area (features outside are skipped).
+    pub bbox: Option<[f64; 4]>,
+    /// Heights.
+    pub heights: HeightRules,
+    /// Floors.
+    pub floors: Floors,
+    /// Skyroad settings.
+    pub skyroads: Skyroads,
+}
+
+/// What the import did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImportReport {
+    /// Features read.
+    pub features: usize,
+    /// Buildings imported (one per polygon of a MultiPolygon).
+    pub imported: usize,
+    /// Of those, with the default height.
+    pub defaulted: usize,
+    /// Of those, with a height from storeys.
+    pub from_levels: usize,
+    /// Skipped, by reason.
+    pub skipped: BTreeMap<String, usize>,
+    /// No-fly volumes imported.
+    pub no_fly: usize,
+}
+
+impl std::fmt::Display for ImportReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} features: {} buildings imported ({} with the default height, {} from storeys), {} no-fly volumes",
+            self.features, self.imported, self.defaulted, self.from_levels, self.no_fly
+        )?;
+        for (why, n) in &self.skipped {
+            write!(f, "\n  skipped {n}: {why}")?;
+        }
+        Ok(())
+    }
+}
+
+/// A local transverse Mercator around `(lon0, lat0)`, metres.
+struct Projection {
+    latlong: Proj,
+    tm: Proj,
+}
+
+impl Projection {
+    fn new(lon0: f64, lat0: f64) -> anyhow::Result<Self> {
+        let tm = Proj::from_proj_string(&format!(
+            "+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
+        ))
+        .map_err(|e| anyhow::anyhow!("projection: {e}"))?;
+        let latlong = Proj::from_proj_string("+proj=longlat +ellps=WGS84")
+            .map_err(|e| anyhow::anyhow!("projection: {e}"))?;
+        Ok(Self { latlong, tm })
+    }
+
+    fn forward(&self, lon: f64, lat: f64) -> anyhow::Result<(f64, f64)> {
+        let mut p = (lon.to_radians(), lat.to_radians(), 0.0);
+        proj4rs::transform::transform(&self.latlong, &self.tm, &mut p)
+            .map_err(|e| anyhow::anyhow!("projecting ({lon}, {lat}): {e}"))?;
+        Ok((p.0, p.1))
+    }
+}
+
+/// Projects `(lon, lat)` points to metres in a local transverse Mercator centred at
+/// `(lon0, lat0)` (for tests and tools).
+pub fn project(lon0: f64, lat0: f64, pts: &[(f64, f64)]) -> anyhow::Result<Vec<(f64, f64)>> {
+    let p = Projection::new(lon0, lat0)?;
+    pts.iter().map(|&(lon, lat)| p.forward(lon, lat)).collect()
+}
+
+/// A number from a property: a JSON number or a plain numeric string.
+fn number(v: Option<&Json>) -> Result<Option<f64>, String> {
+    match v {
+        None | Some(Json::Null) => Ok(None),
+        Some(Json::Number(n)) => n
+            .as_f64()
+            .map(Some)
+            .ok_or_else(|| format!("{n} is not a number")),
+        Some(Json::String(s)) if s.trim().is_empty() => Ok(None),
+        Some(Json::String(s)) => s
+            .trim()
+            .parse::<f64>()
+            .map(Some)
+            .map_err(|_| format!("{s:?} is not a number")),
+        Some(other) => Err(format!("{other} is not a number")),
+    }
+}
+
+/// The height of a feature, metres, and how it was found.
+enum Height {
+    Given(f64),
+    Levels(f64),
+    Default(f64),
+}
+
+fn height(props: &Map<String, Json>, rules: &HeightRules) -> Result<Height, String> {
+    let keys: Vec<&str> = match &rules.prop {
+        Some(p) => vec![p.as_str()],
+        None => vec!["height", "height_m", "render_height_m"],
+    };
+    for k in &keys {
+        match number(props.get(*k)) {
+            Ok(Some(h)) => {
+                let m = if rules.feet { h * 0.3048 } else { h };
+                return if m.is_finite() && m > 0.0 {
+                    Ok(Height::Given(m))
+                } else {
+                    Err(format!("height {h} is not positive"))
+                };
+            }
+            Ok(None) => {}
+            Err(e) => return Err(format!("unparsable height ({k}: {e})")),
+        }
+    }
+    if let Some(lp) = &rules.levels_prop {
+        match number(props.get(lp.as_str())) {
+            Ok(Some(n)) if n > 0.0 => return Ok(Height::Levels(n * rules.level_height_m)),
+            Ok(Some(n)) => return Err(format!("{n} storeys")),
+            Ok(None) => {}
+            Err(e) => return Err(format!("unparsable storeys ({lp}: {e})")),
+        }
+    }
+    match rules.default_height_m {
+        Some(h) => Ok(Height::Default(h)),
+        None => Err("no height (give --default-height-m to keep such buildings)".into()),
+    }
+}
+
+/// The polygons of a geometry as lon/lat rings (outer first); `Err` names the type.
+fn polygons(g: &Geometry) -> Result<Vec<Vec<Vec<Vec<f64>>>>, String> {
+    match &g.value {
+        Value::Polygon(p) => Ok(vec![p.clone()]),
+        Value::MultiPolygon(m) => Ok(m.clone()),
+        Value::Point(_) => Err("geometry Point".into()),
+        Value::MultiPoint(_) => Err("geometry MultiPoint".into()),
+        Value::LineString(_) => Err("geometry LineString".into()),
+        Value::MultiLineString(_) => Err("geometry MultiLineString".into()),
+        Value::GeometryCollection(_) => Err("geometry GeometryCollection".into()),
+    }
+}
+
+/// One feature's polygons, projected; each ring `[[x, y], ...]`.
+type Rings = Vec<Vec<[f64; 2]>>;
+
+fn features(text: &str, file: &str) -> anyhow::Result<Vec<geojson::Feature>> {
+    let gj: GeoJson = text
+        .parse()
+        .with_context(|| format!("{file}: not GeoJSON"))?;
+    Ok(match gj {
+        GeoJson::FeatureCollection(fc) => fc.features,
+        GeoJson::Feature(f) => vec![f],
+        GeoJson::Geometry(_) => {
+            bail!("{file}: a bare geometry; expected a Feature or FeatureCollection")
+        }
+    })
+}
+
+/// Imports buildings (and optional no-fly volumes with `floor_m`/`ceiling_m` properties).
+pub fn import(
+    buildings: &str,
+    buildings_file: &str,
+    no_fly: Option<(&str, &str)>,
+    opts: &ImportOptions,
+) -> anyhow::Result<(City, ImportReport)> {
+    if !(opts.cell_m.is_finite() && opts.cell_m > 0.0) {
+        bail!(
+            "--cell-m must be a positive number of metres, got {}",
+            opts.cell_m
+        );
+    }
+    let feats = features(buildings, buildings_file)?;
+    let mut report = ImportReport {
+        features: feats.len(),
+        ..Default::default()
+    };
+    let skip = |r: &mut ImportReport, why: String| *r.skipped.entry(why).or_default() += 1;
+    // The area: --bbox, or the data's lon/lat bounds.
+    let area = match opts.bbox {
+        Some(b) => {
+            if !(b[0] < b[2] && b[1] < b[3] && b.iter().all(|v| v.is_finite())) {
+                bail!("--bbox {b:?}: expected lon0,lat0,lon1,lat1 with lon0 < lon1, lat0 < lat1");
+            }
+            b
+        }
+        None => {
+            let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+            for f in &feats {
+                if let Some(Ok(ps)) = f.geometry.as_ref().map(polygons) {
+                    for ring in ps.iter().flatten() {
+                        for p in ring.iter().filter(|p| p.len() >= 2) {
+                            b = [
+                                b[0].min(p[0]),
+                                b[1].min(p[1]),
+                                b[2].max(p[0]),
+                                b[3].max(p[1]),
+                            ];
+                        }
+                    }
+                }
+            }
+            if b[0] > b[2] {
+                bail!("{buildings_file}: no polygon to import");
+            }
+            b
+        }
+    };
+    if area.iter().any(|v| !v.is_finite()) || area[1] < -85.0 || area[3] > 85.0 {
+        bail!("area {area:?}: expected lon/lat degrees (EPSG:4326) within +-85 degrees latitude");
+    }
+    let proj = Projection::new(0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]))?;
+    // The grid covers the projected corners of the area.
+    let corners: Vec<(f64, f64)> = [
+        (area[0], area[1]),
+        (area[2], area[1]),
+        (area[0], area[3]),
+        (area[2], area[3]),
+    ]
+    .iter()
+    .map(|&(lon, lat)| proj.forward(lon, lat))
+    .collect::<anyhow::Result<_>>()?;
+    let x0 = corners.iter().map(|c| c.0).fold(f64::MAX, f64::min);
+    let y0 = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min);
+    let x1 = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max);
+    let y1 = corners.iter().map(|c| c.1).fold(f64::MIN, f64::max);
+    let nx = ((x1 - x0) / opts.cell_m).ceil().max(1.0);
+    let ny = ((y1 - y0) / opts.cell_m).ceil().max(1.0);
+    if nx * ny > MAX_TOTAL_CELLS as f64 {
+        bail!(
+            "the area is {:.0} x {:.0} m: {nx} x {ny} cells of {} m is more than the {} cells a city may have; use a larger --cell-m or a smaller --bbox",
+            x1 - x0,
+            y1 - y0,
+            opts.cell_m,
+            MAX_TOTAL_CELLS
+        );
+    }
+    let to_local = |ring: &[Vec<f64>]| -> anyhow::Result<Vec<[f64; 2]>> {
+        ring.iter()
+            .map(|p| {
+                let (x, y) = proj.forward(p[0], p[1])?;
+                Ok([x - x0, y - y0])
+            })
+            .collect()
+    };
+    let inside_area = |ring: &[Vec<f64>]| {
+        ring.iter()
+            .any(|p| p[0] >= area[0] && p[0] <= area[2] && p[1] >= area[1] && p[1] <= area[3])
+    };
+    let project_polys =
+        |polys: &[Vec<Vec<Vec<f64>>>]| -> anyhow::Result<Vec<Result<Rings, String>>> {
+            let mut out = Vec::new();
+            for rings in polys {
+                let Some(outer) = rings.first() else {
+                    out.push(Err("empty polygon".into()));
+                    continue;
+                };
+                if outer
+                    .iter()
+                    .any(|p| p.len() < 2 || !p[0].is_finite() || !p[1].is_finite())
+                {
+                    out.push(Err("bad coordinates".into()));
+                    continue;
+                }
+                if !inside_area(outer) {
+                    out.push(Err("outside the area (--bbox)".into()));
+                    continue;
+                }
+                let mut local = Vec::with_capacity(rings.len());
+                for r in rings {
+                    local.push(to_local(r)?);
+                }
+                let distinct = {
+                    let mut v: Vec<(i64, i64)> = local[0]
+                        .iter()
+                        .map(|p| ((p[0] * 100.0) as i64, (p[1] * 100.0) as i64))
+                        .collect();
+                    v.sort_unstable();
+                    v.dedup();
+                    v.len()
+                };
+                if distinct < 3 {
+                    out.push(Err(
+                        "degenerate polygon (fewer than 3 distinct points)".into()
+                    ));
+                    continue;
+                }
+                let poly = polygon_with_holes(&local[0], &local[1..]);
+                if poly.check_validation().is_err() {
+                    out.push(Err(
+                        "invalid polygon (self-intersecting, or a hole outside it)".into(),
+                    ));
+                    continue;
+                }
+                if geo::Area::unsigned_area(&poly) < 1e-6 {
+                    out.push(Err("degenerate polygon (zero area)".into()));
+                    continue;
+                }
+                out.push(Ok(local));
+            }
+            Ok(out)
+        };
+
+    let mut city_buildings = Vec::new();
+    for f in &feats {
+        let Some(g) = &f.geometry else {
+            skip(&mut report, "no geometry".into());
+            continue;
+        };
+        let polys = match polygons(g) {
+            Ok(p) => p,
+            Err(t) => {
+                skip(&mut report, t);
+                continue;
+            }
+        };
+        let empty = Map::new();
+        let props = f.properties.as_ref().unwrap_or(&empty);
+        let ht = match height(props, &opts.heights) {
+            Ok(h) => h,
+            Err(why) => {
+                skip(&mut report, why);
+                continue;
+            }
+        };
+        for p in project_polys(&polys)? {
+            match p {
+                Ok(mut rings) => {
+                    let outer = rings.remove(0);
+                    let height_m = match ht {
+                        Height::Given(h) => h,
+                        Height::Levels(h) => {
+                            report.from_levels += 1;
+                            h
+                        }
+                        Height::Default(h) => {
+                            report.defaulted += 1;
+                            h
+                        }
+                    };
+                    report.imported += 1;
+                    city_buildings.push(Building {
+                        footprint: outer,
+                        holes: rings,
+                        height_m,
+                    });
+                }
+                Err(why) => skip(&mut report, why),
+            }
+        }
+    }
+    let mut zones = Vec::new();
+    if let Some((text, file)) = no_fly {
+        for (i, f) in features(text, file)?.iter().enumerate() {
+            let empty = Map::new();
+            let props = f.properties.as_ref().unwrap_or(&empty);
+            let (floor_m, ceiling_m) = match (number(props.get("floor_m")), number(props.get("ceiling_m"))) {
+                (Ok(Some(a)), Ok(Some(b))) if a >= 0.0 && b >= a => (a, b),
+                _ => bail!("{file}: features[{i}]: expected numeric properties floor_m >= 0 and ceiling_m >= floor_m"),
+            };
+            let polys = f
+                .geometry
+                .as_ref()
+                .map(polygons)
+                .transpose()
+                .map_err(|t| {
+                    anyhow::anyhow!(
+                        "{file}: features[{i}]: {t}: expected a Polygon or MultiPolygon"
+                    )
+                })?
+                .with_context(|| format!("{file}: features[{i}]: no geometry"))?;
+            for p in project_polys(&polys)? {
+                let rings = p.map_err(|why| anyhow::anyhow!("{file}: features[{i}]: {why}"))?;
+                report.no_fly += 1;
+                zones.push(NoFly {
+                    footprint: rings[0].clone(),
+                    floor_m,
+                    ceiling_m,
+                });
+            }
+        }
+    }
+    let city = City {
+        format: CITY_FORMAT,
+        name: opts.name.clone(),
+        grid: Grid {
+            nx: nx as u32,
+            ny: ny as u32,
+            cell_m: opts.cell_m,
+        },
+        floors: opts.floors.clone(),
+        skyroads: opts.skyroads.clone(),
+        buildings: city_buildings,
+        no_fly: zones,
+    };
+    let text = serde_json::to_vec(&city)?;
+    let city = City::parse(&text, "the imported city")
+        .map_err(|e| anyhow::anyhow!("the imported city does not validate (a bug): {e}"))?;
+    Ok((city, report))
+}
+
+/// The floors and skyroad settings `import-geojson` uses unless told otherwise.
+pub fn default_settings() -> (Floors, Skyroads) {
+    (
+        Floors {
+            count: 8,
+            first_altitude_m: 12.5,
+            spacing_m: 12.5,
+            first_direction: Axis::X,
+        },
+        Skyroads {
+            psi_min: 0.0,
+            psi_max: 1.0,
+            min_width_m: 10.0,
+            segment_length_m: 25.0,
+            clearance_m: 2.5,
+        },
+    )
+}

@@ -1,0 +1,260 @@
+//! GeoJSON import: projection accuracy against geodesics, heights in feet and storeys, holes,
+//! MultiPolygons, each kind of bad data reported (never a panic), and the real Lower
+//! Manhattan data through to a graph.
+
+use std::path::Path;
+
+use geographiclib_rs::{Geodesic, InverseGeodesic};
+use host_tools::import::{default_settings, import, project, HeightRules, ImportOptions};
+
+fn opts(cell_m: f64) -> ImportOptions {
+    let (floors, skyroads) = default_settings();
+    ImportOptions {
+        name: Some("t".into()),
+        cell_m,
+        bbox: None,
+        heights: HeightRules::default(),
+        floors,
+        skyroads,
+    }
+}
+
+#[test]
+fn projected_distances_match_geodesics_within_half_a_metre_over_5_km() {
+    let (lon0, lat0): (f64, f64) = (-74.0075, 40.7075);
+    // A ring of points up to 5 km out, and the centre.
+    let mut pts = vec![(lon0, lat0)];
+    for i in 0..16 {
+        let a = f64::from(i) * std::f64::consts::PI / 8.0;
+        let r = 5000.0 * f64::from(1 + i % 4) / 4.0;
+        let (dlat, dlon) = (
+            r * a.sin() / 111_000.0,
+            r * a.cos() / (111_000.0 * lat0.to_radians().cos()),
+        );
+        pts.push((lon0 + dlon, lat0 + dlat));
+    }
+    let xy = project(lon0, lat0, &pts).unwrap();
+    assert!(
+        xy[0].0.abs() < 1e-6 && xy[0].1.abs() < 1e-6,
+        "centre at {:?}",
+        xy[0]
+    );
+    let g = Geodesic::wgs84();
+    let mut worst: f64 = 0.0;
+    for i in 0..pts.len() {
+        for j in i + 1..pts.len() {
+            let s: f64 = g.inverse(pts[i].1, pts[i].0, pts[j].1, pts[j].0);
+            let d = ((xy[i].0 - xy[j].0).powi(2) + (xy[i].1 - xy[j].1).powi(2)).sqrt();
+            if s <= 5000.0 {
+                worst = worst.max((d - s).abs());
+            }
+        }
+    }
+    assert!(worst < 0.5, "worst error {worst} m");
+    // North is up and east is right.
+    let (n, e) = (
+        project(lon0, lat0, &[(lon0, lat0 + 0.01)]).unwrap()[0],
+        project(lon0, lat0, &[(lon0 + 0.01, lat0)]).unwrap()[0],
+    );
+    assert!(n.1 > 1000.0 && n.0.abs() < 1.0 && e.0 > 800.0 && e.1.abs() < 1.0);
+}
+
+/// A FeatureCollection around (-74.0, 40.7) from `(geometry, properties)` JSON snippets.
+fn fc(features: &[(&str, &str)]) -> String {
+    let f: Vec<String> = features
+        .iter()
+        .map(|(g, p)| format!(r#"{{"type":"Feature","geometry":{g},"properties":{p}}}"#))
+        .collect();
+    format!(
+        r#"{{"type":"FeatureCollection","features":[{}]}}"#,
+        f.join(",")
+    )
+}
+
+fn square(lon: f64, lat: f64, d: f64) -> String {
+    format!(
+        "[[{lon},{lat}],[{},{lat}],[{},{}],[{lon},{}],[{lon},{lat}]]",
+        lon + d,
+        lon + d,
+        lat + d,
+        lat + d
+    )
+}
+
+#[test]
+fn heights_in_feet_and_storeys_holes_and_multipolygons() {
+    let poly = |d: f64| {
+        format!(
+            r#"{{"type":"Polygon","coordinates":[{}]}}"#,
+            square(-74.0, 40.7, d)
+        )
+    };
+    let with_hole = format!(
+        r#"{{"type":"Polygon","coordinates":[{},{}]}}"#,
+        square(-74.0, 40.7, 0.002),
+        square(-73.9995, 40.7005, 0.001)
+    );
+    let multi = format!(
+        r#"{{"type":"MultiPolygon","coordinates":[[{}],[{}]]}}"#,
+        square(-74.0, 40.703, 0.0005),
+        square(-73.998, 40.703, 0.0005)
+    );
+    let text = fc(&[
+        (&poly(0.0005), r#"{"height": 100}"#),
+        (&with_hole, r#"{"height": 100}"#),
+        (&multi, r#"{"height": 100}"#),
+        (&poly(0.0004), r#"{"levels": 10}"#),
+    ]);
+    let mut o = opts(2.0);
+    o.heights.feet = true;
+    o.heights.levels_prop = Some("levels".into());
+    let (city, report) = import(&text, "t.geojson", None, &o).unwrap();
+    assert_eq!(report.imported, 5, "{report}");
+    assert_eq!(report.from_levels, 1);
+    let hs: Vec<f64> = city.buildings.iter().map(|b| b.height_m).collect();
+    assert!(
+        (hs[0] - 30.48).abs() < 1e-9,
+        "100 ft = 30.48 m, got {}",
+        hs[0]
+    );
+    assert!(
+        (hs[4] - 30.0).abs() < 1e-9,
+        "10 storeys of 3 m, got {}",
+        hs[4]
+    );
+    assert_eq!(city.buildings[1].holes.len(), 1);
+    // The hole is not keep-out; the ring around it is.
+    let ko = host_tools::keepout::KeepOut::new(&city).floor(&city, 12.5);
+    let b = &city.buildings[1];
+    let (cx, cy) = (
+        b.holes[0].iter().map(|p| p[0]).sum::<f64>() / b.holes[0].len() as f64,
+        b.holes[0].iter().map(|p| p[1]).sum::<f64>() / b.holes[0].len() as f64,
+    );
+    let cell = |x: f64, y: f64| {
+        let (ix, iy) = ((x / city.grid.cell_m) as u32, (y / city.grid.cell_m) as u32);
+        ko.zone[(iy * city.grid.nx + ix) as usize]
+    };
+    assert_eq!(cell(cx, cy), 0, "the courtyard is keep-in");
+    let ring = b.footprint[0];
+    assert_ne!(
+        cell(ring[0] + 3.0, ring[1] + 3.0),
+        0,
+        "the building is keep-out"
+    );
+}
+
+#[test]
+fn bad_and_odd_data_is_reported_not_fatal() {
+    let ok = format!(
+        r#"{{"type":"Polygon","coordinates":[{}]}}"#,
+        square(-74.0, 40.7, 0.0005)
+    );
+    let text = fc(&[
+        (&ok, r#"{"height": 20}"#),
+        (
+            r#"{"type":"Point","coordinates":[-74.0,40.7]}"#,
+            r#"{"height": 20}"#,
+        ),
+        (
+            r#"{"type":"Polygon","coordinates":[]}"#,
+            r#"{"height": 20}"#,
+        ),
+        (
+            r#"{"type":"Polygon","coordinates":[[[-74.0,40.7],[-73.999,40.7],[-74.0,40.7]]]}"#,
+            r#"{"height": 20}"#,
+        ),
+        (
+            r#"{"type":"Polygon","coordinates":[[[-74.0,40.7],[-73.999,40.701],[-73.999,40.7],[-74.0,40.701],[-74.0,40.7]]]}"#,
+            r#"{"height": 20}"#,
+        ),
+        (&ok, r#"{"height": "120 ft"}"#),
+        (&ok, r#"{"height": ""}"#),
+        (&ok, r#"{"height": null}"#),
+        (&ok, r#"{"height": -5}"#),
+        ("null", r#"{"height": 20}"#),
+    ]);
+    let (city, r) = import(&text, "t.geojson", None, &opts(2.0)).unwrap();
+    assert_eq!(r.features, 10);
+    assert_eq!(r.imported, 1, "{r}");
+    assert_eq!(city.buildings.len(), 1);
+    let has = |k: &str| r.skipped.keys().any(|s| s.contains(k));
+    for k in [
+        "geometry Point",
+        "empty polygon",
+        "degenerate polygon",
+        "invalid polygon (self-intersecting",
+        "unparsable height (height: \"120 ft\" is not a number)",
+        "no height",
+        "height -5 is not positive",
+        "no geometry",
+    ] {
+        assert!(has(k), "no report of {k:?} in {r}");
+    }
+    assert_eq!(r.skipped.values().sum::<usize>(), 9, "{r}");
+    // A default height keeps the ones without one.
+    let mut o = opts(2.0);
+    o.heights.default_height_m = Some(15.0);
+    let (_, r) = import(&text, "t.geojson", None, &o).unwrap();
+    assert_eq!((r.imported, r.defaulted), (3, 2), "{r}");
+    // Outside the bbox.
+    let mut o = opts(2.0);
+    o.bbox = Some([-73.99, 40.71, -73.98, 40.72]);
+    let far = format!(
+        r#"{{"type":"Polygon","coordinates":[{}]}}"#,
+        square(-73.985, 40.715, 0.0005)
+    );
+    let (_, r) = import(
+        &fc(&[(&ok, r#"{"height": 20}"#), (&far, r#"{"height": 20}"#)]),
+        "t.geojson",
+        None,
+        &o,
+    )
+    .unwrap();
+    assert_eq!(r.imported, 1);
+    assert!(
+        r.skipped.keys().any(|s| s.contains("outside the area")),
+        "{r}"
+    );
+    // Not GeoJSON at all: an error naming the file.
+    let e = format!(
+        "{:#}",
+        import("{\"type\": 5}", "x.geojson", None, &opts(2.0)).unwrap_err()
+    );
+    assert!(e.contains("x.geojson: not GeoJSON"), "{e}");
+}
+
+#[test]
+fn lower_manhattan_imports_and_builds_a_reachable_graph() {
+    let data =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let (city, r) = import(&text, "buildings.geojson", None, &opts(5.0)).unwrap();
+    assert_eq!(r.features, 650);
+    assert!(r.imported >= 640, "{r}");
+    let tallest = city
+        .buildings
+        .iter()
+        .map(|b| b.height_m)
+        .fold(0.0, f64::max);
+    assert!(
+        (tallest - 429.0).abs() < 1.0,
+        "One World Trade Center is {tallest} m"
+    );
+    // About 1.85 km x 1.33 km.
+    let (w, h) = (f64::from(city.grid.nx) * 5.0, f64::from(city.grid.ny) * 5.0);
+    assert!(
+        (1800.0..1900.0).contains(&w) && (1300.0..1380.0).contains(&h),
+        "{w} x {h} m"
+    );
+    let built = host_tools::segment_graph::build(&city, [0; 32], &Default::default()).unwrap();
+    let s = &built.summary;
+    assert!(s.segments > 2000, "{} segments", s.segments);
+    assert!(
+        s.largest_component as f64 >= 0.98 * s.segments as f64,
+        "{} of {}",
+        s.largest_component,
+        s.segments
+    );
+    assert!(s.min_width_m >= 10.0 - 1e-9);
+    assert!(s.worst_residual <= 1e-8);
+}
