@@ -37,6 +37,12 @@ enum Command {
         /// Most CG iterations per floor.
         #[arg(long, default_value_t = 200)]
         max_iters: usize,
+        /// Segments the firmware's supervisor holds (0: no check).
+        #[arg(long, default_value_t = 16_384)]
+        firmware_segments: u32,
+        /// Flash bytes the firmware has for graph.bin (0: no check).
+        #[arg(long, default_value_t = 3_800_000)]
+        firmware_flash: u64,
     },
     /// Summarise a graph file (and validate it).
     Inspect {
@@ -424,6 +430,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             psi_dir,
             tol,
             max_iters,
+            firmware_segments,
+            firmware_flash,
         } => {
             if !(tol > 0.0 && tol < 1.0) {
                 anyhow::bail!("--tol must be in (0, 1), got {tol}");
@@ -437,6 +445,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     rel_tol: tol,
                     max_iters,
                     ..Default::default()
+                },
+                fit: cmd::build_graph::Fit {
+                    segments: firmware_segments,
+                    flash_bytes: firmware_flash,
                 },
             })?;
             print!("{}", o.report);

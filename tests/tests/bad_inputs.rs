@@ -22,6 +22,7 @@ fn try_build(dir: &Path, text: &str) -> (Result<(), String>, PathBuf) {
         out: out.clone(),
         psi_dir: Some(psi),
         solve: SolveOptions::default(),
+        fit: Default::default(),
     })
     .map(|_| ())
     .map_err(|e| format!("{e:#}"));

@@ -25,6 +25,7 @@ fn tiny(dir: &Path) -> (PathBuf, PathBuf) {
         out: graph.clone(),
         psi_dir: None,
         solve: Default::default(),
+        fit: Default::default(),
     })
     .unwrap();
     (city, graph)
@@ -116,6 +117,7 @@ fn a_run_is_drawn_differently_at_different_steps() {
         out: graph.clone(),
         psi_dir: None,
         solve: Default::default(),
+        fit: Default::default(),
     })
     .unwrap();
     let bytes = std::fs::read(&graph).unwrap();

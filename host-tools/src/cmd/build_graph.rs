@@ -21,6 +21,28 @@ pub struct Options {
     pub psi_dir: Option<PathBuf>,
     /// Solver settings.
     pub solve: SolveOptions,
+    /// The firmware the graph must fit.
+    pub fit: Fit,
+}
+
+/// What the firmware can hold; a graph beyond it fails the build, naming the limit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Fit {
+    /// Segments the supervisor holds (`SEGS`); 0: no check.
+    pub segments: u32,
+    /// Bytes of flash for `graph.bin`; 0: no check.
+    pub flash_bytes: u64,
+}
+
+impl Default for Fit {
+    /// The reference firmware on the QEMU board: `ReferenceSupervisor` (16 384 segments) and
+    /// 4 MiB of flash less the firmware's own ~0.3 MB.
+    fn default() -> Self {
+        Self {
+            segments: 16_384,
+            flash_bytes: 3_800_000,
+        }
+    }
 }
 
 /// What a build produced.
@@ -46,6 +68,23 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let built = build(&city, hash, &opts.solve)?;
     let bytes = encode(&built.data).context("encoding graph.bin")?;
     let crc = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
+    let n = built.summary.segments;
+    if opts.fit.segments > 0 && n > opts.fit.segments as usize {
+        anyhow::bail!(
+            "{}: the graph has {n} segments, the firmware's supervisor holds {} (SEGS): raise SEGS in the firmware's Supervisor type and pass --firmware-segments, or use longer segments (skyroads.segment_length_m)",
+            opts.city.display(),
+            opts.fit.segments
+        );
+    }
+    if opts.fit.flash_bytes > 0 && bytes.len() as u64 > opts.fit.flash_bytes {
+        anyhow::bail!(
+            "{}: graph.bin is {} bytes ({} of them the cell map), the firmware's flash holds {}: use larger cells (grid.cell_m) or a smaller area, or pass --firmware-flash BYTES for a board with more flash (0: no check)",
+            opts.city.display(),
+            bytes.len(),
+            built.data.cell_map.len() * 4,
+            opts.fit.flash_bytes
+        );
+    }
 
     // Stage every output first; rename them into place only when all are ready.
     let mut staged = Vec::new();
@@ -118,6 +157,19 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         report,
         "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, total {:.3} s",
         s.worst_residual, s.max_iterations, s.floor_seconds, s.total_seconds
+    );
+    // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it
+    // (12 B of A* scratch + 1 B of state per segment, plus flights and queue).
+    let _ = writeln!(
+        report,
+        "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map); supervisor RAM for exactly this graph about {} KiB",
+        opts.fit.segments,
+        s.edges,
+        bytes.len(),
+        opts.fit.flash_bytes,
+        bytes.len() - built.data.cell_map.len() * 4,
+        built.data.cell_map.len() * 4,
+        (13 * n + 64 * 560 + 64 * 24) / 1024
     );
     let _ = writeln!(
         report,
