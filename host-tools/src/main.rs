@@ -71,7 +71,7 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         cell_m: f64,
         /// Only this area: lon0,lat0,lon1,lat1 (degrees); the grid's origin is its SW corner.
-        #[arg(long, value_delimiter = ',', num_args = 4)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         bbox: Option<Vec<f64>>,
         /// Height property [default: the first of height, height_m, render_height_m].
         #[arg(long)]
@@ -478,6 +478,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             segment_length_m,
             clearance_m,
         } => {
+            if let Some(b) = &bbox {
+                if b.len() != 4 {
+                    anyhow::bail!(
+                        "--bbox: expected lon0,lat0,lon1,lat1, got {} numbers",
+                        b.len()
+                    );
+                }
+            }
             let (mut fl, mut sk) = host_tools::import::default_settings();
             fl.count = floors;
             fl.first_altitude_m = first_altitude_m;
