@@ -138,18 +138,11 @@ enum Command {
     Simulate {
         /// The graph file (must be the one the ground station runs).
         graph: PathBuf,
-        /// UAS, one random request each (ignored with --requests).
-        #[arg(long, default_value_t = 20)]
-        uas: u32,
-        /// Steps to simulate.
-        #[arg(long, default_value_t = 500)]
-        steps: u32,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// N_T: release travelled segments every this many steps.
         #[arg(long, default_value_t = 50)]
         clear_every: u32,
-        /// Seed of the random requests, delays and link faults.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
         /// Requests from CSV (`uas,t_request,start,goal`) instead of random ones.
         #[arg(long)]
         requests: Option<PathBuf>,
@@ -193,15 +186,8 @@ enum Command {
         /// The city.
         #[arg(long, default_value = "examples/paper-91.json")]
         city: PathBuf,
-        /// UAS.
-        #[arg(long, default_value_t = 20)]
-        uas: u32,
-        /// Steps.
-        #[arg(long, default_value_t = 500)]
-        steps: u32,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// Picture width, pixels.
         #[arg(long, default_value_t = 2600)]
         width: u32,
@@ -249,6 +235,31 @@ enum Command {
         #[command(subcommand)]
         what: Bench,
     },
+}
+
+/// The paper's scenario: how many UAS, how long, which random draw (defaults: the paper's).
+#[derive(clap::Args, Clone, Copy)]
+struct ScenarioArgs {
+    /// UAS, one random request each (simulate: ignored with --requests).
+    #[arg(long, default_value_t = 20)]
+    uas: u32,
+    /// Steps to simulate.
+    #[arg(long, default_value_t = 500)]
+    steps: u32,
+    /// Seed of the random requests (and, in simulate, of delays and link faults).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl ScenarioArgs {
+    fn config(self) -> host_tools::simulate::ScenarioConfig {
+        host_tools::simulate::ScenarioConfig {
+            uas: self.uas,
+            steps: self.steps,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -389,15 +400,8 @@ enum Bench {
         /// The firmware ELF [default: the board's release build].
         #[arg(long)]
         elf: Option<PathBuf>,
-        /// UAS.
-        #[arg(long, default_value_t = 20)]
-        uas: u32,
-        /// Steps.
-        #[arg(long, default_value_t = 500)]
-        steps: u32,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -536,10 +540,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Simulate {
             graph,
-            uas,
-            steps,
+            scenario,
             clear_every,
-            seed,
             requests,
             link,
             fault_rate,
@@ -550,13 +552,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let o = cmd::simulate::run(&cmd::simulate::Options {
                 graph,
                 scenario: host_tools::simulate::ScenarioConfig {
-                    uas,
-                    steps,
                     clear_every,
-                    seed,
                     late_rate,
                     fault_rate,
                     closures,
+                    ..scenario.config()
                 },
                 requests,
                 link,
@@ -567,9 +567,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo {
             out,
             city,
-            uas,
-            steps,
-            seed,
+            scenario,
             width,
             height,
         } => {
@@ -577,12 +575,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let o = cmd::demo::run(
                 &city,
                 &out,
-                &host_tools::simulate::ScenarioConfig {
-                    uas,
-                    steps,
-                    seed,
-                    ..Default::default()
-                },
+                &scenario.config(),
                 host_tools::render::Size { width, height },
             )?;
             print!("{}", o.report);
@@ -686,9 +679,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 Bench::Firmware {
                     graph,
                     elf,
-                    uas,
-                    steps,
-                    seed,
+                    scenario: ScenarioArgs { uas, steps, seed },
                     json,
                 },
         } => {

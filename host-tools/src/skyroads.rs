@@ -237,13 +237,17 @@ fn grad_norm(inp: &BandInput<'_>, i: usize) -> f64 {
     (gx * gx + gy * gy).sqrt()
 }
 
-/// Usable cells sorted by psi, to measure one candidate band on its bounding box only.
+/// Usable cells sorted by psi, to measure one candidate band on its own cells only.
 struct SortedCells {
     idx: Vec<u32>,
     psi: Vec<f64>,
     grad: Vec<f64>,
     /// psi per cell of the floor, NaN where not usable (so no band contains it).
     masked: Vec<f64>,
+    /// The floor's open sides (inflow and outflow).
+    open: [bool; 4],
+    /// The fewest cells in a row that are at least the minimum width.
+    enough: usize,
 }
 
 impl SortedCells {
@@ -259,11 +263,17 @@ impl SortedCells {
             .zip(inp.psi)
             .map(|(&u, &p)| if u { p } else { f64::NAN })
             .collect();
+        let mut enough = 1;
+        while (enough as f64) * inp.cell_m < inp.min_width_m {
+            enough += 1;
+        }
         Self {
             idx,
             psi,
             grad,
             masked,
+            open: Sides::of_floor(inp.n1).0,
+            enough,
         }
     }
 
@@ -422,16 +432,13 @@ impl SortedCells {
         axis: Axis,
         in_band: &impl Fn(usize) -> bool,
     ) -> Option<f64> {
-        let floor = Sides::of_floor(inp.n1).0;
+        let floor = self.open;
         let (len, lo_open, hi_open) = match axis {
             Axis::X => (inp.nx, floor[0], floor[1]),
             Axis::Y => (inp.ny, floor[2], floor[3]),
         };
         // A run that reaches `enough` cells is wide enough whatever follows: stop there.
-        let mut enough = 1;
-        while (enough as f64) * inp.cell_m < inp.min_width_m {
-            enough += 1;
-        }
+        let enough = self.enough;
         let mut k = s + 1;
         let mut m = self.masked[i];
         while k < len && k - s < enough && in_band(i + (k - s) * stride) {

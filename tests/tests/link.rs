@@ -686,78 +686,58 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
 
 // ---- transports and commands ----
 
-/// A ground station on a unix socket: the firmware link handler behind a real stream.
-fn serve_unix(path: &Path) -> std::thread::JoinHandle<()> {
-    use std::io::{Read, Write};
-    let listener = std::os::unix::net::UnixListener::bind(path).unwrap();
-    std::thread::spawn(move || {
-        let mut st = Station::new();
-        let (mut sock, _) = listener.accept().unwrap();
-        let mut buf = [0u8; 512];
-        loop {
-            let n = match sock.read(&mut buf) {
-                Ok(0) | Err(_) => return,
-                Ok(n) => n,
-            };
-            let mut out = heapless::Vec::<u8, 8192>::new();
-            st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
-            if sock.write_all(&out).is_err() {
-                return;
-            }
+/// A ground station behind a real stream: reads until the peer closes, answers everything.
+fn serve(mut sock: impl std::io::Read + std::io::Write) {
+    let mut st = Station::new();
+    let mut buf = [0u8; 512];
+    loop {
+        let n = match sock.read(&mut buf) {
+            Ok(0) | Err(_) => return,
+            Ok(n) => n,
+        };
+        let mut out = heapless::Vec::<u8, 8192>::new();
+        st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
+        if sock.write_all(&out).is_err() {
+            return;
         }
-    })
+    }
+}
+
+/// `cfg` run over `--link spec` against the station `server` runs, and over the sim link.
+fn over_a_socket_equals_sim(spec: &str, server: std::thread::JoinHandle<()>, cfg: &ScenarioConfig) {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let mut client = Client::new(host_tools::link::open_device(spec).unwrap());
+    let reqs = random_requests(&g, cfg);
+    let log = run(&mut client, &g, cfg, &reqs).unwrap();
+    drop(client);
+    server.join().unwrap();
+    assert_eq!(log, simulate(cfg).0);
 }
 
 #[test]
 fn the_scenario_over_tcp_matches_the_sim_link() {
-    use std::io::{Read, Write};
     let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = listener.local_addr().unwrap();
-    let server = std::thread::spawn(move || {
-        let mut st = Station::new();
-        let (mut sock, _) = listener.accept().unwrap();
-        let mut buf = [0u8; 512];
-        loop {
-            let n = match sock.read(&mut buf) {
-                Ok(0) | Err(_) => return,
-                Ok(n) => n,
-            };
-            let mut out = heapless::Vec::<u8, 8192>::new();
-            st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
-            if sock.write_all(&out).is_err() {
-                return;
-            }
-        }
-    });
-    let g = GraphView::from_bytes(paper_graph()).unwrap();
-    let t = host_tools::link::open_device(&format!("tcp:{addr}")).unwrap();
-    let mut client = Client::new(t);
+    let server = std::thread::spawn(move || serve(listener.accept().unwrap().0));
     let cfg = ScenarioConfig {
         uas: 10,
         steps: 300,
         ..ScenarioConfig::default()
     };
-    let reqs = random_requests(&g, &cfg);
-    let over_tcp = run(&mut client, &g, &cfg, &reqs).unwrap();
-    drop(client);
-    server.join().unwrap();
-    assert_eq!(over_tcp, simulate(&cfg).0);
+    over_a_socket_equals_sim(&format!("tcp:{addr}"), server, &cfg);
 }
 
 #[test]
 fn the_scenario_over_a_unix_socket_matches_the_sim_link() {
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("station.sock");
-    let server = serve_unix(&sock);
-    let g = GraphView::from_bytes(paper_graph()).unwrap();
-    let t = host_tools::link::open_device(&format!("unix:{}", sock.display())).unwrap();
-    let mut client = Client::new(t);
-    let cfg = ScenarioConfig::default();
-    let reqs = random_requests(&g, &cfg);
-    let over_socket = run(&mut client, &g, &cfg, &reqs).unwrap();
-    drop(client);
-    server.join().unwrap();
-    assert_eq!(over_socket, simulate(&cfg).0);
+    let listener = std::os::unix::net::UnixListener::bind(&sock).unwrap();
+    let server = std::thread::spawn(move || serve(listener.accept().unwrap().0));
+    over_a_socket_equals_sim(
+        &format!("unix:{}", sock.display()),
+        server,
+        &ScenarioConfig::default(),
+    );
 }
 
 #[test]

@@ -16,10 +16,10 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The tiny fuzz-seed city and its graph, written into `dir`.
-fn tiny(dir: &Path) -> (PathBuf, PathBuf) {
-    let city = root().join("fuzz/seeds/tiny-city.json");
-    let graph = dir.join("tiny.graph.bin");
+/// Builds the graph of `city` (relative to the repository) into `dir/name`.
+fn graph_of(city: &str, dir: &Path, name: &str) -> (PathBuf, PathBuf) {
+    let city = root().join(city);
+    let graph = dir.join(name);
     host_tools::cmd::build_graph::run(&host_tools::cmd::build_graph::Options {
         city: city.clone(),
         out: graph.clone(),
@@ -29,6 +29,11 @@ fn tiny(dir: &Path) -> (PathBuf, PathBuf) {
     })
     .unwrap();
     (city, graph)
+}
+
+/// The tiny fuzz-seed city and its graph, written into `dir`.
+fn tiny(dir: &Path) -> (PathBuf, PathBuf) {
+    graph_of("fuzz/seeds/tiny-city.json", dir, "tiny.graph.bin")
 }
 
 fn decode(path: &Path) -> image::RgbImage {
@@ -110,16 +115,7 @@ fn psi_of_the_city_is_what_the_graph_was_built_from() {
 #[test]
 fn a_run_is_drawn_differently_at_different_steps() {
     let dir = tempfile::tempdir().unwrap();
-    let graph = dir.path().join("paper.graph.bin");
-    let city = root().join("examples/paper-91.json");
-    host_tools::cmd::build_graph::run(&host_tools::cmd::build_graph::Options {
-        city: city.clone(),
-        out: graph.clone(),
-        psi_dir: None,
-        solve: Default::default(),
-        fit: Default::default(),
-    })
-    .unwrap();
+    let (city, graph) = graph_of("examples/paper-91.json", dir.path(), "paper.graph.bin");
     let bytes = std::fs::read(&graph).unwrap();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let cfg = ScenarioConfig {
