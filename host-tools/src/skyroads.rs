@@ -199,6 +199,96 @@ pub fn chord_widths(
     best
 }
 
+/// Leaves out every usable cell whose chord (along the axes or the diagonals, measured as in
+/// [`chord_widths`]) through the usable cells is shorter than `min_width_m`, until none is
+/// left: the result is the largest set of cells that are all wide enough within the set.
+///
+/// Removing cells only shortens chords, so that set is unique and any order of removal that
+/// only removes cells narrow in the current set reaches it. After one full measure, only the
+/// runs next to a removed cell (along each direction) can have changed; each is walked only
+/// until it is known to be wide enough, so a round costs a few cells per removed cell instead
+/// of a pass over the floor.
+pub fn peel_narrow(
+    usable: &mut [bool],
+    nx: usize,
+    ny: usize,
+    cell_m: f64,
+    open: Sides,
+    min_width_m: f64,
+) {
+    let cls: Vec<u32> = usable.iter().map(|&u| if u { 0 } else { NONE }).collect();
+    let w = chord_widths(&cls, nx, ny, cell_m, open, true);
+    let mut doomed = vec![false; usable.len()];
+    let mut narrow: Vec<usize> = (0..usable.len())
+        .filter(|&i| usable[i] && w[i] < min_width_m)
+        .collect();
+    drop((cls, w));
+    for &i in &narrow {
+        doomed[i] = true;
+    }
+    let (wi, hi) = (nx as isize, ny as isize);
+    let dirs: [(isize, isize, f64); 4] = [
+        (1, 0, 1.0),
+        (0, 1, 1.0),
+        (1, 1, std::f64::consts::SQRT_2),
+        (1, -1, std::f64::consts::SQRT_2),
+    ];
+    // The fewest cells a chord along each direction needs to be wide enough.
+    let need = dirs.map(|(_, _, step)| {
+        let mut k = 1usize;
+        while (k as f64) * step * cell_m < min_width_m {
+            k += 1;
+        }
+        k
+    });
+    let exits_open = |x: isize, y: isize| {
+        (x < 0 && open.0[0])
+            || (x >= wi && open.0[1])
+            || (y < 0 && open.0[2])
+            || (y >= hi && open.0[3])
+    };
+    let mut run: Vec<usize> = Vec::new();
+    let mut next = Vec::new();
+    while !narrow.is_empty() {
+        for &i in &narrow {
+            usable[i] = false;
+        }
+        for &i in &narrow {
+            let (x, y) = ((i % nx) as isize, (i / nx) as isize);
+            for (d, &(dx, dy, _)) in dirs.iter().enumerate() {
+                for sign in [1isize, -1] {
+                    let (sx, sy) = (x + sign * dx, y + sign * dy);
+                    let inside = |x: isize, y: isize| x >= 0 && y >= 0 && x < wi && y < hi;
+                    let at = |x: isize, y: isize| y as usize * nx + x as usize;
+                    if !inside(sx, sy) || !usable[at(sx, sy)] {
+                        continue;
+                    }
+                    // The run through (sx, sy) starts next to the removed cell and goes on
+                    // in the `sign` direction: walk it, up to `need` cells.
+                    run.clear();
+                    let (mut cx, mut cy) = (sx, sy);
+                    while inside(cx, cy) && usable[at(cx, cy)] && run.len() < need[d] {
+                        run.push(at(cx, cy));
+                        cx += sign * dx;
+                        cy += sign * dy;
+                    }
+                    if run.len() >= need[d] || exits_open(cx, cy) {
+                        continue;
+                    }
+                    for &j in &run {
+                        if !doomed[j] {
+                            doomed[j] = true;
+                            next.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut narrow, &mut next);
+        next.clear();
+    }
+}
+
 /// Per cell, the width of its band there: the smaller of the band's chords along the two
 /// axes (what the grid holds) and the stream-tube width `(psi_hi - psi_lo) / |grad psi|` of the
 /// band's psi range (the true perpendicular width of the tube in the continuum, which the
@@ -331,6 +421,90 @@ impl SortedCells {
         }
     }
 
+    /// [`SortedCells::band_check`] of the band `lo <= psi < hi`, given that the band
+    /// `from <= psi < hi` (`from <= lo`) passed it: the same answer, measuring only what the
+    /// cells `from <= psi < lo` took away. A run of the new band that does not end next to
+    /// one of those cells is a whole run of the old band, which passed; so every narrow run
+    /// starts or ends next to a removed cell, and is measured from there.
+    /// `tube` is [`SortedCells::tube_max`] of the band `from <= psi < hi`.
+    fn upper_check(
+        &self,
+        inp: &BandInput<'_>,
+        from: f64,
+        lo: f64,
+        hi: f64,
+        top: bool,
+        tube: &TubeMax,
+    ) -> Result<(), f64> {
+        let a = self.psi.partition_point(|&p| p < lo);
+        let b = if top {
+            self.psi.len()
+        } else {
+            self.psi.partition_point(|&p| p < hi)
+        };
+        debug_assert_eq!(b, tube.end);
+        if a >= b {
+            return Err(lo);
+        }
+        // The stream-tube width shrinks with the band everywhere: the same test as in
+        // band_check, whose answer is the highest psi of a cell with too steep a gradient.
+        if let Some(k) = tube.last_above(a, (hi - lo) / inp.min_width_m) {
+            return Err(self.psi[k]);
+        }
+        let in_band = |j: usize| {
+            let p = self.masked[j];
+            p >= lo && (top || p < hi)
+        };
+        let mut worst: Option<f64> = None;
+        let r = self.psi.partition_point(|&p| p < from);
+        for &j in &self.idx[r..a] {
+            let j = j as usize;
+            let (x, y) = (j % inp.nx, j / inp.nx);
+            for (axis, s, stride, len) in [(Axis::X, x, 1, inp.nx), (Axis::Y, y, inp.nx, inp.ny)] {
+                let mut note = |m: Option<f64>| {
+                    if let Some(m) = m {
+                        worst = Some(worst.map_or(m, |w: f64| w.max(m)));
+                    }
+                };
+                // The run that starts after the removed cell.
+                if s + 1 < len && in_band(j + stride) {
+                    note(self.short_run(inp, j + stride, (s + 1, stride), axis, &in_band));
+                }
+                // The run that ends before it: back to its start, unless it is long enough.
+                if s > 0 && in_band(j - stride) {
+                    let (mut k, mut t, mut cells) = (j - stride, s - 1, 1);
+                    while t > 0 && cells < self.enough && in_band(k - stride) {
+                        k -= stride;
+                        t -= 1;
+                        cells += 1;
+                    }
+                    if cells < self.enough {
+                        note(self.short_run(inp, k, (t, stride), axis, &in_band));
+                    }
+                }
+            }
+        }
+        match worst {
+            Some(p) => Err(p),
+            None => Ok(()),
+        }
+    }
+
+    /// The gradient's suffix maxima over the sorted cells of the band `lo <= psi < hi`.
+    fn tube_max(&self, lo: f64, hi: f64, top: bool) -> TubeMax {
+        let start = self.psi.partition_point(|&p| p < lo);
+        let end = if top {
+            self.psi.len()
+        } else {
+            self.psi.partition_point(|&p| p < hi)
+        };
+        let mut max = self.grad[start..end.max(start)].to_vec();
+        for k in (1..max.len()).rev() {
+            max[k - 1] = max[k - 1].max(max[k]);
+        }
+        TubeMax { start, end, max }
+    }
+
     /// [`SortedCells::band_check`] of the growing band `lo <= psi < hi` in `subdivide`'s
     /// scan, given that `lo <= psi < from` passed: only the cells with `from <= psi < hi` can
     /// fail now. The old cells' tube width only grew with `hi`, and a run of old cells alone
@@ -383,18 +557,20 @@ impl SortedCells {
             let i = i as usize;
             let (x, y) = (i % inp.nx, i / inp.nx);
             for (axis, s, stride) in [(Axis::X, x, 1), (Axis::Y, y, inp.nx)] {
-                // Back to the run's start, unless an earlier new cell of the run owns it.
-                let (mut j, mut t) = (i, s);
+                // Back to the run's start, unless an earlier new cell of the run owns it or
+                // the run is already long enough.
+                let (mut j, mut t, mut cells) = (i, s, 1);
                 let mut owned = false;
-                while t > 0 && in_band(j - stride) {
+                while t > 0 && cells < self.enough && in_band(j - stride) {
                     j -= stride;
                     t -= 1;
+                    cells += 1;
                     if is_new(j) {
                         owned = true;
                         break;
                     }
                 }
-                if owned {
+                if owned || cells >= self.enough {
                     continue;
                 }
                 if let Some(m) = self.short_run(inp, j, (t, stride), axis, &in_band) {
@@ -453,6 +629,25 @@ impl SortedCells {
         }
         let escapes = (s == 0 && lo_open) || (k == len && hi_open);
         (!escapes && (k - s) as f64 * inp.cell_m < inp.min_width_m).then_some(m)
+    }
+}
+
+/// `max[k - start]` is the largest gradient among the sorted cells `k..end`: non-increasing in
+/// `k`, so the last cell above a threshold is found by bisection.
+struct TubeMax {
+    start: usize,
+    end: usize,
+    max: Vec<f64>,
+}
+
+impl TubeMax {
+    /// The last sorted cell `k` in `a..end` (`a >= start`) with a gradient above `t`.
+    fn last_above(&self, a: usize, t: f64) -> Option<usize> {
+        let tail = &self.max[a - self.start..];
+        match tail.partition_point(|&g| g > t) {
+            0 => None,
+            n => Some(a + n - 1),
+        }
     }
 }
 
@@ -517,6 +712,10 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
         }
         cands.sort_by(f64::total_cmp);
         let mut lo = a;
+        // The lowest level `r` whose band `[r, b)` above is known to pass, so the band above
+        // a higher candidate is measured from it by `upper_check`.
+        let mut upper_from = sorted.band_check(inp, a, b, top).is_ok().then_some(a);
+        let tube = sorted.tube_max(a, b, top);
         // Raising the level only shrinks the band above it, so a cell too narrow there stays
         // too narrow for every level up to its own psi: those candidates are skipped.
         let mut hopeless_below = f64::NEG_INFINITY;
@@ -531,8 +730,13 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
                 continue;
             }
             passed = c;
-            match sorted.band_check(inp, c, b, top) {
+            let upper = match upper_from {
+                Some(r) => sorted.upper_check(inp, r, c, b, top, &tube),
+                None => sorted.band_check(inp, c, b, top),
+            };
+            match upper {
                 Ok(()) => {
+                    upper_from = Some(c);
                     out.push(Level {
                         psi: c,
                         zone: zone_psi.contains(&c),
@@ -661,7 +865,6 @@ fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Le
 pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     let (nx, ny) = (inp.nx, inp.ny);
     let n = nx * ny;
-    let gaps = |cls: &[u32]| chord_widths(cls, nx, ny, inp.cell_m, Sides::of_floor(inp.n1), true);
     let keep_in = inp.zone.iter().filter(|&&z| z == 0).count();
 
     // 1. Dead water (a pocket where the flow nearly stops: no channel, a skyroad there would
@@ -678,20 +881,14 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
         .map(|i| inp.zone[i] == 0 && grad[i] >= still)
         .collect();
     let dead_cells = keep_in - usable.iter().filter(|&&u| u).count();
-    loop {
-        let cls: Vec<u32> = usable.iter().map(|&u| if u { 0 } else { NONE }).collect();
-        let w = gaps(&cls);
-        let mut changed = false;
-        for i in 0..n {
-            if usable[i] && w[i] < inp.min_width_m {
-                usable[i] = false;
-                changed = true;
-            }
-        }
-        if !changed {
-            break;
-        }
-    }
+    peel_narrow(
+        &mut usable,
+        nx,
+        ny,
+        inp.cell_m,
+        Sides::of_floor(inp.n1),
+        inp.min_width_m,
+    );
 
     // 2. Candidate levels.
     let span = inp.psi_max - inp.psi_min;
@@ -792,6 +989,143 @@ mod tests {
         }
         // Class 1 at the bottom row: one cell tall.
         assert_eq!(w[2], 1.0);
+    }
+
+    /// The definition: measure every chord, leave out the narrow cells, until none is.
+    fn peel_by_full_passes(usable: &mut [bool], nx: usize, ny: usize, open: Sides, min_w: f64) {
+        loop {
+            let cls: Vec<u32> = usable.iter().map(|&u| if u { 0 } else { NONE }).collect();
+            let w = chord_widths(&cls, nx, ny, 1.0, open, true);
+            let mut changed = false;
+            for (u, w) in usable.iter_mut().zip(&w) {
+                if *u && *w < min_w {
+                    *u = false;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn peeling_incrementally_equals_full_passes(
+            nx in 1usize..40,
+            ny in 1usize..40,
+            density in 0.3f64..0.95,
+            open in proptest::array::uniform4(proptest::bool::ANY),
+            min_w in 1.0f64..6.0,
+            seed in proptest::num::u64::ANY,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let start: Vec<bool> = (0..nx * ny).map(|_| rng.random_bool(density)).collect();
+            let mut want = start.clone();
+            peel_by_full_passes(&mut want, nx, ny, Sides(open), min_w);
+            let mut got = start;
+            peel_narrow(&mut got, nx, ny, 1.0, Sides(open), min_w);
+            proptest::prop_assert_eq!(got, want);
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn incremental_checks_equal_band_check(
+            nx in 2usize..30,
+            ny in 2usize..30,
+            x_flow in proptest::bool::ANY,
+            shape in 0usize..3,
+            noise in 0.0f64..1.5,
+            holes in 0.0f64..0.05,
+            steep in 0.0f64..4.0,
+            cuts in proptest::array::uniform3(0.0f64..1.0),
+            seed in proptest::num::u64::ANY,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let n1 = if x_flow { Direction::PlusX } else { Direction::PlusY };
+            let span = if x_flow { ny } else { nx } as f64;
+            // A flow along n1 with a noisy psi across it (rising, falling or V-shaped, so
+            // removed cells lie on either side of what stays), some cells unusable.
+            let psi: Vec<f64> = (0..nx * ny)
+                .map(|i| {
+                    let across = if x_flow { i / nx } else { i % nx } as f64;
+                    let across = match shape {
+                        0 => across,
+                        1 => span - 1.0 - across,
+                        _ => 2.0 * (across - span / 2.0).abs(),
+                    };
+                    across + noise * rng.random::<f64>()
+                })
+                .collect();
+            let usable: Vec<bool> = (0..nx * ny).map(|_| !rng.random_bool(holes)).collect();
+            let grad: Vec<f64> = (0..nx * ny).map(|_| 0.02 + steep * rng.random::<f64>()).collect();
+            let zone = vec![0u32; nx * ny];
+            let inp = BandInput {
+                nx,
+                ny,
+                cell_m: 1.0,
+                n1,
+                psi: &psi,
+                zone: &zone,
+                zone_psi: &[],
+                psi_min: 0.0,
+                psi_max: span + noise,
+                min_width_m: 2.0,
+            };
+            let sorted = SortedCells::new(&inp, &grad, &usable);
+            let mut c = cuts.map(|u| u * (span + noise));
+            c.sort_by(f64::total_cmp);
+            let [from, lo, hi] = c;
+            // Growing the band below upwards: lower_check stops at the first narrow run, so
+            // only the verdict is compared.
+            let (low, mid) = (from, lo);
+            if sorted.band_check(&inp, low, mid, false).is_ok() {
+                proptest::prop_assert_eq!(
+                    sorted.lower_check(&inp, low, mid, hi, &mut None).is_ok(),
+                    sorted.band_check(&inp, low, hi, false).is_ok()
+                );
+            }
+            // Shrinking the band above from below.
+            for top in [false, true] {
+                if sorted.band_check(&inp, from, hi, top).is_ok() {
+                    proptest::prop_assert_eq!(
+                        sorted.upper_check(&inp, from, lo, hi, top, &sorted.tube_max(from, hi, top)),
+                        sorted.band_check(&inp, lo, hi, top)
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn upper_check_finds_a_run_cut_short_at_its_end() {
+        // One row across the flow (x sides closed): psi 5 1 5 5 5. The band [0, 10) is one
+        // run of 5 cells; taking away psi < 2 leaves cell 0 alone against the closed side.
+        let psi = [5.0, 1.0, 5.0, 5.0, 5.0];
+        let inp = BandInput {
+            nx: 5,
+            ny: 1,
+            cell_m: 1.0,
+            n1: Direction::PlusY,
+            psi: &psi,
+            zone: &[0; 5],
+            zone_psi: &[],
+            psi_min: 0.0,
+            psi_max: 10.0,
+            min_width_m: 2.0,
+        };
+        let grad = [0.1; 5];
+        let sorted = SortedCells::new(&inp, &grad, &[true; 5]);
+        assert_eq!(sorted.band_check(&inp, 0.0, 10.0, false), Ok(()));
+        assert_eq!(sorted.band_check(&inp, 2.0, 10.0, false), Err(5.0));
+        let tube = sorted.tube_max(0.0, 10.0, false);
+        assert_eq!(
+            sorted.upper_check(&inp, 0.0, 2.0, 10.0, false, &tube),
+            Err(5.0)
+        );
     }
 
     #[test]
