@@ -16,6 +16,25 @@ fn exercise(data: &[u8]) {
         for f in 0..h.floors.saturating_add(1) {
             let _ = g.floor(f);
             let _ = g.cell_segment(f, h.nx / 2, h.ny / 2);
+            // What the reader accepted is consistent: a row's runs tile 0..nx, the lookup
+            // agrees with them, and every segment named is one of the floor's.
+            let range = g.floor_segments(f);
+            for iy in [0, h.ny / 2, h.ny.saturating_sub(1)] {
+                let mut at = 0;
+                for (a, b, seg) in g.row_runs(f, iy) {
+                    assert!(a == at && b > a, "runs do not tile the row");
+                    assert_eq!(g.cell_segment(f, a, iy), seg);
+                    assert_eq!(g.cell_segment(f, b - 1, iy), seg);
+                    if let (Some(s), Some(r)) = (seg, &range) {
+                        assert!(r.contains(&s), "segment of another floor");
+                        assert_eq!(g.segment(s).map(|s| s.floor), Some(f));
+                    }
+                    at = b;
+                }
+                if f < h.floors && iy < h.ny {
+                    assert_eq!(at, h.nx, "runs stop short of the row's end");
+                }
+            }
         }
         let _ = g.locate(1.0, 1.0, 10.0);
     }

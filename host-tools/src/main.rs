@@ -426,7 +426,8 @@ enum Bench {
     },
 }
 
-fn run(cli: Cli) -> anyhow::Result<()> {
+/// Runs one command; `started` is when the process began (for the cost lines).
+fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
     match cli.command {
         Command::BuildGraph {
             city,
@@ -456,6 +457,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
             })?;
             print!("{}", o.report);
+            println!("{}", cmd::process_cost(started));
             for w in &o.warnings {
                 eprintln!("warning: {w}");
             }
@@ -517,6 +519,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 },
             )?;
             println!("{report}\nwrote {}", out.display());
+            println!("{}", cmd::process_cost(started));
         }
         Command::GenCity {
             seed,
@@ -744,7 +747,8 @@ fn check_size(width: u32, height: u32) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let started = std::time::Instant::now();
+    match run(Cli::parse(), started) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");

@@ -56,7 +56,7 @@ fn build_inspect_export_round_trip() {
     ] {
         assert!(v.get(key).is_some(), "inspect --json lacks {key}");
     }
-    assert_eq!(v["format_version"], 1);
+    assert_eq!(v["format_version"], skyroad_shared::graph::FORMAT_VERSION);
     assert_eq!(v["floors"], 8);
     assert!(v["min_width_m"].as_f64().unwrap() >= 10.0);
 

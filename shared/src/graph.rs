@@ -1,6 +1,6 @@
 //! The `graph.bin` format: a precomputed skyroad segment graph, read in place from flash.
 //!
-//! All integers and floats are little-endian. The file is one header followed by five
+//! All integers and floats are little-endian. The file is one header followed by six
 //! sections, back to back, with no padding between them:
 //!
 //! | offset | size | field |
@@ -21,17 +21,28 @@
 //! | 76 | 4 | edge count `E` |
 //! | 80 | 4 | strongly connected component count (component 0 is the largest) |
 //! | 84 | 4 | narrowest skyroad width measured on the grid, metres (f32) |
+//! | 88 | 4 | cell-map run count `R` |
 //!
 //! Sections, in order:
 //! 1. floors, [`FLOOR_RECORD_LEN`] bytes each: altitude (f32), nominal direction code (u8,
-//!    see [`Direction`]), 3 reserved bytes.
+//!    see [`Direction`]), 3 reserved bytes, first segment id (u32), segment count (u32).
+//!    Segments are numbered floor by floor: floor 0's first is 0, each next floor's first is
+//!    the previous first plus count, and the counts add up to `S`; a floor holds fewer than
+//!    [`NO_LOCAL`] segments.
 //! 2. segments, [`SEGMENT_RECORD_LEN`] bytes each: floor index (u16, 0-based), direction code
 //!    (u8), flags (u8, [`Segment::FLAG_CUL_DE_SAC`]), skyroad id (u32), component id (u32),
 //!    cell count (u32), centre x, y, z in metres (3 x f32).
 //! 3. edge offsets: `S + 1` u32, CSR row starts; offset 0 is 0 and the last is `E`.
 //! 4. edge targets: `E` u32 segment ids, each row sorted ascending.
-//! 5. cell map: `floors * ny * nx` u32, indexed `[floor][iy][ix]`, the segment holding the
-//!    cell or [`NO_SEGMENT`].
+//! 5. cell-map rows: `floors * ny + 1` u32, CSR starts into the runs of row `floor * ny + iy`;
+//!    the first is 0, the last `R`, and every row has at least one run.
+//! 6. cell-map runs, [`RUN_RECORD_LEN`] bytes each: first cell `ix` (u16) and the segment
+//!    holding cells `ix..` up to the next run's first cell (or `nx`), as an id local to the
+//!    floor (u16, floor's first segment + local) or [`NO_LOCAL`]. A row's first run starts at
+//!    0, starts increase, and neighbouring runs name different segments, so each row has one
+//!    encoding. A real city's rows change segment every few dozen cells: 4 bytes per run
+//!    instead of 4 per cell is 10 to 20 times smaller (Lower Manhattan at 2 m: 20 MB in
+//!    format 1, 1.2 MB here).
 //!
 //! [`GraphView::from_bytes`] checks every one of these facts once; afterwards no accessor can
 //! fail or panic, and out-of-range ids given by a caller answer `None`.
@@ -40,12 +51,19 @@ use core::fmt;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
-/// The only format version this crate reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+/// The only format version this crate reads and writes (1 stored a `u32` per cell).
+pub const FORMAT_VERSION: u16 = 2;
 /// Header length in bytes.
-pub const HEADER_LEN: usize = 88;
+pub const HEADER_LEN: usize = 92;
 /// Bytes per floor record.
-pub const FLOOR_RECORD_LEN: usize = 8;
+pub const FLOOR_RECORD_LEN: usize = 16;
+/// Bytes per cell-map run.
+pub const RUN_RECORD_LEN: usize = 4;
+/// A cell-map run's local segment id for cells that belong to no segment; also one more than
+/// the most segments a floor holds.
+pub const NO_LOCAL: u16 = u16::MAX;
+/// The most cells along x (a run's first cell is a `u16`).
+pub const MAX_NX: u32 = u16::MAX as u32;
 /// Bytes per segment record.
 pub const SEGMENT_RECORD_LEN: usize = 28;
 /// Cell-map value of a cell that belongs to no segment (keep-out or too narrow).
@@ -200,6 +218,8 @@ pub struct Header {
     pub components: u32,
     /// Narrowest skyroad width measured on the grid, metres.
     pub min_width_m: f32,
+    /// Number of cell-map runs.
+    pub runs: u32,
 }
 
 /// Why a blob is not a valid graph.
@@ -264,10 +284,25 @@ pub enum GraphError {
         /// Edge index.
         edge: u32,
     },
-    /// A cell-map entry names a segment that does not exist or lies on another floor.
-    BadCell {
-        /// Index into the cell map.
-        index: u32,
+    /// The cell-map row starts are not monotone, leave a row empty or miss the run count.
+    BadRowOffsets {
+        /// Row, `floor * ny + iy`.
+        row: u32,
+    },
+    /// A cell-map run is out of order, out of the grid, names a segment its floor does not
+    /// hold, or repeats its predecessor's segment.
+    BadRun {
+        /// Run index.
+        run: u32,
+        /// What is wrong: `start` or `segment`.
+        field: &'static str,
+    },
+    /// A floor holds more segments than the cell map can name (writer side).
+    FloorTooLarge {
+        /// Floor, 0-based.
+        floor: u32,
+        /// Its segments.
+        segments: usize,
     },
 }
 
@@ -300,7 +335,17 @@ impl fmt::Display for GraphError {
             Self::BadEdgeTarget { edge } => {
                 write!(f, "graph edge {edge} points outside the segment range")
             }
-            Self::BadCell { index } => write!(f, "graph cell map entry {index} is invalid"),
+            Self::BadRowOffsets { row } => {
+                write!(f, "graph cell-map row starts are invalid at row {row}")
+            }
+            Self::BadRun { run, field } => {
+                write!(f, "graph cell-map run {run}: field `{field}` is out of range")
+            }
+            Self::FloorTooLarge { floor, segments } => write!(
+                f,
+                "floor {floor} has {segments} segments, more than the {} a graph.bin floor holds",
+                NO_LOCAL - 1
+            ),
         }
     }
 }
@@ -338,25 +383,25 @@ pub struct Layout {
     pub offsets: usize,
     /// Edge-targets section length.
     pub targets: usize,
-    /// Cell-map section length.
-    pub cells: usize,
+    /// Cell-map row-starts section length.
+    pub rows: usize,
+    /// Cell-map runs section length.
+    pub runs: usize,
 }
 
 impl Layout {
     /// Section lengths for these counts; `None` if they overflow `usize`.
-    pub fn new(floors: u16, segments: u32, edges: u32, nx: u32, ny: u32) -> Option<Self> {
+    pub fn new(floors: u16, segments: u32, edges: u32, ny: u32, runs: u32) -> Option<Self> {
         let s = usize::try_from(segments).ok()?;
         let e = usize::try_from(edges).ok()?;
-        let cells = usize::try_from(nx)
-            .ok()?
-            .checked_mul(usize::try_from(ny).ok()?)?
-            .checked_mul(usize::from(floors))?;
+        let rows = usize::try_from(ny).ok()?.checked_mul(usize::from(floors))?;
         Some(Self {
             floors: usize::from(floors).checked_mul(FLOOR_RECORD_LEN)?,
             segments: s.checked_mul(SEGMENT_RECORD_LEN)?,
             offsets: s.checked_add(1)?.checked_mul(4)?,
             targets: e.checked_mul(4)?,
-            cells: cells.checked_mul(4)?,
+            rows: rows.checked_add(1)?.checked_mul(4)?,
+            runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
         })
     }
 
@@ -367,7 +412,13 @@ impl Layout {
             .checked_add(self.segments)?
             .checked_add(self.offsets)?
             .checked_add(self.targets)?
-            .checked_add(self.cells)
+            .checked_add(self.rows)?
+            .checked_add(self.runs)
+    }
+
+    /// The cell map's bytes: row starts and runs.
+    pub fn cell_map(&self) -> usize {
+        self.rows.saturating_add(self.runs)
     }
 }
 
@@ -379,7 +430,8 @@ pub struct GraphView<'a> {
     segments: &'a [u8],
     offsets: &'a [u8],
     targets: &'a [u8],
-    cells: &'a [u8],
+    rows: &'a [u8],
+    runs: &'a [u8],
 }
 
 fn split(b: &[u8], len: usize) -> (&[u8], &[u8]) {
@@ -448,8 +500,12 @@ impl<'a> GraphView<'a> {
             edges: u32_at(bytes, 76),
             components: u32_at(bytes, 80),
             min_width_m: f32_at(bytes, 84),
+            runs: u32_at(bytes, 88),
         };
         if header.nx == 0 {
+            return Err(GraphError::BadHeader { field: "nx" });
+        }
+        if header.nx > MAX_NX {
             return Err(GraphError::BadHeader { field: "nx" });
         }
         if header.ny == 0 {
@@ -486,8 +542,8 @@ impl<'a> GraphView<'a> {
             header.floors,
             header.segments,
             header.edges,
-            header.nx,
             header.ny,
+            header.runs,
         )
         .ok_or(GraphError::BadHeader { field: "counts" })?;
         let expected = layout
@@ -503,14 +559,16 @@ impl<'a> GraphView<'a> {
         let (floors, rest) = split(rest, layout.floors);
         let (segments, rest) = split(rest, layout.segments);
         let (offsets, rest) = split(rest, layout.offsets);
-        let (targets, cells) = split(rest, layout.targets);
+        let (targets, rest) = split(rest, layout.targets);
+        let (rows, runs) = split(rest, layout.rows);
         let view = Self {
             header,
             floors,
             segments,
             offsets,
             targets,
-            cells,
+            rows,
+            runs,
         };
         view.validate_sections()?;
         Ok(view)
@@ -518,17 +576,37 @@ impl<'a> GraphView<'a> {
 
     fn validate_sections(&self) -> Result<(), GraphError> {
         let h = &self.header;
+        let mut next_first = 0u32;
         for f in 0..u32::from(h.floors) {
             let off = f as usize * FLOOR_RECORD_LEN;
             let alt = f32_at(self.floors, off);
-            if !alt.is_finite() || Direction::from_code(u8_at(self.floors, off + 4)).is_none() {
+            let (first, count) = (u32_at(self.floors, off + 8), u32_at(self.floors, off + 12));
+            if !alt.is_finite()
+                || Direction::from_code(u8_at(self.floors, off + 4)).is_none()
+                || first != next_first
+                || count >= u32::from(NO_LOCAL)
+            {
                 return Err(GraphError::BadFloor { floor: f });
             }
+            next_first = first.saturating_add(count);
         }
+        if next_first != h.segments {
+            return Err(GraphError::BadFloor {
+                floor: u32::from(h.floors) - 1,
+            });
+        }
+        // Segment s lies on the floor whose range holds it.
+        let mut floor = 0u16;
         for s in 0..h.segments {
             let off = s as usize * SEGMENT_RECORD_LEN;
             let bad = |field| Err(GraphError::BadSegment { segment: s, field });
-            if u16_at(self.segments, off) >= h.floors {
+            while self
+                .floor_range(floor)
+                .is_some_and(|(first, n)| s >= first + n)
+            {
+                floor += 1;
+            }
+            if u16_at(self.segments, off) != floor {
                 return bad("floor");
             }
             if Direction::from_code(u8_at(self.segments, off + 2)).is_none() {
@@ -560,21 +638,89 @@ impl<'a> GraphView<'a> {
                 return Err(GraphError::BadEdgeTarget { edge: e });
             }
         }
-        let per_floor = h.nx as usize * h.ny as usize;
-        for (i, chunk) in self.cells.chunks_exact(4).enumerate() {
-            let v = u32::from_le_bytes(bytes_at(chunk, 0));
-            if v == NO_SEGMENT {
-                continue;
+        let rows = u32::from(h.floors) * h.ny;
+        let mut prev = 0u32;
+        for r in 0..=rows {
+            let o = u32_at(self.rows, r as usize * 4);
+            let ok = if r == 0 { o == 0 } else { o > prev };
+            if !ok || o > h.runs || (r == rows && o != h.runs) {
+                return Err(GraphError::BadRowOffsets { row: r });
             }
-            let floor = i / per_floor;
-            let seg_floor = self.segment(v).map(|s| usize::from(s.floor));
-            if seg_floor != Some(floor) {
-                return Err(GraphError::BadCell {
-                    index: u32::try_from(i).unwrap_or(u32::MAX),
-                });
+            prev = o;
+        }
+        for r in 0..rows {
+            // u16: r / ny < floors.
+            let (_, count) = self.floor_range((r / h.ny) as u16).unwrap_or((0, 0));
+            let (a, b) = self.row_span(r);
+            for k in a..b {
+                let (start, local) = self.run(k);
+                let bad = |field| Err(GraphError::BadRun { run: k, field });
+                let start_ok = if k == a {
+                    start == 0
+                } else {
+                    start > self.run(k - 1).0
+                };
+                if !start_ok || u32::from(start) >= h.nx {
+                    return bad("start");
+                }
+                if (local != NO_LOCAL && u32::from(local) >= count)
+                    || (k > a && self.run(k - 1).1 == local)
+                {
+                    return bad("segment");
+                }
             }
         }
         Ok(())
+    }
+
+    /// Floor `floor`'s first segment and segment count (from its record).
+    fn floor_range(&self, floor: u16) -> Option<(u32, u32)> {
+        if floor >= self.header.floors {
+            return None;
+        }
+        let off = usize::from(floor) * FLOOR_RECORD_LEN;
+        Some((u32_at(self.floors, off + 8), u32_at(self.floors, off + 12)))
+    }
+
+    /// The runs `a..b` of cell-map row `r`.
+    fn row_span(&self, r: u32) -> (u32, u32) {
+        let at = r as usize * 4;
+        (u32_at(self.rows, at), u32_at(self.rows, at + 4))
+    }
+
+    /// Run `k`: first cell and local segment.
+    fn run(&self, k: u32) -> (u16, u16) {
+        let at = k as usize * RUN_RECORD_LEN;
+        (u16_at(self.runs, at), u16_at(self.runs, at + 2))
+    }
+
+    /// The segments of floor `floor` (0-based): `first..first + count`.
+    pub fn floor_segments(&self, floor: u16) -> Option<core::ops::Range<SegmentId>> {
+        self.floor_range(floor)
+            .map(|(first, count)| first..first + count)
+    }
+
+    /// The cell map's runs along row `iy` of floor `floor`: `(ix_start, ix_end, segment)`
+    /// for consecutive cell ranges covering `0..nx`. Empty for a row out of range.
+    pub fn row_runs(&self, floor: u16, iy: u32) -> RowRuns<'_, 'a> {
+        let h = &self.header;
+        let (first, _) = self.floor_range(floor).unwrap_or((0, 0));
+        let (k, end) = if floor < h.floors && iy < h.ny {
+            self.row_span(u32::from(floor) * h.ny + iy)
+        } else {
+            (0, 0)
+        };
+        RowRuns {
+            graph: self,
+            first,
+            k,
+            end,
+        }
+    }
+
+    /// Bytes of the cell map (row starts and runs).
+    pub fn cell_map_bytes(&self) -> usize {
+        self.rows.len() + self.runs.len()
     }
 
     /// The header.
@@ -666,16 +812,29 @@ impl<'a> GraphView<'a> {
         }
     }
 
-    /// The segment holding cell `(ix, iy)` of floor `floor`, if any.
+    /// The segment holding cell `(ix, iy)` of floor `floor`, if any. A binary search over
+    /// the row's runs: O(log runs in the row).
     pub fn cell_segment(&self, floor: u16, ix: u32, iy: u32) -> Option<SegmentId> {
         let h = &self.header;
         if floor >= h.floors || ix >= h.nx || iy >= h.ny {
             return None;
         }
-        let per_floor = h.nx as usize * h.ny as usize;
-        let i = usize::from(floor) * per_floor + iy as usize * h.nx as usize + ix as usize;
-        let v = u32_at(self.cells, i * 4);
-        (v != NO_SEGMENT).then_some(v)
+        let (first, _) = self.floor_range(floor)?;
+        let (mut lo, mut hi) = self.row_span(u32::from(floor) * h.ny + iy);
+        // Invariant: run `lo` starts at or before ix (the row's first starts at 0), runs from
+        // `hi` on start after it.
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if u32::from(self.run(mid).0) <= ix {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        match self.run(lo).1 {
+            NO_LOCAL => None,
+            local => Some(first + u32::from(local)),
+        }
     }
 
     /// The segment holding the point `(x, y, z)` in metres: the nearest floor by altitude,
@@ -699,6 +858,34 @@ impl<'a> GraphView<'a> {
         let ix = (x / h.cell_m) as u32;
         let iy = (y / h.cell_m) as u32;
         self.cell_segment(floor, ix, iy)
+    }
+}
+
+/// Iterator over the cell-map runs of one row: see [`GraphView::row_runs`].
+#[derive(Clone, Debug)]
+pub struct RowRuns<'g, 'a> {
+    graph: &'g GraphView<'a>,
+    first: u32,
+    k: u32,
+    end: u32,
+}
+
+impl Iterator for RowRuns<'_, '_> {
+    type Item = (u32, u32, Option<SegmentId>);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.k >= self.end {
+            return None;
+        }
+        let (start, local) = self.graph.run(self.k);
+        self.k += 1;
+        let stop = if self.k < self.end {
+            u32::from(self.graph.run(self.k).0)
+        } else {
+            self.graph.header.nx
+        };
+        let seg = (local != NO_LOCAL).then(|| self.first + u32::from(local));
+        Some((u32::from(start), stop, seg))
     }
 }
 
@@ -758,7 +945,8 @@ pub mod encode {
         pub components: u32,
         /// Narrowest skyroad, metres.
         pub min_width_m: f32,
-        /// `floors * ny * nx` segment ids or [`NO_SEGMENT`].
+        /// `floors * ny * nx` segment ids or [`NO_SEGMENT`], indexed `[floor][iy][ix]`;
+        /// stored run-length encoded.
         pub cell_map: Vec<u32>,
     }
 
@@ -770,7 +958,78 @@ pub mod encode {
             .map_err(|_| GraphError::BadHeader { field: "floors" })?;
         let segments = count(data.segments.len(), "segments")?;
         let edges = count(data.edge_targets.len(), "edges")?;
-        let layout = Layout::new(floors, segments, edges, data.nx, data.ny)
+        if data.nx == 0 || data.nx > MAX_NX {
+            return Err(GraphError::BadHeader { field: "nx" });
+        }
+        if data.ny == 0 {
+            return Err(GraphError::BadHeader { field: "ny" });
+        }
+        // Each floor's range of segment ids; segments must come floor by floor.
+        let mut per_floor = std::vec![0usize; data.floors.len()];
+        let mut last = 0u16;
+        for (i, s) in data.segments.iter().enumerate() {
+            match per_floor.get_mut(usize::from(s.floor)) {
+                Some(n) if s.floor >= last => *n += 1,
+                _ => {
+                    return Err(GraphError::BadSegment {
+                        segment: count(i, "segments")?,
+                        field: "floor",
+                    })
+                }
+            }
+            last = s.floor;
+        }
+        let mut first = Vec::with_capacity(per_floor.len());
+        let mut next = 0u32;
+        for (f, &n) in per_floor.iter().enumerate() {
+            if n >= usize::from(NO_LOCAL) {
+                return Err(GraphError::FloorTooLarge {
+                    floor: count(f, "floors")?,
+                    segments: n,
+                });
+            }
+            first.push(next);
+            next += n as u32;
+        }
+        // The cell map, run-length encoded row by row.
+        let (nx, ny) = (data.nx as usize, data.ny as usize);
+        let cells = nx * ny * data.floors.len();
+        if data.cell_map.len() != cells {
+            return Err(GraphError::LengthMismatch {
+                expected: cells,
+                got: data.cell_map.len(),
+            });
+        }
+        let mut rows: Vec<u32> = Vec::with_capacity(ny * data.floors.len() + 1);
+        let mut runs: Vec<(u16, u16)> = Vec::new();
+        rows.push(0);
+        for (r, row) in data.cell_map.chunks_exact(nx).enumerate() {
+            // r / ny < floors, as the map has floors * ny rows.
+            let f = r / ny;
+            let base = first.get(f).copied().unwrap_or(0);
+            let held = per_floor.get(f).copied().unwrap_or(0);
+            for (ix, &v) in row.iter().enumerate() {
+                let local = if v == NO_SEGMENT {
+                    NO_LOCAL
+                } else {
+                    match v.checked_sub(base) {
+                        Some(l) if (l as usize) < held => l as u16,
+                        _ => {
+                            return Err(GraphError::BadRun {
+                                run: count(runs.len(), "runs")?,
+                                field: "segment",
+                            })
+                        }
+                    }
+                };
+                if ix == 0 || runs.last().is_some_and(|&(_, l)| l != local) {
+                    runs.push((ix as u16, local));
+                }
+            }
+            rows.push(count(runs.len(), "runs")?);
+        }
+        let n_runs = count(runs.len(), "runs")?;
+        let layout = Layout::new(floors, segments, edges, data.ny, n_runs)
             .ok_or(GraphError::BadHeader { field: "counts" })?;
         let total = layout
             .total()
@@ -793,10 +1052,13 @@ pub mod encode {
         out.extend_from_slice(&edges.to_le_bytes());
         out.extend_from_slice(&data.components.to_le_bytes());
         out.extend_from_slice(&data.min_width_m.to_le_bytes());
+        out.extend_from_slice(&n_runs.to_le_bytes());
         debug_assert_eq!(out.len(), HEADER_LEN);
-        for f in &data.floors {
+        for ((f, &first), &n) in data.floors.iter().zip(&first).zip(&per_floor) {
             out.extend_from_slice(&f.altitude_m.to_le_bytes());
             out.extend_from_slice(&[f.direction.code(), 0, 0, 0]);
+            out.extend_from_slice(&first.to_le_bytes());
+            out.extend_from_slice(&(n as u32).to_le_bytes());
         }
         for s in &data.segments {
             out.extend_from_slice(&s.floor.to_le_bytes());
@@ -817,16 +1079,14 @@ pub mod encode {
         for t in &data.edge_targets {
             out.extend_from_slice(&t.to_le_bytes());
         }
-        let cells = layout.cells / 4;
-        if data.cell_map.len() != cells {
-            return Err(GraphError::LengthMismatch {
-                expected: cells,
-                got: data.cell_map.len(),
-            });
+        for r in &rows {
+            out.extend_from_slice(&r.to_le_bytes());
         }
-        for c in &data.cell_map {
-            out.extend_from_slice(&c.to_le_bytes());
+        for (start, local) in &runs {
+            out.extend_from_slice(&start.to_le_bytes());
+            out.extend_from_slice(&local.to_le_bytes());
         }
+        debug_assert_eq!(out.len(), total);
         let crc = CRC32.checksum(out.get(CRC_START..).unwrap_or(&[]));
         if let Some(slot) = out.get_mut(16..20) {
             slot.copy_from_slice(&crc.to_le_bytes());
@@ -942,7 +1202,170 @@ mod tests {
         );
     }
 
+    /// Re-stamps the CRC after an edit, so only the structural checks can catch it.
+    fn fix_crc(bytes: &mut [u8]) {
+        let crc = CRC32.checksum(&bytes[CRC_START..]);
+        bytes[16..20].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    #[test]
+    fn run_errors_are_caught_even_with_a_fixed_crc() {
+        let bytes = sample();
+        let g = GraphView::from_bytes(&bytes).expect("valid");
+        // Sample rows (4 cells): [0 0 1 1] [- - - -] [2 2 2 2] [2 2 2 2]: 2 + 1 + 1 + 1 runs.
+        assert_eq!(g.header().runs, 5);
+        let rows = HEADER_LEN + 2 * FLOOR_RECORD_LEN + 3 * SEGMENT_RECORD_LEN + 4 * 4 + 5 * 4;
+        let runs = rows + 5 * 4;
+        let edit = |at: usize, v: u16| {
+            let mut b = bytes.clone();
+            b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+            fix_crc(&mut b);
+            GraphView::from_bytes(&b).err()
+        };
+        let bad = |run, field| Some(GraphError::BadRun { run, field });
+        // First run of a row not at 0; a later run not after its predecessor; past nx.
+        assert_eq!(edit(runs, 1), bad(0, "start"));
+        assert_eq!(edit(runs + 4, 0), bad(1, "start"));
+        assert_eq!(edit(runs + 4, 4), bad(1, "start"));
+        // Floor 0 holds 2 segments; local 2 is not one; repeating the neighbour's segment.
+        assert_eq!(edit(runs + 6, 2), bad(1, "segment"));
+        assert_eq!(edit(runs + 6, 0), bad(1, "segment"));
+        // Floor 1's single segment is local 0, not 1.
+        assert_eq!(edit(runs + 3 * 4 + 2, 1), bad(3, "segment"));
+        // An empty row.
+        let mut b = bytes.clone();
+        b[rows + 4..rows + 8].copy_from_slice(&0u32.to_le_bytes());
+        fix_crc(&mut b);
+        assert_eq!(
+            GraphView::from_bytes(&b).err(),
+            Some(GraphError::BadRowOffsets { row: 1 })
+        );
+        // A floor record whose first segment does not follow the previous floor's.
+        let mut b = bytes.clone();
+        let floor1 = HEADER_LEN + FLOOR_RECORD_LEN;
+        b[floor1 + 8..floor1 + 12].copy_from_slice(&1u32.to_le_bytes());
+        fix_crc(&mut b);
+        assert_eq!(
+            GraphView::from_bytes(&b).err(),
+            Some(GraphError::BadFloor { floor: 1 })
+        );
+    }
+
+    #[test]
+    fn writer_refuses_what_the_format_cannot_hold() {
+        let bytes = sample();
+        let g = GraphView::from_bytes(&bytes).expect("valid");
+        let mut data = GraphData {
+            city_hash: [0; 32],
+            nx: 4,
+            ny: 2,
+            cell_m: 1.0,
+            floors: (0..2).map(|f| g.floor(f).expect("floor")).collect(),
+            skyroads: 2,
+            segments: (0..3).map(|s| g.segment(s).expect("segment")).collect(),
+            edge_offsets: vec![0, 2, 3, 5],
+            edge_targets: vec![1, 2, 2, 0, 1],
+            components: 1,
+            min_width_m: 2.0,
+            cell_map: vec![0; 16],
+        };
+        // Floor 0's two rows are one run each; floor 1's first cell names floor 0's segment.
+        data.cell_map[8] = 1;
+        assert_eq!(
+            encode(&data).err(),
+            Some(GraphError::BadRun {
+                run: 2,
+                field: "segment"
+            })
+        );
+        data.cell_map = vec![NO_SEGMENT; 16];
+        data.segments.swap(0, 2); // not floor by floor
+        assert_eq!(
+            encode(&data).err(),
+            Some(GraphError::BadSegment {
+                segment: 1,
+                field: "floor"
+            })
+        );
+    }
+
     proptest! {
+        #[test]
+        fn run_length_cell_map_round_trips(
+            nx in 1u32..40,
+            ny in 1u32..12,
+            floors in 1u16..4,
+            per_floor in 1u32..6,
+            cells in proptest::collection::vec(0u32..8, 40 * 12 * 4),
+        ) {
+            let n = (nx * ny) as usize;
+            let s = per_floor * u32::from(floors);
+            // Values 0..per_floor are the floor's own segments, the rest no segment.
+            let cell_map: Vec<u32> = (0..n * usize::from(floors))
+                .map(|i| {
+                    let f = (i / n) as u32;
+                    match cells[i] {
+                        v if v < per_floor => f * per_floor + v,
+                        _ => NO_SEGMENT,
+                    }
+                })
+                .collect();
+            let data = GraphData {
+                city_hash: [0; 32],
+                nx,
+                ny,
+                cell_m: 2.0,
+                floors: (0..floors)
+                    .map(|f| Floor { altitude_m: f32::from(f), direction: Direction::PlusX })
+                    .collect(),
+                skyroads: 1,
+                segments: (0..s)
+                    .map(|i| Segment {
+                        floor: (i / per_floor) as u16,
+                        direction: Direction::PlusX,
+                        flags: 0,
+                        skyroad: 0,
+                        component: 0,
+                        cells: 1,
+                        center: [0.0; 3],
+                    })
+                    .collect(),
+                edge_offsets: vec![0; s as usize + 1],
+                edge_targets: vec![],
+                components: 1,
+                min_width_m: 1.0,
+                cell_map: cell_map.clone(),
+            };
+            let bytes = encode(&data).expect("valid");
+            let g = GraphView::from_bytes(&bytes).expect("valid");
+            let mut changes = 0;
+            for f in 0..floors {
+                prop_assert_eq!(g.floor_segments(f), Some(u32::from(f) * per_floor..u32::from(f + 1) * per_floor));
+                for iy in 0..ny {
+                    let row = (usize::from(f) * ny as usize + iy as usize) * nx as usize;
+                    let want = |ix: u32| Some(cell_map[row + ix as usize]).filter(|&v| v != NO_SEGMENT);
+                    for ix in 0..nx {
+                        prop_assert_eq!(g.cell_segment(f, ix, iy), want(ix));
+                        changes += usize::from(ix > 0 && cell_map[row + ix as usize] != cell_map[row + ix as usize - 1]);
+                    }
+                    let mut at = 0;
+                    for (a, b, seg) in g.row_runs(f, iy) {
+                        prop_assert_eq!(a, at);
+                        prop_assert!(b > a);
+                        for ix in a..b {
+                            prop_assert_eq!(seg, want(ix));
+                        }
+                        at = b;
+                    }
+                    prop_assert_eq!(at, nx);
+                }
+            }
+            // One run per row plus one per change: the encoding is the canonical one.
+            prop_assert_eq!(g.header().runs as usize, usize::from(floors) * ny as usize + changes);
+            prop_assert_eq!(g.cell_segment(0, nx, 0), None);
+            prop_assert_eq!(g.cell_segment(floors, 0, 0), None);
+        }
+
         #[test]
         fn single_bit_flips_are_rejected(bit in 0usize..(8 * 300)) {
             let mut bytes = sample();

@@ -14,7 +14,7 @@
 //!
 //! ```
 //! use skyroad_shared::graph::{GraphView, GraphError};
-//! assert_eq!(GraphView::from_bytes(b"not a graph").err(), Some(GraphError::Truncated { needed: 88, got: 11 }));
+//! assert_eq!(GraphView::from_bytes(b"not a graph").err(), Some(GraphError::Truncated { needed: 92, got: 11 }));
 //! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(missing_docs)]

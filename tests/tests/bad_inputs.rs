@@ -129,18 +129,31 @@ fn inspect_rejects_bad_blobs_with_named_errors() {
     let bad = dir.path().join("bad.bin");
     let cases: Vec<(Vec<u8>, &str)> = vec![
         (good[..good.len() - 1].to_vec(), "truncated graph"),
-        (b"NOTAGRAPH and more bytes to pass the header length check.................................".to_vec(), "not a skyroad graph"),
-        ({
-            let mut b = good.clone();
-            b[8] = 7;
-            b
-        }, "graph format version 7 is not supported"),
-        ({
-            let mut b = good.clone();
-            let last = b.len() - 1;
-            b[last] ^= 0x40;
-            b
-        }, "graph CRC mismatch"),
+        (
+            [
+                b"NOTAGRAPH and more bytes to pass the header length check".as_slice(),
+                &[b'.'; 64],
+            ]
+            .concat(),
+            "not a skyroad graph",
+        ),
+        (
+            {
+                let mut b = good.clone();
+                b[8] = 7;
+                b
+            },
+            "graph format version 7 is not supported",
+        ),
+        (
+            {
+                let mut b = good.clone();
+                let last = b.len() - 1;
+                b[last] ^= 0x40;
+                b
+            },
+            "graph CRC mismatch",
+        ),
     ];
     for (bytes, want) in cases {
         std::fs::write(&bad, &bytes).unwrap();

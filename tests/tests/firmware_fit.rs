@@ -37,12 +37,23 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
     );
     assert!(e.contains("raise SEGS"), "{e}");
     assert!(!out.exists());
+    // The flash check at its boundary: the graph's own size fits, one byte less does not.
+    let fits = dir.path().join("fits.bin");
+    let size = build(
+        Fit {
+            segments: 0,
+            flash_bytes: 0,
+        },
+        &fits,
+    )
+    .unwrap()
+    .bytes as u64;
     let e = format!(
         "{:#}",
         build(
             Fit {
                 segments: 0,
-                flash_bytes: 100_000
+                flash_bytes: size - 1
             },
             &out
         )
@@ -50,10 +61,19 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
         .unwrap()
     );
     assert!(
-        e.contains("graph.bin is 413916 bytes") && e.contains("--firmware-flash"),
+        e.contains(&format!("graph.bin is {size} bytes")) && e.contains("--firmware-flash"),
         "{e}"
     );
     assert!(!out.exists());
+    build(
+        Fit {
+            segments: 0,
+            flash_bytes: size,
+        },
+        &out,
+    )
+    .unwrap();
+    std::fs::remove_file(&out).unwrap();
     let o = build(Fit::default(), &out).unwrap();
     assert!(
         o.report.contains("firmware: 2529 segments of 16384 (SEGS)"),

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
 use skyroad_shared::graph::encode::encode;
+use skyroad_shared::graph::GraphView;
 
 use crate::city::City;
 use crate::laplace::SolveOptions;
@@ -68,6 +69,9 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let built = build(&city, hash, &opts.solve)?;
     let bytes = encode(&built.data).context("encoding graph.bin")?;
     let crc = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
+    let cell_map_bytes = GraphView::from_bytes(&bytes)
+        .context("re-reading the encoded graph.bin")?
+        .cell_map_bytes();
     let n = built.summary.segments;
     if opts.fit.segments > 0 && n > opts.fit.segments as usize {
         anyhow::bail!(
@@ -81,7 +85,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             "{}: graph.bin is {} bytes ({} of them the cell map), the firmware's flash holds {}: use larger cells (grid.cell_m) or a smaller area, or pass --firmware-flash BYTES for a board with more flash (0: no check)",
             opts.city.display(),
             bytes.len(),
-            built.data.cell_map.len() * 4,
+            cell_map_bytes,
             opts.fit.flash_bytes
         );
     }
@@ -167,8 +171,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.edges,
         bytes.len(),
         opts.fit.flash_bytes,
-        bytes.len() - built.data.cell_map.len() * 4,
-        built.data.cell_map.len() * 4,
+        bytes.len() - cell_map_bytes,
+        cell_map_bytes,
         (13 * n + 64 * 560 + 64 * 24) / 1024
     );
     let _ = writeln!(

@@ -87,7 +87,7 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
         min_width_m: h.min_width_m,
         segments_per_floor: per_floor,
         cul_de_sacs: cul,
-        cell_map_bytes: h.nx as usize * h.ny as usize * usize::from(h.floors) * 4,
+        cell_map_bytes: g.cell_map_bytes(),
     }
 }
 

@@ -24,6 +24,33 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The process's peak resident memory in bytes (`VmHWM` of `/proc/self/status`), where the
+/// system reports it (Linux).
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line
+        .trim_start_matches("VmHWM:")
+        .trim()
+        .strip_suffix("kB")?
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb * 1024)
+}
+
+/// One line on what the whole process cost: wall time since `start` and peak memory.
+pub fn process_cost(start: std::time::Instant) -> String {
+    let wall = start.elapsed().as_secs_f64();
+    match peak_memory_bytes() {
+        Some(b) => format!(
+            "process: {wall:.2} s wall, peak memory {:.0} MiB",
+            b as f64 / 1048576.0
+        ),
+        None => format!("process: {wall:.2} s wall"),
+    }
+}
+
 /// A synced temporary file beside `path` holding `bytes`, to be persisted later; dropped
 /// (and deleted) if the caller fails before that.
 pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<tempfile::NamedTempFile> {
