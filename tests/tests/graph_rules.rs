@@ -139,14 +139,21 @@ fn check_flow(city: &City, b: &Built, g: &GraphView<'_>) {
     }
 }
 
-fn cells_of(g: &GraphView<'_>, s: SegmentId) -> Vec<(u32, u32)> {
+/// The cells of every segment, from one pass over the cell map.
+fn cells_by_segment(g: &GraphView<'_>) -> Vec<Vec<(u32, u32)>> {
     let h = g.header();
-    let f = g.segment(s).unwrap().floor;
-    let mut out = Vec::new();
-    for iy in 0..h.ny {
-        for ix in 0..h.nx {
-            if g.cell_segment(f, ix, iy) == Some(s) {
-                out.push((ix, iy));
+    let mut out = vec![Vec::new(); g.segment_count() as usize];
+    for f in 0..h.floors {
+        for iy in 0..h.ny {
+            for ix in 0..h.nx {
+                if let Some(s) = g.cell_segment(f, ix, iy) {
+                    assert_eq!(
+                        g.segment(s).unwrap().floor,
+                        f,
+                        "cell ({ix}, {iy}) of floor {f}"
+                    );
+                    out[s as usize].push((ix, iy));
+                }
             }
         }
     }
@@ -186,7 +193,7 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
         );
         assert!((hi.altitude_m - lo.altitude_m - city.floors.spacing_m as f32).abs() < 1e-3);
     }
-    let cells: Vec<Vec<(u32, u32)>> = (0..n).map(|s| cells_of(g, s)).collect();
+    let cells = cells_by_segment(g);
     for &(a, b) in &edge_set {
         let (sa, sb) = (g.segment(a).unwrap(), g.segment(b).unwrap());
         assert_ne!(a, b, "self loop at {a}");
@@ -372,8 +379,8 @@ fn check_no_keepout(b: &Built, g: &GraphView<'_>) {
 }
 
 fn check_segments_connected(g: &GraphView<'_>) {
-    for s in 0..g.segment_count() {
-        let cells = cells_of(g, s);
+    for (s, cells) in cells_by_segment(g).into_iter().enumerate() {
+        let s = s as SegmentId;
         assert!(!cells.is_empty(), "segment {s} has no cells");
         assert_eq!(cells.len() as u32, g.segment(s).unwrap().cells);
         let set: HashSet<_> = cells.iter().copied().collect();
@@ -440,6 +447,7 @@ fn check_reachability(g: &GraphView<'_>) {
 /// Segments are cut along the flow at about `segment_length_m`: the median extent of a
 /// segment along its direction of travel is within 40% of it.
 fn check_segment_lengths(city: &City, g: &GraphView<'_>) {
+    let cells = cells_by_segment(g);
     let mut extents: Vec<f64> = (0..g.segment_count())
         .map(|s| {
             let axis_x = g
@@ -447,7 +455,7 @@ fn check_segment_lengths(city: &City, g: &GraphView<'_>) {
                 .unwrap()
                 .direction
                 .is_parallel(skyroad_shared::Direction::PlusX);
-            let coords: Vec<u32> = cells_of(g, s)
+            let coords: Vec<u32> = cells[s as usize]
                 .iter()
                 .map(|&(x, y)| if axis_x { x } else { y })
                 .collect();
@@ -471,6 +479,28 @@ fn example_city_obeys_every_rule() {
     let (b, bytes) = built(&city);
     assert!(b.summary.strongly_connected, "{:?}", b.summary);
     assert!(b.summary.skyroads >= 8 * 3, "{:?}", b.summary);
+    check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
+}
+
+/// The real-data case: Lower Manhattan from GeoJSON, at 5 m to keep the test quick.
+#[test]
+fn lower_manhattan_obeys_every_rule() {
+    let data =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let (floors, skyroads) = host_tools::import::default_settings();
+    let opts = host_tools::import::ImportOptions {
+        name: Some("lower-manhattan".into()),
+        cell_m: 5.0,
+        bbox: None,
+        heights: Default::default(),
+        floors,
+        skyroads,
+    };
+    let (city, _) = host_tools::import::import(&text, "buildings.geojson", None, &opts).unwrap();
+    check_all(&city);
+    let (b, bytes) = built(&city);
+    assert!(b.summary.segments > 2000, "{:?}", b.summary);
     check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
 }
 
