@@ -36,6 +36,35 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
         "{e}"
     );
     assert!(e.contains("raise SEGS"), "{e}");
+    // The suggested length does fit.
+    let at = e.find("about ").unwrap() + 6;
+    let suggest: f64 = e[at..].split(' ').next().unwrap().parse().unwrap();
+    let mut city: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    city["skyroads"]["segment_length_m"] = suggest.into();
+    let longer = dir.path().join("longer.json");
+    std::fs::write(&longer, city.to_string()).unwrap();
+    let o = run(&Options {
+        city: longer,
+        out: dir.path().join("longer.bin"),
+        psi_dir: None,
+        solve: Default::default(),
+        fit: Fit {
+            segments: 1000,
+            flash_bytes: 0,
+        },
+    })
+    .unwrap();
+    assert!(
+        o.built.summary.segments <= 1000,
+        "{suggest} m: {}",
+        o.built.summary.segments
+    );
     assert!(!out.exists());
     // The flash check at its boundary: the graph's own size fits, one byte less does not.
     let fits = dir.path().join("fits.bin");

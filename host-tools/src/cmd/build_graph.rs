@@ -74,10 +74,14 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         .cell_map_bytes();
     let n = built.summary.segments;
     if opts.fit.segments > 0 && n > opts.fit.segments as usize {
+        // Segments are cut along the flow, so their number goes about as 1 / length.
+        let suggest =
+            (city.skyroads.segment_length_m * n as f64 / opts.fit.segments as f64 * 1.1).ceil();
         anyhow::bail!(
-            "{}: the graph has {n} segments, the firmware's supervisor holds {} (SEGS): raise SEGS in the firmware's Supervisor type and pass --firmware-segments, or use longer segments (skyroads.segment_length_m)",
+            "{}: the graph has {n} segments, the firmware's supervisor holds {} (SEGS): raise SEGS in the firmware's Supervisor type and pass --firmware-segments, or use longer segments (skyroads.segment_length_m, now {} m; about {suggest} m should fit; import-geojson --segment-length-m)",
             opts.city.display(),
-            opts.fit.segments
+            opts.fit.segments,
+            city.skyroads.segment_length_m
         );
     }
     if opts.fit.flash_bytes > 0 && bytes.len() as u64 > opts.fit.flash_bytes {
