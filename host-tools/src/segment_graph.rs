@@ -10,8 +10,9 @@
 //! - rule 4 and passing zones: adjacent floors are orthogonal, and segments of adjacent floors
 //!   whose cells overlap are joined both ways.
 //!
-//! Reachability is computed (Tarjan's SCC, via petgraph), never assumed: components are
-//! numbered by decreasing size and stored per segment.
+//! Reachability is computed (strongly connected components by Kosaraju's algorithm, via
+//! petgraph), never assumed: components are numbered by decreasing size and stored per
+//! segment.
 
 use std::time::Instant;
 
@@ -128,6 +129,31 @@ pub enum BuildError {
     TooLarge(usize),
 }
 
+/// Strongly connected components of the graph on `0..n` with these edges: per node its
+/// component, numbered by decreasing size (ties: by smallest member), and the component
+/// sizes. Kosaraju's algorithm, whose searches keep their own stacks: petgraph's `tarjan_scc`
+/// recurses once per node of a path, and a city of a few hundred thousand segments overflowed
+/// the main thread's 8 MiB stack with it.
+pub fn strong_components(n: usize, edges: &[(u32, u32)]) -> (Vec<u32>, Vec<usize>) {
+    let mut g = DiGraph::<(), ()>::with_capacity(n, edges.len());
+    for _ in 0..n {
+        g.add_node(());
+    }
+    g.extend_with_edges(edges.iter().copied());
+    let mut sccs = petgraph::algo::kosaraju_scc(&g);
+    for c in &mut sccs {
+        c.sort_unstable();
+    }
+    sccs.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    let mut component = vec![0u32; n];
+    for (k, c) in sccs.iter().enumerate() {
+        for v in c {
+            component[v.index()] = k as u32;
+        }
+    }
+    (component, sccs.iter().map(Vec::len).collect())
+}
+
 /// Runs the whole pipeline.
 pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Built, BuildError> {
     let start = Instant::now();
@@ -237,23 +263,7 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
     edges.dedup();
     let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
 
-    // Strongly connected components, numbered by decreasing size.
-    let mut g = DiGraph::<(), ()>::with_capacity(n_seg, edges.len());
-    for _ in 0..n_seg {
-        g.add_node(());
-    }
-    g.extend_with_edges(edges.iter().copied());
-    let mut sccs = petgraph::algo::tarjan_scc(&g);
-    for c in &mut sccs {
-        c.sort_unstable();
-    }
-    sccs.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
-    let mut component = vec![0u32; n_seg];
-    for (k, c) in sccs.iter().enumerate() {
-        for v in c {
-            component[v.index()] = k as u32;
-        }
-    }
+    let (component, sccs) = strong_components(n_seg, &edges);
 
     let mut segments = Vec::with_capacity(n_seg);
     let mut cul_de_sacs = 0;
@@ -326,7 +336,7 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
         edges: edges.len(),
         vertical_edges,
         components: sccs.len(),
-        largest_component: sccs.first().map_or(0, Vec::len),
+        largest_component: sccs.first().copied().unwrap_or(0),
         strongly_connected: sccs.len() == 1,
         min_width_m,
         worst_residual: floors
@@ -355,4 +365,40 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
         floors,
         summary,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn components_of_a_million_node_cycle_on_a_small_stack() {
+        // A recursive search would need a frame per node; run it on a 256 KiB stack.
+        let n = 1_000_000u32;
+        let handle = std::thread::Builder::new()
+            .stack_size(256 * 1024)
+            .spawn(move || {
+                // One big cycle 0 -> 1 -> ... -> n-3 -> 0, and a 2-cycle of the last two.
+                let mut edges: Vec<(u32, u32)> = (0..n - 3).map(|i| (i, i + 1)).collect();
+                edges.push((n - 3, 0));
+                edges.push((n - 2, n - 1));
+                edges.push((n - 1, n - 2));
+                edges.push((n - 1, 5)); // into the big cycle, not back
+                strong_components(n as usize, &edges)
+            })
+            .unwrap();
+        let (component, sizes) = handle.join().unwrap();
+        assert_eq!(sizes, vec![n as usize - 2, 2]);
+        assert!(component[..n as usize - 2].iter().all(|&c| c == 0));
+        assert_eq!(&component[n as usize - 2..], &[1, 1]);
+    }
+
+    #[test]
+    fn components_are_numbered_by_size_then_smallest_member() {
+        // {0}, {1, 2}, {3}, {4, 5, 6}: edges 1<->2, 4->5->6->4, 0->1, 2->3.
+        let edges = [(0, 1), (1, 2), (2, 1), (2, 3), (4, 5), (5, 6), (6, 4)];
+        let (component, sizes) = strong_components(7, &edges);
+        assert_eq!(sizes, vec![3, 2, 1, 1]);
+        assert_eq!(component, vec![2, 1, 1, 3, 0, 0, 0]);
+    }
 }

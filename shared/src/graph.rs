@@ -1278,6 +1278,30 @@ mod tests {
                 field: "segment"
             })
         );
+        // One floor with more segments than a u16 local id can name.
+        let crowded = GraphData {
+            nx: 1,
+            ny: 1,
+            floors: vec![data.floors[0]],
+            segments: vec![data.segments[0]; usize::from(NO_LOCAL)],
+            edge_offsets: vec![0; usize::from(NO_LOCAL) + 1],
+            edge_targets: vec![],
+            cell_map: vec![NO_SEGMENT],
+            ..data.clone()
+        };
+        assert_eq!(
+            encode(&crowded).err(),
+            Some(GraphError::FloorTooLarge {
+                floor: 0,
+                segments: usize::from(NO_LOCAL)
+            })
+        );
+        let fits = GraphData {
+            segments: vec![data.segments[0]; usize::from(NO_LOCAL) - 1],
+            edge_offsets: vec![0; usize::from(NO_LOCAL)],
+            ..crowded
+        };
+        assert!(encode(&fits).is_ok());
         data.cell_map = vec![NO_SEGMENT; 16];
         data.segments.swap(0, 2); // not floor by floor
         assert_eq!(

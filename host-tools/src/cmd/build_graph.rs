@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
 use skyroad_shared::graph::encode::encode;
-use skyroad_shared::graph::GraphView;
+use skyroad_shared::graph::{GraphError, GraphView};
 
 use crate::city::City;
 use crate::laplace::SolveOptions;
@@ -67,7 +67,14 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let city = City::parse(&text, &opts.city.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
     let built = build(&city, hash, &opts.solve)?;
-    let bytes = encode(&built.data).context("encoding graph.bin")?;
+    let bytes = encode(&built.data).map_err(|e| match e {
+        GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
+            "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",
+            opts.city.display(),
+            city.skyroads.segment_length_m
+        ),
+        e => anyhow::Error::new(e).context("encoding graph.bin"),
+    })?;
     let crc = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
     let cell_map_bytes = GraphView::from_bytes(&bytes)
         .context("re-reading the encoded graph.bin")?
