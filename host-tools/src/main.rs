@@ -3,10 +3,34 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use host_tools::cmd;
 use host_tools::gen_city::GenOptions;
 use host_tools::laplace::SolveOptions;
+
+/// Stdout was closed by its reader (`host-tools ... | head`): stop quietly, as ripgrep does.
+#[derive(Debug, thiserror::Error)]
+#[error("stdout closed")]
+struct StdoutClosed;
+
+/// Writes to stdout; a closed pipe is [`StdoutClosed`], not the panic of `print!`.
+fn emit(args: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_fmt(args).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        r => r.context("cannot write to stdout"),
+    }
+}
+
+macro_rules! out {
+    ($($t:tt)*) => { emit(format_args!($($t)*))? };
+}
+
+macro_rules! outln {
+    ($($t:tt)*) => { emit(format_args!("{}\n", format_args!($($t)*)))? };
+}
 
 #[derive(Parser)]
 #[command(
@@ -456,13 +480,13 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                     flash_bytes: firmware_flash,
                 },
             })?;
-            print!("{}", o.report);
-            println!("{}", cmd::process_cost(started));
+            out!("{}", o.report);
+            outln!("{}", cmd::process_cost(started));
             for w in &o.warnings {
                 eprintln!("warning: {w}");
             }
         }
-        Command::Inspect { graph, json } => print!("{}", cmd::inspect::run(&graph, json)?),
+        Command::Inspect { graph, json } => out!("{}", cmd::inspect::run(&graph, json)?),
         Command::Export { graph, out } => cmd::export::run(&graph, &out)?,
         Command::ImportGeojson {
             buildings,
@@ -518,8 +542,8 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                     skyroads: sk,
                 },
             )?;
-            println!("{report}\nwrote {}", out.display());
-            println!("{}", cmd::process_cost(started));
+            outln!("{report}\nwrote {}", out.display());
+            outln!("{}", cmd::process_cost(started));
         }
         Command::GenCity {
             seed,
@@ -538,7 +562,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 out.as_deref(),
             )?;
             if out.is_none() {
-                print!("{text}");
+                out!("{text}");
             }
         }
         Command::Simulate {
@@ -565,7 +589,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 link,
                 log,
             })?;
-            print!("{}", o.report);
+            out!("{}", o.report);
         }
         Command::Demo {
             out,
@@ -581,7 +605,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 &scenario.config(),
                 host_tools::render::Size { width, height },
             )?;
-            print!("{}", o.report);
+            out!("{}", o.report);
         }
         Command::Render {
             graph,
@@ -607,7 +631,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                     "give one of --floor H, --all-floors, --log LOG --at K, --log LOG --frames DIR"
                 ),
             };
-            println!(
+            outln!(
                 "{}",
                 cmd::render::run(
                     &graph,
@@ -635,7 +659,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 anyhow::bail!("give a command or --file COMMANDS.jsonl");
             }
             for line in cmd::link::run(&link, graph.as_deref(), &cmds)? {
-                println!("{line}");
+                outln!("{line}");
             }
         }
         Command::Bench {
@@ -649,9 +673,9 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
         } => {
             let b = cmd::bench::astar(&graph, queries, seed)?;
             if json {
-                println!("{}", serde_json::to_string(&b)?);
+                outln!("{}", serde_json::to_string(&b)?);
             } else {
-                println!(
+                outln!(
                     "astar on {} segments, {} queries: ours {:.1} us median, pathfinding {:.1} us median, ratio {:.2}, costs match: {}",
                     b.segments, b.queries, b.ours_median_us, b.pathfinding_median_us, b.ratio, b.costs_match
                 );
@@ -669,9 +693,9 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
         } => {
             let b = cmd::bench::simulate(&graph, uas, steps, seed)?;
             if json {
-                println!("{}", serde_json::to_string(&b)?);
+                outln!("{}", serde_json::to_string(&b)?);
             } else {
-                println!(
+                outln!(
                     "simulate {} UAS x {} steps over the sim link: {:.3} s ({} commands, {:.2} us each); allocation exchange {:.1} bytes mean, {} max = {:.2} ms at 115200 baud",
                     b.uas, b.steps, b.seconds, b.commands, b.us_per_command, b.bytes_per_allocation, b.max_bytes_per_allocation, b.round_trip_ms_115200
                 );
@@ -689,18 +713,19 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             let elf = elf.unwrap_or_else(host_tools::link::qemu::default_elf);
             let b = cmd::bench::firmware(&graph, &elf, uas, steps, seed)?;
             if json {
-                println!("{}", serde_json::to_string(&b)?);
+                outln!("{}", serde_json::to_string(&b)?);
             } else {
-                let row = |name: &str, f: &cmd::bench::CostFigures| {
-                    println!(
+                for (name, f) in [
+                    ("allocation", &b.allocation),
+                    ("release step", &b.release_step),
+                    ("frame", &b.frame),
+                ] {
+                    outln!(
                         "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
                         f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
-                    )
-                };
-                row("allocation", &b.allocation);
-                row("release step", &b.release_step);
-                row("frame", &b.frame);
-                println!(
+                    );
+                }
+                outln!(
                     "budget per allocation {} instructions: {}",
                     b.allocation_budget,
                     if b.within_budget { "met" } else { "EXCEEDED" }
@@ -722,16 +747,16 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
         } => {
             let b = cmd::bench::laplace(size, floors, tol, peer.as_deref())?;
             if json {
-                println!("{}", serde_json::to_string(&b)?);
+                outln!("{}", serde_json::to_string(&b)?);
             } else {
-                println!(
+                outln!(
                     "laplace {n} x {n}, {f} floors, {t} threads: {tot:.3} s total, {pf:.3} s median floor, {it} CG iterations max, residual {r:.2e}",
                     n = b.size, f = b.floors, t = b.threads, tot = b.ours_total_s, pf = b.ours_floor_s, it = b.iterations, r = b.rel_residual
                 );
                 if let (Some(p), Some(t), Some(rf), Some(rt)) =
                     (&b.peer, b.peer_floor_s, b.ratio_per_floor, b.ratio_total)
                 {
-                    println!("peer {p}: {t:.3} s per floor; ours is {rf:.1}x faster per floor, {rt:.1}x on the whole job");
+                    outln!("peer {p}: {t:.3} s per floor; ours is {rf:.1}x faster per floor, {rt:.1}x on the whole job");
                 }
             }
         }
@@ -750,6 +775,7 @@ fn main() -> ExitCode {
     let started = std::time::Instant::now();
     match run(Cli::parse(), started) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<StdoutClosed>() => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -85,6 +85,11 @@ pub struct Summary {
     pub cul_de_sacs: usize,
     /// Streamline levels merged away to meet the minimum width.
     pub merged_levels: usize,
+    /// Per floor, its skyroads.
+    pub skyroads_per_floor: Vec<usize>,
+    /// Per floor, the fraction of its skyroad cells in its largest skyroad (near 1: the
+    /// floor is one band, one way, across its built-up area).
+    pub largest_skyroad_share: Vec<f64>,
     /// Seconds in the floor pipelines (solve, skyroads, segments).
     pub floor_seconds: f64,
     /// Seconds for the whole build.
@@ -357,6 +362,20 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
         dead_cells: floors.iter().map(|f| f.skyroads.dead_cells).sum(),
         cul_de_sacs,
         merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
+        skyroads_per_floor: floors.iter().map(|f| f.skyroads.pieces.len()).collect(),
+        largest_skyroad_share: floors
+            .iter()
+            .map(|f| {
+                let p = &f.skyroads.pieces;
+                let total: usize = p.iter().map(|p| p.cells).sum();
+                let largest = p.iter().map(|p| p.cells).max().unwrap_or(0);
+                if total == 0 {
+                    0.0
+                } else {
+                    largest as f64 / total as f64
+                }
+            })
+            .collect(),
         floor_seconds,
         total_seconds: start.elapsed().as_secs_f64(),
     };

@@ -132,3 +132,28 @@ fn gen_city_is_deterministic_and_valid() {
         "some building taller than the top floor"
     );
 }
+
+/// `host-tools ... | head -1`: the reader closes the pipe; the tool stops quietly (it used to
+/// panic in `print!`), and what it wrote to files is complete.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    let mut child = host_tools()
+        .arg("build-graph")
+        .arg(example())
+        .arg("-o")
+        .arg(&graph)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the build (tens of milliseconds) gets to print.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+    assert!(!err.contains("panicked"), "{err}");
+    let bytes = std::fs::read(&graph).unwrap();
+    assert!(skyroad_shared::GraphView::from_bytes(&bytes).is_ok());
+}

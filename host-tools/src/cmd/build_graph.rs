@@ -170,6 +170,20 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     );
     let _ = writeln!(
         report,
+        "per floor: skyroads {}; the largest skyroad's share of the floor's skyroad cells {}",
+        s.skyroads_per_floor
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+        s.largest_skyroad_share
+            .iter()
+            .map(|f| format!("{:.0}%", 100.0 * f))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    let _ = writeln!(
+        report,
         "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, total {:.3} s",
         s.worst_residual, s.max_iterations, s.floor_seconds, s.total_seconds
     );
