@@ -159,8 +159,30 @@ pub fn strong_components(n: usize, edges: &[(u32, u32)]) -> (Vec<u32>, Vec<usize
     (component, sccs.iter().map(Vec::len).collect())
 }
 
-/// Runs the whole pipeline.
+/// What [`build_with`] keeps of each floor's intermediate results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Keep {
+    /// Everything (psi, keep-out zones, bands and pieces per cell): for pictures, checks and
+    /// `--psi-dir`.
+    All,
+    /// Only what the graph needs: in [`Built::floors`], `field.psi`, `field.fixed`,
+    /// `keepout.zone`, `skyroads.band` and `skyroads.piece` are empty. Each is dropped as soon
+    /// as its floor is done, which halves the peak memory of a city-scale build.
+    Graph,
+}
+
+/// Runs the whole pipeline, keeping everything.
 pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Built, BuildError> {
+    build_with(city, city_hash, opts, Keep::All)
+}
+
+/// Runs the whole pipeline, keeping what `keep` says of each floor.
+pub fn build_with(
+    city: &City,
+    city_hash: [u8; 32],
+    opts: &SolveOptions,
+    keep: Keep,
+) -> Result<Built, BuildError> {
     let start = Instant::now();
     let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
     let keepout = KeepOut::new(city);
@@ -205,7 +227,7 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
                 sk.segment_length_m,
                 sk.min_width_m,
             );
-            Ok(FloorResult {
+            let mut r = FloorResult {
                 altitude_m: z,
                 direction: n1,
                 keepout: ko,
@@ -214,7 +236,15 @@ pub fn build(city: &City, city_hash: [u8; 32], opts: &SolveOptions) -> Result<Bu
                 segments,
                 first_segment: 0,
                 first_skyroad: 0,
-            })
+            };
+            if keep == Keep::Graph {
+                r.field.psi = Vec::new();
+                r.field.fixed = Vec::new();
+                r.keepout.zone = Vec::new();
+                r.skyroads.band = Vec::new();
+                r.skyroads.piece = Vec::new();
+            }
+            Ok(r)
         })
         .collect();
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;

@@ -591,3 +591,22 @@ fn builds_are_deterministic() {
     let (_, b) = built(&city);
     assert_eq!(a, b);
 }
+
+#[test]
+fn keeping_only_the_graph_changes_no_byte() {
+    let city = example();
+    let (all, a) = built(&city);
+    let lean = host_tools::segment_graph::build_with(
+        &city,
+        [0; 32],
+        &SolveOptions::default(),
+        host_tools::segment_graph::Keep::Graph,
+    )
+    .unwrap();
+    assert_eq!(encode(&lean.data).unwrap(), a);
+    assert_eq!(lean.summary.segments, all.summary.segments);
+    for f in &lean.floors {
+        assert!(f.field.psi.is_empty() && f.keepout.zone.is_empty() && f.skyroads.band.is_empty());
+        assert!(!f.segments.seg.is_empty() && !f.skyroads.pieces.is_empty());
+    }
+}

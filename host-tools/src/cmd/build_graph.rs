@@ -9,7 +9,7 @@ use skyroad_shared::graph::{GraphError, GraphView};
 
 use crate::city::City;
 use crate::laplace::SolveOptions;
-use crate::segment_graph::{build, Built};
+use crate::segment_graph::{build_with, Built, Keep};
 
 /// Options of `build-graph`.
 #[derive(Clone, Debug)]
@@ -66,7 +66,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         .with_context(|| format!("{}: cannot read", opts.city.display()))?;
     let city = City::parse(&text, &opts.city.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
-    let built = build(&city, hash, &opts.solve)?;
+    // The per-cell fields are only needed to write them out.
+    let keep = if opts.psi_dir.is_some() {
+        Keep::All
+    } else {
+        Keep::Graph
+    };
+    let built = build_with(&city, hash, &opts.solve, keep)?;
     let bytes = encode(&built.data).map_err(|e| match e {
         GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
             "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",
