@@ -129,34 +129,7 @@ pub fn chord_widths(
             || (py < 0 && open.0[2])
             || (py >= h && open.0[3])
     };
-    // The axes directly: rows are contiguous, columns a fixed stride apart.
-    for (count, len, along, across, lo_open, hi_open) in [
-        (ny, nx, 1, nx, open.0[0], open.0[1]),
-        (nx, ny, nx, 1, open.0[2], open.0[3]),
-    ] {
-        for line in 0..count {
-            let base = line * across;
-            let mut start = 0;
-            while start < len {
-                let c = cls[base + start * along];
-                let mut end = start + 1;
-                while end < len && cls[base + end * along] == c {
-                    end += 1;
-                }
-                let escapes = (start == 0 && lo_open) || (end == len && hi_open);
-                if c != NONE && !escapes {
-                    let width = (end - start) as f64 * cell_m;
-                    for k in start..end {
-                        let b = &mut best[base + k * along];
-                        if width < *b {
-                            *b = width;
-                        }
-                    }
-                }
-                start = end;
-            }
-        }
-    }
+    axis_chords(cls, nx, ny, cell_m, open, &mut best, |c| c != NONE);
     let mut line: Vec<usize> = Vec::with_capacity(nx.max(ny));
     for &(dx, dy, step) in &dirs[2..if diagonals { 4 } else { 2 }] {
         // Every line of this direction starts at a cell whose predecessor is off the grid:
@@ -289,19 +262,80 @@ pub fn peel_narrow(
     }
 }
 
+/// Lowers `best` of every cell of a class `pick` selects to its chords along the two axes
+/// (rows are contiguous, columns a fixed stride apart), as [`chord_widths`] measures them.
+fn axis_chords(
+    cls: &[u32],
+    nx: usize,
+    ny: usize,
+    cell_m: f64,
+    open: Sides,
+    best: &mut [f64],
+    pick: impl Fn(u32) -> bool,
+) {
+    for (count, len, along, across, lo_open, hi_open) in [
+        (ny, nx, 1, nx, open.0[0], open.0[1]),
+        (nx, ny, nx, 1, open.0[2], open.0[3]),
+    ] {
+        for line in 0..count {
+            let base = line * across;
+            let mut start = 0;
+            while start < len {
+                let c = cls[base + start * along];
+                let mut end = start + 1;
+                while end < len && cls[base + end * along] == c {
+                    end += 1;
+                }
+                let escapes = (start == 0 && lo_open) || (end == len && hi_open);
+                if pick(c) && !escapes {
+                    let width = (end - start) as f64 * cell_m;
+                    for k in start..end {
+                        let b = &mut best[base + k * along];
+                        if width < *b {
+                            *b = width;
+                        }
+                    }
+                }
+                start = end;
+            }
+        }
+    }
+}
+
 /// Per cell, the width of its band there: the smaller of the band's chords along the two
 /// axes (what the grid holds) and the stream-tube width `(psi_hi - psi_lo) / |grad psi|` of the
 /// band's psi range (the true perpendicular width of the tube in the continuum, which the
 /// chords overestimate for oblique bands). Diagonal chords are not used for bands: on a
 /// 2-cell-wide band every staircase step of the raster would read as one cell.
 fn band_widths(inp: &BandInput<'_>, grad: &[f64], band: &[u32], levels: &[Level]) -> Vec<f64> {
-    let (nx, ny, c) = (inp.nx, inp.ny, inp.cell_m);
-    let mut w = chord_widths(band, nx, ny, c, Sides::of_floor(inp.n1), false);
-    for i in 0..nx * ny {
-        if band[i] == NONE {
+    let mut w = vec![f64::INFINITY; inp.nx * inp.ny];
+    measure_bands(inp, grad, band, levels, None, &mut w);
+    w
+}
+
+/// [`band_widths`] in place, for the cells of every band (`only` is `None`) or of the bands
+/// `only` flags; other cells are left alone.
+fn measure_bands(
+    inp: &BandInput<'_>,
+    grad: &[f64],
+    band: &[u32],
+    levels: &[Level],
+    only: Option<&[bool]>,
+    w: &mut [f64],
+) {
+    let hit = |b: u32| b != NONE && only.is_none_or(|o| o[b as usize]);
+    for (wi, &b) in w.iter_mut().zip(band) {
+        if hit(b) {
+            *wi = f64::INFINITY;
+        }
+    }
+    let open = Sides::of_floor(inp.n1);
+    axis_chords(band, inp.nx, inp.ny, inp.cell_m, open, w, hit);
+    for (i, &b) in band.iter().enumerate() {
+        if !hit(b) {
             continue;
         }
-        let k = band[i] as usize;
+        let k = b as usize;
         let lo = if k == 0 {
             inp.psi_min
         } else {
@@ -313,7 +347,6 @@ fn band_widths(inp: &BandInput<'_>, grad: &[f64], band: &[u32], levels: &[Level]
             w[i] = w[i].min((hi - lo) / g);
         }
     }
-    w
 }
 
 /// `|grad psi|` at cell `i` (per metre), central differences, one-sided at the domain edge.
@@ -776,81 +809,38 @@ const MAX_ROUNDS: usize = 10_000;
 
 /// Removes levels until every band is at least the minimum width and no two touching cells
 /// are more than one band apart.
+///
+/// Bands are labelled and measured once; after each round only the bands that merged are
+/// re-measured (a run of a band that did not merge keeps its cells, and its neighbours' new
+/// labels still differ from its own), and labels are renumbered through a table. The widths
+/// are the same numbers [`band_widths`] gives.
 fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Level>) {
-    let (nx, ny) = (inp.nx, inp.ny);
-    let n = nx * ny;
+    #[cfg(test)]
+    if tests::REFERENCE_MERGE.with(std::cell::Cell::get) {
+        return tests::merge_by_full_passes(inp, grad, usable, levels);
+    }
+    let mut band = label_bands(inp, usable, levels);
+    let mut w = band_widths(inp, grad, &band, levels);
     for _ in 0..MAX_ROUNDS {
-        let band = label_bands(inp, usable, levels);
-        let w = band_widths(inp, grad, &band, levels);
         let nb = levels.len() + 1;
-        let mut band_w = vec![f64::INFINITY; nb];
-        for i in 0..n {
-            if band[i] != NONE {
-                let b = &mut band_w[band[i] as usize];
-                *b = b.min(w[i]);
-            }
-        }
-        let mut remove = vec![false; levels.len()];
-        // Pinches: neighbours more than one band apart.
-        for iy in 0..ny {
-            for ix in 0..nx {
-                let i = iy * nx + ix;
-                if band[i] == NONE {
-                    continue;
-                }
-                for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
-                    .into_iter()
-                    .flatten()
-                {
-                    if band[j] == NONE {
-                        continue;
-                    }
-                    let (lo, hi) = (band[i].min(band[j]) as usize, band[i].max(band[j]) as usize);
-                    if hi - lo < 2 || (lo..hi).filter(|&l| !remove[l]).count() < 2 {
-                        continue;
-                    }
-                    // Keep one level between them, a zone's if there is one.
-                    let keep = (lo..hi).find(|&l| levels[l].zone).unwrap_or(lo);
-                    for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
-                        if l != keep {
-                            *r = true;
-                        }
-                    }
-                }
-            }
-        }
-        // Thin bands, thinnest first.
-        let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
-        thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
-        for b in thin {
-            // Band b lies between levels b-1 (below) and b (above).
-            let below = b.checked_sub(1);
-            let above = (b < levels.len()).then_some(b);
-            if below.is_some_and(|l| remove[l]) || above.is_some_and(|l| remove[l]) {
-                continue;
-            }
-            let pick = match (below, above) {
-                (Some(l), Some(u)) => {
-                    if levels[l].zone != levels[u].zone {
-                        if levels[l].zone {
-                            u
-                        } else {
-                            l
-                        }
-                    } else if band_w[b - 1] <= band_w[b + 1] {
-                        l
-                    } else {
-                        u
-                    }
-                }
-                (Some(l), None) => l,
-                (None, Some(u)) => u,
-                (None, None) => continue,
-            };
-            remove[pick] = true;
-        }
+        let remove = levels_to_remove(inp, &band, &w, levels);
         if !remove.iter().any(|&r| r) {
             break;
+        }
+        // Band k becomes k less the removed levels below it; a band that receives more than
+        // one old band has merged.
+        let mut renumber = Vec::with_capacity(nb);
+        let mut merged = vec![false; nb];
+        let mut removed_below = 0;
+        for k in 0..nb {
+            let new = k - removed_below;
+            if k > 0 && renumber.last() == Some(&(new as u32)) {
+                merged[new] = true;
+            }
+            renumber.push(new as u32);
+            if remove.get(k) == Some(&true) {
+                removed_below += 1;
+            }
         }
         let mut k = 0;
         levels.retain(|_| {
@@ -858,7 +848,88 @@ fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Le
             k += 1;
             keep
         });
+        for b in band.iter_mut().filter(|b| **b != NONE) {
+            *b = renumber[*b as usize];
+        }
+        measure_bands(inp, grad, &band, levels, Some(&merged), &mut w);
     }
+}
+
+/// One round's decision: the levels to remove, given each cell's band and width. Pinches
+/// first (two touching cells more than one band apart: all but one level between them go,
+/// a zone's kept), then thin bands, thinnest first (a uniform level before a zone's;
+/// otherwise the side whose neighbour is thinner).
+fn levels_to_remove(inp: &BandInput<'_>, band: &[u32], w: &[f64], levels: &[Level]) -> Vec<bool> {
+    let (nx, ny) = (inp.nx, inp.ny);
+    let n = nx * ny;
+    let nb = levels.len() + 1;
+    let mut band_w = vec![f64::INFINITY; nb];
+    for i in 0..n {
+        if band[i] != NONE {
+            let b = &mut band_w[band[i] as usize];
+            *b = b.min(w[i]);
+        }
+    }
+    let mut remove = vec![false; levels.len()];
+    // Pinches: neighbours more than one band apart.
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            if band[i] == NONE {
+                continue;
+            }
+            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
+                .into_iter()
+                .flatten()
+            {
+                if band[j] == NONE {
+                    continue;
+                }
+                let (lo, hi) = (band[i].min(band[j]) as usize, band[i].max(band[j]) as usize);
+                if hi - lo < 2 || (lo..hi).filter(|&l| !remove[l]).count() < 2 {
+                    continue;
+                }
+                // Keep one level between them, a zone's if there is one.
+                let keep = (lo..hi).find(|&l| levels[l].zone).unwrap_or(lo);
+                for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
+                    if l != keep {
+                        *r = true;
+                    }
+                }
+            }
+        }
+    }
+    // Thin bands, thinnest first.
+    let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
+    thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
+    for b in thin {
+        // Band b lies between levels b-1 (below) and b (above).
+        let below = b.checked_sub(1);
+        let above = (b < levels.len()).then_some(b);
+        if below.is_some_and(|l| remove[l]) || above.is_some_and(|l| remove[l]) {
+            continue;
+        }
+        let pick = match (below, above) {
+            (Some(l), Some(u)) => {
+                if levels[l].zone != levels[u].zone {
+                    if levels[l].zone {
+                        u
+                    } else {
+                        l
+                    }
+                } else if band_w[b - 1] <= band_w[b + 1] {
+                    l
+                } else {
+                    u
+                }
+            }
+            (Some(l), None) => l,
+            (None, Some(u)) => u,
+            (None, None) => continue,
+        };
+        remove[pick] = true;
+    }
+    remove
 }
 
 /// Extracts the skyroads of one floor.
@@ -975,6 +1046,79 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    thread_local! {
+        /// Makes `merge` run the reference below (per test thread).
+        pub(super) static REFERENCE_MERGE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
+    /// The merge as first written: every round labels and measures the whole floor.
+    pub(super) fn merge_by_full_passes(
+        inp: &BandInput<'_>,
+        grad: &[f64],
+        usable: &[bool],
+        levels: &mut Vec<Level>,
+    ) {
+        for _ in 0..MAX_ROUNDS {
+            let band = label_bands(inp, usable, levels);
+            let w = band_widths(inp, grad, &band, levels);
+            let remove = levels_to_remove(inp, &band, &w, levels);
+            if !remove.iter().any(|&r| r) {
+                break;
+            }
+            let mut k = 0;
+            levels.retain(|_| {
+                let keep = !remove[k];
+                k += 1;
+                keep
+            });
+        }
+    }
+
+    #[test]
+    fn incremental_merge_equals_full_passes() {
+        use crate::gen_city::{generate, GenOptions};
+        use crate::keepout::KeepOut;
+        use crate::stream::{floor_direction, solve_floor};
+        // Cities like the paper's (30 buildings on 91 x 91 cells) and denser ones.
+        for (seed, buildings) in [(3, 30), (8, 30), (13, 60)] {
+            let city = generate(&GenOptions {
+                seed,
+                nx: 91,
+                ny: 91,
+                buildings,
+            });
+            let keepout = KeepOut::new(&city);
+            for h in [0, 1, 4] {
+                let n1 = floor_direction(&city, h);
+                let ko = keepout.floor(&city, city.altitude(h));
+                let field = solve_floor(&city, n1, &ko, &Default::default()).unwrap();
+                let inp = BandInput {
+                    nx: city.grid.nx as usize,
+                    ny: city.grid.ny as usize,
+                    cell_m: city.grid.cell_m,
+                    n1,
+                    psi: &field.psi,
+                    zone: &ko.zone,
+                    zone_psi: &field.zone_psi,
+                    psi_min: city.skyroads.psi_min,
+                    psi_max: city.skyroads.psi_max,
+                    min_width_m: city.skyroads.min_width_m,
+                };
+                let ours = extract(&inp);
+                REFERENCE_MERGE.with(|r| r.set(true));
+                let reference = extract(&inp);
+                REFERENCE_MERGE.with(|r| r.set(false));
+                assert!(
+                    reference.merged_levels > 0,
+                    "seed {seed} floor {h}: nothing merged"
+                );
+                assert_eq!(ours.levels, reference.levels, "seed {seed} floor {h}");
+                assert_eq!(ours.band, reference.band, "seed {seed} floor {h}");
+                assert_eq!(ours.pieces, reference.pieces, "seed {seed} floor {h}");
+            }
+        }
+    }
 
     #[test]
     fn chords_of_a_horizontal_band() {
