@@ -101,6 +101,15 @@ impl Sides {
     }
 }
 
+/// The directions chords are measured along, `(dx, dy, length of a step in cells)`: the two
+/// axes, then the two diagonals.
+const CHORD_DIRECTIONS: [(isize, isize, f64); 4] = [
+    (1, 0, 1.0),
+    (0, 1, 1.0),
+    (1, 1, std::f64::consts::SQRT_2),
+    (1, -1, std::f64::consts::SQRT_2),
+];
+
 /// Per cell, the shortest chord (metres) through it of the run of cells with the same class,
 /// over the axes and diagonals. `INFINITY` for cells of class [`NONE`]; a chord that leaves
 /// the domain through an open side does not count (the band goes on beyond it).
@@ -113,12 +122,6 @@ pub fn chord_widths(
     diagonals: bool,
 ) -> Vec<f64> {
     let mut best = vec![f64::INFINITY; nx * ny];
-    let dirs: [(isize, isize, f64); 4] = [
-        (1, 0, 1.0),
-        (0, 1, 1.0),
-        (1, 1, std::f64::consts::SQRT_2),
-        (1, -1, std::f64::consts::SQRT_2),
-    ];
     let (w, h) = (nx as isize, ny as isize);
     let inside = |x: isize, y: isize| x >= 0 && y >= 0 && x < w && y < h;
     // Leaving the grid from (x, y) by (dx, dy): through an open side?
@@ -131,7 +134,7 @@ pub fn chord_widths(
     };
     axis_chords(cls, nx, ny, cell_m, open, &mut best, |c| c != NONE);
     let mut line: Vec<usize> = Vec::with_capacity(nx.max(ny));
-    for &(dx, dy, step) in &dirs[2..if diagonals { 4 } else { 2 }] {
+    for &(dx, dy, step) in &CHORD_DIRECTIONS[2..if diagonals { 4 } else { 2 }] {
         // Every line of this direction starts at a cell whose predecessor is off the grid:
         // on the column x = 0 (unless dx = 0) and on the row the direction enters from.
         let entry_row = if dy > 0 { 0 } else { h - 1 };
@@ -200,14 +203,8 @@ pub fn peel_narrow(
         doomed[i] = true;
     }
     let (wi, hi) = (nx as isize, ny as isize);
-    let dirs: [(isize, isize, f64); 4] = [
-        (1, 0, 1.0),
-        (0, 1, 1.0),
-        (1, 1, std::f64::consts::SQRT_2),
-        (1, -1, std::f64::consts::SQRT_2),
-    ];
     // The fewest cells a chord along each direction needs to be wide enough.
-    let need = dirs.map(|(_, _, step)| {
+    let need = CHORD_DIRECTIONS.map(|(_, _, step)| {
         let mut k = 1usize;
         while (k as f64) * step * cell_m < min_width_m {
             k += 1;
@@ -220,6 +217,8 @@ pub fn peel_narrow(
             || (y < 0 && open.0[2])
             || (y >= hi && open.0[3])
     };
+    let inside = |x: isize, y: isize| x >= 0 && y >= 0 && x < wi && y < hi;
+    let at = |x: isize, y: isize| y as usize * nx + x as usize;
     let mut run: Vec<usize> = Vec::new();
     let mut next = Vec::new();
     while !narrow.is_empty() {
@@ -228,11 +227,9 @@ pub fn peel_narrow(
         }
         for &i in &narrow {
             let (x, y) = ((i % nx) as isize, (i / nx) as isize);
-            for (d, &(dx, dy, _)) in dirs.iter().enumerate() {
+            for (d, &(dx, dy, _)) in CHORD_DIRECTIONS.iter().enumerate() {
                 for sign in [1isize, -1] {
                     let (sx, sy) = (x + sign * dx, y + sign * dy);
-                    let inside = |x: isize, y: isize| x >= 0 && y >= 0 && x < wi && y < hi;
-                    let at = |x: isize, y: isize| y as usize * nx + x as usize;
                     if !inside(sx, sy) || !usable[at(sx, sy)] {
                         continue;
                     }
@@ -404,37 +401,20 @@ impl SortedCells {
     /// least the minimum width everywhere, measured as in [`band_widths`]. On failure, the
     /// highest psi among the cells that are too narrow (`lo` for an empty band).
     fn band_check(&self, inp: &BandInput<'_>, lo: f64, hi: f64, top: bool) -> Result<(), f64> {
-        let a = self.psi.partition_point(|&p| p < lo);
-        let b = if top {
-            self.psi.len()
-        } else {
-            self.psi.partition_point(|&p| p < hi)
-        };
+        let (a, b) = self.span(lo, hi, top);
         if a >= b {
             return Err(lo);
         }
-        let worst = |bad: &mut dyn Iterator<Item = f64>| {
-            bad.fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))))
-        };
         // The stream-tube width first: cheap, and where the flow squeezes it settles most
         // candidates before any chord is measured.
-        let tube_floor = (hi - lo) / inp.min_width_m;
-        let mut thin = self.grad[a..b]
-            .iter()
-            .zip(&self.psi[a..b])
-            .filter(|(&g, _)| g > tube_floor)
-            .map(|(_, &p)| p);
-        if let Some(p) = worst(&mut thin) {
+        if let Some(p) = self.steepest(a, b, (hi - lo) / inp.min_width_m) {
             return Err(p);
         }
         // The same measure as `chord_widths` along the two axes, walked run by run from each
         // run's first cell (its predecessor is outside the band), so only the band's own
         // cells are visited: every run shorter than the minimum (and closed at both ends)
         // fails, and with it each of its cells.
-        let in_band = |j: usize| {
-            let p = self.masked[j];
-            p >= lo && (top || p < hi)
-        };
+        let in_band = self.in_band(lo, hi, top);
         let mut worst_psi: Option<f64> = None;
         for &i in &self.idx[a..b] {
             let i = i as usize;
@@ -454,6 +434,36 @@ impl SortedCells {
         }
     }
 
+    /// The sorted cells `a..b` of the band `lo <= psi < hi` (`psi <= hi` for the top band).
+    fn span(&self, lo: f64, hi: f64, top: bool) -> (usize, usize) {
+        let a = self.psi.partition_point(|&p| p < lo);
+        let b = if top {
+            self.psi.len()
+        } else {
+            self.psi.partition_point(|&p| p < hi)
+        };
+        (a, b)
+    }
+
+    /// Whether grid cell `j` lies in the band `lo <= psi < hi` (`psi <= hi` for the top band).
+    fn in_band(&self, lo: f64, hi: f64, top: bool) -> impl Fn(usize) -> bool + '_ {
+        move |j| {
+            let p = self.masked[j];
+            p >= lo && (top || p < hi)
+        }
+    }
+
+    /// The highest psi among the sorted cells `a..b` whose gradient exceeds `tube_floor`
+    /// (their stream tube is too thin), if any.
+    fn steepest(&self, a: usize, b: usize, tube_floor: f64) -> Option<f64> {
+        self.grad[a..b]
+            .iter()
+            .zip(&self.psi[a..b])
+            .filter(|(&g, _)| g > tube_floor)
+            .map(|(_, &p)| p)
+            .fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))))
+    }
+
     /// [`SortedCells::band_check`] of the band `lo <= psi < hi`, given that the band
     /// `from <= psi < hi` (`from <= lo`) passed it: the same answer, measuring only what the
     /// cells `from <= psi < lo` took away. A run of the new band that does not end next to
@@ -469,12 +479,7 @@ impl SortedCells {
         top: bool,
         tube: &TubeMax,
     ) -> Result<(), f64> {
-        let a = self.psi.partition_point(|&p| p < lo);
-        let b = if top {
-            self.psi.len()
-        } else {
-            self.psi.partition_point(|&p| p < hi)
-        };
+        let (a, b) = self.span(lo, hi, top);
         debug_assert_eq!(b, tube.end);
         if a >= b {
             return Err(lo);
@@ -484,12 +489,9 @@ impl SortedCells {
         if let Some(k) = tube.last_above(a, (hi - lo) / inp.min_width_m) {
             return Err(self.psi[k]);
         }
-        let in_band = |j: usize| {
-            let p = self.masked[j];
-            p >= lo && (top || p < hi)
-        };
+        let in_band = self.in_band(lo, hi, top);
         let mut worst: Option<f64> = None;
-        let r = self.psi.partition_point(|&p| p < from);
+        let (r, _) = self.span(from, hi, top);
         for &j in &self.idx[r..a] {
             let j = j as usize;
             let (x, y) = (j % inp.nx, j / inp.nx);
@@ -525,12 +527,7 @@ impl SortedCells {
 
     /// The gradient's suffix maxima over the sorted cells of the band `lo <= psi < hi`.
     fn tube_max(&self, lo: f64, hi: f64, top: bool) -> TubeMax {
-        let start = self.psi.partition_point(|&p| p < lo);
-        let end = if top {
-            self.psi.len()
-        } else {
-            self.psi.partition_point(|&p| p < hi)
-        };
+        let (start, end) = self.span(lo, hi, top);
         let mut max = self.grad[start..end.max(start)].to_vec();
         for k in (1..max.len()).rev() {
             max[k - 1] = max[k - 1].max(max[k]);
@@ -554,25 +551,15 @@ impl SortedCells {
         hi: f64,
         hint: &mut Option<u32>,
     ) -> Result<(), f64> {
-        let a = self.psi.partition_point(|&p| p < from.max(lo));
-        let b = self.psi.partition_point(|&p| p < hi);
-        if self.psi.partition_point(|&p| p < lo) >= b {
+        let (first, b) = self.span(lo, hi, false);
+        if first >= b {
             return Err(lo);
         }
-        let tube_floor = (hi - lo) / inp.min_width_m;
-        let thin = self.grad[a..b]
-            .iter()
-            .zip(&self.psi[a..b])
-            .filter(|(&g, _)| g > tube_floor)
-            .map(|(_, &p)| p)
-            .fold(None, |m: Option<f64>, p| Some(m.map_or(p, |m| m.max(p))));
-        if let Some(p) = thin {
+        let (a, _) = self.span(from.max(lo), hi, false);
+        if let Some(p) = self.steepest(a, b, (hi - lo) / inp.min_width_m) {
             return Err(p);
         }
-        let in_band = |j: usize| {
-            let p = self.masked[j];
-            p >= lo && p < hi
-        };
+        let in_band = self.in_band(lo, hi, false);
         let is_new = |j: usize| self.masked[j] >= from;
         if let Some(h) = *hint {
             let h = h as usize;
