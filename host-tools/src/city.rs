@@ -73,6 +73,12 @@ pub struct SkyroadParams {
     pub segment_length_m: f64,
     /// Horizontal clearance added around every keep-out footprint, metres.
     pub clearance_m: f64,
+    /// Lane width, metres (optional, at least `min_width_m`): a skyroad at least two lanes
+    /// wide is also cut across its flow, into stream tubes about this wide, so one segment
+    /// (one UAS's reservation) does not span a wide skyroad. Absent: a segment spans its
+    /// skyroad's whole width, as in the paper.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lane_width_m: Option<f64>,
 }
 
 /// A building: keep-out on every floor at or below its height.
@@ -266,6 +272,18 @@ impl City {
         positive("skyroads.min_width_m", s.min_width_m)?;
         positive("skyroads.segment_length_m", s.segment_length_m)?;
         non_negative("skyroads.clearance_m", s.clearance_m)?;
+        if let Some(lane) = s.lane_width_m {
+            positive("skyroads.lane_width_m", lane)?;
+            if lane < s.min_width_m {
+                return err(
+                    "skyroads.lane_width_m",
+                    format!(
+                        "lane_width_m ({lane}) must be at least min_width_m ({}): every lane is a skyroad's width for one UAS",
+                        s.min_width_m
+                    ),
+                );
+            }
+        }
         let (w, h) = self.extent_m();
         if s.min_width_m > w.min(h) / 2.0 {
             return err(

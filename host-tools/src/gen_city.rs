@@ -158,6 +158,7 @@ pub fn generate(opts: &GenOptions) -> City {
             min_width_m: 10.0,
             segment_length_m: 25.0,
             clearance_m: 2.5,
+            lane_width_m: None,
         },
         buildings,
         no_fly: Vec::new(),

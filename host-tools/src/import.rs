@@ -451,8 +451,11 @@ pub fn import(
         no_fly: zones,
     };
     let text = serde_json::to_vec(&city)?;
-    let city = City::parse(&text, "the imported city")
-        .map_err(|e| anyhow::anyhow!("the imported city does not validate (a bug): {e}"))?;
+    // The floor and skyroad settings come from the caller (import-geojson's options, each
+    // named like its city field): the city can fail on them, not only on a bug here.
+    let city = City::parse(&text, "the imported city").map_err(|e| {
+        anyhow::anyhow!("{e} (set by the option of the same name, e.g. skyroads.lane_width_m by --lane-width-m)")
+    })?;
     Ok((city, report))
 }
 
@@ -471,6 +474,7 @@ pub fn default_settings() -> (Floors, Skyroads) {
             min_width_m: 10.0,
             segment_length_m: 25.0,
             clearance_m: 2.5,
+            lane_width_m: None,
         },
     )
 }

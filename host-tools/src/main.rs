@@ -139,6 +139,10 @@ enum Command {
         /// Clearance around keep-out, metres.
         #[arg(long, default_value_t = 2.5)]
         clearance_m: f64,
+        /// Cut skyroads wider than two lanes across their flow into lanes about this wide,
+        /// metres (at least --min-width-m; default: no lanes, as in the paper).
+        #[arg(long)]
+        lane_width_m: Option<f64>,
     },
     /// Generate a synthetic city like the paper's.
     GenCity {
@@ -507,6 +511,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             min_width_m,
             segment_length_m,
             clearance_m,
+            lane_width_m,
         } => {
             if let Some(b) = &bbox {
                 if b.len() != 4 {
@@ -523,6 +528,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             sk.min_width_m = min_width_m;
             sk.segment_length_m = segment_length_m;
             sk.clearance_m = clearance_m;
+            sk.lane_width_m = lane_width_m;
             let report = cmd::import_geojson::run(
                 &buildings,
                 no_fly.as_deref(),

@@ -25,7 +25,7 @@ use skyroad_shared::{Direction, Segment};
 use crate::city::City;
 use crate::keepout::{FloorKeepOut, KeepOut};
 use crate::laplace::{LaplaceError, SolveOptions};
-use crate::segments::{cut, FloorSegments};
+use crate::segments::{cut, FloorSegments, Lanes};
 use crate::skyroads::{extract, BandInput, FloorSkyroads};
 use crate::stream::{floor_direction, solve_floor, StreamField};
 
@@ -90,6 +90,12 @@ pub struct Summary {
     /// Per floor, the fraction of its skyroad cells in its largest skyroad (near 1: the
     /// floor is one band, one way, across its built-up area).
     pub largest_skyroad_share: Vec<f64>,
+    /// The largest segment's area, square metres (one UAS reserves all of it).
+    pub largest_segment_m2: f64,
+    /// Skyroads cut into lanes across their flow (city `skyroads.lane_width_m`).
+    pub laned_skyroads: usize,
+    /// The most lanes side by side in one slab of a skyroad (1 without lanes).
+    pub max_lanes: u32,
     /// Seconds in the floor pipelines (solve, skyroads, segments).
     pub floor_seconds: f64,
     /// Seconds for the whole build.
@@ -226,6 +232,7 @@ pub fn build_with(
                 city.grid.cell_m,
                 sk.segment_length_m,
                 sk.min_width_m,
+                sk.lane_width_m.map(|width_m| Lanes { width_m }),
             );
             let mut r = FloorResult {
                 altitude_m: z,
@@ -406,6 +413,18 @@ pub fn build_with(
                 }
             })
             .collect(),
+        largest_segment_m2: floors
+            .iter()
+            .flat_map(|f| &f.segments.segments)
+            .map(|s| s.cells)
+            .max()
+            .map_or(0.0, |c| f64::from(c) * city.grid.cell_m * city.grid.cell_m),
+        laned_skyroads: floors.iter().map(|f| f.segments.laned_skyroads).sum(),
+        max_lanes: floors
+            .iter()
+            .map(|f| f.segments.max_lanes)
+            .max()
+            .unwrap_or(1),
         floor_seconds,
         total_seconds: start.elapsed().as_secs_f64(),
     };

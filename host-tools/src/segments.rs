@@ -42,6 +42,27 @@ pub struct FloorSegments {
     pub segments: Vec<SegmentInfo>,
     /// Directed edges along skyroads, floor-local ids, sorted and unique.
     pub edges: Vec<(u32, u32)>,
+    /// Skyroads split into lanes, and the most lanes any of them has.
+    pub laned_skyroads: usize,
+    /// The most lanes of one skyroad (1 without lanes).
+    pub max_lanes: u32,
+}
+
+/// Lanes: skyroads cut across their flow as well as along it (city `skyroads.lane_width_m`).
+///
+/// Each slab part (a connected piece of one skyroad between two cuts along the flow) whose
+/// mean width (area over length along the flow) is at least two lane widths is cut into `k`
+/// lanes, `k` that width over `width_m` rounded down: stream tubes of equal area, the part's
+/// cells in psi order cut into `k` equal runs. Lane boundaries are streamlines, so a UAS in a
+/// lane follows the flow, and each lane is on average between one and two lane widths wide
+/// (the skyroad itself is at least the minimum width everywhere). Lanes of one slab part lie
+/// side by side: no edge joins them (no lateral move on a floor); a lane leads to the
+/// segments of the next slab it touches, and several lanes can lead into one where the
+/// skyroad narrows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lanes {
+    /// Target lane width, metres (at least the minimum width).
+    pub width_m: f64,
 }
 
 struct UnionFind {
@@ -83,7 +104,10 @@ fn face_fluxes(
     n1: Direction,
     nx: usize,
     ny: usize,
+    slab_part: Option<&[u32]>,
 ) -> HashMap<(u32, u32), f64> {
+    // Segments of one slab part (side by side lanes) are never joined.
+    let lateral = |a: u32, b: u32| slab_part.is_some_and(|p| p[a as usize] == p[b as usize]);
     let p = |x: usize, y: usize| psi[y.min(ny - 1) * nx + x.min(nx - 1)];
     // psi at the corner (x - 1/2, y - 1/2), cells clamped to the grid.
     let corner = |x: usize, y: usize| {
@@ -104,7 +128,7 @@ fn face_fluxes(
             ];
             for (j, q) in faces.into_iter().flatten() {
                 let b = seg[j];
-                if b == NONE || b == a || sky.piece[j] != sky.piece[i] {
+                if b == NONE || b == a || sky.piece[j] != sky.piece[i] || lateral(a, b) {
                     continue;
                 }
                 let q = if sky.pieces[sky.piece[i] as usize].direction == n1 {
@@ -129,10 +153,10 @@ fn orient_edges(
     segments: &[SegmentInfo],
     psi: &[f64],
     n1: Direction,
-    nx: usize,
-    ny: usize,
+    (nx, ny): (usize, usize),
+    slab_part: Option<&[u32]>,
 ) -> Vec<(u32, u32)> {
-    let flux = face_fluxes(sky, seg, psi, n1, nx, ny);
+    let flux = face_fluxes(sky, seg, psi, n1, nx, ny, slab_part);
     let mut cand: Vec<(u32, u32, f64)> = flux
         .into_iter()
         .map(|((a, b), q)| {
@@ -268,6 +292,7 @@ pub fn cut(
     cell_m: f64,
     segment_length_m: f64,
     min_width_m: f64,
+    lanes: Option<Lanes>,
 ) -> FloorSegments {
     let n = nx * ny;
     let dist = upstream_distance(sky, nx, ny);
@@ -293,7 +318,39 @@ pub fn cut(
             p => offset[p as usize] + slab(dist[i]),
         })
         .collect();
-    let (raw, _) = components(&key, nx, ny);
+    let (mut raw, _) = components(&key, nx, ny);
+    // With lanes, each slab part is cut again by lane; `slab_part` keeps, per new part, the
+    // slab part it came from.
+    let mut slab_part_of_raw: Option<Vec<u32>> = None;
+    let (mut laned_skyroads, mut max_lanes) = (0, 1);
+    if let Some(l) = lanes {
+        let split = split_lanes(sky, &raw, &dist, psi, cell_m, l);
+        laned_skyroads = split.laned_skyroads;
+        max_lanes = split.max_lanes;
+        if split.laned_skyroads > 0 {
+            let stride = split.max_lanes;
+            let key: Vec<u32> = (0..n)
+                .map(|i| match raw[i] {
+                    NONE => NONE,
+                    r => r * stride + split.group[i],
+                })
+                .collect();
+            let (lane_raw, _) = components(&key, nx, ny);
+            let count = lane_raw
+                .iter()
+                .filter(|&&r| r != NONE)
+                .max()
+                .map_or(0, |&m| m as usize + 1);
+            let mut of = vec![NONE; count];
+            for i in 0..n {
+                if lane_raw[i] != NONE {
+                    of[lane_raw[i] as usize] = raw[i];
+                }
+            }
+            raw = lane_raw;
+            slab_part_of_raw = Some(of);
+        }
+    }
     let raw_count = raw
         .iter()
         .filter(|&&r| r != NONE)
@@ -411,11 +468,190 @@ pub fn cut(
         .iter()
         .map(|&r| if r == NONE { NONE } else { id_of[r as usize] })
         .collect();
+    // A segment's slab part is its root part's (the largest it absorbed).
+    let slab_part: Option<Vec<u32>> =
+        slab_part_of_raw.map(|of| list.iter().map(|(r, _)| of[*r as usize]).collect());
     let segments: Vec<SegmentInfo> = list.into_iter().map(|(_, s)| s).collect();
-    let edges = orient_edges(sky, &seg, &segments, psi, n1, nx, ny);
+    let edges = orient_edges(
+        sky,
+        &seg,
+        &segments,
+        psi,
+        n1,
+        (nx, ny),
+        slab_part.as_deref(),
+    );
     FloorSegments {
         seg,
         segments,
         edges,
+        laned_skyroads,
+        max_lanes,
+    }
+}
+
+/// What [`split_lanes`] decided.
+struct LaneSplit {
+    /// Per cell, its lane in its slab part.
+    group: Vec<u32>,
+    /// Skyroads with a slab of more than one lane.
+    laned_skyroads: usize,
+    /// The most lanes of one slab.
+    max_lanes: u32,
+}
+
+/// The lanes of every slab part (see [`Lanes`]).
+fn split_lanes(
+    sky: &FloorSkyroads,
+    part: &[u32],
+    dist: &[u32],
+    psi: &[f64],
+    cell_m: f64,
+    l: Lanes,
+) -> LaneSplit {
+    let n = part.len();
+    let parts = part
+        .iter()
+        .filter(|&&r| r != NONE)
+        .max()
+        .map_or(0, |&m| m as usize + 1);
+    // The cells of each part, by counting sort.
+    let mut start = vec![0u32; parts + 1];
+    for &r in part.iter().filter(|&&r| r != NONE) {
+        start[r as usize + 1] += 1;
+    }
+    for r in 0..parts {
+        start[r + 1] += start[r];
+    }
+    let mut fill = start.clone();
+    let mut cells = vec![0u32; start[parts] as usize];
+    for (i, &r) in part.iter().enumerate() {
+        if r != NONE {
+            let f = &mut fill[r as usize];
+            cells[*f as usize] = i as u32;
+            *f += 1;
+        }
+    }
+    let mut group = vec![0u32; n];
+    let mut laned = vec![false; sky.pieces.len()];
+    let mut max_lanes = 1;
+    for r in 0..parts {
+        let mine = &mut cells[start[r] as usize..start[r + 1] as usize];
+        let Some(&first) = mine.first() else {
+            continue;
+        };
+        // Mean width: area over length along the flow (the spread of the distance from the
+        // skyroad's upstream end, plus one cell).
+        let (lo, hi) = mine.iter().fold((u32::MAX, 0), |(lo, hi), &i| {
+            (lo.min(dist[i as usize]), hi.max(dist[i as usize]))
+        });
+        let length_m = f64::from(hi - lo) / 10.0 * cell_m + cell_m;
+        let width_m = mine.len() as f64 * cell_m * cell_m / length_m;
+        let k = (width_m / l.width_m).floor().min(mine.len() as f64);
+        if k < 2.0 {
+            continue;
+        }
+        let k = k as u32;
+        laned[sky.piece[first as usize] as usize] = true;
+        max_lanes = max_lanes.max(k);
+        // k stream tubes of equal area: the cells in psi order, cut into k equal runs.
+        mine.sort_unstable_by(|&a, &b| psi[a as usize].total_cmp(&psi[b as usize]).then(a.cmp(&b)));
+        let m = mine.len() as u64;
+        for (rank, &i) in mine.iter().enumerate() {
+            group[i as usize] = (rank as u64 * u64::from(k) / m) as u32;
+        }
+    }
+    LaneSplit {
+        group,
+        laned_skyroads: laned.iter().filter(|&&x| x).count(),
+        max_lanes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skyroads::Piece;
+
+    /// One straight skyroad along +x filling an `nx` x `ny` floor, psi rising with y.
+    fn straight(nx: usize, ny: usize) -> (FloorSkyroads, Vec<f64>) {
+        let n = nx * ny;
+        let sky = FloorSkyroads {
+            band: vec![0; n],
+            piece: vec![0; n],
+            pieces: vec![Piece {
+                band: 0,
+                direction: Direction::PlusX,
+                cells: n,
+                min_width_m: ny as f64,
+            }],
+            levels: Vec::new(),
+            merged_levels: 0,
+            keep_in: n,
+            narrow_cells: 0,
+            dead_cells: 0,
+            min_width_m: ny as f64,
+        };
+        let psi = (0..n)
+            .map(|i| ((i / nx) as f64 + 0.5) / ny as f64)
+            .collect();
+        (sky, psi)
+    }
+
+    #[test]
+    fn lanes_cut_a_wide_skyroad_into_a_grid_with_edges_only_downstream() {
+        // 60 x 20 cells of 1 m, segments of 10 m, lanes of 4 m: 6 slabs of 5 lanes.
+        let (sky, psi) = straight(60, 20);
+        let cut_with = |lanes| cut(&sky, &psi, Direction::PlusX, 60, 20, 1.0, 10.0, 2.0, lanes);
+        let plain = cut_with(None);
+        assert_eq!(plain.segments.len(), 6);
+        assert_eq!(plain.edges, (0..5).map(|s| (s, s + 1)).collect::<Vec<_>>());
+        assert_eq!((plain.laned_skyroads, plain.max_lanes), (0, 1));
+
+        let laned = cut_with(Some(Lanes { width_m: 4.0 }));
+        assert_eq!((laned.laned_skyroads, laned.max_lanes), (1, 5));
+        assert_eq!(laned.segments.len(), 30);
+        // Every segment is one lane of one slab: 10 x 4 cells, a rectangle.
+        let at = |x: usize, y: usize| laned.seg[y * 60 + x];
+        for s in &laned.segments {
+            assert_eq!(s.cells, 40);
+        }
+        for y in 0..20 {
+            for x in 0..60 {
+                assert_eq!(at(x, y), at(x / 10 * 10, y / 4 * 4), "cell ({x}, {y})");
+            }
+        }
+        // Each lane leads to the same lane of the next slab, and nowhere else: no edge joins
+        // lanes side by side.
+        let mut expected: Vec<(u32, u32)> = Vec::new();
+        for slab in 0..5 {
+            for lane in 0..5 {
+                let (x, y) = (slab * 10, lane * 4);
+                expected.push((at(x, y), at(x + 10, y)));
+            }
+        }
+        expected.sort_unstable();
+        assert_eq!(laned.edges, expected);
+    }
+
+    #[test]
+    fn a_skyroad_narrower_than_two_lanes_is_not_cut_across() {
+        let (sky, psi) = straight(60, 20);
+        // 20 m of skyroad holds one 12 m lane, not two.
+        let f = cut(
+            &sky,
+            &psi,
+            Direction::PlusX,
+            60,
+            20,
+            1.0,
+            10.0,
+            2.0,
+            Some(Lanes { width_m: 12.0 }),
+        );
+        let plain = cut(&sky, &psi, Direction::PlusX, 60, 20, 1.0, 10.0, 2.0, None);
+        assert_eq!(f.seg, plain.seg);
+        assert_eq!(f.edges, plain.edges);
+        assert_eq!((f.laned_skyroads, f.max_lanes), (0, 1));
     }
 }

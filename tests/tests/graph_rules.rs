@@ -482,9 +482,8 @@ fn example_city_obeys_every_rule() {
     check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
 }
 
-/// The real-data case: Lower Manhattan from GeoJSON, at 5 m to keep the test quick.
-#[test]
-fn lower_manhattan_obeys_every_rule() {
+/// Lower Manhattan from GeoJSON (the bundled copy), at 5 m to keep the tests quick.
+fn lower_manhattan() -> City {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
@@ -497,11 +496,49 @@ fn lower_manhattan_obeys_every_rule() {
         floors,
         skyroads,
     };
-    let (city, _) = host_tools::import::import(&text, "buildings.geojson", None, &opts).unwrap();
+    host_tools::import::import(&text, "buildings.geojson", None, &opts)
+        .unwrap()
+        .0
+}
+
+/// The real-data case.
+#[test]
+fn lower_manhattan_obeys_every_rule() {
+    let city = lower_manhattan();
     check_all(&city);
     let (b, bytes) = built(&city);
     assert!(b.summary.segments > 2000, "{:?}", b.summary);
     check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
+}
+
+/// Lanes (`skyroads.lane_width_m`) keep every rule and bound what one UAS reserves: on the
+/// example city and on Lower Manhattan, whose upper floors are one wide band each.
+#[test]
+fn lanes_obey_every_rule_and_bound_the_largest_segment() {
+    for (mut city, lane_m) in [(example(), 25.0), (lower_manhattan(), 50.0)] {
+        let (plain, _) = built(&city);
+        city.skyroads.lane_width_m = Some(lane_m);
+        city.validate().expect("valid with lanes");
+        check_all(&city);
+        let (laned, bytes) = built(&city);
+        let (p, l) = (&plain.summary, &laned.summary);
+        assert!(l.laned_skyroads > 0 && l.max_lanes >= 2, "{l:?}");
+        assert!(l.segments > p.segments, "{} -> {}", p.segments, l.segments);
+        // The same skyroads, cut finer.
+        assert_eq!(l.skyroads_per_floor, p.skyroads_per_floor);
+        // A lane part is under two lane widths wide on average and about a segment long;
+        // small parts merged into it add at most half a minimal segment.
+        let sk = &city.skyroads;
+        let bound =
+            2.0 * lane_m * 1.5 * sk.segment_length_m + 0.5 * sk.segment_length_m * sk.min_width_m;
+        assert!(
+            l.largest_segment_m2 <= bound && l.largest_segment_m2 < p.largest_segment_m2 / 2.0,
+            "largest segment {} m2 with lanes (bound {bound}), {} m2 without",
+            l.largest_segment_m2,
+            p.largest_segment_m2
+        );
+        check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
+    }
 }
 
 #[test]

@@ -188,6 +188,18 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             .collect::<Vec<_>>()
             .join(" ")
     );
+    let lanes = match city.skyroads.lane_width_m {
+        Some(w) => format!(
+            "{} skyroads cut into lanes of about {w} m, up to {} side by side",
+            s.laned_skyroads, s.max_lanes
+        ),
+        None => "off (skyroads.lane_width_m cuts wide skyroads across their flow too)".into(),
+    };
+    let _ = writeln!(
+        report,
+        "segments: the largest {:.0} m2 (one UAS reserves all of it); lanes: {lanes}",
+        s.largest_segment_m2
+    );
     let _ = writeln!(
         report,
         "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, total {:.3} s",
