@@ -177,7 +177,9 @@ impl<const N: usize> SearchScratch<N> {
     pub const fn new() -> Self {
         Self {
             f: [0.0; N],
-            parent: [NONE; N],
+            // Read only where `stamp` says this search wrote it; zero keeps a static of the
+            // scratch in `.bss`.
+            parent: [0; N],
             heap: [0; N],
             pos: [0; N],
             stamp: [0; N],

@@ -423,9 +423,9 @@ fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
 }
 
 fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
-    let state = if f.done {
+    let state = if f.done() {
         FlightState::Done
-    } else if f.overdue || now >= f.t_check {
+    } else if f.overdue() || now >= f.t_check {
         FlightState::Overdue
     } else {
         FlightState::Flying

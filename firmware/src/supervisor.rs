@@ -47,8 +47,12 @@ const OWNER_MASK: u8 = 0x7f;
 pub const MAX_FLIGHTS: usize = 127;
 
 /// What to do with a request that finds no path now.
+///
+/// `repr(u32)` fixes the layout (a `u32` tag, `RejectNow` = 0), so [`Config::UNSET`] is all
+/// zero bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u32)]
 pub enum NoPathPolicy {
     /// Reject it at once.
     RejectNow,
@@ -83,6 +87,16 @@ impl Config {
             max_wait: DEFAULT_MAX_WAIT,
         },
         search_budget: u32::MAX,
+    };
+
+    /// No settings: all zero bytes, so a supervisor made with it is too and a static holding
+    /// one goes in `.bss` (no image of it in flash). [`Supervisor::attach`] refuses it
+    /// (N_T = 0); [`Supervisor::attach_with`] gives the real settings.
+    pub const UNSET: Self = Self {
+        n_t: 0,
+        alpha: 0.0,
+        no_path: NoPathPolicy::RejectNow,
+        search_budget: 0,
     };
 }
 
@@ -245,10 +259,26 @@ pub struct Flight<const PATH: usize> {
     pub t_max: Tick,
     /// `t_alloc + t_max` (Eq. 3).
     pub t_check: Tick,
+    /// [`Flight::DONE`] and [`Flight::OVERDUE`]: bits of a `u8`, not two `bool`s, so that an
+    /// empty flight slot (`None`) is all zero bytes and a supervisor in a static starts in
+    /// `.bss` instead of costing its size in flash as a `.data` image (a `bool` would give
+    /// `Option` a niche, and `None` the byte 2).
+    flags: u8,
+}
+
+impl<const PATH: usize> Flight<PATH> {
+    const DONE: u8 = 1;
+    const OVERDUE: u8 = 2;
+
     /// Arrived (all segments completed) or cancelled.
-    pub done: bool,
+    pub fn done(&self) -> bool {
+        self.flags & Self::DONE != 0
+    }
+
     /// Still flying at or after its T_check.
-    pub overdue: bool,
+    pub fn overdue(&self) -> bool {
+        self.flags & Self::OVERDUE != 0
+    }
 }
 
 /// What the supervisor tells the world outside replies.
@@ -403,6 +433,17 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             arrivals: 0,
             scratch: SearchScratch::new(),
         }
+    }
+
+    /// [`Supervisor::attach`] with new settings (which replace the old ones only if the
+    /// graph and they are accepted).
+    pub fn attach_with(&mut self, g: &GraphView<'_>, cfg: Config) -> Result<(), CapacityError> {
+        let old = core::mem::replace(&mut self.cfg, cfg);
+        let r = self.attach(g);
+        if r.is_err() {
+            self.cfg = old;
+        }
+        r
     }
 
     /// Checks that the graph fits the capacities and the settings are sane, and resets the
@@ -588,8 +629,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 t_alloc: self.k,
                 t_max,
                 t_check,
-                done: false,
-                overdue: false,
+                flags: 0,
             });
         }
         Ok((t_max, t_check, len))
@@ -608,7 +648,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             .flatten()
             .find(|f| f.request.uas == uas)
             .ok_or(CommandError::UnknownFlight)?;
-        if f.done {
+        if f.done() {
             return Err(CommandError::NotFlying);
         }
         Ok(f)
@@ -634,7 +674,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     /// completed. The segment must lie on the path at or after the last reported position.
     pub fn progress_at(&mut self, uas: UasId, segment: u32) -> Result<(), CommandError> {
         let f = self.flight(uas).ok_or(CommandError::UnknownFlight)?;
-        if f.done {
+        if f.done() {
             return Err(CommandError::NotFlying);
         }
         let from = usize::from(f.completed);
@@ -658,7 +698,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     pub fn arrived(&mut self, uas: UasId) -> Result<(), CommandError> {
         let f = self.flying_mut(uas)?;
         f.completed = f.path.len() as u16;
-        f.done = true;
+        f.flags |= Flight::<PATH>::DONE;
         Ok(())
     }
 
@@ -736,7 +776,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
         let mut lost_events = 0;
         if close {
-            for f in self.flights.iter().flatten().filter(|f| !f.done) {
+            for f in self.flights.iter().flatten().filter(|f| !f.done()) {
                 let ahead = f.path.get(usize::from(f.completed)..).unwrap_or(&[]);
                 if let Some(&segment) = ahead.iter().find(|&&s| self.is_closed(s)) {
                     let e = Event::PathBlocked {
@@ -839,8 +879,8 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                     },
                 );
             }
-            if !f.done && k >= f.t_check {
-                f.overdue = true;
+            if !f.done() && k >= f.t_check {
+                f.flags |= Flight::<PATH>::OVERDUE;
                 lost += emit(
                     out,
                     Event::Overdue {
@@ -850,7 +890,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 );
             }
             // A finished flight keeps its slot until its T_check, which stays a release step.
-            let finished = f.done && usize::from(f.released) == f.path.len() && k >= f.t_check;
+            let finished = f.done() && usize::from(f.released) == f.path.len() && k >= f.t_check;
             if finished {
                 if let Some(slot) = self.flights.get_mut(slot) {
                     *slot = None;
@@ -1137,6 +1177,27 @@ mod tests {
     }
 
     #[test]
+    fn an_unset_supervisor_is_configured_by_attach_with() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config::UNSET));
+        assert_eq!(s.attach(&g), Err(CapacityError::Config));
+        let mut ev = Events::new();
+        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        // Refused settings leave the old ones.
+        let bad = Config {
+            alpha: 0.5,
+            ..Config::DEFAULT
+        };
+        assert_eq!(s.attach_with(&g, bad), Err(CapacityError::Config));
+        assert_eq!(*s.config(), Config::UNSET);
+        assert_eq!(s.attach_with(&g, Config::DEFAULT), Ok(()));
+        assert_eq!(*s.config(), Config::DEFAULT);
+        assert!(s.submit(&g, req(1, 0, 1, 0)).is_ok());
+        assert!(s.step(&g, 1, &mut ev).is_ok());
+    }
+
+    #[test]
     fn sizes_are_pinned() {
         // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256.
         type Big = Supervisor<16_384, 64, 256, 64>;
@@ -1149,7 +1210,7 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 250_176);
+        assert_eq!(Big::BYTES, 250_688);
     }
 
     #[derive(Clone, Debug)]

@@ -65,7 +65,7 @@ enum Command {
         #[arg(long, default_value_t = 16_384)]
         firmware_segments: u32,
         /// Flash bytes the firmware has for graph.bin (0: no check).
-        #[arg(long, default_value_t = 3_800_000)]
+        #[arg(long, default_value_t = 4_100_000)]
         firmware_flash: u64,
     },
     /// Summarise a graph file (and validate it).

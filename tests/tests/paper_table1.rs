@@ -40,7 +40,7 @@ fn table_1_request_times_on_the_example_city() {
         // Progress at time k: one segment per step since allocation.
         for &(uas, _, t_alloc, _) in &served {
             let Some(f) = sup.flight(uas) else { continue };
-            if f.done {
+            if f.done() {
                 continue;
             }
             let len = f.path.len() as u16;

@@ -37,11 +37,12 @@ pub struct Fit {
 
 impl Default for Fit {
     /// The reference firmware on the QEMU board: `ReferenceSupervisor` (16 384 segments) and
-    /// 4 MiB of flash less the firmware's own ~0.3 MB.
+    /// 4 MiB of flash (QEMU's mps2-an386) less about 92 KiB for the firmware's code (48 KB
+    /// today; its RAM state starts in `.bss` and costs no flash).
     fn default() -> Self {
         Self {
             segments: 16_384,
-            flash_bytes: 3_800_000,
+            flash_bytes: 4_100_000,
         }
     }
 }

@@ -40,8 +40,10 @@ use defmt_semihosting as _;
 /// The graph in flash.
 static GRAPH: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/graph.bin"));
 
+/// All zero bytes (`Config::UNSET`, empty slots): in `.bss`, not a 244 KiB image in flash;
+/// the settings come with `attach_with`.
 static SUPERVISOR: ConstStaticCell<ReferenceSupervisor> =
-    ConstStaticCell::new(ReferenceSupervisor::new(Config::DEFAULT));
+    ConstStaticCell::new(ReferenceSupervisor::new(Config::UNSET));
 static LINK: ConstStaticCell<Link> = ConstStaticCell::new(Link::new());
 static TX_RING: ConstStaticCell<TxRing> = ConstStaticCell::new(TxRing(Deque::new()));
 
@@ -164,7 +166,7 @@ fn main() -> ! {
         Err(e) => fail_with("graph in flash is invalid", e),
     };
     let sup = SUPERVISOR.take();
-    if let Err(e) = sup.attach(&g) {
+    if let Err(e) = sup.attach_with(&g, Config::DEFAULT) {
         fail_with("graph does not fit the supervisor", e);
     }
     let link = LINK.take();
