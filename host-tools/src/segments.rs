@@ -11,6 +11,9 @@
 //! Edges join touching segments of the same skyroad in the direction the skyroad's flow
 //! crosses their shared boundary (rule 1), which can give two successors at a fork; they are
 //! kept acyclic, so motion along a skyroad is one-way even where the flow recirculates.
+//!
+//! With [`Lanes`], a slab part that is several lanes wide is also cut across the flow into
+//! stream tubes, and lanes of one slab part are never joined to each other.
 
 use std::collections::HashMap;
 
@@ -42,9 +45,9 @@ pub struct FloorSegments {
     pub segments: Vec<SegmentInfo>,
     /// Directed edges along skyroads, floor-local ids, sorted and unique.
     pub edges: Vec<(u32, u32)>,
-    /// Skyroads split into lanes, and the most lanes any of them has.
+    /// Skyroads with at least one slab cut into lanes.
     pub laned_skyroads: usize,
-    /// The most lanes of one skyroad (1 without lanes).
+    /// The most lanes side by side in one slab (1 without lanes).
     pub max_lanes: u32,
 }
 
