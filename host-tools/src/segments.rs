@@ -321,44 +321,37 @@ pub fn cut(
             p => offset[p as usize] + slab(dist[i]),
         })
         .collect();
-    let (mut raw, _) = components(&key, nx, ny);
-    // With lanes, each slab part is cut again by lane; `slab_part` keeps, per new part, the
-    // slab part it came from.
+    let (mut raw, mut raw_keys) = components(&key, nx, ny);
+    // With lanes, each slab part is cut again by lane; `slab_part_of_raw` keeps, per new
+    // part, the slab part it came from.
     let mut slab_part_of_raw: Option<Vec<u32>> = None;
     let (mut laned_skyroads, mut max_lanes) = (0, 1);
     if let Some(l) = lanes {
-        let split = split_lanes(sky, &raw, &dist, psi, cell_m, l);
+        let split = split_lanes(sky, &raw, raw_keys.len(), &dist, psi, cell_m, l);
         laned_skyroads = split.laned_skyroads;
         max_lanes = split.max_lanes;
         if split.laned_skyroads > 0 {
-            let stride = split.max_lanes;
+            // Lane `g` of slab part `r` is key `first[r] + g`; `part_of[key]` is `r`. At most
+            // one key a cell, so no overflow.
+            let mut first = Vec::with_capacity(split.lanes.len());
+            let mut part_of = Vec::new();
+            for (r, &k) in split.lanes.iter().enumerate() {
+                first.push(part_of.len() as u32);
+                part_of.extend(std::iter::repeat_n(r as u32, k as usize));
+            }
             let key: Vec<u32> = (0..n)
                 .map(|i| match raw[i] {
                     NONE => NONE,
-                    r => r * stride + split.group[i],
+                    r => first[r as usize] + split.group[i],
                 })
                 .collect();
-            let (lane_raw, _) = components(&key, nx, ny);
-            let count = lane_raw
-                .iter()
-                .filter(|&&r| r != NONE)
-                .max()
-                .map_or(0, |&m| m as usize + 1);
-            let mut of = vec![NONE; count];
-            for i in 0..n {
-                if lane_raw[i] != NONE {
-                    of[lane_raw[i] as usize] = raw[i];
-                }
-            }
+            let (lane_raw, lane_keys) = components(&key, nx, ny);
+            slab_part_of_raw = Some(lane_keys.iter().map(|&k| part_of[k as usize]).collect());
             raw = lane_raw;
-            slab_part_of_raw = Some(of);
+            raw_keys = lane_keys;
         }
     }
-    let raw_count = raw
-        .iter()
-        .filter(|&&r| r != NONE)
-        .max()
-        .map_or(0, |&m| m + 1) as usize;
+    let raw_count = raw_keys.len();
     let mut sizes = vec![0u32; raw_count];
     for &r in &raw {
         if r != NONE {
@@ -497,6 +490,8 @@ pub fn cut(
 struct LaneSplit {
     /// Per cell, its lane in its slab part.
     group: Vec<u32>,
+    /// Per slab part, its lanes (1 if it is not cut).
+    lanes: Vec<u32>,
     /// Skyroads with a slab of more than one lane.
     laned_skyroads: usize,
     /// The most lanes of one slab.
@@ -507,17 +502,13 @@ struct LaneSplit {
 fn split_lanes(
     sky: &FloorSkyroads,
     part: &[u32],
+    parts: usize,
     dist: &[u32],
     psi: &[f64],
     cell_m: f64,
     l: Lanes,
 ) -> LaneSplit {
     let n = part.len();
-    let parts = part
-        .iter()
-        .filter(|&&r| r != NONE)
-        .max()
-        .map_or(0, |&m| m as usize + 1);
     // The cells of each part, by counting sort.
     let mut start = vec![0u32; parts + 1];
     for &r in part.iter().filter(|&&r| r != NONE) {
@@ -536,6 +527,7 @@ fn split_lanes(
         }
     }
     let mut group = vec![0u32; n];
+    let mut lanes = vec![1u32; parts];
     let mut laned = vec![false; sky.pieces.len()];
     let mut max_lanes = 1;
     for r in 0..parts {
@@ -555,6 +547,7 @@ fn split_lanes(
             continue;
         }
         let k = k as u32;
+        lanes[r] = k;
         laned[sky.piece[first as usize] as usize] = true;
         max_lanes = max_lanes.max(k);
         // k stream tubes of equal area: the cells in psi order, cut into k equal runs.
@@ -566,6 +559,7 @@ fn split_lanes(
     }
     LaneSplit {
         group,
+        lanes,
         laned_skyroads: laned.iter().filter(|&&x| x).count(),
         max_lanes,
     }
