@@ -4,8 +4,8 @@
 //! heuristic is consistent and the first time the goal is popped its cost is optimal.
 //!
 //! Working memory is [`SearchScratch`], fixed in advance by the const generic `N` (the most
-//! segments the graph may have, at most 65 535): 12 bytes per segment (f-score, parent, heap
-//! slot, heap position, search stamp). Nothing is allocated; a search never panics; the time
+//! segments the graph may have, at most 65 535): 11 bytes per segment (f-score, parent, heap
+//! slot, heap position, a one-byte search stamp). Nothing is allocated; a search never panics; the time
 //! is bounded by an expansion budget.
 
 use heapless::Vec;
@@ -109,8 +109,10 @@ pub struct SearchScratch<const N: usize> {
     /// Position of each node in `heap`, or [`CLOSED`].
     pos: [u16; N],
     /// Search in which the node was last touched; other values mean unvisited.
-    stamp: [u16; N],
-    generation: u16,
+    /// One byte (not two) so the supervisor's closure counts fit beside it in the same RAM:
+    /// the stamps are cleared once every 255 searches, a few thousand stores amortised.
+    stamp: [u8; N],
+    generation: u8,
     len: usize,
 }
 
@@ -295,7 +297,7 @@ impl<const N: usize> SearchScratch<N> {
         self.len = 0;
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
-            // Stamps wrapped: clear them once every 65 535 searches.
+            // Stamps wrapped: clear them once every 255 searches.
             self.stamp = [0; N];
             self.generation = 1;
         }
@@ -596,7 +598,7 @@ pub(crate) mod tests {
             })
         );
         // Stamps wrap without stale state.
-        for _ in 0..70_000u32 {
+        for _ in 0..600u32 {
             sc.search(&g, 0, 1, all, 100, &mut path).unwrap();
         }
         assert_eq!(
@@ -606,7 +608,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn scratch_is_twelve_bytes_per_segment() {
-        const { assert!(SearchScratch::<16_384>::BYTES <= 12 * 16_384 + 16) };
+    fn scratch_is_eleven_bytes_per_segment() {
+        const { assert!(SearchScratch::<16_384>::BYTES <= 11 * 16_384 + 16) };
     }
 }

@@ -12,7 +12,8 @@
 //! - **Idempotency.** The encoded replies to the last [`REPLY_CACHE`] request ids are kept. A
 //!   command with a remembered id (a retry after a lost reply) gets that reply again, byte
 //!   for byte after a fresh sequence number, and is not executed again; an older, forgotten
-//!   id gets [`LinkError::StaleRequest`].
+//!   id gets [`LinkError::StaleRequest`]; a remembered id with another command gets
+//!   [`LinkError::RequestIdReused`] (the cache keys on the id and a CRC of the command).
 //! - **Events** from the supervisor queue here (at most [`EVENT_QUEUE`]; beyond that they are
 //!   counted as lost in the status) and ride on the next replies, [`MAX_EVENTS`] per reply,
 //!   with the count still pending. Because replies are cached, a retried command hands back
@@ -23,9 +24,10 @@
 
 use heapless::{Deque, Vec};
 use skyroad_shared::frame::{
-    frame_parts, from_payload, request_id_of, to_payload, FrameReader, MAX_FRAME, MAX_PAYLOAD,
+    after_seq, frame_parts, from_payload, request_id_of, to_payload, FrameReader, MAX_FRAME,
+    MAX_PAYLOAD,
 };
-use skyroad_shared::graph::FORMAT_VERSION;
+use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
     LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_EVENTS, MAX_PATH,
@@ -35,7 +37,7 @@ use skyroad_shared::GraphView;
 
 use crate::astar::SearchError;
 use crate::supervisor::{
-    CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Supervisor,
+    CommandError, Event, Flight, NoPathPolicy, Outbox, Rejected, Request, RequestReply, Supervisor,
 };
 
 /// Replies remembered for retries.
@@ -66,6 +68,9 @@ impl<const N: usize> Tx for Vec<u8, N> {
 #[derive(Clone, Debug)]
 struct Cached {
     req_id: u32,
+    /// CRC-32 of the request id and the command as they arrived: a retransmission repeats
+    /// them byte for byte, another command under the same id does not.
+    cmd_crc: u32,
     msg: Vec<u8, MAX_PAYLOAD>,
 }
 
@@ -208,6 +213,7 @@ impl Session {
             Err(e) => return self.refuse(request_id_of(payload), e, tx),
         };
         let req_id = hf.req_id;
+        let cmd_crc = CRC32.checksum(after_seq(payload).unwrap_or(payload));
         if let Command::Hello = hf.cmd {
             // Always executed (it only opens a session), never answered from the cache: a
             // new host may reuse request ids of the previous one.
@@ -217,6 +223,9 @@ impl Session {
         } else if !self.open {
             return self.refuse(Some(req_id), LinkError::NoSession, tx);
         } else if let Some(c) = self.cache.iter().find(|c| c.req_id == req_id) {
+            if c.cmd_crc != cmd_crc {
+                return self.refuse(Some(req_id), LinkError::RequestIdReused, tx);
+            }
             let msg = c.msg.clone();
             self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
             self.stats.retries = self.stats.retries.wrapping_add(1);
@@ -257,6 +266,7 @@ impl Session {
         // Cannot fail: one slot was just made.
         let _ = self.cache.push_back(Cached {
             req_id,
+            cmd_crc,
             msg: cached,
         });
         self.last_req = Some(req_id);
@@ -311,6 +321,11 @@ impl Session {
                 city_hash: g.header().city_hash,
                 segments: g.segment_count(),
                 n_t: sup.config().n_t,
+                alpha: sup.config().alpha,
+                max_wait: match sup.config().no_path {
+                    NoPathPolicy::Wait { max_wait } => max_wait,
+                    NoPathPolicy::RejectNow => 0,
+                },
                 capacity: Capacity {
                     segments: S as u32,
                     flights: F as u16,
@@ -349,8 +364,8 @@ impl Session {
             Command::ProgressAt { uas, segment } => ack(sup.progress_at(uas, segment)),
             Command::Arrived { uas } => ack(sup.arrived(uas)),
             Command::Cancel { uas } => ack(sup.cancel(uas)),
-            Command::Close(Area::Segments(ids)) => area(sup.close(ids.iter().copied(), out)),
-            Command::Reopen(Area::Segments(ids)) => area(sup.reopen(ids.iter().copied(), out)),
+            Command::Close(Area::Segments(ids)) => area(sup.close(&ids, out)),
+            Command::Reopen(Area::Segments(ids)) => area(sup.reopen(&ids, out)),
             Command::Close(Area::Box { min, max }) => area(sup.close_box(g, min, max, out)),
             Command::Reopen(Area::Box { min, max }) => area(sup.reopen_box(g, min, max, out)),
             Command::Tick { k } => match sup.step(g, k, out) {
@@ -504,6 +519,9 @@ fn refusal(e: CommandError) -> Refusal {
         CommandError::NotASegment(s) => Refusal::NotASegment(s),
         CommandError::NotOnPath(s) => Refusal::NotOnPath(s),
         CommandError::TimeWentBackwards { now } => Refusal::TimeWentBackwards { now },
+        CommandError::BadBox => Refusal::BadBox,
+        CommandError::ClosureLimit(s) => Refusal::ClosureLimit(s),
+        CommandError::SkipsReleaseStep { next } => Refusal::SkipsReleaseStep { next },
         _ => Refusal::Internal,
     }
 }

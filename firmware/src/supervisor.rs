@@ -21,10 +21,15 @@
 //!   overdue: its remaining segments stay reserved and an overdue event goes out at that
 //!   release and every later one until it arrives or is cancelled.
 //! - **Anomalies** close segments (ids or a 3D box); every flight whose remaining path crosses
-//!   one is told. Reopening returns them to V.
+//!   a newly closed one is told. Closures nest: each segment counts the closures covering it
+//!   (at most [`MAX_CLOSURES`]) and is open again only when the last of them is reopened, so
+//!   two overlapping anomalies never reopen each other's airspace.
+//! - **Time** only moves forward, one release step at a time: [`Supervisor::step`] to the
+//!   current step again does nothing, and a jump past a release step is refused with the step
+//!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
 //!
-//! Memory: see [`Supervisor::BYTES`]; it is `12 * SEGS` for the A* scratch, `SEGS` for the
-//! owner/closed byte per segment, and about `2 * PATH + 40` per flight.
+//! Memory: see [`Supervisor::BYTES`]; it is `11 * SEGS` for the A* scratch, `2 * SEGS` for the
+//! owner/closed byte and the closure count per segment, and about `2 * PATH + 40` per flight.
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -45,6 +50,9 @@ const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
 /// Most flights the owner byte can name.
 pub const MAX_FLIGHTS: usize = 127;
+/// Most closures that may cover one segment at once (a one-byte count); one more is refused
+/// with [`CommandError::ClosureLimit`].
+pub const MAX_CLOSURES: u8 = u8::MAX;
 
 /// What to do with a request that finds no path now.
 ///
@@ -169,6 +177,15 @@ pub enum CommandError {
     },
     /// The graph given is not the one attached.
     WrongGraph,
+    /// A box with a NaN bound, or a minimum above its maximum on some axis.
+    BadBox,
+    /// The segment is already under [`MAX_CLOSURES`] closures.
+    ClosureLimit(u32),
+    /// The step asked for lies past a release step that has not run yet: step to it first.
+    SkipsReleaseStep {
+        /// The release step that must run first.
+        next: Tick,
+    },
 }
 
 /// Capacity problems found when attaching a graph.
@@ -220,6 +237,13 @@ impl core::fmt::Display for CommandError {
             Self::NotOnPath(s) => write!(f, "segment {s} is not on the rest of the path"),
             Self::TimeWentBackwards { now } => write!(f, "time went backwards (now {now})"),
             Self::WrongGraph => write!(f, "not the graph the supervisor was attached to"),
+            Self::BadBox => write!(f, "box bounds must be numbers with min <= max"),
+            Self::ClosureLimit(s) => {
+                write!(f, "segment {s} is already under {MAX_CLOSURES} closures")
+            }
+            Self::SkipsReleaseStep { next } => {
+                write!(f, "step {next} is a release step and must run first")
+            }
         }
     }
 }
@@ -405,6 +429,8 @@ pub struct Supervisor<
     /// Segments of the attached graph (`<= SEGS`).
     segments: u32,
     owner: [u8; SEGS],
+    /// Closures covering each segment; `owner`'s closed bit is set exactly where this is > 0.
+    closures: [u8; SEGS],
     flights: [Option<Flight<PATH>>; FLIGHTS],
     queue: Vec<Waiting, QUEUE>,
     arrivals: u32,
@@ -428,6 +454,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             graph_crc: None,
             segments: 0,
             owner: [0; SEGS],
+            closures: [0; SEGS],
             flights: [Self::NO_FLIGHT; FLIGHTS],
             queue: Vec::new(),
             arrivals: 0,
@@ -463,6 +490,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
         self.k = 0;
         self.owner = [0; SEGS];
+        self.closures = [0; SEGS];
         self.flights = [Self::NO_FLIGHT; FLIGHTS];
         self.queue.clear();
         self.arrivals = 0;
@@ -523,6 +551,11 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             .is_some_and(|o| o & CLOSED_BIT != 0)
     }
 
+    /// How many closures cover a segment (0: open).
+    pub fn closures_of(&self, s: Seg) -> u8 {
+        self.closures.get(usize::from(s)).copied().unwrap_or(0)
+    }
+
     /// Whether a segment is accessible (in W): neither held nor closed.
     pub fn is_accessible(&self, s: Seg) -> bool {
         self.owner.get(usize::from(s)) == Some(&0)
@@ -531,6 +564,24 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
     pub fn is_release_step(&self, k: Tick) -> bool {
         k.checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
+    }
+
+    /// The first release step after the current one: the next multiple of N_T or the
+    /// nearest later T_check, whichever comes first (`None` past the end of time).
+    pub fn next_release_step(&self) -> Option<Tick> {
+        let n_t = self.cfg.n_t.max(1);
+        let periodic = (self.k / n_t)
+            .checked_add(1)
+            .and_then(|m| m.checked_mul(n_t));
+        let check = self
+            .flights()
+            .map(|f| f.t_check)
+            .filter(|&t| t > self.k)
+            .min();
+        match (periodic, check) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 
     fn slot_of(&self, uas: UasId) -> Option<usize> {
@@ -558,7 +609,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 t_check,
                 len,
             }),
-            Err(r @ (Rejected::NoPath | Rejected::FlightsFull)) => match self.cfg.no_path {
+            // A full flight table is refused at once (FlightsFull: retry later); only a
+            // request that lacks a path waits for one.
+            Err(r @ Rejected::NoPath) => match self.cfg.no_path {
                 NoPathPolicy::RejectNow => Ok(RequestReply::Rejected(r)),
                 NoPathPolicy::Wait { .. } => {
                     let w = Waiting {
@@ -677,6 +730,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if f.done() {
             return Err(CommandError::NotFlying);
         }
+        if segment >= self.segments {
+            return Err(CommandError::NotASegment(segment));
+        }
         let from = usize::from(f.completed);
         let ahead = f.path.get(from..).unwrap_or(&[]);
         let Some(i) = ahead.iter().position(|&s| u32::from(s) == segment) else {
@@ -729,55 +785,74 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
     }
 
-    /// Closes segments (an anomaly): they leave V until reopened. Every flight whose remaining
-    /// path crosses one gets a [`Event::PathBlocked`].
+    /// Closes segments (an anomaly): they leave V until reopened as often as they were
+    /// closed. An id listed twice counts once. Every flight whose remaining path crosses a
+    /// newly closed segment gets a [`Event::PathBlocked`] naming the first closed segment
+    /// ahead. On any error (an id outside the graph, [`MAX_CLOSURES`]) nothing changed.
     pub fn close(
         &mut self,
-        segments: impl IntoIterator<Item = u32> + Clone,
+        segments: &[u32],
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
-        self.set_closed(segments, true, out)
+        self.set_closed(unique(segments), |s| segments.contains(&s), true, out)
     }
 
-    /// Reopens segments.
+    /// Ends one closure of each segment (an id listed twice counts once); a segment is open
+    /// again when no closure covers it. Reopening an open segment does nothing.
     pub fn reopen(
         &mut self,
-        segments: impl IntoIterator<Item = u32> + Clone,
+        segments: &[u32],
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
-        self.set_closed(segments, false, out)
+        self.set_closed(unique(segments), |s| segments.contains(&s), false, out)
     }
 
+    /// `ids` without repeats; `member` tells whether an id is among them.
     fn set_closed(
         &mut self,
-        segments: impl IntoIterator<Item = u32> + Clone,
+        ids: impl Iterator<Item = u32> + Clone,
+        member: impl Fn(u32) -> bool,
         close: bool,
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
-        // Validate every id first so a bad one changes nothing.
-        for s in segments.clone() {
-            if s >= self.segments {
+        // Check every id first so a bad one changes nothing.
+        for s in ids.clone() {
+            let count = self.closures.get(s as usize).copied();
+            if s >= self.segments || count.is_none() {
                 return Err(CommandError::NotASegment(s));
+            }
+            if close && count == Some(MAX_CLOSURES) {
+                return Err(CommandError::ClosureLimit(s));
             }
         }
         let mut changed = 0;
-        for s in segments {
-            if let Some(o) = self.owner.get_mut(s as usize) {
-                let was = *o & CLOSED_BIT != 0;
-                if was != close {
-                    changed += 1;
-                }
-                if close {
-                    *o |= CLOSED_BIT;
-                } else {
-                    *o &= OWNER_MASK;
-                }
+        for s in ids {
+            let i = s as usize;
+            let (Some(c), Some(o)) = (self.closures.get_mut(i), self.owner.get_mut(i)) else {
+                continue;
+            };
+            let was = *c > 0;
+            *c = if close {
+                c.saturating_add(1)
+            } else {
+                c.saturating_sub(1)
+            };
+            if *c > 0 {
+                *o |= CLOSED_BIT;
+            } else {
+                *o &= OWNER_MASK;
             }
+            changed += u32::from(was != (*c > 0));
         }
         let mut lost_events = 0;
-        if close {
+        if close && changed > 0 {
+            // Newly closed: in this closure and covered by nothing else.
+            let newly = |s: Seg| member(u32::from(s)) && self.closures_of(s) == 1;
             for f in self.flights.iter().flatten().filter(|f| !f.done()) {
                 let ahead = f.path.get(usize::from(f.completed)..).unwrap_or(&[]);
+                if !ahead.iter().any(|&s| newly(s)) {
+                    continue;
+                }
                 if let Some(&segment) = ahead.iter().find(|&&s| self.is_closed(s)) {
                     let e = Event::PathBlocked {
                         uas: f.request.uas,
@@ -793,7 +868,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         })
     }
 
-    /// Closes every segment whose centre lies in the box `[min, max]` (metres).
+    /// Closes every segment whose centre lies in the box `[min, max]` (metres, bounds
+    /// inclusive), as [`Supervisor::close`] does. A NaN bound or a minimum above its maximum
+    /// is refused ([`CommandError::BadBox`]).
     pub fn close_box(
         &mut self,
         g: &GraphView<'_>,
@@ -801,11 +878,11 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         max: [f32; 3],
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
-        self.check_graph(g)?;
-        self.close((0..g.segment_count()).filter(in_box(g, min, max)), out)
+        self.box_closure(g, min, max, true, out)
     }
 
-    /// Reopens every segment whose centre lies in the box `[min, max]` (metres).
+    /// Ends one closure of every segment whose centre lies in the box `[min, max]`, as
+    /// [`Supervisor::reopen`] does.
     pub fn reopen_box(
         &mut self,
         g: &GraphView<'_>,
@@ -813,8 +890,31 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         max: [f32; 3],
         out: &mut impl Outbox,
     ) -> Result<AreaReport, CommandError> {
+        self.box_closure(g, min, max, false, out)
+    }
+
+    fn box_closure(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        close: bool,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
         self.check_graph(g)?;
-        self.reopen((0..g.segment_count()).filter(in_box(g, min, max)), out)
+        // A NaN bound compares as neither less nor equal.
+        let ordered = |(lo, hi): (&f32, &f32)| {
+            matches!(
+                lo.partial_cmp(hi),
+                Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+            )
+        };
+        if !min.iter().zip(&max).all(ordered) {
+            return Err(CommandError::BadBox);
+        }
+        let inside = in_box(g, min, max);
+        let ids = (0..self.segments).filter(inside.clone());
+        self.set_closed(ids, |s| inside(&s), close, out)
     }
 
     /// Segments reserved (W-bar) and closed, over the attached graph.
@@ -834,6 +934,11 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
 
     /// Advances to step `k` and runs Algorithm 1 for it: release (Rule 2) if `k` is a release
     /// step, overdue alerts, then the waiting requests in order.
+    ///
+    /// The current step has already run (step 0 at [`Supervisor::attach`], which has nothing
+    /// to do then): stepping to it again does nothing. A `k` beyond the next release step is
+    /// refused with that step ([`CommandError::SkipsReleaseStep`]): releases, overdue alerts
+    /// and retries happen at their steps or not at all, never skipped by a jump.
     pub fn step(
         &mut self,
         g: &GraphView<'_>,
@@ -843,6 +948,12 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         self.check_graph(g)?;
         if k < self.k {
             return Err(CommandError::TimeWentBackwards { now: self.k });
+        }
+        if k == self.k {
+            return Ok(StepReport::default());
+        }
+        if let Some(next) = self.next_release_step().filter(|&next| next < k) {
+            return Err(CommandError::SkipsReleaseStep { next });
         }
         self.k = k;
         let mut report = StepReport::default();
@@ -940,6 +1051,14 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         report.lost_events = lost;
         Ok(report)
     }
+}
+
+/// The ids of a list without repeats, in order (quadratic: lists are short, 64 on the wire).
+fn unique(ids: &[u32]) -> impl Iterator<Item = u32> + Clone + '_ {
+    ids.iter()
+        .enumerate()
+        .filter(|&(i, s)| !ids.get(..i).unwrap_or(&[]).contains(s))
+        .map(|(_, &s)| s)
 }
 
 /// Whether a segment's centre lies in the box `[min, max]`.
@@ -1076,12 +1195,12 @@ mod tests {
         s.attach(&g).unwrap();
         let mut ev = Events::new();
         s.submit(&g, req(1, 0, 3, 0)).unwrap();
-        let r = s.close([2u32, 6], &mut ev).unwrap();
+        let r = s.close(&[2u32, 6], &mut ev).unwrap();
         assert_eq!(r.changed, 2);
         assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 1, segment: 2 }]);
         assert!(s.is_closed(2) && s.owner_of(2) == Some(1));
         assert_eq!(
-            s.close([99u32], &mut ev),
+            s.close(&[99u32], &mut ev),
             Err(CommandError::NotASegment(99))
         );
         assert!(!s.is_closed(99 % 8), "a bad id changes nothing");
@@ -1091,7 +1210,7 @@ mod tests {
             RequestReply::Rejected(Rejected::Search(SearchError::Inaccessible(End::Start)))
         );
         assert_eq!(s.submit(&g, req(3, 4, 7, 0)).unwrap(), RequestReply::Queued);
-        s.reopen([6u32], &mut ev).unwrap();
+        s.reopen(&[6u32], &mut ev).unwrap();
         // Progress by position: in segment 2 means 0 and 1 are done.
         s.progress_at(1, 2).unwrap();
         assert_eq!(s.flight(1).unwrap().completed, 2);
@@ -1106,7 +1225,7 @@ mod tests {
             .unwrap();
         assert_eq!(r.changed, 2);
         assert!(s.is_closed(5) && s.is_closed(6) && !s.is_closed(4));
-        s.reopen([5u32, 6], &mut ev).unwrap();
+        s.reopen(&[5u32, 6], &mut ev).unwrap();
         s.cancel(1).unwrap();
         assert_eq!(s.owner_of(0), None);
         let r = s.step(&g, 50, &mut ev).unwrap();
@@ -1115,19 +1234,147 @@ mod tests {
     }
 
     #[test]
+    fn closures_nest_and_only_new_ones_block_paths() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            no_path: NoPathPolicy::RejectNow,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = Events::new();
+        // Two overlapping closures of the box around segments 5 and 6.
+        let (lo, hi) = ([5.0, 5.0, 0.0], [25.0, 15.0, 20.0]);
+        assert_eq!(s.close_box(&g, lo, hi, &mut ev).unwrap().changed, 2);
+        assert_eq!(s.close_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert_eq!(s.closures_of(5), 2);
+        // The first reopening ends one closure: still closed, no path through it.
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert!(s.is_closed(5) && s.is_closed(6));
+        assert_eq!(
+            s.submit(&g, req(1, 4, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::NoPath)
+        );
+        // The last one reopens; a third reopening changes nothing.
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 2);
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert!(!s.is_closed(5) && s.closures_of(5) == 0);
+        // An id listed twice is one closure; ids and boxes count together.
+        assert_eq!(s.close(&[6, 6], &mut ev).unwrap().changed, 1);
+        assert_eq!(s.closures_of(6), 1);
+        s.close_box(&g, lo, hi, &mut ev).unwrap();
+        assert_eq!(s.reopen(&[6, 6], &mut ev).unwrap().changed, 0);
+        assert!(s.is_closed(6));
+        s.reopen_box(&g, lo, hi, &mut ev).unwrap();
+        assert!(!s.is_closed(6));
+        // A flight is told once, when airspace ahead of it is newly closed.
+        assert!(matches!(
+            s.submit(&g, req(2, 4, 7, 0)).unwrap(),
+            RequestReply::Allocated { .. }
+        ));
+        ev.clear();
+        s.close(&[6], &mut ev).unwrap();
+        assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 2, segment: 6 }]);
+        ev.clear();
+        s.close(&[6], &mut ev).unwrap();
+        assert!(ev.is_empty(), "already closed: no news");
+        s.close(&[1], &mut ev).unwrap();
+        assert!(ev.is_empty(), "not on the path");
+        s.close(&[5, 1], &mut ev).unwrap();
+        assert_eq!(
+            ev.as_slice(),
+            &[Event::PathBlocked { uas: 2, segment: 5 }],
+            "names the first closed segment ahead"
+        );
+        // Inverted and NaN boxes are refused.
+        for (lo, hi) in [
+            ([30.0, 0.0, 0.0], [0.0, 20.0, 20.0]),
+            ([f32::NAN, 0.0, 0.0], [30.0, 20.0, 20.0]),
+            ([0.0, 0.0, 0.0], [30.0, f32::NAN, 20.0]),
+        ] {
+            assert_eq!(s.close_box(&g, lo, hi, &mut ev), Err(CommandError::BadBox));
+            assert_eq!(s.reopen_box(&g, lo, hi, &mut ev), Err(CommandError::BadBox));
+        }
+        // At MAX_CLOSURES a further closure is refused and changes nothing.
+        for _ in 0..MAX_CLOSURES {
+            s.close(&[3], &mut ev).unwrap();
+        }
+        assert_eq!(s.closures_of(3), MAX_CLOSURES);
+        let before = s.closures;
+        assert_eq!(
+            s.close(&[0, 3], &mut ev),
+            Err(CommandError::ClosureLimit(3))
+        );
+        assert_eq!(s.closures, before);
+    }
+
+    #[test]
+    fn time_runs_each_release_step_once_and_never_skips_one() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 10,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = Events::new();
+        // Step 0 ran at attach: again is nothing.
+        assert_eq!(s.step(&g, 0, &mut ev).unwrap(), StepReport::default());
+        assert_eq!(s.next_release_step(), Some(10));
+        // T_check 4.
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        assert_eq!(s.next_release_step(), Some(4));
+        assert_eq!(
+            s.step(&g, 5, &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: 4 })
+        );
+        assert_eq!(s.now(), 0, "a refused jump changes nothing");
+        s.step(&g, 2, &mut ev).unwrap();
+        let r = s.step(&g, 4, &mut ev).unwrap();
+        assert!(r.released);
+        assert_eq!(ev.as_slice(), &[Event::Overdue { uas: 1, t_check: 4 }]);
+        // The same step again: no second release, no repeated alert.
+        ev.clear();
+        assert_eq!(s.step(&g, 4, &mut ev).unwrap(), StepReport::default());
+        assert!(ev.is_empty());
+        assert_eq!(
+            s.step(&g, 11, &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: 10 })
+        );
+        assert_eq!(s.step(&g, 10, &mut ev).map(|r| r.released), Ok(true));
+        assert_eq!(
+            s.step(&g, 9, &mut ev),
+            Err(CommandError::TimeWentBackwards { now: 10 })
+        );
+        // Up to the next release step in one jump is fine.
+        assert_eq!(s.step(&g, 20, &mut ev).map(|r| r.released), Ok(true));
+        // Progress to a segment outside the graph names it.
+        assert_eq!(s.progress_at(1, 99), Err(CommandError::NotASegment(99)));
+    }
+
+    #[test]
     fn capacity_errors_change_nothing() {
         let bytes = ring();
         let g = GraphView::from_bytes(&bytes).unwrap();
-        let mut s = Box::new(Supervisor::<64, 2, 32, 1>::new(Config::DEFAULT));
+        let mut s = Box::new(Supervisor::<64, 3, 32, 1>::new(Config::DEFAULT));
         s.attach(&g).unwrap();
         s.submit(&g, req(1, 0, 1, 0)).unwrap();
         s.submit(&g, req(2, 4, 5, 0)).unwrap();
-        // Flights full: queued (it may get a slot later); then the queue is full.
-        assert_eq!(s.submit(&g, req(3, 2, 3, 0)).unwrap(), RequestReply::Queued);
+        // No path (segment 1 is held): queued; then the queue is full.
+        assert_eq!(s.submit(&g, req(3, 1, 2, 0)).unwrap(), RequestReply::Queued);
+        assert_eq!(
+            s.submit(&g, req(4, 5, 6, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::QueueFull)
+        );
+        // The last flight slot, then a full flight table: refused at once, not queued.
+        assert!(matches!(
+            s.submit(&g, req(6, 2, 3, 0)).unwrap(),
+            RequestReply::Allocated { .. }
+        ));
         let before = s.clone();
         assert_eq!(
             s.submit(&g, req(4, 6, 7, 0)).unwrap(),
-            RequestReply::Rejected(Rejected::QueueFull)
+            RequestReply::Rejected(Rejected::FlightsFull)
         );
         assert_eq!(
             s.submit(&g, req(1, 6, 7, 0)).unwrap(),
@@ -1173,7 +1420,7 @@ mod tests {
         assert_eq!(s.step(&g, 1, &mut ev), Err(CommandError::WrongGraph));
         assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
         assert_eq!(s.attach(&g), Err(CapacityError::Config));
-        assert_eq!(s.close([1u32], &mut ev), Err(CommandError::NotASegment(1)));
+        assert_eq!(s.close(&[1u32], &mut ev), Err(CommandError::NotASegment(1)));
     }
 
     #[test]
@@ -1284,6 +1531,8 @@ mod tests {
             let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, ..Config::DEFAULT }));
             s.attach(&g).unwrap();
             let mut k = 0;
+            // Reference model of the closures: how many cover each segment.
+            let mut closures = [0u32; 40];
             for op in ops {
                 let mut ev = Vec::<Event, 64>::new();
                 let before = s.clone();
@@ -1312,8 +1561,16 @@ mod tests {
                     }
                     Op::Arrive { uas } => { let _ = s.arrived(u32::from(uas)); }
                     Op::Cancel { uas } => { let _ = s.cancel(u32::from(uas)); }
-                    Op::Close { seg } => { let _ = s.close([u32::from(seg) % n as u32], &mut ev); }
-                    Op::Reopen { seg } => { let _ = s.reopen([u32::from(seg) % n as u32], &mut ev); }
+                    Op::Close { seg } => {
+                        let seg = usize::from(seg) % n;
+                        s.close(&[seg as u32], &mut ev).unwrap();
+                        closures[seg] += 1;
+                    }
+                    Op::Reopen { seg } => {
+                        let seg = usize::from(seg) % n;
+                        s.reopen(&[seg as u32], &mut ev).unwrap();
+                        closures[seg] = closures[seg].saturating_sub(1);
+                    }
                     Op::Advance { steps } => {
                         for _ in 0..steps {
                             k += 1;
@@ -1337,6 +1594,9 @@ mod tests {
                     }
                 }
                 check(&s, &g)?;
+                for (seg, &c) in closures.iter().enumerate().take(n) {
+                    prop_assert_eq!(s.is_closed(seg as u16), c > 0, "segment {} closures {}", seg, c);
+                }
             }
         }
     }

@@ -65,6 +65,14 @@ pub struct Closure {
     pub max: [f32; 3],
 }
 
+impl Closure {
+    /// Whether a segment's centre lies in the box (bounds inclusive, as on the device).
+    pub fn contains(&self, g: &GraphView<'_>, s: u32) -> bool {
+        g.center(s)
+            .is_some_and(|p| (0..3).all(|i| self.min[i] <= p[i] && p[i] <= self.max[i]))
+    }
+}
+
 impl std::str::FromStr for Closure {
     type Err = String;
 
@@ -89,6 +97,14 @@ impl std::str::FromStr for Closure {
         }
         if until <= from {
             return Err(format!("{s:?}: UNTIL must come after FROM"));
+        }
+        for (axis, (lo, hi)) in ["x", "y", "z"].iter().zip(v.iter().zip(&v[3..])) {
+            if lo > hi {
+                return Err(format!(
+                    "{s:?}: the box is inverted: {axis}0 = {lo} is above {axis}1 = {hi} \
+                     (give the lower corner first)"
+                ));
+            }
         }
         Ok(Self {
             from,
@@ -420,6 +436,8 @@ pub fn run<T: Transport>(
     let mut events = Vec::new();
     let mut reserved_log = Vec::with_capacity(cfg.steps as usize);
     let mut reserved: u32 = 0;
+    // Closures covering each segment, as the device counts them.
+    let mut closures: BTreeMap<u16, u32> = BTreeMap::new();
     let mut next = 0usize;
     for k in 0..cfg.steps {
         // (1) Movement and progress.
@@ -517,7 +535,10 @@ pub fn run<T: Transport>(
         }
         // A flight leaves once arrived and fully released.
         flying.retain(|_, f| !(f.arrived && usize::from(f.released) == f.path.len()));
-        // Anomalies, after the clock: closed from `from`, reopened at `until`.
+        // Anomalies, after the clock: closed from `from`, reopened at `until`. Closures nest
+        // on the device (a segment opens when the last closure covering it ends); the log
+        // records the segments whose state changed, counted here the same way and checked
+        // against the device's own count.
         for c in &cfg.closures {
             let (cmd, kind) = if c.from == k {
                 (
@@ -538,22 +559,35 @@ pub fn run<T: Transport>(
             } else {
                 continue;
             };
-            match client.call(cmd)?.reply {
-                Reply::Area { .. } => {}
+            let changed = match client.call(cmd)?.reply {
+                Reply::Area { changed } => changed,
                 other => bail!("step {k}: closing airspace: {other:?}"),
-            }
-            let inside = |s: &u32| {
-                g.center(*s)
-                    .is_some_and(|p| (0..3).all(|i| c.min[i] <= p[i] && p[i] <= c.max[i]))
             };
+            let mut segments = Vec::new();
+            for s in (0..g.segment_count()).filter(|&s| c.contains(g, s)) {
+                let n = closures.entry(s as u16).or_insert(0u32);
+                let was = *n > 0;
+                *n = if kind == EventKind::Close {
+                    *n + 1
+                } else {
+                    n.saturating_sub(1)
+                };
+                if was != (*n > 0) {
+                    segments.push(s as u16);
+                }
+            }
+            if segments.len() != changed as usize {
+                bail!(
+                    "step {k}: the ground station changed {changed} segments, this host counts {}: \
+                     is it running another graph or an older firmware?",
+                    segments.len()
+                );
+            }
             events.push(EventLog {
                 k,
                 kind,
                 uas: None,
-                segments: (0..g.segment_count())
-                    .filter(inside)
-                    .map(|s| s as u16)
-                    .collect(),
+                segments,
             });
         }
         // (3) New requests.

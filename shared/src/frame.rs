@@ -103,8 +103,17 @@ pub fn request_id_of(payload: &[u8]) -> Option<u32> {
         .map(|((_, id), _)| id)
 }
 
+/// The bytes of a host payload after its sequence number (the request id and the command):
+/// what a retransmission repeats exactly. `None` if the sequence number is not a varint.
+pub fn after_seq(payload: &[u8]) -> Option<&[u8]> {
+    // A u32 varint is at most 5 bytes; its last byte has the high bit clear.
+    let end = payload.iter().take(5).position(|&b| b & 0x80 == 0)?;
+    payload.get(end + 1..)
+}
+
 /// Reassembles frames from a byte stream with a fixed buffer of `N` bytes (at least
-/// [`MAX_FRAME`] to receive every valid frame).
+/// [`MAX_FRAME`] to receive every valid frame: `N - 1` bytes and the delimiter; a longer run
+/// without a delimiter is [`LinkError::Oversized`]).
 #[derive(Clone, Debug, Default)]
 pub struct FrameReader<const N: usize = MAX_FRAME> {
     buf: Vec<u8, N>,
@@ -136,7 +145,8 @@ impl<const N: usize> FrameReader<N> {
     pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<&[u8], LinkError>)) {
         for &b in bytes {
             if b != 0 {
-                if !self.overflow && self.buf.push(b).is_err() {
+                // The delimiter counts towards the frame's length: at most N - 1 bytes before it.
+                if !self.overflow && (self.buf.len() + 1 >= N || self.buf.push(b).is_err()) {
                     self.overflow = true;
                 }
                 continue;
@@ -258,6 +268,19 @@ mod tests {
         );
         // Delimiters alone are no frames.
         assert!(frames(&[0, 0, 0]).is_empty());
+        // The longest run the wire may carry is MAX_FRAME - 1 bytes and its delimiter: one
+        // byte more is Oversized, not decoded (a frame of MAX_FRAME bytes with the delimiter).
+        for (run, want_oversized) in [(MAX_FRAME - 1, false), (MAX_FRAME, true)] {
+            let mut f = std::vec![1u8; run];
+            f.push(0);
+            let got = frames(&f);
+            assert_eq!(got.len(), 1);
+            assert_eq!(
+                got[0] == Err(LinkError::Oversized),
+                want_oversized,
+                "run {run}"
+            );
+        }
     }
 
     #[test]
@@ -280,5 +303,32 @@ mod tests {
             Err(LinkError::BadMessage)
         );
         assert_eq!(request_id_of(&[1, 2, 99]), Some(2));
+        assert_eq!(after_seq(&[0x81, 0x01, 2, 99]), Some(&[2u8, 99][..]));
+        assert_eq!(after_seq(&[0x81, 0x81, 0x81, 0x81, 0x81, 2]), None);
+    }
+
+    #[test]
+    fn a_full_cobs_block_at_the_end_is_not_followed_by_an_empty_one() {
+        // 254 non-zero bytes (version, payload, CRC) make one full block, code 0xff; the
+        // encoder does not add a trailing 0x01 block, and the decoder reads the frame either
+        // way (as the document says).
+        let mut body = std::vec![7u8; 250];
+        body.insert(0, PROTOCOL_VERSION);
+        let crc = CRC32.checksum(&body).to_le_bytes();
+        assert!(!crc.contains(&0), "pick a body whose CRC has no zero byte");
+        body.extend_from_slice(&crc);
+        assert_eq!(body.len(), 255);
+        // 255 bytes: a full block of 254, then a block of 1.
+        let mut out = [0u8; 300];
+        let n = cobs::encode(&body[..254], &mut out);
+        assert_eq!(&out[..2], &[0xff, PROTOCOL_VERSION]);
+        assert_eq!(n, 255, "no 0x01 block after a full one at the end");
+        let mut with_extra = out[..n].to_vec();
+        with_extra.push(0x01);
+        let mut a = out[..n].to_vec();
+        let da = cobs::decode_in_place(&mut a).unwrap();
+        let db = cobs::decode_in_place(&mut with_extra).unwrap();
+        assert_eq!(&a[..da], &body[..254]);
+        assert_eq!(&with_extra[..db], &body[..254]);
     }
 }

@@ -20,7 +20,7 @@ use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
 /// Protocol version, the first byte of every frame. Bumped on any change to the messages.
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Most segments in a path carried by a message (the firmware's path capacity may be lower).
 pub const MAX_PATH: usize = 256;
 /// Most segment ids in one close or reopen command.
@@ -211,7 +211,7 @@ pub enum Reply {
 }
 
 /// The device's identity and capacities.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HelloInfo {
     /// [`PROTOCOL_VERSION`] of the device.
     pub protocol: u8,
@@ -227,6 +227,11 @@ pub struct HelloInfo {
     pub segments: u32,
     /// N_T, the supervisor's release period.
     pub n_t: u32,
+    /// alpha of Rule 1: `T_max = ceil(alpha * path segments)`.
+    pub alpha: f32,
+    /// Longest wait of a request without a path, steps after its submission (0: refused at
+    /// once).
+    pub max_wait: u32,
     /// Capacities: segments, flights, path length, waiting requests, queued events.
     pub capacity: Capacity,
 }
@@ -408,6 +413,15 @@ pub enum Refusal {
     },
     /// The device's own state was inconsistent (a firmware bug; please report it).
     Internal,
+    /// A box with a NaN bound or a minimum above its maximum.
+    BadBox,
+    /// The segment is already under as many closures as the device counts (255).
+    ClosureLimit(u32),
+    /// The tick jumps over a release step that has not run: tick `next` first.
+    SkipsReleaseStep {
+        /// The release step that must come first.
+        next: u32,
+    },
 }
 
 /// A frame the device could not act on. Nothing changed on the device.
@@ -435,6 +449,9 @@ pub enum LinkError {
     StaleRequest,
     /// The reply would not fit in a frame.
     Capacity,
+    /// The request id of a remembered command, with another command: a request id names
+    /// one command only.
+    RequestIdReused,
 }
 
 impl core::fmt::Display for LinkError {
@@ -452,6 +469,9 @@ impl core::fmt::Display for LinkError {
             Self::NoSession => write!(f, "no session: send hello first"),
             Self::StaleRequest => write!(f, "request id older than the last one"),
             Self::Capacity => write!(f, "reply does not fit in a frame"),
+            Self::RequestIdReused => {
+                write!(f, "request id already used by another command")
+            }
         }
     }
 }
@@ -489,6 +509,11 @@ impl core::fmt::Display for Refusal {
             Self::NotOnPath(s) => write!(f, "segment {s} is not on the rest of the path"),
             Self::TimeWentBackwards { now } => write!(f, "time went backwards (now {now})"),
             Self::Internal => write!(f, "internal error on the device"),
+            Self::BadBox => write!(f, "box bounds must be numbers with min <= max"),
+            Self::ClosureLimit(s) => write!(f, "segment {s} is under too many closures"),
+            Self::SkipsReleaseStep { next } => {
+                write!(f, "step {next} is a release step: tick it first")
+            }
         }
     }
 }

@@ -45,20 +45,33 @@ fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
     (log, client.stats().retransmissions)
 }
 
-/// Replays the log's events: no segment is ever held by two flights, every served flight is
-/// allocated exactly once, and releases only free what the flight holds.
+/// Replays the log's events: no segment is ever held by two flights, no flight is given a
+/// closed segment, every served flight is allocated exactly once, and releases only free what
+/// the flight holds.
 fn check_exclusive(log: &SimLog) {
     let mut owner: BTreeMap<u16, u32> = BTreeMap::new();
     let mut allocations: BTreeMap<u32, usize> = BTreeMap::new();
+    let mut closed = std::collections::BTreeSet::new();
     for e in &log.events {
         let Some(uas) = e.uas else {
-            assert!(matches!(e.kind, EventKind::Close | EventKind::Reopen));
+            for s in &e.segments {
+                match e.kind {
+                    EventKind::Close => assert!(closed.insert(*s), "{s} closed twice"),
+                    EventKind::Reopen => assert!(closed.remove(s), "{s} reopened while open"),
+                    other => panic!("{other:?} without a UAS"),
+                }
+            }
             continue;
         };
         match e.kind {
             EventKind::Allocate => {
                 *allocations.entry(uas).or_default() += 1;
                 for s in &e.segments {
+                    assert!(
+                        !closed.contains(s),
+                        "step {}: UAS {uas} given closed segment {s}",
+                        e.k
+                    );
                     if let Some(o) = owner.insert(*s, uas) {
                         panic!("step {}: segment {s} allocated to {uas}, held by {o}", e.k);
                     }
@@ -340,7 +353,7 @@ fn every_malformed_frame_kind_gets_its_error_and_changes_nothing() {
     let (a, b) = pair(&s);
     reply(s.call(2, submit(5, a, b)));
     let before = s.state();
-    let good = s.frame(3, Command::Tick { k: 60 });
+    let good = s.frame(3, Command::Tick { k: 1 });
 
     // Bad CRC: one flipped payload bit, in a frame that is valid COBS.
     let mut p = [0u8; 32];
@@ -348,7 +361,7 @@ fn every_malformed_frame_kind_gets_its_error_and_changes_nothing() {
         &HostFrame {
             seq: 5,
             req_id: 3,
-            cmd: Command::Tick { k: 60 },
+            cmd: Command::Tick { k: 1 },
         },
         &mut p,
     )
@@ -424,7 +437,7 @@ fn every_malformed_frame_kind_gets_its_error_and_changes_nothing() {
     let got = s.raw(&junk);
     assert_eq!(got.len(), 2);
     assert!(matches!(got[0].msg, DeviceMsg::Error { req_id: None, .. }));
-    assert_eq!(s.sup.now(), 60, "the good frame after garbage is served");
+    assert_eq!(s.sup.now(), 1, "the good frame after garbage is served");
     // Apart from the tick, nothing changed.
     assert_eq!(s.state().1, before.1);
     match reply(s.call(46, Command::Status)) {
@@ -548,6 +561,8 @@ fn every_reply() -> Vec<Reply> {
             city_hash: [0xff; 32],
             segments: u32::MAX,
             n_t: 50,
+            alpha: f32::MAX,
+            max_wait: u32::MAX,
             capacity: Capacity {
                 segments: u32::MAX,
                 flights: u16::MAX,
@@ -857,6 +872,197 @@ fn simulate_reads_requests_and_refuses_bad_ones() {
 }
 
 #[test]
+fn overlapping_closures_keep_the_airspace_closed_until_the_last_ends() {
+    // The same box closed over 100..200 and over 150..300: the reopening at 200 ends one
+    // closure only, and the box stays closed until 300.
+    let a: host_tools::simulate::Closure = "100:200:0,0,0,200,455,40".parse().unwrap();
+    let b: host_tools::simulate::Closure = "150:300:0,0,0,200,455,40".parse().unwrap();
+    let cfg = ScenarioConfig {
+        uas: 300,
+        steps: 500,
+        seed: 5,
+        closures: vec![a, b],
+        ..ScenarioConfig::default()
+    };
+    let (log, _) = simulate(&cfg);
+    check_exclusive(&log);
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let boxed: Vec<u16> = (0..g.segment_count())
+        .filter(|&s| a.contains(&g, s))
+        .map(|s| s as u16)
+        .collect();
+    let at = |kind: EventKind, k: u32| {
+        log.events
+            .iter()
+            .filter(|e| e.kind == kind && e.k == k)
+            .map(|e| e.segments.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(at(EventKind::Close, 100), vec![boxed.clone()]);
+    assert_eq!(
+        at(EventKind::Close, 150),
+        vec![Vec::<u16>::new()],
+        "already closed"
+    );
+    assert_eq!(
+        at(EventKind::Reopen, 200),
+        vec![Vec::<u16>::new()],
+        "one closure is left"
+    );
+    assert_eq!(at(EventKind::Reopen, 300), vec![boxed.clone()]);
+    let mut during = 0;
+    for e in log.events.iter().filter(|e| e.kind == EventKind::Allocate) {
+        if (100..300).contains(&e.k) {
+            during += 1;
+            assert!(
+                !e.segments.iter().any(|s| boxed.contains(s)),
+                "step {}: UAS {:?} routed through airspace closed until 300",
+                e.k,
+                e.uas
+            );
+        }
+    }
+    assert!(during > 50, "{during} allocations while closed");
+}
+
+#[test]
+fn the_wire_rules_of_the_protocol_document_hold() {
+    let mut s = Station::new();
+    let h = match reply(s.call(1, Command::Hello)) {
+        Reply::Hello(h) => h,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!((h.alpha, h.max_wait), (1.0, 50));
+    let (a, b) = pair(&s);
+    // A remembered id with another command is refused, not answered with the other reply.
+    let allocated = reply(s.call(2, submit(9, a, b)));
+    assert!(matches!(allocated, Reply::Allocated { .. }));
+    let before = s.state();
+    assert_eq!(
+        error(s.call(2, Command::Status)),
+        (Some(2), LinkError::RequestIdReused)
+    );
+    assert_eq!(
+        error(s.call(2, submit(10, a, b))),
+        (Some(2), LinkError::RequestIdReused)
+    );
+    assert_eq!(s.state(), before);
+    // An unused id below the newest is stale.
+    reply(s.call(10, Command::Status));
+    assert_eq!(
+        error(s.call(5, Command::Status)),
+        (Some(5), LinkError::StaleRequest)
+    );
+    // Tick to the current step: nothing runs again; past a release step: refused.
+    let t_check = s.sup.flight(9).unwrap().t_check;
+    assert_eq!(
+        reply(s.call(11, Command::Tick { k: 0 })),
+        Reply::Stepped {
+            released: false,
+            segments_released: 0,
+            served: 0
+        }
+    );
+    assert_eq!(
+        reply(s.call(12, Command::Tick { k: t_check + 1 })),
+        Reply::Refused(Refusal::SkipsReleaseStep {
+            next: t_check.min(50)
+        })
+    );
+    assert_eq!(s.sup.now(), 0);
+    // Boxes: inverted and NaN refused; inclusive bounds; nested closures.
+    for (min, max) in [
+        ([10.0, 0.0, 0.0], [0.0, 10.0, 10.0]),
+        ([0.0, f32::NAN, 0.0], [10.0, 10.0, 10.0]),
+    ] {
+        assert_eq!(
+            reply(s.call(
+                13 + u32::from(min[0] == 0.0),
+                Command::Close(Area::Box { min, max })
+            )),
+            Reply::Refused(Refusal::BadBox)
+        );
+    }
+    let c = s.g.center(a).unwrap();
+    let point = Area::Box { min: c, max: c };
+    let ids = |v: &[u32]| Area::Segments(heapless::Vec::from_slice(v).unwrap());
+    assert_eq!(
+        reply(s.call(20, Command::Close(point.clone()))),
+        Reply::Area { changed: 1 },
+        "a box whose bounds are a segment's centre holds that segment"
+    );
+    assert_eq!(
+        reply(s.call(21, Command::Close(ids(&[a, a])))),
+        Reply::Area { changed: 0 }
+    );
+    assert_eq!(
+        reply(s.call(22, Command::Reopen(point))),
+        Reply::Area { changed: 0 }
+    );
+    assert!(s.sup.is_closed(a as u16), "one closure still covers it");
+    assert_eq!(
+        reply(s.call(23, Command::Reopen(ids(&[a])))),
+        Reply::Area { changed: 1 }
+    );
+    // Progress at a segment outside the graph names it.
+    assert_eq!(
+        reply(s.call(
+            24,
+            Command::ProgressAt {
+                uas: 9,
+                segment: u32::MAX
+            }
+        )),
+        Reply::Refused(Refusal::NotASegment(u32::MAX))
+    );
+}
+
+#[test]
+fn a_full_flight_table_is_refused_at_once() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let mut sup = Box::new(skyroad_firmware::Supervisor::<16_384, 2, 256, 4>::new(
+        Config::DEFAULT,
+    ));
+    sup.attach(&g).unwrap();
+    let mut link = Box::new(Link::new());
+    let mut seq = 0;
+    let mut call = |req_id: u32, cmd: Command| {
+        let mut buf = [0u8; MAX_FRAME];
+        let n = encode(&HostFrame { seq, req_id, cmd }, &mut buf).unwrap();
+        seq += 1;
+        let mut out = heapless::Vec::<u8, 4096>::new();
+        link.receive(&mut sup, &g, &buf[..n], &mut out);
+        let mut got = None;
+        FrameReader::<MAX_FRAME>::new().feed(&out, |f| {
+            got = Some(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+        });
+        reply(got.unwrap())
+    };
+    call(1, Command::Hello);
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    // Two flights on disjoint short paths fill the table.
+    let mut id = 2;
+    let mut flying = 0;
+    for w in main.windows(2).step_by(50) {
+        if flying == 2 {
+            break;
+        }
+        id += 1;
+        if let Reply::Allocated { .. } = call(id, submit(100 + id, w[0], w[1])) {
+            flying += 1;
+        }
+    }
+    assert_eq!(flying, 2);
+    id += 1;
+    assert_eq!(
+        call(id, submit(1, main[3], main[main.len() - 3])),
+        Reply::Rejected(RejectReason::FlightsFull)
+    );
+}
+
+#[test]
 fn closed_airspace_is_avoided_until_reopened() {
     let closure: host_tools::simulate::Closure = "100:400:0,0,0,200,455,40".parse().unwrap();
     let cfg = ScenarioConfig {
@@ -903,4 +1109,59 @@ fn closed_airspace_is_avoided_until_reopened() {
         .flights
         .iter()
         .any(|f| f.status == Status::Rejected && (100..400).contains(&f.t_request)));
+}
+
+/// A peer that never answers but floods the line (a UART at the wrong baud rate).
+struct Flood {
+    pattern: fn(usize) -> u8,
+    at: usize,
+}
+
+impl host_tools::link::Transport for Flood {
+    fn send(&mut self, _: &[u8]) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn recv(&mut self, buf: &mut [u8], _: std::time::Duration) -> std::io::Result<usize> {
+        for b in buf.iter_mut().take(64) {
+            *b = (self.pattern)(self.at);
+            self.at += 1;
+        }
+        Ok(buf.len().min(64))
+    }
+}
+
+#[test]
+fn the_client_gives_up_at_its_deadline_while_the_peer_floods() {
+    type Pattern = fn(usize) -> u8;
+    let patterns: [(&str, Pattern); 3] = [
+        ("zeros", |_| 0),
+        ("random bytes", |i| {
+            (i.wrapping_mul(2_654_435_761) >> 13) as u8
+        }),
+        ("no delimiter", |i| 1 + (i % 255) as u8),
+    ];
+    for (name, pattern) in patterns {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut c = Client::new(Flood { pattern, at: 0 });
+            c.timeout = std::time::Duration::from_millis(30);
+            c.max_attempts = 3;
+            let t0 = std::time::Instant::now();
+            let r = c.call(Command::Status);
+            let _ = tx.send((r.map(|_| ()).map_err(|e| e.to_string()), t0.elapsed()));
+        });
+        let (r, took) = rx
+            .recv_timeout(std::time::Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("{name}: the client still waits after 30 s"));
+        let e = r.expect_err(name);
+        assert!(e.contains("no reply after 3 attempts"), "{name}: {e}");
+        // 3 attempts of at most 30 ms: far below a second, however loaded the machine.
+        assert!(
+            took < std::time::Duration::from_secs(10),
+            "{name}: {took:?}"
+        );
+        if name != "zeros" {
+            assert!(e.contains("bytes arrived but held no reply"), "{name}: {e}");
+        }
+    }
 }

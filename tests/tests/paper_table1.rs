@@ -51,7 +51,9 @@ fn table_1_request_times_on_the_example_city() {
                 sup.progress(uas, done).unwrap();
             }
         }
-        if k % 50 == 0 || sup.flights().any(|f| f.t_check == k) {
+        // Step 0 ran when the graph was attached (Algorithm 1's initial conditions, nothing
+        // to release); ticking it again does nothing.
+        if k > 0 && (k % 50 == 0 || sup.flights().any(|f| f.t_check == k)) {
             expected.insert(k);
         }
         let mut events = heapless::Vec::<Event, 64>::new();
@@ -107,7 +109,7 @@ fn table_1_request_times_on_the_example_city() {
     for &(_, _, _, t_check) in &served {
         assert!(release_steps.contains(&t_check));
     }
-    for m in (0..=600).step_by(50) {
+    for m in (50..=600).step_by(50) {
         assert!(release_steps.contains(&m));
     }
     assert_eq!(

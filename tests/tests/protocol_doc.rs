@@ -227,3 +227,59 @@ fn sizes_and_crc_are_as_documented() {
         0xCBF4_3926
     );
 }
+
+/// The refusals and link errors the doc lists, by index, as the encoder writes them: a new
+/// variant cannot be added without its line in the document.
+#[test]
+fn refusal_and_link_error_indices_match_the_doc() {
+    use skyroad_shared::protocol::Refusal;
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    fn index<T: serde::Serialize>(v: &T) -> u8 {
+        let mut p = [0u8; 16];
+        to_payload(v, &mut p).unwrap();
+        p[0]
+    }
+    fn name<T: core::fmt::Debug>(v: &T) -> String {
+        format!("{v:?}")
+            .split(|c: char| !c.is_alphanumeric())
+            .next()
+            .unwrap()
+            .to_string()
+    }
+    let refusals = [
+        Refusal::UnknownFlight,
+        Refusal::NotFlying,
+        Refusal::Backwards { completed: 0 },
+        Refusal::BeyondPath { len: 0 },
+        Refusal::NotASegment(0),
+        Refusal::NotOnPath(0),
+        Refusal::TimeWentBackwards { now: 0 },
+        Refusal::Internal,
+        Refusal::BadBox,
+        Refusal::ClosureLimit(0),
+        Refusal::SkipsReleaseStep { next: 0 },
+    ];
+    let errors = [
+        LinkError::BadCobs,
+        LinkError::BadCrc,
+        LinkError::Truncated,
+        LinkError::VersionMismatch { device: 0 },
+        LinkError::BadMessage,
+        LinkError::Oversized,
+        LinkError::NoSession,
+        LinkError::StaleRequest,
+        LinkError::Capacity,
+        LinkError::RequestIdReused,
+    ];
+    let mut entries: Vec<(u8, String)> = refusals.iter().map(|r| (index(r), name(r))).collect();
+    entries.extend(errors.iter().map(|e| (index(e), name(e))));
+    for (i, n) in entries {
+        let want = format!("{i} `{n}");
+        assert!(
+            doc.contains(&want),
+            "docs/protocol.md does not list `{want}`"
+        );
+    }
+}

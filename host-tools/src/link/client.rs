@@ -11,6 +11,9 @@ use skyroad_shared::protocol::{
 
 use super::Transport;
 
+/// After a damaged frame, how long the line must stay quiet before the retransmission.
+const GARBLED_WAIT: Duration = Duration::from_millis(20);
+
 /// A reply with the events that came with it (and with the polls it took to drain them).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Answer {
@@ -27,12 +30,16 @@ pub enum ClientError {
     #[error("link: {0}")]
     Io(#[from] io::Error),
     /// No reply after every attempt.
-    #[error("no reply after {attempts} attempts ({timeout:?} each)")]
+    #[error("no reply after {attempts} attempts in {waited:.1?} (at most {timeout:?} each){}", if *.received > 0 { format!("; {} bytes arrived but held no reply (wrong baud rate or not a ground station?)", .received) } else { String::new() })]
     Timeout {
         /// Attempts made.
         attempts: u32,
-        /// Wait per attempt.
+        /// Longest wait per attempt.
         timeout: Duration,
+        /// Time spent on the command.
+        waited: Duration,
+        /// Bytes that arrived meanwhile.
+        received: u64,
     },
     /// The device refused the frame for a reason a retry cannot fix.
     #[error("ground station: {0}")]
@@ -166,6 +173,8 @@ impl<T: Transport> Client<T> {
         self.next_req = self.next_req.wrapping_add(1);
         let mut frame = [0u8; MAX_FRAME + 1];
         let mut buf = [0u8; 4096];
+        let started = Instant::now();
+        let received_before = self.stats.bytes_received;
         for attempt in 0..self.max_attempts {
             let msg = HostFrame {
                 seq: self.seq,
@@ -185,17 +194,22 @@ impl<T: Transport> Client<T> {
             if attempt > 0 {
                 self.stats.retransmissions += 1;
             }
+            // The attempt ends at its deadline whatever arrives: a peer that floods the line
+            // (a UART at the wrong baud rate) must not keep the client waiting for ever.
             let deadline = Instant::now() + self.timeout;
-            let mut garbled = false;
+            let mut garbled_at: Option<Instant> = None;
             loop {
-                let wait = if garbled {
-                    Duration::from_millis(20)
-                } else {
-                    deadline.saturating_duration_since(Instant::now())
-                };
-                let got = self.t.recv(&mut buf, wait)?;
+                let now = Instant::now();
+                // After a damaged frame, retry as soon as the line is quiet for 20 ms.
+                let until = garbled_at.map_or(deadline, |t| (t + GARBLED_WAIT).min(deadline));
+                if now >= until {
+                    break;
+                }
+                let got = self
+                    .t
+                    .recv(&mut buf, until.saturating_duration_since(now))?;
                 if got == 0 {
-                    if self.t.synchronous() || garbled || Instant::now() >= deadline {
+                    if self.t.synchronous() || garbled_at.is_some() {
                         break;
                     }
                     continue;
@@ -221,7 +235,7 @@ impl<T: Transport> Client<T> {
                             req_id: id,
                             error: e,
                         } if id == Some(req_id) || id.is_none() => {
-                            error = Some(e);
+                            error = Some((e, id.is_some()));
                         }
                         // A late reply to an earlier command, or a duplicate.
                         _ => {}
@@ -233,15 +247,14 @@ impl<T: Transport> Client<T> {
                     return Ok(r);
                 }
                 match error {
-                    Some(
-                        e @ (LinkError::VersionMismatch { .. }
-                        | LinkError::NoSession
-                        | LinkError::StaleRequest
-                        | LinkError::Capacity),
-                    ) => return Err(ClientError::Device(e)),
+                    // An error naming our request id answers the frame as it was sent: the
+                    // same bytes would get it again (docs/protocol.md, "Errors").
+                    Some((e, true)) | Some((e @ LinkError::VersionMismatch { .. }, _)) => {
+                        return Err(ClientError::Device(e))
+                    }
                     // Our frame (or garbage before it) arrived damaged: retry soon.
-                    Some(_) => garbled = true,
-                    None if bad > 0 => garbled = true,
+                    Some(_) => garbled_at = Some(Instant::now()),
+                    None if bad > 0 && garbled_at.is_none() => garbled_at = Some(Instant::now()),
                     None => {}
                 }
             }
@@ -249,6 +262,8 @@ impl<T: Transport> Client<T> {
         Err(ClientError::Timeout {
             attempts: self.max_attempts,
             timeout: self.timeout,
+            waited: started.elapsed(),
+            received: self.stats.bytes_received - received_before,
         })
     }
 }
