@@ -12,6 +12,7 @@ pub mod import;
 pub mod keepout;
 pub mod laplace;
 pub mod link;
+pub mod output;
 pub mod render;
 pub mod segment_graph;
 pub mod segments;

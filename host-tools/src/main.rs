@@ -779,6 +779,10 @@ fn check_size(width: u32, height: u32) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     let started = std::time::Instant::now();
+    // Ctrl-C or SIGTERM during a write must not leave a half-written temporary file.
+    if let Err(e) = host_tools::output::install_signal_cleanup() {
+        eprintln!("warning: {e:#}");
+    }
     match run(Cli::parse(), started) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is::<StdoutClosed>() => ExitCode::SUCCESS,

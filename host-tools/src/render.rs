@@ -571,7 +571,19 @@ pub fn at_step(
     to_file(out, size, &AtStep(scene, flights_at(log, k), k))
 }
 
-/// One picture per step into `dir` (`step-00000.png`, ...), every `every` steps.
+/// Most pictures one `render --frames` writes.
+pub const MAX_FRAMES: u32 = 100_000;
+
+/// Whether a file name is one `frames` writes (`step-` digits `.png`).
+fn is_frame_name(name: &str) -> bool {
+    name.strip_prefix("step-")
+        .and_then(|r| r.strip_suffix(".png"))
+        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// One picture per step into `dir` (`step-00000.png`, ...), every `every` steps. Pictures of
+/// an earlier run in `dir` (the same names) are removed first, so the folder holds this
+/// run's only; other files are left alone.
 pub fn frames(
     scene: &Scene<'_>,
     log: &SimLog,
@@ -580,6 +592,13 @@ pub fn frames(
     size: Size,
 ) -> anyhow::Result<usize> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    for e in std::fs::read_dir(dir).with_context(|| format!("{}: cannot list", dir.display()))? {
+        let e = e.with_context(|| format!("{}: cannot list", dir.display()))?;
+        if e.file_name().to_str().is_some_and(is_frame_name) {
+            std::fs::remove_file(e.path())
+                .with_context(|| format!("{}: cannot remove", e.path().display()))?;
+        }
+    }
     let mut n = 0;
     let mut k = 0;
     while k < log.config.steps {

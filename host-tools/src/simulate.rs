@@ -115,6 +115,27 @@ impl std::str::FromStr for Closure {
     }
 }
 
+/// Most UAS in one scenario (`--uas`): their requests and flight log are held in memory.
+pub const MAX_UAS: u32 = 1_000_000;
+/// Most steps in one scenario (`--steps`): the log keeps a figure per step.
+pub const MAX_STEPS: u32 = 10_000_000;
+
+impl ScenarioConfig {
+    /// Checks the sizes a user can type before anything is allocated for them.
+    pub fn check(&self) -> anyhow::Result<()> {
+        if self.uas > MAX_UAS {
+            bail!("--uas: {} UAS, at most {MAX_UAS} in one scenario", self.uas);
+        }
+        if self.steps == 0 || self.steps > MAX_STEPS {
+            bail!("--steps: {} steps, expected 1..={MAX_STEPS}", self.steps);
+        }
+        if self.clear_every == 0 {
+            bail!("--clear-every must be at least 1");
+        }
+        Ok(())
+    }
+}
+
 impl Default for ScenarioConfig {
     fn default() -> Self {
         Self {
@@ -131,11 +152,22 @@ impl Default for ScenarioConfig {
 
 /// Random requests: start and goal drawn from the largest strongly connected component (so a
 /// path exists in the empty airspace), submission steps uniform over the first 90% of the run.
-pub fn random_requests(g: &GraphView<'_>, cfg: &ScenarioConfig) -> Vec<RequestSpec> {
+pub fn random_requests(
+    g: &GraphView<'_>,
+    cfg: &ScenarioConfig,
+) -> anyhow::Result<Vec<RequestSpec>> {
+    cfg.check()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let main: Vec<u32> = (0..g.segment_count())
         .filter(|&s| g.component(s) == Some(0))
         .collect();
+    if main.len() < 2 {
+        bail!(
+            "the graph's largest strongly connected component has {} segment(s) of {}: there is no start and goal to draw (build the graph of a city with room to fly)",
+            main.len(),
+            g.segment_count()
+        );
+    }
     let last = (u64::from(cfg.steps) * 9 / 10).max(1) as u32;
     let mut reqs: Vec<RequestSpec> = (0..cfg.uas)
         .map(|uas| {
@@ -153,7 +185,7 @@ pub fn random_requests(g: &GraphView<'_>, cfg: &ScenarioConfig) -> Vec<RequestSp
         })
         .collect();
     reqs.sort_by_key(|r| (r.t_request, r.uas));
-    reqs
+    Ok(reqs)
 }
 
 /// Reads requests from CSV: a header `uas,t_request,start,goal`, then one request per line.
@@ -293,6 +325,10 @@ pub struct EventLog {
 /// The whole run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimLog {
+    /// CRC of the graph the run used (its `graph.bin` header), so a log is never drawn or
+    /// replayed on another graph. Absent in logs written before it was recorded.
+    #[serde(default)]
+    pub graph_crc: Option<u32>,
     /// Settings.
     pub config: ScenarioConfig,
     /// Flights, by UAS.
@@ -394,6 +430,7 @@ pub fn run<T: Transport>(
     cfg: &ScenarioConfig,
     requests: &[RequestSpec],
 ) -> anyhow::Result<SimLog> {
+    cfg.check()?;
     let hello = client.hello().context("hello")?;
     if hello.graph_crc != g.header().crc || hello.city_hash != g.header().city_hash {
         bail!(
@@ -649,6 +686,7 @@ pub fn run<T: Transport>(
         }
     }
     Ok(SimLog {
+        graph_crc: Some(g.header().crc),
         config: cfg.clone(),
         flights: flights.into_values().collect(),
         events,

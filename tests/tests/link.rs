@@ -40,7 +40,7 @@ fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
     let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
     let link = SimLink::new(g, Config::DEFAULT, faults).unwrap();
     let mut client = Client::new(link);
-    let reqs = random_requests(&g, cfg);
+    let reqs = random_requests(&g, cfg).unwrap();
     let log = run(&mut client, &g, cfg, &reqs).unwrap();
     (log, client.stats().retransmissions)
 }
@@ -722,7 +722,7 @@ fn serve(mut sock: impl std::io::Read + std::io::Write) {
 fn over_a_socket_equals_sim(spec: &str, server: std::thread::JoinHandle<()>, cfg: &ScenarioConfig) {
     let g = GraphView::from_bytes(paper_graph()).unwrap();
     let mut client = Client::new(host_tools::link::open_device(spec).unwrap());
-    let reqs = random_requests(&g, cfg);
+    let reqs = random_requests(&g, cfg).unwrap();
     let log = run(&mut client, &g, cfg, &reqs).unwrap();
     drop(client);
     server.join().unwrap();

@@ -43,7 +43,7 @@ fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
         late_rate: 0.05,
         ..ScenarioConfig::default()
     };
-    let reqs = random_requests(&g, &cfg);
+    let reqs = random_requests(&g, &cfg).unwrap();
     let mut in_qemu = Client::new(start());
     let emulated = run(&mut in_qemu, &g, &cfg, &reqs).unwrap();
     let mut sim = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());

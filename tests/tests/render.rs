@@ -124,7 +124,7 @@ fn a_run_is_drawn_differently_at_different_steps() {
         seed: 4,
         ..ScenarioConfig::default()
     };
-    let reqs = random_requests(&g, &cfg);
+    let reqs = random_requests(&g, &cfg).unwrap();
     let mut c = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
     let log = run(&mut c, &g, &cfg, &reqs).unwrap();
     let log_path = dir.path().join("log.json");

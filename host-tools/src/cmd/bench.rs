@@ -244,7 +244,7 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
 
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
-    let (cfg, reqs) = scenario(&g, uas, steps, seed);
+    let (cfg, reqs) = scenario(&g, uas, steps, seed)?;
     let link = crate::link::SimLink::new(g, skyroad_firmware::Config::DEFAULT, None)?;
     let mut client = crate::link::Client::new(link);
     let t = Instant::now();
@@ -363,7 +363,7 @@ pub fn firmware(
 ) -> anyhow::Result<FirmwareBench> {
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
-    let (cfg, reqs) = scenario(&g, uas, steps, seed);
+    let (cfg, reqs) = scenario(&g, uas, steps, seed)?;
     let q = crate::link::Qemu::start(elf, true)?;
     let mut client = crate::link::Client::new(q);
     client.profile = true;
@@ -394,16 +394,16 @@ fn scenario(
     uas: u32,
     steps: u32,
     seed: u64,
-) -> (
+) -> anyhow::Result<(
     crate::simulate::ScenarioConfig,
     Vec<crate::simulate::RequestSpec>,
-) {
+)> {
     let cfg = crate::simulate::ScenarioConfig {
         uas,
         steps,
         seed,
         ..Default::default()
     };
-    let reqs = crate::simulate::random_requests(g, &cfg);
-    (cfg, reqs)
+    let reqs = crate::simulate::random_requests(g, &cfg)?;
+    Ok((cfg, reqs))
 }

@@ -63,6 +63,7 @@ pub struct Outcome {
 
 /// Runs the command.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
+    crate::output::refuse_same(&opts.out, &[("the city file", &opts.city)])?;
     let text = std::fs::read(&opts.city)
         .with_context(|| format!("{}: cannot read", opts.city.display()))?;
     let city = City::parse(&text, &opts.city.display().to_string())?;
@@ -126,9 +127,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         }
     }
     staged.push((super::staged(&opts.out, &bytes)?, opts.out.clone()));
-    for (tmp, path) in staged {
-        tmp.persist(&path)
-            .with_context(|| format!("{}: cannot rename into place", path.display()))?;
+    for (tmp, _) in staged {
+        tmp.commit()?;
     }
 
     let s = &built.summary;

@@ -56,7 +56,7 @@ pub fn run(
     bar.inc(1);
 
     bar.set_message("running the scenario");
-    let reqs = random_requests(&g, scenario);
+    let reqs = random_requests(&g, scenario)?;
     let link = SimLink::new(
         g,
         Config {
@@ -114,6 +114,19 @@ pub fn run(
             Some(k),
         ));
     }
+    // Pictures of an earlier demo in this folder at other moments would sit beside these
+    // and read as this run's: remove the ones this command names (`at-K-<moment>.png`).
+    let mut removed = 0;
+    for e in std::fs::read_dir(out).with_context(|| format!("{}: cannot list", out.display()))? {
+        let e = e.with_context(|| format!("{}: cannot list", out.display()))?;
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if is_moment_picture(name) && !pictures.iter().any(|(n, _, _)| n == name) {
+            std::fs::remove_file(e.path())
+                .with_context(|| format!("{}: cannot remove", e.path().display()))?;
+            removed += 1;
+        }
+    }
     let mut files = vec![graph_path.clone(), log_path.clone()];
     for (name, _, k) in &pictures {
         bar.set_message(format!("drawing {name}"));
@@ -168,5 +181,28 @@ pub fn run(
     for f in &files {
         let _ = writeln!(report, "wrote {}", f.display());
     }
+    if removed > 0 {
+        let _ = writeln!(
+            report,
+            "removed {removed} pictures of an earlier demo in {}",
+            out.display()
+        );
+    }
     Ok(Outcome { report, files })
+}
+
+/// Whether a file name is one of the demo's pictures of a moment: `at-<step>-<moment>.png`.
+fn is_moment_picture(name: &str) -> bool {
+    let Some(rest) = name
+        .strip_prefix("at-")
+        .and_then(|r| r.strip_suffix(".png"))
+    else {
+        return false;
+    };
+    let Some((k, moment)) = rest.split_once('-') else {
+        return false;
+    };
+    !k.is_empty()
+        && k.bytes().all(|b| b.is_ascii_digit())
+        && matches!(moment, "request" | "clear" | "check")
 }

@@ -105,6 +105,7 @@ pub fn export(g: &GraphView<'_>) -> Export {
 
 /// Runs the command.
 pub fn run(graph: &Path, out: &Path) -> anyhow::Result<()> {
+    crate::output::refuse_same(out, &[("the graph file", graph)])?;
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
     let text = serde_json::to_vec(&export(&g))?;

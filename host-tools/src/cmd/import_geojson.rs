@@ -12,6 +12,9 @@ pub fn run(
     out: &Path,
     opts: &ImportOptions,
 ) -> anyhow::Result<ImportReport> {
+    let mut inputs = vec![("the buildings file", buildings)];
+    inputs.extend(no_fly.map(|p| ("the no-fly file", p)));
+    crate::output::refuse_same(out, &inputs)?;
     let text = std::fs::read_to_string(buildings)
         .with_context(|| format!("{}: cannot read", buildings.display()))?;
     let nf = match no_fly {

@@ -10,18 +10,12 @@ pub mod link;
 pub mod render;
 pub mod simulate;
 
-use std::io::Write;
 use std::path::Path;
 
-use anyhow::Context;
-
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory, renamed over
-/// the target only once everything is written and synced. On any failure nothing is left.
+/// Writes `bytes` to `path` atomically ([`crate::output::write`]: devices and FIFOs are
+/// written through, symlinks followed). On any failure nothing is left.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = staged(path, bytes)?;
-    tmp.persist(path)
-        .with_context(|| format!("{}: cannot rename into place", path.display()))?;
-    Ok(())
+    crate::output::write(path, bytes)
 }
 
 /// The process's peak resident memory in bytes (`VmHWM` of `/proc/self/status`), where the
@@ -51,24 +45,10 @@ pub fn process_cost(start: std::time::Instant) -> String {
     }
 }
 
-/// A synced temporary file beside `path` holding `bytes`, to be persisted later; dropped
+/// `bytes` staged for `path`, put in place by [`crate::output::Staged::commit`]; dropped
 /// (and deleted) if the caller fails before that.
-pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<tempfile::NamedTempFile> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    // Like any new file (0666 less the umask), not tempfile's private 0600: the outputs are
-    // meant to be read by other tools and users.
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".host-tools-")
-        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666))
-        .tempfile_in(dir)
-        .with_context(|| format!("{}: cannot create a temporary file", dir.display()))?;
-    tmp.write_all(bytes)
-        .and_then(|()| tmp.as_file().sync_all())
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(tmp)
+pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<crate::output::Staged> {
+    crate::output::stage(path, bytes)
 }
 
 /// A `.npy` file (C order) holding `data` with the given shape.

@@ -48,6 +48,33 @@ pub fn read_log(path: &Path) -> anyhow::Result<SimLog> {
     serde_json::from_str(&text).with_context(|| format!("{}: not a simulate log", path.display()))
 }
 
+/// Reads a log and checks that it belongs to `g` and is whole: its graph CRC is the graph's,
+/// and it records as many steps as its settings say.
+pub fn read_log_for(path: &Path, g: &skyroad_shared::GraphView<'_>) -> anyhow::Result<SimLog> {
+    let log = read_log(path)?;
+    let crc = g.header().crc;
+    match log.graph_crc {
+        Some(c) if c == crc => {}
+        Some(c) => anyhow::bail!(
+            "{}: the log is of the graph with CRC {c:#010x}, not of this graph ({crc:#010x}): give the graph the simulation ran on",
+            path.display()
+        ),
+        None => anyhow::bail!(
+            "{}: graph_crc: the log does not say which graph it is of (written by an older host-tools): run simulate again",
+            path.display()
+        ),
+    }
+    if log.reserved.len() as u64 != u64::from(log.config.steps) {
+        anyhow::bail!(
+            "{}: config.steps: the log says {} steps but records {}",
+            path.display(),
+            log.config.steps,
+            log.reserved.len()
+        );
+    }
+    Ok(log)
+}
+
 /// Runs `render`; returns what was written.
 pub fn run(
     graph: &Path,
@@ -56,6 +83,14 @@ pub fn run(
     out: Option<&Path>,
     size: Size,
 ) -> anyhow::Result<String> {
+    if let Some(out) = out {
+        let mut inputs = vec![("the graph file", graph)];
+        inputs.extend(city.map(|p| ("the city file", p)));
+        if let What::At(log, _) = what {
+            inputs.push(("the log", log.as_path()));
+        }
+        crate::output::refuse_same(out, &inputs)?;
+    }
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
     let loaded = match city {
@@ -82,13 +117,32 @@ pub fn run(
             render::all_floors(&scene, need_out()?, size)?;
             format!("wrote {}", need_out()?.display())
         }
-        What::At(log, k) => {
-            let log = read_log(log)?;
+        What::At(path, k) => {
+            let log = read_log_for(path, &g)?;
+            if *k >= log.config.steps {
+                anyhow::bail!(
+                    "--at {k}: the log {} covers steps 0..{}",
+                    path.display(),
+                    log.config.steps
+                );
+            }
             render::at_step(&scene, &log, *k, need_out()?, size)?;
             format!("wrote {}", need_out()?.display())
         }
-        What::Frames(log, dir, every) => {
-            let log = read_log(log)?;
+        What::Frames(path, dir, every) => {
+            if *every == 0 {
+                anyhow::bail!("--every must be at least 1");
+            }
+            let log = read_log_for(path, &g)?;
+            let frames = log.config.steps.div_ceil(*every);
+            if frames > render::MAX_FRAMES {
+                anyhow::bail!(
+                    "{}: {} steps every {every} make {frames} pictures, more than {}: raise --every",
+                    path.display(),
+                    log.config.steps,
+                    render::MAX_FRAMES
+                );
+            }
             let n = render::frames(&scene, &log, dir, *every, size)?;
             format!("wrote {n} pictures into {}", dir.display())
         }

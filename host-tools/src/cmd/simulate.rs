@@ -36,6 +36,11 @@ pub struct Outcome {
 
 /// Runs the scenario.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
+    if let Some(log) = &opts.log {
+        let mut inputs = vec![("the graph file", opts.graph.as_path())];
+        inputs.extend(opts.requests.as_deref().map(|p| ("the requests file", p)));
+        crate::output::refuse_same(log, &inputs)?;
+    }
     let bytes = super::inspect::load(&opts.graph)?;
     let g = super::inspect::view(&opts.graph, &bytes)?;
     let cfg = &opts.scenario;
@@ -47,7 +52,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     }
     let requests = match &opts.requests {
         Some(p) => read_requests(p)?,
-        None => random_requests(&g, cfg),
+        None => random_requests(&g, cfg)?,
     };
     let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
     let sup_cfg = Config {

@@ -1,0 +1,186 @@
+//! Writing output files so that a failed or interrupted command leaves nothing behind and a
+//! user's other files are never damaged.
+//!
+//! - A regular file (new or existing) is written to a temporary file beside it, synced, and
+//!   renamed over it only once complete ([`write`], or [`stage`] then [`Staged::commit`] for
+//!   several outputs that land together).
+//! - **Symlinks are followed**: the file a link points to is replaced and the link stays a
+//!   link (as `cp` and editors do). A dangling link is refused: creating its target could
+//!   land anywhere.
+//! - **Devices and FIFOs are written through** (`-o /dev/null`, `-o /dev/stdout`, a named
+//!   pipe): opened for writing and written, never replaced by a regular file.
+//! - A directory or a socket is refused.
+//! - An output that is the same file as one of the command's inputs is refused
+//!   ([`refuse_same`]), whatever path names it (links, `./`, `..`).
+//! - Temporary files are registered while they exist; [`install_signal_cleanup`] makes
+//!   Ctrl-C and SIGTERM delete them before the process exits.
+
+use std::fs::{self, OpenOptions};
+use std::io::Write;
+use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use anyhow::{bail, Context};
+
+/// Temporary files that exist now, deleted by the signal handler.
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Deletes every registered temporary file on SIGINT, SIGTERM or SIGHUP, then exits with
+/// 128 + 2 (as a shell reports an interrupted command). Call once, early in `main`.
+pub fn install_signal_cleanup() -> anyhow::Result<()> {
+    ctrlc::set_handler(|| {
+        remove_temporaries();
+        std::process::exit(130);
+    })
+    .context("installing the Ctrl-C handler")
+}
+
+/// Deletes the temporary files of outputs not yet committed (what the signal handler does).
+pub fn remove_temporaries() {
+    for p in live().drain(..) {
+        let _ = fs::remove_file(p);
+    }
+}
+
+/// The temporary files that exist now.
+pub fn temporaries() -> Vec<PathBuf> {
+    live().clone()
+}
+
+/// An output ready to be put in place; dropped without [`Staged::commit`], it leaves nothing.
+#[must_use = "an output is only written by commit"]
+pub struct Staged {
+    /// A complete temporary file, renamed over `target` by commit.
+    tmp: Option<tempfile::NamedTempFile>,
+    target: PathBuf,
+    /// For a device or FIFO: the bytes commit writes to it.
+    through: Option<Vec<u8>>,
+    /// The path the user gave, for messages.
+    shown: PathBuf,
+}
+
+impl Staged {
+    /// Puts the output in place: renames the temporary file over its target, or writes the
+    /// bytes through to a device or FIFO.
+    pub fn commit(mut self) -> anyhow::Result<()> {
+        if let Some(bytes) = self.through.take() {
+            return OpenOptions::new()
+                .write(true)
+                .open(&self.shown)
+                .and_then(|mut f| f.write_all(&bytes).and_then(|()| f.flush()))
+                .with_context(|| format!("{}: cannot write", self.shown.display()));
+        }
+        let Some(tmp) = self.tmp.take() else {
+            return Ok(());
+        };
+        let tmp_path = tmp.path().to_path_buf();
+        let r = tmp.persist(&self.target);
+        forget(&tmp_path);
+        r.map(drop)
+            .with_context(|| format!("{}: cannot rename into place", self.shown.display()))
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        // The temporary file deletes itself when `tmp` drops, right after this.
+        if let Some(t) = &self.tmp {
+            forget(t.path());
+        }
+    }
+}
+
+fn forget(p: &Path) {
+    live().retain(|q| q != p);
+}
+
+/// Writes `bytes` to `path` (see the module docs for what kind of path gets what).
+pub fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    stage(path, bytes)?.commit()
+}
+
+/// Prepares `bytes` for `path` without touching `path` yet.
+pub fn stage(path: &Path, bytes: &[u8]) -> anyhow::Result<Staged> {
+    let shown = path.to_path_buf();
+    let target = match fs::metadata(path) {
+        Ok(m) => {
+            let t = m.file_type();
+            if t.is_dir() {
+                bail!("{}: is a directory, expected a file name", path.display());
+            }
+            if t.is_char_device() || t.is_block_device() || t.is_fifo() {
+                return Ok(Staged {
+                    tmp: None,
+                    target: path.to_path_buf(),
+                    through: Some(bytes.to_vec()),
+                    shown,
+                });
+            }
+            if t.is_socket() {
+                bail!("{}: is a socket, expected a file name", path.display());
+            }
+            // A regular file, maybe behind symlinks: replace the file, keep the links.
+            fs::canonicalize(path).with_context(|| format!("{}: cannot resolve", path.display()))?
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if fs::symlink_metadata(path).is_ok() {
+                bail!(
+                    "{}: is a symbolic link to a file that does not exist; refusing to create its target (give the target's path)",
+                    path.display()
+                );
+            }
+            path.to_path_buf()
+        }
+        Err(e) => return Err(e).with_context(|| format!("{}: cannot read", path.display())),
+    };
+    let dir = match target.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    // Like any new file (0666 less the umask), not tempfile's private 0600: the outputs are
+    // meant to be read by other tools and users.
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".host-tools-")
+        .permissions(fs::Permissions::from_mode(0o666))
+        .tempfile_in(&dir)
+        .with_context(|| format!("{}: cannot create a temporary file", dir.display()))?;
+    live().push(tmp.path().to_path_buf());
+    if let Err(e) = tmp.write_all(bytes).and_then(|()| tmp.as_file().sync_all()) {
+        forget(tmp.path());
+        return Err(e).with_context(|| format!("{}: cannot write", shown.display()));
+    }
+    Ok(Staged {
+        tmp: Some(tmp),
+        target,
+        through: None,
+        shown,
+    })
+}
+
+/// Refuses an output that is the same file as an input (`what` names the input for the
+/// message, e.g. "the city file").
+pub fn refuse_same(output: &Path, inputs: &[(&str, &Path)]) -> anyhow::Result<()> {
+    let Ok(out) = fs::metadata(output) else {
+        return Ok(());
+    };
+    if !out.file_type().is_file() {
+        return Ok(());
+    }
+    for (what, input) in inputs {
+        if let Ok(m) = fs::metadata(input) {
+            if m.dev() == out.dev() && m.ino() == out.ino() {
+                bail!(
+                    "{}: is {what} ({}); refusing to overwrite an input with the output: give another output path",
+                    output.display(),
+                    input.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
