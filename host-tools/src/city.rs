@@ -21,6 +21,11 @@ pub const MAX_TOTAL_CELLS: u64 = 1 << 26;
 pub const MAX_FLOORS: u32 = 64;
 /// Most vertices in one footprint.
 pub const MAX_VERTICES: usize = 100_000;
+/// Highest floor altitude, metres (graph.bin stores altitudes as f32; no UAS floor is near).
+pub const MAX_ALTITUDE_M: f64 = 100_000.0;
+/// Largest side of the domain, metres (a city, not a continent: the local projection of
+/// the importer and the f32 centres of graph.bin both assume it).
+pub const MAX_EXTENT_M: f64 = 1_000_000.0;
 
 /// A horizontal axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -231,6 +236,20 @@ impl City {
                 ),
             );
         }
+        if let Some(c) = self
+            .name
+            .as_deref()
+            .and_then(|n| n.chars().find(|c| c.is_control()))
+        {
+            // The name is printed to terminals: an escape sequence in it would act there.
+            return err(
+                "name",
+                format!(
+                    "contains the control character {:?}; expected printable text",
+                    c
+                ),
+            );
+        }
         let g = &self.grid;
         for (name, v) in [("grid.nx", g.nx), ("grid.ny", g.ny)] {
             if !(3..=MAX_SIDE).contains(&v) {
@@ -257,6 +276,32 @@ impl City {
         }
         non_negative("floors.first_altitude_m", f.first_altitude_m)?;
         positive("floors.spacing_m", f.spacing_m)?;
+        let top = f.first_altitude_m + f64::from(f.count - 1) * f.spacing_m;
+        if top > MAX_ALTITUDE_M {
+            return err(
+                if f.first_altitude_m > MAX_ALTITUDE_M {
+                    "floors.first_altitude_m"
+                } else {
+                    "floors.spacing_m"
+                },
+                format!(
+                    "the top floor would be at {top} m (first_altitude_m {} + {} x spacing_m {}), above the limit of {MAX_ALTITUDE_M} m",
+                    f.first_altitude_m,
+                    f.count - 1,
+                    f.spacing_m
+                ),
+            );
+        }
+        let (w, h) = self.extent_m();
+        if w.max(h) > MAX_EXTENT_M {
+            return err(
+                "grid.cell_m",
+                format!(
+                    "the domain would be {w} x {h} m ({} x {} cells of {} m), larger than the limit of {MAX_EXTENT_M} m a side",
+                    g.nx, g.ny, g.cell_m
+                ),
+            );
+        }
         let s = &self.skyroads;
         finite("skyroads.psi_min", s.psi_min)?;
         finite("skyroads.psi_max", s.psi_max)?;
@@ -270,6 +315,15 @@ impl City {
             );
         }
         positive("skyroads.min_width_m", s.min_width_m)?;
+        if s.min_width_m < g.cell_m {
+            return err(
+                "skyroads.min_width_m",
+                format!(
+                    "min_width_m ({}) must be at least one cell ({} m): the grid cannot tell a narrower skyroad from none",
+                    s.min_width_m, g.cell_m
+                ),
+            );
+        }
         positive("skyroads.segment_length_m", s.segment_length_m)?;
         non_negative("skyroads.clearance_m", s.clearance_m)?;
         if let Some(lane) = s.lane_width_m {
@@ -284,7 +338,6 @@ impl City {
                 );
             }
         }
-        let (w, h) = self.extent_m();
         if s.min_width_m > w.min(h) / 2.0 {
             return err(
                 "skyroads.min_width_m",
@@ -315,20 +368,7 @@ impl City {
             );
         }
         for (i, b) in self.buildings.iter().enumerate() {
-            let p = format!("buildings[{i}]");
-            footprint(&format!("{p}.footprint"), &b.footprint, w, h)?;
-            for (k, hole) in b.holes.iter().enumerate() {
-                footprint(&format!("{p}.holes[{k}]"), hole, w, h)?;
-            }
-            if !b.holes.is_empty() {
-                if let Err(v) = polygon_with_holes(&b.footprint, &b.holes).check_validation() {
-                    return err(
-                        &format!("{p}.holes"),
-                        format!("invalid polygon with holes: {v}"),
-                    );
-                }
-            }
-            positive(&format!("{p}.height_m"), b.height_m)?;
+            check_building(&format!("buildings[{i}]"), b, w, h)?;
         }
         for (i, z) in self.no_fly.iter().enumerate() {
             let p = format!("no_fly[{i}]");
@@ -347,6 +387,24 @@ impl City {
         }
         Ok(())
     }
+}
+
+/// Checks one building as [`City::validate`] does, in a `w` x `h` m domain; `p` is its path
+/// for messages (`buildings[3]`). Returns the field path and what is wrong.
+pub fn check_building(p: &str, b: &Building, w: f64, h: f64) -> Result<(), (String, String)> {
+    footprint(&format!("{p}.footprint"), &b.footprint, w, h)?;
+    for (k, hole) in b.holes.iter().enumerate() {
+        footprint(&format!("{p}.holes[{k}]"), hole, w, h)?;
+    }
+    if !b.holes.is_empty() {
+        if let Err(v) = polygon_with_holes(&b.footprint, &b.holes).check_validation() {
+            return Err((
+                format!("{p}.holes"),
+                format!("invalid polygon with holes: {v}"),
+            ));
+        }
+    }
+    positive(&format!("{p}.height_m"), b.height_m)
 }
 
 fn finite(path: &str, v: f64) -> Result<(), (String, String)> {
@@ -406,8 +464,15 @@ fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String
             return Err((format!("{path}[{k}]"), "expected finite coordinates".into()));
         }
     }
-    if let Err(v) = polygon(pts).check_validation() {
+    let poly = polygon(pts);
+    if let Err(v) = poly.check_validation() {
         return e(format!("invalid polygon: {v}"));
+    }
+    {
+        use geo::Area as _;
+        if poly.unsigned_area() <= 0.0 {
+            return e("polygon has no area (its points are collinear)".into());
+        }
     }
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in pts {

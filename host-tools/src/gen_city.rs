@@ -84,6 +84,21 @@ fn shape(rng: &mut ChaCha8Rng, cx: f64, cy: f64, size: f64) -> Vec<[f64; 2]> {
 }
 
 /// A city with the paper's floors and skyroad settings.
+/// An upper bound on the buildings the generator can place on the grid: every footprint
+/// keeps a disc of radius at least 10 m + 11 m (half the 22 m street) to itself, so no more
+/// such discs fit than the domain's area (grown by their radius) allows at the densest
+/// packing of discs in the plane (pi / sqrt(12)).
+pub fn room_for(nx: u32, ny: u32) -> usize {
+    let cell_m = 5.0;
+    let r = 21.0;
+    let (w, h) = (f64::from(nx) * cell_m, f64::from(ny) * cell_m);
+    let density = std::f64::consts::PI / 12f64.sqrt();
+    ((w + 2.0 * r) * (h + 2.0 * r) * density / (std::f64::consts::PI * r * r)).floor() as usize
+}
+
+/// Placement attempts in a row that may fail before the generator stops looking for room.
+const MAX_FAILURES_IN_A_ROW: usize = 20_000;
+
 pub fn generate(opts: &GenOptions) -> City {
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let cell_m = 5.0;
@@ -99,9 +114,14 @@ pub fn generate(opts: &GenOptions) -> City {
     // the domain edge, so streets stay open as in the paper's city.
     let mut placed: Vec<([f64; 2], f64)> = Vec::new();
     let mut buildings = Vec::new();
-    let mut attempts = 0;
-    while buildings.len() < opts.buildings && attempts < opts.buildings * 200 {
+    let mut attempts = 0usize;
+    let mut failures = 0;
+    while buildings.len() < opts.buildings
+        && attempts < opts.buildings.saturating_mul(200)
+        && failures < MAX_FAILURES_IN_A_ROW
+    {
         attempts += 1;
+        failures += 1;
         let size = rng.random_range(20.0..45.0);
         let margin = 15.0 + size * 0.75;
         if w <= 2.0 * margin || h <= 2.0 * margin {
@@ -126,6 +146,7 @@ pub fn generate(opts: &GenOptions) -> City {
             continue;
         }
         placed.push(([cx, cy], radius));
+        failures = 0;
         // Heights: mostly 15-90 m, one in five above the top floor.
         let height_m = if rng.random_bool(0.2) {
             rng.random_range(top + 5.0..top + 80.0)

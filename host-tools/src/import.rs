@@ -173,7 +173,9 @@ fn height(props: &Map<String, Json>, rules: &HeightRules) -> Result<Height, Stri
     }
     if let Some(lp) = &rules.levels_prop {
         match number(props.get(lp.as_str())) {
-            Ok(Some(n)) if n > 0.0 => return Ok(Height::Levels(n * rules.level_height_m)),
+            Ok(Some(n)) if n.is_finite() && n > 0.0 => {
+                return Ok(Height::Levels(n * rules.level_height_m))
+            }
             Ok(Some(n)) => return Err(format!("{n} storeys")),
             Ok(None) => {}
             Err(e) => return Err(format!("unparsable storeys ({lp}: {e})")),
@@ -196,6 +198,30 @@ fn polygons(g: &Geometry) -> Result<Vec<Vec<Vec<Vec<f64>>>>, String> {
         Value::MultiLineString(_) => Err("geometry MultiLineString".into()),
         Value::GeometryCollection(_) => Err("geometry GeometryCollection".into()),
     }
+}
+
+/// Whether every ring of a polygon can be projected: at least 3 positions, each a finite
+/// longitude in -180..180 and latitude in -90..90 degrees.
+fn rings_usable(rings: &[Vec<Vec<f64>>]) -> Result<(), String> {
+    for (k, ring) in rings.iter().enumerate() {
+        let what = if k == 0 { "outer ring" } else { "hole" };
+        if ring.len() < 3 {
+            return Err(format!("a {what} with fewer than 3 positions"));
+        }
+        for p in ring {
+            match p.as_slice() {
+                [lon, lat, ..]
+                    if (-180.0..=180.0).contains(lon) && (-90.0..=90.0).contains(lat) => {}
+                _ => {
+                    return Err(
+                        "coordinates outside longitude -180..180 or latitude -90..90 degrees"
+                            .into(),
+                    )
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// One feature's polygons, projected; each ring `[[x, y], ...]`.
@@ -227,6 +253,34 @@ pub fn import(
             opts.cell_m
         );
     }
+    // A NaN or infinite option would be written as JSON null (a lane width of NaN silently
+    // meant no lanes): every number must be one.
+    let (fl, sk, hr) = (&opts.floors, &opts.skyroads, &opts.heights);
+    for (name, v) in [
+        ("--first-altitude-m", Some(fl.first_altitude_m)),
+        ("--spacing-m", Some(fl.spacing_m)),
+        ("--min-width-m", Some(sk.min_width_m)),
+        ("--segment-length-m", Some(sk.segment_length_m)),
+        ("--clearance-m", Some(sk.clearance_m)),
+        ("--lane-width-m", sk.lane_width_m),
+        ("--level-height-m", Some(hr.level_height_m)),
+        ("--default-height-m", hr.default_height_m),
+    ] {
+        if let Some(v) = v.filter(|v| !v.is_finite()) {
+            bail!("{name}: expected a finite number of metres, got {v}");
+        }
+    }
+    if let Some(b) = opts.bbox {
+        let (lon, lat) = ([b[0], b[2]], [b[1], b[3]]);
+        if !lon.iter().all(|v| (-180.0..=180.0).contains(v))
+            || !lat.iter().all(|v| (-85.0..=85.0).contains(v))
+        {
+            bail!("--bbox {b:?}: expected longitudes in -180..180 and latitudes in -85..85 degrees (EPSG:4326)");
+        }
+        if b[0] > b[2] {
+            bail!("--bbox {b:?}: lon0 is east of lon1: an area across the antimeridian is not supported (import each side separately)");
+        }
+    }
     let feats = features(buildings, buildings_file)?;
     let mut report = ImportReport {
         features: feats.len(),
@@ -245,8 +299,14 @@ pub fn import(
             let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
             for f in &feats {
                 if let Some(Ok(ps)) = f.geometry.as_ref().map(polygons) {
-                    for ring in ps.iter().flatten() {
-                        for p in ring.iter().filter(|p| p.len() >= 2) {
+                    // Features with impossible coordinates are skipped below, with the
+                    // reason; they must not stretch the area.
+                    for ring in ps
+                        .iter()
+                        .filter(|rings| rings_usable(rings).is_ok())
+                        .flatten()
+                    {
+                        for p in ring {
                             b = [
                                 b[0].min(p[0]),
                                 b[1].min(p[1]),
@@ -258,13 +318,38 @@ pub fn import(
                 }
             }
             if b[0] > b[2] {
-                bail!("{buildings_file}: no polygon to import");
+                bail!("{buildings_file}: no polygon with valid coordinates to import");
+            }
+            if b[2] - b[0] > 180.0 {
+                bail!(
+                    "{buildings_file}: the data spans longitudes {} to {}: it crosses the antimeridian (not supported: import each side separately) or covers more than a city (give --bbox)",
+                    b[0],
+                    b[2]
+                );
             }
             b
         }
     };
     if area.iter().any(|v| !v.is_finite()) || area[1] < -85.0 || area[3] > 85.0 {
         bail!("area {area:?}: expected lon/lat degrees (EPSG:4326) within +-85 degrees latitude");
+    }
+    // The size on the ground, before projecting: a transverse Mercator far from its central
+    // meridian shrinks a continent to a few hundred km (-179..179 became 240 km).
+    let (w_m, h_m) = {
+        let r = 6_371_008.8_f64;
+        let lat = area[1].abs().min(area[3].abs()).to_radians();
+        (
+            (area[2] - area[0]).to_radians() * r * lat.cos(),
+            (area[3] - area[1]).to_radians() * r,
+        )
+    };
+    if w_m.max(h_m) > crate::city::MAX_EXTENT_M {
+        bail!(
+            "the area {area:?} is about {:.0} x {:.0} km on the ground: more than a city ({} km a side at most); give a smaller --bbox",
+            w_m / 1000.0,
+            h_m / 1000.0,
+            crate::city::MAX_EXTENT_M / 1000.0
+        );
     }
     let proj = Projection::new(0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]))?;
     // The grid covers the projected corners of the area.
@@ -281,6 +366,14 @@ pub fn import(
     let y0 = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min);
     let x1 = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max);
     let y1 = corners.iter().map(|c| c.1).fold(f64::MIN, f64::max);
+    if (x1 - x0).max(y1 - y0) > crate::city::MAX_EXTENT_M {
+        bail!(
+            "the area {area:?} is {:.0} x {:.0} km: more than a city ({} km a side at most); give a smaller --bbox",
+            (x1 - x0) / 1000.0,
+            (y1 - y0) / 1000.0,
+            crate::city::MAX_EXTENT_M / 1000.0
+        );
+    }
     let nx = ((x1 - x0) / opts.cell_m).ceil().max(1.0);
     let ny = ((y1 - y0) / opts.cell_m).ceil().max(1.0);
     if nx * ny > MAX_TOTAL_CELLS as f64 {
@@ -312,11 +405,8 @@ pub fn import(
                     out.push(Err("empty polygon".into()));
                     continue;
                 };
-                if outer
-                    .iter()
-                    .any(|p| p.len() < 2 || !p[0].is_finite() || !p[1].is_finite())
-                {
-                    out.push(Err("bad coordinates".into()));
+                if let Err(why) = rings_usable(rings) {
+                    out.push(Err(why));
                     continue;
                 }
                 if !inside_area(outer) {
@@ -351,6 +441,20 @@ pub fn import(
                 }
                 if geo::Area::unsigned_area(&poly) < 1e-6 {
                     out.push(Err("degenerate polygon (zero area)".into()));
+                    continue;
+                }
+                // What the city format will require of it (point count, the grid): a
+                // feature that would fail it is skipped here with the reason, not allowed to
+                // abort the import.
+                let b = Building {
+                    footprint: local[0].clone(),
+                    holes: local[1..].to_vec(),
+                    height_m: 1.0,
+                };
+                if let Err((_, why)) =
+                    crate::city::check_building("", &b, nx * opts.cell_m, ny * opts.cell_m)
+                {
+                    out.push(Err(why));
                     continue;
                 }
                 out.push(Ok(local));
@@ -450,12 +554,26 @@ pub fn import(
         buildings: city_buildings,
         no_fly: zones,
     };
-    let text = serde_json::to_vec(&city)?;
     // The floor and skyroad settings come from the caller (import-geojson's options, each
-    // named like its city field): the city can fail on them, not only on a bug here.
-    let city = City::parse(&text, "the imported city").map_err(|e| {
-        anyhow::anyhow!("{e} (set by the option of the same name, e.g. skyroads.lane_width_m by --lane-width-m)")
-    })?;
+    // named like its city field): name the option when one of them is what fails.
+    if let Err((path, msg)) = city.validate() {
+        let option = path
+            .strip_prefix("floors.")
+            .or_else(|| path.strip_prefix("skyroads."))
+            .map(|field| match field {
+                "count" => "--floors".to_string(),
+                f => format!("--{}", f.replace('_', "-")),
+            });
+        match option {
+            Some(o) => bail!("{o}: {msg} (the city's {path})"),
+            None if path.starts_with("grid") => {
+                bail!("{path}: {msg} (set by --cell-m and the area)")
+            }
+            None => bail!("{buildings_file}: the imported city's {path}: {msg}"),
+        }
+    }
+    let text = serde_json::to_vec(&city)?;
+    let city = City::parse(&text, "the imported city")?;
     Ok((city, report))
 }
 

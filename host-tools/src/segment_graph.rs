@@ -193,16 +193,25 @@ pub fn build_with(
     let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
     let keepout = KeepOut::new(city);
     let sk = &city.skyroads;
+    // psi is solved on [0, 1] whatever psi_min and psi_max are: the skyroads depend only on
+    // the field's shape, and a range like 1e6..1e6+1 or 0..1e-20 would otherwise lose the
+    // digits the level choice needs (or overflow the residual to NaN). Kept fields are
+    // scaled back to the city's range.
+    let (psi_lo, psi_span) = (sk.psi_min, sk.psi_max - sk.psi_min);
+    let mut normal = city.clone();
+    normal.skyroads.psi_min = 0.0;
+    normal.skyroads.psi_max = 1.0;
     let per_floor: Vec<Result<FloorResult, BuildError>> = (0..city.floors.count)
         .into_par_iter()
         .map(|h| {
             let z = city.altitude(h);
             let n1 = floor_direction(city, h);
             let ko = keepout.floor(city, z);
-            let field = solve_floor(city, n1, &ko, opts).map_err(|source| BuildError::Laplace {
-                floor: h + 1,
-                source,
-            })?;
+            let mut field =
+                solve_floor(&normal, n1, &ko, opts).map_err(|source| BuildError::Laplace {
+                    floor: h + 1,
+                    source,
+                })?;
             if !field.report.converged {
                 return Err(BuildError::NotConverged {
                     floor: h + 1,
@@ -219,8 +228,8 @@ pub fn build_with(
                 psi: &field.psi,
                 zone: &ko.zone,
                 zone_psi: &field.zone_psi,
-                psi_min: sk.psi_min,
-                psi_max: sk.psi_max,
+                psi_min: 0.0,
+                psi_max: 1.0,
                 min_width_m: sk.min_width_m,
             });
             let segments = cut(
@@ -234,6 +243,11 @@ pub fn build_with(
                 sk.min_width_m,
                 sk.lane_width_m.map(|width_m| Lanes { width_m }),
             );
+            if keep == Keep::All {
+                for p in field.psi.iter_mut().chain(field.zone_psi.iter_mut()) {
+                    *p = psi_lo + *p * psi_span;
+                }
+            }
             let mut r = FloorResult {
                 altitude_m: z,
                 direction: n1,

@@ -304,6 +304,13 @@ pub enum GraphError {
         /// Its segments.
         segments: usize,
     },
+    /// The header-length field is not this format's header length.
+    HeaderLength {
+        /// The field's value.
+        stored: usize,
+        /// This format's header length, [`HEADER_LEN`].
+        expected: usize,
+    },
 }
 
 impl fmt::Display for GraphError {
@@ -341,6 +348,10 @@ impl fmt::Display for GraphError {
             Self::BadRun { run, field } => {
                 write!(f, "graph cell-map run {run}: field `{field}` is out of range")
             }
+            Self::HeaderLength { stored, expected } => write!(
+                f,
+                "graph header-length field (bytes 10..12) says {stored} bytes; format {FORMAT_VERSION} headers are {expected} bytes"
+            ),
             Self::FloorTooLarge { floor, segments } => write!(
                 f,
                 "floor {floor} has {segments} segments, more than the {} a graph.bin floor holds",
@@ -464,9 +475,9 @@ impl<'a> GraphView<'a> {
         }
         let header_len = usize::from(u16_at(bytes, 10));
         if header_len != HEADER_LEN {
-            return Err(GraphError::LengthMismatch {
-                expected: header_len,
-                got: HEADER_LEN,
+            return Err(GraphError::HeaderLength {
+                stored: header_len,
+                expected: HEADER_LEN,
             });
         }
         let total = usize::try_from(u32_at(bytes, 12)).unwrap_or(usize::MAX);

@@ -55,6 +55,13 @@ pub fn laplace(
     if !(1..=64).contains(&floors) {
         bail!("--floors must be 1..=64, got {floors}");
     }
+    // Every floor's problem is built first, then they are solved in parallel.
+    let cells = (size * size) as u64;
+    let at_once = (rayon::current_num_threads()).min(floors) as u64;
+    super::check_memory(
+        &format!("bench laplace --size {size} --floors {floors}"),
+        cells * (floors as u64 * 9 + at_once * super::BYTES_PER_FLOOR_CELL),
+    )?;
     let opts = SolveOptions {
         rel_tol: tol,
         ..Default::default()
@@ -123,6 +130,9 @@ pub fn laplace(
     Ok(out)
 }
 
+/// Most queries of one `bench astar`.
+pub const MAX_QUERIES: usize = 1_000_000;
+
 /// Figures of `bench astar`.
 #[derive(Debug, Serialize)]
 pub struct AstarBench {
@@ -161,12 +171,44 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
             graph.display()
         );
     }
+    if !(1..=MAX_QUERIES).contains(&queries) {
+        bail!("--queries must be 1..={MAX_QUERIES}, got {queries}");
+    }
+    // Pairs are drawn within a component (a start, then a goal among the other segments of
+    // its component), so a graph of many small components never makes the draw spin.
+    let mut members: std::collections::BTreeMap<u32, Vec<u32>> = Default::default();
+    for s in 0..n {
+        members
+            .entry(g.component(s).unwrap_or(u32::MAX))
+            .or_default()
+            .push(s);
+    }
+    let starts: Vec<u32> = (0..n)
+        .filter(|&s| {
+            members
+                .get(&g.component(s).unwrap_or(u32::MAX))
+                .map_or(0, Vec::len)
+                >= 2
+        })
+        .collect();
+    if starts.is_empty() {
+        bail!(
+            "{}: no two segments of the graph share a strongly connected component ({} components of one segment): no reachable pair to search",
+            graph.display(),
+            members.len()
+        );
+    }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let pairs: Vec<(u32, u32)> =
-        std::iter::repeat_with(|| (rng.random_range(0..n), rng.random_range(0..n)))
-            .filter(|&(s, t)| s != t && g.component(s) == g.component(t))
-            .take(queries)
-            .collect();
+    let pairs: Vec<(u32, u32)> = (0..queries)
+        .map(|_| {
+            let s = starts[rng.random_range(0..starts.len())];
+            let same = &members[&g.component(s).unwrap_or(u32::MAX)];
+            // A goal among the other members: skip the start's own place.
+            let i = same.iter().position(|&x| x == s).unwrap_or(0);
+            let j = rng.random_range(0..same.len() - 1);
+            (s, same[if j >= i { j + 1 } else { j }])
+        })
+        .collect();
     let centre = |s: u32| g.center(s).unwrap_or([0.0; 3]);
     let d = |a: [f32; 3], b: [f32; 3]| {
         let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);

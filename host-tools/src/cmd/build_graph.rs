@@ -68,6 +68,23 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         .with_context(|| format!("{}: cannot read", opts.city.display()))?;
     let city = City::parse(&text, &opts.city.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
+    // Floors are solved in parallel, one per thread: that many floors' fields at once.
+    let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
+    let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));
+    let keep_all = if opts.psi_dir.is_some() {
+        cells * u64::from(city.floors.count) * 12
+    } else {
+        0
+    };
+    super::check_memory(
+        &format!(
+            "{}: grid {} x {} ({at_once} floors solved at once)",
+            opts.city.display(),
+            city.grid.nx,
+            city.grid.ny
+        ),
+        cells * at_once * super::BYTES_PER_FLOOR_CELL + keep_all,
+    )?;
     // The per-cell fields are only needed to write them out.
     let keep = if opts.psi_dir.is_some() {
         Keep::All
@@ -75,6 +92,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         Keep::Graph
     };
     let built = build_with(&city, hash, &opts.solve, keep)?;
+    if built.summary.segments == 0 {
+        anyhow::bail!(
+            "{}: no airspace to fly: keep-out (buildings, no-fly volumes and their {} m clearance) covers every cell of every floor, so the graph would have no segment",
+            opts.city.display(),
+            city.skyroads.clearance_m
+        );
+    }
     let bytes = encode(&built.data).map_err(|e| match e {
         GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
             "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",

@@ -69,7 +69,7 @@ pub fn export(g: &GraphView<'_>) -> Export {
             skyroad: s.skyroad,
             direction: s.direction.vector(),
             center: s.center,
-            cells: Vec::with_capacity(s.cells as usize),
+            cells: Vec::new(),
         })
         .collect();
     for f in 0..h.floors {

@@ -51,9 +51,33 @@ pub fn load(path: &Path) -> anyhow::Result<Vec<u8>> {
     std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))
 }
 
-/// Validates a graph read from `path`, once; errors name the file.
+/// Validates a graph read from `path`, once; errors name the file. Beyond what the no_std
+/// reader checks, the host also checks that every segment record's cell count is the number
+/// of cells the cell map gives it (a CRC-valid file with an inflated count would make the
+/// tools size their buffers by it).
 pub fn view<'a>(path: &Path, bytes: &'a [u8]) -> anyhow::Result<GraphView<'a>> {
-    GraphView::from_bytes(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    let g = GraphView::from_bytes(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let h = g.header();
+    let mut counted = vec![0u64; h.segments as usize];
+    for f in 0..h.floors {
+        for iy in 0..h.ny {
+            for (start, stop, seg) in g.row_runs(f, iy) {
+                if let Some(c) = seg.and_then(|s| counted.get_mut(s as usize)) {
+                    *c += u64::from(stop.saturating_sub(start));
+                }
+            }
+        }
+    }
+    for (id, &n) in counted.iter().enumerate() {
+        let record = g.segment(id as u32).map_or(0, |s| u64::from(s.cells));
+        if record != n {
+            anyhow::bail!(
+                "{}: segment {id}: its record says {record} cells, the cell map gives it {n}",
+                path.display()
+            );
+        }
+    }
+    Ok(g)
 }
 
 /// Summarises a validated graph.

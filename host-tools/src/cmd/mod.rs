@@ -18,6 +18,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     crate::output::write(path, bytes)
 }
 
+/// Memory this machine can give the process now (`MemAvailable` of `/proc/meminfo`), where
+/// the system reports it.
+pub fn available_memory_bytes() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line
+        .trim_start_matches("MemAvailable:")
+        .trim()
+        .strip_suffix("kB")?
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuses work whose estimated memory exceeds what the machine has available, before any
+/// of it is allocated; `what` says what needs it and how to make it smaller.
+pub fn check_memory(what: &str, needed: u64) -> anyhow::Result<()> {
+    if let Some(avail) = available_memory_bytes() {
+        if needed > avail {
+            anyhow::bail!(
+                "{what} needs about {:.1} GiB of memory, this machine has {:.1} GiB available",
+                needed as f64 / 1073741824.0,
+                avail as f64 / 1073741824.0
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Peak bytes per grid cell of one floor being solved and cut into skyroads (measured: an
+/// 8192 x 8192 floor peaked at 7.3 GB, 109 B a cell).
+pub const BYTES_PER_FLOOR_CELL: u64 = 110;
+
 /// The process's peak resident memory in bytes (`VmHWM` of `/proc/self/status`), where the
 /// system reports it (Linux).
 pub fn peak_memory_bytes() -> Option<u64> {

@@ -1,0 +1,470 @@
+//! Issue 13's findings on the host tools, one case each, as a new user meets them: every one
+//! ends in a clear error (non-zero exit, the field or option named, no output written) or a
+//! bounded run, never a panic, an abort or a run without end.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use skyroad_shared::graph::{FLOOR_RECORD_LEN, HEADER_LEN, SEGMENT_RECORD_LEN};
+
+fn host_tools() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-tools"))
+}
+
+fn example() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json")
+}
+
+/// A small city; `edit` changes its JSON text.
+const CITY: &str = r#"{ "format": 1, "name": "t",
+  "grid": { "nx": 40, "ny": 36, "cell_m": 5.0 },
+  "floors": { "count": 2, "first_altitude_m": 12.5, "spacing_m": 12.5, "first_direction": "x" },
+  "skyroads": { "psi_min": 0.0, "psi_max": 1.0, "min_width_m": 10.0, "segment_length_m": 25.0, "clearance_m": 2.5 },
+  "buildings": [ { "footprint": [[60, 60], [100, 60], [100, 100], [60, 100]], "height_m": 30.0 } ] }"#;
+
+/// Runs with a deadline: a command that does not end within it fails the test (and is
+/// killed) instead of hanging it.
+fn run_bounded(args: &[&str], limit: Duration) -> Output {
+    let mut child = host_tools()
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            panic!("{args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Expects failure with `want` in the message, no panic or abort, within a minute.
+fn fails(args: &[&str], want: &str) {
+    let o = run_bounded(args, Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{args:?} succeeded: {err}");
+    // 1: the command's error; 2: clap's usage error.
+    assert!(
+        matches!(o.status.code(), Some(1 | 2)),
+        "{args:?}: not a clean error exit ({:?}): {err}",
+        o.status
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    assert!(err.contains(want), "{args:?}: expected {want:?} in: {err}");
+}
+
+fn succeeds(args: &[&str]) -> String {
+    let o = run_bounded(args, Duration::from_secs(120));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{args:?} failed: {err}");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+fn graph_of(dir: &Path, city_text: &str, name: &str) -> String {
+    let city = write(dir, &format!("{name}.json"), city_text);
+    let out = dir
+        .join(format!("{name}.bin"))
+        .to_str()
+        .unwrap()
+        .to_string();
+    succeeds(&["build-graph", &city, "-o", &out, "--firmware-segments", "0"]);
+    out
+}
+
+#[test]
+fn a_city_without_airspace_is_refused_by_build_graph() {
+    let dir = tempfile::tempdir().unwrap();
+    let covered = CITY.replace(
+        "[[60, 60], [100, 60], [100, 100], [60, 100]], \"height_m\": 30.0",
+        "[[0, 0], [200, 0], [200, 180], [0, 180]], \"height_m\": 300.0",
+    );
+    let city = write(dir.path(), "covered.json", &covered);
+    let out = dir.path().join("g.bin");
+    fails(
+        &["build-graph", &city, "-o", out.to_str().unwrap()],
+        "no airspace to fly",
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_graph_without_segments_or_reachable_pairs_is_refused_not_panicked_on() {
+    let dir = tempfile::tempdir().unwrap();
+    // One floor: no vertical edges, so no two segments share a strongly connected component.
+    let one = graph_of(
+        dir.path(),
+        &CITY.replace("\"count\": 2", "\"count\": 1"),
+        "one",
+    );
+    fails(
+        &["bench", "astar", &one, "--queries", "10"],
+        "no two segments of the graph share",
+    );
+    fails(
+        &["simulate", &one],
+        "largest strongly connected component has 1",
+    );
+    fails(
+        &["bench", "simulate", &one],
+        "largest strongly connected component has 1",
+    );
+    // A crafted graph.bin with no segment at all.
+    let empty = dir.path().join("empty.bin");
+    let data = skyroad_shared::graph::encode::GraphData {
+        city_hash: [0; 32],
+        nx: 4,
+        ny: 4,
+        cell_m: 5.0,
+        floors: vec![skyroad_shared::graph::Floor {
+            altitude_m: 12.5,
+            direction: skyroad_shared::graph::Direction::PlusX,
+        }],
+        skyroads: 0,
+        segments: vec![],
+        edge_offsets: vec![0],
+        edge_targets: vec![],
+        components: 0,
+        min_width_m: 10.0,
+        cell_map: vec![skyroad_shared::graph::NO_SEGMENT; 16],
+    };
+    std::fs::write(
+        &empty,
+        skyroad_shared::graph::encode::encode(&data).unwrap(),
+    )
+    .unwrap();
+    let e = empty.to_str().unwrap();
+    fails(&["simulate", e], "has 0 segment(s) of 0");
+    fails(&["bench", "astar", e], "needs 2..=65535 segments");
+}
+
+#[test]
+fn sizes_a_user_types_are_checked_before_anything_is_allocated() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "small");
+    fails(
+        &["simulate", &g, "--uas", "1000000000"],
+        "--uas: 1000000000 UAS, at most",
+    );
+    fails(
+        &["simulate", &g, "--steps", "4294967295"],
+        "--steps: 4294967295 steps",
+    );
+    fails(
+        &["bench", "astar", &g, "--queries", "18446744073709551615"],
+        "--queries must be 1..=",
+    );
+    fails(
+        &["bench", "astar", &g, "--queries", "0"],
+        "--queries must be 1..=",
+    );
+    fails(
+        &["gen-city", "--seed", "1", "--buildings", "1000000000"],
+        "at most",
+    );
+    let many = dir.path().join("many.json");
+    fails(
+        &[
+            "gen-city",
+            "--seed",
+            "3",
+            "--buildings",
+            "60",
+            "-o",
+            many.to_str().unwrap(),
+        ],
+        "only",
+    );
+    assert!(!many.exists());
+    let tiny = write(
+        dir.path(),
+        "tiny-width.json",
+        &CITY.replace("\"min_width_m\": 10.0", "\"min_width_m\": 1e-9"),
+    );
+    fails(
+        &["build-graph", &tiny],
+        "skyroads.min_width_m: min_width_m (0.000000001) must be at least one cell (5 m)",
+    );
+}
+
+#[test]
+fn a_crafted_graph_with_an_inflated_cell_count_is_refused_by_every_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "small");
+    let mut bytes = std::fs::read(&g).unwrap();
+    // Segment 0's cell count (u32 at offset 12 of its record), then a valid CRC again.
+    let at = HEADER_LEN + 2 * FLOOR_RECORD_LEN + 12;
+    const { assert!(SEGMENT_RECORD_LEN > 16) };
+    bytes[at..at + 4].copy_from_slice(&0x7fff_ffffu32.to_le_bytes());
+    let crc = skyroad_shared::graph::CRC32.checksum(&bytes[20..]);
+    bytes[16..20].copy_from_slice(&crc.to_le_bytes());
+    let bad = write(dir.path(), "inflated.bin", "");
+    std::fs::write(&bad, &bytes).unwrap();
+    let json = dir.path().join("out.json");
+    let want = "segment 0: its record says 2147483647 cells, the cell map gives it";
+    fails(&["export", &bad, "--json", json.to_str().unwrap()], want);
+    fails(&["inspect", &bad], want);
+    fails(&["simulate", &bad], want);
+    assert!(!json.exists());
+    // A header-length field that is not the format's: named as such.
+    let mut hl = std::fs::read(&g).unwrap();
+    hl[10..12].copy_from_slice(&100u16.to_le_bytes());
+    let hlp = write(dir.path(), "header.bin", "");
+    std::fs::write(&hlp, &hl).unwrap();
+    fails(
+        &["inspect", &hlp],
+        "header-length field (bytes 10..12) says 100 bytes",
+    );
+}
+
+#[test]
+fn psi_range_does_not_change_the_skyroads() {
+    let dir = tempfile::tempdir().unwrap();
+    let count = |text: &str, name: &str| {
+        let city = write(dir.path(), name, text);
+        let s = succeeds(&["inspect", "--json", &{
+            let out = dir.path().join(format!("{name}.bin"));
+            succeeds(&["build-graph", &city, "-o", out.to_str().unwrap()]);
+            out.to_str().unwrap().to_string()
+        }]);
+        let v: serde_json::Value = serde_json::from_str(&s).unwrap();
+        (
+            v["segments"].clone(),
+            v["skyroads"].clone(),
+            v["edges"].clone(),
+        )
+    };
+    let base = std::fs::read_to_string(example()).unwrap();
+    let unit = count(&base, "unit.json");
+    for (lo, hi) in [("1e6", "1000001"), ("0", "1e-20"), ("-3", "5")] {
+        let t = base
+            .replace("\"psi_min\": 0.0", &format!("\"psi_min\": {lo}"))
+            .replace("\"psi_max\": 1.0", &format!("\"psi_max\": {hi}"));
+        assert_ne!(t, base, "the example's psi fields moved");
+        assert_eq!(count(&t, &format!("psi{lo}.json")), unit, "psi {lo}..{hi}");
+    }
+}
+
+#[test]
+fn city_values_that_cannot_be_represented_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            CITY.replace("\"first_altitude_m\": 12.5", "\"first_altitude_m\": 1e308"),
+            "floors.first_altitude_m: the top floor would be at",
+        ),
+        (
+            CITY.replace("\"spacing_m\": 12.5", "\"spacing_m\": 1e308"),
+            "floors.spacing_m: the top floor would be at",
+        ),
+        (
+            CITY.replace("\"cell_m\": 5.0", "\"cell_m\": 1e300"),
+            "grid.cell_m: the domain would be",
+        ),
+        (
+            CITY.replace(
+                "[[60, 60], [100, 60], [100, 100], [60, 100]]",
+                "[[60, 60], [80, 60], [100, 60]]",
+            ),
+            "buildings[0].footprint: polygon has no area (its points are collinear)",
+        ),
+        (
+            CITY.replace("\"name\": \"t\"", "\"name\": \"t\\u001b[2J\""),
+            "name: contains the control character",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let city = write(dir.path(), &format!("c{i}.json"), text);
+        let out = dir.path().join(format!("c{i}.bin"));
+        fails(&["build-graph", &city, "-o", out.to_str().unwrap()], want);
+        assert!(!out.exists());
+    }
+}
+
+fn feature(lon: f64, lat: f64, props: &str) -> String {
+    let d = 0.0004;
+    format!(
+        r#"{{"type":"Feature","properties":{props},"geometry":{{"type":"Polygon","coordinates":[[[{lon},{lat}],[{},{lat}],[{},{}],[{lon},{}],[{lon},{lat}]]]}}}}"#,
+        lon + d,
+        lon + d,
+        lat + d,
+        lat + d
+    )
+}
+
+#[test]
+fn import_geojson_skips_bad_features_with_the_reason_and_names_bad_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut feats = Vec::new();
+    for i in 0..4 {
+        feats.push(feature(
+            -74.0 + 0.001 * f64::from(i),
+            40.70,
+            r#"{"height":30}"#,
+        ));
+    }
+    // Impossible coordinates, storeys "inf", and an empty hole: each skipped and counted.
+    feats.push(feature(400.0, 40.70, r#"{"height":30}"#));
+    feats.push(feature(-74.0, 95.0, r#"{"height":30}"#));
+    feats.push(feature(-73.995, 40.70, r#"{"levels":"inf"}"#));
+    feats.push(
+        r#"{"type":"Feature","properties":{"height":20},"geometry":{"type":"Polygon","coordinates":[[[-73.998,40.702],[-73.9975,40.702],[-73.9975,40.7025],[-73.998,40.702]],[]]}}"#
+            .to_string(),
+    );
+    let geo = write(
+        dir.path(),
+        "b.geojson",
+        &format!(
+            r#"{{"type":"FeatureCollection","features":[{}]}}"#,
+            feats.join(",")
+        ),
+    );
+    let out = dir.path().join("city.json");
+    let o = out.to_str().unwrap();
+    let report = succeeds(&["import-geojson", &geo, "-o", o, "--levels-prop", "levels"]);
+    assert!(
+        report.contains("coordinates outside longitude -180..180"),
+        "{report}"
+    );
+    assert!(
+        report.contains("unparsable storeys") || report.contains("inf storeys"),
+        "{report}"
+    );
+    assert!(
+        report.contains("a hole with fewer than 3 positions"),
+        "{report}"
+    );
+    let city: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(city["buildings"].as_array().unwrap().len(), 4);
+    std::fs::remove_file(&out).unwrap();
+    // Options that are not numbers, an area that is not a city, one across the antimeridian.
+    fails(
+        &["import-geojson", &geo, "-o", o, "--lane-width-m", "nan"],
+        "--lane-width-m: expected a finite number of metres, got NaN",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--lane-width-m", "inf"],
+        "--lane-width-m: expected a finite number of metres, got inf",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--bbox=-179,0,179,1"],
+        "more than a city",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--bbox=179,0,-179,1"],
+        "across the antimeridian is not supported",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--bbox=-200,0,-199,1"],
+        "expected longitudes in -180..180",
+    );
+    let across = write(
+        dir.path(),
+        "across.geojson",
+        &format!(
+            r#"{{"type":"FeatureCollection","features":[{},{}]}}"#,
+            feature(179.999, 10.0, r#"{"height":30}"#),
+            feature(-179.9999, 10.0, r#"{"height":30}"#)
+        ),
+    );
+    fails(
+        &["import-geojson", &across, "-o", o],
+        "crosses the antimeridian",
+    );
+    // An option the city refuses is named as the option, and data errors do not blame one.
+    let e = run_bounded(
+        &["import-geojson", &geo, "-o", o, "--min-width-m", "1"],
+        Duration::from_secs(60),
+    );
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(
+        err.contains("--min-width-m: min_width_m (1) must be at least one cell"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn render_refuses_logs_of_other_graphs_and_endless_or_empty_requests() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "small");
+    let other = graph_of(
+        dir.path(),
+        &CITY.replace(
+            "[[60, 60], [100, 60], [100, 100], [60, 100]]",
+            "[[50, 50], [90, 50], [90, 90], [50, 90]]",
+        ),
+        "other",
+    );
+    let log = dir.path().join("log.json");
+    let l = log.to_str().unwrap();
+    succeeds(&["simulate", &g, "--uas", "5", "--steps", "60", "--log", l]);
+    let png = dir.path().join("p.png");
+    let p = png.to_str().unwrap();
+    fails(
+        &["render", &other, "--log", l, "--at", "5", "-o", p],
+        "the log is of the graph with CRC",
+    );
+    fails(
+        &["render", &g, "--log", l, "--at", "60", "-o", p],
+        "--at 60: the log",
+    );
+    let frames = dir.path().join("frames");
+    let f = frames.to_str().unwrap();
+    fails(
+        &["render", &g, "--log", l, "--frames", f, "--every", "0"],
+        "--every must be at least 1",
+    );
+    // A log whose steps were edited to the largest u32: refused, not drawn for ever.
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    v["config"]["steps"] = serde_json::json!(4_294_967_295u32);
+    let edited = write(dir.path(), "edited.json", &v.to_string());
+    fails(
+        &["render", &g, "--log", &edited, "--frames", f],
+        "config.steps: the log says 4294967295 steps but records 60",
+    );
+    // Frames of an earlier run are replaced, other files kept.
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::write(frames.join("step-99999.png"), b"old").unwrap();
+    std::fs::write(frames.join("notes.txt"), b"mine").unwrap();
+    succeeds(&[
+        "render", &g, "--log", l, "--frames", f, "--every", "20", "--width", "200", "--height",
+        "200",
+    ]);
+    let mut names: Vec<String> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "notes.txt",
+            "step-00000.png",
+            "step-00020.png",
+            "step-00040.png"
+        ]
+    );
+    assert!(!png.exists());
+}
+
+#[test]
+fn simulate_refuses_an_inverted_closure_box() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "small");
+    fails(
+        &["simulate", &g, "--close", "10:20:100,0,0,0,100,50"],
+        "the box is inverted: x0 = 100 is above x1 = 0",
+    );
+}
