@@ -218,16 +218,32 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
         })
         .unwrap();
     assert!(matches!(r.reply, Reply::Rejected(_)), "{:?}", r.reply);
-    // And it completes: arrival, then release at the next N_T multiple.
+    // And it completes: arrival, then release at its T_check. A jump to 50 past that release
+    // step is refused with the step to run first; following the refusals gets there.
     c.call(Command::Arrived { uas: 77 }).unwrap();
-    let a = c.call(Command::Tick { k: 50 }).unwrap();
-    assert!(
-        matches!(a.reply, Reply::Stepped { released: true, .. }),
-        "{:?}",
-        a.reply
-    );
-    let released: u16 = a
-        .events
+    let mut events = Vec::new();
+    let mut k = 50;
+    let mut refusals = 0;
+    loop {
+        let a = c.call(Command::Tick { k }).unwrap();
+        events.extend(a.events);
+        match a.reply {
+            Reply::Refused(skyroad_shared::protocol::Refusal::SkipsReleaseStep { next }) => {
+                refusals += 1;
+                assert!(next < 50 && refusals < 10);
+                c.call(Command::Tick { k: next })
+                    .unwrap()
+                    .events
+                    .into_iter()
+                    .for_each(|e| events.push(e));
+            }
+            Reply::Stepped { released: true, .. } if k == 50 => break,
+            other => panic!("{other:?}"),
+        }
+        k = 50;
+    }
+    assert_eq!(refusals, 1, "one release step, the T_check, before 50");
+    let released: u16 = events
         .iter()
         .filter_map(|e| match e {
             skyroad_shared::protocol::WireEvent::Released { uas: 77, count, .. } => Some(*count),
