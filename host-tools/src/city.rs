@@ -7,7 +7,7 @@
 use std::fmt;
 use std::path::Path;
 
-use geo::{LineString, Polygon, Validation};
+use geo::{LineString, Polygon};
 use serde::{Deserialize, Serialize};
 
 /// City format version this build reads.
@@ -389,6 +389,104 @@ impl City {
     }
 }
 
+/// One edge of a ring, for the sweep in [`polygon_problem`].
+#[derive(Clone, Copy, Debug)]
+struct Edge {
+    ring: usize,
+    index: usize,
+    ring_len: usize,
+    line: geo::Line<f64>,
+}
+
+impl geo::algorithm::sweep::Cross for Edge {
+    type Scalar = f64;
+    fn line(&self) -> geo::Line<f64> {
+        self.line
+    }
+}
+
+/// What makes the rings (an outline, then its holes) not a valid polygon, if anything: a
+/// ring crossing or touching itself or another ring, or a hole outside the outline. A sweep
+/// over the edges (`geo`'s Bentley-Ottmann variant), O(n log n) on footprints: `geo`'s
+/// validation compares every pair of edges, 39 s for one 100 000-point footprint.
+pub fn polygon_problem(outline: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Option<String> {
+    use geo::algorithm::sweep::Intersections;
+    use geo::LineIntersection;
+    let rings: Vec<Vec<[f64; 2]>> = std::iter::once(outline)
+        .chain(holes.iter().map(Vec::as_slice))
+        .map(|r| {
+            let mut v = r.to_vec();
+            // Without the closing point and repeated points: they make empty edges.
+            v.dedup();
+            if v.len() > 1 && v.first() == v.last() {
+                v.pop();
+            }
+            v
+        })
+        .collect();
+    let mut edges = Vec::new();
+    for (k, r) in rings.iter().enumerate() {
+        if r.len() < 3 {
+            return Some(format!(
+                "{} has fewer than 3 distinct points",
+                if k == 0 { "the outline" } else { "a hole" }
+            ));
+        }
+        for i in 0..r.len() {
+            let (a, b) = (r[i], r[(i + 1) % r.len()]);
+            edges.push(Edge {
+                ring: k,
+                index: i,
+                ring_len: r.len(),
+                line: geo::Line::new((a[0], a[1]), (b[0], b[1])),
+            });
+        }
+    }
+    for (a, b, x) in Intersections::from_iter(edges) {
+        let adjacent = a.ring == b.ring
+            && ((a.index + 1) % a.ring_len == b.index || (b.index + 1) % b.ring_len == a.index);
+        let shared_vertex = |p: geo::Coord<f64>| {
+            [a.line.start, a.line.end].contains(&p) && [b.line.start, b.line.end].contains(&p)
+        };
+        let fine = adjacent
+            && matches!(x, LineIntersection::SinglePoint { intersection, .. } if shared_vertex(intersection));
+        if !fine {
+            let at = match x {
+                LineIntersection::SinglePoint {
+                    intersection: p, ..
+                } => format!("({}, {})", p.x, p.y),
+                LineIntersection::Collinear { intersection: l } => {
+                    format!(
+                        "({}, {}) to ({}, {}), overlapping",
+                        l.start.x, l.start.y, l.end.x, l.end.y
+                    )
+                }
+            };
+            let what = |k: usize| {
+                if k == 0 {
+                    "the outline".to_string()
+                } else {
+                    format!("hole {}", k - 1)
+                }
+            };
+            return Some(if a.ring == b.ring {
+                format!("{} crosses itself at {at}", what(a.ring))
+            } else {
+                format!("{} and {} meet at {at}", what(a.ring), what(b.ring))
+            });
+        }
+    }
+    // No ring meets another: a hole is inside the outline if one of its points is.
+    use geo::Contains as _;
+    let outer = polygon(&rings[0]);
+    for (k, r) in rings.iter().enumerate().skip(1) {
+        if !outer.contains(&geo::Point::new(r[0][0], r[0][1])) {
+            return Some(format!("hole {} lies outside the outline", k - 1));
+        }
+    }
+    None
+}
+
 /// Checks one building as [`City::validate`] does, in a `w` x `h` m domain; `p` is its path
 /// for messages (`buildings[3]`). Returns the field path and what is wrong.
 pub fn check_building(p: &str, b: &Building, w: f64, h: f64) -> Result<(), (String, String)> {
@@ -397,7 +495,7 @@ pub fn check_building(p: &str, b: &Building, w: f64, h: f64) -> Result<(), (Stri
         footprint(&format!("{p}.holes[{k}]"), hole, w, h)?;
     }
     if !b.holes.is_empty() {
-        if let Err(v) = polygon_with_holes(&b.footprint, &b.holes).check_validation() {
+        if let Some(v) = polygon_problem(&b.footprint, &b.holes) {
             return Err((
                 format!("{p}.holes"),
                 format!("invalid polygon with holes: {v}"),
@@ -464,10 +562,24 @@ fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String
             return Err((format!("{path}[{k}]"), "expected finite coordinates".into()));
         }
     }
-    let poly = polygon(pts);
-    if let Err(v) = poly.check_validation() {
+    // All on one line: say so, rather than that the ring overlaps itself.
+    let (o, d) = (
+        pts[0],
+        pts.iter()
+            .find(|p| **p != pts[0])
+            .copied()
+            .unwrap_or(pts[0]),
+    );
+    let collinear = pts
+        .iter()
+        .all(|p| (d[0] - o[0]) * (p[1] - o[1]) - (d[1] - o[1]) * (p[0] - o[0]) == 0.0);
+    if collinear {
+        return e("polygon has no area (its points are collinear)".into());
+    }
+    if let Some(v) = polygon_problem(pts, &[]) {
         return e(format!("invalid polygon: {v}"));
     }
+    let poly = polygon(pts);
     {
         use geo::Area as _;
         if poly.unsigned_area() <= 0.0 {
@@ -490,7 +602,7 @@ fn footprint(path: &str, pts: &[[f64; 2]], w: f64, h: f64) -> Result<(), (String
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     pub const VALID: &str = r#"{ "format": 1, "name": "t",
@@ -498,6 +610,62 @@ mod tests {
       "floors": { "count": 2, "first_altitude_m": 12.5, "spacing_m": 12.5, "first_direction": "x" },
       "skyroads": { "psi_min": 0.0, "psi_max": 1.0, "min_width_m": 10.0, "segment_length_m": 25.0, "clearance_m": 2.5 },
       "buildings": [ { "footprint": [[20, 20], [40, 20], [40, 40], [20, 40]], "height_m": 30.0 } ] }"#;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+        /// The sweep agrees with `geo`'s pairwise validation on small rings over a coarse
+        /// lattice, where crossings, touches and overlaps are common.
+        #[test]
+        fn the_sweep_finds_what_geo_validation_finds(
+            pts in proptest::collection::vec((0i32..6, 0i32..6), 3..9),
+        ) {
+            let ring: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [f64::from(x), f64::from(y)]).collect();
+            let mut distinct = ring.clone();
+            distinct.dedup();
+            if distinct.len() > 1 && distinct.first() == distinct.last() {
+                distinct.pop();
+            }
+            proptest::prop_assume!(distinct.len() >= 3);
+            use geo::{Area as _, Validation as _};
+            let p = polygon(&distinct);
+            proptest::prop_assume!(p.unsigned_area() > 0.0);
+            let geo_says = p.check_validation().is_err();
+            let ours = polygon_problem(&ring, &[]);
+            proptest::prop_assert_eq!(ours.is_some(), geo_says, "{:?}: {:?}", distinct, ours);
+        }
+    }
+
+    #[test]
+    fn holes_are_checked_by_the_sweep() {
+        let square =
+            |x0: f64, y0: f64, s: f64| vec![[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]];
+        let outer = square(0.0, 0.0, 10.0);
+        assert_eq!(polygon_problem(&outer, &[square(2.0, 2.0, 3.0)]), None);
+        assert!(polygon_problem(&outer, &[square(20.0, 2.0, 3.0)])
+            .unwrap()
+            .contains("outside"));
+        assert!(polygon_problem(&outer, &[square(8.0, 2.0, 5.0)])
+            .unwrap()
+            .contains("meet"));
+        assert!(polygon_problem(&outer, &[vec![]])
+            .unwrap()
+            .contains("fewer than 3"));
+        // A long ring is checked in a sweep, not pairwise: 100 000 points in well under a
+        // second (the pairwise check took 39 s).
+        let n = 100_000;
+        let circle: Vec<[f64; 2]> = (0..n)
+            .map(|i| {
+                let t = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+                [100.0 * t.cos(), 100.0 * t.sin()]
+            })
+            .collect();
+        assert_eq!(polygon_problem(&circle, &[]), None);
+        let mut bow = circle.clone();
+        bow.swap(10, 50_000);
+        assert!(polygon_problem(&bow, &[])
+            .unwrap()
+            .contains("crosses itself"));
+    }
 
     #[test]
     fn valid_city_parses() {

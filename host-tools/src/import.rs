@@ -9,7 +9,6 @@
 use std::collections::BTreeMap;
 
 use anyhow::{bail, Context};
-use geo::Validation;
 use geojson::{GeoJson, Geometry, Value};
 use proj4rs::Proj;
 use serde_json::{Map, Value as Json};
@@ -433,7 +432,7 @@ pub fn import(
                     continue;
                 }
                 let poly = polygon_with_holes(&local[0], &local[1..]);
-                if poly.check_validation().is_err() {
+                if crate::city::polygon_problem(&local[0], &local[1..]).is_some() {
                     out.push(Err(
                         "invalid polygon (self-intersecting, or a hole outside it)".into(),
                     ));

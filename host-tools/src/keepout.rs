@@ -8,17 +8,23 @@
 //!
 //! Keep-out cells split into 4-connected zones, numbered 1.. per floor.
 
-use geo::{Contains, Distance, Euclidean, Point, Polygon};
+use geo::{Distance, Euclidean, Point};
 
-use crate::city::{polygon_with_holes, City};
+use crate::city::City;
 use crate::grid::{components, NONE};
 
-/// Cells covered by one footprint (less its holes), row-major indices.
+/// Cells covered by one footprint (less its holes), row-major indices, ascending.
+///
+/// Linear in the outline, not in cells times vertices: the inside test is a scanline over the
+/// rings' edges (even-odd, which for a valid polygon with holes is "in the outline and not in
+/// a hole"), and the clearance test visits, for each edge, only the cells of each row that
+/// its capsule of radius `reach` can touch, measuring the exact distance to that edge (the
+/// same distance the outline's nearest edge gives). A 100 000-point footprint took 39 s on
+/// the example grid with a test of every vertex at every cell of its box.
 fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
     let g = &city.grid;
     let c = g.cell_m;
     let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
-    let poly: Polygon<f64> = polygon_with_holes(footprint, holes);
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in footprint {
         x0 = x0.min(p[0]);
@@ -29,14 +35,83 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
     let clamp = |v: f64, n: u32| (v / c).floor().clamp(0.0, f64::from(n) - 1.0) as u32;
     let (ix0, ix1) = (clamp(x0 - reach, g.nx), clamp(x1 + reach, g.nx));
     let (iy0, iy1) = (clamp(y0 - reach, g.ny), clamp(y1 + reach, g.ny));
+    let (w, h) = ((ix1 - ix0 + 1) as usize, (iy1 - iy0 + 1) as usize);
+    let mut mark = vec![false; w * h];
+    let centre = |i: u32| (f64::from(i) + 0.5) * c;
+    let rings = std::iter::once(footprint).chain(holes.iter().map(Vec::as_slice));
+    let edges: Vec<([f64; 2], [f64; 2])> = rings
+        .flat_map(|r| (0..r.len()).map(move |i| (r[i], r[(i + 1) % r.len()])))
+        .filter(|(a, b)| a != b)
+        .collect();
+    // Inside: crossings of each row's centre line, half-open in y so a vertex counts once.
+    let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); h];
+    for &(a, b) in &edges {
+        let (lo, hi) = if a[1] <= b[1] { (a, b) } else { (b, a) };
+        if lo[1] == hi[1] {
+            continue;
+        }
+        let first = ((lo[1] / c - 0.5).ceil().max(f64::from(iy0))) as u32;
+        let mut iy = first;
+        while iy <= iy1 && centre(iy) < hi[1] {
+            let y = centre(iy);
+            if y >= lo[1] {
+                let x = lo[0] + (y - lo[1]) * (hi[0] - lo[0]) / (hi[1] - lo[1]);
+                crossings[(iy - iy0) as usize].push(x);
+            }
+            iy += 1;
+        }
+    }
+    for (row, xs) in crossings.iter_mut().enumerate() {
+        xs.sort_by(f64::total_cmp);
+        for pair in xs.chunks_exact(2) {
+            let from = ((pair[0] / c - 0.5).ceil().max(f64::from(ix0))) as u32;
+            let mut ix = from;
+            while ix <= ix1 && centre(ix) < pair[1] {
+                if centre(ix) > pair[0] {
+                    mark[row * w + (ix - ix0) as usize] = true;
+                }
+                ix += 1;
+            }
+        }
+    }
+    // Near an edge: per row, the part of the edge within `reach` of the row's centre line
+    // bounds the cells to measure.
+    for &(a, b) in &edges {
+        let line = geo::Line::new((a[0], a[1]), (b[0], b[1]));
+        let (ylo, yhi) = (a[1].min(b[1]) - reach, a[1].max(b[1]) + reach);
+        for iy in clamp(ylo, g.ny)..=clamp(yhi, g.ny).min(iy1) {
+            if iy < iy0 {
+                continue;
+            }
+            let y = centre(iy);
+            let (t0, t1) = if a[1] == b[1] {
+                if (a[1] - y).abs() > reach {
+                    continue;
+                }
+                (0.0, 1.0)
+            } else {
+                let ta = (y - reach - a[1]) / (b[1] - a[1]);
+                let tb = (y + reach - a[1]) / (b[1] - a[1]);
+                (ta.min(tb).max(0.0), ta.max(tb).min(1.0))
+            };
+            if t0 > t1 {
+                continue;
+            }
+            let (xa, xb) = (a[0] + t0 * (b[0] - a[0]), a[0] + t1 * (b[0] - a[0]));
+            let (xlo, xhi) = (xa.min(xb) - reach, xa.max(xb) + reach);
+            for ix in clamp(xlo, g.nx).max(ix0)..=clamp(xhi, g.nx).min(ix1) {
+                let m = &mut mark[(iy - iy0) as usize * w + (ix - ix0) as usize];
+                if !*m && Euclidean.distance(&Point::new(centre(ix), y), &line) <= reach {
+                    *m = true;
+                }
+            }
+        }
+    }
     let mut out = Vec::new();
-    for iy in iy0..=iy1 {
-        for ix in ix0..=ix1 {
-            let p = Point::new((f64::from(ix) + 0.5) * c, (f64::from(iy) + 0.5) * c);
-            // Inside the outline and not in a hole, or near any ring (a courtyard's edge too).
-            let near = |ring: &geo::LineString<f64>| Euclidean.distance(&p, ring) <= reach;
-            if poly.contains(&p) || near(poly.exterior()) || poly.interiors().iter().any(near) {
-                out.push(iy * g.nx + ix);
+    for row in 0..h {
+        for col in 0..w {
+            if mark[row * w + col] {
+                out.push((iy0 + row as u32) * g.nx + ix0 + col as u32);
             }
         }
     }
@@ -121,5 +196,75 @@ impl KeepOut {
             })
             .collect();
         FloorKeepOut { zone, zones }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::city::{polygon_with_holes, Building};
+    use geo::Contains;
+
+    /// The definition, cell by cell: centre inside the footprint (not in a hole), or within
+    /// `reach` of any ring.
+    fn brute(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
+        let g = &city.grid;
+        let c = g.cell_m;
+        let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
+        let poly = polygon_with_holes(footprint, holes);
+        let mut out = Vec::new();
+        for iy in 0..g.ny {
+            for ix in 0..g.nx {
+                let p = Point::new((f64::from(ix) + 0.5) * c, (f64::from(iy) + 0.5) * c);
+                let near = |r: &geo::LineString<f64>| Euclidean.distance(&p, r) <= reach;
+                if poly.contains(&p) || near(poly.exterior()) || poly.interiors().iter().any(near) {
+                    out.push(iy * g.nx + ix);
+                }
+            }
+        }
+        out
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+        #[test]
+        fn the_scanline_raster_is_the_definition(
+            radii in proptest::collection::vec(3.0f64..40.0, 3..24),
+            centre in (10.0f64..90.0, 10.0f64..90.0),
+            clearance in 0.0f64..12.0,
+            cell in proptest::sample::select(vec![1.0, 2.5, 5.0]),
+            hole in proptest::bool::ANY,
+        ) {
+            // A star-shaped footprint (simple by construction), maybe with a square hole.
+            let n = radii.len();
+            let fp: Vec<[f64; 2]> = radii
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let t = std::f64::consts::TAU * i as f64 / n as f64;
+                    [centre.0 + r * t.cos(), centre.1 + r * t.sin()]
+                })
+                .collect();
+            let rmin = radii.iter().copied().fold(f64::MAX, f64::min) * (std::f64::consts::PI / n as f64).cos();
+            let holes = if hole && rmin > 2.0 {
+                let h = rmin * 0.5;
+                vec![vec![
+                    [centre.0 - h, centre.1 - h],
+                    [centre.0 + h, centre.1 - h],
+                    [centre.0 + h, centre.1 + h],
+                    [centre.0 - h, centre.1 + h],
+                ]]
+            } else {
+                vec![]
+            };
+            let side = (100.0 / cell) as u32;
+            let mut city = City::parse(crate::city::tests::VALID.as_bytes(), "t").unwrap();
+            city.grid.nx = side;
+            city.grid.ny = side;
+            city.grid.cell_m = cell;
+            city.skyroads.clearance_m = clearance;
+            city.buildings = vec![Building { footprint: fp.clone(), holes: holes.clone(), height_m: 30.0 }];
+            proptest::prop_assert_eq!(rasterize(&city, &fp, &holes), brute(&city, &fp, &holes));
+        }
     }
 }

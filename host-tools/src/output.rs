@@ -2,7 +2,7 @@
 //! user's other files are never damaged.
 //!
 //! - A regular file (new or existing) is written to a temporary file beside it, synced, and
-//!   renamed over it only once complete ([`write`], or [`stage`] then [`Staged::commit`] for
+//!   renamed over it only once complete ([`write()`], or [`stage`] then [`Staged::commit`] for
 //!   several outputs that land together).
 //! - **Symlinks are followed**: the file a link points to is replaced and the link stays a
 //!   link (as `cp` and editors do). A dangling link is refused: creating its target could

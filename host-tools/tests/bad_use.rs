@@ -468,3 +468,36 @@ fn simulate_refuses_an_inverted_closure_box() {
         "the box is inverted: x0 = 100 is above x1 = 0",
     );
 }
+
+#[test]
+fn footprints_at_the_vertex_limit_build_in_seconds() {
+    // Five footprints of 100 000 points each (the documented limit) on the example city:
+    // 39 s for one and over 120 s for five when every edge pair and every vertex at every
+    // cell was tested. The deadline is a liveness bound far above the time (about 0.1 s).
+    let dir = tempfile::tempdir().unwrap();
+    let base: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(example()).unwrap()).unwrap();
+    let mut city = base.clone();
+    let n = 100_000;
+    let b: Vec<serde_json::Value> = (0..5)
+        .map(|k| {
+            let (cx, cy) = (80.0 + 75.0 * f64::from(k), 227.5);
+            let pts: Vec<[f64; 2]> = (0..n)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * f64::from(i) / f64::from(n);
+                    let r = 30.0 * (1.0 + 0.1 * (37.0 * t).sin());
+                    [cx + r * t.cos(), cy + r * t.sin()]
+                })
+                .collect();
+            serde_json::json!({ "footprint": pts, "height_m": 60.0 })
+        })
+        .collect();
+    city["buildings"] = serde_json::Value::Array(b);
+    let path = write(dir.path(), "big.json", &city.to_string());
+    let out = dir.path().join("big.bin");
+    let o = run_bounded(
+        &["build-graph", &path, "-o", out.to_str().unwrap()],
+        Duration::from_secs(30),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
