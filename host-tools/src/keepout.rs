@@ -13,7 +13,86 @@ use geo::{Distance, Euclidean, Point};
 use crate::city::City;
 use crate::grid::{components, NONE};
 
-/// Cells covered by one footprint (less its holes), row-major indices, ascending.
+/// The smallest cell index `>= i` not yet set (a disjoint-set forest over the cells with path
+/// halving; index `n` is a sentinel that is never set).
+struct Unset {
+    next: Vec<u32>,
+}
+
+impl Unset {
+    fn new(n: usize) -> Self {
+        Self {
+            next: (0..=n as u32).collect(),
+        }
+    }
+
+    fn find(&mut self, mut i: u32) -> u32 {
+        while self.next[i as usize] != i {
+            let up = self.next[self.next[i as usize] as usize];
+            self.next[i as usize] = up;
+            i = up;
+        }
+        i
+    }
+
+    /// Marks cell `i` set: later searches skip it.
+    fn set(&mut self, i: u32) {
+        self.next[i as usize] = i + 1;
+    }
+}
+
+/// Heights of the buildings over the grid: per cell, the tallest building whose footprint
+/// (grown by the clearance) covers it. Buildings are drawn tallest first and a cell is final
+/// once set, so each cell is written once and later, lower buildings skip it without a
+/// test: with a clearance larger than the city, every building's reach covers the grid, and
+/// testing every cell for each of them was 90 s for 20 000 buildings.
+fn heights(city: &City) -> Vec<f64> {
+    let g = &city.grid;
+    let n = g.nx as usize * g.ny as usize;
+    let mut height = vec![0.0f64; n];
+    let mut unset = Unset::new(n);
+    let mut order: Vec<&crate::city::Building> = city.buildings.iter().collect();
+    order.sort_by(|a, b| b.height_m.total_cmp(&a.height_m));
+    for b in order {
+        let win = Window {
+            x0: 0,
+            y0: 0,
+            w: g.nx,
+            h: g.ny,
+        };
+        cover(
+            city,
+            &b.footprint,
+            &b.holes,
+            win,
+            &mut unset,
+            &mut |i, u| {
+                height[i as usize] = b.height_m;
+                u.set(i);
+            },
+        );
+    }
+    height
+}
+
+/// A rectangle of cells, `w` x `h` from `(x0, y0)`, and its cells' local indices.
+#[derive(Clone, Copy)]
+struct Window {
+    x0: u32,
+    y0: u32,
+    w: u32,
+    h: u32,
+}
+
+impl Window {
+    fn local(&self, ix: u32, iy: u32) -> u32 {
+        (iy - self.y0) * self.w + (ix - self.x0)
+    }
+}
+
+/// Visits, once each, the cells of `win` not yet set in `unset` that one footprint (less its
+/// holes) covers: the centre inside it, or within `clearance_m + cell_m * sqrt(2) / 2` of a
+/// ring. `mark` gets the cell's local index and must set it in `unset`.
 ///
 /// Linear in the outline, not in cells times vertices: the inside test is a scanline over the
 /// rings' edges (even-odd, which for a valid polygon with holes is "in the outline and not in
@@ -21,9 +100,15 @@ use crate::grid::{components, NONE};
 /// its capsule of radius `reach` can touch, measuring the exact distance to that edge (the
 /// same distance the outline's nearest edge gives). A 100 000-point footprint took 39 s on
 /// the example grid with a test of every vertex at every cell of its box.
-fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
-    let g = &city.grid;
-    let c = g.cell_m;
+fn cover(
+    city: &City,
+    footprint: &[[f64; 2]],
+    holes: &[Vec<[f64; 2]>],
+    win: Window,
+    unset: &mut Unset,
+    mark: &mut dyn FnMut(u32, &mut Unset),
+) {
+    let c = city.grid.cell_m;
     let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in footprint {
@@ -32,26 +117,56 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
         x1 = x1.max(p[0]);
         y1 = y1.max(p[1]);
     }
-    let clamp = |v: f64, n: u32| (v / c).floor().clamp(0.0, f64::from(n) - 1.0) as u32;
-    let (ix0, ix1) = (clamp(x0 - reach, g.nx), clamp(x1 + reach, g.nx));
-    let (iy0, iy1) = (clamp(y0 - reach, g.ny), clamp(y1 + reach, g.ny));
-    let (w, h) = ((ix1 - ix0 + 1) as usize, (iy1 - iy0 + 1) as usize);
-    let mut mark = vec![false; w * h];
+    let clamp = |v: f64, lo: u32, n: u32| {
+        (v / c)
+            .floor()
+            .clamp(f64::from(lo), f64::from(lo + n) - 1.0) as u32
+    };
+    let cx = |v: f64| clamp(v, win.x0, win.w);
+    let cy = |v: f64| clamp(v, win.y0, win.h);
+    let (ix0, ix1) = (cx(x0 - reach), cx(x1 + reach));
+    let (iy0, iy1) = (cy(y0 - reach), cy(y1 + reach));
+    if x1 + reach < f64::from(win.x0) * c
+        || y1 + reach < f64::from(win.y0) * c
+        || x0 - reach > f64::from(win.x0 + win.w) * c
+        || y0 - reach > f64::from(win.y0 + win.h) * c
+    {
+        return;
+    }
     let centre = |i: u32| (f64::from(i) + 0.5) * c;
+    // Every unset cell of row `iy` from `from` to `to` (inclusive), in order.
+    let each_unset = |iy: u32,
+                      from: u32,
+                      to: u32,
+                      unset: &mut Unset,
+                      f: &mut dyn FnMut(u32, u32) -> bool,
+                      mark: &mut dyn FnMut(u32, &mut Unset)| {
+        if from > to {
+            return;
+        }
+        let (lo, hi) = (win.local(from, iy), win.local(to, iy));
+        let mut j = unset.find(lo);
+        while j <= hi {
+            let ix = from + (j - lo);
+            if f(ix, iy) {
+                mark(j, unset);
+            }
+            j = unset.find(j + 1);
+        }
+    };
     let rings = std::iter::once(footprint).chain(holes.iter().map(Vec::as_slice));
     let edges: Vec<([f64; 2], [f64; 2])> = rings
         .flat_map(|r| (0..r.len()).map(move |i| (r[i], r[(i + 1) % r.len()])))
         .filter(|(a, b)| a != b)
         .collect();
     // Inside: crossings of each row's centre line, half-open in y so a vertex counts once.
-    let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); h];
+    let mut crossings: Vec<Vec<f64>> = vec![Vec::new(); (iy1 - iy0 + 1) as usize];
     for &(a, b) in &edges {
         let (lo, hi) = if a[1] <= b[1] { (a, b) } else { (b, a) };
         if lo[1] == hi[1] {
             continue;
         }
-        let first = ((lo[1] / c - 0.5).ceil().max(f64::from(iy0))) as u32;
-        let mut iy = first;
+        let mut iy = (lo[1] / c - 0.5).ceil().max(f64::from(iy0)) as u32;
         while iy <= iy1 && centre(iy) < hi[1] {
             let y = centre(iy);
             if y >= lo[1] {
@@ -62,16 +177,20 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
         }
     }
     for (row, xs) in crossings.iter_mut().enumerate() {
+        let iy = iy0 + row as u32;
         xs.sort_by(f64::total_cmp);
         for pair in xs.chunks_exact(2) {
-            let from = ((pair[0] / c - 0.5).ceil().max(f64::from(ix0))) as u32;
-            let mut ix = from;
-            while ix <= ix1 && centre(ix) < pair[1] {
-                if centre(ix) > pair[0] {
-                    mark[row * w + (ix - ix0) as usize] = true;
-                }
-                ix += 1;
+            // Centres strictly between the two crossings.
+            let first = (pair[0] / c - 0.5).floor() + 1.0;
+            let last = (pair[1] / c - 0.5).ceil() - 1.0;
+            if last < f64::from(ix0) || first > f64::from(ix1) || first > last {
+                continue;
             }
+            let (from, to) = (
+                first.max(f64::from(ix0)) as u32,
+                last.min(f64::from(ix1)) as u32,
+            );
+            each_unset(iy, from, to, unset, &mut |_, _| true, mark);
         }
     }
     // Near an edge: per row, the part of the edge within `reach` of the row's centre line
@@ -79,10 +198,7 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
     for &(a, b) in &edges {
         let line = geo::Line::new((a[0], a[1]), (b[0], b[1]));
         let (ylo, yhi) = (a[1].min(b[1]) - reach, a[1].max(b[1]) + reach);
-        for iy in clamp(ylo, g.ny)..=clamp(yhi, g.ny).min(iy1) {
-            if iy < iy0 {
-                continue;
-            }
+        for iy in cy(ylo).max(iy0)..=cy(yhi).min(iy1) {
             let y = centre(iy);
             let (t0, t1) = if a[1] == b[1] {
                 if (a[1] - y).abs() > reach {
@@ -99,22 +215,43 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
             }
             let (xa, xb) = (a[0] + t0 * (b[0] - a[0]), a[0] + t1 * (b[0] - a[0]));
             let (xlo, xhi) = (xa.min(xb) - reach, xa.max(xb) + reach);
-            for ix in clamp(xlo, g.nx).max(ix0)..=clamp(xhi, g.nx).min(ix1) {
-                let m = &mut mark[(iy - iy0) as usize * w + (ix - ix0) as usize];
-                if !*m && Euclidean.distance(&Point::new(centre(ix), y), &line) <= reach {
-                    *m = true;
-                }
-            }
+            let near = &mut |ix: u32, iy: u32| {
+                Euclidean.distance(&Point::new(centre(ix), centre(iy)), &line) <= reach
+            };
+            each_unset(iy, cx(xlo).max(ix0), cx(xhi).min(ix1), unset, near, mark);
         }
     }
+}
+
+/// Cells covered by one footprint (less its holes), row-major indices, ascending. Works in
+/// the footprint's own box (grown by the reach), so a small zone costs its box, not the grid.
+fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
+    let g = &city.grid;
+    let c = g.cell_m;
+    let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in footprint {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let clamp = |v: f64, n: u32| (v / c).floor().clamp(0.0, f64::from(n) - 1.0) as u32;
+    let (ix0, ix1) = (clamp(x0 - reach, g.nx), clamp(x1 + reach, g.nx));
+    let (iy0, iy1) = (clamp(y0 - reach, g.ny), clamp(y1 + reach, g.ny));
+    let win = Window {
+        x0: ix0,
+        y0: iy0,
+        w: ix1 - ix0 + 1,
+        h: iy1 - iy0 + 1,
+    };
+    let mut unset = Unset::new(win.w as usize * win.h as usize);
     let mut out = Vec::new();
-    for row in 0..h {
-        for col in 0..w {
-            if mark[row * w + col] {
-                out.push((iy0 + row as u32) * g.nx + ix0 + col as u32);
-            }
-        }
-    }
+    cover(city, footprint, holes, win, &mut unset, &mut |j, u| {
+        u.set(j);
+        out.push((win.y0 + j / win.w) * g.nx + win.x0 + j % win.w);
+    });
+    out.sort_unstable();
     out
 }
 
@@ -147,14 +284,7 @@ pub struct Zone {
 impl KeepOut {
     /// Rasterises every footprint of the city.
     pub fn new(city: &City) -> Self {
-        let n = city.grid.nx as usize * city.grid.ny as usize;
-        let mut height = vec![0.0f64; n];
-        for b in &city.buildings {
-            for i in rasterize(city, &b.footprint, &b.holes) {
-                let h = &mut height[i as usize];
-                *h = h.max(b.height_m);
-            }
-        }
+        let height = heights(city);
         let no_fly = city
             .no_fly
             .iter()
@@ -223,6 +353,38 @@ mod tests {
             }
         }
         out
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(100))]
+        /// Tallest first, each cell set once: the same heights as the max over every
+        /// building's own raster.
+        #[test]
+        fn heights_are_the_tallest_covering_building(
+            boxes in proptest::collection::vec((5.0f64..90.0, 5.0f64..90.0, 2.0f64..15.0, 1u8..6), 1..25),
+            clearance in 0.0f64..60.0,
+        ) {
+            let mut city = City::parse(crate::city::tests::VALID.as_bytes(), "t").unwrap();
+            city.grid.nx = 50;
+            city.grid.ny = 50;
+            city.grid.cell_m = 2.0;
+            city.skyroads.clearance_m = clearance;
+            city.buildings = boxes
+                .iter()
+                .map(|&(x, y, s, h)| Building {
+                    footprint: vec![[x, y], [x + s, y], [x + s, y + s * 0.7], [x, y + s]],
+                    holes: vec![],
+                    height_m: f64::from(h) * 10.0,
+                })
+                .collect();
+            let mut want = vec![0.0f64; 2500];
+            for b in &city.buildings {
+                for i in brute(&city, &b.footprint, &b.holes) {
+                    want[i as usize] = want[i as usize].max(b.height_m);
+                }
+            }
+            proptest::prop_assert_eq!(heights(&city), want);
+        }
     }
 
     proptest::proptest! {

@@ -501,3 +501,48 @@ fn footprints_at_the_vertex_limit_build_in_seconds() {
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn a_clearance_larger_than_the_city_with_many_buildings_builds_in_seconds() {
+    // 20 000 buildings with a 5 000 m clearance on a 2 x 2 km grid: every building's reach
+    // covers the grid. Over 90 s when each building tested every cell it reaches; the
+    // deadline is a liveness bound far above the time (about 2 s).
+    let dir = tempfile::tempdir().unwrap();
+    let mut city: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(example()).unwrap()).unwrap();
+    city["grid"] = serde_json::json!({ "nx": 1000, "ny": 1000, "cell_m": 2.0 });
+    city["skyroads"]["clearance_m"] = serde_json::json!(5000.0);
+    let mut b = Vec::new();
+    for i in 0..143 {
+        for j in 0..143 {
+            if b.len() < 20_000 {
+                let (x, y) = (10.0 + 13.9 * f64::from(i), 10.0 + 13.9 * f64::from(j));
+                let h = 20.0 + f64::from((i * 7 + j * 13) % 41);
+                b.push(serde_json::json!({
+                    "footprint": [[x, y], [x + 6.0, y], [x + 6.0, y + 6.0], [x, y + 6.0]],
+                    "height_m": h
+                }));
+            }
+        }
+    }
+    city["buildings"] = serde_json::Value::Array(b);
+    let path = write(dir.path(), "clear.json", &city.to_string());
+    let out = dir.path().join("clear.bin");
+    let o = run_bounded(
+        &[
+            "build-graph",
+            &path,
+            "-o",
+            out.to_str().unwrap(),
+            "--firmware-segments",
+            "0",
+            "--firmware-flash",
+            "0",
+        ],
+        Duration::from_secs(60),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Floors below the tallest building (60 m) are all keep-out, the ones above all free.
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("8 floors"), "{s}");
+}

@@ -15,6 +15,20 @@ pub fn run(
     let mut inputs = vec![("the buildings file", buildings)];
     inputs.extend(no_fly.map(|p| ("the no-fly file", p)));
     crate::output::refuse_same(out, &inputs)?;
+    // The GeoJSON is parsed into a tree of values: about 16 times the file (measured: 3.9 GB
+    // for 244 MB). Refuse up front rather than abort half way.
+    let size = std::fs::metadata(buildings).map_or(0, |m| m.len())
+        + no_fly
+            .and_then(|p| std::fs::metadata(p).ok())
+            .map_or(0, |m| m.len());
+    super::check_memory(
+        &format!(
+            "{}: importing {:.0} MB of GeoJSON",
+            buildings.display(),
+            size as f64 / 1e6
+        ),
+        size.saturating_mul(17),
+    )?;
     let text = std::fs::read_to_string(buildings)
         .with_context(|| format!("{}: cannot read", buildings.display()))?;
     let nf = match no_fly {
