@@ -1165,3 +1165,157 @@ fn the_client_gives_up_at_its_deadline_while_the_peer_floods() {
         }
     }
 }
+
+#[test]
+fn the_session_rules_of_the_protocol_document_hold() {
+    let mut s = Station::new();
+    // The device's seq starts at 0 and counts every frame it sends, errors and cache replays
+    // included, across sessions.
+    let f = s.frame(1, Command::Status);
+    assert_eq!(s.raw(&f)[0].seq, 0, "NoSession error is frame 0");
+    let hello = s.frame(5, Command::Hello);
+    assert_eq!(s.raw(&hello)[0].seq, 1);
+    // Hello is never answered from the cache: the same frame runs again and still answers.
+    let again = s.raw(&hello);
+    assert!(matches!(reply(again[0].msg.clone()), Reply::Hello(_)));
+    assert_eq!(again[0].seq, 2);
+    // After Hello, its id is the newest: a smaller one is stale, a larger one runs.
+    assert_eq!(
+        error(s.call(4, Command::Status)),
+        (Some(4), LinkError::StaleRequest)
+    );
+    let st = s.frame(6, Command::Status);
+    let first = s.raw(&st);
+    let replay = s.raw(&st);
+    assert_eq!(
+        first[0].msg, replay[0].msg,
+        "a retry is answered from the cache"
+    );
+    assert_eq!(replay[0].seq, first[0].seq + 1);
+    // Status counters: frames_ok counts acted-on frames (replays and the Status frame
+    // itself); frames_bad every Error (NoSession and StaleRequest included).
+    match reply(s.call(7, Command::Status)) {
+        // ok: hello x2, status 6, its replay, this status; bad: NoSession, StaleRequest.
+        Reply::Status(st) => assert_eq!((st.frames_ok, st.frames_bad), (5, 2)),
+        other => panic!("{other:?}"),
+    }
+    // Request ids do not wrap: after 0xFFFFFFFF every id is stale until the next Hello.
+    reply(s.call(u32::MAX, Command::Poll));
+    assert_eq!(
+        error(s.call(0, Command::Poll)),
+        (Some(0), LinkError::StaleRequest)
+    );
+    assert!(matches!(reply(s.call(0, Command::Hello)), Reply::Hello(_)));
+    assert_eq!(reply(s.call(1, Command::Poll)), Reply::Ack);
+    // Progress for a request still waiting is UnknownFlight; completed may equal the path
+    // length; Cancel frees the path at once with no Released event.
+    let (a, b) = pair(&s);
+    let Reply::Allocated { path, .. } = reply(s.call(2, submit(1, a, b))) else {
+        panic!("no allocation")
+    };
+    let start = u32::from(path[1]);
+    match reply(s.call(3, submit(2, start, b))) {
+        Reply::Queued => {}
+        other => panic!("expected a wait behind UAS 1: {other:?}"),
+    }
+    assert_eq!(
+        reply(s.call(
+            4,
+            Command::Progress {
+                uas: 2,
+                completed: 1
+            }
+        )),
+        Reply::Refused(Refusal::UnknownFlight)
+    );
+    let len = path.len() as u16;
+    assert_eq!(
+        reply(s.call(
+            5,
+            Command::Progress {
+                uas: 1,
+                completed: len
+            }
+        )),
+        Reply::Ack
+    );
+    let DeviceMsg::Reply { events, .. } = s.call(6, Command::Cancel { uas: 1 }) else {
+        panic!()
+    };
+    assert!(
+        events.is_empty(),
+        "no Released event for a cancel: {events:?}"
+    );
+    assert!(path.iter().all(|&x| s.sup.owner_of(x).is_none()));
+}
+
+#[test]
+fn the_event_queue_drops_what_does_not_fit_and_counts_it() {
+    // More events than the 128 the device queues: the overflow is counted as lost, and
+    // every event is delivered, still queued, or counted.
+    let mut s = Station::new();
+    reply(s.call(1, Command::Hello));
+    let main: Vec<u32> = (0..s.g.segment_count())
+        .filter(|&i| s.g.component(i) == Some(0))
+        .collect();
+    // Flights on short paths, then closures of their segments: one PathBlocked each.
+    let mut id = 2;
+    let mut flights = Vec::new();
+    for w in main.windows(2).step_by(7) {
+        if flights.len() == 64 {
+            break;
+        }
+        id += 1;
+        let uas = 1000 + id;
+        if let Reply::Allocated { path, .. } = reply(s.call(id, submit(uas, w[0], w[1]))) {
+            flights.push((uas, path));
+        }
+    }
+    assert!(flights.len() >= 40, "{} flights", flights.len());
+    // Closing the whole airspace blocks every flight: one PathBlocked each, while a reply
+    // carries 8; without Poll the rest pile up on the device.
+    let all = Area::Box {
+        min: [f32::NEG_INFINITY; 3],
+        max: [f32::INFINITY; 3],
+    };
+    let mut delivered = 0;
+    let mut pending = 0;
+    for _ in 0..4 {
+        for cmd in [Command::Close(all.clone()), Command::Reopen(all.clone())] {
+            id += 1;
+            let DeviceMsg::Reply {
+                events, pending: p, ..
+            } = s.call(id, cmd)
+            else {
+                panic!()
+            };
+            delivered += events.len();
+            pending = p;
+        }
+    }
+    let generated = 4 * flights.len();
+    // The Status reply carries events too (events ride on any reply).
+    let DeviceMsg::Reply {
+        reply: Reply::Status(st),
+        events,
+        ..
+    } = s.call(id + 1, Command::Status)
+    else {
+        panic!()
+    };
+    delivered += events.len();
+    let lost = st.lost_events as usize;
+    assert!(
+        usize::from(pending) > 100,
+        "the queue filled: {pending} pending"
+    );
+    assert!(lost > 0, "events beyond 128 are counted as lost");
+    // Everything generated is delivered, still queued, or counted as lost: nothing vanishes.
+    let DeviceMsg::Reply {
+        events, pending: p, ..
+    } = s.call(id + 2, Command::Poll)
+    else {
+        panic!()
+    };
+    assert_eq!(delivered + usize::from(p) + events.len() + lost, generated);
+}

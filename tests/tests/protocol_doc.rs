@@ -283,3 +283,31 @@ fn refusal_and_link_error_indices_match_the_doc() {
         );
     }
 }
+
+/// Where the document says a client finds the graph CRC to compare with `HelloInfo`: the
+/// little-endian u32 at byte offset 16 of graph.bin.
+#[test]
+fn the_graph_crc_is_where_the_document_says() {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    assert!(
+        doc.contains("the CRC is the `u32` at byte\n   offset 16 of `graph.bin`, little-endian")
+    );
+    let city = host_tools::city::City::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/tiny-city.json"),
+    )
+    .unwrap();
+    let built = host_tools::segment_graph::build(
+        &city,
+        [1; 32],
+        &host_tools::laplace::SolveOptions::default(),
+    )
+    .unwrap();
+    let bytes = skyroad_shared::graph::encode::encode(&built.data).unwrap();
+    let g = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    assert_eq!(
+        u32::from_le_bytes(bytes[16..20].try_into().unwrap()),
+        g.header().crc
+    );
+}
