@@ -75,6 +75,23 @@ fn heights(city: &City) -> Vec<f64> {
     height
 }
 
+/// How far from its outline a footprint covers cells (the clearance plus half a cell's
+/// diagonal), and its bounding box `[x0, y0, x1, y1]`, metres.
+fn reach_and_box(city: &City, footprint: &[[f64; 2]]) -> (f64, [f64; 4]) {
+    let reach = city.skyroads.clearance_m + city.grid.cell_m * std::f64::consts::FRAC_1_SQRT_2;
+    let b = footprint
+        .iter()
+        .fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |b, p| {
+            [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ]
+        });
+    (reach, b)
+}
+
 /// A rectangle of cells, `w` x `h` from `(x0, y0)`, and its cells' local indices.
 #[derive(Clone, Copy)]
 struct Window {
@@ -109,14 +126,7 @@ fn cover(
     mark: &mut dyn FnMut(u32, &mut Unset),
 ) {
     let c = city.grid.cell_m;
-    let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in footprint {
-        x0 = x0.min(p[0]);
-        y0 = y0.min(p[1]);
-        x1 = x1.max(p[0]);
-        y1 = y1.max(p[1]);
-    }
+    let (reach, [x0, y0, x1, y1]) = reach_and_box(city, footprint);
     let clamp = |v: f64, lo: u32, n: u32| {
         (v / c)
             .floor()
@@ -228,14 +238,7 @@ fn cover(
 fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Vec<u32> {
     let g = &city.grid;
     let c = g.cell_m;
-    let reach = city.skyroads.clearance_m + c * std::f64::consts::FRAC_1_SQRT_2;
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in footprint {
-        x0 = x0.min(p[0]);
-        y0 = y0.min(p[1]);
-        x1 = x1.max(p[0]);
-        y1 = y1.max(p[1]);
-    }
+    let (reach, [x0, y0, x1, y1]) = reach_and_box(city, footprint);
     let clamp = |v: f64, n: u32| (v / c).floor().clamp(0.0, f64::from(n) - 1.0) as u32;
     let (ix0, ix1) = (clamp(x0 - reach, g.nx), clamp(x1 + reach, g.nx));
     let (iy0, iy1) = (clamp(y0 - reach, g.ny), clamp(y1 + reach, g.ny));

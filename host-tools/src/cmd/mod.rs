@@ -18,19 +18,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     crate::output::write(path, bytes)
 }
 
-/// Memory this machine can give the process now (`MemAvailable` of `/proc/meminfo`), where
-/// the system reports it.
-pub fn available_memory_bytes() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+/// A `Key:   N kB` line of a `/proc` file, in bytes.
+fn proc_kb(file: &str, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(file).ok()?;
+    let line = text.lines().find_map(|l| l.strip_prefix(key))?;
     let kb: u64 = line
-        .trim_start_matches("MemAvailable:")
+        .strip_prefix(':')?
         .trim()
         .strip_suffix("kB")?
         .trim()
         .parse()
         .ok()?;
     Some(kb * 1024)
+}
+
+/// Memory this machine can give the process now (`MemAvailable` of `/proc/meminfo`), where
+/// the system reports it.
+pub fn available_memory_bytes() -> Option<u64> {
+    proc_kb("/proc/meminfo", "MemAvailable")
 }
 
 /// Refuses work whose estimated memory exceeds what the machine has available, before any
@@ -55,16 +60,7 @@ pub const BYTES_PER_FLOOR_CELL: u64 = 110;
 /// The process's peak resident memory in bytes (`VmHWM` of `/proc/self/status`), where the
 /// system reports it (Linux).
 pub fn peak_memory_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line
-        .trim_start_matches("VmHWM:")
-        .trim()
-        .strip_suffix("kB")?
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb * 1024)
+    proc_kb("/proc/self/status", "VmHWM")
 }
 
 /// One line on what the whole process cost: wall time since `start` and peak memory.
