@@ -231,7 +231,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.worst_residual, s.max_iterations, s.floor_seconds, s.total_seconds
     );
     // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it
-    // (12 B of A* scratch + 1 B of state per segment, plus flights and queue).
+    // (11 B of A* scratch + 1 B of owner/closed state + 1 B of closure count per segment,
+    // plus flights and queue).
     let _ = writeln!(
         report,
         "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map); supervisor RAM for exactly this graph about {} KiB",
