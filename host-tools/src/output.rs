@@ -23,15 +23,18 @@ use std::sync::Mutex;
 
 use anyhow::{bail, Context};
 
-/// Temporary files that exist now, deleted by the signal handler.
+/// Temporary files (and directories) that exist now, deleted by the signal handler.
 static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+/// Child processes to kill on a signal (QEMU under `--link qemu`).
+static CHILDREN: Mutex<Vec<u32>> = Mutex::new(Vec::new());
 
 fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
     LIVE.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Deletes every registered temporary file on SIGINT, SIGTERM or SIGHUP, then exits with
-/// 128 + 2 (as a shell reports an interrupted command). Call once, early in `main`.
+/// Deletes every registered temporary file and directory and kills registered children on
+/// SIGINT, SIGTERM or SIGHUP, then exits with 128 + 2 (as a shell reports an interrupted
+/// command). Call once, early in `main`.
 pub fn install_signal_cleanup() -> anyhow::Result<()> {
     ctrlc::set_handler(|| {
         remove_temporaries();
@@ -40,10 +43,44 @@ pub fn install_signal_cleanup() -> anyhow::Result<()> {
     .context("installing the Ctrl-C handler")
 }
 
-/// Deletes the temporary files of outputs not yet committed (what the signal handler does).
+/// Deletes the temporary files of outputs not yet committed and the registered temporary
+/// directories, and kills the registered children (what the signal handler does).
 pub fn remove_temporaries() {
     for p in live().drain(..) {
-        let _ = fs::remove_file(p);
+        if p.is_dir() {
+            let _ = fs::remove_dir_all(p);
+        } else {
+            let _ = fs::remove_file(p);
+        }
+    }
+    let children: Vec<u32> = CHILDREN
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .drain(..)
+        .collect();
+    for pid in children {
+        let _ = std::process::Command::new("kill")
+            .args(["-KILL", &pid.to_string()])
+            .status();
+    }
+}
+
+/// Registers a temporary directory for removal on a signal (until [`forget_temporary`]).
+pub fn register_temporary(dir: &Path) {
+    live().push(dir.to_path_buf());
+}
+
+/// Takes a path back from the signal handler's list (it was removed normally).
+pub fn forget_temporary(dir: &Path) {
+    forget(dir);
+}
+
+/// Registers a child process to kill on a signal (`on`), or takes it back.
+pub fn register_child(pid: u32, on: bool) {
+    let mut c = CHILDREN.lock().unwrap_or_else(|e| e.into_inner());
+    c.retain(|&p| p != pid);
+    if on {
+        c.push(pid);
     }
 }
 

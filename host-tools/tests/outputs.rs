@@ -204,3 +204,60 @@ fn sigterm_during_a_long_command_leaves_no_temporary_file() {
         }
     }
 }
+
+#[test]
+#[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
+fn sigterm_to_host_tools_stops_its_qemu_and_removes_the_socket_directory() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let elf = std::env::var_os("SKYROAD_FIRMWARE_ELF").map_or_else(
+        || root.join("target/board/thumbv7em-none-eabihf/release/skyroad-mps2-an386"),
+        std::path::PathBuf::from,
+    );
+    let graph = root.join("target/graphs/paper-91.graph.bin");
+    let mut child = host_tools()
+        .arg("simulate")
+        .arg(&graph)
+        .args(["--uas", "20", "--steps", "5000000"])
+        .arg(format!("--link=qemu:{}", elf.display()))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for QEMU, a child of host-tools.
+    let mut qemu = None;
+    for _ in 0..200 {
+        let o = Command::new("pgrep")
+            .args(["-P", &child.id().to_string(), "qemu-system-arm"])
+            .output()
+            .unwrap();
+        if let Some(pid) = String::from_utf8_lossy(&o.stdout).split_whitespace().next() {
+            qemu = Some(pid.to_string());
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let qemu = qemu.expect("QEMU started");
+    let cmdline = std::fs::read(format!("/proc/{qemu}/cmdline")).unwrap();
+    let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+    let socket = cmdline
+        .split([' ', ','])
+        .find_map(|w| w.strip_prefix("path="))
+        .expect("QEMU's socket path")
+        .to_string();
+    let dir = Path::new(&socket).parent().unwrap().to_path_buf();
+    assert!(dir.exists());
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let _ = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    // QEMU is gone (a zombie at most, reaped by init) and so is the socket directory.
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let state = std::fs::read_to_string(format!("/proc/{qemu}/stat")).unwrap_or_default();
+    assert!(
+        state.is_empty() || state.split_whitespace().nth(2) == Some("Z"),
+        "QEMU still running: {state}"
+    );
+    assert!(!dir.exists(), "{} left behind", dir.display());
+}

@@ -72,6 +72,10 @@ impl Qemu {
             .stderr(err)
             .spawn()
             .context("cannot start qemu-system-arm (apt-get install qemu-system-arm)")?;
+        // A SIGTERM to host-tools alone would otherwise leave QEMU running and its socket
+        // directory behind (Ctrl-C reaches QEMU through the process group anyway).
+        crate::output::register_child(child.id(), true);
+        crate::output::register_temporary(dir.path());
         let mut q = Self {
             child,
             stream: None,
@@ -160,5 +164,7 @@ impl Drop for Qemu {
         self.stream = None;
         let _ = self.child.kill();
         let _ = self.child.wait();
+        crate::output::register_child(self.child.id(), false);
+        crate::output::forget_temporary(self.dir.path());
     }
 }
