@@ -226,7 +226,48 @@ fn rings_usable(rings: &[Vec<Vec<f64>>]) -> Result<(), String> {
 /// One feature's polygons, projected; each ring `[[x, y], ...]`.
 type Rings = Vec<Vec<[f64; 2]>>;
 
+/// A FeatureCollection read feature by feature: each feature goes through `geojson`'s JSON
+/// object form alone and is converted before the next is read, instead of the whole file
+/// becoming one tree of JSON values first (about 10 times the file: 319 MB for 33 MB).
+struct Collection(Option<Vec<geojson::Feature>>);
+
+impl<'de> serde::Deserialize<'de> for Collection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Collection;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a GeoJSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut m: A,
+            ) -> Result<Collection, A::Error> {
+                let (mut kind, mut feats) = (None::<String>, None);
+                while let Some(k) = m.next_key::<String>()? {
+                    match k.as_str() {
+                        "type" => kind = Some(m.next_value()?),
+                        "features" => feats = Some(m.next_value::<Vec<geojson::Feature>>()?),
+                        _ => {
+                            m.next_value::<serde::de::IgnoredAny>()?;
+                        }
+                    }
+                }
+                // Anything but a FeatureCollection is read the ordinary way (it is one feature
+                // or geometry, small).
+                Ok(Collection(
+                    feats.filter(|_| kind.as_deref() == Some("FeatureCollection")),
+                ))
+            }
+        }
+        d.deserialize_map(V)
+    }
+}
+
 fn features(text: &str, file: &str) -> anyhow::Result<Vec<geojson::Feature>> {
+    if let Ok(Collection(Some(f))) = serde_json::from_str::<Collection>(text) {
+        return Ok(f);
+    }
     let gj: GeoJson = text
         .parse()
         .with_context(|| format!("{file}: not GeoJSON"))?;

@@ -15,8 +15,9 @@ pub fn run(
     let mut inputs = vec![("the buildings file", buildings)];
     inputs.extend(no_fly.map(|p| ("the no-fly file", p)));
     crate::output::refuse_same(out, &inputs)?;
-    // The GeoJSON is parsed into a tree of values: about 16 times the file (measured: 3.9 GB
-    // for 244 MB). Refuse up front rather than abort half way.
+    // The features are held in memory while the city is made: measured 6.5 times the file
+    // (212 MB peak for 33 MB of Lower Manhattan repeated; a whole-file JSON tree made it 10
+    // to 16 times). Refuse up front rather than abort half way.
     let size = std::fs::metadata(buildings).map_or(0, |m| m.len())
         + no_fly
             .and_then(|p| std::fs::metadata(p).ok())
@@ -27,7 +28,7 @@ pub fn run(
             buildings.display(),
             size as f64 / 1e6
         ),
-        size.saturating_mul(17),
+        size.saturating_mul(8),
     )?;
     let text = std::fs::read_to_string(buildings)
         .with_context(|| format!("{}: cannot read", buildings.display()))?;
