@@ -17,7 +17,7 @@
 
 use std::fs::{self, OpenOptions};
 use std::io::Write;
-use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
+use std::os::unix::fs::{FileTypeExt, MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -181,12 +181,19 @@ pub fn stage(path: &Path, bytes: &[u8]) -> anyhow::Result<Staged> {
     };
     // Like any new file (0666 less the umask), not tempfile's private 0600: the outputs are
     // meant to be read by other tools and users.
+    // The name is registered before the file exists, so a signal at any moment finds it.
     let mut tmp = tempfile::Builder::new()
         .prefix(".host-tools-")
-        .permissions(fs::Permissions::from_mode(0o666))
-        .tempfile_in(&dir)
+        .make_in(&dir, |p| {
+            live().push(p.to_path_buf());
+            OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(0o666)
+                .open(p)
+                .inspect_err(|_| forget(p))
+        })
         .with_context(|| format!("{}: cannot create a temporary file", dir.display()))?;
-    live().push(tmp.path().to_path_buf());
     if let Err(e) = tmp.write_all(bytes).and_then(|()| tmp.as_file().sync_all()) {
         forget(tmp.path());
         return Err(e).with_context(|| format!("{}: cannot write", shown.display()));
