@@ -20,6 +20,24 @@ fn run(args: &[&std::ffi::OsStr]) -> (bool, String) {
     )
 }
 
+/// Sends SIGTERM, as `kill` does.
+fn term(pid: u32) {
+    let pid = rustix::process::Pid::from_raw(pid as i32).unwrap();
+    let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+}
+
+/// A child of `parent` whose command is `name`, from /proc (as `pgrep -P` finds it).
+fn child_named(parent: u32, name: &str) -> Option<String> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid = e.file_name().to_string_lossy().into_owned();
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // pid (comm) state ppid ...
+        let (comm, rest) = stat.split_once(" (")?.1.rsplit_once(") ")?;
+        let ppid = rest.split_whitespace().nth(1)?;
+        (comm == name && ppid == parent.to_string()).then_some(pid)
+    })
+}
+
 fn leftovers(dir: &Path) -> Vec<String> {
     std::fs::read_dir(dir)
         .unwrap()
@@ -193,10 +211,7 @@ fn sigterm_during_a_long_command_leaves_no_temporary_file() {
             .spawn()
             .unwrap();
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
-        let _ = Command::new("kill")
-            .arg("-TERM")
-            .arg(child.id().to_string())
-            .status();
+        term(child.id());
         let _ = child.wait();
         assert!(leftovers(dir.path()).is_empty(), "after {delay_ms} ms");
         if out.exists() {
@@ -226,12 +241,8 @@ fn sigterm_to_host_tools_stops_its_qemu_and_removes_the_socket_directory() {
     // Wait for QEMU, a child of host-tools.
     let mut qemu = None;
     for _ in 0..200 {
-        let o = Command::new("pgrep")
-            .args(["-P", &child.id().to_string(), "qemu-system-arm"])
-            .output()
-            .unwrap();
-        if let Some(pid) = String::from_utf8_lossy(&o.stdout).split_whitespace().next() {
-            qemu = Some(pid.to_string());
+        if let Some(pid) = child_named(child.id(), "qemu-system-arm") {
+            qemu = Some(pid);
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
@@ -247,9 +258,7 @@ fn sigterm_to_host_tools_stops_its_qemu_and_removes_the_socket_directory() {
     let dir = Path::new(&socket).parent().unwrap().to_path_buf();
     assert!(dir.exists());
     std::thread::sleep(std::time::Duration::from_millis(300));
-    let _ = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status();
+    term(child.id());
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{status:?}");
     // QEMU is gone (a zombie at most, reaped by init) and so is the socket directory.
