@@ -64,7 +64,8 @@ pub const MAX_CLOSURES: u8 = u8::MAX;
 pub enum NoPathPolicy {
     /// Reject it at once.
     RejectNow,
-    /// Keep it queued and retry at each release until `max_wait` steps after submission.
+    /// Keep it queued and retry at each release until `max_wait` steps after submission
+    /// (`max_wait` 0 is the same as [`NoPathPolicy::RejectNow`]).
     Wait {
         /// Longest wait, steps.
         max_wait: Tick,
@@ -612,7 +613,11 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             // A full flight table is refused at once (FlightsFull: retry later); only a
             // request that lacks a path waits for one.
             Err(r @ Rejected::NoPath) => match self.cfg.no_path {
-                NoPathPolicy::RejectNow => Ok(RequestReply::Rejected(r)),
+                // A wait of 0 steps is no wait: refused at once, as the hello's
+                // `max_wait: 0` tells the host.
+                NoPathPolicy::RejectNow | NoPathPolicy::Wait { max_wait: 0 } => {
+                    Ok(RequestReply::Rejected(r))
+                }
                 NoPathPolicy::Wait { .. } => {
                     let w = Waiting {
                         request: req,
@@ -1350,6 +1355,23 @@ mod tests {
         assert_eq!(s.step(&g, 20, &mut ev).map(|r| r.released), Ok(true));
         // Progress to a segment outside the graph names it.
         assert_eq!(s.progress_at(1, 99), Err(CommandError::NotASegment(99)));
+    }
+
+    #[test]
+    fn a_wait_of_zero_steps_is_no_wait() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            no_path: NoPathPolicy::Wait { max_wait: 0 },
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        assert_eq!(
+            s.submit(&g, req(2, 2, 4, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::NoPath)
+        );
+        assert_eq!(s.waiting().count(), 0);
     }
 
     #[test]
