@@ -37,7 +37,7 @@ use skyroad_shared::GraphView;
 
 use crate::astar::SearchError;
 use crate::supervisor::{
-    CommandError, Event, Flight, NoPathPolicy, Outbox, Rejected, Request, RequestReply, Supervisor,
+    CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Supervisor,
 };
 
 /// Replies remembered for retries.
@@ -322,10 +322,7 @@ impl Session {
                 segments: g.segment_count(),
                 n_t: sup.config().n_t,
                 alpha: sup.config().alpha,
-                max_wait: match sup.config().no_path {
-                    NoPathPolicy::Wait { max_wait } => max_wait,
-                    NoPathPolicy::RejectNow => 0,
-                },
+                max_wait: sup.config().no_path.max_wait(),
                 capacity: Capacity {
                     segments: S as u32,
                     flights: F as u16,

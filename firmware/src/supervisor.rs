@@ -72,6 +72,17 @@ pub enum NoPathPolicy {
     },
 }
 
+impl NoPathPolicy {
+    /// Steps a request without a path may wait after its submission (0: none, refused at
+    /// once).
+    pub const fn max_wait(self) -> Tick {
+        match self {
+            Self::RejectNow => 0,
+            Self::Wait { max_wait } => max_wait,
+        }
+    }
+}
+
 /// Supervisor settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -612,30 +623,28 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             }),
             // A full flight table is refused at once (FlightsFull: retry later); only a
             // request that lacks a path waits for one.
-            Err(r @ Rejected::NoPath) => match self.cfg.no_path {
-                // A wait of 0 steps is no wait: refused at once, as the hello's
-                // `max_wait: 0` tells the host.
-                NoPathPolicy::RejectNow | NoPathPolicy::Wait { max_wait: 0 } => {
-                    Ok(RequestReply::Rejected(r))
+            // A wait of 0 steps is no wait: refused at once, as the hello's `max_wait: 0`
+            // tells the host.
+            Err(r @ Rejected::NoPath) if self.cfg.no_path.max_wait() == 0 => {
+                Ok(RequestReply::Rejected(r))
+            }
+            Err(Rejected::NoPath) => {
+                let w = Waiting {
+                    request: req,
+                    seq: self.arrivals,
+                };
+                // Sorted by (submission step, arrival): insert after every earlier one.
+                let at = self
+                    .queue
+                    .iter()
+                    .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
+                    .unwrap_or(self.queue.len());
+                if self.queue.insert(at, w).is_err() {
+                    return Ok(RequestReply::Rejected(Rejected::QueueFull));
                 }
-                NoPathPolicy::Wait { .. } => {
-                    let w = Waiting {
-                        request: req,
-                        seq: self.arrivals,
-                    };
-                    // Sorted by (submission step, arrival): insert after every earlier one.
-                    let at = self
-                        .queue
-                        .iter()
-                        .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
-                        .unwrap_or(self.queue.len());
-                    if self.queue.insert(at, w).is_err() {
-                        return Ok(RequestReply::Rejected(Rejected::QueueFull));
-                    }
-                    self.arrivals = self.arrivals.wrapping_add(1);
-                    Ok(RequestReply::Queued)
-                }
-            },
+                self.arrivals = self.arrivals.wrapping_add(1);
+                Ok(RequestReply::Queued)
+            }
             Err(r) => Ok(RequestReply::Rejected(r)),
         }
     }
@@ -822,11 +831,10 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     ) -> Result<AreaReport, CommandError> {
         // Check every id first so a bad one changes nothing.
         for s in ids.clone() {
-            let count = self.closures.get(s as usize).copied();
-            if s >= self.segments || count.is_none() {
+            let Some(&count) = self.closures.get(s as usize).filter(|_| s < self.segments) else {
                 return Err(CommandError::NotASegment(s));
-            }
-            if close && count == Some(MAX_CLOSURES) {
+            };
+            if close && count == MAX_CLOSURES {
                 return Err(CommandError::ClosureLimit(s));
             }
         }
@@ -957,12 +965,14 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if k == self.k {
             return Ok(StepReport::default());
         }
-        if let Some(next) = self.next_release_step().filter(|&next| next < k) {
+        // No release step lies in (now, next), so `k <= next` is one iff it is `next`.
+        let next = self.next_release_step();
+        if let Some(next) = next.filter(|&next| next < k) {
             return Err(CommandError::SkipsReleaseStep { next });
         }
         self.k = k;
         let mut report = StepReport::default();
-        if !self.is_release_step(k) {
+        if next != Some(k) {
             return Ok(report);
         }
         report.released = true;
@@ -1031,11 +1041,8 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                     );
                 }
                 Err(r) => {
-                    let max_wait = match self.cfg.no_path {
-                        NoPathPolicy::Wait { max_wait } => max_wait,
-                        NoPathPolicy::RejectNow => 0,
-                    };
-                    let expired = k.saturating_sub(w.request.submitted) >= max_wait;
+                    let expired =
+                        k.saturating_sub(w.request.submitted) >= self.cfg.no_path.max_wait();
                     let hopeless = !matches!(r, Rejected::NoPath | Rejected::FlightsFull);
                     if expired || hopeless {
                         self.queue.remove(i);
@@ -1066,8 +1073,9 @@ fn unique(ids: &[u32]) -> impl Iterator<Item = u32> + Clone + '_ {
         .map(|(_, &s)| s)
 }
 
-/// Whether a segment's centre lies in the box `[min, max]`.
-fn in_box<'a>(
+/// Whether a segment's centre lies in the box `[min, max]` (bounds inclusive): the test
+/// [`Supervisor::close_box`] applies, for hosts that must agree with it.
+pub fn in_box<'a>(
     g: &'a GraphView<'_>,
     min: [f32; 3],
     max: [f32; 3],

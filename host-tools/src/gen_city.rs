@@ -83,7 +83,6 @@ fn shape(rng: &mut ChaCha8Rng, cx: f64, cy: f64, size: f64) -> Vec<[f64; 2]> {
     }
 }
 
-/// A city with the paper's floors and skyroad settings.
 /// An upper bound on the buildings the generator can place on the grid: every footprint
 /// keeps a disc of radius at least 10 m + 11 m (half the 22 m street) to itself, so no more
 /// such discs fit than the domain's area (grown by their radius) allows at the densest
@@ -99,6 +98,7 @@ pub fn room_for(nx: u32, ny: u32) -> usize {
 /// Placement attempts in a row that may fail before the generator stops looking for room.
 const MAX_FAILURES_IN_A_ROW: usize = 20_000;
 
+/// A city with the paper's floors and skyroad settings.
 pub fn generate(opts: &GenOptions) -> City {
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let cell_m = 5.0;

@@ -406,14 +406,6 @@ pub fn import(
     let y0 = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min);
     let x1 = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max);
     let y1 = corners.iter().map(|c| c.1).fold(f64::MIN, f64::max);
-    if (x1 - x0).max(y1 - y0) > crate::city::MAX_EXTENT_M {
-        bail!(
-            "the area {area:?} is {:.0} x {:.0} km: more than a city ({} km a side at most); give a smaller --bbox",
-            (x1 - x0) / 1000.0,
-            (y1 - y0) / 1000.0,
-            crate::city::MAX_EXTENT_M / 1000.0
-        );
-    }
     let nx = ((x1 - x0) / opts.cell_m).ceil().max(1.0);
     let ny = ((y1 - y0) / opts.cell_m).ceil().max(1.0);
     if nx * ny > MAX_TOTAL_CELLS as f64 {

@@ -53,24 +53,16 @@ fn heights(city: &City) -> Vec<f64> {
     let mut unset = Unset::new(n);
     let mut order: Vec<&crate::city::Building> = city.buildings.iter().collect();
     order.sort_by(|a, b| b.height_m.total_cmp(&a.height_m));
+    let win = Window {
+        x0: 0,
+        y0: 0,
+        w: g.nx,
+        h: g.ny,
+    };
     for b in order {
-        let win = Window {
-            x0: 0,
-            y0: 0,
-            w: g.nx,
-            h: g.ny,
-        };
-        cover(
-            city,
-            &b.footprint,
-            &b.holes,
-            win,
-            &mut unset,
-            &mut |i, u| {
-                height[i as usize] = b.height_m;
-                u.set(i);
-            },
-        );
+        cover(city, &b.footprint, &b.holes, win, &mut unset, &mut |i| {
+            height[i as usize] = b.height_m;
+        });
     }
     height
 }
@@ -109,7 +101,7 @@ impl Window {
 
 /// Visits, once each, the cells of `win` not yet set in `unset` that one footprint (less its
 /// holes) covers: the centre inside it, or within `clearance_m + cell_m * sqrt(2) / 2` of a
-/// ring. `mark` gets the cell's local index and must set it in `unset`.
+/// ring. Each is set in `unset` and handed to `mark` by its local index.
 ///
 /// Linear in the outline, not in cells times vertices: the inside test is a scanline over the
 /// rings' edges (even-odd, which for a valid polygon with holes is "in the outline and not in
@@ -123,7 +115,7 @@ fn cover(
     holes: &[Vec<[f64; 2]>],
     win: Window,
     unset: &mut Unset,
-    mark: &mut dyn FnMut(u32, &mut Unset),
+    mark: &mut dyn FnMut(u32),
 ) {
     let c = city.grid.cell_m;
     let (reach, [x0, y0, x1, y1]) = reach_and_box(city, footprint);
@@ -150,7 +142,7 @@ fn cover(
                       to: u32,
                       unset: &mut Unset,
                       f: &mut dyn FnMut(u32, u32) -> bool,
-                      mark: &mut dyn FnMut(u32, &mut Unset)| {
+                      mark: &mut dyn FnMut(u32)| {
         if from > to {
             return;
         }
@@ -159,7 +151,8 @@ fn cover(
         while j <= hi {
             let ix = from + (j - lo);
             if f(ix, iy) {
-                mark(j, unset);
+                unset.set(j);
+                mark(j);
             }
             j = unset.find(j + 1);
         }
@@ -250,8 +243,7 @@ fn rasterize(city: &City, footprint: &[[f64; 2]], holes: &[Vec<[f64; 2]>]) -> Ve
     };
     let mut unset = Unset::new(win.w as usize * win.h as usize);
     let mut out = Vec::new();
-    cover(city, footprint, holes, win, &mut unset, &mut |j, u| {
-        u.set(j);
+    cover(city, footprint, holes, win, &mut unset, &mut |j| {
         out.push((win.y0 + j / win.w) * g.nx + win.x0 + j % win.w);
     });
     out.sort_unstable();

@@ -87,11 +87,6 @@ pub fn register_child(pid: u32, on: bool) {
     }
 }
 
-/// The temporary files that exist now.
-pub fn temporaries() -> Vec<PathBuf> {
-    live().clone()
-}
-
 /// An output ready to be put in place; dropped without [`Staged::commit`], it leaves nothing.
 #[must_use = "an output is only written by commit"]
 pub struct Staged {
@@ -207,6 +202,21 @@ pub fn stage(path: &Path, bytes: &[u8]) -> anyhow::Result<Staged> {
         through: None,
         shown,
     })
+}
+
+/// Removes the files of `dir` whose names `ours` claims (a command's own outputs of an
+/// earlier run), leaving every other file; returns how many went.
+pub fn remove_own(dir: &Path, ours: impl Fn(&str) -> bool) -> anyhow::Result<usize> {
+    let mut removed = 0;
+    for e in fs::read_dir(dir).with_context(|| format!("{}: cannot list", dir.display()))? {
+        let e = e.with_context(|| format!("{}: cannot list", dir.display()))?;
+        if e.file_name().to_str().is_some_and(&ours) {
+            fs::remove_file(e.path())
+                .with_context(|| format!("{}: cannot remove", e.path().display()))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 /// Refuses an output that is the same file as an input (`what` names the input for the

@@ -137,7 +137,7 @@ fn to_file(path: &Path, size: Size, pic: &impl Picture) -> anyhow::Result<()> {
         }
         _ => bail!("{}: expected a .png or .svg file name", path.display()),
     };
-    crate::cmd::write_atomic(path, &bytes)
+    crate::output::write(path, &bytes)
 }
 
 /// Flights to show at a step: (colour index, path, segments travelled).
@@ -592,13 +592,7 @@ pub fn frames(
     size: Size,
 ) -> anyhow::Result<usize> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-    for e in std::fs::read_dir(dir).with_context(|| format!("{}: cannot list", dir.display()))? {
-        let e = e.with_context(|| format!("{}: cannot list", dir.display()))?;
-        if e.file_name().to_str().is_some_and(is_frame_name) {
-            std::fs::remove_file(e.path())
-                .with_context(|| format!("{}: cannot remove", e.path().display()))?;
-        }
-    }
+    crate::output::remove_own(dir, is_frame_name)?;
     let mut n = 0;
     let mut k = 0;
     while k < log.config.steps {

@@ -68,8 +68,7 @@ pub struct Closure {
 impl Closure {
     /// Whether a segment's centre lies in the box (bounds inclusive, as on the device).
     pub fn contains(&self, g: &GraphView<'_>, s: u32) -> bool {
-        g.center(s)
-            .is_some_and(|p| (0..3).all(|i| self.min[i] <= p[i] && p[i] <= self.max[i]))
+        skyroad_firmware::supervisor::in_box(g, self.min, self.max)(&s)
     }
 }
 

@@ -177,11 +177,14 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
     // Pairs are drawn within a component (a start, then a goal among the other segments of
     // its component), so a graph of many small components never makes the draw spin.
     let mut members: std::collections::BTreeMap<u32, Vec<u32>> = Default::default();
+    // Each segment's place in its component's list.
+    let mut place = vec![0usize; n as usize];
     for s in 0..n {
-        members
+        let m = members
             .entry(g.component(s).unwrap_or(u32::MAX))
-            .or_default()
-            .push(s);
+            .or_default();
+        place[s as usize] = m.len();
+        m.push(s);
     }
     let starts: Vec<u32> = (0..n)
         .filter(|&s| {
@@ -204,7 +207,7 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
             let s = starts[rng.random_range(0..starts.len())];
             let same = &members[&g.component(s).unwrap_or(u32::MAX)];
             // A goal among the other members: skip the start's own place.
-            let i = same.iter().position(|&x| x == s).unwrap_or(0);
+            let i = place[s as usize];
             let j = rng.random_range(0..same.len() - 1);
             (s, same[if j >= i { j + 1 } else { j }])
         })

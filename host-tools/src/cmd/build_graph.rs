@@ -71,7 +71,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     // Floors are solved in parallel, one per thread: that many floors' fields at once.
     let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
     let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));
-    let keep_all = if opts.psi_dir.is_some() {
+    // The per-cell fields are only needed to write them out.
+    let keep = if opts.psi_dir.is_some() {
+        Keep::All
+    } else {
+        Keep::Graph
+    };
+    let keep_all = if keep == Keep::All {
         cells * u64::from(city.floors.count) * 12
     } else {
         0
@@ -85,12 +91,6 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         ),
         cells * at_once * super::BYTES_PER_FLOOR_CELL + keep_all,
     )?;
-    // The per-cell fields are only needed to write them out.
-    let keep = if opts.psi_dir.is_some() {
-        Keep::All
-    } else {
-        Keep::Graph
-    };
     let built = build_with(&city, hash, &opts.solve, keep)?;
     if built.summary.segments == 0 {
         anyhow::bail!(
@@ -144,13 +144,16 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             let ko = dir.join(format!("floor-{}-keepout.npy", h + 1));
             let zone: Vec<i32> = f.keepout.zone.iter().map(|&z| z as i32).collect();
             staged.push((
-                super::staged(&psi, &super::npy_bytes(shape, &f.field.psi)?)?,
+                crate::output::stage(&psi, &super::npy_bytes(shape, &f.field.psi)?)?,
                 psi,
             ));
-            staged.push((super::staged(&ko, &super::npy_bytes(shape, &zone)?)?, ko));
+            staged.push((
+                crate::output::stage(&ko, &super::npy_bytes(shape, &zone)?)?,
+                ko,
+            ));
         }
     }
-    staged.push((super::staged(&opts.out, &bytes)?, opts.out.clone()));
+    staged.push((crate::output::stage(&opts.out, &bytes)?, opts.out.clone()));
     for (tmp, _) in staged {
         tmp.commit()?;
     }

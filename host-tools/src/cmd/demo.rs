@@ -51,7 +51,7 @@ pub fn run(
     let built = crate::segment_graph::build(&city, hash, &SolveOptions::default())?;
     let bytes = encode(&built.data).context("encoding graph.bin")?;
     let graph_path = out.join("graph.bin");
-    super::write_atomic(&graph_path, &bytes)?;
+    crate::output::write(&graph_path, &bytes)?;
     let g = GraphView::from_bytes(&bytes).context("the graph just built")?;
     bar.inc(1);
 
@@ -116,17 +116,9 @@ pub fn run(
     }
     // Pictures of an earlier demo in this folder at other moments would sit beside these
     // and read as this run's: remove the ones this command names (`at-K-<moment>.png`).
-    let mut removed = 0;
-    for e in std::fs::read_dir(out).with_context(|| format!("{}: cannot list", out.display()))? {
-        let e = e.with_context(|| format!("{}: cannot list", out.display()))?;
-        let name = e.file_name();
-        let Some(name) = name.to_str() else { continue };
-        if is_moment_picture(name) && !pictures.iter().any(|(n, _, _)| n == name) {
-            std::fs::remove_file(e.path())
-                .with_context(|| format!("{}: cannot remove", e.path().display()))?;
-            removed += 1;
-        }
-    }
+    let removed = crate::output::remove_own(out, |name| {
+        is_moment_picture(name) && !pictures.iter().any(|(n, _, _)| n == name)
+    })?;
     let mut files = vec![graph_path.clone(), log_path.clone()];
     for (name, _, k) in &pictures {
         bar.set_message(format!("drawing {name}"));
@@ -176,7 +168,7 @@ pub fn run(
         let _ = writeln!(md, "## {what}\n\n![{what}]({name})\n");
     }
     let summary = out.join("summary.md");
-    super::write_atomic(&summary, md.as_bytes())?;
+    crate::output::write(&summary, md.as_bytes())?;
     files.push(summary);
     for f in &files {
         let _ = writeln!(report, "wrote {}", f.display());

@@ -109,5 +109,5 @@ pub fn run(graph: &Path, out: &Path) -> anyhow::Result<()> {
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
     let text = serde_json::to_vec(&export(&g))?;
-    super::write_atomic(out, &text)
+    crate::output::write(out, &text)
 }

@@ -31,7 +31,7 @@ pub fn run(opts: &GenOptions, out: Option<&Path>) -> anyhow::Result<String> {
     // A generated city must pass the same validation as a hand-written one.
     crate::city::City::parse(text.as_bytes(), "<generated>")?;
     if let Some(path) = out {
-        super::write_atomic(path, text.as_bytes())?;
+        crate::output::write(path, text.as_bytes())?;
     }
     Ok(text)
 }

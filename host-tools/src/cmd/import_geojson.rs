@@ -46,6 +46,6 @@ pub fn run(
         opts,
     )?;
     let json = serde_json::to_string_pretty(&city).context("encoding the city")?;
-    super::write_atomic(out, json.as_bytes())?;
+    crate::output::write(out, json.as_bytes())?;
     Ok(report)
 }

@@ -10,14 +10,6 @@ pub mod link;
 pub mod render;
 pub mod simulate;
 
-use std::path::Path;
-
-/// Writes `bytes` to `path` atomically ([`crate::output::write`]: devices and FIFOs are
-/// written through, symlinks followed). On any failure nothing is left.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    crate::output::write(path, bytes)
-}
-
 /// A `Key:   N kB` line of a `/proc` file, in bytes.
 fn proc_kb(file: &str, key: &str) -> Option<u64> {
     let text = std::fs::read_to_string(file).ok()?;
@@ -73,12 +65,6 @@ pub fn process_cost(start: std::time::Instant) -> String {
         ),
         None => format!("process: {wall:.2} s wall"),
     }
-}
-
-/// `bytes` staged for `path`, put in place by [`crate::output::Staged::commit`]; dropped
-/// (and deleted) if the caller fails before that.
-pub fn staged(path: &Path, bytes: &[u8]) -> anyhow::Result<crate::output::Staged> {
-    crate::output::stage(path, bytes)
 }
 
 /// A `.npy` file (C order) holding `data` with the given shape.

@@ -44,9 +44,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let bytes = super::inspect::load(&opts.graph)?;
     let g = super::inspect::view(&opts.graph, &bytes)?;
     let cfg = &opts.scenario;
-    if cfg.clear_every == 0 {
-        anyhow::bail!("--clear-every must be at least 1");
-    }
+    cfg.check()?;
     if !(0.0..1.0).contains(&cfg.fault_rate) || !(0.0..1.0).contains(&cfg.late_rate) {
         anyhow::bail!("--fault-rate and --late-rate must be in [0, 1)");
     }
@@ -80,5 +78,5 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
 /// Writes the log as JSON, atomically.
 pub fn write_log(path: &Path, log: &SimLog) -> anyhow::Result<()> {
     let text = serde_json::to_string(log).context("encoding the log")?;
-    super::write_atomic(path, text.as_bytes())
+    crate::output::write(path, text.as_bytes())
 }

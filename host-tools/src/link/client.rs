@@ -200,7 +200,8 @@ impl<T: Transport> Client<T> {
             let mut garbled_at: Option<Instant> = None;
             loop {
                 let now = Instant::now();
-                // After a damaged frame, retry as soon as the line is quiet for 20 ms.
+                // After a damaged frame, retry once the line is quiet, or 20 ms after the
+                // damage at the latest.
                 let until = garbled_at.map_or(deadline, |t| (t + GARBLED_WAIT).min(deadline));
                 if now >= until {
                     break;
@@ -253,8 +254,12 @@ impl<T: Transport> Client<T> {
                         return Err(ClientError::Device(e))
                     }
                     // Our frame (or garbage before it) arrived damaged: retry soon.
-                    Some(_) => garbled_at = Some(Instant::now()),
-                    None if bad > 0 && garbled_at.is_none() => garbled_at = Some(Instant::now()),
+                    Some(_) => {
+                        garbled_at.get_or_insert_with(Instant::now);
+                    }
+                    None if bad > 0 => {
+                        garbled_at.get_or_insert_with(Instant::now);
+                    }
                     None => {}
                 }
             }
