@@ -13,6 +13,7 @@ pub mod keepout;
 pub mod laplace;
 pub mod link;
 pub mod output;
+pub mod quality;
 pub mod render;
 pub mod segment_graph;
 pub mod segments;

@@ -24,6 +24,7 @@ use skyroad_shared::{Direction, Segment};
 
 use crate::city::City;
 use crate::keepout::{FloorKeepOut, KeepOut};
+use crate::quality::{floor_layout, FloorLayout, RouteGraph, Routes, ROUTE_SEED};
 use crate::laplace::{LaplaceError, SolveOptions};
 use crate::segments::{cut, FloorSegments, Lanes};
 use crate::skyroads::{extract, BandInput, FloorSkyroads};
@@ -48,6 +49,8 @@ pub struct FloorResult {
     pub first_segment: u32,
     /// Global id of the floor's first skyroad.
     pub first_skyroad: u32,
+    /// The floor's layout figures.
+    pub layout: FloorLayout,
 }
 
 /// Figures about a build, for the summary line and `inspect`.
@@ -96,6 +99,10 @@ pub struct Summary {
     pub laned_skyroads: usize,
     /// The most lanes side by side in one slab of a skyroad (1 without lanes).
     pub max_lanes: u32,
+    /// Per floor, its layout figures.
+    pub layout: Vec<FloorLayout>,
+    /// Route figures over a fixed-seed sample of pairs, and the passing zones' backward motion.
+    pub routes: Routes,
     /// Seconds in the floor pipelines (solve, skyroads, segments).
     pub floor_seconds: f64,
     /// Seconds for the whole build.
@@ -243,6 +250,9 @@ pub fn build_with(
                 sk.min_width_m,
                 sk.lane_width_m.map(|width_m| Lanes { width_m }),
             );
+            let layout = floor_layout(nx, ny, &ko.zone, &skyroads.piece, |r| {
+                skyroads.pieces[r as usize].direction != n1
+            });
             if keep == Keep::All {
                 for p in field.psi.iter_mut().chain(field.zone_psi.iter_mut()) {
                     *p = psi_lo + *p * psi_span;
@@ -257,6 +267,7 @@ pub fn build_with(
                 segments,
                 first_segment: 0,
                 first_skyroad: 0,
+                layout,
             };
             if keep == Keep::Graph {
                 r.field.psi = Vec::new();
@@ -385,6 +396,19 @@ pub fn build_with(
         min_width_m: min_width_m as f32,
         cell_map,
     };
+    let routes = RouteGraph {
+        center: data
+            .segments
+            .iter()
+            .map(|s| s.center.map(f64::from))
+            .collect(),
+        floor: data.segments.iter().map(|s| s.floor).collect(),
+        direction: data.segments.iter().map(|s| s.direction).collect(),
+        component: data.segments.iter().map(|s| s.component).collect(),
+        offsets: &data.edge_offsets,
+        targets: &data.edge_targets,
+    }
+    .routes(ROUTE_SEED, 0.5 * sk.segment_length_m);
     let summary = Summary {
         floors: floors.len(),
         skyroads: next_road,
@@ -439,6 +463,8 @@ pub fn build_with(
             .map(|f| f.segments.max_lanes)
             .max()
             .unwrap_or(1),
+        layout: floors.iter().map(|f| f.layout.clone()).collect(),
+        routes,
         floor_seconds,
         total_seconds: start.elapsed().as_secs_f64(),
     };

@@ -202,19 +202,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.dead_cells,
         s.merged_levels
     );
-    let _ = writeln!(
-        report,
-        "per floor: skyroads {}; the largest skyroad's share of the floor's skyroad cells {}",
-        s.skyroads_per_floor
-            .iter()
-            .map(|n| n.to_string())
-            .collect::<Vec<_>>()
-            .join(" "),
-        s.largest_skyroad_share
-            .iter()
-            .map(|f| format!("{:.0}%", 100.0 * f))
-            .collect::<Vec<_>>()
-            .join(" ")
+    report += &crate::quality::report(
+        &s.layout,
+        Some(&s.routes),
+        Some(0.5 * city.skyroads.segment_length_m),
     );
     let lanes = match city.skyroads.lane_width_m {
         Some(w) => format!(
