@@ -84,6 +84,28 @@ pub struct SkyroadParams {
     /// skyroad's whole width, as in the paper.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lane_width_m: Option<f64>,
+    /// Zone-value lattice, in minimum widths (optional; absent: [`DEFAULT_ZONE_LATTICE`]; 0:
+    /// the paper's exact values). Each keep-out zone's psi_o (the value of the undisturbed
+    /// flow at its centroid, Assumption 1) is rounded to the nearest multiple of the stream
+    /// value of this many minimum widths of undisturbed flow, so zones side by side across the
+    /// flow share levels instead of leaving slivers between nearly equal ones. A zone's value
+    /// moves by at most half a lattice step: at most one minimum width (the largest allowed
+    /// lattice is 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zone_lattice: Option<f64>,
+}
+
+/// The zone-value lattice when a city does not give one, in minimum widths.
+pub const DEFAULT_ZONE_LATTICE: f64 = 1.5;
+/// The largest zone-value lattice: half of it is one minimum width, the farthest a zone's
+/// value may move from the paper's centre line.
+pub const MAX_ZONE_LATTICE: f64 = 2.0;
+
+impl SkyroadParams {
+    /// The zone-value lattice in minimum widths (0: off).
+    pub fn zone_lattice(&self) -> f64 {
+        self.zone_lattice.unwrap_or(DEFAULT_ZONE_LATTICE)
+    }
 }
 
 /// A building: keep-out on every floor at or below its height.
@@ -334,6 +356,17 @@ impl City {
                     format!(
                         "lane_width_m ({lane}) must be at least min_width_m ({}): every lane is a skyroad's width for one UAS",
                         s.min_width_m
+                    ),
+                );
+            }
+        }
+        if let Some(m) = s.zone_lattice {
+            non_negative("skyroads.zone_lattice", m)?;
+            if m > MAX_ZONE_LATTICE {
+                return err(
+                    "skyroads.zone_lattice",
+                    format!(
+                        "zone_lattice ({m}) must be at most {MAX_ZONE_LATTICE} minimum widths: a zone's value may move at most one minimum width from the paper's (0 turns the lattice off)"
                     ),
                 );
             }

@@ -180,6 +180,7 @@ pub fn generate(opts: &GenOptions) -> City {
             segment_length_m: 25.0,
             clearance_m: 2.5,
             lane_width_m: None,
+            zone_lattice: None,
         },
         buildings,
         no_fly: Vec::new(),

@@ -625,6 +625,7 @@ pub fn default_settings() -> (Floors, Skyroads) {
             segment_length_m: 25.0,
             clearance_m: 2.5,
             lane_width_m: None,
+            zone_lattice: None,
         },
     )
 }

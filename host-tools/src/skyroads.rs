@@ -434,6 +434,29 @@ impl SortedCells {
         }
     }
 
+    /// Whether the band `lo <= psi < hi` is wide enough once its thin branches are left out
+    /// ([`ThinBranches`]).
+    fn thin_ok(
+        &self,
+        inp: &BandInput<'_>,
+        grad: &[f64],
+        branches: &mut ThinBranches,
+        lo: f64,
+        hi: f64,
+        top: bool,
+    ) -> bool {
+        let (a, b) = self.span(lo, hi, top);
+        // Cells whose stream tube is too thin are left out whatever else happens: when they
+        // are most of the band (a candidate level just above `lo`), the answer is no, read
+        // off the sorted gradients without walking the grid.
+        let floor = (hi - lo) / inp.min_width_m;
+        let tube_thin = self.grad[a..b].iter().filter(|&&g| g > floor).count();
+        if a >= b || tube_thin as f64 > MAX_THIN_SHARE * (b - a) as f64 {
+            return false;
+        }
+        branches.band_can_leave_out(inp, grad, lo, hi, &self.idx[a..b])
+    }
+
     /// The sorted cells `a..b` of the band `lo <= psi < hi` (`psi <= hi` for the top band).
     fn span(&self, lo: f64, hi: f64, top: bool) -> (usize, usize) {
         let a = self.psi.partition_point(|&p| p < lo);
@@ -692,8 +715,24 @@ impl Axis {
 /// the minimum width: scanning up from each band's lower level in steps of a quarter of the
 /// minimum width (in undisturbed flow), the first level that leaves a wide enough band below
 /// and above is taken.
-fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Level>) {
+/// Which levels [`subdivide`] tries.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Candidates {
+    /// The zones' own psi_o only.
+    Zones,
+    /// The zones' and uniform steps.
+    All,
+}
+
+fn subdivide(
+    inp: &BandInput<'_>,
+    grad: &[f64],
+    usable: &[bool],
+    levels: &mut Vec<Level>,
+    which: Candidates,
+) {
     let sorted = SortedCells::new(inp, grad, usable);
+    let mut branches = ThinBranches::new(inp.nx * inp.ny);
     let span = inp.psi_max - inp.psi_min;
     let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
         inp.ny
@@ -726,11 +765,12 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
             .filter(|&z| z > a + 2.0 * step && z < b - 2.0 * step)
             .collect();
         let mut c = a + 4.0 * step;
-        while c < b - 2.0 * step {
+        while which == Candidates::All && c < b - 2.0 * step {
             cands.push(c);
             c += step;
         }
         cands.sort_by(f64::total_cmp);
+        cands.dedup();
         let mut lo = a;
         // The lowest level `r` whose band `[r, b)` above is known to pass, so the band above
         // a higher candidate is measured from it by `upper_check`.
@@ -746,26 +786,27 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
             if c < lo + 2.0 * step || c <= hopeless_below {
                 continue;
             }
-            if sorted.lower_check(inp, lo, passed, c, &mut hint).is_err() {
+            if sorted.lower_check(inp, lo, passed, c, &mut hint).is_ok() {
+                passed = c;
+            } else if !sorted.thin_ok(inp, grad, &mut branches, lo, c, false) {
                 continue;
             }
-            passed = c;
             let upper = match upper_from {
                 Some(r) => sorted.upper_check(inp, r, c, b, top, &tube),
                 None => sorted.band_check(inp, c, b, top),
             };
-            match upper {
-                Ok(()) => {
-                    upper_from = Some(c);
-                    out.push(Level {
-                        psi: c,
-                        zone: zone_psi.contains(&c),
-                    });
-                    lo = c;
-                    passed = c;
-                    hint = None;
-                }
-                Err(p) => hopeless_below = p,
+            let strict = upper.is_ok();
+            if strict || sorted.thin_ok(inp, grad, &mut branches, c, b, top) {
+                upper_from = strict.then_some(c);
+                out.push(Level {
+                    psi: c,
+                    zones: zone_psi.iter().filter(|&&z| z == c).count() as u32,
+                });
+                lo = c;
+                passed = c;
+                hint = None;
+            } else if let Err(p) = upper {
+                hopeless_below = p;
             }
         }
     }
@@ -775,7 +816,15 @@ fn subdivide(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Ve
 #[derive(Clone, Copy, Debug)]
 struct Level {
     psi: f64,
-    zone: bool,
+    /// Keep-out zones whose psi_o this level is (0: a level added for width). A zone's level
+    /// is its outline's streamline, so the zone is wrapped by the bands on both sides.
+    zones: u32,
+}
+
+impl Level {
+    fn zone(self) -> bool {
+        self.zones > 0
+    }
 }
 
 fn label_bands(inp: &BandInput<'_>, usable: &[bool], levels: &[Level]) -> Vec<u32> {
@@ -790,6 +839,225 @@ fn label_bands(inp: &BandInput<'_>, usable: &[bool], levels: &[Level]) -> Vec<u3
             }
         })
         .collect()
+}
+
+/// The most of a band's cells that may be left out as thin branches.
+pub const MAX_THIN_SHARE: f64 = 0.5;
+
+/// Thin fork branches: a band that forks around a building and is thinner than the minimum on
+/// one side only can leave that branch out (its cells stay uncovered) and keep the level, if
+/// what is left is still wide enough everywhere, every connected piece of the band stays
+/// exactly one piece (no skyroad is cut in two, none vanishes) and at most
+/// [`MAX_THIN_SHARE`] of its cells go. Merging the level instead would fold the band into its
+/// neighbour, and the building into one skyroad that forks around it; this keeps the building
+/// between two skyroads.
+struct ThinBranches {
+    /// Per floor cell, its index in the band being checked, or [`NONE`].
+    local: Vec<u32>,
+}
+
+impl ThinBranches {
+    fn new(n: usize) -> Self {
+        Self {
+            local: vec![NONE; n],
+        }
+    }
+
+    /// Whether band `b` (its `cells`) may keep its levels by leaving out its thin branches.
+    fn can_leave_out(
+        &mut self,
+        inp: &BandInput<'_>,
+        grad: &[f64],
+        levels: &[Level],
+        b: usize,
+        cells: &[u32],
+    ) -> bool {
+        let lo = if b == 0 {
+            inp.psi_min
+        } else {
+            levels[b - 1].psi
+        };
+        let hi = levels.get(b).map_or(inp.psi_max, |l| l.psi);
+        self.band_can_leave_out(inp, grad, lo, hi, cells)
+    }
+
+    /// Whether the band `lo <= psi < hi` (its `cells`) is wide enough once its thin branches
+    /// are left out.
+    fn band_can_leave_out(
+        &mut self,
+        inp: &BandInput<'_>,
+        grad: &[f64],
+        lo: f64,
+        hi: f64,
+        cells: &[u32],
+    ) -> bool {
+        if cells.is_empty() {
+            return false;
+        }
+        for (k, &i) in cells.iter().enumerate() {
+            self.local[i as usize] = k as u32;
+        }
+        let ok = self.check(inp, grad, lo, hi, cells);
+        for &i in cells {
+            self.local[i as usize] = NONE;
+        }
+        ok
+    }
+
+    fn check(&self, inp: &BandInput<'_>, grad: &[f64], lo: f64, hi: f64, cells: &[u32]) -> bool {
+        let (nx, ny) = (inp.nx, inp.ny);
+        let open = Sides::of_floor(inp.n1).0;
+        let m = cells.len();
+        // Cells whose stream tube is too thin never become wide: out at once.
+        let mut kept: Vec<bool> = cells
+            .iter()
+            .map(|&i| {
+                let g = grad[i as usize];
+                !(g > 0.0 && (hi - lo) / g < inp.min_width_m)
+            })
+            .collect();
+        let neighbour = |k: usize, axis: usize, forward: bool| -> Option<usize> {
+            let i = cells[k] as usize;
+            let (x, y) = (i % nx, i / nx);
+            let j = match (axis, forward) {
+                (0, false) if x > 0 => i - 1,
+                (0, true) if x + 1 < nx => i + 1,
+                (1, false) if y > 0 => i - nx,
+                (1, true) if y + 1 < ny => i + nx,
+                _ => return None,
+            };
+            match self.local[j] {
+                NONE => None,
+                l => Some(l as usize),
+            }
+        };
+        // Peel: the chords along both axes within the kept cells, as `band_widths` measures
+        // them, until every kept cell is wide enough. One full measure, then (as in
+        // `peel_narrow`) only the runs next to a removed cell are walked again, each only
+        // until it is known to be long enough.
+        let mut enough = 1usize;
+        while (enough as f64) * inp.cell_m < inp.min_width_m {
+            enough += 1;
+        }
+        // Whether the step past cell `k` along `axis` leaves the grid through an open side.
+        let exits_open = |k: usize, axis: usize, forward: bool| {
+            let i = cells[k] as usize;
+            match (axis, forward) {
+                (0, false) => i % nx == 0 && open[0],
+                (0, true) => i % nx == nx - 1 && open[1],
+                (1, false) => i / nx == 0 && open[2],
+                _ => i / nx == ny - 1 && open[3],
+            }
+        };
+        let mut doomed: Vec<bool> = kept.iter().map(|&k| !k).collect();
+        let mut narrow: Vec<usize> = Vec::new();
+        let mut run = Vec::new();
+        for axis in 0..2 {
+            for k in 0..m {
+                if !kept[k] || neighbour(k, axis, false).is_some_and(|p| kept[p]) {
+                    continue;
+                }
+                run.clear();
+                let mut c = k;
+                run.push(c);
+                while let Some(nk) = neighbour(c, axis, true).filter(|&p| kept[p]) {
+                    run.push(nk);
+                    c = nk;
+                }
+                let escapes = exits_open(k, axis, false) || exits_open(c, axis, true);
+                if !escapes && run.len() < enough {
+                    for &r in &run {
+                        if !doomed[r] {
+                            doomed[r] = true;
+                            narrow.push(r);
+                        }
+                    }
+                }
+            }
+        }
+        let mut removed = 0usize;
+        let mut next = Vec::new();
+        while !narrow.is_empty() {
+            removed += narrow.len();
+            if removed as f64 > MAX_THIN_SHARE * m as f64 {
+                return false;
+            }
+            for &k in &narrow {
+                kept[k] = false;
+            }
+            for &k in &narrow {
+                for axis in 0..2 {
+                    for forward in [false, true] {
+                        let Some(p) = neighbour(k, axis, forward).filter(|&p| kept[p]) else {
+                            continue;
+                        };
+                        run.clear();
+                        let mut c = p;
+                        run.push(c);
+                        while run.len() < enough {
+                            match neighbour(c, axis, forward).filter(|&q| kept[q]) {
+                                Some(q) => {
+                                    run.push(q);
+                                    c = q;
+                                }
+                                None => break,
+                            }
+                        }
+                        if run.len() >= enough || exits_open(c, axis, forward) {
+                            continue;
+                        }
+                        for &r in &run {
+                            if !doomed[r] {
+                                doomed[r] = true;
+                                next.push(r);
+                            }
+                        }
+                    }
+                }
+            }
+            std::mem::swap(&mut narrow, &mut next);
+            next.clear();
+        }
+        let left = kept.iter().filter(|&&k| k).count();
+        if left == 0 || (m - left) as f64 > MAX_THIN_SHARE * m as f64 {
+            return false;
+        }
+        // Pieces before and after: every piece keeps cells, and there are as many after.
+        let pieces = |with: &dyn Fn(usize) -> bool| -> (usize, Vec<u32>) {
+            let mut label = vec![NONE; m];
+            let mut count = 0;
+            let mut stack = Vec::new();
+            for s in 0..m {
+                if !with(s) || label[s] != NONE {
+                    continue;
+                }
+                label[s] = count;
+                stack.push(s);
+                while let Some(c) = stack.pop() {
+                    for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
+                        if let Some(p) = neighbour(c, axis, fwd) {
+                            if with(p) && label[p] == NONE {
+                                label[p] = count;
+                                stack.push(p);
+                            }
+                        }
+                    }
+                }
+                count += 1;
+            }
+            (count as usize, label)
+        };
+        let (before, label) = pieces(&|_| true);
+        let (after, _) = pieces(&|k| kept[k]);
+        if after != before {
+            return false;
+        }
+        let mut has = vec![false; before];
+        for k in (0..m).filter(|&k| kept[k]) {
+            has[label[k] as usize] = true;
+        }
+        has.iter().all(|&h| h)
+    }
 }
 
 const MAX_ROUNDS: usize = 10_000;
@@ -810,7 +1078,7 @@ fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Le
     let mut w = band_widths(inp, grad, &band, levels);
     for _ in 0..MAX_ROUNDS {
         let nb = levels.len() + 1;
-        let remove = levels_to_remove(inp, &band, &w, levels);
+        let remove = levels_to_remove(inp, grad, &band, &w, levels);
         if !remove.iter().any(|&r| r) {
             break;
         }
@@ -846,7 +1114,13 @@ fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Le
 /// first (two touching cells more than one band apart: all but one level between them go,
 /// a zone's kept), then thin bands, thinnest first (a uniform level before a zone's;
 /// otherwise the side whose neighbour is thinner).
-fn levels_to_remove(inp: &BandInput<'_>, band: &[u32], w: &[f64], levels: &[Level]) -> Vec<bool> {
+fn levels_to_remove(
+    inp: &BandInput<'_>,
+    grad: &[f64],
+    band: &[u32],
+    w: &[f64],
+    levels: &[Level],
+) -> Vec<bool> {
     let (nx, ny) = (inp.nx, inp.ny);
     let n = nx * ny;
     let nb = levels.len() + 1;
@@ -877,7 +1151,7 @@ fn levels_to_remove(inp: &BandInput<'_>, band: &[u32], w: &[f64], levels: &[Leve
                     continue;
                 }
                 // Keep one level between them, a zone's if there is one.
-                let keep = (lo..hi).find(|&l| levels[l].zone).unwrap_or(lo);
+                let keep = (lo..hi).find(|&l| levels[l].zone()).unwrap_or(lo);
                 for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
                     if l != keep {
                         *r = true;
@@ -886,8 +1160,23 @@ fn levels_to_remove(inp: &BandInput<'_>, band: &[u32], w: &[f64], levels: &[Leve
             }
         }
     }
-    // Thin bands, thinnest first.
+    // Thin bands, thinnest first; a band that is thin only in a branch it can do without
+    // (see [`ThinBranches`]) is kept as it is, and its thin cells are left out at the end.
     let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
+    if !thin.is_empty() {
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nb];
+        let mut is_thin = vec![false; nb];
+        for &b in &thin {
+            is_thin[b] = true;
+        }
+        for (i, &b) in band.iter().enumerate() {
+            if b != NONE && is_thin[b as usize] {
+                cells[b as usize].push(i as u32);
+            }
+        }
+        let mut branches = ThinBranches::new(n);
+        thin.retain(|&b| !branches.can_leave_out(inp, grad, levels, b, &cells[b]));
+    }
     thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
     for b in thin {
         // Band b lies between levels b-1 (below) and b (above).
@@ -898,8 +1187,10 @@ fn levels_to_remove(inp: &BandInput<'_>, band: &[u32], w: &[f64], levels: &[Leve
         }
         let pick = match (below, above) {
             (Some(l), Some(u)) => {
-                if levels[l].zone != levels[u].zone {
-                    if levels[l].zone {
+                // The level that wraps fewer zones goes (a width level before a zone's),
+                // so that as many buildings as possible stay between two skyroads.
+                if levels[l].zones != levels[u].zones {
+                    if levels[l].zones > levels[u].zones {
                         u
                     } else {
                         l
@@ -960,18 +1251,28 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     }
     for (k, &p) in inp.zone_psi.iter().enumerate() {
         if seen_zone[k] && p > inp.psi_min + eps && p < inp.psi_max - eps {
-            levels.push(Level { psi: p, zone: true });
+            levels.push(Level { psi: p, zones: 1 });
         }
     }
-    levels.sort_by(|a, b| a.psi.total_cmp(&b.psi).then(b.zone.cmp(&a.zone)));
-    levels.dedup_by(|b, a| (b.psi - a.psi).abs() <= eps);
+    levels.sort_by(|a, b| a.psi.total_cmp(&b.psi));
+    // Zones on one level (equal values, as on a lattice) count together.
+    levels.dedup_by(|b, a| {
+        let same = (b.psi - a.psi).abs() <= eps;
+        if same {
+            a.zones += b.zones;
+        }
+        same
+    });
     let candidates = levels.len();
 
     // 3. Merge zone levels until every band is wide enough and none is pinched out; then
     //    add levels inside each band where the width allows; then check once more.
+    //    The zones' own levels are tried first, so a zone merged away for a thin band in one
+    //    place gets its level back where the band it was merged into is wide enough.
     merge(inp, &grad, &usable, &mut levels);
     let zone_levels_kept = levels.len();
-    subdivide(inp, &grad, &usable, &mut levels);
+    subdivide(inp, &grad, &usable, &mut levels, Candidates::Zones);
+    subdivide(inp, &grad, &usable, &mut levels, Candidates::All);
     let added = levels.len() - zone_levels_kept;
     merge(inp, &grad, &usable, &mut levels);
 
@@ -1049,7 +1350,7 @@ mod tests {
         for _ in 0..MAX_ROUNDS {
             let band = label_bands(inp, usable, levels);
             let w = band_widths(inp, grad, &band, levels);
-            let remove = levels_to_remove(inp, &band, &w, levels);
+            let remove = levels_to_remove(inp, grad, &band, &w, levels);
             if !remove.iter().any(|&r| r) {
                 break;
             }

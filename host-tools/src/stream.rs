@@ -66,11 +66,46 @@ impl LinearPsi {
         }
     }
 
+    /// Metres across the undisturbed flow per unit of psi.
+    pub fn metres_per_psi(&self) -> f64 {
+        (self.s_max - self.s_min) / (self.psi_max - self.psi_min)
+    }
+
+    /// The city's zone-value lattice on this floor (`skyroads.zone_lattice`).
+    pub fn lattice(&self, city: &City) -> Lattice {
+        let m = city.skyroads.zone_lattice();
+        Lattice {
+            origin: self.psi_min,
+            top: self.psi_max,
+            step: m * city.skyroads.min_width_m / self.metres_per_psi(),
+        }
+    }
+
     /// psi at point `r` (metres), clamped to `[psi_min, psi_max]`.
     pub fn at(&self, r: [f64; 2]) -> f64 {
         let s = r[0] * self.n2[0] + r[1] * self.n2[1];
         let t = ((s - self.s_min) / (self.s_max - self.s_min)).clamp(0.0, 1.0);
         self.psi_min + t * (self.psi_max - self.psi_min)
+    }
+}
+
+/// Rows of stream values a zone's psi_o is rounded to (`skyroads.zone_lattice`).
+#[derive(Clone, Copy, Debug)]
+pub struct Lattice {
+    origin: f64,
+    top: f64,
+    /// Step in psi; 0: off.
+    step: f64,
+}
+
+impl Lattice {
+    /// The nearest row to `psi` (`psi` itself when the lattice is off), within the range.
+    pub fn snap(&self, psi: f64) -> f64 {
+        if self.step <= 0.0 {
+            return psi;
+        }
+        let row = ((psi - self.origin) / self.step).round();
+        (self.origin + row * self.step).clamp(self.origin, self.top)
     }
 }
 
@@ -81,6 +116,9 @@ pub struct StreamField {
     pub psi: Vec<f64>,
     /// psi_o of zone `k` is `zone_psi[k - 1]`.
     pub zone_psi: Vec<f64>,
+    /// The farthest the zone-value lattice moved a zone's value, metres of undisturbed flow
+    /// across it (0 without the lattice).
+    pub zone_moved_m: f64,
     /// The solver's report.
     pub report: SolveReport,
     /// The Dirichlet problem that was solved (for checks and `--psi-dir`).
@@ -97,7 +135,18 @@ pub fn solve_floor(
     let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
     let c = city.grid.cell_m;
     let lin = LinearPsi::new(city, n1);
-    let zone_psi: Vec<f64> = keepout.zones.iter().map(|z| lin.at(z.centroid)).collect();
+    let lattice = lin.lattice(city);
+    let zone_psi: Vec<f64> = keepout
+        .zones
+        .iter()
+        .map(|z| lattice.snap(lin.at(z.centroid)))
+        .collect();
+    let zone_moved_m = keepout
+        .zones
+        .iter()
+        .zip(&zone_psi)
+        .map(|(z, &p)| (p - lin.at(z.centroid)).abs() * lin.metres_per_psi())
+        .fold(0.0, f64::max);
     let mut fixed = vec![false; nx * ny];
     let mut values = vec![0.0; nx * ny];
     for iy in 0..ny {
@@ -124,6 +173,7 @@ pub fn solve_floor(
     Ok(StreamField {
         psi: problem.values,
         zone_psi,
+        zone_moved_m,
         report,
         fixed: problem.fixed,
     })
