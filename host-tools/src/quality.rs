@@ -88,7 +88,11 @@ pub fn floor_layout(
     }
     let covered: usize = size.values().sum();
     let largest = size.values().copied().max().unwrap_or(0);
-    let against_cells: usize = size.iter().filter(|(&r, _)| against(r)).map(|(_, &n)| n).sum();
+    let against_cells: usize = size
+        .iter()
+        .filter(|(&r, _)| against(r))
+        .map(|(_, &n)| n)
+        .sum();
     let zones = zone.iter().copied().max().unwrap_or(0) as usize;
     let mut touches_edge = vec![false; zones + 1];
     for ix in 0..nx {
@@ -344,10 +348,13 @@ pub fn totals(layout: &[FloorLayout]) -> (usize, usize, usize, usize) {
 }
 
 /// The report lines of the layout and route figures (build-graph's summary, `inspect`).
-pub fn report(layout: &[FloorLayout], routes: Option<&Routes>, half_segment_m: Option<f64>) -> String {
-    let per = |f: &dyn Fn(&FloorLayout) -> String| {
-        layout.iter().map(f).collect::<Vec<_>>().join(" ")
-    };
+pub fn report(
+    layout: &[FloorLayout],
+    routes: Option<&Routes>,
+    half_segment_m: Option<f64>,
+) -> String {
+    let per =
+        |f: &dyn Fn(&FloorLayout) -> String| layout.iter().map(f).collect::<Vec<_>>().join(" ");
     let pc = |x: f64| format!("{:.0}%", 100.0 * x);
     let (between, interior, covered, keep_in) = totals(layout);
     let mut out = format!(

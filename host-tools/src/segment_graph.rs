@@ -24,8 +24,8 @@ use skyroad_shared::{Direction, Segment};
 
 use crate::city::City;
 use crate::keepout::{FloorKeepOut, KeepOut};
-use crate::quality::{floor_layout, FloorLayout, RouteGraph, Routes, ROUTE_SEED};
 use crate::laplace::{LaplaceError, SolveOptions};
+use crate::quality::{floor_layout, FloorLayout, RouteGraph, Routes, ROUTE_SEED};
 use crate::segments::{cut, FloorSegments, Lanes};
 use crate::skyroads::{extract, BandInput, FloorSkyroads};
 use crate::stream::{floor_direction, solve_floor, StreamField};
@@ -84,6 +84,10 @@ pub struct Summary {
     pub narrow_cells: usize,
     /// Keep-in cells left out as dead water (near-stagnant pockets).
     pub dead_cells: usize,
+    /// Segments left out because they lay outside the largest strongly connected component.
+    pub stranded_segments: usize,
+    /// Their area, square metres (all floors).
+    pub stranded_m2: f64,
     /// Segments with no way on along their floor (cul-de-sacs).
     pub cul_de_sacs: usize,
     /// Streamline levels merged away to meet the minimum width.
@@ -282,55 +286,49 @@ pub fn build_with(
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
     let floor_seconds = start.elapsed().as_secs_f64();
 
-    let (mut next_seg, mut next_road) = (0usize, 0usize);
-    for f in &mut floors {
-        f.first_segment = u32::try_from(next_seg).map_err(|_| BuildError::TooLarge(next_seg))?;
-        f.first_skyroad = u32::try_from(next_road).map_err(|_| BuildError::TooLarge(next_road))?;
-        next_seg += f.segments.segments.len();
-        next_road += f.skyroads.pieces.len();
-    }
-    let n_seg = next_seg;
-    if n_seg >= NO_SEGMENT as usize {
-        return Err(BuildError::TooLarge(n_seg));
-    }
-
-    let mut edges: Vec<(u32, u32)> = Vec::new();
-    let mut has_floor_successor = vec![false; n_seg];
-    for f in &floors {
-        for &(a, b) in &f.segments.edges {
-            let a = f.first_segment + a;
-            edges.push((a, f.first_segment + b));
-            has_floor_successor[a as usize] = true;
-        }
-    }
+    // Reachability is verified: segments outside the largest strongly connected component
+    // (a stretch of skyroad a UAS could enter and never leave, or never reach) are left out,
+    // so that every segment of the graph reaches every other; how much is reported.
+    let first = connect(&mut floors, nx, ny, sk.segment_length_m)?;
+    let stranded = first.n_seg - first.sccs.first().copied().unwrap_or(0);
+    let stranded_cells: u64 = if stranded > 0 && first.sccs.len() > 1 {
+        let keep: Vec<bool> = first.component.iter().map(|&c| c == 0).collect();
+        let cells = floors
+            .iter()
+            .flat_map(|f| {
+                let base = f.first_segment as usize;
+                let keep = &keep;
+                f.segments
+                    .segments
+                    .iter()
+                    .enumerate()
+                    .filter(move |(k, _)| !keep[base + k])
+                    .map(|(_, s)| u64::from(s.cells))
+            })
+            .sum();
+        prune(&mut floors, &keep);
+        cells
+    } else {
+        0
+    };
+    let Connected {
+        n_seg,
+        next_road,
+        edges,
+        vertical_edges,
+        has_floor_successor,
+        component,
+        sccs,
+    } = if stranded_cells > 0 {
+        connect(&mut floors, nx, ny, sk.segment_length_m)?
+    } else {
+        first
+    };
+    let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
     let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
         NO_SEGMENT => NO_SEGMENT,
         s => f.first_segment + s,
     };
-    let mut vertical = Vec::new();
-    for pair in floors.windows(2) {
-        let (lo, hi) = (&pair[0], &pair[1]);
-        let pair = |i: usize| (global(lo, i), global(hi, i));
-        for i in 0..nx * ny {
-            let (a, b) = pair(i);
-            // Segments are connected sets of cells, so most pairs repeat the pair of the cell
-            // to the west or to the south: those are skipped here, the rest deduplicated below.
-            let seen = (i % nx > 0 && pair(i - 1) == (a, b)) || (i >= nx && pair(i - nx) == (a, b));
-            if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
-                vertical.push((a, b));
-                vertical.push((b, a));
-            }
-        }
-    }
-    vertical.sort_unstable();
-    vertical.dedup();
-    let vertical_edges = vertical.len();
-    edges.extend(vertical);
-    edges.sort_unstable();
-    edges.dedup();
-    let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
-
-    let (component, sccs) = strong_components(n_seg, &edges);
 
     let mut segments = Vec::with_capacity(n_seg);
     let mut cul_de_sacs = 0;
@@ -435,6 +433,8 @@ pub fn build_with(
         },
         narrow_cells: floors.iter().map(|f| f.skyroads.narrow_cells).sum(),
         dead_cells: floors.iter().map(|f| f.skyroads.dead_cells).sum(),
+        stranded_segments: stranded,
+        stranded_m2: stranded_cells as f64 * city.grid.cell_m * city.grid.cell_m,
         cul_de_sacs,
         merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
         skyroads_per_floor: floors.iter().map(|f| f.skyroads.pieces.len()).collect(),
@@ -473,6 +473,138 @@ pub fn build_with(
         floors,
         summary,
     })
+}
+
+/// The graph of the floors' segments: global ids, edges (along skyroads and passing zones),
+/// and strongly connected components.
+struct Connected {
+    n_seg: usize,
+    next_road: usize,
+    edges: Vec<(u32, u32)>,
+    vertical_edges: usize,
+    has_floor_successor: Vec<bool>,
+    component: Vec<u32>,
+    sccs: Vec<usize>,
+}
+
+fn connect(
+    floors: &mut [FloorResult],
+    nx: usize,
+    ny: usize,
+    segment_length_m: f64,
+) -> Result<Connected, BuildError> {
+    let (mut next_seg, mut next_road) = (0usize, 0usize);
+    for f in floors.iter_mut() {
+        f.first_segment = u32::try_from(next_seg).map_err(|_| BuildError::TooLarge(next_seg))?;
+        f.first_skyroad = u32::try_from(next_road).map_err(|_| BuildError::TooLarge(next_road))?;
+        next_seg += f.segments.segments.len();
+        next_road += f.skyroads.pieces.len();
+    }
+    let n_seg = next_seg;
+    if n_seg >= NO_SEGMENT as usize {
+        return Err(BuildError::TooLarge(n_seg));
+    }
+
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    let mut has_floor_successor = vec![false; n_seg];
+    for f in floors.iter() {
+        for &(a, b) in &f.segments.edges {
+            let a = f.first_segment + a;
+            edges.push((a, f.first_segment + b));
+            has_floor_successor[a as usize] = true;
+        }
+    }
+    let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
+        NO_SEGMENT => NO_SEGMENT,
+        s => f.first_segment + s,
+    };
+    let mut vertical = Vec::new();
+    for pair in floors.windows(2) {
+        let (lo, hi) = (&pair[0], &pair[1]);
+        let pair = |i: usize| (global(lo, i), global(hi, i));
+        for i in 0..nx * ny {
+            let (a, b) = pair(i);
+            // Segments are connected sets of cells, so most pairs repeat the pair of the cell
+            // to the west or to the south: those are skipped here, the rest deduplicated below.
+            let seen = (i % nx > 0 && pair(i - 1) == (a, b)) || (i >= nx && pair(i - nx) == (a, b));
+            if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
+                vertical.push((a, b));
+                vertical.push((b, a));
+            }
+        }
+    }
+    vertical.sort_unstable();
+    vertical.dedup();
+    // Passing zones are climbs and descents, not a way to slide sideways: a hop may not carry
+    // a UAS against the direction of the segment it leaves, nor against the direction of the
+    // segment it enters, by more than half a segment (centre to centre, as the A* costs it).
+    let mut center = Vec::with_capacity(n_seg);
+    let mut direction = Vec::with_capacity(n_seg);
+    for f in floors.iter() {
+        for s in &f.segments.segments {
+            center.push(s.center);
+            direction.push(f.skyroads.pieces[s.piece as usize].direction);
+        }
+    }
+    let half = 0.5 * segment_length_m + 1e-6;
+    vertical.retain(|&(a, b)| {
+        let (p, q) = (center[a as usize], center[b as usize]);
+        let along = |d: Direction| {
+            let v = d.vector();
+            (q[0] - p[0]) * f64::from(v[0]) + (q[1] - p[1]) * f64::from(v[1])
+        };
+        along(direction[a as usize]) >= -half
+    });
+    let vertical_edges = vertical.len();
+    edges.extend(vertical);
+    edges.sort_unstable();
+    edges.dedup();
+    u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
+
+    let (component, sccs) = strong_components(n_seg, &edges);
+    Ok(Connected {
+        n_seg,
+        next_road,
+        edges,
+        vertical_edges,
+        has_floor_successor,
+        component,
+        sccs,
+    })
+}
+
+/// Leaves out the segments `keep` (by global id) does not hold: their cells become uncovered
+/// (the floor's layout coverage counts them out; its shares stay those of the skyroads).
+fn prune(floors: &mut [FloorResult], keep: &[bool]) {
+    for f in floors {
+        let first = f.first_segment as usize;
+        let seg = &mut f.segments;
+        let mut renumber = vec![NO_SEGMENT; seg.segments.len()];
+        let mut next = 0u32;
+        for (k, r) in renumber.iter_mut().enumerate() {
+            if keep[first + k] {
+                *r = next;
+                next += 1;
+            }
+        }
+        let mut k = 0;
+        seg.segments.retain(|s| {
+            k += 1;
+            let kept = keep[first + k - 1];
+            if !kept {
+                f.layout.covered -= s.cells as usize;
+            }
+            kept
+        });
+        for c in seg.seg.iter_mut().filter(|c| **c != NO_SEGMENT) {
+            *c = renumber[*c as usize];
+        }
+        seg.edges
+            .retain(|&(a, b)| keep[first + a as usize] && keep[first + b as usize]);
+        for e in &mut seg.edges {
+            *e = (renumber[e.0 as usize], renumber[e.1 as usize]);
+        }
+    }
 }
 
 #[cfg(test)]

@@ -168,6 +168,12 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             s.components
         ));
     }
+    if s.stranded_segments > 0 {
+        warnings.push(format!(
+            "{} segments ({:.0} m2) left out: outside the largest strongly connected component, a UAS could not fly from them to every other segment and back",
+            s.stranded_segments, s.stranded_m2
+        ));
+    }
     if s.cul_de_sacs > 0 {
         warnings.push(format!(
             "{} segments are cul-de-sacs (no way on along their floor; left by a passing zone only)",
