@@ -48,6 +48,11 @@ pub struct Grid {
     pub ny: u32,
     /// Cell side, metres.
     pub cell_m: f64,
+    /// The city frame's x axis, degrees counter-clockwise from east (the projection's x),
+    /// when the frame is turned to the streets (`import-geojson --rotate`); absent: east.
+    /// The skyroads run along the frame's axes, so this is what aligns them with the streets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_deg: Option<f64>,
 }
 
 /// The floors.

@@ -171,6 +171,7 @@ pub fn generate(opts: &GenOptions) -> City {
             nx: opts.nx,
             ny: opts.ny,
             cell_m,
+            rotation_deg: None,
         },
         floors,
         skyroads: SkyroadParams {

@@ -61,6 +61,65 @@ pub struct ImportOptions {
     pub floors: Floors,
     /// Skyroad settings.
     pub skyroads: Skyroads,
+    /// The city frame's orientation.
+    pub rotation: Rotation,
+}
+
+/// How the city frame is turned (`import-geojson --rotate`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Rotation {
+    /// x east, y north (the projection's axes).
+    #[default]
+    None,
+    /// x this many degrees counter-clockwise from east.
+    Degrees(f64),
+    /// x along the dominant direction of the buildings' edges ([`dominant_edge_angle`]).
+    Auto,
+}
+
+/// The dominant direction of the footprints' edges, degrees in `[0, 90)` counter-clockwise
+/// from east, with each edge weighted by its length: the peak of a histogram of edge angles
+/// modulo 90 (half-degree bins, smoothed over 2.5 degrees), refined to the length-weighted
+/// mean angle within that window. Street grids put most edge length on two perpendicular
+/// directions, and modulo 90 they are one. `None` without edges.
+pub fn dominant_edge_angle(rings: &[Vec<[f64; 2]>]) -> Option<f64> {
+    const BINS: usize = 180;
+    let mut hist = [0.0f64; BINS];
+    let mut edges = Vec::new();
+    for ring in rings {
+        for (k, p) in ring.iter().enumerate() {
+            let q = ring[(k + 1) % ring.len()];
+            let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+            let len = dx.hypot(dy);
+            if len > 0.0 && len.is_finite() {
+                let a = dy.atan2(dx).to_degrees().rem_euclid(90.0);
+                hist[((a * 2.0) as usize).min(BINS - 1)] += len;
+                edges.push((a, len));
+            }
+        }
+    }
+    if edges.is_empty() {
+        return None;
+    }
+    let window = 5isize;
+    let smooth = |b: usize| -> f64 {
+        (-window..=window)
+            .map(|d| hist[(b as isize + d).rem_euclid(BINS as isize) as usize])
+            .sum()
+    };
+    let peak = (0..BINS).max_by(|&a, &b| smooth(a).total_cmp(&smooth(b)))?;
+    let centre = (peak as f64 + 0.5) / 2.0;
+    // Mean of the angles within the window, each taken on the side of `centre` it is near
+    // (an angle of 89.8 is -0.2 next to a peak at 0.1).
+    let (mut sum, mut weight) = (0.0, 0.0);
+    for &(a, len) in &edges {
+        let d = (a - centre + 45.0).rem_euclid(90.0) - 45.0;
+        if d.abs() <= window as f64 / 2.0 + 0.25 {
+            sum += d * len;
+            weight += len;
+        }
+    }
+    Some((centre + sum / weight).rem_euclid(90.0))
 }
 
 /// What the import did.
@@ -303,6 +362,7 @@ pub fn import(
         ("--segment-length-m", Some(sk.segment_length_m)),
         ("--clearance-m", Some(sk.clearance_m)),
         ("--lane-width-m", sk.lane_width_m),
+        ("--zone-lattice", sk.zone_lattice),
         ("--level-height-m", Some(hr.level_height_m)),
         ("--default-height-m", hr.default_height_m),
     ] {
@@ -392,16 +452,54 @@ pub fn import(
         );
     }
     let proj = Projection::new(0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]))?;
-    // The grid covers the projected corners of the area.
-    let corners: Vec<(f64, f64)> = [
-        (area[0], area[1]),
-        (area[2], area[1]),
-        (area[0], area[3]),
-        (area[2], area[3]),
-    ]
-    .iter()
-    .map(|&(lon, lat)| proj.forward(lon, lat))
-    .collect::<anyhow::Result<_>>()?;
+    // The city frame: the projection's axes turned by `theta` counter-clockwise.
+    let usable_rings = || {
+        feats
+            .iter()
+            .filter_map(|f| f.geometry.as_ref().map(polygons))
+            .filter_map(Result::ok)
+            .flatten()
+            .filter(|rings| rings_usable(rings).is_ok())
+    };
+    let theta_deg = match opts.rotation {
+        Rotation::None => 0.0,
+        Rotation::Degrees(d) if d.is_finite() => d.rem_euclid(360.0),
+        Rotation::Degrees(d) => bail!("--rotate: expected a finite number of degrees, got {d}"),
+        Rotation::Auto => {
+            let mut outlines = Vec::new();
+            for rings in usable_rings() {
+                let ring: Vec<[f64; 2]> = rings[0]
+                    .iter()
+                    .map(|p| proj.forward(p[0], p[1]).map(|(x, y)| [x, y]))
+                    .collect::<anyhow::Result<_>>()?;
+                outlines.push(ring);
+            }
+            dominant_edge_angle(&outlines).unwrap_or(0.0)
+        }
+    };
+    let (sin, cos) = theta_deg.to_radians().sin_cos();
+    let turn = |(x, y): (f64, f64)| (x * cos + y * sin, -x * sin + y * cos);
+    // The grid covers the area's corners in the city frame; a turned frame given no --bbox
+    // covers the data itself (the turned box of the lon/lat box would be mostly empty).
+    let corners: Vec<(f64, f64)> = if theta_deg != 0.0 && opts.bbox.is_none() {
+        let mut pts = Vec::new();
+        for rings in usable_rings() {
+            for p in &rings[0] {
+                pts.push(turn(proj.forward(p[0], p[1])?));
+            }
+        }
+        pts
+    } else {
+        [
+            (area[0], area[1]),
+            (area[2], area[1]),
+            (area[0], area[3]),
+            (area[2], area[3]),
+        ]
+        .iter()
+        .map(|&(lon, lat)| proj.forward(lon, lat).map(turn))
+        .collect::<anyhow::Result<_>>()?
+    };
     let x0 = corners.iter().map(|c| c.0).fold(f64::MAX, f64::min);
     let y0 = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min);
     let x1 = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max);
@@ -420,7 +518,7 @@ pub fn import(
     let to_local = |ring: &[Vec<f64>]| -> anyhow::Result<Vec<[f64; 2]>> {
         ring.iter()
             .map(|p| {
-                let (x, y) = proj.forward(p[0], p[1])?;
+                let (x, y) = turn(proj.forward(p[0], p[1])?);
                 Ok([x - x0, y - y0])
             })
             .collect()
@@ -580,6 +678,7 @@ pub fn import(
             nx: nx as u32,
             ny: ny as u32,
             cell_m: opts.cell_m,
+            rotation_deg: (theta_deg != 0.0).then_some(theta_deg),
         },
         floors: opts.floors.clone(),
         skyroads: opts.skyroads.clone(),

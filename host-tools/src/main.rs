@@ -143,6 +143,13 @@ enum Command {
         /// metres (at least --min-width-m; default: no lanes, as in the paper).
         #[arg(long)]
         lane_width_m: Option<f64>,
+        /// Turn the city frame (and so the skyroads) to the streets: `auto` (the buildings'
+        /// dominant edge direction) or degrees counter-clockwise from east; default: none.
+        #[arg(long, value_parser = parse_rotation)]
+        rotate: Option<host_tools::import::Rotation>,
+        /// Zone-value lattice in minimum widths (0: the paper's exact values; default 1.5).
+        #[arg(long)]
+        zone_lattice: Option<f64>,
     },
     /// Generate a synthetic city like the paper's.
     GenCity {
@@ -512,6 +519,8 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             segment_length_m,
             clearance_m,
             lane_width_m,
+            rotate,
+            zone_lattice,
         } => {
             if let Some(b) = &bbox {
                 if b.len() != 4 {
@@ -529,6 +538,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             sk.segment_length_m = segment_length_m;
             sk.clearance_m = clearance_m;
             sk.lane_width_m = lane_width_m;
+            sk.zone_lattice = zone_lattice;
             let report = cmd::import_geojson::run(
                 &buildings,
                 no_fly.as_deref(),
@@ -546,6 +556,7 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                     },
                     floors: fl,
                     skyroads: sk,
+                    rotation: rotate.unwrap_or_default(),
                 },
             )?;
             outln!("{report}\nwrote {}", out.display());
@@ -790,5 +801,19 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `--rotate auto` or a number of degrees.
+fn parse_rotation(s: &str) -> Result<host_tools::import::Rotation, String> {
+    use host_tools::import::Rotation;
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Rotation::Auto);
+    }
+    match s.parse::<f64>() {
+        Ok(d) if d.is_finite() => Ok(Rotation::Degrees(d)),
+        _ => Err(format!(
+            "expected `auto` or a finite number of degrees, got `{s}`"
+        )),
     }
 }

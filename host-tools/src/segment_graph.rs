@@ -84,10 +84,6 @@ pub struct Summary {
     pub narrow_cells: usize,
     /// Keep-in cells left out as dead water (near-stagnant pockets).
     pub dead_cells: usize,
-    /// Segments left out because they lay outside the largest strongly connected component.
-    pub stranded_segments: usize,
-    /// Their area, square metres (all floors).
-    pub stranded_m2: f64,
     /// Segments with no way on along their floor (cul-de-sacs).
     pub cul_de_sacs: usize,
     /// Streamline levels merged away to meet the minimum width.
@@ -286,31 +282,26 @@ pub fn build_with(
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
     let floor_seconds = start.elapsed().as_secs_f64();
 
-    // Reachability is verified: segments outside the largest strongly connected component
-    // (a stretch of skyroad a UAS could enter and never leave, or never reach) are left out,
-    // so that every segment of the graph reaches every other; how much is reported.
-    let first = connect(&mut floors, nx, ny, sk.segment_length_m)?;
-    let stranded = first.n_seg - first.sccs.first().copied().unwrap_or(0);
-    let stranded_cells: u64 = if stranded > 0 && first.sccs.len() > 1 {
-        let keep: Vec<bool> = first.component.iter().map(|&c| c == 0).collect();
-        let cells = floors
-            .iter()
-            .flat_map(|f| {
-                let base = f.first_segment as usize;
-                let keep = &keep;
-                f.segments
-                    .segments
-                    .iter()
-                    .enumerate()
-                    .filter(move |(k, _)| !keep[base + k])
-                    .map(|(_, s)| u64::from(s.cells))
-            })
-            .sum();
-        prune(&mut floors, &keep);
-        cells
-    } else {
-        0
-    };
+    // Reachability is verified, and the passing-zone rule must not cost it: where leaving
+    // out the hops that would carry a UAS backwards strands a segment (a cul-de-sac whose
+    // only ways out are backwards), that segment keeps its hops; they are counted in the
+    // route figures (`backward_hops`). A few rounds, each freeing what the last stranded.
+    let mut exempt = Vec::new();
+    let mut connected = connect(&mut floors, nx, ny, sk.segment_length_m, &exempt)?;
+    for _ in 0..MAX_EXEMPT_ROUNDS {
+        if connected.sccs.len() <= 1 {
+            break;
+        }
+        exempt.resize(connected.n_seg, false);
+        let before = exempt.iter().filter(|&&e| e).count();
+        for (e, &c) in exempt.iter_mut().zip(&connected.component) {
+            *e |= c != 0;
+        }
+        if exempt.iter().filter(|&&e| e).count() == before {
+            break;
+        }
+        connected = connect(&mut floors, nx, ny, sk.segment_length_m, &exempt)?;
+    }
     let Connected {
         n_seg,
         next_road,
@@ -319,11 +310,7 @@ pub fn build_with(
         has_floor_successor,
         component,
         sccs,
-    } = if stranded_cells > 0 {
-        connect(&mut floors, nx, ny, sk.segment_length_m)?
-    } else {
-        first
-    };
+    } = connected;
     let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
     let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
         NO_SEGMENT => NO_SEGMENT,
@@ -433,8 +420,6 @@ pub fn build_with(
         },
         narrow_cells: floors.iter().map(|f| f.skyroads.narrow_cells).sum(),
         dead_cells: floors.iter().map(|f| f.skyroads.dead_cells).sum(),
-        stranded_segments: stranded,
-        stranded_m2: stranded_cells as f64 * city.grid.cell_m * city.grid.cell_m,
         cul_de_sacs,
         merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
         skyroads_per_floor: floors.iter().map(|f| f.skyroads.pieces.len()).collect(),
@@ -492,6 +477,7 @@ fn connect(
     nx: usize,
     ny: usize,
     segment_length_m: f64,
+    exempt: &[bool],
 ) -> Result<Connected, BuildError> {
     let (mut next_seg, mut next_road) = (0usize, 0usize);
     for f in floors.iter_mut() {
@@ -536,8 +522,8 @@ fn connect(
     vertical.sort_unstable();
     vertical.dedup();
     // Passing zones are climbs and descents, not a way to slide sideways: a hop may not carry
-    // a UAS against the direction of the segment it leaves, nor against the direction of the
-    // segment it enters, by more than half a segment (centre to centre, as the A* costs it).
+    // a UAS against the direction of the segment it leaves by more than half a segment
+    // (centre to centre, as the A* costs it), unless one end is `exempt`.
     let mut center = Vec::with_capacity(n_seg);
     let mut direction = Vec::with_capacity(n_seg);
     for f in floors.iter() {
@@ -553,7 +539,8 @@ fn connect(
             let v = d.vector();
             (q[0] - p[0]) * f64::from(v[0]) + (q[1] - p[1]) * f64::from(v[1])
         };
-        along(direction[a as usize]) >= -half
+        let free = |s: u32| exempt.get(s as usize).copied().unwrap_or(false);
+        along(direction[a as usize]) >= -half || free(a) || free(b)
     });
     let vertical_edges = vertical.len();
     edges.extend(vertical);
@@ -573,39 +560,8 @@ fn connect(
     })
 }
 
-/// Leaves out the segments `keep` (by global id) does not hold: their cells become uncovered
-/// (the floor's layout coverage counts them out; its shares stay those of the skyroads).
-fn prune(floors: &mut [FloorResult], keep: &[bool]) {
-    for f in floors {
-        let first = f.first_segment as usize;
-        let seg = &mut f.segments;
-        let mut renumber = vec![NO_SEGMENT; seg.segments.len()];
-        let mut next = 0u32;
-        for (k, r) in renumber.iter_mut().enumerate() {
-            if keep[first + k] {
-                *r = next;
-                next += 1;
-            }
-        }
-        let mut k = 0;
-        seg.segments.retain(|s| {
-            k += 1;
-            let kept = keep[first + k - 1];
-            if !kept {
-                f.layout.covered -= s.cells as usize;
-            }
-            kept
-        });
-        for c in seg.seg.iter_mut().filter(|c| **c != NO_SEGMENT) {
-            *c = renumber[*c as usize];
-        }
-        seg.edges
-            .retain(|&(a, b)| keep[first + a as usize] && keep[first + b as usize]);
-        for e in &mut seg.edges {
-            *e = (renumber[e.0 as usize], renumber[e.1 as usize]);
-        }
-    }
-}
+/// Rounds of [`build_with`]'s exemption of stranded segments from the passing-zone rule.
+pub const MAX_EXEMPT_ROUNDS: usize = 4;
 
 #[cfg(test)]
 mod tests {

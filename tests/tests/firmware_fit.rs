@@ -31,10 +31,15 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
         .err()
         .unwrap()
     );
-    assert!(
-        e.contains("2529 segments, the firmware's supervisor holds 1000 (SEGS)"),
-        "{e}"
-    );
+    let holds = e
+        .find(" segments, the firmware's supervisor holds 1000 (SEGS)")
+        .unwrap_or_else(|| panic!("{e}"));
+    let count: usize = e[..holds]
+        .rsplit(' ')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{e}"));
+    assert!(count > 1000, "{e}");
     assert!(e.contains("raise SEGS"), "{e}");
     // The suggested length does fit.
     let at = e.find("about ").unwrap() + 6;
@@ -104,10 +109,10 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
     .unwrap();
     std::fs::remove_file(&out).unwrap();
     let o = build(Fit::default(), &out).unwrap();
-    assert!(
-        o.report.contains("firmware: 2529 segments of 16384 (SEGS)"),
-        "{}",
-        o.report
+    let want = format!(
+        "firmware: {} segments of 16384 (SEGS)",
+        o.built.summary.segments
     );
+    assert!(o.report.contains(&want), "{}", o.report);
     assert!(out.exists());
 }

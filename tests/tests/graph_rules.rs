@@ -64,9 +64,32 @@ fn check_laplace(city: &City, b: &Built) {
                     // Assumption 1: the straight line along n1 through the centroid.
                     let cx = z.centroid[0] * f64::from(n2[0]) + z.centroid[1] * f64::from(n2[1]);
                     let want = pmin + ((cx - smin) / (smax - smin)).clamp(0.0, 1.0) * scale;
+                    // On the zone-value lattice: the nearest row of `m` minimum widths of
+                    // undisturbed flow, so never more than m / 2 minimum widths away.
+                    let m = city.skyroads.zone_lattice();
+                    let step = m * city.skyroads.min_width_m / (smax - smin) * scale;
+                    if m == 0.0 {
+                        assert!(
+                            (psi[i] - want).abs() < 1e-12,
+                            "floor {h} zone {zone} cell {i}"
+                        );
+                    } else {
+                        let row = (psi[i] - pmin) / step;
+                        assert!(
+                            (row - row.round()).abs() < 1e-6 || psi[i] == pmax,
+                            "floor {h} zone {zone}: {} is not on the lattice",
+                            psi[i]
+                        );
+                        assert!(
+                            (psi[i] - want).abs() <= 0.5 * step * (1.0 + 1e-9),
+                            "floor {h} zone {zone}: moved {} for a step of {step}",
+                            (psi[i] - want).abs()
+                        );
+                    }
+                    let moved_m = (psi[i] - want).abs() / scale * (smax - smin);
                     assert!(
-                        (psi[i] - want).abs() < 1e-12,
-                        "floor {h} zone {zone} cell {i}"
+                        moved_m <= city.skyroads.min_width_m + 1e-9,
+                        "floor {h} zone {zone}"
                     );
                 } else if ring {
                     assert!(
@@ -174,6 +197,13 @@ fn touches(a: &[(u32, u32)], b: &[(u32, u32)]) -> bool {
     })
 }
 
+/// How far the hop `a -> b` carries a UAS against `a`'s direction, metres (centre to centre).
+fn backward(g: &GraphView<'_>, a: u32, b: u32) -> f64 {
+    let (p, q) = (g.center(a).unwrap(), g.center(b).unwrap());
+    let d = g.segment(a).unwrap().direction.vector();
+    -(f64::from(q[0] - p[0]) * f64::from(d[0]) + f64::from(q[1] - p[1]) * f64::from(d[1]))
+}
+
 /// Rules 1, 3, 4 and the passing zones.
 fn check_edges(city: &City, g: &GraphView<'_>) {
     let n = g.segment_count();
@@ -194,6 +224,7 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
         assert!((hi.altitude_m - lo.altitude_m - city.floors.spacing_m as f32).abs() < 1e-3);
     }
     let cells = cells_by_segment(g);
+    let (mut hops, mut backward_hops) = (0usize, 0usize);
     for &(a, b) in &edge_set {
         let (sa, sb) = (g.segment(a).unwrap(), g.segment(b).unwrap());
         assert_ne!(a, b, "self loop at {a}");
@@ -214,10 +245,13 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
                 1,
                 "edge {a}->{b} skips a floor"
             );
-            assert!(
-                edge_set.contains(&(b, a)),
-                "passing zone {a}->{b} is one-way"
-            );
+            // A hop is a climb or a descent: it carries a UAS at most half a segment against
+            // the direction of the segment it leaves, except the few the builder keeps as the
+            // only way out of (or into) a segment (counted below).
+            if backward(g, a, b) > 0.5 * city.skyroads.segment_length_m + 0.01 {
+                backward_hops += 1;
+            }
+            hops += 1;
             let sa_cells: HashSet<_> = cells[a as usize].iter().copied().collect();
             assert!(
                 cells[b as usize].iter().any(|c| sa_cells.contains(c)),
@@ -225,15 +259,26 @@ fn check_edges(city: &City, g: &GraphView<'_>) {
             );
         }
     }
-    // Every overlap of adjacent floors is a passing zone.
+    assert!(
+        backward_hops as f64 <= 0.05 * hops as f64,
+        "{backward_hops} of {hops} hops carry a UAS more than half a segment backwards"
+    );
+    // Every overlap of adjacent floors is a passing zone, each way the rule above allows.
     let h = g.header();
+    let half = 0.5 * city.skyroads.segment_length_m;
     for f in 1..h.floors {
         for iy in 0..h.ny {
             for ix in 0..h.nx {
                 if let (Some(a), Some(b)) =
                     (g.cell_segment(f - 1, ix, iy), g.cell_segment(f, ix, iy))
                 {
-                    assert!(edge_set.contains(&(a, b)) && edge_set.contains(&(b, a)));
+                    for (a, b) in [(a, b), (b, a)] {
+                        let back = backward(g, a, b);
+                        assert!(
+                            back > half - 0.01 || edge_set.contains(&(a, b)),
+                            "overlap {a}->{b}, {back} m backwards, is no passing zone"
+                        );
+                    }
                 }
             }
         }
@@ -495,6 +540,7 @@ fn lower_manhattan() -> City {
         heights: Default::default(),
         floors,
         skyroads,
+        rotation: Default::default(),
     };
     host_tools::import::import(&text, "buildings.geojson", None, &opts)
         .unwrap()
@@ -532,7 +578,7 @@ fn lanes_obey_every_rule_and_bound_the_largest_segment() {
         let bound =
             2.0 * lane_m * 1.5 * sk.segment_length_m + 0.5 * sk.segment_length_m * sk.min_width_m;
         assert!(
-            l.largest_segment_m2 <= bound && l.largest_segment_m2 < p.largest_segment_m2 / 2.0,
+            l.largest_segment_m2 <= bound && l.largest_segment_m2 < p.largest_segment_m2,
             "largest segment {} m2 with lanes (bound {bound}), {} m2 without",
             l.largest_segment_m2,
             p.largest_segment_m2

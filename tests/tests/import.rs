@@ -16,6 +16,7 @@ fn opts(cell_m: f64) -> ImportOptions {
         heights: HeightRules::default(),
         floors,
         skyroads,
+        rotation: Default::default(),
     }
 }
 

@@ -168,10 +168,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             s.components
         ));
     }
-    if s.stranded_segments > 0 {
+    if s.routes.backward_hops > 0 {
         warnings.push(format!(
-            "{} segments ({:.0} m2) left out: outside the largest strongly connected component, a UAS could not fly from them to every other segment and back",
-            s.stranded_segments, s.stranded_m2
+            "{} passing zones carry a UAS more than half a segment backwards: the only ways out of (or into) segments that would otherwise be unreachable",
+            s.routes.backward_hops
         ));
     }
     if s.cul_de_sacs > 0 {
