@@ -1,0 +1,164 @@
+//! The skyroad layout targets (issue "Skyroad layout"): many skyroads per floor, neighbours
+//! running opposite ways, buildings between skyroads, on the example city and on Lower
+//! Manhattan. The shares and the coverage are recomputed here from `graph.bin` alone (cell map,
+//! segment records); the zone figure feeds the graph's skyroads to `quality::floor_layout`
+//! with the build's own keep-out zones.
+
+use std::path::Path;
+
+use host_tools::city::City;
+use host_tools::grid::NONE;
+use host_tools::laplace::SolveOptions;
+use host_tools::quality::floor_layout;
+use host_tools::segment_graph::{build, Built};
+use skyroad_shared::graph::encode::encode;
+use skyroad_shared::GraphView;
+
+struct Floor {
+    largest: f64,
+    against: f64,
+    covered: usize,
+    keep_in: usize,
+    between: usize,
+    interior: usize,
+}
+
+fn floors(b: &Built, g: &GraphView<'_>) -> Vec<Floor> {
+    let h = g.header();
+    let (nx, ny) = (h.nx as usize, h.ny as usize);
+    (0..h.floors)
+        .map(|f| {
+            let nominal = g.floor(f).unwrap().direction;
+            let mut road = vec![NONE; nx * ny];
+            let mut size = std::collections::HashMap::<u32, usize>::new();
+            let mut against = 0usize;
+            for iy in 0..ny {
+                for ix in 0..nx {
+                    if let Some(s) = g.cell_segment(f, ix as u32, iy as u32) {
+                        let seg = g.segment(s).unwrap();
+                        road[iy * nx + ix] = seg.skyroad;
+                        *size.entry(seg.skyroad).or_default() += 1;
+                        against += usize::from(seg.direction != nominal);
+                    }
+                }
+            }
+            let covered: usize = size.values().sum();
+            let zone = &b.floors[f as usize].keepout.zone;
+            let keep_in = zone.iter().filter(|&&z| z == 0).count();
+            let l = floor_layout(nx, ny, zone, &road, |r| {
+                // A skyroad's direction: that of any of its segments.
+                (0..h.segments)
+                    .map(|s| g.segment(s).unwrap())
+                    .find(|s| s.skyroad == r)
+                    .is_some_and(|s| s.direction != nominal)
+            });
+            Floor {
+                largest: *size.values().max().unwrap_or(&0) as f64 / covered as f64,
+                against: against as f64 / covered as f64,
+                covered,
+                keep_in,
+                between: l.zones_between,
+                interior: l.interior_zones,
+            }
+        })
+        .collect()
+}
+
+fn measure(city: &City) -> (Built, Vec<Floor>) {
+    let b = build(city, [0; 32], &SolveOptions::default()).expect("build succeeds");
+    let bytes = encode(&b.data).expect("encodes");
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let f = floors(&b, &g);
+    (b, f)
+}
+
+fn totals(f: &[Floor]) -> (f64, f64) {
+    let (b, i, c, k) = f.iter().fold((0, 0, 0, 0), |t, f| {
+        (
+            t.0 + f.between,
+            t.1 + f.interior,
+            t.2 + f.covered,
+            t.3 + f.keep_in,
+        )
+    });
+    (b as f64 / i as f64, c as f64 / k as f64)
+}
+
+#[test]
+fn the_example_city_has_the_papers_floor_structure() {
+    let city = City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
+        .unwrap();
+    let (b, f) = measure(&city);
+    for (h, fl) in f.iter().enumerate() {
+        assert!(
+            fl.largest <= 0.20,
+            "floor {}: largest {}",
+            h + 1,
+            fl.largest
+        );
+        assert!(
+            fl.against >= 0.35,
+            "floor {}: against {}",
+            h + 1,
+            fl.against
+        );
+    }
+    let (between, coverage) = totals(&f);
+    assert!(between >= 0.75, "zones between two skyroads {between}");
+    assert!(coverage >= 0.99, "coverage {coverage}");
+    // The build's own figures agree with the ones recomputed here.
+    for (l, fl) in b.summary.layout.iter().zip(&f) {
+        assert!((l.largest_share - fl.largest).abs() < 1e-12);
+        assert!((l.against_share - fl.against).abs() < 1e-12);
+        assert_eq!((l.zones_between, l.covered), (fl.between, fl.covered));
+    }
+    let r = &b.summary.routes;
+    assert!(r.pairs >= 400, "{r:?}");
+    assert!(r.median_detour <= 1.25 && r.p90_detour <= 1.5, "{r:?}");
+    assert!(b.summary.strongly_connected);
+}
+
+/// What the layout reaches on Lower Manhattan at 2 m (the issue's setting) without turning the
+/// frame: the targets it meets are asserted; the rest are reported by build-graph (README).
+#[test]
+fn lower_manhattan_flows_both_ways_on_every_floor() {
+    let data =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
+    let text = std::fs::read_to_string(&data).unwrap();
+    let (floors, skyroads) = host_tools::import::default_settings();
+    let opts = host_tools::import::ImportOptions {
+        name: Some("lower-manhattan".into()),
+        cell_m: 2.0,
+        bbox: None,
+        heights: Default::default(),
+        floors,
+        skyroads,
+        rotation: Default::default(),
+    };
+    let city = host_tools::import::import(&text, "buildings.geojson", None, &opts)
+        .unwrap()
+        .0;
+    let (b, f) = measure(&city);
+    for (h, fl) in f.iter().enumerate() {
+        assert!(
+            fl.against >= 0.20,
+            "floor {}: against {}",
+            h + 1,
+            fl.against
+        );
+        // Before this layout, floors 1-3 were one skyroad each (99%).
+        assert!(
+            fl.largest <= 0.60,
+            "floor {}: largest {}",
+            h + 1,
+            fl.largest
+        );
+    }
+    let (_, coverage) = totals(&f);
+    assert!(coverage >= 0.90, "coverage {coverage}");
+    assert!(
+        b.summary.routes.median_detour <= 1.25,
+        "{:?}",
+        b.summary.routes
+    );
+}
