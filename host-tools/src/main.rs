@@ -72,6 +72,9 @@ enum Command {
     Inspect {
         /// The graph file.
         graph: PathBuf,
+        /// The city it was built from (checked): adds the layout figures per floor.
+        #[arg(long)]
+        city: Option<PathBuf>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -497,7 +500,9 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 eprintln!("warning: {w}");
             }
         }
-        Command::Inspect { graph, json } => out!("{}", cmd::inspect::run(&graph, json)?),
+        Command::Inspect { graph, city, json } => {
+            out!("{}", cmd::inspect::run(&graph, city.as_deref(), json)?)
+        }
         Command::Export { graph, out } => cmd::export::run(&graph, &out)?,
         Command::ImportGeojson {
             buildings,

@@ -173,7 +173,7 @@ pub fn floor_layout(
 }
 
 /// The graph as the route figures need it.
-pub struct RouteGraph<'a> {
+pub struct RouteGraph {
     /// Per segment, its centre (metres; z the floor's altitude).
     pub center: Vec<[f64; 3]>,
     /// Per segment, its floor.
@@ -183,9 +183,30 @@ pub struct RouteGraph<'a> {
     /// Per segment, its strongly connected component.
     pub component: Vec<u32>,
     /// CSR row starts.
-    pub offsets: &'a [u32],
+    pub offsets: Vec<u32>,
     /// CSR targets.
-    pub targets: &'a [u32],
+    pub targets: Vec<u32>,
+}
+
+impl RouteGraph {
+    /// The graph of a validated `graph.bin`.
+    pub fn of_view(g: &skyroad_shared::GraphView<'_>) -> Self {
+        let n = g.segment_count();
+        let segs: Vec<_> = (0..n).filter_map(|s| g.segment(s)).collect();
+        RouteGraph {
+            center: segs.iter().map(|s| s.center.map(f64::from)).collect(),
+            floor: segs.iter().map(|s| s.floor).collect(),
+            direction: segs.iter().map(|s| s.direction).collect(),
+            component: segs.iter().map(|s| s.component).collect(),
+            offsets: std::iter::once(0)
+                .chain(segs.iter().enumerate().scan(0u32, |acc, (k, _)| {
+                    *acc += g.successors(k as u32).count() as u32;
+                    Some(*acc)
+                }))
+                .collect(),
+            targets: (0..n).flat_map(|s| g.successors(s)).collect(),
+        }
+    }
 }
 
 /// Route figures over a fixed-seed sample of pairs.
@@ -205,8 +226,9 @@ pub struct Routes {
     /// The most a hop carries a UAS against the direction of the segment it leaves, metres
     /// (horizontal, centre to centre).
     pub max_backward_hop_m: f64,
-    /// Hops that carry a UAS backwards by more than `half_segment_m`.
-    pub backward_hops: usize,
+    /// Hops that carry a UAS backwards by more than half a segment (`None` when the segment
+    /// length is not known: `inspect` without `--city`).
+    pub backward_hops: Option<usize>,
 }
 
 /// Sources drawn for the route figures; each is searched once (Dijkstra to every segment).
@@ -214,7 +236,7 @@ pub const ROUTE_SOURCES: usize = 64;
 /// Goals drawn per source.
 pub const GOALS_PER_SOURCE: usize = 8;
 
-impl RouteGraph<'_> {
+impl RouteGraph {
     fn len(&self) -> usize {
         self.center.len()
     }
@@ -263,7 +285,7 @@ impl RouteGraph<'_> {
     }
 
     /// The route figures: [`ROUTE_SOURCES`] x [`GOALS_PER_SOURCE`] pairs drawn with `seed`.
-    pub fn routes(&self, seed: u64, half_segment_m: f64) -> Routes {
+    pub fn routes(&self, seed: u64, half_segment_m: Option<f64>) -> Routes {
         let n = self.len();
         let mut hops = 0;
         let mut max_back = 0.0f64;
@@ -274,7 +296,7 @@ impl RouteGraph<'_> {
                     hops += 1;
                     let back = self.backward(a, b as usize);
                     max_back = max_back.max(back);
-                    backward_hops += usize::from(back > half_segment_m + 1e-6);
+                    backward_hops += usize::from(half_segment_m.is_some_and(|h| back > h + 1e-6));
                 }
             }
         }
@@ -327,7 +349,7 @@ impl RouteGraph<'_> {
             floor_change_share: ratio(changes, moves),
             hops,
             max_backward_hop_m: max_back,
-            backward_hops,
+            backward_hops: half_segment_m.map(|_| backward_hops),
         }
     }
 }
@@ -368,9 +390,9 @@ pub fn report(
         100.0 * ratio(covered, keep_in),
     );
     if let Some(r) = routes {
-        let back = match half_segment_m {
-            Some(h) => format!(", {} more than half a segment ({h} m)", r.backward_hops),
-            None => String::new(),
+        let back = match (half_segment_m, r.backward_hops) {
+            (Some(h), Some(n)) => format!(", {n} more than half a segment ({h} m)"),
+            _ => String::new(),
         };
         out += &format!(
             "routes ({} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}): detour median {:.2}, p90 {:.2}; {} of the moves change floor; {} hops, the most backwards {:.1} m{back}\n",
@@ -470,13 +492,14 @@ mod tests {
                 Direction::MinusY,
             ],
             component: vec![0; 4],
-            offsets: &offsets,
-            targets: &targets,
+            offsets: offsets.to_vec(),
+            targets: targets.to_vec(),
         };
-        let r = g.routes(1, 25.0);
+        let r = g.routes(1, Some(25.0));
         assert_eq!(r.hops, 2);
         assert!((r.max_backward_hop_m - 200.0).abs() < 1e-9);
-        assert_eq!(r.backward_hops, 1);
+        assert_eq!(r.backward_hops, Some(1));
+        assert_eq!(g.routes(1, None).backward_hops, None);
         assert!(r.pairs > 0);
         // The longest detour: 0 -> 3 the long way round, about 600 m over 200 m.
         assert!(r.p90_detour > 2.9 && r.p90_detour < 3.1, "{r:?}");

@@ -390,10 +390,10 @@ pub fn build_with(
         floor: data.segments.iter().map(|s| s.floor).collect(),
         direction: data.segments.iter().map(|s| s.direction).collect(),
         component: data.segments.iter().map(|s| s.component).collect(),
-        offsets: &data.edge_offsets,
-        targets: &data.edge_targets,
+        offsets: data.edge_offsets.clone(),
+        targets: data.edge_targets.clone(),
     }
-    .routes(ROUTE_SEED, 0.5 * sk.segment_length_m);
+    .routes(ROUTE_SEED, Some(0.5 * sk.segment_length_m));
     let summary = Summary {
         floors: floors.len(),
         skyroads: next_road,

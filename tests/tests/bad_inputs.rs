@@ -159,11 +159,12 @@ fn inspect_rejects_bad_blobs_with_named_errors() {
     ];
     for (bytes, want) in cases {
         std::fs::write(&bad, &bytes).unwrap();
-        let e = host_tools::cmd::inspect::run(&bad, true)
+        let e = host_tools::cmd::inspect::run(&bad, None, true)
             .unwrap_err()
             .to_string();
         assert!(e.contains("bad.bin") && e.contains(want), "{e}");
     }
-    let missing = host_tools::cmd::inspect::run(&dir.path().join("none.bin"), false).unwrap_err();
+    let missing =
+        host_tools::cmd::inspect::run(&dir.path().join("none.bin"), None, false).unwrap_err();
     assert!(missing.to_string().contains("none.bin: cannot read"));
 }

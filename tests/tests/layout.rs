@@ -162,3 +162,41 @@ fn lower_manhattan_flows_both_ways_on_every_floor() {
         b.summary.routes
     );
 }
+
+/// `inspect --city` gives a user the build's figures from the files alone.
+#[test]
+fn inspect_with_the_city_reports_the_builds_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let city_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json");
+    let out = dir.path().join("g.bin");
+    let built = host_tools::cmd::build_graph::run(&host_tools::cmd::build_graph::Options {
+        city: city_path.clone(),
+        out: out.clone(),
+        psi_dir: None,
+        solve: Default::default(),
+        fit: Default::default(),
+    })
+    .unwrap();
+    let json = host_tools::cmd::inspect::run(&out, Some(&city_path), true).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let s = &built.built.summary;
+    assert_eq!(v["layout"], serde_json::to_value(&s.layout).unwrap());
+    assert_eq!(v["routes"], serde_json::to_value(&s.routes).unwrap());
+    // Without the city: the routes still, the zone figures not.
+    let json = host_tools::cmd::inspect::run(&out, None, true).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert!(v["layout"].is_null());
+    assert_eq!(v["routes"]["median_detour"], s.routes.median_detour);
+    assert!(v["routes"]["backward_hops"].is_null());
+    // Another city is refused.
+    let other = dir.path().join("other.json");
+    std::fs::write(
+        &other,
+        std::fs::read_to_string(&city_path)
+            .unwrap()
+            .replace("paper-91", "other"),
+    )
+    .unwrap();
+    let e = host_tools::cmd::inspect::run(&out, Some(&other), true).unwrap_err();
+    assert!(format!("{e:#}").contains("not the city this graph was built from"));
+}

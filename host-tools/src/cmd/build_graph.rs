@@ -168,10 +168,9 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             s.components
         ));
     }
-    if s.routes.backward_hops > 0 {
+    if let Some(n) = s.routes.backward_hops.filter(|&n| n > 0) {
         warnings.push(format!(
-            "{} passing zones carry a UAS more than half a segment backwards: the only ways out of (or into) segments that would otherwise be unreachable",
-            s.routes.backward_hops
+            "{n} passing zones carry a UAS more than half a segment backwards: the only ways out of (or into) segments that would otherwise be unreachable"
         ));
     }
     if s.cul_de_sacs > 0 {

@@ -44,6 +44,11 @@ pub struct Inspection {
     pub cul_de_sacs: u32,
     /// Bytes of the blob that are the cell map (the firmware may leave them out of flash).
     pub cell_map_bytes: usize,
+    /// Per floor, the layout figures (with `--city`: the keep-out zones come from the city;
+    /// `null` without it).
+    pub layout: Option<Vec<crate::quality::FloorLayout>>,
+    /// Route figures over the fixed-seed sample of pairs (`backward_hops` needs `--city`).
+    pub routes: crate::quality::Routes,
 }
 
 /// Reads a graph file (validate it with [`view`]).
@@ -112,14 +117,64 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
         segments_per_floor: per_floor,
         cul_de_sacs: cul,
         cell_map_bytes: g.cell_map_bytes(),
+        layout: None,
+        routes: crate::quality::RouteGraph::of_view(g).routes(crate::quality::ROUTE_SEED, None),
     }
 }
 
-/// Runs the command; returns the text to print.
-pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
+/// The layout figures of `g`'s floors, with the keep-out zones of `city` (the city the graph
+/// was built from).
+pub fn layout(g: &GraphView<'_>, city: &crate::city::City) -> Vec<crate::quality::FloorLayout> {
+    let h = g.header();
+    let (nx, ny) = (h.nx as usize, h.ny as usize);
+    let keepout = crate::keepout::KeepOut::new(city);
+    (0..h.floors)
+        .map(|f| {
+            let zone = keepout
+                .floor(city, f64::from(g.floor(f).map_or(0.0, |fl| fl.altitude_m)))
+                .zone;
+            let nominal = g.floor(f).map(|fl| fl.direction);
+            let mut road = vec![crate::grid::NONE; nx * ny];
+            let mut against = std::collections::HashMap::new();
+            for iy in 0..h.ny {
+                for (start, stop, seg) in g.row_runs(f, iy) {
+                    let Some(s) = seg.and_then(|s| g.segment(s)) else {
+                        continue;
+                    };
+                    against.insert(s.skyroad, Some(s.direction) != nominal);
+                    for ix in start..stop.min(h.nx) {
+                        road[iy as usize * nx + ix as usize] = s.skyroad;
+                    }
+                }
+            }
+            crate::quality::floor_layout(nx, ny, &zone, &road, |r| against[&r])
+        })
+        .collect()
+}
+
+/// Runs the command; returns the text to print. With `city`, the city the graph was built
+/// from (checked by its SHA-256), the layout figures too.
+pub fn run(path: &Path, city: Option<&Path>, json: bool) -> anyhow::Result<String> {
     let bytes = load(path)?;
     let g = view(path, &bytes)?;
-    let i = inspect(&g, bytes.len());
+    let mut i = inspect(&g, bytes.len());
+    let mut segment_length = None;
+    if let Some(c) = city {
+        use sha2::Digest;
+        let text = std::fs::read(c).with_context(|| format!("{}: cannot read", c.display()))?;
+        let hash: [u8; 32] = sha2::Sha256::digest(&text).into();
+        if hash != g.header().city_hash {
+            anyhow::bail!(
+                "{}: not the city this graph was built from (its SHA-256 differs from the graph's)",
+                c.display()
+            );
+        }
+        let city = crate::city::City::parse(&text, &c.display().to_string())?;
+        i.layout = Some(layout(&g, &city));
+        segment_length = Some(city.skyroads.segment_length_m);
+        i.routes = crate::quality::RouteGraph::of_view(&g)
+            .routes(crate::quality::ROUTE_SEED, segment_length.map(|l| 0.5 * l));
+    }
     if json {
         return Ok(serde_json::to_string_pretty(&i)? + "\n");
     }
@@ -160,5 +215,13 @@ pub fn run(path: &Path, json: bool) -> anyhow::Result<String> {
         i.cul_de_sacs
     );
     let _ = writeln!(out, "city sha256 {}", i.city_sha256);
+    out += &crate::quality::report(
+        i.layout.as_deref().unwrap_or(&[]),
+        Some(&i.routes),
+        segment_length.map(|l| 0.5 * l),
+    );
+    if i.layout.is_none() {
+        out += "(--city CITY.json adds the layout figures: they need the keep-out zones)\n";
+    }
     Ok(out)
 }
