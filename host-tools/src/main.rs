@@ -444,6 +444,21 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The whole build of a city (as build-graph) against a Python peer's Laplace solves of
+    /// the same floors alone.
+    Build {
+        /// The city file.
+        city: PathBuf,
+        /// Relative residual.
+        #[arg(long, default_value_t = 1e-8)]
+        tol: f64,
+        /// Also solve every floor's Laplace system with a Python peer: pyamg or spsolve.
+        #[arg(long)]
+        peer: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Laplace solver on random floors with 15% keep-out.
     Laplace {
         /// Grid side, cells.
@@ -755,6 +770,28 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
             }
             if !b.within_budget {
                 anyhow::bail!("an allocation exceeded the budget");
+            }
+        }
+        Command::Bench {
+            what:
+                Bench::Build {
+                    city,
+                    tol,
+                    peer,
+                    json,
+                },
+        } => {
+            let b = cmd::bench::build(&city, tol, peer.as_deref())?;
+            if json {
+                outln!("{}", serde_json::to_string(&b)?);
+            } else {
+                outln!(
+                    "build {} x {}, {} floors: {:.3} s whole build ({:.3} s in the floor stages, {:.3} s of Laplace solves summed over floors), {} segments",
+                    b.grid[0], b.grid[1], b.floors, b.ours_build_s, b.ours_floors_s, b.ours_solve_s, b.segments
+                );
+                if let (Some(p), Some(t), Some(r)) = (&b.peer, b.peer_solve_s, b.ratio) {
+                    outln!("peer {p}: {t:.3} s for the same floors' Laplace solves alone; the whole build is {r:.1}x faster");
+                }
             }
         }
         Command::Bench {

@@ -258,11 +258,19 @@ impl RouteGraph {
     }
 
     /// Shortest distances (centre to centre, as the firmware's A* costs them) from `s`, and
-    /// each segment's predecessor on a shortest path.
-    fn dijkstra(&self, s: usize) -> (Vec<f64>, Vec<u32>) {
+    /// each segment's predecessor on a shortest path, until every one of `goals` is settled.
+    fn dijkstra(&self, s: usize, goals: &[usize]) -> (Vec<f64>, Vec<u32>) {
         let n = self.len();
         let mut dist = vec![f64::INFINITY; n];
         let mut pred = vec![NONE; n];
+        let mut wanted = vec![false; n];
+        let mut left = 0;
+        for &g in goals {
+            if !wanted[g] {
+                wanted[g] = true;
+                left += 1;
+            }
+        }
         let mut heap = BinaryHeap::new();
         dist[s] = 0.0;
         heap.push(Reverse((OrderedFloat(0.0), s as u32)));
@@ -270,6 +278,13 @@ impl RouteGraph {
             let a = a as usize;
             if d > dist[a] {
                 continue;
+            }
+            if wanted[a] {
+                wanted[a] = false;
+                left -= 1;
+                if left == 0 {
+                    break;
+                }
             }
             for &b in self.successors(a) {
                 let b = b as usize;
@@ -300,8 +315,9 @@ impl RouteGraph {
                 }
             }
         }
-        let mut detours = Vec::new();
-        let (mut moves, mut changes) = (0usize, 0usize);
+        // The pairs are drawn first (so the figures do not depend on thread timing), then
+        // each source is searched once, until its goals are settled, in parallel.
+        let mut draws: Vec<(usize, Vec<usize>)> = Vec::new();
         if n >= 2 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let mut by_component: HashMap<u32, Vec<u32>> = HashMap::new();
@@ -311,19 +327,31 @@ impl RouteGraph {
             for _ in 0..ROUTE_SOURCES {
                 let s = rng.random_range(0..n);
                 let members = &by_component[&self.component[s]];
-                let (dist, pred) = self.dijkstra(s);
-                let mut found = 0;
+                let mut goals = Vec::new();
                 for _ in 0..GOALS_PER_SOURCE * 8 {
-                    if found == GOALS_PER_SOURCE {
+                    if goals.len() == GOALS_PER_SOURCE {
                         break;
                     }
                     let g = members[rng.random_range(0..members.len())] as usize;
-                    let straight = self.dist(s, g);
-                    if straight < MIN_PAIR_M || !dist[g].is_finite() {
+                    if self.dist(s, g) >= MIN_PAIR_M {
+                        goals.push(g);
+                    }
+                }
+                draws.push((s, goals));
+            }
+        }
+        use rayon::prelude::*;
+        let per_source: Vec<(Vec<f64>, usize, usize)> = draws
+            .par_iter()
+            .map(|(s, goals)| {
+                let s = *s;
+                let (dist, pred) = self.dijkstra(s, goals);
+                let (mut detours, mut moves, mut changes) = (Vec::new(), 0, 0);
+                for &g in goals {
+                    if !dist[g].is_finite() {
                         continue;
                     }
-                    found += 1;
-                    detours.push(dist[g] / straight);
+                    detours.push(dist[g] / self.dist(s, g));
                     let mut v = g;
                     while v != s {
                         let u = pred[v] as usize;
@@ -332,8 +360,12 @@ impl RouteGraph {
                         v = u;
                     }
                 }
-            }
-        }
+                (detours, moves, changes)
+            })
+            .collect();
+        let mut detours: Vec<f64> = per_source.iter().flat_map(|p| p.0.clone()).collect();
+        let moves: usize = per_source.iter().map(|p| p.1).sum();
+        let changes: usize = per_source.iter().map(|p| p.2).sum();
         detours.sort_by(f64::total_cmp);
         let pick = |q: f64| {
             if detours.is_empty() {

@@ -445,6 +445,9 @@ impl SortedCells {
         hi: f64,
         top: bool,
     ) -> bool {
+        if let Some(k) = branches.known(lo, hi, top) {
+            return k;
+        }
         let (a, b) = self.span(lo, hi, top);
         // Cells whose stream tube is too thin are left out whatever else happens: when they
         // are most of the band (a candidate level just above `lo`), the answer is no, read
@@ -454,7 +457,7 @@ impl SortedCells {
         if a >= b || tube_thin as f64 > MAX_THIN_SHARE * (b - a) as f64 {
             return false;
         }
-        branches.band_can_leave_out(inp, grad, lo, hi, &self.idx[a..b])
+        branches.band_can_leave_out(inp, grad, (lo, hi, top), &self.idx[a..b])
     }
 
     /// The sorted cells `a..b` of the band `lo <= psi < hi` (`psi <= hi` for the top band).
@@ -730,9 +733,9 @@ fn subdivide(
     usable: &[bool],
     levels: &mut Vec<Level>,
     which: Candidates,
+    branches: &mut ThinBranches,
 ) {
     let sorted = SortedCells::new(inp, grad, usable);
-    let mut branches = ThinBranches::new(inp.nx * inp.ny);
     let span = inp.psi_max - inp.psi_min;
     let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
         inp.ny
@@ -788,7 +791,7 @@ fn subdivide(
             }
             if sorted.lower_check(inp, lo, passed, c, &mut hint).is_ok() {
                 passed = c;
-            } else if !sorted.thin_ok(inp, grad, &mut branches, lo, c, false) {
+            } else if !sorted.thin_ok(inp, grad, branches, lo, c, false) {
                 continue;
             }
             let upper = match upper_from {
@@ -796,7 +799,7 @@ fn subdivide(
                 None => sorted.band_check(inp, c, b, top),
             };
             let strict = upper.is_ok();
-            if strict || sorted.thin_ok(inp, grad, &mut branches, c, b, top) {
+            if strict || sorted.thin_ok(inp, grad, branches, c, b, top) {
                 upper_from = strict.then_some(c);
                 out.push(Level {
                     psi: c,
@@ -854,36 +857,53 @@ pub const MAX_THIN_SHARE: f64 = 0.5;
 struct ThinBranches {
     /// Per floor cell, its index in the band being checked, or [`NONE`].
     local: Vec<u32>,
+    /// Answers so far, by band `(lo, hi, top)`: a band's cells are fixed by its two levels,
+    /// and merge rounds and subdivide ask about the same bands again and again.
+    known: std::collections::HashMap<(u64, u64, bool), bool>,
 }
 
 impl ThinBranches {
     fn new(n: usize) -> Self {
         Self {
             local: vec![NONE; n],
+            known: Default::default(),
         }
     }
 
-    /// Whether band `b` (its `cells`) may keep its levels by leaving out its thin branches.
-    fn can_leave_out(
-        &mut self,
-        inp: &BandInput<'_>,
-        grad: &[f64],
-        levels: &[Level],
-        b: usize,
-        cells: &[u32],
-    ) -> bool {
+    /// The psi range of band `b` and whether it is the top band.
+    fn range(inp: &BandInput<'_>, levels: &[Level], b: usize) -> (f64, f64, bool) {
         let lo = if b == 0 {
             inp.psi_min
         } else {
             levels[b - 1].psi
         };
         let hi = levels.get(b).map_or(inp.psi_max, |l| l.psi);
-        self.band_can_leave_out(inp, grad, lo, hi, cells)
+        (lo, hi, b == levels.len())
     }
 
-    /// Whether the band `lo <= psi < hi` (its `cells`) is wide enough once its thin branches
-    /// are left out.
+    /// The answer for the band `lo <= psi < hi` (`<= hi` on top), if known.
+    fn known(&self, lo: f64, hi: f64, top: bool) -> Option<bool> {
+        self.known.get(&(lo.to_bits(), hi.to_bits(), top)).copied()
+    }
+
+    /// Whether the band `lo <= psi < hi` (`<= hi` on top; its `cells`) is wide enough once
+    /// its thin branches are left out.
     fn band_can_leave_out(
+        &mut self,
+        inp: &BandInput<'_>,
+        grad: &[f64],
+        (lo, hi, top): (f64, f64, bool),
+        cells: &[u32],
+    ) -> bool {
+        if let Some(k) = self.known(lo, hi, top) {
+            return k;
+        }
+        let ok = self.measure(inp, grad, lo, hi, cells);
+        self.known.insert((lo.to_bits(), hi.to_bits(), top), ok);
+        ok
+    }
+
+    fn measure(
         &mut self,
         inp: &BandInput<'_>,
         grad: &[f64],
@@ -1069,16 +1089,22 @@ const MAX_ROUNDS: usize = 10_000;
 /// re-measured (a run of a band that did not merge keeps its cells, and its neighbours' new
 /// labels still differ from its own), and labels are renumbered through a table. The widths
 /// are the same numbers [`band_widths`] gives.
-fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Level>) {
+fn merge(
+    inp: &BandInput<'_>,
+    grad: &[f64],
+    usable: &[bool],
+    levels: &mut Vec<Level>,
+    branches: &mut ThinBranches,
+) {
     #[cfg(test)]
     if tests::REFERENCE_MERGE.with(std::cell::Cell::get) {
-        return tests::merge_by_full_passes(inp, grad, usable, levels);
+        return tests::merge_by_full_passes(inp, grad, usable, levels, branches);
     }
     let mut band = label_bands(inp, usable, levels);
     let mut w = band_widths(inp, grad, &band, levels);
     for _ in 0..MAX_ROUNDS {
         let nb = levels.len() + 1;
-        let remove = levels_to_remove(inp, grad, &band, &w, levels);
+        let remove = levels_to_remove(inp, grad, branches, &band, &w, levels);
         if !remove.iter().any(|&r| r) {
             break;
         }
@@ -1117,6 +1143,7 @@ fn merge(inp: &BandInput<'_>, grad: &[f64], usable: &[bool], levels: &mut Vec<Le
 fn levels_to_remove(
     inp: &BandInput<'_>,
     grad: &[f64],
+    branches: &mut ThinBranches,
     band: &[u32],
     w: &[f64],
     levels: &[Level],
@@ -1163,20 +1190,30 @@ fn levels_to_remove(
     // Thin bands, thinnest first; a band that is thin only in a branch it can do without
     // (see [`ThinBranches`]) is kept as it is, and its thin cells are left out at the end.
     let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
-    if !thin.is_empty() {
-        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nb];
-        let mut is_thin = vec![false; nb];
-        for &b in &thin {
-            is_thin[b] = true;
+    let unknown: Vec<usize> = thin
+        .iter()
+        .copied()
+        .filter(|&b| {
+            let (lo, hi, top) = ThinBranches::range(inp, levels, b);
+            branches.known(lo, hi, top).is_none()
+        })
+        .collect();
+    let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nb];
+    if !unknown.is_empty() {
+        let mut wanted = vec![false; nb];
+        for &b in &unknown {
+            wanted[b] = true;
         }
         for (i, &b) in band.iter().enumerate() {
-            if b != NONE && is_thin[b as usize] {
+            if b != NONE && wanted[b as usize] {
                 cells[b as usize].push(i as u32);
             }
         }
-        let mut branches = ThinBranches::new(n);
-        thin.retain(|&b| !branches.can_leave_out(inp, grad, levels, b, &cells[b]));
     }
+    thin.retain(|&b| {
+        let range = ThinBranches::range(inp, levels, b);
+        !branches.band_can_leave_out(inp, grad, range, &cells[b])
+    });
     thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
     for b in thin {
         // Band b lies between levels b-1 (below) and b (above).
@@ -1269,12 +1306,27 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     //    add levels inside each band where the width allows; then check once more.
     //    The zones' own levels are tried first, so a zone merged away for a thin band in one
     //    place gets its level back where the band it was merged into is wide enough.
-    merge(inp, &grad, &usable, &mut levels);
+    let mut branches = ThinBranches::new(n);
+    merge(inp, &grad, &usable, &mut levels, &mut branches);
     let zone_levels_kept = levels.len();
-    subdivide(inp, &grad, &usable, &mut levels, Candidates::Zones);
-    subdivide(inp, &grad, &usable, &mut levels, Candidates::All);
+    subdivide(
+        inp,
+        &grad,
+        &usable,
+        &mut levels,
+        Candidates::Zones,
+        &mut branches,
+    );
+    subdivide(
+        inp,
+        &grad,
+        &usable,
+        &mut levels,
+        Candidates::All,
+        &mut branches,
+    );
     let added = levels.len() - zone_levels_kept;
-    merge(inp, &grad, &usable, &mut levels);
+    merge(inp, &grad, &usable, &mut levels, &mut branches);
 
     // 4. Whatever is still too narrow stays out; then the pieces.
     let mut band = label_bands(inp, &usable, &levels);
@@ -1346,11 +1398,12 @@ mod tests {
         grad: &[f64],
         usable: &[bool],
         levels: &mut Vec<Level>,
+        branches: &mut ThinBranches,
     ) {
         for _ in 0..MAX_ROUNDS {
             let band = label_bands(inp, usable, levels);
             let w = band_widths(inp, grad, &band, levels);
-            let remove = levels_to_remove(inp, grad, &band, &w, levels);
+            let remove = levels_to_remove(inp, grad, branches, &band, &w, levels);
             if !remove.iter().any(|&r| r) {
                 break;
             }

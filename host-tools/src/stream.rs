@@ -125,13 +125,13 @@ pub struct StreamField {
     pub fixed: Vec<bool>,
 }
 
-/// Builds the floor's Dirichlet problem and solves it.
-pub fn solve_floor(
+/// The floor's Dirichlet problem (free cells start from uniform flow), its zone values and
+/// the largest move of a zone value by the lattice, metres.
+pub fn floor_problem(
     city: &City,
     n1: Direction,
     keepout: &FloorKeepOut,
-    opts: &SolveOptions,
-) -> Result<StreamField, LaplaceError> {
+) -> (Problem, Vec<f64>, f64) {
     let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
     let c = city.grid.cell_m;
     let lin = LinearPsi::new(city, n1);
@@ -163,12 +163,23 @@ pub fn solve_floor(
             };
         }
     }
-    let mut problem = Problem {
+    let problem = Problem {
         nx,
         ny,
         fixed,
         values,
     };
+    (problem, zone_psi, zone_moved_m)
+}
+
+/// Builds the floor's Dirichlet problem and solves it.
+pub fn solve_floor(
+    city: &City,
+    n1: Direction,
+    keepout: &FloorKeepOut,
+    opts: &SolveOptions,
+) -> Result<StreamField, LaplaceError> {
+    let (mut problem, zone_psi, zone_moved_m) = floor_problem(city, n1, keepout);
     let report = problem.solve(opts)?;
     Ok(StreamField {
         psi: problem.values,

@@ -130,6 +130,112 @@ pub fn laplace(
     Ok(out)
 }
 
+/// Figures of `bench build`: the whole pipeline against a peer's Laplace solves alone.
+#[derive(Debug, Serialize)]
+pub struct BuildBench {
+    /// Grid `[nx, ny]`.
+    pub grid: [u32; 2],
+    /// Floors.
+    pub floors: u32,
+    /// Segments built.
+    pub segments: usize,
+    /// Wall time of the whole build (keep-out, Laplace, skyroads, segments, edges, SCC,
+    /// figures), seconds: what `build-graph` spends before writing.
+    pub ours_build_s: f64,
+    /// Of it, the per-floor stages (floors in parallel), seconds.
+    pub ours_floors_s: f64,
+    /// Sum over floors of our Laplace solves' time, seconds (inside the parallel run).
+    pub ours_solve_s: f64,
+    /// Peer name.
+    pub peer: Option<String>,
+    /// The peer's time for the same floors' Laplace systems, one after another (setup and
+    /// solve; Python start-up and the system's assembly not counted), seconds.
+    pub peer_solve_s: Option<f64>,
+    /// `peer_solve_s / ours_build_s`.
+    pub ratio: Option<f64>,
+}
+
+/// Builds `city` as `build-graph` does and, with `peer`, solves the same floors' Laplace
+/// systems with the Python peer in the same run.
+pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<BuildBench> {
+    use crate::city::City;
+    use crate::segment_graph::{build_with, Keep};
+    let text = std::fs::read(city_path)
+        .with_context(|| format!("{}: cannot read", city_path.display()))?;
+    let city = City::parse(&text, &city_path.display().to_string())?;
+    let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
+    let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));
+    super::check_memory(
+        &format!("bench build {}", city_path.display()),
+        cells * at_once * super::BYTES_PER_FLOOR_CELL,
+    )?;
+    let opts = SolveOptions {
+        rel_tol: tol,
+        ..Default::default()
+    };
+    let start = Instant::now();
+    let built = build_with(&city, [0; 32], &opts, Keep::Graph)?;
+    let ours_build_s = start.elapsed().as_secs_f64();
+    let mut out = BuildBench {
+        grid: [city.grid.nx, city.grid.ny],
+        floors: city.floors.count,
+        segments: built.summary.segments,
+        ours_build_s,
+        ours_floors_s: built.summary.floor_seconds,
+        ours_solve_s: built.floors.iter().map(|f| f.field.report.seconds).sum(),
+        peer: None,
+        peer_solve_s: None,
+        ratio: None,
+    };
+    drop(built);
+    let Some(peer) = peer else {
+        return Ok(out);
+    };
+    // The same problems build_with solves: psi on [0, 1], the city's keep-out per floor.
+    let mut normal = city.clone();
+    normal.skyroads.psi_min = 0.0;
+    normal.skyroads.psi_max = 1.0;
+    let keepout = crate::keepout::KeepOut::new(&city);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
+    let shape = [u64::from(city.grid.ny), u64::from(city.grid.nx)];
+    let mut total = 0.0;
+    for h in 0..city.floors.count {
+        let n1 = crate::stream::floor_direction(&city, h);
+        let ko = keepout.floor(&city, city.altitude(h));
+        let (problem, _, _) = crate::stream::floor_problem(&normal, n1, &ko);
+        let dir = tempfile::tempdir()?;
+        let fixed: Vec<u8> = problem.fixed.iter().map(|&f| u8::from(f)).collect();
+        std::fs::write(
+            dir.path().join("fixed.npy"),
+            super::npy_bytes(shape, &fixed)?,
+        )?;
+        std::fs::write(
+            dir.path().join("values.npy"),
+            super::npy_bytes(shape, &problem.values)?,
+        )?;
+        let o = Command::new("python3")
+            .arg(&script)
+            .arg(dir.path())
+            .arg(peer)
+            .arg(tol.to_string())
+            .output()
+            .context("running python3 for the peer (install: pip install numpy scipy pyamg)")?;
+        if !o.status.success() {
+            bail!(
+                "peer {peer} failed on floor {} (install: pip install numpy scipy pyamg): {}",
+                h + 1,
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+        total += v["seconds"].as_f64().context("peer printed no seconds")?;
+    }
+    out.peer = Some(peer.to_string());
+    out.peer_solve_s = Some(total);
+    out.ratio = Some(total / ours_build_s);
+    Ok(out)
+}
+
 /// Most queries of one `bench astar`.
 pub const MAX_QUERIES: usize = 1_000_000;
 
