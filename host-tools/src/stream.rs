@@ -89,6 +89,61 @@ impl LinearPsi {
     }
 }
 
+/// Which of the floor's two walls (the psi_min and psi_max sides) a keep-out zone touches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wall {
+    /// Neither.
+    None,
+    /// The psi_min side.
+    Min,
+    /// The psi_max side.
+    Max,
+    /// Both (the zone spans the floor across the flow).
+    Both,
+}
+
+/// Per zone (`zone k` at `k - 1`), the wall it touches. A zone on a wall takes the wall's value
+/// when the lattice is on: with the centroid's value, every streamline between the wall's
+/// value and the zone's would leave the boundary at the point where they meet (a fan), and the
+/// pinch there merges every band between them; the wall's line crosses the zone, so the value
+/// stays on a line through it (Assumption 1's rule, with the wall's line for the centroid's).
+pub fn walls_touched(city: &City, n1: Direction, keepout: &FloorKeepOut) -> Vec<Wall> {
+    let mut out = vec![Wall::None; keepout.zones.len()];
+    if city.skyroads.zone_lattice() == 0.0 {
+        return out;
+    }
+    let (nx, ny) = (city.grid.nx as usize, city.grid.ny as usize);
+    // n2 = n1 turned counter-clockwise; psi_min lies where r . n2 is smallest.
+    let v = n1.ccw().vector();
+    let (min_cells, max_cells): (Vec<usize>, Vec<usize>) = if v[0] != 0 {
+        let (lo, hi) = if v[0] > 0 { (0, nx - 1) } else { (nx - 1, 0) };
+        (
+            (0..ny).map(|iy| iy * nx + lo).collect(),
+            (0..ny).map(|iy| iy * nx + hi).collect(),
+        )
+    } else {
+        let (lo, hi) = if v[1] > 0 { (0, ny - 1) } else { (ny - 1, 0) };
+        (
+            (0..nx).map(|ix| lo * nx + ix).collect(),
+            (0..nx).map(|ix| hi * nx + ix).collect(),
+        )
+    };
+    for (cells, wall) in [(min_cells, Wall::Min), (max_cells, Wall::Max)] {
+        for i in cells {
+            let z = keepout.zone[i];
+            if z != 0 {
+                let w = &mut out[z as usize - 1];
+                *w = match (*w, wall) {
+                    (Wall::None, x) => x,
+                    (x, y) if x == y => x,
+                    _ => Wall::Both,
+                };
+            }
+        }
+    }
+    out
+}
+
 /// Rows of stream values a zone's psi_o is rounded to (`skyroads.zone_lattice`).
 #[derive(Clone, Copy, Debug)]
 pub struct Lattice {
@@ -136,17 +191,26 @@ pub fn floor_problem(
     let c = city.grid.cell_m;
     let lin = LinearPsi::new(city, n1);
     let lattice = lin.lattice(city);
-    let zone_psi: Vec<f64> = keepout
+    let mut zone_psi: Vec<f64> = keepout
         .zones
         .iter()
         .map(|z| lattice.snap(lin.at(z.centroid)))
         .collect();
+    // The lattice's largest move (walls below are not moves off the line: the wall's line
+    // crosses the zone).
     let zone_moved_m = keepout
         .zones
         .iter()
         .zip(&zone_psi)
         .map(|(z, &p)| (p - lin.at(z.centroid)).abs() * lin.metres_per_psi())
         .fold(0.0, f64::max);
+    for (k, wall) in walls_touched(city, n1, keepout).into_iter().enumerate() {
+        match wall {
+            Wall::Min => zone_psi[k] = city.skyroads.psi_min,
+            Wall::Max => zone_psi[k] = city.skyroads.psi_max,
+            Wall::None | Wall::Both => {}
+        }
+    }
     let mut fixed = vec![false; nx * ny];
     let mut values = vec![0.0; nx * ny];
     for iy in 0..ny {

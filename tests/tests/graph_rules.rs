@@ -68,6 +68,21 @@ fn check_laplace(city: &City, b: &Built) {
                     // undisturbed flow, so never more than m / 2 minimum widths away.
                     let m = city.skyroads.zone_lattice();
                     let step = m * city.skyroads.min_width_m / (smax - smin) * scale;
+                    let wall = host_tools::stream::walls_touched(city, f.direction, &f.keepout)
+                        [zone as usize - 1];
+                    if let host_tools::stream::Wall::Min | host_tools::stream::Wall::Max = wall {
+                        // A zone on the psi_min or psi_max side takes that side's value.
+                        let v = if wall == host_tools::stream::Wall::Min {
+                            pmin
+                        } else {
+                            pmax
+                        };
+                        assert!(
+                            (psi[i] - v).abs() < 1e-12,
+                            "floor {h} zone {zone} on a wall"
+                        );
+                        continue;
+                    }
                     if m == 0.0 {
                         assert!(
                             (psi[i] - want).abs() < 1e-12,
