@@ -855,17 +855,28 @@ pub const MAX_THIN_SHARE: f64 = 0.5;
 /// neighbour, and the building into one skyroad that forks around it; this keeps the building
 /// between two skyroads.
 struct ThinBranches {
-    /// Per floor cell, its index in the band being checked, or [`NONE`].
-    local: Vec<u32>,
+    /// Per floor cell while a band is checked: [`OUT_OF_BAND`], [`KEPT`], [`DOOMED`] (kept
+    /// until its round of the peel) or [`LEFT_OUT`]; all [`OUT_OF_BAND`] between checks.
+    state: Vec<u8>,
+    /// Per floor cell while a band is checked: its piece before the peel, or [`NONE`].
+    piece: Vec<u32>,
     /// Answers so far, by band `(lo, hi, top)`: a band's cells are fixed by its two levels,
     /// and merge rounds and subdivide ask about the same bands again and again.
     known: std::collections::HashMap<(u64, u64, bool), bool>,
 }
 
+const OUT_OF_BAND: u8 = 0;
+const KEPT: u8 = 1;
+const DOOMED: u8 = 2;
+const LEFT_OUT: u8 = 3;
+/// A kept cell the search for the pieces after the peel has reached.
+const SEEN: u8 = 4;
+
 impl ThinBranches {
     fn new(n: usize) -> Self {
         Self {
-            local: vec![NONE; n],
+            state: vec![OUT_OF_BAND; n],
+            piece: vec![NONE; n],
             known: Default::default(),
         }
     }
@@ -898,104 +909,95 @@ impl ThinBranches {
         if let Some(k) = self.known(lo, hi, top) {
             return k;
         }
-        let ok = self.measure(inp, grad, lo, hi, cells);
+        let ok = !cells.is_empty() && self.measure(inp, grad, hi - lo, cells);
+        for &i in cells {
+            self.state[i as usize] = OUT_OF_BAND;
+            self.piece[i as usize] = NONE;
+        }
         self.known.insert((lo.to_bits(), hi.to_bits(), top), ok);
         ok
     }
 
-    fn measure(
-        &mut self,
-        inp: &BandInput<'_>,
-        grad: &[f64],
-        lo: f64,
-        hi: f64,
-        cells: &[u32],
-    ) -> bool {
-        if cells.is_empty() {
-            return false;
-        }
-        for (k, &i) in cells.iter().enumerate() {
-            self.local[i as usize] = k as u32;
-        }
-        let ok = self.check(inp, grad, lo, hi, cells);
-        for &i in cells {
-            self.local[i as usize] = NONE;
-        }
-        ok
-    }
-
-    fn check(&self, inp: &BandInput<'_>, grad: &[f64], lo: f64, hi: f64, cells: &[u32]) -> bool {
+    /// The check itself, on the floor-sized scratch (left for the caller to clear); `dpsi` is
+    /// the band's psi range.
+    fn measure(&mut self, inp: &BandInput<'_>, grad: &[f64], dpsi: f64, cells: &[u32]) -> bool {
         let (nx, ny) = (inp.nx, inp.ny);
         let open = Sides::of_floor(inp.n1).0;
         let m = cells.len();
+        let state = &mut self.state;
         // Cells whose stream tube is too thin never become wide: out at once.
-        let mut kept: Vec<bool> = cells
-            .iter()
-            .map(|&i| {
-                let g = grad[i as usize];
-                !(g > 0.0 && (hi - lo) / g < inp.min_width_m)
-            })
-            .collect();
-        let neighbour = |k: usize, axis: usize, forward: bool| -> Option<usize> {
-            let i = cells[k] as usize;
-            let (x, y) = (i % nx, i / nx);
-            let j = match (axis, forward) {
-                (0, false) if x > 0 => i - 1,
-                (0, true) if x + 1 < nx => i + 1,
-                (1, false) if y > 0 => i - nx,
-                (1, true) if y + 1 < ny => i + nx,
-                _ => return None,
+        let tube_floor = dpsi / inp.min_width_m;
+        for &i in cells {
+            state[i as usize] = if grad[i as usize] > tube_floor {
+                LEFT_OUT
+            } else {
+                KEPT
             };
-            match self.local[j] {
-                NONE => None,
-                l => Some(l as usize),
-            }
-        };
-        // Peel: the chords along both axes within the kept cells, as `band_widths` measures
-        // them, until every kept cell is wide enough. One full measure, then (as in
-        // `peel_narrow`) only the runs next to a removed cell are walked again, each only
-        // until it is known to be long enough.
+        }
         let mut enough = 1usize;
         while (enough as f64) * inp.cell_m < inp.min_width_m {
             enough += 1;
         }
-        // Whether the step past cell `k` along `axis` leaves the grid through an open side.
-        let exits_open = |k: usize, axis: usize, forward: bool| {
-            let i = cells[k] as usize;
+        let n = nx * ny;
+        // The step from cell `i` (column `x`) along `axis` forwards or back: the cell, or
+        // whether it leaves the grid through an open side (`Err(true)`) or a closed one
+        // (`Err(false)`). Callers work out `x` once per cell (a division).
+        let step = |i: usize, x: usize, axis: usize, forward: bool| -> Result<usize, bool> {
             match (axis, forward) {
-                (0, false) => i % nx == 0 && open[0],
-                (0, true) => i % nx == nx - 1 && open[1],
-                (1, false) => i / nx == 0 && open[2],
-                _ => i / nx == ny - 1 && open[3],
+                (0, false) if x > 0 => Ok(i - 1),
+                (0, false) => Err(open[0]),
+                (0, true) if x + 1 < nx => Ok(i + 1),
+                (0, true) => Err(open[1]),
+                (1, false) if i >= nx => Ok(i - nx),
+                (1, false) => Err(open[2]),
+                (1, true) if i + nx < n => Ok(i + nx),
+                _ => Err(open[3]),
             }
         };
-        let mut doomed: Vec<bool> = kept.iter().map(|&k| !k).collect();
+        let kept = |st: &[u8], i: usize| st[i] == KEPT || st[i] == DOOMED;
+        // Peel: the chords along both axes within the kept cells, as `band_widths` measures
+        // them, until every kept cell is wide enough. One full measure, then (as in
+        // `peel_narrow`) only the runs next to a removed cell are walked again, each only
+        // until it is known to be long enough.
         let mut narrow: Vec<usize> = Vec::new();
-        let mut run = Vec::new();
+        let mut run: Vec<usize> = Vec::new();
         for axis in 0..2 {
-            for k in 0..m {
-                if !kept[k] || neighbour(k, axis, false).is_some_and(|p| kept[p]) {
+            for &i in cells {
+                let i = i as usize;
+                if !kept(state, i) {
                     continue;
                 }
-                run.clear();
-                let mut c = k;
-                run.push(c);
-                while let Some(nk) = neighbour(c, axis, true).filter(|&p| kept[p]) {
-                    run.push(nk);
-                    c = nk;
+                let x = i % nx;
+                let before = step(i, x, axis, false);
+                if before.is_ok_and(|p| kept(state, p)) {
+                    continue;
                 }
-                let escapes = exits_open(k, axis, false) || exits_open(c, axis, true);
-                if !escapes && run.len() < enough {
+                let open_start = before == Err(true);
+                run.clear();
+                let (mut c, mut cx) = (i, x);
+                run.push(c);
+                let open_end = loop {
+                    match step(c, cx, axis, true) {
+                        Ok(q) if kept(state, q) => {
+                            run.push(q);
+                            c = q;
+                            cx += usize::from(axis == 0);
+                        }
+                        Ok(_) => break false,
+                        Err(o) => break o,
+                    }
+                };
+                if !(open_start || open_end) && run.len() < enough {
                     for &r in &run {
-                        if !doomed[r] {
-                            doomed[r] = true;
+                        if state[r] == KEPT {
+                            state[r] = DOOMED;
                             narrow.push(r);
                         }
                     }
                 }
             }
         }
-        let mut removed = 0usize;
+        let mut removed = cells.iter().filter(|&&i| state[i as usize] == LEFT_OUT).count();
         let mut next = Vec::new();
         while !narrow.is_empty() {
             removed += narrow.len();
@@ -1003,32 +1005,48 @@ impl ThinBranches {
                 return false;
             }
             for &k in &narrow {
-                kept[k] = false;
+                state[k] = LEFT_OUT;
             }
             for &k in &narrow {
+                let kx = k % nx;
                 for axis in 0..2 {
                     for forward in [false, true] {
-                        let Some(p) = neighbour(k, axis, forward).filter(|&p| kept[p]) else {
+                        let Some(p) = step(k, kx, axis, forward)
+                            .ok()
+                            .filter(|&p| kept(state, p))
+                        else {
                             continue;
                         };
+                        // Along x the column moves with the walk; along y it stays.
+                        let dx = |x: usize| match (axis, forward) {
+                            (0, true) => x + 1,
+                            (0, false) => x.wrapping_sub(1),
+                            _ => x,
+                        };
                         run.clear();
-                        let mut c = p;
+                        let (mut c, mut cx) = (p, dx(kx));
                         run.push(c);
+                        let mut escapes = false;
                         while run.len() < enough {
-                            match neighbour(c, axis, forward).filter(|&q| kept[q]) {
-                                Some(q) => {
+                            match step(c, cx, axis, forward) {
+                                Ok(q) if kept(state, q) => {
                                     run.push(q);
                                     c = q;
+                                    cx = dx(cx);
                                 }
-                                None => break,
+                                Ok(_) => break,
+                                Err(o) => {
+                                    escapes = o;
+                                    break;
+                                }
                             }
                         }
-                        if run.len() >= enough || exits_open(c, axis, forward) {
+                        if run.len() >= enough || escapes {
                             continue;
                         }
                         for &r in &run {
-                            if !doomed[r] {
-                                doomed[r] = true;
+                            if state[r] == KEPT {
+                                state[r] = DOOMED;
                                 next.push(r);
                             }
                         }
@@ -1038,45 +1056,61 @@ impl ThinBranches {
             std::mem::swap(&mut narrow, &mut next);
             next.clear();
         }
-        let left = kept.iter().filter(|&&k| k).count();
-        if left == 0 || (m - left) as f64 > MAX_THIN_SHARE * m as f64 {
+        if removed as f64 > MAX_THIN_SHARE * m as f64 || removed == m {
             return false;
         }
-        // Pieces before and after: every piece keeps cells, and there are as many after.
-        let pieces = |with: &dyn Fn(usize) -> bool| -> (usize, Vec<u32>) {
-            let mut label = vec![NONE; m];
-            let mut count = 0;
-            let mut stack = Vec::new();
-            for s in 0..m {
-                if !with(s) || label[s] != NONE {
-                    continue;
-                }
-                label[s] = count;
-                stack.push(s);
-                while let Some(c) = stack.pop() {
-                    for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
-                        if let Some(p) = neighbour(c, axis, fwd) {
-                            if with(p) && label[p] == NONE {
-                                label[p] = count;
-                                stack.push(p);
-                            }
+        // Pieces before (all the band's cells) and after (the kept ones): as many, and every
+        // piece before keeps a cell, so each piece is still exactly one.
+        let piece = &mut self.piece;
+        let mut stack = Vec::new();
+        let mut before = 0u32;
+        for &s in cells {
+            let s = s as usize;
+            if piece[s] != NONE {
+                continue;
+            }
+            piece[s] = before;
+            stack.push(s);
+            while let Some(c) = stack.pop() {
+                let cx = c % nx;
+                for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
+                    if let Ok(p) = step(c, cx, axis, fwd) {
+                        if state[p] != OUT_OF_BAND && piece[p] == NONE {
+                            piece[p] = before;
+                            stack.push(p);
                         }
                     }
                 }
-                count += 1;
             }
-            (count as usize, label)
-        };
-        let (before, label) = pieces(&|_| true);
-        let (after, _) = pieces(&|k| kept[k]);
-        if after != before {
-            return false;
+            before += 1;
         }
-        let mut has = vec![false; before];
-        for k in (0..m).filter(|&k| kept[k]) {
-            has[label[k] as usize] = true;
+        let mut has = vec![false; before as usize];
+        let mut after = 0u32;
+        for &s in cells {
+            let s = s as usize;
+            if state[s] != KEPT {
+                continue;
+            }
+            has[piece[s] as usize] = true;
+            after += 1;
+            if after > before {
+                return false;
+            }
+            state[s] = SEEN;
+            stack.push(s);
+            while let Some(c) = stack.pop() {
+                let cx = c % nx;
+                for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
+                    if let Ok(p) = step(c, cx, axis, fwd) {
+                        if state[p] == KEPT {
+                            state[p] = SEEN;
+                            stack.push(p);
+                        }
+                    }
+                }
+            }
         }
-        has.iter().all(|&h| h)
+        after == before && has.iter().all(|&h| h)
     }
 }
 
