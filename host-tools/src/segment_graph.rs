@@ -287,7 +287,15 @@ pub fn build_with(
     // only ways out are backwards), that segment keeps its hops; they are counted in the
     // route figures (`backward_hops`). A few rounds, each freeing what the last stranded.
     let mut exempt = Vec::new();
-    let mut connected = connect(&mut floors, nx, ny, sk.segment_length_m, &exempt)?;
+    let mut overlaps = None;
+    let mut connected = connect(
+        &mut floors,
+        nx,
+        ny,
+        sk.segment_length_m,
+        &exempt,
+        &mut overlaps,
+    )?;
     for _ in 0..MAX_EXEMPT_ROUNDS {
         if connected.sccs.len() <= 1 {
             break;
@@ -300,7 +308,14 @@ pub fn build_with(
         if exempt.iter().filter(|&&e| e).count() == before {
             break;
         }
-        connected = connect(&mut floors, nx, ny, sk.segment_length_m, &exempt)?;
+        connected = connect(
+            &mut floors,
+            nx,
+            ny,
+            sk.segment_length_m,
+            &exempt,
+            &mut overlaps,
+        )?;
     }
     let Connected {
         n_seg,
@@ -394,6 +409,7 @@ pub fn build_with(
         targets: data.edge_targets.clone(),
     }
     .routes(ROUTE_SEED, Some(0.5 * sk.segment_length_m));
+
     let summary = Summary {
         floors: floors.len(),
         skyroads: next_road,
@@ -478,6 +494,7 @@ fn connect(
     ny: usize,
     segment_length_m: f64,
     exempt: &[bool],
+    overlaps: &mut Option<Vec<(u32, u32)>>,
 ) -> Result<Connected, BuildError> {
     let (mut next_seg, mut next_road) = (0usize, 0usize);
     for f in floors.iter_mut() {
@@ -504,23 +521,33 @@ fn connect(
         NO_SEGMENT => NO_SEGMENT,
         s => f.first_segment + s,
     };
-    let mut vertical = Vec::new();
-    for pair in floors.windows(2) {
-        let (lo, hi) = (&pair[0], &pair[1]);
-        let pair = |i: usize| (global(lo, i), global(hi, i));
-        for i in 0..nx * ny {
-            let (a, b) = pair(i);
-            // Segments are connected sets of cells, so most pairs repeat the pair of the cell
-            // to the west or to the south: those are skipped here, the rest deduplicated below.
-            let seen = (i % nx > 0 && pair(i - 1) == (a, b)) || (i >= nx && pair(i - nx) == (a, b));
-            if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
-                vertical.push((a, b));
-                vertical.push((b, a));
+    // Every overlap of adjacent floors' segments, both ways: the same in every round.
+    let mut vertical = match overlaps {
+        Some(v) => v.clone(),
+        None => {
+            let mut vertical = Vec::new();
+            for pair in floors.windows(2) {
+                let (lo, hi) = (&pair[0], &pair[1]);
+                let pair = |i: usize| (global(lo, i), global(hi, i));
+                for i in 0..nx * ny {
+                    let (a, b) = pair(i);
+                    // Segments are connected sets of cells, so most pairs repeat the pair of
+                    // the cell to the west or to the south: those are skipped here, the rest
+                    // deduplicated below.
+                    let seen = (i % nx > 0 && pair(i - 1) == (a, b))
+                        || (i >= nx && pair(i - nx) == (a, b));
+                    if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
+                        vertical.push((a, b));
+                        vertical.push((b, a));
+                    }
+                }
             }
+            vertical.sort_unstable();
+            vertical.dedup();
+            *overlaps = Some(vertical.clone());
+            vertical
         }
-    }
-    vertical.sort_unstable();
-    vertical.dedup();
+    };
     // Passing zones are climbs and descents, not a way to slide sideways: a hop may not carry
     // a UAS against the direction of the segment it leaves by more than half a segment
     // (centre to centre, as the A* costs it), unless one end is `exempt`.

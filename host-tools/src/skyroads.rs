@@ -997,7 +997,10 @@ impl ThinBranches {
                 }
             }
         }
-        let mut removed = cells.iter().filter(|&&i| state[i as usize] == LEFT_OUT).count();
+        let mut removed = cells
+            .iter()
+            .filter(|&&i| state[i as usize] == LEFT_OUT)
+            .count();
         let mut next = Vec::new();
         while !narrow.is_empty() {
             removed += narrow.len();
@@ -1011,9 +1014,7 @@ impl ThinBranches {
                 let kx = k % nx;
                 for axis in 0..2 {
                     for forward in [false, true] {
-                        let Some(p) = step(k, kx, axis, forward)
-                            .ok()
-                            .filter(|&p| kept(state, p))
+                        let Some(p) = step(k, kx, axis, forward).ok().filter(|&p| kept(state, p))
                         else {
                             continue;
                         };
