@@ -65,6 +65,10 @@ pub struct ImportOptions {
     pub rotation: Rotation,
 }
 
+/// A share of edge length within 5 degrees of the dominant direction above which the footprints
+/// are called a street grid (uniformly random edges give about a ninth).
+pub const STREET_GRID_SHARE: f64 = 0.3;
+
 /// How the city frame is turned (`import-geojson --rotate`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum Rotation {
@@ -81,8 +85,10 @@ pub enum Rotation {
 /// from east, with each edge weighted by its length: the peak of a histogram of edge angles
 /// modulo 90 (half-degree bins, smoothed over 2.5 degrees), refined to the length-weighted
 /// mean angle within that window. Street grids put most edge length on two perpendicular
-/// directions, and modulo 90 they are one. `None` without edges.
-pub fn dominant_edge_angle(rings: &[Vec<[f64; 2]>]) -> Option<f64> {
+/// directions, and modulo 90 they are one. Also the share of the edge length within 5 degrees
+/// of it (a street grid: most; scattered or round buildings: about a ninth). `None` without
+/// edges.
+pub fn dominant_edge_angle(rings: &[Vec<[f64; 2]>]) -> Option<(f64, f64)> {
     const BINS: usize = 180;
     let mut hist = [0.0f64; BINS];
     let mut edges = Vec::new();
@@ -119,7 +125,14 @@ pub fn dominant_edge_angle(rings: &[Vec<[f64; 2]>]) -> Option<f64> {
             weight += len;
         }
     }
-    Some((centre + sum / weight).rem_euclid(90.0))
+    let angle = (centre + sum / weight).rem_euclid(90.0);
+    let total: f64 = edges.iter().map(|e| e.1).sum();
+    let near: f64 = edges
+        .iter()
+        .filter(|&&(a, _)| ((a - angle + 45.0).rem_euclid(90.0) - 45.0).abs() <= 5.0)
+        .map(|e| e.1)
+        .sum();
+    Some((angle, near / total))
 }
 
 /// What the import did.
@@ -137,6 +150,11 @@ pub struct ImportReport {
     pub skipped: BTreeMap<String, usize>,
     /// No-fly volumes imported.
     pub no_fly: usize,
+    /// The footprints' dominant edge direction (degrees from east, modulo 90) and the share
+    /// of edge length within 5 degrees of it ([`dominant_edge_angle`]).
+    pub dominant_edge: Option<(f64, f64)>,
+    /// The city frame's turn, degrees counter-clockwise from east (0: not turned).
+    pub rotation_deg: f64,
 }
 
 impl std::fmt::Display for ImportReport {
@@ -148,6 +166,24 @@ impl std::fmt::Display for ImportReport {
         )?;
         for (why, n) in &self.skipped {
             write!(f, "\n  skipped {n}: {why}")?;
+        }
+        if let Some((angle, share)) = self.dominant_edge {
+            write!(
+                f,
+                "\nbuildings' edges: dominant direction {angle:.1} degrees from east (modulo 90), {:.0}% of their length within 5 degrees of it; ",
+                100.0 * share
+            )?;
+            if self.rotation_deg != 0.0 {
+                write!(
+                    f,
+                    "the city frame is turned {:.1} degrees",
+                    self.rotation_deg
+                )?;
+            } else if share >= STREET_GRID_SHARE && angle.min(90.0 - angle) > 5.0 {
+                write!(f, "a street grid off the axes: --rotate auto turns the city frame (and the skyroads) to it")?;
+            } else {
+                write!(f, "the city frame is not turned")?;
+            }
         }
         Ok(())
     }
@@ -459,24 +495,27 @@ pub fn import(
             .filter_map(|f| f.geometry.as_ref().map(polygons))
             .filter_map(Result::ok)
             .flatten()
-            .filter(|rings| rings_usable(rings).is_ok())
+            .filter(|rings| !rings.is_empty() && rings_usable(rings).is_ok())
     };
+    // The buildings' dominant edge direction, reported whatever the frame (so a user sees
+    // whether turning it to the streets would help).
+    let mut outlines = Vec::new();
+    for rings in usable_rings() {
+        let ring: Vec<[f64; 2]> = rings[0]
+            .iter()
+            .map(|p| proj.forward(p[0], p[1]).map(|(x, y)| [x, y]))
+            .collect::<anyhow::Result<_>>()?;
+        outlines.push(ring);
+    }
+    report.dominant_edge = dominant_edge_angle(&outlines);
+    drop(outlines);
     let theta_deg = match opts.rotation {
         Rotation::None => 0.0,
         Rotation::Degrees(d) if d.is_finite() => d.rem_euclid(360.0),
         Rotation::Degrees(d) => bail!("--rotate: expected a finite number of degrees, got {d}"),
-        Rotation::Auto => {
-            let mut outlines = Vec::new();
-            for rings in usable_rings() {
-                let ring: Vec<[f64; 2]> = rings[0]
-                    .iter()
-                    .map(|p| proj.forward(p[0], p[1]).map(|(x, y)| [x, y]))
-                    .collect::<anyhow::Result<_>>()?;
-                outlines.push(ring);
-            }
-            dominant_edge_angle(&outlines).unwrap_or(0.0)
-        }
+        Rotation::Auto => report.dominant_edge.map_or(0.0, |(a, _)| a),
     };
+    report.rotation_deg = theta_deg;
     let (sin, cos) = theta_deg.to_radians().sin_cos();
     let turn = |(x, y): (f64, f64)| (x * cos + y * sin, -x * sin + y * cos);
     // The grid covers the area's corners in the city frame; a turned frame given no --bbox

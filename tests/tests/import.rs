@@ -259,3 +259,74 @@ fn lower_manhattan_imports_and_builds_a_reachable_graph() {
     assert!(s.min_width_m >= 10.0 - 1e-9);
     assert!(s.worst_residual <= 1e-8);
 }
+
+/// A street grid at 30 degrees: `--rotate auto` finds the angle, turns the frame so that the
+/// footprints' edges lie along the city's axes, keeps their areas, records the turn; without
+/// it the frame stays east-north.
+#[test]
+fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
+    let (lon0, lat0): (f64, f64) = (-74.0, 40.7);
+    let (m_lon, m_lat) = (1.0 / (111_320.0 * lat0.to_radians().cos()), 1.0 / 110_950.0);
+    let (s, c) = 30f64.to_radians().sin_cos();
+    // 5 x 5 blocks of 40 m squares, 20 m streets, turned 30 degrees about the origin.
+    let mut feats = Vec::new();
+    for i in 0..5 {
+        for j in 0..5 {
+            let (x0, y0) = (f64::from(i) * 60.0, f64::from(j) * 60.0);
+            let ring: Vec<String> = [
+                (0.0, 0.0),
+                (40.0, 0.0),
+                (40.0, 40.0),
+                (0.0, 40.0),
+                (0.0, 0.0),
+            ]
+            .iter()
+            .map(|&(dx, dy)| {
+                let (x, y) = (x0 + dx, y0 + dy);
+                let (u, v) = (x * c - y * s, x * s + y * c);
+                format!("[{},{}]", lon0 + u * m_lon, lat0 + v * m_lat)
+            })
+            .collect();
+            feats.push((
+                format!(
+                    r#"{{"type":"Polygon","coordinates":[[{}]]}}"#,
+                    ring.join(",")
+                ),
+                r#"{"height": 30}"#.to_string(),
+            ));
+        }
+    }
+    let refs: Vec<(&str, &str)> = feats
+        .iter()
+        .map(|(g, p)| (g.as_str(), p.as_str()))
+        .collect();
+    let text = fc(&refs);
+    let mut o = opts(1.0);
+    o.rotation = host_tools::import::Rotation::Auto;
+    let (city, report) = import(&text, "grid.geojson", None, &o).unwrap();
+    let (angle, share) = report.dominant_edge.unwrap();
+    assert!((angle - 30.0).abs() < 0.5, "angle {angle}");
+    assert!(share > 0.95, "share {share}");
+    let turn = city.grid.rotation_deg.unwrap();
+    assert!((turn - angle).abs() < 1e-9);
+    for b in &city.buildings {
+        let p = &b.footprint;
+        for k in 0..p.len() - 1 {
+            let (dx, dy) = (p[k + 1][0] - p[k][0], p[k + 1][1] - p[k][1]);
+            // Every edge along an axis of the city frame (to within the projection's and the
+            // angle estimate's error over 40 m).
+            assert!(dx.abs().min(dy.abs()) < 0.5, "edge ({dx}, {dy})");
+        }
+        // Shoelace area.
+        let area = 0.5
+            * p.windows(2)
+                .map(|w| w[0][0] * w[1][1] - w[1][0] * w[0][1])
+                .sum::<f64>()
+                .abs();
+        assert!((area - 1600.0).abs() < 5.0, "area {area}");
+    }
+    // Not asked: the frame stays east-north, and the report suggests the turn.
+    let (plain, report) = import(&text, "grid.geojson", None, &opts(1.0)).unwrap();
+    assert_eq!(plain.grid.rotation_deg, None);
+    assert!(report.to_string().contains("--rotate auto"), "{report}");
+}
