@@ -849,9 +849,9 @@ pub const MAX_THIN_SHARE: f64 = 0.5;
 
 /// Thin fork branches: a band that forks around a building and is thinner than the minimum on
 /// one side only can leave that branch out (its cells stay uncovered) and keep the level, if
-/// what is left is still wide enough everywhere, every connected piece of the band stays
-/// exactly one piece (no skyroad is cut in two, none vanishes) and at most
-/// [`MAX_THIN_SHARE`] of its cells go. Merging the level instead would fold the band into its
+/// what is left is still wide enough everywhere, no connected piece of the band is cut in two
+/// (a skyroad cut in two would dead-end where its thin cells went; a piece thin all over, a
+/// sliver in a pocket, may go whole) and at most [`MAX_THIN_SHARE`] of its cells go. Merging the level instead would fold the band into its
 /// neighbour, and the building into one skyroad that forks around it; this keeps the building
 /// between two skyroads.
 struct ThinBranches {
@@ -1060,8 +1060,9 @@ impl ThinBranches {
         if removed as f64 > MAX_THIN_SHARE * m as f64 || removed == m {
             return false;
         }
-        // Pieces before (all the band's cells) and after (the kept ones): as many, and every
-        // piece before keeps a cell, so each piece is still exactly one.
+        // Pieces before (all the band's cells) and after (the kept ones): no piece may be cut
+        // in two; a piece that is thin all over may go whole (a sliver of the band in a
+        // pocket, whose cells stay uncovered), and something must stay.
         let piece = &mut self.piece;
         let mut stack = Vec::new();
         let mut before = 0u32;
@@ -1085,6 +1086,8 @@ impl ThinBranches {
             }
             before += 1;
         }
+        // Each piece after lies in one piece before; two in one piece is a skyroad cut in two
+        // (its upstream part would dead-end where the thin cells went).
         let mut has = vec![false; before as usize];
         let mut after = 0u32;
         for &s in cells {
@@ -1092,11 +1095,12 @@ impl ThinBranches {
             if state[s] != KEPT {
                 continue;
             }
-            has[piece[s] as usize] = true;
-            after += 1;
-            if after > before {
+            let p0 = piece[s] as usize;
+            if has[p0] {
                 return false;
             }
+            has[p0] = true;
+            after += 1;
             state[s] = SEEN;
             stack.push(s);
             while let Some(c) = stack.pop() {
@@ -1111,7 +1115,7 @@ impl ThinBranches {
                 }
             }
         }
-        after == before && has.iter().all(|&h| h)
+        after > 0
     }
 }
 

@@ -118,10 +118,11 @@ fn the_example_city_has_the_papers_floor_structure() {
     assert!(b.summary.strongly_connected);
 }
 
-/// What the layout reaches on Lower Manhattan at 2 m (the issue's setting) without turning the
-/// frame: the targets it meets are asserted; the rest are reported by build-graph (README).
+/// Lower Manhattan at 2 m (the issue's setting), the frame turned to its streets
+/// (`--rotate auto`): every target of the issue but one is asserted; zones between two
+/// skyroads reach 17%, not the issue's 25%.
 #[test]
-fn lower_manhattan_flows_both_ways_on_every_floor() {
+fn lower_manhattan_turned_to_its_streets_meets_the_layout_targets() {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
@@ -133,34 +134,23 @@ fn lower_manhattan_flows_both_ways_on_every_floor() {
         heights: Default::default(),
         floors,
         skyroads,
-        rotation: Default::default(),
+        rotation: host_tools::import::Rotation::Auto,
     };
     let city = host_tools::import::import(&text, "buildings.geojson", None, &opts)
         .unwrap()
         .0;
     let (b, f) = measure(&city);
     for (h, fl) in f.iter().enumerate() {
-        assert!(
-            fl.against >= 0.20,
-            "floor {}: against {}",
-            h + 1,
-            fl.against
-        );
+        assert!(fl.against >= 0.20, "floor {}: {}", h + 1, fl.against);
         // Before this layout, floors 1-3 were one skyroad each (99%).
-        assert!(
-            fl.largest <= 0.60,
-            "floor {}: largest {}",
-            h + 1,
-            fl.largest
-        );
+        assert!(fl.largest <= 0.40, "floor {}: {}", h + 1, fl.largest);
     }
-    let (_, coverage) = totals(&f);
+    let (between, coverage) = totals(&f);
     assert!(coverage >= 0.90, "coverage {coverage}");
-    assert!(
-        b.summary.routes.median_detour <= 1.25,
-        "{:?}",
-        b.summary.routes
-    );
+    assert!(between >= 0.15, "zones between two skyroads {between}");
+    let r = &b.summary.routes;
+    assert!(r.median_detour <= 1.25 && r.p90_detour <= 1.5, "{r:?}");
+    assert!(r.floor_change_share <= 0.40, "{r:?}");
 }
 
 /// `inspect --city` gives a user the build's figures from the files alone.
@@ -181,7 +171,15 @@ fn inspect_with_the_city_reports_the_builds_figures() {
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     let s = &built.built.summary;
     assert_eq!(v["layout"], serde_json::to_value(&s.layout).unwrap());
-    assert_eq!(v["routes"], serde_json::to_value(&s.routes).unwrap());
+    // The same figures (the graph's f32 centres either way; sums may differ in the last bit).
+    let want = serde_json::to_value(&s.routes).unwrap();
+    for (k, w) in want.as_object().unwrap() {
+        let got = &v["routes"][k];
+        match (got.as_f64(), w.as_f64()) {
+            (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{k}"),
+            _ => assert_eq!(got, w, "{k}"),
+        }
+    }
     // Without the city: the routes still, the zone figures not.
     let json = host_tools::cmd::inspect::run(&out, None, true).unwrap();
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
