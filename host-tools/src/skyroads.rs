@@ -1624,6 +1624,58 @@ mod tests {
         }
     }
 
+    /// A band along +x on a 20 x 12 grid (x sides open), every cell in it, a flat psi so the
+    /// stream tube is never the limit; `shape(x, y)` says which cells are in the band.
+    fn band_case(shape: impl Fn(usize, usize) -> bool) -> bool {
+        let (nx, ny) = (20, 12);
+        let psi = vec![0.5; nx * ny];
+        let zone = vec![0u32; nx * ny];
+        let inp = BandInput {
+            nx,
+            ny,
+            cell_m: 1.0,
+            n1: Direction::PlusX,
+            psi: &psi,
+            zone: &zone,
+            zone_psi: &[],
+            psi_min: 0.0,
+            psi_max: 1.0,
+            min_width_m: 3.0,
+        };
+        let grad = vec![0.01; nx * ny];
+        let cells: Vec<u32> = (0..nx * ny)
+            .filter(|&i| shape(i % nx, i / nx))
+            .map(|i| i as u32)
+            .collect();
+        let mut t = ThinBranches::new(nx * ny);
+        let ok = t.band_can_leave_out(&inp, &grad, (0.0, 1.0, false), &cells);
+        // The scratch is left clean for the next band.
+        assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
+        assert!(t.piece.iter().all(|&p| p == NONE));
+        ok
+    }
+
+    #[test]
+    fn a_thin_fork_branch_is_left_out_but_a_cut_skyroad_is_refused() {
+        // Rows 1..=10 around a building at x 8..12, y 3..=7: the branch below it (rows 1..=2)
+        // is 2 cells thin, the one above (rows 8..=10) 3: the band forks, one side thin.
+        let fork = |x: usize, y: usize| {
+            (1..=10).contains(&y) && !((8..12).contains(&x) && (3..=7).contains(&y))
+        };
+        assert!(band_case(fork));
+        // The same band pinched to 2 cells across its whole width at x 9..11: cutting the thin
+        // cells out would cut the skyroad in two.
+        let pinched = |x: usize, y: usize| {
+            (2..=9).contains(&y) && !((9..11).contains(&x) && !(2..=3).contains(&y))
+        };
+        assert!(!band_case(pinched));
+        // A wide band plus a 1-cell sliver elsewhere (thin all over): the sliver may go whole.
+        let sliver = |x: usize, y: usize| (2..=7).contains(&y) || (y == 10 && (3..6).contains(&x));
+        assert!(band_case(sliver));
+        // A band that is thin everywhere cannot keep anything.
+        assert!(!band_case(|_, y| y == 5 || y == 6));
+    }
+
     #[test]
     fn upper_check_finds_a_run_cut_short_at_its_end() {
         // One row across the flow (x sides closed): psi 5 1 5 5 5. The band [0, 10) is one

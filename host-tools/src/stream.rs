@@ -253,3 +253,85 @@ pub fn solve_floor(
         fixed: problem.fixed,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keepout::KeepOut;
+
+    #[test]
+    fn the_lattice_rounds_to_the_nearest_row_within_range() {
+        let l = Lattice {
+            origin: 0.0,
+            top: 1.0,
+            step: 0.3,
+        };
+        assert_eq!(l.snap(0.14), 0.0);
+        assert!((l.snap(0.16) - 0.3).abs() < 1e-12);
+        assert!((l.snap(0.97) - 0.9).abs() < 1e-12);
+        // Rows 0, 0.4, 0.8, 1.2: the nearest row to 1.0 is 1.2, clamped to the range.
+        let coarse = Lattice { step: 0.4, ..l };
+        assert_eq!(coarse.snap(1.0), 1.0);
+        assert!((coarse.snap(0.99) - 0.8).abs() < 1e-12);
+        let off = Lattice { step: 0.0, ..l };
+        assert_eq!(off.snap(0.1234), 0.1234);
+    }
+
+    #[test]
+    fn zones_on_the_walls_take_the_walls_values() {
+        // A floor flowing along +x: n2 = +y, psi_min along y = 0, psi_max along the top row.
+        let mut city = crate::gen_city::generate(&crate::gen_city::GenOptions {
+            seed: 1,
+            nx: 40,
+            ny: 30,
+            buildings: 0,
+        });
+        let c = city.grid.cell_m;
+        let b = |x0: f64, y0: f64, x1: f64, y1: f64| crate::city::Building {
+            footprint: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]],
+            holes: vec![],
+            height_m: 100.0,
+        };
+        city.skyroads.clearance_m = 0.0;
+        city.buildings = vec![
+            b(10.0 * c, 0.0, 14.0 * c, 5.0 * c),       // on the psi_min wall
+            b(20.0 * c, 25.0 * c, 24.0 * c, 30.0 * c), // on the psi_max wall
+            b(30.0 * c, 10.0 * c, 34.0 * c, 15.0 * c), // inside
+        ];
+        let ko = KeepOut::new(&city).floor(&city, city.altitude(0));
+        let n1 = Direction::PlusX;
+        let walls = walls_touched(&city, n1, &ko);
+        let (_, zone_psi, moved) = floor_problem(&city, n1, &ko);
+        let mut seen = [false; 3];
+        for (k, z) in ko.zones.iter().enumerate() {
+            match walls[k] {
+                Wall::Min => {
+                    assert_eq!(zone_psi[k], city.skyroads.psi_min);
+                    seen[0] = true;
+                }
+                Wall::Max => {
+                    assert_eq!(zone_psi[k], city.skyroads.psi_max);
+                    seen[1] = true;
+                }
+                _ => {
+                    // On the lattice, within half a step of the centroid's value.
+                    let lin = LinearPsi::new(&city, n1);
+                    let step = city.skyroads.zone_lattice() * city.skyroads.min_width_m
+                        / lin.metres_per_psi();
+                    assert!((zone_psi[k] - lin.at(z.centroid)).abs() <= 0.5 * step + 1e-12);
+                    seen[2] = true;
+                }
+            }
+        }
+        assert_eq!(seen, [true; 3]);
+        assert!(moved <= 0.5 * city.skyroads.zone_lattice() * city.skyroads.min_width_m + 1e-9);
+        // With the lattice off, Assumption 1 exactly, walls included.
+        city.skyroads.zone_lattice = Some(0.0);
+        let (_, exact, moved) = floor_problem(&city, n1, &ko);
+        let lin = LinearPsi::new(&city, n1);
+        for (k, z) in ko.zones.iter().enumerate() {
+            assert_eq!(exact[k], lin.at(z.centroid));
+        }
+        assert_eq!(moved, 0.0);
+    }
+}
