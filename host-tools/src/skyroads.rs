@@ -1666,7 +1666,7 @@ mod tests {
         // The same band pinched to 2 cells across its whole width at x 9..11: cutting the thin
         // cells out would cut the skyroad in two.
         let pinched = |x: usize, y: usize| {
-            (2..=9).contains(&y) && !((9..11).contains(&x) && !(2..=3).contains(&y))
+            (2..=9).contains(&y) && (!(9..11).contains(&x) || (2..=3).contains(&y))
         };
         assert!(!band_case(pinched));
         // A wide band plus a 1-cell sliver elsewhere (thin all over): the sliver may go whole.
