@@ -198,3 +198,18 @@ fn inspect_with_the_city_reports_the_builds_figures() {
     let e = host_tools::cmd::inspect::run(&out, Some(&other), true).unwrap_err();
     assert!(format!("{e:#}").contains("not the city this graph was built from"));
 }
+
+/// `bench build` times the same build as build-graph (the peer is not run here: it needs
+/// PyAMG, which the benchmark, not the test suite, installs).
+#[test]
+fn bench_build_times_the_build_graph_build() {
+    let city = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json");
+    let b = host_tools::cmd::bench::build(&city, 1e-8, None).unwrap();
+    let (built, _) = measure(&City::load(&city).unwrap());
+    assert_eq!(b.segments, built.summary.segments);
+    assert_eq!((b.grid, b.floors), ([91, 91], 8));
+    assert!(b.ours_build_s > 0.0 && b.ours_floors_s <= b.ours_build_s);
+    assert!(b.peer.is_none() && b.ratio.is_none());
+    let e = host_tools::cmd::bench::build(&city, 1e-8, Some("nonesuch")).unwrap_err();
+    assert!(format!("{e:#}").contains("nonesuch"), "{e:#}");
+}

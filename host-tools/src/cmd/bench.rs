@@ -94,40 +94,51 @@ pub fn laplace(
         ratio_total: None,
     };
     if let Some(peer) = peer {
-        let dir = tempfile::tempdir()?;
-        let shape = [size as u64, size as u64];
-        let fixed: Vec<u8> = first.fixed.iter().map(|&f| u8::from(f)).collect();
-        std::fs::write(
-            dir.path().join("fixed.npy"),
-            super::npy_bytes(shape, &fixed)?,
-        )?;
-        std::fs::write(
-            dir.path().join("values.npy"),
-            super::npy_bytes(shape, &first.values)?,
-        )?;
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
-        let o = Command::new("python3")
-            .arg(&script)
-            .arg(dir.path())
-            .arg(peer)
-            .arg(tol.to_string())
-            .output()
-            .context("running python3 for the peer (install: pip install numpy scipy pyamg)")?;
-        if !o.status.success() {
-            bail!(
-                "peer {peer} failed (install: pip install numpy scipy pyamg): {}",
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
-        let t = v["seconds"].as_f64().context("peer printed no seconds")?;
+        let (t, residual) = run_peer(peer, tol, &first)?;
         out.peer = Some(peer.to_string());
         out.peer_floor_s = Some(t);
-        out.peer_rel_residual = v["rel_residual"].as_f64();
+        out.peer_rel_residual = residual;
         out.ratio_per_floor = Some(t / ours_floor_s);
         out.ratio_total = Some(t * floors as f64 / ours_total_s);
     }
     Ok(out)
+}
+
+/// Solves `problem` with the Python peer (`scripts/peer_laplace.py`): its seconds (setup and
+/// solve) and relative residual.
+fn run_peer(
+    peer: &str,
+    tol: f64,
+    problem: &crate::laplace::Problem,
+) -> anyhow::Result<(f64, Option<f64>)> {
+    let dir = tempfile::tempdir()?;
+    let shape = [problem.ny as u64, problem.nx as u64];
+    let fixed: Vec<u8> = problem.fixed.iter().map(|&f| u8::from(f)).collect();
+    std::fs::write(
+        dir.path().join("fixed.npy"),
+        super::npy_bytes(shape, &fixed)?,
+    )?;
+    std::fs::write(
+        dir.path().join("values.npy"),
+        super::npy_bytes(shape, &problem.values)?,
+    )?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
+    let o = Command::new("python3")
+        .arg(&script)
+        .arg(dir.path())
+        .arg(peer)
+        .arg(tol.to_string())
+        .output()
+        .context("running python3 for the peer (install: pip install numpy scipy pyamg)")?;
+    if !o.status.success() {
+        bail!(
+            "peer {peer} failed (install: pip install numpy scipy pyamg): {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+    let t = v["seconds"].as_f64().context("peer printed no seconds")?;
+    Ok((t, v["rel_residual"].as_f64()))
 }
 
 /// Figures of `bench build`: the whole pipeline against a peer's Laplace solves alone.
@@ -196,39 +207,14 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
     normal.skyroads.psi_min = 0.0;
     normal.skyroads.psi_max = 1.0;
     let keepout = crate::keepout::KeepOut::new(&city);
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/peer_laplace.py");
-    let shape = [u64::from(city.grid.ny), u64::from(city.grid.nx)];
     let mut total = 0.0;
     for h in 0..city.floors.count {
         let n1 = crate::stream::floor_direction(&city, h);
         let ko = keepout.floor(&city, city.altitude(h));
         let (problem, _, _) = crate::stream::floor_problem(&normal, n1, &ko);
-        let dir = tempfile::tempdir()?;
-        let fixed: Vec<u8> = problem.fixed.iter().map(|&f| u8::from(f)).collect();
-        std::fs::write(
-            dir.path().join("fixed.npy"),
-            super::npy_bytes(shape, &fixed)?,
-        )?;
-        std::fs::write(
-            dir.path().join("values.npy"),
-            super::npy_bytes(shape, &problem.values)?,
-        )?;
-        let o = Command::new("python3")
-            .arg(&script)
-            .arg(dir.path())
-            .arg(peer)
-            .arg(tol.to_string())
-            .output()
-            .context("running python3 for the peer (install: pip install numpy scipy pyamg)")?;
-        if !o.status.success() {
-            bail!(
-                "peer {peer} failed on floor {} (install: pip install numpy scipy pyamg): {}",
-                h + 1,
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
-        total += v["seconds"].as_f64().context("peer printed no seconds")?;
+        total += run_peer(peer, tol, &problem)
+            .with_context(|| format!("floor {}", h + 1))?
+            .0;
     }
     out.peer = Some(peer.to_string());
     out.peer_solve_s = Some(total);
