@@ -398,13 +398,15 @@ pub fn import(
         ("--segment-length-m", Some(sk.segment_length_m)),
         ("--clearance-m", Some(sk.clearance_m)),
         ("--lane-width-m", sk.lane_width_m),
-        ("--zone-lattice", sk.zone_lattice),
         ("--level-height-m", Some(hr.level_height_m)),
         ("--default-height-m", hr.default_height_m),
     ] {
         if let Some(v) = v.filter(|v| !v.is_finite()) {
             bail!("{name}: expected a finite number of metres, got {v}");
         }
+    }
+    if let Some(v) = sk.zone_lattice.filter(|v| !v.is_finite()) {
+        bail!("--zone-lattice: expected a finite number of minimum widths, got {v}");
     }
     if let Some(b) = opts.bbox {
         let (lon, lat) = ([b[0], b[2]], [b[1], b[3]]);

@@ -358,6 +358,22 @@ fn import_geojson_skips_bad_features_with_the_reason_and_names_bad_options() {
         "--lane-width-m: expected a finite number of metres, got inf",
     );
     fails(
+        &["import-geojson", &geo, "-o", o, "--zone-lattice", "nan"],
+        "--zone-lattice: expected a finite number of minimum widths, got NaN",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--zone-lattice", "5"],
+        "--zone-lattice: zone_lattice (5) must be at most 2 minimum widths",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--rotate", "nan"],
+        "expected `auto` or a finite number of degrees, got `nan`",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--rotate", "streets"],
+        "expected `auto` or a finite number of degrees, got `streets`",
+    );
+    fails(
         &["import-geojson", &geo, "-o", o, "--bbox=-179,0,179,1"],
         "more than a city",
     );

@@ -55,6 +55,8 @@ fn cases() -> Vec<(&'static str, String, &'static str)> {
         ("unknown direction", v.replace("\"first_direction\": \"x\"", "\"first_direction\": \"z\""), "floors.first_direction: unknown variant `z`, expected `x` or `y`"),
         ("trailing garbage", format!("{v} {{}}"), "trailing characters after the city object"),
         ("lanes narrower than a skyroad", v.replace("\"clearance_m\": 2.5", "\"clearance_m\": 2.5, \"lane_width_m\": 8.0"), "skyroads.lane_width_m: lane_width_m (8) must be at least min_width_m (10)"),
+        ("zone lattice beyond a minimum width's move", v.replace("\"clearance_m\": 2.5", "\"clearance_m\": 2.5, \"zone_lattice\": 3"), "skyroads.zone_lattice: zone_lattice (3) must be at most 2 minimum widths"),
+        ("negative zone lattice", v.replace("\"clearance_m\": 2.5", "\"clearance_m\": 2.5, \"zone_lattice\": -1"), "skyroads.zone_lattice: expected"),
         ("lane width not a number", v.replace("\"clearance_m\": 2.5", "\"clearance_m\": 2.5, \"lane_width_m\": \"wide\""), "skyroads.lane_width_m"),
         ("segment shorter than a cell", v.replace("\"segment_length_m\": 25.0", "\"segment_length_m\": 1.0"), "skyroads.segment_length_m: segment_length_m (1) must be at least one cell (5 m)"),
         ("no-fly ceiling below floor", v.replace("\"buildings\": [", "\"no_fly\": [ { \"footprint\": [[5, 5], [20, 5], [20, 20]], \"floor_m\": 30, \"ceiling_m\": 10 } ], \"buildings\": ["), "no_fly[0].ceiling_m: ceiling_m (10) is below floor_m (30)"),
