@@ -69,6 +69,23 @@ pub struct ImportOptions {
 /// are called a street grid (uniformly random edges give about a ninth).
 pub const STREET_GRID_SHARE: f64 = 0.3;
 
+impl ImportOptions {
+    /// `import-geojson`'s defaults at `cell_m` metres a cell: no name, the data's own area,
+    /// the default height rules, floors and skyroad settings, the frame not turned.
+    pub fn with_cell(cell_m: f64) -> Self {
+        let (floors, skyroads) = default_settings();
+        Self {
+            name: None,
+            cell_m,
+            bbox: None,
+            heights: HeightRules::default(),
+            floors,
+            skyroads,
+            rotation: Rotation::None,
+        }
+    }
+}
+
 /// How the city frame is turned (`import-geojson --rotate`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum Rotation {
@@ -491,18 +508,17 @@ pub fn import(
     }
     let proj = Projection::new(0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]))?;
     // The city frame: the projection's axes turned by `theta` counter-clockwise.
-    let usable_rings = || {
-        feats
-            .iter()
-            .filter_map(|f| f.geometry.as_ref().map(polygons))
-            .filter_map(Result::ok)
-            .flatten()
-            .filter(|rings| !rings.is_empty() && rings_usable(rings).is_ok())
-    };
-    // The buildings' dominant edge direction, reported whatever the frame (so a user sees
-    // whether turning it to the streets would help).
+    // The buildings' outlines, projected once: their dominant edge direction is reported
+    // whatever the frame (so a user sees whether turning it to the streets would help), and a
+    // turned frame covers them.
+    let usable_rings = feats
+        .iter()
+        .filter_map(|f| f.geometry.as_ref().map(polygons))
+        .filter_map(Result::ok)
+        .flatten()
+        .filter(|rings| !rings.is_empty() && rings_usable(rings).is_ok());
     let mut outlines = Vec::new();
-    for rings in usable_rings() {
+    for rings in usable_rings {
         let ring: Vec<[f64; 2]> = rings[0]
             .iter()
             .map(|p| proj.forward(p[0], p[1]).map(|(x, y)| [x, y]))
@@ -510,7 +526,6 @@ pub fn import(
         outlines.push(ring);
     }
     report.dominant_edge = dominant_edge_angle(&outlines);
-    drop(outlines);
     let theta_deg = match opts.rotation {
         Rotation::None => 0.0,
         Rotation::Degrees(d) if d.is_finite() => d.rem_euclid(360.0),
@@ -523,13 +538,11 @@ pub fn import(
     // The grid covers the area's corners in the city frame; a turned frame given no --bbox
     // covers the data itself (the turned box of the lon/lat box would be mostly empty).
     let corners: Vec<(f64, f64)> = if theta_deg != 0.0 && opts.bbox.is_none() {
-        let mut pts = Vec::new();
-        for rings in usable_rings() {
-            for p in &rings[0] {
-                pts.push(turn(proj.forward(p[0], p[1])?));
-            }
-        }
-        pts
+        outlines
+            .iter()
+            .flatten()
+            .map(|p| turn((p[0], p[1])))
+            .collect()
     } else {
         [
             (area[0], area[1]),
@@ -541,6 +554,7 @@ pub fn import(
         .map(|&(lon, lat)| proj.forward(lon, lat).map(turn))
         .collect::<anyhow::Result<_>>()?
     };
+    drop(outlines);
     let x0 = corners.iter().map(|c| c.0).fold(f64::MAX, f64::min);
     let y0 = corners.iter().map(|c| c.1).fold(f64::MAX, f64::min);
     let x1 = corners.iter().map(|c| c.0).fold(f64::MIN, f64::max);

@@ -189,23 +189,29 @@ pub struct RouteGraph {
 }
 
 impl RouteGraph {
+    /// The graph of these segment records and CSR edges.
+    pub fn new(segments: &[skyroad_shared::Segment], offsets: Vec<u32>, targets: Vec<u32>) -> Self {
+        RouteGraph {
+            center: segments.iter().map(|s| s.center.map(f64::from)).collect(),
+            floor: segments.iter().map(|s| s.floor).collect(),
+            direction: segments.iter().map(|s| s.direction).collect(),
+            component: segments.iter().map(|s| s.component).collect(),
+            offsets,
+            targets,
+        }
+    }
+
     /// The graph of a validated `graph.bin`.
     pub fn of_view(g: &skyroad_shared::GraphView<'_>) -> Self {
         let n = g.segment_count();
         let segs: Vec<_> = (0..n).filter_map(|s| g.segment(s)).collect();
-        RouteGraph {
-            center: segs.iter().map(|s| s.center.map(f64::from)).collect(),
-            floor: segs.iter().map(|s| s.floor).collect(),
-            direction: segs.iter().map(|s| s.direction).collect(),
-            component: segs.iter().map(|s| s.component).collect(),
-            offsets: std::iter::once(0)
-                .chain(segs.iter().enumerate().scan(0u32, |acc, (k, _)| {
-                    *acc += g.successors(k as u32).count() as u32;
-                    Some(*acc)
-                }))
-                .collect(),
-            targets: (0..n).flat_map(|s| g.successors(s)).collect(),
+        let mut offsets = vec![0u32];
+        let mut targets = Vec::new();
+        for s in 0..n {
+            targets.extend(g.successors(s));
+            offsets.push(targets.len() as u32);
         }
+        Self::new(&segs, offsets, targets)
     }
 }
 

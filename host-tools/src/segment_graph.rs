@@ -282,50 +282,28 @@ pub fn build_with(
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
     let floor_seconds = start.elapsed().as_secs_f64();
 
+    let (n_seg, next_road) = number(&mut floors)?;
+    let net = Network::new(&floors, n_seg, nx, ny, sk.segment_length_m);
     // Reachability is verified, and the passing-zone rule must not cost it: where leaving
     // out the hops that would carry a UAS backwards strands a segment (a cul-de-sac whose
     // only ways out are backwards), that segment keeps its hops; they are counted in the
     // route figures (`backward_hops`). A few rounds, each freeing what the last stranded.
-    let mut exempt = Vec::new();
-    let mut overlaps = None;
-    let mut connected = connect(
-        &mut floors,
-        nx,
-        ny,
-        sk.segment_length_m,
-        &exempt,
-        &mut overlaps,
-    )?;
+    let mut exempt = vec![false; n_seg];
+    let (mut edges, mut vertical_edges) = net.edges(&exempt);
+    let (mut component, mut sccs) = strong_components(n_seg, &edges);
     for _ in 0..MAX_EXEMPT_ROUNDS {
-        if connected.sccs.len() <= 1 {
-            break;
-        }
-        exempt.resize(connected.n_seg, false);
-        let before = exempt.iter().filter(|&&e| e).count();
-        for (e, &c) in exempt.iter_mut().zip(&connected.component) {
+        let mut freed = false;
+        for (e, &c) in exempt.iter_mut().zip(&component) {
+            freed |= c != 0 && !*e;
             *e |= c != 0;
         }
-        if exempt.iter().filter(|&&e| e).count() == before {
+        if !freed {
             break;
         }
-        connected = connect(
-            &mut floors,
-            nx,
-            ny,
-            sk.segment_length_m,
-            &exempt,
-            &mut overlaps,
-        )?;
+        (edges, vertical_edges) = net.edges(&exempt);
+        (component, sccs) = strong_components(n_seg, &edges);
     }
-    let Connected {
-        n_seg,
-        next_road,
-        edges,
-        vertical_edges,
-        has_floor_successor,
-        component,
-        sccs,
-    } = connected;
+    let has_floor_successor = net.has_floor_successor;
     let n_edges = u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
     let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
         NO_SEGMENT => NO_SEGMENT,
@@ -396,18 +374,11 @@ pub fn build_with(
         min_width_m: min_width_m as f32,
         cell_map,
     };
-    let routes = RouteGraph {
-        center: data
-            .segments
-            .iter()
-            .map(|s| s.center.map(f64::from))
-            .collect(),
-        floor: data.segments.iter().map(|s| s.floor).collect(),
-        direction: data.segments.iter().map(|s| s.direction).collect(),
-        component: data.segments.iter().map(|s| s.component).collect(),
-        offsets: data.edge_offsets.clone(),
-        targets: data.edge_targets.clone(),
-    }
+    let routes = RouteGraph::new(
+        &data.segments,
+        data.edge_offsets.clone(),
+        data.edge_targets.clone(),
+    )
     .routes(ROUTE_SEED, Some(0.5 * sk.segment_length_m));
 
     let summary = Summary {
@@ -476,26 +447,8 @@ pub fn build_with(
     })
 }
 
-/// The graph of the floors' segments: global ids, edges (along skyroads and passing zones),
-/// and strongly connected components.
-struct Connected {
-    n_seg: usize,
-    next_road: usize,
-    edges: Vec<(u32, u32)>,
-    vertical_edges: usize,
-    has_floor_successor: Vec<bool>,
-    component: Vec<u32>,
-    sccs: Vec<usize>,
-}
-
-fn connect(
-    floors: &mut [FloorResult],
-    nx: usize,
-    ny: usize,
-    segment_length_m: f64,
-    exempt: &[bool],
-    overlaps: &mut Option<Vec<(u32, u32)>>,
-) -> Result<Connected, BuildError> {
+/// Gives each floor the global ids of its first segment and skyroad; the totals.
+fn number(floors: &mut [FloorResult]) -> Result<(usize, usize), BuildError> {
     let (mut next_seg, mut next_road) = (0usize, 0usize);
     for f in floors.iter_mut() {
         f.first_segment = u32::try_from(next_seg).map_err(|_| BuildError::TooLarge(next_seg))?;
@@ -503,88 +456,100 @@ fn connect(
         next_seg += f.segments.segments.len();
         next_road += f.skyroads.pieces.len();
     }
-    let n_seg = next_seg;
-    if n_seg >= NO_SEGMENT as usize {
-        return Err(BuildError::TooLarge(n_seg));
+    if next_seg >= NO_SEGMENT as usize {
+        return Err(BuildError::TooLarge(next_seg));
     }
+    Ok((next_seg, next_road))
+}
 
-    let mut edges: Vec<(u32, u32)> = Vec::new();
-    let mut has_floor_successor = vec![false; n_seg];
-    for f in floors.iter() {
-        for &(a, b) in &f.segments.edges {
-            let a = f.first_segment + a;
-            edges.push((a, f.first_segment + b));
-            has_floor_successor[a as usize] = true;
+/// The candidate edges of the graph, global ids: along skyroads, and the passing zones between
+/// overlapping segments of adjacent floors, split by the passing-zone rule.
+struct Network {
+    /// Along skyroads.
+    along: Vec<(u32, u32)>,
+    /// Per segment, whether it has a successor on its floor.
+    has_floor_successor: Vec<bool>,
+    /// Hops that are climbs or descents: they carry a UAS at most half a segment against the
+    /// direction of the segment it leaves (centre to centre, as the A* costs it).
+    hops: Vec<(u32, u32)>,
+    /// The other hops: in the graph only where one end is exempt.
+    backward: Vec<(u32, u32)>,
+}
+
+impl Network {
+    fn new(
+        floors: &[FloorResult],
+        n_seg: usize,
+        nx: usize,
+        ny: usize,
+        segment_length_m: f64,
+    ) -> Self {
+        let mut along = Vec::new();
+        let mut has_floor_successor = vec![false; n_seg];
+        for f in floors {
+            for &(a, b) in &f.segments.edges {
+                let a = f.first_segment + a;
+                along.push((a, f.first_segment + b));
+                has_floor_successor[a as usize] = true;
+            }
         }
-    }
-    let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
-        NO_SEGMENT => NO_SEGMENT,
-        s => f.first_segment + s,
-    };
-    // Every overlap of adjacent floors' segments, both ways: the same in every round.
-    let mut vertical = match overlaps {
-        Some(v) => v.clone(),
-        None => {
-            let mut vertical = Vec::new();
-            for pair in floors.windows(2) {
-                let (lo, hi) = (&pair[0], &pair[1]);
-                let pair = |i: usize| (global(lo, i), global(hi, i));
-                for i in 0..nx * ny {
-                    let (a, b) = pair(i);
-                    // Segments are connected sets of cells, so most pairs repeat the pair of
-                    // the cell to the west or to the south: those are skipped here, the rest
-                    // deduplicated below.
-                    let seen = (i % nx > 0 && pair(i - 1) == (a, b))
-                        || (i >= nx && pair(i - nx) == (a, b));
-                    if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
-                        vertical.push((a, b));
-                        vertical.push((b, a));
-                    }
+        let global = |f: &FloorResult, i: usize| match f.segments.seg[i] {
+            NO_SEGMENT => NO_SEGMENT,
+            s => f.first_segment + s,
+        };
+        let mut vertical = Vec::new();
+        for pair in floors.windows(2) {
+            let (lo, hi) = (&pair[0], &pair[1]);
+            let pair = |i: usize| (global(lo, i), global(hi, i));
+            for i in 0..nx * ny {
+                let (a, b) = pair(i);
+                // Segments are connected sets of cells, so most pairs repeat the pair of the
+                // cell to the west or to the south: those are skipped here, the rest
+                // deduplicated below.
+                let seen =
+                    (i % nx > 0 && pair(i - 1) == (a, b)) || (i >= nx && pair(i - nx) == (a, b));
+                if a != NO_SEGMENT && b != NO_SEGMENT && !seen {
+                    vertical.push((a, b));
+                    vertical.push((b, a));
                 }
             }
-            vertical.sort_unstable();
-            vertical.dedup();
-            *overlaps = Some(vertical.clone());
-            vertical
         }
-    };
-    // Passing zones are climbs and descents, not a way to slide sideways: a hop may not carry
-    // a UAS against the direction of the segment it leaves by more than half a segment
-    // (centre to centre, as the A* costs it), unless one end is `exempt`.
-    let mut center = Vec::with_capacity(n_seg);
-    let mut direction = Vec::with_capacity(n_seg);
-    for f in floors.iter() {
-        for s in &f.segments.segments {
-            center.push(s.center);
-            direction.push(f.skyroads.pieces[s.piece as usize].direction);
+        vertical.sort_unstable();
+        vertical.dedup();
+        let mut center = Vec::with_capacity(n_seg);
+        let mut direction = Vec::with_capacity(n_seg);
+        for f in floors {
+            for s in &f.segments.segments {
+                center.push(s.center);
+                direction.push(f.skyroads.pieces[s.piece as usize].direction);
+            }
+        }
+        let half = 0.5 * segment_length_m + 1e-6;
+        let (hops, backward) = vertical.into_iter().partition(|&(a, b)| {
+            let (p, q) = (center[a as usize], center[b as usize]);
+            let v = direction[a as usize].vector();
+            (q[0] - p[0]) * f64::from(v[0]) + (q[1] - p[1]) * f64::from(v[1]) >= -half
+        });
+        Self {
+            along,
+            has_floor_successor,
+            hops,
+            backward,
         }
     }
-    let half = 0.5 * segment_length_m + 1e-6;
-    vertical.retain(|&(a, b)| {
-        let (p, q) = (center[a as usize], center[b as usize]);
-        let along = |d: Direction| {
-            let v = d.vector();
-            (q[0] - p[0]) * f64::from(v[0]) + (q[1] - p[1]) * f64::from(v[1])
-        };
-        let free = |s: u32| exempt.get(s as usize).copied().unwrap_or(false);
-        along(direction[a as usize]) >= -half || free(a) || free(b)
-    });
-    let vertical_edges = vertical.len();
-    edges.extend(vertical);
-    edges.sort_unstable();
-    edges.dedup();
-    u32::try_from(edges.len()).map_err(|_| BuildError::TooLarge(edges.len()))?;
 
-    let (component, sccs) = strong_components(n_seg, &edges);
-    Ok(Connected {
-        n_seg,
-        next_road,
-        edges,
-        vertical_edges,
-        has_floor_successor,
-        component,
-        sccs,
-    })
+    /// The graph's edges, sorted and unique, with the hops that carry a UAS backwards only
+    /// where one end is `exempt`; and how many of them are vertical.
+    fn edges(&self, exempt: &[bool]) -> (Vec<(u32, u32)>, usize) {
+        let free = |&&(a, b): &&(u32, u32)| exempt[a as usize] || exempt[b as usize];
+        let mut edges = self.along.clone();
+        edges.extend(&self.hops);
+        edges.extend(self.backward.iter().filter(free));
+        let vertical = edges.len() - self.along.len();
+        edges.sort_unstable();
+        edges.dedup();
+        (edges, vertical)
+    }
 }
 
 /// Rounds of [`build_with`]'s exemption of stranded segments from the passing-zone rule.

@@ -547,15 +547,9 @@ fn lower_manhattan() -> City {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
-    let (floors, skyroads) = host_tools::import::default_settings();
     let opts = host_tools::import::ImportOptions {
         name: Some("lower-manhattan".into()),
-        cell_m: 5.0,
-        bbox: None,
-        heights: Default::default(),
-        floors,
-        skyroads,
-        rotation: Default::default(),
+        ..host_tools::import::ImportOptions::with_cell(5.0)
     };
     host_tools::import::import(&text, "buildings.geojson", None, &opts)
         .unwrap()

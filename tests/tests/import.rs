@@ -5,18 +5,12 @@
 use std::path::Path;
 
 use geographiclib_rs::{Geodesic, InverseGeodesic};
-use host_tools::import::{default_settings, import, project, HeightRules, ImportOptions};
+use host_tools::import::{import, project, ImportOptions};
 
 fn opts(cell_m: f64) -> ImportOptions {
-    let (floors, skyroads) = default_settings();
     ImportOptions {
         name: Some("t".into()),
-        cell_m,
-        bbox: None,
-        heights: HeightRules::default(),
-        floors,
-        skyroads,
-        rotation: Default::default(),
+        ..ImportOptions::with_cell(cell_m)
     }
 }
 

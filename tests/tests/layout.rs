@@ -126,15 +126,10 @@ fn lower_manhattan_turned_to_its_streets_meets_the_layout_targets() {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
-    let (floors, skyroads) = host_tools::import::default_settings();
     let opts = host_tools::import::ImportOptions {
         name: Some("lower-manhattan".into()),
-        cell_m: 2.0,
-        bbox: None,
-        heights: Default::default(),
-        floors,
-        skyroads,
         rotation: host_tools::import::Rotation::Auto,
+        ..host_tools::import::ImportOptions::with_cell(2.0)
     };
     let city = host_tools::import::import(&text, "buildings.geojson", None, &opts)
         .unwrap()
