@@ -786,8 +786,8 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 outln!("{}", serde_json::to_string(&b)?);
             } else {
                 outln!(
-                    "build {} x {}, {} floors: {:.3} s whole build ({:.3} s in the floor stages, {:.3} s of Laplace solves summed over floors), {} segments",
-                    b.grid[0], b.grid[1], b.floors, b.ours_build_s, b.ours_floors_s, b.ours_solve_s, b.segments
+                    "build {} x {}, {} floors: {:.3} s whole build ({:.3} s in the floor stages, {:.3} s of Laplace solves summed over floors, {:.3} s of route figures), {} segments",
+                    b.grid[0], b.grid[1], b.floors, b.ours_build_s, b.ours_floors_s, b.ours_solve_s, b.ours_routes_s, b.segments
                 );
                 if let (Some(p), Some(t), Some(r)) = (&b.peer, b.peer_solve_s, b.ratio) {
                     outln!("peer {p}: {t:.3} s for the same floors' Laplace solves alone; the whole build is {r:.1}x faster");

@@ -11,7 +11,6 @@
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 
-use ordered_float::OrderedFloat;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use skyroad_shared::Direction;
@@ -215,6 +214,129 @@ impl RouteGraph {
     }
 }
 
+/// The graph renumbered for the route searches: segments sorted by where they are (a Morton
+/// order of their centres on a grid of [`SEARCH_TILE_M`], then by floor), so that a search's
+/// neighbours, on the floors above and below too, lie close in memory. On a 1024 x 1024-cell
+/// city the segment numbering (floor by floor) put every hop a floor's worth of segments
+/// away, and the searches waited on memory. The searches pop in the order the segments'
+/// own numbers give (ties broken by them), so the paths are those of the graph as numbered.
+struct Search {
+    /// Old number to new.
+    rank: Vec<u32>,
+    /// New number to old.
+    order: Vec<u32>,
+    offsets: Vec<u32>,
+    targets: Vec<u32>,
+    /// Per edge, its cost: the distance between the two centres.
+    cost: Vec<f64>,
+    /// Per segment (new numbers), its floor.
+    floor: Vec<u16>,
+}
+
+/// The tile of the route searches' memory order, metres.
+const SEARCH_TILE_M: f64 = 16.0;
+
+impl Search {
+    fn new(g: &RouteGraph) -> Self {
+        let n = g.len();
+        let (x0, y0) = g
+            .center
+            .iter()
+            .fold((f64::INFINITY, f64::INFINITY), |(x, y), c| {
+                (x.min(c[0]), y.min(c[1]))
+            });
+        // Bits of x and y interleaved (x in the even bits).
+        let spread = |v: u32| {
+            let mut v = u64::from(v);
+            v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+            v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+            v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+            v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+            (v | (v << 1)) & 0x5555_5555_5555_5555
+        };
+        // `as` saturates: a city wider than 2^32 tiles only loses locality.
+        let tile = |v: f64| (v / SEARCH_TILE_M) as u32;
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        order.sort_by_key(|&s| {
+            let c = g.center[s as usize];
+            let code = spread(tile(c[0] - x0)) | (spread(tile(c[1] - y0)) << 1);
+            (code, g.floor[s as usize], s)
+        });
+        let mut rank = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            rank[old as usize] = new as u32;
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut targets = Vec::with_capacity(g.targets.len());
+        let mut cost = Vec::with_capacity(g.targets.len());
+        offsets.push(0);
+        for &old in &order {
+            let a = old as usize;
+            for &b in g.successors(a) {
+                targets.push(rank[b as usize]);
+                cost.push(g.dist(a, b as usize));
+            }
+            offsets.push(targets.len() as u32);
+        }
+        let floor = order.iter().map(|&s| g.floor[s as usize]).collect();
+        Search {
+            rank,
+            order,
+            offsets,
+            targets,
+            cost,
+            floor,
+        }
+    }
+
+    /// Shortest distances (centre to centre, as the firmware's A* costs them) from `s`, and
+    /// each segment's predecessor on a shortest path, until every one of `goals` is settled
+    /// (`s` and `goals` in the graph's numbers; what comes back in the new ones).
+    fn dijkstra(&self, s: usize, goals: &[usize]) -> (Vec<f64>, Vec<u32>) {
+        let n = self.rank.len();
+        let mut dist = vec![f64::INFINITY; n];
+        let mut pred = vec![NONE; n];
+        let mut wanted = vec![false; n];
+        let mut left = 0;
+        for &g in goals {
+            let g = self.rank[g] as usize;
+            if !wanted[g] {
+                wanted[g] = true;
+                left += 1;
+            }
+        }
+        // Distances are finite and not negative, so their bits order as they do; ties go
+        // to the lower old number, as in a search of the graph as numbered.
+        let mut heap = BinaryHeap::new();
+        let s = self.rank[s] as usize;
+        dist[s] = 0.0;
+        heap.push(Reverse((0.0f64.to_bits(), self.order[s], s as u32)));
+        while let Some(Reverse((d, _, a))) = heap.pop() {
+            let (d, a) = (f64::from_bits(d), a as usize);
+            if d > dist[a] {
+                continue;
+            }
+            if wanted[a] {
+                wanted[a] = false;
+                left -= 1;
+                if left == 0 {
+                    break;
+                }
+            }
+            let edges = self.offsets[a] as usize..self.offsets[a + 1] as usize;
+            for (&b, &c) in self.targets[edges.clone()].iter().zip(&self.cost[edges]) {
+                let nd = d + c;
+                if nd < dist[b as usize] {
+                    dist[b as usize] = nd;
+                    pred[b as usize] = a as u32;
+                    heap.push(Reverse((nd.to_bits(), self.order[b as usize], b)));
+                }
+            }
+        }
+        (dist, pred)
+    }
+}
+
 /// Route figures over a fixed-seed sample of pairs.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Routes {
@@ -263,48 +385,6 @@ impl RouteGraph {
         -((q[0] - p[0]) * f64::from(d[0]) + (q[1] - p[1]) * f64::from(d[1]))
     }
 
-    /// Shortest distances (centre to centre, as the firmware's A* costs them) from `s`, and
-    /// each segment's predecessor on a shortest path, until every one of `goals` is settled.
-    fn dijkstra(&self, s: usize, goals: &[usize]) -> (Vec<f64>, Vec<u32>) {
-        let n = self.len();
-        let mut dist = vec![f64::INFINITY; n];
-        let mut pred = vec![NONE; n];
-        let mut wanted = vec![false; n];
-        let mut left = 0;
-        for &g in goals {
-            if !wanted[g] {
-                wanted[g] = true;
-                left += 1;
-            }
-        }
-        let mut heap = BinaryHeap::new();
-        dist[s] = 0.0;
-        heap.push(Reverse((OrderedFloat(0.0), s as u32)));
-        while let Some(Reverse((OrderedFloat(d), a))) = heap.pop() {
-            let a = a as usize;
-            if d > dist[a] {
-                continue;
-            }
-            if wanted[a] {
-                wanted[a] = false;
-                left -= 1;
-                if left == 0 {
-                    break;
-                }
-            }
-            for &b in self.successors(a) {
-                let b = b as usize;
-                let nd = d + self.dist(a, b);
-                if nd < dist[b] {
-                    dist[b] = nd;
-                    pred[b] = a as u32;
-                    heap.push(Reverse((OrderedFloat(nd), b as u32)));
-                }
-            }
-        }
-        (dist, pred)
-    }
-
     /// The route figures: [`ROUTE_SOURCES`] x [`GOALS_PER_SOURCE`] pairs drawn with `seed`.
     pub fn routes(&self, seed: u64, half_segment_m: Option<f64>) -> Routes {
         let n = self.len();
@@ -347,22 +427,24 @@ impl RouteGraph {
             }
         }
         use rayon::prelude::*;
+        let search = Search::new(self);
         let per_source: Vec<(Vec<f64>, usize, usize)> = draws
             .par_iter()
             .map(|(s, goals)| {
                 let s = *s;
-                let (dist, pred) = self.dijkstra(s, goals);
+                let (dist, pred) = search.dijkstra(s, goals);
                 let (mut detours, mut moves, mut changes) = (Vec::new(), 0, 0);
                 for &g in goals {
-                    if !dist[g].is_finite() {
+                    let at = search.rank[g] as usize;
+                    if !dist[at].is_finite() {
                         continue;
                     }
-                    detours.push(dist[g] / self.dist(s, g));
-                    let mut v = g;
-                    while v != s {
+                    detours.push(dist[at] / self.dist(s, g));
+                    let (mut v, s_at) = (at, search.rank[s] as usize);
+                    while v != s_at {
                         let u = pred[v] as usize;
                         moves += 1;
-                        changes += usize::from(self.floor[u] != self.floor[v]);
+                        changes += usize::from(search.floor[u] != search.floor[v]);
                         v = u;
                     }
                 }

@@ -105,6 +105,8 @@ pub struct Summary {
     pub routes: Routes,
     /// Seconds in the floor pipelines (solve, skyroads, segments).
     pub floor_seconds: f64,
+    /// Seconds for the route figures (part of the whole build).
+    pub route_seconds: f64,
     /// Seconds for the whole build.
     pub total_seconds: f64,
 }
@@ -374,12 +376,14 @@ pub fn build_with(
         min_width_m: min_width_m as f32,
         cell_map,
     };
+    let route_start = Instant::now();
     let routes = RouteGraph::new(
         &data.segments,
         data.edge_offsets.clone(),
         data.edge_targets.clone(),
     )
     .routes(ROUTE_SEED, Some(0.5 * sk.segment_length_m));
+    let route_seconds = route_start.elapsed().as_secs_f64();
 
     let summary = Summary {
         floors: floors.len(),
@@ -438,6 +442,7 @@ pub fn build_with(
         layout: floors.iter().map(|f| f.layout.clone()).collect(),
         routes,
         floor_seconds,
+        route_seconds,
         total_seconds: start.elapsed().as_secs_f64(),
     };
     Ok(Built {

@@ -306,44 +306,117 @@ fn axis_chords(
 /// 2-cell-wide band every staircase step of the raster would read as one cell.
 fn band_widths(inp: &BandInput<'_>, grad: &[f64], band: &[u32], levels: &[Level]) -> Vec<f64> {
     let mut w = vec![f64::INFINITY; inp.nx * inp.ny];
-    measure_bands(inp, grad, band, levels, None, &mut w);
+    let open = Sides::of_floor(inp.n1);
+    axis_chords(band, inp.nx, inp.ny, inp.cell_m, open, &mut w, |b| {
+        b != NONE
+    });
+    for (i, &b) in band.iter().enumerate() {
+        if b != NONE {
+            tube_width(inp, grad, levels, b, i, &mut w[i]);
+        }
+    }
     w
 }
 
-/// [`band_widths`] in place, for the cells of every band (`only` is `None`) or of the bands
-/// `only` flags; other cells are left alone.
-fn measure_bands(
+/// Lowers `w` (a chord) to the stream-tube width of band `b` at cell `i`.
+fn tube_width(inp: &BandInput<'_>, grad: &[f64], levels: &[Level], b: u32, i: usize, w: &mut f64) {
+    let k = b as usize;
+    let lo = if k == 0 {
+        inp.psi_min
+    } else {
+        levels[k - 1].psi
+    };
+    let hi = levels.get(k).map_or(inp.psi_max, |l| l.psi);
+    let g = grad[i];
+    if g > 0.0 {
+        *w = w.min((hi - lo) / g);
+    }
+}
+
+/// [`band_widths`] in place for `cells`, all the cells of one band, which is all that is
+/// visited: each run along an axis is walked once, from its first cell. Returns the band's
+/// narrowest width.
+fn measure_band(
     inp: &BandInput<'_>,
     grad: &[f64],
     band: &[u32],
     levels: &[Level],
-    only: Option<&[bool]>,
+    cells: &[u32],
     w: &mut [f64],
-) {
-    let hit = |b: u32| b != NONE && only.is_none_or(|o| o[b as usize]);
-    for (wi, &b) in w.iter_mut().zip(band) {
-        if hit(b) {
-            *wi = f64::INFINITY;
+) -> f64 {
+    let (nx, ny) = (inp.nx, inp.ny);
+    let open = Sides::of_floor(inp.n1).0;
+    for &i in cells {
+        w[i as usize] = f64::INFINITY;
+    }
+    for &i in cells {
+        let i = i as usize;
+        let b = band[i];
+        let (x, y) = (i % nx, i / nx);
+        for (s, stride, len, lo_open, hi_open) in
+            [(x, 1, nx, open[0], open[1]), (y, nx, ny, open[2], open[3])]
+        {
+            if s > 0 && band[i - stride] == b {
+                continue;
+            }
+            let mut k = 1;
+            while s + k < len && band[i + k * stride] == b {
+                k += 1;
+            }
+            if (s == 0 && lo_open) || (s + k == len && hi_open) {
+                continue;
+            }
+            let width = k as f64 * inp.cell_m;
+            for t in 0..k {
+                let c = &mut w[i + t * stride];
+                if width < *c {
+                    *c = width;
+                }
+            }
         }
     }
-    let open = Sides::of_floor(inp.n1);
-    axis_chords(band, inp.nx, inp.ny, inp.cell_m, open, w, hit);
-    for (i, &b) in band.iter().enumerate() {
-        if !hit(b) {
-            continue;
-        }
-        let k = b as usize;
-        let lo = if k == 0 {
-            inp.psi_min
-        } else {
-            levels[k - 1].psi
-        };
-        let hi = levels.get(k).map_or(inp.psi_max, |l| l.psi);
-        let g = grad[i];
-        if g > 0.0 {
-            w[i] = w[i].min((hi - lo) / g);
+    let mut narrowest = f64::INFINITY;
+    for &i in cells {
+        let i = i as usize;
+        tube_width(inp, grad, levels, band[i], i, &mut w[i]);
+        narrowest = narrowest.min(w[i]);
+    }
+    narrowest
+}
+
+/// Per band, its narrowest width.
+fn band_minima(band: &[u32], w: &[f64], bands: usize) -> Vec<f64> {
+    let mut band_w = vec![f64::INFINITY; bands];
+    for (&b, &wi) in band.iter().zip(w) {
+        if b != NONE {
+            let m = &mut band_w[b as usize];
+            *m = m.min(wi);
         }
     }
+    band_w
+}
+
+/// Touching cells more than one band apart, in grid order (each cell, then its neighbour in
+/// +x and in +y). Removing levels only brings labels closer, so no pinch ever appears later.
+fn pinch_pairs(band: &[u32], nx: usize, ny: usize) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let i = iy * nx + ix;
+            if band[i] == NONE {
+                continue;
+            }
+            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
+                .into_iter()
+                .flatten()
+            {
+                if band[j] != NONE && band[i].abs_diff(band[j]) >= 2 {
+                    out.push((i as u32, j as u32));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// `|grad psi|` at cell `i` (per metre), central differences, one-sided at the domain edge.
@@ -372,10 +445,17 @@ struct SortedCells {
 
 impl SortedCells {
     fn new(inp: &BandInput<'_>, grad: &[f64], usable: &[bool]) -> Self {
-        let mut idx: Vec<u32> = (0..usable.len() as u32)
+        // Sorted by psi's total order (as `total_cmp`), ties by cell: the key's bits.
+        let key = |p: f64| {
+            let b = p.to_bits();
+            b ^ ((((b as i64) >> 63) as u64) | (1 << 63))
+        };
+        let mut keyed: Vec<(u64, u32)> = (0..usable.len() as u32)
             .filter(|&i| usable[i as usize])
+            .map(|i| (key(inp.psi[i as usize]), i))
             .collect();
-        idx.sort_by(|&a, &b| inp.psi[a as usize].total_cmp(&inp.psi[b as usize]));
+        keyed.sort_unstable();
+        let idx: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
         let psi = idx.iter().map(|&i| inp.psi[i as usize]).collect();
         let grad = idx.iter().map(|&i| grad[i as usize]).collect();
         let masked = usable
@@ -458,6 +538,18 @@ impl SortedCells {
             return false;
         }
         branches.band_can_leave_out(inp, grad, (lo, hi, top), &self.idx[a..b])
+    }
+
+    /// The cells of band `b` between `levels`, as [`label_bands`] labels them.
+    fn band_cells(&self, levels: &[Level], b: usize) -> &[u32] {
+        let a = match b {
+            0 => 0,
+            _ => self.psi.partition_point(|&p| p < levels[b - 1].psi),
+        };
+        let e = levels
+            .get(b)
+            .map_or(self.psi.len(), |l| self.psi.partition_point(|&p| p < l.psi));
+        &self.idx[a..e.max(a)]
     }
 
     /// The sorted cells `a..b` of the band `lo <= psi < hi` (`psi <= hi` for the top band).
@@ -730,12 +822,11 @@ enum Candidates {
 fn subdivide(
     inp: &BandInput<'_>,
     grad: &[f64],
-    usable: &[bool],
+    sorted: &SortedCells,
     levels: &mut Vec<Level>,
     which: Candidates,
     branches: &mut ThinBranches,
 ) {
-    let sorted = SortedCells::new(inp, grad, usable);
     let span = inp.psi_max - inp.psi_min;
     let extent_n2 = if inp.n1.is_parallel(Direction::PlusX) {
         inp.ny
@@ -1125,25 +1216,31 @@ const MAX_ROUNDS: usize = 10_000;
 /// are more than one band apart.
 ///
 /// Bands are labelled and measured once; after each round only the bands that merged are
-/// re-measured (a run of a band that did not merge keeps its cells, and its neighbours' new
-/// labels still differ from its own), and labels are renumbered through a table. The widths
-/// are the same numbers [`band_widths`] gives.
+/// re-measured, on their own cells (a run of a band that did not merge keeps its cells, and
+/// its neighbours' new labels still differ from its own), labels are renumbered through a
+/// table, and the pinches found at the start are filtered. The widths are the same numbers
+/// [`band_widths`] gives.
 fn merge(
     inp: &BandInput<'_>,
     grad: &[f64],
+    sorted: &SortedCells,
     usable: &[bool],
     levels: &mut Vec<Level>,
     branches: &mut ThinBranches,
 ) {
     #[cfg(test)]
     if tests::REFERENCE_MERGE.with(std::cell::Cell::get) {
-        return tests::merge_by_full_passes(inp, grad, usable, levels, branches);
+        return tests::merge_by_full_passes(inp, grad, sorted, usable, levels, branches);
     }
     let mut band = label_bands(inp, usable, levels);
     let mut w = band_widths(inp, grad, &band, levels);
+    let mut band_w = band_minima(&band, &w, levels.len() + 1);
+    let mut pinches = pinch_pairs(&band, inp.nx, inp.ny);
     for _ in 0..MAX_ROUNDS {
         let nb = levels.len() + 1;
-        let remove = levels_to_remove(inp, grad, branches, &band, &w, levels);
+        let remove = levels_to_remove(
+            inp, grad, branches, sorted, &band_w, &pinches, &band, levels,
+        );
         if !remove.iter().any(|&r| r) {
             break;
         }
@@ -1171,7 +1268,25 @@ fn merge(
         for b in band.iter_mut().filter(|b| **b != NONE) {
             *b = renumber[*b as usize];
         }
-        measure_bands(inp, grad, &band, levels, Some(&merged), &mut w);
+        pinches.retain(|&(i, j)| band[i as usize].abs_diff(band[j as usize]) >= 2);
+        let mut new_w = vec![f64::INFINITY; levels.len() + 1];
+        for (k, &m) in band_w.iter().enumerate() {
+            let b = renumber[k] as usize;
+            new_w[b] = if merged[b] { f64::INFINITY } else { m };
+        }
+        for (b, m) in new_w.iter_mut().enumerate() {
+            if merged[b] {
+                *m = measure_band(
+                    inp,
+                    grad,
+                    &band,
+                    levels,
+                    sorted.band_cells(levels, b),
+                    &mut w,
+                );
+            }
+        }
+        band_w = new_w;
     }
 }
 
@@ -1179,79 +1294,40 @@ fn merge(
 /// first (two touching cells more than one band apart: all but one level between them go,
 /// a zone's kept), then thin bands, thinnest first (a uniform level before a zone's;
 /// otherwise the side whose neighbour is thinner).
+#[allow(clippy::too_many_arguments)]
 fn levels_to_remove(
     inp: &BandInput<'_>,
     grad: &[f64],
     branches: &mut ThinBranches,
+    sorted: &SortedCells,
+    band_w: &[f64],
+    pinches: &[(u32, u32)],
     band: &[u32],
-    w: &[f64],
     levels: &[Level],
 ) -> Vec<bool> {
-    let (nx, ny) = (inp.nx, inp.ny);
-    let n = nx * ny;
     let nb = levels.len() + 1;
-    let mut band_w = vec![f64::INFINITY; nb];
-    for i in 0..n {
-        if band[i] != NONE {
-            let b = &mut band_w[band[i] as usize];
-            *b = b.min(w[i]);
-        }
-    }
     let mut remove = vec![false; levels.len()];
     // Pinches: neighbours more than one band apart.
-    for iy in 0..ny {
-        for ix in 0..nx {
-            let i = iy * nx + ix;
-            if band[i] == NONE {
-                continue;
-            }
-            for j in [(ix + 1 < nx).then(|| i + 1), (iy + 1 < ny).then(|| i + nx)]
-                .into_iter()
-                .flatten()
-            {
-                if band[j] == NONE {
-                    continue;
-                }
-                let (lo, hi) = (band[i].min(band[j]) as usize, band[i].max(band[j]) as usize);
-                if hi - lo < 2 || (lo..hi).filter(|&l| !remove[l]).count() < 2 {
-                    continue;
-                }
-                // Keep one level between them, a zone's if there is one.
-                let keep = (lo..hi).find(|&l| levels[l].zone()).unwrap_or(lo);
-                for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
-                    if l != keep {
-                        *r = true;
-                    }
-                }
+    for &(i, j) in pinches {
+        let (bi, bj) = (band[i as usize], band[j as usize]);
+        let (lo, hi) = (bi.min(bj) as usize, bi.max(bj) as usize);
+        if hi - lo < 2 || (lo..hi).filter(|&l| !remove[l]).count() < 2 {
+            continue;
+        }
+        // Keep one level between them, a zone's if there is one.
+        let keep = (lo..hi).find(|&l| levels[l].zone()).unwrap_or(lo);
+        for (l, r) in remove.iter_mut().enumerate().take(hi).skip(lo) {
+            if l != keep {
+                *r = true;
             }
         }
     }
     // Thin bands, thinnest first; a band that is thin only in a branch it can do without
     // (see [`ThinBranches`]) is kept as it is, and its thin cells are left out at the end.
     let mut thin: Vec<usize> = (0..nb).filter(|&b| band_w[b] < inp.min_width_m).collect();
-    let unknown: Vec<usize> = thin
-        .iter()
-        .copied()
-        .filter(|&b| {
-            let (lo, hi, top) = ThinBranches::range(inp, levels, b);
-            branches.known(lo, hi, top).is_none()
-        })
-        .collect();
-    let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nb];
-    if !unknown.is_empty() {
-        let mut wanted = vec![false; nb];
-        for &b in &unknown {
-            wanted[b] = true;
-        }
-        for (i, &b) in band.iter().enumerate() {
-            if b != NONE && wanted[b as usize] {
-                cells[b as usize].push(i as u32);
-            }
-        }
-    }
     thin.retain(|&b| {
         let range = ThinBranches::range(inp, levels, b);
-        !branches.band_can_leave_out(inp, grad, range, &cells[b])
+        !branches.band_can_leave_out(inp, grad, range, sorted.band_cells(levels, b))
     });
     thin.sort_by(|&a, &b| band_w[a].total_cmp(&band_w[b]));
     for b in thin {
@@ -1346,26 +1422,14 @@ pub fn extract(inp: &BandInput<'_>) -> FloorSkyroads {
     //    The zones' own levels are tried first, so a zone merged away for a thin band in one
     //    place gets its level back where the band it was merged into is wide enough.
     let mut branches = ThinBranches::new(n);
-    merge(inp, &grad, &usable, &mut levels, &mut branches);
+    let sorted = SortedCells::new(inp, &grad, &usable);
+    merge(inp, &grad, &sorted, &usable, &mut levels, &mut branches);
     let zone_levels_kept = levels.len();
-    subdivide(
-        inp,
-        &grad,
-        &usable,
-        &mut levels,
-        Candidates::Zones,
-        &mut branches,
-    );
-    subdivide(
-        inp,
-        &grad,
-        &usable,
-        &mut levels,
-        Candidates::All,
-        &mut branches,
-    );
+    for which in [Candidates::Zones, Candidates::All] {
+        subdivide(inp, &grad, &sorted, &mut levels, which, &mut branches);
+    }
     let added = levels.len() - zone_levels_kept;
-    merge(inp, &grad, &usable, &mut levels, &mut branches);
+    merge(inp, &grad, &sorted, &usable, &mut levels, &mut branches);
 
     // 4. Whatever is still too narrow stays out; then the pieces.
     let mut band = label_bands(inp, &usable, &levels);
@@ -1435,6 +1499,7 @@ mod tests {
     pub(super) fn merge_by_full_passes(
         inp: &BandInput<'_>,
         grad: &[f64],
+        sorted: &SortedCells,
         usable: &[bool],
         levels: &mut Vec<Level>,
         branches: &mut ThinBranches,
@@ -1442,7 +1507,11 @@ mod tests {
         for _ in 0..MAX_ROUNDS {
             let band = label_bands(inp, usable, levels);
             let w = band_widths(inp, grad, &band, levels);
-            let remove = levels_to_remove(inp, grad, branches, &band, &w, levels);
+            let band_w = band_minima(&band, &w, levels.len() + 1);
+            let pinches = pinch_pairs(&band, inp.nx, inp.ny);
+            let remove = levels_to_remove(
+                inp, grad, branches, sorted, &band_w, &pinches, &band, levels,
+            );
             if !remove.iter().any(|&r| r) {
                 break;
             }

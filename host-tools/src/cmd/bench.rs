@@ -155,6 +155,8 @@ pub struct BuildBench {
     pub ours_build_s: f64,
     /// Of it, the per-floor stages (floors in parallel), seconds.
     pub ours_floors_s: f64,
+    /// Of it, the route figures (64 shortest-path trees), seconds.
+    pub ours_routes_s: f64,
     /// Sum over floors of our Laplace solves' time, seconds (inside the parallel run).
     pub ours_solve_s: f64,
     /// Peer name.
@@ -193,6 +195,7 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
         segments: built.summary.segments,
         ours_build_s,
         ours_floors_s: built.summary.floor_seconds,
+        ours_routes_s: built.summary.route_seconds,
         ours_solve_s: built.floors.iter().map(|f| f.field.report.seconds).sum(),
         peer: None,
         peer_solve_s: None,

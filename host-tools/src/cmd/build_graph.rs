@@ -226,8 +226,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     );
     let _ = writeln!(
         report,
-        "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, total {:.3} s",
-        s.worst_residual, s.max_iterations, s.floor_seconds, s.total_seconds
+        "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, route figures {:.3} s, total {:.3} s",
+        s.worst_residual, s.max_iterations, s.floor_seconds, s.route_seconds, s.total_seconds
     );
     // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it
     // (11 B of A* scratch + 1 B of owner/closed state + 1 B of closure count per segment,
