@@ -1088,10 +1088,13 @@ impl ThinBranches {
                 }
             }
         }
-        let mut removed = cells
+        // Every cell left out, for the cut check below.
+        let mut out: Vec<usize> = cells
             .iter()
-            .filter(|&&i| state[i as usize] == LEFT_OUT)
-            .count();
+            .map(|&i| i as usize)
+            .filter(|&i| state[i] == LEFT_OUT)
+            .collect();
+        let mut removed = out.len();
         let mut next = Vec::new();
         while !narrow.is_empty() {
             removed += narrow.len();
@@ -1101,6 +1104,7 @@ impl ThinBranches {
             for &k in &narrow {
                 state[k] = LEFT_OUT;
             }
+            out.extend_from_slice(&narrow);
             for &k in &narrow {
                 let kx = k % nx;
                 for axis in 0..2 {
@@ -1151,62 +1155,116 @@ impl ThinBranches {
         if removed as f64 > MAX_THIN_SHARE * m as f64 || removed == m {
             return false;
         }
-        // Pieces before (all the band's cells) and after (the kept ones): no piece may be cut
-        // in two; a piece that is thin all over may go whole (a sliver of the band in a
-        // pocket, whose cells stay uncovered), and something must stay.
-        let piece = &mut self.piece;
-        let mut stack = Vec::new();
-        let mut before = 0u32;
-        for &s in cells {
-            let s = s as usize;
-            if piece[s] != NONE {
-                continue;
+        // No piece may be cut in two; a piece that is thin all over may go whole (a sliver of
+        // the band in a pocket, whose cells stay uncovered), and something must stay.
+        //
+        // Checked around the cells left out only: a piece loses its cells in connected
+        // regions, and it stays one piece exactly when, for each region, the kept cells
+        // touching it are connected among the kept cells (a path through the piece crosses
+        // each region from one such cell to another, and every remnant touches a region).
+        // So for each region, a search grows from each of its edge cells at once, the
+        // searches joining as they meet: it stops when all have joined (the piece holds), or
+        // when one group of searches has run out of cells first (a remnant cut off: the
+        // smallest one is what gets walked). A fork's thin branch is answered by a walk
+        // around its building, not over the band.
+        let stamp = &mut self.piece;
+        let mut region: Vec<usize> = Vec::new();
+        let mut edge: Vec<usize> = Vec::new();
+        let mut queue: std::collections::VecDeque<(usize, u32)> = Default::default();
+        let mut parent: Vec<u32> = Vec::new();
+        let mut active: Vec<usize> = Vec::new();
+        fn find(parent: &mut [u32], mut a: u32) -> u32 {
+            while parent[a as usize] != a {
+                let up = parent[parent[a as usize] as usize];
+                parent[a as usize] = up;
+                a = up;
             }
-            piece[s] = before;
-            stack.push(s);
-            while let Some(c) = stack.pop() {
-                let cx = c % nx;
-                for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
-                    if let Ok(p) = step(c, cx, axis, fwd) {
-                        if state[p] != OUT_OF_BAND && piece[p] == NONE {
-                            piece[p] = before;
-                            stack.push(p);
-                        }
-                    }
-                }
-            }
-            before += 1;
+            a
         }
-        // Each piece after lies in one piece before; two in one piece is a skyroad cut in two
-        // (its upstream part would dead-end where the thin cells went).
-        let mut has = vec![false; before as usize];
-        let mut after = 0u32;
-        for &s in cells {
-            let s = s as usize;
-            if state[s] != KEPT {
+        let neighbours = |c: usize| {
+            let cx = c % nx;
+            [(0, false), (0, true), (1, false), (1, true)]
+                .into_iter()
+                .filter_map(move |(axis, fwd)| step(c, cx, axis, fwd).ok())
+        };
+        // Stamps handed out so far: a region's edge cells get one, its searches one each.
+        let mut next = 0u32;
+        for &s in &out {
+            if state[s] != LEFT_OUT {
                 continue;
             }
-            let p0 = piece[s] as usize;
-            if has[p0] {
-                return false;
-            }
-            has[p0] = true;
-            after += 1;
+            let tag = next;
+            region.clear();
+            edge.clear();
             state[s] = SEEN;
-            stack.push(s);
-            while let Some(c) = stack.pop() {
-                let cx = c % nx;
-                for (axis, fwd) in [(0, false), (0, true), (1, false), (1, true)] {
-                    if let Ok(p) = step(c, cx, axis, fwd) {
-                        if state[p] == KEPT {
+            region.push(s);
+            let mut k = 0;
+            while k < region.len() {
+                let c = region[k];
+                k += 1;
+                for p in neighbours(c) {
+                    match state[p] {
+                        LEFT_OUT => {
                             state[p] = SEEN;
-                            stack.push(p);
+                            region.push(p);
                         }
+                        KEPT if stamp[p] != tag => {
+                            stamp[p] = tag;
+                            edge.push(p);
+                        }
+                        _ => {}
                     }
                 }
             }
+            let base = tag + 1;
+            next = base + edge.len() as u32;
+            if edge.len() < 2 {
+                continue;
+            }
+            let mut groups = edge.len();
+            parent.clear();
+            parent.extend(0..groups as u32);
+            active.clear();
+            active.resize(groups, 1);
+            queue.clear();
+            for (j, &e) in edge.iter().enumerate() {
+                stamp[e] = base + j as u32;
+                queue.push_back((e, j as u32));
+            }
+            while let Some((c, j)) = queue.pop_front() {
+                let mut g = find(&mut parent, j);
+                for p in neighbours(c) {
+                    if state[p] != KEPT {
+                        continue;
+                    }
+                    let v = stamp[p];
+                    if (base..next).contains(&v) {
+                        let h = find(&mut parent, v - base);
+                        if h != g {
+                            parent[h as usize] = g;
+                            active[g as usize] += active[h as usize];
+                            groups -= 1;
+                            if groups == 1 {
+                                break;
+                            }
+                        }
+                        g = find(&mut parent, g);
+                    } else {
+                        stamp[p] = base + j;
+                        active[g as usize] += 1;
+                        queue.push_back((p, j));
+                    }
+                }
+                if groups == 1 {
+                    break;
+                }
+                active[g as usize] -= 1;
+                if active[g as usize] == 0 {
+                    return false;
+                }
+            }
         }
-        after > 0
+        true
     }
 }
 
@@ -1722,6 +1780,126 @@ mod tests {
         assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
         assert!(t.piece.iter().all(|&p| p == NONE));
         ok
+    }
+
+    /// [`ThinBranches`] as its doc states it, by full passes: peel every kept cell whose
+    /// run along an axis is shorter than the minimum and closed at both ends (or whose stream
+    /// tube is too thin), until none; then at most half may be gone, not all, and no piece of
+    /// the band (4-connected) may hold two pieces of what is kept.
+    fn thin_branches_by_full_passes(
+        nx: usize,
+        ny: usize,
+        open: [bool; 4],
+        min_w: f64,
+        tube_thin: &[bool],
+        cells: &[bool],
+    ) -> bool {
+        let m = cells.iter().filter(|&&c| c).count();
+        let mut kept: Vec<bool> = (0..nx * ny).map(|i| cells[i] && !tube_thin[i]).collect();
+        loop {
+            let cls: Vec<u32> = kept.iter().map(|&k| if k { 0 } else { NONE }).collect();
+            let w = chord_widths(&cls, nx, ny, 1.0, Sides(open), false);
+            let narrow: Vec<usize> = (0..nx * ny).filter(|&i| kept[i] && w[i] < min_w).collect();
+            if narrow.is_empty() {
+                break;
+            }
+            for i in narrow {
+                kept[i] = false;
+            }
+        }
+        let left = kept.iter().filter(|&&k| k).count();
+        if left == 0 || (m - left) as f64 > MAX_THIN_SHARE * m as f64 {
+            return false;
+        }
+        let label = |set: &[bool]| {
+            let mut lab = vec![NONE; nx * ny];
+            let mut next = 0;
+            for s in 0..nx * ny {
+                if !set[s] || lab[s] != NONE {
+                    continue;
+                }
+                let mut stack = vec![s];
+                lab[s] = next;
+                while let Some(c) = stack.pop() {
+                    let (x, y) = (c % nx, c / nx);
+                    let mut near = vec![];
+                    if x > 0 {
+                        near.push(c - 1);
+                    }
+                    if x + 1 < nx {
+                        near.push(c + 1);
+                    }
+                    if y > 0 {
+                        near.push(c - nx);
+                    }
+                    if y + 1 < ny {
+                        near.push(c + nx);
+                    }
+                    for p in near {
+                        if set[p] && lab[p] == NONE {
+                            lab[p] = next;
+                            stack.push(p);
+                        }
+                    }
+                }
+                next += 1;
+            }
+            lab
+        };
+        let (before, after) = (label(cells), label(&kept));
+        let mut after_of = std::collections::HashMap::new();
+        (0..nx * ny)
+            .filter(|&i| kept[i])
+            .all(|i| *after_of.entry(before[i]).or_insert(after[i]) == after[i])
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn thin_branches_equal_full_passes(
+            nx in 2usize..28,
+            ny in 2usize..28,
+            x_flow in proptest::bool::ANY,
+            rects in proptest::collection::vec((0usize..28, 0usize..28, 1usize..10, 1usize..10), 1..7),
+            hole_rects in proptest::collection::vec((0usize..28, 0usize..28, 1usize..6, 1usize..6), 0..4),
+            steep in 0.0f64..0.1,
+            min_w in 2.0f64..5.0,
+            seed in proptest::num::u64::ANY,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let inside = |r: &[(usize, usize, usize, usize)], x: usize, y: usize| {
+                r.iter().any(|&(x0, y0, w, h)| x >= x0 && x < x0 + w && y >= y0 && y < y0 + h)
+            };
+            let cells: Vec<bool> = (0..nx * ny)
+                .map(|i| inside(&rects, i % nx, i / nx) && !inside(&hole_rects, i % nx, i / nx))
+                .collect();
+            let tube_thin: Vec<bool> = (0..nx * ny).map(|_| rng.random_bool(steep)).collect();
+            let n1 = if x_flow { Direction::PlusX } else { Direction::PlusY };
+            let psi = vec![0.5; nx * ny];
+            let zone = vec![0u32; nx * ny];
+            let inp = BandInput {
+                nx,
+                ny,
+                cell_m: 1.0,
+                n1,
+                psi: &psi,
+                zone: &zone,
+                zone_psi: &[],
+                psi_min: 0.0,
+                psi_max: 1.0,
+                min_width_m: min_w,
+            };
+            // Band psi range 1: a cell's tube is too thin when its gradient exceeds 1 / min_w.
+            let grad: Vec<f64> = tube_thin.iter().map(|&t| if t { 1.0 } else { 0.01 }).collect();
+            let list: Vec<u32> = (0..nx * ny).filter(|&i| cells[i]).map(|i| i as u32).collect();
+            let mut t = ThinBranches::new(nx * ny);
+            let got = t.band_can_leave_out(&inp, &grad, (0.0, 1.0, false), &list);
+            let want = !list.is_empty()
+                && thin_branches_by_full_passes(nx, ny, Sides::of_floor(n1).0, min_w, &tube_thin, &cells);
+            proptest::prop_assert_eq!(got, want);
+            proptest::prop_assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
+            proptest::prop_assert!(t.piece.iter().all(|&p| p == NONE));
+        }
     }
 
     #[test]
