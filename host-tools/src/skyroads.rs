@@ -1714,18 +1714,7 @@ mod tests {
             let usable: Vec<bool> = (0..nx * ny).map(|_| !rng.random_bool(holes)).collect();
             let grad: Vec<f64> = (0..nx * ny).map(|_| 0.02 + steep * rng.random::<f64>()).collect();
             let zone = vec![0u32; nx * ny];
-            let inp = BandInput {
-                nx,
-                ny,
-                cell_m: 1.0,
-                n1,
-                psi: &psi,
-                zone: &zone,
-                zone_psi: &[],
-                psi_min: 0.0,
-                psi_max: span + noise,
-                min_width_m: 2.0,
-            };
+            let inp = drawn(nx, ny, n1, &psi, &zone, span + noise, 2.0);
             let sorted = SortedCells::new(&inp, &grad, &usable);
             let mut c = cuts.map(|u| u * (span + noise));
             c.sort_by(f64::total_cmp);
@@ -1757,18 +1746,7 @@ mod tests {
         let (nx, ny) = (20, 12);
         let psi = vec![0.5; nx * ny];
         let zone = vec![0u32; nx * ny];
-        let inp = BandInput {
-            nx,
-            ny,
-            cell_m: 1.0,
-            n1: Direction::PlusX,
-            psi: &psi,
-            zone: &zone,
-            zone_psi: &[],
-            psi_min: 0.0,
-            psi_max: 1.0,
-            min_width_m: 3.0,
-        };
+        let inp = drawn(nx, ny, Direction::PlusX, &psi, &zone, 1.0, 3.0);
         let grad = vec![0.01; nx * ny];
         let cells: Vec<u32> = (0..nx * ny)
             .filter(|&i| shape(i % nx, i / nx))
@@ -1780,6 +1758,30 @@ mod tests {
         assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
         assert!(t.piece.iter().all(|&p| p == NONE));
         ok
+    }
+
+    /// A drawn floor of 1 m cells: psi from 0 to `psi_max`, no zone values.
+    fn drawn<'a>(
+        nx: usize,
+        ny: usize,
+        n1: Direction,
+        psi: &'a [f64],
+        zone: &'a [u32],
+        psi_max: f64,
+        min_width_m: f64,
+    ) -> BandInput<'a> {
+        BandInput {
+            nx,
+            ny,
+            cell_m: 1.0,
+            n1,
+            psi,
+            zone,
+            zone_psi: &[],
+            psi_min: 0.0,
+            psi_max,
+            min_width_m,
+        }
     }
 
     /// [`ThinBranches`] as its doc states it, by full passes: peel every kept cell whose
@@ -1877,18 +1879,7 @@ mod tests {
             let n1 = if x_flow { Direction::PlusX } else { Direction::PlusY };
             let psi = vec![0.5; nx * ny];
             let zone = vec![0u32; nx * ny];
-            let inp = BandInput {
-                nx,
-                ny,
-                cell_m: 1.0,
-                n1,
-                psi: &psi,
-                zone: &zone,
-                zone_psi: &[],
-                psi_min: 0.0,
-                psi_max: 1.0,
-                min_width_m: min_w,
-            };
+            let inp = drawn(nx, ny, n1, &psi, &zone, 1.0, min_w);
             // Band psi range 1: a cell's tube is too thin when its gradient exceeds 1 / min_w.
             let grad: Vec<f64> = tube_thin.iter().map(|&t| if t { 1.0 } else { 0.01 }).collect();
             let list: Vec<u32> = (0..nx * ny).filter(|&i| cells[i]).map(|i| i as u32).collect();
@@ -1928,18 +1919,7 @@ mod tests {
         // One row across the flow (x sides closed): psi 5 1 5 5 5. The band [0, 10) is one
         // run of 5 cells; taking away psi < 2 leaves cell 0 alone against the closed side.
         let psi = [5.0, 1.0, 5.0, 5.0, 5.0];
-        let inp = BandInput {
-            nx: 5,
-            ny: 1,
-            cell_m: 1.0,
-            n1: Direction::PlusY,
-            psi: &psi,
-            zone: &[0; 5],
-            zone_psi: &[],
-            psi_min: 0.0,
-            psi_max: 10.0,
-            min_width_m: 2.0,
-        };
+        let inp = drawn(5, 1, Direction::PlusY, &psi, &[0; 5], 10.0, 2.0);
         let grad = [0.1; 5];
         let sorted = SortedCells::new(&inp, &grad, &[true; 5]);
         assert_eq!(sorted.band_check(&inp, 0.0, 10.0, false), Ok(()));
