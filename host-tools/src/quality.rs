@@ -433,6 +433,7 @@ impl RouteGraph {
             .map(|(s, goals)| {
                 let s = *s;
                 let (dist, pred) = search.dijkstra(s, goals);
+                let s_at = search.rank[s] as usize;
                 let (mut detours, mut moves, mut changes) = (Vec::new(), 0, 0);
                 for &g in goals {
                     let at = search.rank[g] as usize;
@@ -440,7 +441,7 @@ impl RouteGraph {
                         continue;
                     }
                     detours.push(dist[at] / self.dist(s, g));
-                    let (mut v, s_at) = (at, search.rank[s] as usize);
+                    let mut v = at;
                     while v != s_at {
                         let u = pred[v] as usize;
                         moves += 1;

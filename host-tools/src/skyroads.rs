@@ -949,8 +949,9 @@ struct ThinBranches {
     /// Per floor cell while a band is checked: [`OUT_OF_BAND`], [`KEPT`], [`DOOMED`] (kept
     /// until its round of the peel) or [`LEFT_OUT`]; all [`OUT_OF_BAND`] between checks.
     state: Vec<u8>,
-    /// Per floor cell while a band is checked: its piece before the peel, or [`NONE`].
-    piece: Vec<u32>,
+    /// Per floor cell while a band is checked: the cut check's stamp (which region's edge
+    /// cell it is, which search reached it), or [`NONE`].
+    stamp: Vec<u32>,
     /// Answers so far, by band `(lo, hi, top)`: a band's cells are fixed by its two levels,
     /// and merge rounds and subdivide ask about the same bands again and again.
     known: std::collections::HashMap<(u64, u64, bool), bool>,
@@ -967,7 +968,7 @@ impl ThinBranches {
     fn new(n: usize) -> Self {
         Self {
             state: vec![OUT_OF_BAND; n],
-            piece: vec![NONE; n],
+            stamp: vec![NONE; n],
             known: Default::default(),
         }
     }
@@ -1003,7 +1004,7 @@ impl ThinBranches {
         let ok = !cells.is_empty() && self.measure(inp, grad, hi - lo, cells);
         for &i in cells {
             self.state[i as usize] = OUT_OF_BAND;
-            self.piece[i as usize] = NONE;
+            self.stamp[i as usize] = NONE;
         }
         self.known.insert((lo.to_bits(), hi.to_bits(), top), ok);
         ok
@@ -1167,7 +1168,7 @@ impl ThinBranches {
         // when one group of searches has run out of cells first (a remnant cut off: the
         // smallest one is what gets walked). A fork's thin branch is answered by a walk
         // around its building, not over the band.
-        let stamp = &mut self.piece;
+        let stamp = &mut self.stamp;
         let mut region: Vec<usize> = Vec::new();
         let mut edge: Vec<usize> = Vec::new();
         let mut queue: std::collections::VecDeque<(usize, u32)> = Default::default();
@@ -1756,7 +1757,7 @@ mod tests {
         let ok = t.band_can_leave_out(&inp, &grad, (0.0, 1.0, false), &cells);
         // The scratch is left clean for the next band.
         assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
-        assert!(t.piece.iter().all(|&p| p == NONE));
+        assert!(t.stamp.iter().all(|&p| p == NONE));
         ok
     }
 
@@ -1889,7 +1890,7 @@ mod tests {
                 && thin_branches_by_full_passes(nx, ny, Sides::of_floor(n1).0, min_w, &tube_thin, &cells);
             proptest::prop_assert_eq!(got, want);
             proptest::prop_assert!(t.state.iter().all(|&s| s == OUT_OF_BAND));
-            proptest::prop_assert!(t.piece.iter().all(|&p| p == NONE));
+            proptest::prop_assert!(t.stamp.iter().all(|&p| p == NONE));
         }
     }
 
