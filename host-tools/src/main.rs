@@ -78,6 +78,10 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// How the route figures cost a hop between floors (a what-if; the firmware's A*
+        /// costs hops as `centre`, the paper's Eq. 6).
+        #[arg(long, value_enum, default_value_t = host_tools::quality::HopCost::Centre)]
+        hop_cost: host_tools::quality::HopCost,
     },
     /// Export the whole graph as JSON.
     Export {
@@ -515,8 +519,16 @@ fn run(cli: Cli, started: std::time::Instant) -> anyhow::Result<()> {
                 eprintln!("warning: {w}");
             }
         }
-        Command::Inspect { graph, city, json } => {
-            out!("{}", cmd::inspect::run(&graph, city.as_deref(), json)?)
+        Command::Inspect {
+            graph,
+            city,
+            json,
+            hop_cost,
+        } => {
+            out!(
+                "{}",
+                cmd::inspect::run(&graph, city.as_deref(), json, hop_cost)?
+            )
         }
         Command::Export { graph, out } => cmd::export::run(&graph, &out)?,
         Command::ImportGeojson {

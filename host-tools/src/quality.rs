@@ -172,6 +172,7 @@ pub fn floor_layout(
 }
 
 /// The graph as the route figures need it.
+#[derive(Clone)]
 pub struct RouteGraph {
     /// Per segment, its centre (metres; z the floor's altitude).
     pub center: Vec<[f64; 3]>,
@@ -185,6 +186,28 @@ pub struct RouteGraph {
     pub offsets: Vec<u32>,
     /// CSR targets.
     pub targets: Vec<u32>,
+    /// How a hop between floors is costed.
+    pub hop_cost: HopCost,
+}
+
+/// How the route figures cost a hop (an edge between floors). Along a floor every model costs
+/// an edge as the distance between the two centres.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum HopCost {
+    /// The distance between the two centres: the paper's Eq. 6, as the firmware's A* costs
+    /// it. A hop between overlapping segments then carries the UAS sideways too, and the
+    /// climb hides inside the hypotenuse.
+    #[default]
+    Centre,
+    /// The horizontal distance between the centres plus the climb: sideways motion as in
+    /// `centre`, the climb paid in full.
+    Climb,
+    /// Along the segment left (the floor's x or y), the climb, along the segment entered:
+    /// a hop is a climb or a descent where the two segments overlap, the motion inside each
+    /// segment along its direction (the floors' axes). Never less than `centre`, so A* with
+    /// the paper's heuristic stays optimal under it.
+    Axes,
 }
 
 impl RouteGraph {
@@ -197,6 +220,7 @@ impl RouteGraph {
             component: segments.iter().map(|s| s.component).collect(),
             offsets,
             targets,
+            hop_cost: HopCost::Centre,
         }
     }
 
@@ -227,7 +251,7 @@ struct Search {
     order: Vec<u32>,
     offsets: Vec<u32>,
     targets: Vec<u32>,
-    /// Per edge, its cost: the distance between the two centres.
+    /// Per edge, its cost ([`RouteGraph::cost`]).
     cost: Vec<f64>,
     /// Per segment (new numbers), its floor.
     floor: Vec<u16>,
@@ -274,7 +298,7 @@ impl Search {
             let a = old as usize;
             for &b in g.successors(a) {
                 targets.push(rank[b as usize]);
-                cost.push(g.dist(a, b as usize));
+                cost.push(g.cost(a, b as usize));
             }
             offsets.push(targets.len() as u32);
         }
@@ -289,7 +313,7 @@ impl Search {
         }
     }
 
-    /// Shortest distances (centre to centre, as the firmware's A* costs them) from `s`, and
+    /// Shortest distances (as [`RouteGraph::cost`] costs the edges) from `s`, and
     /// each segment's predecessor on a shortest path, until every one of `goals` is settled
     /// (`s` and `goals` in the graph's numbers; what comes back in the new ones).
     fn dijkstra(&self, s: usize, goals: &[usize]) -> (Vec<f64>, Vec<u32>) {
@@ -342,6 +366,8 @@ impl Search {
 pub struct Routes {
     /// Pairs measured (start and goal in one component, at least [`MIN_PAIR_M`] apart).
     pub pairs: usize,
+    /// How the hops were costed.
+    pub hop_cost: HopCost,
     /// Median over the pairs of the shortest path's length over the straight line between
     /// the two centres.
     pub median_detour: f64,
@@ -369,9 +395,26 @@ impl RouteGraph {
         self.center.len()
     }
 
+    /// The straight line between the two centres.
     fn dist(&self, a: usize, b: usize) -> f64 {
         let (p, q) = (self.center[a], self.center[b]);
         ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    }
+
+    /// The cost of the edge `a -> b` under [`RouteGraph::hop_cost`].
+    fn cost(&self, a: usize, b: usize) -> f64 {
+        let (p, q) = (self.center[a], self.center[b]);
+        let (dx, dy, dz) = (
+            (p[0] - q[0]).abs(),
+            (p[1] - q[1]).abs(),
+            (p[2] - q[2]).abs(),
+        );
+        match self.hop_cost {
+            _ if self.floor[a] == self.floor[b] => self.dist(a, b),
+            HopCost::Centre => self.dist(a, b),
+            HopCost::Climb => dx.hypot(dy) + dz,
+            HopCost::Axes => dx + dy + dz,
+        }
     }
 
     fn successors(&self, a: usize) -> &[u32] {
@@ -383,6 +426,12 @@ impl RouteGraph {
         let d = self.direction[a].vector();
         let (p, q) = (self.center[a], self.center[b]);
         -((q[0] - p[0]) * f64::from(d[0]) + (q[1] - p[1]) * f64::from(d[1]))
+    }
+
+    /// The same graph, its hops costed by `hop_cost`.
+    pub fn with_hop_cost(mut self, hop_cost: HopCost) -> Self {
+        self.hop_cost = hop_cost;
+        self
     }
 
     /// The route figures: [`ROUTE_SOURCES`] x [`GOALS_PER_SOURCE`] pairs drawn with `seed`.
@@ -465,6 +514,7 @@ impl RouteGraph {
         };
         Routes {
             pairs: detours.len(),
+            hop_cost: self.hop_cost,
             median_detour: pick(0.5),
             p90_detour: pick(0.9),
             floor_change_share: ratio(changes, moves),
@@ -515,8 +565,13 @@ pub fn report(
             (Some(h), Some(n)) => format!(", {n} more than half a segment ({h} m)"),
             _ => String::new(),
         };
+        let model = match r.hop_cost {
+            HopCost::Centre => "",
+            HopCost::Climb => ", hops costed as the horizontal offset plus the climb",
+            HopCost::Axes => ", hops costed along the floors' axes plus the climb",
+        };
         out += &format!(
-            "routes ({} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}): detour median {:.2}, p90 {:.2}; {} of the moves change floor; {} hops, the most backwards {:.1} m{back}\n",
+            "routes ({} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}{model}): detour median {:.2}, p90 {:.2}; {} of the moves change floor; {} hops, the most backwards {:.1} m{back}\n",
             r.pairs,
             r.median_detour,
             r.p90_detour,
@@ -615,6 +670,7 @@ mod tests {
             component: vec![0; 4],
             offsets: offsets.to_vec(),
             targets: targets.to_vec(),
+            hop_cost: HopCost::Centre,
         };
         let r = g.routes(1, Some(25.0));
         assert_eq!(r.hops, 2);
@@ -625,5 +681,61 @@ mod tests {
         // The longest detour: 0 -> 3 the long way round, about 600 m over 200 m.
         assert!(r.p90_detour > 2.9 && r.p90_detour < 3.1, "{r:?}");
         assert!(r.floor_change_share > 0.0 && r.floor_change_share < 1.0);
+    }
+
+    #[test]
+    fn hop_cost_models_price_a_staircase() {
+        // From 0 to 3, 100 m east and 100 m north on floor 0: along the floor by 1 (200 m), or
+        // up to 2 on floor 1 halfway and back down (two hops that each carry 50 m east and
+        // 50 m north and climb 12.5 m).
+        let center = vec![
+            [0.0, 0.0, 0.0],
+            [100.0, 0.0, 0.0],
+            [50.0, 50.0, 12.5],
+            [100.0, 100.0, 0.0],
+        ];
+        let g = RouteGraph {
+            center,
+            floor: vec![0, 0, 1, 0],
+            direction: vec![
+                Direction::PlusX,
+                Direction::PlusY,
+                Direction::PlusY,
+                Direction::PlusX,
+            ],
+            component: vec![0; 4],
+            offsets: vec![0, 2, 3, 4, 4],
+            targets: vec![1, 2, 3, 3],
+            hop_cost: HopCost::Centre,
+        };
+        let shortest = |h: HopCost| {
+            let g = RouteGraph {
+                hop_cost: h,
+                ..g.clone()
+            };
+            let search = Search::new(&g);
+            let (dist, pred) = search.dijkstra(0, &[3]);
+            let via = search.order[pred[search.rank[3] as usize] as usize];
+            (dist[search.rank[3] as usize], via)
+        };
+        let stair = 2.0 * (50.0f64 * 50.0 * 2.0 + 12.5 * 12.5).sqrt();
+        let (d, via) = shortest(HopCost::Centre);
+        assert!((d - stair).abs() < 1e-9 && via == 2, "{d} via {via}");
+        let (d, via) = shortest(HopCost::Climb);
+        let stair = 2.0 * (50.0f64.hypot(50.0) + 12.5);
+        assert!((d - stair).abs() < 1e-9 && via == 2, "{d} via {via}");
+        // Along the axes the staircase costs 225 m: the floor's 200 m wins.
+        let (d, via) = shortest(HopCost::Axes);
+        assert!((d - 200.0).abs() < 1e-9 && via == 1, "{d} via {via}");
+        // No model prices an edge below the straight line (A*'s heuristic stays admissible).
+        for h in [HopCost::Centre, HopCost::Climb, HopCost::Axes] {
+            let g = RouteGraph {
+                hop_cost: h,
+                ..g.clone()
+            };
+            for (a, b) in [(0, 1), (0, 2), (1, 3), (2, 3)] {
+                assert!(g.cost(a, b) >= g.dist(a, b) - 1e-12);
+            }
+        }
     }
 }

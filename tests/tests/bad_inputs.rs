@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use host_tools::cmd::build_graph::{run, Options};
 use host_tools::laplace::SolveOptions;
+use host_tools::quality::HopCost;
 
 const VALID: &str = r#"{ "format": 1, "name": "t",
   "grid": { "nx": 24, "ny": 20, "cell_m": 5.0 },
@@ -161,12 +162,13 @@ fn inspect_rejects_bad_blobs_with_named_errors() {
     ];
     for (bytes, want) in cases {
         std::fs::write(&bad, &bytes).unwrap();
-        let e = host_tools::cmd::inspect::run(&bad, None, true)
+        let e = host_tools::cmd::inspect::run(&bad, None, true, HopCost::Centre)
             .unwrap_err()
             .to_string();
         assert!(e.contains("bad.bin") && e.contains(want), "{e}");
     }
     let missing =
-        host_tools::cmd::inspect::run(&dir.path().join("none.bin"), None, false).unwrap_err();
+        host_tools::cmd::inspect::run(&dir.path().join("none.bin"), None, false, HopCost::Centre)
+            .unwrap_err();
     assert!(missing.to_string().contains("none.bin: cannot read"));
 }

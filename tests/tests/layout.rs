@@ -9,7 +9,7 @@ use std::path::Path;
 use host_tools::city::City;
 use host_tools::grid::NONE;
 use host_tools::laplace::SolveOptions;
-use host_tools::quality::floor_layout;
+use host_tools::quality::{floor_layout, HopCost};
 use host_tools::segment_graph::{build, Built};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
@@ -162,7 +162,8 @@ fn inspect_with_the_city_reports_the_builds_figures() {
         fit: Default::default(),
     })
     .unwrap();
-    let json = host_tools::cmd::inspect::run(&out, Some(&city_path), true).unwrap();
+    let json =
+        host_tools::cmd::inspect::run(&out, Some(&city_path), true, HopCost::Centre).unwrap();
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     let s = &built.built.summary;
     assert_eq!(v["layout"], serde_json::to_value(&s.layout).unwrap());
@@ -176,7 +177,7 @@ fn inspect_with_the_city_reports_the_builds_figures() {
         }
     }
     // Without the city: the routes still, the zone figures not.
-    let json = host_tools::cmd::inspect::run(&out, None, true).unwrap();
+    let json = host_tools::cmd::inspect::run(&out, None, true, HopCost::Centre).unwrap();
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert!(v["layout"].is_null());
     assert_eq!(v["routes"]["median_detour"], s.routes.median_detour);
@@ -190,7 +191,7 @@ fn inspect_with_the_city_reports_the_builds_figures() {
             .replace("paper-91", "other"),
     )
     .unwrap();
-    let e = host_tools::cmd::inspect::run(&out, Some(&other), true).unwrap_err();
+    let e = host_tools::cmd::inspect::run(&out, Some(&other), true, HopCost::Centre).unwrap_err();
     assert!(format!("{e:#}").contains("not the city this graph was built from"));
 }
 

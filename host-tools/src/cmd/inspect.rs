@@ -1,4 +1,4 @@
-//! `host-tools inspect GRAPH.bin [--json]`.
+//! `host-tools inspect GRAPH.bin [--city CITY.json] [--json] [--hop-cost MODEL]`.
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -6,6 +6,8 @@ use anyhow::Context;
 use serde::Serialize;
 use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN};
 use skyroad_shared::GraphView;
+
+use crate::quality::HopCost;
 
 /// What `inspect` reports.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -154,7 +156,15 @@ pub fn layout(g: &GraphView<'_>, city: &crate::city::City) -> Vec<crate::quality
 
 /// Runs the command; returns the text to print. With `city`, the city the graph was built
 /// from (checked by its SHA-256), the layout figures too.
-pub fn run(path: &Path, city: Option<&Path>, json: bool) -> anyhow::Result<String> {
+///
+/// `hop_cost` other than the firmware's ([`HopCost::Centre`]) recomputes the route figures
+/// with hops costed that way (a what-if: the graph and the firmware's A* stay as they are).
+pub fn run(
+    path: &Path,
+    city: Option<&Path>,
+    json: bool,
+    hop_cost: HopCost,
+) -> anyhow::Result<String> {
     let bytes = load(path)?;
     let g = view(path, &bytes)?;
     let mut i = inspect(&g, bytes.len());
@@ -172,7 +182,10 @@ pub fn run(path: &Path, city: Option<&Path>, json: bool) -> anyhow::Result<Strin
         let city = crate::city::City::parse(&text, &c.display().to_string())?;
         i.layout = Some(layout(&g, &city));
         segment_length = Some(city.skyroads.segment_length_m);
+    }
+    if city.is_some() || hop_cost != HopCost::Centre {
         i.routes = crate::quality::RouteGraph::of_view(&g)
+            .with_hop_cost(hop_cost)
             .routes(crate::quality::ROUTE_SEED, segment_length.map(|l| 0.5 * l));
     }
     if json {
