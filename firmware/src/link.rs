@@ -24,14 +24,14 @@
 
 use heapless::{Deque, Vec};
 use skyroad_shared::frame::{
-    after_seq, frame_parts, from_payload, request_id_of, to_payload, FrameReader, MAX_FRAME,
-    MAX_PAYLOAD,
+    after_seq, frame_parts, from_payload, request_id_of, to_payload, FrameError, FrameReader,
+    MAX_FRAME, MAX_PAYLOAD,
 };
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
-    LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_EVENTS, MAX_PATH,
-    PROTOCOL_VERSION,
+    LinkError, Refusal, RejectReason, Reply, StatusInfo, VersionInfo, WireEvent, MAX_EVENTS,
+    MAX_PATH, PROTOCOL_VERSION,
 };
 use skyroad_shared::GraphView;
 
@@ -197,7 +197,7 @@ impl Link {
 impl Session {
     fn handle<const S: usize, const F: usize, const P: usize, const Q: usize>(
         &mut self,
-        frame: Result<&[u8], LinkError>,
+        frame: Result<&[u8], FrameError>,
         sup: &mut Supervisor<S, F, P, Q>,
         g: &GraphView<'_>,
         tx: &mut impl Tx,
@@ -206,11 +206,10 @@ impl Session {
         let t0 = clock();
         let payload = match frame {
             Ok(p) => p,
-            Err(e) => return self.refuse(None, e, tx),
+            Err(e) => return self.refuse(None, e.into(), tx),
         };
-        let hf: HostFrame = match from_payload(payload) {
-            Ok(hf) => hf,
-            Err(e) => return self.refuse(request_id_of(payload), e, tx),
+        let Some(hf) = from_payload::<HostFrame>(payload) else {
+            return self.refuse(request_id_of(payload), LinkError::BadMessage, tx);
         };
         let req_id = hf.req_id;
         let cmd_crc = CRC32.checksum(after_seq(payload).unwrap_or(payload));
@@ -412,6 +411,11 @@ impl Session {
                 execute: self.cost.0,
                 frame: self.cost.1,
             },
+            Command::Version => Reply::Version(VersionInfo {
+                protocol: PROTOCOL_VERSION,
+                firmware: FIRMWARE_VERSION,
+                graph_format: FORMAT_VERSION,
+            }),
         }
     }
 }
@@ -519,7 +523,8 @@ fn refusal(e: CommandError) -> Refusal {
         CommandError::BadBox => Refusal::BadBox,
         CommandError::ClosureLimit(s) => Refusal::ClosureLimit(s),
         CommandError::SkipsReleaseStep { next } => Refusal::SkipsReleaseStep { next },
-        _ => Refusal::Internal,
+        // The link always passes the graph it attached: another one is a firmware bug.
+        CommandError::WrongGraph => Refusal::Internal,
     }
 }
 

@@ -308,6 +308,8 @@ impl ScenarioArgs {
 enum LinkCommand {
     /// Open a session; print the device's identity and capacities.
     Hello,
+    /// The firmware's, the protocol's and the graph format's versions.
+    Version,
     /// Counters.
     Status,
     /// Ask for a path.
@@ -379,6 +381,7 @@ fn link_command(c: LinkCommand) -> anyhow::Result<skyroad_shared::protocol::Comm
     };
     Ok(match c {
         LinkCommand::Hello => C::Hello,
+        LinkCommand::Version => C::Version,
         LinkCommand::Status => C::Status,
         LinkCommand::Submit {
             uas,

@@ -12,14 +12,55 @@
 //! a delimiter to flush a half-received frame at the other end.
 //!
 //! [`FrameReader`] takes bytes in any chunks with a fixed buffer and hands each complete
-//! frame's payload, or the [`LinkError`] that spoiled it, to a callback. Nothing here
+//! frame's payload, or the [`FrameError`] that spoiled it, to a callback. Nothing here
 //! allocates or panics.
+//!
+//! Framing knows nothing of the messages: the protocol maps its errors onto the wire's
+//! [`crate::protocol::LinkError`], and a client tells a peer that speaks another protocol
+//! version ([`FrameError::Version`], an intact frame) from a damaged frame.
 
 use heapless::Vec;
 use serde::{de::DeserializeOwned, Serialize};
 
 use crate::graph::CRC32;
-use crate::protocol::{LinkError, PROTOCOL_VERSION};
+use crate::PROTOCOL_VERSION;
+
+/// Why the bytes between two delimiters are not a frame of this protocol version.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FrameError {
+    /// Not valid COBS.
+    BadCobs,
+    /// The CRC does not match: damaged on the way.
+    BadCrc,
+    /// Too short to hold a version byte and a CRC.
+    Truncated,
+    /// Longer than [`MAX_FRAME`]; dropped up to the next delimiter.
+    Oversized,
+    /// An intact frame (its CRC matches) of another protocol version: the peer speaks
+    /// `found`, this side [`PROTOCOL_VERSION`]. Retrying cannot help.
+    Version {
+        /// The version byte the frame carries.
+        found: u8,
+    },
+}
+
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BadCobs => write!(f, "frame is not valid COBS"),
+            Self::BadCrc => write!(f, "frame CRC mismatch"),
+            Self::Truncated => write!(f, "frame too short"),
+            Self::Oversized => write!(f, "frame longer than the largest frame"),
+            Self::Version { found } => write!(
+                f,
+                "the peer speaks protocol {found}, this side speaks protocol {PROTOCOL_VERSION}"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for FrameError {}
 
 /// Largest payload (postcard bytes of one frame, before version and CRC).
 pub const MAX_PAYLOAD: usize = 1024;
@@ -87,11 +128,12 @@ pub fn encode<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeErro
     frame_parts(&[payload.get(..n).unwrap_or(&[])], out)
 }
 
-/// Decodes a payload that must be exactly one `T` (trailing bytes are an error).
-pub fn from_payload<T: DeserializeOwned>(payload: &[u8]) -> Result<T, LinkError> {
+/// Decodes a payload that must be exactly one `T`: `None` when it does not decode or has
+/// trailing bytes (the device answers [`crate::protocol::LinkError::BadMessage`]).
+pub fn from_payload<T: DeserializeOwned>(payload: &[u8]) -> Option<T> {
     match postcard::take_from_bytes::<T>(payload) {
-        Ok((v, [])) => Ok(v),
-        _ => Err(LinkError::BadMessage),
+        Ok((v, [])) => Some(v),
+        _ => None,
     }
 }
 
@@ -142,7 +184,7 @@ impl<const N: usize> FrameReader<N> {
 
     /// Takes bytes; for each frame they complete, calls `on_frame` with its payload (version
     /// and CRC checked and removed) or with the error that spoiled it.
-    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<&[u8], LinkError>)) {
+    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<&[u8], FrameError>)) {
         for &b in bytes {
             if b != 0 {
                 // The delimiter counts towards the frame's length: at most N - 1 bytes before it.
@@ -152,7 +194,7 @@ impl<const N: usize> FrameReader<N> {
                 continue;
             }
             if self.overflow {
-                on_frame(Err(LinkError::Oversized));
+                on_frame(Err(FrameError::Oversized));
             } else if !self.buf.is_empty() {
                 on_frame(check(&mut self.buf));
             }
@@ -162,11 +204,11 @@ impl<const N: usize> FrameReader<N> {
 }
 
 /// COBS-decodes a frame in place and checks its length, CRC and version.
-fn check(buf: &mut [u8]) -> Result<&[u8], LinkError> {
-    let n = cobs::decode_in_place(buf).map_err(|_| LinkError::BadCobs)?;
-    let decoded = buf.get(..n).ok_or(LinkError::BadCobs)?;
+fn check(buf: &mut [u8]) -> Result<&[u8], FrameError> {
+    let n = cobs::decode_in_place(buf).map_err(|_| FrameError::BadCobs)?;
+    let decoded = buf.get(..n).ok_or(FrameError::BadCobs)?;
     if n < 5 {
-        return Err(LinkError::Truncated);
+        return Err(FrameError::Truncated);
     }
     let (body, crc) = decoded.split_at(n - 4);
     let stored = u32::from_le_bytes([
@@ -176,13 +218,12 @@ fn check(buf: &mut [u8]) -> Result<&[u8], LinkError> {
         crc.get(3).copied().unwrap_or(0),
     ]);
     if CRC32.checksum(body) != stored {
-        return Err(LinkError::BadCrc);
+        return Err(FrameError::BadCrc);
     }
     match body.split_first() {
         Some((&PROTOCOL_VERSION, payload)) => Ok(payload),
-        _ => Err(LinkError::VersionMismatch {
-            device: PROTOCOL_VERSION,
-        }),
+        Some((&found, _)) => Err(FrameError::Version { found }),
+        None => Err(FrameError::Truncated),
     }
 }
 
@@ -191,7 +232,7 @@ mod tests {
     use super::*;
     use crate::protocol::{Command, HostFrame};
 
-    fn frames(bytes: &[u8]) -> std::vec::Vec<Result<std::vec::Vec<u8>, LinkError>> {
+    fn frames(bytes: &[u8]) -> std::vec::Vec<Result<std::vec::Vec<u8>, FrameError>> {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut got = std::vec::Vec::new();
         r.feed(bytes, |f| got.push(f.map(|p| p.to_vec())));
@@ -238,20 +279,23 @@ mod tests {
         }
         assert!(matches!(
             frames(&bad)[..],
-            [Err(LinkError::BadCrc | LinkError::BadCobs)]
+            [Err(FrameError::BadCrc | FrameError::BadCobs)]
         ));
         // Too short.
-        assert_eq!(frames(&[3, 1, 2, 0]), [Err(LinkError::Truncated)]);
+        assert_eq!(frames(&[3, 1, 2, 0]), [Err(FrameError::Truncated)]);
         // A COBS code pointing past the end.
-        assert_eq!(frames(&[9, 1, 2, 0]), [Err(LinkError::BadCobs)]);
+        assert_eq!(frames(&[9, 1, 2, 0]), [Err(FrameError::BadCobs)]);
         // Oversized: dropped up to the delimiter, and the next frame still arrives.
         let mut long = std::vec![1u8; MAX_FRAME + 10];
         long.push(0);
         long.extend_from_slice(&out[..n]);
         let got = frames(&long);
         assert_eq!(got.len(), 2);
-        assert_eq!(got[0], Err(LinkError::Oversized));
-        assert_eq!(from_payload::<HostFrame>(got[1].as_ref().unwrap()), Ok(msg));
+        assert_eq!(got[0], Err(FrameError::Oversized));
+        assert_eq!(
+            from_payload::<HostFrame>(got[1].as_ref().unwrap()),
+            Some(msg)
+        );
         // Another version with a valid CRC.
         let mut other = [0u8; 16];
         let body = [PROTOCOL_VERSION + 1, 0, 0, 9];
@@ -262,8 +306,8 @@ mod tests {
         f.push(0);
         assert_eq!(
             frames(&f),
-            [Err(LinkError::VersionMismatch {
-                device: PROTOCOL_VERSION
+            [Err(FrameError::Version {
+                found: PROTOCOL_VERSION + 1
             })]
         );
         // Delimiters alone are no frames.
@@ -276,7 +320,7 @@ mod tests {
             let got = frames(&f);
             assert_eq!(got.len(), 1);
             assert_eq!(
-                got[0] == Err(LinkError::Oversized),
+                got[0] == Err(FrameError::Oversized),
                 want_oversized,
                 "run {run}"
             );
@@ -292,16 +336,10 @@ mod tests {
         };
         let mut p = [0u8; 64];
         let n = to_payload(&msg, &mut p).unwrap();
-        assert_eq!(from_payload::<HostFrame>(&p[..n]), Ok(msg));
-        assert_eq!(
-            from_payload::<HostFrame>(&p[..n + 1]),
-            Err(LinkError::BadMessage)
-        );
+        assert_eq!(from_payload::<HostFrame>(&p[..n]), Some(msg));
+        assert_eq!(from_payload::<HostFrame>(&p[..n + 1]), None);
         // Variant 99 of Command does not exist.
-        assert_eq!(
-            from_payload::<HostFrame>(&[1, 2, 99]),
-            Err(LinkError::BadMessage)
-        );
+        assert_eq!(from_payload::<HostFrame>(&[1, 2, 99]), None);
         assert_eq!(request_id_of(&[1, 2, 99]), Some(2));
         assert_eq!(after_seq(&[0x81, 0x01, 2, 99]), Some(&[2u8, 99][..]));
         assert_eq!(after_seq(&[0x81, 0x81, 0x81, 0x81, 0x81, 2]), None);

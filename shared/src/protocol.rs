@@ -11,6 +11,16 @@
 //!   same reply again and is never executed twice.
 //!
 //! Framing (CRC, COBS, delimiter, version byte) lives in [`crate::frame`].
+//!
+//! # The table
+//!
+//! [`Command`] is the protocol's table: its variants in wire order, and for each one
+//! [`Command::name`] (its name in logs, the CLI and `docs/protocol.md`) and
+//! [`Command::replies`] (the [`Reply`] variants it may be answered with, which the client
+//! checks). Those are exhaustive matches, so a new command does not compile until it has its
+//! row here and its handler in the firmware's link; `docs/protocol.md` lists the same table,
+//! and a test walks every variant the decoder accepts against it. The conversions between
+//! the firmware's types and these wire types are exhaustive too (no wildcard arm).
 
 // Fixed-capacity messages (no heap to box into) make some variants far larger than others;
 // that is the price of no allocation, and the largest size is what the buffers are sized for.
@@ -19,8 +29,7 @@
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
-/// Protocol version, the first byte of every frame. Bumped on any change to the messages.
-pub const PROTOCOL_VERSION: u8 = 2;
+pub use crate::PROTOCOL_VERSION;
 /// Most segments in a path carried by a message (the firmware's path capacity may be lower).
 pub const MAX_PATH: usize = 256;
 /// Most segment ids in one close or reopen command.
@@ -135,6 +144,79 @@ pub enum Command {
     Poll,
     /// What the previous command cost the device ([`Reply::Cost`]).
     Cost,
+    /// The firmware's and the protocol's versions ([`Reply::Version`]).
+    Version,
+}
+
+/// The kind of a [`Reply`] (its variant, without the fields).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReplyKind {
+    /// [`Reply::Hello`].
+    Hello,
+    /// [`Reply::Allocated`].
+    Allocated,
+    /// [`Reply::Queued`].
+    Queued,
+    /// [`Reply::Rejected`].
+    Rejected,
+    /// [`Reply::Ack`].
+    Ack,
+    /// [`Reply::Area`].
+    Area,
+    /// [`Reply::Stepped`].
+    Stepped,
+    /// [`Reply::Status`].
+    Status,
+    /// [`Reply::Flight`].
+    Flight,
+    /// [`Reply::Refused`].
+    Refused,
+    /// [`Reply::Cost`].
+    Cost,
+    /// [`Reply::Version`].
+    Version,
+}
+
+impl Command {
+    /// The command's name (snake case): logs, the CLI's `link` subcommands, the docs.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::Hello => "hello",
+            Self::Submit { .. } => "submit",
+            Self::Progress { .. } => "progress",
+            Self::ProgressAt { .. } => "progress_at",
+            Self::Arrived { .. } => "arrived",
+            Self::Cancel { .. } => "cancel",
+            Self::Close(_) => "close",
+            Self::Reopen(_) => "reopen",
+            Self::Tick { .. } => "tick",
+            Self::Status => "status",
+            Self::GetFlight { .. } => "get_flight",
+            Self::Poll => "poll",
+            Self::Cost => "cost",
+            Self::Version => "version",
+        }
+    }
+
+    /// The replies the device may answer this command with.
+    pub const fn replies(&self) -> &'static [ReplyKind] {
+        use ReplyKind as R;
+        match self {
+            Self::Hello => &[R::Hello],
+            Self::Submit { .. } => &[R::Allocated, R::Queued, R::Rejected, R::Refused],
+            Self::Progress { .. }
+            | Self::ProgressAt { .. }
+            | Self::Arrived { .. }
+            | Self::Cancel { .. } => &[R::Ack, R::Refused],
+            Self::Close(_) | Self::Reopen(_) => &[R::Area, R::Refused],
+            Self::Tick { .. } => &[R::Stepped, R::Refused],
+            Self::Status => &[R::Status],
+            Self::GetFlight { .. } => &[R::Flight, R::Refused],
+            Self::Poll => &[R::Ack],
+            Self::Cost => &[R::Cost],
+            Self::Version => &[R::Version],
+        }
+    }
 }
 
 /// What the device sends.
@@ -208,6 +290,40 @@ pub enum Reply {
         /// The whole frame: decoding, executing, encoding and queueing the reply.
         frame: u32,
     },
+    /// Versions.
+    Version(VersionInfo),
+}
+
+impl Reply {
+    /// Its kind.
+    pub const fn kind(&self) -> ReplyKind {
+        use ReplyKind as R;
+        match self {
+            Self::Hello(_) => R::Hello,
+            Self::Allocated { .. } => R::Allocated,
+            Self::Queued => R::Queued,
+            Self::Rejected(_) => R::Rejected,
+            Self::Ack => R::Ack,
+            Self::Area { .. } => R::Area,
+            Self::Stepped { .. } => R::Stepped,
+            Self::Status(_) => R::Status,
+            Self::Flight(_) => R::Flight,
+            Self::Refused(_) => R::Refused,
+            Self::Cost { .. } => R::Cost,
+            Self::Version(_) => R::Version,
+        }
+    }
+}
+
+/// What [`Command::Version`] answers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VersionInfo {
+    /// [`PROTOCOL_VERSION`] of the device.
+    pub protocol: u8,
+    /// Firmware version, major, minor, patch.
+    pub firmware: [u8; 3],
+    /// The graph format version the firmware reads.
+    pub graph_format: u16,
 }
 
 /// The device's identity and capacities.
@@ -477,6 +593,22 @@ impl core::fmt::Display for LinkError {
 }
 
 impl core::error::Error for LinkError {}
+
+impl From<crate::frame::FrameError> for LinkError {
+    fn from(e: crate::frame::FrameError) -> Self {
+        use crate::frame::FrameError as F;
+        match e {
+            F::BadCobs => Self::BadCobs,
+            F::BadCrc => Self::BadCrc,
+            F::Truncated => Self::Truncated,
+            F::Oversized => Self::Oversized,
+            // The device answers with its own version: the host's is in the frame it sent.
+            F::Version { .. } => Self::VersionMismatch {
+                device: PROTOCOL_VERSION,
+            },
+        }
+    }
+}
 
 impl core::fmt::Display for RejectReason {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {

@@ -1319,3 +1319,119 @@ fn the_event_queue_drops_what_does_not_fit_and_counts_it() {
     };
     assert_eq!(delivered + usize::from(p) + events.len() + lost, generated);
 }
+
+/// A device built with the next protocol version, as `docs/protocol.md` says one behaves: it
+/// answers every frame of ours with `Error { req_id: None, VersionMismatch { device } }` in a
+/// frame carrying its own version byte.
+struct NextVersionDevice {
+    seq: u32,
+    out: Vec<u8>,
+    frames_in: usize,
+}
+
+impl host_tools::link::Transport for NextVersionDevice {
+    fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        let mut r = FrameReader::<MAX_FRAME>::new();
+        let mut n = 0;
+        r.feed(bytes, |_| n += 1);
+        for _ in 0..n {
+            self.frames_in += 1;
+            let msg = DeviceFrame {
+                seq: self.seq,
+                msg: DeviceMsg::Error {
+                    req_id: None,
+                    error: LinkError::VersionMismatch {
+                        device: PROTOCOL_VERSION + 1,
+                    },
+                },
+            };
+            self.seq += 1;
+            let mut p = [0u8; 64];
+            let len = to_payload(&msg, &mut p).unwrap();
+            self.out.extend(raw_frame(PROTOCOL_VERSION + 1, &p[..len]));
+        }
+        Ok(())
+    }
+    fn recv(&mut self, buf: &mut [u8], _: std::time::Duration) -> std::io::Result<usize> {
+        let n = self.out.len().min(buf.len());
+        buf[..n].copy_from_slice(&self.out[..n]);
+        self.out.drain(..n);
+        Ok(n)
+    }
+    fn synchronous(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn a_device_of_another_protocol_version_is_named_at_once() {
+    let mut dev = NextVersionDevice {
+        seq: 0,
+        out: Vec::new(),
+        frames_in: 0,
+    };
+    let mut c = Client::new(&mut dev);
+    let e = c.hello().unwrap_err();
+    assert!(
+        matches!(e, host_tools::link::ClientError::VersionSkew { device } if device == PROTOCOL_VERSION + 1),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "the device speaks protocol {}, this host speaks protocol {PROTOCOL_VERSION}",
+            PROTOCOL_VERSION + 1
+        )
+    );
+    drop(c);
+    assert_eq!(dev.frames_in, 1, "no retry: the answer was an intact frame");
+    // Our device, meeting a host of another version (a frame with another version byte and
+    // a good CRC), answers in its own version, and our client names the skew the same way.
+    let mut s = Station::new();
+    let mut p = [0u8; 64];
+    let n = to_payload(
+        &HostFrame {
+            seq: 0,
+            req_id: 1,
+            cmd: Command::Hello,
+        },
+        &mut p,
+    )
+    .unwrap();
+    let got = s.raw(&raw_frame(PROTOCOL_VERSION + 1, &p[..n]));
+    assert_eq!(
+        got[0].msg,
+        DeviceMsg::Error {
+            req_id: None,
+            error: LinkError::VersionMismatch {
+                device: PROTOCOL_VERSION
+            }
+        }
+    );
+}
+
+#[test]
+fn version_answers_the_firmware_protocol_and_graph_format() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let mut c = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
+    c.hello().unwrap();
+    let a = c.call(Command::Version).unwrap();
+    assert_eq!(
+        a.reply,
+        Reply::Version(skyroad_shared::protocol::VersionInfo {
+            protocol: PROTOCOL_VERSION,
+            firmware: skyroad_firmware::link::FIRMWARE_VERSION,
+            graph_format: skyroad_shared::graph::FORMAT_VERSION,
+        })
+    );
+    // Before a hello it is refused like any command but hello.
+    let mut s = Station::new();
+    let f = s.frame(1, Command::Version);
+    assert!(matches!(
+        s.raw(&f)[0].msg,
+        DeviceMsg::Error {
+            error: LinkError::NoSession,
+            ..
+        }
+    ));
+}

@@ -153,64 +153,104 @@ fn the_example_frames_in_the_protocol_doc_are_what_the_code_sends() {
     }
 }
 
-/// The variant indices the doc's tables give, as the encoder writes them.
+/// The text of the section of `doc` that starts at the line `heading`, up to the next
+/// heading of the same or a higher level.
+fn section<'a>(doc: &'a str, heading: &str) -> &'a str {
+    let start = doc
+        .find(&format!("\n{heading}\n"))
+        .unwrap_or_else(|| panic!("docs/protocol.md: no section {heading}"));
+    let level = heading.split(' ').next().unwrap();
+    let rest = &doc[start + heading.len() + 2..];
+    let end = rest
+        .match_indices("\n#")
+        .find(|(k, _)| {
+            let h = rest[k + 1..].split(' ').next().unwrap();
+            h.len() <= level.len()
+        })
+        .map_or(rest.len(), |(k, _)| k);
+    &rest[..end]
+}
+
+/// Every variant of `T` the decoder accepts, in wire order: variant `i` with all its fields
+/// zero (postcard encodes every field type here with zeros as a valid value).
+fn every_variant<T: serde::de::DeserializeOwned>() -> Vec<(u8, T)> {
+    let mut out = Vec::new();
+    for i in 0u8..=127 {
+        let mut bytes = vec![i];
+        let v = (0..64).find_map(|_| {
+            let v = skyroad_shared::frame::from_payload::<T>(&bytes);
+            bytes.push(0);
+            v
+        });
+        match v {
+            Some(v) => out.push((i, v)),
+            None => break,
+        }
+    }
+    out
+}
+
+fn variant_name<T: core::fmt::Debug>(v: &T) -> String {
+    format!("{v:?}")
+        .split(|c: char| !c.is_alphanumeric())
+        .next()
+        .unwrap()
+        .to_string()
+}
+
+/// The protocol table: every command the decoder accepts has its row in the doc, with the
+/// replies `Command::replies` gives, and every reply its row; a new variant cannot be added
+/// without them.
 #[test]
-fn variant_indices_match_the_doc() {
+fn the_protocol_table_is_the_doc_table() {
     let doc =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
             .unwrap();
-    let tag = |cmd: Command| {
-        let mut p = [0u8; 512];
-        let n = to_payload(
-            &HostFrame {
-                seq: 0,
-                req_id: 0,
-                cmd,
-            },
-            &mut p,
-        )
-        .unwrap();
-        assert!(n >= 3);
-        p[2]
-    };
-    let ids = heapless::Vec::new;
-    let cases = [
-        ("Hello", tag(Command::Hello)),
-        (
-            "Submit",
-            tag(Command::Submit {
-                uas: 0,
-                start: Endpoint::Segment(0),
-                goal: Endpoint::Segment(0),
-                submitted: 0,
-            }),
-        ),
-        (
-            "Progress",
-            tag(Command::Progress {
-                uas: 0,
-                completed: 0,
-            }),
-        ),
-        (
-            "ProgressAt",
-            tag(Command::ProgressAt { uas: 0, segment: 0 }),
-        ),
-        ("Arrived", tag(Command::Arrived { uas: 0 })),
-        ("Cancel", tag(Command::Cancel { uas: 0 })),
-        ("Close", tag(Command::Close(Area::Segments(ids())))),
-        ("Reopen", tag(Command::Reopen(Area::Segments(ids())))),
-        ("Tick", tag(Command::Tick { k: 0 })),
-        ("Status", tag(Command::Status)),
-        ("GetFlight", tag(Command::GetFlight { uas: 0 })),
-        ("Poll", tag(Command::Poll)),
-        ("Cost", tag(Command::Cost)),
-    ];
-    for (name, t) in cases {
-        let row = format!("| {t} | `{name}`");
+    let commands = every_variant::<Command>();
+    assert!(commands.len() >= 14, "{} commands decode", commands.len());
+    let table = section(&doc, "## Commands (`Command`)");
+    for (i, cmd) in &commands {
+        let name = variant_name(cmd);
+        let row_start = format!("| {i} | `{name}` |");
+        let row = table
+            .lines()
+            .find(|l| l.starts_with(&row_start))
+            .unwrap_or_else(|| panic!("docs/protocol.md: no command row starting `{row_start}`"));
+        // The reply column: the names in backticks before any parenthesis.
+        let column = row.split('|').nth(4).unwrap();
+        let column = column.split('(').next().unwrap();
+        let documented: Vec<&str> = column.split('`').skip(1).step_by(2).collect();
+        let table: Vec<String> = cmd.replies().iter().map(|r| format!("{r:?}")).collect();
+        assert_eq!(
+            documented, table,
+            "docs/protocol.md: the replies of `{name}`"
+        );
+        // Each reply kind the table gives is a reply variant.
+        assert!(!cmd.name().is_empty());
+    }
+    let replies = every_variant::<Reply>();
+    let table = section(&doc, "### `Reply`");
+    for (i, r) in &replies {
+        assert_eq!(format!("{:?}", r.kind()), variant_name(r));
+        let row_start = format!("| {i} | `{}` |", variant_name(r));
         assert!(
-            doc.contains(&row),
-            "docs/protocol.md: no row starting `{row}`"
+            table.lines().any(|l| l.starts_with(&row_start)),
+            "docs/protocol.md: no reply row starting `{row_start}`"
+        );
+    }
+    // The commands' table names no reply that does not exist.
+    for (_, cmd) in &commands {
+        for k in cmd.replies() {
+            assert!(replies.iter().any(|(_, r)| r.kind() == *k), "{k:?}");
+        }
+    }
+    // Envelopes and events too.
+    let table = section(&doc, "### `WireEvent`");
+    for (i, e) in every_variant::<WireEvent>() {
+        let row_start = format!("| {i} | `{}` |", variant_name(&e));
+        assert!(
+            table.lines().any(|l| l.starts_with(&row_start)),
+            "docs/protocol.md: no event row starting `{row_start}`"
         );
     }
 }

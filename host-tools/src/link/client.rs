@@ -4,9 +4,10 @@
 use std::io;
 use std::time::{Duration, Instant};
 
-use skyroad_shared::frame::{encode, from_payload, FrameReader, MAX_FRAME};
+use skyroad_shared::frame::{encode, from_payload, FrameError, FrameReader, MAX_FRAME};
 use skyroad_shared::protocol::{
-    Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, WireEvent,
+    Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, ReplyKind, WireEvent,
+    PROTOCOL_VERSION,
 };
 
 use super::Transport;
@@ -47,6 +48,23 @@ pub enum ClientError {
     /// The command does not fit in a frame.
     #[error("command too large for a frame")]
     TooLarge,
+    /// The device's frames carry another protocol version (intact frames: their CRC
+    /// matches), or the device refused ours for that reason.
+    #[error("the device speaks protocol {device}, this host speaks protocol {PROTOCOL_VERSION}")]
+    VersionSkew {
+        /// The device's protocol version.
+        device: u8,
+    },
+    /// The device answered with a reply the command cannot get ([`Command::replies`]).
+    #[error("the device answered {command} with {got:?}, expected one of {expected:?}")]
+    UnexpectedReply {
+        /// The command's name.
+        command: &'static str,
+        /// What came.
+        got: ReplyKind,
+        /// What the protocol table allows.
+        expected: &'static [ReplyKind],
+    },
 }
 
 /// Counters.
@@ -133,8 +151,15 @@ impl<T: Transport> Client<T> {
         let r = self.call(Command::Hello);
         self.timeout = t;
         match r?.reply {
+            Reply::Hello(h) if h.protocol != PROTOCOL_VERSION => {
+                Err(ClientError::VersionSkew { device: h.protocol })
+            }
             Reply::Hello(h) => Ok(h),
-            _ => Err(ClientError::Device(LinkError::BadMessage)),
+            r => Err(ClientError::UnexpectedReply {
+                command: Command::Hello.name(),
+                got: r.kind(),
+                expected: Command::Hello.replies(),
+            }),
         }
     }
 
@@ -146,12 +171,19 @@ impl<T: Transport> Client<T> {
     /// Sends a command and waits for its reply; then polls until no event is pending.
     pub fn call(&mut self, cmd: Command) -> Result<Answer, ClientError> {
         let (reply, mut events, mut pending) = self.exchange(&cmd)?;
+        if !cmd.replies().contains(&reply.kind()) {
+            return Err(ClientError::UnexpectedReply {
+                command: cmd.name(),
+                got: reply.kind(),
+                expected: cmd.replies(),
+            });
+        }
         if self.profile && !matches!(cmd, Command::Cost) {
             if let (Reply::Cost { execute, frame }, more, p) = self.exchange(&Command::Cost)? {
                 events.extend(more);
                 pending = p;
                 self.costs.push(CostSample {
-                    command: command_name(&cmd),
+                    command: cmd.name(),
                     allocated: matches!(reply, Reply::Allocated { .. }),
                     released: matches!(reply, Reply::Stepped { released: true, .. }),
                     execute,
@@ -216,10 +248,21 @@ impl<T: Transport> Client<T> {
                     continue;
                 }
                 self.stats.bytes_received += got as u64;
-                let (mut reply, mut error, mut bad) = (None, None, 0);
+                let (mut reply, mut error, mut bad, mut skew) = (None, None, 0, None);
                 self.rx.feed(&buf[..got], |f| {
-                    let Some(frame) = f.ok().and_then(|p| from_payload::<DeviceFrame>(p).ok())
-                    else {
+                    let payload = match f {
+                        Ok(p) => p,
+                        // An intact frame of another version: no retry will change it.
+                        Err(FrameError::Version { found }) => {
+                            skew = Some(found);
+                            return;
+                        }
+                        Err(_) => {
+                            bad += 1;
+                            return;
+                        }
+                    };
+                    let Some(frame) = from_payload::<DeviceFrame>(payload) else {
                         bad += 1;
                         return;
                     };
@@ -243,6 +286,10 @@ impl<T: Transport> Client<T> {
                     }
                 });
                 self.stats.bad_frames += bad;
+                if let Some(device) = skew {
+                    self.rx.reset();
+                    return Err(ClientError::VersionSkew { device });
+                }
                 if let Some(r) = reply {
                     self.rx.reset();
                     return Ok(r);
@@ -250,9 +297,10 @@ impl<T: Transport> Client<T> {
                 match error {
                     // An error naming our request id answers the frame as it was sent: the
                     // same bytes would get it again (docs/protocol.md, "Errors").
-                    Some((e, true)) | Some((e @ LinkError::VersionMismatch { .. }, _)) => {
-                        return Err(ClientError::Device(e))
+                    Some((LinkError::VersionMismatch { device }, _)) => {
+                        return Err(ClientError::VersionSkew { device })
                     }
+                    Some((e, true)) => return Err(ClientError::Device(e)),
                     // Our frame (or garbage before it) arrived damaged: retry soon.
                     Some(_) => {
                         garbled_at.get_or_insert_with(Instant::now);
@@ -270,24 +318,5 @@ impl<T: Transport> Client<T> {
             waited: started.elapsed(),
             received: self.stats.bytes_received - received_before,
         })
-    }
-}
-
-/// The variant name of a command.
-pub fn command_name(c: &Command) -> &'static str {
-    match c {
-        Command::Hello => "hello",
-        Command::Submit { .. } => "submit",
-        Command::Progress { .. } => "progress",
-        Command::ProgressAt { .. } => "progress_at",
-        Command::Arrived { .. } => "arrived",
-        Command::Cancel { .. } => "cancel",
-        Command::Close(_) => "close",
-        Command::Reopen(_) => "reopen",
-        Command::Tick { .. } => "tick",
-        Command::Status => "status",
-        Command::GetFlight { .. } => "get_flight",
-        Command::Poll => "poll",
-        Command::Cost => "cost",
     }
 }
