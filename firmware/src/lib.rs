@@ -35,8 +35,20 @@ pub mod supervisor;
 pub use link::Link;
 pub use supervisor::{Config, Event, Outbox, Request, RequestReply, Supervisor};
 
-/// The reference configuration of the issue: 16 384 segments, 64 flights, paths of up to 256
-/// segments, 64 waiting requests. Checked at compile time, on every target, to fit 256 KiB
-/// with the A* scratch included.
-pub type ReferenceSupervisor = Supervisor<16_384, 64, 256, 64>;
+/// Segments of the reference configuration (the host's `build-graph --firmware-segments`
+/// default checks a graph against it).
+pub const REFERENCE_SEGMENTS: usize = 16_384;
+/// Flights at once in the reference configuration.
+pub const REFERENCE_FLIGHTS: usize = 64;
+/// Segments per path in the reference configuration.
+pub const REFERENCE_PATH: usize = 256;
+/// Waiting requests in the reference configuration.
+pub const REFERENCE_QUEUE: usize = 64;
+
+/// The reference configuration: [`REFERENCE_SEGMENTS`] segments, [`REFERENCE_FLIGHTS`]
+/// flights, paths of up to [`REFERENCE_PATH`] segments, [`REFERENCE_QUEUE`] waiting
+/// requests. Checked at compile time, on every target, to fit 256 KiB with the A* scratch
+/// included.
+pub type ReferenceSupervisor =
+    Supervisor<REFERENCE_SEGMENTS, REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE>;
 const _: () = assert!(ReferenceSupervisor::BYTES <= 256 * 1024);

@@ -48,7 +48,17 @@ pub const DEFAULT_MAX_WAIT: Tick = 50;
 /// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
 const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
-/// Most flights the owner byte can name.
+/// Most flights the owner byte can name. A supervisor with more does not compile:
+///
+/// ```
+/// # use skyroad_firmware::{Config, Supervisor};
+/// let ok = Supervisor::<16, 127, 8, 4>::new(Config::DEFAULT);
+/// ```
+///
+/// ```compile_fail
+/// # use skyroad_firmware::{Config, Supervisor};
+/// let too_many = Supervisor::<16, 128, 8, 4>::new(Config::DEFAULT);
+/// ```
 pub const MAX_FLIGHTS: usize = 127;
 /// Most closures that may cover one segment at once (a one-byte count); one more is refused
 /// with [`CommandError::ClosureLimit`].
@@ -212,8 +222,6 @@ pub enum CapacityError {
         /// Capacity.
         capacity: usize,
     },
-    /// `FLIGHTS` above [`MAX_FLIGHTS`].
-    Flights,
     /// A setting out of range (`n_t == 0`, `alpha < 1` or not finite).
     Config,
 }
@@ -269,7 +277,6 @@ impl core::fmt::Display for CapacityError {
                 f,
                 "the graph has {graph} segments, the supervisor holds {capacity}; raise SEGS"
             ),
-            Self::Flights => write!(f, "FLIGHTS exceeds {MAX_FLIGHTS}"),
             Self::Config => write!(f, "n_t must be >= 1 and alpha a finite number >= 1"),
         }
     }
@@ -457,9 +464,15 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
 
     const NO_FLIGHT: Option<Flight<PATH>> = None;
 
+    /// `FLIGHTS` at most [`MAX_FLIGHTS`], checked when the type is built (a configuration
+    /// above it does not compile).
+    const FLIGHTS_FIT: () = assert!(FLIGHTS <= MAX_FLIGHTS, "FLIGHTS above MAX_FLIGHTS (127)");
+
     /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
     /// Call [`Supervisor::attach`] before use.
     pub const fn new(cfg: Config) -> Self {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::FLIGHTS_FIT;
         Self {
             cfg,
             k: 0,
@@ -493,9 +506,6 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 graph: g.segment_count(),
                 capacity: SEGS,
             });
-        }
-        if FLIGHTS > MAX_FLIGHTS {
-            return Err(CapacityError::Flights);
         }
         if self.cfg.n_t == 0 || !(self.cfg.alpha >= 1.0 && self.cfg.alpha.is_finite()) {
             return Err(CapacityError::Config);

@@ -69,6 +69,17 @@ pub struct Floors {
     pub first_direction: Axis,
 }
 
+impl Floors {
+    /// The paper's: 8 floors 12.5 m apart from 12.5 m, floor 1 along x (the generator's and
+    /// the importer's defaults).
+    pub const PAPER: Floors = Floors {
+        count: 8,
+        first_altitude_m: 12.5,
+        spacing_m: 12.5,
+        first_direction: Axis::X,
+    };
+}
+
 /// Skyroad parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -107,6 +118,19 @@ pub const DEFAULT_ZONE_LATTICE: f64 = 1.5;
 pub const MAX_ZONE_LATTICE: f64 = 2.0;
 
 impl SkyroadParams {
+    /// The paper's: psi from 0 to 1, skyroads at least 10 m wide, 25 m segments, 2.5 m of
+    /// clearance, no lanes, the default lattice (the generator's and the importer's
+    /// defaults).
+    pub const PAPER: SkyroadParams = SkyroadParams {
+        psi_min: 0.0,
+        psi_max: 1.0,
+        min_width_m: 10.0,
+        segment_length_m: 25.0,
+        clearance_m: 2.5,
+        lane_width_m: None,
+        zone_lattice: None,
+    };
+
     /// The zone-value lattice in minimum widths (0: off).
     pub fn zone_lattice(&self) -> f64 {
         self.zone_lattice.unwrap_or(DEFAULT_ZONE_LATTICE)

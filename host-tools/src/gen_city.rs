@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::city::{polygon, Axis, Building, City, Floors, Grid, SkyroadParams, CITY_FORMAT};
+use crate::city::{polygon, Building, City, Floors, Grid, SkyroadParams, CITY_FORMAT};
 use geo::Validation;
 
 /// Parameters of a generated city.
@@ -103,12 +103,7 @@ pub fn generate(opts: &GenOptions) -> City {
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
     let cell_m = 5.0;
     let (w, h) = (f64::from(opts.nx) * cell_m, f64::from(opts.ny) * cell_m);
-    let floors = Floors {
-        count: 8,
-        first_altitude_m: 12.5,
-        spacing_m: 12.5,
-        first_direction: Axis::X,
-    };
+    let floors = Floors::PAPER;
     let top = floors.first_altitude_m + 7.0 * floors.spacing_m;
     // Footprints 20-45 m across, at least 22 m apart (circumscribed circles) and 15 m from
     // the domain edge, so streets stay open as in the paper's city.
@@ -174,15 +169,7 @@ pub fn generate(opts: &GenOptions) -> City {
             rotation_deg: None,
         },
         floors,
-        skyroads: SkyroadParams {
-            psi_min: 0.0,
-            psi_max: 1.0,
-            min_width_m: 10.0,
-            segment_length_m: 25.0,
-            clearance_m: 2.5,
-            lane_width_m: None,
-            zone_lattice: None,
-        },
+        skyroads: SkyroadParams::PAPER,
         buildings,
         no_fly: Vec::new(),
     }

@@ -14,7 +14,7 @@ use proj4rs::Proj;
 use serde_json::{Map, Value as Json};
 
 use crate::city::{
-    polygon_with_holes, Axis, Building, City, Floors, Grid, NoFly, SkyroadParams as Skyroads,
+    polygon_with_holes, Building, City, Floors, Grid, NoFly, SkyroadParams as Skyroads,
     CITY_FORMAT, MAX_TOTAL_CELLS,
 };
 
@@ -73,14 +73,13 @@ impl ImportOptions {
     /// `import-geojson`'s defaults at `cell_m` metres a cell: no name, the data's own area,
     /// the default height rules, floors and skyroad settings, the frame not turned.
     pub fn with_cell(cell_m: f64) -> Self {
-        let (floors, skyroads) = default_settings();
         Self {
             name: None,
             cell_m,
             bbox: None,
             heights: HeightRules::default(),
-            floors,
-            skyroads,
+            floors: Floors::PAPER,
+            skyroads: Skyroads::PAPER,
             rotation: Rotation::None,
         }
     }
@@ -761,25 +760,4 @@ pub fn import(
     let text = serde_json::to_vec(&city)?;
     let city = City::parse(&text, "the imported city")?;
     Ok((city, report))
-}
-
-/// The floors and skyroad settings `import-geojson` uses unless told otherwise.
-pub fn default_settings() -> (Floors, Skyroads) {
-    (
-        Floors {
-            count: 8,
-            first_altitude_m: 12.5,
-            spacing_m: 12.5,
-            first_direction: Axis::X,
-        },
-        Skyroads {
-            psi_min: 0.0,
-            psi_max: 1.0,
-            min_width_m: 10.0,
-            segment_length_m: 25.0,
-            clearance_m: 2.5,
-            lane_width_m: None,
-            zone_lattice: None,
-        },
-    )
 }

@@ -13,6 +13,226 @@ use serde::Serialize;
 
 use crate::laplace::{bench_problem, SolveOptions};
 
+/// `bench`'s arguments: which benchmark.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The benchmark.
+    #[command(subcommand)]
+    pub what: Bench,
+}
+
+/// The benchmarks, each against a named peer measured in the same run.
+#[derive(clap::Subcommand, Debug)]
+pub enum Bench {
+    /// The firmware's bounded A* against the `pathfinding` crate's astar on one graph.
+    Astar {
+        /// The graph file.
+        graph: std::path::PathBuf,
+        /// Number of random reachable start/goal pairs.
+        #[arg(long, default_value_t = 1000)]
+        queries: usize,
+        /// RNG seed for the pairs.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// `simulate` through the in-process link: time, cost per command, bytes per allocation.
+    Simulate {
+        /// The graph file.
+        graph: std::path::PathBuf,
+        /// UAS.
+        #[arg(long, default_value_t = 1000)]
+        uas: u32,
+        /// Steps.
+        #[arg(long, default_value_t = 10_000)]
+        steps: u32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The firmware in QEMU under -icount shift=0: Cortex-M4 instructions per allocation,
+    /// per release step and per frame over the paper scenario.
+    Firmware {
+        /// The graph file (the one built into the firmware).
+        graph: std::path::PathBuf,
+        /// The firmware ELF [default: the board's release build].
+        #[arg(long)]
+        elf: Option<std::path::PathBuf>,
+        #[command(flatten)]
+        scenario: super::simulate::ScenarioArgs,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The whole build of a city (as build-graph) against a Python peer's Laplace solves of
+    /// the same floors alone.
+    Build {
+        /// The city file.
+        city: std::path::PathBuf,
+        /// Relative residual.
+        #[arg(long, default_value_t = 1e-8)]
+        tol: f64,
+        /// Also solve every floor's Laplace system with a Python peer: pyamg or spsolve.
+        #[arg(long)]
+        peer: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The Laplace solver on random floors with 15% keep-out.
+    Laplace {
+        /// Grid side, cells.
+        #[arg(long, default_value_t = 2048)]
+        size: usize,
+        /// Floors.
+        #[arg(long, default_value_t = 8)]
+        floors: usize,
+        /// Relative residual.
+        #[arg(long, default_value_t = 1e-8)]
+        tol: f64,
+        /// Also solve the first floor with a Python peer: pyamg or spsolve.
+        #[arg(long)]
+        peer: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+impl Args {
+    /// Runs the benchmark; its figures, as text or one JSON line.
+    pub fn run(self) -> anyhow::Result<Report> {
+        use std::fmt::Write as _;
+        let mut out = String::new();
+        let mut then_fail = None;
+        match self.what {
+            Bench::Astar {
+                graph,
+                queries,
+                seed,
+                json,
+            } => {
+                let b = astar(&graph, queries, seed)?;
+                if json {
+                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
+                } else {
+                    writeln!(
+                        out,
+                        "astar on {} segments, {} queries: ours {:.1} us median, pathfinding {:.1} us median, ratio {:.2}, costs match: {}",
+                        b.segments, b.queries, b.ours_median_us, b.pathfinding_median_us, b.ratio, b.costs_match
+                    )?;
+                }
+            }
+            Bench::Simulate {
+                graph,
+                uas,
+                steps,
+                seed,
+                json,
+            } => {
+                let b = simulate(&graph, uas, steps, seed)?;
+                if json {
+                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
+                } else {
+                    writeln!(
+                        out,
+                        "simulate {} UAS x {} steps over the sim link: {:.3} s ({} commands, {:.2} us each); allocation exchange {:.1} bytes mean, {} max = {:.2} ms at 115200 baud",
+                        b.uas, b.steps, b.seconds, b.commands, b.us_per_command, b.bytes_per_allocation, b.max_bytes_per_allocation, b.round_trip_ms_115200
+                    )?;
+                }
+            }
+            Bench::Firmware {
+                graph,
+                elf,
+                scenario: super::simulate::ScenarioArgs { uas, steps, seed },
+                json,
+            } => {
+                let elf = elf.unwrap_or_else(crate::link::qemu::default_elf);
+                let b = firmware(&graph, &elf, uas, steps, seed)?;
+                if json {
+                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
+                } else {
+                    for (name, f) in [
+                        ("allocation", &b.allocation),
+                        ("release step", &b.release_step),
+                        ("frame", &b.frame),
+                    ] {
+                        writeln!(
+                            out,
+                            "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
+                            f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
+                        )?;
+                    }
+                    writeln!(
+                        out,
+                        "budget per allocation {} instructions: {}",
+                        b.allocation_budget,
+                        if b.within_budget { "met" } else { "EXCEEDED" }
+                    )?;
+                }
+                if !b.within_budget {
+                    then_fail = Some("an allocation exceeded the budget".to_string());
+                }
+            }
+            Bench::Build {
+                city,
+                tol,
+                peer,
+                json,
+            } => {
+                let b = build(&city, tol, peer.as_deref())?;
+                if json {
+                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
+                } else {
+                    writeln!(
+                        out,
+                        "build {} x {}, {} floors: {:.3} s whole build ({:.3} s in the floor stages, {:.3} s of Laplace solves summed over floors, {:.3} s of route figures), {} segments",
+                        b.grid[0], b.grid[1], b.floors, b.ours_build_s, b.ours_floors_s, b.ours_solve_s, b.ours_routes_s, b.segments
+                    )?;
+                    if let (Some(p), Some(t), Some(r)) = (&b.peer, b.peer_solve_s, b.ratio) {
+                        writeln!(out, "peer {p}: {t:.3} s for the same floors' Laplace solves alone; the whole build is {r:.1}x faster")?;
+                    }
+                }
+            }
+            Bench::Laplace {
+                size,
+                floors,
+                tol,
+                peer,
+                json,
+            } => {
+                let b = laplace(size, floors, tol, peer.as_deref())?;
+                if json {
+                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
+                } else {
+                    writeln!(
+                        out,
+                        "laplace {n} x {n}, {f} floors, {t} threads: {tot:.3} s total, {pf:.3} s median floor, {it} CG iterations max, residual {r:.2e}",
+                        n = b.size, f = b.floors, t = b.threads, tot = b.ours_total_s, pf = b.ours_floor_s, it = b.iterations, r = b.rel_residual
+                    )?;
+                    if let (Some(p), Some(t), Some(rf), Some(rt)) =
+                        (&b.peer, b.peer_floor_s, b.ratio_per_floor, b.ratio_total)
+                    {
+                        writeln!(out, "peer {p}: {t:.3} s per floor; ours is {rf:.1}x faster per floor, {rt:.1}x on the whole job")?;
+                    }
+                }
+            }
+        }
+        Ok(Report {
+            text: out,
+            then_fail,
+            ..Report::default()
+        })
+    }
+}
+
+use super::Report;
+
 /// Figures of one run.
 #[derive(Debug, Serialize)]
 pub struct LaplaceBench {

@@ -11,6 +11,62 @@ use crate::city::City;
 use crate::laplace::SolveOptions;
 use crate::segment_graph::{build_with, Built, Keep};
 
+/// `build-graph`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The city file (format: docs/city-format.md).
+    pub city: PathBuf,
+    /// Output graph file [default: CITY.graph.bin beside the city].
+    #[arg(short, long)]
+    pub out: Option<PathBuf>,
+    /// Also write floor-<h>-psi.npy and floor-<h>-keepout.npy into this directory.
+    #[arg(long)]
+    pub psi_dir: Option<PathBuf>,
+    /// Relative residual the Laplace solve must reach.
+    #[arg(long, default_value_t = 1e-8)]
+    pub tol: f64,
+    /// Most CG iterations per floor.
+    #[arg(long, default_value_t = 200)]
+    pub max_iters: usize,
+    /// Segments the firmware's supervisor holds (0: no check).
+    #[arg(long, default_value_t = Fit::REFERENCE.segments)]
+    pub firmware_segments: u32,
+    /// Flash bytes the firmware has for graph.bin (0: no check).
+    #[arg(long, default_value_t = Fit::REFERENCE.flash_bytes)]
+    pub firmware_flash: u64,
+}
+
+impl Args {
+    /// Checks the arguments, builds and writes the graph; the summary.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let tol = self.tol;
+        if !(tol > 0.0 && tol < 1.0) {
+            anyhow::bail!("--tol must be in (0, 1), got {tol}");
+        }
+        let out = self.out.unwrap_or_else(|| default_out(&self.city));
+        let o = run(&Options {
+            city: self.city,
+            out,
+            psi_dir: self.psi_dir,
+            solve: SolveOptions {
+                rel_tol: tol,
+                max_iters: self.max_iters,
+                ..Default::default()
+            },
+            fit: Fit {
+                segments: self.firmware_segments,
+                flash_bytes: self.firmware_flash,
+            },
+        })?;
+        Ok(super::Report {
+            text: o.report,
+            with_process_cost: true,
+            warnings: o.warnings,
+            then_fail: None,
+        })
+    }
+}
+
 /// Options of `build-graph`.
 #[derive(Clone, Debug)]
 pub struct Options {
@@ -35,15 +91,21 @@ pub struct Fit {
     pub flash_bytes: u64,
 }
 
+impl Fit {
+    /// The reference firmware on the QEMU board: `ReferenceSupervisor`
+    /// ([`skyroad_firmware::REFERENCE_SEGMENTS`] segments) and 4 MiB of flash (QEMU's
+    /// mps2-an386) less about 92 KiB for the firmware's code (48 KB today; its RAM state
+    /// starts in `.bss` and costs no flash).
+    pub const REFERENCE: Fit = Fit {
+        segments: skyroad_firmware::REFERENCE_SEGMENTS as u32,
+        flash_bytes: 4_100_000,
+    };
+}
+
 impl Default for Fit {
-    /// The reference firmware on the QEMU board: `ReferenceSupervisor` (16 384 segments) and
-    /// 4 MiB of flash (QEMU's mps2-an386) less about 92 KiB for the firmware's code (48 KB
-    /// today; its RAM state starts in `.bss` and costs no flash).
+    /// [`Fit::REFERENCE`].
     fn default() -> Self {
-        Self {
-            segments: 16_384,
-            flash_bytes: 4_100_000,
-        }
+        Self::REFERENCE
     }
 }
 

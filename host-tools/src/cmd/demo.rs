@@ -17,6 +17,34 @@ use crate::link::{Client, SimLink};
 use crate::render::{self, Scene, Size};
 use crate::simulate::{random_requests, run as run_scenario, ScenarioConfig};
 
+/// `demo`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output directory.
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// The city.
+    #[arg(long, default_value = "examples/paper-91.json")]
+    pub city: PathBuf,
+    #[command(flatten)]
+    pub scenario: super::simulate::ScenarioArgs,
+    /// Picture width, pixels.
+    #[arg(long, default_value_t = 2600)]
+    pub width: u32,
+    /// Picture height, pixels.
+    #[arg(long, default_value_t = 1100)]
+    pub height: u32,
+}
+
+impl Args {
+    /// Runs the demo; what it printed.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let size = super::render::size(self.width, self.height)?;
+        let o = run(&self.city, &self.out, &self.scenario.config(), size)?;
+        Ok(super::Report::text(o.report))
+    }
+}
+
 /// What the demo produced.
 #[derive(Debug)]
 pub struct Outcome {

@@ -104,6 +104,24 @@ pub fn export(g: &GraphView<'_>) -> Export {
 }
 
 /// Runs the command.
+/// `export`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The graph file.
+    pub graph: std::path::PathBuf,
+    /// Output JSON file.
+    #[arg(long = "json")]
+    pub out: std::path::PathBuf,
+}
+
+impl Args {
+    /// Writes the export; prints nothing.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        run(&self.graph, &self.out).map(|()| super::Report::default())
+    }
+}
+
+/// Writes the whole graph of `graph` as JSON to `out` (atomically).
 pub fn run(graph: &Path, out: &Path) -> anyhow::Result<()> {
     crate::output::refuse_same(out, &[("the graph file", graph)])?;
     let bytes = super::inspect::load(graph)?;

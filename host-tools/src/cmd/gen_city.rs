@@ -3,6 +3,43 @@ use std::path::Path;
 
 use crate::gen_city::{generate, room_for, GenOptions};
 
+/// `gen-city`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// RNG seed.
+    #[arg(long)]
+    pub seed: u64,
+    /// Cells along x.
+    #[arg(long, default_value_t = 91)]
+    pub nx: u32,
+    /// Cells along y.
+    #[arg(long, default_value_t = 91)]
+    pub ny: u32,
+    /// Number of buildings.
+    #[arg(long, default_value_t = 30)]
+    pub buildings: usize,
+    /// Output file [default: print to stdout].
+    #[arg(short, long)]
+    pub out: Option<std::path::PathBuf>,
+}
+
+impl Args {
+    /// The city's JSON when there is no `--out`; nothing otherwise.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let opts = GenOptions {
+            seed: self.seed,
+            nx: self.nx,
+            ny: self.ny,
+            buildings: self.buildings,
+        };
+        let text = run(&opts, self.out.as_deref())?;
+        Ok(match self.out {
+            Some(_) => super::Report::default(),
+            None => super::Report::text(text),
+        })
+    }
+}
+
 /// Generates a city and writes it as JSON to `out` (atomically) or returns the JSON text.
 pub fn run(opts: &GenOptions, out: Option<&Path>) -> anyhow::Result<String> {
     let room = room_for(opts.nx, opts.ny);

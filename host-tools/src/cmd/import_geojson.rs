@@ -3,7 +3,135 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::import::{import, ImportOptions, ImportReport};
+use crate::import::{import, HeightRules, ImportOptions, ImportReport, Rotation};
+
+/// `import-geojson`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Buildings: Polygons or MultiPolygons with a height property.
+    pub buildings: std::path::PathBuf,
+    /// Output city file.
+    #[arg(short, long)]
+    pub out: std::path::PathBuf,
+    /// Grid resolution, metres.
+    #[arg(long, default_value_t = 2.0)]
+    pub cell_m: f64,
+    /// Only this area: lon0,lat0,lon1,lat1 (degrees); the grid's origin is its SW corner.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub bbox: Option<Vec<f64>>,
+    /// Height property [default: the first of height, height_m, render_height_m].
+    #[arg(long)]
+    pub height_prop: Option<String>,
+    /// Unit of the height property.
+    #[arg(long, value_parser = ["m", "ft"], default_value = "m")]
+    pub height_unit: String,
+    /// Number-of-storeys property, used when a building has no height.
+    #[arg(long)]
+    pub levels_prop: Option<String>,
+    /// Storey height, metres.
+    #[arg(long, default_value_t = 3.0)]
+    pub level_height_m: f64,
+    /// Height for buildings with none [default: skip them, and count them in the report].
+    #[arg(long)]
+    pub default_height_m: Option<f64>,
+    /// No-fly volumes: GeoJSON polygons with floor_m and ceiling_m properties.
+    #[arg(long)]
+    pub no_fly: Option<std::path::PathBuf>,
+    /// City name.
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Floors.
+    #[arg(long, default_value_t = crate::city::Floors::PAPER.count)]
+    pub floors: u32,
+    /// Altitude of floor 1, metres.
+    #[arg(long, default_value_t = crate::city::Floors::PAPER.first_altitude_m)]
+    pub first_altitude_m: f64,
+    /// Floor spacing, metres.
+    #[arg(long, default_value_t = crate::city::Floors::PAPER.spacing_m)]
+    pub spacing_m: f64,
+    /// Minimum skyroad width, metres.
+    #[arg(long, default_value_t = crate::city::SkyroadParams::PAPER.min_width_m)]
+    pub min_width_m: f64,
+    /// Segment length, metres.
+    #[arg(long, default_value_t = crate::city::SkyroadParams::PAPER.segment_length_m)]
+    pub segment_length_m: f64,
+    /// Clearance around keep-out, metres.
+    #[arg(long, default_value_t = crate::city::SkyroadParams::PAPER.clearance_m)]
+    pub clearance_m: f64,
+    /// Cut skyroads wider than two lanes across their flow into lanes about this wide,
+    /// metres (at least --min-width-m; default: no lanes, as in the paper).
+    #[arg(long)]
+    pub lane_width_m: Option<f64>,
+    /// Turn the city frame (and so the skyroads) to the streets: `auto` (the buildings'
+    /// dominant edge direction) or degrees counter-clockwise from east; default: none.
+    #[arg(long, value_parser = parse_rotation)]
+    pub rotate: Option<Rotation>,
+    /// Zone-value lattice in minimum widths (0: the paper's exact values; default 1.5).
+    #[arg(long)]
+    pub zone_lattice: Option<f64>,
+}
+
+impl Args {
+    /// Checks the arguments, imports and writes the city; the import report.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        if let Some(b) = &self.bbox {
+            if b.len() != 4 {
+                anyhow::bail!(
+                    "--bbox: expected lon0,lat0,lon1,lat1, got {} numbers",
+                    b.len()
+                );
+            }
+        }
+        let mut floors = crate::city::Floors::PAPER;
+        floors.count = self.floors;
+        floors.first_altitude_m = self.first_altitude_m;
+        floors.spacing_m = self.spacing_m;
+        let mut skyroads = crate::city::SkyroadParams::PAPER;
+        skyroads.min_width_m = self.min_width_m;
+        skyroads.segment_length_m = self.segment_length_m;
+        skyroads.clearance_m = self.clearance_m;
+        skyroads.lane_width_m = self.lane_width_m;
+        skyroads.zone_lattice = self.zone_lattice;
+        let report = run(
+            &self.buildings,
+            self.no_fly.as_deref(),
+            &self.out,
+            &ImportOptions {
+                name: self.name,
+                cell_m: self.cell_m,
+                bbox: self.bbox.map(|b| [b[0], b[1], b[2], b[3]]),
+                heights: HeightRules {
+                    prop: self.height_prop,
+                    feet: self.height_unit == "ft",
+                    levels_prop: self.levels_prop,
+                    level_height_m: self.level_height_m,
+                    default_height_m: self.default_height_m,
+                },
+                floors,
+                skyroads,
+                rotation: self.rotate.unwrap_or_default(),
+            },
+        )?;
+        Ok(super::Report {
+            text: format!("{report}\nwrote {}\n", self.out.display()),
+            with_process_cost: true,
+            ..Default::default()
+        })
+    }
+}
+
+/// `--rotate auto` or a number of degrees.
+fn parse_rotation(s: &str) -> Result<Rotation, String> {
+    if s.eq_ignore_ascii_case("auto") {
+        return Ok(Rotation::Auto);
+    }
+    match s.parse::<f64>() {
+        Ok(d) if d.is_finite() => Ok(Rotation::Degrees(d)),
+        _ => Err(format!(
+            "expected `auto` or a finite number of degrees, got `{s}`"
+        )),
+    }
+}
 
 /// Imports, writes the city atomically, and returns the report.
 pub fn run(

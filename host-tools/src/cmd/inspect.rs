@@ -9,6 +9,30 @@ use skyroad_shared::GraphView;
 
 use crate::quality::HopCost;
 
+/// `inspect`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The graph file.
+    pub graph: std::path::PathBuf,
+    /// The city it was built from (checked): adds the layout figures per floor.
+    #[arg(long)]
+    pub city: Option<std::path::PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// How the route figures cost a hop between floors (a what-if; the firmware's A*
+    /// costs hops as `centre`, the paper's Eq. 6).
+    #[arg(long, value_enum, default_value_t = HopCost::Centre)]
+    pub hop_cost: HopCost,
+}
+
+impl Args {
+    /// The summary.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        run(&self.graph, self.city.as_deref(), self.json, self.hop_cost).map(super::Report::text)
+    }
+}
+
 /// What `inspect` reports.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Inspection {

@@ -1,13 +1,154 @@
 //! `host-tools link --link L COMMAND`: one-off commands to a ground station, or a JSON-lines
 //! file of them, for driving a real one by hand. Each reply is printed as one JSON line.
 use std::io::BufRead;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use skyroad_firmware::supervisor::Config;
 use skyroad_shared::protocol::Command;
 
 use crate::link::{self, Client};
+
+/// `link`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
+    #[arg(long, default_value = "sim")]
+    pub link: String,
+    /// The graph (required by --link sim; checked against the device otherwise).
+    #[arg(long)]
+    pub graph: Option<PathBuf>,
+    /// A JSON-lines file of commands (serde form: "Status", {"Tick":{"k":5}}, ...).
+    #[arg(long)]
+    pub file: Option<PathBuf>,
+    /// One command.
+    #[command(subcommand)]
+    pub command: Option<LinkCommand>,
+}
+
+impl Args {
+    /// Sends the commands; one JSON line per reply.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let mut cmds = match &self.file {
+            Some(f) => read_commands(f)?,
+            None => Vec::new(),
+        };
+        if let Some(c) = self.command {
+            cmds.push(c.command()?);
+        }
+        if cmds.is_empty() {
+            bail!("give a command or --file COMMANDS.jsonl");
+        }
+        let lines = run(&self.link, self.graph.as_deref(), &cmds)?;
+        Ok(super::Report::text(
+            lines.iter().map(|l| format!("{l}\n")).collect::<String>(),
+        ))
+    }
+}
+
+/// One command on the command line: an arm per wire command a person types.
+#[derive(clap::Subcommand, Debug)]
+pub enum LinkCommand {
+    /// Open a session; print the device's identity and capacities.
+    Hello,
+    /// The firmware's, the protocol's and the graph format's versions.
+    Version,
+    /// Counters.
+    Status,
+    /// Ask for a path.
+    Submit {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+        /// Start segment.
+        #[arg(long)]
+        start: u32,
+        /// Goal segment.
+        #[arg(long)]
+        goal: u32,
+        /// Submission step [default: 0].
+        #[arg(long, default_value_t = 0)]
+        at: u32,
+    },
+    /// Report segments completed.
+    Progress {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+        /// Segments completed.
+        #[arg(long)]
+        completed: u16,
+    },
+    /// Report arrival.
+    Arrived {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+    /// Withdraw a flight or request.
+    Cancel {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+    /// Close segments (comma-separated ids).
+    Close {
+        /// Segment ids, e.g. 3,4,5.
+        #[arg(value_delimiter = ',')]
+        segments: Vec<u32>,
+    },
+    /// Reopen segments (comma-separated ids).
+    Reopen {
+        /// Segment ids.
+        #[arg(value_delimiter = ',')]
+        segments: Vec<u32>,
+    },
+    /// Advance the clock to step K.
+    Tick {
+        /// The step.
+        k: u32,
+    },
+    /// One flight with its path.
+    Flight {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
+}
+
+impl LinkCommand {
+    /// The wire command.
+    pub fn command(self) -> anyhow::Result<Command> {
+        use skyroad_shared::protocol::{Area, Endpoint, MAX_AREA_IDS};
+        let ids = |v: Vec<u32>| {
+            heapless::Vec::<u32, MAX_AREA_IDS>::from_slice(&v)
+                .map_err(|()| anyhow::anyhow!("at most {MAX_AREA_IDS} segment ids per command"))
+        };
+        Ok(match self {
+            Self::Hello => Command::Hello,
+            Self::Version => Command::Version,
+            Self::Status => Command::Status,
+            Self::Submit {
+                uas,
+                start,
+                goal,
+                at,
+            } => Command::Submit {
+                uas,
+                start: Endpoint::Segment(start),
+                goal: Endpoint::Segment(goal),
+                submitted: at,
+            },
+            Self::Progress { uas, completed } => Command::Progress { uas, completed },
+            Self::Arrived { uas } => Command::Arrived { uas },
+            Self::Cancel { uas } => Command::Cancel { uas },
+            Self::Close { segments } => Command::Close(Area::Segments(ids(segments)?)),
+            Self::Reopen { segments } => Command::Reopen(Area::Segments(ids(segments)?)),
+            Self::Tick { k } => Command::Tick { k },
+            Self::Flight { uas } => Command::GetFlight { uas },
+        })
+    }
+}
 
 /// Parses a JSON-lines command file: one command per line in serde's JSON form, e.g.
 /// `"Status"`, `{"Tick":{"k":5}}`, `{"Close":{"Segments":[3,4]}}`. Blank lines and lines

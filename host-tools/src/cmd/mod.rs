@@ -1,4 +1,6 @@
-//! One function per CLI command. `main.rs` only parses arguments; tests call these directly.
+//! One module per CLI command: its arguments (`Args`, clap derive), their checks, the work,
+//! and the report it prints (`Args::run` returns a [`Report`]), so a command runs and is
+//! tested without a process. `main.rs` is the table of contents.
 pub mod bench;
 pub mod build_graph;
 pub mod demo;
@@ -9,6 +11,29 @@ pub mod inspect;
 pub mod link;
 pub mod render;
 pub mod simulate;
+
+/// What a command prints.
+#[derive(Debug, Default)]
+pub struct Report {
+    /// For stdout, as is.
+    pub text: String,
+    /// Whether the process's cost line ([`process_cost`]) follows the text.
+    pub with_process_cost: bool,
+    /// For stderr, one `warning:` line each.
+    pub warnings: Vec<String>,
+    /// The command failed after printing `text` (a benchmark over its budget): the error.
+    pub then_fail: Option<String>,
+}
+
+impl Report {
+    /// A report of this text only.
+    pub fn text(text: impl Into<String>) -> Self {
+        Self {
+            text: text.into(),
+            ..Self::default()
+        }
+    }
+}
 
 /// A `Key:   N kB` line of a `/proc` file, in bytes.
 fn proc_kb(file: &str, key: &str) -> Option<u64> {

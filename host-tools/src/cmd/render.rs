@@ -9,6 +9,75 @@ use crate::laplace::SolveOptions;
 use crate::render::{self, Scene, Size};
 use crate::simulate::SimLog;
 
+/// `render`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The graph file.
+    pub graph: PathBuf,
+    /// One floor (1-based).
+    #[arg(long, conflicts_with_all = ["all_floors", "log"])]
+    pub floor: Option<u16>,
+    /// All floors in a grid.
+    #[arg(long, conflicts_with = "log")]
+    pub all_floors: bool,
+    /// A simulate log, with --at K or --frames DIR.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// The step to draw.
+    #[arg(long, requires = "log")]
+    pub at: Option<u32>,
+    /// One picture per step (see --every) into this directory.
+    #[arg(long, requires = "log", conflicts_with = "at")]
+    pub frames: Option<PathBuf>,
+    /// With --frames: every this many steps.
+    #[arg(long, default_value_t = 1)]
+    pub every: u32,
+    /// The city the graph was built from: streamlines and buildings (checked by hash).
+    #[arg(long)]
+    pub city: Option<PathBuf>,
+    /// Output file, .png or .svg.
+    #[arg(short, long)]
+    pub out: Option<PathBuf>,
+    /// Width, pixels.
+    #[arg(long, default_value_t = 1200)]
+    pub width: u32,
+    /// Height, pixels.
+    #[arg(long, default_value_t = 1000)]
+    pub height: u32,
+}
+
+impl Args {
+    /// Draws; what was written.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let size = size(self.width, self.height)?;
+        let what = match (self.floor, self.all_floors, self.log, self.at, self.frames) {
+            (Some(h), false, None, None, None) => What::Floor(h),
+            (None, true, None, None, None) => What::AllFloors,
+            (None, false, Some(l), Some(k), None) => What::At(l, k),
+            (None, false, Some(l), None, Some(d)) => What::Frames(l, d, self.every),
+            _ => bail!(
+                "give one of --floor H, --all-floors, --log LOG --at K, --log LOG --frames DIR"
+            ),
+        };
+        let text = run(
+            &self.graph,
+            self.city.as_deref(),
+            &what,
+            self.out.as_deref(),
+            size,
+        )?;
+        Ok(super::Report::text(text + "\n"))
+    }
+}
+
+/// A picture size from `--width` and `--height`, checked.
+pub fn size(width: u32, height: u32) -> anyhow::Result<Size> {
+    if !(200..=8000).contains(&width) || !(200..=8000).contains(&height) {
+        bail!("--width and --height must be 200..=8000 pixels, got {width} x {height}");
+    }
+    Ok(Size { width, height })
+}
+
 /// What to draw.
 #[derive(Clone, Debug)]
 pub enum What {

@@ -10,6 +10,84 @@ use crate::simulate::{
     random_requests, read_requests, run as run_scenario, ScenarioConfig, SimLog,
 };
 
+/// The paper's scenario: how many UAS, how long, which random draw (defaults: the paper's).
+/// Shared by `simulate`, `demo` and `bench firmware`.
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct ScenarioArgs {
+    /// UAS, one random request each (simulate: ignored with --requests).
+    #[arg(long, default_value_t = 20)]
+    pub uas: u32,
+    /// Steps to simulate.
+    #[arg(long, default_value_t = 500)]
+    pub steps: u32,
+    /// Seed of the random requests (and, in simulate, of delays and link faults).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl ScenarioArgs {
+    /// The scenario with the other settings at their defaults.
+    pub fn config(self) -> ScenarioConfig {
+        ScenarioConfig {
+            uas: self.uas,
+            steps: self.steps,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
+}
+
+/// `simulate`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The graph file (must be the one the ground station runs).
+    pub graph: PathBuf,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// N_T: release travelled segments every this many steps.
+    #[arg(long, default_value_t = skyroad_firmware::supervisor::DEFAULT_N_T)]
+    pub clear_every: u32,
+    /// Requests from CSV (`uas,t_request,start,goal`) instead of random ones.
+    #[arg(long)]
+    pub requests: Option<PathBuf>,
+    /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
+    #[arg(long, default_value = "sim")]
+    pub link: String,
+    /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay).
+    #[arg(long, default_value_t = 0.0)]
+    pub fault_rate: f64,
+    /// Probability per step that a flying UAS is held back (exercises overdue handling).
+    #[arg(long, default_value_t = 0.0)]
+    pub late_rate: f64,
+    /// Close the segments in a box from step FROM until step UNTIL
+    /// (`FROM:UNTIL:x0,y0,z0,x1,y1,z1`, metres; repeatable).
+    #[arg(long = "close")]
+    pub closures: Vec<crate::simulate::Closure>,
+    /// Write the flight log (JSON) here.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+}
+
+impl Args {
+    /// Runs the scenario; Table 1 and totals.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        let o = run(&Options {
+            graph: self.graph,
+            scenario: ScenarioConfig {
+                clear_every: self.clear_every,
+                late_rate: self.late_rate,
+                fault_rate: self.fault_rate,
+                closures: self.closures,
+                ..self.scenario.config()
+            },
+            requests: self.requests,
+            link: self.link,
+            log: self.log,
+        })?;
+        Ok(super::Report::text(o.report))
+    }
+}
+
 /// Options of `simulate`.
 #[derive(Clone, Debug)]
 pub struct Options {

@@ -1,0 +1,101 @@
+//! Commands run without a process: each command's `Args` parsed by clap as the binary does,
+//! run, and its report checked (the process-level tests are in `cli.rs` and `bad_use.rs`).
+use std::path::Path;
+
+use clap::Parser;
+use host_tools::cmd;
+
+/// One command's arguments, parsed as a top-level command line would be.
+#[derive(Parser)]
+struct One<A: clap::Args> {
+    #[command(flatten)]
+    args: A,
+}
+
+fn parse<A: clap::Args>(words: &[&str]) -> A {
+    One::<A>::try_parse_from(std::iter::once("host-tools").chain(words.iter().copied()))
+        .unwrap()
+        .args
+}
+
+fn example() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../examples/paper-91.json")
+        .display()
+        .to_string()
+}
+
+#[test]
+fn build_graph_inspect_and_link_run_in_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    let g = graph.display().to_string();
+    let r = parse::<cmd::build_graph::Args>(&[&example(), "-o", &g])
+        .run()
+        .unwrap();
+    assert!(r.with_process_cost && r.then_fail.is_none());
+    assert!(r.text.contains("wrote "), "{}", r.text);
+    let r = parse::<cmd::inspect::Args>(&[&g, "--json"]).run().unwrap();
+    let v: serde_json::Value = serde_json::from_str(&r.text).unwrap();
+    assert_eq!(
+        v["segments"],
+        v["segments_per_floor"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .sum::<u64>()
+    );
+    // The CLI arm of the Version command: one JSON line per reply, hello first.
+    let r = parse::<cmd::link::Args>(&["--graph", &g, "version"])
+        .run()
+        .unwrap();
+    let lines: Vec<serde_json::Value> = r
+        .text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[1]["command"], "Version");
+    assert_eq!(
+        lines[1]["reply"]["Version"]["protocol"],
+        skyroad_shared::protocol::PROTOCOL_VERSION
+    );
+}
+
+#[test]
+fn argument_checks_live_with_their_command() {
+    let e = parse::<cmd::build_graph::Args>(&[&example(), "--tol", "2"])
+        .run()
+        .unwrap_err();
+    assert_eq!(e.to_string(), "--tol must be in (0, 1), got 2");
+    let e = parse::<cmd::render::Args>(&["g.bin", "--floor", "1", "--width", "10"])
+        .run()
+        .unwrap_err();
+    assert!(
+        e.to_string().starts_with("--width and --height must be"),
+        "{e}"
+    );
+    let e = parse::<cmd::import_geojson::Args>(&["b.geojson", "-o", "c.json", "--bbox", "1,2,3"])
+        .run()
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--bbox: expected lon0,lat0,lon1,lat1, got 3 numbers"
+    );
+    // `--skip-missing` is gone: skipping (and counting) buildings without a height is what
+    // the importer does unless given --default-height-m.
+    assert!(One::<cmd::import_geojson::Args>::try_parse_from([
+        "host-tools",
+        "b.geojson",
+        "-o",
+        "c.json",
+        "--skip-missing"
+    ])
+    .is_err());
+    let r = parse::<cmd::gen_city::Args>(&["--seed", "3", "--buildings", "5"])
+        .run()
+        .unwrap();
+    let city = host_tools::city::City::parse(r.text.as_bytes(), "generated").unwrap();
+    assert_eq!(city.buildings.len(), 5);
+}
