@@ -7,8 +7,8 @@
 use std::sync::OnceLock;
 
 use host_tools::city::City;
-use host_tools::laplace::SolveOptions;
-use host_tools::segment_graph::build;
+use host_tools::generate::laplace::SolveOptions;
+use host_tools::generate::build;
 use libfuzzer_sys::fuzz_target;
 use skyroad_firmware::link::Link;
 use skyroad_firmware::{Config, Supervisor};

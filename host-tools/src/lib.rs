@@ -1,22 +1,31 @@
 //! Host side of the skyroad C-UTM system (std): the pipeline from a city to a flash-ready
-//! segment graph, following the paper's "Skyroad Generation" section.
+//! segment graph, following the paper's "Skyroad Generation" section, and the tools around it.
 //!
-//! `city` -> `keepout` -> `stream` (boundary conditions) + `laplace` (solver) -> `skyroads`
-//! (bands) -> `segments` -> `segment_graph` (edges, reachability, `graph.bin`).
-//! The `cmd` module holds one function per CLI command, callable from tests.
+//! ```text
+//! city/       the city: city.json (mod.rs), GeoJSON footprints (geojson), synthetic (synthetic)
+//!   |
+//! generate/   the pipeline, one file per stage, driven by generate::build
+//!   keepout     footprints and no-fly volumes -> keep-out cells and zones per floor
+//!   stream      the paper's boundary conditions -> psi (laplace: the solver)
+//!   skyroads    psi -> levels -> bands -> skyroads (minimum width, one-way, opposite neighbours)
+//!   segments    skyroads -> segments and the edges along them
+//!   edges       passing zones between floors, reachability (strongly connected components)
+//!   graph       records, CSR edges and the cell map: graph.bin's GraphData
+//!   |
+//! quality     the layout and route figures of a floor and a graph
+//! cmd/        one module per CLI command (arguments, checks, work, report)
+//! link/       the host end of the serial link: transports and the client
+//! simulate    the paper's scenario through a link; render: pictures; output: atomic writes
+//! ```
+#![deny(clippy::unwrap_used, clippy::expect_used)]
+// Tests may unwrap: that is how they fail.
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used))]
+
 pub mod city;
 pub mod cmd;
-pub mod gen_city;
-pub mod grid;
-pub mod import;
-pub mod keepout;
-pub mod laplace;
+pub mod generate;
 pub mod link;
 pub mod output;
 pub mod quality;
 pub mod render;
-pub mod segment_graph;
-pub mod segments;
 pub mod simulate;
-pub mod skyroads;
-pub mod stream;

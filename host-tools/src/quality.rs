@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use skyroad_shared::Direction;
 
-use crate::grid::NONE;
+use crate::generate::grid::NONE;
 
 /// Keep-in cells within this many cells (centre to centre) of a zone are its rim.
 pub const RIM_CELLS: f64 = 4.0;

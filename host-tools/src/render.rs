@@ -201,7 +201,7 @@ fn draw_floor<DB: DrawingBackend>(
     // Cells: keep-out (no segment, and psi constant there when known) or skyroad.
     let psi = scene.psi.as_ref().and_then(|p| p.get(usize::from(h)));
     let zones = scene.city.map(|city| {
-        crate::keepout::KeepOut::new(city)
+        crate::generate::keepout::KeepOut::new(city)
             .floor(city, city.altitude(u32::from(h)))
             .zone
     });

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use host_tools::cmd::build_graph::{run, Options};
-use host_tools::laplace::SolveOptions;
+use host_tools::generate::laplace::SolveOptions;
 use host_tools::quality::HopCost;
 
 const VALID: &str = r#"{ "format": 1, "name": "t",

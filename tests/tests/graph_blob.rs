@@ -1,9 +1,9 @@
 //! A real `graph.bin` (a small generated city) under corruption: every truncation and many
 //! single-bit flips are rejected with a typed error, and nothing panics.
 
-use host_tools::gen_city::{generate, GenOptions};
-use host_tools::laplace::SolveOptions;
-use host_tools::segment_graph::build;
+use host_tools::city::synthetic::{generate, GenOptions};
+use host_tools::generate::build;
+use host_tools::generate::laplace::SolveOptions;
 use proptest::prelude::*;
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;

@@ -5,10 +5,10 @@
 use std::collections::{HashSet, VecDeque};
 use std::path::Path;
 
+use host_tools::city::synthetic::{generate, GenOptions};
 use host_tools::city::City;
-use host_tools::gen_city::{generate, GenOptions};
-use host_tools::laplace::SolveOptions;
-use host_tools::segment_graph::{build, Built};
+use host_tools::generate::laplace::SolveOptions;
+use host_tools::generate::{build, Built};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::{GraphView, SegmentId};
 
@@ -68,11 +68,14 @@ fn check_laplace(city: &City, b: &Built) {
                     // undisturbed flow, so never more than m / 2 minimum widths away.
                     let m = city.skyroads.zone_lattice();
                     let step = m * city.skyroads.min_width_m / (smax - smin) * scale;
-                    let wall = host_tools::stream::walls_touched(city, f.direction, &f.keepout)
-                        [zone as usize - 1];
-                    if let host_tools::stream::Wall::Min | host_tools::stream::Wall::Max = wall {
+                    let wall =
+                        host_tools::generate::stream::walls_touched(city, f.direction, &f.keepout)
+                            [zone as usize - 1];
+                    if let host_tools::generate::stream::Wall::Min
+                    | host_tools::generate::stream::Wall::Max = wall
+                    {
                         // A zone on the psi_min or psi_max side takes that side's value.
-                        let v = if wall == host_tools::stream::Wall::Min {
+                        let v = if wall == host_tools::generate::stream::Wall::Min {
                             pmin
                         } else {
                             pmax
@@ -547,11 +550,11 @@ fn lower_manhattan() -> City {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
-    let opts = host_tools::import::ImportOptions {
+    let opts = host_tools::city::geojson::ImportOptions {
         name: Some("lower-manhattan".into()),
-        ..host_tools::import::ImportOptions::with_cell(5.0)
+        ..host_tools::city::geojson::ImportOptions::with_cell(5.0)
     };
-    host_tools::import::import(&text, "buildings.geojson", None, &opts)
+    host_tools::city::geojson::import(&text, "buildings.geojson", None, &opts)
         .unwrap()
         .0
 }
@@ -688,11 +691,11 @@ fn builds_are_deterministic() {
 fn keeping_only_the_graph_changes_no_byte() {
     let city = example();
     let (all, a) = built(&city);
-    let lean = host_tools::segment_graph::build_with(
+    let lean = host_tools::generate::build_with(
         &city,
         [0; 32],
         &SolveOptions::default(),
-        host_tools::segment_graph::Keep::Graph,
+        host_tools::generate::Keep::Graph,
     )
     .unwrap();
     assert_eq!(encode(&lean.data).unwrap(), a);

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use geographiclib_rs::{Geodesic, InverseGeodesic};
-use host_tools::import::{import, project, ImportOptions};
+use host_tools::city::geojson::{import, project, ImportOptions};
 
 fn opts(cell_m: f64) -> ImportOptions {
     ImportOptions {
@@ -119,7 +119,7 @@ fn heights_in_feet_and_storeys_holes_and_multipolygons() {
     );
     assert_eq!(city.buildings[1].holes.len(), 1);
     // The hole is not keep-out; the ring around it is.
-    let ko = host_tools::keepout::KeepOut::new(&city).floor(&city, 12.5);
+    let ko = host_tools::generate::keepout::KeepOut::new(&city).floor(&city, 12.5);
     let b = &city.buildings[1];
     let (cx, cy) = (
         b.holes[0].iter().map(|p| p[0]).sum::<f64>() / b.holes[0].len() as f64,
@@ -241,7 +241,7 @@ fn lower_manhattan_imports_and_builds_a_reachable_graph() {
         (1800.0..1900.0).contains(&w) && (1300.0..1380.0).contains(&h),
         "{w} x {h} m"
     );
-    let built = host_tools::segment_graph::build(&city, [0; 32], &Default::default()).unwrap();
+    let built = host_tools::generate::build(&city, [0; 32], &Default::default()).unwrap();
     let s = &built.summary;
     assert!(s.segments > 2000, "{} segments", s.segments);
     assert!(
@@ -296,7 +296,7 @@ fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
         .collect();
     let text = fc(&refs);
     let mut o = opts(1.0);
-    o.rotation = host_tools::import::Rotation::Auto;
+    o.rotation = host_tools::city::geojson::Rotation::Auto;
     let (city, report) = import(&text, "grid.geojson", None, &o).unwrap();
     let (angle, share) = report.dominant_edge.unwrap();
     assert!((angle - 30.0).abs() < 0.5, "angle {angle}");

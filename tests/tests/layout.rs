@@ -7,10 +7,10 @@
 use std::path::Path;
 
 use host_tools::city::City;
-use host_tools::grid::NONE;
-use host_tools::laplace::SolveOptions;
+use host_tools::generate::grid::NONE;
+use host_tools::generate::laplace::SolveOptions;
+use host_tools::generate::{build, Built};
 use host_tools::quality::{floor_layout, HopCost};
-use host_tools::segment_graph::{build, Built};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
@@ -126,12 +126,12 @@ fn lower_manhattan_turned_to_its_streets_meets_the_layout_targets() {
     let data =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("data/nyc-lower-manhattan/buildings.geojson");
     let text = std::fs::read_to_string(&data).unwrap();
-    let opts = host_tools::import::ImportOptions {
+    let opts = host_tools::city::geojson::ImportOptions {
         name: Some("lower-manhattan".into()),
-        rotation: host_tools::import::Rotation::Auto,
-        ..host_tools::import::ImportOptions::with_cell(2.0)
+        rotation: host_tools::city::geojson::Rotation::Auto,
+        ..host_tools::city::geojson::ImportOptions::with_cell(2.0)
     };
-    let city = host_tools::import::import(&text, "buildings.geojson", None, &opts)
+    let city = host_tools::city::geojson::import(&text, "buildings.geojson", None, &opts)
         .unwrap()
         .0;
     let (b, f) = measure(&city);

@@ -6,9 +6,9 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use host_tools::city::City;
-use host_tools::laplace::SolveOptions;
+use host_tools::generate::build;
+use host_tools::generate::laplace::SolveOptions;
 use host_tools::link::{Client, Faults, SimLink};
-use host_tools::segment_graph::build;
 use host_tools::simulate::{random_requests, run, EventKind, ScenarioConfig, SimLog, Status};
 use skyroad_firmware::link::Link;
 use skyroad_firmware::{Config, ReferenceSupervisor};

@@ -6,8 +6,8 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 use host_tools::city::City;
-use host_tools::laplace::SolveOptions;
-use host_tools::segment_graph::build;
+use host_tools::generate::build;
+use host_tools::generate::laplace::SolveOptions;
 use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Supervisor, Tick};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;

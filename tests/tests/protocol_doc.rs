@@ -338,10 +338,10 @@ fn the_graph_crc_is_where_the_document_says() {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/tiny-city.json"),
     )
     .unwrap();
-    let built = host_tools::segment_graph::build(
+    let built = host_tools::generate::build(
         &city,
         [1; 32],
-        &host_tools::laplace::SolveOptions::default(),
+        &host_tools::generate::laplace::SolveOptions::default(),
     )
     .unwrap();
     let bytes = skyroad_shared::graph::encode::encode(&built.data).unwrap();

@@ -7,9 +7,9 @@
 use std::path::Path;
 
 use host_tools::city::City;
-use host_tools::laplace::SolveOptions;
+use host_tools::generate::build;
+use host_tools::generate::laplace::SolveOptions;
 use host_tools::link::{Client, SimLink};
-use host_tools::segment_graph::build;
 use host_tools::simulate::{random_requests, run, ScenarioConfig};
 use skyroad_firmware::Config;
 use skyroad_shared::graph::encode::encode;

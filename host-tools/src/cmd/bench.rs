@@ -11,7 +11,7 @@ use anyhow::{bail, Context};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::laplace::{bench_problem, SolveOptions};
+use crate::generate::laplace::{bench_problem, SolveOptions};
 
 /// `bench`'s arguments: which benchmark.
 #[derive(clap::Args, Debug)]
@@ -329,7 +329,7 @@ pub fn laplace(
 fn run_peer(
     peer: &str,
     tol: f64,
-    problem: &crate::laplace::Problem,
+    problem: &crate::generate::laplace::Problem,
 ) -> anyhow::Result<(f64, Option<f64>)> {
     let dir = tempfile::tempdir()?;
     let shape = [problem.ny as u64, problem.nx as u64];
@@ -392,7 +392,7 @@ pub struct BuildBench {
 /// systems with the Python peer in the same run.
 pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<BuildBench> {
     use crate::city::City;
-    use crate::segment_graph::{build_with, Keep};
+    use crate::generate::{build_with, Keep};
     let text = std::fs::read(city_path)
         .with_context(|| format!("{}: cannot read", city_path.display()))?;
     let city = City::parse(&text, &city_path.display().to_string())?;
@@ -429,12 +429,12 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
     let mut normal = city.clone();
     normal.skyroads.psi_min = 0.0;
     normal.skyroads.psi_max = 1.0;
-    let keepout = crate::keepout::KeepOut::new(&city);
+    let keepout = crate::generate::keepout::KeepOut::new(&city);
     let mut total = 0.0;
     for h in 0..city.floors.count {
-        let n1 = crate::stream::floor_direction(&city, h);
+        let n1 = crate::generate::stream::floor_direction(&city, h);
         let ko = keepout.floor(&city, city.altitude(h));
-        let (problem, _, _) = crate::stream::floor_problem(&normal, n1, &ko);
+        let (problem, _, _) = crate::generate::stream::floor_problem(&normal, n1, &ko);
         total += run_peer(peer, tol, &problem)
             .with_context(|| format!("floor {}", h + 1))?
             .0;

@@ -8,8 +8,8 @@ use skyroad_shared::graph::encode::encode;
 use skyroad_shared::graph::{GraphError, GraphView};
 
 use crate::city::City;
-use crate::laplace::SolveOptions;
-use crate::segment_graph::{build_with, Built, Keep};
+use crate::generate::laplace::SolveOptions;
+use crate::generate::{build_with, Built, Keep};
 
 /// `build-graph`'s arguments.
 #[derive(clap::Args, Debug)]

@@ -12,7 +12,7 @@ use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
 use crate::city::City;
-use crate::laplace::SolveOptions;
+use crate::generate::laplace::SolveOptions;
 use crate::link::{Client, SimLink};
 use crate::render::{self, Scene, Size};
 use crate::simulate::{random_requests, run as run_scenario, ScenarioConfig};
@@ -76,7 +76,7 @@ pub fn run(
     })?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
-    let built = crate::segment_graph::build(&city, hash, &SolveOptions::default())?;
+    let built = crate::generate::build(&city, hash, &SolveOptions::default())?;
     let bytes = encode(&built.data).context("encoding graph.bin")?;
     let graph_path = out.join("graph.bin");
     crate::output::write(&graph_path, &bytes)?;

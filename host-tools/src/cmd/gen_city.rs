@@ -1,7 +1,7 @@
 //! `host-tools gen-city`: a synthetic city like the paper's.
 use std::path::Path;
 
-use crate::gen_city::{generate, room_for, GenOptions};
+use crate::city::synthetic::{generate, room_for, GenOptions};
 
 /// `gen-city`'s arguments.
 #[derive(clap::Args, Debug)]

@@ -3,7 +3,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::import::{import, HeightRules, ImportOptions, ImportReport, Rotation};
+use crate::city::geojson::{import, HeightRules, ImportOptions, ImportReport, Rotation};
 
 /// `import-geojson`'s arguments.
 #[derive(clap::Args, Debug)]

@@ -153,14 +153,14 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
 pub fn layout(g: &GraphView<'_>, city: &crate::city::City) -> Vec<crate::quality::FloorLayout> {
     let h = g.header();
     let (nx, ny) = (h.nx as usize, h.ny as usize);
-    let keepout = crate::keepout::KeepOut::new(city);
+    let keepout = crate::generate::keepout::KeepOut::new(city);
     (0..h.floors)
         .map(|f| {
             let zone = keepout
                 .floor(city, f64::from(g.floor(f).map_or(0.0, |fl| fl.altitude_m)))
                 .zone;
             let nominal = g.floor(f).map(|fl| fl.direction);
-            let mut road = vec![crate::grid::NONE; nx * ny];
+            let mut road = vec![crate::generate::grid::NONE; nx * ny];
             let mut against = std::collections::HashMap::new();
             for iy in 0..h.ny {
                 for (start, stop, seg) in g.row_runs(f, iy) {

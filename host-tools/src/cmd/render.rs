@@ -5,7 +5,7 @@ use anyhow::{bail, Context};
 use sha2::{Digest, Sha256};
 
 use crate::city::City;
-use crate::laplace::SolveOptions;
+use crate::generate::laplace::SolveOptions;
 use crate::render::{self, Scene, Size};
 use crate::simulate::SimLog;
 
@@ -106,7 +106,7 @@ pub fn psi_of(
             city_path.display()
         );
     }
-    let built = crate::segment_graph::build(city, hash, &SolveOptions::default())?;
+    let built = crate::generate::build(city, hash, &SolveOptions::default())?;
     Ok(built.floors.into_iter().map(|f| f.field.psi).collect())
 }
 

@@ -1,5 +1,33 @@
 //! Grid helpers shared by the keep-out and skyroad passes.
 
+/// The cell grid of a floor: `nx` x `ny` square cells of `cell_m` metres, cell `(ix, iy)` at
+/// index `iy * nx + ix`, x east (or along the city frame's x when it is turned).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Geometry {
+    /// Cells along x.
+    pub nx: usize,
+    /// Cells along y.
+    pub ny: usize,
+    /// Cell side, metres.
+    pub cell_m: f64,
+}
+
+impl Geometry {
+    /// The grid of `city`.
+    pub fn of(city: &crate::city::City) -> Self {
+        Self {
+            nx: city.grid.nx as usize,
+            ny: city.grid.ny as usize,
+            cell_m: city.grid.cell_m,
+        }
+    }
+
+    /// Cells on one floor.
+    pub fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+}
+
 /// Cell label for "none" (no zone, no band, no segment).
 pub const NONE: u32 = u32::MAX;
 

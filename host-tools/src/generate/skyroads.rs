@@ -23,7 +23,7 @@
 
 use skyroad_shared::Direction;
 
-pub use crate::grid::{components, NONE};
+pub use crate::generate::grid::{components, NONE};
 
 /// Cells whose `|grad psi|` is below this fraction of the undisturbed flow's are dead water.
 pub const DEAD_WATER: f64 = 0.1;
@@ -1585,9 +1585,9 @@ mod tests {
 
     #[test]
     fn incremental_merge_equals_full_passes() {
-        use crate::gen_city::{generate, GenOptions};
-        use crate::keepout::KeepOut;
-        use crate::stream::{floor_direction, solve_floor};
+        use crate::city::synthetic::{generate, GenOptions};
+        use crate::generate::keepout::KeepOut;
+        use crate::generate::stream::{floor_direction, solve_floor};
         // Cities like the paper's (30 buildings on 91 x 91 cells) and denser ones.
         for (seed, buildings) in [(3, 30), (8, 30), (13, 60)] {
             let city = generate(&GenOptions {

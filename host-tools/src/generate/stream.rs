@@ -15,8 +15,8 @@
 use skyroad_shared::Direction;
 
 use crate::city::{Axis, City};
-use crate::keepout::FloorKeepOut;
-use crate::laplace::{LaplaceError, Problem, SolveOptions, SolveReport};
+use crate::generate::keepout::FloorKeepOut;
+use crate::generate::laplace::{LaplaceError, Problem, SolveOptions, SolveReport};
 
 /// Nominal direction of floor index `h` (0-based): floors alternate, starting from
 /// `first_direction`.
@@ -257,7 +257,7 @@ pub fn solve_floor(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keepout::KeepOut;
+    use crate::generate::keepout::KeepOut;
 
     #[test]
     fn the_lattice_rounds_to_the_nearest_row_within_range() {
@@ -280,7 +280,7 @@ mod tests {
     #[test]
     fn zones_on_the_walls_take_the_walls_values() {
         // A floor flowing along +x: n2 = +y, psi_min along y = 0, psi_max along the top row.
-        let mut city = crate::gen_city::generate(&crate::gen_city::GenOptions {
+        let mut city = crate::city::synthetic::generate(&crate::city::synthetic::GenOptions {
             seed: 1,
             nx: 40,
             ny: 30,

@@ -19,7 +19,8 @@ use std::collections::HashMap;
 
 use skyroad_shared::Direction;
 
-use crate::skyroads::{components, FloorSkyroads, NONE};
+use super::grid::Geometry;
+use super::skyroads::{components, FloorSkyroads, NONE};
 
 /// One segment of a floor.
 #[derive(Clone, Debug, PartialEq)]
@@ -284,20 +285,32 @@ fn upstream_distance(sky: &FloorSkyroads, nx: usize, ny: usize) -> Vec<u32> {
     dist
 }
 
+/// How skyroads are cut (the city's `skyroads` settings).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cutting {
+    /// Target segment length along the flow, metres.
+    pub segment_length_m: f64,
+    /// Minimum skyroad width, metres.
+    pub min_width_m: f64,
+    /// Lanes across wide skyroads, if any.
+    pub lanes: Option<Lanes>,
+}
+
 /// Cuts the skyroads of one floor into segments.
-#[allow(clippy::too_many_arguments)]
 pub fn cut(
     sky: &FloorSkyroads,
     psi: &[f64],
     n1: Direction,
-    nx: usize,
-    ny: usize,
-    cell_m: f64,
-    segment_length_m: f64,
-    min_width_m: f64,
-    lanes: Option<Lanes>,
+    grid: Geometry,
+    cutting: &Cutting,
 ) -> FloorSegments {
-    let n = nx * ny;
+    let Geometry { nx, ny, cell_m } = grid;
+    let Cutting {
+        segment_length_m,
+        min_width_m,
+        lanes,
+    } = *cutting;
+    let n = grid.cells();
     let dist = upstream_distance(sky, nx, ny);
     let to_m = |d: u32| f64::from(d) / 10.0 * cell_m;
     let slab = |d: u32| (to_m(d) / segment_length_m).floor() as u32;
@@ -568,7 +581,7 @@ fn split_lanes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::skyroads::Piece;
+    use crate::generate::skyroads::Piece;
 
     /// One straight skyroad along +x filling an `nx` x `ny` floor, psi rising with y.
     fn straight(nx: usize, ny: usize) -> (FloorSkyroads, Vec<f64>) {
@@ -595,11 +608,27 @@ mod tests {
         (sky, psi)
     }
 
+    /// 60 x 20 cells of 1 m.
+    const GRID: Geometry = Geometry {
+        nx: 60,
+        ny: 20,
+        cell_m: 1.0,
+    };
+
+    /// Segments of 10 m, skyroads at least 2 m wide.
+    fn cutting(lanes: Option<Lanes>) -> Cutting {
+        Cutting {
+            segment_length_m: 10.0,
+            min_width_m: 2.0,
+            lanes,
+        }
+    }
+
     #[test]
     fn lanes_cut_a_wide_skyroad_into_a_grid_with_edges_only_downstream() {
         // 60 x 20 cells of 1 m, segments of 10 m, lanes of 4 m: 6 slabs of 5 lanes.
         let (sky, psi) = straight(60, 20);
-        let cut_with = |lanes| cut(&sky, &psi, Direction::PlusX, 60, 20, 1.0, 10.0, 2.0, lanes);
+        let cut_with = |lanes| cut(&sky, &psi, Direction::PlusX, GRID, &cutting(lanes));
         let plain = cut_with(None);
         assert_eq!(plain.segments.len(), 6);
         assert_eq!(plain.edges, (0..5).map(|s| (s, s + 1)).collect::<Vec<_>>());
@@ -639,14 +668,10 @@ mod tests {
             &sky,
             &psi,
             Direction::PlusX,
-            60,
-            20,
-            1.0,
-            10.0,
-            2.0,
-            Some(Lanes { width_m: 12.0 }),
+            GRID,
+            &cutting(Some(Lanes { width_m: 12.0 })),
         );
-        let plain = cut(&sky, &psi, Direction::PlusX, 60, 20, 1.0, 10.0, 2.0, None);
+        let plain = cut(&sky, &psi, Direction::PlusX, GRID, &cutting(None));
         assert_eq!(f.seg, plain.seg);
         assert_eq!(f.edges, plain.edges);
         assert_eq!((f.laned_skyroads, f.max_lanes), (0, 1));

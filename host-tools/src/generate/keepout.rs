@@ -11,7 +11,7 @@
 use geo::{Distance, Euclidean, Point};
 
 use crate::city::City;
-use crate::grid::{components, NONE};
+use crate::generate::grid::{components, NONE};
 
 /// The smallest cell index `>= i` not yet set (a disjoint-set forest over the cells with path
 /// halving; index `n` is a sentinel that is never set).

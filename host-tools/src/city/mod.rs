@@ -3,6 +3,12 @@
 //! Every error names the file, the JSON path (`buildings[3].footprint`) and, for errors found
 //! while parsing, the line and column. Limits are checked before anything is allocated for
 //! the grid.
+//!
+//! The other readers of a city: [`geojson`] (building footprints from GeoJSON, as
+//! `import-geojson` writes a city file) and [`synthetic`] (a generated city like the paper's).
+
+pub mod geojson;
+pub mod synthetic;
 
 use std::fmt;
 use std::path::Path;
