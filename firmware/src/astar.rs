@@ -126,7 +126,10 @@ fn center(g: &GraphView<'_>, s: Seg) -> [f32; 3] {
     g.center(u32::from(s)).unwrap_or([0.0; 3])
 }
 
-fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+/// The paper's metric between two segment centres: the heuristic H (Eq. 4) and the
+/// transition cost c (Eq. 6) are both this. The one place it is written; the host's
+/// benchmark peer and the tests cost paths with it too.
+pub fn metric(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     sqrt(dx * dx + dy * dy + dz * dz)
 }
@@ -347,7 +350,7 @@ impl<const N: usize> SearchScratch<N> {
         path.clear();
         self.begin();
         let goal_c = center(g, t);
-        self.push_or_decrease(s, dist(center(g, s), goal_c), NONE);
+        self.push_or_decrease(s, metric(center(g, s), goal_c), NONE);
         let mut expansions = 0u32;
         while let Some(cur) = self.pop() {
             if cur == t {
@@ -358,7 +361,7 @@ impl<const N: usize> SearchScratch<N> {
             }
             expansions += 1;
             let cc = center(g, cur);
-            let g_cur = self.key(cur) - dist(cc, goal_c);
+            let g_cur = self.key(cur) - metric(cc, goal_c);
             for nb in g.successors(u32::from(cur)) {
                 let Ok(nb) = u16::try_from(nb) else { continue };
                 if !accessible(nb) {
@@ -369,7 +372,7 @@ impl<const N: usize> SearchScratch<N> {
                     continue;
                 }
                 let nc = center(g, nb);
-                let f_new = g_cur + dist(cc, nc) + dist(nc, goal_c);
+                let f_new = g_cur + metric(cc, nc) + metric(nc, goal_c);
                 if !self.visited(nb) || f_new < self.key(nb) {
                     self.push_or_decrease(nb, f_new, cur);
                 }
@@ -496,7 +499,7 @@ pub(crate) mod tests {
             done[u] = true;
             for v in g.successors(u as u32) {
                 if ok(v) {
-                    let w = dist(g.center(u as u32).unwrap(), g.center(v).unwrap());
+                    let w = metric(g.center(u as u32).unwrap(), g.center(v).unwrap());
                     if d[u] + w < d[v as usize] {
                         d[v as usize] = d[u] + w;
                     }
@@ -532,7 +535,7 @@ pub(crate) mod tests {
                     for w in path.windows(2) {
                         prop_assert!(g.successors(u32::from(w[0])).any(|x| x == u32::from(w[1])));
                         prop_assert!(ok(u32::from(w[1])));
-                        cost += dist(g.center(u32::from(w[0])).unwrap(), g.center(u32::from(w[1])).unwrap());
+                        cost += metric(g.center(u32::from(w[0])).unwrap(), g.center(u32::from(w[1])).unwrap());
                     }
                     prop_assert!((cost - best).abs() <= 1e-3 * (1.0 + best));
                 }

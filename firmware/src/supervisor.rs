@@ -29,12 +29,21 @@
 //!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
 //!
 //! Memory: see [`Supervisor::BYTES`]; it is `11 * SEGS` for the A* scratch, `2 * SEGS` for the
-//! owner/closed byte and the closure count per segment, and about `2 * PATH + 40` per flight.
+//! owner/closed byte and the closure count per segment, and about `2 * PATH + 48` per flight
+//! ([`ram_bytes`], the one place the formula is written, for sizing before the type exists).
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
 
 use crate::astar::{End, SearchError, SearchScratch, Seg};
+
+/// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
+/// prints it for a graph): 13 per segment (11 of A* scratch, the owner/closed byte, the
+/// closure count), `2 * path + 48` per flight, 24 per waiting request. Within 512 bytes and
+/// 8 per flight of [`Supervisor::BYTES`] (a test checks it on several configurations).
+pub const fn ram_bytes(segments: usize, flights: usize, path: usize, queue: usize) -> usize {
+    13 * segments + flights * (2 * path + 48) + queue * 24
+}
 
 /// Discrete time step k.
 pub type Tick = u32;
@@ -48,6 +57,47 @@ pub const DEFAULT_MAX_WAIT: Tick = 50;
 /// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
 const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
+// The reservation policy's seams. The paper's policy (whole path, from allocation to the
+// release step after the flight passed) lives in these three functions and in what calls
+// them: `reserve` at allocation ([`Supervisor::try_allocate`]), `release` at each release
+// step (the travelled part) and at a cancel (all of it), and `accessible` as the search's
+// filter. A policy that reserves in time replaces them, not the phases around them.
+
+/// Whether segment `s` is in W (neither closed nor held): what the search may use.
+fn accessible(owner: &[u8], s: Seg) -> bool {
+    owner.get(usize::from(s)) == Some(&0)
+}
+
+/// Flight `slot` holds `path` (W-bar gains it).
+fn reserve(owner: &mut [u8], slot: usize, path: &[Seg]) {
+    for &s in path {
+        if let Some(o) = owner.get_mut(usize::from(s)) {
+            *o = slot as u8 + 1;
+        }
+    }
+}
+
+/// The segments of `segments` that flight `slot` holds leave W-bar (a closed one stays
+/// closed); how many.
+fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
+    let tag = slot as u8 + 1;
+    let mut freed = 0;
+    for &s in segments {
+        if let Some(o) = owner.get_mut(usize::from(s)) {
+            if *o & OWNER_MASK == tag {
+                *o &= CLOSED_BIT;
+                freed += 1;
+            }
+        }
+    }
+    freed
+}
+
+/// Pushes an event; 1 if the outbox was full (the event is lost and counted), else 0.
+fn emit(out: &mut dyn Outbox, e: Event) -> u32 {
+    u32::from(out.push(e).is_err())
+}
+
 /// Most flights the owner byte can name. A supervisor with more does not compile:
 ///
 /// ```
@@ -580,7 +630,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
 
     /// Whether a segment is accessible (in W): neither held nor closed.
     pub fn is_accessible(&self, s: Seg) -> bool {
-        self.owner.get(usize::from(s)) == Some(&0)
+        accessible(&self.owner, s)
     }
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
@@ -672,12 +722,11 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             .ok_or(Rejected::FlightsFull)?;
         let mut path: Vec<Seg, PATH> = Vec::new();
         let owner = &self.owner;
-        let accessible = |s: Seg| owner.get(usize::from(s)) == Some(&0);
         match self.scratch.search(
             g,
             req.start,
             req.goal,
-            accessible,
+            |s| accessible(owner, s),
             self.cfg.search_budget,
             &mut path,
         ) {
@@ -692,11 +741,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         let len = path.len() as u16;
         let t_max = libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick;
         let t_check = self.k.saturating_add(t_max);
-        for &s in &path {
-            if let Some(o) = self.owner.get_mut(usize::from(s)) {
-                *o = slot as u8 + 1;
-            }
-        }
+        reserve(&mut self.owner, slot, &path);
         if let Some(f) = self.flights.get_mut(slot) {
             *f = Some(Flight {
                 request: req,
@@ -794,15 +839,8 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     }
 
     fn free_slot(&mut self, slot: usize) {
-        let tag = slot as u8 + 1;
         if let Some(Some(f)) = self.flights.get(slot) {
-            for &s in &f.path {
-                if let Some(o) = self.owner.get_mut(usize::from(s)) {
-                    if *o & OWNER_MASK == tag {
-                        *o &= CLOSED_BIT;
-                    }
-                }
-            }
+            release(&mut self.owner, slot, &f.path);
         }
         if let Some(f) = self.flights.get_mut(slot) {
             *f = None;
@@ -969,11 +1007,31 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         out: &mut impl Outbox,
     ) -> Result<StepReport, CommandError> {
         self.check_graph(g)?;
+        let mut report = StepReport::default();
+        if !self.advance_to(k)? {
+            return Ok(report);
+        }
+        // A release step, in phases: per flight, its travelled segments leave W-bar, an
+        // overdue flight is told, a finished one frees its slot; then the waiting requests
+        // are retried in submission order.
+        report.released = true;
+        for slot in 0..FLIGHTS {
+            report.lost_events += self.release_travelled(slot, &mut report, out);
+            report.lost_events += self.flag_overdue(slot, out);
+            self.free_if_finished(slot);
+        }
+        report.lost_events += self.retry_waiting(g, &mut report, out);
+        Ok(report)
+    }
+
+    /// Moves the clock to `k`; whether `k` is a release step. `k` equal to the clock is not
+    /// one (it ran already); a `k` past the next release step is refused.
+    fn advance_to(&mut self, k: Tick) -> Result<bool, CommandError> {
         if k < self.k {
             return Err(CommandError::TimeWentBackwards { now: self.k });
         }
         if k == self.k {
-            return Ok(StepReport::default());
+            return Ok(false);
         }
         // No release step lies in (now, next), so `k <= next` is one iff it is `next`.
         let next = self.next_release_step();
@@ -981,60 +1039,81 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             return Err(CommandError::SkipsReleaseStep { next });
         }
         self.k = k;
-        let mut report = StepReport::default();
-        if next != Some(k) {
-            return Ok(report);
+        Ok(next == Some(k))
+    }
+
+    /// Release phase: the segments flight `slot` travelled since the last release leave
+    /// W-bar. Returns the events lost.
+    fn release_travelled(
+        &mut self,
+        slot: usize,
+        report: &mut StepReport,
+        out: &mut impl Outbox,
+    ) -> u32 {
+        let Some(Some(f)) = self.flights.get_mut(slot) else {
+            return 0;
+        };
+        let (from, to) = (usize::from(f.released), usize::from(f.completed));
+        let uas = f.request.uas;
+        f.released = f.completed;
+        let freed = release(&mut self.owner, slot, f.path.get(from..to).unwrap_or(&[]));
+        if freed == 0 {
+            return 0;
         }
-        report.released = true;
-        let emit = |out: &mut dyn Outbox, e: Event| u32::from(out.push(e).is_err());
-        let mut lost = 0;
-        for slot in 0..FLIGHTS {
-            let tag = slot as u8 + 1;
-            let Some(Some(f)) = self.flights.get_mut(slot) else {
-                continue;
-            };
-            let (from, to) = (usize::from(f.released), usize::from(f.completed));
-            let mut freed = 0u16;
-            for &s in f.path.get(from..to).unwrap_or(&[]) {
-                if let Some(o) = self.owner.get_mut(usize::from(s)) {
-                    if *o & OWNER_MASK == tag {
-                        *o &= CLOSED_BIT;
-                        freed += 1;
-                    }
-                }
-            }
-            f.released = f.completed;
-            if freed > 0 {
-                report.segments_released += u32::from(freed);
-                lost += emit(
-                    out,
-                    Event::Released {
-                        uas: f.request.uas,
-                        from: from as u16,
-                        segments: freed,
-                    },
-                );
-            }
-            if !f.done() && k >= f.t_check {
-                f.flags |= Flight::<PATH>::OVERDUE;
-                lost += emit(
-                    out,
-                    Event::Overdue {
-                        uas: f.request.uas,
-                        t_check: f.t_check,
-                    },
-                );
-            }
-            // A finished flight keeps its slot until its T_check, which stays a release step.
-            let finished = f.done() && usize::from(f.released) == f.path.len() && k >= f.t_check;
+        report.segments_released += u32::from(freed);
+        emit(
+            out,
+            Event::Released {
+                uas,
+                from: from as u16,
+                segments: freed,
+            },
+        )
+    }
+
+    /// Overdue phase: a flight still flying at or after its T_check is marked and told (at
+    /// this release and every later one). Returns the events lost.
+    fn flag_overdue(&mut self, slot: usize, out: &mut impl Outbox) -> u32 {
+        let k = self.k;
+        let Some(Some(f)) = self.flights.get_mut(slot) else {
+            return 0;
+        };
+        if f.done() || k < f.t_check {
+            return 0;
+        }
+        f.flags |= Flight::<PATH>::OVERDUE;
+        emit(
+            out,
+            Event::Overdue {
+                uas: f.request.uas,
+                t_check: f.t_check,
+            },
+        )
+    }
+
+    /// A finished flight keeps its slot until its T_check, which stays a release step; then
+    /// the slot is free.
+    fn free_if_finished(&mut self, slot: usize) {
+        let k = self.k;
+        if let Some(f) = self.flights.get_mut(slot) {
+            let finished = f.as_ref().is_some_and(|f| {
+                f.done() && usize::from(f.released) == f.path.len() && k >= f.t_check
+            });
             if finished {
-                if let Some(slot) = self.flights.get_mut(slot) {
-                    *slot = None;
-                }
+                *f = None;
             }
         }
-        // Waiting requests, in submission order.
-        let mut i = 0;
+    }
+
+    /// Retry phase: each waiting request, in submission order, gets a path, waits on, or
+    /// gives up (its wait ran out, or it can never be served). Returns the events lost.
+    fn retry_waiting(
+        &mut self,
+        g: &GraphView<'_>,
+        report: &mut StepReport,
+        out: &mut impl Outbox,
+    ) -> u32 {
+        let (k, mut lost, mut i) = (self.k, 0, 0);
         while let Some(w) = self.queue.get(i).copied() {
             match self.try_allocate(g, w.request) {
                 Ok((t_max, t_check, _)) => {
@@ -1070,8 +1149,7 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 }
             }
         }
-        report.lost_events = lost;
-        Ok(report)
+        lost
     }
 }
 
@@ -1498,6 +1576,18 @@ mod tests {
             core::mem::size_of::<Flight<256>>()
         );
         assert_eq!(Big::BYTES, 250_688);
+        // The formula others size with stays close to the type.
+        fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
+            let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));
+            assert!(
+                real.abs_diff(formula) <= 512 + 8 * F,
+                "{S} {F} {P} {Q}: {real} vs {formula}"
+            );
+        }
+        close::<16_384, 64, 256, 64>();
+        close::<4096, 32, 512, 32>();
+        close::<1024, 8, 64, 8>();
+        close::<65_535, 127, 1024, 128>();
     }
 
     #[derive(Clone, Debug)]

@@ -528,10 +528,7 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
         })
         .collect();
     let centre = |s: u32| g.center(s).unwrap_or([0.0; 3]);
-    let d = |a: [f32; 3], b: [f32; 3]| {
-        let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
-        (x * x + y * y + z * z).sqrt()
-    };
+    let d = skyroad_firmware::astar::metric;
     let mut scratch: Box<SearchScratch<65_535>> = Box::new(SearchScratch::new());
     let mut path: heapless::Vec<Seg, 4096> = heapless::Vec::new();
     let (mut ours, mut theirs) = (Vec::new(), Vec::new());

@@ -291,9 +291,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, route figures {:.3} s, total {:.3} s",
         s.worst_residual, s.max_iterations, s.floor_seconds, s.route_seconds, s.total_seconds
     );
-    // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it
-    // (11 B of A* scratch + 1 B of owner/closed state + 1 B of closure count per segment,
-    // plus flights and queue).
+    // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it, with
+    // the reference configuration's flights, path length and queue.
     let _ = writeln!(
         report,
         "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map); supervisor RAM for exactly this graph about {} KiB",
@@ -303,7 +302,12 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         opts.fit.flash_bytes,
         bytes.len() - cell_map_bytes,
         cell_map_bytes,
-        (13 * n + 64 * 560 + 64 * 24) / 1024
+        skyroad_firmware::supervisor::ram_bytes(
+            n,
+            skyroad_firmware::REFERENCE_FLIGHTS,
+            skyroad_firmware::REFERENCE_PATH,
+            skyroad_firmware::REFERENCE_QUEUE
+        ) / 1024
     );
     let _ = writeln!(
         report,
