@@ -83,16 +83,17 @@ fn argument_checks_live_with_their_command() {
         e.to_string(),
         "--bbox: expected lon0,lat0,lon1,lat1, got 3 numbers"
     );
-    // `--skip-missing` is gone: skipping (and counting) buildings without a height is what
-    // the importer does unless given --default-height-m.
-    assert!(One::<cmd::import_geojson::Args>::try_parse_from([
-        "host-tools",
-        "b.geojson",
-        "-o",
-        "c.json",
-        "--skip-missing"
-    ])
-    .is_err());
+    // `--skip-missing` says what the importer does without --default-height-m, and the two
+    // cannot be given together.
+    let words = ["host-tools", "b.geojson", "-o", "c.json", "--skip-missing"];
+    assert!(
+        One::<cmd::import_geojson::Args>::try_parse_from(words)
+            .unwrap()
+            .args
+            .skip_missing
+    );
+    let both = [&words[..], &["--default-height-m", "10"]].concat();
+    assert!(One::<cmd::import_geojson::Args>::try_parse_from(both).is_err());
     let r = parse::<cmd::gen_city::Args>(&["--seed", "3", "--buildings", "5"])
         .run()
         .unwrap();

@@ -32,8 +32,12 @@ pub struct Args {
     #[arg(long, default_value_t = 3.0)]
     pub level_height_m: f64,
     /// Height for buildings with none [default: skip them, and count them in the report].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "skip_missing")]
     pub default_height_m: Option<f64>,
+    /// Skip buildings with no height, counted in the report: what happens without
+    /// --default-height-m, said explicitly (the CLI form is pinned, so scripts keep it).
+    #[arg(long)]
+    pub skip_missing: bool,
     /// No-fly volumes: GeoJSON polygons with floor_m and ceiling_m properties.
     #[arg(long)]
     pub no_fly: Option<std::path::PathBuf>,
@@ -105,7 +109,8 @@ impl Args {
                     feet: self.height_unit == "ft",
                     levels_prop: self.levels_prop,
                     level_height_m: self.level_height_m,
-                    default_height_m: self.default_height_m,
+                    // Skipping is the rule without a default height: --skip-missing says so.
+                    default_height_m: self.default_height_m.filter(|_| !self.skip_missing),
                 },
                 floors,
                 skyroads,
