@@ -155,7 +155,7 @@ pub fn after_seq(payload: &[u8]) -> Option<&[u8]> {
 
 /// Reassembles frames from a byte stream with a fixed buffer of `N` bytes (at least
 /// [`MAX_FRAME`] to receive every valid frame: `N - 1` bytes and the delimiter; a longer run
-/// without a delimiter is [`LinkError::Oversized`]).
+/// without a delimiter is [`FrameError::Oversized`]).
 #[derive(Clone, Debug, Default)]
 pub struct FrameReader<const N: usize = MAX_FRAME> {
     buf: Vec<u8, N>,

@@ -19,8 +19,11 @@ pub struct Args {
     /// Output graph file [default: CITY.graph.bin beside the city].
     #[arg(short, long)]
     pub out: Option<PathBuf>,
-    /// Also write floor-<h>-psi.npy and floor-<h>-keepout.npy into this directory.
-    #[arg(long)]
+    /// Also write `floor-<h>-psi.npy` and `floor-<h>-keepout.npy` into this directory.
+    #[arg(
+        long,
+        help = "Also write floor-<h>-psi.npy and floor-<h>-keepout.npy into this directory"
+    )]
     pub psi_dir: Option<PathBuf>,
     /// Relative residual the Laplace solve must reach.
     #[arg(long, default_value_t = 1e-8)]

@@ -31,11 +31,11 @@ pub struct Args {
     /// Storey height, metres.
     #[arg(long, default_value_t = 3.0)]
     pub level_height_m: f64,
-    /// Height for buildings with none [default: skip them, and count them in the report].
+    /// Height for buildings with none [default: skip them, and count them].
     #[arg(long, conflicts_with = "skip_missing")]
     pub default_height_m: Option<f64>,
-    /// Skip buildings with no height, counted in the report: what happens without
-    /// --default-height-m, said explicitly (the CLI form is pinned, so scripts keep it).
+    /// Skip buildings with no height (the default without --default-height-m; counted in the
+    /// report).
     #[arg(long)]
     pub skip_missing: bool,
     /// No-fly volumes: GeoJSON polygons with floor_m and ceiling_m properties.

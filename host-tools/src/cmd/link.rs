@@ -12,8 +12,12 @@ use crate::link::{self, Client};
 /// `link`'s arguments.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
-    #[arg(long, default_value = "sim")]
+    /// `sim`, `tcp:HOST:PORT`, `unix:PATH` or `serial:/dev/ttyX[@BAUD]`.
+    #[arg(
+        long,
+        default_value = "sim",
+        help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
+    )]
     pub link: String,
     /// The graph (required by --link sim; checked against the device otherwise).
     #[arg(long)]

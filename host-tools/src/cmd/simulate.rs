@@ -50,8 +50,12 @@ pub struct Args {
     /// Requests from CSV (`uas,t_request,start,goal`) instead of random ones.
     #[arg(long)]
     pub requests: Option<PathBuf>,
-    /// sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD].
-    #[arg(long, default_value = "sim")]
+    /// `sim`, `tcp:HOST:PORT`, `unix:PATH` or `serial:/dev/ttyX[@BAUD]`.
+    #[arg(
+        long,
+        default_value = "sim",
+        help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
+    )]
     pub link: String,
     /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay).
     #[arg(long, default_value_t = 0.0)]
