@@ -143,6 +143,25 @@ impl NoPathPolicy {
     }
 }
 
+/// In which order waiting requests are served.
+///
+/// `repr(u32)`, `Overtaking` = 0, so [`Config::UNSET`] stays all zero bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u32)]
+pub enum QueuePolicy {
+    /// A request is served as soon as a path exists for it, even past earlier requests still
+    /// waiting for theirs (they keep their place and are tried first at each release).
+    #[default]
+    Overtaking,
+    /// "Strictly based on the time of submission" (the paper): no request is allocated while
+    /// one submitted before it is still waiting. A request behind a waiting one is queued at
+    /// once, without a search, and judged in its turn (a hopeless one is then rejected with its
+    /// reason, as an event); at a release the retries stop at the first request that still
+    /// has to wait.
+    Strict,
+}
+
 /// Supervisor settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -155,6 +174,8 @@ pub struct Config {
     pub no_path: NoPathPolicy,
     /// Most A* expansions per search.
     pub search_budget: u32,
+    /// The order waiting requests are served in.
+    pub queue: QueuePolicy,
 }
 
 impl Config {
@@ -167,6 +188,7 @@ impl Config {
             max_wait: DEFAULT_MAX_WAIT,
         },
         search_budget: u32::MAX,
+        queue: QueuePolicy::Overtaking,
     };
 
     /// No settings: all zero bytes, so a supervisor made with it is too and a static holding
@@ -177,6 +199,7 @@ impl Config {
         alpha: 0.0,
         no_path: NoPathPolicy::RejectNow,
         search_budget: 0,
+        queue: QueuePolicy::Overtaking,
     };
 }
 
@@ -675,6 +698,20 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
             return Ok(RequestReply::Rejected(Rejected::DuplicateUas));
         }
+        let w = Waiting {
+            request: req,
+            seq: self.arrivals,
+        };
+        // Waiting requests are sorted by (submission step, arrival).
+        let at = self
+            .queue
+            .iter()
+            .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
+            .unwrap_or(self.queue.len());
+        if self.cfg.queue == QueuePolicy::Strict && at > 0 {
+            // An earlier request still waits: this one waits behind it.
+            return Ok(self.enqueue(at, w));
+        }
         match self.try_allocate(g, req) {
             Ok((t_max, t_check, len)) => Ok(RequestReply::Allocated {
                 t_max,
@@ -688,25 +725,18 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             Err(r @ Rejected::NoPath) if self.cfg.no_path.max_wait() == 0 => {
                 Ok(RequestReply::Rejected(r))
             }
-            Err(Rejected::NoPath) => {
-                let w = Waiting {
-                    request: req,
-                    seq: self.arrivals,
-                };
-                // Sorted by (submission step, arrival): insert after every earlier one.
-                let at = self
-                    .queue
-                    .iter()
-                    .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
-                    .unwrap_or(self.queue.len());
-                if self.queue.insert(at, w).is_err() {
-                    return Ok(RequestReply::Rejected(Rejected::QueueFull));
-                }
-                self.arrivals = self.arrivals.wrapping_add(1);
-                Ok(RequestReply::Queued)
-            }
+            Err(Rejected::NoPath) => Ok(self.enqueue(at, w)),
             Err(r) => Ok(RequestReply::Rejected(r)),
         }
+    }
+
+    /// Queues `w` at `at` (after every earlier request); refused when the queue is full.
+    fn enqueue(&mut self, at: usize, w: Waiting) -> RequestReply {
+        if self.queue.insert(at, w).is_err() {
+            return RequestReply::Rejected(Rejected::QueueFull);
+        }
+        self.arrivals = self.arrivals.wrapping_add(1);
+        RequestReply::Queued
     }
 
     /// A* and reservation; on any error nothing changed.
@@ -1143,6 +1173,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                                 reason,
                             },
                         );
+                    } else if self.cfg.queue == QueuePolicy::Strict {
+                        // It still waits: so does everything submitted after it.
+                        break;
                     } else {
                         i += 1;
                     }
@@ -1219,6 +1252,72 @@ mod tests {
             start,
             goal,
             submitted,
+        }
+    }
+
+    #[test]
+    fn strict_order_never_lets_a_later_request_overtake_a_waiting_one() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        for policy in [QueuePolicy::Overtaking, QueuePolicy::Strict] {
+            let mut s = Box::new(Sup::new(Config {
+                n_t: 10,
+                queue: policy,
+                ..Config::DEFAULT
+            }));
+            s.attach(&g).unwrap();
+            let mut ev = Events::new();
+            s.step(&g, 1, &mut ev).unwrap();
+            assert!(matches!(
+                s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+                RequestReply::Allocated { .. }
+            ));
+            // UAS 2 needs segment 2, held by UAS 1: it waits.
+            assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+            // UAS 3's path 5 -> 6 is free: served at once only when it may overtake.
+            let third = s.submit(&g, req(3, 5, 6, 1)).unwrap();
+            // A hopeless request behind a waiting one is judged in its turn under Strict.
+            let fourth = s.submit(&g, req(4, 1, 99, 1)).unwrap();
+            match policy {
+                QueuePolicy::Overtaking => {
+                    assert!(matches!(third, RequestReply::Allocated { .. }));
+                    assert!(matches!(fourth, RequestReply::Rejected(_)));
+                }
+                QueuePolicy::Strict => {
+                    assert_eq!(third, RequestReply::Queued);
+                    assert_eq!(fourth, RequestReply::Queued);
+                }
+            }
+            // Step 5 (UAS 1's T_check) releases nothing (no progress): UAS 2 still waits,
+            // so under Strict nothing behind it is tried.
+            ev.clear();
+            let served: u32 = (2..=5)
+                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .sum();
+            assert_eq!(served, 0);
+            assert_eq!(
+                s.waiting().count(),
+                if policy == QueuePolicy::Strict { 3 } else { 1 }
+            );
+            // UAS 1 arrives; at step 10 its path is released and the queue drains in order.
+            s.arrived(1).unwrap();
+            ev.clear();
+            let served: u32 = (6..=10)
+                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .sum();
+            let order: StdVec<u32> = ev
+                .iter()
+                .filter_map(|e| match *e {
+                    Event::Allocated { uas, .. } => Some(uas),
+                    Event::Rejected { uas, .. } => Some(uas),
+                    _ => None,
+                })
+                .collect();
+            match policy {
+                QueuePolicy::Overtaking => assert_eq!((served, order), (1, vec![2])),
+                QueuePolicy::Strict => assert_eq!((served, order), (2, vec![2, 3, 4])),
+            }
+            assert_eq!(s.waiting().count(), 0);
         }
     }
 
@@ -1575,7 +1674,7 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 250_688);
+        assert_eq!(Big::BYTES, 250_696);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));
@@ -1654,11 +1753,13 @@ mod tests {
             n in 4usize..40,
             edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 10..200),
             ops in proptest::collection::vec(op(), 1..120),
+            strict in any::<bool>(),
         ) {
+            let queue = if strict { QueuePolicy::Strict } else { QueuePolicy::Overtaking };
             let centres: StdVec<[f32; 2]> = (0..n).map(|i| [(i * 37 % 100) as f32, (i * 53 % 100) as f32]).collect();
             let bytes = random_graph(n, &edges, &centres);
             let g = GraphView::from_bytes(&bytes).unwrap();
-            let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, ..Config::DEFAULT }));
+            let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, queue, ..Config::DEFAULT }));
             s.attach(&g).unwrap();
             let mut k = 0;
             // Reference model of the closures: how many cover each segment.
@@ -1677,6 +1778,10 @@ mod tests {
                                 prop_assert_eq!(t_check, k + t_max);
                                 // Allocated through segments that were accessible.
                                 prop_assert!(f.path.iter().all(|&x| accessible_before[usize::from(x)]));
+                                // Strict: nobody submitted before it was waiting.
+                                if strict {
+                                    prop_assert!(before.waiting().all(|w| w.submitted > r.submitted));
+                                }
                             }
                             RequestReply::Queued | RequestReply::Rejected(_) => {
                                 prop_assert!(s.owner == before.owner && s.flights == before.flights);
@@ -1708,6 +1813,16 @@ mod tests {
                             let snapshot = s.clone();
                             let r = s.step(&g, k, &mut ev).unwrap();
                             prop_assert_eq!(r.released, was_release);
+                            // Strict: whoever was served at this release was submitted no
+                            // later than anyone still waiting.
+                            if strict {
+                                for e in &ev {
+                                    if let Event::Allocated { uas, .. } = *e {
+                                        let t = s.flight(uas).map_or(0, |f| f.request.submitted);
+                                        prop_assert!(s.waiting().all(|w| w.submitted >= t));
+                                    }
+                                }
+                            }
                             if !r.released {
                                 prop_assert!(s.owner == snapshot.owner);
                             }

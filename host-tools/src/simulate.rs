@@ -49,6 +49,36 @@ pub struct ScenarioConfig {
     /// Anomalies: airspace closed for a while.
     #[serde(default)]
     pub closures: Vec<Closure>,
+    /// The order the ground station serves waiting requests in (the simulated one; a real
+    /// device's is built in). Absent in logs written before it was recorded: overtaking.
+    #[serde(default, skip_serializing_if = "QueueOrder::is_overtaking")]
+    pub queue: QueueOrder,
+}
+
+/// The order waiting requests are served in ([`skyroad_firmware::supervisor::QueuePolicy`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum QueueOrder {
+    /// A request is served as soon as it has a path, past earlier ones still waiting.
+    #[default]
+    Overtaking,
+    /// "Strictly based on the time of submission": none is served while an earlier one waits.
+    Strict,
+}
+
+impl QueueOrder {
+    fn is_overtaking(&self) -> bool {
+        *self == Self::Overtaking
+    }
+
+    /// The supervisor's policy.
+    pub fn policy(self) -> skyroad_firmware::supervisor::QueuePolicy {
+        use skyroad_firmware::supervisor::QueuePolicy;
+        match self {
+            Self::Overtaking => QueuePolicy::Overtaking,
+            Self::Strict => QueuePolicy::Strict,
+        }
+    }
 }
 
 /// An anomaly: the segments whose centres lie in a box are closed at step `from` and
@@ -145,12 +175,15 @@ impl Default for ScenarioConfig {
             late_rate: 0.0,
             fault_rate: 0.0,
             closures: Vec::new(),
+            queue: QueueOrder::Overtaking,
         }
     }
 }
 
 /// Random requests: start and goal drawn from the largest strongly connected component (so a
-/// path exists in the empty airspace), submission steps uniform over the first 90% of the run.
+/// path exists in the empty airspace), submission steps uniform over the whole run (as the
+/// paper's fall anywhere in its 500 steps), and the UAS numbered in the order of their requests
+/// (UAS 1 asks first, as in the paper's Table 1; ties in one step keep the draw's order).
 pub fn random_requests(
     g: &GraphView<'_>,
     cfg: &ScenarioConfig,
@@ -167,7 +200,7 @@ pub fn random_requests(
             g.segment_count()
         );
     }
-    let last = (u64::from(cfg.steps) * 9 / 10).max(1) as u32;
+    let last = cfg.steps.max(1);
     let mut reqs: Vec<RequestSpec> = (0..cfg.uas)
         .map(|uas| {
             let start = main[rng.random_range(0..main.len())];
@@ -184,6 +217,9 @@ pub fn random_requests(
         })
         .collect();
     reqs.sort_by_key(|r| (r.t_request, r.uas));
+    for (i, r) in reqs.iter_mut().enumerate() {
+        r.uas = i as u32 + 1;
+    }
     Ok(reqs)
 }
 

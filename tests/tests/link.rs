@@ -38,7 +38,11 @@ fn paper_graph() -> &'static [u8] {
 fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
     let g = GraphView::from_bytes(paper_graph()).unwrap();
     let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
-    let link = SimLink::new(g, Config::DEFAULT, faults).unwrap();
+    let sup = Config {
+        queue: cfg.queue.policy(),
+        ..Config::DEFAULT
+    };
+    let link = SimLink::new(g, sup, faults).unwrap();
     let mut client = Client::new(link);
     let reqs = random_requests(&g, cfg).unwrap();
     let log = run(&mut client, &g, cfg, &reqs).unwrap();
@@ -122,6 +126,63 @@ fn faults_change_no_decision_over_ten_thousand_requests() {
     assert_eq!(faulty.flights, clean.flights);
     assert_eq!(faulty.events, clean.events);
     check_exclusive(&faulty);
+}
+
+/// Requests that waited (allocated or given up after their submission step) while a request
+/// submitted after them was allocated, replayed from the log alone.
+fn overtaken(log: &SimLog) -> (usize, usize) {
+    let mut end: BTreeMap<u32, (u32, EventKind)> = BTreeMap::new();
+    for e in &log.events {
+        if let (Some(uas), EventKind::Allocate | EventKind::Reject) = (e.uas, e.kind) {
+            end.entry(uas).or_insert((e.k, e.kind));
+        }
+    }
+    let request: BTreeMap<u32, u32> = log.flights.iter().map(|f| (f.uas, f.t_request)).collect();
+    let allocated: Vec<(u32, u32)> = end
+        .iter()
+        .filter(|(_, (_, kind))| *kind == EventKind::Allocate)
+        .map(|(&uas, &(k, _))| (k, request[&uas]))
+        .collect();
+    let waited: Vec<(u32, u32)> = end
+        .iter()
+        .filter(|(uas, (k, _))| *k > request[uas])
+        .map(|(uas, &(k, _))| (request[uas], k))
+        .collect();
+    let over = waited
+        .iter()
+        .filter(|&&(t, until)| allocated.iter().any(|&(k, tb)| tb > t && k < until))
+        .count();
+    (waited.len(), over)
+}
+
+#[test]
+fn strict_order_serves_no_request_before_an_earlier_waiting_one() {
+    let cfg = ScenarioConfig {
+        uas: 1500,
+        steps: 500,
+        seed: 1,
+        ..ScenarioConfig::default()
+    };
+    let (log, _) = simulate(&cfg);
+    check_exclusive(&log);
+    let (waited, over) = overtaken(&log);
+    // The replay can tell: with overtaking, most of the waiting requests are overtaken.
+    assert!(
+        waited > 100 && over > waited / 2,
+        "{waited} waited, {over} overtaken"
+    );
+    let strict = ScenarioConfig {
+        queue: host_tools::simulate::QueueOrder::Strict,
+        ..cfg
+    };
+    let (log, _) = simulate(&strict);
+    check_exclusive(&log);
+    let (waited, over) = overtaken(&log);
+    assert!(waited > 100, "{waited} waited");
+    assert_eq!(
+        over, 0,
+        "strict order: {over} of {waited} waiting requests overtaken"
+    );
 }
 
 #[test]

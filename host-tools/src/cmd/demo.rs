@@ -34,13 +34,20 @@ pub struct Args {
     /// Picture height, pixels.
     #[arg(long, default_value_t = 1100)]
     pub height: u32,
+    /// The order waiting requests are served in.
+    #[arg(long, value_enum, default_value_t = crate::simulate::QueueOrder::Overtaking)]
+    pub queue: crate::simulate::QueueOrder,
 }
 
 impl Args {
     /// Runs the demo; what it printed.
     pub fn run(self) -> anyhow::Result<super::Report> {
         let size = super::render::size(self.width, self.height)?;
-        let o = run(&self.city, &self.out, &self.scenario.config(), size)?;
+        let scenario = ScenarioConfig {
+            queue: self.queue,
+            ..self.scenario.config()
+        };
+        let o = run(&self.city, &self.out, &scenario, size)?;
         Ok(super::Report::text(o.report))
     }
 }
@@ -89,6 +96,7 @@ pub fn run(
         g,
         Config {
             n_t: scenario.clear_every,
+            queue: scenario.queue.policy(),
             ..Config::DEFAULT
         },
         None,

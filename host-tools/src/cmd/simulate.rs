@@ -70,6 +70,10 @@ pub struct Args {
     /// Write the flight log (JSON) here.
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// The order the simulated ground station serves waiting requests in (--link sim only:
+    /// a real device's is built in).
+    #[arg(long, value_enum, default_value_t = crate::simulate::QueueOrder::Overtaking)]
+    pub queue: crate::simulate::QueueOrder,
 }
 
 impl Args {
@@ -82,6 +86,7 @@ impl Args {
                 late_rate: self.late_rate,
                 fault_rate: self.fault_rate,
                 closures: self.closures,
+                queue: self.queue,
                 ..self.scenario.config()
             },
             requests: self.requests,
@@ -135,8 +140,14 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         None => random_requests(&g, cfg)?,
     };
     let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
+    if cfg.queue != crate::simulate::QueueOrder::Overtaking && opts.link != "sim" {
+        anyhow::bail!(
+            "--queue strict: the order of a real ground station's queue is built into its firmware; --queue applies to --link sim"
+        );
+    }
     let sup_cfg = Config {
         n_t: cfg.clear_every,
+        queue: cfg.queue.policy(),
         ..Config::DEFAULT
     };
     let t = link::open(&opts.link, g, sup_cfg, faults)?;
