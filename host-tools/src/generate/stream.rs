@@ -18,17 +18,16 @@ use crate::city::{Axis, City};
 use crate::generate::keepout::FloorKeepOut;
 use crate::generate::laplace::{LaplaceError, Problem, SolveOptions, SolveReport};
 
-/// Nominal direction of floor index `h` (0-based): floors alternate, starting from
-/// `first_direction`.
+/// Nominal direction of floor index `h` (0-based): floors alternate between +x and +y,
+/// starting from `first_direction` (always the positive axis: with `"y"` first, floor 2 runs
+/// along +x, not -x). psi grows along n1 turned a quarter counter-clockwise: northwards (+y)
+/// on a +x floor, westwards (-x) on a +y floor (docs/city-format.md).
 pub fn floor_direction(city: &City, h: u32) -> Direction {
-    let first = match city.floors.first_direction {
-        Axis::X => Direction::PlusX,
-        Axis::Y => Direction::PlusY,
-    };
-    if h % 2 == 0 {
-        first
+    let x_first = city.floors.first_direction == Axis::X;
+    if (h % 2 == 0) == x_first {
+        Direction::PlusX
     } else {
-        first.ccw()
+        Direction::PlusY
     }
 }
 
@@ -258,6 +257,25 @@ pub fn solve_floor(
 mod tests {
     use super::*;
     use crate::generate::keepout::KeepOut;
+
+    #[test]
+    fn floors_alternate_between_the_positive_axes_and_psi_grows_to_the_left() {
+        let mut city = crate::city::City::parse(crate::city::tests::VALID.as_bytes(), "t").unwrap();
+        city.floors.count = 4;
+        let dirs = |c: &City| (0..4).map(|h| floor_direction(c, h)).collect::<Vec<_>>();
+        use Direction::{PlusX as X, PlusY as Y};
+        assert_eq!(dirs(&city), [X, Y, X, Y]);
+        city.floors.first_direction = Axis::Y;
+        assert_eq!(dirs(&city), [Y, X, Y, X]);
+        // psi grows along n2 = n1 turned counter-clockwise: north on +x, west on +y.
+        for (n1, low, high) in [
+            (X, [50.0, 0.0], [50.0, 100.0]),
+            (Y, [100.0, 50.0], [0.0, 50.0]),
+        ] {
+            let l = LinearPsi::new(&city, n1);
+            assert!(l.at(low) < l.at(high), "{n1:?}");
+        }
+    }
 
     #[test]
     fn the_lattice_rounds_to_the_nearest_row_within_range() {
