@@ -4,9 +4,12 @@
 //!   known), skyroads in alternating colours with direction arrows, segment boundaries, axes
 //!   in metres and a legend.
 //! - [`all_floors`]: every floor in a grid, like the paper's "Fixed skyroads across Levels".
-//! - [`at_step`]: a run at step K: per floor and in an isometric 3D view, each flight's
-//!   allocated path (solid), the part travelled (dashed), its position (cross), a colour per
-//!   flight, buildings as boxes in the 3D view.
+//! - [`at_step`]: a run at step K, as the paper draws it: per floor and in an isometric 3D
+//!   view, each allocated flight's path still ahead in blue and the part travelled in red
+//!   (a flight that arrived: its whole path red), its position (a black cross), buildings as
+//!   boxes in the 3D view.
+//! - [`all_paths`]: every path allocated over a run, per floor and in 3D (the paper's
+//!   "all allocated paths").
 //!
 //! Output is deterministic for the same inputs; text uses the bundled DejaVu Sans (no system
 //! fonts needed).
@@ -70,23 +73,6 @@ fn skyroad_color(skyroad: u32) -> RGBColor {
     P[skyroad as usize % P.len()]
 }
 
-/// A flight's colour: dark and saturated, to stand out on the pastel skyroads.
-fn flight_color(i: usize) -> RGBColor {
-    const P: [RGBColor; 10] = [
-        RGBColor(200, 0, 0),
-        RGBColor(0, 60, 200),
-        RGBColor(0, 130, 0),
-        RGBColor(160, 0, 160),
-        RGBColor(0, 140, 140),
-        RGBColor(210, 100, 0),
-        RGBColor(90, 50, 20),
-        RGBColor(40, 40, 40),
-        RGBColor(120, 120, 0),
-        RGBColor(200, 0, 110),
-    ];
-    P[i % P.len()]
-}
-
 fn vector(d: Direction) -> (f64, f64) {
     let v = d.vector();
     (f64::from(v[0]), f64::from(v[1]))
@@ -140,18 +126,36 @@ fn to_file(path: &Path, size: Size, pic: &impl Picture) -> anyhow::Result<()> {
     crate::output::write(path, &bytes)
 }
 
-/// Flights to show at a step: (colour index, path, segments travelled).
-type Shown<'a> = Vec<(usize, &'a [u16], usize)>;
+/// Flights to show: (path, segments travelled, still flying).
+type Shown<'a> = Vec<(&'a [u16], usize, bool)>;
 
+/// The paper's colours: a path still ahead, and travelled.
+const AHEAD: RGBColor = RGBColor(0, 60, 200);
+const TRAVELLED: RGBColor = RGBColor(200, 0, 0);
+
+/// Every flight allocated by step `k`, arrived ones included (their whole path travelled).
 fn flights_at(log: &SimLog, k: u32) -> Shown<'_> {
     log.flights
         .iter()
-        .enumerate()
-        .filter(|(_, f)| f.t_alloc.is_some_and(|a| a <= k) && f.t_arrive.is_none_or(|t| t >= k))
-        .map(|(i, f)| {
-            let done = f.moves.iter().filter(|&&m| m <= k).count();
-            (i, f.path.as_slice(), done)
+        .filter(|f| f.t_alloc.is_some_and(|a| a <= k))
+        .map(|f| {
+            let arrived = f.t_arrive.is_some_and(|t| t <= k);
+            let done = if arrived {
+                f.path.len()
+            } else {
+                f.moves.iter().filter(|&&m| m <= k).count()
+            };
+            (f.path.as_slice(), done, !arrived)
         })
+        .collect()
+}
+
+/// Every flight ever allocated, its whole path ahead (none travelled).
+fn all_allocated(log: &SimLog) -> Shown<'_> {
+    log.flights
+        .iter()
+        .filter(|f| f.t_alloc.is_some())
+        .map(|f| (f.path.as_slice(), 0, false))
         .collect()
 }
 
@@ -353,8 +357,7 @@ fn draw_floor<DB: DrawingBackend>(
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], BLACK.stroke_width(1)));
     // Flights on this floor.
     if let Some(shown) = flights {
-        for &(i, path, done) in shown {
-            let col = flight_color(i);
+        for &(path, done, flying) in shown {
             let pts: Vec<(usize, (f64, f64))> = path
                 .iter()
                 .enumerate()
@@ -373,31 +376,38 @@ fn draw_floor<DB: DrawingBackend>(
                 }
             }
             for r in &runs {
-                let all: Vec<(f64, f64)> = r.iter().map(|p| p.1).collect();
-                chart
-                    .draw_series(std::iter::once(PathElement::new(all, col.stroke_width(3))))
-                    .map_err(err)?;
-                let travelled: Vec<(f64, f64)> =
-                    r.iter().filter(|p| p.0 <= done).map(|p| p.1).collect();
-                if travelled.len() >= 2 {
-                    chart
-                        .draw_series(DashedLineSeries::new(
-                            travelled,
-                            4,
-                            4,
-                            WHITE.stroke_width(2),
-                        ))
-                        .map_err(err)?;
+                // The part ahead (from the segment the UAS is in), then the part travelled
+                // over it: they meet at the current segment.
+                let ahead: Vec<(f64, f64)> =
+                    r.iter().filter(|p| p.0 >= done).map(|p| p.1).collect();
+                let travelled: Vec<(f64, f64)> = r
+                    .iter()
+                    .filter(|p| done > 0 && p.0 <= done)
+                    .map(|p| p.1)
+                    .collect();
+                for (pts, col) in [(ahead, AHEAD), (travelled, TRAVELLED)] {
+                    if pts.len() == 1 {
+                        chart
+                            .draw_series(std::iter::once(Circle::new(pts[0], 3, col.filled())))
+                            .map_err(err)?;
+                    } else if pts.len() >= 2 {
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(
+                                pts,
+                                col.stroke_width(3),
+                            )))
+                            .map_err(err)?;
+                    }
                 }
             }
             let at = done.min(path.len().saturating_sub(1));
             if let Some(sg) = path.get(at).and_then(|&s| g.segment(u32::from(s))) {
-                if sg.floor == h {
+                if flying && sg.floor == h {
                     chart
                         .draw_series(std::iter::once(Cross::new(
                             (f64::from(sg.center[0]), f64::from(sg.center[1])),
                             7,
-                            col.stroke_width(3),
+                            BLACK.stroke_width(3),
                         )))
                         .map_err(err)?;
                 }
@@ -422,7 +432,7 @@ fn draw_3d<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     scene: &Scene<'_>,
     shown: &Shown<'_>,
-    k: u32,
+    caption: &str,
 ) -> anyhow::Result<()> {
     let g = &scene.graph;
     let hd = g.header();
@@ -435,7 +445,7 @@ fn draw_3d<DB: DrawingBackend>(
         * 1.1;
     let font = (area.dim_in_pixel().1 / 28).clamp(10, 24);
     let mut chart = ChartBuilder::on(area)
-        .caption(format!("All levels at k = {k}"), ("sans-serif", font))
+        .caption(caption, ("sans-serif", font))
         .margin(10)
         .build_cartesian_3d(0.0..w, 0.0..top, 0.0..d)
         .map_err(err)?;
@@ -469,22 +479,27 @@ fn draw_3d<DB: DrawingBackend>(
                 .map_err(err)?;
         }
     }
-    for &(i, path, done) in shown {
-        let col = flight_color(i);
+    for &(path, done, flying) in shown {
         let pts: Vec<(f64, f64, f64)> = path
             .iter()
             .filter_map(|&s| g.center(u32::from(s)))
             .map(|p| (f64::from(p[0]), f64::from(p[2]), f64::from(p[1])))
             .collect();
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                pts.clone(),
-                col.stroke_width(2),
-            )))
-            .map_err(err)?;
-        if let Some(&p) = pts.get(done.min(pts.len().saturating_sub(1))) {
+        let split = done.min(pts.len().saturating_sub(1));
+        let (travelled, ahead) = (&pts[..(split + 1).min(pts.len())], &pts[split..]);
+        for (part, col) in [(ahead, AHEAD), (travelled, TRAVELLED)] {
+            if part.len() >= 2 && !(col == TRAVELLED && done == 0) {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        part.to_vec(),
+                        col.stroke_width(2),
+                    )))
+                    .map_err(err)?;
+            }
+        }
+        if let Some(&p) = pts.get(split).filter(|_| flying) {
             chart
-                .draw_series(std::iter::once(Cross::new(p, 6, col.stroke_width(3))))
+                .draw_series(std::iter::once(Cross::new(p, 6, BLACK.stroke_width(3))))
                 .map_err(err)?;
         }
     }
@@ -525,7 +540,8 @@ impl Picture for AllFloors<'_, '_> {
     }
 }
 
-struct AtStep<'s, 'a>(&'s Scene<'a>, Shown<'s>, u32);
+/// Flights on every floor and in 3D, under a caption for the 3D view.
+struct AtStep<'s, 'a>(&'s Scene<'a>, Shown<'s>, String);
 
 impl Picture for AtStep<'_, '_> {
     fn draw<DB: DrawingBackend>(&self, a: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
@@ -539,7 +555,7 @@ impl Picture for AtStep<'_, '_> {
         {
             draw_floor(part, self.0, h as u16, Some(&self.1), false)?;
         }
-        draw_3d(&right, self.0, &self.1, self.2)
+        draw_3d(&right, self.0, &self.1, &self.2)
     }
 }
 
@@ -568,7 +584,15 @@ pub fn at_step(
     out: &Path,
     size: Size,
 ) -> anyhow::Result<()> {
-    to_file(out, size, &AtStep(scene, flights_at(log, k), k))
+    let caption = format!("All levels at k = {k}");
+    to_file(out, size, &AtStep(scene, flights_at(log, k), caption))
+}
+
+/// Every path allocated over the run (blue), on every floor and in 3D.
+pub fn all_paths(scene: &Scene<'_>, log: &SimLog, out: &Path, size: Size) -> anyhow::Result<()> {
+    let shown = all_allocated(log);
+    let caption = format!("All {} allocated paths", shown.len());
+    to_file(out, size, &AtStep(scene, shown, caption))
 }
 
 /// Most pictures one `render --frames` writes.

@@ -253,9 +253,30 @@ fn the_demo_writes_everything_it_links() {
             );
         }
     }
-    for name in ["all-floors.png", "at-250-clear.png"] {
+    for name in ["all-floors.png", "at-250-clear.png", "all-paths.png"] {
         assert!(colours(&decode(&dir.path().join(name))) > 20);
     }
+    // As the paper draws them: by step 250 flights have arrived, and their travelled paths
+    // are red; every allocated path is blue in the all-paths picture.
+    let has = |name: &str, c: [u8; 3]| {
+        decode(&dir.path().join(name))
+            .pixels()
+            .filter(|p| p.0 == c)
+            .count()
+    };
+    assert!(
+        has("at-250-clear.png", [200, 0, 0]) > 50,
+        "no travelled (red) path at 250"
+    );
+    assert!(
+        has("all-paths.png", [0, 60, 200]) > 500,
+        "no allocated (blue) paths"
+    );
+    assert_eq!(
+        has("all-paths.png", [200, 0, 0]),
+        0,
+        "all-paths draws nothing travelled"
+    );
     assert!(
         o.files
             .iter()

@@ -52,6 +52,16 @@ impl Args {
     }
 }
 
+/// A picture the demo draws.
+enum Picture {
+    /// Every floor's skyroads.
+    Floors,
+    /// The run at a step.
+    At(u32),
+    /// Every path allocated over the run.
+    AllPaths,
+}
+
 /// What the demo produced.
 #[derive(Debug)]
 pub struct Outcome {
@@ -68,7 +78,7 @@ pub fn run(
     scenario: &ScenarioConfig,
     size: Size,
 ) -> anyhow::Result<Outcome> {
-    let bar = ProgressBar::new(6);
+    let bar = ProgressBar::new(7);
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -129,27 +139,32 @@ pub fn run(
     let mut pictures = vec![(
         "all-floors.png".to_string(),
         "Fixed skyroads across all levels".to_string(),
-        None,
+        Picture::Floors,
     )];
     if let Some(k) = t_request {
         pictures.push((
             format!("at-{k}-request.png"),
             format!("k = {k}: the first T_request after 200"),
-            Some(k),
+            Picture::At(k),
         ));
     }
     pictures.push((
         format!("at-{t_clear}-clear.png"),
         format!("k = {t_clear}: T_clear (N_T = {})", scenario.clear_every),
-        Some(t_clear),
+        Picture::At(t_clear),
     ));
     if let Some(k) = t_check {
         pictures.push((
             format!("at-{k}-check.png"),
             format!("k = {k}: the next T_check"),
-            Some(k),
+            Picture::At(k),
         ));
     }
+    pictures.push((
+        "all-paths.png".to_string(),
+        "All paths allocated over the run".to_string(),
+        Picture::AllPaths,
+    ));
     // Pictures of an earlier demo in this folder at other moments would sit beside these
     // and read as this run's: remove the ones this command names (`at-K-<moment>.png`).
     let removed = crate::output::remove_own(out, |name| {
@@ -160,8 +175,9 @@ pub fn run(
         bar.set_message(format!("drawing {name}"));
         let path = out.join(name);
         match k {
-            None => render::all_floors(&scene, &path, size)?,
-            Some(k) => render::at_step(&scene, &log, *k, &path, size)?,
+            Picture::Floors => render::all_floors(&scene, &path, size)?,
+            Picture::At(k) => render::at_step(&scene, &log, *k, &path, size)?,
+            Picture::AllPaths => render::all_paths(&scene, &log, &path, size)?,
         }
         files.push(path);
         bar.inc(1);

@@ -29,6 +29,9 @@ pub struct Args {
     /// One picture per step (see --every) into this directory.
     #[arg(long, requires = "log", conflicts_with = "at")]
     pub frames: Option<PathBuf>,
+    /// Every path allocated over the run, per floor and in 3D.
+    #[arg(long, requires = "log", conflicts_with_all = ["at", "frames"])]
+    pub all_paths: bool,
     /// With --frames: every this many steps.
     #[arg(long, default_value_t = 1)]
     pub every: u32,
@@ -53,10 +56,11 @@ impl Args {
         let what = match (self.floor, self.all_floors, self.log, self.at, self.frames) {
             (Some(h), false, None, None, None) => What::Floor(h),
             (None, true, None, None, None) => What::AllFloors,
+            (None, false, Some(l), None, None) if self.all_paths => What::AllPaths(l),
             (None, false, Some(l), Some(k), None) => What::At(l, k),
             (None, false, Some(l), None, Some(d)) => What::Frames(l, d, self.every),
             _ => bail!(
-                "give one of --floor H, --all-floors, --log LOG --at K, --log LOG --frames DIR"
+                "give one of --floor H, --all-floors, --log LOG --at K, --log LOG --frames DIR, --log LOG --all-paths"
             ),
         };
         let text = run(
@@ -89,6 +93,8 @@ pub enum What {
     At(PathBuf, u32),
     /// A run, one picture per `every` steps into a directory.
     Frames(PathBuf, PathBuf, u32),
+    /// Every path allocated over a run.
+    AllPaths(PathBuf),
 }
 
 /// psi per floor of `city`, after checking it is the city `graph` was built from.
@@ -155,7 +161,7 @@ pub fn run(
     if let Some(out) = out {
         let mut inputs = vec![("the graph file", graph)];
         inputs.extend(city.map(|p| ("the city file", p)));
-        if let What::At(log, _) = what {
+        if let What::At(log, _) | What::AllPaths(log) = what {
             inputs.push(("the log", log.as_path()));
         }
         crate::output::refuse_same(out, &inputs)?;
@@ -196,6 +202,11 @@ pub fn run(
                 );
             }
             render::at_step(&scene, &log, *k, need_out()?, size)?;
+            format!("wrote {}", need_out()?.display())
+        }
+        What::AllPaths(path) => {
+            let log = read_log_for(path, &g)?;
+            render::all_paths(&scene, &log, need_out()?, size)?;
             format!("wrote {}", need_out()?.display())
         }
         What::Frames(path, dir, every) => {
