@@ -30,6 +30,7 @@ pub mod astar;
 
 pub use astar::{SearchError, SearchScratch, Seg};
 pub mod link;
+pub mod motion;
 pub mod supervisor;
 
 pub use link::Link;

@@ -344,6 +344,8 @@ impl Session {
                     start,
                     goal,
                     submitted,
+                    // Protocol 2 carries no speed: the device's configured maximum.
+                    speed_cm_s: 0,
                 };
                 match sup.submit(g, req) {
                     Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
@@ -489,6 +491,9 @@ fn wire_event(e: Event) -> WireEvent {
         },
         Event::Overdue { uas, t_check } => WireEvent::Overdue { uas, t_check },
         Event::PathBlocked { uas, segment } => WireEvent::PathBlocked { uas, segment },
+        Event::Nonconforming { uas, late_s } => WireEvent::Nonconforming { uas, late_s },
+        Event::Contingent { uas, late_s } => WireEvent::Contingent { uas, late_s },
+        Event::Conforming { uas } => WireEvent::Conforming { uas },
     }
 }
 
@@ -499,6 +504,7 @@ fn reject_reason(r: Rejected) -> RejectReason {
         Rejected::DuplicateUas => RejectReason::DuplicateUas,
         Rejected::SubmittedInFuture => RejectReason::SubmittedInFuture,
         Rejected::NoPath => RejectReason::NoPath,
+        Rejected::SpeedAboveMax => RejectReason::SpeedAboveMax,
         Rejected::Search(e) => match e {
             SearchError::NotASegment(_) => RejectReason::NoSuchSegment,
             SearchError::Inaccessible(_) => RejectReason::Closed,
@@ -523,6 +529,7 @@ fn refusal(e: CommandError) -> Refusal {
         CommandError::BadBox => Refusal::BadBox,
         CommandError::ClosureLimit(s) => Refusal::ClosureLimit(s),
         CommandError::SkipsReleaseStep { next } => Refusal::SkipsReleaseStep { next },
+        CommandError::BadDistance => Refusal::BadDistance,
         // The link always passes the graph it attached: another one is a firmware bug.
         CommandError::WrongGraph => Refusal::Internal,
     }

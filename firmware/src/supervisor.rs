@@ -29,20 +29,21 @@
 //!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
 //!
 //! Memory: see [`Supervisor::BYTES`]; it is `11 * SEGS` for the A* scratch, `2 * SEGS` for the
-//! owner/closed byte and the closure count per segment, and about `2 * PATH + 48` per flight
+//! owner/closed byte and the closure count per segment, and about `2 * PATH + 68` per flight
 //! ([`ram_bytes`], the one place the formula is written, for sizing before the type exists).
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
 
 use crate::astar::{End, SearchError, SearchScratch, Seg};
+use crate::motion::{self, Conformance, Motion};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
 /// prints it for a graph): 13 per segment (11 of A* scratch, the owner/closed byte, the
-/// closure count), `2 * path + 48` per flight, 24 per waiting request. Within 512 bytes and
+/// closure count), `2 * path + 68` per flight, 28 per waiting request. Within 512 bytes and
 /// 8 per flight of [`Supervisor::BYTES`] (a test checks it on several configurations).
 pub const fn ram_bytes(segments: usize, flights: usize, path: usize, queue: usize) -> usize {
-    13 * segments + flights * (2 * path + 48) + queue * 24
+    13 * segments + flights * (2 * path + 68) + queue * 28
 }
 
 /// Discrete time step k.
@@ -91,6 +92,11 @@ fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
         }
     }
     freed
+}
+
+/// cm/s as m/s.
+fn cm_s(v: u32) -> f32 {
+    v as f32 / 100.0
 }
 
 /// Pushes an event; 1 if the outbox was full (the event is lost and counted), else 0.
@@ -176,11 +182,24 @@ pub struct Config {
     pub search_budget: u32,
     /// The order waiting requests are served in.
     pub queue: QueuePolicy,
+    /// How flights move: the paper's one segment a step, or at a speed in seconds
+    /// ([`crate::motion`]).
+    pub motion: Motion,
+    /// A step, milliseconds (physical motion).
+    pub dt_ms: u32,
+    /// The fastest a request may fly, cm/s (physical motion); a request's speed 0 means this.
+    pub max_speed_cm_s: u32,
+    /// Seconds behind its plan before a flight is Nonconforming (physical motion).
+    pub nonconforming_after_s: u32,
+    /// Seconds behind its plan before a flight is Contingent (physical motion; F3548's
+    /// maximum recoverable time is 60 s).
+    pub contingent_after_s: u32,
 }
 
 impl Config {
     /// The defaults: N_T = 50, alpha = 1, wait up to 50 steps, unbounded search (the graph
-    /// bounds it).
+    /// bounds it), overtaking, the paper's motion (for physical motion: 1 s steps, 10 m/s at
+    /// most, Nonconforming 10 s and Contingent 60 s behind the plan).
     pub const DEFAULT: Self = Self {
         n_t: DEFAULT_N_T,
         alpha: 1.0,
@@ -189,6 +208,11 @@ impl Config {
         },
         search_budget: u32::MAX,
         queue: QueuePolicy::Overtaking,
+        motion: Motion::Paper,
+        dt_ms: 1000,
+        max_speed_cm_s: 1000,
+        nonconforming_after_s: 10,
+        contingent_after_s: 60,
     };
 
     /// No settings: all zero bytes, so a supervisor made with it is too and a static holding
@@ -200,6 +224,11 @@ impl Config {
         no_path: NoPathPolicy::RejectNow,
         search_budget: 0,
         queue: QueuePolicy::Overtaking,
+        motion: Motion::Paper,
+        dt_ms: 0,
+        max_speed_cm_s: 0,
+        nonconforming_after_s: 0,
+        contingent_after_s: 0,
     };
 }
 
@@ -221,6 +250,8 @@ pub struct Request {
     pub goal: u32,
     /// Step at which it was submitted.
     pub submitted: Tick,
+    /// Speed, cm/s (physical motion; 0: the configured maximum).
+    pub speed_cm_s: u32,
 }
 
 /// Why a request was refused.
@@ -240,6 +271,8 @@ pub enum Rejected {
     NoPath,
     /// The search itself refused (segment ids, components, path capacity, budget).
     Search(SearchError),
+    /// Faster than the configured maximum (physical motion).
+    SpeedAboveMax,
 }
 
 /// Why a command other than a request was refused. Nothing changed.
@@ -276,6 +309,8 @@ pub enum CommandError {
     BadBox,
     /// The segment is already under [`MAX_CLOSURES`] closures.
     ClosureLimit(u32),
+    /// A distance along the path that is not a finite number of metres >= 0.
+    BadDistance,
     /// The step asked for lies past a release step that has not run yet: step to it first.
     SkipsReleaseStep {
         /// The release step that must run first.
@@ -308,6 +343,7 @@ impl core::fmt::Display for Rejected {
             Self::SubmittedInFuture => write!(f, "submission step lies in the future"),
             Self::NoPath => write!(f, "no path through the accessible segments"),
             Self::Search(e) => write!(f, "{e}"),
+            Self::SpeedAboveMax => write!(f, "faster than the configured maximum speed"),
         }
     }
 }
@@ -331,6 +367,7 @@ impl core::fmt::Display for CommandError {
             Self::TimeWentBackwards { now } => write!(f, "time went backwards (now {now})"),
             Self::WrongGraph => write!(f, "not the graph the supervisor was attached to"),
             Self::BadBox => write!(f, "box bounds must be numbers with min <= max"),
+            Self::BadDistance => write!(f, "a distance must be a finite number of metres >= 0"),
             Self::ClosureLimit(s) => {
                 write!(f, "segment {s} is already under {MAX_CLOSURES} closures")
             }
@@ -375,7 +412,13 @@ pub struct Flight<const PATH: usize> {
     pub t_max: Tick,
     /// `t_alloc + t_max` (Eq. 3).
     pub t_check: Tick,
-    /// [`Flight::DONE`] and [`Flight::OVERDUE`]: bits of a `u8`, not two `bool`s, so that an
+    /// Speed, cm/s (physical motion; 0 in the paper's).
+    pub speed_cm_s: u32,
+    /// The path's length, metres (physical motion).
+    pub length_m: f32,
+    /// The last reported distance along the path, metres (physical motion).
+    pub reported_m: f32,
+    /// [`Flight::DONE`] and [`Flight::OVERDUE`] and the conformance bits: bits of a `u8`, not two `bool`s, so that an
     /// empty flight slot (`None`) is all zero bytes and a supervisor in a static starts in
     /// `.bss` instead of costing its size in flash as a `.data` image (a `bool` would give
     /// `Option` a niche, and `None` the byte 2).
@@ -385,6 +428,28 @@ pub struct Flight<const PATH: usize> {
 impl<const PATH: usize> Flight<PATH> {
     const DONE: u8 = 1;
     const OVERDUE: u8 = 2;
+    const NONCONFORMING: u8 = 4;
+    const CONTINGENT: u8 = 8;
+
+    /// Its standing against its plan (always conforming in the paper's motion).
+    pub fn conformance(&self) -> Conformance {
+        if self.flags & Self::CONTINGENT != 0 {
+            Conformance::Contingent
+        } else if self.flags & Self::NONCONFORMING != 0 {
+            Conformance::Nonconforming
+        } else {
+            Conformance::Conforming
+        }
+    }
+
+    fn set_conformance(&mut self, c: Conformance) {
+        self.flags &= !(Self::NONCONFORMING | Self::CONTINGENT);
+        self.flags |= match c {
+            Conformance::Conforming => 0,
+            Conformance::Nonconforming => Self::NONCONFORMING,
+            Conformance::Contingent => Self::CONTINGENT,
+        };
+    }
 
     /// Arrived (all segments completed) or cancelled.
     pub fn done(&self) -> bool {
@@ -441,6 +506,26 @@ pub enum Event {
         uas: UasId,
         /// The first closed segment ahead.
         segment: Seg,
+    },
+    /// A flight fell behind its plan by more than the tolerance (physical motion). It keeps
+    /// its reservations.
+    Nonconforming {
+        /// The UAS.
+        uas: UasId,
+        /// Seconds behind, rounded down.
+        late_s: u32,
+    },
+    /// A flight fell behind by more than the second limit: for the operator to act.
+    Contingent {
+        /// The UAS.
+        uas: UasId,
+        /// Seconds behind, rounded down.
+        late_s: u32,
+    },
+    /// A Nonconforming flight is back within the tolerance.
+    Conforming {
+        /// The UAS.
+        uas: UasId,
     },
 }
 
@@ -583,6 +668,14 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if self.cfg.n_t == 0 || !(self.cfg.alpha >= 1.0 && self.cfg.alpha.is_finite()) {
             return Err(CapacityError::Config);
         }
+        let c = &self.cfg;
+        if c.motion == Motion::Physical
+            && (c.dt_ms == 0
+                || c.max_speed_cm_s == 0
+                || c.contingent_after_s < c.nonconforming_after_s)
+        {
+            return Err(CapacityError::Config);
+        }
         self.k = 0;
         self.owner = [0; SEGS];
         self.closures = [0; SEGS];
@@ -698,6 +791,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
             return Ok(RequestReply::Rejected(Rejected::DuplicateUas));
         }
+        if self.cfg.motion == Motion::Physical && req.speed_cm_s > self.cfg.max_speed_cm_s {
+            return Ok(RequestReply::Rejected(Rejected::SpeedAboveMax));
+        }
         let w = Waiting {
             request: req,
             seq: self.arrivals,
@@ -769,7 +865,18 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             Err(e) => return Err(Rejected::Search(e)),
         }
         let len = path.len() as u16;
-        let t_max = libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick;
+        let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
+            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick),
+            Motion::Physical => {
+                let v = match req.speed_cm_s {
+                    0 => self.cfg.max_speed_cm_s,
+                    v => v,
+                };
+                let length = motion::length_m(g, &path);
+                let t = motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha);
+                (v, length, t)
+            }
+        };
         let t_check = self.k.saturating_add(t_max);
         reserve(&mut self.owner, slot, &path);
         if let Some(f) = self.flights.get_mut(slot) {
@@ -781,6 +888,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 t_alloc: self.k,
                 t_max,
                 t_check,
+                speed_cm_s,
+                length_m,
+                reported_m: 0.0,
                 flags: 0,
             });
         }
@@ -818,6 +928,31 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         if completed > len {
             return Err(CommandError::BeyondPath { len });
         }
+        f.completed = completed;
+        Ok(())
+    }
+
+    /// A flight reports how far along its path it is, metres (physical motion; in the paper's
+    /// it only counts segments): the segments it has left count as completed
+    /// ([`motion::completed_at`]). Never backwards.
+    pub fn progress_m(
+        &mut self,
+        g: &GraphView<'_>,
+        uas: UasId,
+        metres: f32,
+    ) -> Result<(), CommandError> {
+        self.check_graph(g)?;
+        if !(metres.is_finite() && metres >= 0.0) {
+            return Err(CommandError::BadDistance);
+        }
+        let f = self.flying_mut(uas)?;
+        let completed = motion::completed_at(g, &f.path, metres);
+        if metres < f.reported_m || completed < f.completed {
+            return Err(CommandError::Backwards {
+                completed: f.completed,
+            });
+        }
+        f.reported_m = metres;
         f.completed = completed;
         Ok(())
     }
@@ -1038,7 +1173,12 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
     ) -> Result<StepReport, CommandError> {
         self.check_graph(g)?;
         let mut report = StepReport::default();
-        if !self.advance_to(k)? {
+        let before = self.k;
+        let release = self.advance_to(k)?;
+        if self.k != before {
+            report.lost_events += self.watch_conformance(out);
+        }
+        if !release {
             return Ok(report);
         }
         // A release step, in phases: per flight, its travelled segments leave W-bar, an
@@ -1070,6 +1210,53 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
         self.k = k;
         Ok(next == Some(k))
+    }
+
+    /// Conformance phase (physical motion, every step the clock moves): each flight still
+    /// flying is judged by how far behind its plan it is ([`motion::judge`]), and a change of
+    /// standing is an event. Returns the events lost.
+    fn watch_conformance(&mut self, out: &mut impl Outbox) -> u32 {
+        if self.cfg.motion != Motion::Physical {
+            return 0;
+        }
+        let (k, dt) = (self.k, self.dt_s());
+        let (tol, cont) = (
+            self.cfg.nonconforming_after_s as f32,
+            self.cfg.contingent_after_s as f32,
+        );
+        let mut lost = 0;
+        for f in self.flights.iter_mut().flatten() {
+            if f.done() || f.speed_cm_s == 0 {
+                continue;
+            }
+            let elapsed = k.saturating_sub(f.t_alloc) as f32 * dt;
+            let late_s = motion::late_s(elapsed, f.reported_m, cm_s(f.speed_cm_s));
+            let (was, now) = (
+                f.conformance(),
+                motion::judge(f.conformance(), late_s, tol, cont),
+            );
+            if now == was {
+                continue;
+            }
+            f.set_conformance(now);
+            let uas = f.request.uas;
+            // `as` saturates: the lateness in whole seconds.
+            let late_s = late_s as u32;
+            lost += emit(
+                out,
+                match now {
+                    Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
+                    Conformance::Contingent => Event::Contingent { uas, late_s },
+                    Conformance::Conforming => Event::Conforming { uas },
+                },
+            );
+        }
+        lost
+    }
+
+    /// A step, seconds.
+    fn dt_s(&self) -> f32 {
+        self.cfg.dt_ms as f32 / 1000.0
     }
 
     /// Release phase: the segments flight `slot` travelled since the last release leave
@@ -1252,7 +1439,105 @@ mod tests {
             start,
             goal,
             submitted,
+            speed_cm_s: 0,
         }
+    }
+
+    #[test]
+    fn physical_motion_times_flights_by_length_and_speed_and_watches_conformance() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let physical = Config {
+            n_t: 1000,
+            motion: Motion::Physical,
+            ..Config::DEFAULT
+        };
+        assert_eq!(
+            Sup::new(Config {
+                dt_ms: 0,
+                ..physical
+            })
+            .attach(&g),
+            Err(CapacityError::Config)
+        );
+        let mut s = Box::new(Sup::new(physical));
+        s.attach(&g).unwrap();
+        let mut ev = Events::new();
+        s.step(&g, 1, &mut ev).unwrap();
+        let at = |uas, speed_cm_s| Request {
+            speed_cm_s,
+            ..req(uas, 0, 3, 1)
+        };
+        // 0 -> 1 -> 2 -> 3: 30 m of centres. At 10 m/s (the default maximum, speed 0): 3 s,
+        // 3 steps of 1 s; faster than the maximum is refused.
+        assert_eq!(
+            s.submit(&g, at(9, 1001)).unwrap(),
+            RequestReply::Rejected(Rejected::SpeedAboveMax)
+        );
+        assert_eq!(
+            s.submit(&g, at(1, 0)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 3,
+                t_check: 4,
+                len: 4
+            }
+        );
+        s.cancel(1).unwrap();
+        // At 0.1 m/s the same path takes 300 s.
+        assert_eq!(
+            s.submit(&g, at(2, 10)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 300,
+                t_check: 301,
+                len: 4
+            }
+        );
+        // Progress in metres: segment 0 is left at 5 m, 1 at 15 m.
+        s.progress_m(&g, 2, 4.0).unwrap();
+        assert_eq!(s.flight(2).unwrap().completed, 0);
+        s.progress_m(&g, 2, 15.0).unwrap();
+        assert_eq!(s.flight(2).unwrap().completed, 2);
+        assert_eq!(
+            s.progress_m(&g, 2, 14.0),
+            Err(CommandError::Backwards { completed: 2 })
+        );
+        assert_eq!(
+            s.progress_m(&g, 2, f32::NAN),
+            Err(CommandError::BadDistance)
+        );
+        // 15 m along at step 1 is where the plan has it at step 151: from then on it is
+        // `k - 151` s late. More than 10 s late at step 162: Nonconforming.
+        let mut seen = StdVec::new();
+        for k in 2..=400 {
+            ev.clear();
+            s.step(&g, k, &mut ev).unwrap();
+            for e in &ev {
+                match *e {
+                    Event::Nonconforming { .. }
+                    | Event::Contingent { .. }
+                    | Event::Conforming { .. } => seen.push((k, *e)),
+                    _ => {}
+                }
+            }
+            if k == 170 {
+                // 26 m is where the plan has it at step 261: ahead again, Conforming at the
+                // next step; then late from step 261 on, Nonconforming past 10 s (step 272),
+                // Contingent past 60 s (step 322).
+                s.progress_m(&g, 2, 26.0).unwrap();
+            }
+        }
+        assert_eq!(
+            seen,
+            [
+                (162, Event::Nonconforming { uas: 2, late_s: 11 }),
+                (171, Event::Conforming { uas: 2 }),
+                (272, Event::Nonconforming { uas: 2, late_s: 11 }),
+                (322, Event::Contingent { uas: 2, late_s: 61 }),
+            ]
+        );
+        assert_eq!(s.flight(2).unwrap().conformance(), Conformance::Contingent);
+        // A contingent flight keeps its reservations.
+        assert_eq!(s.owner_of(3), Some(2));
     }
 
     #[test]
@@ -1674,7 +1959,7 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 250_696);
+        assert_eq!(Big::BYTES, 251_992);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));
@@ -1754,12 +2039,14 @@ mod tests {
             edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 10..200),
             ops in proptest::collection::vec(op(), 1..120),
             strict in any::<bool>(),
+            physical in any::<bool>(),
         ) {
             let queue = if strict { QueuePolicy::Strict } else { QueuePolicy::Overtaking };
+            let motion = if physical { Motion::Physical } else { Motion::Paper };
             let centres: StdVec<[f32; 2]> = (0..n).map(|i| [(i * 37 % 100) as f32, (i * 53 % 100) as f32]).collect();
             let bytes = random_graph(n, &edges, &centres);
             let g = GraphView::from_bytes(&bytes).unwrap();
-            let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, queue, ..Config::DEFAULT }));
+            let mut s = Box::new(Supervisor::<40, 6, 40, 4>::new(Config { n_t: 5, queue, motion, ..Config::DEFAULT }));
             s.attach(&g).unwrap();
             let mut k = 0;
             // Reference model of the closures: how many cover each segment.

@@ -603,6 +603,11 @@ pub fn run<T: Transport>(
                     });
                 }
                 WireEvent::PathBlocked { .. } => {}
+                WireEvent::Nonconforming { uas, .. }
+                | WireEvent::Contingent { uas, .. }
+                | WireEvent::Conforming { uas } => bail!(
+                    "step {k}: UAS {uas}: the ground station judges conformance, so it runs physical motion; this scenario flies the paper's (one segment a step, progress in segments)"
+                ),
             }
         }
         // A flight leaves once arrived and fully released.

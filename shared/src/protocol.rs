@@ -472,6 +472,25 @@ pub enum WireEvent {
         /// The first closed segment ahead.
         segment: WireSeg,
     },
+    /// A flight fell behind its plan by more than the tolerance (physical motion only).
+    Nonconforming {
+        /// The UAS.
+        uas: u32,
+        /// Seconds behind.
+        late_s: u32,
+    },
+    /// A flight fell behind by more than the second limit (physical motion only).
+    Contingent {
+        /// The UAS.
+        uas: u32,
+        /// Seconds behind.
+        late_s: u32,
+    },
+    /// A Nonconforming flight is back within the tolerance (physical motion only).
+    Conforming {
+        /// The UAS.
+        uas: u32,
+    },
 }
 
 /// Why a request was refused.
@@ -499,6 +518,8 @@ pub enum RejectReason {
     BudgetExhausted,
     /// The graph is larger than the device was built for.
     GraphTooLarge,
+    /// Faster than the device's maximum speed (physical motion only).
+    SpeedAboveMax,
 }
 
 /// Why a command was refused.
@@ -538,6 +559,8 @@ pub enum Refusal {
         /// The release step that must come first.
         next: u32,
     },
+    /// A distance along a path that is not a finite number of metres >= 0.
+    BadDistance,
 }
 
 /// A frame the device could not act on. Nothing changed on the device.
@@ -624,6 +647,7 @@ impl core::fmt::Display for RejectReason {
             Self::PathTooLong => "path longer than the path capacity",
             Self::BudgetExhausted => "search budget exhausted",
             Self::GraphTooLarge => "graph larger than the device's capacity",
+            Self::SpeedAboveMax => "faster than the device's maximum speed",
         })
     }
 }
@@ -646,6 +670,7 @@ impl core::fmt::Display for Refusal {
             Self::SkipsReleaseStep { next } => {
                 write!(f, "step {next} is a release step: tick it first")
             }
+            Self::BadDistance => write!(f, "a distance must be a finite number of metres >= 0"),
         }
     }
 }

@@ -77,6 +77,7 @@ fn table_1_request_times_on_the_example_city() {
                             start,
                             goal,
                             submitted: k,
+                            speed_cm_s: 0,
                         },
                     )
                     .unwrap()

@@ -300,6 +300,7 @@ fn refusal_and_link_error_indices_match_the_doc() {
         Refusal::BadBox,
         Refusal::ClosureLimit(0),
         Refusal::SkipsReleaseStep { next: 0 },
+        Refusal::BadDistance,
     ];
     let errors = [
         LinkError::BadCobs,

@@ -1,0 +1,197 @@
+//! Time in seconds and distance in metres: where along its path a flight is expected, and
+//! which of its segments it has completed, from the path's geometry alone (the segment centres
+//! in `graph.bin`; no cell map at run time).
+//!
+//! A path is flown along the polyline of its segments' centres. Segment `i` of a path is
+//! entered halfway between the centres of segments `i - 1` and `i` and left halfway between
+//! those of `i` and `i + 1`; the start segment is entered at its centre (distance 0) and the
+//! goal is reached at its centre (the path's length). A flight has completed segment `i` once
+//! it is past the point where it leaves it.
+//!
+//! The paper's model, one segment a step, is [`Motion::Paper`]; [`Motion::Physical`] flies at
+//! a speed in steps of `dt` seconds: Rule 1 becomes `T_max = ceil(alpha * (length / speed) /
+//! dt)`.
+
+use skyroad_shared::GraphView;
+
+use crate::astar::{metric, Seg};
+
+/// How flights move.
+///
+/// `repr(u32)`, `Paper` = 0, so [`crate::Config::UNSET`] stays all zero bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u32)]
+pub enum Motion {
+    /// The paper's: a UAS crosses one segment per step, whatever its length; progress is
+    /// reported in segments.
+    #[default]
+    Paper,
+    /// At a speed (m/s) in steps of `dt` seconds; progress is reported in metres along the
+    /// path, and flights are watched for conformance.
+    Physical,
+}
+
+/// The path's length, metres: the centre polyline from the start's centre to the goal's.
+pub fn length_m(g: &GraphView<'_>, path: &[Seg]) -> f32 {
+    let centre = |s: &Seg| g.center(u32::from(*s)).unwrap_or([0.0; 3]);
+    path.windows(2)
+        .map(|w| match w {
+            [a, b] => metric(centre(a), centre(b)),
+            _ => 0.0,
+        })
+        .sum()
+}
+
+/// Segments of `path` completed by a flight `metres` along it: those it has left. Reaching
+/// the goal's centre completes the whole path.
+pub fn completed_at(g: &GraphView<'_>, path: &[Seg], metres: f32) -> u16 {
+    // One pass: the exit points grow along the path.
+    let centre = |i: usize| {
+        path.get(i)
+            .and_then(|&s| g.center(u32::from(s)))
+            .unwrap_or([0.0; 3])
+    };
+    let mut along = 0.0;
+    for i in 0..path.len() {
+        let exit = match path.get(i + 1) {
+            Some(_) => along + 0.5 * metric(centre(i), centre(i + 1)),
+            None => along,
+        };
+        if metres < exit {
+            return i as u16;
+        }
+        if i + 1 < path.len() {
+            along += metric(centre(i), centre(i + 1));
+        }
+    }
+    path.len() as u16
+}
+
+/// Rule 1 in physical time: `ceil(alpha * (length / speed) / dt)` steps, at least 1.
+pub fn t_max_steps(length_m: f32, speed_m_s: f32, dt_s: f32, alpha: f32) -> u32 {
+    if !(speed_m_s > 0.0 && dt_s > 0.0) {
+        return 1;
+    }
+    let steps = libm::ceilf(alpha * (length_m / speed_m_s) / dt_s);
+    // `as` saturates: a path too long to count in steps gets the largest T_max.
+    (steps as u32).max(1)
+}
+
+/// How far behind its plan a flight is, seconds: the plan had it `reported_m` along its path
+/// `reported_m / speed` seconds after allocation, and `elapsed_s` have passed. It keeps
+/// growing past the planned arrival (a flight short of its goal gets later and later); a
+/// flight ahead of its plan is 0 late.
+pub fn late_s(elapsed_s: f32, reported_m: f32, speed_m_s: f32) -> f32 {
+    if speed_m_s > 0.0 {
+        (elapsed_s - reported_m / speed_m_s).max(0.0)
+    } else {
+        0.0
+    }
+}
+
+/// A flight's standing against its plan (the ASTM F3548-21 anchors).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Conformance {
+    /// Within the tolerance of where it should be.
+    #[default]
+    Conforming,
+    /// Later than its plan by more than the tolerance: it keeps its reservations, and may
+    /// recover.
+    Nonconforming,
+    /// Later than the second limit (F3548's maximum recoverable time): reported for the
+    /// operator to act; it does not recover by itself.
+    Contingent,
+}
+
+/// The standing of a flight `late_s` seconds behind its plan, coming from `now`.
+pub fn judge(now: Conformance, late_s: f32, tolerance_s: f32, contingent_s: f32) -> Conformance {
+    match now {
+        Conformance::Contingent => Conformance::Contingent,
+        _ if late_s > contingent_s => Conformance::Contingent,
+        _ if late_s > tolerance_s => Conformance::Nonconforming,
+        _ => Conformance::Conforming,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::astar::tests::random_graph;
+
+    /// Five segments in a row along x, centres 10 m apart except the last (30 m on).
+    fn line() -> std::vec::Vec<u8> {
+        let centres = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [20.0, 0.0],
+            [30.0, 0.0],
+            [60.0, 0.0],
+        ];
+        random_graph(5, &[(0, 1), (1, 2), (2, 3), (3, 4)], &centres)
+    }
+
+    #[test]
+    fn segments_are_left_halfway_to_the_next_centre() {
+        let bytes = line();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let path: [Seg; 5] = [0, 1, 2, 3, 4];
+        assert_eq!(length_m(&g, &path), 60.0);
+        // Left at 5, 15, 25 and 45 m; the goal reached at 60 m.
+        for (m, done) in [
+            (0.0, 0),
+            (4.9, 0),
+            (5.0, 1),
+            (24.9, 2),
+            (25.0, 3),
+            (44.0, 3),
+            (45.0, 4),
+            (59.9, 4),
+            (60.0, 5),
+            (1e6, 5),
+        ] {
+            assert_eq!(completed_at(&g, &path, m), done, "{m} m");
+        }
+        // A one-segment path is complete once at its centre.
+        assert_eq!(length_m(&g, &path[2..3]), 0.0);
+        assert_eq!(completed_at(&g, &path[2..3], 0.0), 1);
+    }
+
+    #[test]
+    fn rule_1_in_seconds_and_the_plan() {
+        // 60 m at 10 m/s in 1 s steps: 6 steps; alpha 1.5: 9; in 0.5 s steps: 12.
+        assert_eq!(t_max_steps(60.0, 10.0, 1.0, 1.0), 6);
+        assert_eq!(t_max_steps(60.0, 10.0, 1.0, 1.5), 9);
+        assert_eq!(t_max_steps(60.0, 10.0, 0.5, 1.0), 12);
+        assert_eq!(t_max_steps(61.0, 10.0, 1.0, 1.0), 7);
+        assert_eq!(t_max_steps(0.0, 10.0, 1.0, 1.0), 1);
+        assert_eq!(t_max_steps(60.0, 0.0, 1.0, 1.0), 1);
+        // 20 m reported after 5 s at 2 m/s: planned for 10 s, so 0 late; after 15 s, 5 late.
+        assert_eq!(late_s(5.0, 20.0, 2.0), 0.0);
+        assert_eq!(late_s(15.0, 20.0, 2.0), 5.0);
+        // Past the planned arrival it keeps growing.
+        assert_eq!(late_s(1000.0, 20.0, 2.0), 990.0);
+        assert_eq!(late_s(10.0, 0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn conformance_follows_the_f3548_anchors() {
+        use Conformance::*;
+        let j = |now, late| judge(now, late, 10.0, 60.0);
+        assert_eq!(j(Conforming, 10.0), Conforming);
+        assert_eq!(j(Conforming, 10.5), Nonconforming);
+        assert_eq!(
+            j(Nonconforming, 3.0),
+            Conforming,
+            "a late flight may recover"
+        );
+        assert_eq!(j(Nonconforming, 61.0), Contingent);
+        assert_eq!(j(Conforming, 61.0), Contingent);
+        assert_eq!(
+            j(Contingent, 0.0),
+            Contingent,
+            "contingent stays for the operator"
+        );
+    }
+}
