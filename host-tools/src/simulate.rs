@@ -435,17 +435,51 @@ impl SimLog {
             r.iter().copied().max().unwrap_or(0),
             r.iter().map(|&v| f64::from(v)).sum::<f64>() / r.len().max(1) as f64,
         );
+        let waits: Vec<u32> = self
+            .flights
+            .iter()
+            .filter_map(|f| f.t_alloc.map(|a| a - f.t_request))
+            .collect();
+        let air: Vec<u32> = self
+            .flights
+            .iter()
+            .filter_map(|f| Some(f.t_arrive? - f.t_alloc?))
+            .collect();
+        let planned: Vec<u32> = self
+            .flights
+            .iter()
+            .filter(|f| f.t_arrive.is_some())
+            .filter_map(|f| f.t_max)
+            .collect();
+        let mean_of =
+            |v: &[u32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64;
         let _ = writeln!(
             s,
-            "served {} of {}, rejected {}, mean wait {:.2} steps; reserved segments: mean {:.1}, max {}",
+            "served {} of {}, rejected {}, mean wait {:.2} steps (p95 {}); reserved segments: mean {:.1}, max {} ({} segment-steps in all); arrived {}: in the air mean {:.1} steps, p95 {} (their T_max mean {:.1})",
             self.served(),
             self.flights.len(),
             self.rejected(),
             self.mean_wait(),
+            p95(&waits),
             mean,
-            max
+            max,
+            r.iter().map(|&v| u64::from(v)).sum::<u64>(),
+            air.len(),
+            mean_of(&air),
+            p95(&air),
+            mean_of(&planned),
         );
         s
+    }
+}
+
+/// The 95th percentile of `v` (nearest rank; 0 when empty).
+fn p95(v: &[u32]) -> u32 {
+    let mut v = v.to_vec();
+    v.sort_unstable();
+    match v.len() {
+        0 => 0,
+        n => v[(n * 95).div_ceil(100) - 1],
     }
 }
 
@@ -769,4 +803,21 @@ fn allocate(
         },
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn p95_is_the_nearest_rank() {
+        assert_eq!(p95(&[]), 0);
+        assert_eq!(p95(&[7]), 7);
+        // 20 values 1..=20: rank ceil(0.95 * 20) = 19.
+        let v: Vec<u32> = (1..=20).rev().collect();
+        assert_eq!(p95(&v), 19);
+        // 100 values: rank 95.
+        let v: Vec<u32> = (1..=100).collect();
+        assert_eq!(p95(&v), 95);
+    }
 }
