@@ -30,12 +30,13 @@ use skyroad_shared::frame::{
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
-    LinkError, Refusal, RejectReason, Reply, StatusInfo, VersionInfo, WireEvent, MAX_EVENTS,
-    MAX_PATH, PROTOCOL_VERSION,
+    LinkError, Refusal, RejectReason, Reply, ScheduleInfo, StatusInfo, TimeInfo, VersionInfo,
+    WireConformance, WireEvent, WireMotion, MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
 };
 use skyroad_shared::GraphView;
 
 use crate::astar::SearchError;
+use crate::motion::{self, Conformance, Motion};
 use crate::supervisor::{
     CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Supervisor,
 };
@@ -329,12 +330,14 @@ impl Session {
                     queue: Q as u16,
                     events: EVENT_QUEUE as u16,
                 },
+                time: time_info(sup.config()),
             }),
             Command::Submit {
                 uas,
                 start,
                 goal,
                 submitted,
+                speed_cm_s,
             } => {
                 let (Some(start), Some(goal)) = (endpoint(g, start), endpoint(g, goal)) else {
                     return Reply::Rejected(RejectReason::NoSuchSegment);
@@ -344,8 +347,7 @@ impl Session {
                     start,
                     goal,
                     submitted,
-                    // Protocol 2 carries no speed: the device's configured maximum.
-                    speed_cm_s: 0,
+                    speed_cm_s,
                 };
                 match sup.submit(g, req) {
                     Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
@@ -403,6 +405,9 @@ impl Session {
                         completed: 0,
                         released: 0,
                         path: Vec::new(),
+                        speed_cm_s: r.speed_cm_s,
+                        reported_m: 0.0,
+                        conformance: WireConformance::Conforming,
                     })
                 } else {
                     Reply::Refused(Refusal::UnknownFlight)
@@ -418,6 +423,11 @@ impl Session {
                 firmware: FIRMWARE_VERSION,
                 graph_format: FORMAT_VERSION,
             }),
+            Command::ProgressM { uas, metres } => ack(sup.progress_m(g, uas, metres)),
+            Command::Schedule { uas } => match sup.flight(uas) {
+                Some(f) => Reply::Schedule(schedule(g, f, sup.config())),
+                None => Reply::Refused(Refusal::UnknownFlight),
+            },
         }
     }
 }
@@ -460,6 +470,52 @@ fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
         completed: f.completed,
         released: f.released,
         path: wire_path(f),
+        speed_cm_s: f.speed_cm_s,
+        reported_m: f.reported_m,
+        conformance: match f.conformance() {
+            Conformance::Conforming => WireConformance::Conforming,
+            Conformance::Nonconforming => WireConformance::Nonconforming,
+            Conformance::Contingent => WireConformance::Contingent,
+        },
+    }
+}
+
+fn time_info(c: &crate::supervisor::Config) -> TimeInfo {
+    TimeInfo {
+        motion: match c.motion {
+            Motion::Paper => WireMotion::Paper,
+            Motion::Physical => WireMotion::Physical,
+        },
+        dt_ms: c.dt_ms,
+        max_speed_cm_s: c.max_speed_cm_s,
+        nonconforming_after_s: c.nonconforming_after_s,
+        contingent_after_s: c.contingent_after_s,
+    }
+}
+
+/// When the device expects flight `f` in each segment of its path.
+fn schedule<const P: usize>(
+    g: &GraphView<'_>,
+    f: &Flight<P>,
+    c: &crate::supervisor::Config,
+) -> ScheduleInfo {
+    let path = f.path.get(..MAX_PATH.min(f.path.len())).unwrap_or(&[]);
+    let entry = match c.motion {
+        // One segment a step.
+        Motion::Paper => (0..path.len()).map(|i| i as u16).collect(),
+        Motion::Physical => motion::entry_steps(
+            g,
+            path,
+            f.speed_cm_s as f32 / 100.0,
+            c.dt_ms as f32 / 1000.0,
+        )
+        .map(|t| u16::try_from(t).unwrap_or(u16::MAX))
+        .collect(),
+    };
+    ScheduleInfo {
+        uas: f.request.uas,
+        t_alloc: f.t_alloc,
+        entry,
     }
 }
 

@@ -68,6 +68,36 @@ pub fn completed_at(g: &GraphView<'_>, path: &[Seg], metres: f32) -> u16 {
     path.len() as u16
 }
 
+/// Per segment of `path`, the step (after allocation) a flight at `speed_m_s` in steps of
+/// `dt_s` is expected to enter it: the start at once, segment `i` halfway between the centres
+/// of `i - 1` and `i`, rounded down to a step (`as` saturates).
+pub fn entry_steps<'p>(
+    g: &'p GraphView<'_>,
+    path: &'p [Seg],
+    speed_m_s: f32,
+    dt_s: f32,
+) -> impl Iterator<Item = u32> + 'p {
+    let centre = move |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
+    let per_m = if speed_m_s > 0.0 && dt_s > 0.0 {
+        1.0 / (speed_m_s * dt_s)
+    } else {
+        0.0
+    };
+    let mut along = 0.0f32;
+    path.iter().enumerate().map(move |(i, &s)| {
+        let entry = match i.checked_sub(1).and_then(|j| path.get(j)) {
+            None => 0.0,
+            Some(&prev) => {
+                let hop = metric(centre(prev), centre(s));
+                let at = along + 0.5 * hop;
+                along += hop;
+                at
+            }
+        };
+        (entry * per_m) as u32
+    })
+}
+
 /// Rule 1 in physical time: `ceil(alpha * (length / speed) / dt)` steps, at least 1.
 pub fn t_max_steps(length_m: f32, speed_m_s: f32, dt_s: f32, alpha: f32) -> u32 {
     if !(speed_m_s > 0.0 && dt_s > 0.0) {
@@ -156,6 +186,19 @@ mod tests {
         // A one-segment path is complete once at its centre.
         assert_eq!(length_m(&g, &path[2..3]), 0.0);
         assert_eq!(completed_at(&g, &path[2..3], 0.0), 1);
+    }
+
+    #[test]
+    fn entries_are_halfway_between_centres() {
+        let bytes = line();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let path: [Seg; 5] = [0, 1, 2, 3, 4];
+        // Entered at 0, 5, 15, 25 and 45 m; at 2 m/s in 1 s steps: steps 0, 2, 7, 12, 22.
+        let e: std::vec::Vec<u32> = entry_steps(&g, &path, 2.0, 1.0).collect();
+        assert_eq!(e, [0, 2, 7, 12, 22]);
+        // Half-second steps double them.
+        let e: std::vec::Vec<u32> = entry_steps(&g, &path, 2.0, 0.5).collect();
+        assert_eq!(e, [0, 5, 15, 25, 45]);
     }
 
     #[test]

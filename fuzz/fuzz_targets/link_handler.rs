@@ -2,7 +2,8 @@
 //! and the supervisor stays consistent. A session is opened first so commands reach the
 //! supervisor. Inputs starting with an even byte go to the handler raw, in chunks; the others
 //! are cut at `0xff` into payloads that are framed properly (valid COBS and CRC), so the
-//! fuzzer gets past the checksum into decoding and execution.
+//! fuzzer gets past the checksum into decoding and execution. Bit 2 of the first byte runs the
+//! supervisor in physical motion.
 #![no_main]
 use std::sync::OnceLock;
 
@@ -29,7 +30,12 @@ fn graph() -> &'static [u8] {
 
 fuzz_target!(|data: &[u8]| {
     let g = GraphView::from_bytes(graph()).expect("seed graph is valid");
-    let mut sup = Box::new(Supervisor::<256, 8, 64, 8>::new(Config::DEFAULT));
+    // Bit 2 of the first byte picks physical motion (speeds, metres, conformance).
+    let motion = match data.first() {
+        Some(b) if b & 4 != 0 => skyroad_firmware::motion::Motion::Physical,
+        _ => skyroad_firmware::motion::Motion::Paper,
+    };
+    let mut sup = Box::new(Supervisor::<256, 8, 64, 8>::new(Config { motion, ..Config::DEFAULT }));
     sup.attach(&g).expect("seed graph fits");
     let mut link = Box::new(Link::new());
     let mut out = heapless::Vec::<u8, 65536>::new();

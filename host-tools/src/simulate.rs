@@ -709,6 +709,7 @@ pub fn run<T: Transport>(
                 start: Endpoint::Segment(r.start),
                 goal: Endpoint::Segment(r.goal),
                 submitted: k,
+                speed_cm_s: 0,
             };
             let answer = client.call(cmd)?;
             match answer.reply {

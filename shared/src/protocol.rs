@@ -99,6 +99,10 @@ pub enum Command {
         goal: Endpoint,
         /// Step of submission (`<=` the device's current step).
         submitted: u32,
+        /// Speed, cm/s, for a device in physical motion (0: its maximum; ignored in the
+        /// paper's motion). Optional in the JSON form (`host-tools link --file`): 0.
+        #[serde(default)]
+        speed_cm_s: u32,
     },
     /// Segments of its path completed so far.
     Progress {
@@ -146,6 +150,19 @@ pub enum Command {
     Cost,
     /// The firmware's and the protocol's versions ([`Reply::Version`]).
     Version,
+    /// How far along its path a UAS is, metres (physical motion; the segments it has left
+    /// count as completed).
+    ProgressM {
+        /// The UAS.
+        uas: u32,
+        /// Metres along the path from the start segment's centre.
+        metres: f32,
+    },
+    /// When the device expects a flight in each segment of its path ([`Reply::Schedule`]).
+    Schedule {
+        /// The UAS.
+        uas: u32,
+    },
 }
 
 /// The kind of a [`Reply`] (its variant, without the fields).
@@ -175,6 +192,8 @@ pub enum ReplyKind {
     Cost,
     /// [`Reply::Version`].
     Version,
+    /// [`Reply::Schedule`].
+    Schedule,
 }
 
 impl Command {
@@ -195,6 +214,8 @@ impl Command {
             Self::Poll => "poll",
             Self::Cost => "cost",
             Self::Version => "version",
+            Self::ProgressM { .. } => "progress_m",
+            Self::Schedule { .. } => "schedule",
         }
     }
 
@@ -215,6 +236,8 @@ impl Command {
             Self::Poll => &[R::Ack],
             Self::Cost => &[R::Cost],
             Self::Version => &[R::Version],
+            Self::ProgressM { .. } => &[R::Ack, R::Refused],
+            Self::Schedule { .. } => &[R::Schedule, R::Refused],
         }
     }
 }
@@ -292,6 +315,8 @@ pub enum Reply {
     },
     /// Versions.
     Version(VersionInfo),
+    /// A flight's schedule.
+    Schedule(ScheduleInfo),
 }
 
 impl Reply {
@@ -311,8 +336,57 @@ impl Reply {
             Self::Refused(_) => R::Refused,
             Self::Cost { .. } => R::Cost,
             Self::Version(_) => R::Version,
+            Self::Schedule(_) => R::Schedule,
         }
     }
+}
+
+/// What [`Command::Schedule`] answers: per segment of the path, the step the device expects
+/// the flight to enter it, as an offset from `t_alloc` (the paper's motion: one a step; the
+/// physical one: from the path's length through the segments and the flight's speed).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScheduleInfo {
+    /// The UAS.
+    pub uas: u32,
+    /// Step of allocation.
+    pub t_alloc: u32,
+    /// Per path segment, its expected entry step minus `t_alloc`.
+    pub entry: Vec<u16, MAX_PATH>,
+}
+
+/// How the device moves flights ([`TimeInfo`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireMotion {
+    /// The paper's: one segment a step; progress in segments.
+    Paper,
+    /// At a speed in steps of `dt_ms`; progress in metres; conformance watched.
+    Physical,
+}
+
+/// The device's time model (part of [`HelloInfo`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TimeInfo {
+    /// How flights move.
+    pub motion: WireMotion,
+    /// A step, milliseconds.
+    pub dt_ms: u32,
+    /// The fastest a request may fly, cm/s.
+    pub max_speed_cm_s: u32,
+    /// Seconds late before a flight is Nonconforming.
+    pub nonconforming_after_s: u32,
+    /// Seconds late before a flight is Contingent.
+    pub contingent_after_s: u32,
+}
+
+/// A flight's standing against its plan (ASTM F3548-21).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireConformance {
+    /// Within the tolerance (always, in the paper's motion).
+    Conforming,
+    /// More than the tolerance late; keeps its reservations.
+    Nonconforming,
+    /// More than the second limit late; for the operator to act.
+    Contingent,
 }
 
 /// What [`Command::Version`] answers.
@@ -350,6 +424,8 @@ pub struct HelloInfo {
     pub max_wait: u32,
     /// Capacities: segments, flights, path length, waiting requests, queued events.
     pub capacity: Capacity,
+    /// The time model.
+    pub time: TimeInfo,
 }
 
 /// The device's capacities.
@@ -426,6 +502,12 @@ pub struct FlightInfo {
     pub released: u16,
     /// The path (empty while waiting).
     pub path: Vec<WireSeg, MAX_PATH>,
+    /// Speed, cm/s (0 in the paper's motion).
+    pub speed_cm_s: u32,
+    /// The last reported distance along the path, metres (physical motion).
+    pub reported_m: f32,
+    /// Standing against its plan.
+    pub conformance: WireConformance,
 }
 
 /// Something that happened on the device.

@@ -331,6 +331,7 @@ fn submit(uas: u32, start: u32, goal: u32) -> Command {
         start: Endpoint::Segment(start),
         goal: Endpoint::Segment(goal),
         submitted: 0,
+        speed_cm_s: 0,
     }
 }
 
@@ -583,6 +584,7 @@ fn every_command() -> Vec<Command> {
             start: Endpoint::Point([1.5, -2.0, f32::MAX]),
             goal: Endpoint::Point([0.0; 3]),
             submitted: u32::MAX,
+            speed_cm_s: 0,
         },
         Command::Progress {
             uas: 3,
@@ -609,6 +611,12 @@ fn every_command() -> Vec<Command> {
         Command::GetFlight { uas: 6 },
         Command::Poll,
         Command::Cost,
+        Command::Version,
+        Command::ProgressM {
+            uas: u32::MAX,
+            metres: f32::MAX,
+        },
+        Command::Schedule { uas: u32::MAX },
     ]
 }
 
@@ -630,6 +638,13 @@ fn every_reply() -> Vec<Reply> {
                 path: u16::MAX,
                 queue: u16::MAX,
                 events: u16::MAX,
+            },
+            time: skyroad_shared::protocol::TimeInfo {
+                motion: skyroad_shared::protocol::WireMotion::Physical,
+                dt_ms: u32::MAX,
+                max_speed_cm_s: u32::MAX,
+                nonconforming_after_s: u32::MAX,
+                contingent_after_s: u32::MAX,
             },
         }),
         Reply::Allocated {
@@ -668,6 +683,14 @@ fn every_reply() -> Vec<Reply> {
             completed: u16::MAX,
             released: u16::MAX,
             path: max_path(),
+            speed_cm_s: u32::MAX,
+            reported_m: f32::MAX,
+            conformance: skyroad_shared::protocol::WireConformance::Contingent,
+        }),
+        Reply::Schedule(skyroad_shared::protocol::ScheduleInfo {
+            uas: u32::MAX,
+            t_alloc: u32::MAX,
+            entry: (0..MAX_PATH).map(|_| u16::MAX).collect(),
         }),
         Reply::Refused(Refusal::TimeWentBackwards { now: u32::MAX }),
         Reply::Refused(Refusal::Internal),
@@ -1495,4 +1518,103 @@ fn version_answers_the_firmware_protocol_and_graph_format() {
             ..
         }
     ));
+}
+
+#[test]
+fn physical_motion_over_protocol_3_speeds_metres_schedules_and_conformance() {
+    use skyroad_firmware::motion::{self, Motion};
+    use skyroad_shared::protocol::{WireConformance, WireMotion};
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let cfg = Config {
+        motion: Motion::Physical,
+        ..Config::DEFAULT
+    };
+    let mut c = Client::new(SimLink::new(g, cfg, None).unwrap());
+    let hello = c.hello().unwrap();
+    assert_eq!(hello.time.motion, WireMotion::Physical);
+    assert_eq!((hello.time.dt_ms, hello.time.max_speed_cm_s), (1000, 1000));
+    // Two segments far apart in the largest component.
+    let n = g.segment_count();
+    let main: Vec<u32> = (0..n).filter(|&s| g.component(s) == Some(0)).collect();
+    let (start, goal) = (main[0], main[main.len() / 2]);
+    let submit = |uas, speed_cm_s| Command::Submit {
+        uas,
+        start: Endpoint::Segment(start),
+        goal: Endpoint::Segment(goal),
+        submitted: 0,
+        speed_cm_s,
+    };
+    assert_eq!(
+        c.call(submit(1, 1001)).unwrap().reply,
+        Reply::Rejected(RejectReason::SpeedAboveMax)
+    );
+    let Reply::Allocated { path, t_max, .. } = c.call(submit(1, 500)).unwrap().reply else {
+        panic!("not allocated")
+    };
+    // Rule 1 in seconds: the path's length at 5 m/s in 1 s steps.
+    let length = motion::length_m(&g, &path);
+    assert!(length > 50.0, "{length} m");
+    assert_eq!(t_max, motion::t_max_steps(length, 5.0, 1.0, 1.0));
+    // The schedule: one entry step per segment, from the geometry, non-decreasing, the last
+    // one before T_max.
+    let Reply::Schedule(s) = c.call(Command::Schedule { uas: 1 }).unwrap().reply else {
+        panic!("no schedule")
+    };
+    let want: Vec<u16> = motion::entry_steps(&g, &path, 5.0, 1.0)
+        .map(|t| t as u16)
+        .collect();
+    assert_eq!(s.entry.to_vec(), want);
+    assert!(s.entry.windows(2).all(|w| w[0] <= w[1]));
+    assert!(u32::from(*s.entry.last().unwrap()) <= t_max);
+    // Progress in metres completes the segments left behind.
+    let at = 0.6 * length;
+    assert_eq!(
+        c.call(Command::ProgressM { uas: 1, metres: at })
+            .unwrap()
+            .reply,
+        Reply::Ack
+    );
+    let Reply::Flight(f) = c.call(Command::GetFlight { uas: 1 }).unwrap().reply else {
+        panic!()
+    };
+    assert_eq!(f.completed, motion::completed_at(&g, &path, at));
+    assert_eq!((f.reported_m, f.speed_cm_s), (at, 500));
+    assert_eq!(
+        c.call(Command::ProgressM {
+            uas: 1,
+            metres: f32::NAN
+        })
+        .unwrap()
+        .reply,
+        Reply::Refused(Refusal::BadDistance)
+    );
+    // It stays at 60%: late from 0.6 * length / 5 s after allocation on, Nonconforming 10 s
+    // after that, Contingent 60 s after it; the events arrive over the wire in that order.
+    let mut seen = Vec::new();
+    for k in 1..=(t_max + 80) {
+        for e in c.call(Command::Tick { k }).unwrap().events {
+            match e {
+                WireEvent::Nonconforming { .. }
+                | WireEvent::Contingent { .. }
+                | WireEvent::Conforming { .. } => seen.push((k, e)),
+                _ => {}
+            }
+        }
+    }
+    let on_plan = (at / 5.0).floor() as u32;
+    assert_eq!(
+        seen,
+        vec![
+            (
+                on_plan + 11,
+                WireEvent::Nonconforming { uas: 1, late_s: 10 }
+            ),
+            (on_plan + 61, WireEvent::Contingent { uas: 1, late_s: 60 }),
+        ],
+        "on plan until step {on_plan}"
+    );
+    let Reply::Flight(f) = c.call(Command::GetFlight { uas: 1 }).unwrap().reply else {
+        panic!()
+    };
+    assert_eq!(f.conformance, WireConformance::Contingent);
 }

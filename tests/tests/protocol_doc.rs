@@ -38,6 +38,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 start: Endpoint::Segment(12),
                 goal: Endpoint::Segment(300),
                 submitted: 8,
+                speed_cm_s: 0,
             },
         ),
     );
@@ -51,6 +52,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 start: Endpoint::Point([10.0, 20.0, 12.5]),
                 goal: Endpoint::Segment(5),
                 submitted: 9,
+                speed_cm_s: 0,
             },
         ),
     );

@@ -184,6 +184,7 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
                 start: Endpoint::Segment(a),
                 goal: Endpoint::Segment(b),
                 submitted: 0,
+                speed_cm_s: 0,
             })
             .unwrap();
         let Reply::Allocated { path, .. } = r.reply else {
@@ -215,6 +216,7 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
             start: Endpoint::Segment(a),
             goal: Endpoint::Segment(b),
             submitted: 1,
+            speed_cm_s: 0,
         })
         .unwrap();
     assert!(matches!(r.reply, Reply::Rejected(_)), "{:?}", r.reply);

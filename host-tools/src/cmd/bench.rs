@@ -625,6 +625,7 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
                 start: Endpoint::Segment(f.start),
                 goal: Endpoint::Segment(f.goal),
                 submitted: f.t_request,
+                speed_cm_s: 0,
             },
         };
         let reply = DeviceFrame {

@@ -73,6 +73,9 @@ pub enum LinkCommand {
         /// Submission step [default: 0].
         #[arg(long, default_value_t = 0)]
         at: u32,
+        /// Speed, cm/s, for a device in physical motion [default: 0, its maximum].
+        #[arg(long, default_value_t = 0)]
+        speed_cm_s: u32,
     },
     /// Report segments completed.
     Progress {
@@ -118,6 +121,21 @@ pub enum LinkCommand {
         #[arg(long)]
         uas: u32,
     },
+    /// Report metres flown along the path (physical motion).
+    ProgressM {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+        /// Metres along the path.
+        #[arg(long)]
+        metres: f32,
+    },
+    /// When the device expects a flight in each segment of its path.
+    Schedule {
+        /// The UAS.
+        #[arg(long)]
+        uas: u32,
+    },
 }
 
 impl LinkCommand {
@@ -137,11 +155,13 @@ impl LinkCommand {
                 start,
                 goal,
                 at,
+                speed_cm_s,
             } => Command::Submit {
                 uas,
                 start: Endpoint::Segment(start),
                 goal: Endpoint::Segment(goal),
                 submitted: at,
+                speed_cm_s,
             },
             Self::Progress { uas, completed } => Command::Progress { uas, completed },
             Self::Arrived { uas } => Command::Arrived { uas },
@@ -150,6 +170,8 @@ impl LinkCommand {
             Self::Reopen { segments } => Command::Reopen(Area::Segments(ids(segments)?)),
             Self::Tick { k } => Command::Tick { k },
             Self::Flight { uas } => Command::GetFlight { uas },
+            Self::ProgressM { uas, metres } => Command::ProgressM { uas, metres },
+            Self::Schedule { uas } => Command::Schedule { uas },
         })
     }
 }
