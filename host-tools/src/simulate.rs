@@ -53,6 +53,44 @@ pub struct ScenarioConfig {
     /// device's is built in). Absent in logs written before it was recorded: overtaking.
     #[serde(default, skip_serializing_if = "QueueOrder::is_overtaking")]
     pub queue: QueueOrder,
+    /// How the UAS fly: the paper's one segment a step, or at a speed (the ground station
+    /// must run the same; absent: the paper's).
+    #[serde(default, skip_serializing_if = "MotionMode::is_paper")]
+    pub motion: MotionMode,
+    /// Physical motion: each UAS flies at the ground station's maximum speed times
+    /// `1 - speed_jitter * u`, u uniform in [0, 1) (0: all at the maximum).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub speed_jitter: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// How the UAS of a scenario fly ([`skyroad_firmware::motion::Motion`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum MotionMode {
+    /// One segment a step, progress in segments (the paper's).
+    #[default]
+    Paper,
+    /// At a speed in metres per second, progress in metres; conformance watched.
+    Physical,
+}
+
+impl MotionMode {
+    fn is_paper(&self) -> bool {
+        *self == Self::Paper
+    }
+
+    /// The supervisor's motion.
+    pub fn motion(self) -> skyroad_firmware::motion::Motion {
+        use skyroad_firmware::motion::Motion;
+        match self {
+            Self::Paper => Motion::Paper,
+            Self::Physical => Motion::Physical,
+        }
+    }
 }
 
 /// The order waiting requests are served in ([`skyroad_firmware::supervisor::QueuePolicy`]).
@@ -161,6 +199,9 @@ impl ScenarioConfig {
         if self.clear_every == 0 {
             bail!("--clear-every must be at least 1");
         }
+        if !(0.0..1.0).contains(&self.speed_jitter) {
+            bail!("--speed-jitter: {}, expected 0 <= J < 1", self.speed_jitter);
+        }
         Ok(())
     }
 }
@@ -176,6 +217,8 @@ impl Default for ScenarioConfig {
             fault_rate: 0.0,
             closures: Vec::new(),
             queue: QueueOrder::Overtaking,
+            motion: MotionMode::Paper,
+            speed_jitter: 0.0,
         }
     }
 }
@@ -324,6 +367,9 @@ pub struct FlightLog {
     /// The step at which each path segment was completed (for pictures of the run).
     #[serde(default)]
     pub moves: Vec<u32>,
+    /// Physical motion: the speed it asked for, cm/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_cm_s: Option<u32>,
 }
 
 /// Kind of a logged event.
@@ -342,6 +388,12 @@ pub enum EventKind {
     Close,
     /// Airspace reopened.
     Reopen,
+    /// A flight fell more than the tolerance behind its plan (physical motion).
+    Nonconforming,
+    /// A flight fell more than the second limit behind (physical motion).
+    Contingent,
+    /// A Nonconforming flight caught up (physical motion).
+    Conforming,
 }
 
 /// One logged event.
@@ -489,6 +541,10 @@ struct Flying {
     completed: u16,
     released: u16,
     arrived: bool,
+    /// Physical motion: metres flown, speed (m/s), the path's length.
+    metres: f32,
+    speed_m_s: f32,
+    length_m: f32,
 }
 
 /// Runs the scenario over `client` (a session must not be open yet: this sends hello and
@@ -515,6 +571,23 @@ pub fn run<T: Transport>(
             cfg.clear_every
         );
     }
+    let physical = cfg.motion == MotionMode::Physical;
+    let device_physical = hello.time.motion == skyroad_shared::protocol::WireMotion::Physical;
+    if physical != device_physical {
+        bail!(
+            "the ground station runs {} motion, --motion asks for {:?}",
+            if device_physical {
+                "physical"
+            } else {
+                "the paper's"
+            },
+            cfg.motion
+        );
+    }
+    let dt_s = hello.time.dt_ms as f32 / 1000.0;
+    // Speeds are drawn from their own stream, so the paper's motion keeps its draws.
+    let mut speed_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0000);
+    let mut speeds: BTreeMap<u32, u32> = BTreeMap::new();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xde1a_7000);
     let mut flights: BTreeMap<u32, FlightLog> = requests
         .iter()
@@ -534,6 +607,7 @@ pub fn run<T: Transport>(
                     t_check: None,
                     t_arrive: None,
                     moves: Vec::new(),
+                    speed_cm_s: None,
                 },
             )
         })
@@ -555,14 +629,32 @@ pub fn run<T: Transport>(
                 continue;
             }
             let len = f.path.len() as u16;
-            f.completed = (f.completed + 1).min(len);
-            flights.get_mut(&uas).context("flight log")?.moves.push(k);
+            let before = f.completed;
+            if physical {
+                f.metres = (f.metres + f.speed_m_s * dt_s).min(f.length_m);
+                f.completed = if f.metres >= f.length_m {
+                    len
+                } else {
+                    skyroad_firmware::motion::completed_at(g, &f.path, f.metres)
+                };
+            } else {
+                f.completed = (f.completed + 1).min(len);
+            }
+            let log = flights.get_mut(&uas).context("flight log")?;
+            for _ in before..f.completed {
+                log.moves.push(k);
+            }
             let cmd = if f.completed == len {
                 f.arrived = true;
                 let fl = flights.get_mut(&uas).context("flight log")?;
                 fl.status = Status::Arrived;
                 fl.t_arrive = Some(k);
                 Command::Arrived { uas }
+            } else if physical {
+                Command::ProgressM {
+                    uas,
+                    metres: f.metres,
+                }
             } else {
                 Command::Progress {
                     uas,
@@ -621,8 +713,11 @@ pub fn run<T: Transport>(
                         &mut events,
                         &mut reserved,
                         uas,
-                        path,
-                        (t_alloc, t_max, t_check),
+                        (
+                            path.clone(),
+                            (t_alloc, t_max, t_check),
+                            motion_of(g, &path, physical, &speeds, uas),
+                        ),
                     )?;
                 }
                 WireEvent::Rejected { uas, reason } => {
@@ -639,9 +734,16 @@ pub fn run<T: Transport>(
                 WireEvent::PathBlocked { .. } => {}
                 WireEvent::Nonconforming { uas, .. }
                 | WireEvent::Contingent { uas, .. }
-                | WireEvent::Conforming { uas } => bail!(
-                    "step {k}: UAS {uas}: the ground station judges conformance, so it runs physical motion; this scenario flies the paper's (one segment a step, progress in segments)"
-                ),
+                | WireEvent::Conforming { uas } => events.push(EventLog {
+                    k,
+                    kind: match e {
+                        WireEvent::Nonconforming { .. } => EventKind::Nonconforming,
+                        WireEvent::Contingent { .. } => EventKind::Contingent,
+                        _ => EventKind::Conforming,
+                    },
+                    uas: Some(uas),
+                    segments: Vec::new(),
+                }),
             }
         }
         // A flight leaves once arrived and fully released.
@@ -709,7 +811,16 @@ pub fn run<T: Transport>(
                 start: Endpoint::Segment(r.start),
                 goal: Endpoint::Segment(r.goal),
                 submitted: k,
-                speed_cm_s: 0,
+                speed_cm_s: if physical {
+                    let max = f64::from(hello.time.max_speed_cm_s);
+                    let v = (max * (1.0 - cfg.speed_jitter * speed_rng.random::<f64>())) as u32;
+                    let v = v.clamp(1, hello.time.max_speed_cm_s);
+                    speeds.insert(r.uas, v);
+                    flights.get_mut(&r.uas).context("unknown UAS")?.speed_cm_s = Some(v);
+                    v
+                } else {
+                    0
+                },
             };
             let answer = client.call(cmd)?;
             match answer.reply {
@@ -723,8 +834,11 @@ pub fn run<T: Transport>(
                     &mut events,
                     &mut reserved,
                     r.uas,
-                    path.to_vec(),
-                    (k, t_max, t_check),
+                    (
+                        path.to_vec(),
+                        (k, t_max, t_check),
+                        motion_of(g, &path, physical, &speeds, r.uas),
+                    ),
                 )?,
                 Reply::Queued => {
                     flights.get_mut(&r.uas).context("unknown UAS")?.status = Status::Waiting;
@@ -775,8 +889,7 @@ fn allocate(
     events: &mut Vec<EventLog>,
     reserved: &mut u32,
     uas: u32,
-    path: Vec<u16>,
-    (t_alloc, t_max, t_check): (u32, u32, u32),
+    (path, (t_alloc, t_max, t_check), (speed_m_s, length_m)): Granted,
 ) -> anyhow::Result<()> {
     let fl = flights
         .get_mut(&uas)
@@ -801,9 +914,31 @@ fn allocate(
             completed: 0,
             released: 0,
             arrived: false,
+            metres: 0.0,
+            speed_m_s,
+            length_m,
         },
     );
     Ok(())
+}
+
+/// What a flight was given: its path, (t_alloc, T_max, T_check), and in physical motion its
+/// (speed m/s, path length m).
+type Granted = (Vec<u16>, (u32, u32, u32), (f32, f32));
+
+/// Physical motion: the speed (m/s) of `uas` and the length of `path`; (0, 0) in the paper's.
+fn motion_of(
+    g: &GraphView<'_>,
+    path: &[u16],
+    physical: bool,
+    speeds: &BTreeMap<u32, u32>,
+    uas: u32,
+) -> (f32, f32) {
+    if !physical {
+        return (0.0, 0.0);
+    }
+    let v = speeds.get(&uas).copied().unwrap_or(0) as f32 / 100.0;
+    (v, skyroad_firmware::motion::length_m(g, path))
 }
 
 #[cfg(test)]

@@ -1618,3 +1618,111 @@ fn physical_motion_over_protocol_3_speeds_metres_schedules_and_conformance() {
     };
     assert_eq!(f.conformance, WireConformance::Contingent);
 }
+
+/// The physical scenario replayed from its log alone: speeds, Rule 1 in seconds, no segment
+/// completed sooner than the speed allows, releases only behind the flight, conformance
+/// states in their order.
+#[test]
+fn physical_motion_scenarios_replay_consistently_from_their_logs() {
+    use host_tools::simulate::MotionMode;
+    use skyroad_firmware::motion;
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    for (late_rate, jitter) in [(0.0, 0.0), (0.05, 0.5), (0.4, 0.3)] {
+        let cfg = ScenarioConfig {
+            uas: 300,
+            steps: 600,
+            seed: 3,
+            late_rate,
+            speed_jitter: jitter,
+            motion: MotionMode::Physical,
+            ..ScenarioConfig::default()
+        };
+        let sup = Config {
+            motion: cfg.motion.motion(),
+            ..Config::DEFAULT
+        };
+        let mut client = Client::new(SimLink::new(g, sup, None).unwrap());
+        let reqs = random_requests(&g, &cfg).unwrap();
+        let log = run(&mut client, &g, &cfg, &reqs).unwrap();
+        check_exclusive(&log);
+        assert!(log.served() > 250, "served {}", log.served());
+        let mut arrived = 0;
+        for f in log.flights.iter().filter(|f| f.t_alloc.is_some()) {
+            let v = f.speed_cm_s.expect("physical flights record their speed") as f32 / 100.0;
+            assert!(v <= 10.0 && v >= 10.0 * (1.0 - jitter as f32) - 0.01, "{v}");
+            let (t_alloc, path) = (f.t_alloc.unwrap(), &f.path);
+            let length = motion::length_m(&g, path);
+            // Rule 1 in seconds (dt 1 s, alpha 1), Eq. 3.
+            assert_eq!(f.t_max, Some(motion::t_max_steps(length, v, 1.0, 1.0)));
+            assert_eq!(f.t_check, Some(t_alloc + f.t_max.unwrap()));
+            // Never faster than the speed: segment i completed at k needs (k - t_alloc) * v
+            // metres at least.
+            for (i, &k) in f.moves.iter().enumerate() {
+                let flown = (k - t_alloc) as f32 * v;
+                assert!(
+                    usize::from(motion::completed_at(&g, path, flown + 1e-3)) > i
+                        || flown + 1e-3 >= length,
+                    "UAS {}: segment {i} completed at {k} after {flown} m",
+                    f.uas
+                );
+            }
+            if let Some(t) = f.t_arrive {
+                arrived += 1;
+                assert!(
+                    (t - t_alloc) as f32 * v + 1e-3 >= length,
+                    "UAS {} too fast",
+                    f.uas
+                );
+                // On time unless held back.
+                if late_rate == 0.0 {
+                    assert_eq!(Some(t), f.t_check, "UAS {}", f.uas);
+                }
+            }
+        }
+        assert!(arrived > 200, "{arrived} arrived");
+        // Releases only behind the flight.
+        let flights: BTreeMap<u32, _> = log.flights.iter().map(|f| (f.uas, f)).collect();
+        for e in log.events.iter().filter(|e| e.kind == EventKind::Release) {
+            let f = flights[&e.uas.unwrap()];
+            for s in &e.segments {
+                let pos = f.path.iter().position(|p| p == s).unwrap();
+                assert!(f.moves.get(pos).is_some_and(|&m| m <= e.k));
+            }
+        }
+        // Conformance: none on time; Conforming only after Nonconforming; nothing after
+        // Contingent.
+        let mut state: BTreeMap<u32, EventKind> = BTreeMap::new();
+        let mut changes = 0;
+        for e in &log.events {
+            let (Some(uas), kind) = (e.uas, e.kind) else {
+                continue;
+            };
+            if !matches!(
+                kind,
+                EventKind::Nonconforming | EventKind::Contingent | EventKind::Conforming
+            ) {
+                continue;
+            }
+            changes += 1;
+            let before = state.get(&uas).copied();
+            assert_ne!(
+                before,
+                Some(EventKind::Contingent),
+                "UAS {uas} after contingent"
+            );
+            if kind == EventKind::Conforming {
+                assert_eq!(before, Some(EventKind::Nonconforming), "UAS {uas}");
+            }
+            state.insert(uas, kind);
+        }
+        if late_rate == 0.0 {
+            assert_eq!(changes, 0, "on-time flights are always conforming");
+        }
+        if late_rate >= 0.4 {
+            assert!(
+                state.values().any(|&k| k == EventKind::Contingent),
+                "a 40% hold-back makes some flights contingent"
+            );
+        }
+    }
+}

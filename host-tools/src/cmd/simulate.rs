@@ -74,6 +74,13 @@ pub struct Args {
     /// a real device's is built in).
     #[arg(long, value_enum, default_value_t = crate::simulate::QueueOrder::Overtaking)]
     pub queue: crate::simulate::QueueOrder,
+    /// How the UAS fly: the paper's one segment a step, or at a speed in seconds (the ground
+    /// station must run the same: --link sim is set up so).
+    #[arg(long, value_enum, default_value_t = crate::simulate::MotionMode::Paper)]
+    pub motion: crate::simulate::MotionMode,
+    /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u).
+    #[arg(long, default_value_t = 0.0)]
+    pub speed_jitter: f64,
 }
 
 impl Args {
@@ -87,6 +94,8 @@ impl Args {
                 fault_rate: self.fault_rate,
                 closures: self.closures,
                 queue: self.queue,
+                motion: self.motion,
+                speed_jitter: self.speed_jitter,
                 ..self.scenario.config()
             },
             requests: self.requests,
@@ -148,6 +157,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let sup_cfg = Config {
         n_t: cfg.clear_every,
         queue: cfg.queue.policy(),
+        motion: cfg.motion.motion(),
         ..Config::DEFAULT
     };
     let t = link::open(&opts.link, g, sup_cfg, faults)?;
