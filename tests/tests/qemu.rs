@@ -53,6 +53,49 @@ fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
     assert_eq!(emulated.events, hosted.events);
 }
 
+/// The board built with physical motion (`--features physical`; `scripts/test-all` builds it
+/// and passes its path in `SKYROAD_PHYSICAL_ELF`) decides as the in-process supervisor with
+/// the same settings: speeds, Rule 1 in seconds, progress in metres, conformance events.
+#[test]
+#[ignore = "needs qemu-system-arm and the physical firmware ELF (scripts/test-all runs it)"]
+fn the_physical_scenario_in_qemu_decides_exactly_as_the_sim_link() {
+    use host_tools::simulate::MotionMode;
+    let elf = std::env::var_os("SKYROAD_PHYSICAL_ELF")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("SKYROAD_PHYSICAL_ELF not set ({NEEDS})"));
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 40,
+        steps: 600,
+        seed: 9,
+        late_rate: 0.3,
+        speed_jitter: 0.5,
+        motion: MotionMode::Physical,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let mut in_qemu = Client::new(q);
+    let emulated = run(&mut in_qemu, &g, &cfg, &reqs).unwrap();
+    let sup = Config {
+        motion: cfg.motion.motion(),
+        ..Config::DEFAULT
+    };
+    let mut sim = Client::new(SimLink::new(g, sup, None).unwrap());
+    let hosted = run(&mut sim, &g, &cfg, &reqs).unwrap();
+    assert!(emulated.served() > 30, "served {}", emulated.served());
+    assert!(
+        emulated
+            .events
+            .iter()
+            .any(|e| e.kind == host_tools::simulate::EventKind::Nonconforming),
+        "the held-back flights are judged"
+    );
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(emulated.events, hosted.events);
+}
+
 /// Sends raw bytes and collects the device's frames until `want` have come.
 fn exchange(q: &mut Qemu, bytes: &[u8], want: usize) -> Vec<DeviceMsg> {
     q.send(bytes).unwrap();

@@ -166,7 +166,16 @@ fn main() -> ! {
         Err(e) => fail_with("graph in flash is invalid", e),
     };
     let sup = SUPERVISOR.take();
-    if let Err(e) = sup.attach_with(&g, Config::DEFAULT) {
+    // The time model is a build choice (feature `physical`); the hello tells the host.
+    let config = Config {
+        motion: if cfg!(feature = "physical") {
+            skyroad_firmware::motion::Motion::Physical
+        } else {
+            skyroad_firmware::motion::Motion::Paper
+        },
+        ..Config::DEFAULT
+    };
+    if let Err(e) = sup.attach_with(&g, config) {
         fail_with("graph does not fit the supervisor", e);
     }
     let link = LINK.take();
