@@ -424,6 +424,9 @@ pub struct SimLog {
     pub events: Vec<EventLog>,
     /// Reserved segments (W-bar) after each step.
     pub reserved: Vec<u32>,
+    /// Physical motion: the ground station's step, milliseconds (absent in the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt_ms: Option<u32>,
 }
 
 impl SimLog {
@@ -521,7 +524,50 @@ impl SimLog {
             p95(&air),
             mean_of(&planned),
         );
+        if let Some(dt_ms) = self.dt_ms {
+            let _ = writeln!(s, "{}", self.conformance_line(dt_ms));
+        }
         s
+    }
+
+    /// Physical motion: how many flights stayed conforming, the excursions (a flight falling
+    /// Nonconforming) and contingencies, and the excursions per flight hour (time in the air
+    /// of every allocated flight, to its arrival or the end of the run).
+    pub fn conformance_line(&self, dt_ms: u32) -> String {
+        let mut excursions = 0usize;
+        let mut contingent = 0usize;
+        let mut judged = std::collections::BTreeSet::new();
+        for e in &self.events {
+            match (e.kind, e.uas) {
+                (EventKind::Nonconforming, Some(u)) => {
+                    excursions += 1;
+                    judged.insert(u);
+                }
+                (EventKind::Contingent, Some(u)) => {
+                    contingent += 1;
+                    judged.insert(u);
+                }
+                _ => {}
+            }
+        }
+        let served = self.served();
+        let steps: u64 = self
+            .flights
+            .iter()
+            .filter_map(|f| {
+                let a = f.t_alloc?;
+                Some(u64::from(
+                    f.t_arrive.unwrap_or(self.config.steps).saturating_sub(a),
+                ))
+            })
+            .sum();
+        let hours = steps as f64 * f64::from(dt_ms) / 1000.0 / 3600.0;
+        format!(
+            "conformance: {} of {served} flights conforming throughout ({:.1}%); {excursions} excursions, {contingent} contingent; {:.2} excursions per flight hour ({hours:.2} h in the air)",
+            served - judged.len().min(served),
+            100.0 * (served - judged.len().min(served)) as f64 / served.max(1) as f64,
+            excursions as f64 / hours.max(1e-9),
+        )
     }
 }
 
@@ -880,6 +926,7 @@ pub fn run<T: Transport>(
         flights: flights.into_values().collect(),
         events,
         reserved: reserved_log,
+        dt_ms: physical.then_some(hello.time.dt_ms),
     })
 }
 

@@ -1715,8 +1715,15 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
             }
             state.insert(uas, kind);
         }
+        let line = log.conformance_line(1000);
+        assert!(log.table().contains(&line));
         if late_rate == 0.0 {
             assert_eq!(changes, 0, "on-time flights are always conforming");
+            let all = log.served();
+            assert!(
+                line.starts_with(&format!("conformance: {all} of {all} flights conforming throughout (100.0%); 0 excursions, 0 contingent")),
+                "{line}"
+            );
         }
         if late_rate >= 0.4 {
             assert!(
