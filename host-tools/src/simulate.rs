@@ -530,6 +530,30 @@ impl SimLog {
         s
     }
 
+    /// Physical motion: each arrived flight's time in the air over its straight-line time (the
+    /// distance between its start and goal centres at its speed): mean and p95, or `None`
+    /// without physical flights.
+    pub fn air_over_straight(&self, g: &GraphView<'_>) -> Option<(f64, f64)> {
+        let dt_s = f64::from(self.dt_ms?) / 1000.0;
+        let mut ratios: Vec<f64> = self
+            .flights
+            .iter()
+            .filter_map(|f| {
+                let (a, t, v) = (f.t_alloc?, f.t_arrive?, f64::from(f.speed_cm_s?) / 100.0);
+                let (p, q) = (g.center(f.start)?, g.center(f.goal)?);
+                let d = f64::from(skyroad_firmware::astar::metric(p, q));
+                (d > 0.0 && v > 0.0).then(|| f64::from(t - a) * dt_s / (d / v))
+            })
+            .collect();
+        if ratios.is_empty() {
+            return None;
+        }
+        ratios.sort_by(f64::total_cmp);
+        let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+        let p95 = ratios[(ratios.len() * 95).div_ceil(100) - 1];
+        Some((mean, p95))
+    }
+
     /// Physical motion: how many flights stayed conforming, the excursions (a flight falling
     /// Nonconforming) and contingencies, and the excursions per flight hour (time in the air
     /// of every allocated flight, to its arrival or the end of the run).

@@ -1715,6 +1715,9 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
             }
             state.insert(uas, kind);
         }
+        // No flight beats the straight line between its start and goal at its speed.
+        let (mean, p95) = log.air_over_straight(&g).unwrap();
+        assert!(mean >= 1.0 && p95 >= mean, "{mean} {p95}");
         let line = log.conformance_line(1000);
         assert!(log.table().contains(&line));
         if late_rate == 0.0 {

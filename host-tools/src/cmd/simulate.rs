@@ -168,6 +168,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     let secs = start.elapsed().as_secs_f64();
     let st = client.stats();
     let mut report = log.table();
+    if let Some((mean, p95)) = log.air_over_straight(&g) {
+        report.push_str(&format!(
+            "time in the air over the straight-line time (start to goal at the flight's speed): mean {mean:.2}, p95 {p95:.2}\n"
+        ));
+    }
     report.push_str(&format!(
         "link {}: {} commands, {} frames sent ({} retransmissions), {} bytes out, {} bytes in, {:.3} s\n",
         opts.link, st.commands, st.frames_sent, st.retransmissions, st.bytes_sent, st.bytes_received, secs
