@@ -32,70 +32,56 @@ pub enum Motion {
     Physical,
 }
 
+/// Per segment of `path`, where the flight enters and leaves it, metres from the start along
+/// the centre polyline: the start is entered at 0, each segment left (and the next entered)
+/// halfway between the two centres, the goal left at its centre.
+fn spans<'p>(g: &'p GraphView<'_>, path: &'p [Seg]) -> impl Iterator<Item = (f32, f32)> + 'p {
+    let centre = move |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
+    // The distance to the current segment's centre, and where it was entered.
+    let (mut along, mut enter) = (0.0f32, 0.0f32);
+    path.iter().enumerate().map(move |(i, &s)| {
+        let exit = match path.get(i + 1) {
+            Some(&next) => {
+                let hop = metric(centre(s), centre(next));
+                let exit = along + 0.5 * hop;
+                along += hop;
+                exit
+            }
+            None => along,
+        };
+        let span = (enter, exit);
+        enter = exit;
+        span
+    })
+}
+
 /// The path's length, metres: the centre polyline from the start's centre to the goal's.
 pub fn length_m(g: &GraphView<'_>, path: &[Seg]) -> f32 {
-    let centre = |s: &Seg| g.center(u32::from(*s)).unwrap_or([0.0; 3]);
-    path.windows(2)
-        .map(|w| match w {
-            [a, b] => metric(centre(a), centre(b)),
-            _ => 0.0,
-        })
-        .sum()
+    spans(g, path).last().map_or(0.0, |(_, exit)| exit)
 }
 
 /// Segments of `path` completed by a flight `metres` along it: those it has left. Reaching
 /// the goal's centre completes the whole path.
 pub fn completed_at(g: &GraphView<'_>, path: &[Seg], metres: f32) -> u16 {
-    // One pass: the exit points grow along the path.
-    let centre = |i: usize| {
-        path.get(i)
-            .and_then(|&s| g.center(u32::from(s)))
-            .unwrap_or([0.0; 3])
-    };
-    let mut along = 0.0;
-    for i in 0..path.len() {
-        let exit = match path.get(i + 1) {
-            Some(_) => along + 0.5 * metric(centre(i), centre(i + 1)),
-            None => along,
-        };
-        if metres < exit {
-            return i as u16;
-        }
-        if i + 1 < path.len() {
-            along += metric(centre(i), centre(i + 1));
-        }
-    }
-    path.len() as u16
+    spans(g, path)
+        .position(|(_, exit)| metres < exit)
+        .unwrap_or(path.len()) as u16
 }
 
 /// Per segment of `path`, the step (after allocation) a flight at `speed_m_s` in steps of
-/// `dt_s` is expected to enter it: the start at once, segment `i` halfway between the centres
-/// of `i - 1` and `i`, rounded down to a step (`as` saturates).
+/// `dt_s` is expected to enter it, rounded down (`as` saturates).
 pub fn entry_steps<'p>(
     g: &'p GraphView<'_>,
     path: &'p [Seg],
     speed_m_s: f32,
     dt_s: f32,
 ) -> impl Iterator<Item = u32> + 'p {
-    let centre = move |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
     let per_m = if speed_m_s > 0.0 && dt_s > 0.0 {
         1.0 / (speed_m_s * dt_s)
     } else {
         0.0
     };
-    let mut along = 0.0f32;
-    path.iter().enumerate().map(move |(i, &s)| {
-        let entry = match i.checked_sub(1).and_then(|j| path.get(j)) {
-            None => 0.0,
-            Some(&prev) => {
-                let hop = metric(centre(prev), centre(s));
-                let at = along + 0.5 * hop;
-                along += hop;
-                at
-            }
-        };
-        (entry * per_m) as u32
-    })
+    spans(g, path).map(move |(enter, _)| (enter * per_m) as u32)
 }
 
 /// Rule 1 in physical time: `ceil(alpha * (length / speed) / dt)` steps, at least 1.

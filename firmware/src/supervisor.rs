@@ -798,15 +798,13 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             request: req,
             seq: self.arrivals,
         };
-        // Waiting requests are sorted by (submission step, arrival).
-        let at = self
-            .queue
-            .iter()
-            .position(|q| (q.request.submitted, q.seq) > (w.request.submitted, w.seq))
-            .unwrap_or(self.queue.len());
-        if self.cfg.queue == QueuePolicy::Strict && at > 0 {
+        // Waiting requests are sorted by (submission step, arrival): the first is the earliest.
+        let key = |w: &Waiting| (w.request.submitted, w.seq);
+        if self.cfg.queue == QueuePolicy::Strict
+            && self.queue.first().is_some_and(|q| key(q) < key(&w))
+        {
             // An earlier request still waits: this one waits behind it.
-            return Ok(self.enqueue(at, w));
+            return Ok(self.enqueue(w));
         }
         match self.try_allocate(g, req) {
             Ok((t_max, t_check, len)) => Ok(RequestReply::Allocated {
@@ -821,13 +819,19 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             Err(r @ Rejected::NoPath) if self.cfg.no_path.max_wait() == 0 => {
                 Ok(RequestReply::Rejected(r))
             }
-            Err(Rejected::NoPath) => Ok(self.enqueue(at, w)),
+            Err(Rejected::NoPath) => Ok(self.enqueue(w)),
             Err(r) => Ok(RequestReply::Rejected(r)),
         }
     }
 
-    /// Queues `w` at `at` (after every earlier request); refused when the queue is full.
-    fn enqueue(&mut self, at: usize, w: Waiting) -> RequestReply {
+    /// Queues `w` after every earlier request; refused when the queue is full.
+    fn enqueue(&mut self, w: Waiting) -> RequestReply {
+        let key = |w: &Waiting| (w.request.submitted, w.seq);
+        let at = self
+            .queue
+            .iter()
+            .position(|q| key(q) > key(&w))
+            .unwrap_or(self.queue.len());
         if self.queue.insert(at, w).is_err() {
             return RequestReply::Rejected(Rejected::QueueFull);
         }

@@ -188,6 +188,17 @@ pub const MAX_UAS: u32 = 1_000_000;
 pub const MAX_STEPS: u32 = 10_000_000;
 
 impl ScenarioConfig {
+    /// The settings of a simulated ground station that runs this scenario: its N_T, queue
+    /// order and motion, the rest the defaults.
+    pub fn ground_station(&self) -> skyroad_firmware::Config {
+        skyroad_firmware::Config {
+            n_t: self.clear_every,
+            queue: self.queue.policy(),
+            motion: self.motion.motion(),
+            ..skyroad_firmware::Config::DEFAULT
+        }
+    }
+
     /// Checks the sizes a user can type before anything is allocated for them.
     pub fn check(&self) -> anyhow::Result<()> {
         if self.uas > MAX_UAS {
@@ -445,16 +456,15 @@ impl SimLog {
 
     /// Mean wait (allocation step minus request step) over served flights.
     pub fn mean_wait(&self) -> f64 {
-        let w: Vec<f64> = self
-            .flights
+        mean(&self.waits())
+    }
+
+    /// Per served flight, its wait: allocation step minus request step.
+    fn waits(&self) -> Vec<u32> {
+        self.flights
             .iter()
-            .filter_map(|f| f.t_alloc.map(|a| f64::from(a - f.t_request)))
-            .collect();
-        if w.is_empty() {
-            0.0
-        } else {
-            w.iter().sum::<f64>() / w.len() as f64
-        }
+            .filter_map(|f| f.t_alloc.map(|a| a - f.t_request))
+            .collect()
     }
 
     /// The paper's Table 1 (UAS, T_request, T_max, T_check) with wait and outcome, and totals.
@@ -486,15 +496,8 @@ impl SimLog {
             );
         }
         let r = &self.reserved;
-        let (max, mean) = (
-            r.iter().copied().max().unwrap_or(0),
-            r.iter().map(|&v| f64::from(v)).sum::<f64>() / r.len().max(1) as f64,
-        );
-        let waits: Vec<u32> = self
-            .flights
-            .iter()
-            .filter_map(|f| f.t_alloc.map(|a| a - f.t_request))
-            .collect();
+        let (max, held) = (r.iter().copied().max().unwrap_or(0), mean(r));
+        let waits = self.waits();
         let air: Vec<u32> = self
             .flights
             .iter()
@@ -506,8 +509,6 @@ impl SimLog {
             .filter(|f| f.t_arrive.is_some())
             .filter_map(|f| f.t_max)
             .collect();
-        let mean_of =
-            |v: &[u32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64;
         let _ = writeln!(
             s,
             "served {} of {}, rejected {}, mean wait {:.2} steps (p95 {}); reserved segments: mean {:.1}, max {} ({} segment-steps in all); arrived {}: in the air mean {:.1} steps, p95 {} (their T_max mean {:.1})",
@@ -516,13 +517,13 @@ impl SimLog {
             self.rejected(),
             self.mean_wait(),
             p95(&waits),
-            mean,
+            held,
             max,
             r.iter().map(|&v| u64::from(v)).sum::<u64>(),
             air.len(),
-            mean_of(&air),
+            mean(&air),
             p95(&air),
-            mean_of(&planned),
+            mean(&planned),
         );
         if let Some(dt_ms) = self.dt_ms {
             let _ = writeln!(s, "{}", self.conformance_line(dt_ms));
@@ -550,8 +551,7 @@ impl SimLog {
         }
         ratios.sort_by(f64::total_cmp);
         let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
-        let p95 = ratios[(ratios.len() * 95).div_ceil(100) - 1];
-        Some((mean, p95))
+        Some((mean, p95_of_sorted(&ratios)?))
     }
 
     /// Physical motion: how many flights stayed conforming, the excursions (a flight falling
@@ -599,10 +599,18 @@ impl SimLog {
 fn p95(v: &[u32]) -> u32 {
     let mut v = v.to_vec();
     v.sort_unstable();
-    match v.len() {
-        0 => 0,
-        n => v[(n * 95).div_ceil(100) - 1],
-    }
+    p95_of_sorted(&v).unwrap_or(0)
+}
+
+/// The 95th percentile of sorted `v` (nearest rank; `None` when empty).
+fn p95_of_sorted<T: Copy>(v: &[T]) -> Option<T> {
+    let rank = (v.len() * 95).div_ceil(100);
+    v.get(rank.checked_sub(1)?).copied()
+}
+
+/// The mean of `v` (0 when empty).
+fn mean(v: &[u32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
 
 struct Flying {

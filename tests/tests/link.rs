@@ -38,11 +38,7 @@ fn paper_graph() -> &'static [u8] {
 fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
     let g = GraphView::from_bytes(paper_graph()).unwrap();
     let faults = (cfg.fault_rate > 0.0).then(|| Faults::new(cfg.fault_rate, cfg.seed));
-    let sup = Config {
-        queue: cfg.queue.policy(),
-        ..Config::DEFAULT
-    };
-    let link = SimLink::new(g, sup, faults).unwrap();
+    let link = SimLink::new(g, cfg.ground_station(), faults).unwrap();
     let mut client = Client::new(link);
     let reqs = random_requests(&g, cfg).unwrap();
     let log = run(&mut client, &g, cfg, &reqs).unwrap();
@@ -1637,13 +1633,7 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
             motion: MotionMode::Physical,
             ..ScenarioConfig::default()
         };
-        let sup = Config {
-            motion: cfg.motion.motion(),
-            ..Config::DEFAULT
-        };
-        let mut client = Client::new(SimLink::new(g, sup, None).unwrap());
-        let reqs = random_requests(&g, &cfg).unwrap();
-        let log = run(&mut client, &g, &cfg, &reqs).unwrap();
+        let (log, _) = simulate(&cfg);
         check_exclusive(&log);
         assert!(log.served() > 250, "served {}", log.served());
         let mut arrived = 0;

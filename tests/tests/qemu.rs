@@ -8,8 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use host_tools::link::{qemu::default_elf, Client, Qemu, SimLink, Transport};
-use host_tools::simulate::{random_requests, run, ScenarioConfig};
-use skyroad_firmware::Config;
+use host_tools::simulate::{random_requests, run, ScenarioConfig, SimLog};
 use skyroad_shared::frame::{encode, from_payload, FrameReader, MAX_FRAME};
 use skyroad_shared::protocol::{
     Command, DeviceFrame, DeviceMsg, Endpoint, FlightState, HostFrame, LinkError, Reply,
@@ -31,11 +30,25 @@ fn start() -> Qemu {
     Qemu::start(&default_elf(), false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"))
 }
 
+/// Runs `cfg` against the firmware `elf` in QEMU and against the in-process supervisor with
+/// the scenario's settings; both logs must be equal. Returns the emulated one.
+fn decides_as_the_sim_link(elf: &std::path::Path, cfg: &ScenarioConfig) -> SimLog {
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let reqs = random_requests(&g, cfg).unwrap();
+    let q = Qemu::start(elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let emulated = run(&mut Client::new(q), &g, cfg, &reqs).unwrap();
+    let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let hosted = run(&mut Client::new(sim), &g, cfg, &reqs).unwrap();
+    assert!(emulated.served() > 30, "served {}", emulated.served());
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(emulated.events, hosted.events);
+    emulated
+}
+
 #[test]
 #[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
 fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
-    let bytes = graph_bytes();
-    let g = GraphView::from_bytes(&bytes).unwrap();
     let cfg = ScenarioConfig {
         uas: 40,
         steps: 600,
@@ -43,14 +56,7 @@ fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
         late_rate: 0.05,
         ..ScenarioConfig::default()
     };
-    let reqs = random_requests(&g, &cfg).unwrap();
-    let mut in_qemu = Client::new(start());
-    let emulated = run(&mut in_qemu, &g, &cfg, &reqs).unwrap();
-    let mut sim = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
-    let hosted = run(&mut sim, &g, &cfg, &reqs).unwrap();
-    assert!(emulated.served() > 30, "served {}", emulated.served());
-    assert_eq!(emulated.flights, hosted.flights);
-    assert_eq!(emulated.events, hosted.events);
+    decides_as_the_sim_link(&default_elf(), &cfg);
 }
 
 /// The board built with physical motion (`--features physical`; `scripts/test-all` builds it
@@ -59,12 +65,10 @@ fn the_paper_scenario_in_qemu_decides_exactly_as_the_sim_link() {
 #[test]
 #[ignore = "needs qemu-system-arm and the physical firmware ELF (scripts/test-all runs it)"]
 fn the_physical_scenario_in_qemu_decides_exactly_as_the_sim_link() {
-    use host_tools::simulate::MotionMode;
+    use host_tools::simulate::{EventKind, MotionMode};
     let elf = std::env::var_os("SKYROAD_PHYSICAL_ELF")
         .map(PathBuf::from)
         .unwrap_or_else(|| panic!("SKYROAD_PHYSICAL_ELF not set ({NEEDS})"));
-    let bytes = graph_bytes();
-    let g = GraphView::from_bytes(&bytes).unwrap();
     let cfg = ScenarioConfig {
         uas: 40,
         steps: 600,
@@ -74,26 +78,14 @@ fn the_physical_scenario_in_qemu_decides_exactly_as_the_sim_link() {
         motion: MotionMode::Physical,
         ..ScenarioConfig::default()
     };
-    let reqs = random_requests(&g, &cfg).unwrap();
-    let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
-    let mut in_qemu = Client::new(q);
-    let emulated = run(&mut in_qemu, &g, &cfg, &reqs).unwrap();
-    let sup = Config {
-        motion: cfg.motion.motion(),
-        ..Config::DEFAULT
-    };
-    let mut sim = Client::new(SimLink::new(g, sup, None).unwrap());
-    let hosted = run(&mut sim, &g, &cfg, &reqs).unwrap();
-    assert!(emulated.served() > 30, "served {}", emulated.served());
+    let emulated = decides_as_the_sim_link(&elf, &cfg);
     assert!(
         emulated
             .events
             .iter()
-            .any(|e| e.kind == host_tools::simulate::EventKind::Nonconforming),
+            .any(|e| e.kind == EventKind::Nonconforming),
         "the held-back flights are judged"
     );
-    assert_eq!(emulated.flights, hosted.flights);
-    assert_eq!(emulated.events, hosted.events);
 }
 
 /// Sends raw bytes and collects the device's frames until `want` have come.

@@ -11,7 +11,6 @@ use host_tools::generate::build;
 use host_tools::generate::laplace::SolveOptions;
 use host_tools::link::{Client, SimLink};
 use host_tools::simulate::{random_requests, run, ScenarioConfig};
-use skyroad_firmware::Config;
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
@@ -35,15 +34,7 @@ fn the_paper_scenario_log_matches_its_snapshot() {
         ..Default::default()
     };
     let reqs = random_requests(&g, &scenario).unwrap();
-    let link = SimLink::new(
-        g,
-        Config {
-            n_t: scenario.clear_every,
-            ..Config::DEFAULT
-        },
-        None,
-    )
-    .unwrap();
+    let link = SimLink::new(g, scenario.ground_station(), None).unwrap();
     let mut client = Client::new(link);
     let log = run(&mut client, &g, &scenario, &reqs).unwrap();
     assert_eq!(log.served(), 20, "the paper's scenario serves every UAS");

@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use sha2::{Digest, Sha256};
-use skyroad_firmware::Config;
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
@@ -102,15 +101,7 @@ pub fn run(
 
     bar.set_message("running the scenario");
     let reqs = random_requests(&g, scenario)?;
-    let link = SimLink::new(
-        g,
-        Config {
-            n_t: scenario.clear_every,
-            queue: scenario.queue.policy(),
-            ..Config::DEFAULT
-        },
-        None,
-    )?;
+    let link = SimLink::new(g, scenario.ground_station(), None)?;
     let mut client = Client::new(link);
     let log = run_scenario(&mut client, &g, scenario, &reqs)?;
     let log_path = out.join("log.json");

@@ -3,7 +3,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use skyroad_firmware::supervisor::Config;
 
 use crate::link::{self, Client, Faults};
 use crate::simulate::{
@@ -154,13 +153,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             "--queue strict: the order of a real ground station's queue is built into its firmware; --queue applies to --link sim"
         );
     }
-    let sup_cfg = Config {
-        n_t: cfg.clear_every,
-        queue: cfg.queue.policy(),
-        motion: cfg.motion.motion(),
-        ..Config::DEFAULT
-    };
-    let t = link::open(&opts.link, g, sup_cfg, faults)?;
+    let t = link::open(&opts.link, g, cfg.ground_station(), faults)?;
     let mut client = Client::new(t);
     let start = Instant::now();
     let log = run_scenario(&mut client, &g, cfg, &requests)
