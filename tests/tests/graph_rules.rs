@@ -545,6 +545,33 @@ fn example_city_obeys_every_rule() {
     check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
 }
 
+/// Short segments leave a few ends of skyroads with no way out (or in) on any floor: a skyroad
+/// running into a building whose cells the floors above and below do not cover. They are
+/// merged into their neighbours, so the graph is strongly connected at every length, every
+/// rule holds and the cells stay covered (the same coverage as unmerged).
+#[test]
+fn short_segments_keep_the_graph_strongly_connected() {
+    let mut merged = 0;
+    for length_m in [5.0, 7.5, 10.0, 12.5] {
+        let mut city = example();
+        city.skyroads.segment_length_m = length_m;
+        city.validate().expect("valid");
+        check_all(&city);
+        let (b, bytes) = built(&city);
+        let s = &b.summary;
+        assert!(s.strongly_connected, "{length_m} m: {s:?}");
+        assert_eq!(
+            GraphView::from_bytes(&bytes).unwrap().header().components,
+            1
+        );
+        check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
+        merged += s.merged_stranded;
+    }
+    // The pass did something on this city (each of these lengths strands one to five ends
+    // without it), so the assertions above test it.
+    assert!(merged > 0);
+}
+
 /// Lower Manhattan from GeoJSON (the bundled copy), at 5 m to keep the tests quick.
 fn lower_manhattan() -> City {
     let data =

@@ -272,6 +272,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.dead_cells,
         s.merged_levels
     );
+    if s.merged_stranded > 0 {
+        let _ = writeln!(
+            report,
+            "reachability: {} stranded ends of skyroads (no way out, or no way in, on any floor) merged into their neighbours",
+            s.merged_stranded
+        );
+    }
     report += &crate::quality::report(
         &s.layout,
         Some(&s.routes),

@@ -46,6 +46,9 @@ pub struct Connected {
     pub sccs: Vec<usize>,
     /// Per segment, whether it has a successor on its floor.
     pub has_floor_successor: Vec<bool>,
+    /// Segments merged into a neighbour before this graph so that it is strongly connected
+    /// ([`merge_stranded`]; set by the pipeline).
+    pub merged_stranded: usize,
 }
 
 /// The edges of the numbered floors ([`number`]) and their components.
@@ -82,7 +85,105 @@ pub fn connect(
         component,
         sccs,
         has_floor_successor,
+        merged_stranded: 0,
     }
+}
+
+/// Merges the segments that reachability left out of the largest component into the segment
+/// of their own skyroad they can only be left for or entered from: a dead end (no way on
+/// along the floor, no passing zone out) joins a predecessor, a dead start (no way in) a
+/// successor; the largest component's neighbours first. These are the short ends of skyroads
+/// that run into a building, or start at one, where the floors above and below leave the
+/// cells uncovered; merging keeps them covered and the graph strongly connected. Returns the
+/// segments merged (0 when none can be). The floors need renumbering ([`number`]) after.
+pub fn merge_stranded(floors: &mut [FloorResult], connected: &Connected) -> usize {
+    let (mut succs, mut preds) = (
+        vec![Vec::new(); connected.component.len()],
+        vec![Vec::new(); connected.component.len()],
+    );
+    for &(a, b) in &connected.edges {
+        succs[a as usize].push(b);
+        preds[b as usize].push(a);
+    }
+    let mut merged = 0;
+    for f in floors.iter_mut() {
+        let first = f.first_segment;
+        let n = f.segments.segments.len();
+        let global = |s: usize| first as usize + s;
+        let mut along_succ = vec![Vec::new(); n];
+        let mut along_pred = vec![Vec::new(); n];
+        for &(a, b) in &f.segments.edges {
+            along_succ[a as usize].push(b);
+            along_pred[b as usize].push(a);
+        }
+        let mut into: Vec<u32> = (0..n as u32).collect();
+        let mut target = vec![false; n];
+        for s in 0..n {
+            let g = global(s);
+            if connected.component[g] == 0 || target[s] {
+                continue;
+            }
+            // Only when every way out (or in) is blocked: a segment with ways both out and
+            // in is stranded by its neighbours, which this pass merges first.
+            let candidates = if succs[g].is_empty() {
+                &along_pred[s]
+            } else if preds[g].is_empty() {
+                &along_succ[s]
+            } else {
+                continue;
+            };
+            let mut order: Vec<u32> = candidates
+                .iter()
+                .copied()
+                .filter(|&t| into[t as usize] == t && t as usize != s)
+                .collect();
+            order.sort_unstable_by_key(|&t| (connected.component[global(t as usize)] != 0, t));
+            // Motion along a skyroad stays one-way: a merge that would close a cycle of
+            // along-skyroad edges (the merged segment's other neighbours leading back into
+            // its target) is not made.
+            for t in order {
+                into[s] = t;
+                if acyclic(n, &f.segments.edges, &into) {
+                    target[t as usize] = true;
+                    merged += 1;
+                    break;
+                }
+                into[s] = s as u32;
+            }
+        }
+        if into.iter().enumerate().any(|(s, &t)| s as u32 != t) {
+            f.segments.merge(&into);
+        }
+    }
+    merged
+}
+
+/// Whether the edges on `0..n`, each end mapped through `into` (edges inside one merged
+/// segment dropped), have no directed cycle (Kahn's algorithm).
+fn acyclic(n: usize, edges: &[(u32, u32)], into: &[u32]) -> bool {
+    let mapped: Vec<(usize, usize)> = edges
+        .iter()
+        .map(|&(a, b)| (into[a as usize] as usize, into[b as usize] as usize))
+        .filter(|(a, b)| a != b)
+        .collect();
+    let mut indegree = vec![0u32; n];
+    let mut out = vec![Vec::new(); n];
+    for &(a, b) in &mapped {
+        indegree[b] += 1;
+        out[a].push(b);
+    }
+    let mut ready: Vec<usize> = (0..n).filter(|&v| indegree[v] == 0).collect();
+    let mut seen = 0;
+    while let Some(v) = ready.pop() {
+        seen += 1;
+        for &w in &out[v] {
+            indegree[w] -= 1;
+            if indegree[w] == 0 {
+                ready.push(w);
+            }
+        }
+    }
+    seen == n
 }
 
 /// Gives each floor the global ids of its first segment and skyroad; the totals.

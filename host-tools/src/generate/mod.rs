@@ -115,9 +115,24 @@ pub fn build_with(
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
     let floor_seconds = start.elapsed().as_secs_f64();
 
-    let (n_seg, next_road) = edges::number(&mut floors)?;
     let grid = grid::Geometry::of(city);
-    let connected = edges::connect(&floors, n_seg, grid, city.skyroads.segment_length_m);
+    // Reachability, then the stranded ends of skyroads merged into their neighbours until
+    // the graph is strongly connected or nothing more can be merged (each round merges one
+    // segment of a chain; a chain of stranded segments is a few segments long).
+    let mut merged_for_reachability = 0;
+    let (n_seg, next_road, mut connected) = loop {
+        let (n_seg, next_road) = edges::number(&mut floors)?;
+        let connected = edges::connect(&floors, n_seg, grid, city.skyroads.segment_length_m);
+        let merged = match connected.sccs.len() {
+            1 => 0,
+            _ => edges::merge_stranded(&mut floors, &connected),
+        };
+        if merged == 0 {
+            break (n_seg, next_road, connected);
+        }
+        merged_for_reachability += merged;
+    };
+    connected.merged_stranded = merged_for_reachability;
     let assembled = graph::assemble(city, city_hash, &floors, n_seg, next_road, &connected)?;
 
     let route_start = Instant::now();

@@ -296,6 +296,70 @@ pub struct Cutting {
     pub lanes: Option<Lanes>,
 }
 
+impl FloorSegments {
+    /// Merges segments: `into[s]` is the segment `s` joins (`s` itself to stay). Each target
+    /// must stay (`into[into[s]] == into[s]`), be of the same skyroad and touch `s` (an edge
+    /// joins them), so a merged segment is connected and the cells stay covered. Centres and
+    /// orders become the cell-weighted means, ids are renumbered in (skyroad, order) order,
+    /// and the edges follow (an edge inside a merged segment disappears).
+    pub fn merge(&mut self, into: &[u32]) {
+        debug_assert_eq!(into.len(), self.segments.len());
+        let mut merged: Vec<Option<SegmentInfo>> = vec![None; self.segments.len()];
+        for (s, info) in self.segments.iter().enumerate() {
+            let t = into[s] as usize;
+            let c = f64::from(info.cells);
+            let e = merged[t].get_or_insert(SegmentInfo {
+                piece: info.piece,
+                cells: 0,
+                center: [0.0; 2],
+                order: 0.0,
+                at_outflow: false,
+            });
+            e.cells += info.cells;
+            e.center[0] += info.center[0] * c;
+            e.center[1] += info.center[1] * c;
+            e.order += info.order * c;
+            e.at_outflow |= info.at_outflow;
+        }
+        let mut list: Vec<(u32, SegmentInfo)> = merged
+            .into_iter()
+            .enumerate()
+            .filter_map(|(s, m)| m.map(|m| (s as u32, m)))
+            .map(|(s, mut m)| {
+                let c = f64::from(m.cells);
+                m.center = [m.center[0] / c, m.center[1] / c];
+                m.order /= c;
+                (s, m)
+            })
+            .collect();
+        list.sort_by(|a, b| {
+            (a.1.piece, a.1.order, a.0)
+                .partial_cmp(&(b.1.piece, b.1.order, b.0))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut id_of = vec![NONE; self.segments.len()];
+        for (k, (s, _)) in list.iter().enumerate() {
+            id_of[*s as usize] = k as u32;
+        }
+        let new = |s: u32| id_of[into[s as usize] as usize];
+        for c in &mut self.seg {
+            if *c != NONE {
+                *c = new(*c);
+            }
+        }
+        let mut edges: Vec<(u32, u32)> = self
+            .edges
+            .iter()
+            .map(|&(a, b)| (new(a), new(b)))
+            .filter(|(a, b)| a != b)
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        self.edges = edges;
+        self.segments = list.into_iter().map(|(_, m)| m).collect();
+    }
+}
+
 /// Cuts the skyroads of one floor into segments.
 pub fn cut(
     sky: &FloorSkyroads,

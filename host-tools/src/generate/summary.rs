@@ -40,6 +40,8 @@ pub struct Summary {
     pub cul_de_sacs: usize,
     /// Streamline levels merged away to meet the minimum width.
     pub merged_levels: usize,
+    /// Stranded ends of skyroads merged into their neighbours for reachability.
+    pub merged_stranded: usize,
     /// Per floor, its skyroads.
     pub skyroads_per_floor: Vec<usize>,
     /// Per floor, the fraction of its skyroad cells in its largest skyroad (near 1: the
@@ -122,6 +124,7 @@ impl Summary {
             dead_cells: floors.iter().map(|f| f.skyroads.dead_cells).sum(),
             cul_de_sacs,
             merged_levels: floors.iter().map(|f| f.skyroads.merged_levels).sum(),
+            merged_stranded: c.merged_stranded,
             skyroads_per_floor: floors.iter().map(|f| f.skyroads.pieces.len()).collect(),
             largest_skyroad_share: floors
                 .iter()
