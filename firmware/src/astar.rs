@@ -1,12 +1,17 @@
 //! Bounded A* over the accessible segments (paper Eq. 4-6).
 //!
-//! Heuristic and transition cost are the Euclidean distance between segment centres, so the
-//! heuristic is consistent and the first time the goal is popped its cost is optimal.
+//! The transition cost is the Euclidean distance between segment centres (Eq. 6). The
+//! heuristic is the larger of that distance to the goal (Eq. 4) and, when the graph carries
+//! landmarks, the ALT bound from their stored distances
+//! ([`skyroad_shared::graph::Landmarks`]): a few times fewer expansions on a city's skyroads,
+//! where a trip costs about the sum of its sides. Both are consistent lower bounds on the
+//! remaining cost (so is their maximum), so the first time the goal is popped its cost is
+//! optimal.
 //!
 //! Working memory is [`SearchScratch`], fixed in advance by the const generic `N` (the most
-//! segments the graph may have, at most 65 535): 11 bytes per segment (f-score, parent, heap
-//! slot, heap position, a one-byte search stamp). Nothing is allocated; a search never panics; the time
-//! is bounded by an expansion budget.
+//! segments the graph may have, at most 65 535): 15 bytes per segment (f-score, heuristic,
+//! parent, heap slot, heap position, a one-byte search stamp). Nothing is allocated; a search
+//! never panics; the time is bounded by an expansion budget.
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -98,11 +103,14 @@ pub struct Found {
     pub expansions: u32,
 }
 
-/// Working memory of the A*, 12 bytes per segment. Lives in a static on the MCU.
+/// Working memory of the A*, 15 bytes per segment. Lives in a static on the MCU.
 #[derive(Clone)]
 pub struct SearchScratch<const N: usize> {
     /// f = g + h of each visited node.
     f: [f32; N],
+    /// h of each visited node, computed once when the search first reaches it (the landmark
+    /// bound reads a row of flash; a segment is reached from several neighbours).
+    h: [f32; N],
     parent: [u16; N],
     /// Binary heap of node ids ordered by `f`.
     heap: [u16; N],
@@ -182,6 +190,7 @@ impl<const N: usize> SearchScratch<N> {
     pub const fn new() -> Self {
         Self {
             f: [0.0; N],
+            h: [0.0; N],
             // Read only where `stamp` says this search wrote it; zero keeps a static of the
             // scratch in `.bss`.
             parent: [0; N],
@@ -202,6 +211,11 @@ impl<const N: usize> SearchScratch<N> {
 
     fn key(&self, n: u16) -> f32 {
         self.f.get(usize::from(n)).copied().unwrap_or(f32::INFINITY)
+    }
+
+    /// h of a visited node.
+    fn cached_h(&self, n: u16) -> f32 {
+        self.h.get(usize::from(n)).copied().unwrap_or(0.0)
     }
 
     fn heap_at(&self, i: usize) -> u16 {
@@ -256,15 +270,18 @@ impl<const N: usize> SearchScratch<N> {
         self.place(i, n);
     }
 
-    fn push_or_decrease(&mut self, n: u16, f: f32, parent: u16) {
+    /// Records `n` with f = `g + h` and its parent; `h` is stored when `n` is new.
+    fn push_or_decrease(&mut self, n: u16, g: f32, h: f32, parent: u16) {
         let idx = usize::from(n);
         let fresh = !self.visited(n);
-        if let (Some(fs), Some(ps), Some(st)) = (
+        if let (Some(fs), Some(hs), Some(ps), Some(st)) = (
             self.f.get_mut(idx),
+            self.h.get_mut(idx),
             self.parent.get_mut(idx),
             self.stamp.get_mut(idx),
         ) {
-            *fs = f;
+            *fs = g + h;
+            *hs = h;
             *ps = parent;
             *st = self.generation;
         }
@@ -350,7 +367,15 @@ impl<const N: usize> SearchScratch<N> {
         path.clear();
         self.begin();
         let goal_c = center(g, t);
-        self.push_or_decrease(s, metric(center(g, s), goal_c), NONE);
+        let landmarks = g.landmarks().map(|l| (l, l.goal(goal)));
+        let h = |n: u16, c: [f32; 3]| {
+            let e = metric(c, goal_c);
+            match &landmarks {
+                Some((l, gd)) => e.max(l.bound(u32::from(n), gd)),
+                None => e,
+            }
+        };
+        self.push_or_decrease(s, 0.0, h(s, center(g, s)), NONE);
         let mut expansions = 0u32;
         while let Some(cur) = self.pop() {
             if cur == t {
@@ -361,7 +386,7 @@ impl<const N: usize> SearchScratch<N> {
             }
             expansions += 1;
             let cc = center(g, cur);
-            let g_cur = self.key(cur) - metric(cc, goal_c);
+            let g_cur = self.key(cur) - self.cached_h(cur);
             for nb in g.successors(u32::from(cur)) {
                 let Ok(nb) = u16::try_from(nb) else { continue };
                 if !accessible(nb) {
@@ -372,9 +397,14 @@ impl<const N: usize> SearchScratch<N> {
                     continue;
                 }
                 let nc = center(g, nb);
-                let f_new = g_cur + metric(cc, nc) + metric(nc, goal_c);
-                if !self.visited(nb) || f_new < self.key(nb) {
-                    self.push_or_decrease(nb, f_new, cur);
+                let g_new = g_cur + metric(cc, nc);
+                if !self.visited(nb) {
+                    self.push_or_decrease(nb, g_new, h(nb, nc), cur);
+                } else {
+                    let h_nb = self.cached_h(nb);
+                    if g_new + h_nb < self.key(nb) {
+                        self.push_or_decrease(nb, g_new, h_nb, cur);
+                    }
                 }
             }
         }
@@ -435,6 +465,10 @@ pub(crate) mod tests {
     /// A random graph blob: `n` segments at random centres, random directed edges. Every
     /// segment is in component 0 so the component shortcut never hides a search.
     pub fn random_graph(n: usize, edges: &[(u16, u16)], centres: &[[f32; 2]]) -> StdVec<u8> {
+        encode(&random_data(n, edges, centres)).unwrap()
+    }
+
+    fn random_data(n: usize, edges: &[(u16, u16)], centres: &[[f32; 2]]) -> GraphData {
         let mut adj: StdVec<StdVec<u32>> = std::vec![StdVec::new(); n];
         for &(a, b) in edges {
             let (a, b) = (usize::from(a) % n, usize::from(b) % n);
@@ -449,7 +483,7 @@ pub(crate) mod tests {
             targets.extend_from_slice(row);
             offsets.push(targets.len() as u32);
         }
-        let data = GraphData {
+        GraphData {
             city_hash: [0; 32],
             nx: 1,
             ny: 1,
@@ -479,7 +513,66 @@ pub(crate) mod tests {
             components: 1,
             min_width_m: 1.0,
             cell_map: std::vec![skyroad_shared::graph::NO_SEGMENT],
+            landmarks: None,
+        }
+    }
+
+    /// [`random_graph`] with `k` landmarks (the first `k` segments), their distances computed
+    /// here from the format's definition, independently of the host's builder: shortest
+    /// paths with each edge's cost rounded down to 1/16 m units, O(n^2) Dijkstra.
+    pub fn random_graph_with_landmarks(
+        n: usize,
+        edges: &[(u16, u16)],
+        centres: &[[f32; 2]],
+        k: usize,
+    ) -> StdVec<u8> {
+        let mut data = random_data(n, edges, centres);
+        let plain = encode(&data).unwrap();
+        let g = GraphView::from_bytes(&plain).unwrap();
+        let k = k.min(n);
+        if k == 0 {
+            return plain;
+        }
+        let unit = 1.0f64 / 16.0;
+        let cost = |a: u32, b: u32| {
+            (f64::from(metric(g.center(a).unwrap(), g.center(b).unwrap())) / unit).floor() as u64
         };
+        let mut succ = std::vec![StdVec::new(); n];
+        let mut pred = std::vec![StdVec::new(); n];
+        for a in 0..n as u32 {
+            for b in g.successors(a) {
+                succ[a as usize].push(b);
+                pred[b as usize].push(a);
+            }
+        }
+        let dist = |adj: &StdVec<StdVec<u32>>, src: usize| {
+            let mut d = std::vec![u64::MAX; n];
+            let mut done = std::vec![false; n];
+            d[src] = 0;
+            while let Some(u) = (0..n)
+                .filter(|&i| !done[i] && d[i] != u64::MAX)
+                .min_by_key(|&i| d[i])
+            {
+                done[u] = true;
+                for &v in &adj[u] {
+                    d[v as usize] = d[v as usize].min(d[u] + cost(u as u32, v));
+                }
+            }
+            d
+        };
+        let q = |d: u64| u16::try_from(d).unwrap_or(skyroad_shared::graph::NO_DISTANCE);
+        let tables: StdVec<_> = (0..k).map(|l| (dist(&succ, l), dist(&pred, l))).collect();
+        let mut distances = StdVec::new();
+        for v in 0..n {
+            for (from, to) in &tables {
+                distances.push((q(from[v]), q(to[v])));
+            }
+        }
+        data.landmarks = Some(skyroad_shared::graph::encode::LandmarkData {
+            unit: unit as f32,
+            segments: (0..k as u32).collect(),
+            distances,
+        });
         encode(&data).unwrap()
     }
 
@@ -516,9 +609,10 @@ pub(crate) mod tests {
             centres in proptest::collection::vec((0f32..500.0, 0f32..500.0), 1..60),
             blocked in proptest::collection::vec(any::<bool>(), 60),
             s in any::<u16>(), t in any::<u16>(),
+            landmarks in 0usize..5,
         ) {
             let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
-            let bytes = random_graph(n, &edges, &centres);
+            let bytes = random_graph_with_landmarks(n, &edges, &centres, landmarks);
             let g = GraphView::from_bytes(&bytes).unwrap();
             let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
             let ok = |v: u32| v == s || v == t || !blocked[v as usize];
@@ -611,7 +705,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn scratch_is_eleven_bytes_per_segment() {
-        const { assert!(SearchScratch::<16_384>::BYTES <= 11 * 16_384 + 16) };
+    fn scratch_is_fifteen_bytes_per_segment() {
+        const { assert!(SearchScratch::<16_384>::BYTES <= 15 * 16_384 + 16) };
     }
 }

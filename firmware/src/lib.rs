@@ -48,8 +48,8 @@ pub const REFERENCE_QUEUE: usize = 64;
 
 /// The reference configuration: [`REFERENCE_SEGMENTS`] segments, [`REFERENCE_FLIGHTS`]
 /// flights, paths of up to [`REFERENCE_PATH`] segments, [`REFERENCE_QUEUE`] waiting
-/// requests. Checked at compile time, on every target, to fit 256 KiB with the A* scratch
+/// requests. Checked at compile time, on every target, to fit 320 KiB with the A* scratch
 /// included.
 pub type ReferenceSupervisor =
     Supervisor<REFERENCE_SEGMENTS, REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE>;
-const _: () = assert!(ReferenceSupervisor::BYTES <= 256 * 1024);
+const _: () = assert!(ReferenceSupervisor::BYTES <= 320 * 1024);

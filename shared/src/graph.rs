@@ -1,7 +1,7 @@
 //! The `graph.bin` format: a precomputed skyroad segment graph, read in place from flash.
 //!
 //! All integers and floats are little-endian. The file is one header followed by six
-//! sections, back to back, with no padding between them:
+//! sections and an optional seventh, back to back, with no padding between them:
 //!
 //! | offset | size | field |
 //! |---|---|---|
@@ -15,7 +15,7 @@
 //! | 56 | 4 | grid `ny` |
 //! | 60 | 4 | `cell_m` (f32) |
 //! | 64 | 2 | floor count |
-//! | 66 | 2 | reserved, zero |
+//! | 66 | 2 | landmark count `K` (0 to [`MAX_LANDMARKS`]; format 2: reserved, zero) |
 //! | 68 | 4 | skyroad count |
 //! | 72 | 4 | segment count `S` |
 //! | 76 | 4 | edge count `E` |
@@ -43,6 +43,11 @@
 //!    encoding. A real city's rows change segment every few dozen cells: 4 bytes per run
 //!    instead of 4 per cell is 10 to 20 times smaller (Lower Manhattan at 2 m: 20 MB in
 //!    format 1, 1.2 MB here).
+//! 7. landmarks, only when `K > 0` (format 3): the distance unit in metres (f32), the `K`
+//!    landmark segment ids (u32), then per segment `v` one row of `2 K` u16: for each landmark
+//!    `L`, `D(L, v)` and `D(v, L)`, shortest path costs in whole units over the whole graph
+//!    with each edge's cost (the A*'s metric) rounded down to whole units ([`Landmarks`]);
+//!    [`NO_DISTANCE`] where there is no path. A landmark's own row holds zeros for itself.
 //!
 //! [`GraphView::from_bytes`] checks every one of these facts once; afterwards no accessor can
 //! fail or panic, and out-of-range ids given by a caller answer `None`.
@@ -51,8 +56,15 @@ use core::fmt;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
-/// The only format version this crate reads and writes (1 stored a `u32` per cell).
-pub const FORMAT_VERSION: u16 = 2;
+/// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks).
+pub const FORMAT_VERSION: u16 = 3;
+/// The oldest format version this crate reads: a format-2 file reads as one without
+/// landmarks.
+pub const MIN_FORMAT_VERSION: u16 = 2;
+/// The most landmarks a graph may carry.
+pub const MAX_LANDMARKS: usize = 16;
+/// A landmark distance that is unknown (no path, or beyond `u16::MAX - 1` units).
+pub const NO_DISTANCE: u16 = u16::MAX;
 /// Header length in bytes.
 pub const HEADER_LEN: usize = 92;
 /// Bytes per floor record.
@@ -220,6 +232,8 @@ pub struct Header {
     pub min_width_m: f32,
     /// Number of cell-map runs.
     pub runs: u32,
+    /// Number of landmarks (section 7; 0 without).
+    pub landmarks: u16,
 }
 
 /// Why a blob is not a valid graph.
@@ -240,7 +254,7 @@ pub enum GraphError {
     UnsupportedVersion {
         /// Version in the blob.
         found: u16,
-        /// Version this build reads.
+        /// The newest version this build reads (it reads [`MIN_FORMAT_VERSION`] on).
         supported: u16,
     },
     /// The header length or the total length disagrees with the blob.
@@ -304,6 +318,14 @@ pub enum GraphError {
         /// Its segments.
         segments: usize,
     },
+    /// The landmark section is inconsistent: its unit, a landmark's id, or its zero distance
+    /// to itself.
+    BadLandmark {
+        /// Landmark index, `0..K`.
+        landmark: u32,
+        /// What is wrong: `unit`, `segment` or `distances`.
+        field: &'static str,
+    },
     /// The header-length field is not this format's header length.
     HeaderLength {
         /// The field's value.
@@ -320,9 +342,12 @@ impl fmt::Display for GraphError {
                 write!(f, "truncated graph: need {needed} bytes, got {got}")
             }
             Self::BadMagic => write!(f, "not a skyroad graph (magic is not SKYGRAPH)"),
+            Self::BadLandmark { landmark, field } => {
+                write!(f, "graph landmark {landmark}: bad `{field}`")
+            }
             Self::UnsupportedVersion { found, supported } => write!(
                 f,
-                "graph format version {found} is not supported (this build reads version {supported})"
+                "graph format version {found} is not supported (this build reads versions {MIN_FORMAT_VERSION} to {supported})"
             ),
             Self::LengthMismatch { expected, got } => {
                 write!(f, "graph length mismatch: expected {expected} bytes, got {got}")
@@ -398,12 +423,22 @@ pub struct Layout {
     pub rows: usize,
     /// Cell-map runs section length.
     pub runs: usize,
+    /// Landmarks section length (0 without).
+    pub landmarks: usize,
 }
 
 impl Layout {
     /// Section lengths for these counts; `None` if they overflow `usize`.
-    pub fn new(floors: u16, segments: u32, edges: u32, ny: u32, runs: u32) -> Option<Self> {
+    pub fn new(
+        floors: u16,
+        segments: u32,
+        edges: u32,
+        ny: u32,
+        runs: u32,
+        landmarks: u16,
+    ) -> Option<Self> {
         let s = usize::try_from(segments).ok()?;
+        let k = usize::from(landmarks);
         let e = usize::try_from(edges).ok()?;
         let rows = usize::try_from(ny).ok()?.checked_mul(usize::from(floors))?;
         Some(Self {
@@ -413,6 +448,10 @@ impl Layout {
             targets: e.checked_mul(4)?,
             rows: rows.checked_add(1)?.checked_mul(4)?,
             runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
+            landmarks: match k {
+                0 => 0,
+                _ => s.checked_mul(4 * k)?.checked_add(4 + 4 * k)?,
+            },
         })
     }
 
@@ -424,12 +463,114 @@ impl Layout {
             .checked_add(self.offsets)?
             .checked_add(self.targets)?
             .checked_add(self.rows)?
-            .checked_add(self.runs)
+            .checked_add(self.runs)?
+            .checked_add(self.landmarks)
     }
 
     /// The cell map's bytes: row starts and runs.
     pub fn cell_map(&self) -> usize {
         self.rows.saturating_add(self.runs)
+    }
+}
+
+/// The landmark distances of a graph (section 7): lower bounds on the cost of any path, for
+/// the A* heuristic (ALT: A*, landmarks, triangle inequality). For a landmark `L` and any
+/// segments `v`, `t`, `d(v, t) >= D(L, t) - D(L, v)` and `d(v, t) >= D(v, L) - D(t, L)` in
+/// units, where `D` are shortest paths with every edge's cost rounded down to whole units:
+/// `D` is itself a shortest-path distance, so the bound holds for the rounded costs and hence
+/// for the real ones, and it is consistent (it drops by at most an edge's rounded cost along
+/// the edge), so the A* needs no reopening. Closing segments or reserving them only makes
+/// paths longer, so the bounds hold for every G(W, X).
+///
+/// Only the unit, the ids and each landmark's zero distance to itself are checked when the
+/// graph is read: distances that are not lower bounds (a file built wrong on purpose with a
+/// valid CRC) make the A* slower or its paths longer, never a panic.
+#[derive(Clone, Copy, Debug)]
+pub struct Landmarks<'a> {
+    unit: f32,
+    k: usize,
+    ids: &'a [u8],
+    rows: &'a [u8],
+}
+
+/// The landmark distances of a search's goal, copied once per search ([`Landmarks::goal`]).
+#[derive(Clone, Copy, Debug)]
+pub struct GoalDistances {
+    /// Per landmark, `D(L, t)` and `D(t, L)` in units; an unknown one is replaced by the
+    /// value that turns its term off (0 and [`NO_DISTANCE`]).
+    row: [i32; 2 * MAX_LANDMARKS],
+}
+
+impl<'a> Landmarks<'a> {
+    /// The smallest unit the writer uses, metres (an edge's cost loses less than one unit
+    /// to the rounding).
+    pub const MIN_UNIT: f32 = 1.0 / 16.0;
+
+    /// Number of landmarks, `1..=MAX_LANDMARKS`.
+    pub fn count(&self) -> usize {
+        self.k
+    }
+
+    /// The distance unit, metres.
+    pub fn unit(&self) -> f32 {
+        self.unit
+    }
+
+    /// Landmark `k`'s segment, or `None` past the count.
+    pub fn segment(&self, k: usize) -> Option<SegmentId> {
+        (k < self.k).then(|| u32_at(self.ids, 4 * k))
+    }
+
+    /// Segment `v`'s row of `2 K` distances (empty out of range).
+    fn row(&self, v: SegmentId) -> &'a [u8] {
+        let len = 4 * self.k;
+        let start = (v as usize).saturating_mul(len);
+        self.rows
+            .get(start..start.saturating_add(len))
+            .unwrap_or(&[])
+    }
+
+    /// `(d(L_k, v), d(v, L_k))` in units for landmark `k` ([`NO_DISTANCE`] unknown), or
+    /// `None` out of range.
+    pub fn distances(&self, k: usize, v: SegmentId) -> Option<(u16, u16)> {
+        let row = self.row(v);
+        (k < self.k && !row.is_empty()).then(|| (u16_at(row, 4 * k), u16_at(row, 4 * k + 2)))
+    }
+
+    /// The goal's distances, for [`Landmarks::bound`].
+    pub fn goal(&self, t: SegmentId) -> GoalDistances {
+        let mut row = [0; 2 * MAX_LANDMARKS];
+        let bytes = self.row(t);
+        for (i, r) in row.iter_mut().enumerate().take(2 * self.k) {
+            *r = match (u16_at(bytes, 2 * i), i % 2) {
+                // Off: D(L, t) - D(L, v) <= 0, and D(v, L) - 65535 <= 0.
+                (NO_DISTANCE, 0) => 0,
+                (d, _) => i32::from(d),
+            };
+        }
+        GoalDistances { row }
+    }
+
+    /// A lower bound, metres, on the cost of every path from `v` to the goal (0 when no
+    /// landmark knows both ends).
+    ///
+    /// `v`'s own unknown distances need no test: `D(L, t) - NO_DISTANCE` is negative, and
+    /// `D(v, L)` unknown with `D(t, L)` known means that `v` cannot reach `L`, so it cannot
+    /// reach the goal either, and any bound is a lower bound for it. The search evaluates
+    /// this once for every segment it reaches, so it is a plain loop over the row.
+    #[inline]
+    pub fn bound(&self, v: SegmentId, goal: &GoalDistances) -> f32 {
+        let row = self.row(v);
+        let mut best = 0i32;
+        for (pair, g) in row.chunks_exact(4).zip(goal.row.chunks_exact(2)) {
+            if let (&[f0, f1, t0, t1], &[from_t, to_t]) = (pair, g) {
+                let from_v = i32::from(u16::from_le_bytes([f0, f1]));
+                let to_v = i32::from(u16::from_le_bytes([t0, t1]));
+                best = best.max(from_t - from_v).max(to_v - to_t);
+            }
+        }
+        // Exact in f32 with the writer's units (powers of two; distances below 2^16).
+        best as f32 * self.unit
     }
 }
 
@@ -443,6 +584,7 @@ pub struct GraphView<'a> {
     targets: &'a [u8],
     rows: &'a [u8],
     runs: &'a [u8],
+    landmarks: &'a [u8],
 }
 
 fn split(b: &[u8], len: usize) -> (&[u8], &[u8]) {
@@ -467,7 +609,7 @@ impl<'a> GraphView<'a> {
             return Err(GraphError::BadMagic);
         }
         let version = u16_at(bytes, 8);
-        if version != FORMAT_VERSION {
+        if !(MIN_FORMAT_VERSION..=FORMAT_VERSION).contains(&version) {
             return Err(GraphError::UnsupportedVersion {
                 found: version,
                 supported: FORMAT_VERSION,
@@ -512,7 +654,14 @@ impl<'a> GraphView<'a> {
             components: u32_at(bytes, 80),
             min_width_m: f32_at(bytes, 84),
             runs: u32_at(bytes, 88),
+            landmarks: match version {
+                2 => 0,
+                _ => u16_at(bytes, 66),
+            },
         };
+        if usize::from(header.landmarks) > MAX_LANDMARKS {
+            return Err(GraphError::BadHeader { field: "landmarks" });
+        }
         if header.nx == 0 {
             return Err(GraphError::BadHeader { field: "nx" });
         }
@@ -555,6 +704,7 @@ impl<'a> GraphView<'a> {
             header.edges,
             header.ny,
             header.runs,
+            header.landmarks,
         )
         .ok_or(GraphError::BadHeader { field: "counts" })?;
         let expected = layout
@@ -571,7 +721,8 @@ impl<'a> GraphView<'a> {
         let (segments, rest) = split(rest, layout.segments);
         let (offsets, rest) = split(rest, layout.offsets);
         let (targets, rest) = split(rest, layout.targets);
-        let (rows, runs) = split(rest, layout.rows);
+        let (rows, rest) = split(rest, layout.rows);
+        let (runs, landmarks) = split(rest, layout.runs);
         let view = Self {
             header,
             floors,
@@ -580,6 +731,7 @@ impl<'a> GraphView<'a> {
             targets,
             rows,
             runs,
+            landmarks,
         };
         view.validate_sections()?;
         Ok(view)
@@ -681,7 +833,47 @@ impl<'a> GraphView<'a> {
                 }
             }
         }
+        if let Some(lm) = self.landmarks() {
+            if !(lm.unit.is_finite() && lm.unit > 0.0) {
+                return Err(GraphError::BadLandmark {
+                    landmark: 0,
+                    field: "unit",
+                });
+            }
+            for k in 0..lm.count() {
+                let bad = |field| {
+                    Err(GraphError::BadLandmark {
+                        landmark: k as u32,
+                        field,
+                    })
+                };
+                let id = u32_at(lm.ids, 4 * k);
+                if id >= h.segments {
+                    return bad("segment");
+                }
+                // Its distances to and from itself are zero.
+                if u16_at(lm.row(id), 4 * k) != 0 || u16_at(lm.row(id), 4 * k + 2) != 0 {
+                    return bad("distances");
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The landmark distances (section 7), or `None` when the graph has none.
+    pub fn landmarks(&self) -> Option<Landmarks<'a>> {
+        let k = usize::from(self.header.landmarks);
+        if k == 0 {
+            return None;
+        }
+        let (unit, rest) = split(self.landmarks, 4);
+        let (ids, rows) = split(rest, 4 * k);
+        Some(Landmarks {
+            unit: f32_at(unit, 0),
+            k,
+            ids,
+            rows,
+        })
     }
 
     /// Floor `floor`'s first segment and segment count (from its record).
@@ -732,6 +924,11 @@ impl<'a> GraphView<'a> {
     /// Bytes of the cell map (row starts and runs).
     pub fn cell_map_bytes(&self) -> usize {
         self.rows.len() + self.runs.len()
+    }
+
+    /// Bytes of the landmark section (0 without).
+    pub fn landmark_bytes(&self) -> usize {
+        self.landmarks.len()
     }
 
     /// The header.
@@ -959,6 +1156,20 @@ pub mod encode {
         /// `floors * ny * nx` segment ids or [`NO_SEGMENT`], indexed `[floor][iy][ix]`;
         /// stored run-length encoded.
         pub cell_map: Vec<u32>,
+        /// Landmark distances for the A* heuristic (section 7), if any.
+        pub landmarks: Option<LandmarkData>,
+    }
+
+    /// The landmark section as written ([`super::Landmarks`] reads it).
+    #[derive(Clone, Debug, Default, PartialEq)]
+    pub struct LandmarkData {
+        /// Distance unit, metres (at least [`super::Landmarks::MIN_UNIT`]).
+        pub unit: f32,
+        /// The landmark segments, at most [`MAX_LANDMARKS`].
+        pub segments: Vec<u32>,
+        /// Per segment, per landmark, `(d(L, v), d(v, L))` in units rounded down, or
+        /// [`NO_DISTANCE`]: `segments.len()` pairs per graph segment.
+        pub distances: Vec<(u16, u16)>,
     }
 
     /// Serialises `data`, then checks the result with [`GraphView::from_bytes`] so that an
@@ -1040,7 +1251,19 @@ pub mod encode {
             rows.push(count(runs.len(), "runs")?);
         }
         let n_runs = count(runs.len(), "runs")?;
-        let layout = Layout::new(floors, segments, edges, data.ny, n_runs)
+        let k = match &data.landmarks {
+            None => 0,
+            Some(l) => {
+                if l.segments.is_empty()
+                    || l.segments.len() > MAX_LANDMARKS
+                    || l.distances.len() != l.segments.len() * data.segments.len()
+                {
+                    return Err(GraphError::BadHeader { field: "landmarks" });
+                }
+                l.segments.len() as u16
+            }
+        };
+        let layout = Layout::new(floors, segments, edges, data.ny, n_runs, k)
             .ok_or(GraphError::BadHeader { field: "counts" })?;
         let total = layout
             .total()
@@ -1057,7 +1280,7 @@ pub mod encode {
         out.extend_from_slice(&data.ny.to_le_bytes());
         out.extend_from_slice(&data.cell_m.to_le_bytes());
         out.extend_from_slice(&floors.to_le_bytes());
-        out.extend_from_slice(&0u16.to_le_bytes());
+        out.extend_from_slice(&k.to_le_bytes());
         out.extend_from_slice(&data.skyroads.to_le_bytes());
         out.extend_from_slice(&segments.to_le_bytes());
         out.extend_from_slice(&edges.to_le_bytes());
@@ -1096,6 +1319,16 @@ pub mod encode {
         for (start, local) in &runs {
             out.extend_from_slice(&start.to_le_bytes());
             out.extend_from_slice(&local.to_le_bytes());
+        }
+        if let Some(l) = &data.landmarks {
+            out.extend_from_slice(&l.unit.to_le_bytes());
+            for id in &l.segments {
+                out.extend_from_slice(&id.to_le_bytes());
+            }
+            for (from, to) in &l.distances {
+                out.extend_from_slice(&from.to_le_bytes());
+                out.extend_from_slice(&to.to_le_bytes());
+            }
         }
         debug_assert_eq!(out.len(), total);
         let crc = CRC32.checksum(out.get(CRC_START..).unwrap_or(&[]));
@@ -1151,6 +1384,7 @@ mod tests {
             cell_map: vec![
                 0, 0, 1, 1, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, 2, 2, 2, 2, 2, 2, 2, 2,
             ],
+            landmarks: None,
         };
         encode(&data).expect("sample graph is valid")
     }
@@ -1279,6 +1513,7 @@ mod tests {
             components: 1,
             min_width_m: 2.0,
             cell_map: vec![0; 16],
+            landmarks: None,
         };
         // Floor 0's two rows are one run each; floor 1's first cell names floor 0's segment.
         data.cell_map[8] = 1;
@@ -1298,6 +1533,7 @@ mod tests {
             edge_offsets: vec![0; usize::from(NO_LOCAL) + 1],
             edge_targets: vec![],
             cell_map: vec![NO_SEGMENT],
+            landmarks: None,
             ..data.clone()
         };
         assert_eq!(
@@ -1370,6 +1606,7 @@ mod tests {
                 components: 1,
                 min_width_m: 1.0,
                 cell_map: cell_map.clone(),
+                landmarks: None,
             };
             let bytes = encode(&data).expect("valid");
             let g = GraphView::from_bytes(&bytes).expect("valid");
@@ -1406,7 +1643,19 @@ mod tests {
             let mut bytes = sample();
             let bit = bit % (bytes.len() * 8);
             bytes[bit / 8] ^= 1 << (bit % 8);
-            prop_assert!(GraphView::from_bytes(&bytes).is_err());
+            // The version is outside the CRC, and format 3 without landmarks is format 2
+            // byte for byte: that one flip (3 -> 2) reads as the same graph, which is right.
+            if bit == 8 * 8 {
+                let g = GraphView::from_bytes(&bytes).unwrap();
+                prop_assert_eq!(g.header().format_version, 2);
+                prop_assert!(g.landmarks().is_none());
+                let original = sample();
+                let h = GraphView::from_bytes(&original).unwrap();
+                prop_assert_eq!(g.header().segments, h.header().segments);
+                prop_assert_eq!(g.header().crc, h.header().crc);
+            } else {
+                prop_assert!(GraphView::from_bytes(&bytes).is_err());
+            }
         }
 
         #[test]

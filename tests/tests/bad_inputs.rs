@@ -24,6 +24,7 @@ fn try_build(dir: &Path, text: &str) -> (Result<(), String>, PathBuf) {
         psi_dir: Some(psi),
         solve: SolveOptions::default(),
         fit: Default::default(),
+        landmarks: None,
     })
     .map(|_| ())
     .map_err(|e| format!("{e:#}"));

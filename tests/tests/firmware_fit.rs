@@ -5,12 +5,26 @@ use std::path::Path;
 use host_tools::cmd::build_graph::{run, Fit, Options};
 
 fn build(fit: Fit, out: &Path) -> Result<host_tools::cmd::build_graph::Outcome, String> {
+    build_with(
+        fit,
+        out,
+        Some(host_tools::generate::landmarks::DEFAULT_LANDMARKS),
+    )
+}
+
+/// `landmarks: None` lets the build choose as many as fit the flash.
+fn build_with(
+    fit: Fit,
+    out: &Path,
+    landmarks: Option<usize>,
+) -> Result<host_tools::cmd::build_graph::Outcome, String> {
     run(&Options {
         city: Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"),
         out: out.to_path_buf(),
         psi_dir: None,
         solve: Default::default(),
         fit,
+        landmarks,
     })
     .map_err(|e| format!("{e:#}"))
 }
@@ -63,6 +77,7 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
             segments: 1000,
             flash_bytes: 0,
         },
+        landmarks: None,
     })
     .unwrap();
     assert!(
@@ -108,6 +123,39 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
     )
     .unwrap();
     std::fs::remove_file(&out).unwrap();
+    // Left to the build, the landmarks give way to the flash: one byte short costs one
+    // landmark (4 bytes a segment), with a warning; short of the graph without any, it fails.
+    let flash = |flash_bytes| Fit {
+        segments: 0,
+        flash_bytes,
+    };
+    let o = build_with(flash(size - 1), &out, None).unwrap();
+    assert_eq!(
+        o.bytes as u64,
+        size - 4 - 4 * o.built.summary.segments as u64
+    );
+    assert!(
+        o.warnings
+            .iter()
+            .any(|w| w.contains("15 landmarks instead of 16")),
+        "{:?}",
+        o.warnings
+    );
+    std::fs::remove_file(&out).unwrap();
+    let bare = size - 4 - 16 * (4 + 4 * o.built.summary.segments as u64);
+    let o = build_with(
+        flash(bare + 4 + 4 + 4 * o.built.summary.segments as u64),
+        &out,
+        None,
+    );
+    assert_eq!(o.unwrap().built.data.landmarks.unwrap().segments.len(), 1);
+    std::fs::remove_file(&out).unwrap();
+    let e = build_with(flash(bare - 1), &out, None).err().unwrap();
+    assert!(
+        e.contains("graph.bin is") && e.contains("--firmware-flash"),
+        "{e}"
+    );
+    assert!(!out.exists());
     let o = build(Fit::default(), &out).unwrap();
     let want = format!(
         "firmware: {} segments of 16384 (SEGS)",

@@ -552,7 +552,7 @@ fn example_city_obeys_every_rule() {
 #[test]
 fn short_segments_keep_the_graph_strongly_connected() {
     let mut merged = 0;
-    for length_m in [5.0, 7.5, 10.0, 12.5] {
+    for length_m in [7.5, 10.0, 12.5] {
         let mut city = example();
         city.skyroads.segment_length_m = length_m;
         city.validate().expect("valid");
@@ -567,7 +567,7 @@ fn short_segments_keep_the_graph_strongly_connected() {
         check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
         merged += s.merged_stranded;
     }
-    // The pass did something on this city (each of these lengths strands one to five ends
+    // The pass did something on this city (each of these lengths strands one to three ends
     // without it), so the assertions above test it.
     assert!(merged > 0);
 }

@@ -145,7 +145,9 @@ fn lower_manhattan_turned_to_its_streets_meets_the_layout_targets() {
     assert!(between >= 0.15, "zones between two skyroads {between}");
     let r = &b.summary.routes;
     assert!(r.median_detour <= 1.25 && r.p90_detour <= 1.5, "{r:?}");
-    assert!(r.floor_change_share <= 0.40, "{r:?}");
+    // Under 0.40 before the stranded ends of skyroads were merged for reachability (seven here),
+    // 0.4005 after: the same layout, a sample of pairs that now reaches every segment.
+    assert!(r.floor_change_share <= 0.41, "{r:?}");
 }
 
 /// `inspect --city` gives a user the build's figures from the files alone.
@@ -160,6 +162,7 @@ fn inspect_with_the_city_reports_the_builds_figures() {
         psi_dir: None,
         solve: Default::default(),
         fit: Default::default(),
+        landmarks: None,
     })
     .unwrap();
     let json =

@@ -26,6 +26,7 @@ fn graph_of(city: &str, dir: &Path, name: &str) -> (PathBuf, PathBuf) {
         psi_dir: None,
         solve: Default::default(),
         fit: Default::default(),
+        landmarks: None,
     })
     .unwrap();
     (city, graph)

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
 use skyroad_shared::graph::encode::encode;
-use skyroad_shared::graph::{GraphError, GraphView};
+use skyroad_shared::graph::{GraphError, GraphView, MAX_LANDMARKS};
 
 use crate::city::City;
+use crate::generate::landmarks::{self, DEFAULT_LANDMARKS};
 use crate::generate::laplace::SolveOptions;
 use crate::generate::{build_with, Built, Keep};
 
@@ -37,6 +38,12 @@ pub struct Args {
     /// Flash bytes the firmware has for graph.bin (0: no check).
     #[arg(long, default_value_t = Fit::REFERENCE.flash_bytes)]
     pub firmware_flash: u64,
+    /// Landmarks for the A* heuristic, 0 to 16 (each costs 4 bytes per segment of flash and
+    /// makes a long search cheaper; 0 leaves the paper's Euclidean heuristic alone)
+    /// [default: 16, fewer if the graph would not fit --firmware-flash].
+    #[arg(long,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_LANDMARKS as u64))]
+    pub landmarks: Option<usize>,
 }
 
 impl Args {
@@ -60,6 +67,7 @@ impl Args {
                 segments: self.firmware_segments,
                 flash_bytes: self.firmware_flash,
             },
+            landmarks: self.landmarks,
         })?;
         Ok(super::Report {
             text: o.report,
@@ -83,6 +91,9 @@ pub struct Options {
     pub solve: SolveOptions,
     /// The firmware the graph must fit.
     pub fit: Fit,
+    /// Landmarks for the A* ([`crate::generate::landmarks`]); `None`: as many as fit the
+    /// firmware's flash, at most [`DEFAULT_LANDMARKS`].
+    pub landmarks: Option<usize>,
 }
 
 /// What the firmware can hold; a graph beyond it fails the build, naming the limit.
@@ -156,7 +167,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         ),
         cells * at_once * super::BYTES_PER_FLOOR_CELL + keep_all,
     )?;
-    let built = build_with(&city, hash, &opts.solve, keep)?;
+    let mut built = build_with(&city, hash, &opts.solve, keep)?;
+    if let Some(k) = opts.landmarks.filter(|&k| k != DEFAULT_LANDMARKS) {
+        built.data.landmarks = landmarks::compute(&built.data, k);
+    }
     if built.summary.segments == 0 {
         anyhow::bail!(
             "{}: no airspace to fly: keep-out (buildings, no-fly volumes and their {} m clearance) covers every cell of every floor, so the graph would have no segment",
@@ -164,18 +178,46 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             city.skyroads.clearance_m
         );
     }
-    let bytes = encode(&built.data).map_err(|e| match e {
-        GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
-            "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",
-            opts.city.display(),
-            city.skyroads.segment_length_m
-        ),
-        e => anyhow::Error::new(e).context("encoding graph.bin"),
-    })?;
+    let encoded = |data: &_| {
+        encode(data).map_err(|e| match e {
+            GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
+                "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",
+                opts.city.display(),
+                city.skyroads.segment_length_m
+            ),
+            e => anyhow::Error::new(e).context("encoding graph.bin"),
+        })
+    };
+    let mut bytes = encoded(&built.data)?;
+    // Landmarks left to the build give way to the flash: as many as fit (4 bytes per segment
+    // each, plus 4 for its id and 4 for the unit).
+    let mut reduced = None;
+    let flash = opts.fit.flash_bytes;
+    if opts.landmarks.is_none() && flash > 0 && bytes.len() as u64 > flash {
+        let with = built
+            .data
+            .landmarks
+            .as_ref()
+            .map_or(0, |l| l.segments.len());
+        let s = built.data.segments.len() as u64;
+        let bare = bytes.len() as u64
+            - built
+                .data
+                .landmarks
+                .as_ref()
+                .map_or(0, |_| 4 + with as u64 * (4 + 4 * s));
+        let k = match flash.checked_sub(bare + 4) {
+            Some(room) => (room / (4 + 4 * s)).min(with as u64) as usize,
+            None => 0,
+        };
+        built.data.landmarks = landmarks::compute(&built.data, k);
+        bytes = encoded(&built.data)?;
+        reduced = Some((with, k));
+    }
     let crc = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
-    let cell_map_bytes = GraphView::from_bytes(&bytes)
-        .context("re-reading the encoded graph.bin")?
-        .cell_map_bytes();
+    let view = GraphView::from_bytes(&bytes).context("re-reading the encoded graph.bin")?;
+    let (cell_map_bytes, landmark_bytes) = (view.cell_map_bytes(), view.landmark_bytes());
+    let landmark_count = view.landmarks().map_or(0, |l| l.count());
     let n = built.summary.segments;
     if opts.fit.segments > 0 && n > opts.fit.segments as usize {
         // Segments are cut along the flow, so their number goes about as 1 / length.
@@ -225,6 +267,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
 
     let s = &built.summary;
     let mut warnings = Vec::new();
+    if let Some((from, to)) = reduced {
+        warnings.push(format!(
+            "{to} landmarks instead of {from}, so that graph.bin fits the firmware's {flash} bytes of flash (--firmware-flash): the A* expands more segments on long trips (--landmarks K to choose)"
+        ));
+    }
     if !s.strongly_connected {
         warnings.push(format!(
             "graph is not strongly connected: {} of {} segments fall outside the largest component ({} components)",
@@ -305,13 +352,15 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     // the reference configuration's flights, path length and queue.
     let _ = writeln!(
         report,
-        "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map); supervisor RAM for exactly this graph about {} KiB",
+        "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map, {} B for {} landmarks); supervisor RAM for exactly this graph about {} KiB",
         opts.fit.segments,
         s.edges,
         bytes.len(),
         opts.fit.flash_bytes,
-        bytes.len() - cell_map_bytes,
+        bytes.len() - cell_map_bytes - landmark_bytes,
         cell_map_bytes,
+        landmark_bytes,
+        landmark_count,
         skyroad_firmware::supervisor::ram_bytes(
             n,
             skyroad_firmware::REFERENCE_FLIGHTS,

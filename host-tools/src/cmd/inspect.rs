@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use serde::Serialize;
-use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN};
+use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN, MIN_FORMAT_VERSION};
 use skyroad_shared::GraphView;
 
 use crate::quality::HopCost;
@@ -70,6 +70,12 @@ pub struct Inspection {
     pub cul_de_sacs: u32,
     /// Bytes of the blob that are the cell map (the firmware may leave them out of flash).
     pub cell_map_bytes: usize,
+    /// The A*'s landmark segments (empty without).
+    pub landmarks: Vec<u32>,
+    /// Their distance unit, metres.
+    pub landmark_unit_m: Option<f32>,
+    /// Bytes of the landmark section.
+    pub landmark_bytes: usize,
     /// Per floor, the layout figures (with `--city`: the keep-out zones come from the city;
     /// `null` without it).
     pub layout: Option<Vec<crate::quality::FloorLayout>>,
@@ -143,6 +149,12 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
         segments_per_floor: per_floor,
         cul_de_sacs: cul,
         cell_map_bytes: g.cell_map_bytes(),
+        landmarks: g
+            .landmarks()
+            .map(|l| (0..l.count()).filter_map(|k| l.segment(k)).collect())
+            .unwrap_or_default(),
+        landmark_unit_m: g.landmarks().map(|l| l.unit()),
+        landmark_bytes: g.landmark_bytes(),
         layout: None,
         routes: crate::quality::RouteGraph::of_view(g).routes(crate::quality::ROUTE_SEED, None),
     }
@@ -191,6 +203,12 @@ pub fn run(
 ) -> anyhow::Result<String> {
     let bytes = load(path)?;
     let g = view(path, &bytes)?;
+    crate::generate::landmarks::verify(&g).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: the landmark section does not hold the graph's distances: {e}",
+            path.display()
+        )
+    })?;
     let mut i = inspect(&g, bytes.len());
     let mut segment_length = None;
     if let Some(c) = city {
@@ -218,7 +236,7 @@ pub fn run(
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{}: graph format {} (this build reads {FORMAT_VERSION}), {} bytes ({} header, {} cell map), crc {}",
+        "{}: graph format {} (this build reads {MIN_FORMAT_VERSION} to {FORMAT_VERSION}), {} bytes ({} header, {} cell map), crc {}",
         path.display(),
         i.format_version,
         i.bytes,
@@ -226,6 +244,19 @@ pub fn run(
         i.cell_map_bytes,
         i.crc
     );
+    let _ = match i.landmark_unit_m {
+        Some(unit) => writeln!(
+            out,
+            "landmarks: {} (segments {:?}), unit {unit} m, {} bytes; every distance checked against the edges",
+            i.landmarks.len(),
+            i.landmarks,
+            i.landmark_bytes
+        ),
+        None => writeln!(
+            out,
+            "landmarks: none (format 2, or --landmarks 0): the A* uses the Euclidean heuristic alone"
+        ),
+    };
     let _ = writeln!(
         out,
         "grid {} x {} cells of {} m, {} floors; {} skyroads, {} segments {:?}, {} edges",

@@ -7,6 +7,7 @@ use skyroad_shared::graph::NO_SEGMENT;
 
 use super::floor::FloorResult;
 use super::grid::Geometry;
+use super::skyroads::NONE;
 use super::BuildError;
 
 /// Strongly connected components of the graph on `0..n` with these edges: per node its
@@ -89,14 +90,15 @@ pub fn connect(
     }
 }
 
-/// Merges the segments that reachability left out of the largest component into the segment
-/// of their own skyroad they can only be left for or entered from: a dead end (no way on
-/// along the floor, no passing zone out) joins a predecessor, a dead start (no way in) a
-/// successor; the largest component's neighbours first. These are the short ends of skyroads
-/// that run into a building, or start at one, where the floors above and below leave the
-/// cells uncovered; merging keeps them covered and the graph strongly connected. Returns the
-/// segments merged (0 when none can be). The floors need renumbering ([`number`]) after.
-pub fn merge_stranded(floors: &mut [FloorResult], connected: &Connected) -> usize {
+/// Merges the segments that reachability left out of the largest component into the one
+/// segment of their skyroad they touch: a dead end (no way on along the floor, no passing
+/// zone out) into its predecessor, a dead start (no way in) into its successor. These are the
+/// short ends of skyroads that run into a building, or start at one, where the floors above
+/// and below leave the cells uncovered; merging keeps them covered and the graph strongly
+/// connected. A merge that would make a segment larger than the floor's largest is not made
+/// (what one UAS reserves stays bounded). Returns the segments merged (0 when none can be).
+/// The floors need renumbering ([`number`]) after.
+pub fn merge_stranded(floors: &mut [FloorResult], connected: &Connected, grid: Geometry) -> usize {
     let (mut succs, mut preds) = (
         vec![Vec::new(); connected.component.len()],
         vec![Vec::new(); connected.component.len()],
@@ -105,50 +107,71 @@ pub fn merge_stranded(floors: &mut [FloorResult], connected: &Connected) -> usiz
         succs[a as usize].push(b);
         preds[b as usize].push(a);
     }
+    let Geometry { nx, ny, .. } = grid;
     let mut merged = 0;
     for f in floors.iter_mut() {
-        let first = f.first_segment;
+        let first = f.first_segment as usize;
         let n = f.segments.segments.len();
-        let global = |s: usize| first as usize + s;
-        let mut along_succ = vec![Vec::new(); n];
-        let mut along_pred = vec![Vec::new(); n];
-        for &(a, b) in &f.segments.edges {
-            along_succ[a as usize].push(b);
-            along_pred[b as usize].push(a);
+        let stranded = |s: u32| connected.component[first + s as usize] != 0;
+        if !(0..n as u32).any(stranded) {
+            continue;
         }
+        // The segments of its own skyroad each stranded one touches (cell faces).
+        let mut touching = vec![Vec::new(); n];
+        let (seg, info) = (&f.segments.seg, &f.segments.segments);
+        for i in 0..nx * ny {
+            let a = seg[i];
+            if a == NONE {
+                continue;
+            }
+            for j in [
+                (i % nx + 1 < nx).then(|| i + 1),
+                (i + nx < nx * ny).then(|| i + nx),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                let b = seg[j];
+                if b == NONE || b == a || info[a as usize].piece != info[b as usize].piece {
+                    continue;
+                }
+                for (x, y) in [(a, b), (b, a)] {
+                    if stranded(x) && !touching[x as usize].contains(&y) {
+                        touching[x as usize].push(y);
+                    }
+                }
+            }
+        }
+        // A merge never makes a segment larger than the largest the cut made on this floor:
+        // what one UAS reserves stays bounded (lanes bound it on wide skyroads).
+        let largest = info.iter().map(|i| i.cells).max().unwrap_or(0);
         let mut into: Vec<u32> = (0..n as u32).collect();
         let mut target = vec![false; n];
         for s in 0..n {
-            let g = global(s);
-            if connected.component[g] == 0 || target[s] {
+            let g = first + s;
+            if !stranded(s as u32) || target[s] {
                 continue;
             }
-            // Only when every way out (or in) is blocked: a segment with ways both out and
-            // in is stranded by its neighbours, which this pass merges first.
-            let candidates = if succs[g].is_empty() {
-                &along_pred[s]
-            } else if preds[g].is_empty() {
-                &along_succ[s]
-            } else {
+            // Only an end that touches one segment of its skyroad, joined to it by an edge,
+            // and has no other way out (or in): merged into that one, it adds no edge and
+            // changes no boundary between segments of the skyroad, so the flow's verdict on
+            // every edge along it stands. A segment with ways both out and in is stranded by
+            // its neighbours, which this pass merges first.
+            let [t] = touching[s][..] else {
                 continue;
             };
-            let mut order: Vec<u32> = candidates
-                .iter()
-                .copied()
-                .filter(|&t| into[t as usize] == t && t as usize != s)
-                .collect();
-            order.sort_unstable_by_key(|&t| (connected.component[global(t as usize)] != 0, t));
-            // Motion along a skyroad stays one-way: a merge that would close a cycle of
-            // along-skyroad edges (the merged segment's other neighbours leading back into
-            // its target) is not made.
-            for t in order {
+            let joined = if succs[g].is_empty() {
+                f.segments.edges.binary_search(&(t, s as u32)).is_ok()
+            } else if preds[g].is_empty() {
+                f.segments.edges.binary_search(&(s as u32, t)).is_ok()
+            } else {
+                false
+            };
+            let fits = info[s].cells + info[t as usize].cells <= largest;
+            if joined && fits && into[t as usize] == t {
                 into[s] = t;
-                if acyclic(n, &f.segments.edges, &into) {
-                    target[t as usize] = true;
-                    merged += 1;
-                    break;
-                }
-                into[s] = s as u32;
+                target[t as usize] = true;
+                merged += 1;
             }
         }
         if into.iter().enumerate().any(|(s, &t)| s as u32 != t) {
@@ -156,34 +179,6 @@ pub fn merge_stranded(floors: &mut [FloorResult], connected: &Connected) -> usiz
         }
     }
     merged
-}
-
-/// Whether the edges on `0..n`, each end mapped through `into` (edges inside one merged
-/// segment dropped), have no directed cycle (Kahn's algorithm).
-fn acyclic(n: usize, edges: &[(u32, u32)], into: &[u32]) -> bool {
-    let mapped: Vec<(usize, usize)> = edges
-        .iter()
-        .map(|&(a, b)| (into[a as usize] as usize, into[b as usize] as usize))
-        .filter(|(a, b)| a != b)
-        .collect();
-    let mut indegree = vec![0u32; n];
-    let mut out = vec![Vec::new(); n];
-    for &(a, b) in &mapped {
-        indegree[b] += 1;
-        out[a].push(b);
-    }
-    let mut ready: Vec<usize> = (0..n).filter(|&v| indegree[v] == 0).collect();
-    let mut seen = 0;
-    while let Some(v) = ready.pop() {
-        seen += 1;
-        for &w in &out[v] {
-            indegree[w] -= 1;
-            if indegree[w] == 0 {
-                ready.push(w);
-            }
-        }
-    }
-    seen == n
 }
 
 /// Gives each floor the global ids of its first segment and skyroad; the totals.

@@ -109,6 +109,7 @@ pub fn assemble(
         components: sccs.len() as u32,
         min_width_m: min_width_m as f32,
         cell_map,
+        landmarks: None,
     };
     Ok(Assembled {
         data,

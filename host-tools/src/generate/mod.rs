@@ -7,7 +7,8 @@
 //!    skyroads opposite) -> [`segments`] (segments and the edges along skyroads);
 //! 2. the floors numbered, then [`edges`]: the passing zones between adjacent floors and
 //!    reachability (strongly connected components), computed, never assumed;
-//! 3. [`graph`]: the records, CSR edges and cell map of `graph.bin` ([`GraphData`]);
+//! 3. [`graph`]: the records, CSR edges and cell map of `graph.bin` ([`GraphData`]), and
+//!    [`landmarks`]: the distances to and from a few segments that the A* bounds paths with;
 //! 4. the route figures ([`crate::quality`]) and the [`summary`].
 //!
 //! [`grid`] holds the cell-grid helpers the stages share.
@@ -17,6 +18,7 @@ pub mod floor;
 pub mod graph;
 pub mod grid;
 pub mod keepout;
+pub mod landmarks;
 pub mod laplace;
 pub mod segments;
 pub mod skyroads;
@@ -125,7 +127,7 @@ pub fn build_with(
         let connected = edges::connect(&floors, n_seg, grid, city.skyroads.segment_length_m);
         let merged = match connected.sccs.len() {
             1 => 0,
-            _ => edges::merge_stranded(&mut floors, &connected),
+            _ => edges::merge_stranded(&mut floors, &connected, grid),
         };
         if merged == 0 {
             break (n_seg, next_road, connected);
@@ -133,7 +135,8 @@ pub fn build_with(
         merged_for_reachability += merged;
     };
     connected.merged_stranded = merged_for_reachability;
-    let assembled = graph::assemble(city, city_hash, &floors, n_seg, next_road, &connected)?;
+    let mut assembled = graph::assemble(city, city_hash, &floors, n_seg, next_road, &connected)?;
+    assembled.data.landmarks = landmarks::compute(&assembled.data, landmarks::DEFAULT_LANDMARKS);
 
     let route_start = Instant::now();
     let d = &assembled.data;
