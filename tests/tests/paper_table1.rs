@@ -24,7 +24,7 @@ fn table_1_request_times_on_the_example_city() {
     let bytes = encode(&built.data).unwrap();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let n = g.segment_count();
-    let mut sup = Box::new(Supervisor::<4096, 32, 512, 32>::new(Config::DEFAULT));
+    let mut sup = Box::new(Supervisor::<8192, 32, 512, 32>::new(Config::DEFAULT));
     sup.attach(&g).unwrap();
 
     // Seeded start/goal pairs (a small LCG: the test needs no RNG crate).
