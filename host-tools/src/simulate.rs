@@ -381,6 +381,10 @@ pub struct FlightLog {
     /// Physical motion: the speed it asked for, cm/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_cm_s: Option<u32>,
+    /// Physical motion: each progress report, `[step, metres along the path]` (none on the
+    /// steps it was held back, nor on arrival): what the device judged conformance from.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub reported: Vec<(u32, f32)>,
 }
 
 /// Kind of a logged event.
@@ -686,6 +690,7 @@ pub fn run<T: Transport>(
                     t_arrive: None,
                     moves: Vec::new(),
                     speed_cm_s: None,
+                    reported: Vec::new(),
                 },
             )
         })
@@ -729,6 +734,7 @@ pub fn run<T: Transport>(
                 fl.t_arrive = Some(k);
                 Command::Arrived { uas }
             } else if physical {
+                log.reported.push((k, f.metres));
                 Command::ProgressM {
                     uas,
                     metres: f.metres,

@@ -1617,7 +1617,7 @@ fn physical_motion_over_protocol_3_speeds_metres_schedules_and_conformance() {
 
 /// The physical scenario replayed from its log alone: speeds, Rule 1 in seconds, no segment
 /// completed sooner than the speed allows, releases only behind the flight, conformance
-/// states in their order.
+/// states at exactly the steps the reported positions put them, in their order.
 #[test]
 fn physical_motion_scenarios_replay_consistently_from_their_logs() {
     use host_tools::simulate::MotionMode;
@@ -1678,6 +1678,48 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
                 let pos = f.path.iter().position(|p| p == s).unwrap();
                 assert!(f.moves.get(pos).is_some_and(|&m| m <= e.k));
             }
+        }
+        // Conformance exactly as defined, from the reported positions alone: at every step
+        // from allocation until arrival (a flight's last report standing on the steps it is
+        // held back), lateness = elapsed - reported metres / speed, at least 0; more than
+        // 60 s is Contingent for good, more than 10 s Nonconforming, else Conforming; each
+        // change is one event at that step, and there are no others.
+        let steps = cfg.steps;
+        for f in log.flights.iter().filter(|f| f.t_alloc.is_some()) {
+            let (t_alloc, v) = (f.t_alloc.unwrap(), f.speed_cm_s.unwrap() as f32 / 100.0);
+            let mut want = Vec::new();
+            let (mut now, mut reported, mut next) = (EventKind::Conforming, 0.0f32, 0);
+            for k in t_alloc..f.t_arrive.unwrap_or(steps) {
+                while let Some(&(at, m)) = f.reported.get(next).filter(|r| r.0 <= k) {
+                    assert!(at > t_alloc, "UAS {}: a report before it flew", f.uas);
+                    reported = m;
+                    next += 1;
+                }
+                let late = ((k - t_alloc) as f32 * 1.0 - reported / v).max(0.0);
+                let then = match now {
+                    EventKind::Contingent => EventKind::Contingent,
+                    _ if late > 60.0 => EventKind::Contingent,
+                    _ if late > 10.0 => EventKind::Nonconforming,
+                    _ => EventKind::Conforming,
+                };
+                if then != now {
+                    want.push((k, then));
+                    now = then;
+                }
+            }
+            let got: Vec<(u32, EventKind)> = log
+                .events
+                .iter()
+                .filter(|e| e.uas == Some(f.uas))
+                .filter(|e| {
+                    matches!(
+                        e.kind,
+                        EventKind::Nonconforming | EventKind::Contingent | EventKind::Conforming
+                    )
+                })
+                .map(|e| (e.k, e.kind))
+                .collect();
+            assert_eq!(got, want, "UAS {}: conformance events", f.uas);
         }
         // Conformance: none on time; Conforming only after Nonconforming; nothing after
         // Contingent.
