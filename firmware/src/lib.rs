@@ -31,6 +31,7 @@ pub mod astar;
 pub use astar::{SearchError, SearchScratch, Seg};
 pub mod link;
 pub mod motion;
+pub mod reservations;
 pub mod supervisor;
 
 pub use link::Link;
