@@ -32,6 +32,7 @@ pub use astar::{SearchError, SearchScratch, Seg};
 pub mod link;
 pub mod motion;
 pub mod reservations;
+pub mod sipp;
 pub mod supervisor;
 
 pub use link::Link;

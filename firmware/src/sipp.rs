@@ -1,0 +1,629 @@
+//! Safe interval path planning (SIPP; Phillips and Likhachev 2011) over the segment graph and
+//! a [`ReservationTable`]: the earliest-arrival plan of a flight that may wait on the ground
+//! before take-off and hover in a segment (a multirotor), without sharing a step of any
+//! segment with a window already held (issue 17, second part; not yet used by the
+//! supervisor).
+//!
+//! # The plan and the windows it holds
+//! Time is in steps. Crossing from segment `a`'s centre to `b`'s takes
+//! `d(a, b) = max(1, ceil(|c_a - c_b| / (v dt)))` steps ([`steps_between`]). A plan is a path
+//! `s_0 .. s_n` with arrival times `T_i` at the centres and departures `D_i >= T_i` (hovering
+//! when later), `T_{i+1} = D_i + d(s_i, s_{i+1})`; `T_0 >= now` (a later take-off is ground
+//! delay). The flight holds `s_0` over `[T_0, T_1)`, each `s_i` over `[D_{i-1}, T_{i+1})` (from
+//! leaving the previous centre to reaching the next one: both segments during a crossing) and
+//! the goal over `[D_{n-1}, T_n + 1)`, each widened by the headway `h` on both sides
+//! ([`Plan::windows`]). A plan is valid when none of its windows shares a step with a held
+//! one.
+//!
+//! # The search
+//! A state is a segment and one of its safe intervals (the gaps between held windows); its
+//! value the earliest arrival at the centre within that interval. With hovering, an earlier
+//! arrival is never worse (the flight can wait), so one value per state is enough, and A* over
+//! these states with `f = T + floor(bound / (v dt))` (the Euclidean and landmark bounds in
+//! steps: consistent, as `d` rounds up) finds the earliest arrival at the goal. From a state
+//! `(a, [i0, i1), T_a)` to a safe interval `[j0, j1)` of a successor `b`, the earliest
+//! departure is `D = max(T_a, j0 + h)` (so `b`'s window starts inside the gap; `j0 = 0` has no
+//! window before it and needs no headway); the move is
+//! possible when `a` stays free until the flight reaches `b` (`D + d + h <= i1`) and `b` at
+//! least one step after (`D + d + 1 + h <= j1`).
+//!
+//! Scratch: [`SippScratch`], 37 bytes a state (`STATES` of them) plus 3 bytes a segment
+//! ([`SippScratch::BYTES`]); more states than that is the typed [`SippError::StatesFull`].
+//!
+//! Not yet: flights that cannot hover (a fixed wing: with no waiting, an earlier arrival can
+//! be worse, so one value per state is not enough), re-timing late flights, and the
+//! supervisor's `TimeWindows` policy that will call this.
+
+use heapless::Vec;
+use skyroad_shared::GraphView;
+
+use crate::astar::{metric, Seg};
+use crate::reservations::ReservationTable;
+use crate::supervisor::Tick;
+
+const NONE: u16 = u16::MAX;
+
+/// Steps from `a`'s centre to `b`'s at `speed_m_s`, steps of `dt_s` seconds: at least 1.
+pub fn steps_between(g: &GraphView<'_>, a: Seg, b: Seg, speed_m_s: f32, dt_s: f32) -> Tick {
+    let (ca, cb) = (
+        g.center(u32::from(a)).unwrap_or([0.0; 3]),
+        g.center(u32::from(b)).unwrap_or([0.0; 3]),
+    );
+    let per_step = speed_m_s * dt_s;
+    if per_step.is_nan() || per_step <= 0.0 {
+        return Tick::MAX;
+    }
+    // `as` saturates: a crossing longer than u32::MAX steps is u32::MAX.
+    (libm::ceilf(metric(ca, cb) / per_step) as Tick).max(1)
+}
+
+/// What a flight asks for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ask {
+    /// Start segment.
+    pub start: Seg,
+    /// Goal segment.
+    pub goal: Seg,
+    /// Earliest take-off step.
+    pub now: Tick,
+    /// Speed, m/s (> 0).
+    pub speed_m_s: f32,
+    /// A step, seconds (> 0).
+    pub dt_s: f32,
+    /// Steps kept clear before and after each window.
+    pub headway: Tick,
+    /// Latest arrival at the goal considered (the search gives up past it).
+    pub horizon: Tick,
+}
+
+/// Why no plan was found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SippError {
+    /// Start or goal is not a segment of the graph (or past the scratch).
+    NotASegment,
+    /// Speed or step not a positive number.
+    BadSpeed,
+    /// No valid plan arrives by the horizon.
+    NoPlan,
+    /// More states than the scratch holds.
+    StatesFull,
+    /// The expansion budget ran out.
+    BudgetExhausted,
+    /// The plan has more segments than the path capacity.
+    PathTooLong,
+}
+
+/// A plan: segments with their arrival and departure steps.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Plan<const P: usize> {
+    /// The path, start first.
+    pub path: Vec<Seg, P>,
+    /// Arrival at each segment's centre.
+    pub arrive: Vec<Tick, P>,
+    /// Departure from each segment's centre (the goal's is its arrival).
+    pub depart: Vec<Tick, P>,
+}
+
+impl<const P: usize> Plan<P> {
+    /// The windows the plan holds, `(segment, start, end)`, headway included (see the
+    /// module documentation).
+    pub fn windows(&self, headway: Tick) -> impl Iterator<Item = (Seg, Tick, Tick)> + Clone + '_ {
+        let n = self.path.len();
+        (0..n).map(move |i| {
+            let at = |v: &Vec<Tick, P>, j: usize| v.get(j).copied().unwrap_or(0);
+            let start = if i == 0 {
+                at(&self.arrive, 0)
+            } else {
+                at(&self.depart, i - 1)
+            };
+            let end = if i + 1 < n {
+                at(&self.arrive, i + 1)
+            } else {
+                at(&self.arrive, i).saturating_add(1)
+            };
+            (
+                self.path.get(i).copied().unwrap_or(0),
+                start.saturating_sub(headway),
+                end.saturating_add(headway),
+            )
+        })
+    }
+}
+
+#[derive(Clone, Copy)]
+struct State {
+    seg: Seg,
+    /// The safe interval `[from, until)` the state lies in.
+    from: Tick,
+    until: Tick,
+    /// Earliest arrival at the centre found.
+    arrive: Tick,
+    /// Departure from the parent (the start of this segment's window, before headway).
+    entered: Tick,
+    parent: u16,
+    /// Next state of the same segment in this search.
+    next: u16,
+}
+
+const BLANK: State = State {
+    seg: 0,
+    from: 0,
+    until: 0,
+    arrive: 0,
+    entered: 0,
+    parent: NONE,
+    next: NONE,
+};
+
+/// Working memory of a SIPP search: `STATES` states, `SEGS` segments.
+pub struct SippScratch<const SEGS: usize, const STATES: usize> {
+    states: [State; STATES],
+    len: usize,
+    /// Per segment, its first state in this search (valid where `stamp` matches).
+    first: [u16; SEGS],
+    stamp: [u8; SEGS],
+    generation: u8,
+    /// Open list: `(f, state)`, a binary heap by f. An improved state is pushed again and
+    /// its older entry skipped when popped (its f no longer the state's).
+    heap: [(Tick, u16); STATES],
+    heap_len: usize,
+    /// Per state, its current f value and whether it was expanded.
+    key: [Tick; STATES],
+    closed: [bool; STATES],
+}
+
+impl<const SEGS: usize, const STATES: usize> Default for SippScratch<SEGS, STATES> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
+    /// Bytes of RAM the scratch occupies.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    /// Fresh scratch.
+    pub const fn new() -> Self {
+        Self {
+            states: [BLANK; STATES],
+            len: 0,
+            first: [NONE; SEGS],
+            stamp: [0; SEGS],
+            generation: 0,
+            heap: [(0, 0); STATES],
+            heap_len: 0,
+            key: [0; STATES],
+            closed: [false; STATES],
+        }
+    }
+
+    fn first_of(&self, s: Seg) -> u16 {
+        let i = usize::from(s);
+        match self.stamp.get(i) {
+            Some(&g) if g == self.generation => self.first.get(i).copied().unwrap_or(NONE),
+            _ => NONE,
+        }
+    }
+
+    /// The state of `s` in the safe interval starting at `from`, if reached.
+    fn find(&self, s: Seg, from: Tick) -> Option<u16> {
+        let mut at = self.first_of(s);
+        while let Some(st) = self.states.get(usize::from(at)) {
+            if st.from == from {
+                return Some(at);
+            }
+            at = st.next;
+        }
+        None
+    }
+
+    fn key_of(&self, i: u16) -> Tick {
+        self.key.get(usize::from(i)).copied().unwrap_or(Tick::MAX)
+    }
+
+    fn heap_push(&mut self, f: Tick, i: u16) -> Result<(), SippError> {
+        let mut at = self.heap_len;
+        match self.heap.get_mut(at) {
+            Some(h) => *h = (f, i),
+            None => return Err(SippError::StatesFull),
+        }
+        self.heap_len += 1;
+        while at > 0 {
+            let up = (at - 1) / 2;
+            if self.heap.get(up).is_some_and(|u| u.0 <= f) {
+                break;
+            }
+            self.heap.swap(at, up);
+            at = up;
+        }
+        Ok(())
+    }
+
+    fn heap_pop(&mut self) -> Option<(Tick, u16)> {
+        if self.heap_len == 0 {
+            return None;
+        }
+        let top = self.heap.first().copied()?;
+        self.heap_len -= 1;
+        self.heap.swap(0, self.heap_len);
+        let key = |h: &[(Tick, u16)], i: usize| h.get(i).map_or(Tick::MAX, |e| e.0);
+        let mut at = 0;
+        loop {
+            let mut best = at;
+            for c in [2 * at + 1, 2 * at + 2] {
+                if c < self.heap_len && key(&self.heap, c) < key(&self.heap, best) {
+                    best = c;
+                }
+            }
+            if best == at {
+                break;
+            }
+            self.heap.swap(at, best);
+            at = best;
+        }
+        Some(top)
+    }
+
+    /// Records reaching `s`'s safe interval `[from, until)` at `arrive`, having left the
+    /// parent at `entered`; keeps the earlier of two arrivals (a stale heap entry of the
+    /// later one is skipped when popped).
+    #[allow(clippy::too_many_arguments)]
+    fn reach(
+        &mut self,
+        s: Seg,
+        (from, until): (Tick, Tick),
+        arrive: Tick,
+        entered: Tick,
+        parent: u16,
+        f: Tick,
+    ) -> Result<(), SippError> {
+        let i = match self.find(s, from) {
+            Some(i) => {
+                let st = self.states.get(usize::from(i)).copied().unwrap_or(BLANK);
+                if st.arrive <= arrive || self.closed.get(usize::from(i)) == Some(&true) {
+                    return Ok(());
+                }
+                i
+            }
+            None => {
+                if self.len >= STATES || self.len >= usize::from(NONE) {
+                    return Err(SippError::StatesFull);
+                }
+                let i = self.len as u16;
+                self.len += 1;
+                let next = self.first_of(s);
+                if let (Some(fi), Some(st)) = (
+                    self.first.get_mut(usize::from(s)),
+                    self.stamp.get_mut(usize::from(s)),
+                ) {
+                    *fi = i;
+                    *st = self.generation;
+                }
+                if let Some(c) = self.closed.get_mut(usize::from(i)) {
+                    *c = false;
+                }
+                if let Some(st) = self.states.get_mut(usize::from(i)) {
+                    st.next = next;
+                }
+                i
+            }
+        };
+        if let Some(st) = self.states.get_mut(usize::from(i)) {
+            let next = st.next;
+            *st = State {
+                seg: s,
+                from,
+                until,
+                arrive,
+                entered,
+                parent,
+                next,
+            };
+        }
+        if let Some(k) = self.key.get_mut(usize::from(i)) {
+            *k = f;
+        }
+        self.heap_push(f, i)
+    }
+
+    /// The earliest-arrival plan for `ask` around the windows of `table` (see the module
+    /// documentation), or why there is none.
+    pub fn search<const CAP: usize, const P: usize>(
+        &mut self,
+        g: &GraphView<'_>,
+        table: &ReservationTable<SEGS, CAP>,
+        ask: &Ask,
+        budget: u32,
+    ) -> Result<Plan<P>, SippError> {
+        let n = g.segment_count();
+        let ok = |s: Seg| u32::from(s) < n && usize::from(s) < SEGS;
+        if !ok(ask.start) || !ok(ask.goal) {
+            return Err(SippError::NotASegment);
+        }
+        let per_step = ask.speed_m_s * ask.dt_s;
+        if per_step.is_nan() || per_step <= 0.0 || per_step.is_infinite() {
+            return Err(SippError::BadSpeed);
+        }
+        self.len = 0;
+        self.heap_len = 0;
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.stamp = [0; SEGS];
+            self.generation = 1;
+        }
+        let goal_c = g.center(u32::from(ask.goal)).unwrap_or([0.0; 3]);
+        let landmarks = g.landmarks().map(|l| (l, l.goal(u32::from(ask.goal))));
+        let h_steps = |s: Seg| -> Tick {
+            let c = g.center(u32::from(s)).unwrap_or([0.0; 3]);
+            let mut m = metric(c, goal_c);
+            if let Some((l, gd)) = &landmarks {
+                m = m.max(l.bound(u32::from(s), gd));
+            }
+            // Rounded down: a lower bound on the steps left, and consistent with `d`, which
+            // rounds up.
+            libm::floorf(m / per_step) as Tick
+        };
+        let hw = ask.headway;
+        // The first step a window may start in the gap from `from`: `hw` after the held
+        // window before it (none before step 0, where the headway is cut off).
+        let opens = |from: Tick| {
+            if from == 0 {
+                0
+            } else {
+                from.saturating_add(hw)
+            }
+        };
+        for (from, until) in table.safe_intervals(ask.start) {
+            let t0 = ask.now.max(opens(from));
+            if t0 >= until || t0 > ask.horizon {
+                continue;
+            }
+            let f = t0.saturating_add(h_steps(ask.start));
+            self.reach(ask.start, (from, until), t0, t0, NONE, f)?;
+        }
+        let mut expansions = 0u32;
+        while let Some((f, i)) = self.heap_pop() {
+            let Some(st) = self.states.get(usize::from(i)).copied() else {
+                break;
+            };
+            if self.closed.get(usize::from(i)) == Some(&true) || self.key_of(i) != f {
+                continue;
+            }
+            if let Some(c) = self.closed.get_mut(usize::from(i)) {
+                *c = true;
+            }
+            if st.seg == ask.goal && st.arrive.saturating_add(1 + hw) <= st.until {
+                return self.plan(i);
+            }
+            if expansions >= budget {
+                return Err(SippError::BudgetExhausted);
+            }
+            expansions += 1;
+            for b in g.successors(u32::from(st.seg)) {
+                let Ok(b) = Seg::try_from(b) else { continue };
+                if !ok(b) {
+                    continue;
+                }
+                let d = steps_between(g, st.seg, b, ask.speed_m_s, ask.dt_s);
+                for (j0, j1) in table.safe_intervals(b) {
+                    let dep = st.arrive.max(opens(j0));
+                    let arrive = dep.saturating_add(d);
+                    // `a` free until the flight reaches `b`: later gaps of `b` only start
+                    // later, so none of them fits either.
+                    if arrive.saturating_add(hw) > st.until {
+                        break;
+                    }
+                    if arrive.saturating_add(1 + hw) > j1 || arrive > ask.horizon {
+                        continue;
+                    }
+                    let f = arrive.saturating_add(h_steps(b));
+                    self.reach(b, (j0, j1), arrive, dep, i, f)?;
+                }
+            }
+        }
+        Err(SippError::NoPlan)
+    }
+
+    /// Walks the parents back from state `last` into a plan.
+    fn plan<const P: usize>(&self, last: u16) -> Result<Plan<P>, SippError> {
+        let mut len = 0usize;
+        let mut at = last;
+        while let Some(st) = self.states.get(usize::from(at)) {
+            len += 1;
+            if len > STATES {
+                break;
+            }
+            at = st.parent;
+        }
+        if len > P {
+            return Err(SippError::PathTooLong);
+        }
+        let mut plan = Plan {
+            path: Vec::new(),
+            arrive: Vec::new(),
+            depart: Vec::new(),
+        };
+        for _ in 0..len {
+            let _ = (plan.path.push(0), plan.arrive.push(0), plan.depart.push(0));
+        }
+        let mut at = last;
+        let mut depart_here = None;
+        for i in (0..len).rev() {
+            let Some(st) = self.states.get(usize::from(at)).copied() else {
+                break;
+            };
+            if let (Some(p), Some(a), Some(d)) = (
+                plan.path.get_mut(i),
+                plan.arrive.get_mut(i),
+                plan.depart.get_mut(i),
+            ) {
+                *p = st.seg;
+                *a = st.arrive;
+                *d = depart_here.unwrap_or(st.arrive);
+            }
+            depart_here = Some(st.entered);
+            at = st.parent;
+        }
+        Ok(plan)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::astar::tests::random_graph;
+    use proptest::prelude::*;
+    extern crate std;
+    use std::collections::BTreeMap;
+    use std::vec::Vec as StdVec;
+
+    type Table = ReservationTable<12, 64>;
+
+    /// The earliest arrival by brute force over every (segment, arrival, window start)
+    /// with every departure up to the horizon: the model of the module documentation
+    /// written out directly, without safe intervals.
+    fn brute_force(g: &GraphView<'_>, t: &Table, ask: &Ask) -> Option<Tick> {
+        let hw = ask.headway;
+        let free = |s: Seg, a: Tick, b: Tick| {
+            t.conflict(s, a.saturating_sub(hw), b.saturating_add(hw))
+                .is_none()
+        };
+        // (segment, arrival, window start before headway) -> reached.
+        let mut seen: BTreeMap<(Seg, Tick, Tick), ()> = BTreeMap::new();
+        let mut frontier: StdVec<(Seg, Tick, Tick)> = (ask.now..=ask.horizon)
+            .map(|t0| (ask.start, t0, t0))
+            .collect();
+        let mut best: Option<Tick> = None;
+        while let Some((a, ta, ea)) = frontier.pop() {
+            if seen.insert((a, ta, ea), ()).is_some() {
+                continue;
+            }
+            if a == ask.goal && free(a, ea, ta + 1) {
+                best = Some(best.map_or(ta, |b: Tick| b.min(ta)));
+            }
+            for b in g.successors(u32::from(a)) {
+                let b = b as Seg;
+                let d = steps_between(g, a, b, ask.speed_m_s, ask.dt_s);
+                for dep in ta..=ask.horizon {
+                    let tb = dep + d;
+                    if tb > ask.horizon {
+                        break;
+                    }
+                    // `a` held from its window start until the flight reaches `b`.
+                    if !free(a, ea, tb) {
+                        break;
+                    }
+                    frontier.push((b, tb, dep));
+                }
+            }
+        }
+        best
+    }
+
+    /// A line 0 -> 1 -> 2, centres 10 m apart at 10 m/s: one step a crossing. Segment 1 is
+    /// held over steps 1..10, so the flight cannot cross it first (its window would be
+    /// [0, 2)); it waits (on the ground or hovering over 0) and holds 1 from step 10.
+    #[test]
+    fn a_flight_waits_for_a_held_segment_and_keeps_clear_of_it() {
+        let centres = [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]];
+        let bytes = random_graph(3, &[(0, 1), (1, 2)], &centres);
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut t = Table::new();
+        let ask = Ask {
+            start: 0,
+            goal: 2,
+            now: 0,
+            speed_m_s: 10.0,
+            dt_s: 1.0,
+            headway: 0,
+            horizon: 100,
+        };
+        let mut scratch = SippScratch::<12, 64>::new();
+        let free = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        assert_eq!(free.arrive.as_slice(), [0, 1, 2]);
+        t.reserve(7, [(1, 1, 10)].into_iter()).unwrap();
+        let plan = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        assert_eq!(plan.arrive.last(), Some(&12));
+        assert_eq!(plan.depart[0], 10);
+        assert!(plan
+            .windows(0)
+            .all(|(s, a, b)| t.conflict(s, a, b).is_none()));
+        // With two steps of headway the window of 1 starts at 12, so it arrives at 14.
+        let ask = Ask { headway: 2, ..ask };
+        let plan = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        assert_eq!(plan.arrive.last(), Some(&14));
+        assert!(plan
+            .windows(2)
+            .all(|(s, a, b)| t.conflict(s, a, b).is_none()));
+        // Held for good from step 1: no plan by the horizon.
+        t.reserve(8, [(1, 10, 200)].into_iter()).unwrap();
+        assert_eq!(
+            scratch.search::<64, 8>(&g, &t, &ask, 1000),
+            Err(SippError::NoPlan)
+        );
+    }
+
+    #[test]
+    fn thirty_seven_bytes_a_state_and_three_a_segment() {
+        const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 37 * 8_192 + 3 * 16_384 + 32) };
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        /// On small random graphs with random held windows, SIPP's arrival equals the brute
+        /// force's earliest, and its plan's windows are free (the table takes them).
+        #[test]
+        fn earliest_arrival_equals_brute_force(
+            n in 2usize..8,
+            edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 1..30),
+            centres in proptest::collection::vec((0f32..40.0, 0f32..40.0), 8),
+            held in proptest::collection::vec((0u16..12, 0u32..30, 1u32..8), 0..12),
+            s in any::<u16>(), goal in any::<u16>(),
+            now in 0u32..5, headway in 0u32..2,
+        ) {
+            let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+            let bytes = random_graph(n, &edges, &centres);
+            let g = GraphView::from_bytes(&bytes).unwrap();
+            let mut t = Table::new();
+            for (i, &(seg, a, d)) in held.iter().enumerate() {
+                let _ = t.reserve(i as u8 + 100, [(seg % n as u16, a, a + d)].into_iter());
+            }
+            let ask = Ask {
+                start: s % n as u16,
+                goal: goal % n as u16,
+                now,
+                speed_m_s: 10.0,
+                dt_s: 1.0,
+                headway,
+                horizon: 40,
+            };
+            let mut scratch = SippScratch::<12, 256>::new();
+            let ours = scratch.search::<64, 64>(&g, &t, &ask, 100_000);
+            let want = brute_force(&g, &t, &ask);
+            match (ours, want) {
+                (Ok(plan), Some(best)) => {
+                    prop_assert_eq!(*plan.arrive.last().unwrap(), best);
+                    prop_assert_eq!(plan.path[0], ask.start);
+                    prop_assert_eq!(*plan.path.last().unwrap(), ask.goal);
+                    prop_assert!(plan.arrive[0] >= now);
+                    for i in 0..plan.path.len() {
+                        prop_assert!(plan.depart[i] >= plan.arrive[i]);
+                        if i + 1 < plan.path.len() {
+                            let (a, b) = (plan.path[i], plan.path[i + 1]);
+                            prop_assert!(g.successors(u32::from(a)).any(|x| x == u32::from(b)));
+                            prop_assert_eq!(plan.arrive[i + 1], plan.depart[i] + steps_between(&g, a, b, 10.0, 1.0));
+                        }
+                    }
+                    // Its windows are free of every held one (merged per segment where the
+                    // plan passes a segment twice).
+                    for (seg, a, b) in plan.windows(headway) {
+                        prop_assert_eq!(t.conflict(seg, a, b), None, "segment {} {}..{}", seg, a, b);
+                    }
+                }
+                (Err(SippError::NoPlan), None) => {}
+                (o, w) => prop_assert!(false, "sipp {:?}, brute force {:?}", o, w),
+            }
+        }
+    }
+}
