@@ -26,6 +26,7 @@ pub mod cmd;
 pub mod generate;
 pub mod link;
 pub mod output;
+pub mod policy;
 pub mod quality;
 pub mod render;
 pub mod simulate;

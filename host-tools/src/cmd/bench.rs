@@ -84,6 +84,27 @@ pub enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's whole-path lock against reservations in time (SIPP) on the same Poisson
+    /// demand: served, rejected, delays, flights per hour, reserved segment-seconds.
+    Policy {
+        /// The graph file.
+        graph: std::path::PathBuf,
+        /// Requests an hour.
+        #[arg(long, default_value_t = 600.0)]
+        demand: f64,
+        /// Hours simulated (1 s steps).
+        #[arg(long, default_value_t = 1.0)]
+        hours: f64,
+        /// Seed of the arrivals.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Steps kept clear between two flights of one segment (time windows).
+        #[arg(long, default_value_t = 1)]
+        headway: u32,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// The Laplace solver on random floors with 15% keep-out.
     Laplace {
         /// Grid side, cells.
@@ -111,6 +132,57 @@ impl Args {
         let mut out = String::new();
         let mut then_fail = None;
         match self.what {
+            Bench::Policy {
+                graph,
+                demand,
+                hours,
+                seed,
+                headway,
+                json,
+            } => {
+                let bytes = crate::cmd::inspect::load(&graph)?;
+                let g = crate::cmd::inspect::view(&graph, &bytes)?;
+                let reqs = crate::policy::poisson_requests(&g, demand, hours, seed)?;
+                let steps = (hours * 3600.0).ceil() as u32;
+                let whole = crate::policy::whole_path(g, &reqs, steps)?;
+                let timed = crate::policy::time_windows(&g, &reqs, steps, headway)?;
+                if json {
+                    let v = serde_json::json!({
+                        "demand_per_hour": demand, "hours": hours, "seed": seed,
+                        "headway_steps": headway, "policies": [whole, timed],
+                    });
+                    writeln!(out, "{v}")?;
+                } else {
+                    writeln!(
+                        out,
+                        "{} requests ({demand} an hour for {hours} h, seed {seed}), 64 flights at once, waits up to {} s, headway {headway} s",
+                        reqs.len(),
+                        crate::policy::MAX_WAIT
+                    )?;
+                    for p in [&whole, &timed] {
+                        writeln!(
+                            out,
+                            "{:<11}: served {} ({:.1}%), rejected {}, delay to take-off mean {:.1} s, p95 {} s; {:.1} flights completed an hour; {:.0} segment-seconds reserved a flight; {:.1} us an allocation (p95 {:.1}){}",
+                            p.policy,
+                            p.served,
+                            100.0 * p.served as f64 / p.requests.max(1) as f64,
+                            p.rejected,
+                            p.mean_delay_s,
+                            p.p95_delay_s,
+                            p.completed_per_hour,
+                            p.segment_seconds_per_flight,
+                            p.alloc_us_median,
+                            p.alloc_us_p95,
+                            if p.policy == "WholePath" { " (every command)" } else { "" }
+                        )?;
+                    }
+                    writeln!(
+                        out,
+                        "TimeWindows / WholePath: {:.2}x the flights completed an hour; every TimeWindows window replayed: none closer than the headway",
+                        timed.completed_per_hour / whole.completed_per_hour.max(1e-9)
+                    )?;
+                }
+            }
             Bench::Astar {
                 graph,
                 queries,
