@@ -7,8 +7,7 @@
 //!   `simulate --motion physical` runs it: a path is held from allocation until the release
 //!   after the flight passed each segment.
 //! - `TimeWindows`: each request planned by the firmware's SIPP ([`skyroad_firmware::sipp`])
-//!   around the windows already held in the firmware's
-//!   [`ReservationTable`](skyroad_firmware::reservations::ReservationTable), each segment held
+//!   around the windows already held in the firmware's [`ReservationTable`], each segment held
 //!   only while the flight is in it, with the headway; a take-off up to 50 steps late is the
 //!   wait. The flights fly their plans exactly: this is the policy's capacity, not yet the
 //!   supervisor's (which will also re-time late flights).
