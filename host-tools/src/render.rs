@@ -626,3 +626,78 @@ pub fn frames(
     }
     Ok(n)
 }
+
+/// One line of [`policy_plot`]: a name and its `(demand an hour, flights an hour)` points.
+pub struct PolicyLine<'a> {
+    /// Legend.
+    pub name: &'a str,
+    /// Points, by demand.
+    pub points: Vec<(f64, f64)>,
+}
+
+struct PolicyPlot<'l, 'a>(&'l [PolicyLine<'a>], &'l str);
+
+impl Picture for PolicyPlot<'_, '_> {
+    fn draw<DB: DrawingBackend>(&self, a: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
+        let all = || self.0.iter().flat_map(|l| l.points.iter());
+        let x_max = all().map(|p| p.0).fold(1.0, f64::max) * 1.05;
+        let y_max = all().map(|p| p.1).fold(1.0, f64::max) * 1.1;
+        let font = (a.dim_in_pixel().1 / 30).clamp(12, 24);
+        let mut chart = ChartBuilder::on(a)
+            .caption(self.1, ("sans-serif", font))
+            .margin(16)
+            .x_label_area_size(font * 3)
+            .y_label_area_size(font * 4)
+            .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("requests an hour")
+            .y_desc("flights an hour")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style(("sans-serif", font * 3 / 4))
+            .draw()
+            .map_err(err)?;
+        let colours = [
+            RGBColor(200, 40, 40),
+            RGBColor(30, 90, 200),
+            RGBColor(20, 140, 60),
+        ];
+        for (line, &c) in self.0.iter().zip(colours.iter().cycle()) {
+            chart
+                .draw_series(LineSeries::new(
+                    line.points.iter().copied(),
+                    c.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(line.name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(line.points.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                .map_err(err)?;
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .label_font(("sans-serif", font * 3 / 4))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(err)?;
+        Ok(())
+    }
+}
+
+/// A line chart of flights an hour against demand, one line per policy (`bench policy
+/// --plot`), PNG or SVG by the extension, written atomically.
+pub fn policy_plot(
+    lines: &[PolicyLine<'_>],
+    caption: &str,
+    out: &Path,
+    size: Size,
+) -> anyhow::Result<()> {
+    to_file(out, size, &PolicyPlot(lines, caption))
+}

@@ -89,9 +89,9 @@ pub enum Bench {
     Policy {
         /// The graph file.
         graph: std::path::PathBuf,
-        /// Requests an hour.
-        #[arg(long, default_value_t = 600.0)]
-        demand: f64,
+        /// Requests an hour; several (comma-separated) sweep the demand.
+        #[arg(long, value_delimiter = ',', default_value = "600")]
+        demand: Vec<f64>,
         /// Hours simulated (1 s steps).
         #[arg(long, default_value_t = 1.0)]
         hours: f64,
@@ -101,7 +101,11 @@ pub enum Bench {
         /// Steps kept clear between two flights of one segment (time windows).
         #[arg(long, default_value_t = 1)]
         headway: u32,
-        /// Print one JSON object.
+        /// Also draw flights served and completed an hour against demand, a line per
+        /// policy (PNG or SVG).
+        #[arg(long)]
+        plot: Option<std::path::PathBuf>,
+        /// Print one JSON object per demand.
         #[arg(long)]
         json: bool,
     },
@@ -138,49 +142,63 @@ impl Args {
                 hours,
                 seed,
                 headway,
+                plot,
                 json,
             } => {
                 let bytes = crate::cmd::inspect::load(&graph)?;
                 let g = crate::cmd::inspect::view(&graph, &bytes)?;
-                let reqs = crate::policy::poisson_requests(&g, demand, hours, seed)?;
                 let steps = (hours * 3600.0).ceil() as u32;
-                let whole = crate::policy::whole_path(g, &reqs, steps)?;
-                let timed = crate::policy::time_windows(&g, &reqs, steps, headway)?;
-                if json {
-                    let v = serde_json::json!({
-                        "demand_per_hour": demand, "hours": hours, "seed": seed,
-                        "headway_steps": headway, "policies": [whole, timed],
-                    });
-                    writeln!(out, "{v}")?;
-                } else {
-                    writeln!(
-                        out,
-                        "{} requests ({demand} an hour for {hours} h, seed {seed}), 64 flights at once, waits up to {} s, headway {headway} s",
-                        reqs.len(),
-                        crate::policy::MAX_WAIT
-                    )?;
-                    for p in [&whole, &timed] {
-                        writeln!(
-                            out,
-                            "{:<11}: served {} ({:.1}%), rejected {}, delay to take-off mean {:.1} s, p95 {} s; {:.1} flights completed an hour; {:.0} segment-seconds reserved a flight; {:.1} us an allocation (p95 {:.1}){}",
-                            p.policy,
-                            p.served,
-                            100.0 * p.served as f64 / p.requests.max(1) as f64,
-                            p.rejected,
-                            p.mean_delay_s,
-                            p.p95_delay_s,
-                            p.completed_per_hour,
-                            p.segment_seconds_per_flight,
-                            p.alloc_us_median,
-                            p.alloc_us_p95,
-                            if p.policy == "WholePath" { " (every command)" } else { "" }
+                let mut runs = Vec::new();
+                for &d in &demand {
+                    let reqs = crate::policy::poisson_requests(&g, d, hours, seed)?;
+                    let whole = crate::policy::whole_path(g, &reqs, steps)?;
+                    let timed = crate::policy::time_windows(&g, &reqs, steps, headway)?;
+                    if json {
+                        let v = serde_json::json!({
+                            "demand_per_hour": d, "hours": hours, "seed": seed,
+                            "headway_steps": headway, "policies": [&whole, &timed],
+                        });
+                        writeln!(out, "{v}")?;
+                    } else {
+                        policy_text(
+                            &mut out,
+                            d,
+                            hours,
+                            seed,
+                            headway,
+                            reqs.len(),
+                            &whole,
+                            &timed,
                         )?;
                     }
-                    writeln!(
-                        out,
-                        "TimeWindows / WholePath: {:.2}x the flights completed an hour; every TimeWindows window replayed: none closer than the headway",
-                        timed.completed_per_hour / whole.completed_per_hour.max(1e-9)
+                    runs.push((d, whole, timed));
+                }
+                if let Some(path) = plot {
+                    let per_hour = |n: usize| n as f64 / hours;
+                    let line =
+                        |name, f: &dyn Fn(&crate::policy::PolicyFigures) -> f64, timed: bool| {
+                            crate::render::PolicyLine {
+                                name,
+                                points: runs
+                                    .iter()
+                                    .map(|(d, w, t)| (*d, f(if timed { t } else { w })))
+                                    .collect(),
+                            }
+                        };
+                    let lines = [
+                        line("WholePath, served", &|p| per_hour(p.served), false),
+                        line("TimeWindows, served", &|p| per_hour(p.served), true),
+                    ];
+                    let name = graph
+                        .file_name()
+                        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                    crate::render::policy_plot(
+                        &lines,
+                        &format!("{name}: flights served an hour against demand ({hours} h, seed {seed})"),
+                        &path,
+                        crate::render::Size { width: 1200, height: 800 },
                     )?;
+                    writeln!(out, "wrote {}", path.display())?;
                 }
             }
             Bench::Astar {
@@ -836,4 +854,47 @@ fn scenario(
     };
     let reqs = crate::simulate::random_requests(g, &cfg)?;
     Ok((cfg, reqs))
+}
+
+/// `bench policy`'s lines for one demand.
+#[allow(clippy::too_many_arguments)]
+fn policy_text(
+    out: &mut String,
+    demand: f64,
+    hours: f64,
+    seed: u64,
+    headway: u32,
+    requests: usize,
+    whole: &crate::policy::PolicyFigures,
+    timed: &crate::policy::PolicyFigures,
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    writeln!(
+        out,
+        "{requests} requests ({demand} an hour for {hours} h, seed {seed}), 64 flights at once, waits up to {} s, headway {headway} s",
+        crate::policy::MAX_WAIT
+    )?;
+    for p in [whole, timed] {
+        writeln!(
+            out,
+            "{:<11}: served {} ({:.1}%), rejected {}, delay to take-off mean {:.1} s, p95 {} s; {:.1} flights completed an hour; {:.0} segment-seconds reserved a flight; {:.1} us an allocation (p95 {:.1}){}",
+            p.policy,
+            p.served,
+            100.0 * p.served as f64 / p.requests.max(1) as f64,
+            p.rejected,
+            p.mean_delay_s,
+            p.p95_delay_s,
+            p.completed_per_hour,
+            p.segment_seconds_per_flight,
+            p.alloc_us_median,
+            p.alloc_us_p95,
+            if p.policy == "WholePath" { " (every command)" } else { "" }
+        )?;
+    }
+    writeln!(
+        out,
+        "TimeWindows / WholePath: {:.2}x the flights completed an hour; every TimeWindows window replayed: none closer than the headway",
+        timed.completed_per_hour / whole.completed_per_hour.max(1e-9)
+    )?;
+    Ok(())
 }
