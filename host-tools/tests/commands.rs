@@ -100,3 +100,44 @@ fn argument_checks_live_with_their_command() {
     let city = host_tools::city::City::parse(r.text.as_bytes(), "generated").unwrap();
     assert_eq!(city.buildings.len(), 5);
 }
+
+/// `bench policy` over a sweep: one JSON object per demand, both policies, and the plot.
+#[test]
+fn bench_policy_sweeps_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    let g = graph.display().to_string();
+    parse::<cmd::build_graph::Args>(&[&example(), "-o", &g])
+        .run()
+        .unwrap();
+    let plot = dir.path().join("policy.png");
+    let p = plot.display().to_string();
+    let r = parse::<cmd::bench::Args>(&[
+        "policy",
+        &g,
+        "--demand",
+        "1000,4000",
+        "--hours",
+        "0.1",
+        "--plot",
+        &p,
+        "--json",
+    ])
+    .run()
+    .unwrap();
+    let lines: Vec<serde_json::Value> = r
+        .text
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2, "{}", r.text);
+    for (v, d) in lines.iter().zip([1000.0, 4000.0]) {
+        assert_eq!(v["demand_per_hour"], d);
+        let p = v["policies"].as_array().unwrap();
+        assert_eq!(p[0]["policy"], "WholePath");
+        assert_eq!(p[1]["policy"], "TimeWindows");
+        assert_eq!(p[0]["requests"], p[1]["requests"]);
+    }
+    assert!(std::fs::read(&plot).unwrap().starts_with(b"\x89PNG"));
+}
