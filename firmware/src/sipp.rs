@@ -18,7 +18,11 @@
 //! # The search
 //! A state is a segment and one of its safe intervals (the gaps between held windows); its
 //! value the earliest arrival at the centre within that interval. With hovering, an earlier
-//! arrival is never worse (the flight can wait), so one value per state is enough, and A* over
+//! arrival is never worse (the flight can wait), so one value per state is enough. A flight
+//! that cannot hover ([`Ask::hover`] false: a fixed wing) leaves each centre on arrival, and
+//! a later arrival can fit a gap an earlier one misses, so its states are (segment, arrival
+//! step) instead, every take-off step up to [`Ask::latest_takeoff`] one of them: exact, and
+//! bounded by the scratch and the budget. A* over
 //! these states with `f = T + floor(bound / (v dt))` (the Euclidean and landmark bounds in
 //! steps: consistent, as `d` rounds up) finds the earliest arrival at the goal. From a state
 //! `(a, [i0, i1), T_a)` to a safe interval `[j0, j1)` of a successor `b`, the earliest
@@ -30,9 +34,8 @@
 //! Scratch: [`SippScratch`], 37 bytes a state (`STATES` of them) plus 3 bytes a segment
 //! ([`SippScratch::BYTES`]); more states than that is the typed [`SippError::StatesFull`].
 //!
-//! Not yet: flights that cannot hover (a fixed wing: with no waiting, an earlier arrival can
-//! be worse, so one value per state is not enough), re-timing late flights, and the
-//! supervisor's `TimeWindows` policy that will call this.
+//! Not yet: re-timing late flights, and the supervisor's `TimeWindows` policy that will call
+//! this.
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -74,6 +77,10 @@ pub struct Ask {
     pub headway: Tick,
     /// Latest arrival at the goal considered (the search gives up past it).
     pub horizon: Tick,
+    /// Latest take-off (the most ground delay the flight accepts is `latest_takeoff - now`).
+    pub latest_takeoff: Tick,
+    /// Whether the flight may hover (wait in a segment): a multirotor can, a fixed wing not.
+    pub hover: bool,
 }
 
 /// Why no plan was found.
@@ -374,13 +381,23 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 from.saturating_add(hw)
             }
         };
+        let latest = ask.latest_takeoff.min(ask.horizon);
         for (from, until) in table.safe_intervals(ask.start) {
             let t0 = ask.now.max(opens(from));
-            if t0 >= until || t0 > ask.horizon {
+            if t0 >= until || t0 > latest {
                 continue;
             }
-            let f = t0.saturating_add(h_steps(ask.start));
-            self.reach(ask.start, (from, until), t0, t0, NONE, f)?;
+            if ask.hover {
+                // Hovering over the start is as good as a later take-off in the same gap.
+                let f = t0.saturating_add(h_steps(ask.start));
+                self.reach(ask.start, (from, until), t0, t0, NONE, f)?;
+            } else {
+                // Without hovering each take-off step is its own state (keyed by it).
+                for t in t0..until.min(latest.saturating_add(1)) {
+                    let f = t.saturating_add(h_steps(ask.start));
+                    self.reach(ask.start, (t, until), t, t, NONE, f)?;
+                }
+            }
         }
         let mut expansions = 0u32;
         while let Some((f, i)) = self.heap_pop() {
@@ -408,6 +425,11 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 let d = steps_between(g, st.seg, b, ask.speed_m_s, ask.dt_s);
                 for (j0, j1) in table.safe_intervals(b) {
                     let dep = st.arrive.max(opens(j0));
+                    // Without hovering the flight leaves on arrival: only the gap it enters
+                    // then will do.
+                    if !ask.hover && dep != st.arrive {
+                        break;
+                    }
                     let arrive = dep.saturating_add(d);
                     // `a` free until the flight reaches `b`: later gaps of `b` only start
                     // later, so none of them fits either.
@@ -418,7 +440,10 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                         continue;
                     }
                     let f = arrive.saturating_add(h_steps(b));
-                    self.reach(b, (j0, j1), arrive, dep, i, f)?;
+                    // A flight that cannot wait is not better off arriving earlier (it may
+                    // miss a gap a later arrival fits): its states are keyed by arrival.
+                    let key = if ask.hover { j0 } else { arrive };
+                    self.reach(b, (key, j1), arrive, dep, i, f)?;
                 }
             }
         }
@@ -491,7 +516,8 @@ mod tests {
         };
         // (segment, arrival, window start before headway) -> reached.
         let mut seen: BTreeMap<(Seg, Tick, Tick), ()> = BTreeMap::new();
-        let mut frontier: StdVec<(Seg, Tick, Tick)> = (ask.now..=ask.horizon)
+        let mut frontier: StdVec<(Seg, Tick, Tick)> = (ask.now
+            ..=ask.latest_takeoff.min(ask.horizon))
             .map(|t0| (ask.start, t0, t0))
             .collect();
         let mut best: Option<Tick> = None;
@@ -505,7 +531,8 @@ mod tests {
             for b in g.successors(u32::from(a)) {
                 let b = b as Seg;
                 let d = steps_between(g, a, b, ask.speed_m_s, ask.dt_s);
-                for dep in ta..=ask.horizon {
+                let last = if ask.hover { ask.horizon } else { ta };
+                for dep in ta..=last {
                     let tb = dep + d;
                     if tb > ask.horizon {
                         break;
@@ -538,6 +565,8 @@ mod tests {
             dt_s: 1.0,
             headway: 0,
             horizon: 100,
+            latest_takeoff: 100,
+            hover: true,
         };
         let mut scratch = SippScratch::<12, 64>::new();
         let free = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
@@ -549,6 +578,32 @@ mod tests {
         assert!(plan
             .windows(0)
             .all(|(s, a, b)| t.conflict(s, a, b).is_none()));
+        // A fixed wing cannot hover over 0: it waits on the ground and takes off at 10. Each
+        // take-off step is a state: 100 of them would not fit these 64 (a typed refusal).
+        let fixed = Ask {
+            hover: false,
+            ..ask
+        };
+        assert_eq!(
+            scratch.search::<64, 8>(&g, &t, &fixed, 1000),
+            Err(SippError::StatesFull)
+        );
+        let fixed = Ask {
+            latest_takeoff: 20,
+            ..fixed
+        };
+        let plan = scratch.search::<64, 8>(&g, &t, &fixed, 1000).unwrap();
+        assert_eq!(plan.arrive.as_slice(), [10, 11, 12]);
+        assert_eq!(plan.depart, plan.arrive);
+        // Unless it may not wait that long on the ground.
+        let fixed = Ask {
+            latest_takeoff: 5,
+            ..fixed
+        };
+        assert_eq!(
+            scratch.search::<64, 8>(&g, &t, &fixed, 1000),
+            Err(SippError::NoPlan)
+        );
         // With two steps of headway the window of 1 starts at 12, so it arrives at 14.
         let ask = Ask { headway: 2, ..ask };
         let plan = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
@@ -581,6 +636,7 @@ mod tests {
             held in proptest::collection::vec((0u16..12, 0u32..30, 1u32..8), 0..12),
             s in any::<u16>(), goal in any::<u16>(),
             now in 0u32..5, headway in 0u32..2,
+            hover in any::<bool>(), delay in 0u32..40,
         ) {
             let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
             let bytes = random_graph(n, &edges, &centres);
@@ -597,6 +653,8 @@ mod tests {
                 dt_s: 1.0,
                 headway,
                 horizon: 40,
+                latest_takeoff: now + delay,
+                hover,
             };
             let mut scratch = SippScratch::<12, 256>::new();
             let ours = scratch.search::<64, 64>(&g, &t, &ask, 100_000);
@@ -607,8 +665,12 @@ mod tests {
                     prop_assert_eq!(plan.path[0], ask.start);
                     prop_assert_eq!(*plan.path.last().unwrap(), ask.goal);
                     prop_assert!(plan.arrive[0] >= now);
+                    prop_assert!(plan.arrive[0] <= now + delay);
                     for i in 0..plan.path.len() {
                         prop_assert!(plan.depart[i] >= plan.arrive[i]);
+                        if !hover {
+                            prop_assert_eq!(plan.depart[i], plan.arrive[i]);
+                        }
                         if i + 1 < plan.path.len() {
                             let (a, b) = (plan.path[i], plan.path[i + 1]);
                             prop_assert!(g.successors(u32::from(a)).any(|x| x == u32::from(b)));

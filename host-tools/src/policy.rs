@@ -262,6 +262,8 @@ fn run_time_windows(
                 dt_s: 1.0 / TICKS_PER_STEP as f32,
                 headway: headway_ticks,
                 horizon: deadline.saturating_add(tick(3600)),
+                latest_takeoff: deadline,
+                hover: true,
             };
             let t = Instant::now();
             let found = scratch.search::<WINDOWS, 1024>(g, &table, &ask, 1_000_000);
