@@ -296,6 +296,55 @@ pub struct Cutting {
     pub lanes: Option<Lanes>,
 }
 
+impl SegmentInfo {
+    /// The start of a segment's sums ([`SegmentInfo::add`], [`numbered`]).
+    fn sums(piece: u32) -> Self {
+        Self {
+            piece,
+            cells: 0,
+            center: [0.0; 2],
+            order: 0.0,
+            at_outflow: false,
+        }
+    }
+
+    /// Adds `cells` cells with this mean centre and order to the sums.
+    fn add(&mut self, cells: u32, center: [f64; 2], order: f64, at_outflow: bool) {
+        let c = f64::from(cells);
+        self.cells += cells;
+        self.center[0] += center[0] * c;
+        self.center[1] += center[1] * c;
+        self.order += order * c;
+        self.at_outflow |= at_outflow;
+    }
+}
+
+/// Segments from per-root sums ([`SegmentInfo::add`]): the means, listed by (skyroad, order,
+/// root), each with its root; and per root its new id ([`NONE`] for roots without cells).
+fn numbered(sums: Vec<Option<SegmentInfo>>) -> (Vec<(u32, SegmentInfo)>, Vec<u32>) {
+    let mut id_of = vec![NONE; sums.len()];
+    let mut list: Vec<(u32, SegmentInfo)> = sums
+        .into_iter()
+        .enumerate()
+        .filter_map(|(r, st)| st.map(|st| (r as u32, st)))
+        .map(|(r, mut st)| {
+            let c = f64::from(st.cells);
+            st.center = [st.center[0] / c, st.center[1] / c];
+            st.order /= c;
+            (r, st)
+        })
+        .collect();
+    list.sort_by(|a, b| {
+        (a.1.piece, a.1.order, a.0)
+            .partial_cmp(&(b.1.piece, b.1.order, b.0))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    for (k, (r, _)) in list.iter().enumerate() {
+        id_of[*r as usize] = k as u32;
+    }
+    (list, id_of)
+}
+
 impl FloorSegments {
     /// Merges segments: `into[s]` is the segment `s` joins (`s` itself to stay). Each target
     /// must stay (`into[into[s]] == into[s]`), be of the same skyroad and touch `s` (an edge
@@ -306,41 +355,11 @@ impl FloorSegments {
         debug_assert_eq!(into.len(), self.segments.len());
         let mut merged: Vec<Option<SegmentInfo>> = vec![None; self.segments.len()];
         for (s, info) in self.segments.iter().enumerate() {
-            let t = into[s] as usize;
-            let c = f64::from(info.cells);
-            let e = merged[t].get_or_insert(SegmentInfo {
-                piece: info.piece,
-                cells: 0,
-                center: [0.0; 2],
-                order: 0.0,
-                at_outflow: false,
-            });
-            e.cells += info.cells;
-            e.center[0] += info.center[0] * c;
-            e.center[1] += info.center[1] * c;
-            e.order += info.order * c;
-            e.at_outflow |= info.at_outflow;
+            merged[into[s] as usize]
+                .get_or_insert(SegmentInfo::sums(info.piece))
+                .add(info.cells, info.center, info.order, info.at_outflow);
         }
-        let mut list: Vec<(u32, SegmentInfo)> = merged
-            .into_iter()
-            .enumerate()
-            .filter_map(|(s, m)| m.map(|m| (s as u32, m)))
-            .map(|(s, mut m)| {
-                let c = f64::from(m.cells);
-                m.center = [m.center[0] / c, m.center[1] / c];
-                m.order /= c;
-                (s, m)
-            })
-            .collect();
-        list.sort_by(|a, b| {
-            (a.1.piece, a.1.order, a.0)
-                .partial_cmp(&(b.1.piece, b.1.order, b.0))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let mut id_of = vec![NONE; self.segments.len()];
-        for (k, (s, _)) in list.iter().enumerate() {
-            id_of[*s as usize] = k as u32;
-        }
+        let (list, id_of) = numbered(merged);
         let new = |s: u32| id_of[into[s as usize] as usize];
         for c in &mut self.seg {
             if *c != NONE {
@@ -488,7 +507,7 @@ pub fn cut(
         }
     }
     // Final segments: per root, stats; ids sorted by (piece, order).
-    // Sums first (centre and order), divided by the cell count below.
+    // Sums first (centre and order), divided by the cell count in `numbered`.
     let mut stats: Vec<Option<SegmentInfo>> = vec![None; raw_count];
     let outflow = |i: usize, d: Direction| match d {
         Direction::PlusX => i % nx == nx - 1,
@@ -504,39 +523,17 @@ pub fn cut(
         let r = uf.find(raw[i]);
         root[i] = r;
         let p = sky.piece[i];
-        let e = stats[r as usize].get_or_insert(SegmentInfo {
-            piece: p,
-            cells: 0,
-            center: [0.0; 2],
-            order: 0.0,
-            at_outflow: false,
-        });
-        e.cells += 1;
-        e.center[0] += ((i % nx) as f64 + 0.5) * cell_m;
-        e.center[1] += ((i / nx) as f64 + 0.5) * cell_m;
-        e.order += to_m(dist[i]);
-        e.at_outflow |= outflow(i, sky.pieces[p as usize].direction);
+        stats[r as usize].get_or_insert(SegmentInfo::sums(p)).add(
+            1,
+            [
+                ((i % nx) as f64 + 0.5) * cell_m,
+                ((i / nx) as f64 + 0.5) * cell_m,
+            ],
+            to_m(dist[i]),
+            outflow(i, sky.pieces[p as usize].direction),
+        );
     }
-    let mut list: Vec<(u32, SegmentInfo)> = stats
-        .into_iter()
-        .enumerate()
-        .filter_map(|(r, st)| st.map(|st| (r as u32, st)))
-        .map(|(r, mut st)| {
-            let c = f64::from(st.cells);
-            st.center = [st.center[0] / c, st.center[1] / c];
-            st.order /= c;
-            (r, st)
-        })
-        .collect();
-    list.sort_by(|a, b| {
-        (a.1.piece, a.1.order, a.0)
-            .partial_cmp(&(b.1.piece, b.1.order, b.0))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let mut id_of = vec![NONE; raw_count];
-    for (k, (r, _)) in list.iter().enumerate() {
-        id_of[*r as usize] = k as u32;
-    }
+    let (list, id_of) = numbered(stats);
     let seg: Vec<u32> = root
         .iter()
         .map(|&r| if r == NONE { NONE } else { id_of[r as usize] })
