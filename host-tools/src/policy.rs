@@ -28,7 +28,9 @@ use skyroad_firmware::{Seg, REFERENCE_SEGMENTS};
 use skyroad_shared::GraphView;
 
 use crate::link::{Client, SimLink};
-use crate::simulate::{MotionMode, RequestSpec, ScenarioConfig, Status};
+use crate::simulate::{
+    mean, p95, percentile_of_sorted, MotionMode, RequestSpec, ScenarioConfig, Status,
+};
 
 /// Windows the host's table holds at once (the most a `u16`-linked pool can).
 pub const WINDOWS: usize = 65_000;
@@ -113,23 +115,6 @@ pub fn poisson_requests(
     Ok(out)
 }
 
-fn percentile(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
-
-fn delays(d: &mut [u32]) -> (f64, u32) {
-    if d.is_empty() {
-        return (0.0, 0);
-    }
-    d.sort_unstable();
-    let mean = d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64;
-    (mean, d[((d.len() - 1) as f64 * 0.95).round() as usize])
-}
-
 /// The whole-path lock: the supervisor through the in-process link, physical motion.
 pub fn whole_path(
     g: GraphView<'_>,
@@ -147,12 +132,7 @@ pub fn whole_path(
     let started = Instant::now();
     let log = crate::simulate::run(&mut client, &g, &cfg, reqs)?;
     let seconds = started.elapsed().as_secs_f64();
-    let served: Vec<_> = log.flights.iter().filter(|f| f.t_alloc.is_some()).collect();
-    let mut d: Vec<u32> = served
-        .iter()
-        .filter_map(|f| Some(f.t_alloc? - f.t_request))
-        .collect();
-    let (mean, p95) = delays(&mut d);
+    let waits = log.waits();
     let completed = log
         .flights
         .iter()
@@ -163,12 +143,12 @@ pub fn whole_path(
     Ok(PolicyFigures {
         policy: "WholePath".into(),
         requests: reqs.len(),
-        served: served.len(),
+        served: waits.len(),
         rejected: log.rejected(),
-        mean_delay_s: mean,
-        p95_delay_s: p95,
+        mean_delay_s: mean(&waits),
+        p95_delay_s: p95(&waits),
         completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
-        segment_seconds_per_flight: held / served.len().max(1) as f64,
+        segment_seconds_per_flight: held / waits.len().max(1) as f64,
         alloc_us_median: seconds * 1e6 / commands,
         alloc_us_p95: seconds * 1e6 / commands,
     })
@@ -318,19 +298,19 @@ fn run_time_windows(
             }
         }
     }
-    let (mean, p95) = delays(&mut d);
+    us.sort_by(f64::total_cmp);
     Ok(PolicyFigures {
         policy: "TimeWindows".into(),
         requests: reqs.len(),
         served,
         rejected,
-        mean_delay_s: mean,
-        p95_delay_s: p95,
+        mean_delay_s: mean(&d),
+        p95_delay_s: p95(&d),
         completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
         segment_seconds_per_flight: held_ticks as f64
             / f64::from(TICKS_PER_STEP)
             / served.max(1) as f64,
-        alloc_us_median: percentile(&mut us.clone(), 0.5),
-        alloc_us_p95: percentile(&mut us, 0.95),
+        alloc_us_median: percentile_of_sorted(&us, 50).unwrap_or(0.0),
+        alloc_us_p95: percentile_of_sorted(&us, 95).unwrap_or(0.0),
     })
 }

@@ -464,7 +464,7 @@ impl SimLog {
     }
 
     /// Per served flight, its wait: allocation step minus request step.
-    fn waits(&self) -> Vec<u32> {
+    pub(crate) fn waits(&self) -> Vec<u32> {
         self.flights
             .iter()
             .filter_map(|f| f.t_alloc.map(|a| a - f.t_request))
@@ -600,7 +600,7 @@ impl SimLog {
 }
 
 /// The 95th percentile of `v` (nearest rank; 0 when empty).
-fn p95(v: &[u32]) -> u32 {
+pub(crate) fn p95(v: &[u32]) -> u32 {
     let mut v = v.to_vec();
     v.sort_unstable();
     p95_of_sorted(&v).unwrap_or(0)
@@ -608,12 +608,17 @@ fn p95(v: &[u32]) -> u32 {
 
 /// The 95th percentile of sorted `v` (nearest rank; `None` when empty).
 fn p95_of_sorted<T: Copy>(v: &[T]) -> Option<T> {
-    let rank = (v.len() * 95).div_ceil(100);
-    v.get(rank.checked_sub(1)?).copied()
+    percentile_of_sorted(v, 95)
+}
+
+/// The `pct`-th percentile of sorted `v` (nearest rank; `None` when empty).
+pub(crate) fn percentile_of_sorted<T: Copy>(v: &[T], pct: usize) -> Option<T> {
+    let rank = (v.len() * pct).div_ceil(100).max(1);
+    v.get(rank - 1).copied()
 }
 
 /// The mean of `v` (0 when empty).
-fn mean(v: &[u32]) -> f64 {
+pub(crate) fn mean(v: &[u32]) -> f64 {
     v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
 

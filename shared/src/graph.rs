@@ -448,11 +448,17 @@ impl Layout {
             targets: e.checked_mul(4)?,
             rows: rows.checked_add(1)?.checked_mul(4)?,
             runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
-            landmarks: match k {
-                0 => 0,
-                _ => s.checked_mul(4 * k)?.checked_add(4 + 4 * k)?,
-            },
+            landmarks: Self::landmarks_len(s, k)?,
         })
+    }
+
+    /// Length of the landmark section for `segments` segments and `k` landmarks (0 for
+    /// none): the unit, the ids, and a row of `2 k` u16 a segment. `None` on overflow.
+    pub fn landmarks_len(segments: usize, k: usize) -> Option<usize> {
+        match k {
+            0 => Some(0),
+            _ => segments.checked_mul(4 * k)?.checked_add(4 + 4 * k),
+        }
     }
 
     /// Total file length including the header.

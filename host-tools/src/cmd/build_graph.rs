@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
 use skyroad_shared::graph::encode::encode;
-use skyroad_shared::graph::{GraphError, GraphView, MAX_LANDMARKS};
+use skyroad_shared::graph::{GraphError, GraphView, Layout, MAX_LANDMARKS};
 
 use crate::city::City;
 use crate::generate::landmarks::{self, DEFAULT_LANDMARKS};
@@ -199,17 +199,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             .landmarks
             .as_ref()
             .map_or(0, |l| l.segments.len());
-        let s = built.data.segments.len() as u64;
-        let bare = bytes.len() as u64
-            - built
-                .data
-                .landmarks
-                .as_ref()
-                .map_or(0, |_| 4 + with as u64 * (4 + 4 * s));
-        let k = match flash.checked_sub(bare + 4) {
-            Some(room) => (room / (4 + 4 * s)).min(with as u64) as usize,
-            None => 0,
-        };
+        let len =
+            |k| Layout::landmarks_len(built.data.segments.len(), k).map_or(u64::MAX, |l| l as u64);
+        let bare = bytes.len() as u64 - len(with);
+        let k = (0..=with)
+            .rev()
+            .find(|&k| bare.saturating_add(len(k)) <= flash)
+            .unwrap_or(0);
         built.data.landmarks = landmarks::compute(&built.data, k);
         bytes = encoded(&built.data)?;
         reduced = Some((with, k));
