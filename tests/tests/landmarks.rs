@@ -149,34 +149,24 @@ fn a_bad_landmark_section_is_a_typed_error() {
     let k = data.landmarks.as_ref().unwrap().segments.len();
     let s = data.segments.len();
     let section = bytes.len() - (4 + 4 * k + 4 * k * s);
+    // `bytes` with `new` written at `at`, resealed, as the reader takes it.
+    let read = |at: usize, new: &[u8]| {
+        let mut b = bytes.clone();
+        b[at..at + new.len()].copy_from_slice(new);
+        reseal(&mut b);
+        GraphView::from_bytes(&b).err()
+    };
+    let bad = |landmark, field| Some(GraphError::BadLandmark { landmark, field });
     // A landmark id past the segments.
-    let mut b = bytes.clone();
-    b[section + 4..section + 8].copy_from_slice(&(s as u32).to_le_bytes());
-    reseal(&mut b);
     assert_eq!(
-        GraphView::from_bytes(&b).err(),
-        Some(GraphError::BadLandmark {
-            landmark: 0,
-            field: "segment"
-        })
+        read(section + 4, &(s as u32).to_le_bytes()),
+        bad(0, "segment")
     );
     // A unit that is not a positive number.
-    let mut b = bytes.clone();
-    b[section..section + 4].copy_from_slice(&(-1.0f32).to_le_bytes());
-    reseal(&mut b);
-    assert_eq!(
-        GraphView::from_bytes(&b).err(),
-        Some(GraphError::BadLandmark {
-            landmark: 0,
-            field: "unit"
-        })
-    );
+    assert_eq!(read(section, &(-1.0f32).to_le_bytes()), bad(0, "unit"));
     // More landmarks than the format allows.
-    let mut b = bytes.clone();
-    b[66..68].copy_from_slice(&17u16.to_le_bytes());
-    reseal(&mut b);
     assert_eq!(
-        GraphView::from_bytes(&b).err(),
+        read(66, &17u16.to_le_bytes()),
         Some(GraphError::BadHeader { field: "landmarks" })
     );
     // The writer refuses distances that do not match the segments.
