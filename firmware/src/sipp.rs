@@ -382,6 +382,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             }
         };
         let latest = ask.latest_takeoff.min(ask.horizon);
+        let h_start = h_steps(ask.start);
         for (from, until) in table.safe_intervals(ask.start) {
             let t0 = ask.now.max(opens(from));
             if t0 >= until || t0 > latest {
@@ -389,12 +390,12 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             }
             if ask.hover {
                 // Hovering over the start is as good as a later take-off in the same gap.
-                let f = t0.saturating_add(h_steps(ask.start));
+                let f = t0.saturating_add(h_start);
                 self.reach(ask.start, (from, until), t0, t0, NONE, f)?;
             } else {
                 // Without hovering each take-off step is its own state (keyed by it).
                 for t in t0..until.min(latest.saturating_add(1)) {
-                    let f = t.saturating_add(h_steps(ask.start));
+                    let f = t.saturating_add(h_start);
                     self.reach(ask.start, (t, until), t, t, NONE, f)?;
                 }
             }
@@ -423,6 +424,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                     continue;
                 }
                 let d = steps_between(g, st.seg, b, ask.speed_m_s, ask.dt_s);
+                // Once per successor, not per gap: the bound reads a landmark row.
+                let h_b = h_steps(b);
                 for (j0, j1) in table.safe_intervals(b) {
                     let dep = st.arrive.max(opens(j0));
                     // Without hovering the flight leaves on arrival: only the gap it enters
@@ -439,7 +442,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                     if arrive.saturating_add(1 + hw) > j1 || arrive > ask.horizon {
                         continue;
                     }
-                    let f = arrive.saturating_add(h_steps(b));
+                    let f = arrive.saturating_add(h_b);
                     // A flight that cannot wait is not better off arriving earlier (it may
                     // miss a gap a later arrival fits): its states are keyed by arrival.
                     let key = if ask.hover { j0 } else { arrive };
