@@ -36,7 +36,9 @@ pub mod sipp;
 pub mod supervisor;
 
 pub use link::Link;
-pub use supervisor::{Config, Event, Outbox, Request, RequestReply, Supervisor};
+pub use supervisor::{
+    Airframe, Config, Event, Outbox, Request, RequestReply, Reservation, Supervisor,
+};
 
 /// Segments of the reference configuration (the host's `build-graph --firmware-segments`
 /// default checks a graph against it).
@@ -48,10 +50,23 @@ pub const REFERENCE_PATH: usize = 256;
 /// Waiting requests in the reference configuration.
 pub const REFERENCE_QUEUE: usize = 64;
 
+/// Time windows held at once in the reference configuration (reservations in time).
+pub const REFERENCE_WINDOWS: usize = 4_096;
+/// Planner states per search in the reference configuration (reservations in time).
+pub const REFERENCE_STATES: usize = 3_072;
+
 /// The reference configuration: [`REFERENCE_SEGMENTS`] segments, [`REFERENCE_FLIGHTS`]
 /// flights, paths of up to [`REFERENCE_PATH`] segments, [`REFERENCE_QUEUE`] waiting
-/// requests. Checked at compile time, on every target, to fit 320 KiB with the A* scratch
-/// included.
-pub type ReferenceSupervisor =
-    Supervisor<REFERENCE_SEGMENTS, REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE>;
+/// requests, and for reservations in time [`REFERENCE_WINDOWS`] windows and
+/// [`REFERENCE_STATES`] planner states, which share their RAM with the A* scratch (one
+/// policy runs at a time). Checked at compile time, on every target, to fit 320 KiB with
+/// the search's memory included.
+pub type ReferenceSupervisor = Supervisor<
+    REFERENCE_SEGMENTS,
+    REFERENCE_FLIGHTS,
+    REFERENCE_PATH,
+    REFERENCE_QUEUE,
+    REFERENCE_WINDOWS,
+    REFERENCE_STATES,
+>;
 const _: () = assert!(ReferenceSupervisor::BYTES <= 320 * 1024);

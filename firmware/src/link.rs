@@ -31,14 +31,17 @@ use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
     LinkError, Refusal, RejectReason, Reply, ScheduleInfo, StatusInfo, TimeInfo, VersionInfo,
-    WireConformance, WireEvent, WireMotion, MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
+    WireConformance, WireEvent, WireMotion, WireReservation, WireWindow, MAX_EVENTS, MAX_PATH,
+    PROTOCOL_VERSION,
 };
 use skyroad_shared::GraphView;
 
 use crate::astar::SearchError;
 use crate::motion::{self, Conformance, Motion};
+use crate::sipp::SippError;
 use crate::supervisor::{
-    CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Supervisor,
+    Airframe, CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Reservation,
+    Supervisor,
 };
 
 /// Replies remembered for retries.
@@ -169,9 +172,16 @@ impl Link {
     }
 
     /// Takes received bytes; answers every frame they complete through `tx`.
-    pub fn receive<const S: usize, const F: usize, const P: usize, const Q: usize>(
+    pub fn receive<
+        const S: usize,
+        const F: usize,
+        const P: usize,
+        const Q: usize,
+        const W: usize,
+        const T: usize,
+    >(
         &mut self,
-        sup: &mut Supervisor<S, F, P, Q>,
+        sup: &mut Supervisor<S, F, P, Q, W, T>,
         g: &GraphView<'_>,
         bytes: &[u8],
         tx: &mut impl Tx,
@@ -181,9 +191,16 @@ impl Link {
 
     /// [`Link::receive`] with a clock (any monotonic counter, wrapping): the cost of each
     /// command is measured with it and answered by [`Command::Cost`].
-    pub fn receive_timed<const S: usize, const F: usize, const P: usize, const Q: usize>(
+    pub fn receive_timed<
+        const S: usize,
+        const F: usize,
+        const P: usize,
+        const Q: usize,
+        const W: usize,
+        const T: usize,
+    >(
         &mut self,
-        sup: &mut Supervisor<S, F, P, Q>,
+        sup: &mut Supervisor<S, F, P, Q, W, T>,
         g: &GraphView<'_>,
         bytes: &[u8],
         tx: &mut impl Tx,
@@ -196,10 +213,17 @@ impl Link {
 }
 
 impl Session {
-    fn handle<const S: usize, const F: usize, const P: usize, const Q: usize>(
+    fn handle<
+        const S: usize,
+        const F: usize,
+        const P: usize,
+        const Q: usize,
+        const W: usize,
+        const T: usize,
+    >(
         &mut self,
         frame: Result<&[u8], FrameError>,
-        sup: &mut Supervisor<S, F, P, Q>,
+        sup: &mut Supervisor<S, F, P, Q, W, T>,
         g: &GraphView<'_>,
         tx: &mut impl Tx,
         clock: &mut dyn FnMut() -> u32,
@@ -301,10 +325,17 @@ impl Session {
         }
     }
 
-    fn execute<const S: usize, const F: usize, const P: usize, const Q: usize>(
+    fn execute<
+        const S: usize,
+        const F: usize,
+        const P: usize,
+        const Q: usize,
+        const W: usize,
+        const T: usize,
+    >(
         &mut self,
         cmd: Command,
-        sup: &mut Supervisor<S, F, P, Q>,
+        sup: &mut Supervisor<S, F, P, Q, W, T>,
         g: &GraphView<'_>,
     ) -> Reply {
         let ack = |r: Result<(), CommandError>| match r {
@@ -338,6 +369,7 @@ impl Session {
                 goal,
                 submitted,
                 speed_cm_s,
+                fixed_wing,
             } => {
                 let (Some(start), Some(goal)) = (endpoint(g, start), endpoint(g, goal)) else {
                     return Reply::Rejected(RejectReason::NoSuchSegment);
@@ -348,12 +380,18 @@ impl Session {
                     goal,
                     submitted,
                     speed_cm_s,
+                    airframe: if fixed_wing {
+                        Airframe::FIXED_WING
+                    } else {
+                        Airframe::MULTIROTOR
+                    },
                 };
                 match sup.submit(g, req) {
                     Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
                         path: sup.flight(uas).map(wire_path).unwrap_or_default(),
                         t_max,
                         t_check,
+                        windows: wire_windows(sup, uas),
                     },
                     Ok(RequestReply::Queued) => Reply::Queued,
                     Ok(RequestReply::Rejected(r)) => Reply::Rejected(reject_reason(r)),
@@ -425,7 +463,7 @@ impl Session {
             }),
             Command::ProgressM { uas, metres } => ack(sup.progress_m(g, uas, metres)),
             Command::Schedule { uas } => match sup.flight(uas) {
-                Some(f) => Reply::Schedule(schedule(g, f, sup.config())),
+                Some(f) => Reply::Schedule(schedule(g, f, sup)),
                 None => Reply::Refused(Refusal::UnknownFlight),
             },
         }
@@ -448,6 +486,34 @@ fn endpoint(g: &GraphView<'_>, e: Endpoint) -> Option<u32> {
 
 fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
     f.path.iter().copied().take(MAX_PATH).collect()
+}
+
+/// The windows of `uas`'s flight as the wire carries them (the supervisor refuses a plan
+/// whose gaps or lengths do not fit a `u16` of ticks).
+fn wire_windows<
+    const S: usize,
+    const F: usize,
+    const P: usize,
+    const Q: usize,
+    const W: usize,
+    const T: usize,
+>(
+    sup: &Supervisor<S, F, P, Q, W, T>,
+    uas: u32,
+) -> Vec<WireWindow, MAX_PATH> {
+    let t_alloc = sup.flight(uas).map_or(0, |f| f.t_alloc);
+    let mut prev = sup.ticks(t_alloc);
+    sup.windows_of(uas)
+        .take(MAX_PATH)
+        .map(|(_, start, end)| {
+            let w = WireWindow {
+                after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
+                ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
+            };
+            prev = start;
+            w
+        })
+        .collect()
 }
 
 fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
@@ -490,20 +556,48 @@ fn time_info(c: &crate::supervisor::Config) -> TimeInfo {
         max_speed_cm_s: c.max_speed_cm_s,
         nonconforming_after_s: c.nonconforming_after_s,
         contingent_after_s: c.contingent_after_s,
+        reservation: match c.reservation {
+            Reservation::WholePath => WireReservation::WholePath,
+            Reservation::TimeWindows {
+                tick_ms,
+                headway_ticks,
+            } => WireReservation::TimeWindows {
+                tick_ms,
+                headway_ticks,
+            },
+        },
     }
 }
 
 /// When the device expects flight `f` in each segment of its path.
-fn schedule<const P: usize>(
+fn schedule<
+    const S: usize,
+    const F: usize,
+    const P: usize,
+    const Q: usize,
+    const W: usize,
+    const T: usize,
+>(
     g: &GraphView<'_>,
     f: &Flight<P>,
-    c: &crate::supervisor::Config,
+    sup: &Supervisor<S, F, P, Q, W, T>,
 ) -> ScheduleInfo {
+    let c = sup.config();
     let path = f.path.get(..MAX_PATH.min(f.path.len())).unwrap_or(&[]);
-    let entry = match c.motion {
+    let entry = match (c.motion, c.reservation) {
+        // Reserving in time: the step each window starts in (rounded down).
+        (_, Reservation::TimeWindows { .. }) => {
+            let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).max(1));
+            sup.windows_of(f.request.uas)
+                .take(MAX_PATH)
+                .map(|(_, start, _)| {
+                    u16::try_from(start.saturating_sub(from) / per_step).unwrap_or(u16::MAX)
+                })
+                .collect()
+        }
         // One segment a step.
-        Motion::Paper => (0..path.len()).map(|i| i as u16).collect(),
-        Motion::Physical => motion::entry_steps(
+        (Motion::Paper, _) => (0..path.len()).map(|i| i as u16).collect(),
+        (Motion::Physical, _) => motion::entry_steps(
             g,
             path,
             f.speed_cm_s as f32 / 100.0,
@@ -516,6 +610,7 @@ fn schedule<const P: usize>(
         uas: f.request.uas,
         t_alloc: f.t_alloc,
         entry,
+        windows: wire_windows(sup, f.request.uas),
     }
 }
 
@@ -550,6 +645,8 @@ fn wire_event(e: Event) -> WireEvent {
         Event::Nonconforming { uas, late_s } => WireEvent::Nonconforming { uas, late_s },
         Event::Contingent { uas, late_s } => WireEvent::Contingent { uas, late_s },
         Event::Conforming { uas } => WireEvent::Conforming { uas },
+        Event::Retimed { uas, from, ticks } => WireEvent::Retimed { uas, from, ticks },
+        Event::Conflict { uas, segment, with } => WireEvent::Conflict { uas, segment, with },
     }
 }
 
@@ -570,6 +667,17 @@ fn reject_reason(r: Rejected) -> RejectReason {
             SearchError::BudgetExhausted { .. } => RejectReason::BudgetExhausted,
             SearchError::GraphTooLarge { .. } => RejectReason::GraphTooLarge,
         },
+        Rejected::Plan(e) => match e {
+            SippError::NotASegment => RejectReason::NoSuchSegment,
+            SippError::NoPlan => RejectReason::NoPath,
+            SippError::StatesFull => RejectReason::PlannerFull,
+            SippError::BudgetExhausted => RejectReason::BudgetExhausted,
+            SippError::PathTooLong => RejectReason::PathTooLong,
+            // The speed is a request's cm/s or the configured maximum, which attach checked
+            // to be above 0: a step's distance is positive.
+            SippError::BadSpeed => RejectReason::SpeedAboveMax,
+        },
+        Rejected::WindowsFull => RejectReason::WindowsFull,
     }
 }
 
@@ -604,6 +712,6 @@ mod tests {
             Link::BYTES <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(Link::BYTES, 9_408);
+        assert_eq!(Link::BYTES, 17_096);
     }
 }

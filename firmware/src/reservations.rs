@@ -302,6 +302,68 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
             .sum()
     }
 
+    /// Drops flight `owner`'s windows on `segments` that start after `now` (not yet
+    /// entered); how many.
+    pub fn release_after(&mut self, owner: u8, now: Tick, segments: &[Seg]) -> usize {
+        segments
+            .iter()
+            .map(|&s| self.remove_where(s, |n| n.owner == owner && n.start > now))
+            .sum()
+    }
+
+    /// Whether flight `owner` holds any window on `segments`.
+    pub fn holds_any(&self, owner: u8, segments: &[Seg]) -> bool {
+        segments
+            .iter()
+            .any(|&s| self.windows(s).any(|w| w.owner == owner))
+    }
+
+    /// Drops flight `owner`'s windows on `segments` that end at or before `now`; how many.
+    pub fn expire_of(&mut self, owner: u8, now: Tick, segments: &[Seg]) -> usize {
+        segments
+            .iter()
+            .map(|&s| self.remove_where(s, |n| n.owner == owner && n.end <= now))
+            .sum()
+    }
+
+    /// The first window of `s` held by a flight other than `owner` that shares a step with
+    /// `start..end`.
+    pub fn conflict_except(&self, owner: u8, s: Seg, start: Tick, end: Tick) -> Option<Window> {
+        self.windows(s)
+            .take_while(|w| w.start < end)
+            .find(|w| w.owner != owner && w.overlaps(start, end))
+    }
+
+    /// Moves flight `owner`'s windows: each `(segment, old_start, new_start, new_end)` replaces
+    /// its window of that segment starting at `old_start`, or nothing changes. Refused when a
+    /// new window is empty, is not held now, or comes within `headway` of another flight's.
+    pub fn retime(
+        &mut self,
+        owner: u8,
+        moves: &[(Seg, Tick, Tick, Tick)],
+        headway: Tick,
+    ) -> Result<(), ReserveError> {
+        for &(s, old, start, end) in moves {
+            if usize::from(s) >= SEGS {
+                return Err(ReserveError::NotASegment(s));
+            }
+            if end <= start || !self.windows(s).any(|w| w.owner == owner && w.start == old) {
+                return Err(ReserveError::Empty { segment: s });
+            }
+            let (a, b) = (start.saturating_sub(headway), end.saturating_add(headway));
+            if let Some(held) = self.conflict_except(owner, s, a, b) {
+                return Err(ReserveError::Conflict { segment: s, held });
+            }
+        }
+        // One out, one in: the pool never runs short.
+        for &(s, old, start, end) in moves {
+            if self.remove_where(s, |n| n.owner == owner && n.start == old) > 0 {
+                self.insert(s, start, end, owner);
+            }
+        }
+        Ok(())
+    }
+
     /// Drops the windows on `segments` that end at or before `now` (passed); how many.
     pub fn expire(&mut self, now: Tick, segments: &[Seg]) -> usize {
         segments

@@ -153,6 +153,16 @@ struct State {
     next: u16,
 }
 
+const ZERO: State = State {
+    seg: 0,
+    from: 0,
+    until: 0,
+    arrive: 0,
+    entered: 0,
+    parent: 0,
+    next: 0,
+};
+
 const BLANK: State = State {
     seg: 0,
     from: 0,
@@ -164,6 +174,7 @@ const BLANK: State = State {
 };
 
 /// Working memory of a SIPP search: `STATES` states, `SEGS` segments.
+#[derive(Clone)]
 pub struct SippScratch<const SEGS: usize, const STATES: usize> {
     states: [State; STATES],
     len: usize,
@@ -192,10 +203,13 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
 
     /// Fresh scratch.
     pub const fn new() -> Self {
+        // All zero bytes (a static of it, or of a supervisor holding it, goes in `.bss`): a
+        // state is written before it is read, and `first` is read only where `stamp` says
+        // this search wrote it.
         Self {
-            states: [BLANK; STATES],
+            states: [ZERO; STATES],
             len: 0,
-            first: [NONE; SEGS],
+            first: [0; SEGS],
             stamp: [0; SEGS],
             generation: 0,
             heap: [(0, 0); STATES],
@@ -335,19 +349,26 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
     }
 
     /// The earliest-arrival plan for `ask` around the windows of `table` (see the module
-    /// documentation), or why there is none.
+    /// documentation), or why there is none. Only segments for which `usable` is true are
+    /// entered (the supervisor's closed ones are not); an unusable start or goal is
+    /// [`SippError::NoPlan`].
     pub fn search<const CAP: usize, const P: usize>(
         &mut self,
         g: &GraphView<'_>,
         table: &ReservationTable<SEGS, CAP>,
         ask: &Ask,
+        usable: impl Fn(Seg) -> bool,
         budget: u32,
     ) -> Result<Plan<P>, SippError> {
         let n = g.segment_count();
-        let ok = |s: Seg| u32::from(s) < n && usize::from(s) < SEGS;
-        if !ok(ask.start) || !ok(ask.goal) {
+        let in_graph = |s: Seg| u32::from(s) < n && usize::from(s) < SEGS;
+        if !in_graph(ask.start) || !in_graph(ask.goal) {
             return Err(SippError::NotASegment);
         }
+        if !usable(ask.start) || !usable(ask.goal) {
+            return Err(SippError::NoPlan);
+        }
+        let ok = |s: Seg| in_graph(s) && usable(s);
         let per_step = ask.speed_m_s * ask.dt_s;
         if per_step.is_nan() || per_step <= 0.0 || per_step.is_infinite() {
             return Err(SippError::BadSpeed);
@@ -572,10 +593,14 @@ mod tests {
             hover: true,
         };
         let mut scratch = SippScratch::<12, 64>::new();
-        let free = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        let free = scratch
+            .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
+            .unwrap();
         assert_eq!(free.arrive.as_slice(), [0, 1, 2]);
         t.reserve(7, [(1, 1, 10)].into_iter()).unwrap();
-        let plan = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        let plan = scratch
+            .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
+            .unwrap();
         assert_eq!(plan.arrive.last(), Some(&12));
         assert_eq!(plan.depart[0], 10);
         assert!(plan
@@ -588,14 +613,16 @@ mod tests {
             ..ask
         };
         assert_eq!(
-            scratch.search::<64, 8>(&g, &t, &fixed, 1000),
+            scratch.search::<64, 8>(&g, &t, &fixed, |_| true, 1000),
             Err(SippError::StatesFull)
         );
         let fixed = Ask {
             latest_takeoff: 20,
             ..fixed
         };
-        let plan = scratch.search::<64, 8>(&g, &t, &fixed, 1000).unwrap();
+        let plan = scratch
+            .search::<64, 8>(&g, &t, &fixed, |_| true, 1000)
+            .unwrap();
         assert_eq!(plan.arrive.as_slice(), [10, 11, 12]);
         assert_eq!(plan.depart, plan.arrive);
         // Unless it may not wait that long on the ground.
@@ -604,12 +631,14 @@ mod tests {
             ..fixed
         };
         assert_eq!(
-            scratch.search::<64, 8>(&g, &t, &fixed, 1000),
+            scratch.search::<64, 8>(&g, &t, &fixed, |_| true, 1000),
             Err(SippError::NoPlan)
         );
         // With two steps of headway the window of 1 starts at 12, so it arrives at 14.
         let ask = Ask { headway: 2, ..ask };
-        let plan = scratch.search::<64, 8>(&g, &t, &ask, 1000).unwrap();
+        let plan = scratch
+            .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
+            .unwrap();
         assert_eq!(plan.arrive.last(), Some(&14));
         assert!(plan
             .windows(2)
@@ -617,7 +646,7 @@ mod tests {
         // Held for good from step 1: no plan by the horizon.
         t.reserve(8, [(1, 10, 200)].into_iter()).unwrap();
         assert_eq!(
-            scratch.search::<64, 8>(&g, &t, &ask, 1000),
+            scratch.search::<64, 8>(&g, &t, &ask, |_| true, 1000),
             Err(SippError::NoPlan)
         );
     }
@@ -660,7 +689,7 @@ mod tests {
                 hover,
             };
             let mut scratch = SippScratch::<12, 256>::new();
-            let ours = scratch.search::<64, 64>(&g, &t, &ask, 100_000);
+            let ours = scratch.search::<64, 64>(&g, &t, &ask, |_| true, 100_000);
             let want = brute_force(&g, &t, &ask);
             match (ours, want) {
                 (Ok(plan), Some(best)) => {

@@ -35,8 +35,10 @@
 use heapless::Vec;
 use skyroad_shared::GraphView;
 
-use crate::astar::{End, SearchError, SearchScratch, Seg};
+use crate::astar::{metric, End, SearchError, SearchScratch, Seg};
 use crate::motion::{self, Conformance, Motion};
+use crate::reservations::ReservationTable;
+use crate::sipp::{Ask, SippError, SippScratch};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
 /// prints it for a graph): 17 per segment (15 of A* scratch, the owner/closed byte, the
@@ -92,6 +94,45 @@ fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
         }
     }
     freed
+}
+
+/// What SIPP is asked for `req` at step `k`: take-off from now until the request's wait runs
+/// out (`submitted + max_wait`), at the request's speed, in ticks.
+fn time_ask(cfg: &Config, k: Tick, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
+    let Reservation::TimeWindows {
+        tick_ms,
+        headway_ticks,
+    } = cfg.reservation
+    else {
+        return Err(Rejected::NoPath);
+    };
+    let tick = |k: Tick| k.saturating_mul(ticks_per_step);
+    let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
+        let end = if Seg::try_from(req.start).is_err() {
+            End::Start
+        } else {
+            End::Goal
+        };
+        return Err(Rejected::Search(SearchError::NotASegment(end)));
+    };
+    let v = match req.speed_cm_s {
+        0 => cfg.max_speed_cm_s,
+        v => v,
+    };
+    let now = tick(k);
+    let latest_takeoff = tick(req.submitted.saturating_add(cfg.no_path.max_wait())).max(now);
+    Ok(Ask {
+        start,
+        goal,
+        now,
+        speed_m_s: cm_s(v),
+        dt_s: tick_ms as f32 / 1000.0,
+        headway: headway_ticks,
+        // The search ends sooner on its states and budget; this only keeps sums finite.
+        horizon: latest_takeoff.saturating_add(1 << 24),
+        latest_takeoff,
+        hover: req.airframe.hovers(),
+    })
 }
 
 /// cm/s as m/s.
@@ -194,6 +235,31 @@ pub struct Config {
     /// Seconds behind its plan before a flight is Contingent (physical motion; F3548's
     /// maximum recoverable time is 60 s).
     pub contingent_after_s: u32,
+    /// How a flight's segments are held: the paper's whole path, or each segment in time.
+    pub reservation: Reservation,
+}
+
+/// How the segments of an allocated path are held.
+///
+/// `repr(u32)`, `WholePath` = 0, so [`Config::UNSET`] stays all zero bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u32)]
+pub enum Reservation {
+    /// The paper's: every segment of the path from allocation until the release step after
+    /// the flight passed it (Rule 2).
+    #[default]
+    WholePath,
+    /// Each segment only while the flight is in it, planned by SIPP around the windows
+    /// already held ([`crate::sipp`]; physical motion only). Windows are kept in ticks of
+    /// `tick_ms` (a divisor of the step, so crossing times are not rounded up to whole
+    /// steps), and two flights' windows of one segment are at least `headway_ticks` apart.
+    TimeWindows {
+        /// A tick of the windows, milliseconds (`dt_ms` a multiple of it).
+        tick_ms: u32,
+        /// Ticks kept clear between two flights' windows of a segment.
+        headway_ticks: u32,
+    },
 }
 
 impl Config {
@@ -213,6 +279,7 @@ impl Config {
         max_speed_cm_s: 1000,
         nonconforming_after_s: 10,
         contingent_after_s: 60,
+        reservation: Reservation::WholePath,
     };
 
     /// No settings: all zero bytes, so a supervisor made with it is too and a static holding
@@ -229,6 +296,7 @@ impl Config {
         max_speed_cm_s: 0,
         nonconforming_after_s: 0,
         contingent_after_s: 0,
+        reservation: Reservation::WholePath,
     };
 }
 
@@ -252,6 +320,29 @@ pub struct Request {
     pub submitted: Tick,
     /// Speed, cm/s (physical motion; 0: the configured maximum).
     pub speed_cm_s: u32,
+    /// Whether it can hover (reservations in time plan waits in the air only for one that
+    /// can).
+    pub airframe: Airframe,
+}
+
+/// Whether a UAS can hover: a multirotor can wait in a segment, a fixed wing cannot. A byte,
+/// not a `bool` or an enum, so that an empty flight slot stays all zero bytes (see
+/// [`Flight`]'s flags).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(transparent)]
+pub struct Airframe(u8);
+
+impl Airframe {
+    /// Can hover (the default).
+    pub const MULTIROTOR: Self = Self(0);
+    /// Cannot: leaves each segment's centre as soon as it reaches it.
+    pub const FIXED_WING: Self = Self(1);
+
+    /// Whether it can hover.
+    pub const fn hovers(self) -> bool {
+        self.0 == 0
+    }
 }
 
 /// Why a request was refused.
@@ -273,6 +364,10 @@ pub enum Rejected {
     Search(SearchError),
     /// Faster than the configured maximum (physical motion).
     SpeedAboveMax,
+    /// The planner in time refused (states, budget, path capacity; reservations in time).
+    Plan(SippError),
+    /// The pool of time windows has too few free for the plan (reservations in time).
+    WindowsFull,
 }
 
 /// Why a command other than a request was refused. Nothing changed.
@@ -332,6 +427,10 @@ pub enum CapacityError {
     },
     /// A setting out of range (`n_t == 0`, `alpha < 1` or not finite).
     Config,
+    /// Reservations in time asked of a supervisor built without a window pool or planner
+    /// states (`WINDOWS` or `STATES` 0), or without physical motion, or with a tick that
+    /// does not divide the step.
+    TimeWindows,
 }
 
 impl core::fmt::Display for Rejected {
@@ -344,6 +443,8 @@ impl core::fmt::Display for Rejected {
             Self::NoPath => write!(f, "no path through the accessible segments"),
             Self::Search(e) => write!(f, "{e}"),
             Self::SpeedAboveMax => write!(f, "faster than the configured maximum speed"),
+            Self::Plan(e) => write!(f, "planning in time: {e:?}"),
+            Self::WindowsFull => write!(f, "the pool of time windows is full"),
         }
     }
 }
@@ -388,6 +489,10 @@ impl core::fmt::Display for CapacityError {
                 "the graph has {graph} segments, the supervisor holds {capacity}; raise SEGS"
             ),
             Self::Config => write!(f, "n_t must be >= 1 and alpha a finite number >= 1"),
+            Self::TimeWindows => write!(
+                f,
+                "reservations in time need physical motion, a tick dividing the step, and a supervisor built with WINDOWS and STATES"
+            ),
         }
     }
 }
@@ -430,6 +535,8 @@ impl<const PATH: usize> Flight<PATH> {
     const OVERDUE: u8 = 2;
     const NONCONFORMING: u8 = 4;
     const CONTINGENT: u8 = 8;
+    /// A [`Event::Conflict`] was sent since the last successful re-timing.
+    const CONFLICT: u8 = 16;
 
     /// Its standing against its plan (always conforming in the paper's motion).
     pub fn conformance(&self) -> Conformance {
@@ -527,6 +634,27 @@ pub enum Event {
         /// The UAS.
         uas: UasId,
     },
+    /// Reservations in time: a late flight's windows from path position `from` on were moved
+    /// `ticks` later (its window there lengthened, the later ones shifted), the segments
+    /// being free then.
+    Retimed {
+        /// The UAS.
+        uas: UasId,
+        /// Path position of the segment it is in.
+        from: u16,
+        /// Ticks later.
+        ticks: u32,
+    },
+    /// Reservations in time: a late flight could not be re-timed, another flight holds a
+    /// segment ahead then. It keeps the windows it has and is Nonconforming.
+    Conflict {
+        /// The UAS.
+        uas: UasId,
+        /// The segment in the way.
+        segment: Seg,
+        /// The flight holding it.
+        with: UasId,
+    },
 }
 
 /// Where events go. A full outbox hands the event back; the supervisor counts it as lost in
@@ -591,14 +719,38 @@ struct Waiting {
     seq: u32,
 }
 
+/// The search's working memory and, for reservations in time, the table of windows: one or
+/// the other, so a supervisor able to reserve in time costs no more RAM than the A* scratch
+/// when `5 * SEGS + 12 * WINDOWS + 37 * STATES <= 15 * SEGS`. `repr(u8)`: the first variant
+/// has tag 0, so a fresh supervisor is all zero bytes (`.bss`).
+#[derive(Clone)]
+#[repr(u8)]
+#[allow(clippy::large_enum_variant)]
+enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    /// The paper's whole-path lock: A* over the accessible segments.
+    Path(SearchScratch<SEGS>),
+    /// Reservations in time.
+    Time(TimeWork<SEGS, WINDOWS, STATES>),
+}
+
+#[derive(Clone)]
+struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    table: ReservationTable<SEGS, WINDOWS>,
+    sipp: SippScratch<SEGS, STATES>,
+}
+
 /// The supervisor, with its capacities in the type: `SEGS` segments, `FLIGHTS` flights (at
-/// most [`MAX_FLIGHTS`]), `PATH` segments per path, `QUEUE` waiting requests.
+/// most [`MAX_FLIGHTS`]), `PATH` segments per path, `QUEUE` waiting requests, and for
+/// reservations in time ([`Reservation::TimeWindows`]) `WINDOWS` windows held at once and
+/// `STATES` planner states per search (both 0 by default: whole-path only).
 #[derive(Clone)]
 pub struct Supervisor<
     const SEGS: usize,
     const FLIGHTS: usize,
     const PATH: usize,
     const QUEUE: usize,
+    const WINDOWS: usize = 0,
+    const STATES: usize = 0,
 > {
     cfg: Config,
     k: Tick,
@@ -611,11 +763,19 @@ pub struct Supervisor<
     flights: [Option<Flight<PATH>>; FLIGHTS],
     queue: Vec<Waiting, QUEUE>,
     arrivals: u32,
-    scratch: SearchScratch<SEGS>,
+    /// Ticks of the windows a step (reservations in time; 0 otherwise).
+    ticks_per_step: u32,
+    work: Work<SEGS, WINDOWS, STATES>,
 }
 
-impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: usize>
-    Supervisor<SEGS, FLIGHTS, PATH, QUEUE>
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES>
 {
     /// RAM taken by this configuration, bytes.
     pub const BYTES: usize = core::mem::size_of::<Self>();
@@ -641,7 +801,8 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             flights: [Self::NO_FLIGHT; FLIGHTS],
             queue: Vec::new(),
             arrivals: 0,
-            scratch: SearchScratch::new(),
+            ticks_per_step: 0,
+            work: Work::Path(SearchScratch::new()),
         }
     }
 
@@ -675,6 +836,36 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                 || c.contingent_after_s < c.nonconforming_after_s)
         {
             return Err(CapacityError::Config);
+        }
+        self.ticks_per_step = match c.reservation {
+            Reservation::WholePath => 0,
+            Reservation::TimeWindows { tick_ms, .. } => {
+                if WINDOWS == 0
+                    || STATES == 0
+                    || c.motion != Motion::Physical
+                    || tick_ms == 0
+                    || c.dt_ms % tick_ms != 0
+                {
+                    return Err(CapacityError::TimeWindows);
+                }
+                c.dt_ms / tick_ms
+            }
+        };
+        // Built in place: the variants are all zero bytes when fresh, so this is a memset
+        // of the union, not a copy through the stack.
+        match (&mut self.work, c.reservation) {
+            (Work::Path(_), Reservation::WholePath)
+            | (Work::Time(_), Reservation::TimeWindows { .. }) => {}
+            (w, Reservation::WholePath) => *w = Work::Path(SearchScratch::new()),
+            (w, Reservation::TimeWindows { .. }) => {
+                *w = Work::Time(TimeWork {
+                    table: ReservationTable::new(),
+                    sipp: SippScratch::new(),
+                })
+            }
+        }
+        if let Work::Time(t) = &mut self.work {
+            t.table = ReservationTable::new();
         }
         self.k = 0;
         self.owner = [0; SEGS];
@@ -720,9 +911,19 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         self.queue.iter().map(|w| &w.request)
     }
 
-    /// The flight holding a segment, if any (W-bar).
+    /// The flight holding a segment, if any (W-bar; reserving in time: the flight whose
+    /// window covers the current step's tick).
     pub fn owner_of(&self, s: Seg) -> Option<UasId> {
-        let o = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
+        let o = match &self.work {
+            Work::Path(_) => self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK,
+            Work::Time(t) => {
+                let now = self.tick(self.k);
+                t.table
+                    .windows(s)
+                    .find(|w| w.start <= now && now < w.end)
+                    .map_or(0, |w| w.owner)
+            }
+        };
         if o == 0 {
             return None;
         }
@@ -744,9 +945,13 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         self.closures.get(usize::from(s)).copied().unwrap_or(0)
     }
 
-    /// Whether a segment is accessible (in W): neither held nor closed.
+    /// Whether a segment is accessible (in W): neither held (reserving in time: at the
+    /// current step) nor closed.
     pub fn is_accessible(&self, s: Seg) -> bool {
-        accessible(&self.owner, s)
+        match &self.work {
+            Work::Path(_) => accessible(&self.owner, s),
+            Work::Time(_) => !self.is_closed(s) && self.owner_of(s).is_none(),
+        }
     }
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
@@ -852,21 +1057,74 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             .ok_or(Rejected::FlightsFull)?;
         let mut path: Vec<Seg, PATH> = Vec::new();
         let owner = &self.owner;
-        match self.scratch.search(
-            g,
-            req.start,
-            req.goal,
-            |s| accessible(owner, s),
-            self.cfg.search_budget,
-            &mut path,
-        ) {
-            Ok(_) => {}
-            Err(SearchError::NoPath) => return Err(Rejected::NoPath),
-            // A held start or goal may free up later: treat like no path now.
-            Err(SearchError::Inaccessible(End::Start | End::Goal)) if !self.closed_end(req) => {
-                return Err(Rejected::NoPath)
+        let mut planned_ticks = 0;
+        match &mut self.work {
+            Work::Path(scratch) => match scratch.search(
+                g,
+                req.start,
+                req.goal,
+                |s| accessible(owner, s),
+                self.cfg.search_budget,
+                &mut path,
+            ) {
+                Ok(_) => {}
+                Err(SearchError::NoPath) => return Err(Rejected::NoPath),
+                // A held start or goal may free up later: treat like no path now.
+                Err(SearchError::Inaccessible(End::Start | End::Goal)) if !self.closed_end(req) => {
+                    return Err(Rejected::NoPath)
+                }
+                Err(e) => return Err(Rejected::Search(e)),
+            },
+            Work::Time(t) => {
+                let ask = time_ask(&self.cfg, self.k, self.ticks_per_step, req)?;
+                let open = |s: Seg| {
+                    owner
+                        .get(usize::from(s))
+                        .is_some_and(|o| o & CLOSED_BIT == 0)
+                };
+                let plan = match t.sipp.search::<WINDOWS, PATH>(
+                    g,
+                    &t.table,
+                    &ask,
+                    open,
+                    self.cfg.search_budget,
+                ) {
+                    Ok(p) => p,
+                    Err(SippError::NoPlan) => return Err(Rejected::NoPath),
+                    Err(SippError::NotASegment) => {
+                        let end = if u32::from(ask.start) >= self.segments {
+                            End::Start
+                        } else {
+                            End::Goal
+                        };
+                        return Err(Rejected::Search(SearchError::NotASegment(end)));
+                    }
+                    Err(e) => return Err(Rejected::Plan(e)),
+                };
+                // A plan the wire cannot tell (a gap or a window over 65 535 ticks) is no
+                // plan.
+                let mut prev = ask.now;
+                for (_, a, b) in plan.windows(0) {
+                    if a.saturating_sub(prev) > u32::from(u16::MAX)
+                        || b.saturating_sub(a) > u32::from(u16::MAX)
+                    {
+                        return Err(Rejected::NoPath);
+                    }
+                    prev = a;
+                }
+                let tag = slot as u8 + 1;
+                match t.table.reserve(tag, plan.windows(0)) {
+                    Ok(()) => {}
+                    Err(crate::reservations::ReserveError::PoolFull { .. }) => {
+                        return Err(Rejected::WindowsFull)
+                    }
+                    // SIPP plans around every held window: a conflict cannot happen.
+                    Err(_) => return Err(Rejected::NoPath),
+                }
+                let arrival = plan.arrive.last().copied().unwrap_or(ask.now);
+                planned_ticks = arrival.saturating_add(1).saturating_sub(ask.now);
+                path = plan.path;
             }
-            Err(e) => return Err(Rejected::Search(e)),
         }
         let len = path.len() as u16;
         let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
@@ -877,12 +1135,23 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
                     v => v,
                 };
                 let length = motion::length_m(g, &path);
-                let t = motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha);
-                (v, length, t)
+                let t = match &self.work {
+                    Work::Path(_) => {
+                        motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha)
+                    }
+                    // Rule 1 on the plan: alpha times the steps to the planned arrival,
+                    // ground delay and hovering included.
+                    Work::Time(_) => libm::ceilf(
+                        self.cfg.alpha * planned_ticks as f32 / self.ticks_per_step.max(1) as f32,
+                    ) as Tick,
+                };
+                (v, length, t.max(1))
             }
         };
         let t_check = self.k.saturating_add(t_max);
-        reserve(&mut self.owner, slot, &path);
+        if matches!(self.work, Work::Path(_)) {
+            reserve(&mut self.owner, slot, &path);
+        }
         if let Some(f) = self.flights.get_mut(slot) {
             *f = Some(Flight {
                 request: req,
@@ -899,6 +1168,53 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             });
         }
         Ok((t_max, t_check, len))
+    }
+
+    /// The windows a flight holds, in path order: `(segment, start, end)` in ticks of
+    /// [`Reservation::TimeWindows`]'s `tick_ms` (empty under the whole-path lock, where the
+    /// path is held from allocation until its release).
+    pub fn windows_of(&self, uas: UasId) -> impl Iterator<Item = (Seg, Tick, Tick)> + '_ {
+        let slot = self.slot_of(uas);
+        let f = slot
+            .and_then(|i| self.flights.get(i))
+            .and_then(|f| f.as_ref());
+        let path = f.map_or(&[][..], |f| &f.path[..]);
+        let tag = slot.map_or(0, |i| i as u8 + 1);
+        (0..path.len()).filter_map(move |i| self.window_at(tag, path, i))
+    }
+
+    /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
+    /// visit (a plan may pass a segment twice).
+    fn window_at(&self, tag: u8, path: &[Seg], i: usize) -> Option<(Seg, Tick, Tick)> {
+        let Work::Time(t) = &self.work else {
+            return None;
+        };
+        let s = *path.get(i)?;
+        let visit = path.get(..i)?.iter().filter(|&&x| x == s).count();
+        t.table
+            .windows(s)
+            .filter(|w| w.owner == tag)
+            .nth(visit)
+            .map(|w| (s, w.start, w.end))
+    }
+
+    /// Ticks kept between two flights' windows (reservations in time; 0 otherwise).
+    fn headway_ticks(&self) -> Tick {
+        match self.cfg.reservation {
+            Reservation::WholePath => 0,
+            Reservation::TimeWindows { headway_ticks, .. } => headway_ticks,
+        }
+    }
+
+    /// A step as ticks of the windows (reservations in time).
+    fn tick(&self, k: Tick) -> Tick {
+        k.saturating_mul(self.ticks_per_step)
+    }
+
+    /// Step `k` in ticks of the windows (reservations in time; 0 under the whole-path
+    /// lock).
+    pub fn ticks(&self, k: Tick) -> Tick {
+        self.tick(k)
     }
 
     fn closed_end(&self, req: Request) -> bool {
@@ -1003,17 +1319,22 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
             return Ok(());
         }
         let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
-        self.free_slot(slot);
+        let _ = self.free_slot(slot);
         Ok(())
     }
 
-    fn free_slot(&mut self, slot: usize) {
+    fn free_slot(&mut self, slot: usize) -> usize {
+        let mut freed = 0;
         if let Some(Some(f)) = self.flights.get(slot) {
-            release(&mut self.owner, slot, &f.path);
+            freed = match &mut self.work {
+                Work::Path(_) => usize::from(release(&mut self.owner, slot, &f.path)),
+                Work::Time(t) => t.table.release(slot as u8 + 1, &f.path),
+            };
         }
         if let Some(f) = self.flights.get_mut(slot) {
             *f = None;
         }
+        freed
     }
 
     /// Closes segments (an anomaly): they leave V until reopened as often as they were
@@ -1147,9 +1468,19 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         self.set_closed(ids, |s| inside(&s), close, out)
     }
 
-    /// Segments reserved (W-bar) and closed, over the attached graph.
+    /// Segments reserved (W-bar; reserving in time: held at the current step) and closed,
+    /// over the attached graph.
     pub fn occupancy(&self) -> (u32, u32) {
         let n = self.segments as usize;
+        if let Work::Time(_) = &self.work {
+            return (0..self.segments).fold((0, 0), |(r, c), s| {
+                let s = s as Seg;
+                (
+                    r + u32::from(self.owner_of(s).is_some()),
+                    c + u32::from(self.is_closed(s)),
+                )
+            });
+        }
         self.owner
             .get(..n)
             .unwrap_or(&[])
@@ -1179,6 +1510,9 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         let mut report = StepReport::default();
         let before = self.k;
         let release = self.advance_to(k)?;
+        if matches!(self.work, Work::Time(_)) {
+            return Ok(self.step_in_time(g, self.k != before, release, report, out));
+        }
         if self.k != before {
             report.lost_events += self.watch_conformance(out);
         }
@@ -1196,6 +1530,225 @@ impl<const SEGS: usize, const FLIGHTS: usize, const PATH: usize, const QUEUE: us
         }
         report.lost_events += self.retry_waiting(g, &mut report, out);
         Ok(report)
+    }
+
+    /// [`Supervisor::step`] under reservations in time, after the clock moved (`moved`): at
+    /// every step, late flights are re-timed or told ([`Supervisor::retime_late`]) and a
+    /// finished flight returns what is left of its windows and its slot at once; at a
+    /// release step, every flight's windows that have ended leave the pool and overdue
+    /// flights are told; waiting requests are retried at a release step and at any step
+    /// that freed windows or a slot (nothing else can give them a plan).
+    fn step_in_time(
+        &mut self,
+        g: &GraphView<'_>,
+        moved: bool,
+        release: bool,
+        mut report: StepReport,
+        out: &mut impl Outbox,
+    ) -> StepReport {
+        if !moved {
+            return report;
+        }
+        report.lost_events += self.retime_late(g, out);
+        let now = self.tick(self.k);
+        let mut freed_any = false;
+        for slot in 0..FLIGHTS {
+            let Some(Some(f)) = self.flights.get(slot) else {
+                continue;
+            };
+            let (uas, from, len) = (f.request.uas, f.released, f.path.len() as u16);
+            if f.done() {
+                // Landed (or at its goal): the windows it will not enter go now; the others
+                // stay until their headway has passed, and then the slot is free (its tag
+                // must not meet a window of its last flight).
+                let ended = now.saturating_sub(self.headway_ticks());
+                let tag = slot as u8 + 1;
+                let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot))
+                else {
+                    continue;
+                };
+                let mut freed = t.table.release_after(tag, now, &f.path);
+                freed += t.table.expire_of(tag, ended, &f.path);
+                freed_any |= freed > 0;
+                report.segments_released += freed as u32;
+                if !t.table.holds_any(tag, &f.path) {
+                    let _ = self.free_slot(slot);
+                    freed_any = true;
+                    report.lost_events += emit(
+                        out,
+                        Event::Released {
+                            uas,
+                            from,
+                            segments: len.saturating_sub(from),
+                        },
+                    );
+                }
+                continue;
+            }
+            if release {
+                // A window stays until its headway has passed too: a plan made now must keep
+                // clear of it.
+                let ended = now.saturating_sub(self.headway_ticks());
+                if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
+                    let _ = t.table.expire_of(slot as u8 + 1, ended, &f.path);
+                }
+                report.lost_events += self.flag_overdue(slot, out);
+            }
+        }
+        if release {
+            report.released = true;
+        }
+        if release || freed_any {
+            report.lost_events += self.retry_waiting(g, &mut report, out);
+        }
+        report
+    }
+
+    /// Reservations in time: the latest tick at which flight `slot`'s windows have it where
+    /// it last reported (`reported_m` along the centre polyline): on a leg from centre `j`
+    /// to `j + 1` the plan leaves `j` at the start of window `j + 1` and reaches `j + 1` at
+    /// the end of window `j`, at a steady speed between; at a centre it hovers until it
+    /// leaves. `None` without windows.
+    fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<Tick> {
+        let f = self.flights.get(slot)?.as_ref()?;
+        let (tag, path, m) = (slot as u8 + 1, &f.path[..], f.reported_m);
+        let centre = |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
+        // A report at a centre, give or take the rounding of the host's sums.
+        const AT_CENTRE_M: f32 = 0.05;
+        let mut along = 0.0f32;
+        for (j, pair) in path.windows(2).enumerate() {
+            let (&a, &b) = (pair.first()?, pair.get(1)?);
+            let hop = metric(centre(a), centre(b));
+            let (_, leave, _) = self.window_at(tag, path, j + 1)?;
+            if m <= along + AT_CENTRE_M {
+                return Some(leave);
+            }
+            if m < along + hop {
+                let (_, _, reach) = self.window_at(tag, path, j)?;
+                let part = (m - along) / hop;
+                // Rounded up: a report on plan is never taken for one a tick late.
+                return Some(
+                    leave + libm::ceilf(part * reach.saturating_sub(leave) as f32) as Tick,
+                );
+            }
+            along += hop;
+        }
+        // At the goal: the plan has it there from the end of the window before it.
+        let n = path.len();
+        self.window_at(tag, path, n.checked_sub(1)?)
+            .map(|(_, _, end)| end.saturating_sub(1))
+    }
+
+    /// Reservations in time, every step: a flight behind its plan (now later than the
+    /// latest tick its windows have it where it last reported, [`Supervisor::planned_tick`])
+    /// gets the window of the segment it is in lengthened by that many ticks and every later
+    /// window shifted as much, when no other flight holds those segments then (headway
+    /// included): [`Event::Retimed`]. When another does, a multirotor holds where it is if
+    /// its current window alone can be lengthened (`Retimed` with 0 ticks); otherwise the
+    /// flight keeps its windows and is told which flight is in the way ([`Event::Conflict`],
+    /// once), and its lateness is judged as under the whole-path lock (Nonconforming past
+    /// `nonconforming_after_s`, Contingent past `contingent_after_s`). Returns the events
+    /// lost.
+    fn retime_late(&mut self, g: &GraphView<'_>, out: &mut impl Outbox) -> u32 {
+        let now = self.tick(self.k);
+        let Reservation::TimeWindows {
+            tick_ms,
+            headway_ticks,
+        } = self.cfg.reservation
+        else {
+            return 0;
+        };
+        let (tol, cont) = (
+            self.cfg.nonconforming_after_s as f32,
+            self.cfg.contingent_after_s as f32,
+        );
+        let mut lost = 0;
+        for slot in 0..FLIGHTS {
+            let Some(Some(f)) = self.flights.get(slot) else {
+                continue;
+            };
+            if f.done() {
+                continue;
+            }
+            let Some(planned) = self.planned_tick(g, slot) else {
+                continue;
+            };
+            let tag = slot as u8 + 1;
+            let i = usize::from(f.completed).min(f.path.len().saturating_sub(1));
+            let (uas, hovers, was) = (f.request.uas, f.request.airframe.hovers(), f.conformance());
+            let mut late = now.saturating_sub(planned);
+            if late > 0 {
+                let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
+                for j in i..f.path.len() {
+                    if let Some((s, a, b)) = self.window_at(tag, &f.path, j) {
+                        let start = if j == i { a } else { a.saturating_add(late) };
+                        let _ = moves.push((s, a, start, b.saturating_add(late)));
+                    }
+                }
+                let Work::Time(t) = &mut self.work else {
+                    return lost;
+                };
+                let moved = match t.table.retime(tag, &moves, headway_ticks) {
+                    Ok(()) => Ok(late),
+                    Err(e) if hovers => {
+                        // Hold where it is: only this window, one step longer.
+                        let here = moves
+                            .first()
+                            .map(|&(s, a, _, b)| (s, a, a, b + self.ticks_per_step));
+                        t.table
+                            .retime(tag, here.as_slice(), headway_ticks)
+                            .map(|()| 0)
+                            .map_err(|_| e)
+                    }
+                    Err(e) => Err(e),
+                };
+                match moved {
+                    Ok(ticks) => {
+                        // Held in place (0 ticks), it is still as late as it was.
+                        if ticks > 0 {
+                            late = 0;
+                        }
+                        let from = i as u16;
+                        lost += emit(out, Event::Retimed { uas, from, ticks });
+                        if let Some(Some(f)) = self.flights.get_mut(slot) {
+                            f.flags &= !Flight::<PATH>::CONFLICT;
+                        }
+                    }
+                    Err(crate::reservations::ReserveError::Conflict { segment, held }) => {
+                        let with = self
+                            .flights
+                            .get(usize::from(held.owner).wrapping_sub(1))
+                            .and_then(|f| f.as_ref())
+                            .map_or(0, |f| f.request.uas);
+                        if let Some(Some(f)) = self.flights.get_mut(slot) {
+                            if f.flags & Flight::<PATH>::CONFLICT == 0 {
+                                f.flags |= Flight::<PATH>::CONFLICT;
+                                lost += emit(out, Event::Conflict { uas, segment, with });
+                            }
+                        }
+                    }
+                    Err(_) => {}
+                }
+            }
+            let late_s = late as f32 * tick_ms as f32 / 1000.0;
+            let standing = motion::judge(was, late_s, tol, cont);
+            if standing == was {
+                continue;
+            }
+            if let Some(Some(f)) = self.flights.get_mut(slot) {
+                f.set_conformance(standing);
+            }
+            let late_s = late_s as u32;
+            lost += emit(
+                out,
+                match standing {
+                    Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
+                    Conformance::Contingent => Event::Contingent { uas, late_s },
+                    Conformance::Conforming => Event::Conforming { uas },
+                },
+            );
+        }
+        lost
     }
 
     /// Moves the clock to `k`; whether `k` is a release step. `k` equal to the clock is not
@@ -1444,6 +1997,7 @@ mod tests {
             goal,
             submitted,
             speed_cm_s: 0,
+            airframe: Airframe::MULTIROTOR,
         }
     }
 
@@ -1963,7 +2517,10 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 317_528);
+        assert_eq!(Big::BYTES, 317_808);
+        // Reserving in time in the reference configuration costs no RAM beyond that: the
+        // window table and the planner share the A* scratch's bytes.
+        assert_eq!(crate::ReferenceSupervisor::BYTES, Big::BYTES);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));

@@ -2,49 +2,45 @@
 //! `bench policy`).
 //!
 //! Both run the same Poisson arrivals (random start and goal in the largest component), every
-//! UAS at the same speed with 1 s steps, 64 flights at once and waits of up to 50 steps:
-//! - `WholePath`: the firmware's supervisor (Algorithm 1) through the in-process link, as
-//!   `simulate --motion physical` runs it: a path is held from allocation until the release
-//!   after the flight passed each segment.
-//! - `TimeWindows`: each request planned by the firmware's SIPP ([`skyroad_firmware::sipp`])
-//!   around the windows already held in the firmware's [`ReservationTable`], each segment held
-//!   only while the flight is in it, with the headway; a take-off up to 50 steps late is the
-//!   wait. The flights fly their plans exactly: this is the policy's capacity, not yet the
-//!   supervisor's (which will also re-time late flights).
+//! UAS at the same speed with 1 s steps, the reference firmware's 64 flights at once and waits
+//! of up to 50 steps, each through the in-process link to the firmware's supervisor:
+//! - `WholePath`: Algorithm 1 as `simulate --motion physical` runs it: a path is held from
+//!   allocation until the release after the flight passed each segment.
+//! - `TimeWindows`: the supervisor's [`Reservation::TimeWindows`]: each request planned by
+//!   SIPP ([`skyroad_firmware::sipp`]) around the windows already held, each segment held only
+//!   while the flight is in it, with the headway; a take-off up to 50 steps late is the wait.
+//!   The UAS fly the windows they are given ([`fly_in_time`], which runs over any link: the
+//!   QEMU test drives the firmware with it), late ones re-timed by the ground station.
 //!
-//! Every `TimeWindows` run is replayed: two flights' windows of one segment are at least the
-//! headway apart, or the run fails. Reserved segment-seconds count the windows themselves
-//! (where the flight is); the whole-path figure counts every segment held at every step.
+//! Every `TimeWindows` run is replayed from what crossed the wire ([`TimedRun::replay`]): two
+//! flights' windows of one segment at least the headway apart, and every UAS, at every step,
+//! inside its window of the segment it is in; or the run fails. Reserved segment-seconds count
+//! the windows themselves (where the flight is); the whole-path figure counts every segment
+//! held at every step.
 
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
-use skyroad_firmware::reservations::{ReservationTable, ReserveError};
-use skyroad_firmware::sipp::{Ask, SippError, SippScratch};
-use skyroad_firmware::{Seg, REFERENCE_SEGMENTS};
+use skyroad_firmware::astar::metric;
+use skyroad_firmware::Reservation;
+use skyroad_shared::protocol::{Command, Endpoint, Reply, WireEvent, WireReservation, WireWindow};
 use skyroad_shared::GraphView;
 
-use crate::link::{Client, SimLink};
+use crate::link::{Client, SimLink, Transport};
 use crate::simulate::{
     mean, p95, percentile_of_sorted, MotionMode, RequestSpec, ScenarioConfig, Status,
 };
 
-/// Windows the host's table holds at once (the most a `u16`-linked pool can).
-pub const WINDOWS: usize = 65_000;
-/// SIPP states per search on the host.
-pub const STATES: usize = 65_000;
 /// Flights at once under both policies (the reference firmware's slots).
-pub const FLIGHTS: usize = 64;
+pub const FLIGHTS: usize = skyroad_firmware::REFERENCE_FLIGHTS;
 /// Longest wait for a take-off, steps (the supervisor's default `max_wait`).
 pub const MAX_WAIT: u32 = 50;
-/// SIPP's clock, ticks a 1 s step: crossing times rounded up to a tenth of a second, not to
+/// Ticks of the windows a 1 s step: crossing times rounded up to a tenth of a second, not to
 /// a whole step (10 m segments at 10 m/s would otherwise take 2 s each for about 1.1).
 pub const TICKS_PER_STEP: u32 = 10;
-/// Requests waiting at once (the reference firmware's queue).
-pub const QUEUE: usize = 64;
 /// Speed of every UAS, m/s (the supervisor's default maximum).
 pub const SPEED_M_S: f32 = 10.0;
 
@@ -154,163 +150,344 @@ pub fn whole_path(
     })
 }
 
-/// Reservations in time: SIPP around the held windows, each segment held while the flight is
-/// in it (plus `headway` steps each side). Replays the windows; an overlap is an error.
+/// Reservations in time: the supervisor's [`Reservation::TimeWindows`] through the
+/// in-process link, every UAS flying the windows it was given (and re-given when re-timed).
+/// Replays the windows; an overlap closer than the headway, or a UAS found outside its
+/// window, is an error.
 pub fn time_windows(
     g: &GraphView<'_>,
     reqs: &[RequestSpec],
     steps: u32,
     headway: u32,
 ) -> anyhow::Result<PolicyFigures> {
-    // The table and the scratch are built in place before they are boxed: 3 MB, more than
-    // a test thread's stack.
-    std::thread::scope(|scope| {
-        std::thread::Builder::new()
-            .stack_size(64 << 20)
-            .spawn_scoped(scope, || run_time_windows(g, reqs, steps, headway))
-            .context("starting the time-windows run")?
-            .join()
-            .map_err(|_| anyhow::anyhow!("the time-windows run panicked"))?
-    })
+    let link = SimLink::new(*g, time_windows_config(headway), None)?;
+    let mut client = Client::new(link);
+    let run = fly_in_time(&mut client, g, reqs, steps, 0.0, 1)?;
+    run.replay(headway * TICKS_PER_STEP)?;
+    Ok(run.figures(reqs.len(), steps))
 }
 
-fn run_time_windows(
+/// The ground station `bench policy` runs reserving in time: physical motion in 1 s steps,
+/// windows in tenths of a second, `headway` seconds between flights of a segment, waits of
+/// up to [`MAX_WAIT`] steps.
+pub fn time_windows_config(headway: u32) -> skyroad_firmware::Config {
+    skyroad_firmware::Config {
+        motion: skyroad_firmware::motion::Motion::Physical,
+        reservation: Reservation::TimeWindows {
+            tick_ms: 1000 / TICKS_PER_STEP,
+            headway_ticks: headway * TICKS_PER_STEP,
+        },
+        ..skyroad_firmware::Config::DEFAULT
+    }
+}
+
+/// One flight as the host flies it: its path, its windows in ticks (as last told) and the
+/// ticks it has fallen behind them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimedFlight {
+    /// The UAS.
+    pub uas: u32,
+    /// Step of the request.
+    pub t_request: u32,
+    /// The path.
+    pub path: Vec<u16>,
+    /// Per path segment, the window `[start, end)` held, ticks.
+    pub windows: Vec<(u32, u32)>,
+    /// Ticks behind the windows (the late model).
+    pub lag: u32,
+    /// Step the arrival was reported.
+    pub arrived: Option<u32>,
+    /// Per step flown, `(step, path position)` of the segment it was in.
+    pub track: Vec<(u32, u16)>,
+}
+
+impl TimedFlight {
+    /// Where along its path the plan has the flight at tick `t`, metres (`None`: arrived).
+    /// The windows give the centre times: reached `T_0 = start_0`, `T_i = end_{i-1}`; left
+    /// `D_i = start_{i+1}`; steady speed between (the supervisor's model).
+    pub fn metres_at(&self, g: &GraphView<'_>, t: u32) -> Option<f32> {
+        let n = self.windows.len();
+        let centre = |s: u16| g.center(u32::from(s)).unwrap_or([0.0; 3]);
+        let mut along = 0.0f32;
+        for j in 0..n.saturating_sub(1) {
+            let (leave, reach) = (self.windows[j + 1].0, self.windows[j].1);
+            let hop = metric(centre(self.path[j]), centre(self.path[j + 1]));
+            if t <= leave {
+                return Some(along);
+            }
+            if t < reach {
+                let part = (t - leave) as f32 / (reach - leave).max(1) as f32;
+                return Some(along + part * hop);
+            }
+            along += hop;
+        }
+        None
+    }
+
+    /// Applies a re-timing: the window at `from` `ticks` longer and the later ones shifted
+    /// (`ticks` 0: the window at `from` one step longer).
+    pub fn retime(&mut self, from: u16, ticks: u32, per_step: u32) {
+        let from = usize::from(from);
+        if ticks == 0 {
+            if let Some(w) = self.windows.get_mut(from) {
+                w.1 += per_step;
+            }
+            return;
+        }
+        for (j, w) in self.windows.iter_mut().enumerate().skip(from) {
+            if j > from {
+                w.0 += ticks;
+            }
+            w.1 += ticks;
+        }
+        self.lag = self.lag.saturating_sub(ticks);
+    }
+}
+
+/// Windows in ticks from the wire's gaps and lengths, the first gap counted from `from`.
+pub fn windows_from_wire(from: u32, wire: &[WireWindow]) -> Vec<(u32, u32)> {
+    let mut at = from;
+    wire.iter()
+        .map(|w| {
+            at += u32::from(w.after);
+            (at, at + u32::from(w.ticks))
+        })
+        .collect()
+}
+
+/// What a run reserving in time did, from the wire alone.
+#[derive(Clone, Debug, Default)]
+pub struct TimedRun {
+    /// Every flight allocated.
+    pub flights: Vec<TimedFlight>,
+    /// Requests refused (at once or after waiting).
+    pub rejected: usize,
+    /// Re-timings, and re-timings refused (another flight in the way).
+    pub retimed: usize,
+    /// Conflicts reported.
+    pub conflicts: usize,
+    /// Host microseconds of each allocating submit.
+    pub alloc_us: Vec<f64>,
+    /// Ticks a step.
+    pub per_step: u32,
+}
+
+impl TimedRun {
+    /// The independent check: per segment, two flights' windows at least `headway` ticks
+    /// apart (a flight may pass a segment twice); every flight, at every step it flew, inside
+    /// its window of the segment it was in.
+    pub fn replay(&self, headway: u32) -> anyhow::Result<()> {
+        let mut all: BTreeMap<u16, Vec<(u32, u32, u32)>> = BTreeMap::new();
+        for f in &self.flights {
+            for (&s, &(a, b)) in f.path.iter().zip(&f.windows) {
+                all.entry(s).or_default().push((a, b, f.uas));
+            }
+            for &(k, i) in &f.track {
+                let Some(&(a, b)) = f.windows.get(usize::from(i)) else {
+                    bail!("UAS {}: path position {i} past its windows", f.uas);
+                };
+                let t = k * self.per_step;
+                if t < a || t >= b {
+                    bail!(
+                        "UAS {} at step {k} is in segment {} (path position {i}) outside its window [{a}, {b}) ticks",
+                        f.uas,
+                        f.path[usize::from(i)]
+                    );
+                }
+            }
+        }
+        for (s, w) in &mut all {
+            w.sort_unstable();
+            for (i, &(_, end, uas)) in w.iter().enumerate() {
+                let near = w[i + 1..].iter().take_while(|x| x.0 < end + headway);
+                if let Some(x) = near.clone().find(|x| x.2 != uas) {
+                    bail!(
+                        "segment {s}: UAS {uas} holds it until tick {end}, UAS {} from tick {}: closer than the headway of {headway} ticks",
+                        x.2,
+                        x.0
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The bench's figures.
+    pub fn figures(&self, requests: usize, steps: u32) -> PolicyFigures {
+        let per_step = self.per_step.max(1);
+        let delays: Vec<u32> = self
+            .flights
+            .iter()
+            .map(|f| {
+                let takeoff = f.windows.first().map_or(0, |w| w.0);
+                takeoff
+                    .saturating_sub(f.t_request * per_step)
+                    .div_ceil(per_step)
+            })
+            .collect();
+        let completed = self.flights.iter().filter(|f| f.arrived.is_some()).count();
+        let held: u64 = self
+            .flights
+            .iter()
+            .flat_map(|f| f.windows.iter().map(|&(a, b)| u64::from(b - a)))
+            .sum();
+        let mut us = self.alloc_us.clone();
+        us.sort_by(f64::total_cmp);
+        PolicyFigures {
+            policy: "TimeWindows".into(),
+            requests,
+            served: self.flights.len(),
+            rejected: self.rejected,
+            mean_delay_s: mean(&delays),
+            p95_delay_s: p95(&delays),
+            completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
+            segment_seconds_per_flight: held as f64
+                / f64::from(per_step)
+                / self.flights.len().max(1) as f64,
+            alloc_us_median: percentile_of_sorted(&us, 50).unwrap_or(0.0),
+            alloc_us_p95: percentile_of_sorted(&us, 95).unwrap_or(0.0),
+        }
+    }
+}
+
+/// Runs `reqs` against a ground station reserving in time, over any link: per step, each
+/// flight reports where its windows have it (held back one step with probability
+/// `late_rate`, then flying its re-timed windows), the clock ticks, new requests go out.
+pub fn fly_in_time<T: Transport>(
+    client: &mut Client<T>,
     g: &GraphView<'_>,
     reqs: &[RequestSpec],
     steps: u32,
-    headway: u32,
-) -> anyhow::Result<PolicyFigures> {
-    if g.segment_count() as usize > REFERENCE_SEGMENTS {
-        bail!(
-            "the graph has {} segments, the host's reservation table holds {REFERENCE_SEGMENTS}",
-            g.segment_count()
-        );
+    late_rate: f64,
+    seed: u64,
+) -> anyhow::Result<TimedRun> {
+    let hello = client.hello().context("hello")?;
+    let WireReservation::TimeWindows { tick_ms, .. } = hello.time.reservation else {
+        bail!("the ground station holds whole paths; this run reserves in time");
+    };
+    if tick_ms == 0 || hello.time.dt_ms % tick_ms != 0 {
+        bail!("the ground station's tick ({tick_ms} ms) does not divide its step");
     }
-    let mut table: Box<ReservationTable<REFERENCE_SEGMENTS, WINDOWS>> =
-        Box::new(ReservationTable::new());
-    let mut scratch: Box<SippScratch<REFERENCE_SEGMENTS, STATES>> = Box::new(SippScratch::new());
-    // Flights in the air: (end of their last window, slot, path).
-    let mut ending: BinaryHeap<std::cmp::Reverse<(u32, u8, Vec<Seg>)>> = BinaryHeap::new();
-    let mut free_slots: Vec<u8> = (1..=FLIGHTS as u8).rev().collect();
-    let (mut served, mut rejected, mut completed) = (0usize, 0usize, 0usize);
-    let (mut d, mut us) = (Vec::new(), Vec::new());
-    let mut held_ticks = 0u64;
-    let mut all: BTreeMap<Seg, Vec<(u32, u32, u32)>> = BTreeMap::new();
-    // Step by step, as the supervisor runs: flights leave the table (and free their slot)
-    // once the headway after their last window has passed; requests wait in a queue of 64
-    // for a free slot, in order, for up to MAX_WAIT steps; a request with a slot is planned
-    // at once, and one whose earliest take-off is past its wait is refused (a later try
-    // could only find more windows in the way).
-    let mut waiting: std::collections::VecDeque<&RequestSpec> = Default::default();
+    let per_step = hello.time.dt_ms / tick_ms;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut run = TimedRun {
+        per_step,
+        ..TimedRun::default()
+    };
+    let mut flying: BTreeMap<u32, TimedFlight> = BTreeMap::new();
+    let t_request: BTreeMap<u32, u32> = reqs.iter().map(|r| (r.uas, r.t_request)).collect();
     let mut next = 0usize;
-    let tick = |k: u32| k.saturating_mul(TICKS_PER_STEP);
-    let headway_ticks = headway * TICKS_PER_STEP;
+    let new_flight = |uas: u32, path: Vec<u16>, windows: Vec<(u32, u32)>| TimedFlight {
+        uas,
+        t_request: t_request.get(&uas).copied().unwrap_or(0),
+        path,
+        windows,
+        lag: 0,
+        arrived: None,
+        track: Vec::new(),
+    };
     for k in 0..steps {
-        while let Some(std::cmp::Reverse((end, slot, path))) = ending.peek().cloned() {
-            if end + headway_ticks > tick(k) {
-                break;
+        // (1) Where each flight is.
+        for f in flying.values_mut().filter(|f| f.arrived.is_none()) {
+            let t = (k * per_step).saturating_sub(f.lag);
+            let takeoff = f.windows.first().map_or(0, |w| w.0);
+            if t > takeoff && late_rate > 0.0 && rng.random::<f64>() < late_rate {
+                f.lag += per_step;
             }
-            ending.pop();
-            table.release(slot, &path);
-            free_slots.push(slot);
+            let t = (k * per_step).saturating_sub(f.lag);
+            let cmd = match f.metres_at(g, t) {
+                Some(m) => {
+                    // On the ground until take-off.
+                    if t >= takeoff {
+                        let i = skyroad_firmware::motion::completed_at(g, &f.path, m);
+                        f.track.push((k, i.min(f.path.len() as u16 - 1)));
+                    }
+                    Command::ProgressM {
+                        uas: f.uas,
+                        metres: m,
+                    }
+                }
+                None => {
+                    // Landed at the goal's centre (its window ends a tick after): no
+                    // longer in the airspace.
+                    f.arrived = Some(k);
+                    Command::Arrived { uas: f.uas }
+                }
+            };
+            match client.call(cmd)?.reply {
+                Reply::Ack => {}
+                other => bail!("step {k}: UAS {}: progress refused: {other:?}", f.uas),
+            }
         }
+        // (2) The clock.
+        let answer = client.call(Command::Tick { k })?;
+        if let Reply::Refused(r) = answer.reply {
+            bail!("step {k}: tick refused: {r}");
+        }
+        for e in answer.events {
+            match e {
+                WireEvent::Allocated { uas, t_alloc, .. } => {
+                    let info = match client.call(Command::Schedule { uas })?.reply {
+                        Reply::Schedule(info) => info,
+                        other => bail!("step {k}: schedule of UAS {uas}: {other:?}"),
+                    };
+                    let path = match client.call(Command::GetFlight { uas })?.reply {
+                        Reply::Flight(info) => info.path.to_vec(),
+                        other => bail!("step {k}: flight {uas}: {other:?}"),
+                    };
+                    let w = windows_from_wire(t_alloc * per_step, &info.windows);
+                    flying.insert(uas, new_flight(uas, path, w));
+                }
+                WireEvent::Retimed { uas, from, ticks } => {
+                    run.retimed += 1;
+                    flying
+                        .get_mut(&uas)
+                        .with_context(|| format!("step {k}: re-timing of unknown UAS {uas}"))?
+                        .retime(from, ticks, per_step);
+                }
+                WireEvent::Conflict { .. } => run.conflicts += 1,
+                WireEvent::Rejected { .. } => run.rejected += 1,
+                WireEvent::Released { uas, .. } => {
+                    if let Some(f) = flying.remove(&uas) {
+                        run.flights.push(f);
+                    }
+                }
+                _ => {}
+            }
+        }
+        // (3) New requests.
         while let Some(r) = reqs.get(next).filter(|r| r.t_request <= k) {
             next += 1;
-            if waiting.len() >= QUEUE {
-                rejected += 1;
-            } else {
-                waiting.push_back(r);
-            }
-        }
-        while waiting.front().is_some_and(|r| k - r.t_request > MAX_WAIT) {
-            waiting.pop_front();
-            rejected += 1;
-        }
-        while !waiting.is_empty() && !free_slots.is_empty() {
-            let (Some(r), Some(slot)) = (waiting.pop_front(), free_slots.pop()) else {
-                break;
-            };
-            let (Ok(start), Ok(goal)) = (Seg::try_from(r.start), Seg::try_from(r.goal)) else {
-                bail!("request {}: segment ids past u16", r.uas);
-            };
-            let deadline = tick(r.t_request + MAX_WAIT);
-            let ask = Ask {
-                start,
-                goal,
-                now: tick(k),
-                speed_m_s: SPEED_M_S,
-                dt_s: 1.0 / TICKS_PER_STEP as f32,
-                headway: headway_ticks,
-                horizon: deadline.saturating_add(tick(3600)),
-                latest_takeoff: deadline,
-                hover: true,
-            };
-            let t = Instant::now();
-            let found = scratch.search::<WINDOWS, 1024>(g, &table, &ask, 1_000_000);
-            let plan = match found {
-                Ok(p) if p.arrive.first().is_some_and(|&t0| t0 <= deadline) => p,
-                Ok(_) | Err(SippError::NoPlan) => {
-                    rejected += 1;
-                    free_slots.push(slot);
-                    continue;
+            let started = Instant::now();
+            let answer = client.call(Command::Submit {
+                uas: r.uas,
+                start: Endpoint::Segment(r.start),
+                goal: Endpoint::Segment(r.goal),
+                submitted: k,
+                speed_cm_s: (SPEED_M_S * 100.0) as u32,
+                fixed_wing: false,
+            })?;
+            match answer.reply {
+                Reply::Allocated { path, windows, .. } => {
+                    run.alloc_us.push(started.elapsed().as_secs_f64() * 1e6);
+                    let w = windows_from_wire(k * per_step, &windows);
+                    if w.len() != path.len() {
+                        bail!(
+                            "step {k}: UAS {}: {} windows for a path of {}",
+                            r.uas,
+                            w.len(),
+                            path.len()
+                        );
+                    }
+                    flying.insert(r.uas, new_flight(r.uas, path.to_vec(), w));
                 }
-                Err(e) => bail!("request {}: SIPP: {e:?}", r.uas),
-            };
-            // The table holds where the flight is; SIPP keeps `headway` steps clear around
-            // every held window, so flights of one segment are `headway` apart.
-            match table.reserve(slot, plan.windows(0)) {
-                Ok(()) => {}
-                Err(ReserveError::PoolFull { .. }) => {
-                    rejected += 1;
-                    free_slots.push(slot);
-                    continue;
-                }
-                Err(e) => bail!("request {}: the plan's windows were refused: {e:?}", r.uas),
-            }
-            us.push(t.elapsed().as_secs_f64() * 1e6);
-            served += 1;
-            d.push((plan.arrive[0] - tick(r.t_request)).div_ceil(TICKS_PER_STEP));
-            let arrive = *plan.arrive.last().context("empty plan")?;
-            if arrive < tick(steps) {
-                completed += 1;
-            }
-            let mut last_end = 0;
-            for (s, a, b) in plan.windows(0) {
-                held_ticks += u64::from(b - a);
-                last_end = last_end.max(b);
-                all.entry(s).or_default().push((a, b, r.uas));
-            }
-            ending.push(std::cmp::Reverse((last_end, slot, plan.path.to_vec())));
-        }
-    }
-    // The replay: two flights' windows of a segment at least `headway` steps apart (a
-    // flight may pass a segment twice, stepping aside to let another by).
-    for (s, w) in &mut all {
-        w.sort_unstable();
-        for (i, &(_, end, uas)) in w.iter().enumerate() {
-            let near = w[i + 1..].iter().take_while(|x| x.0 < end + headway_ticks);
-            if let Some(x) = near.clone().find(|x| x.2 != uas) {
-                bail!(
-                    "segment {s}: UAS {uas} holds it until tick {end}, UAS {} from tick {}: closer than the headway of {headway} s",
-                    x.2,
-                    x.0
-                );
+                Reply::Queued => {}
+                Reply::Rejected(_) => run.rejected += 1,
+                other => bail!("step {k}: UAS {}: unexpected reply {other:?}", r.uas),
             }
         }
     }
-    us.sort_by(f64::total_cmp);
-    Ok(PolicyFigures {
-        policy: "TimeWindows".into(),
-        requests: reqs.len(),
-        served,
-        rejected,
-        mean_delay_s: mean(&d),
-        p95_delay_s: p95(&d),
-        completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
-        segment_seconds_per_flight: held_ticks as f64
-            / f64::from(TICKS_PER_STEP)
-            / served.max(1) as f64,
-        alloc_us_median: percentile_of_sorted(&us, 50).unwrap_or(0.0),
-        alloc_us_p95: percentile_of_sorted(&us, 95).unwrap_or(0.0),
-    })
+    run.flights.extend(flying.into_values());
+    run.flights.sort_by_key(|f| f.uas);
+    Ok(run)
 }

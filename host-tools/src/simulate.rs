@@ -659,6 +659,12 @@ pub fn run<T: Transport>(
         );
     }
     let physical = cfg.motion == MotionMode::Physical;
+    if hello.time.reservation != skyroad_shared::protocol::WireReservation::WholePath {
+        bail!(
+            "the ground station reserves in time ({:?}); this scenario runs the paper's whole-path lock (`bench policy` runs both)",
+            hello.time.reservation
+        );
+    }
     let device_physical = hello.time.motion == skyroad_shared::protocol::WireMotion::Physical;
     if physical != device_physical {
         bail!(
@@ -821,6 +827,9 @@ pub fn run<T: Transport>(
                     });
                 }
                 WireEvent::PathBlocked { .. } => {}
+                WireEvent::Retimed { .. } | WireEvent::Conflict { .. } => {
+                    bail!("step {k}: a re-timing event from a whole-path ground station: {e:?}")
+                }
                 WireEvent::Nonconforming { uas, .. }
                 | WireEvent::Contingent { uas, .. }
                 | WireEvent::Conforming { uas } => events.push(EventLog {
@@ -910,6 +919,7 @@ pub fn run<T: Transport>(
                 } else {
                     0
                 },
+                fixed_wing: false,
             };
             let answer = client.call(cmd)?;
             match answer.reply {
@@ -917,6 +927,7 @@ pub fn run<T: Transport>(
                     path,
                     t_max,
                     t_check,
+                    ..
                 } => allocate(
                     &mut flights,
                     &mut flying,

@@ -63,7 +63,7 @@ impl core::fmt::Display for FrameError {
 impl core::error::Error for FrameError {}
 
 /// Largest payload (postcard bytes of one frame, before version and CRC).
-pub const MAX_PAYLOAD: usize = 1024;
+pub const MAX_PAYLOAD: usize = 2560;
 /// Largest frame after COBS decoding: version byte, payload, CRC.
 pub const MAX_DECODED: usize = 1 + MAX_PAYLOAD + 4;
 /// Largest frame on the wire, delimiter included.

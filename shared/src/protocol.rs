@@ -103,6 +103,10 @@ pub enum Command {
         /// paper's motion). Optional in the JSON form (`host-tools link --file`): 0.
         #[serde(default)]
         speed_cm_s: u32,
+        /// The UAS cannot hover (a fixed wing): a device reserving in time plans no wait in
+        /// the air for it. Optional in the JSON form: false.
+        #[serde(default)]
+        fixed_wing: bool,
     },
     /// Segments of its path completed so far.
     Progress {
@@ -278,6 +282,9 @@ pub enum Reply {
         t_max: u32,
         /// Eq. 3.
         t_check: u32,
+        /// Reserving in time ([`WireReservation::TimeWindows`]): the window held on each
+        /// segment of the path, in path order; empty under the whole-path lock.
+        windows: Vec<WireWindow, MAX_PATH>,
     },
     /// No path now: waiting; an [`WireEvent::Allocated`] or [`WireEvent::Rejected`] follows.
     Queued,
@@ -352,6 +359,36 @@ pub struct ScheduleInfo {
     pub t_alloc: u32,
     /// Per path segment, its expected entry step minus `t_alloc`.
     pub entry: Vec<u16, MAX_PATH>,
+    /// Reserving in time: the windows held now, as in [`Reply::Allocated`] (re-timing
+    /// included); empty under the whole-path lock.
+    pub windows: Vec<WireWindow, MAX_PATH>,
+}
+
+/// The window a flight holds on one segment of its path (reservations in time), in ticks of
+/// [`WireReservation::TimeWindows`]'s `tick_ms`: it starts `after` ticks after the previous
+/// window of the path started (the first: after the tick of the allocation step,
+/// `t_alloc * dt_ms / tick_ms`) and lasts `ticks`. Consecutive windows overlap: a flight
+/// holds both segments while it crosses from one centre to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WireWindow {
+    /// Ticks after the previous window's start.
+    pub after: u16,
+    /// Length, ticks.
+    pub ticks: u16,
+}
+
+/// How the device holds the segments of a path ([`TimeInfo`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WireReservation {
+    /// The paper's: the whole path from allocation until the release after the flight passed.
+    WholePath,
+    /// Each segment only while the flight is in it ([`WireWindow`]).
+    TimeWindows {
+        /// A tick of the windows, milliseconds.
+        tick_ms: u32,
+        /// Ticks kept between two flights' windows of a segment.
+        headway_ticks: u32,
+    },
 }
 
 /// How the device moves flights ([`TimeInfo`]).
@@ -376,6 +413,8 @@ pub struct TimeInfo {
     pub nonconforming_after_s: u32,
     /// Seconds late before a flight is Contingent.
     pub contingent_after_s: u32,
+    /// How segments are held.
+    pub reservation: WireReservation,
 }
 
 /// A flight's standing against its plan (ASTM F3548-21).
@@ -573,6 +612,27 @@ pub enum WireEvent {
         /// The UAS.
         uas: u32,
     },
+    /// Reserving in time: a late flight's window on path position `from` was lengthened by
+    /// `ticks` and every later window shifted as much (`ticks` 0: only that window was
+    /// lengthened, by one step, the flight holding where it is).
+    Retimed {
+        /// The UAS.
+        uas: u32,
+        /// Path position of the segment it is in.
+        from: u16,
+        /// Ticks later.
+        ticks: u32,
+    },
+    /// Reserving in time: a late flight could not be re-timed, flight `with` holds
+    /// `segment` then; it keeps its windows and is Nonconforming.
+    Conflict {
+        /// The UAS.
+        uas: u32,
+        /// The segment in the way.
+        segment: WireSeg,
+        /// The flight holding it.
+        with: u32,
+    },
 }
 
 /// Why a request was refused.
@@ -602,6 +662,10 @@ pub enum RejectReason {
     GraphTooLarge,
     /// Faster than the device's maximum speed (physical motion only).
     SpeedAboveMax,
+    /// Reserving in time: the planner ran out of states.
+    PlannerFull,
+    /// Reserving in time: too few free windows in the device's pool.
+    WindowsFull,
 }
 
 /// Why a command was refused.
@@ -730,6 +794,8 @@ impl core::fmt::Display for RejectReason {
             Self::BudgetExhausted => "search budget exhausted",
             Self::GraphTooLarge => "graph larger than the device's capacity",
             Self::SpeedAboveMax => "faster than the device's maximum speed",
+            Self::PlannerFull => "the planner in time ran out of states",
+            Self::WindowsFull => "the device's pool of time windows is full",
         })
     }
 }

@@ -328,6 +328,7 @@ fn submit(uas: u32, start: u32, goal: u32) -> Command {
         goal: Endpoint::Segment(goal),
         submitted: 0,
         speed_cm_s: 0,
+        fixed_wing: false,
     }
 }
 
@@ -581,6 +582,7 @@ fn every_command() -> Vec<Command> {
             goal: Endpoint::Point([0.0; 3]),
             submitted: u32::MAX,
             speed_cm_s: 0,
+            fixed_wing: true,
         },
         Command::Progress {
             uas: 3,
@@ -641,12 +643,17 @@ fn every_reply() -> Vec<Reply> {
                 max_speed_cm_s: u32::MAX,
                 nonconforming_after_s: u32::MAX,
                 contingent_after_s: u32::MAX,
+                reservation: skyroad_shared::protocol::WireReservation::TimeWindows {
+                    tick_ms: u32::MAX,
+                    headway_ticks: u32::MAX,
+                },
             },
         }),
         Reply::Allocated {
             path: max_path(),
             t_max: u32::MAX,
             t_check: u32::MAX,
+            windows: max_windows(),
         },
         Reply::Queued,
         Reply::Rejected(RejectReason::GraphTooLarge),
@@ -687,6 +694,7 @@ fn every_reply() -> Vec<Reply> {
             uas: u32::MAX,
             t_alloc: u32::MAX,
             entry: (0..MAX_PATH).map(|_| u16::MAX).collect(),
+            windows: max_windows(),
         }),
         Reply::Refused(Refusal::TimeWentBackwards { now: u32::MAX }),
         Reply::Refused(Refusal::Internal),
@@ -695,6 +703,15 @@ fn every_reply() -> Vec<Reply> {
             frame: u32::MAX,
         },
     ]
+}
+
+fn max_windows() -> heapless::Vec<skyroad_shared::protocol::WireWindow, MAX_PATH> {
+    (0..MAX_PATH)
+        .map(|_| skyroad_shared::protocol::WireWindow {
+            after: u16::MAX,
+            ticks: u16::MAX,
+        })
+        .collect()
 }
 
 fn max_events() -> heapless::Vec<WireEvent, MAX_EVENTS> {
@@ -1539,6 +1556,7 @@ fn physical_motion_over_protocol_3_speeds_metres_schedules_and_conformance() {
         goal: Endpoint::Segment(goal),
         submitted: 0,
         speed_cm_s,
+        fixed_wing: false,
     };
     assert_eq!(
         c.call(submit(1, 1001)).unwrap().reply,

@@ -78,6 +78,7 @@ fn table_1_request_times_on_the_example_city() {
                             goal,
                             submitted: k,
                             speed_cm_s: 0,
+                            airframe: skyroad_firmware::Airframe::MULTIROTOR,
                         },
                     )
                     .unwrap()

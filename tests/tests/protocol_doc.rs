@@ -6,6 +6,7 @@ use std::path::Path;
 use skyroad_shared::frame::{encode, to_payload, MAX_FRAME, MAX_PAYLOAD};
 use skyroad_shared::protocol::{
     Area, Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Reply, WireEvent,
+    WireWindow,
 };
 
 fn hex(b: &[u8]) -> String {
@@ -39,6 +40,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 goal: Endpoint::Segment(300),
                 submitted: 8,
                 speed_cm_s: 0,
+                fixed_wing: false,
             },
         ),
     );
@@ -53,6 +55,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 goal: Endpoint::Segment(5),
                 submitted: 9,
                 speed_cm_s: 0,
+                fixed_wing: false,
             },
         ),
     );
@@ -75,6 +78,45 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                     path: heapless::Vec::from_slice(&[12, 13, 140, 300]).unwrap(),
                     t_max: 4,
                     t_check: 12,
+                    windows: heapless::Vec::new(),
+                },
+                events: heapless::Vec::new(),
+                pending: 0,
+            },
+        ),
+    );
+    // Reserving in time (ticks of 100 ms, allocated at step 8 = tick 80): the flight takes
+    // off at tick 80 and holds 12 over [80, 92), 13 over [80, 104), 140 over [92, 116)
+    // and the goal 300 over [104, 117).
+    add(
+        "allocated-windows",
+        dev(
+            2,
+            DeviceMsg::Reply {
+                req_id: 2,
+                reply: Reply::Allocated {
+                    path: heapless::Vec::from_slice(&[12, 13, 140, 300]).unwrap(),
+                    t_max: 4,
+                    t_check: 12,
+                    windows: heapless::Vec::from_slice(&[
+                        WireWindow {
+                            after: 0,
+                            ticks: 12,
+                        },
+                        WireWindow {
+                            after: 0,
+                            ticks: 24,
+                        },
+                        WireWindow {
+                            after: 12,
+                            ticks: 24,
+                        },
+                        WireWindow {
+                            after: 12,
+                            ticks: 13,
+                        },
+                    ])
+                    .unwrap(),
                 },
                 events: heapless::Vec::new(),
                 pending: 0,

@@ -220,6 +220,7 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
                 goal: Endpoint::Segment(b),
                 submitted: 0,
                 speed_cm_s: 0,
+                fixed_wing: false,
             })
             .unwrap();
         let Reply::Allocated { path, .. } = r.reply else {
@@ -252,6 +253,7 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
             goal: Endpoint::Segment(b),
             submitted: 1,
             speed_cm_s: 0,
+            fixed_wing: false,
         })
         .unwrap();
     assert!(matches!(r.reply, Reply::Rejected(_)), "{:?}", r.reply);

@@ -716,6 +716,7 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
                 goal: Endpoint::Segment(f.goal),
                 submitted: f.t_request,
                 speed_cm_s: 0,
+                fixed_wing: false,
             },
         };
         let reply = DeviceFrame {
@@ -726,6 +727,7 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
                     path: f.path.iter().copied().collect(),
                     t_max: f.t_max.unwrap_or(0),
                     t_check: f.t_check.unwrap_or(0),
+                    windows: heapless::Vec::new(),
                 },
                 events: heapless::Vec::new(),
                 pending: 0,

@@ -76,6 +76,9 @@ pub enum LinkCommand {
         /// Speed, cm/s, for a device in physical motion [default: 0, its maximum].
         #[arg(long, default_value_t = 0)]
         speed_cm_s: u32,
+        /// The UAS cannot hover (a device reserving in time plans no wait in the air).
+        #[arg(long)]
+        fixed_wing: bool,
     },
     /// Report segments completed.
     Progress {
@@ -156,12 +159,14 @@ impl LinkCommand {
                 goal,
                 at,
                 speed_cm_s,
+                fixed_wing,
             } => Command::Submit {
                 uas,
                 start: Endpoint::Segment(start),
                 goal: Endpoint::Segment(goal),
                 submitted: at,
                 speed_cm_s,
+                fixed_wing,
             },
             Self::Progress { uas, completed } => Command::Progress { uas, completed },
             Self::Arrived { uas } => Command::Arrived { uas },
