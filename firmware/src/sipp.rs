@@ -519,7 +519,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::astar::tests::random_graph;
     use proptest::prelude::*;
@@ -532,7 +532,11 @@ mod tests {
     /// The earliest arrival by brute force over every (segment, arrival, window start)
     /// with every departure up to the horizon: the model of the module documentation
     /// written out directly, without safe intervals.
-    fn brute_force(g: &GraphView<'_>, t: &Table, ask: &Ask) -> Option<Tick> {
+    pub(crate) fn brute_force<const S: usize, const C: usize>(
+        g: &GraphView<'_>,
+        t: &ReservationTable<S, C>,
+        ask: &Ask,
+    ) -> Option<Tick> {
         let hw = ask.headway;
         let free = |s: Seg, a: Tick, b: Tick| {
             t.conflict(s, a.saturating_sub(hw), b.saturating_add(hw))
