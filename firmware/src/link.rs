@@ -501,17 +501,25 @@ fn wire_windows<
     sup: &Supervisor<S, F, P, Q, W, T>,
     uas: u32,
 ) -> Vec<WireWindow, MAX_PATH> {
-    let t_alloc = sup.flight(uas).map_or(0, |f| f.t_alloc);
-    let mut prev = sup.ticks(t_alloc);
-    sup.windows_of(uas)
-        .take(MAX_PATH)
-        .map(|(_, start, end)| {
-            let w = WireWindow {
-                after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
-                ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
-            };
-            prev = start;
-            w
+    let Some(f) = sup.flight(uas) else {
+        return Vec::new();
+    };
+    if !matches!(sup.config().reservation, Reservation::TimeWindows { .. }) {
+        return Vec::new();
+    }
+    let mut prev = sup.ticks(f.t_alloc);
+    // A window that has left the pool (passed) is sent empty, at the previous start.
+    (0..f.path.len().min(MAX_PATH))
+        .map(|i| match sup.window_of(uas, i) {
+            Some((_, start, end)) => {
+                let w = WireWindow {
+                    after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
+                    ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
+                };
+                prev = start;
+                w
+            }
+            None => WireWindow { after: 0, ticks: 0 },
         })
         .collect()
 }
@@ -588,9 +596,9 @@ fn schedule<
         // Reserving in time: the step each window starts in (rounded down).
         (_, Reservation::TimeWindows { .. }) => {
             let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).max(1));
-            sup.windows_of(f.request.uas)
-                .take(MAX_PATH)
-                .map(|(_, start, _)| {
+            (0..path.len())
+                .map(|i| {
+                    let start = sup.window_of(f.request.uas, i).map_or(0, |w| w.1);
                     u16::try_from(start.saturating_sub(from) / per_step).unwrap_or(u16::MAX)
                 })
                 .collect()

@@ -634,13 +634,14 @@ pub enum Event {
         /// The UAS.
         uas: UasId,
     },
-    /// Reservations in time: a late flight's windows from path position `from` on were moved
-    /// `ticks` later (its window there lengthened, the later ones shifted), the segments
-    /// being free then.
+    /// Reservations in time: a late flight was re-timed `ticks` later from path position
+    /// `from` (the centre it is at, or the first segment of the leg it is on): the end of
+    /// that window and every later window (start and end) moved, the segments being free
+    /// then.
     Retimed {
         /// The UAS.
         uas: UasId,
-        /// Path position of the segment it is in.
+        /// First path position moved.
         from: u16,
         /// Ticks later.
         ticks: u32,
@@ -1172,15 +1173,19 @@ impl<
 
     /// The windows a flight holds, in path order: `(segment, start, end)` in ticks of
     /// [`Reservation::TimeWindows`]'s `tick_ms` (empty under the whole-path lock, where the
-    /// path is held from allocation until its release).
+    /// path is held from allocation until its release). A window that has left the pool (its
+    /// headway passed) is skipped; [`Supervisor::window_of`] tells them by position.
     pub fn windows_of(&self, uas: UasId) -> impl Iterator<Item = (Seg, Tick, Tick)> + '_ {
-        let slot = self.slot_of(uas);
-        let f = slot
-            .and_then(|i| self.flights.get(i))
-            .and_then(|f| f.as_ref());
-        let path = f.map_or(&[][..], |f| &f.path[..]);
-        let tag = slot.map_or(0, |i| i as u8 + 1);
-        (0..path.len()).filter_map(move |i| self.window_at(tag, path, i))
+        let n = self.flight(uas).map_or(0, |f| f.path.len());
+        (0..n).filter_map(move |i| self.window_of(uas, i))
+    }
+
+    /// The window a flight holds on path position `i`, `None` once it has left the pool
+    /// (or with no such flight or position, or under the whole-path lock).
+    pub fn window_of(&self, uas: UasId, i: usize) -> Option<(Seg, Tick, Tick)> {
+        let slot = self.slot_of(uas)?;
+        let f = self.flights.get(slot)?.as_ref()?;
+        self.window_at(slot as u8 + 1, &f.path, i)
     }
 
     /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
@@ -1191,10 +1196,15 @@ impl<
         };
         let s = *path.get(i)?;
         let visit = path.get(..i)?.iter().filter(|&&x| x == s).count();
+        // Windows leave the pool in time order (the passed ones first), so the visits
+        // whose windows are gone are the first ones.
+        let visits = path.iter().filter(|&&x| x == s).count();
+        let held = t.table.windows(s).filter(|w| w.owner == tag).count();
+        let gone = visits.saturating_sub(held);
         t.table
             .windows(s)
             .filter(|w| w.owner == tag)
-            .nth(visit)
+            .nth(visit.checked_sub(gone)?)
             .map(|w| (s, w.start, w.end))
     }
 
@@ -1587,10 +1597,19 @@ impl<
             }
             if release {
                 // A window stays until its headway has passed too: a plan made now must keep
-                // clear of it.
+                // clear of it. The window of the segment the flight is in stays, ended or
+                // not: a flight late there (and not re-timed) is still there.
                 let ended = now.saturating_sub(self.headway_ticks());
                 if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
-                    let _ = t.table.expire_of(slot as u8 + 1, ended, &f.path);
+                    let here = usize::from(f.completed).min(f.path.len().saturating_sub(1));
+                    let current = f.path.get(here).copied();
+                    for s in f.path.get(..here).unwrap_or(&[]) {
+                        if Some(*s) != current {
+                            let _ =
+                                t.table
+                                    .expire_of(slot as u8 + 1, ended, core::slice::from_ref(s));
+                        }
+                    }
                 }
                 report.lost_events += self.flag_overdue(slot, out);
             }
@@ -1608,47 +1627,55 @@ impl<
     /// it last reported (`reported_m` along the centre polyline): on a leg from centre `j`
     /// to `j + 1` the plan leaves `j` at the start of window `j + 1` and reaches `j + 1` at
     /// the end of window `j`, at a steady speed between; at a centre it hovers until it
-    /// leaves. `None` without windows.
-    fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<Tick> {
+    /// leaves. With it, the path position of that centre or of the leg's first segment.
+    /// `None` without windows.
+    fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<(usize, Tick)> {
         let f = self.flights.get(slot)?.as_ref()?;
         let (tag, path, m) = (slot as u8 + 1, &f.path[..], f.reported_m);
         let centre = |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
         // A report at a centre, give or take the rounding of the host's sums.
         const AT_CENTRE_M: f32 = 0.05;
         let mut along = 0.0f32;
+        // Only the leg it is on is looked up: windows of segments passed may have left the
+        // pool already.
         for (j, pair) in path.windows(2).enumerate() {
             let (&a, &b) = (pair.first()?, pair.get(1)?);
             let hop = metric(centre(a), centre(b));
-            let (_, leave, _) = self.window_at(tag, path, j + 1)?;
             if m <= along + AT_CENTRE_M {
-                return Some(leave);
+                return self
+                    .window_at(tag, path, j + 1)
+                    .map(|(_, leave, _)| (j, leave));
             }
             if m < along + hop {
-                let (_, _, reach) = self.window_at(tag, path, j)?;
+                let (_, leave, _) = self.window_at(tag, path, j + 1)?;
+                // The window it is leaving, gone when the flight is far behind: then the
+                // plan had it leave `j` at the latest.
+                let Some((_, _, reach)) = self.window_at(tag, path, j) else {
+                    return Some((j, leave));
+                };
                 let part = (m - along) / hop;
                 // Rounded up: a report on plan is never taken for one a tick late.
-                return Some(
-                    leave + libm::ceilf(part * reach.saturating_sub(leave) as f32) as Tick,
-                );
+                let t = leave + libm::ceilf(part * reach.saturating_sub(leave) as f32) as Tick;
+                return Some((j, t));
             }
             along += hop;
         }
         // At the goal: the plan has it there from the end of the window before it.
-        let n = path.len();
-        self.window_at(tag, path, n.checked_sub(1)?)
-            .map(|(_, _, end)| end.saturating_sub(1))
+        let last = path.len().checked_sub(1)?;
+        self.window_at(tag, path, last)
+            .map(|(_, _, end)| (last, end.saturating_sub(1)))
     }
 
     /// Reservations in time, every step: a flight behind its plan (now later than the
     /// latest tick its windows have it where it last reported, [`Supervisor::planned_tick`])
-    /// gets the window of the segment it is in lengthened by that many ticks and every later
-    /// window shifted as much, when no other flight holds those segments then (headway
-    /// included): [`Event::Retimed`]. When another does, a multirotor holds where it is if
-    /// its current window alone can be lengthened (`Retimed` with 0 ticks); otherwise the
-    /// flight keeps its windows and is told which flight is in the way ([`Event::Conflict`],
-    /// once), and its lateness is judged as under the whole-path lock (Nonconforming past
-    /// `nonconforming_after_s`, Contingent past `contingent_after_s`). Returns the events
-    /// lost.
+    /// is re-timed: from the path position `j` of the centre it is at or of the leg it is on,
+    /// the end of window `j` and every later window move as many ticks later (the departure
+    /// from centre `j` and every time after it: the plan then has it where it is), when no
+    /// other flight holds those segments then (headway included): [`Event::Retimed`]. When
+    /// another does, the flight keeps its windows and is told which flight is in the way
+    /// ([`Event::Conflict`], once until a re-timing succeeds), and its lateness is judged as
+    /// under the whole-path lock (Nonconforming past `nonconforming_after_s`, Contingent past
+    /// `contingent_after_s`). Returns the events lost.
     fn retime_late(&mut self, g: &GraphView<'_>, out: &mut impl Outbox) -> u32 {
         let now = self.tick(self.k);
         let Reservation::TimeWindows {
@@ -1670,17 +1697,20 @@ impl<
             if f.done() {
                 continue;
             }
-            let Some(planned) = self.planned_tick(g, slot) else {
+            let Some((i, planned)) = self.planned_tick(g, slot) else {
                 continue;
             };
             let tag = slot as u8 + 1;
-            let i = usize::from(f.completed).min(f.path.len().saturating_sub(1));
-            let (uas, hovers, was) = (f.request.uas, f.request.airframe.hovers(), f.conformance());
+            let (uas, was) = (f.request.uas, f.conformance());
             let mut late = now.saturating_sub(planned);
-            if late > 0 {
+            // Its window there is gone only for a flight that left the pool's bookkeeping
+            // behind (it is past the position); nothing to move then.
+            if late > 0 && self.window_at(tag, &f.path, i).is_some() {
                 let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
                 for j in i..f.path.len() {
                     if let Some((s, a, b)) = self.window_at(tag, &f.path, j) {
+                        // The leg's own window keeps its start (the flight holds it); the
+                        // departure from its centre and everything after move.
                         let start = if j == i { a } else { a.saturating_add(late) };
                         let _ = moves.push((s, a, start, b.saturating_add(late)));
                     }
@@ -1688,27 +1718,10 @@ impl<
                 let Work::Time(t) = &mut self.work else {
                     return lost;
                 };
-                let moved = match t.table.retime(tag, &moves, headway_ticks) {
-                    Ok(()) => Ok(late),
-                    Err(e) if hovers => {
-                        // Hold where it is: only this window, one step longer.
-                        let here = moves
-                            .first()
-                            .map(|&(s, a, _, b)| (s, a, a, b + self.ticks_per_step));
-                        t.table
-                            .retime(tag, here.as_slice(), headway_ticks)
-                            .map(|()| 0)
-                            .map_err(|_| e)
-                    }
-                    Err(e) => Err(e),
-                };
-                match moved {
-                    Ok(ticks) => {
-                        // Held in place (0 ticks), it is still as late as it was.
-                        if ticks > 0 {
-                            late = 0;
-                        }
-                        let from = i as u16;
+                match t.table.retime(tag, &moves, headway_ticks) {
+                    Ok(()) => {
+                        let (from, ticks) = (i as u16, late);
+                        late = 0;
                         lost += emit(out, Event::Retimed { uas, from, ticks });
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
                             f.flags &= !Flight::<PATH>::CONFLICT;

@@ -162,8 +162,8 @@ pub fn time_windows(
 ) -> anyhow::Result<PolicyFigures> {
     let link = SimLink::new(*g, time_windows_config(headway), None)?;
     let mut client = Client::new(link);
-    let run = fly_in_time(&mut client, g, reqs, steps, 0.0, 1)?;
-    run.replay(headway * TICKS_PER_STEP)?;
+    let run = fly_in_time(&mut client, g, reqs, steps, 0.0, 1, false)?;
+    run.replay()?;
     Ok(run.figures(reqs.len(), steps))
 }
 
@@ -195,10 +195,16 @@ pub struct TimedFlight {
     pub windows: Vec<(u32, u32)>,
     /// Ticks behind the windows (the late model).
     pub lag: u32,
+    /// The last distance reported, metres.
+    pub reported_m: f32,
     /// Step the arrival was reported.
     pub arrived: Option<u32>,
-    /// Per step flown, `(step, path position)` of the segment it was in.
-    pub track: Vec<(u32, u16)>,
+    /// Per step flown, `(step, path position, window)`: the segment it was in and the window
+    /// it held there after the step's re-timing (the ground station learns of a late flight
+    /// at the step, so between two steps a flight may fall up to a step behind its window,
+    /// which a headway of a step or more covers; a later re-timing may move a window's start
+    /// past the moment).
+    pub track: Vec<(u32, u16, (u32, u32))>,
 }
 
 impl TimedFlight {
@@ -224,16 +230,9 @@ impl TimedFlight {
         None
     }
 
-    /// Applies a re-timing: the window at `from` `ticks` longer and the later ones shifted
-    /// (`ticks` 0: the window at `from` one step longer).
-    pub fn retime(&mut self, from: u16, ticks: u32, per_step: u32) {
+    /// Applies a re-timing: the end of window `from` and every later window `ticks` later.
+    pub fn retime(&mut self, from: u16, ticks: u32) {
         let from = usize::from(from);
-        if ticks == 0 {
-            if let Some(w) = self.windows.get_mut(from) {
-                w.1 += per_step;
-            }
-            return;
-        }
         for (j, w) in self.windows.iter_mut().enumerate().skip(from) {
             if j > from {
                 w.0 += ticks;
@@ -264,8 +263,10 @@ pub struct TimedRun {
     pub rejected: usize,
     /// Re-timings, and re-timings refused (another flight in the way).
     pub retimed: usize,
-    /// Conflicts reported.
-    pub conflicts: usize,
+    /// UAS reported in conflict (late, and another flight in the way of re-timing them).
+    pub conflicted: std::collections::BTreeSet<u32>,
+    /// Pairs of flights found closer than the headway on a segment, at the step found.
+    pub overlaps: Vec<String>,
     /// Host microseconds of each allocating submit.
     pub alloc_us: Vec<f64>,
     /// Ticks a step.
@@ -273,38 +274,27 @@ pub struct TimedRun {
 }
 
 impl TimedRun {
-    /// The independent check: per segment, two flights' windows at least `headway` ticks
-    /// apart (a flight may pass a segment twice); every flight, at every step it flew, inside
-    /// its window of the segment it was in.
-    pub fn replay(&self, headway: u32) -> anyhow::Result<()> {
-        let mut all: BTreeMap<u16, Vec<(u32, u32, u32)>> = BTreeMap::new();
+    /// The independent check: at every step, two flights' windows of a segment still held
+    /// (not ended a headway ago) at least the headway apart ([`TimedRun::overlaps`]); every
+    /// flight, at every step it flew, inside the window it held then of the segment it was
+    /// in, unless the ground station reported it in conflict
+    /// (late with another flight in the way: it is then Nonconforming and flies outside its
+    /// windows, which is what the report is for).
+    pub fn replay(&self) -> anyhow::Result<()> {
+        if let Some(v) = self.overlaps.first() {
+            bail!("{v} ({} such in all)", self.overlaps.len());
+        }
         for f in &self.flights {
-            for (&s, &(a, b)) in f.path.iter().zip(&f.windows) {
-                all.entry(s).or_default().push((a, b, f.uas));
+            if self.conflicted.contains(&f.uas) {
+                continue;
             }
-            for &(k, i) in &f.track {
-                let Some(&(a, b)) = f.windows.get(usize::from(i)) else {
-                    bail!("UAS {}: path position {i} past its windows", f.uas);
-                };
+            for &(k, i, (a, b)) in &f.track {
                 let t = k * self.per_step;
                 if t < a || t >= b {
                     bail!(
                         "UAS {} at step {k} is in segment {} (path position {i}) outside its window [{a}, {b}) ticks",
                         f.uas,
                         f.path[usize::from(i)]
-                    );
-                }
-            }
-        }
-        for (s, w) in &mut all {
-            w.sort_unstable();
-            for (i, &(_, end, uas)) in w.iter().enumerate() {
-                let near = w[i + 1..].iter().take_while(|x| x.0 < end + headway);
-                if let Some(x) = near.clone().find(|x| x.2 != uas) {
-                    bail!(
-                        "segment {s}: UAS {uas} holds it until tick {end}, UAS {} from tick {}: closer than the headway of {headway} ticks",
-                        x.2,
-                        x.0
                     );
                 }
             }
@@ -353,6 +343,8 @@ impl TimedRun {
 /// Runs `reqs` against a ground station reserving in time, over any link: per step, each
 /// flight reports where its windows have it (held back one step with probability
 /// `late_rate`, then flying its re-timed windows), the clock ticks, new requests go out.
+/// With `verify`, after every step each flight's windows as this side keeps them (from the
+/// allocation and the re-timing events) are checked against the device's `Schedule`.
 pub fn fly_in_time<T: Transport>(
     client: &mut Client<T>,
     g: &GraphView<'_>,
@@ -360,9 +352,14 @@ pub fn fly_in_time<T: Transport>(
     steps: u32,
     late_rate: f64,
     seed: u64,
+    verify: bool,
 ) -> anyhow::Result<TimedRun> {
     let hello = client.hello().context("hello")?;
-    let WireReservation::TimeWindows { tick_ms, .. } = hello.time.reservation else {
+    let WireReservation::TimeWindows {
+        tick_ms,
+        headway_ticks,
+    } = hello.time.reservation
+    else {
         bail!("the ground station holds whole paths; this run reserves in time");
     };
     if tick_ms == 0 || hello.time.dt_ms % tick_ms != 0 {
@@ -383,10 +380,13 @@ pub fn fly_in_time<T: Transport>(
         path,
         windows,
         lag: 0,
+        reported_m: 0.0,
         arrived: None,
         track: Vec::new(),
     };
     for k in 0..steps {
+        // Who was where this step, checked against the windows after the step's re-timing.
+        let mut present: Vec<(u32, u16)> = Vec::new();
         // (1) Where each flight is.
         for f in flying.values_mut().filter(|f| f.arrived.is_none()) {
             let t = (k * per_step).saturating_sub(f.lag);
@@ -397,10 +397,14 @@ pub fn fly_in_time<T: Transport>(
             let t = (k * per_step).saturating_sub(f.lag);
             let cmd = match f.metres_at(g, t) {
                 Some(m) => {
+                    // Never backwards: a window lengthened in place (held) stretches the leg,
+                    // and the UAS hovers rather than flies back.
+                    let m = m.max(f.reported_m);
+                    f.reported_m = m;
                     // On the ground until take-off.
                     if t >= takeoff {
                         let i = skyroad_firmware::motion::completed_at(g, &f.path, m);
-                        f.track.push((k, i.min(f.path.len() as u16 - 1)));
+                        present.push((f.uas, i.min(f.path.len() as u16 - 1)));
                     }
                     Command::ProgressM {
                         uas: f.uas,
@@ -411,6 +415,12 @@ pub fn fly_in_time<T: Transport>(
                     // Landed at the goal's centre (its window ends a tick after): no
                     // longer in the airspace.
                     f.arrived = Some(k);
+                    // The ground station returns the windows it will not enter at this
+                    // step's tick (the rest when their headway has passed).
+                    let now = k * per_step;
+                    for w in f.windows.iter_mut().filter(|w| w.0 > now) {
+                        w.1 = w.0;
+                    }
                     Command::Arrived { uas: f.uas }
                 }
             };
@@ -443,9 +453,11 @@ pub fn fly_in_time<T: Transport>(
                     flying
                         .get_mut(&uas)
                         .with_context(|| format!("step {k}: re-timing of unknown UAS {uas}"))?
-                        .retime(from, ticks, per_step);
+                        .retime(from, ticks);
                 }
-                WireEvent::Conflict { .. } => run.conflicts += 1,
+                WireEvent::Conflict { uas, .. } => {
+                    run.conflicted.insert(uas);
+                }
                 WireEvent::Rejected { .. } => run.rejected += 1,
                 WireEvent::Released { uas, .. } => {
                     if let Some(f) = flying.remove(&uas) {
@@ -453,6 +465,42 @@ pub fn fly_in_time<T: Transport>(
                     }
                 }
                 _ => {}
+            }
+        }
+        for (uas, i) in present {
+            let f = match flying.get_mut(&uas) {
+                Some(f) => f,
+                None => run
+                    .flights
+                    .iter_mut()
+                    .rev()
+                    .find(|f| f.uas == uas)
+                    .context("a flight that was never allocated")?,
+            };
+            let held = f.windows.get(usize::from(i)).copied().unwrap_or((0, 0));
+            f.track.push((k, i, held));
+        }
+        if verify {
+            for f in flying.values() {
+                let uas = f.uas;
+                let info = match client.call(Command::Schedule { uas })?.reply {
+                    Reply::Schedule(info) => info,
+                    other => bail!("step {k}: schedule of UAS {uas}: {other:?}"),
+                };
+                let device = windows_from_wire(info.t_alloc * per_step, &info.windows);
+                // Windows that left the device's pool come empty.
+                let agree = device.len() == f.windows.len()
+                    && device
+                        .iter()
+                        .zip(&f.windows)
+                        .all(|(d, h)| d.0 == d.1 || d == h);
+                if !agree {
+                    bail!(
+                        "step {k}: UAS {uas}: the windows kept here {:?} are not the device's {:?}",
+                        f.windows,
+                        device
+                    );
+                }
             }
         }
         // (3) New requests.
@@ -485,6 +533,38 @@ pub fn fly_in_time<T: Transport>(
                 Reply::Rejected(_) => run.rejected += 1,
                 other => bail!("step {k}: UAS {}: unexpected reply {other:?}", r.uas),
             }
+        }
+        // Exclusive windows: of every segment, the windows still held (ended less than a
+        // headway ago, or not yet), flight against flight.
+        let now = k * per_step;
+        let mut held: BTreeMap<u16, Vec<(u32, u32, u32)>> = BTreeMap::new();
+        for f in flying.values() {
+            for (&s, &(a, b)) in f.path.iter().zip(&f.windows) {
+                if b + headway_ticks > now {
+                    held.entry(s).or_default().push((a, b, f.uas));
+                }
+            }
+        }
+        for (s, w) in &mut held {
+            w.sort_unstable();
+            for (i, &(_, end, uas)) in w.iter().enumerate() {
+                let near = w[i + 1..].iter().take_while(|x| x.0 < end + headway_ticks);
+                if let Some(x) = near.clone().find(|x| x.2 != uas) {
+                    run.overlaps.push(format!(
+                        "step {k}: segment {s}: UAS {uas} holds it until tick {end}, UAS {} from tick {}: closer than the headway of {headway_ticks} ticks",
+                        x.2, x.0
+                    ));
+                }
+            }
+        }
+    }
+    // The run is only the device's decisions if no event was lost on the way.
+    if let Reply::Status(st) = client.call(Command::Status)?.reply {
+        if st.lost_events > 0 {
+            bail!(
+                "the ground station lost {} events (its event queue overflowed): the run is incomplete",
+                st.lost_events
+            );
         }
     }
     run.flights.extend(flying.into_values());

@@ -612,13 +612,13 @@ pub enum WireEvent {
         /// The UAS.
         uas: u32,
     },
-    /// Reserving in time: a late flight's window on path position `from` was lengthened by
-    /// `ticks` and every later window shifted as much (`ticks` 0: only that window was
-    /// lengthened, by one step, the flight holding where it is).
+    /// Reserving in time: a late flight was re-timed `ticks` later from path position
+    /// `from` (the centre it is at, or the first segment of the leg it is on): the end of
+    /// window `from` and the start and end of every later window moved.
     Retimed {
         /// The UAS.
         uas: u32,
-        /// Path position of the segment it is in.
+        /// First path position moved.
         from: u16,
         /// Ticks later.
         ticks: u32,

@@ -37,3 +37,48 @@ fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
         );
     }
 }
+
+/// Late flights through the in-process link: UAS held back a step now and then are re-timed
+/// by the ground station (their window lengthened and the later ones shifted) or reported in
+/// conflict, and the replay from the wire finds every two flights of a segment the headway
+/// apart and every UAS not in conflict inside its window at every step.
+#[test]
+fn late_flights_are_re_timed_and_never_share_a_segment() {
+    use host_tools::link::{Client, SimLink};
+    use host_tools::policy::{fly_in_time, time_windows_config};
+    let city = City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
+        .unwrap();
+    let bytes = encode(
+        &build(&city, [0; 32], &SolveOptions::default())
+            .unwrap()
+            .data,
+    )
+    .unwrap();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let reqs = poisson_requests(&g, 4000.0, 0.15, 11).unwrap();
+    for (headway, late_rate) in [(1, 0.0), (1, 0.05), (3, 0.2)] {
+        let link = SimLink::new(g, time_windows_config(headway), None).unwrap();
+        let mut client = Client::new(link);
+        let run = fly_in_time(&mut client, &g, &reqs, 700, late_rate, 3, true).unwrap();
+        run.replay().unwrap();
+        println!(
+            "headway {headway} s, late {late_rate}: {} served, {} re-timings, {} in conflict",
+            run.flights.len(),
+            run.retimed,
+            run.conflicted.len()
+        );
+        assert!(
+            run.flights.len() > reqs.len() * 9 / 10,
+            "{} served",
+            run.flights.len()
+        );
+        if late_rate == 0.0 {
+            // On time, nothing to re-time.
+            assert_eq!((run.retimed, run.conflicted.len()), (0, 0));
+        } else {
+            assert!(run.retimed > 50, "{} re-timings", run.retimed);
+        }
+        let landed = run.flights.iter().filter(|f| f.arrived.is_some()).count();
+        assert!(landed * 10 > run.flights.len() * 8, "{landed} landed");
+    }
+}
