@@ -291,3 +291,35 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
         .sum();
     assert_eq!(usize::from(released), path.len());
 }
+
+/// The board built reserving in time (`--features time-windows`; `scripts/test-all` builds
+/// it and passes its path in `SKYROAD_TIME_WINDOWS_ELF`) decides as the in-process
+/// supervisor with `bench policy`'s settings: the same plans, windows and re-timings, with
+/// UAS held back at random; both runs pass the replay from the wire.
+#[test]
+#[ignore = "needs qemu-system-arm and the time-windows firmware ELF (scripts/test-all runs it)"]
+fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
+    use host_tools::policy::{fly_in_time, poisson_requests, time_windows_config};
+    let elf = std::env::var_os("SKYROAD_TIME_WINDOWS_ELF")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("SKYROAD_TIME_WINDOWS_ELF not set ({NEEDS})"));
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let reqs = poisson_requests(&g, 3000.0, 0.1, 4).unwrap();
+    let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let emulated = fly_in_time(&mut Client::new(q), &g, &reqs, 500, 0.05, 2, true).unwrap();
+    let sim = SimLink::new(g, time_windows_config(1), None).unwrap();
+    let hosted = fly_in_time(&mut Client::new(sim), &g, &reqs, 500, 0.05, 2, true).unwrap();
+    emulated.replay().unwrap();
+    assert!(
+        emulated.flights.len() > 100,
+        "served {}",
+        emulated.flights.len()
+    );
+    assert!(emulated.retimed > 10, "re-timed {}", emulated.retimed);
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(
+        (emulated.rejected, emulated.retimed, &emulated.conflicted),
+        (hosted.rejected, hosted.retimed, &hosted.conflicted)
+    );
+}

@@ -65,6 +65,11 @@ pub enum Bench {
         elf: Option<std::path::PathBuf>,
         #[command(flatten)]
         scenario: super::simulate::ScenarioArgs,
+        /// The reservation policy the firmware was built with (`time-windows`: the board's
+        /// `--features time-windows`; the hello must agree). Budgets per allocation: 1 000 000
+        /// instructions whole-path, 2 000 000 time-windows.
+        #[arg(long, value_enum, default_value_t = FirmwarePolicy::WholePath)]
+        policy: FirmwarePolicy,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -240,10 +245,11 @@ impl Args {
                 graph,
                 elf,
                 scenario: super::simulate::ScenarioArgs { uas, steps, seed },
+                policy,
                 json,
             } => {
                 let elf = elf.unwrap_or_else(crate::link::qemu::default_elf);
-                let b = firmware(&graph, &elf, uas, steps, seed)?;
+                let b = firmware(&graph, &elf, uas, steps, seed, policy)?;
                 if json {
                     writeln!(out, "{}", serde_json::to_string(&b)?)?;
                 } else {
@@ -797,10 +803,25 @@ pub struct FirmwareBench {
     pub allocation_budget: u32,
     /// Whether the worst allocation is within it.
     pub within_budget: bool,
+    /// The reservation policy run.
+    pub policy: FirmwarePolicy,
 }
 
 /// Instructions an allocation may cost on the example city (about 6 ms at 168 MHz).
 pub const ALLOCATION_BUDGET: u32 = 1_000_000;
+/// Instructions an allocation may cost reserving in time (SIPP; about 12 ms at 168 MHz).
+pub const TIME_WINDOWS_BUDGET: u32 = 2_000_000;
+
+/// The reservation policy of the firmware `bench firmware` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum FirmwarePolicy {
+    /// The paper's whole-path lock: the paper scenario (`simulate`).
+    WholePath,
+    /// Reservations in time: the same requests, the UAS flying their windows
+    /// ([`crate::policy::fly_in_time`]).
+    TimeWindows,
+}
 
 /// Runs the paper scenario against the firmware in QEMU under `-icount shift=0` and collects
 /// what every command cost in Cortex-M4 instructions.
@@ -810,6 +831,7 @@ pub fn firmware(
     uas: u32,
     steps: u32,
     seed: u64,
+    policy: FirmwarePolicy,
 ) -> anyhow::Result<FirmwareBench> {
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
@@ -817,7 +839,17 @@ pub fn firmware(
     let q = crate::link::Qemu::start(elf, true)?;
     let mut client = crate::link::Client::new(q);
     client.profile = true;
-    crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+    let budget = match policy {
+        FirmwarePolicy::WholePath => {
+            crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+            ALLOCATION_BUDGET
+        }
+        FirmwarePolicy::TimeWindows => {
+            let run = crate::policy::fly_in_time(&mut client, &g, &reqs, steps, 0.0, seed, false)?;
+            run.replay()?;
+            TIME_WINDOWS_BUDGET
+        }
+    };
     let costs = client.costs();
     let pick = |f: &dyn Fn(&crate::link::CostSample) -> bool| {
         CostFigures::of(costs.iter().filter(|c| f(c)).map(|c| c.execute).collect())
@@ -830,11 +862,12 @@ pub fn firmware(
     }
     Ok(FirmwareBench {
         elf: elf.display().to_string(),
-        within_budget: allocation.worst <= ALLOCATION_BUDGET,
+        within_budget: allocation.worst <= budget,
         allocation,
         release_step,
         frame,
-        allocation_budget: ALLOCATION_BUDGET,
+        allocation_budget: budget,
+        policy,
     })
 }
 

@@ -166,12 +166,21 @@ fn main() -> ! {
         Err(e) => fail_with("graph in flash is invalid", e),
     };
     let sup = SUPERVISOR.take();
-    // The time model is a build choice (feature `physical`); the hello tells the host.
+    // The time model and the reservation policy are build choices (features `physical` and
+    // `time-windows`); the hello tells the host. The windows' settings are `bench policy`'s.
     let config = Config {
         motion: if cfg!(feature = "physical") {
             skyroad_firmware::motion::Motion::Physical
         } else {
             skyroad_firmware::motion::Motion::Paper
+        },
+        reservation: if cfg!(feature = "time-windows") {
+            skyroad_firmware::Reservation::TimeWindows {
+                tick_ms: 100,
+                headway_ticks: 10,
+            }
+        } else {
+            skyroad_firmware::Reservation::WholePath
         },
         ..Config::DEFAULT
     };
