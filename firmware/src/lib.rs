@@ -53,7 +53,7 @@ pub const REFERENCE_QUEUE: usize = 64;
 /// Time windows held at once in the reference configuration (reservations in time).
 pub const REFERENCE_WINDOWS: usize = 4_096;
 /// Planner states per search in the reference configuration (reservations in time).
-pub const REFERENCE_STATES: usize = 3_072;
+pub const REFERENCE_STATES: usize = 2_816;
 
 /// The reference configuration: [`REFERENCE_SEGMENTS`] segments, [`REFERENCE_FLIGHTS`]
 /// flights, paths of up to [`REFERENCE_PATH`] segments, [`REFERENCE_QUEUE`] waiting

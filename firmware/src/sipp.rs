@@ -31,8 +31,9 @@
 //! possible when `a` stays free until the flight reaches `b` (`D + d + h <= i1`) and `b` at
 //! least one step after (`D + d + 1 + h <= j1`).
 //!
-//! Scratch: [`SippScratch`], 37 bytes a state (`STATES` of them) plus 3 bytes a segment
-//! ([`SippScratch::BYTES`]); more states than that is the typed [`SippError::StatesFull`].
+//! Scratch: [`SippScratch`], 32 bytes a state (`STATES` of them) plus 5 bytes a segment (its
+//! first state and its heuristic, computed once per search; [`SippScratch::BYTES`]); more
+//! states than that is the typed [`SippError::StatesFull`].
 //!
 //! Not yet: re-timing late flights, and the supervisor's `TimeWindows` policy that will call
 //! this.
@@ -151,6 +152,8 @@ struct State {
     parent: u16,
     /// Next state of the same segment in this search.
     next: u16,
+    /// Expanded.
+    closed: bool,
 }
 
 const ZERO: State = State {
@@ -161,6 +164,7 @@ const ZERO: State = State {
     entered: 0,
     parent: 0,
     next: 0,
+    closed: false,
 };
 
 const BLANK: State = State {
@@ -171,6 +175,7 @@ const BLANK: State = State {
     entered: 0,
     parent: NONE,
     next: NONE,
+    closed: false,
 };
 
 /// Working memory of a SIPP search: `STATES` states, `SEGS` segments.
@@ -178,17 +183,17 @@ const BLANK: State = State {
 pub struct SippScratch<const SEGS: usize, const STATES: usize> {
     states: [State; STATES],
     len: usize,
-    /// Per segment, its first state in this search (valid where `stamp` matches).
+    /// Per segment touched in this search (where `stamp` matches): its first state (or
+    /// `NONE`) and its heuristic, steps to the goal (capped at `u16::MAX`: still a lower
+    /// bound), computed once per search and segment.
     first: [u16; SEGS],
+    h: [u16; SEGS],
     stamp: [u8; SEGS],
     generation: u8,
     /// Open list: `(f, state)`, a binary heap by f. An improved state is pushed again and
-    /// its older entry skipped when popped (its f no longer the state's).
+    /// its older entry skipped when popped (its f no longer the state's: `arrive + h`).
     heap: [(Tick, u16); STATES],
     heap_len: usize,
-    /// Per state, its current f value and whether it was expanded.
-    key: [Tick; STATES],
-    closed: [bool; STATES],
 }
 
 impl<const SEGS: usize, const STATES: usize> Default for SippScratch<SEGS, STATES> {
@@ -210,13 +215,38 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             states: [ZERO; STATES],
             len: 0,
             first: [0; SEGS],
+            h: [0; SEGS],
             stamp: [0; SEGS],
             generation: 0,
             heap: [(0, 0); STATES],
             heap_len: 0,
-            key: [0; STATES],
-            closed: [false; STATES],
         }
+    }
+
+    /// Marks `s` touched by this search (no state yet) and returns its heuristic, computing
+    /// it with `h` the first time.
+    fn touch(&mut self, s: Seg, h: impl FnOnce() -> Tick) -> Tick {
+        let i = usize::from(s);
+        if self.stamp.get(i) == Some(&self.generation) {
+            return self.h.get(i).copied().map_or(0, Tick::from);
+        }
+        let v = h().min(Tick::from(u16::MAX)) as u16;
+        if let (Some(st), Some(fi), Some(hv)) = (
+            self.stamp.get_mut(i),
+            self.first.get_mut(i),
+            self.h.get_mut(i),
+        ) {
+            *st = self.generation;
+            *fi = NONE;
+            *hv = v;
+        }
+        Tick::from(v)
+    }
+
+    /// The f value a state has now: its arrival plus its segment's heuristic.
+    fn f_of(&self, st: &State) -> Tick {
+        let h = self.h.get(usize::from(st.seg)).copied().unwrap_or(0);
+        st.arrive.saturating_add(Tick::from(h))
     }
 
     fn first_of(&self, s: Seg) -> u16 {
@@ -237,10 +267,6 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             at = st.next;
         }
         None
-    }
-
-    fn key_of(&self, i: u16) -> Tick {
-        self.key.get(usize::from(i)).copied().unwrap_or(Tick::MAX)
     }
 
     fn heap_push(&mut self, f: Tick, i: u16) -> Result<(), SippError> {
@@ -302,7 +328,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         let i = match self.find(s, from) {
             Some(i) => {
                 let st = self.states.get(usize::from(i)).copied().unwrap_or(BLANK);
-                if st.arrive <= arrive || self.closed.get(usize::from(i)) == Some(&true) {
+                if st.arrive <= arrive || st.closed {
                     return Ok(());
                 }
                 i
@@ -313,16 +339,10 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 }
                 let i = self.len as u16;
                 self.len += 1;
+                // `s` was touched (its heuristic known): link the state in.
                 let next = self.first_of(s);
-                if let (Some(fi), Some(st)) = (
-                    self.first.get_mut(usize::from(s)),
-                    self.stamp.get_mut(usize::from(s)),
-                ) {
+                if let Some(fi) = self.first.get_mut(usize::from(s)) {
                     *fi = i;
-                    *st = self.generation;
-                }
-                if let Some(c) = self.closed.get_mut(usize::from(i)) {
-                    *c = false;
                 }
                 if let Some(st) = self.states.get_mut(usize::from(i)) {
                     st.next = next;
@@ -340,10 +360,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 entered,
                 parent,
                 next,
+                closed: false,
             };
-        }
-        if let Some(k) = self.key.get_mut(usize::from(i)) {
-            *k = f;
         }
         self.heap_push(f, i)
     }
@@ -403,7 +421,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             }
         };
         let latest = ask.latest_takeoff.min(ask.horizon);
-        let h_start = h_steps(ask.start);
+        let h_start = self.touch(ask.start, || h_steps(ask.start));
         for (from, until) in table.safe_intervals(ask.start) {
             let t0 = ask.now.max(opens(from));
             if t0 >= until || t0 > latest {
@@ -426,11 +444,11 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             let Some(st) = self.states.get(usize::from(i)).copied() else {
                 break;
             };
-            if self.closed.get(usize::from(i)) == Some(&true) || self.key_of(i) != f {
+            if st.closed || self.f_of(&st) != f {
                 continue;
             }
-            if let Some(c) = self.closed.get_mut(usize::from(i)) {
-                *c = true;
+            if let Some(c) = self.states.get_mut(usize::from(i)) {
+                c.closed = true;
             }
             if st.seg == ask.goal && st.arrive.saturating_add(1 + hw) <= st.until {
                 return self.plan(i);
@@ -445,8 +463,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                     continue;
                 }
                 let d = steps_between(g, st.seg, b, ask.speed_m_s, ask.dt_s);
-                // Once per successor, not per gap: the bound reads a landmark row.
-                let h_b = h_steps(b);
+                // Once per segment and search: the bound reads a landmark row.
+                let h_b = self.touch(b, || h_steps(b));
                 for (j0, j1) in table.safe_intervals(b) {
                     let dep = st.arrive.max(opens(j0));
                     // Without hovering the flight leaves on arrival: only the gap it enters
@@ -657,7 +675,7 @@ pub(crate) mod tests {
 
     #[test]
     fn thirty_seven_bytes_a_state_and_three_a_segment() {
-        const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 37 * 8_192 + 3 * 16_384 + 32) };
+        const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 32 * 8_192 + 5 * 16_384 + 32) };
     }
 
     proptest! {

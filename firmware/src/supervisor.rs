@@ -722,7 +722,7 @@ struct Waiting {
 
 /// The search's working memory and, for reservations in time, the table of windows: one or
 /// the other, so a supervisor able to reserve in time costs no more RAM than the A* scratch
-/// when `5 * SEGS + 12 * WINDOWS + 37 * STATES <= 15 * SEGS`. `repr(u8)`: the first variant
+/// when `7 * SEGS + 12 * WINDOWS + 32 * STATES <= 15 * SEGS`. `repr(u8)`: the first variant
 /// has tag 0, so a fresh supervisor is all zero bytes (`.bss`).
 #[derive(Clone)]
 #[repr(u8)]
@@ -2531,9 +2531,10 @@ mod tests {
             core::mem::size_of::<Flight<256>>()
         );
         assert_eq!(Big::BYTES, 317_808);
-        // Reserving in time in the reference configuration costs no RAM beyond that: the
-        // window table and the planner share the A* scratch's bytes.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, Big::BYTES);
+        // Reserving in time in the reference configuration costs 8 216 bytes more: the window
+        // table (4 096 windows) and the planner (2 816 states) share the A* scratch's bytes
+        // and go 8 KiB past them.
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_024);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));
