@@ -80,12 +80,12 @@ struct Cached {
 
 /// The supervisor's events, waiting for the next reply.
 #[derive(Clone, Debug)]
-struct EventQueue {
-    q: Deque<Event, EVENT_QUEUE>,
+struct EventQueue<const E: usize> {
+    q: Deque<Event, E>,
     lost: u32,
 }
 
-impl Outbox for EventQueue {
+impl<const E: usize> Outbox for EventQueue<E> {
     fn push(&mut self, e: Event) -> Result<(), Event> {
         self.q.push_back(e).inspect_err(|_| {
             self.lost = self.lost.saturating_add(1);
@@ -109,31 +109,33 @@ pub struct LinkStats {
 
 /// Session state, apart from the receive buffer so both can be borrowed at once.
 #[derive(Clone, Debug)]
-struct Session {
+struct Session<const E: usize> {
     /// Cost of the last command other than `Cost`: (execute, whole frame).
     cost: (u32, u32),
     seq: u32,
     open: bool,
     last_req: Option<u32>,
     cache: Deque<Cached, REPLY_CACHE>,
-    events: EventQueue,
+    events: EventQueue<E>,
     stats: LinkStats,
 }
 
-/// The link handler. `const fn new`, so it can live in a static next to the supervisor.
+/// The link handler, queueing up to `E` events between replies (the firmware's
+/// [`EVENT_QUEUE`]; a host ground station with more flights may want more). `const fn new`,
+/// so it can live in a static next to the supervisor.
 #[derive(Clone, Debug)]
-pub struct Link {
+pub struct Link<const E: usize = EVENT_QUEUE> {
     rx: FrameReader<MAX_FRAME>,
-    session: Session,
+    session: Session<E>,
 }
 
-impl Default for Link {
+impl<const E: usize> Default for Link<E> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl Link {
+impl<const E: usize> Link<E> {
     /// RAM taken, bytes.
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
@@ -212,7 +214,7 @@ impl Link {
     }
 }
 
-impl Session {
+impl<const E: usize> Session<E> {
     fn handle<
         const S: usize,
         const F: usize,
@@ -359,7 +361,7 @@ impl Session {
                     flights: F as u16,
                     path: P.min(MAX_PATH) as u16,
                     queue: Q as u16,
-                    events: EVENT_QUEUE as u16,
+                    events: E as u16,
                 },
                 time: time_info(sup.config()),
             }),
@@ -715,11 +717,12 @@ mod tests {
     fn memory_is_as_documented() {
         // Receive buffer + 4 cached replies of up to MAX_PAYLOAD + 128 queued events.
         let event = core::mem::size_of::<Event>();
-        std::println!("Link::BYTES = {}, Event = {event} B", Link::BYTES);
+        std::println!("Link::BYTES = {}, Event = {event} B", <Link>::BYTES);
         assert!(
-            Link::BYTES <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
+            <Link>::BYTES
+                <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(Link::BYTES, 17_096);
+        assert_eq!(<Link>::BYTES, 17_096);
     }
 }

@@ -145,18 +145,23 @@ fn emit(out: &mut dyn Outbox, e: Event) -> u32 {
     u32::from(out.push(e).is_err())
 }
 
-/// Most flights the owner byte can name. A supervisor with more does not compile:
+/// Most flights the whole-path lock's owner byte can name (7 bits beside the closed bit): a
+/// supervisor built with more refuses [`Reservation::WholePath`] at attach
+/// ([`CapacityError::Flights`]).
+pub const MAX_FLIGHTS: usize = 127;
+/// Most flights reserving in time (the window table's owner byte, 0 for none, less one
+/// spare). A supervisor with more does not compile:
 ///
 /// ```
 /// # use skyroad_firmware::{Config, Supervisor};
-/// let ok = Supervisor::<16, 127, 8, 4>::new(Config::DEFAULT);
+/// let ok = Supervisor::<16, 254, 8, 4>::new(Config::DEFAULT);
 /// ```
 ///
 /// ```compile_fail
 /// # use skyroad_firmware::{Config, Supervisor};
-/// let too_many = Supervisor::<16, 128, 8, 4>::new(Config::DEFAULT);
+/// let too_many = Supervisor::<16, 255, 8, 4>::new(Config::DEFAULT);
 /// ```
-pub const MAX_FLIGHTS: usize = 127;
+pub const MAX_FLIGHTS_IN_TIME: usize = 254;
 /// Most closures that may cover one segment at once (a one-byte count); one more is refused
 /// with [`CommandError::ClosureLimit`].
 pub const MAX_CLOSURES: u8 = u8::MAX;
@@ -427,6 +432,13 @@ pub enum CapacityError {
     },
     /// A setting out of range (`n_t == 0`, `alpha < 1` or not finite).
     Config,
+    /// More flight slots than the policy can name (the whole-path lock: [`MAX_FLIGHTS`]).
+    Flights {
+        /// Slots built.
+        capacity: usize,
+        /// The most the policy can name.
+        most: usize,
+    },
     /// Reservations in time asked of a supervisor built without a window pool or planner
     /// states (`WINDOWS` or `STATES` 0), or without physical motion, or with a tick that
     /// does not divide the step.
@@ -489,6 +501,10 @@ impl core::fmt::Display for CapacityError {
                 "the graph has {graph} segments, the supervisor holds {capacity}; raise SEGS"
             ),
             Self::Config => write!(f, "n_t must be >= 1 and alpha a finite number >= 1"),
+            Self::Flights { capacity, most } => write!(
+                f,
+                "{capacity} flight slots, the whole-path lock names at most {most}"
+            ),
             Self::TimeWindows => write!(
                 f,
                 "reservations in time need physical motion, a tick dividing the step, and a supervisor built with WINDOWS and STATES"
@@ -783,9 +799,13 @@ impl<
 
     const NO_FLIGHT: Option<Flight<PATH>> = None;
 
-    /// `FLIGHTS` at most [`MAX_FLIGHTS`], checked when the type is built (a configuration
-    /// above it does not compile).
-    const FLIGHTS_FIT: () = assert!(FLIGHTS <= MAX_FLIGHTS, "FLIGHTS above MAX_FLIGHTS (127)");
+    /// `FLIGHTS` at most [`MAX_FLIGHTS_IN_TIME`], checked when the type is built (a
+    /// configuration above it does not compile); [`MAX_FLIGHTS`] for the whole-path lock,
+    /// checked at attach.
+    const FLIGHTS_FIT: () = assert!(
+        FLIGHTS <= MAX_FLIGHTS_IN_TIME,
+        "FLIGHTS above MAX_FLIGHTS_IN_TIME (254)"
+    );
 
     /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
     /// Call [`Supervisor::attach`] before use.
@@ -839,6 +859,12 @@ impl<
             return Err(CapacityError::Config);
         }
         self.ticks_per_step = match c.reservation {
+            Reservation::WholePath if FLIGHTS > MAX_FLIGHTS => {
+                return Err(CapacityError::Flights {
+                    capacity: FLIGHTS,
+                    most: MAX_FLIGHTS,
+                })
+            }
             Reservation::WholePath => 0,
             Reservation::TimeWindows { tick_ms, .. } => {
                 if WINDOWS == 0

@@ -30,14 +30,26 @@ fn graph() -> &'static [u8] {
 
 fuzz_target!(|data: &[u8]| {
     let g = GraphView::from_bytes(graph()).expect("seed graph is valid");
-    // Bit 2 of the first byte picks physical motion (speeds, metres, conformance).
-    let motion = match data.first() {
-        Some(b) if b & 4 != 0 => skyroad_firmware::motion::Motion::Physical,
-        _ => skyroad_firmware::motion::Motion::Paper,
+    // Bit 2 of the first byte picks physical motion (speeds, metres, conformance), bit 3
+    // reservations in time with it (SIPP, windows, re-timing).
+    let first = data.first().copied().unwrap_or(0);
+    let motion = if first & 12 != 0 {
+        skyroad_firmware::motion::Motion::Physical
+    } else {
+        skyroad_firmware::motion::Motion::Paper
     };
-    let mut sup = Box::new(Supervisor::<256, 8, 64, 8>::new(Config { motion, ..Config::DEFAULT }));
+    let reservation = if first & 8 != 0 {
+        skyroad_firmware::Reservation::TimeWindows { tick_ms: 250, headway_ticks: 2 }
+    } else {
+        skyroad_firmware::Reservation::WholePath
+    };
+    let mut sup = Box::new(Supervisor::<256, 8, 64, 8, 64, 256>::new(Config {
+        motion,
+        reservation,
+        ..Config::DEFAULT
+    }));
     sup.attach(&g).expect("seed graph fits");
-    let mut link = Box::new(Link::new());
+    let mut link: Box<Link> = Box::new(Link::new());
     let mut out = heapless::Vec::<u8, 65536>::new();
     let mut hello = [0u8; MAX_FRAME];
     let n = encode(&HostFrame { seq: 0, req_id: 0, cmd: Command::Hello }, &mut hello).expect("hello fits");

@@ -34,8 +34,38 @@ use crate::simulate::{
     mean, p95, percentile_of_sorted, MotionMode, RequestSpec, ScenarioConfig, Status,
 };
 
-/// Flights at once under both policies (the reference firmware's slots).
-pub const FLIGHTS: usize = skyroad_firmware::REFERENCE_FLIGHTS;
+/// How many flights each policy may have at once.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Slots {
+    /// The reference firmware's 64 under both: what a ground station built today serves.
+    #[default]
+    Reference,
+    /// Each policy's most, so that the airspace, not the slot table, is what binds: 127
+    /// holding whole paths (its owner byte), 254 reserving in time (16 384 windows, 16 384
+    /// planner states, host-sized).
+    Most,
+}
+
+impl Slots {
+    /// Slots under each policy: (whole path, in time).
+    pub fn flights(self) -> (usize, usize) {
+        match self {
+            Self::Reference => (
+                skyroad_firmware::REFERENCE_FLIGHTS,
+                skyroad_firmware::REFERENCE_FLIGHTS,
+            ),
+            Self::Most => (MOST_WHOLE_PATH, MOST_IN_TIME),
+        }
+    }
+}
+
+const MOST_WHOLE_PATH: usize = skyroad_firmware::supervisor::MAX_FLIGHTS;
+const MOST_IN_TIME: usize = skyroad_firmware::supervisor::MAX_FLIGHTS_IN_TIME;
+const MOST_WINDOWS: usize = 16_384;
+const MOST_STATES: usize = 16_384;
+/// Events queued between replies with that many flights (a few per flight and step).
+const MOST_EVENTS: usize = 1_024;
 /// Longest wait for a take-off, steps (the supervisor's default `max_wait`).
 pub const MAX_WAIT: u32 = 50;
 /// Ticks of the windows a 1 s step: crossing times rounded up to a tenth of a second, not to
@@ -55,6 +85,8 @@ pub struct PolicyFigures {
     pub served: usize,
     /// Refused.
     pub rejected: usize,
+    /// Of those, how many for each reason.
+    pub rejected_by: BTreeMap<String, usize>,
     /// Mean delay to take-off of the served, steps (seconds).
     pub mean_delay_s: f64,
     /// 95th percentile of it.
@@ -116,6 +148,7 @@ pub fn whole_path(
     g: GraphView<'_>,
     reqs: &[RequestSpec],
     steps: u32,
+    slots: Slots,
 ) -> anyhow::Result<PolicyFigures> {
     let cfg = ScenarioConfig {
         uas: reqs.len() as u32,
@@ -123,10 +156,31 @@ pub fn whole_path(
         motion: MotionMode::Physical,
         ..ScenarioConfig::default()
     };
-    let link = SimLink::new(g, cfg.ground_station(), None)?;
-    let mut client = Client::new(link);
+    match slots {
+        Slots::Reference => {
+            let link = SimLink::new(g, cfg.ground_station(), None)?;
+            whole_path_over(Client::new(link), g, reqs, steps, &cfg)
+        }
+        Slots::Most => {
+            let link = SimLink::<MOST_WHOLE_PATH, 4_096, MOST_EVENTS>::with_capacity(
+                g,
+                cfg.ground_station(),
+                None,
+            )?;
+            whole_path_over(Client::new(link), g, reqs, steps, &cfg)
+        }
+    }
+}
+
+fn whole_path_over<T: Transport>(
+    mut client: Client<T>,
+    g: GraphView<'_>,
+    reqs: &[RequestSpec],
+    steps: u32,
+    cfg: &ScenarioConfig,
+) -> anyhow::Result<PolicyFigures> {
     let started = Instant::now();
-    let log = crate::simulate::run(&mut client, &g, &cfg, reqs)?;
+    let log = crate::simulate::run(&mut client, &g, cfg, reqs)?;
     let seconds = started.elapsed().as_secs_f64();
     let waits = log.waits();
     let completed = log
@@ -141,6 +195,13 @@ pub fn whole_path(
         requests: reqs.len(),
         served: waits.len(),
         rejected: log.rejected(),
+        rejected_by: log.flights.iter().filter_map(|f| f.reason.clone()).fold(
+            BTreeMap::new(),
+            |mut m, r| {
+                *m.entry(r).or_default() += 1;
+                m
+            },
+        ),
         mean_delay_s: mean(&waits),
         p95_delay_s: p95(&waits),
         completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
@@ -159,10 +220,22 @@ pub fn time_windows(
     reqs: &[RequestSpec],
     steps: u32,
     headway: u32,
+    slots: Slots,
 ) -> anyhow::Result<PolicyFigures> {
-    let link = SimLink::new(*g, time_windows_config(headway), None)?;
-    let mut client = Client::new(link);
-    let run = fly_in_time(&mut client, g, reqs, steps, 0.0, 1, false)?;
+    let cfg = time_windows_config(headway);
+    let run = match slots {
+        Slots::Reference => {
+            let mut client = Client::new(SimLink::new(*g, cfg, None)?);
+            fly_in_time(&mut client, g, reqs, steps, 0.0, 1, false)?
+        }
+        Slots::Most => {
+            let link =
+                SimLink::<MOST_IN_TIME, MOST_WINDOWS, MOST_EVENTS, MOST_STATES>::with_capacity(
+                    *g, cfg, None,
+                )?;
+            fly_in_time(&mut Client::new(link), g, reqs, steps, 0.0, 1, false)?
+        }
+    };
     run.replay()?;
     Ok(run.figures(reqs.len(), steps))
 }
@@ -261,6 +334,8 @@ pub struct TimedRun {
     pub flights: Vec<TimedFlight>,
     /// Requests refused (at once or after waiting).
     pub rejected: usize,
+    /// Of those, how many for each reason.
+    pub reasons: BTreeMap<String, usize>,
     /// Re-timings, and re-timings refused (another flight in the way).
     pub retimed: usize,
     /// UAS reported in conflict (late, and another flight in the way of re-timing them).
@@ -328,6 +403,7 @@ impl TimedRun {
             requests,
             served: self.flights.len(),
             rejected: self.rejected,
+            rejected_by: self.reasons.clone(),
             mean_delay_s: mean(&delays),
             p95_delay_s: p95(&delays),
             completed_per_hour: completed as f64 / (f64::from(steps) / 3600.0),
@@ -458,7 +534,10 @@ pub fn fly_in_time<T: Transport>(
                 WireEvent::Conflict { uas, .. } => {
                     run.conflicted.insert(uas);
                 }
-                WireEvent::Rejected { .. } => run.rejected += 1,
+                WireEvent::Rejected { reason, .. } => {
+                    run.rejected += 1;
+                    *run.reasons.entry(reason.to_string()).or_default() += 1;
+                }
                 WireEvent::Released { uas, .. } => {
                     if let Some(f) = flying.remove(&uas) {
                         run.flights.push(f);
@@ -530,7 +609,10 @@ pub fn fly_in_time<T: Transport>(
                     flying.insert(r.uas, new_flight(r.uas, path.to_vec(), w));
                 }
                 Reply::Queued => {}
-                Reply::Rejected(_) => run.rejected += 1,
+                Reply::Rejected(reason) => {
+                    run.rejected += 1;
+                    *run.reasons.entry(reason.to_string()).or_default() += 1;
+                }
                 other => bail!("step {k}: UAS {}: unexpected reply {other:?}", r.uas),
             }
         }

@@ -1121,7 +1121,7 @@ fn a_full_flight_table_is_refused_at_once() {
         Config::DEFAULT,
     ));
     sup.attach(&g).unwrap();
-    let mut link = Box::new(Link::new());
+    let mut link: Box<Link> = Box::new(Link::new());
     let mut seq = 0;
     let mut call = |req_id: u32, cmd: Command| {
         let mut buf = [0u8; MAX_FRAME];

@@ -7,7 +7,7 @@ use std::path::Path;
 use host_tools::city::City;
 use host_tools::generate::build;
 use host_tools::generate::laplace::SolveOptions;
-use host_tools::policy::{poisson_requests, time_windows, whole_path};
+use host_tools::policy::{poisson_requests, time_windows, whole_path, Slots};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
@@ -25,9 +25,9 @@ fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
     let reqs = poisson_requests(&g, 4000.0, 0.2, 5).unwrap();
     assert!(reqs.windows(2).all(|w| w[0].t_request <= w[1].t_request));
     let steps = 720;
-    let whole = whole_path(g, &reqs, steps).unwrap();
+    let whole = whole_path(g, &reqs, steps, Slots::Reference).unwrap();
     for headway in [0, 1, 3] {
-        let timed = time_windows(&g, &reqs, steps, headway).unwrap();
+        let timed = time_windows(&g, &reqs, steps, headway, Slots::Reference).unwrap();
         assert_eq!(timed.requests, reqs.len());
         assert_eq!(timed.served + timed.rejected, reqs.len(), "{timed:?}");
         assert!(timed.served >= whole.served, "{timed:?} vs {whole:?}");

@@ -106,6 +106,10 @@ pub enum Bench {
         /// Steps kept clear between two flights of one segment (time windows).
         #[arg(long, default_value_t = 1)]
         headway: u32,
+        /// Flights at once: the reference firmware's 64 under both policies, or each
+        /// policy's most (127 whole path, 254 in time), so that the airspace binds.
+        #[arg(long, value_enum, default_value_t = crate::policy::Slots::Reference)]
+        slots: crate::policy::Slots,
         /// Also draw flights served and completed an hour against demand, a line per
         /// policy (PNG or SVG).
         #[arg(long)]
@@ -147,6 +151,7 @@ impl Args {
                 hours,
                 seed,
                 headway,
+                slots,
                 plot,
                 json,
             } => {
@@ -156,12 +161,13 @@ impl Args {
                 let mut runs = Vec::new();
                 for &d in &demand {
                     let reqs = crate::policy::poisson_requests(&g, d, hours, seed)?;
-                    let whole = crate::policy::whole_path(g, &reqs, steps)?;
-                    let timed = crate::policy::time_windows(&g, &reqs, steps, headway)?;
+                    let whole = crate::policy::whole_path(g, &reqs, steps, slots)?;
+                    let timed = crate::policy::time_windows(&g, &reqs, steps, headway, slots)?;
                     if json {
                         let v = serde_json::json!({
                             "demand_per_hour": d, "hours": hours, "seed": seed,
-                            "headway_steps": headway, "policies": [&whole, &timed],
+                            "headway_steps": headway, "slots": slots.flights(),
+                            "policies": [&whole, &timed],
                         });
                         writeln!(out, "{v}")?;
                     } else {
@@ -172,6 +178,7 @@ impl Args {
                             seed,
                             headway,
                             reqs.len(),
+                            slots,
                             &whole,
                             &timed,
                         )?;
@@ -900,23 +907,36 @@ fn policy_text(
     seed: u64,
     headway: u32,
     requests: usize,
+    slots: crate::policy::Slots,
     whole: &crate::policy::PolicyFigures,
     timed: &crate::policy::PolicyFigures,
 ) -> anyhow::Result<()> {
     use std::fmt::Write as _;
+    let (a, b) = slots.flights();
+    let at_once = if a == b {
+        format!("{a} flights at once")
+    } else {
+        format!("{a} (WholePath) and {b} (TimeWindows) flights at once")
+    };
     writeln!(
         out,
-        "{requests} requests ({demand} an hour for {hours} h, seed {seed}), 64 flights at once, waits up to {} s, headway {headway} s",
+        "{requests} requests ({demand} an hour for {hours} h, seed {seed}), {at_once}, waits up to {} s, headway {headway} s",
         crate::policy::MAX_WAIT
     )?;
     for p in [whole, timed] {
         writeln!(
             out,
-            "{:<11}: served {} ({:.1}%), rejected {}, delay to take-off mean {:.1} s, p95 {} s; {:.1} flights completed an hour; {:.0} segment-seconds reserved a flight; {:.1} us an allocation (p95 {:.1}){}",
+            "{:<11}: served {} ({:.1}%), rejected {}{}, delay to take-off mean {:.1} s, p95 {} s; {:.1} flights completed an hour; {:.0} segment-seconds reserved a flight; {:.1} us an allocation (p95 {:.1}){}",
             p.policy,
             p.served,
             100.0 * p.served as f64 / p.requests.max(1) as f64,
             p.rejected,
+            if p.rejected_by.is_empty() {
+                String::new()
+            } else {
+                let why: Vec<String> = p.rejected_by.iter().map(|(r, n)| format!("{n} {r}")).collect();
+                format!(" ({})", why.join(", "))
+            },
             p.mean_delay_s,
             p.p95_delay_s,
             p.completed_per_hour,

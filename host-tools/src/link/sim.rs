@@ -7,8 +7,11 @@ use std::time::Duration;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use skyroad_firmware::link::{Tx, TxFull};
-use skyroad_firmware::{Config, Link, ReferenceSupervisor};
+use skyroad_firmware::link::{Tx, TxFull, EVENT_QUEUE};
+use skyroad_firmware::{
+    Config, Link, Supervisor, REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE,
+    REFERENCE_SEGMENTS, REFERENCE_STATES, REFERENCE_WINDOWS,
+};
 use skyroad_shared::GraphView;
 
 use super::Transport;
@@ -63,20 +66,46 @@ impl Tx for Bytes<'_> {
     }
 }
 
-/// The in-process ground station: the reference firmware configuration over `graph`.
-pub struct SimLink<'g> {
+/// The supervisor behind a [`SimLink`]: the reference configuration with `F` flight slots,
+/// `W` time windows and `S` planner states (the reference's by default).
+pub type SimSupervisor<const F: usize, const W: usize, const S: usize> =
+    Supervisor<REFERENCE_SEGMENTS, F, REFERENCE_PATH, REFERENCE_QUEUE, W, S>;
+
+/// The in-process ground station: the reference firmware configuration over `graph`, or
+/// with more flight slots, windows, queued events and planner states (`F`, `W`, `E`, `S`:
+/// `bench policy --slots most`).
+pub struct SimLink<
+    'g,
+    const F: usize = REFERENCE_FLIGHTS,
+    const W: usize = REFERENCE_WINDOWS,
+    const E: usize = EVENT_QUEUE,
+    const S: usize = REFERENCE_STATES,
+> {
     graph: GraphView<'g>,
-    sup: Box<ReferenceSupervisor>,
-    link: Box<Link>,
+    sup: Box<SimSupervisor<F, W, S>>,
+    link: Box<Link<E>>,
     faults: Option<Faults>,
     to_host: VecDeque<u8>,
     scratch: Vec<u8>,
 }
 
 impl<'g> SimLink<'g> {
-    /// A ground station running `graph` with settings `cfg`, fresh from reset.
+    /// A ground station running `graph` with settings `cfg`, fresh from reset: the
+    /// reference firmware's configuration.
     pub fn new(graph: GraphView<'g>, cfg: Config, faults: Option<Faults>) -> anyhow::Result<Self> {
-        let mut sup = Box::new(ReferenceSupervisor::new(cfg));
+        Self::with_capacity(graph, cfg, faults)
+    }
+}
+
+impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink<'g, F, W, E, S> {
+    /// [`SimLink::new`] with `F` flight slots, `W` time windows, `E` queued events and `S`
+    /// planner states.
+    pub fn with_capacity(
+        graph: GraphView<'g>,
+        cfg: Config,
+        faults: Option<Faults>,
+    ) -> anyhow::Result<Self> {
+        let mut sup = Box::new(SimSupervisor::<F, W, S>::new(cfg));
         sup.attach(&graph)
             .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
         Ok(Self {
@@ -90,12 +119,12 @@ impl<'g> SimLink<'g> {
     }
 
     /// The supervisor behind the link (for tests that check its state directly).
-    pub fn supervisor(&self) -> &ReferenceSupervisor {
+    pub fn supervisor(&self) -> &SimSupervisor<F, W, S> {
         &self.sup
     }
 
     /// The link handler's counters.
-    pub fn link(&self) -> &Link {
+    pub fn link(&self) -> &Link<E> {
         &self.link
     }
 
@@ -105,7 +134,9 @@ impl<'g> SimLink<'g> {
     }
 }
 
-impl Transport for SimLink<'_> {
+impl<const F: usize, const W: usize, const E: usize, const S: usize> Transport
+    for SimLink<'_, F, W, E, S>
+{
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
         let mut inbound = Vec::with_capacity(bytes.len());
         match &mut self.faults {

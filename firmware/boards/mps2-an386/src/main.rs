@@ -195,7 +195,7 @@ fn main() -> ! {
         g.segment_count(),
         g.edge_count(),
         ReferenceSupervisor::BYTES,
-        Link::BYTES,
+        <Link>::BYTES,
         GRAPH.len()
     );
     let uart = Uart::uart0();
