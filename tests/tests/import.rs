@@ -324,3 +324,91 @@ fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
     assert_eq!(plain.grid.rotation_deg, None);
     assert!(report.to_string().contains("--rotate auto"), "{report}");
 }
+
+/// The city records where it is (`geo`): every footprint vertex imported from GeoJSON, taken
+/// back to WGS84 through the city's own georeference, lands within 0.1 m (geodesic) of the
+/// vertex it came from, in an east-north frame and in one turned to its streets; and a
+/// hand-written city's bad `geo` is refused naming the field.
+#[test]
+fn a_footprint_vertex_goes_back_to_where_it_came_from() {
+    let geod = Geodesic::wgs84();
+    let sources: Vec<(f64, f64)> = [(-74.0, 40.7), (-73.996, 40.703), (-74.003, 40.698)]
+        .iter()
+        .flat_map(|&(lon, lat)| {
+            [
+                (lon, lat),
+                (lon + 0.0007, lat),
+                (lon + 0.0007, lat + 0.0005),
+                (lon, lat + 0.0005),
+            ]
+        })
+        .collect();
+    let feats: Vec<String> = sources
+        .chunks(4)
+        .map(|c| {
+            let ring: Vec<String> = c
+                .iter()
+                .chain(&c[..1])
+                .map(|(lon, lat)| format!("[{lon},{lat}]"))
+                .collect();
+            format!(
+                r#"{{"type":"Polygon","coordinates":[[{}]]}}"#,
+                ring.join(",")
+            )
+        })
+        .collect();
+    let refs: Vec<(&str, &str)> = feats
+        .iter()
+        .map(|g| (g.as_str(), r#"{"height": 30}"#))
+        .collect();
+    let text = fc(&refs);
+    for rotation in [
+        host_tools::city::geojson::Rotation::None,
+        host_tools::city::geojson::Rotation::Degrees(30.0),
+    ] {
+        let mut o = opts(2.0);
+        o.rotation = rotation;
+        let (city, _) = import(&text, "t.geojson", None, &o).unwrap();
+        let geo = city
+            .geo
+            .as_ref()
+            .expect("an imported city is georeferenced");
+        let frame = geo.frame(city.grid.rotation_deg.unwrap_or(0.0)).unwrap();
+        let mut worst = 0.0f64;
+        for b in &city.buildings {
+            for p in &b.footprint {
+                let (lon, lat) = frame.to_wgs84(p[0], p[1]).unwrap();
+                let d = sources
+                    .iter()
+                    .map(|&(slon, slat)| {
+                        let m: f64 = geod.inverse(lat, lon, slat, slon);
+                        m
+                    })
+                    .fold(f64::MAX, f64::min);
+                worst = worst.max(d);
+                // And forward again: the city's own metres.
+                let (x, y) = frame.from_wgs84(lon, lat).unwrap();
+                assert!(
+                    (x - p[0]).hypot(y - p[1]) < 1e-6,
+                    "({x}, {y}) against {p:?}"
+                );
+            }
+        }
+        assert!(
+            worst < 0.1,
+            "{rotation:?}: a vertex came back {worst} m off"
+        );
+        // The city file keeps it: written and read back, the same georeference.
+        let back: host_tools::city::City =
+            serde_json::from_str(&serde_json::to_string(&city).unwrap()).unwrap();
+        assert_eq!(back.geo, city.geo);
+    }
+    // A bad block is refused with its field.
+    let (mut city, _) = import(&text, "t.geojson", None, &opts(2.0)).unwrap();
+    city.geo.as_mut().unwrap().origin_lat = 91.0;
+    let (path, why) = city.validate().unwrap_err();
+    assert_eq!(path, "geo.origin_lat", "{why}");
+    city.geo.as_mut().unwrap().origin_lat = 40.7;
+    city.geo.as_mut().unwrap().projection = "utm".into();
+    assert_eq!(city.validate().unwrap_err().0, "geo.projection");
+}

@@ -10,7 +10,6 @@ use std::collections::BTreeMap;
 
 use anyhow::{bail, Context};
 use geojson::{GeoJson, Geometry, Value};
-use proj4rs::Proj;
 use serde_json::{Map, Value as Json};
 
 use crate::city::{
@@ -205,30 +204,7 @@ impl std::fmt::Display for ImportReport {
     }
 }
 
-/// A local transverse Mercator around `(lon0, lat0)`, metres.
-struct Projection {
-    latlong: Proj,
-    tm: Proj,
-}
-
-impl Projection {
-    fn new(lon0: f64, lat0: f64) -> anyhow::Result<Self> {
-        let tm = Proj::from_proj_string(&format!(
-            "+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
-        ))
-        .map_err(|e| anyhow::anyhow!("projection: {e}"))?;
-        let latlong = Proj::from_proj_string("+proj=longlat +ellps=WGS84")
-            .map_err(|e| anyhow::anyhow!("projection: {e}"))?;
-        Ok(Self { latlong, tm })
-    }
-
-    fn forward(&self, lon: f64, lat: f64) -> anyhow::Result<(f64, f64)> {
-        let mut p = (lon.to_radians(), lat.to_radians(), 0.0);
-        proj4rs::transform::transform(&self.latlong, &self.tm, &mut p)
-            .map_err(|e| anyhow::anyhow!("projecting ({lon}, {lat}): {e}"))?;
-        Ok((p.0, p.1))
-    }
-}
+use crate::city::georef::{Geo, Projection};
 
 /// Projects `(lon, lat)` points to metres in a local transverse Mercator centred at
 /// `(lon0, lat0)` (for tests and tools).
@@ -505,7 +481,8 @@ pub fn import(
             crate::city::MAX_EXTENT_M / 1000.0
         );
     }
-    let proj = Projection::new(0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]))?;
+    let proj_centre = (0.5 * (area[0] + area[2]), 0.5 * (area[1] + area[3]));
+    let proj = Projection::new(proj_centre.0, proj_centre.1)?;
     // The city frame: the projection's axes turned by `theta` counter-clockwise.
     // The buildings' outlines, projected once: their dominant edge direction is reported
     // whatever the frame (so a user sees whether turning it to the streets would help), and a
@@ -738,6 +715,12 @@ pub fn import(
         skyroads: opts.skyroads.clone(),
         buildings: city_buildings,
         no_fly: zones,
+        geo: Some(Geo::from_frame(
+            proj_centre.0,
+            proj_centre.1,
+            theta_deg,
+            (x0, y0),
+        )?),
     };
     // The floor and skyroad settings come from the caller (import-geojson's options, each
     // named like its city field): name the option when one of them is what fails.

@@ -8,6 +8,7 @@
 //! `import-geojson` writes a city file) and [`synthetic`] (a generated city like the paper's).
 
 pub mod geojson;
+pub mod georef;
 pub mod synthetic;
 
 use std::fmt;
@@ -188,6 +189,10 @@ pub struct City {
     /// No-fly volumes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub no_fly: Vec<NoFly>,
+    /// Where the city is on the Earth (`import-geojson` writes it; absent for synthetic and
+    /// hand-written cities).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geo: Option<georef::Geo>,
 }
 
 /// A city that failed to load.
@@ -292,6 +297,9 @@ impl City {
                     self.format
                 ),
             );
+        }
+        if let Some((field, why)) = self.geo.as_ref().and_then(georef::Geo::problem) {
+            return err(&format!("geo.{field}"), why);
         }
         if let Some(c) = self
             .name

@@ -172,5 +172,6 @@ pub fn generate(opts: &GenOptions) -> City {
         skyroads: SkyroadParams::PAPER,
         buildings,
         no_fly: Vec::new(),
+        geo: None,
     }
 }
