@@ -514,6 +514,7 @@ pub(crate) mod tests {
             min_width_m: 1.0,
             cell_map: std::vec![skyroad_shared::graph::NO_SEGMENT],
             landmarks: None,
+            georef: None,
         }
     }
 

@@ -139,6 +139,7 @@ fn a_graph_without_segments_or_reachable_pairs_is_refused_not_panicked_on() {
         min_width_m: 10.0,
         cell_map: vec![skyroad_shared::graph::NO_SEGMENT; 16],
         landmarks: None,
+        georef: None,
     };
     std::fs::write(
         &empty,

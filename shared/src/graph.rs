@@ -48,6 +48,12 @@
 //!    `L`, `D(L, v)` and `D(v, L)`, shortest path costs in whole units over the whole graph
 //!    with each edge's cost (the A*'s metric) rounded down to whole units ([`Landmarks`]);
 //!    [`NO_DISTANCE`] where there is no path. A landmark's own row holds zeros for itself.
+//! 8. georeference, only in format 4 and only when the file holds [`GEO_LEN`] bytes after the
+//!    sections above: projection code (u32, 1: a transverse Mercator on WGS84 with scale 1 at
+//!    its centre), 4 reserved bytes (zero), then the projection's centre longitude and
+//!    latitude, the grid origin's longitude and latitude (degrees) and the city frame's
+//!    rotation (degrees counter-clockwise from east), five f64 ([`GeoRef`]). Without it (or in
+//!    an older file) the graph has no georeference.
 //!
 //! [`GraphView::from_bytes`] checks every one of these facts once; afterwards no accessor can
 //! fail or panic, and out-of-range ids given by a caller answer `None`.
@@ -56,8 +62,43 @@ use core::fmt;
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
-/// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks).
-pub const FORMAT_VERSION: u16 = 3;
+/// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks; 3 no
+/// georeference).
+pub const FORMAT_VERSION: u16 = 4;
+/// Length of the georeference section (section 8).
+pub const GEO_LEN: usize = 48;
+/// Projection code of a transverse Mercator on WGS84 (the only one so far).
+pub const PROJECTION_TMERC: u32 = 1;
+
+/// Where the city is on the Earth (section 8): the city frame is the transverse Mercator
+/// about (`centre_lon`, `centre_lat`) turned `rotation_deg` counter-clockwise, with the grid
+/// origin at (`origin_lon`, `origin_lat`). Degrees, WGS84.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeoRef {
+    /// The projection's central meridian.
+    pub centre_lon: f64,
+    /// The projection's latitude of origin.
+    pub centre_lat: f64,
+    /// The grid origin's longitude.
+    pub origin_lon: f64,
+    /// The grid origin's latitude.
+    pub origin_lat: f64,
+    /// The city frame's x axis, counter-clockwise from east.
+    pub rotation_deg: f64,
+}
+
+impl GeoRef {
+    /// Whether every value is a finite angle in range (longitudes within +-180, latitudes
+    /// within +-85, the rotation within +-360).
+    pub fn is_valid(&self) -> bool {
+        let ok = |v: f64, lim: f64| v.is_finite() && v.abs() <= lim;
+        ok(self.centre_lon, 180.0)
+            && ok(self.centre_lat, 85.0)
+            && ok(self.origin_lon, 180.0)
+            && ok(self.origin_lat, 85.0)
+            && ok(self.rotation_deg, 360.0)
+    }
+}
 /// The oldest format version this crate reads: a format-2 file reads as one without
 /// landmarks.
 pub const MIN_FORMAT_VERSION: u16 = 2;
@@ -425,6 +466,8 @@ pub struct Layout {
     pub runs: usize,
     /// Landmarks section length (0 without).
     pub landmarks: usize,
+    /// Georeference section length (0 without; [`Layout::new`] leaves it 0).
+    pub geo: usize,
 }
 
 impl Layout {
@@ -449,6 +492,7 @@ impl Layout {
             rows: rows.checked_add(1)?.checked_mul(4)?,
             runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
             landmarks: Self::landmarks_len(s, k)?,
+            geo: 0,
         })
     }
 
@@ -470,7 +514,8 @@ impl Layout {
             .checked_add(self.targets)?
             .checked_add(self.rows)?
             .checked_add(self.runs)?
-            .checked_add(self.landmarks)
+            .checked_add(self.landmarks)?
+            .checked_add(self.geo)
     }
 
     /// The cell map's bytes: row starts and runs.
@@ -591,6 +636,7 @@ pub struct GraphView<'a> {
     rows: &'a [u8],
     runs: &'a [u8],
     landmarks: &'a [u8],
+    geo: &'a [u8],
 }
 
 fn split(b: &[u8], len: usize) -> (&[u8], &[u8]) {
@@ -716,7 +762,9 @@ impl<'a> GraphView<'a> {
         let expected = layout
             .total()
             .ok_or(GraphError::BadHeader { field: "counts" })?;
-        if expected != total {
+        // Format 4 may end with the georeference.
+        let with_geo = version >= 4 && expected.checked_add(GEO_LEN) == Some(total);
+        if expected != total && !with_geo {
             return Err(GraphError::LengthMismatch {
                 expected,
                 got: total,
@@ -728,7 +776,8 @@ impl<'a> GraphView<'a> {
         let (offsets, rest) = split(rest, layout.offsets);
         let (targets, rest) = split(rest, layout.targets);
         let (rows, rest) = split(rest, layout.rows);
-        let (runs, landmarks) = split(rest, layout.runs);
+        let (runs, rest) = split(rest, layout.runs);
+        let (landmarks, geo) = split(rest, layout.landmarks);
         let view = Self {
             header,
             floors,
@@ -738,7 +787,18 @@ impl<'a> GraphView<'a> {
             rows,
             runs,
             landmarks,
+            geo,
         };
+        if with_geo {
+            let valid = u32_at(geo, 0) == PROJECTION_TMERC
+                && u32_at(geo, 4) == 0
+                && view.georef().is_some_and(|g| g.is_valid());
+            if !valid {
+                return Err(GraphError::BadHeader {
+                    field: "georeference",
+                });
+            }
+        }
         view.validate_sections()?;
         Ok(view)
     }
@@ -864,6 +924,22 @@ impl<'a> GraphView<'a> {
             }
         }
         Ok(())
+    }
+
+    /// Where the city is (section 8), or `None` when the graph has no georeference (an
+    /// older format, or a city without one).
+    pub fn georef(&self) -> Option<GeoRef> {
+        if self.geo.len() != GEO_LEN {
+            return None;
+        }
+        let f = |i: usize| f64::from_le_bytes(bytes_at(self.geo, 8 + 8 * i));
+        Some(GeoRef {
+            centre_lon: f(0),
+            centre_lat: f(1),
+            origin_lon: f(2),
+            origin_lat: f(3),
+            rotation_deg: f(4),
+        })
     }
 
     /// The landmark distances (section 7), or `None` when the graph has none.
@@ -1164,6 +1240,8 @@ pub mod encode {
         pub cell_map: Vec<u32>,
         /// Landmark distances for the A* heuristic (section 7), if any.
         pub landmarks: Option<LandmarkData>,
+        /// Where the city is (section 8), if known.
+        pub georef: Option<GeoRef>,
     }
 
     /// The landmark section as written ([`super::Landmarks`] reads it).
@@ -1269,8 +1347,11 @@ pub mod encode {
                 l.segments.len() as u16
             }
         };
-        let layout = Layout::new(floors, segments, edges, data.ny, n_runs, k)
+        let mut layout = Layout::new(floors, segments, edges, data.ny, n_runs, k)
             .ok_or(GraphError::BadHeader { field: "counts" })?;
+        if data.georef.is_some() {
+            layout.geo = GEO_LEN;
+        }
         let total = layout
             .total()
             .ok_or(GraphError::BadHeader { field: "counts" })?;
@@ -1336,6 +1417,19 @@ pub mod encode {
                 out.extend_from_slice(&to.to_le_bytes());
             }
         }
+        if let Some(g) = &data.georef {
+            out.extend_from_slice(&PROJECTION_TMERC.to_le_bytes());
+            out.extend_from_slice(&0u32.to_le_bytes());
+            for v in [
+                g.centre_lon,
+                g.centre_lat,
+                g.origin_lon,
+                g.origin_lat,
+                g.rotation_deg,
+            ] {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
         debug_assert_eq!(out.len(), total);
         let crc = CRC32.checksum(out.get(CRC_START..).unwrap_or(&[]));
         if let Some(slot) = out.get_mut(16..20) {
@@ -1353,6 +1447,10 @@ mod tests {
     use proptest::prelude::*;
 
     fn sample() -> Vec<u8> {
+        encode(&sample_data()).expect("sample graph is valid")
+    }
+
+    fn sample_data() -> GraphData {
         let seg = |floor, dir, x| Segment {
             floor,
             direction: dir,
@@ -1362,7 +1460,7 @@ mod tests {
             cells: 2,
             center: [x, 1.0, 10.0 + f32::from(floor) * 10.0],
         };
-        let data = GraphData {
+        GraphData {
             city_hash: [7; 32],
             nx: 4,
             ny: 2,
@@ -1391,8 +1489,58 @@ mod tests {
                 0, 0, 1, 1, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, NO_SEGMENT, 2, 2, 2, 2, 2, 2, 2, 2,
             ],
             landmarks: None,
+            georef: None,
+        }
+    }
+
+    /// The georeference (section 8) round-trips; an older file, or one without it, has none;
+    /// a bad projection code or angle, or trailing bytes in a format 3 file, are refused.
+    #[test]
+    fn the_georeference_round_trips_and_older_files_have_none() {
+        let plain = sample();
+        assert_eq!(GraphView::from_bytes(&plain).unwrap().georef(), None);
+        let geo = GeoRef {
+            centre_lon: -74.006_976_3,
+            centre_lat: 40.709_023_1,
+            origin_lon: -74.017_924_8,
+            origin_lat: 40.703_051_4,
+            rotation_deg: 28.5,
         };
-        encode(&data).expect("sample graph is valid")
+        let mut data = sample_data();
+        data.georef = Some(geo);
+        let bytes = encode(&data).unwrap();
+        assert_eq!(bytes.len(), plain.len() + GEO_LEN);
+        assert_eq!(GraphView::from_bytes(&bytes).unwrap().georef(), Some(geo));
+        // Format 3 had no section 8: the same bytes under version 3 are refused, and a
+        // version-3 file without it reads (the version is not under the CRC).
+        let mut old = bytes.clone();
+        old[8..10].copy_from_slice(&3u16.to_le_bytes());
+        assert!(matches!(
+            GraphView::from_bytes(&old),
+            Err(GraphError::LengthMismatch { .. })
+        ));
+        let mut old_plain = plain.clone();
+        old_plain[8..10].copy_from_slice(&3u16.to_le_bytes());
+        assert_eq!(GraphView::from_bytes(&old_plain).unwrap().georef(), None);
+        // A bad section is refused by name (the CRC recomputed so that it is what is read).
+        let reseal = |mut b: Vec<u8>| {
+            let crc = CRC32.checksum(&b[CRC_START..]);
+            b[16..20].copy_from_slice(&crc.to_le_bytes());
+            b
+        };
+        let at = bytes.len() - GEO_LEN;
+        let mut bad_code = bytes.clone();
+        bad_code[at] = 2;
+        let mut bad_lat = bytes.clone();
+        bad_lat[at + 16..at + 24].copy_from_slice(&91.0f64.to_le_bytes());
+        for b in [bad_code, bad_lat] {
+            assert_eq!(
+                GraphView::from_bytes(&reseal(b)).err(),
+                Some(GraphError::BadHeader {
+                    field: "georeference"
+                })
+            );
+        }
     }
 
     #[test]
@@ -1520,6 +1668,7 @@ mod tests {
             min_width_m: 2.0,
             cell_map: vec![0; 16],
             landmarks: None,
+            georef: None,
         };
         // Floor 0's two rows are one run each; floor 1's first cell names floor 0's segment.
         data.cell_map[8] = 1;
@@ -1613,6 +1762,7 @@ mod tests {
                 min_width_m: 1.0,
                 cell_map: cell_map.clone(),
                 landmarks: None,
+                georef: None,
             };
             let bytes = encode(&data).expect("valid");
             let g = GraphView::from_bytes(&bytes).expect("valid");
@@ -1649,19 +1799,9 @@ mod tests {
             let mut bytes = sample();
             let bit = bit % (bytes.len() * 8);
             bytes[bit / 8] ^= 1 << (bit % 8);
-            // The version is outside the CRC, and format 3 without landmarks is format 2
-            // byte for byte: that one flip (3 -> 2) reads as the same graph, which is right.
-            if bit == 8 * 8 {
-                let g = GraphView::from_bytes(&bytes).unwrap();
-                prop_assert_eq!(g.header().format_version, 2);
-                prop_assert!(g.landmarks().is_none());
-                let original = sample();
-                let h = GraphView::from_bytes(&original).unwrap();
-                prop_assert_eq!(g.header().segments, h.header().segments);
-                prop_assert_eq!(g.header().crc, h.header().crc);
-            } else {
-                prop_assert!(GraphView::from_bytes(&bytes).is_err());
-            }
+            // The version is outside the CRC, but no single flip turns 4 into another
+            // version this build reads (5, 6, 0, 12, ...): every flip is refused.
+            prop_assert!(GraphView::from_bytes(&bytes).is_err());
         }
 
         #[test]

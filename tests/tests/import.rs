@@ -242,6 +242,26 @@ fn lower_manhattan_imports_and_builds_a_reachable_graph() {
         "{w} x {h} m"
     );
     let built = host_tools::generate::build(&city, [0; 32], &Default::default()).unwrap();
+    // graph.bin carries where the city is.
+    let bytes = skyroad_shared::graph::encode::encode(&built.data).unwrap();
+    let g = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let (geo, r) = (city.geo.as_ref().unwrap(), g.georef().unwrap());
+    assert_eq!(
+        (
+            r.centre_lon,
+            r.centre_lat,
+            r.origin_lon,
+            r.origin_lat,
+            r.rotation_deg
+        ),
+        (
+            geo.centre_lon,
+            geo.centre_lat,
+            geo.origin_lon,
+            geo.origin_lat,
+            0.0
+        )
+    );
     let s = &built.summary;
     assert!(s.segments > 2000, "{} segments", s.segments);
     assert!(

@@ -76,6 +76,9 @@ pub struct Inspection {
     pub landmark_unit_m: Option<f32>,
     /// Bytes of the landmark section.
     pub landmark_bytes: usize,
+    /// Where the city is: `[centre_lon, centre_lat, origin_lon, origin_lat, rotation_deg]`
+    /// (`null` without a georeference).
+    pub georef: Option<[f64; 5]>,
     /// Per floor, the layout figures (with `--city`: the keep-out zones come from the city;
     /// `null` without it).
     pub layout: Option<Vec<crate::quality::FloorLayout>>,
@@ -155,6 +158,15 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
             .unwrap_or_default(),
         landmark_unit_m: g.landmarks().map(|l| l.unit()),
         landmark_bytes: g.landmark_bytes(),
+        georef: g.georef().map(|r| {
+            [
+                r.centre_lon,
+                r.centre_lat,
+                r.origin_lon,
+                r.origin_lat,
+                r.rotation_deg,
+            ]
+        }),
         layout: None,
         routes: crate::quality::RouteGraph::of_view(g).routes(crate::quality::ROUTE_SEED, None),
     }
@@ -255,6 +267,16 @@ pub fn run(
         None => writeln!(
             out,
             "landmarks: none (format 2, or --landmarks 0): the A* uses the Euclidean heuristic alone"
+        ),
+    };
+    let _ = match i.georef {
+        Some([clon, clat, olon, olat, rot]) => writeln!(
+            out,
+            "georeference: grid origin at {olon:.7}, {olat:.7} (WGS84), transverse Mercator about {clon:.7}, {clat:.7}, frame turned {rot} degrees"
+        ),
+        None => writeln!(
+            out,
+            "georeference: none (a format before 4, or a city without one): geographic exports need --origin LON,LAT"
         ),
     };
     let _ = writeln!(

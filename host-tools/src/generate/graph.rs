@@ -110,6 +110,13 @@ pub fn assemble(
         min_width_m: min_width_m as f32,
         cell_map,
         landmarks: None,
+        georef: city.geo.as_ref().map(|g| skyroad_shared::graph::GeoRef {
+            centre_lon: g.centre_lon,
+            centre_lat: g.centre_lat,
+            origin_lon: g.origin_lon,
+            origin_lat: g.origin_lat,
+            rotation_deg: city.grid.rotation_deg.unwrap_or(0.0),
+        }),
     };
     Ok(Assembled {
         data,
