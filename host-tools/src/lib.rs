@@ -16,6 +16,7 @@
 //! cmd/        one module per CLI command (arguments, checks, work, report)
 //! link/       the host end of the serial link: transports and the client
 //! simulate    the paper's scenario through a link; render: pictures; output: atomic writes
+//! outline     a set of grid cells as polygons (the GeoJSON export's segments and skyroads)
 //! ```
 #![deny(clippy::unwrap_used, clippy::expect_used)]
 // Tests may unwrap: that is how they fail.
@@ -25,6 +26,7 @@ pub mod city;
 pub mod cmd;
 pub mod generate;
 pub mod link;
+pub mod outline;
 pub mod output;
 pub mod policy;
 pub mod quality;

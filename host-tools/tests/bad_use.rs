@@ -564,3 +564,54 @@ fn a_clearance_larger_than_the_city_with_many_buildings_builds_in_seconds() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("8 floors"), "{s}");
 }
+
+/// `export --geojson` of a graph that does not know where it is: refused with a message
+/// saying how to give the origin, and no file left behind; with `--origin` it is written, a
+/// FeatureCollection of valid-looking polygons; an origin off the Earth is refused by clap;
+/// `--origin` on a graph that knows where it is is refused.
+#[test]
+fn a_geographic_export_needs_a_georeference_or_an_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let out = dir.path().join("t.geojson");
+    let out_s = out.to_str().unwrap();
+    fails(&["export", &g, "--geojson", out_s], "give --origin LON,LAT");
+    assert!(!out.exists(), "a refused export left {out_s}");
+    fails(
+        &["export", &g, "--geojson", out_s, "--origin", "-200,40"],
+        "longitude within +-180",
+    );
+    fails(
+        &["export", &g, "--geojson", out_s, "--origin", "north"],
+        "expected LON,LAT",
+    );
+    assert!(!out.exists());
+    succeeds(&["export", &g, "--geojson", out_s, "--origin", "-74.01,40.70"]);
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(doc["type"], "FeatureCollection");
+    let feats = doc["features"].as_array().unwrap();
+    assert!(feats.iter().any(|f| f["properties"]["kind"] == "segment"));
+    assert!(feats.iter().any(|f| f["properties"]["kind"] == "skyroad"));
+    for f in feats {
+        let c = &f["geometry"]["coordinates"];
+        let ring = if f["geometry"]["type"] == "MultiPolygon" {
+            &c[0][0]
+        } else {
+            &c[0]
+        };
+        let (lon, lat) = (ring[0][0].as_f64().unwrap(), ring[0][1].as_f64().unwrap());
+        assert!(
+            (lon + 74.01).abs() < 0.01 && (lat - 40.70).abs() < 0.01,
+            "{lon}, {lat}"
+        );
+        assert_eq!(
+            ring[0],
+            ring[ring.as_array().unwrap().len() - 1],
+            "a closed ring"
+        );
+    }
+    fails(
+        &["export", &g],
+        "give --json OUT.json, --geojson OUT.geojson",
+    );
+}

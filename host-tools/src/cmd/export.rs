@@ -1,5 +1,9 @@
-//! `host-tools export GRAPH.bin --json OUT.json`: the whole graph for other tools.
+//! `host-tools export GRAPH.bin --json OUT.json`: the whole graph for other tools;
+//! `--geojson OUT.geojson`: the segments and skyroads as WGS84 polygons (RFC 7946).
+use std::collections::BTreeMap;
 use std::path::Path;
+
+use anyhow::{bail, Context};
 
 use serde::Serialize;
 use skyroad_shared::GraphView;
@@ -103,22 +107,207 @@ pub fn export(g: &GraphView<'_>) -> Export {
     }
 }
 
-/// Runs the command.
 /// `export`'s arguments.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The graph file.
     pub graph: std::path::PathBuf,
-    /// Output JSON file.
+    /// Output JSON file: the whole graph.
     #[arg(long = "json")]
-    pub out: std::path::PathBuf,
+    pub out: Option<std::path::PathBuf>,
+    /// Output GeoJSON file: every segment and every skyroad as a WGS84 polygon.
+    #[arg(long)]
+    pub geojson: Option<std::path::PathBuf>,
+    /// Where the grid origin is, `LON,LAT` degrees (WGS84), for a graph without a
+    /// georeference (a synthetic or hand-written city).
+    #[arg(long, value_parser = parse_origin, allow_hyphen_values = true)]
+    pub origin: Option<(f64, f64)>,
+}
+
+fn parse_origin(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("{s:?}: expected LON,LAT in degrees, e.g. -74.0179,40.7031");
+    let (a, b) = s.split_once(',').ok_or_else(bad)?;
+    let (lon, lat): (f64, f64) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if !(lon.is_finite() && lat.is_finite() && lon.abs() <= 180.0 && lat.abs() <= 85.0) {
+        return Err(format!(
+            "{s:?}: longitude within +-180 and latitude within +-85 degrees"
+        ));
+    }
+    Ok((lon, lat))
 }
 
 impl Args {
-    /// Writes the export; prints nothing.
+    /// Writes the exports asked for; prints nothing.
     pub fn run(self) -> anyhow::Result<super::Report> {
-        run(&self.graph, &self.out).map(|()| super::Report::default())
+        if self.out.is_none() && self.geojson.is_none() {
+            bail!("give --json OUT.json, --geojson OUT.geojson, or both");
+        }
+        if let Some(out) = &self.out {
+            run(&self.graph, out)?;
+        }
+        if let Some(out) = &self.geojson {
+            run_geojson(&self.graph, out, self.origin)?;
+        }
+        Ok(super::Report::default())
     }
+}
+
+/// The graph's segments and skyroads as a GeoJSON FeatureCollection in WGS84: each
+/// segment's cells outlined (holes kept), each skyroad the outline of its segments' cells,
+/// with properties `kind` (`segment` or `skyroad`), `floor` (1-based), `altitude_m`,
+/// `skyroad`, `segment` and `component` (segments only), `direction` (a compass bearing,
+/// degrees clockwise from north), `cells` and `cell_m`. Outer rings counter-clockwise, holes clockwise (RFC 7946).
+pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<serde_json::Value> {
+    use crate::city::georef::Geo;
+    let (geo, rotation) = match (g.georef(), origin) {
+        (Some(_), Some(_)) => bail!(
+            "the graph carries its city's georeference; --origin is for a graph without one"
+        ),
+        (Some(r), None) => (
+            Geo {
+                projection: crate::city::georef::TRANSVERSE_MERCATOR.into(),
+                centre_lon: r.centre_lon,
+                centre_lat: r.centre_lat,
+                origin_lon: r.origin_lon,
+                origin_lat: r.origin_lat,
+            },
+            r.rotation_deg,
+        ),
+        (None, Some((lon, lat))) => (
+            Geo {
+                projection: crate::city::georef::TRANSVERSE_MERCATOR.into(),
+                centre_lon: lon,
+                centre_lat: lat,
+                origin_lon: lon,
+                origin_lat: lat,
+            },
+            0.0,
+        ),
+        (None, None) => bail!(
+            "the graph has no georeference (its city had no `geo` block: a synthetic or hand-written city, or a graph format before 4); give --origin LON,LAT for its grid origin"
+        ),
+    };
+    let frame = geo.frame(rotation)?;
+    let cell_m = f64::from(g.header().cell_m);
+    let h = g.header();
+    // Spans per segment and per skyroad (with its floor), row by row.
+    type Rows = BTreeMap<i64, Vec<(i64, i64)>>;
+    let mut by_segment: BTreeMap<u32, Rows> = BTreeMap::new();
+    let mut by_skyroad: BTreeMap<(u16, u32), Rows> = BTreeMap::new();
+    for floor in 0..h.floors {
+        for iy in 0..h.ny {
+            for (a, b, seg) in g.row_runs(floor, iy) {
+                let Some(s) = seg else { continue };
+                let span = (i64::from(a), i64::from(b));
+                by_segment
+                    .entry(s)
+                    .or_default()
+                    .entry(i64::from(iy))
+                    .or_default()
+                    .push(span);
+                if let Some(rec) = g.segment(s) {
+                    by_skyroad
+                        .entry((floor, rec.skyroad))
+                        .or_default()
+                        .entry(i64::from(iy))
+                        .or_default()
+                        .push(span);
+                }
+            }
+        }
+    }
+    // A straight edge of the grid is a straight line of the projection, not of longitude
+    // and latitude: long edges get a vertex every DENSIFY_M so that the polygon follows the
+    // cells (a 1.85 km edge in Lower Manhattan bows 6 cm; at 50 m, 0.04 mm).
+    const DENSIFY_M: f64 = 50.0;
+    let ring = |r: &[crate::outline::Vertex]| -> anyhow::Result<Vec<[f64; 2]>> {
+        let mut out = Vec::with_capacity(r.len());
+        let mut put = |x: f64, y: f64| -> anyhow::Result<()> {
+            let (lon, lat) = frame.to_wgs84(x * cell_m, y * cell_m)?;
+            out.push([lon, lat]);
+            Ok(())
+        };
+        for w in r.windows(2) {
+            let ((x0, y0), (x1, y1)) = (
+                (w[0].0 as f64, w[0].1 as f64),
+                (w[1].0 as f64, w[1].1 as f64),
+            );
+            let len_m = (x1 - x0).hypot(y1 - y0) * cell_m;
+            let n = (len_m / DENSIFY_M).ceil().max(1.0) as usize;
+            for i in 0..n {
+                let t = i as f64 / n as f64;
+                put(x0 + t * (x1 - x0), y0 + t * (y1 - y0))?;
+            }
+        }
+        if let Some(&(x, y)) = r.last() {
+            put(x as f64, y as f64)?;
+        }
+        Ok(out)
+    };
+    let geometry = |rows: &Rows| -> anyhow::Result<serde_json::Value> {
+        let polys: Vec<Vec<Vec<[f64; 2]>>> = crate::outline::outline(rows)
+            .iter()
+            .map(|p| {
+                std::iter::once(&p.outer)
+                    .chain(&p.holes)
+                    .map(|r| ring(r))
+                    .collect::<anyhow::Result<Vec<_>>>()
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok(match polys.len() {
+            1 => serde_json::json!({"type": "Polygon", "coordinates": polys[0]}),
+            _ => serde_json::json!({"type": "MultiPolygon", "coordinates": polys}),
+        })
+    };
+    let bearing = |d: skyroad_shared::graph::Direction| {
+        let [dx, dy] = d.vector();
+        let a = f64::from(dy).atan2(f64::from(dx)).to_degrees() + rotation;
+        (90.0 - a).rem_euclid(360.0)
+    };
+    let mut features = Vec::new();
+    for (&s, rows) in &by_segment {
+        let rec = g.segment(s).context("a segment of the cell map")?;
+        let alt = g.floor(rec.floor).map_or(0.0, |f| f.altitude_m);
+        features.push(serde_json::json!({
+            "type": "Feature",
+            "geometry": geometry(rows)?,
+            "properties": {
+                "kind": "segment", "segment": s, "floor": rec.floor + 1, "altitude_m": alt,
+                "skyroad": rec.skyroad, "direction": bearing(rec.direction),
+                "component": rec.component, "cells": rec.cells, "cell_m": cell_m,
+            },
+        }));
+    }
+    for (&(floor, road), rows) in &by_skyroad {
+        let dir = by_segment
+            .keys()
+            .filter_map(|&s| g.segment(s))
+            .find(|r| r.skyroad == road)
+            .map(|r| bearing(r.direction));
+        let alt = g.floor(floor).map_or(0.0, |f| f.altitude_m);
+        let cells: i64 = rows.values().flatten().map(|(a, b)| b - a).sum();
+        features.push(serde_json::json!({
+            "type": "Feature",
+            "geometry": geometry(rows)?,
+            "properties": {
+                "kind": "skyroad", "skyroad": road, "floor": floor + 1, "altitude_m": alt,
+                "direction": dir, "cells": cells, "cell_m": cell_m,
+            },
+        }));
+    }
+    Ok(serde_json::json!({"type": "FeatureCollection", "features": features}))
+}
+
+/// Writes `graph`'s GeoJSON to `out` (atomically; nothing is written on an error).
+pub fn run_geojson(graph: &Path, out: &Path, origin: Option<(f64, f64)>) -> anyhow::Result<()> {
+    crate::output::refuse_same(out, &[("the graph file", graph)])?;
+    let bytes = super::inspect::load(graph)?;
+    let g = super::inspect::view(graph, &bytes)?;
+    let doc = geojson(&g, origin).with_context(|| format!("{}", graph.display()))?;
+    crate::output::write(out, &serde_json::to_vec(&doc)?)
 }
 
 /// Writes the whole graph of `graph` as JSON to `out` (atomically).
