@@ -24,8 +24,10 @@ enum Command {
     BuildGraph(cmd::build_graph::Args),
     /// Summarise a graph file (and validate it).
     Inspect(cmd::inspect::Args),
-    /// Export the whole graph as JSON.
+    /// Export the whole graph as JSON, or its segments and skyroads as GeoJSON.
     Export(cmd::export::Args),
+    /// One flight of a simulation log as a QGroundControl plan.
+    Plan(cmd::plan::Args),
     /// Turn building footprints in GeoJSON (EPSG:4326) into a city file.
     ImportGeojson(cmd::import_geojson::Args),
     /// Generate a synthetic city like the paper's.
@@ -48,6 +50,7 @@ impl Command {
             Self::BuildGraph(a) => a.run(),
             Self::Inspect(a) => a.run(),
             Self::Export(a) => a.run(),
+            Self::Plan(a) => a.run(),
             Self::ImportGeojson(a) => a.run(),
             Self::GenCity(a) => a.run(),
             Self::Simulate(a) => a.run(),

@@ -615,3 +615,84 @@ fn a_geographic_export_needs_a_georeference_or_an_origin() {
         "give --json OUT.json, --geojson OUT.geojson",
     );
 }
+
+/// `plan`: a flight of a simulation log as a QGroundControl plan: take-off, one waypoint per
+/// path segment lying inside that segment (mapped back through the same frame to a cell of
+/// it) at its floor's altitude, land; the corridor as an inclusion fence. An unknown UAS,
+/// or a log of another graph, is refused and leaves no file.
+#[test]
+fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let log = dir.path().join("t.log.json");
+    let log_s = log.to_str().unwrap();
+    succeeds(&[
+        "simulate", &g, "--uas", "6", "--steps", "200", "--log", log_s,
+    ]);
+    let out = dir.path().join("1.plan");
+    let out_s = out.to_str().unwrap();
+    let origin = "-74.01,40.70";
+    fails(
+        &[
+            "plan", log_s, "--graph", &g, "--uas", "77", "-o", out_s, "--origin", origin,
+        ],
+        "no UAS 77 in the log",
+    );
+    fails(
+        &["plan", log_s, "--graph", &g, "--uas", "1", "-o", out_s],
+        "give --origin LON,LAT",
+    );
+    assert!(!out.exists());
+    let other = graph_of(dir.path(), &CITY.replace("\"nx\": 40", "\"nx\": 44"), "u");
+    fails(
+        &[
+            "plan", log_s, "--graph", &other, "--uas", "1", "-o", out_s, "--origin", origin,
+        ],
+        "not of this graph",
+    );
+    assert!(!out.exists());
+    let log_doc: host_tools::simulate::SimLog =
+        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
+    let uas = f.uas.to_string();
+    succeeds(&[
+        "plan", log_s, "--graph", &g, "--uas", &uas, "-o", out_s, "--origin", origin,
+    ]);
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(
+        (plan["fileType"].as_str(), plan["version"].as_i64()),
+        (Some("Plan"), Some(1))
+    );
+    let items = plan["mission"]["items"].as_array().unwrap();
+    assert_eq!(items.len(), f.path.len() + 2);
+    let cmd = |i: usize| items[i]["command"].as_i64().unwrap();
+    assert_eq!((cmd(0), cmd(items.len() - 1)), (22, 21));
+    let bytes = std::fs::read(&g).unwrap();
+    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let geo = host_tools::city::georef::Geo {
+        projection: "tmerc".into(),
+        centre_lon: -74.01,
+        centre_lat: 40.70,
+        origin_lon: -74.01,
+        origin_lat: 40.70,
+    };
+    let frame = geo.frame(0.0).unwrap();
+    let cell_m = f64::from(view.header().cell_m);
+    for (i, &s) in f.path.iter().enumerate() {
+        let it = &items[i + 1];
+        assert_eq!(it["command"], 16);
+        let p = it["params"].as_array().unwrap();
+        let (lat, lon, alt) = (
+            p[4].as_f64().unwrap(),
+            p[5].as_f64().unwrap(),
+            p[6].as_f64().unwrap(),
+        );
+        let (x, y) = frame.from_wgs84(lon, lat).unwrap();
+        let rec = view.segment(u32::from(s)).unwrap();
+        let here = view.cell_segment(rec.floor, (x / cell_m) as u32, (y / cell_m) as u32);
+        assert_eq!(here, Some(u32::from(s)), "waypoint {i} ({x:.1}, {y:.1}) m");
+        assert_eq!(alt, f64::from(view.floor(rec.floor).unwrap().altitude_m));
+    }
+    let fences = plan["geoFence"]["polygons"].as_array().unwrap();
+    assert!(fences.iter().any(|p| p["inclusion"] == true));
+}

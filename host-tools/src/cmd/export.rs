@@ -124,7 +124,8 @@ pub struct Args {
     pub origin: Option<(f64, f64)>,
 }
 
-fn parse_origin(s: &str) -> Result<(f64, f64), String> {
+/// Parses `LON,LAT` degrees (`--origin`).
+pub fn parse_origin(s: &str) -> Result<(f64, f64), String> {
     let bad = || format!("{s:?}: expected LON,LAT in degrees, e.g. -74.0179,40.7031");
     let (a, b) = s.split_once(',').ok_or_else(bad)?;
     let (lon, lat): (f64, f64) = (
@@ -160,7 +161,12 @@ impl Args {
 /// with properties `kind` (`segment` or `skyroad`), `floor` (1-based), `altitude_m`,
 /// `skyroad`, `segment` and `component` (segments only), `direction` (a compass bearing,
 /// degrees clockwise from north), `cells` and `cell_m`. Outer rings counter-clockwise, holes clockwise (RFC 7946).
-pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<serde_json::Value> {
+/// The graph's city frame on the Earth and its rotation: from the graph's georeference, or,
+/// for a graph without one, a frame whose origin is `origin` (`LON, LAT`), east-north.
+pub fn frame_of(
+    g: &GraphView<'_>,
+    origin: Option<(f64, f64)>,
+) -> anyhow::Result<(crate::city::georef::Frame, f64)> {
     use crate::city::georef::Geo;
     let (geo, rotation) = match (g.georef(), origin) {
         (Some(_), Some(_)) => bail!(
@@ -190,7 +196,11 @@ pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<
             "the graph has no georeference (its city had no `geo` block: a synthetic or hand-written city, or a graph format before 4); give --origin LON,LAT for its grid origin"
         ),
     };
-    let frame = geo.frame(rotation)?;
+    Ok((geo.frame(rotation)?, rotation))
+}
+
+pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<serde_json::Value> {
+    let (frame, rotation) = frame_of(g, origin)?;
     let cell_m = f64::from(g.header().cell_m);
     let h = g.header();
     // Spans per segment and per skyroad (with its floor), row by row.

@@ -9,6 +9,7 @@ pub mod gen_city;
 pub mod import_geojson;
 pub mod inspect;
 pub mod link;
+pub mod plan;
 pub mod render;
 pub mod simulate;
 

@@ -1,0 +1,209 @@
+//! `host-tools plan LOG.json --graph GRAPH.bin --uas N -o N.plan`: one flight of a simulation
+//! log as a QGroundControl plan (`fileType` Plan, version 1): take-off, a waypoint inside
+//! each segment of its path at the segment's floor altitude, land; the corridor (the path
+//! segments' cells seen from above) as the geofence's inclusion polygons, its holes as
+//! exclusion polygons.
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use serde_json::{json, Value};
+use skyroad_shared::GraphView;
+
+/// MAV_CMD_NAV_WAYPOINT.
+pub const MAV_CMD_NAV_WAYPOINT: u16 = 16;
+/// MAV_CMD_NAV_LAND.
+pub const MAV_CMD_NAV_LAND: u16 = 21;
+/// MAV_CMD_NAV_TAKEOFF.
+pub const MAV_CMD_NAV_TAKEOFF: u16 = 22;
+/// MAV_FRAME_GLOBAL_RELATIVE_ALT: altitudes above the home position.
+pub const MAV_FRAME_GLOBAL_RELATIVE_ALT: u8 = 3;
+
+/// `plan`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A `simulate --log` file.
+    pub log: PathBuf,
+    /// The graph the simulation ran on.
+    #[arg(long)]
+    pub graph: PathBuf,
+    /// The flight's UAS.
+    #[arg(long)]
+    pub uas: u32,
+    /// Output `.plan` file.
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Where the grid origin is, `LON,LAT` degrees (WGS84), for a graph without a
+    /// georeference.
+    #[arg(long, value_parser = super::export::parse_origin, allow_hyphen_values = true)]
+    pub origin: Option<(f64, f64)>,
+}
+
+impl Args {
+    /// Writes the plan (atomically; nothing on an error); prints nothing.
+    pub fn run(self) -> anyhow::Result<super::Report> {
+        crate::output::refuse_same(
+            &self.out,
+            &[("the graph file", &self.graph), ("the log", &self.log)],
+        )?;
+        let bytes = super::inspect::load(&self.graph)?;
+        let g = super::inspect::view(&self.graph, &bytes)?;
+        let log = super::render::read_log_for(&self.log, &g)?;
+        let doc = plan(&g, &log, self.uas, self.origin)
+            .with_context(|| format!("{}", self.log.display()))?;
+        crate::output::write(&self.out, &serde_json::to_vec_pretty(&doc)?)?;
+        Ok(super::Report::default())
+    }
+}
+
+/// For each segment of `segs`, the cell of it nearest its centre: a point inside it (the
+/// centre of an L-shaped segment may lie outside it).
+fn inside_cells(g: &GraphView<'_>, segs: &[u32]) -> BTreeMap<u32, (u32, u32)> {
+    let cell_m = f64::from(g.header().cell_m);
+    let mut best: BTreeMap<u32, ((u32, u32), f64)> = BTreeMap::new();
+    let floors: std::collections::BTreeSet<u16> = segs
+        .iter()
+        .filter_map(|&s| g.segment(s))
+        .map(|r| r.floor)
+        .collect();
+    for f in floors {
+        for iy in 0..g.header().ny {
+            for (a, b, seg) in g.row_runs(f, iy) {
+                let Some(s) = seg.filter(|s| segs.contains(s)) else {
+                    continue;
+                };
+                let Some(rec) = g.segment(s) else { continue };
+                let (cx, cy) = (f64::from(rec.center[0]), f64::from(rec.center[1]));
+                let y = (f64::from(iy) + 0.5) * cell_m;
+                // The nearest cell of the run: the centre's column, clamped to the run.
+                let ix =
+                    ((cx / cell_m).floor() as i64).clamp(i64::from(a), i64::from(b) - 1) as u32;
+                let x = (f64::from(ix) + 0.5) * cell_m;
+                let d = (x - cx).hypot(y - cy);
+                let e = best.entry(s).or_insert(((ix, iy), f64::MAX));
+                if d < e.1 {
+                    *e = ((ix, iy), d);
+                }
+            }
+        }
+    }
+    best.into_iter().map(|(s, (c, _))| (s, c)).collect()
+}
+
+/// The plan of UAS `uas`'s flight in `log` over `g`.
+pub fn plan(
+    g: &GraphView<'_>,
+    log: &crate::simulate::SimLog,
+    uas: u32,
+    origin: Option<(f64, f64)>,
+) -> anyhow::Result<Value> {
+    let Some(f) = log.flights.iter().find(|f| f.uas == uas) else {
+        let (lo, hi) = (
+            log.flights.iter().map(|f| f.uas).min().unwrap_or(0),
+            log.flights.iter().map(|f| f.uas).max().unwrap_or(0),
+        );
+        bail!("flights: no UAS {uas} in the log (it has UAS {lo} to {hi})");
+    };
+    if f.path.is_empty() {
+        bail!(
+            "flights: UAS {uas} never got a path ({:?}{}): nothing to fly",
+            f.status,
+            f.reason
+                .as_ref()
+                .map_or(String::new(), |r| format!(": {r}"))
+        );
+    }
+    let (frame, _) = super::export::frame_of(g, origin)?;
+    let cell_m = f64::from(g.header().cell_m);
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    let cells = inside_cells(g, &path);
+    let at = |s: u32| -> anyhow::Result<(f64, f64, f64)> {
+        let rec = g
+            .segment(s)
+            .with_context(|| format!("segment {s} of the path"))?;
+        let &(ix, iy) = cells
+            .get(&s)
+            .with_context(|| format!("segment {s} has no cells"))?;
+        let (lon, lat) = frame.to_wgs84(
+            (f64::from(ix) + 0.5) * cell_m,
+            (f64::from(iy) + 0.5) * cell_m,
+        )?;
+        let alt = g
+            .floor(rec.floor)
+            .map_or(0.0, |fl| f64::from(fl.altitude_m));
+        Ok((lat, lon, alt))
+    };
+    let item = |n: usize, command: u16, (lat, lon, alt): (f64, f64, f64)| {
+        json!({
+            "type": "SimpleItem", "autoContinue": true, "command": command,
+            "doJumpId": n, "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            "params": [0, 0, 0, null, lat, lon, alt],
+            "Altitude": alt, "AltitudeMode": 1, "AMSLAltAboveTerrain": null,
+        })
+    };
+    let first = at(path[0])?;
+    let last = at(*path.last().context("empty path")?)?;
+    let mut items = vec![item(1, MAV_CMD_NAV_TAKEOFF, first)];
+    for (i, &s) in path.iter().enumerate() {
+        items.push(item(i + 2, MAV_CMD_NAV_WAYPOINT, at(s)?));
+    }
+    items.push(item(
+        path.len() + 2,
+        MAV_CMD_NAV_LAND,
+        (last.0, last.1, 0.0),
+    ));
+    // The corridor from above: every path segment's cells, all floors together.
+    let mut rows: BTreeMap<i64, Vec<(i64, i64)>> = BTreeMap::new();
+    let floors: std::collections::BTreeSet<u16> = path
+        .iter()
+        .filter_map(|&s| g.segment(s))
+        .map(|r| r.floor)
+        .collect();
+    for fl in floors {
+        for iy in 0..g.header().ny {
+            for (a, b, seg) in g.row_runs(fl, iy) {
+                if seg.is_some_and(|s| path.contains(&s)) {
+                    rows.entry(i64::from(iy))
+                        .or_default()
+                        .push((i64::from(a), i64::from(b)));
+                }
+            }
+        }
+    }
+    let latlon = |r: &[crate::outline::Vertex]| -> anyhow::Result<Vec<[f64; 2]>> {
+        // QGroundControl lists a polygon's vertices once (no closing repeat).
+        r.iter()
+            .take(r.len().saturating_sub(1))
+            .map(|&(x, y)| {
+                frame
+                    .to_wgs84(x as f64 * cell_m, y as f64 * cell_m)
+                    .map(|(lon, lat)| [lat, lon])
+            })
+            .collect()
+    };
+    let mut fences = Vec::new();
+    for p in crate::outline::outline(&rows) {
+        fences.push(json!({"inclusion": true, "polygon": latlon(&p.outer)?, "version": 1}));
+        for h in &p.holes {
+            fences.push(json!({"inclusion": false, "polygon": latlon(h)?, "version": 1}));
+        }
+    }
+    let speed = f.speed_cm_s.map_or(10.0, |v| f64::from(v) / 100.0);
+    Ok(json!({
+        "fileType": "Plan",
+        "version": 1,
+        "groundStation": "skyroad host-tools",
+        "mission": {
+            "version": 2,
+            "firmwareType": 12,
+            "vehicleType": 2,
+            "cruiseSpeed": speed,
+            "hoverSpeed": speed,
+            "globalPlanAltitudeMode": 1,
+            "plannedHomePosition": [first.0, first.1, 0],
+            "items": items,
+        },
+        "geoFence": {"version": 2, "circles": [], "polygons": fences},
+        "rallyPoints": {"version": 2, "points": []},
+    }))
+}
