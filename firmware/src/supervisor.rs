@@ -135,6 +135,17 @@ fn time_ask(cfg: &Config, k: Tick, ticks_per_step: u32, req: Request) -> Result<
     })
 }
 
+/// The event telling that flight `uas`, `late_s` seconds behind, now stands `standing`.
+fn standing_event(uas: UasId, standing: Conformance, late_s: f32) -> Event {
+    // `as` saturates: the lateness in whole seconds.
+    let late_s = late_s as u32;
+    match standing {
+        Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
+        Conformance::Contingent => Event::Contingent { uas, late_s },
+        Conformance::Conforming => Event::Conforming { uas },
+    }
+}
+
 /// cm/s as m/s.
 fn cm_s(v: u32) -> f32 {
     v as f32 / 100.0
@@ -944,7 +955,7 @@ impl<
         let o = match &self.work {
             Work::Path(_) => self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK,
             Work::Time(t) => {
-                let now = self.tick(self.k);
+                let now = self.ticks(self.k);
                 t.table
                     .windows(s)
                     .find(|w| w.start <= now && now < w.end)
@@ -1242,15 +1253,10 @@ impl<
         }
     }
 
-    /// A step as ticks of the windows (reservations in time).
-    fn tick(&self, k: Tick) -> Tick {
-        k.saturating_mul(self.ticks_per_step)
-    }
-
     /// Step `k` in ticks of the windows (reservations in time; 0 under the whole-path
     /// lock).
     pub fn ticks(&self, k: Tick) -> Tick {
-        self.tick(k)
+        k.saturating_mul(self.ticks_per_step)
     }
 
     fn closed_end(&self, req: Request) -> bool {
@@ -1586,7 +1592,7 @@ impl<
             return report;
         }
         report.lost_events += self.retime_late(g, out);
-        let now = self.tick(self.k);
+        let now = self.ticks(self.k);
         let mut freed_any = false;
         for slot in 0..FLIGHTS {
             let Some(Some(f)) = self.flights.get(slot) else {
@@ -1703,7 +1709,7 @@ impl<
     /// under the whole-path lock (Nonconforming past `nonconforming_after_s`, Contingent past
     /// `contingent_after_s`). Returns the events lost.
     fn retime_late(&mut self, g: &GraphView<'_>, out: &mut impl Outbox) -> u32 {
-        let now = self.tick(self.k);
+        let now = self.ticks(self.k);
         let Reservation::TimeWindows {
             tick_ms,
             headway_ticks,
@@ -1777,15 +1783,7 @@ impl<
             if let Some(Some(f)) = self.flights.get_mut(slot) {
                 f.set_conformance(standing);
             }
-            let late_s = late_s as u32;
-            lost += emit(
-                out,
-                match standing {
-                    Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
-                    Conformance::Contingent => Event::Contingent { uas, late_s },
-                    Conformance::Conforming => Event::Conforming { uas },
-                },
-            );
+            lost += emit(out, standing_event(uas, standing, late_s));
         }
         lost
     }
@@ -1835,17 +1833,7 @@ impl<
                 continue;
             }
             f.set_conformance(now);
-            let uas = f.request.uas;
-            // `as` saturates: the lateness in whole seconds.
-            let late_s = late_s as u32;
-            lost += emit(
-                out,
-                match now {
-                    Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
-                    Conformance::Contingent => Event::Contingent { uas, late_s },
-                    Conformance::Conforming => Event::Conforming { uas },
-                },
-            );
+            lost += emit(out, standing_event(f.request.uas, now, late_s));
         }
         lost
     }

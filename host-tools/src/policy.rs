@@ -332,9 +332,7 @@ pub fn windows_from_wire(from: u32, wire: &[WireWindow]) -> Vec<(u32, u32)> {
 pub struct TimedRun {
     /// Every flight allocated.
     pub flights: Vec<TimedFlight>,
-    /// Requests refused (at once or after waiting).
-    pub rejected: usize,
-    /// Of those, how many for each reason.
+    /// Requests refused (at once or after waiting), how many for each reason.
     pub reasons: BTreeMap<String, usize>,
     /// Re-timings, and re-timings refused (another flight in the way).
     pub retimed: usize,
@@ -349,6 +347,15 @@ pub struct TimedRun {
 }
 
 impl TimedRun {
+    /// Requests refused (at once or after waiting).
+    pub fn rejected(&self) -> usize {
+        self.reasons.values().sum()
+    }
+
+    fn reject(&mut self, reason: skyroad_shared::protocol::RejectReason) {
+        *self.reasons.entry(reason.to_string()).or_default() += 1;
+    }
+
     /// The independent check: at every step, two flights' windows of a segment still held
     /// (not ended a headway ago) at least the headway apart ([`TimedRun::overlaps`]); every
     /// flight, at every step it flew, inside the window it held then of the segment it was
@@ -402,7 +409,7 @@ impl TimedRun {
             policy: "TimeWindows".into(),
             requests,
             served: self.flights.len(),
-            rejected: self.rejected,
+            rejected: self.rejected(),
             rejected_by: self.reasons.clone(),
             mean_delay_s: mean(&delays),
             p95_delay_s: p95(&delays),
@@ -534,10 +541,7 @@ pub fn fly_in_time<T: Transport>(
                 WireEvent::Conflict { uas, .. } => {
                     run.conflicted.insert(uas);
                 }
-                WireEvent::Rejected { reason, .. } => {
-                    run.rejected += 1;
-                    *run.reasons.entry(reason.to_string()).or_default() += 1;
-                }
+                WireEvent::Rejected { reason, .. } => run.reject(reason),
                 WireEvent::Released { uas, .. } => {
                     if let Some(f) = flying.remove(&uas) {
                         run.flights.push(f);
@@ -609,10 +613,7 @@ pub fn fly_in_time<T: Transport>(
                     flying.insert(r.uas, new_flight(r.uas, path.to_vec(), w));
                 }
                 Reply::Queued => {}
-                Reply::Rejected(reason) => {
-                    run.rejected += 1;
-                    *run.reasons.entry(reason.to_string()).or_default() += 1;
-                }
+                Reply::Rejected(reason) => run.reject(reason),
                 other => bail!("step {k}: UAS {}: unexpected reply {other:?}", r.uas),
             }
         }

@@ -11,16 +11,17 @@ use host_tools::policy::{poisson_requests, time_windows, whole_path, Slots};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
-#[test]
-fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
+/// The example city's graph, built as build-graph does.
+fn example_graph() -> Vec<u8> {
     let city = City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
         .unwrap();
-    let bytes = encode(
-        &build(&city, [0; 32], &SolveOptions::default())
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let built = build(&city, [0; 32], &SolveOptions::default()).unwrap();
+    encode(&built.data).unwrap()
+}
+
+#[test]
+fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
+    let bytes = example_graph();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = poisson_requests(&g, 4000.0, 0.2, 5).unwrap();
     assert!(reqs.windows(2).all(|w| w[0].t_request <= w[1].t_request));
@@ -46,14 +47,7 @@ fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
 fn late_flights_are_re_timed_and_never_share_a_segment() {
     use host_tools::link::{Client, SimLink};
     use host_tools::policy::{fly_in_time, time_windows_config};
-    let city = City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
-        .unwrap();
-    let bytes = encode(
-        &build(&city, [0; 32], &SolveOptions::default())
-            .unwrap()
-            .data,
-    )
-    .unwrap();
+    let bytes = example_graph();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = poisson_requests(&g, 4000.0, 0.15, 11).unwrap();
     for (headway, late_rate) in [(1, 0.0), (1, 0.05), (3, 0.2)] {

@@ -319,7 +319,7 @@ fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
     assert!(emulated.retimed > 10, "re-timed {}", emulated.retimed);
     assert_eq!(emulated.flights, hosted.flights);
     assert_eq!(
-        (emulated.rejected, emulated.retimed, &emulated.conflicted),
-        (hosted.rejected, hosted.retimed, &hosted.conflicted)
+        (emulated.rejected(), emulated.retimed, &emulated.conflicted),
+        (hosted.rejected(), hosted.retimed, &hosted.conflicted)
     );
 }

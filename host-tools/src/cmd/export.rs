@@ -206,7 +206,8 @@ pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<
     // Spans per segment and per skyroad (with its floor), row by row.
     type Rows = BTreeMap<i64, Vec<(i64, i64)>>;
     let mut by_segment: BTreeMap<u32, Rows> = BTreeMap::new();
-    let mut by_skyroad: BTreeMap<(u16, u32), Rows> = BTreeMap::new();
+    let mut by_skyroad: BTreeMap<(u16, u32), (skyroad_shared::graph::Direction, Rows)> =
+        BTreeMap::new();
     for floor in 0..h.floors {
         for iy in 0..h.ny {
             for (a, b, seg) in g.row_runs(floor, iy) {
@@ -221,7 +222,8 @@ pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<
                 if let Some(rec) = g.segment(s) {
                     by_skyroad
                         .entry((floor, rec.skyroad))
-                        .or_default()
+                        .or_insert_with(|| (rec.direction, Rows::new()))
+                        .1
                         .entry(i64::from(iy))
                         .or_default()
                         .push(span);
@@ -291,12 +293,8 @@ pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<
             },
         }));
     }
-    for (&(floor, road), rows) in &by_skyroad {
-        let dir = by_segment
-            .keys()
-            .filter_map(|&s| g.segment(s))
-            .find(|r| r.skyroad == road)
-            .map(|r| bearing(r.direction));
+    for (&(floor, road), (direction, rows)) in &by_skyroad {
+        let dir = bearing(*direction);
         let alt = g.floor(floor).map_or(0.0, |f| f.altitude_m);
         let cells: i64 = rows.values().flatten().map(|(a, b)| b - a).sum();
         features.push(serde_json::json!({

@@ -56,35 +56,43 @@ impl Args {
     }
 }
 
-/// For each segment of `segs`, the cell of it nearest its centre: a point inside it (the
-/// centre of an L-shaped segment may lie outside it).
-fn inside_cells(g: &GraphView<'_>, segs: &[u32]) -> BTreeMap<u32, (u32, u32)> {
-    let cell_m = f64::from(g.header().cell_m);
-    let mut best: BTreeMap<u32, ((u32, u32), f64)> = BTreeMap::new();
+/// The cell-map runs of the segments of `segs`: `(segment, iy, a, b)` for cells `a..b` of
+/// row `iy` on the segment's floor, from one pass over the floors they are on.
+fn runs_of(g: &GraphView<'_>, segs: &[u32]) -> Vec<(u32, u32, u32, u32)> {
     let floors: std::collections::BTreeSet<u16> = segs
         .iter()
         .filter_map(|&s| g.segment(s))
         .map(|r| r.floor)
         .collect();
+    let mut out = Vec::new();
     for f in floors {
         for iy in 0..g.header().ny {
             for (a, b, seg) in g.row_runs(f, iy) {
-                let Some(s) = seg.filter(|s| segs.contains(s)) else {
-                    continue;
-                };
-                let Some(rec) = g.segment(s) else { continue };
-                let (cx, cy) = (f64::from(rec.center[0]), f64::from(rec.center[1]));
-                let y = (f64::from(iy) + 0.5) * cell_m;
-                // The nearest cell of the run: the centre's column, clamped to the run.
-                let ix =
-                    ((cx / cell_m).floor() as i64).clamp(i64::from(a), i64::from(b) - 1) as u32;
-                let x = (f64::from(ix) + 0.5) * cell_m;
-                let d = (x - cx).hypot(y - cy);
-                let e = best.entry(s).or_insert(((ix, iy), f64::MAX));
-                if d < e.1 {
-                    *e = ((ix, iy), d);
+                if let Some(s) = seg.filter(|s| segs.contains(s)) {
+                    out.push((s, iy, a, b));
                 }
             }
+        }
+    }
+    out
+}
+
+/// For each segment of `runs`, the cell of it nearest its centre: a point inside it (the
+/// centre of an L-shaped segment may lie outside it).
+fn inside_cells(g: &GraphView<'_>, runs: &[(u32, u32, u32, u32)]) -> BTreeMap<u32, (u32, u32)> {
+    let cell_m = f64::from(g.header().cell_m);
+    let mut best: BTreeMap<u32, ((u32, u32), f64)> = BTreeMap::new();
+    for &(s, iy, a, b) in runs {
+        let Some(rec) = g.segment(s) else { continue };
+        let (cx, cy) = (f64::from(rec.center[0]), f64::from(rec.center[1]));
+        let y = (f64::from(iy) + 0.5) * cell_m;
+        // The nearest cell of the run: the centre's column, clamped to the run.
+        let ix = ((cx / cell_m).floor() as i64).clamp(i64::from(a), i64::from(b) - 1) as u32;
+        let x = (f64::from(ix) + 0.5) * cell_m;
+        let d = (x - cx).hypot(y - cy);
+        let e = best.entry(s).or_insert(((ix, iy), f64::MAX));
+        if d < e.1 {
+            *e = ((ix, iy), d);
         }
     }
     best.into_iter().map(|(s, (c, _))| (s, c)).collect()
@@ -116,7 +124,8 @@ pub fn plan(
     let (frame, _) = super::export::frame_of(g, origin)?;
     let cell_m = f64::from(g.header().cell_m);
     let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
-    let cells = inside_cells(g, &path);
+    let runs = runs_of(g, &path);
+    let cells = inside_cells(g, &runs);
     let at = |s: u32| -> anyhow::Result<(f64, f64, f64)> {
         let rec = g
             .segment(s)
@@ -154,21 +163,10 @@ pub fn plan(
     ));
     // The corridor from above: every path segment's cells, all floors together.
     let mut rows: BTreeMap<i64, Vec<(i64, i64)>> = BTreeMap::new();
-    let floors: std::collections::BTreeSet<u16> = path
-        .iter()
-        .filter_map(|&s| g.segment(s))
-        .map(|r| r.floor)
-        .collect();
-    for fl in floors {
-        for iy in 0..g.header().ny {
-            for (a, b, seg) in g.row_runs(fl, iy) {
-                if seg.is_some_and(|s| path.contains(&s)) {
-                    rows.entry(i64::from(iy))
-                        .or_default()
-                        .push((i64::from(a), i64::from(b)));
-                }
-            }
-        }
+    for &(_, iy, a, b) in &runs {
+        rows.entry(i64::from(iy))
+            .or_default()
+            .push((i64::from(a), i64::from(b)));
     }
     let latlon = |r: &[crate::outline::Vertex]| -> anyhow::Result<Vec<[f64; 2]>> {
         // QGroundControl lists a polygon's vertices once (no closing repeat).
