@@ -133,37 +133,51 @@ pub fn outline(rows: &BTreeMap<i64, Vec<(i64, i64)>>) -> Vec<Polygon> {
             }
         }
     }
-    // Walk the loops, leftmost turn first at a vertex with two ways on.
+    // Where two cells meet only at a corner, the walk turns so that the rings stay simple:
+    // cells of two 4-connected parts of the set are kept apart (leftmost turn: two rings
+    // touching at the point), cells of one part are joined (rightmost turn: the pocket
+    // they enclose is a hole touching the ring at the point). Joining both would make a
+    // figure eight, keeping one part's cells apart a ring that touches itself; OGC
+    // allows neither.
+    let part = parts(&joined);
+    let joins = |v: Vertex| match (part(v.0, v.1), part(v.0 - 1, v.1 - 1)) {
+        (Some(a), Some(b)) if a == b => true,
+        _ => matches!((part(v.0 - 1, v.1), part(v.0, v.1 - 1)), (Some(a), Some(b)) if a == b),
+    };
+    // Rank of the step `at -> to` after arriving in direction `(dx, dy)`: the preferred
+    // turn first, straight on next.
+    let rank = |at: Vertex, (dx, dy): Vertex, to: Vertex| {
+        let (ex, ey) = ((to.0 - at.0).signum(), (to.1 - at.1).signum());
+        let cross = dx * ey - dy * ex;
+        let dot = dx * ex + dy * ey;
+        let left = if joins(at) { 2 } else { 0 };
+        match (cross, dot) {
+            (c, _) if c > 0 => left,
+            (0, d) if d > 0 => 1,
+            _ => 2 - left,
+        }
+    };
+    let step = |a: Vertex, b: Vertex| ((b.0 - a.0).signum(), (b.1 - a.1).signum());
     let mut rings = Vec::new();
     while let Some((&start, _)) = split.iter().find(|(_, v)| !v.is_empty()) {
-        let mut ring = vec![start];
-        let mut at = start;
-        let mut dir: Option<Vertex> = None;
+        let first = split.get_mut(&start).map_or(start, |o| o.swap_remove(0));
+        let mut ring = vec![start, first];
+        let mut at = first;
+        let mut dir = step(start, first);
         while let Some(outs) = split.get_mut(&at).filter(|o| !o.is_empty()) {
-            let pick = match dir {
-                None => 0,
-                Some((dx, dy)) => {
-                    // Rank: left turn, straight, right turn.
-                    let rank = |&(x, y): &Vertex| {
-                        let (ex, ey) = ((x - at.0).signum(), (y - at.1).signum());
-                        let cross = dx * ey - dy * ex;
-                        let dot = dx * ex + dy * ey;
-                        match (cross, dot) {
-                            (c, _) if c > 0 => 0,
-                            (0, d) if d > 0 => 1,
-                            _ => 2,
-                        }
-                    };
-                    (0..outs.len()).min_by_key(|&i| rank(&outs[i])).unwrap_or(0)
-                }
-            };
-            let next = outs.swap_remove(pick);
-            dir = Some(((next.0 - at.0).signum(), (next.1 - at.1).signum()));
-            ring.push(next);
-            at = next;
-            if at == start {
+            let pick = (0..outs.len())
+                .min_by_key(|&i| rank(at, dir, outs[i]))
+                .unwrap_or(0);
+            // Back at the start, the loop closes unless the rule picks another way on
+            // than the first step: where two loops touch at the start vertex, the first
+            // step may have been the other loop's.
+            if at == start && rank(at, dir, first) <= rank(at, dir, outs[pick]) {
                 break;
             }
+            let next = outs.swap_remove(pick);
+            dir = step(at, next);
+            ring.push(next);
+            at = next;
         }
         rings.push(simplify(&ring));
     }
@@ -185,6 +199,49 @@ pub fn outline(rows: &BTreeMap<i64, Vec<(i64, i64)>>) -> Vec<Polygon> {
         }
     }
     polys
+}
+
+/// The 4-connected parts of a set of joined spans: for a cell `(x, y)`, the part it is in
+/// (`None` outside the set). Spans of adjacent rows that overlap are one part.
+fn parts(rows: &BTreeMap<i64, Vec<(i64, i64)>>) -> impl Fn(i64, i64) -> Option<usize> + '_ {
+    // Spans numbered in row order; `first[y]` is row y's first.
+    let mut first: BTreeMap<i64, usize> = BTreeMap::new();
+    let mut n = 0;
+    for (&y, spans) in rows {
+        first.insert(y, n);
+        n += spans.len();
+    }
+    let mut up: Vec<usize> = (0..n).collect();
+    fn root(up: &mut [usize], mut i: usize) -> usize {
+        while up[i] != i {
+            up[i] = up[up[i]];
+            i = up[i];
+        }
+        i
+    }
+    for (&y, spans) in rows {
+        let (Some(below), Some(&b0)) = (rows.get(&(y - 1)), first.get(&(y - 1))) else {
+            continue;
+        };
+        let a0 = first[&y];
+        for (i, &(a, b)) in spans.iter().enumerate() {
+            for (j, _) in below
+                .iter()
+                .enumerate()
+                .filter(|&(_, &(c, d))| c < b && a < d)
+            {
+                let (r, t) = (root(&mut up, a0 + i), root(&mut up, b0 + j));
+                up[r] = t;
+            }
+        }
+    }
+    let label: Vec<usize> = (0..n).map(|i| root(&mut up, i)).collect();
+    move |x, y| {
+        let spans = rows.get(&y)?;
+        let k = spans.partition_point(|&(_, b)| b <= x);
+        let &(a, _) = spans.get(k)?;
+        (a <= x).then(|| label[first[&y] + k])
+    }
 }
 
 /// A cell inside the hole ring `h` (clockwise: the hole is on its right).
@@ -251,6 +308,21 @@ mod tests {
         assert_eq!(area2(&p[0].outer), 18);
         assert_eq!(p[0].holes.len(), 1);
         assert_eq!(area2(&p[0].holes[0]), -2);
+        // A U whose tips meet at a corner: one part, so the pocket is a hole touching the
+        // outer ring there, not a ring that touches itself.
+        let u = [(0, 0), (1, 0), (2, 0), (0, 1), (2, 1), (0, 2), (1, 2)];
+        let p = outline(&cells(&u));
+        assert_eq!(p.len(), 1, "{p:?}");
+        assert_eq!(p[0].holes.len(), 1, "{p:?}");
+        assert_eq!(
+            area2(&p[0].outer) + area2(&p[0].holes[0]),
+            2 * u.len() as i64
+        );
+        for r in std::iter::once(&p[0].outer).chain(&p[0].holes) {
+            let n = r.len() - 1;
+            let distinct: std::collections::BTreeSet<_> = r[..n].iter().collect();
+            assert_eq!(distinct.len(), n, "a ring visits a vertex twice: {r:?}");
+        }
         let diag = outline(&cells(&[(0, 0), (1, 1)]));
         assert_eq!(diag.len(), 2, "{diag:?}");
         assert!(diag

@@ -11,6 +11,11 @@ projection's), and every segment
 inside the source data's bounding box (give or take a cell, the grid's rounding), except
 with `--turned`: a city frame turned to its streets covers the turned data, whose corners
 lie outside the data's longitude-latitude box, and segments of free airspace lie there.
+
+With keep-out zones in the export (`export --city`): no keep-out zone overlaps a segment of
+its floor, and every source building at least as tall as a floor, grown by the clearance
+(less 0.25 m for the projections' differences), lies inside that floor's keep-out zones
+where it lies on the grid (the convex hull of every exported polygon, less 0.25 m).
 """
 import json
 import math
@@ -32,6 +37,61 @@ def area_m2(geom):
     ky = math.radians(1) * a * (1 - e2) / w**3
     scaled = shapely.transform(geom, lambda xy: xy * [kx, ky])
     return scaled.area
+
+
+def height_of(props):
+    """The importer's default rule: the first of height, height_m, render_height_m."""
+    for k in ("height", "height_m", "render_height_m"):
+        if props.get(k) is not None:
+            return float(props[k])
+    return None
+
+
+def local_metres(lon0, lat0):
+    """An equirectangular projection to metres about (lon0, lat0) on WGS84's local radii."""
+    a, e2 = 6_378_137.0, 0.006_694_379_990_14
+    phi = math.radians(lat0)
+    w = math.sqrt(1 - e2 * math.sin(phi) ** 2)
+    kx = math.radians(1) * a * math.cos(phi) / w
+    ky = math.radians(1) * a * (1 - e2) / w**3
+    return lambda geom: shapely.transform(geom, lambda xy: (xy - [lon0, lat0]) * [kx, ky])
+
+
+def check_keep_out(feats, src, by_floor):
+    """Keep-out zones: apart from the segments, and holding every tall enough building."""
+    zones = [f for f in feats if f["properties"]["kind"] == "keep-out"]
+    if not zones:
+        return ""
+    c = shape(zones[0]["geometry"]).centroid
+    to_m = local_metres(c.x, c.y)
+    floors = {}
+    for f in zones:
+        p = f["properties"]
+        floors.setdefault(p["floor"], (p["altitude_m"], p["clearance_m"], []))[2].append(
+            to_m(shape(f["geometry"]))
+        )
+    hull = shapely.union_all([to_m(shape(f["geometry"])) for f in feats]).convex_hull.buffer(-0.25)
+    buildings = []
+    for f in src["features"]:
+        g, h = f.get("geometry"), height_of(f.get("properties") or {})
+        if g and h is not None and g["type"] in ("Polygon", "MultiPolygon"):
+            buildings.append((h, to_m(shape(g))))
+    held = 0
+    for floor, (alt, clearance, geoms) in sorted(floors.items()):
+        union = shapely.union_all(geoms)
+        for seg in by_floor.get(floor, []):
+            inter = to_m(seg).intersection(union)
+            assert inter.is_empty or inter.area <= 0.01, (floor, "a keep-out zone overlaps a segment", inter.area)
+        for h, b in buildings:
+            if h >= alt:
+                grown = b.buffer(clearance - 0.25)
+                outside = grown.intersection(hull).difference(union).area
+                assert outside <= 0.01, (floor, alt, h, "building outside the keep-out zones", outside)
+                held += 1
+    return (
+        f"; {len(zones)} keep-out zones on {len(floors)} floors apart from the segments, holding "
+        f"every building that reaches a floor grown by the clearance ({held} building-floors)"
+    )
 
 
 def main(export_path, source_path, turned=False):
@@ -87,10 +147,11 @@ def main(export_path, source_path, turned=False):
                 if not inter.is_empty and area_m2(inter) > 0.01:
                     overlaps += 1
     assert overlaps == 0, f"{overlaps} pairs of segments of one floor overlap"
+    keep_out = check_keep_out(feats, src, by_floor)
     print(
         f"shapely {shapely.__version__}: {len(segments)} segments and {len(roads)} skyroads valid, "
         f"CCW outer rings and CW holes, no overlap on a floor, areas within {100 * worst_area:.3f}% "
-        f"of their cells'" + ("" if turned else ", inside the source data's bounding box")
+        f"of their cells'" + ("" if turned else ", inside the source data's bounding box") + keep_out
     )
 
 

@@ -122,6 +122,10 @@ pub struct Args {
     /// georeference (a synthetic or hand-written city).
     #[arg(long, value_parser = parse_origin, allow_hyphen_values = true)]
     pub origin: Option<(f64, f64)>,
+    /// The city file the graph was built from: its keep-out zones join the GeoJSON, one
+    /// polygon per zone and floor (the graph itself holds only the skyroads).
+    #[arg(long, requires = "geojson")]
+    pub city: Option<std::path::PathBuf>,
 }
 
 /// Parses `LON,LAT` degrees (`--origin`).
@@ -150,17 +154,18 @@ impl Args {
             run(&self.graph, out)?;
         }
         if let Some(out) = &self.geojson {
-            run_geojson(&self.graph, out, self.origin)?;
+            run_geojson(&self.graph, out, self.origin, self.city.as_deref())?;
         }
-        Ok(super::Report::default())
+        let mut report = super::Report::default();
+        if self.geojson.is_some() && self.city.is_none() {
+            report.warnings.push(
+                "the GeoJSON has no keep-out zones: the graph holds only the skyroads; give --city CITY.json for them".into(),
+            );
+        }
+        Ok(report)
     }
 }
 
-/// The graph's segments and skyroads as a GeoJSON FeatureCollection in WGS84: each
-/// segment's cells outlined (holes kept), each skyroad the outline of its segments' cells,
-/// with properties `kind` (`segment` or `skyroad`), `floor` (1-based), `altitude_m`,
-/// `skyroad`, `segment` and `component` (segments only), `direction` (a compass bearing,
-/// degrees clockwise from north), `cells` and `cell_m`. Outer rings counter-clockwise, holes clockwise (RFC 7946).
 /// The graph's city frame on the Earth and its rotation: from the graph's georeference, or,
 /// for a graph without one, a frame whose origin is `origin` (`LON, LAT`), east-north.
 pub fn frame_of(
@@ -199,7 +204,20 @@ pub fn frame_of(
     Ok((geo.frame(rotation)?, rotation))
 }
 
-pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<serde_json::Value> {
+/// The graph's segments and skyroads as a GeoJSON FeatureCollection in WGS84: each
+/// segment's cells outlined (holes kept), each skyroad the outline of its segments' cells,
+/// with properties `kind` (`segment` or `skyroad`), `floor` (1-based), `altitude_m`,
+/// `skyroad`, `segment` and `component` (segments only), `direction` (a compass bearing,
+/// degrees clockwise from north), `cells` and `cell_m`. With the `city` the graph was built
+/// from, each floor's keep-out zones too (`kind` `keep-out`, `floor`, `altitude_m`, `zone`,
+/// `cells`, `cell_m`, `clearance_m`): the cells of the paper's R_h, buildings at least as tall as the floor
+/// and no-fly volumes it crosses, grown by the clearance. Outer rings counter-clockwise,
+/// holes clockwise (RFC 7946).
+pub fn geojson(
+    g: &GraphView<'_>,
+    origin: Option<(f64, f64)>,
+    city: Option<&crate::city::City>,
+) -> anyhow::Result<serde_json::Value> {
     let (frame, rotation) = frame_of(g, origin)?;
     let cell_m = f64::from(g.header().cell_m);
     let h = g.header();
@@ -306,15 +324,63 @@ pub fn geojson(g: &GraphView<'_>, origin: Option<(f64, f64)>) -> anyhow::Result<
             },
         }));
     }
+    if let Some(city) = city {
+        let keepout = crate::generate::keepout::KeepOut::new(city);
+        let nx = h.nx as usize;
+        for floor in 0..h.floors {
+            let z = city.altitude(u32::from(floor));
+            let ko = keepout.floor(city, z);
+            let mut by_zone: BTreeMap<u32, Rows> = BTreeMap::new();
+            for (iy, row) in ko.zone.chunks(nx).enumerate() {
+                let mut a = 0;
+                while a < row.len() {
+                    let k = row[a];
+                    let b = a + row[a..].iter().take_while(|&&v| v == k).count();
+                    if k != 0 {
+                        by_zone
+                            .entry(k)
+                            .or_default()
+                            .entry(iy as i64)
+                            .or_default()
+                            .push((a as i64, b as i64));
+                    }
+                    a = b;
+                }
+            }
+            for (zone, rows) in &by_zone {
+                let cells = ko.zones.get(*zone as usize - 1).map_or(0, |z| z.cells);
+                features.push(serde_json::json!({
+                    "type": "Feature",
+                    "geometry": geometry(rows)?,
+                    "properties": {
+                        "kind": "keep-out", "floor": floor + 1, "altitude_m": z,
+                        "zone": zone, "cells": cells, "cell_m": cell_m,
+                        "clearance_m": city.skyroads.clearance_m,
+                    },
+                }));
+            }
+        }
+    }
     Ok(serde_json::json!({"type": "FeatureCollection", "features": features}))
 }
 
-/// Writes `graph`'s GeoJSON to `out` (atomically; nothing is written on an error).
-pub fn run_geojson(graph: &Path, out: &Path, origin: Option<(f64, f64)>) -> anyhow::Result<()> {
-    crate::output::refuse_same(out, &[("the graph file", graph)])?;
+/// Writes `graph`'s GeoJSON to `out` (atomically; nothing is written on an error), with the
+/// keep-out zones of `city` (checked to be the graph's city) when given.
+pub fn run_geojson(
+    graph: &Path,
+    out: &Path,
+    origin: Option<(f64, f64)>,
+    city: Option<&Path>,
+) -> anyhow::Result<()> {
+    let mut inputs = vec![("the graph file", graph)];
+    inputs.extend(city.map(|c| ("the city file", c)));
+    crate::output::refuse_same(out, &inputs)?;
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
-    let doc = geojson(&g, origin).with_context(|| format!("{}", graph.display()))?;
+    let city = city
+        .map(|c| super::inspect::city_of(c, g.header().city_hash))
+        .transpose()?;
+    let doc = geojson(&g, origin, city.as_ref()).with_context(|| format!("{}", graph.display()))?;
     crate::output::write(out, &serde_json::to_vec(&doc)?)
 }
 

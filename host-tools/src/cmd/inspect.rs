@@ -86,6 +86,24 @@ pub struct Inspection {
     pub routes: crate::quality::Routes,
 }
 
+/// Reads the city at `path` and checks that it is the one a graph whose header holds
+/// `city_hash` was built from (the SHA-256 of its bytes).
+pub fn city_of(path: &Path, city_hash: [u8; 32]) -> anyhow::Result<crate::city::City> {
+    use sha2::Digest;
+    let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let hash: [u8; 32] = sha2::Sha256::digest(&text).into();
+    if hash != city_hash {
+        anyhow::bail!(
+            "{}: not the city this graph was built from (its SHA-256 differs from the graph's)",
+            path.display()
+        );
+    }
+    Ok(crate::city::City::parse(
+        &text,
+        &path.display().to_string(),
+    )?)
+}
+
 /// Reads a graph file (validate it with [`view`]).
 pub fn load(path: &Path) -> anyhow::Result<Vec<u8>> {
     std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))
@@ -224,16 +242,7 @@ pub fn run(
     let mut i = inspect(&g, bytes.len());
     let mut segment_length = None;
     if let Some(c) = city {
-        use sha2::Digest;
-        let text = std::fs::read(c).with_context(|| format!("{}: cannot read", c.display()))?;
-        let hash: [u8; 32] = sha2::Sha256::digest(&text).into();
-        if hash != g.header().city_hash {
-            anyhow::bail!(
-                "{}: not the city this graph was built from (its SHA-256 differs from the graph's)",
-                c.display()
-            );
-        }
-        let city = crate::city::City::parse(&text, &c.display().to_string())?;
+        let city = city_of(c, g.header().city_hash)?;
         i.layout = Some(layout(&g, &city));
         segment_length = Some(city.skyroads.segment_length_m);
     }
