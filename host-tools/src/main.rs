@@ -28,6 +28,8 @@ enum Command {
     Export(cmd::export::Args),
     /// One flight of a simulation log as a QGroundControl plan.
     Plan(cmd::plan::Args),
+    /// Every flight of a simulation log as an ASTM F3548-21 operational intent.
+    Intents(cmd::intents::Args),
     /// Turn building footprints in GeoJSON (EPSG:4326) into a city file.
     ImportGeojson(cmd::import_geojson::Args),
     /// Generate a synthetic city like the paper's.
@@ -51,6 +53,7 @@ impl Command {
             Self::Inspect(a) => a.run(),
             Self::Export(a) => a.run(),
             Self::Plan(a) => a.run(),
+            Self::Intents(a) => a.run(),
             Self::ImportGeojson(a) => a.run(),
             Self::GenCity(a) => a.run(),
             Self::Simulate(a) => a.run(),

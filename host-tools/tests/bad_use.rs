@@ -696,3 +696,101 @@ fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() 
     let fences = plan["geoFence"]["polygons"].as_array().unwrap();
     assert!(fences.iter().any(|p| p["inclusion"] == true));
 }
+
+/// `intents`: every flight of a log as an F3548 operational intent. A graph without a
+/// georeference and no `--origin`, a paper-motion log without `--dt-s`, or an epoch that
+/// is not RFC 3339 is refused and leaves no file; otherwise one intent per flight served,
+/// one volume per path segment (the test city's segments are in one part each), whose times
+/// start at the allocation, at the given epoch plus steps times `--dt-s`.
+#[test]
+fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let log = dir.path().join("t.log.json");
+    let log_s = log.to_str().unwrap();
+    succeeds(&[
+        "simulate", &g, "--uas", "6", "--steps", "200", "--log", log_s,
+    ]);
+    let out = dir.path().join("intents.json");
+    let out_s = out.to_str().unwrap();
+    let base = [
+        "intents",
+        log_s,
+        "--graph",
+        &g,
+        "-o",
+        out_s,
+        "--ground-w84-m",
+        "-28",
+    ];
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        base.iter().copied().chain(extra.iter().copied()).collect()
+    };
+    fails(
+        &with(&["--epoch", "2026-12-16T12:00:00Z", "--dt-s", "2"]),
+        "give --origin LON,LAT",
+    );
+    fails(
+        &with(&[
+            "--epoch",
+            "2026-12-16T12:00:00Z",
+            "--origin",
+            "-74.01,40.70",
+        ]),
+        "give --dt-s",
+    );
+    fails(
+        &with(&[
+            "--epoch",
+            "yesterday",
+            "--dt-s",
+            "2",
+            "--origin",
+            "-74.01,40.70",
+        ]),
+        "expected RFC 3339",
+    );
+    assert!(!out.exists());
+    succeeds(&with(&[
+        "--epoch",
+        "2026-12-16T12:00:00Z",
+        "--dt-s",
+        "2",
+        "--origin",
+        "-74.01,40.70",
+    ]));
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let log_doc: host_tools::simulate::SimLog =
+        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let served: Vec<_> = log_doc
+        .flights
+        .iter()
+        .filter(|f| f.t_alloc.is_some())
+        .collect();
+    let intents = doc["intents"].as_array().unwrap();
+    assert_eq!(intents.len(), served.len());
+    for (f, i) in served.iter().zip(intents) {
+        assert_eq!(i["uas"], f.uas);
+        let oi = &i["operational_intent"];
+        let distinct: std::collections::BTreeSet<_> = f.path.iter().collect();
+        let vols = oi["details"]["volumes"].as_array().unwrap();
+        assert_eq!(vols.len(), distinct.len(), "UAS {}", f.uas);
+        let start = 2 * f.t_alloc.unwrap() as u64;
+        let want = format!(
+            "2026-12-16T12:{:02}:{:02}.000Z",
+            start / 60 % 60,
+            start % 60
+        );
+        assert!(start < 3600);
+        assert_eq!(vols[0]["time_start"]["value"], want.as_str());
+        assert_eq!(oi["reference"]["time_start"]["value"], want.as_str());
+        let states: Vec<&str> = i["states"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["state"].as_str().unwrap())
+            .collect();
+        assert_eq!(states[0], "Accepted");
+        assert_eq!(f.t_arrive.is_some(), states.last() == Some(&"Ended"));
+    }
+}

@@ -249,34 +249,7 @@ pub fn geojson(
             }
         }
     }
-    // A straight edge of the grid is a straight line of the projection, not of longitude
-    // and latitude: long edges get a vertex every DENSIFY_M so that the polygon follows the
-    // cells (a 1.85 km edge in Lower Manhattan bows 6 cm; at 50 m, 0.04 mm).
-    const DENSIFY_M: f64 = 50.0;
-    let ring = |r: &[crate::outline::Vertex]| -> anyhow::Result<Vec<[f64; 2]>> {
-        let mut out = Vec::with_capacity(r.len());
-        let mut put = |x: f64, y: f64| -> anyhow::Result<()> {
-            let (lon, lat) = frame.to_wgs84(x * cell_m, y * cell_m)?;
-            out.push([lon, lat]);
-            Ok(())
-        };
-        for w in r.windows(2) {
-            let ((x0, y0), (x1, y1)) = (
-                (w[0].0 as f64, w[0].1 as f64),
-                (w[1].0 as f64, w[1].1 as f64),
-            );
-            let len_m = (x1 - x0).hypot(y1 - y0) * cell_m;
-            let n = (len_m / DENSIFY_M).ceil().max(1.0) as usize;
-            for i in 0..n {
-                let t = i as f64 / n as f64;
-                put(x0 + t * (x1 - x0), y0 + t * (y1 - y0))?;
-            }
-        }
-        if let Some(&(x, y)) = r.last() {
-            put(x as f64, y as f64)?;
-        }
-        Ok(out)
-    };
+    let ring = |r: &[crate::outline::Vertex]| ring_wgs84(&frame, cell_m, r);
     let geometry = |rows: &Rows| -> anyhow::Result<serde_json::Value> {
         let polys: Vec<Vec<Vec<[f64; 2]>>> = crate::outline::outline(rows)
             .iter()
@@ -362,6 +335,42 @@ pub fn geojson(
         }
     }
     Ok(serde_json::json!({"type": "FeatureCollection", "features": features}))
+}
+
+/// A straight edge of the grid is a straight line of the projection, not of longitude and
+/// latitude: edges longer than this get vertices this far apart, so that a polygon follows
+/// its cells (a 1.85 km edge in Lower Manhattan bows 6 cm; at 50 m, 0.04 mm).
+pub const DENSIFY_M: f64 = 50.0;
+
+/// A closed ring of grid vertices (in cells) as `[lon, lat]` points, long edges densified
+/// ([`DENSIFY_M`]); closed as the input is.
+pub fn ring_wgs84(
+    frame: &crate::city::georef::Frame,
+    cell_m: f64,
+    r: &[crate::outline::Vertex],
+) -> anyhow::Result<Vec<[f64; 2]>> {
+    let mut out = Vec::with_capacity(r.len());
+    let mut put = |x: f64, y: f64| -> anyhow::Result<()> {
+        let (lon, lat) = frame.to_wgs84(x * cell_m, y * cell_m)?;
+        out.push([lon, lat]);
+        Ok(())
+    };
+    for w in r.windows(2) {
+        let ((x0, y0), (x1, y1)) = (
+            (w[0].0 as f64, w[0].1 as f64),
+            (w[1].0 as f64, w[1].1 as f64),
+        );
+        let len_m = (x1 - x0).hypot(y1 - y0) * cell_m;
+        let n = (len_m / DENSIFY_M).ceil().max(1.0) as usize;
+        for i in 0..n {
+            let t = i as f64 / n as f64;
+            put(x0 + t * (x1 - x0), y0 + t * (y1 - y0))?;
+        }
+    }
+    if let Some(&(x, y)) = r.last() {
+        put(x as f64, y as f64)?;
+    }
+    Ok(out)
 }
 
 /// Writes `graph`'s GeoJSON to `out` (atomically; nothing is written on an error), with the

@@ -8,6 +8,7 @@ pub mod export;
 pub mod gen_city;
 pub mod import_geojson;
 pub mod inspect;
+pub mod intents;
 pub mod link;
 pub mod plan;
 pub mod render;

@@ -58,7 +58,7 @@ impl Args {
 
 /// The cell-map runs of the segments of `segs`: `(segment, iy, a, b)` for cells `a..b` of
 /// row `iy` on the segment's floor, from one pass over the floors they are on.
-fn runs_of(g: &GraphView<'_>, segs: &[u32]) -> Vec<(u32, u32, u32, u32)> {
+pub(crate) fn runs_of(g: &GraphView<'_>, segs: &[u32]) -> Vec<(u32, u32, u32, u32)> {
     let floors: std::collections::BTreeSet<u16> = segs
         .iter()
         .filter_map(|&s| g.segment(s))
@@ -170,14 +170,11 @@ pub fn plan(
     }
     let latlon = |r: &[crate::outline::Vertex]| -> anyhow::Result<Vec<[f64; 2]>> {
         // QGroundControl lists a polygon's vertices once (no closing repeat).
-        r.iter()
-            .take(r.len().saturating_sub(1))
-            .map(|&(x, y)| {
-                frame
-                    .to_wgs84(x as f64 * cell_m, y as f64 * cell_m)
-                    .map(|(lon, lat)| [lat, lon])
-            })
-            .collect()
+        let ring = super::export::ring_wgs84(&frame, cell_m, r)?;
+        Ok(ring[..ring.len().saturating_sub(1)]
+            .iter()
+            .map(|&[lon, lat]| [lat, lon])
+            .collect())
     };
     let mut fences = Vec::new();
     for p in crate::outline::outline(&rows) {
