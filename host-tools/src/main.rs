@@ -30,6 +30,8 @@ enum Command {
     Plan(cmd::plan::Args),
     /// Every flight of a simulation log as an ASTM F3548-21 operational intent.
     Intents(cmd::intents::Args),
+    /// A flight's mission to a vehicle over MAVLink.
+    Mission(cmd::mission::Args),
     /// Turn building footprints in GeoJSON (EPSG:4326) into a city file.
     ImportGeojson(cmd::import_geojson::Args),
     /// Generate a synthetic city like the paper's.
@@ -54,6 +56,7 @@ impl Command {
             Self::Export(a) => a.run(),
             Self::Plan(a) => a.run(),
             Self::Intents(a) => a.run(),
+            Self::Mission(a) => a.run(),
             Self::ImportGeojson(a) => a.run(),
             Self::GenCity(a) => a.run(),
             Self::Simulate(a) => a.run(),

@@ -794,3 +794,61 @@ fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
         assert_eq!(f.t_arrive.is_some(), states.last() == Some(&"Ended"));
     }
 }
+
+/// `mission upload`: a plan that is not one, or holds an item it cannot send, is named by
+/// its field before anything is opened; nobody at the address is a clear error, not a hang.
+#[test]
+fn mission_upload_names_bad_plans_and_a_missing_vehicle() {
+    let dir = tempfile::tempdir().unwrap();
+    let item = r#"{"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": true,
+        "params": [0, 0, 0, null, 40.7, -74.0, 25]}"#;
+    let plan =
+        |items: &str| format!(r#"{{"fileType": "Plan", "mission": {{"items": [{items}]}}}}"#);
+    let addr = "udpout:127.0.0.1:9";
+    for (text, want) in [
+        ("{}".to_string(), "fileType: expected \"Plan\""),
+        (
+            plan(&format!(r#"{item}, {{"type": "ComplexItem"}}"#)),
+            "mission.items[1].type",
+        ),
+        (
+            plan(&item.replace("40.7", "97.0")),
+            "mission.items[0].params[4]: 97: outside +-90 degrees",
+        ),
+        (
+            plan(&item.replace("\"command\": 16", "\"command\": 99999")),
+            "mission.items[0].command: expected a MAV_CMD number",
+        ),
+    ] {
+        let p = write(dir.path(), "x.plan", &text);
+        fails(
+            &["mission", "upload", "--mavlink", addr, "--plan", &p],
+            want,
+        );
+    }
+    let p = write(dir.path(), "ok.plan", &plan(item));
+    fails(
+        &[
+            "mission",
+            "upload",
+            "--mavlink",
+            "tcp:1.2.3.4",
+            "--plan",
+            &p,
+        ],
+        "expected udpout:HOST:PORT",
+    );
+    fails(
+        &[
+            "mission",
+            "upload",
+            "--mavlink",
+            addr,
+            "--plan",
+            &p,
+            "--wait-s",
+            "0.5",
+        ],
+        "no vehicle HEARTBEAT in 0.5 s",
+    );
+}

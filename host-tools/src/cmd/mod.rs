@@ -10,6 +10,7 @@ pub mod import_geojson;
 pub mod inspect;
 pub mod intents;
 pub mod link;
+pub mod mission;
 pub mod plan;
 pub mod render;
 pub mod simulate;
