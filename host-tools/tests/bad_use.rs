@@ -852,3 +852,71 @@ fn mission_upload_names_bad_plans_and_a_missing_vehicle() {
         "no vehicle HEARTBEAT in 0.5 s",
     );
 }
+
+/// `plan --link`: from a live ground station, the path of the Allocated reply to a submit
+/// (here the simulated one, on the graph): the same path `link submit` is given, one
+/// waypoint per segment, each inside its segment. A UAS it holds no flight of is refused.
+#[test]
+fn a_live_links_allocated_reply_becomes_a_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let log = dir.path().join("t.log.json");
+    let log_s = log.to_str().unwrap();
+    succeeds(&[
+        "simulate", &g, "--uas", "3", "--steps", "50", "--log", log_s,
+    ]);
+    let log_doc: host_tools::simulate::SimLog =
+        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
+    let (start, goal) = (f.start.to_string(), f.goal.to_string());
+    let reply = succeeds(&[
+        "link", "--link", "sim", "--graph", &g, "submit", "--uas", "5", "--start", &start,
+        "--goal", &goal,
+    ]);
+    let last: serde_json::Value = serde_json::from_str(reply.lines().last().unwrap()).unwrap();
+    let path: Vec<u32> = last["reply"]["Allocated"]["path"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{reply}"))
+        .iter()
+        .map(|v| v.as_u64().unwrap() as u32)
+        .collect();
+    let out = dir.path().join("5.plan");
+    let out_s = out.to_str().unwrap();
+    let origin = "-74.01,40.70";
+    fails(
+        &[
+            "plan", "--link", "sim", "--graph", &g, "--uas", "5", "-o", out_s, "--origin", origin,
+        ],
+        "UAS 5",
+    );
+    assert!(!out.exists());
+    let pair = format!("{start},{goal}");
+    succeeds(&[
+        "plan", "--link", "sim", "--graph", &g, "--submit", &pair, "--uas", "5", "-o", out_s,
+        "--origin", origin,
+    ]);
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let items = plan["mission"]["items"].as_array().unwrap();
+    assert_eq!(items.len(), path.len() + 2);
+    let bytes = std::fs::read(&g).unwrap();
+    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let frame = host_tools::city::georef::Geo {
+        projection: "tmerc".into(),
+        centre_lon: -74.01,
+        centre_lat: 40.70,
+        origin_lon: -74.01,
+        origin_lat: 40.70,
+    }
+    .frame(0.0)
+    .unwrap();
+    let cell_m = f64::from(view.header().cell_m);
+    for (i, &s) in path.iter().enumerate() {
+        let p = items[i + 1]["params"].as_array().unwrap();
+        let (x, y) = frame
+            .from_wgs84(p[5].as_f64().unwrap(), p[4].as_f64().unwrap())
+            .unwrap();
+        let floor = view.segment(s).unwrap().floor;
+        let here = view.cell_segment(floor, (x / cell_m) as u32, (y / cell_m) as u32);
+        assert_eq!(here, Some(s), "waypoint {i}");
+    }
+}

@@ -1,5 +1,5 @@
 //! `host-tools plan LOG.json --graph GRAPH.bin --uas N -o N.plan`: one flight of a simulation
-//! log as a QGroundControl plan (`fileType` Plan, version 1): take-off, a waypoint inside
+//! log (or `--link SPEC`: of a live ground station) as a QGroundControl plan (`fileType` Plan, version 1): take-off, a waypoint inside
 //! each segment of its path at the segment's floor altitude, land; the corridor (the path
 //! segments' cells seen from above) as the geofence's inclusion polygons, its holes as
 //! exclusion polygons.
@@ -22,9 +22,19 @@ pub const MAV_FRAME_GLOBAL_RELATIVE_ALT: u8 = 3;
 /// `plan`'s arguments.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A `simulate --log` file.
-    pub log: PathBuf,
-    /// The graph the simulation ran on.
+    /// A `simulate --log` file (or give --link).
+    #[arg(required_unless_present = "link", conflicts_with = "link")]
+    pub log: Option<PathBuf>,
+    /// A live ground station (`tcp:HOST:PORT`, `unix:PATH`, `serial:/dev/ttyX[@BAUD]`,
+    /// `qemu[:ELF]`, or `sim` for one run here on the graph): the path of its flight `--uas`
+    /// (GetFlight), or with `--submit` the path in its Allocated reply.
+    #[arg(long)]
+    pub link: Option<String>,
+    /// With --link: submit `START,GOAL` (segment ids) for `--uas` first, and plan the path
+    /// the ground station allocates.
+    #[arg(long, requires = "link", value_parser = parse_pair)]
+    pub submit: Option<(u32, u32)>,
+    /// The graph the simulation ran on (or the ground station runs: checked by its CRC).
     #[arg(long)]
     pub graph: PathBuf,
     /// The flight's UAS.
@@ -39,21 +49,105 @@ pub struct Args {
     pub origin: Option<(f64, f64)>,
 }
 
+/// Parses `START,GOAL`.
+fn parse_pair(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?}: expected START,GOAL segment ids, e.g. 12,830");
+    let (a, b) = s.split_once(',').ok_or_else(bad)?;
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
 impl Args {
     /// Writes the plan (atomically; nothing on an error); prints nothing.
     pub fn run(self) -> anyhow::Result<super::Report> {
-        crate::output::refuse_same(
-            &self.out,
-            &[("the graph file", &self.graph), ("the log", &self.log)],
-        )?;
+        let mut inputs = vec![("the graph file", self.graph.as_path())];
+        inputs.extend(self.log.as_deref().map(|l| ("the log", l)));
+        crate::output::refuse_same(&self.out, &inputs)?;
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
-        let log = super::render::read_log_for(&self.log, &g)?;
-        let doc = plan(&g, &log, self.uas, self.origin)
-            .with_context(|| format!("{}", self.log.display()))?;
+        let doc = match (&self.log, &self.link) {
+            (Some(l), _) => {
+                let log = super::render::read_log_for(l, &g)?;
+                plan(&g, &log, self.uas, self.origin).with_context(|| format!("{}", l.display()))?
+            }
+            (None, Some(spec)) => {
+                let (path, speed) = live_path(spec, &g, self.uas, self.submit)
+                    .with_context(|| format!("--link {spec}"))?;
+                plan_of_path(&g, &path, speed, self.origin)?
+            }
+            (None, None) => bail!("give LOG.json or --link SPEC"),
+        };
         crate::output::write(&self.out, &serde_json::to_vec_pretty(&doc)?)?;
         Ok(super::Report::default())
     }
+}
+
+/// The path of UAS `uas` on the ground station at `spec` and its speed (m/s, `None` in the
+/// paper's motion): submitted first with `submit`, from the Allocated reply; else the path
+/// of the flight it holds (GetFlight).
+fn live_path(
+    spec: &str,
+    g: &GraphView<'_>,
+    uas: u32,
+    submit: Option<(u32, u32)>,
+) -> anyhow::Result<(Vec<u32>, Option<f64>)> {
+    use skyroad_shared::protocol::{Command, Endpoint, Reply};
+    let t = crate::link::open(
+        spec,
+        *g,
+        skyroad_firmware::supervisor::Config::DEFAULT,
+        None,
+    )?;
+    let mut client = crate::link::Client::new(t);
+    let hello = match client.call(Command::Hello)?.reply {
+        Reply::Hello(h) => h,
+        other => bail!("hello: {other:?}"),
+    };
+    if hello.graph_crc != g.header().crc {
+        bail!(
+            "the ground station runs graph {:#010x}, --graph is {:#010x}",
+            hello.graph_crc,
+            g.header().crc
+        );
+    }
+    let path: Vec<u32> = match submit {
+        Some((start, goal)) => {
+            let now = match client.call(Command::Status)?.reply {
+                Reply::Status(s) => s.k,
+                other => bail!("status: {other:?}"),
+            };
+            let cmd = Command::Submit {
+                uas,
+                start: Endpoint::Segment(start),
+                goal: Endpoint::Segment(goal),
+                submitted: now,
+                speed_cm_s: 0,
+                fixed_wing: false,
+            };
+            match client.call(cmd)?.reply {
+                Reply::Allocated { path, .. } => path.iter().map(|&s| u32::from(s)).collect(),
+                Reply::Queued => bail!(
+                    "UAS {uas} is queued, no path yet: once it is allocated, plan --link {spec} --uas {uas} fetches it"
+                ),
+                other => bail!("submit of UAS {uas}: {other:?}"),
+            }
+        }
+        None => match client.call(Command::GetFlight { uas })?.reply {
+            Reply::Flight(f) if !f.path.is_empty() => {
+                f.path.iter().map(|&s| u32::from(s)).collect()
+            }
+            Reply::Flight(f) => bail!("UAS {uas} has no path yet ({:?})", f.state),
+            Reply::Refused(r) => bail!("UAS {uas}: {r}"),
+            other => bail!("flight of UAS {uas}: {other:?}"),
+        },
+    };
+    let speed = match client.call(Command::GetFlight { uas })?.reply {
+        Reply::Flight(f) if f.speed_cm_s > 0 => Some(f64::from(f.speed_cm_s) / 100.0),
+        _ => None,
+    };
+    Ok((path, speed))
 }
 
 /// The cell-map runs of the segments of `segs`: `(segment, iy, a, b)` for cells `a..b` of
@@ -121,10 +215,24 @@ pub fn plan(
                 .map_or(String::new(), |r| format!(": {r}"))
         );
     }
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    plan_of_path(g, &path, f.speed_cm_s.map(|v| f64::from(v) / 100.0), origin)
+}
+
+/// The plan of a flight along `path` at `speed` m/s (`None`: 10 m/s in the plan's cruise
+/// and hover speeds).
+pub fn plan_of_path(
+    g: &GraphView<'_>,
+    path: &[u32],
+    speed: Option<f64>,
+    origin: Option<(f64, f64)>,
+) -> anyhow::Result<Value> {
+    if path.is_empty() {
+        bail!("an empty path: nothing to fly");
+    }
     let (frame, _) = super::export::frame_of(g, origin)?;
     let cell_m = f64::from(g.header().cell_m);
-    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
-    let runs = runs_of(g, &path);
+    let runs = runs_of(g, path);
     let cells = inside_cells(g, &runs);
     let at = |s: u32| -> anyhow::Result<(f64, f64, f64)> {
         let rec = g
@@ -183,7 +291,7 @@ pub fn plan(
             fences.push(json!({"inclusion": false, "polygon": latlon(h)?, "version": 1}));
         }
     }
-    let speed = f.speed_cm_s.map_or(10.0, |v| f64::from(v) / 100.0);
+    let speed = speed.unwrap_or(10.0);
     Ok(json!({
         "fileType": "Plan",
         "version": 1,
