@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use skyroad_firmware::astar::metric;
 use skyroad_firmware::Reservation;
 use skyroad_shared::protocol::{Command, Endpoint, Reply, WireEvent, WireReservation, WireWindow};
@@ -254,14 +254,34 @@ pub fn time_windows_config(headway: u32) -> skyroad_firmware::Config {
     }
 }
 
+/// What the ground station told of a flight after its allocation, in its events.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightChange {
+    /// Its windows moved later (it was late and nothing was in the way).
+    Retimed,
+    /// Late with another flight in the way of re-timing it.
+    Conflict,
+    /// Behind its plan by more than the tolerance.
+    Nonconforming,
+    /// Behind by more than the second limit.
+    Contingent,
+    /// Back within the tolerance.
+    Conforming,
+}
+
 /// One flight as the host flies it: its path, its windows in ticks (as last told) and the
 /// ticks it has fallen behind them.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TimedFlight {
     /// The UAS.
     pub uas: u32,
     /// Step of the request.
     pub t_request: u32,
+    /// Step of the allocation.
+    pub t_alloc: u32,
+    /// The ground station's events about it, with their step, in order.
+    pub changes: Vec<(u32, FlightChange)>,
     /// The path.
     pub path: Vec<u16>,
     /// Per path segment, the window `[start, end)` held, ticks.
@@ -275,8 +295,8 @@ pub struct TimedFlight {
     /// Per step flown, `(step, path position, window)`: the segment it was in and the window
     /// it held there after the step's re-timing (the ground station learns of a late flight
     /// at the step, so between two steps a flight may fall up to a step behind its window,
-    /// which a headway of a step or more covers; a later re-timing may move a window's start
-    /// past the moment).
+    /// which a headway of a step or more covers). A later re-timing never moves a window's
+    /// start past the moment: a window begun keeps its start.
     pub track: Vec<(u32, u16, (u32, u32))>,
 }
 
@@ -304,10 +324,9 @@ impl TimedFlight {
     }
 
     /// Applies a re-timing: the end of window `from` and every later window `ticks` later.
-    pub fn retime(&mut self, from: u16, ticks: u32) {
-        let from = usize::from(from);
-        for (j, w) in self.windows.iter_mut().enumerate().skip(from) {
-            if j > from {
+    pub fn retime(&mut self, from: u16, ticks: u32, now: u32) {
+        for w in self.windows.iter_mut().skip(usize::from(from)) {
+            if w.0 > now {
                 w.0 += ticks;
             }
             w.1 += ticks;
@@ -327,6 +346,31 @@ pub fn windows_from_wire(from: u32, wire: &[WireWindow]) -> Vec<(u32, u32)> {
         .collect()
 }
 
+/// A run reserving in time as `simulate --reservation time-windows --log` writes it: what
+/// `intents` reads to give each window its own volume.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TimedLog {
+    /// Always `time-windows` (a whole-path log has no such field).
+    pub reservation: String,
+    /// CRC of the graph the run used.
+    pub graph_crc: u32,
+    /// Steps run.
+    pub steps: u32,
+    /// The ground station's step, milliseconds.
+    pub dt_ms: u32,
+    /// Its tick, milliseconds.
+    pub tick_ms: u32,
+    /// Its headway, ticks.
+    pub headway_ticks: u32,
+    /// Every flight allocated, by UAS.
+    pub flights: Vec<TimedFlight>,
+    /// Requests refused, how many for each reason.
+    pub rejected: BTreeMap<String, usize>,
+}
+
+/// The `reservation` of a [`TimedLog`].
+pub const TIME_WINDOWS_LOG: &str = "time-windows";
+
 /// What a run reserving in time did, from the wire alone.
 #[derive(Clone, Debug, Default)]
 pub struct TimedRun {
@@ -344,9 +388,27 @@ pub struct TimedRun {
     pub alloc_us: Vec<f64>,
     /// Ticks a step.
     pub per_step: u32,
+    /// The ground station's tick, milliseconds.
+    pub tick_ms: u32,
+    /// Its headway, ticks.
+    pub headway_ticks: u32,
 }
 
 impl TimedRun {
+    /// The run as a log of `steps` steps on the graph of CRC `graph_crc`.
+    pub fn log(&self, graph_crc: u32, steps: u32) -> TimedLog {
+        TimedLog {
+            reservation: TIME_WINDOWS_LOG.into(),
+            graph_crc,
+            steps,
+            dt_ms: self.per_step * self.tick_ms,
+            tick_ms: self.tick_ms,
+            headway_ticks: self.headway_ticks,
+            flights: self.flights.clone(),
+            rejected: self.reasons.clone(),
+        }
+    }
+
     /// Requests refused (at once or after waiting).
     pub fn rejected(&self) -> usize {
         self.reasons.values().sum()
@@ -375,6 +437,16 @@ impl TimedRun {
                 if t < a || t >= b {
                     bail!(
                         "UAS {} at step {k} is in segment {} (path position {i}) outside its window [{a}, {b}) ticks",
+                        f.uas,
+                        f.path[usize::from(i)]
+                    );
+                }
+                // Later re-timings only lengthen a window the flight was in: its last
+                // windows (what it is known by afterwards) still hold every moment.
+                let (a, b) = f.windows.get(usize::from(i)).copied().unwrap_or((0, 0));
+                if t < a || t >= b {
+                    bail!(
+                        "UAS {} at step {k} was in segment {} (path position {i}), which its last window [{a}, {b}) ticks leaves out: a re-timing moved the start past the moment",
                         f.uas,
                         f.path[usize::from(i)]
                     );
@@ -452,21 +524,26 @@ pub fn fly_in_time<T: Transport>(
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let mut run = TimedRun {
         per_step,
+        tick_ms,
+        headway_ticks,
         ..TimedRun::default()
     };
     let mut flying: BTreeMap<u32, TimedFlight> = BTreeMap::new();
     let t_request: BTreeMap<u32, u32> = reqs.iter().map(|r| (r.uas, r.t_request)).collect();
     let mut next = 0usize;
-    let new_flight = |uas: u32, path: Vec<u16>, windows: Vec<(u32, u32)>| TimedFlight {
-        uas,
-        t_request: t_request.get(&uas).copied().unwrap_or(0),
-        path,
-        windows,
-        lag: 0,
-        reported_m: 0.0,
-        arrived: None,
-        track: Vec::new(),
-    };
+    let new_flight =
+        |uas: u32, t_alloc: u32, path: Vec<u16>, windows: Vec<(u32, u32)>| TimedFlight {
+            uas,
+            t_request: t_request.get(&uas).copied().unwrap_or(0),
+            t_alloc,
+            changes: Vec::new(),
+            path,
+            windows,
+            lag: 0,
+            reported_m: 0.0,
+            arrived: None,
+            track: Vec::new(),
+        };
     for k in 0..steps {
         // Who was where this step, checked against the windows after the step's re-timing.
         let mut present: Vec<(u32, u16)> = Vec::new();
@@ -529,17 +606,33 @@ pub fn fly_in_time<T: Transport>(
                         other => bail!("step {k}: flight {uas}: {other:?}"),
                     };
                     let w = windows_from_wire(t_alloc * per_step, &info.windows);
-                    flying.insert(uas, new_flight(uas, path, w));
+                    flying.insert(uas, new_flight(uas, t_alloc, path, w));
                 }
                 WireEvent::Retimed { uas, from, ticks } => {
                     run.retimed += 1;
-                    flying
+                    let f = flying
                         .get_mut(&uas)
-                        .with_context(|| format!("step {k}: re-timing of unknown UAS {uas}"))?
-                        .retime(from, ticks);
+                        .with_context(|| format!("step {k}: re-timing of unknown UAS {uas}"))?;
+                    f.retime(from, ticks, k * per_step);
+                    f.changes.push((k, FlightChange::Retimed));
                 }
                 WireEvent::Conflict { uas, .. } => {
                     run.conflicted.insert(uas);
+                    if let Some(f) = flying.get_mut(&uas) {
+                        f.changes.push((k, FlightChange::Conflict));
+                    }
+                }
+                WireEvent::Nonconforming { uas, .. }
+                | WireEvent::Contingent { uas, .. }
+                | WireEvent::Conforming { uas, .. } => {
+                    let change = match e {
+                        WireEvent::Nonconforming { .. } => FlightChange::Nonconforming,
+                        WireEvent::Contingent { .. } => FlightChange::Contingent,
+                        _ => FlightChange::Conforming,
+                    };
+                    if let Some(f) = flying.get_mut(&uas) {
+                        f.changes.push((k, change));
+                    }
                 }
                 WireEvent::Rejected { reason, .. } => run.reject(reason),
                 WireEvent::Released { uas, .. } => {
@@ -610,7 +703,7 @@ pub fn fly_in_time<T: Transport>(
                             path.len()
                         );
                     }
-                    flying.insert(r.uas, new_flight(r.uas, path.to_vec(), w));
+                    flying.insert(r.uas, new_flight(r.uas, k, path.to_vec(), w));
                 }
                 Reply::Queued => {}
                 Reply::Rejected(reason) => run.reject(reason),

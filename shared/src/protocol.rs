@@ -614,7 +614,8 @@ pub enum WireEvent {
     },
     /// Reserving in time: a late flight was re-timed `ticks` later from path position
     /// `from` (the centre it is at, or the first segment of the leg it is on): the end of
-    /// window `from` and the start and end of every later window moved.
+    /// window `from` and of every later window moved, and the start of each of them that had
+    /// not begun at the step's tick (a window begun keeps its start).
     Retimed {
         /// The UAS.
         uas: u32,

@@ -4,18 +4,23 @@
 //! suppliers (InterUSS, Flight Blender).
 //!
 //! Under the paper's whole-path lock a flight holds each segment of its path from its
-//! allocation to the release of that segment, so each segment is a `Volume4D` of its own:
+//! allocation to the release of that segment; reserving in time (a `simulate
+//! --reservation time-windows` log), during its window on it, as last re-timed (the
+//! reference's `version` counts the re-timings). Either way each segment is a `Volume4D` of
+//! its own:
 //! its cells' outline (one volume per part of a segment in several parts) from
 //! `altitude_lower` to `altitude_upper` around its floor (half the floor spacing either way,
 //! W84 metres above the ellipsoid: the floor's altitude above the ground plus
-//! `--ground-w84-m`), from the allocation step to the end of the step the segment was
-//! released (or the end of the log). Times are RFC 3339, `--epoch` plus steps times the
-//! step (the log's `dt_ms` under physical motion, else `--dt-s`).
+//! `--ground-w84-m`), over the time it is held: whole path, from the allocation step to the
+//! end of the step the segment was released (or the end of the log); in time, its window.
+//! Times are RFC 3339, `--epoch` plus steps times the step (the log's `dt_ms` under
+//! physical motion, else `--dt-s`).
 //!
 //! The reference's `state` is the last F3548 state the flight had in the log: `Accepted`
 //! from allocation, `Activated` from the step after, `Nonconforming` at a Nonconforming
 //! event or at its T_check (Overdue), `Contingent` at a Contingent event, back to
-//! `Activated` at a Conforming one. F3548-21 has no `Ended` state on the wire (a USS
+//! `Activated` at a Conforming one (in time: `Activated` at take-off, `Nonconforming` also
+//! at a Conflict, when it is late with another flight in the way). F3548-21 has no `Ended` state on the wire (a USS
 //! removes an ended intent from the DSS), so the end of a flight is in each entry's
 //! `states` (its lifecycle, with `Ended` at the arrival), beside the F3548 object.
 use std::collections::BTreeMap;
@@ -81,56 +86,80 @@ impl Args {
         }
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
-        let log = super::render::read_log_for(&self.log, &g)?;
-        let dt_s = match (log.dt_ms, self.dt_s) {
-            (Some(ms), None) => f64::from(ms) / 1000.0,
-            (Some(ms), Some(_)) => bail!(
-                "{}: the log has its own step ({ms} ms, physical motion); drop --dt-s",
-                self.log.display()
-            ),
-            (None, Some(s)) if s.is_finite() && s > 0.0 && s <= 86_400.0 => s,
-            (None, Some(s)) => bail!("--dt-s {s}: expected seconds a step, above 0 and at most a day"),
-            (None, None) => bail!(
-                "{}: a log of the paper's motion counts steps, not seconds: give --dt-s, the seconds a step",
-                self.log.display()
-            ),
-        };
-        let when = When {
-            epoch: self.epoch,
-            dt_s,
+        let text = std::fs::read(&self.log)
+            .with_context(|| format!("{}: cannot read", self.log.display()))?;
+        let timed = serde_json::from_slice::<Value>(&text)
+            .ok()
+            .is_some_and(|v| v["reservation"] == crate::policy::TIME_WINDOWS_LOG);
+        let mut refused = None;
+        let flights = if timed {
+            let log: crate::policy::TimedLog = serde_json::from_slice(&text)
+                .with_context(|| format!("{}: not a time-windows log", self.log.display()))?;
+            if log.graph_crc != g.header().crc {
+                bail!(
+                    "{}: the log is of the graph with CRC {:#010x}, not of this graph ({:#010x})",
+                    self.log.display(),
+                    log.graph_crc,
+                    g.header().crc
+                );
+            }
+            if self.dt_s.is_some() {
+                bail!(
+                    "{}: the log has its own step ({} ms); drop --dt-s",
+                    self.log.display(),
+                    log.dt_ms
+                );
+            }
+            refused = Some(
+                log.rejected
+                    .iter()
+                    .map(|(r, n)| json!({"reason": r, "requests": n}))
+                    .collect::<Vec<_>>(),
+            );
+            in_time(&log)
+        } else {
+            let log = super::render::read_log_for(&self.log, &g)?;
+            let dt_s = match (log.dt_ms, self.dt_s) {
+                (Some(ms), None) => f64::from(ms) / 1000.0,
+                (Some(ms), Some(_)) => bail!(
+                    "{}: the log has its own step ({ms} ms, physical motion); drop --dt-s",
+                    self.log.display()
+                ),
+                (None, Some(s)) if s.is_finite() && s > 0.0 && s <= 86_400.0 => s,
+                (None, Some(s)) => {
+                    bail!("--dt-s {s}: expected seconds a step, above 0 and at most a day")
+                }
+                (None, None) => bail!(
+                    "{}: a log of the paper's motion counts steps, not seconds: give --dt-s, the seconds a step",
+                    self.log.display()
+                ),
+            };
+            whole_path(&log, dt_s)
         };
         let doc = intents(
             &g,
-            &log,
-            &when,
+            &flights,
+            self.epoch,
             self.ground_w84_m,
             &self.uss_base_url,
             self.origin,
         )
         .with_context(|| format!("{}", self.log.display()))?;
+        // A time-windows log counts refusals by reason, not by flight.
+        let mut doc = doc;
+        if let Some(r) = refused {
+            doc["refused"] = Value::Array(r);
+        }
         let n = doc["intents"].as_array().map_or(0, Vec::len);
         crate::output::write(&self.out, &serde_json::to_vec_pretty(&doc)?)?;
         Ok(super::Report::text(format!(
-            "{n} operational intents ({} flights refused, not intents) -> {}\n",
-            doc["refused"].as_array().map_or(0, Vec::len),
+            "{n} operational intents ({} requests refused, not intents) -> {}\n",
+            doc["refused"].as_array().map_or(0, |r| r
+                .iter()
+                .map(|x| x["requests"].as_u64().unwrap_or(1))
+                .sum::<u64>()),
             self.out.display()
         )))
-    }
-}
-
-/// Steps to RFC 3339 times.
-pub struct When {
-    /// Step 0.
-    pub epoch: SystemTime,
-    /// Seconds a step.
-    pub dt_s: f64,
-}
-
-impl When {
-    /// Step `k` (a fraction allowed) as an F3548 `Time`.
-    fn time(&self, k: f64) -> Value {
-        let t = self.epoch + Duration::from_secs_f64(k.max(0.0) * self.dt_s);
-        json!({"value": humantime::format_rfc3339_millis(t).to_string(), "format": "RFC3339"})
     }
 }
 
@@ -144,6 +173,153 @@ fn uuid_of(what: &str) -> String {
         .into_uuid()
         .hyphenated()
         .to_string()
+}
+
+/// A flight in space and time, whatever held its segments: what becomes an intent.
+#[derive(Debug)]
+pub struct Flight4D {
+    /// The UAS.
+    pub uas: u32,
+    /// Its request's step (with `uas`, the intent's id).
+    pub t_request: u32,
+    /// Its lifecycle: seconds after the epoch, F3548 state (or `Ended`).
+    pub states: Vec<(f64, &'static str)>,
+    /// Per segment held: the segment and its seconds `[from, until)`.
+    pub legs: Vec<(u16, f64, f64)>,
+    /// Seconds after the epoch the log ends.
+    pub end_s: f64,
+    /// Re-timings (the reference's version less one).
+    pub retimed: u32,
+    /// A flight never served: why (its status and reason).
+    pub refused: Option<String>,
+}
+
+/// Pushes `s` at `t` unless it is the state already.
+fn change(states: &mut Vec<(f64, &'static str)>, t: f64, s: &'static str) {
+    if states.last().is_none_or(|&(_, last)| last != s) {
+        let t = states.last().map_or(t, |&(u, _)| t.max(u));
+        states.push((t, s));
+    }
+}
+
+/// The flights of a whole-path log, `dt_s` seconds a step.
+pub fn whole_path(log: &SimLog, dt_s: f64) -> Vec<Flight4D> {
+    let end_k = f64::from(log.config.steps);
+    log.flights
+        .iter()
+        .map(|f| {
+            let Some(t_alloc) = f.t_alloc.filter(|_| !f.path.is_empty()) else {
+                return Flight4D {
+                    uas: f.uas,
+                    t_request: f.t_request,
+                    states: Vec::new(),
+                    legs: Vec::new(),
+                    end_s: end_k * dt_s,
+                    retimed: 0,
+                    refused: Some(format!(
+                        "{:?}{}",
+                        f.status,
+                        f.reason
+                            .as_ref()
+                            .map_or(String::new(), |r| format!(": {r}"))
+                    )),
+                };
+            };
+            let alloc = f64::from(t_alloc);
+            let mut states = vec![(alloc * dt_s, "Accepted")];
+            if end_k >= alloc + 1.0 {
+                change(&mut states, (alloc + 1.0) * dt_s, "Activated");
+            }
+            for e in log
+                .events
+                .iter()
+                .filter(|e| e.uas == Some(f.uas) && e.k >= t_alloc)
+            {
+                let s = match e.kind {
+                    EventKind::Nonconforming | EventKind::Overdue => "Nonconforming",
+                    EventKind::Contingent => "Contingent",
+                    EventKind::Conforming => "Activated",
+                    _ => continue,
+                };
+                change(&mut states, f64::from(e.k) * dt_s, s);
+            }
+            if let Some(a) = f.t_arrive {
+                change(&mut states, (f64::from(a) + 1.0) * dt_s, "Ended");
+            }
+            let released = releases(log, t_alloc, &f.path);
+            let mut seen = std::collections::BTreeSet::new();
+            let legs = f
+                .path
+                .iter()
+                .filter(|&&s| seen.insert(s))
+                .map(|&s| {
+                    let until = released
+                        .get(&s)
+                        .map_or(end_k, |&k| (f64::from(k) + 1.0).min(end_k));
+                    (s, alloc * dt_s, until * dt_s)
+                })
+                .collect();
+            Flight4D {
+                uas: f.uas,
+                t_request: f.t_request,
+                states,
+                legs,
+                end_s: end_k * dt_s,
+                retimed: 0,
+                refused: None,
+            }
+        })
+        .collect()
+}
+
+/// The flights of a time-windows log: a leg per window not given back (empty).
+pub fn in_time(log: &crate::policy::TimedLog) -> Vec<Flight4D> {
+    use crate::policy::FlightChange;
+    let tick_s = f64::from(log.tick_ms) / 1000.0;
+    let step_s = f64::from(log.dt_ms) / 1000.0;
+    let mut out: Vec<Flight4D> = log
+        .flights
+        .iter()
+        .map(|f| {
+            let mut states = vec![(f64::from(f.t_alloc) * step_s, "Accepted")];
+            if let Some(&(a, _)) = f.windows.first() {
+                change(&mut states, f64::from(a) * tick_s, "Activated");
+            }
+            for &(k, c) in &f.changes {
+                let s = match c {
+                    FlightChange::Retimed => continue,
+                    FlightChange::Conflict | FlightChange::Nonconforming => "Nonconforming",
+                    FlightChange::Contingent => "Contingent",
+                    FlightChange::Conforming => "Activated",
+                };
+                change(&mut states, f64::from(k) * step_s, s);
+            }
+            if let Some(a) = f.arrived {
+                change(&mut states, (f64::from(a) + 1.0) * step_s, "Ended");
+            }
+            Flight4D {
+                uas: f.uas,
+                t_request: f.t_request,
+                states,
+                legs: f
+                    .path
+                    .iter()
+                    .zip(&f.windows)
+                    .filter(|(_, w)| w.1 > w.0)
+                    .map(|(&s, &(a, b))| (s, f64::from(a) * tick_s, f64::from(b) * tick_s))
+                    .collect(),
+                end_s: f64::from(log.steps) * step_s,
+                retimed: f
+                    .changes
+                    .iter()
+                    .filter(|c| c.1 == FlightChange::Retimed)
+                    .count() as u32,
+                refused: None,
+            }
+        })
+        .collect();
+    out.sort_by_key(|f| f.uas);
+    out
 }
 
 /// The release step of each segment a flight holds, from its allocation at step `from`:
@@ -165,12 +341,46 @@ fn releases(log: &SimLog, from: u32, path: &[u16]) -> BTreeMap<u16, u32> {
     out
 }
 
-/// The F3548 document of every flight of `log` over `g`: `{"intents": [{"uas", "states",
+/// The outer rings of segment `s`'s parts as F3548 `LatLngPoint`s (each vertex once).
+fn outline_of(
+    g: &GraphView<'_>,
+    frame: &crate::city::georef::Frame,
+    cell_m: f64,
+    s: u16,
+) -> anyhow::Result<Vec<Vec<Value>>> {
+    let mut rows: BTreeMap<i64, Vec<(i64, i64)>> = BTreeMap::new();
+    for (_, iy, a, b) in super::plan::runs_of(g, &[u32::from(s)]) {
+        rows.entry(i64::from(iy))
+            .or_default()
+            .push((i64::from(a), i64::from(b)));
+    }
+    if rows.is_empty() {
+        bail!("it has no cells");
+    }
+    crate::outline::outline(&rows)
+        .iter()
+        .map(|p| {
+            let ring = super::export::ring_wgs84(frame, cell_m, &p.outer)?;
+            Ok(ring[..ring.len().saturating_sub(1)]
+                .iter()
+                .map(|&[lng, lat]| json!({"lng": lng, "lat": lat}))
+                .collect())
+        })
+        .collect()
+}
+
+/// An F3548 `Time`, `t` seconds after `epoch`.
+fn time(epoch: SystemTime, t: f64) -> Value {
+    let t = epoch + Duration::from_secs_f64(t.max(0.0));
+    json!({"value": humantime::format_rfc3339_millis(t).to_string(), "format": "RFC3339"})
+}
+
+/// The F3548 document of `flights` over `g`: `{"intents": [{"uas", "states",
 /// "operational_intent"}], "refused": [...]}`.
 pub fn intents(
     g: &GraphView<'_>,
-    log: &SimLog,
-    when: &When,
+    flights: &[Flight4D],
+    epoch: SystemTime,
     ground_w84_m: f64,
     uss_base_url: &str,
     origin: Option<(f64, f64)>,
@@ -187,80 +397,32 @@ pub fn intents(
         .map(|w| (w[1] - w[0]).abs())
         .fold(f64::INFINITY, f64::min);
     let half = if half.is_finite() { 0.5 * half } else { 5.0 };
-    let end_k = f64::from(log.config.steps);
-    let crc = log.graph_crc.unwrap_or(0);
+    let crc = g.header().crc;
+    let w84 = |m: f64| json!({"value": m, "reference": "W84", "units": "M"});
+    // Each segment's outline, once: the outer rings of its parts, in WGS84.
+    let mut outlines: BTreeMap<u16, Vec<Vec<Value>>> = BTreeMap::new();
     let mut intents = Vec::new();
     let mut refused = Vec::new();
-    for f in &log.flights {
-        let Some(t_alloc) = f.t_alloc.filter(|_| !f.path.is_empty()) else {
-            refused.push(json!({
-                "uas": f.uas, "status": format!("{:?}", f.status),
-                "reason": f.reason,
-            }));
+    for f in flights {
+        if let Some(why) = &f.refused {
+            refused.push(json!({"uas": f.uas, "outcome": why}));
             continue;
-        };
-        // Lifecycle.
-        let mut states: Vec<(f64, &str)> = vec![(f64::from(t_alloc), "Accepted")];
-        let first_move = f64::from(t_alloc) + 1.0;
-        if end_k >= first_move {
-            states.push((first_move, "Activated"));
         }
-        for e in log.events.iter().filter(|e| e.uas == Some(f.uas)) {
-            let s = match e.kind {
-                EventKind::Nonconforming | EventKind::Overdue => "Nonconforming",
-                EventKind::Contingent => "Contingent",
-                EventKind::Conforming => "Activated",
-                _ => continue,
-            };
-            let k = f64::from(e.k);
-            if states.last().is_some_and(|&(_, last)| last != s) && k >= f64::from(t_alloc) {
-                states.push((k.max(first_move), s));
-            }
-        }
-        if let Some(a) = f.t_arrive {
-            states.push((f64::from(a) + 1.0, "Ended"));
-        }
-        let state = states
-            .iter()
-            .rev()
-            .map(|&(_, s)| s)
-            .find(|&s| s != "Ended")
-            .unwrap_or("Accepted");
-        // Volumes, one per segment (per part of one).
-        let released = releases(log, t_alloc, &f.path);
-        let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
-        let mut rows: BTreeMap<u32, BTreeMap<i64, Vec<(i64, i64)>>> = BTreeMap::new();
-        for (s, iy, a, b) in super::plan::runs_of(g, &path) {
-            rows.entry(s)
-                .or_default()
-                .entry(i64::from(iy))
-                .or_default()
-                .push((i64::from(a), i64::from(b)));
-        }
-        let mut volumes = Vec::new();
-        let mut seen = std::collections::BTreeSet::new();
-        for &s in &f.path {
-            if !seen.insert(s) {
-                continue;
-            }
+        let mut volumes: Vec<(f64, Value)> = Vec::new();
+        for &(s, from, until) in &f.legs {
             let rec = g
                 .segment(u32::from(s))
                 .with_context(|| format!("flights: UAS {}: segment {s} of the path", f.uas))?;
-            let alt = floors.get(usize::from(rec.floor)).copied().unwrap_or(0.0);
-            let until = released
-                .get(&s)
-                .map_or(end_k, |&k| (f64::from(k) + 1.0).min(end_k));
-            let Some(cells) = rows.get(&u32::from(s)) else {
-                bail!("flights: UAS {}: segment {s} has no cells", f.uas);
+            let parts = match outlines.entry(s) {
+                std::collections::btree_map::Entry::Occupied(o) => o.into_mut(),
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert(outline_of(g, &frame, cell_m, s).with_context(|| {
+                        format!("flights: UAS {}: segment {s} of the path", f.uas)
+                    })?)
+                }
             };
-            for p in crate::outline::outline(cells) {
-                let ring = super::export::ring_wgs84(&frame, cell_m, &p.outer)?;
-                // F3548 lists a polygon's vertices once (no closing repeat).
-                let vertices: Vec<Value> = ring[..ring.len().saturating_sub(1)]
-                    .iter()
-                    .map(|&[lng, lat]| json!({"lng": lng, "lat": lat}))
-                    .collect();
-                let w84 = |m: f64| json!({"value": m, "reference": "W84", "units": "M"});
+            let alt = floors.get(usize::from(rec.floor)).copied().unwrap_or(0.0);
+            for vertices in parts.iter() {
                 volumes.push((
                     until,
                     json!({
@@ -269,53 +431,61 @@ pub fn intents(
                             "altitude_lower": w84(ground_w84_m + alt - half),
                             "altitude_upper": w84(ground_w84_m + alt + half),
                         },
-                        "time_start": when.time(f64::from(t_alloc)),
-                        "time_end": when.time(until),
+                        "time_start": time(epoch, from),
+                        "time_end": time(epoch, until),
                     }),
                 ));
             }
         }
+        let state = f
+            .states
+            .iter()
+            .rev()
+            .map(|&(_, s)| s)
+            .find(|&s| s != "Ended")
+            .unwrap_or("Accepted");
         // Off-nominal: where an off-nominal flight may still be, the volumes it held when
         // it became so, to the end of the log.
-        let off_since = states
+        let off_since = f
+            .states
             .iter()
             .rev()
             .find(|&&(_, s)| s != "Ended")
             .filter(|&&(_, s)| s == "Nonconforming" || s == "Contingent")
-            .map(|&(k, _)| k);
+            .map(|&(t, _)| t);
         let off_nominal: Vec<Value> = match off_since {
             None => Vec::new(),
-            Some(k) => volumes
+            Some(t) => volumes
                 .iter()
-                .filter(|&&(until, _)| until > k)
+                .filter(|&&(until, _)| until > t)
                 .map(|(_, v)| {
                     let mut v = v.clone();
-                    v["time_start"] = when.time(k);
-                    v["time_end"] = when.time(end_k);
+                    v["time_start"] = time(epoch, t);
+                    v["time_end"] = time(epoch, f.end_s);
                     v
                 })
                 .collect(),
         };
-        let t_end = f
-            .t_arrive
-            .map_or(end_k, |a| (f64::from(a) + 1.0).min(end_k));
+        let start = f.legs.iter().map(|l| l.1).fold(f64::INFINITY, f64::min);
+        let end = f.legs.iter().map(|l| l.2).fold(0.0, f64::max);
+        let start = if start.is_finite() { start } else { 0.0 };
         let id = uuid_of(&format!(
             "skyroad {crc:08x} uas {} t {}",
             f.uas, f.t_request
         ));
         intents.push(json!({
             "uas": f.uas,
-            "states": states.iter().map(|&(k, s)| json!({"state": s, "time": when.time(k)})).collect::<Vec<_>>(),
+            "states": f.states.iter().map(|&(t, s)| json!({"state": s, "time": time(epoch, t)})).collect::<Vec<_>>(),
             "operational_intent": {
                 "reference": {
                     "id": id,
                     "manager": "skyroad host-tools",
                     "uss_availability": "Normal",
-                    "version": 1,
+                    "version": 1 + f.retimed,
                     "state": state,
                     "ovn": Value::Null,
-                    "time_start": when.time(f64::from(t_alloc)),
-                    "time_end": when.time(t_end.max(f64::from(t_alloc))),
+                    "time_start": time(epoch, start),
+                    "time_end": time(epoch, end.max(start)),
                     "uss_base_url": uss_base_url,
                     "subscription_id": uuid_of(&format!("skyroad {crc:08x} subscription")),
                 },

@@ -80,11 +80,30 @@ pub struct Args {
     /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u).
     #[arg(long, default_value_t = 0.0)]
     pub speed_jitter: f64,
+    /// What a flight holds: the paper's whole path until released, or a window in time on
+    /// each segment (physical motion; --link sim is set up so, a device must run it).
+    #[arg(long, value_enum, default_value_t = ReservationArg::WholePath)]
+    pub reservation: ReservationArg,
+    /// With --reservation time-windows: the headway between two flights on a segment, steps.
+    #[arg(long, default_value_t = 1)]
+    pub headway_steps: u32,
+}
+
+/// `--reservation`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReservationArg {
+    /// The paper's lock: the whole path from allocation to release.
+    WholePath,
+    /// A window in time on each segment (SIPP), late flights re-timed.
+    TimeWindows,
 }
 
 impl Args {
     /// Runs the scenario; Table 1 and totals.
     pub fn run(self) -> anyhow::Result<super::Report> {
+        if self.reservation == ReservationArg::TimeWindows {
+            return self.run_in_time();
+        }
         let o = run(&Options {
             graph: self.graph,
             scenario: ScenarioConfig {
@@ -102,6 +121,81 @@ impl Args {
             log: self.log,
         })?;
         Ok(super::Report::text(o.report))
+    }
+}
+
+impl Args {
+    /// `--reservation time-windows`: the requests flown in their windows
+    /// ([`crate::policy::fly_in_time`], late flights held back with --late-rate and
+    /// re-timed), every step's windows checked against the device's, and the run replayed
+    /// (no two flights within the headway on a segment, every flight inside its windows
+    /// unless reported in conflict).
+    fn run_in_time(self) -> anyhow::Result<super::Report> {
+        use crate::simulate::MotionMode;
+        if self.motion != MotionMode::Physical {
+            anyhow::bail!("--reservation time-windows plans in seconds: give --motion physical");
+        }
+        if self.fault_rate > 0.0 || !self.closures.is_empty() || self.speed_jitter > 0.0 {
+            anyhow::bail!(
+                "--reservation time-windows: --fault-rate, --close and --speed-jitter are not modelled yet"
+            );
+        }
+        if !(0.0..1.0).contains(&self.late_rate) {
+            anyhow::bail!("--late-rate must be in [0, 1)");
+        }
+        if !(1..=600).contains(&self.headway_steps) {
+            anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
+        }
+        if let Some(log) = &self.log {
+            let mut inputs = vec![("the graph file", self.graph.as_path())];
+            inputs.extend(self.requests.as_deref().map(|p| ("the requests file", p)));
+            crate::output::refuse_same(log, &inputs)?;
+        }
+        let bytes = super::inspect::load(&self.graph)?;
+        let g = super::inspect::view(&self.graph, &bytes)?;
+        let cfg = ScenarioConfig {
+            motion: self.motion,
+            ..self.scenario.config()
+        };
+        let requests = match &self.requests {
+            Some(p) => read_requests(p)?,
+            None => random_requests(&g, &cfg)?,
+        };
+        let gs = skyroad_firmware::Config {
+            n_t: self.clear_every,
+            ..crate::policy::time_windows_config(self.headway_steps)
+        };
+        let t = link::open(&self.link, g, gs, None)?;
+        let mut client = Client::new(t);
+        let run = crate::policy::fly_in_time(
+            &mut client,
+            &g,
+            &requests,
+            cfg.steps,
+            self.late_rate,
+            cfg.seed,
+            true,
+        )
+        .with_context(|| format!("simulation over --link {}", self.link))?;
+        run.replay()
+            .context("the replay of the run found flights too close")?;
+        let arrived = run.flights.iter().filter(|f| f.arrived.is_some()).count();
+        let mut report = format!(
+            "reserving in time: served {} of {} requests, refused {} ({:?}); arrived {arrived}; {} re-timings, {} flights in conflict; replayed: no two flights within the headway on a segment, every flight inside its windows (but those in conflict)\n",
+            run.flights.len(),
+            requests.len(),
+            run.rejected(),
+            run.reasons,
+            run.retimed,
+            run.conflicted.len(),
+        );
+        if let Some(path) = &self.log {
+            let log = run.log(g.header().crc, cfg.steps);
+            let text = serde_json::to_vec(&log).context("encoding the log")?;
+            crate::output::write(path, &text)?;
+            report.push_str(&format!("log -> {}\n", path.display()));
+        }
+        Ok(super::Report::text(report))
     }
 }
 
