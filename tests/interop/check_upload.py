@@ -5,13 +5,15 @@ Usage: check_upload.py HOST_TOOLS N.plan
 The vehicle (a test fixture: heartbeats, and the mission protocol's receiving side as
 https://mavlink.io/en/services/mission.html describes it, re-requesting an item it has
 waited 0.3 s for) listens on UDP and drops each message in and out with probability 0.25.
-Three runs:
+Four runs:
 1. the upload of the plan over the lossy link: host-tools succeeds, and the items the
    vehicle stored equal the plan's (command, frame, params 1 to 4, latitude and longitude
    in 1e-7 degrees, altitude);
 2. a vehicle that sends heartbeats and never answers the mission protocol: host-tools fails
    within its retries, saying the vehicle stopped answering;
-3. nobody at the address: host-tools fails, saying there was no vehicle heartbeat.
+3. nobody at the address: host-tools fails, saying there was no vehicle heartbeat;
+4. the other way round, as a simulator (PX4 or ArduPilot SITL) sends to a ground station's
+   port: the vehicle sends to host-tools listening (`udpin`), and stores the plan's items.
 """
 import json
 import math
@@ -31,10 +33,10 @@ mav = mavutil.mavlink
 
 
 class Vehicle(threading.Thread):
-    def __init__(self, port, loss, answer=True, seed=1):
+    def __init__(self, port, loss, answer=True, seed=1, mode="udpin"):
         super().__init__(daemon=True)
         self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{port}", source_system=1, source_component=1
+            f"{mode}:127.0.0.1:{port}", source_system=1, source_component=1
         )
         self.loss, self.answer = loss, answer
         self.rng = random.Random(seed)
@@ -130,6 +132,16 @@ def main(host_tools, plan_path):
     r = run(host_tools, ["mission", "upload", "--mavlink", f"udpout:127.0.0.1:{port}", "--plan", plan_path, "--wait-s", "1"])
     assert r.returncode != 0 and "no vehicle HEARTBEAT" in r.stderr, (r.returncode, r.stderr)
     print(f"nobody there: {r.stderr.strip()}")
+
+    port = free_port()
+    v = Vehicle(port, loss=0.0, mode="udpout")
+    v.start()
+    r = run(host_tools, ["mission", "upload", "--mavlink", f"udpin:127.0.0.1:{port}", "--plan", plan_path])
+    time.sleep(0.3)
+    v.stop.set()
+    assert r.returncode == 0 and v.done and len(v.items) == len(want), (r.returncode, r.stderr, len(v.items))
+    assert all(v.items[i].x == round(w["params"][4] * 1e7) for i, w in enumerate(want))
+    print(f"a vehicle sending to host-tools listening (udpin): {r.stdout.strip()}")
 
 
 if __name__ == "__main__":
