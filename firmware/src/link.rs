@@ -24,8 +24,8 @@
 
 use heapless::{Deque, Vec};
 use skyroad_shared::frame::{
-    after_seq, frame_parts, from_payload, request_id_of, to_payload, FrameError, FrameReader,
-    MAX_FRAME, MAX_PAYLOAD,
+    after_seq, frame_parts_signed, from_payload, request_id_of, to_payload, Frame, FrameError,
+    FrameReader, MAX_FRAME, MAX_PAYLOAD,
 };
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
@@ -34,6 +34,7 @@ use skyroad_shared::protocol::{
     WireConformance, WireEvent, WireMotion, WireReservation, WireWindow, MAX_EVENTS, MAX_PATH,
     PROTOCOL_VERSION,
 };
+use skyroad_shared::sign::{verify, Key, Replay, SignError};
 use skyroad_shared::GraphView;
 
 use crate::astar::SearchError;
@@ -118,7 +119,18 @@ struct Session<const E: usize> {
     cache: Deque<Cached, REPLY_CACHE>,
     events: EventQueue<E>,
     stats: LinkStats,
+    /// With a key, every frame must be signed with it, and replies are.
+    key: Option<Key>,
+    /// The last timestamp accepted per host link.
+    replay: Replay<SIGN_LINKS>,
+    /// The timestamp of the last signed reply.
+    sent_ts: u64,
 }
+
+/// Host links (signers) whose timestamps the device keeps.
+pub const SIGN_LINKS: usize = 4;
+/// The device's own link id in the signatures of its replies.
+pub const DEVICE_LINK: u8 = 0;
 
 /// The link handler, queueing up to `E` events between replies (the firmware's
 /// [`EVENT_QUEUE`]; a host ground station with more flights may want more). `const fn new`,
@@ -139,8 +151,14 @@ impl<const E: usize> Link<E> {
     /// RAM taken, bytes.
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
-    /// A link with no session.
+    /// A link with no session, frames unsigned.
     pub const fn new() -> Self {
+        Self::with_key(None)
+    }
+
+    /// A link with no session; with a key, one that accepts only frames signed with it
+    /// (refusing others with an error and changing nothing) and signs its replies.
+    pub const fn with_key(key: Option<Key>) -> Self {
         Self {
             rx: FrameReader::new(),
             session: Session {
@@ -159,6 +177,9 @@ impl<const E: usize> Link<E> {
                     retries: 0,
                     tx_dropped: 0,
                 },
+                key,
+                replay: Replay::new(),
+                sent_ts: 0,
             },
         }
     }
@@ -224,17 +245,27 @@ impl<const E: usize> Session<E> {
         const T: usize,
     >(
         &mut self,
-        frame: Result<&[u8], FrameError>,
+        frame: Result<Frame<'_>, FrameError>,
         sup: &mut Supervisor<S, F, P, Q, W, T>,
         g: &GraphView<'_>,
         tx: &mut impl Tx,
         clock: &mut dyn FnMut() -> u32,
     ) {
         let t0 = clock();
-        let payload = match frame {
-            Ok(p) => p,
+        let frame = match frame {
+            Ok(f) => f,
             Err(e) => return self.refuse(None, e.into(), tx),
         };
+        let signed = match (&self.key, &frame.signature) {
+            (None, None) => Ok(()),
+            (None, Some(_)) => Err(SignError::NoKey),
+            (Some(_), None) => Err(SignError::Unsigned),
+            (Some(k), Some(sig)) => verify(k, frame.body, sig, &mut self.replay),
+        };
+        let payload = frame.payload;
+        if let Err(e) = signed {
+            return self.refuse(request_id_of(payload), e.into(), tx);
+        }
         let Some(hf) = from_payload::<HostFrame>(payload) else {
             return self.refuse(request_id_of(payload), LinkError::BadMessage, tx);
         };
@@ -318,7 +349,13 @@ impl<const E: usize> Session<E> {
         };
         self.seq = self.seq.wrapping_add(1);
         let mut out = [0u8; MAX_FRAME];
-        let sent = frame_parts(&[seq.get(..n).unwrap_or(&[]), msg], &mut out)
+        // A reply's timestamp is newer than its last and than any the host sent (the
+        // device has no clock of its own: MAVLink's rule for such a system).
+        let sign = self.key.as_ref().map(|k| {
+            self.sent_ts = (self.sent_ts + 1).max(self.replay.newest() + 1);
+            (k, DEVICE_LINK, self.sent_ts)
+        });
+        let sent = frame_parts_signed(&[seq.get(..n).unwrap_or(&[]), msg], sign, &mut out)
             .ok()
             .and_then(|len| out.get(..len))
             .map(|frame| tx.send(frame));
@@ -723,6 +760,6 @@ mod tests {
                 <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(<Link>::BYTES, 17_096);
+        assert_eq!(<Link>::BYTES, 17_216);
     }
 }

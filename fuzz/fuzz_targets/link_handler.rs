@@ -3,7 +3,9 @@
 //! supervisor. Inputs starting with an even byte go to the handler raw, in chunks; the others
 //! are cut at `0xff` into payloads that are framed properly (valid COBS and CRC), so the
 //! fuzzer gets past the checksum into decoding and execution. Bit 2 of the first byte runs the
-//! supervisor in physical motion.
+//! supervisor in physical motion; bit 4 provisions the link with a key, and then the framed
+//! payloads are signed with it (timestamps from the payload's last byte, so replays and
+//! stale frames come too), the raw bytes meet the signature check.
 #![no_main]
 use std::sync::OnceLock;
 
@@ -13,7 +15,8 @@ use host_tools::generate::build;
 use libfuzzer_sys::fuzz_target;
 use skyroad_firmware::link::Link;
 use skyroad_firmware::{Config, Supervisor};
-use skyroad_shared::frame::{encode, frame_parts, MAX_FRAME};
+use skyroad_shared::frame::{frame_parts_signed, to_payload, MAX_FRAME, MAX_PAYLOAD};
+use skyroad_shared::sign::Key;
 use skyroad_shared::graph::encode::encode as encode_graph;
 use skyroad_shared::protocol::{Command, HostFrame};
 use skyroad_shared::GraphView;
@@ -49,10 +52,14 @@ fuzz_target!(|data: &[u8]| {
         ..Config::DEFAULT
     }));
     sup.attach(&g).expect("seed graph fits");
-    let mut link: Box<Link> = Box::new(Link::new());
+    let key = (first & 16 != 0).then(|| Key::new([0x5a; 32]));
+    let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
     let mut out = heapless::Vec::<u8, 65536>::new();
     let mut hello = [0u8; MAX_FRAME];
-    let n = encode(&HostFrame { seq: 0, req_id: 0, cmd: Command::Hello }, &mut hello).expect("hello fits");
+    let mut p = [0u8; MAX_PAYLOAD];
+    let len = to_payload(&HostFrame { seq: 0, req_id: 0, cmd: Command::Hello }, &mut p).expect("hello fits");
+    let n = frame_parts_signed(&[&p[..len]], key.as_ref().map(|k| (k, 1, 1)), &mut hello)
+        .expect("hello fits");
     link.receive(&mut sup, &g, &hello[..n], &mut out);
     let Some((&mode, rest)) = data.split_first() else { return };
     if mode % 2 == 0 {
@@ -62,9 +69,10 @@ fuzz_target!(|data: &[u8]| {
             link.receive(&mut sup, &g, c, &mut out);
         }
     } else {
-        for payload in rest.split(|&b| b == 0xff) {
+        for (i, payload) in rest.split(|&b| b == 0xff).enumerate() {
             let mut f = [0u8; MAX_FRAME];
-            if let Ok(n) = frame_parts(&[payload], &mut f) {
+            let ts = 2 + i as u64 - u64::from(payload.last().copied().unwrap_or(0) % 3 == 0);
+            if let Ok(n) = frame_parts_signed(&[payload], key.as_ref().map(|k| (k, 1, ts)), &mut f) {
                 out.clear();
                 link.receive(&mut sup, &g, &f[..n], &mut out);
             }

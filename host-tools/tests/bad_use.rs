@@ -920,3 +920,45 @@ fn a_live_links_allocated_reply_becomes_a_plan() {
         assert_eq!(here, Some(s), "waypoint {i}");
     }
 }
+
+/// `--key-file`: a run signed with a key decides as an unsigned one; a file that is not a key
+/// is named, with what is wrong, and its text is never printed.
+#[test]
+fn a_signing_key_file_signs_the_run_and_a_bad_one_is_named_not_printed() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let key = write(
+        dir.path(),
+        "k.hex",
+        "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n",
+    );
+    let plain = succeeds(&["simulate", &g, "--uas", "6", "--steps", "100"]);
+    let signed = succeeds(&[
+        "simulate",
+        &g,
+        "--uas",
+        "6",
+        "--steps",
+        "100",
+        "--key-file",
+        &key,
+    ]);
+    // The tables are the same; the byte counts differ by the signatures.
+    fn table(s: &str) -> Vec<&str> {
+        s.lines().take_while(|l| !l.starts_with("link ")).collect()
+    }
+    assert_eq!(table(&signed), table(&plain));
+    let secret = "s3cr3t-s3cr3t-not-hex";
+    let bad = write(dir.path(), "bad.hex", secret);
+    let out = host_tools()
+        .args(["simulate", &g, "--key-file", &bad])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("bad.hex: not a signing key: expected 64 hexadecimal digits"),
+        "{err}"
+    );
+    assert!(!err.contains(secret), "{err}");
+}

@@ -5,6 +5,9 @@
 //! payload = postcard(HostFrame) or postcard(DeviceFrame)
 //! ```
 //!
+//! A signed frame ([`crate::sign`]) has the version byte's high bit set and the signature
+//! (link, timestamp, tag) between the payload and the CRC, which covers it.
+//!
 //! The CRC is CRC-32/ISO-HDLC (the zlib one, [`crate::graph::CRC32`]) over the version byte
 //! and the payload, stored little-endian. COBS removes every zero byte, so `0x00` only ever
 //! ends a frame: a receiver that joins mid-stream or loses bytes resynchronises at the next
@@ -23,6 +26,7 @@ use heapless::Vec;
 use serde::{de::DeserializeOwned, Serialize};
 
 use crate::graph::CRC32;
+use crate::sign::{Key, Signature, SIGNED, SIG_LEN};
 use crate::PROTOCOL_VERSION;
 
 /// Why the bytes between two delimiters are not a frame of this protocol version.
@@ -64,8 +68,8 @@ impl core::error::Error for FrameError {}
 
 /// Largest payload (postcard bytes of one frame, before version and CRC).
 pub const MAX_PAYLOAD: usize = 2560;
-/// Largest frame after COBS decoding: version byte, payload, CRC.
-pub const MAX_DECODED: usize = 1 + MAX_PAYLOAD + 4;
+/// Largest frame after COBS decoding: version byte, payload, signature, CRC.
+pub const MAX_DECODED: usize = 1 + MAX_PAYLOAD + SIG_LEN + 4;
 /// Largest frame on the wire, delimiter included.
 pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_DECODED) + 1;
 
@@ -100,18 +104,44 @@ pub fn to_payload<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, Encode
 /// so a cached encoding of a message can follow a fresh sequence number). Returns the frame
 /// length, delimiter included.
 pub fn frame_parts(parts: &[&[u8]], out: &mut [u8]) -> Result<usize, EncodeError> {
+    frame_parts_signed(parts, None, out)
+}
+
+/// [`frame_parts`], signed with `key` as sender `link` at `timestamp` when given.
+pub fn frame_parts_signed(
+    parts: &[&[u8]],
+    sign: Option<(&Key, u8, u64)>,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let len: usize = parts.iter().map(|p| p.len()).sum();
-    if len > MAX_PAYLOAD || out.len() < cobs::max_encoding_length(len + 5) + 1 {
+    let extra = if sign.is_some() { SIG_LEN } else { 0 };
+    if len > MAX_PAYLOAD || out.len() < cobs::max_encoding_length(len + extra + 5) + 1 {
         return Err(EncodeError::TooLarge);
     }
     let mut digest = CRC32.digest();
     let mut enc = cobs::CobsEncoder::new(out);
-    let version = [PROTOCOL_VERSION];
+    let version = [PROTOCOL_VERSION | if sign.is_some() { SIGNED } else { 0 }];
     digest.update(&version);
     enc.push(&version).map_err(|_| EncodeError::TooLarge)?;
     for p in parts {
         digest.update(p);
         enc.push(p).map_err(|_| EncodeError::TooLarge)?;
+    }
+    if let Some((key, link, timestamp)) = sign {
+        // The tag hashes the same bytes: version, then the parts in order.
+        let mut body: heapless::Vec<&[u8], 9> = heapless::Vec::new();
+        body.push(&version).map_err(|_| EncodeError::TooLarge)?;
+        for p in parts {
+            body.push(p).map_err(|_| EncodeError::TooLarge)?;
+        }
+        let sig = Signature {
+            link,
+            timestamp: timestamp & crate::sign::MAX_TIMESTAMP,
+            tag: key.tag(&body, link, timestamp & crate::sign::MAX_TIMESTAMP),
+        }
+        .to_bytes();
+        digest.update(&sig);
+        enc.push(&sig).map_err(|_| EncodeError::TooLarge)?;
     }
     enc.push(&digest.finalize().to_le_bytes())
         .map_err(|_| EncodeError::TooLarge)?;
@@ -182,9 +212,9 @@ impl<const N: usize> FrameReader<N> {
         self.overflow = false;
     }
 
-    /// Takes bytes; for each frame they complete, calls `on_frame` with its payload (version
-    /// and CRC checked and removed) or with the error that spoiled it.
-    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<&[u8], FrameError>)) {
+    /// Takes bytes; for each frame they complete, calls `on_frame` with it (version and CRC
+    /// checked, its signature not yet) or with the error that spoiled it.
+    pub fn feed(&mut self, bytes: &[u8], mut on_frame: impl FnMut(Result<Frame<'_>, FrameError>)) {
         for &b in bytes {
             if b != 0 {
                 // The delimiter counts towards the frame's length: at most N - 1 bytes before it.
@@ -203,8 +233,19 @@ impl<const N: usize> FrameReader<N> {
     }
 }
 
+/// A frame whose CRC and version checked out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Frame<'a> {
+    /// What a signature covers: the version byte and the payload.
+    pub body: &'a [u8],
+    /// The payload.
+    pub payload: &'a [u8],
+    /// Its signature, if signed (checked by the receiver: [`crate::sign::verify`]).
+    pub signature: Option<Signature>,
+}
+
 /// COBS-decodes a frame in place and checks its length, CRC and version.
-fn check(buf: &mut [u8]) -> Result<&[u8], FrameError> {
+fn check(buf: &mut [u8]) -> Result<Frame<'_>, FrameError> {
     let n = cobs::decode_in_place(buf).map_err(|_| FrameError::BadCobs)?;
     let decoded = buf.get(..n).ok_or(FrameError::BadCobs)?;
     if n < 5 {
@@ -221,8 +262,27 @@ fn check(buf: &mut [u8]) -> Result<&[u8], FrameError> {
         return Err(FrameError::BadCrc);
     }
     match body.split_first() {
-        Some((&PROTOCOL_VERSION, payload)) => Ok(payload),
-        Some((&found, _)) => Err(FrameError::Version { found }),
+        Some((&PROTOCOL_VERSION, payload)) => Ok(Frame {
+            body,
+            payload,
+            signature: None,
+        }),
+        Some((&v, rest)) if v == PROTOCOL_VERSION | SIGNED => {
+            let cut = rest
+                .len()
+                .checked_sub(SIG_LEN)
+                .ok_or(FrameError::Truncated)?;
+            let (payload, sig) = rest.split_at(cut);
+            let sig: &[u8; SIG_LEN] = sig.try_into().map_err(|_| FrameError::Truncated)?;
+            Ok(Frame {
+                body: body.get(..1 + cut).ok_or(FrameError::Truncated)?,
+                payload,
+                signature: Some(Signature::from_bytes(sig)),
+            })
+        }
+        Some((&found, _)) => Err(FrameError::Version {
+            found: found & !SIGNED,
+        }),
         None => Err(FrameError::Truncated),
     }
 }
@@ -235,7 +295,7 @@ mod tests {
     fn frames(bytes: &[u8]) -> std::vec::Vec<Result<std::vec::Vec<u8>, FrameError>> {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut got = std::vec::Vec::new();
-        r.feed(bytes, |f| got.push(f.map(|p| p.to_vec())));
+        r.feed(bytes, |f| got.push(f.map(|p| p.payload.to_vec())));
         got
     }
 
@@ -255,7 +315,7 @@ mod tests {
             let mut got = std::vec::Vec::new();
             for c in out[..n].chunks(chunk) {
                 r.feed(c, |f| {
-                    got.push(from_payload::<HostFrame>(f.unwrap()).unwrap())
+                    got.push(from_payload::<HostFrame>(f.unwrap().payload).unwrap())
                 });
             }
             assert_eq!(got, std::slice::from_ref(&msg));

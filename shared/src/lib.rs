@@ -40,10 +40,11 @@
 /// hello ([`protocol::HelloInfo`]). Bumped on any change to the encoding of an existing
 /// message; appending a variant to a table does not bump it (an older peer answers the new
 /// variant with [`protocol::LinkError::BadMessage`], as for any unknown one).
-pub const PROTOCOL_VERSION: u8 = 4;
+pub const PROTOCOL_VERSION: u8 = 5;
 
 pub mod frame;
 pub mod graph;
 pub mod protocol;
+pub mod sign;
 
 pub use graph::{Direction, GraphError, GraphView, Segment, SegmentId};

@@ -738,6 +738,29 @@ pub enum LinkError {
     /// The request id of a remembered command, with another command: a request id names
     /// one command only.
     RequestIdReused,
+    /// Signing is on and the frame is not signed ([`crate::sign`]).
+    Unsigned,
+    /// The frame's signature is not the device key's.
+    BadSignature,
+    /// The frame's timestamp is not newer than the last one its link sent.
+    Replay,
+    /// A signed frame, and the device has no key.
+    NoKey,
+    /// More signing links than the device keeps timestamps for.
+    TooManyLinks,
+}
+
+impl From<crate::sign::SignError> for LinkError {
+    fn from(e: crate::sign::SignError) -> Self {
+        use crate::sign::SignError as S;
+        match e {
+            S::Unsigned => Self::Unsigned,
+            S::BadSignature => Self::BadSignature,
+            S::Replay => Self::Replay,
+            S::NoKey => Self::NoKey,
+            S::TooManyLinks => Self::TooManyLinks,
+        }
+    }
 }
 
 impl core::fmt::Display for LinkError {
@@ -758,6 +781,11 @@ impl core::fmt::Display for LinkError {
             Self::RequestIdReused => {
                 write!(f, "request id already used by another command")
             }
+            Self::Unsigned => write!(f, "unsigned frame, and the device requires signing"),
+            Self::BadSignature => write!(f, "bad signature (not the device key's)"),
+            Self::Replay => write!(f, "replayed frame (timestamp not newer than its link's last)"),
+            Self::NoKey => write!(f, "signed frame, and the device has no key"),
+            Self::TooManyLinks => write!(f, "more signing links than the device keeps"),
         }
     }
 }

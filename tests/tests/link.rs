@@ -22,6 +22,7 @@ use skyroad_shared::protocol::{
     HostFrame, LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_AREA_IDS,
     MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
 };
+use skyroad_shared::sign::Key;
 use skyroad_shared::GraphView;
 
 fn paper_graph() -> &'static [u8] {
@@ -265,7 +266,7 @@ impl Station {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut frames = Vec::new();
         r.feed(&out, |f| {
-            frames.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+            frames.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap())
         });
         assert_eq!(r.partial(), 0);
         frames
@@ -549,7 +550,7 @@ fn arbitrary_chunking_and_interleaved_garbage_are_survived() {
     }
     let mut r = FrameReader::<MAX_FRAME>::new();
     r.feed(&out, |f| {
-        replies.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+        replies.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap().msg)
     });
     let served: Vec<u32> = replies
         .iter()
@@ -738,7 +739,7 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut got = Vec::new();
         r.feed(&buf[..n], |f| {
-            got.push(from_payload::<HostFrame>(f.unwrap()).unwrap())
+            got.push(from_payload::<HostFrame>(f.unwrap().payload).unwrap())
         });
         assert_eq!(got, [m]);
     }
@@ -759,7 +760,7 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut got = Vec::new();
         r.feed(&buf[..n], |f| {
-            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+            got.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap())
         });
         assert_eq!(got, [m]);
     }
@@ -785,7 +786,7 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut got = Vec::new();
         r.feed(&buf[..n], |f| {
-            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap())
+            got.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap())
         });
         assert_eq!(got, [m]);
     }
@@ -864,7 +865,7 @@ fn the_link_command_answers_in_json_lines() {
     )
     .unwrap();
     let list = host_tools::cmd::link::read_commands(&cmds).unwrap();
-    let lines = host_tools::cmd::link::run("sim", Some(&graph), &list).unwrap();
+    let lines = host_tools::cmd::link::run("sim", Some(&graph), &list, None).unwrap();
     assert_eq!(lines.len(), 4, "hello first, then the three commands");
     let v: Vec<serde_json::Value> = lines
         .iter()
@@ -884,7 +885,7 @@ fn the_link_command_answers_in_json_lines() {
     // sim without a graph is refused with the reason.
     let e = format!(
         "{:#}",
-        host_tools::cmd::link::run("sim", None, &list).unwrap_err()
+        host_tools::cmd::link::run("sim", None, &list, None).unwrap_err()
     );
     assert!(e.contains("--graph"), "{e}");
     let e = format!(
@@ -924,6 +925,7 @@ fn simulate_reads_requests_and_refuses_bad_ones() {
         requests: Some(csv.clone()),
         link: "sim".into(),
         log: Some(log_path.clone()),
+        key_file: None,
     };
     let out = host_tools::cmd::simulate::run(&opts).unwrap();
     assert_eq!(out.log.flights.len(), 2);
@@ -1131,7 +1133,7 @@ fn a_full_flight_table_is_refused_at_once() {
         link.receive(&mut sup, &g, &buf[..n], &mut out);
         let mut got = None;
         FrameReader::<MAX_FRAME>::new().feed(&out, |f| {
-            got = Some(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+            got = Some(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap().msg)
         });
         reply(got.unwrap())
     };
@@ -1785,4 +1787,147 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
             );
         }
     }
+}
+
+// ---- signed frames (docs/protocol.md, "Signing") ----
+
+/// A host frame signed with `key` as `link` at `ts`.
+fn signed_frame(seq: u32, req_id: u32, cmd: Command, key: &Key, link: u8, ts: u64) -> Vec<u8> {
+    let mut p = [0u8; skyroad_shared::frame::MAX_PAYLOAD];
+    let n = to_payload(&HostFrame { seq, req_id, cmd }, &mut p).unwrap();
+    let mut f = [0u8; MAX_FRAME];
+    let m = skyroad_shared::frame::frame_parts_signed(&[&p[..n]], Some((key, link, ts)), &mut f)
+        .unwrap();
+    f[..m].to_vec()
+}
+
+/// The decoded bytes of a frame (COBS undone, delimiter dropped).
+fn decoded(frame: &[u8]) -> Vec<u8> {
+    let mut b = frame[..frame.len() - 1].to_vec();
+    let n = cobs::decode_in_place(&mut b).unwrap();
+    b.truncate(n);
+    b
+}
+
+/// A frame from decoded bytes whose last four (the CRC) are recomputed: a change a CRC
+/// does not catch, as a forger's would be.
+fn reframed(mut body: Vec<u8>) -> Vec<u8> {
+    body.truncate(body.len() - 4);
+    raw_frame(body[0], &body[1..])
+}
+
+/// With a key provisioned, the device obeys only frames signed with it, newer than the last
+/// on their link, and signs its replies; a wrong key, a replayed frame, a truncated
+/// signature, a flipped bit in the signature and an unsigned frame each get their error and
+/// change nothing; a device without a key refuses signed frames.
+#[test]
+fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing() {
+    let key = Key::new([0x42; 32]);
+    let mut s = Station::new();
+    *s.link = Link::with_key(Some(key.clone()));
+    let hello = signed_frame(0, 1, Command::Hello, &key, 1, 100);
+    let mut out = heapless::Vec::<u8, 8192>::new();
+    s.link.receive(&mut s.sup, &s.g, &hello, &mut out);
+    // The reply is signed with the key, by the device's link, after the host's timestamp.
+    let mut r = FrameReader::<MAX_FRAME>::new();
+    let mut sigs = Vec::new();
+    r.feed(&out, |f| {
+        let f = f.unwrap();
+        let sig = f.signature.expect("a signed reply");
+        let mut replay = skyroad_shared::sign::Replay::<1>::new();
+        skyroad_shared::sign::verify(&key, f.body, &sig, &mut replay).unwrap();
+        sigs.push(sig);
+    });
+    assert_eq!((sigs[0].link, sigs[0].timestamp > 100), (0, true));
+    let (a, b) = pair(&s);
+    let sub = signed_frame(1, 2, submit(5, a, b), &key, 1, 200);
+    assert!(matches!(
+        reply(s.raw(&sub).remove(0).msg),
+        Reply::Allocated { .. }
+    ));
+    let before = s.state();
+    let tick = |ts| signed_frame(9, 3, Command::Tick { k: 1 }, &key, 1, ts);
+    let refused = |s: &mut Station, f: &[u8]| error(s.raw(f).remove(0).msg);
+
+    let wrong = signed_frame(2, 3, Command::Tick { k: 1 }, &Key::new([0x43; 32]), 1, 300);
+    assert_eq!(refused(&mut s, &wrong), (Some(3), LinkError::BadSignature));
+    // The same frame again, and an older timestamp on the same link.
+    assert_eq!(refused(&mut s, &sub), (Some(2), LinkError::Replay));
+    assert_eq!(refused(&mut s, &tick(150)), (Some(3), LinkError::Replay));
+    // A bit flipped in the tag, the CRC made to match.
+    let mut body = decoded(&tick(300));
+    let tag = body.len() - 4 - 1;
+    body[tag] ^= 0x10;
+    assert_eq!(
+        refused(&mut s, &reframed(body)),
+        (Some(3), LinkError::BadSignature)
+    );
+    // The signature cut short (three bytes of the tag gone), the CRC made to match.
+    let mut body = decoded(&tick(301));
+    body.drain(body.len() - 7..body.len() - 4);
+    assert!(matches!(
+        refused(&mut s, &reframed(body)),
+        (_, LinkError::BadSignature)
+    ));
+    // A signed frame shorter than a signature.
+    assert_eq!(
+        refused(&mut s, &raw_frame(PROTOCOL_VERSION | 0x80, &[1, 2, 3])),
+        (None, LinkError::Truncated)
+    );
+    // Unsigned, with signing on.
+    let plain = s.frame(3, Command::Tick { k: 1 });
+    assert_eq!(refused(&mut s, &plain), (Some(3), LinkError::Unsigned));
+    assert_eq!(s.state(), before, "nothing changed");
+    // And the genuine frame still works, newer than everything before it.
+    assert!(matches!(
+        reply(s.raw(&tick(400)).remove(0).msg),
+        Reply::Stepped { .. }
+    ));
+    assert_eq!(s.sup.now(), 1);
+
+    // Without a key, a signed frame is refused.
+    let mut bare = Station::new();
+    assert_eq!(
+        error(
+            bare.raw(&signed_frame(0, 1, Command::Hello, &key, 1, 1))
+                .remove(0)
+                .msg
+        ),
+        (Some(1), LinkError::NoKey)
+    );
+}
+
+/// The paper scenario through a client and a device that share a key decides exactly as
+/// without signing; a client with another key gets no reply it accepts.
+#[test]
+fn a_signed_scenario_decides_as_an_unsigned_one() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 30,
+        steps: 200,
+        ..ScenarioConfig::default()
+    };
+    let key = Key::new([7; 32]);
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let plain = {
+        let mut c = Client::new(SimLink::new(g, cfg.ground_station(), None).unwrap());
+        run(&mut c, &g, &cfg, &reqs).unwrap()
+    };
+    let mut c = Client::new(
+        SimLink::new(g, cfg.ground_station(), None)
+            .unwrap()
+            .with_key(key.clone()),
+    )
+    .with_key(key, 1);
+    let signed = run(&mut c, &g, &cfg, &reqs).unwrap();
+    assert_eq!(signed, plain);
+    assert_eq!(c.stats().bad_frames, 0);
+    let mut wrong = Client::new(
+        SimLink::new(g, cfg.ground_station(), None)
+            .unwrap()
+            .with_key(Key::new([8; 32])),
+    )
+    .with_key(Key::new([7; 32]), 1);
+    wrong.max_attempts = 3;
+    assert!(wrong.hello().is_err());
 }

@@ -100,7 +100,7 @@ fn exchange(q: &mut Qemu, bytes: &[u8], want: usize) -> Vec<DeviceMsg> {
         }
         let n = q.recv(&mut buf, Duration::from_millis(100)).unwrap();
         r.feed(&buf[..n], |f| {
-            got.push(from_payload::<DeviceFrame>(f.unwrap()).unwrap().msg)
+            got.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap().msg)
         });
     }
     assert_eq!(got.len(), want, "frames from the device");

@@ -25,6 +25,10 @@ pub struct Args {
     /// A JSON-lines file of commands (serde form: "Status", {"Tick":{"k":5}}, ...).
     #[arg(long)]
     pub file: Option<PathBuf>,
+    /// Sign every frame with the key in this file (64 hex digits) and accept only replies
+    /// signed with it; `--link sim` runs a ground station provisioned with the same key.
+    #[arg(long)]
+    pub key_file: Option<PathBuf>,
     /// One command.
     #[command(subcommand)]
     pub command: Option<LinkCommand>,
@@ -43,7 +47,12 @@ impl Args {
         if cmds.is_empty() {
             bail!("give a command or --file COMMANDS.jsonl");
         }
-        let lines = run(&self.link, self.graph.as_deref(), &cmds)?;
+        let lines = run(
+            &self.link,
+            self.graph.as_deref(),
+            &cmds,
+            self.key_file.as_deref(),
+        )?;
         Ok(super::Report::text(
             lines.iter().map(|l| format!("{l}\n")).collect::<String>(),
         ))
@@ -203,7 +212,12 @@ pub fn read_commands(path: &Path) -> anyhow::Result<Vec<Command>> {
 
 /// Opens a session (hello first, unless the commands start with one) and sends each command;
 /// returns one JSON object per reply: `{"command", "reply", "events"}`.
-pub fn run(spec: &str, graph: Option<&Path>, commands: &[Command]) -> anyhow::Result<Vec<String>> {
+pub fn run(
+    spec: &str,
+    graph: Option<&Path>,
+    commands: &[Command],
+    key_file: Option<&Path>,
+) -> anyhow::Result<Vec<String>> {
     let bytes = match graph {
         Some(p) => Some(super::inspect::load(p)?),
         None if spec == "sim" => bail!("--link sim needs --graph GRAPH.bin (the graph it runs)"),
@@ -213,11 +227,16 @@ pub fn run(spec: &str, graph: Option<&Path>, commands: &[Command]) -> anyhow::Re
         (Some(b), Some(p)) => Some(super::inspect::view(p, b)?),
         _ => None,
     };
-    let t: Box<dyn link::Transport> = match g {
-        Some(g) => link::open(spec, g, Config::DEFAULT, None)?,
-        None => link::open_device(spec)?,
+    let mut client = match g {
+        Some(g) => link::client_for(spec, g, Config::DEFAULT, None, key_file)?,
+        None => {
+            let c = Client::new(link::open_device(spec)?);
+            match key_file {
+                Some(k) => c.with_key(link::read_key(k)?, 1),
+                None => c,
+            }
+        }
     };
-    let mut client = Client::new(t);
     let mut out = Vec::new();
     let mut all = commands.to_vec();
     if !matches!(all.first(), Some(Command::Hello)) {

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use crate::link::{self, Client, Faults};
+use crate::link::{self, Faults};
 use crate::simulate::{
     random_requests, read_requests, run as run_scenario, ScenarioConfig, SimLog,
 };
@@ -87,6 +87,10 @@ pub struct Args {
     /// With --reservation time-windows: the headway between two flights on a segment, steps.
     #[arg(long, default_value_t = 1)]
     pub headway_steps: u32,
+    /// Sign every frame with the key in this file (64 hex digits) and accept only replies
+    /// signed with it; `--link sim` runs a ground station provisioned with the same key.
+    #[arg(long)]
+    pub key_file: Option<PathBuf>,
 }
 
 /// `--reservation`.
@@ -119,6 +123,7 @@ impl Args {
             requests: self.requests,
             link: self.link,
             log: self.log,
+            key_file: self.key_file,
         })?;
         Ok(super::Report::text(o.report))
     }
@@ -165,8 +170,7 @@ impl Args {
             n_t: self.clear_every,
             ..crate::policy::time_windows_config(self.headway_steps)
         };
-        let t = link::open(&self.link, g, gs, None)?;
-        let mut client = Client::new(t);
+        let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
         let run = crate::policy::fly_in_time(
             &mut client,
             &g,
@@ -212,6 +216,8 @@ pub struct Options {
     pub link: String,
     /// Write the log here.
     pub log: Option<PathBuf>,
+    /// Sign frames with this key file's key.
+    pub key_file: Option<PathBuf>,
 }
 
 /// What a run produced.
@@ -247,8 +253,13 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             "--queue strict: the order of a real ground station's queue is built into its firmware; --queue applies to --link sim"
         );
     }
-    let t = link::open(&opts.link, g, cfg.ground_station(), faults)?;
-    let mut client = Client::new(t);
+    let mut client = link::client_for(
+        &opts.link,
+        g,
+        cfg.ground_station(),
+        faults,
+        opts.key_file.as_deref(),
+    )?;
     let start = Instant::now();
     let log = run_scenario(&mut client, &g, cfg, &requests)
         .with_context(|| format!("simulation over --link {}", opts.link))?;

@@ -4,11 +4,14 @@
 use std::io;
 use std::time::{Duration, Instant};
 
-use skyroad_shared::frame::{encode, from_payload, FrameError, FrameReader, MAX_FRAME};
+use skyroad_shared::frame::{
+    frame_parts_signed, from_payload, to_payload, FrameError, FrameReader, MAX_FRAME, MAX_PAYLOAD,
+};
 use skyroad_shared::protocol::{
     Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, ReplyKind, WireEvent,
     PROTOCOL_VERSION,
 };
+use skyroad_shared::sign::{verify, Key, Replay};
 
 use super::Transport;
 
@@ -113,6 +116,26 @@ pub struct Client<T> {
     /// Attempts per command before giving up.
     pub max_attempts: u32,
     stats: ClientStats,
+    /// Signing: the key, this host's link id, and the device's last reply timestamp.
+    signing: Option<Signing>,
+}
+
+/// A client's signing state.
+struct Signing {
+    key: Key,
+    link: u8,
+    last_sent: u64,
+    replies: Replay<1>,
+}
+
+/// Now in MAVLink's signing units: 10 microseconds since 2015-01-01 UTC.
+fn mavlink_timestamp() -> u64 {
+    const EPOCH_2015: u64 = 1_420_070_400;
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| {
+            (d.as_secs().saturating_sub(EPOCH_2015)) * 100_000 + u64::from(d.subsec_micros() / 10)
+        })
 }
 
 impl<T: Transport> Client<T> {
@@ -130,7 +153,21 @@ impl<T: Transport> Client<T> {
             timeout: Duration::from_millis(200),
             max_attempts,
             stats: ClientStats::default(),
+            signing: None,
         }
+    }
+
+    /// Signs every frame with `key` as host link `link` (1 and up: 0 is the device's) and
+    /// accepts only replies signed with it, newer than the last (a forged, replayed or
+    /// unsigned reply is dropped as a damaged one and the command retried).
+    pub fn with_key(mut self, key: Key, link: u8) -> Self {
+        self.signing = Some(Signing {
+            key,
+            link,
+            last_sent: 0,
+            replies: Replay::new(),
+        });
+        self
     }
 
     /// The transport.
@@ -216,7 +253,14 @@ impl<T: Transport> Client<T> {
             self.seq = self.seq.wrapping_add(1);
             // A retry starts with a delimiter: it ends whatever half-frame the device holds.
             let lead = usize::from(attempt > 0);
-            let n = encode(&msg, &mut frame[lead..]).map_err(|_| ClientError::TooLarge)?;
+            let mut payload = [0u8; MAX_PAYLOAD];
+            let len = to_payload(&msg, &mut payload).map_err(|_| ClientError::TooLarge)?;
+            let sign = self.signing.as_mut().map(|s| {
+                s.last_sent = mavlink_timestamp().max(s.last_sent + 1);
+                (&s.key, s.link, s.last_sent)
+            });
+            let n = frame_parts_signed(&[&payload[..len]], sign, &mut frame[lead..])
+                .map_err(|_| ClientError::TooLarge)?;
             if lead == 1 {
                 frame[0] = 0;
             }
@@ -249,9 +293,23 @@ impl<T: Transport> Client<T> {
                 }
                 self.stats.bytes_received += got as u64;
                 let (mut reply, mut error, mut bad, mut skew) = (None, None, 0, None);
+                let signing = &mut self.signing;
                 self.rx.feed(&buf[..got], |f| {
                     let payload = match f {
-                        Ok(p) => p,
+                        Ok(p) => {
+                            let ok = match (signing.as_mut(), &p.signature) {
+                                (None, None) => true,
+                                (Some(s), Some(sig)) => {
+                                    verify(&s.key, p.body, sig, &mut s.replies).is_ok()
+                                }
+                                _ => false,
+                            };
+                            if !ok {
+                                bad += 1;
+                                return;
+                            }
+                            p.payload
+                        }
                         // An intact frame of another version: no retry will change it.
                         Err(FrameError::Version { found }) => {
                             skew = Some(found);

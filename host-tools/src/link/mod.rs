@@ -93,6 +93,35 @@ impl<S: Read + Write> Transport for Stream<S> {
 /// Default serial speed.
 pub const DEFAULT_BAUD: u32 = 115_200;
 
+/// Reads a signing key: a file of 64 hexadecimal digits (`--key-file`). The error names the
+/// file and what is wrong, never the key.
+pub fn read_key(path: &std::path::Path) -> anyhow::Result<skyroad_shared::sign::Key> {
+    let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    skyroad_shared::sign::Key::from_hex(&text)
+        .map_err(|e| anyhow::anyhow!("{}: not a signing key: {e}", path.display()))
+}
+
+/// [`open`], then [`Client::with_key`] with the key of `key_file` (the host link 1), the
+/// simulated ground station provisioned with the same key for `sim`.
+pub fn client_for<'g>(
+    spec: &str,
+    graph: GraphView<'g>,
+    cfg: skyroad_firmware::Config,
+    faults: Option<Faults>,
+    key_file: Option<&std::path::Path>,
+) -> anyhow::Result<Client<Box<dyn Transport + 'g>>> {
+    let Some(path) = key_file else {
+        return Ok(Client::new(open(spec, graph, cfg, faults)?));
+    };
+    let key = read_key(path)?;
+    let t: Box<dyn Transport + 'g> = if spec == "sim" {
+        Box::new(SimLink::new(graph, cfg, faults)?.with_key(key.clone()))
+    } else {
+        open(spec, graph, cfg, faults)?
+    };
+    Ok(Client::new(t).with_key(key, 1))
+}
+
 /// Opens a transport from a `--link` spec. `graph` and `cfg` are what the `sim` ground
 /// station runs; `faults` applies to `sim` only.
 pub fn open<'g>(

@@ -118,6 +118,13 @@ impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink
         })
     }
 
+    /// The same device provisioned with `key`: it accepts only frames signed with it and
+    /// signs its replies (a fresh link, before any session).
+    pub fn with_key(mut self, key: skyroad_shared::sign::Key) -> Self {
+        *self.link = Link::with_key(Some(key));
+        self
+    }
+
     /// The supervisor behind the link (for tests that check its state directly).
     pub fn supervisor(&self) -> &SimSupervisor<F, W, S> {
         &self.sup

@@ -1,0 +1,298 @@
+//! Frame signatures: MAVLink 2's construction on this protocol's frames.
+//!
+//! ```text
+//! signed frame = COBS(version | 0x80, payload, link, timestamp, tag, crc32_le(all before)) 0x00
+//! link         = u8: which sender (the host 1.., the device 0)
+//! timestamp    = u48 little-endian: 10 us units since 2015-01-01 UTC, or any counter, strictly
+//!                increasing per link
+//! tag          = the first 6 bytes of SHA-256(key | version | payload | link | timestamp)
+//! ```
+//!
+//! Why this and not an HMAC: the same security argument MAVLink 2 rests on (a 256-bit secret
+//! key in front of the message; SHA-256's length extension needs the whole digest, of which
+//! only 48 bits are sent, and the CRC and COBS framing end the message anyway), at half the
+//! cost: HMAC-SHA256 hashes two extra blocks (the padded key, inner and outer) for every
+//! frame, which on a Cortex-M4 is the difference between meeting the 5 000-instruction budget
+//! for a 100-byte frame and not. 48 bits make a forgery a 2^-48 guess per frame, and each
+//! guess costs the forger a frame on a 115 200 baud link.
+//!
+//! Replays: a receiver keeps, per link, the last timestamp it accepted ([`Replay`]) and
+//! refuses a frame whose timestamp is not newer. The CRC covers the signature, so line noise
+//! stays a CRC error and never looks like an attack.
+//!
+//! The key is never printed: [`Key`]'s `Debug` hides it.
+use sha2::{Digest, Sha256};
+
+/// Bytes of a key.
+pub const KEY_LEN: usize = 32;
+/// Bytes a signature adds to a frame: link, timestamp, tag.
+pub const SIG_LEN: usize = 1 + 6 + 6;
+/// The version byte's flag of a signed frame.
+pub const SIGNED: u8 = 0x80;
+/// Largest timestamp (48 bits).
+pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
+
+/// A signing key (32 secret bytes).
+#[derive(Clone, PartialEq, Eq)]
+pub struct Key([u8; KEY_LEN]);
+
+impl core::fmt::Debug for Key {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("Key(<secret>)")
+    }
+}
+
+/// Why a key's text is not a key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KeyError {
+    /// Not 64 hexadecimal digits (whitespace around them allowed): how many digits there were.
+    Length(usize),
+    /// A character that is not a hexadecimal digit, at this position.
+    NotHex(usize),
+}
+
+impl core::fmt::Display for KeyError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Length(n) => write!(f, "expected 64 hexadecimal digits (32 bytes), found {n}"),
+            Self::NotHex(i) => write!(f, "character {i} is not a hexadecimal digit"),
+        }
+    }
+}
+
+impl core::error::Error for KeyError {}
+
+impl Key {
+    /// A key from its bytes.
+    pub const fn new(bytes: [u8; KEY_LEN]) -> Self {
+        Self(bytes)
+    }
+
+    /// A key from 64 hexadecimal digits (a key file's text; surrounding whitespace allowed).
+    pub fn from_hex(text: &[u8]) -> Result<Self, KeyError> {
+        let start = text
+            .iter()
+            .position(|b| !b.is_ascii_whitespace())
+            .unwrap_or(text.len());
+        let end = text
+            .iter()
+            .rposition(|b| !b.is_ascii_whitespace())
+            .map_or(start, |i| i + 1);
+        let digits = text.get(start..end).unwrap_or(&[]);
+        if digits.len() != 2 * KEY_LEN {
+            return Err(KeyError::Length(digits.len()));
+        }
+        let hex = |i: usize| -> Result<u8, KeyError> {
+            let c = digits.get(i).copied().unwrap_or(b' ');
+            match c {
+                b'0'..=b'9' => Ok(c - b'0'),
+                b'a'..=b'f' => Ok(c - b'a' + 10),
+                b'A'..=b'F' => Ok(c - b'A' + 10),
+                _ => Err(KeyError::NotHex(start + i)),
+            }
+        };
+        let mut out = [0u8; KEY_LEN];
+        for (i, b) in out.iter_mut().enumerate() {
+            *b = (hex(2 * i)? << 4) | hex(2 * i + 1)?;
+        }
+        Ok(Self(out))
+    }
+
+    /// The tag of `body` (version byte and payload) sent on `link` at `timestamp`.
+    pub fn tag(&self, body: &[&[u8]], link: u8, timestamp: u64) -> [u8; 6] {
+        let mut h = Sha256::new();
+        h.update(self.0);
+        for part in body {
+            h.update(part);
+        }
+        h.update([link]);
+        let [t0, t1, t2, t3, t4, t5, _, _] = timestamp.to_le_bytes();
+        h.update([t0, t1, t2, t3, t4, t5]);
+        let d: [u8; 32] = h.finalize().into();
+        let [a, b, c, e, f, g, ..] = d;
+        [a, b, c, e, f, g]
+    }
+}
+
+/// The signature a frame carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Signature {
+    /// The sender's link.
+    pub link: u8,
+    /// Its timestamp (48 bits).
+    pub timestamp: u64,
+    /// The tag.
+    pub tag: [u8; 6],
+}
+
+impl Signature {
+    /// The signature's bytes as the frame carries them.
+    pub fn to_bytes(&self) -> [u8; SIG_LEN] {
+        let [t0, t1, t2, t3, t4, t5, _, _] = self.timestamp.to_le_bytes();
+        let [a, b, c, d, e, f] = self.tag;
+        [self.link, t0, t1, t2, t3, t4, t5, a, b, c, d, e, f]
+    }
+
+    /// Reads the signature block of a frame.
+    pub fn from_bytes(b: &[u8; SIG_LEN]) -> Self {
+        let [link, t0, t1, t2, t3, t4, t5, a, c, d, e, f, g] = *b;
+        Self {
+            link,
+            timestamp: u64::from_le_bytes([t0, t1, t2, t3, t4, t5, 0, 0]),
+            tag: [a, c, d, e, f, g],
+        }
+    }
+}
+
+/// Why a frame's signature was not accepted. A refused frame changes nothing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SignError {
+    /// Signing is on and the frame is not signed.
+    Unsigned,
+    /// The tag is not the key's for this frame (a wrong key, or a changed frame).
+    BadSignature,
+    /// The timestamp is not newer than the last one accepted on its link.
+    Replay,
+    /// A signed frame, and this side has no key to check it with.
+    NoKey,
+    /// More links than the receiver keeps timestamps for.
+    TooManyLinks,
+}
+
+impl core::fmt::Display for SignError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Unsigned => write!(f, "unsigned frame, and signing is on"),
+            Self::BadSignature => write!(f, "bad signature"),
+            Self::Replay => write!(
+                f,
+                "replayed frame (timestamp not newer than the link's last)"
+            ),
+            Self::NoKey => write!(f, "signed frame, and no key to check it"),
+            Self::TooManyLinks => write!(f, "more signing links than kept"),
+        }
+    }
+}
+
+impl core::error::Error for SignError {}
+
+/// The last timestamp accepted on each of up to `LINKS` links.
+#[derive(Clone, Debug, Default)]
+pub struct Replay<const LINKS: usize> {
+    last: heapless::Vec<(u8, u64), LINKS>,
+}
+
+impl<const LINKS: usize> Replay<LINKS> {
+    /// Nothing seen yet.
+    pub const fn new() -> Self {
+        Self {
+            last: heapless::Vec::new(),
+        }
+    }
+
+    /// Whether `timestamp` on `link` is newer than the last accepted there (nothing changes).
+    pub fn check(&self, link: u8, timestamp: u64) -> Result<(), SignError> {
+        match self.last.iter().find(|(l, _)| *l == link) {
+            Some(&(_, last)) if timestamp <= last => Err(SignError::Replay),
+            Some(_) => Ok(()),
+            None if self.last.is_full() => Err(SignError::TooManyLinks),
+            None => Ok(()),
+        }
+    }
+
+    /// Records `timestamp` as `link`'s last (after [`Replay::check`] passed).
+    pub fn accept(&mut self, link: u8, timestamp: u64) {
+        if let Some(e) = self.last.iter_mut().find(|(l, _)| *l == link) {
+            e.1 = e.1.max(timestamp);
+        } else {
+            let _ = self.last.push((link, timestamp));
+        }
+    }
+
+    /// The newest timestamp accepted on any link.
+    pub fn newest(&self) -> u64 {
+        self.last.iter().map(|&(_, t)| t).max().unwrap_or(0)
+    }
+}
+
+/// Checks the signature of a frame whose body (version byte and payload) is `body`, against
+/// `key` and the replay state; on success records its timestamp.
+pub fn verify<const LINKS: usize>(
+    key: &Key,
+    body: &[u8],
+    sig: &Signature,
+    replay: &mut Replay<LINKS>,
+) -> Result<(), SignError> {
+    // Constant time: the tag comparison does not stop at the first differing byte.
+    let want = key.tag(&[body], sig.link, sig.timestamp);
+    let diff = want
+        .iter()
+        .zip(&sig.tag)
+        .fold(0u8, |acc, (a, b)| acc | (a ^ b));
+    if diff != 0 {
+        return Err(SignError::BadSignature);
+    }
+    replay.check(sig.link, sig.timestamp)?;
+    replay.accept(sig.link, sig.timestamp);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_parse_from_hex_and_never_print() {
+        let text = b"  000102030405060708090a0b0c0d0e0f101112131415161718191A1B1C1D1E1F\n";
+        let k = Key::from_hex(text).unwrap();
+        assert_eq!(k, Key::new(core::array::from_fn(|i| i as u8)));
+        assert_eq!(std::format!("{k:?}"), "Key(<secret>)");
+        assert_eq!(Key::from_hex(b"00"), Err(KeyError::Length(2)));
+        let mut bad = text.to_vec();
+        bad[5] = b'g';
+        assert_eq!(Key::from_hex(&bad), Err(KeyError::NotHex(5)));
+    }
+
+    #[test]
+    fn a_tag_depends_on_key_body_link_and_timestamp_and_replays_are_refused() {
+        let k = Key::new([7; KEY_LEN]);
+        let body = b"\x85hello";
+        let t = k.tag(&[body], 1, 1000);
+        assert_ne!(t, Key::new([8; KEY_LEN]).tag(&[body], 1, 1000));
+        assert_ne!(t, k.tag(&[b"\x85hellp"], 1, 1000));
+        assert_ne!(t, k.tag(&[body], 2, 1000));
+        assert_ne!(t, k.tag(&[body], 1, 1001));
+        // Pieces hash as their concatenation.
+        assert_eq!(t, k.tag(&[b"\x85he", b"llo"], 1, 1000));
+        let sig = Signature {
+            link: 1,
+            timestamp: 1000,
+            tag: t,
+        };
+        assert_eq!(Signature::from_bytes(&sig.to_bytes()), sig);
+        let mut r = Replay::<2>::new();
+        assert_eq!(verify(&k, body, &sig, &mut r), Ok(()));
+        assert_eq!(verify(&k, body, &sig, &mut r), Err(SignError::Replay));
+        let mut flipped = sig;
+        flipped.tag[5] ^= 1;
+        assert_eq!(
+            verify(&k, body, &flipped, &mut Replay::<2>::new()),
+            Err(SignError::BadSignature)
+        );
+        // Another link has its own clock; a third does not fit in two.
+        let s2 = Signature {
+            link: 2,
+            timestamp: 5,
+            tag: k.tag(&[body], 2, 5),
+        };
+        assert_eq!(verify(&k, body, &s2, &mut r), Ok(()));
+        let s3 = Signature {
+            link: 3,
+            timestamp: 5,
+            tag: k.tag(&[body], 3, 5),
+        };
+        assert_eq!(verify(&k, body, &s3, &mut r), Err(SignError::TooManyLinks));
+        assert_eq!(r.newest(), 1000);
+    }
+}
