@@ -752,12 +752,23 @@ mod tests {
 
     #[test]
     fn memory_is_as_documented() {
-        // Receive buffer + 4 cached replies of up to MAX_PAYLOAD + 128 queued events.
+        // Receive buffer + 4 cached replies of up to MAX_PAYLOAD + 128 queued events + the
+        // signing state (key, last timestamps of the host links, its own).
         let event = core::mem::size_of::<Event>();
-        std::println!("Link::BYTES = {}, Event = {event} B", <Link>::BYTES);
+        let signing = core::mem::size_of::<Option<Key>>()
+            + core::mem::size_of::<Replay<SIGN_LINKS>>()
+            + core::mem::size_of::<u64>();
+        std::println!(
+            "Link::BYTES = {}, Event = {event} B, signing {signing} B",
+            <Link>::BYTES
+        );
         assert!(
             <Link>::BYTES
-                <= MAX_FRAME + REPLY_CACHE * (MAX_PAYLOAD + 16) + EVENT_QUEUE * event + 128
+                <= MAX_FRAME
+                    + REPLY_CACHE * (MAX_PAYLOAD + 16)
+                    + EVENT_QUEUE * event
+                    + signing
+                    + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
         assert_eq!(<Link>::BYTES, 17_216);
