@@ -1702,9 +1702,9 @@ impl<
     /// latest tick its windows have it where it last reported, [`Supervisor::planned_tick`])
     /// is re-timed: from the path position `j` of the centre it is at or of the leg it is on,
     /// the end of window `j` and of every later window moves as many ticks later, and the
-    /// start of each of them not yet begun (the departure from centre `j` and every time
-    /// after it: the plan then has it where it is; a window begun keeps its start, as the
-    /// flight may be in it), when no
+    /// start of every window after `j`, but the start of window `j + 1` when it has begun
+    /// (the flight, on the leg, may be in that segment already): the departure from centre
+    /// `j` and every time after it, so the plan then has it where it is, when no
     /// other flight holds those segments then (headway included): [`Event::Retimed`]. When
     /// another does, the flight keeps its windows and is told which flight is in the way
     /// ([`Event::Conflict`], once until a re-timing succeeds), and its lateness is judged as
@@ -1743,12 +1743,15 @@ impl<
                 let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
                 for j in i..f.path.len() {
                     if let Some((s, a, b)) = self.window_at(tag, &f.path, j) {
-                        // A window already begun keeps its start: the flight may be in its
-                        // segment (on the leg from centre `i`, past the middle, it is in
-                        // the next segment, whose window began when the plan had it leave
-                        // `i`). Moving that start later would leave a flight in a segment
-                        // before its window, where another flight's may still be held.
-                        let start = if a <= now { a } else { a.saturating_add(late) };
+                        // The flight is in segment `i` or, on the leg from centre `i` past
+                        // its middle, in segment `i + 1`, whose window began when the plan
+                        // had it leave `i`: those windows keep their start (the next one
+                        // only if begun). Moving it later would leave the flight in a
+                        // segment before its window, where another flight's may be held.
+                        // Later windows it cannot be in yet: they move whole (and stay
+                        // apart from its earlier windows of the same segment).
+                        let keep = j == i || (j == i + 1 && a <= now);
+                        let start = if keep { a } else { a.saturating_add(late) };
                         let _ = moves.push((s, a, start, b.saturating_add(late)));
                     }
                 }

@@ -296,7 +296,7 @@ pub struct TimedFlight {
     /// it held there after the step's re-timing (the ground station learns of a late flight
     /// at the step, so between two steps a flight may fall up to a step behind its window,
     /// which a headway of a step or more covers). A later re-timing never moves a window's
-    /// start past the moment: a window begun keeps its start.
+    /// start past the moment: the windows of the segments it may be in keep their start.
     pub track: Vec<(u32, u16, (u32, u32))>,
 }
 
@@ -325,8 +325,10 @@ impl TimedFlight {
 
     /// Applies a re-timing: the end of window `from` and every later window `ticks` later.
     pub fn retime(&mut self, from: u16, ticks: u32, now: u32) {
-        for w in self.windows.iter_mut().skip(usize::from(from)) {
-            if w.0 > now {
+        let from = usize::from(from);
+        for (j, w) in self.windows.iter_mut().enumerate().skip(from) {
+            let keep = j == from || (j == from + 1 && w.0 <= now);
+            if !keep {
                 w.0 += ticks;
             }
             w.1 += ticks;

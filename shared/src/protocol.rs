@@ -614,8 +614,9 @@ pub enum WireEvent {
     },
     /// Reserving in time: a late flight was re-timed `ticks` later from path position
     /// `from` (the centre it is at, or the first segment of the leg it is on): the end of
-    /// window `from` and of every later window moved, and the start of each of them that had
-    /// not begun at the step's tick (a window begun keeps its start).
+    /// window `from` and of every later window moved, and the start of every window after
+    /// `from` but window `from + 1` if it had begun at the step's tick (the flight may be in
+    /// that segment already).
     Retimed {
         /// The UAS.
         uas: u32,
