@@ -184,6 +184,15 @@ impl<const E: usize> Link<E> {
         }
     }
 
+    /// Provisions (or removes) the signing key, as [`Link::with_key`] does; for a link in a
+    /// zeroed static, which a key would otherwise move from `.bss` to flash. Forgets the
+    /// timestamps seen: call it before the first frame.
+    pub fn set_key(&mut self, key: Option<Key>) {
+        self.session.key = key;
+        self.session.replay = Replay::new();
+        self.session.sent_ts = 0;
+    }
+
     /// Counters.
     pub fn stats(&self) -> LinkStats {
         self.session.stats

@@ -323,3 +323,101 @@ fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
         (hosted.rejected(), hosted.retimed, &hosted.conflicted)
     );
 }
+
+/// The firmware built with a signing key (`scripts/test-all` builds it with
+/// `SKYROAD_KEY_FILE=tests/data/keys/test-only.hex` and passes its path in
+/// `SKYROAD_SIGNED_ELF`): the paper scenario signed with the key decides as the in-process
+/// supervisor; an unsigned frame, a wrong key, a replay and a flipped bit in the signature
+/// are each refused and the firmware keeps serving.
+#[test]
+#[ignore = "needs qemu-system-arm and the signed firmware ELF (scripts/test-all runs it)"]
+fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
+    use skyroad_shared::sign::Key;
+    let elf = std::env::var_os("SKYROAD_SIGNED_ELF")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("SKYROAD_SIGNED_ELF not set ({NEEDS})"));
+    let key_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/keys/test-only.hex");
+    let key = host_tools::link::read_key(&key_path).unwrap();
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 30,
+        steps: 300,
+        seed: 4,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let mut c = Client::new(q).with_key(key.clone(), 1);
+    let emulated = run(&mut c, &g, &cfg, &reqs).unwrap();
+    let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let hosted = run(&mut Client::new(sim), &g, &cfg, &reqs).unwrap();
+    assert_eq!(emulated.flights, hosted.flights);
+    assert!(emulated.served() > 20);
+
+    // Frame by frame on a fresh boot.
+    let mut q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let signed = |req_id: u32, cmd: Command, k: &Key, ts: u64| {
+        let mut p = [0u8; skyroad_shared::frame::MAX_PAYLOAD];
+        let n = skyroad_shared::frame::to_payload(
+            &HostFrame {
+                seq: req_id,
+                req_id,
+                cmd,
+            },
+            &mut p,
+        )
+        .unwrap();
+        let mut f = [0u8; MAX_FRAME];
+        let m = skyroad_shared::frame::frame_parts_signed(&[&p[..n]], Some((k, 1, ts)), &mut f)
+            .unwrap();
+        f[..m].to_vec()
+    };
+    let err = |m: &DeviceMsg| match m {
+        DeviceMsg::Error { error, .. } => *error,
+        other => panic!("not an error: {other:?}"),
+    };
+    // Unsigned: refused before anything, even hello.
+    assert_eq!(
+        err(&exchange(&mut q, &frame(1, Command::Hello), 1)[0]),
+        LinkError::Unsigned
+    );
+    let hello = signed(2, Command::Hello, &key, 10);
+    assert!(matches!(
+        exchange(&mut q, &hello, 1)[0],
+        DeviceMsg::Reply {
+            reply: Reply::Hello(_),
+            ..
+        }
+    ));
+    let wrong = signed(3, Command::Status, &Key::new([1; 32]), 20);
+    assert_eq!(
+        err(&exchange(&mut q, &wrong, 1)[0]),
+        LinkError::BadSignature
+    );
+    assert_eq!(err(&exchange(&mut q, &hello, 1)[0]), LinkError::Replay);
+    // A flipped bit in the tag (the byte before the CRC's four and the delimiter; COBS
+    // leaves non-zero bytes as they are, and the CRC is recomputed by hand here).
+    let mut body = signed(4, Command::Status, &key, 30);
+    body.pop();
+    let mut dec = body.clone();
+    let n = cobs::decode_in_place(&mut dec).unwrap();
+    dec.truncate(n - 4);
+    let last = dec.len() - 1;
+    dec[last] ^= 0x01;
+    let crc = skyroad_shared::graph::CRC32.checksum(&dec);
+    dec.extend_from_slice(&crc.to_le_bytes());
+    let mut enc = vec![0u8; cobs::max_encoding_length(dec.len())];
+    let k = cobs::encode(&dec, &mut enc);
+    enc.truncate(k);
+    enc.push(0);
+    assert_eq!(err(&exchange(&mut q, &enc, 1)[0]), LinkError::BadSignature);
+    // And a genuine frame, newer than all, is served.
+    assert!(matches!(
+        exchange(&mut q, &signed(5, Command::Status, &key, 40), 1)[0],
+        DeviceMsg::Reply {
+            reply: Reply::Status(_),
+            ..
+        }
+    ));
+}

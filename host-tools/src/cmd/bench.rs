@@ -70,6 +70,14 @@ pub enum Bench {
         /// instructions whole-path, 2 000 000 time-windows.
         #[arg(long, value_enum, default_value_t = FirmwarePolicy::WholePath)]
         policy: FirmwarePolicy,
+        /// For a firmware provisioned with a signing key (`SKYROAD_KEY_FILE`): the key, so
+        /// every frame is signed and every reply checked; with `--unsigned-elf`, the same
+        /// scenario on that firmware without a key too, and the difference per frame.
+        #[arg(long)]
+        key_file: Option<std::path::PathBuf>,
+        /// With --key-file: the same firmware built without a key (the peer of the run).
+        #[arg(long, requires = "key_file")]
+        unsigned_elf: Option<std::path::PathBuf>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -253,10 +261,26 @@ impl Args {
                 elf,
                 scenario: super::simulate::ScenarioArgs { uas, steps, seed },
                 policy,
+                key_file,
+                unsigned_elf,
                 json,
             } => {
                 let elf = elf.unwrap_or_else(crate::link::qemu::default_elf);
-                let b = firmware(&graph, &elf, uas, steps, seed, policy)?;
+                let key = key_file.as_deref().map(crate::link::read_key).transpose()?;
+                let b = firmware(&graph, &elf, uas, steps, seed, policy, key.clone())?;
+                if let Some(plain) = &unsigned_elf {
+                    let p = firmware(&graph, plain, uas, steps, seed, policy, None)?;
+                    writeln!(
+                        out,
+                        "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
+                        b.frame.median,
+                        p.frame.median,
+                        b.frame.median.saturating_sub(p.frame.median),
+                        b.frame.median.saturating_sub(p.frame.median) / 2,
+                        b.frame.worst,
+                        p.frame.worst
+                    )?;
+                }
                 if json {
                     writeln!(out, "{}", serde_json::to_string(&b)?)?;
                 } else {
@@ -839,12 +863,16 @@ pub fn firmware(
     steps: u32,
     seed: u64,
     policy: FirmwarePolicy,
+    key: Option<skyroad_shared::sign::Key>,
 ) -> anyhow::Result<FirmwareBench> {
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
     let (cfg, reqs) = scenario(&g, uas, steps, seed)?;
     let q = crate::link::Qemu::start(elf, true)?;
     let mut client = crate::link::Client::new(q);
+    if let Some(k) = key {
+        client = client.with_key(k, 1);
+    }
     client.profile = true;
     let budget = match policy {
         FirmwarePolicy::WholePath => {

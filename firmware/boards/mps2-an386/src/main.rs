@@ -40,6 +40,11 @@ use defmt_semihosting as _;
 /// The graph in flash.
 static GRAPH: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/graph.bin"));
 
+/// The signing key, when provisioned at build time (`SKYROAD_KEY_FILE`).
+mod key {
+    include!(concat!(env!("OUT_DIR"), "/key.rs"));
+}
+
 /// All zero bytes (`Config::UNSET`, empty slots): in `.bss`, not a 244 KiB image in flash;
 /// the settings come with `attach_with`.
 static SUPERVISOR: ConstStaticCell<ReferenceSupervisor> =
@@ -188,6 +193,9 @@ fn main() -> ! {
         fail_with("graph does not fit the supervisor", e);
     }
     let link = LINK.take();
+    // Set at run time, so the link stays in .bss (a key in the static would put all of it
+    // in flash).
+    link.set_key(key::KEY.map(skyroad_shared::sign::Key::new));
     let tx = TX_RING.take();
     defmt::info!(
         "skyroad ground station: graph crc {=u32:#010x}, {=u32} segments, {=u32} edges; RAM: supervisor {=usize} B, link {=usize} B; flash: graph {=usize} B",
