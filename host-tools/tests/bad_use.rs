@@ -616,6 +616,63 @@ fn a_geographic_export_needs_a_georeference_or_an_origin() {
     );
 }
 
+/// A graph of the test city in `dir` and a `simulate --log` of `uas` UAS over `steps`:
+/// the graph's path, the log's path and the log.
+fn simulated(dir: &Path, uas: u32, steps: u32) -> (String, PathBuf, host_tools::simulate::SimLog) {
+    let g = graph_of(dir, CITY, "t");
+    let log = dir.join("t.log.json");
+    let (uas, steps) = (uas.to_string(), steps.to_string());
+    succeeds(&[
+        "simulate",
+        &g,
+        "--uas",
+        &uas,
+        "--steps",
+        &steps,
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let doc = serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    (g, log, doc)
+}
+
+/// The `--origin` of the plan tests, and its frame.
+const ORIGIN: &str = "-74.01,40.70";
+
+/// Asserts that the waypoints of `plan` (after its take-off) lie in the segments of `path`,
+/// in order, at their floor's altitude, mapped back through the frame of [`ORIGIN`].
+fn assert_waypoints_in_path(plan: &serde_json::Value, path: &[u32], graph: &str) {
+    let items = plan["mission"]["items"].as_array().unwrap();
+    assert_eq!(items.len(), path.len() + 2);
+    let bytes = std::fs::read(graph).unwrap();
+    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let frame = host_tools::city::georef::Geo {
+        projection: "tmerc".into(),
+        centre_lon: -74.01,
+        centre_lat: 40.70,
+        origin_lon: -74.01,
+        origin_lat: 40.70,
+    }
+    .frame(0.0)
+    .unwrap();
+    let cell_m = f64::from(view.header().cell_m);
+    for (i, &s) in path.iter().enumerate() {
+        let it = &items[i + 1];
+        assert_eq!(it["command"], 16);
+        let p = it["params"].as_array().unwrap();
+        let (lat, lon, alt) = (
+            p[4].as_f64().unwrap(),
+            p[5].as_f64().unwrap(),
+            p[6].as_f64().unwrap(),
+        );
+        let (x, y) = frame.from_wgs84(lon, lat).unwrap();
+        let rec = view.segment(s).unwrap();
+        let here = view.cell_segment(rec.floor, (x / cell_m) as u32, (y / cell_m) as u32);
+        assert_eq!(here, Some(s), "waypoint {i} ({x:.1}, {y:.1}) m");
+        assert_eq!(alt, f64::from(view.floor(rec.floor).unwrap().altitude_m));
+    }
+}
+
 /// `plan`: a flight of a simulation log as a QGroundControl plan: take-off, one waypoint per
 /// path segment lying inside that segment (mapped back through the same frame to a cell of
 /// it) at its floor's altitude, land; the corridor as an inclusion fence. An unknown UAS,
@@ -623,18 +680,13 @@ fn a_geographic_export_needs_a_georeference_or_an_origin() {
 #[test]
 fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() {
     let dir = tempfile::tempdir().unwrap();
-    let g = graph_of(dir.path(), CITY, "t");
-    let log = dir.path().join("t.log.json");
+    let (g, log, log_doc) = simulated(dir.path(), 6, 200);
     let log_s = log.to_str().unwrap();
-    succeeds(&[
-        "simulate", &g, "--uas", "6", "--steps", "200", "--log", log_s,
-    ]);
     let out = dir.path().join("1.plan");
     let out_s = out.to_str().unwrap();
-    let origin = "-74.01,40.70";
     fails(
         &[
-            "plan", log_s, "--graph", &g, "--uas", "77", "-o", out_s, "--origin", origin,
+            "plan", log_s, "--graph", &g, "--uas", "77", "-o", out_s, "--origin", ORIGIN,
         ],
         "no UAS 77 in the log",
     );
@@ -646,17 +698,15 @@ fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() 
     let other = graph_of(dir.path(), &CITY.replace("\"nx\": 40", "\"nx\": 44"), "u");
     fails(
         &[
-            "plan", log_s, "--graph", &other, "--uas", "1", "-o", out_s, "--origin", origin,
+            "plan", log_s, "--graph", &other, "--uas", "1", "-o", out_s, "--origin", ORIGIN,
         ],
         "not of this graph",
     );
     assert!(!out.exists());
-    let log_doc: host_tools::simulate::SimLog =
-        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
     let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
     let uas = f.uas.to_string();
     succeeds(&[
-        "plan", log_s, "--graph", &g, "--uas", &uas, "-o", out_s, "--origin", origin,
+        "plan", log_s, "--graph", &g, "--uas", &uas, "-o", out_s, "--origin", ORIGIN,
     ]);
     let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(
@@ -664,35 +714,10 @@ fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() 
         (Some("Plan"), Some(1))
     );
     let items = plan["mission"]["items"].as_array().unwrap();
-    assert_eq!(items.len(), f.path.len() + 2);
     let cmd = |i: usize| items[i]["command"].as_i64().unwrap();
     assert_eq!((cmd(0), cmd(items.len() - 1)), (22, 21));
-    let bytes = std::fs::read(&g).unwrap();
-    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
-    let geo = host_tools::city::georef::Geo {
-        projection: "tmerc".into(),
-        centre_lon: -74.01,
-        centre_lat: 40.70,
-        origin_lon: -74.01,
-        origin_lat: 40.70,
-    };
-    let frame = geo.frame(0.0).unwrap();
-    let cell_m = f64::from(view.header().cell_m);
-    for (i, &s) in f.path.iter().enumerate() {
-        let it = &items[i + 1];
-        assert_eq!(it["command"], 16);
-        let p = it["params"].as_array().unwrap();
-        let (lat, lon, alt) = (
-            p[4].as_f64().unwrap(),
-            p[5].as_f64().unwrap(),
-            p[6].as_f64().unwrap(),
-        );
-        let (x, y) = frame.from_wgs84(lon, lat).unwrap();
-        let rec = view.segment(u32::from(s)).unwrap();
-        let here = view.cell_segment(rec.floor, (x / cell_m) as u32, (y / cell_m) as u32);
-        assert_eq!(here, Some(u32::from(s)), "waypoint {i} ({x:.1}, {y:.1}) m");
-        assert_eq!(alt, f64::from(view.floor(rec.floor).unwrap().altitude_m));
-    }
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    assert_waypoints_in_path(&plan, &path, &g);
     let fences = plan["geoFence"]["polygons"].as_array().unwrap();
     assert!(fences.iter().any(|p| p["inclusion"] == true));
 }
@@ -705,12 +730,8 @@ fn a_flight_becomes_a_qgroundcontrol_plan_whose_waypoints_lie_in_its_segments() 
 #[test]
 fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
     let dir = tempfile::tempdir().unwrap();
-    let g = graph_of(dir.path(), CITY, "t");
-    let log = dir.path().join("t.log.json");
+    let (g, log, log_doc) = simulated(dir.path(), 6, 200);
     let log_s = log.to_str().unwrap();
-    succeeds(&[
-        "simulate", &g, "--uas", "6", "--steps", "200", "--log", log_s,
-    ]);
     let out = dir.path().join("intents.json");
     let out_s = out.to_str().unwrap();
     let base = [
@@ -757,11 +778,9 @@ fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
         "--dt-s",
         "2",
         "--origin",
-        "-74.01,40.70",
+        ORIGIN,
     ]));
     let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
-    let log_doc: host_tools::simulate::SimLog =
-        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
     let served: Vec<_> = log_doc
         .flights
         .iter()
@@ -859,14 +878,7 @@ fn mission_upload_names_bad_plans_and_a_missing_vehicle() {
 #[test]
 fn a_live_links_allocated_reply_becomes_a_plan() {
     let dir = tempfile::tempdir().unwrap();
-    let g = graph_of(dir.path(), CITY, "t");
-    let log = dir.path().join("t.log.json");
-    let log_s = log.to_str().unwrap();
-    succeeds(&[
-        "simulate", &g, "--uas", "3", "--steps", "50", "--log", log_s,
-    ]);
-    let log_doc: host_tools::simulate::SimLog =
-        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let (g, _, log_doc) = simulated(dir.path(), 3, 50);
     let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
     let (start, goal) = (f.start.to_string(), f.goal.to_string());
     let reply = succeeds(&[
@@ -882,10 +894,9 @@ fn a_live_links_allocated_reply_becomes_a_plan() {
         .collect();
     let out = dir.path().join("5.plan");
     let out_s = out.to_str().unwrap();
-    let origin = "-74.01,40.70";
     fails(
         &[
-            "plan", "--link", "sim", "--graph", &g, "--uas", "5", "-o", out_s, "--origin", origin,
+            "plan", "--link", "sim", "--graph", &g, "--uas", "5", "-o", out_s, "--origin", ORIGIN,
         ],
         "UAS 5",
     );
@@ -893,32 +904,10 @@ fn a_live_links_allocated_reply_becomes_a_plan() {
     let pair = format!("{start},{goal}");
     succeeds(&[
         "plan", "--link", "sim", "--graph", &g, "--submit", &pair, "--uas", "5", "-o", out_s,
-        "--origin", origin,
+        "--origin", ORIGIN,
     ]);
     let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
-    let items = plan["mission"]["items"].as_array().unwrap();
-    assert_eq!(items.len(), path.len() + 2);
-    let bytes = std::fs::read(&g).unwrap();
-    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
-    let frame = host_tools::city::georef::Geo {
-        projection: "tmerc".into(),
-        centre_lon: -74.01,
-        centre_lat: 40.70,
-        origin_lon: -74.01,
-        origin_lat: 40.70,
-    }
-    .frame(0.0)
-    .unwrap();
-    let cell_m = f64::from(view.header().cell_m);
-    for (i, &s) in path.iter().enumerate() {
-        let p = items[i + 1]["params"].as_array().unwrap();
-        let (x, y) = frame
-            .from_wgs84(p[5].as_f64().unwrap(), p[4].as_f64().unwrap())
-            .unwrap();
-        let floor = view.segment(s).unwrap().floor;
-        let here = view.cell_segment(floor, (x / cell_m) as u32, (y / cell_m) as u32);
-        assert_eq!(here, Some(s), "waypoint {i}");
-    }
+    assert_waypoints_in_path(&plan, &path, &g);
 }
 
 /// `--key-file`: a run signed with a key decides as an unsigned one; a file that is not a key
