@@ -15,7 +15,7 @@ use host_tools::generate::build;
 use libfuzzer_sys::fuzz_target;
 use skyroad_firmware::link::Link;
 use skyroad_firmware::{Config, Supervisor};
-use skyroad_shared::frame::{frame_parts_signed, to_payload, MAX_FRAME, MAX_PAYLOAD};
+use skyroad_shared::frame::{encode_signed, frame_parts_signed, MAX_FRAME};
 use skyroad_shared::sign::Key;
 use skyroad_shared::graph::encode::encode as encode_graph;
 use skyroad_shared::protocol::{Command, HostFrame};
@@ -56,10 +56,8 @@ fuzz_target!(|data: &[u8]| {
     let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
     let mut out = heapless::Vec::<u8, 65536>::new();
     let mut hello = [0u8; MAX_FRAME];
-    let mut p = [0u8; MAX_PAYLOAD];
-    let len = to_payload(&HostFrame { seq: 0, req_id: 0, cmd: Command::Hello }, &mut p).expect("hello fits");
-    let n = frame_parts_signed(&[&p[..len]], key.as_ref().map(|k| (k, 1, 1)), &mut hello)
-        .expect("hello fits");
+    let hello_msg = HostFrame { seq: 0, req_id: 0, cmd: Command::Hello };
+    let n = encode_signed(&hello_msg, key.as_ref().map(|k| (k, 1, 1)), &mut hello).expect("hello fits");
     link.receive(&mut sup, &g, &hello[..n], &mut out);
     let Some((&mode, rest)) = data.split_first() else { return };
     if mode % 2 == 0 {

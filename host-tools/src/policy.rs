@@ -497,6 +497,14 @@ impl TimedRun {
     }
 }
 
+/// Records what the ground station told of flight `uas` at step `k` (a flight no longer
+/// flying here has nothing more to record).
+fn note(flying: &mut BTreeMap<u32, TimedFlight>, uas: u32, k: u32, change: FlightChange) {
+    if let Some(f) = flying.get_mut(&uas) {
+        f.changes.push((k, change));
+    }
+}
+
 /// Runs `reqs` against a ground station reserving in time, over any link: per step, each
 /// flight reports where its windows have it (held back one step with probability
 /// `late_rate`, then flying its re-timed windows), the clock ticks, new requests go out.
@@ -620,21 +628,16 @@ pub fn fly_in_time<T: Transport>(
                 }
                 WireEvent::Conflict { uas, .. } => {
                     run.conflicted.insert(uas);
-                    if let Some(f) = flying.get_mut(&uas) {
-                        f.changes.push((k, FlightChange::Conflict));
-                    }
+                    note(&mut flying, uas, k, FlightChange::Conflict);
                 }
-                WireEvent::Nonconforming { uas, .. }
-                | WireEvent::Contingent { uas, .. }
-                | WireEvent::Conforming { uas, .. } => {
-                    let change = match e {
-                        WireEvent::Nonconforming { .. } => FlightChange::Nonconforming,
-                        WireEvent::Contingent { .. } => FlightChange::Contingent,
-                        _ => FlightChange::Conforming,
-                    };
-                    if let Some(f) = flying.get_mut(&uas) {
-                        f.changes.push((k, change));
-                    }
+                WireEvent::Nonconforming { uas, .. } => {
+                    note(&mut flying, uas, k, FlightChange::Nonconforming)
+                }
+                WireEvent::Contingent { uas, .. } => {
+                    note(&mut flying, uas, k, FlightChange::Contingent)
+                }
+                WireEvent::Conforming { uas } => {
+                    note(&mut flying, uas, k, FlightChange::Conforming)
                 }
                 WireEvent::Rejected { reason, .. } => run.reject(reason),
                 WireEvent::Released { uas, .. } => {

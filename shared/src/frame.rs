@@ -129,15 +129,12 @@ pub fn frame_parts_signed(
     }
     if let Some((key, link, timestamp)) = sign {
         // The tag hashes the same bytes: version, then the parts in order.
-        let mut body: heapless::Vec<&[u8], 9> = heapless::Vec::new();
-        body.push(&version).map_err(|_| EncodeError::TooLarge)?;
-        for p in parts {
-            body.push(p).map_err(|_| EncodeError::TooLarge)?;
-        }
+        let timestamp = timestamp & crate::sign::MAX_TIMESTAMP;
+        let body = core::iter::once(&version[..]).chain(parts.iter().copied());
         let sig = Signature {
             link,
-            timestamp: timestamp & crate::sign::MAX_TIMESTAMP,
-            tag: key.tag(&body, link, timestamp & crate::sign::MAX_TIMESTAMP),
+            timestamp,
+            tag: key.tag(body, link, timestamp),
         }
         .to_bytes();
         digest.update(&sig);
@@ -153,9 +150,18 @@ pub fn frame_parts_signed(
 
 /// Serialises `msg` and frames it into `out`; returns the frame length.
 pub fn encode<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
+    encode_signed(msg, None, out)
+}
+
+/// [`encode`], signed with `key` as sender `link` at `timestamp` when given.
+pub fn encode_signed<T: Serialize>(
+    msg: &T,
+    sign: Option<(&Key, u8, u64)>,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let mut payload = [0u8; MAX_PAYLOAD];
     let n = to_payload(msg, &mut payload)?;
-    frame_parts(&[payload.get(..n).unwrap_or(&[])], out)
+    frame_parts_signed(&[payload.get(..n).unwrap_or(&[])], sign, out)
 }
 
 /// Decodes a payload that must be exactly one `T`: `None` when it does not decode or has

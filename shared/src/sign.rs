@@ -98,8 +98,14 @@ impl Key {
         Ok(Self(out))
     }
 
-    /// The tag of `body` (version byte and payload) sent on `link` at `timestamp`.
-    pub fn tag(&self, body: &[&[u8]], link: u8, timestamp: u64) -> [u8; 6] {
+    /// The tag of `body` (version byte and payload, in pieces hashed as their
+    /// concatenation) sent on `link` at `timestamp`.
+    pub fn tag<'a>(
+        &self,
+        body: impl IntoIterator<Item = &'a [u8]>,
+        link: u8,
+        timestamp: u64,
+    ) -> [u8; 6] {
         let mut h = Sha256::new();
         h.update(self.0);
         for part in body {
@@ -225,7 +231,7 @@ pub fn verify<const LINKS: usize>(
     replay: &mut Replay<LINKS>,
 ) -> Result<(), SignError> {
     // Constant time: the tag comparison does not stop at the first differing byte.
-    let want = key.tag(&[body], sig.link, sig.timestamp);
+    let want = key.tag([body], sig.link, sig.timestamp);
     let diff = want
         .iter()
         .zip(&sig.tag)
@@ -257,14 +263,14 @@ mod tests {
     #[test]
     fn a_tag_depends_on_key_body_link_and_timestamp_and_replays_are_refused() {
         let k = Key::new([7; KEY_LEN]);
-        let body = b"\x85hello";
-        let t = k.tag(&[body], 1, 1000);
-        assert_ne!(t, Key::new([8; KEY_LEN]).tag(&[body], 1, 1000));
-        assert_ne!(t, k.tag(&[b"\x85hellp"], 1, 1000));
-        assert_ne!(t, k.tag(&[body], 2, 1000));
-        assert_ne!(t, k.tag(&[body], 1, 1001));
+        let body: &[u8] = b"\x85hello";
+        let t = k.tag([body], 1, 1000);
+        assert_ne!(t, Key::new([8; KEY_LEN]).tag([body], 1, 1000));
+        assert_ne!(t, k.tag([&b"\x85hellp"[..]], 1, 1000));
+        assert_ne!(t, k.tag([body], 2, 1000));
+        assert_ne!(t, k.tag([body], 1, 1001));
         // Pieces hash as their concatenation.
-        assert_eq!(t, k.tag(&[b"\x85he", b"llo"], 1, 1000));
+        assert_eq!(t, k.tag([&b"\x85he"[..], &b"llo"[..]], 1, 1000));
         let sig = Signature {
             link: 1,
             timestamp: 1000,
@@ -284,13 +290,13 @@ mod tests {
         let s2 = Signature {
             link: 2,
             timestamp: 5,
-            tag: k.tag(&[body], 2, 5),
+            tag: k.tag([body], 2, 5),
         };
         assert_eq!(verify(&k, body, &s2, &mut r), Ok(()));
         let s3 = Signature {
             link: 3,
             timestamp: 5,
-            tag: k.tag(&[body], 3, 5),
+            tag: k.tag([body], 3, 5),
         };
         assert_eq!(verify(&k, body, &s3, &mut r), Err(SignError::TooManyLinks));
         assert_eq!(r.newest(), 1000);

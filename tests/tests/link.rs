@@ -1793,11 +1793,13 @@ fn physical_motion_scenarios_replay_consistently_from_their_logs() {
 
 /// A host frame signed with `key` as `link` at `ts`.
 fn signed_frame(seq: u32, req_id: u32, cmd: Command, key: &Key, link: u8, ts: u64) -> Vec<u8> {
-    let mut p = [0u8; skyroad_shared::frame::MAX_PAYLOAD];
-    let n = to_payload(&HostFrame { seq, req_id, cmd }, &mut p).unwrap();
     let mut f = [0u8; MAX_FRAME];
-    let m = skyroad_shared::frame::frame_parts_signed(&[&p[..n]], Some((key, link, ts)), &mut f)
-        .unwrap();
+    let m = skyroad_shared::frame::encode_signed(
+        &HostFrame { seq, req_id, cmd },
+        Some((key, link, ts)),
+        &mut f,
+    )
+    .unwrap();
     f[..m].to_vec()
 }
 

@@ -33,24 +33,16 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
     // 0x0102030405.
     {
         let key = skyroad_shared::sign::Key::new(core::array::from_fn(|i| i as u8));
-        let mut p = [0u8; MAX_PAYLOAD];
-        let n = to_payload(
-            &HostFrame {
-                seq: 0,
-                req_id: 1,
-                cmd: Command::Hello,
-            },
-            &mut p,
-        )
-        .unwrap();
+        let msg = HostFrame {
+            seq: 0,
+            req_id: 1,
+            cmd: Command::Hello,
+        };
+        let (payload, _) = both(&msg);
         let mut f = [0u8; MAX_FRAME];
-        let k = skyroad_shared::frame::frame_parts_signed(
-            &[&p[..n]],
-            Some((&key, 1, 0x01_0203_0405)),
-            &mut f,
-        )
-        .unwrap();
-        add("hello-signed", (p[..n].to_vec(), f[..k].to_vec()));
+        let k = skyroad_shared::frame::encode_signed(&msg, Some((&key, 1, 0x01_0203_0405)), &mut f)
+            .unwrap();
+        add("hello-signed", (payload, f[..k].to_vec()));
     }
     add(
         "submit",

@@ -358,19 +358,17 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
     // Frame by frame on a fresh boot.
     let mut q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
     let signed = |req_id: u32, cmd: Command, k: &Key, ts: u64| {
-        let mut p = [0u8; skyroad_shared::frame::MAX_PAYLOAD];
-        let n = skyroad_shared::frame::to_payload(
+        let mut f = [0u8; MAX_FRAME];
+        let m = skyroad_shared::frame::encode_signed(
             &HostFrame {
                 seq: req_id,
                 req_id,
                 cmd,
             },
-            &mut p,
+            Some((k, 1, ts)),
+            &mut f,
         )
         .unwrap();
-        let mut f = [0u8; MAX_FRAME];
-        let m = skyroad_shared::frame::frame_parts_signed(&[&p[..n]], Some((k, 1, ts)), &mut f)
-            .unwrap();
         f[..m].to_vec()
     };
     let err = |m: &DeviceMsg| match m {

@@ -205,6 +205,19 @@ fn change(states: &mut Vec<(f64, &'static str)>, t: f64, s: &'static str) {
 /// The flights of a whole-path log, `dt_s` seconds a step.
 pub fn whole_path(log: &SimLog, dt_s: f64) -> Vec<Flight4D> {
     let end_k = f64::from(log.config.steps);
+    // Read once for all flights: each segment's release steps (in order), each UAS's events.
+    let mut released_at: BTreeMap<u16, Vec<u32>> = BTreeMap::new();
+    let mut events_of: BTreeMap<u32, Vec<&crate::simulate::EventLog>> = BTreeMap::new();
+    for e in &log.events {
+        if e.kind == EventKind::Release {
+            for &s in &e.segments {
+                released_at.entry(s).or_default().push(e.k);
+            }
+        }
+        if let Some(u) = e.uas {
+            events_of.entry(u).or_default().push(e);
+        }
+    }
     log.flights
         .iter()
         .map(|f| {
@@ -230,11 +243,8 @@ pub fn whole_path(log: &SimLog, dt_s: f64) -> Vec<Flight4D> {
             if end_k >= alloc + 1.0 {
                 change(&mut states, (alloc + 1.0) * dt_s, "Activated");
             }
-            for e in log
-                .events
-                .iter()
-                .filter(|e| e.uas == Some(f.uas) && e.k >= t_alloc)
-            {
+            let mine = events_of.get(&f.uas).map_or(&[][..], Vec::as_slice);
+            for e in mine.iter().filter(|e| e.k >= t_alloc) {
                 let s = match e.kind {
                     EventKind::Nonconforming | EventKind::Overdue => "Nonconforming",
                     EventKind::Contingent => "Contingent",
@@ -246,16 +256,19 @@ pub fn whole_path(log: &SimLog, dt_s: f64) -> Vec<Flight4D> {
             if let Some(a) = f.t_arrive {
                 change(&mut states, (f64::from(a) + 1.0) * dt_s, "Ended");
             }
-            let released = releases(log, t_alloc, &f.path);
+            // Held until the first release of the segment at or after the allocation (one
+            // flight holds a segment at a time), or the end of the log.
+            let released = |s: u16| {
+                let steps = released_at.get(&s).map_or(&[][..], Vec::as_slice);
+                steps.get(steps.partition_point(|&k| k < t_alloc)).copied()
+            };
             let mut seen = std::collections::BTreeSet::new();
             let legs = f
                 .path
                 .iter()
                 .filter(|&&s| seen.insert(s))
                 .map(|&s| {
-                    let until = released
-                        .get(&s)
-                        .map_or(end_k, |&k| (f64::from(k) + 1.0).min(end_k));
+                    let until = released(s).map_or(end_k, |k| (f64::from(k) + 1.0).min(end_k));
                     (s, alloc * dt_s, until * dt_s)
                 })
                 .collect();
@@ -319,25 +332,6 @@ pub fn in_time(log: &crate::policy::TimedLog) -> Vec<Flight4D> {
         })
         .collect();
     out.sort_by_key(|f| f.uas);
-    out
-}
-
-/// The release step of each segment a flight holds, from its allocation at step `from`:
-/// the first Release event at or after `from` naming the segment (each segment is held by
-/// one flight at a time), else `None` (held to the end of the log).
-fn releases(log: &SimLog, from: u32, path: &[u16]) -> BTreeMap<u16, u32> {
-    let mut out = BTreeMap::new();
-    for e in log
-        .events
-        .iter()
-        .filter(|e| e.kind == EventKind::Release && e.k >= from)
-    {
-        for &s in &e.segments {
-            if path.contains(&s) {
-                out.entry(s).or_insert(e.k);
-            }
-        }
-    }
     out
 }
 

@@ -85,8 +85,8 @@ impl Args {
 }
 
 /// The path of UAS `uas` on the ground station at `spec` and its speed (m/s, `None` in the
-/// paper's motion): submitted first with `submit`, from the Allocated reply; else the path
-/// of the flight it holds (GetFlight).
+/// paper's motion): of the flight it holds (GetFlight), after submitting `submit` first and
+/// getting an Allocated reply.
 fn live_path(
     spec: &str,
     g: &GraphView<'_>,
@@ -112,41 +112,37 @@ fn live_path(
             g.header().crc
         );
     }
-    let path: Vec<u32> = match submit {
-        Some((start, goal)) => {
-            let now = match client.call(Command::Status)?.reply {
-                Reply::Status(s) => s.k,
-                other => bail!("status: {other:?}"),
-            };
-            let cmd = Command::Submit {
-                uas,
-                start: Endpoint::Segment(start),
-                goal: Endpoint::Segment(goal),
-                submitted: now,
-                speed_cm_s: 0,
-                fixed_wing: false,
-            };
-            match client.call(cmd)?.reply {
-                Reply::Allocated { path, .. } => path.iter().map(|&s| u32::from(s)).collect(),
-                Reply::Queued => bail!(
-                    "UAS {uas} is queued, no path yet: once it is allocated, plan --link {spec} --uas {uas} fetches it"
-                ),
-                other => bail!("submit of UAS {uas}: {other:?}"),
-            }
+    if let Some((start, goal)) = submit {
+        let now = match client.call(Command::Status)?.reply {
+            Reply::Status(s) => s.k,
+            other => bail!("status: {other:?}"),
+        };
+        let cmd = Command::Submit {
+            uas,
+            start: Endpoint::Segment(start),
+            goal: Endpoint::Segment(goal),
+            submitted: now,
+            speed_cm_s: 0,
+            fixed_wing: false,
+        };
+        match client.call(cmd)?.reply {
+            Reply::Allocated { .. } => {}
+            Reply::Queued => bail!(
+                "UAS {uas} is queued, no path yet: once it is allocated, plan --link {spec} --uas {uas} fetches it"
+            ),
+            other => bail!("submit of UAS {uas}: {other:?}"),
         }
-        None => match client.call(Command::GetFlight { uas })?.reply {
-            Reply::Flight(f) if !f.path.is_empty() => {
-                f.path.iter().map(|&s| u32::from(s)).collect()
-            }
-            Reply::Flight(f) => bail!("UAS {uas} has no path yet ({:?})", f.state),
-            Reply::Refused(r) => bail!("UAS {uas}: {r}"),
-            other => bail!("flight of UAS {uas}: {other:?}"),
-        },
+    }
+    // The flight as the device holds it (after a submit, the path of its Allocated reply):
+    // path and speed in one reply.
+    let f = match client.call(Command::GetFlight { uas })?.reply {
+        Reply::Flight(f) if !f.path.is_empty() => f,
+        Reply::Flight(f) => bail!("UAS {uas} has no path yet ({:?})", f.state),
+        Reply::Refused(r) => bail!("UAS {uas}: {r}"),
+        other => bail!("flight of UAS {uas}: {other:?}"),
     };
-    let speed = match client.call(Command::GetFlight { uas })?.reply {
-        Reply::Flight(f) if f.speed_cm_s > 0 => Some(f64::from(f.speed_cm_s) / 100.0),
-        _ => None,
-    };
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    let speed = (f.speed_cm_s > 0).then(|| f64::from(f.speed_cm_s) / 100.0);
     Ok((path, speed))
 }
 

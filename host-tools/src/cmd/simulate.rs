@@ -151,11 +151,7 @@ impl Args {
         if !(1..=600).contains(&self.headway_steps) {
             anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
         }
-        if let Some(log) = &self.log {
-            let mut inputs = vec![("the graph file", self.graph.as_path())];
-            inputs.extend(self.requests.as_deref().map(|p| ("the requests file", p)));
-            crate::output::refuse_same(log, &inputs)?;
-        }
+        refuse_log_over_inputs(self.log.as_deref(), &self.graph, self.requests.as_deref())?;
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
         let cfg = ScenarioConfig {
@@ -229,13 +225,21 @@ pub struct Outcome {
     pub report: String,
 }
 
+/// Refuses a `--log` that names the graph or the requests file (it would overwrite them).
+fn refuse_log_over_inputs(
+    log: Option<&Path>,
+    graph: &Path,
+    requests: Option<&Path>,
+) -> anyhow::Result<()> {
+    let Some(log) = log else { return Ok(()) };
+    let mut inputs = vec![("the graph file", graph)];
+    inputs.extend(requests.map(|p| ("the requests file", p)));
+    crate::output::refuse_same(log, &inputs)
+}
+
 /// Runs the scenario.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
-    if let Some(log) = &opts.log {
-        let mut inputs = vec![("the graph file", opts.graph.as_path())];
-        inputs.extend(opts.requests.as_deref().map(|p| ("the requests file", p)));
-        crate::output::refuse_same(log, &inputs)?;
-    }
+    refuse_log_over_inputs(opts.log.as_deref(), &opts.graph, opts.requests.as_deref())?;
     let bytes = super::inspect::load(&opts.graph)?;
     let g = super::inspect::view(&opts.graph, &bytes)?;
     let cfg = &opts.scenario;

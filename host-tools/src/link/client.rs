@@ -4,9 +4,7 @@
 use std::io;
 use std::time::{Duration, Instant};
 
-use skyroad_shared::frame::{
-    frame_parts_signed, from_payload, to_payload, FrameError, FrameReader, MAX_FRAME, MAX_PAYLOAD,
-};
+use skyroad_shared::frame::{encode_signed, from_payload, FrameError, FrameReader, MAX_FRAME};
 use skyroad_shared::protocol::{
     Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, ReplyKind, WireEvent,
     PROTOCOL_VERSION,
@@ -253,14 +251,12 @@ impl<T: Transport> Client<T> {
             self.seq = self.seq.wrapping_add(1);
             // A retry starts with a delimiter: it ends whatever half-frame the device holds.
             let lead = usize::from(attempt > 0);
-            let mut payload = [0u8; MAX_PAYLOAD];
-            let len = to_payload(&msg, &mut payload).map_err(|_| ClientError::TooLarge)?;
             let sign = self.signing.as_mut().map(|s| {
                 s.last_sent = mavlink_timestamp().max(s.last_sent + 1);
                 (&s.key, s.link, s.last_sent)
             });
-            let n = frame_parts_signed(&[&payload[..len]], sign, &mut frame[lead..])
-                .map_err(|_| ClientError::TooLarge)?;
+            let n =
+                encode_signed(&msg, sign, &mut frame[lead..]).map_err(|_| ClientError::TooLarge)?;
             if lead == 1 {
                 frame[0] = 0;
             }
