@@ -30,9 +30,9 @@ use skyroad_shared::frame::{
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
-    LinkError, Refusal, RejectReason, Reply, ScheduleInfo, StatusInfo, TimeInfo, VersionInfo,
-    WireConformance, WireEvent, WireMotion, WireReservation, WireWindow, MAX_EVENTS, MAX_PATH,
-    PROTOCOL_VERSION,
+    LinkError, Refusal, RejectReason, Reply, Restore, RestoreError, RestoredRequest, ScheduleInfo,
+    StatusInfo, TimeInfo, VersionInfo, WireConformance, WireEvent, WireMotion, WireReservation,
+    WireWindow, MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
 };
 use skyroad_shared::sign::{verify, Key, Replay, SignError};
 use skyroad_shared::GraphView;
@@ -42,7 +42,7 @@ use crate::motion::{self, Conformance, Motion};
 use crate::sipp::SippError;
 use crate::supervisor::{
     Airframe, CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Reservation,
-    Supervisor,
+    Standing, Supervisor,
 };
 
 /// Replies remembered for retries.
@@ -125,6 +125,10 @@ struct Session<const E: usize> {
     replay: Replay<SIGN_LINKS>,
     /// The timestamp of the last signed reply.
     sent_ts: u64,
+    /// This boot's identifier, in every frame sent.
+    boot: u32,
+    /// Between a restore's begin and end.
+    restoring: bool,
 }
 
 /// Host links (signers) whose timestamps the device keeps.
@@ -180,6 +184,8 @@ impl<const E: usize> Link<E> {
                 key,
                 replay: Replay::new(),
                 sent_ts: 0,
+                boot: 0,
+                restoring: false,
             },
         }
     }
@@ -191,6 +197,18 @@ impl<const E: usize> Link<E> {
         self.session.key = key;
         self.session.replay = Replay::new();
         self.session.sent_ts = 0;
+    }
+
+    /// Sets this boot's identifier, sent in every frame and the hello: call it at start-up
+    /// with a value no earlier boot had (a random number, or a counter kept in flash), so
+    /// that a host sees the restart and restores what the device lost.
+    pub fn set_boot(&mut self, boot: u32) {
+        self.session.boot = boot;
+    }
+
+    /// This boot's identifier.
+    pub fn boot(&self) -> u32 {
+        self.session.boot
     }
 
     /// Counters.
@@ -317,6 +335,7 @@ impl<const E: usize> Session<E> {
             reply,
             events,
             pending: self.events.q.len() as u16,
+            boot: self.boot,
         };
         let mut buf = [0u8; MAX_PAYLOAD];
         let Ok(n) = to_payload(&msg, &mut buf) else {
@@ -352,8 +371,8 @@ impl<const E: usize> Session<E> {
 
     /// Sends a message after a fresh sequence number.
     fn send(&mut self, msg: &[u8], tx: &mut impl Tx) {
-        let mut seq = [0u8; 5];
-        let Ok(n) = to_payload(&self.seq, &mut seq) else {
+        let mut head = [0u8; 5];
+        let Ok(n) = to_payload(&self.seq, &mut head) else {
             return;
         };
         self.seq = self.seq.wrapping_add(1);
@@ -364,12 +383,69 @@ impl<const E: usize> Session<E> {
             self.sent_ts = (self.sent_ts + 1).max(self.replay.newest() + 1);
             (k, DEVICE_LINK, self.sent_ts)
         });
-        let sent = frame_parts_signed(&[seq.get(..n).unwrap_or(&[]), msg], sign, &mut out)
+        let sent = frame_parts_signed(&[head.get(..n).unwrap_or(&[]), msg], sign, &mut out)
             .ok()
             .and_then(|len| out.get(..len))
             .map(|frame| tx.send(frame));
         if sent != Some(Ok(())) {
             self.stats.tx_dropped = self.stats.tx_dropped.wrapping_add(1);
+        }
+    }
+
+    /// A restore step ([`Command::Restore`]).
+    fn restore<
+        const S: usize,
+        const F: usize,
+        const P: usize,
+        const Q: usize,
+        const W: usize,
+        const T: usize,
+    >(
+        &mut self,
+        step: Restore,
+        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        g: &GraphView<'_>,
+    ) -> Reply {
+        let r = match step {
+            Restore::Begin { k } => {
+                // A restore that started over (the host restarted during it) begins afresh:
+                // everything it put back came from the host, and nothing else happened.
+                if self.restoring && sup.attach(g).is_err() {
+                    return Reply::Refused(Refusal::Internal);
+                }
+                sup.restore_clock(k).map(|()| self.restoring = true)
+            }
+            _ if !self.restoring => {
+                return Reply::Refused(Refusal::Restore(RestoreError::NotRestoring))
+            }
+            Restore::Flight(f) => {
+                let st = Standing {
+                    t_alloc: f.t_alloc,
+                    t_max: f.t_max,
+                    t_check: f.t_check,
+                    completed: f.completed,
+                    released: f.released,
+                    reported_m: f.reported_m,
+                    done: f.done,
+                    overdue: f.overdue,
+                    conformance: match f.conformance {
+                        WireConformance::Conforming => Conformance::Conforming,
+                        WireConformance::Nonconforming => Conformance::Nonconforming,
+                        WireConformance::Contingent => Conformance::Contingent,
+                    },
+                };
+                let req = request_of(&f.request);
+                sup.restore_flight(g, usize::from(f.slot), req, &f.path, st)
+            }
+            Restore::Waiting(r) => sup.restore_waiting(request_of(&r)),
+            Restore::End => {
+                self.restoring = false;
+                Ok(())
+            }
+        };
+        match r {
+            Ok(()) => Reply::Ack,
+            Err(e) => Reply::Refused(Refusal::Restore(restore_error(e))),
         }
     }
 
@@ -390,8 +466,13 @@ impl<const E: usize> Session<E> {
             Ok(()) => Reply::Ack,
             Err(e) => Reply::Refused(refusal(e)),
         };
+        // While restoring, only closures change state (they are part of the restore).
+        if self.restoring && cmd.changes_state() && !matches!(cmd, Command::Close(_)) {
+            return Reply::Refused(Refusal::Restore(RestoreError::Restoring));
+        }
         let out = &mut self.events;
         match cmd {
+            Command::Restore(step) => self.restore(step, sup, g),
             Command::Hello => Reply::Hello(HelloInfo {
                 protocol: PROTOCOL_VERSION,
                 firmware: FIRMWARE_VERSION,
@@ -410,6 +491,8 @@ impl<const E: usize> Session<E> {
                     events: E as u16,
                 },
                 time: time_info(sup.config()),
+                boot: self.boot,
+                fresh: sup.is_fresh() && !self.restoring,
             }),
             Command::Submit {
                 uas,
@@ -477,7 +560,8 @@ impl<const E: usize> Session<E> {
             }
             Command::GetFlight { uas } => {
                 if let Some(f) = sup.flight(uas) {
-                    Reply::Flight(flight_info(f, sup.now()))
+                    let slot = sup.slot_of_uas(uas).map_or(u16::MAX, |s| s as u16);
+                    Reply::Flight(flight_info(f, sup.now(), slot))
                 } else if let Some(r) = sup.waiting().find(|r| r.uas == uas) {
                     Reply::Flight(FlightInfo {
                         uas,
@@ -494,6 +578,9 @@ impl<const E: usize> Session<E> {
                         speed_cm_s: r.speed_cm_s,
                         reported_m: 0.0,
                         conformance: WireConformance::Conforming,
+                        slot: u16::MAX,
+                        fixed_wing: !r.airframe.hovers(),
+                        overdue: false,
                     })
                 } else {
                     Reply::Refused(Refusal::UnknownFlight)
@@ -572,7 +659,7 @@ fn wire_windows<
         .collect()
 }
 
-fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
+fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo {
     let state = if f.done() {
         FlightState::Done
     } else if f.overdue() || now >= f.t_check {
@@ -599,6 +686,43 @@ fn flight_info<const P: usize>(f: &Flight<P>, now: u32) -> FlightInfo {
             Conformance::Nonconforming => WireConformance::Nonconforming,
             Conformance::Contingent => WireConformance::Contingent,
         },
+        slot,
+        fixed_wing: !f.request.airframe.hovers(),
+        overdue: f.overdue(),
+    }
+}
+
+fn request_of(r: &RestoredRequest) -> Request {
+    Request {
+        uas: r.uas,
+        start: r.start,
+        goal: r.goal,
+        submitted: r.submitted,
+        speed_cm_s: r.speed_cm_s,
+        airframe: if r.fixed_wing {
+            Airframe::FIXED_WING
+        } else {
+            Airframe::MULTIROTOR
+        },
+    }
+}
+
+fn restore_error(e: crate::supervisor::RestoreError) -> RestoreError {
+    use crate::supervisor::RestoreError as E;
+    match e {
+        E::NotFresh => RestoreError::NotFresh,
+        E::SlotTaken(slot) => RestoreError::SlotTaken {
+            slot: u16::try_from(slot).unwrap_or(u16::MAX),
+        },
+        E::Duplicate => RestoreError::Duplicate,
+        E::BadPath => RestoreError::BadPath,
+        E::BadField => RestoreError::BadField,
+        E::Held { segment, by } => RestoreError::Held {
+            segment: u32::from(segment),
+            by,
+        },
+        E::QueueFull => RestoreError::QueueFull,
+        E::Unsupported => RestoreError::Unsupported,
     }
 }
 
@@ -780,6 +904,6 @@ mod tests {
                     + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(<Link>::BYTES, 17_216);
+        assert_eq!(<Link>::BYTES, 17_224);
     }
 }

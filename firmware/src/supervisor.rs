@@ -456,6 +456,60 @@ pub enum CapacityError {
     TimeWindows,
 }
 
+/// Why a restore step was refused ([`Supervisor::restore_clock`],
+/// [`Supervisor::restore_flight`], [`Supervisor::restore_waiting`]). Nothing changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum RestoreError {
+    /// The supervisor has state already: the clock is restored first, on a fresh one.
+    NotFresh,
+    /// The slot is outside the table or holds a flight.
+    SlotTaken(usize),
+    /// The UAS has a flight or a waiting request already.
+    Duplicate,
+    /// The path is empty, over the capacity, leaves the graph, does not follow its edges,
+    /// or does not run from the request's start to its goal.
+    BadPath,
+    /// Fields that contradict each other or the settings.
+    BadField,
+    /// A segment to hold is held by another flight.
+    Held {
+        /// The segment.
+        segment: Seg,
+        /// The flight holding it.
+        by: UasId,
+    },
+    /// The waiting queue is full.
+    QueueFull,
+    /// Reservations in time: windows are not restored.
+    Unsupported,
+}
+
+/// Where a restored flight stood ([`Supervisor::restore_flight`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Standing {
+    /// Step of allocation.
+    pub t_alloc: Tick,
+    /// Rule 1.
+    pub t_max: Tick,
+    /// Eq. 3.
+    pub t_check: Tick,
+    /// Segments completed.
+    pub completed: u16,
+    /// Segments released.
+    pub released: u16,
+    /// The last reported distance, metres (physical motion).
+    pub reported_m: f32,
+    /// Arrived.
+    pub done: bool,
+    /// Told overdue.
+    pub overdue: bool,
+    /// Its standing against its plan.
+    pub conformance: Conformance,
+}
+
 impl core::fmt::Display for Rejected {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -1377,6 +1431,165 @@ impl<
             *f = None;
         }
         freed
+    }
+
+    /// Whether nothing happened since attach: step 0, no flight, no waiting request, no
+    /// closure. Only then is a restore started ([`Supervisor::restore_clock`]).
+    pub fn is_fresh(&self) -> bool {
+        self.k == 0
+            && self.flights.iter().all(Option::is_none)
+            && self.queue.is_empty()
+            && self.closures.iter().all(|&c| c == 0)
+    }
+
+    /// Restoring after a restart, first step: the clock back to `k` (its release step, if
+    /// it is one, counts as run). Refused unless [`Supervisor::is_fresh`]. Then closures
+    /// ([`Supervisor::close`]), flights ([`Supervisor::restore_flight`]) and waiting requests
+    /// ([`Supervisor::restore_waiting`]) go back in.
+    pub fn restore_clock(&mut self, k: Tick) -> Result<(), RestoreError> {
+        if !self.is_fresh() {
+            return Err(RestoreError::NotFresh);
+        }
+        if matches!(self.work, Work::Time(_)) {
+            return Err(RestoreError::Unsupported);
+        }
+        self.k = k;
+        Ok(())
+    }
+
+    /// Puts a flight back in `slot` as it stood: the segments it had not released
+    /// (`path[released..]`) are held again (a closed one stays closed). Checked first, so a
+    /// refusal changes nothing: the slot free, the UAS new, the path a walk along the graph's
+    /// edges from the request's start to its goal within the capacity, `released <=
+    /// completed <= len`, `t_check = t_alloc + t_max`, allocation and submission not after
+    /// the clock, the speed within the maximum, and no segment to hold held by another.
+    pub fn restore_flight(
+        &mut self,
+        g: &GraphView<'_>,
+        slot: usize,
+        req: Request,
+        path: &[Seg],
+        st: Standing,
+    ) -> Result<(), RestoreError> {
+        self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
+        if matches!(self.work, Work::Time(_)) {
+            return Err(RestoreError::Unsupported);
+        }
+        if !matches!(self.flights.get(slot), Some(None)) {
+            return Err(RestoreError::SlotTaken(slot));
+        }
+        if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
+            return Err(RestoreError::Duplicate);
+        }
+        let path: Vec<Seg, PATH> = Vec::from_slice(path).map_err(|_| RestoreError::BadPath)?;
+        let follows = path.windows(2).all(
+            |w| matches!(w, [a, b] if g.successors(u32::from(*a)).any(|t| t == u32::from(*b))),
+        );
+        let ends = path.first().map(|&s| u32::from(s)) == Some(req.start)
+            && path.last().map(|&s| u32::from(s)) == Some(req.goal);
+        if !follows || !ends || path.iter().any(|&s| u32::from(s) >= self.segments) {
+            return Err(RestoreError::BadPath);
+        }
+        let len = path.len() as u16;
+        let physical = self.cfg.motion == Motion::Physical;
+        let fields_ok = st.released <= st.completed
+            && st.completed <= len
+            && st.t_alloc.checked_add(st.t_max) == Some(st.t_check)
+            && st.t_alloc <= self.k
+            && req.submitted <= st.t_alloc
+            && (!physical || req.speed_cm_s <= self.cfg.max_speed_cm_s)
+            && st.reported_m.is_finite()
+            && st.reported_m >= 0.0
+            && (!st.done || st.completed == len);
+        if !fields_ok {
+            return Err(RestoreError::BadField);
+        }
+        let held = path.get(usize::from(st.released)..).unwrap_or(&[]);
+        for &s in held {
+            let tag = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
+            if tag != 0 {
+                let by = self
+                    .flights
+                    .get(usize::from(tag - 1))
+                    .and_then(Option::as_ref)
+                    .map_or(0, |f| f.request.uas);
+                return Err(RestoreError::Held { segment: s, by });
+            }
+        }
+        for &s in held {
+            if let Some(o) = self.owner.get_mut(usize::from(s)) {
+                *o = (*o & CLOSED_BIT) | (slot as u8 + 1);
+            }
+        }
+        let (speed_cm_s, length_m) = match self.cfg.motion {
+            Motion::Paper => (0, 0.0),
+            Motion::Physical => (
+                match req.speed_cm_s {
+                    0 => self.cfg.max_speed_cm_s,
+                    v => v,
+                },
+                motion::length_m(g, &path),
+            ),
+        };
+        let mut f = Flight {
+            request: req,
+            path,
+            completed: st.completed,
+            released: st.released,
+            t_alloc: st.t_alloc,
+            t_max: st.t_max,
+            t_check: st.t_check,
+            speed_cm_s,
+            length_m,
+            reported_m: st.reported_m,
+            flags: 0,
+        };
+        f.set_conformance(st.conformance);
+        if st.done {
+            f.flags |= Flight::<PATH>::DONE;
+        }
+        if st.overdue {
+            f.flags |= Flight::<PATH>::OVERDUE;
+        }
+        if let Some(s) = self.flights.get_mut(slot) {
+            *s = Some(f);
+        }
+        Ok(())
+    }
+
+    /// Puts a waiting request back, after those restored before it (restore them in the
+    /// order they waited). Refused for a UAS already known, a submission after the clock or
+    /// a full queue.
+    pub fn restore_waiting(&mut self, req: Request) -> Result<(), RestoreError> {
+        if matches!(self.work, Work::Time(_)) {
+            return Err(RestoreError::Unsupported);
+        }
+        if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
+            return Err(RestoreError::Duplicate);
+        }
+        let physical = self.cfg.motion == Motion::Physical;
+        let in_order = self
+            .queue
+            .last()
+            .is_none_or(|w| w.request.submitted <= req.submitted);
+        if req.submitted > self.k
+            || !in_order
+            || (physical && req.speed_cm_s > self.cfg.max_speed_cm_s)
+        {
+            return Err(RestoreError::BadField);
+        }
+        let w = Waiting {
+            request: req,
+            seq: self.arrivals,
+        };
+        self.queue.push(w).map_err(|_| RestoreError::QueueFull)?;
+        self.arrivals = self.arrivals.wrapping_add(1);
+        Ok(())
+    }
+
+    /// The slot a UAS's flight is in (the order flights are handled in at a step).
+    pub fn slot_of_uas(&self, uas: UasId) -> Option<usize> {
+        self.slot_of(uas)
     }
 
     /// Closes segments (an anomaly): they leave V until reopened as often as they were

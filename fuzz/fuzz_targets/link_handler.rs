@@ -5,20 +5,25 @@
 //! fuzzer gets past the checksum into decoding and execution. Bit 2 of the first byte runs the
 //! supervisor in physical motion; bit 4 provisions the link with a key, and then the framed
 //! payloads are signed with it (timestamps from the payload's last byte, so replays and
-//! stale frames come too), the raw bytes meet the signature check.
+//! stale frames come too), the raw bytes meet the signature check. Bit 5 restores the device
+//! first from the data (`Restore` steps: flights on walks along the graph's edges, so paths
+//! are often valid and overlap, with fields drawn from the bytes, some out of range), then
+//! goes on as above on the restored state; every segment held must lie on its holder's path.
 #![no_main]
 use std::sync::OnceLock;
 
 use host_tools::city::City;
-use host_tools::generate::laplace::SolveOptions;
 use host_tools::generate::build;
+use host_tools::generate::laplace::SolveOptions;
 use libfuzzer_sys::fuzz_target;
 use skyroad_firmware::link::Link;
 use skyroad_firmware::{Config, Supervisor};
 use skyroad_shared::frame::{encode_signed, frame_parts_signed, MAX_FRAME};
-use skyroad_shared::sign::Key;
 use skyroad_shared::graph::encode::encode as encode_graph;
-use skyroad_shared::protocol::{Command, HostFrame};
+use skyroad_shared::protocol::{
+    Command, HostFrame, Restore, RestoredFlight, RestoredRequest, WireConformance,
+};
+use skyroad_shared::sign::Key;
 use skyroad_shared::GraphView;
 
 fn graph() -> &'static [u8] {
@@ -42,7 +47,10 @@ fuzz_target!(|data: &[u8]| {
         skyroad_firmware::motion::Motion::Paper
     };
     let reservation = if first & 8 != 0 {
-        skyroad_firmware::Reservation::TimeWindows { tick_ms: 250, headway_ticks: 2 }
+        skyroad_firmware::Reservation::TimeWindows {
+            tick_ms: 250,
+            headway_ticks: 2,
+        }
     } else {
         skyroad_firmware::Reservation::WholePath
     };
@@ -56,10 +64,105 @@ fuzz_target!(|data: &[u8]| {
     let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
     let mut out = heapless::Vec::<u8, 65536>::new();
     let mut hello = [0u8; MAX_FRAME];
-    let hello_msg = HostFrame { seq: 0, req_id: 0, cmd: Command::Hello };
-    let n = encode_signed(&hello_msg, key.as_ref().map(|k| (k, 1, 1)), &mut hello).expect("hello fits");
+    let hello_msg = HostFrame {
+        seq: 0,
+        req_id: 0,
+        cmd: Command::Hello,
+    };
+    let n =
+        encode_signed(&hello_msg, key.as_ref().map(|k| (k, 1, 1)), &mut hello).expect("hello fits");
     link.receive(&mut sup, &g, &hello[..n], &mut out);
-    let Some((&mode, rest)) = data.split_first() else { return };
+    let Some((&mode, rest)) = data.split_first() else {
+        return;
+    };
+    let mut req_id = 1;
+    let mut send =
+        |cmd: Command, link: &mut Link, sup: &mut _, out: &mut heapless::Vec<u8, 65536>| {
+            let mut f = [0u8; MAX_FRAME];
+            let msg = HostFrame {
+                seq: req_id,
+                req_id,
+                cmd,
+            };
+            if let Ok(n) = encode_signed(
+                &msg,
+                key.as_ref().map(|k| (k, 1, 1 + u64::from(req_id))),
+                &mut f,
+            ) {
+                out.clear();
+                link.receive(sup, &g, &f[..n], out);
+            }
+            req_id += 1;
+        };
+    let rest = if first & 32 != 0 {
+        let (restore, rest) = rest.split_at(rest.len().min(80));
+        let k = u32::from(restore.first().copied().unwrap_or(0));
+        send(
+            Command::Restore(Restore::Begin { k }),
+            &mut link,
+            &mut sup,
+            &mut out,
+        );
+        for c in restore.chunks(8).skip(1) {
+            let b = |i: usize| c.get(i).copied().unwrap_or(0);
+            let segs = g.segment_count().max(1);
+            let mut at = u32::from(u16::from_le_bytes([b(0), b(1)])) % segs;
+            let len = usize::from(b(2) % 12) + 1;
+            let mut path = heapless::Vec::new();
+            for j in 0..len {
+                let _ = path.push(at as u16);
+                let n = g.successors(at).count();
+                if n == 0 {
+                    break;
+                }
+                at = g
+                    .successors(at)
+                    .nth(usize::from(b(3 + j % 5)) % n)
+                    .unwrap_or(at);
+            }
+            let len = path.len() as u16;
+            let request = RestoredRequest {
+                uas: u32::from(b(5) % 6),
+                start: u32::from(path.first().copied().unwrap_or(0)),
+                goal: u32::from(path.last().copied().unwrap_or(0)),
+                submitted: k.saturating_sub(u32::from(b(6) % 4)),
+                speed_cm_s: u32::from(b(7)) * 8,
+                fixed_wing: false,
+            };
+            let cmd = if b(4) & 0x80 != 0 {
+                Restore::Waiting(request)
+            } else {
+                let completed = u16::from(b(6)) % (len + 2);
+                let t_alloc = k.saturating_sub(u32::from(b(7) % 3));
+                Restore::Flight(RestoredFlight {
+                    slot: u16::from(b(4) % 10),
+                    request,
+                    t_alloc,
+                    t_max: u32::from(len),
+                    t_check: t_alloc + u32::from(len) + u32::from(b(3) % 2),
+                    completed,
+                    released: completed.saturating_sub(u16::from(b(1) % 3)),
+                    path,
+                    reported_m: f32::from(b(2)),
+                    done: b(6) & 0x40 != 0,
+                    overdue: b(6) & 0x20 != 0,
+                    conformance: WireConformance::Conforming,
+                })
+            };
+            send(Command::Restore(cmd), &mut link, &mut sup, &mut out);
+        }
+        send(
+            Command::Restore(Restore::End),
+            &mut link,
+            &mut sup,
+            &mut out,
+        );
+        rest
+    } else {
+        rest
+    };
+    // After the restore's timestamps.
+    let base = 2 + u64::from(req_id);
     if mode % 2 == 0 {
         let chunk = usize::from(mode / 2).max(1);
         for c in rest.chunks(chunk) {
@@ -69,8 +172,9 @@ fuzz_target!(|data: &[u8]| {
     } else {
         for (i, payload) in rest.split(|&b| b == 0xff).enumerate() {
             let mut f = [0u8; MAX_FRAME];
-            let ts = 2 + i as u64 - u64::from(payload.last().copied().unwrap_or(0) % 3 == 0);
-            if let Ok(n) = frame_parts_signed(&[payload], key.as_ref().map(|k| (k, 1, ts)), &mut f) {
+            let ts = base + i as u64 - u64::from(payload.last().copied().unwrap_or(0) % 3 == 0);
+            if let Ok(n) = frame_parts_signed(&[payload], key.as_ref().map(|k| (k, 1, ts)), &mut f)
+            {
                 out.clear();
                 link.receive(&mut sup, &g, &f[..n], &mut out);
             }
@@ -80,4 +184,13 @@ fuzz_target!(|data: &[u8]| {
     assert!(reserved <= g.segment_count() && closed <= g.segment_count());
     let held: usize = sup.flights().map(|f| f.path.len()).sum();
     assert!(reserved as usize <= held);
+    for s in 0..g.segment_count() as u16 {
+        if let Some(uas) = sup.owner_of(s) {
+            let f = sup.flight(uas).expect("a holder is a flight");
+            assert!(
+                f.path.contains(&s),
+                "segment {s} held by {uas} off its path"
+            );
+        }
+    }
 });

@@ -167,6 +167,116 @@ pub enum Command {
         /// The UAS.
         uas: u32,
     },
+    /// Puts back state the device lost in a restart, from the host's journal: accepted only
+    /// by a device that has done nothing since it booted ([`Restore::Begin`]) until
+    /// [`Restore::End`]; meanwhile every other command that changes state but
+    /// [`Command::Close`] is refused ([`RestoreError::Restoring`]). Answered
+    /// [`Reply::Ack`], or [`Reply::Refused`] with [`Refusal::Restore`] (nothing changed).
+    Restore(Restore),
+}
+
+/// A step of restoring a device's state ([`Command::Restore`]), in this order: `Begin`, the
+/// closures (plain [`Command::Close`]s, as many times as each segment was closed), every
+/// `Flight`, every `Waiting` request in the order they wait, `End`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Restore {
+    /// Starts restoring: sets the clock to step `k` (its release, if it is one, counts as
+    /// run).
+    Begin {
+        /// The step the device was at.
+        k: u32,
+    },
+    /// A flight as the device held it.
+    Flight(RestoredFlight),
+    /// A request waiting for a path, after those already restored.
+    Waiting(RestoredRequest),
+    /// Restoring is over: commands are accepted again.
+    End,
+}
+
+/// A flight to put back ([`Restore::Flight`]): what [`FlightInfo`] tells of it, in its slot.
+/// The segments it has not released (`path[released..]`) are held again; any of them held by
+/// another flight refuses it ([`RestoreError::Held`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RestoredFlight {
+    /// Its slot on the device ([`FlightInfo::slot`]): the order flights are handled in.
+    pub slot: u16,
+    /// The request it serves.
+    pub request: RestoredRequest,
+    /// Step of allocation.
+    pub t_alloc: u32,
+    /// Rule 1.
+    pub t_max: u32,
+    /// Eq. 3 (`t_alloc + t_max`).
+    pub t_check: u32,
+    /// Segments completed.
+    pub completed: u16,
+    /// Segments released (`<= completed`).
+    pub released: u16,
+    /// The path, start and goal included: each segment a successor of the one before.
+    pub path: Vec<WireSeg, MAX_PATH>,
+    /// The last reported distance along the path, metres (physical motion; 0 otherwise).
+    pub reported_m: f32,
+    /// Arrived.
+    pub done: bool,
+    /// Told overdue at a release step ([`WireEvent::Overdue`]).
+    pub overdue: bool,
+    /// Its standing ([`WireEvent::Nonconforming`], [`WireEvent::Contingent`]).
+    pub conformance: WireConformance,
+}
+
+/// A request to put back ([`Restore::Waiting`], and the request of a [`RestoredFlight`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RestoredRequest {
+    /// The UAS.
+    pub uas: u32,
+    /// Start segment.
+    pub start: u32,
+    /// Goal segment.
+    pub goal: u32,
+    /// Step of submission.
+    pub submitted: u32,
+    /// Speed asked for, cm/s (0: the device's maximum).
+    pub speed_cm_s: u32,
+    /// A fixed wing (no hovering).
+    pub fixed_wing: bool,
+}
+
+/// Why a [`Command::Restore`] was refused. Nothing changed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RestoreError {
+    /// `Begin` to a device that has state already (it did something since it booted).
+    NotFresh,
+    /// A restore step without `Begin` first.
+    NotRestoring,
+    /// A command that changes state while restoring: send [`Restore::End`] first.
+    Restoring,
+    /// The slot is outside the device's flights or holds a flight already.
+    SlotTaken {
+        /// The slot.
+        slot: u16,
+    },
+    /// This UAS is restored already.
+    Duplicate,
+    /// The path is empty, too long, leaves the graph, does not follow its edges, or does not
+    /// run from the start to the goal.
+    BadPath,
+    /// Fields that contradict each other or the device: `released > completed`,
+    /// `completed > len`, `t_check != t_alloc + t_max`, an allocation or submission after
+    /// the clock, a speed above the maximum, a distance that is not a number >= 0.
+    BadField,
+    /// A segment the flight holds is held by another restored flight: the journal is not
+    /// this device's state.
+    Held {
+        /// The segment.
+        segment: u32,
+        /// The flight holding it.
+        by: u32,
+    },
+    /// The waiting queue is full.
+    QueueFull,
+    /// This device reserves in time: its windows cannot be restored yet.
+    Unsupported,
 }
 
 /// The kind of a [`Reply`] (its variant, without the fields).
@@ -220,6 +330,32 @@ impl Command {
             Self::Version => "version",
             Self::ProgressM { .. } => "progress_m",
             Self::Schedule { .. } => "schedule",
+            Self::Restore(_) => "restore",
+        }
+    }
+
+    /// Whether the command changes the device's state when accepted (what a host journals to
+    /// restore a device after a restart; `docs/protocol.md`, "Boots and restoring"). The
+    /// restore steps themselves are not: they put back state, from the journal.
+    pub const fn changes_state(&self) -> bool {
+        match self {
+            Self::Submit { .. }
+            | Self::Progress { .. }
+            | Self::ProgressAt { .. }
+            | Self::ProgressM { .. }
+            | Self::Arrived { .. }
+            | Self::Cancel { .. }
+            | Self::Close(_)
+            | Self::Reopen(_)
+            | Self::Tick { .. } => true,
+            Self::Hello
+            | Self::Status
+            | Self::GetFlight { .. }
+            | Self::Poll
+            | Self::Cost
+            | Self::Version
+            | Self::Schedule { .. }
+            | Self::Restore(_) => false,
         }
     }
 
@@ -242,6 +378,7 @@ impl Command {
             Self::Version => &[R::Version],
             Self::ProgressM { .. } => &[R::Ack, R::Refused],
             Self::Schedule { .. } => &[R::Schedule, R::Refused],
+            Self::Restore(_) => &[R::Ack, R::Refused],
         }
     }
 }
@@ -259,6 +396,10 @@ pub enum DeviceMsg {
         events: Vec<WireEvent, MAX_EVENTS>,
         /// Events still queued on the device after these (send [`Command::Poll`]).
         pending: u16,
+        /// The device's boot identifier: the same in every reply until the device restarts,
+        /// and then another ([`HelloInfo::boot`]). Last, so that `Error` (and the version
+        /// mismatch in it) keeps its layout across versions.
+        boot: u32,
     },
     /// A frame that could not be acted on. Nothing changed.
     Error {
@@ -465,6 +606,12 @@ pub struct HelloInfo {
     pub capacity: Capacity,
     /// The time model.
     pub time: TimeInfo,
+    /// This boot's identifier (also in every [`DeviceFrame`]): another value after every
+    /// restart of the device.
+    pub boot: u32,
+    /// Whether the device has done nothing since it booted (no state to lose): a
+    /// [`Restore::Begin`] is accepted only then.
+    pub fresh: bool,
 }
 
 /// The device's capacities.
@@ -547,6 +694,13 @@ pub struct FlightInfo {
     pub reported_m: f32,
     /// Standing against its plan.
     pub conformance: WireConformance,
+    /// Its slot on the device (the order flights are handled in at a step; what a
+    /// [`RestoredFlight`] puts it back into). `u16::MAX` while waiting.
+    pub slot: u16,
+    /// A fixed wing (no hovering).
+    pub fixed_wing: bool,
+    /// Told overdue at a release step.
+    pub overdue: bool,
 }
 
 /// Something that happened on the device.
@@ -709,6 +863,8 @@ pub enum Refusal {
     },
     /// A distance along a path that is not a finite number of metres >= 0.
     BadDistance,
+    /// A restore step refused ([`Command::Restore`]).
+    Restore(RestoreError),
 }
 
 /// A frame the device could not act on. Nothing changed on the device.
@@ -830,6 +986,30 @@ impl core::fmt::Display for RejectReason {
     }
 }
 
+impl core::fmt::Display for RestoreError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotFresh => write!(f, "the device has state already (not fresh from a boot)"),
+            Self::NotRestoring => write!(f, "not restoring: send restore begin first"),
+            Self::Restoring => write!(
+                f,
+                "restoring: only restore steps and close until restore end"
+            ),
+            Self::SlotTaken { slot } => {
+                write!(f, "flight slot {slot} is taken or outside the device")
+            }
+            Self::Duplicate => write!(f, "this UAS is restored already"),
+            Self::BadPath => write!(f, "the path does not follow the graph from start to goal"),
+            Self::BadField => write!(f, "fields contradict each other or the device"),
+            Self::Held { segment, by } => {
+                write!(f, "segment {segment} is held by UAS {by} already")
+            }
+            Self::QueueFull => write!(f, "the waiting queue is full"),
+            Self::Unsupported => write!(f, "restoring windows in time is not supported"),
+        }
+    }
+}
+
 impl core::fmt::Display for Refusal {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
@@ -849,6 +1029,7 @@ impl core::fmt::Display for Refusal {
                 write!(f, "step {next} is a release step: tick it first")
             }
             Self::BadDistance => write!(f, "a distance must be a finite number of metres >= 0"),
+            Self::Restore(e) => write!(f, "restore refused: {e}"),
         }
     }
 }

@@ -1,13 +1,11 @@
 //! The serial link end to end: the host client and the firmware link handler over the
 //! in-memory link, clean and with byte faults; every malformed frame kind; retries.
 
-use std::collections::BTreeMap;
-use std::path::Path;
-use std::sync::OnceLock;
+mod common;
 
-use host_tools::city::City;
-use host_tools::generate::build;
-use host_tools::generate::laplace::SolveOptions;
+use std::collections::BTreeMap;
+
+use common::paper_graph;
 use host_tools::link::{Client, Faults, SimLink};
 use host_tools::simulate::{random_requests, run, EventKind, ScenarioConfig, SimLog, Status};
 use skyroad_firmware::link::Link;
@@ -15,26 +13,14 @@ use skyroad_firmware::{Config, ReferenceSupervisor};
 use skyroad_shared::frame::{
     encode, frame_parts, from_payload, to_payload, FrameReader, MAX_FRAME, MAX_PAYLOAD,
 };
-use skyroad_shared::graph::encode::encode as encode_graph;
 use skyroad_shared::graph::CRC32;
 use skyroad_shared::protocol::{
     Area, Capacity, Command, DeviceFrame, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo,
-    HostFrame, LinkError, Refusal, RejectReason, Reply, StatusInfo, WireEvent, MAX_AREA_IDS,
-    MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
+    HostFrame, LinkError, Refusal, RejectReason, Reply, Restore, RestoredFlight, RestoredRequest,
+    StatusInfo, WireEvent, MAX_AREA_IDS, MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
 };
 use skyroad_shared::sign::Key;
 use skyroad_shared::GraphView;
-
-fn paper_graph() -> &'static [u8] {
-    static G: OnceLock<Vec<u8>> = OnceLock::new();
-    G.get_or_init(|| {
-        let city =
-            City::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json"))
-                .unwrap();
-        let built = build(&city, [7; 32], &SolveOptions::default()).unwrap();
-        encode_graph(&built.data).unwrap()
-    })
-}
 
 fn simulate(cfg: &ScenarioConfig) -> (SimLog, u64) {
     let g = GraphView::from_bytes(paper_graph()).unwrap();
@@ -616,7 +602,35 @@ fn every_command() -> Vec<Command> {
             metres: f32::MAX,
         },
         Command::Schedule { uas: u32::MAX },
+        Command::Restore(Restore::Begin { k: u32::MAX }),
+        Command::Restore(Restore::Flight(RestoredFlight {
+            slot: u16::MAX,
+            request: max_restored_request(),
+            t_alloc: u32::MAX,
+            t_max: u32::MAX,
+            t_check: u32::MAX,
+            completed: u16::MAX,
+            released: u16::MAX,
+            path: max_path(),
+            reported_m: f32::MAX,
+            done: true,
+            overdue: true,
+            conformance: skyroad_shared::protocol::WireConformance::Contingent,
+        })),
+        Command::Restore(Restore::Waiting(max_restored_request())),
+        Command::Restore(Restore::End),
     ]
+}
+
+fn max_restored_request() -> RestoredRequest {
+    RestoredRequest {
+        uas: u32::MAX,
+        start: u32::MAX,
+        goal: u32::MAX,
+        submitted: u32::MAX,
+        speed_cm_s: u32::MAX,
+        fixed_wing: true,
+    }
 }
 
 fn every_reply() -> Vec<Reply> {
@@ -649,6 +663,8 @@ fn every_reply() -> Vec<Reply> {
                     headway_ticks: u32::MAX,
                 },
             },
+            boot: u32::MAX,
+            fresh: true,
         }),
         Reply::Allocated {
             path: max_path(),
@@ -690,6 +706,9 @@ fn every_reply() -> Vec<Reply> {
             speed_cm_s: u32::MAX,
             reported_m: f32::MAX,
             conformance: skyroad_shared::protocol::WireConformance::Contingent,
+            slot: u16::MAX,
+            fixed_wing: true,
+            overdue: true,
         }),
         Reply::Schedule(skyroad_shared::protocol::ScheduleInfo {
             uas: u32::MAX,
@@ -752,6 +771,7 @@ fn every_message_round_trips_and_the_largest_fits_a_frame() {
                 reply,
                 events: max_events(),
                 pending: u16::MAX,
+                boot: u32::MAX,
             },
         };
         let mut p = [0u8; MAX_PAYLOAD];
@@ -865,7 +885,7 @@ fn the_link_command_answers_in_json_lines() {
     )
     .unwrap();
     let list = host_tools::cmd::link::read_commands(&cmds).unwrap();
-    let lines = host_tools::cmd::link::run("sim", Some(&graph), &list, None).unwrap();
+    let lines = host_tools::cmd::link::run("sim", Some(&graph), &list, None, None).unwrap();
     assert_eq!(lines.len(), 4, "hello first, then the three commands");
     let v: Vec<serde_json::Value> = lines
         .iter()
@@ -885,7 +905,7 @@ fn the_link_command_answers_in_json_lines() {
     // sim without a graph is refused with the reason.
     let e = format!(
         "{:#}",
-        host_tools::cmd::link::run("sim", None, &list, None).unwrap_err()
+        host_tools::cmd::link::run("sim", None, &list, None, None).unwrap_err()
     );
     assert!(e.contains("--graph"), "{e}");
     let e = format!(
@@ -926,6 +946,7 @@ fn simulate_reads_requests_and_refuses_bad_ones() {
         link: "sim".into(),
         log: Some(log_path.clone()),
         key_file: None,
+        journal: None,
     };
     let out = host_tools::cmd::simulate::run(&opts).unwrap();
     assert_eq!(out.log.flights.len(), 2);

@@ -1,12 +1,14 @@
 //! `docs/protocol.md` cannot drift: every example frame in it is re-encoded here and compared
 //! byte for byte, and every variant index it lists is checked against the encoder.
 
+mod common;
+
 use std::path::Path;
 
 use skyroad_shared::frame::{encode, to_payload, MAX_FRAME, MAX_PAYLOAD};
 use skyroad_shared::protocol::{
-    Area, Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Reply, WireEvent,
-    WireWindow,
+    Area, Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Refusal, Reply, Restore,
+    RestoreError, RestoredFlight, RestoredRequest, WireConformance, WireEvent, WireWindow,
 };
 
 fn hex(b: &[u8]) -> String {
@@ -15,6 +17,32 @@ fn hex(b: &[u8]) -> String {
         .collect::<Vec<_>>()
         .join(" ")
 }
+
+/// The bytes `Journal::append` writes for `r`, after a session on a small graph.
+fn journal_tail(r: &host_tools::link::journal::Record) -> Vec<u8> {
+    use host_tools::link::journal::{Journal, Record};
+    let graph = common::tiny_graph();
+    let crc = skyroad_shared::GraphView::from_bytes(graph)
+        .unwrap()
+        .header()
+        .crc;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let mut j = Journal::open(&path, graph).unwrap();
+    j.append(&Record::Session {
+        boot: BOOT,
+        graph_crc: crc,
+    })
+    .unwrap();
+    let before = std::fs::metadata(&path).unwrap().len() as usize;
+    j.append(r).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[..10], b"SKYJOURN\x01\x00", "the header");
+    bytes[before..].to_vec()
+}
+
+/// The boot identifier of the example replies.
+const BOOT: u32 = 0x5eed_b007;
 
 fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
     fn both<T: serde::Serialize>(m: &T) -> (Vec<u8>, Vec<u8>) {
@@ -97,6 +125,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 },
                 events: heapless::Vec::new(),
                 pending: 0,
+                boot: BOOT,
             },
         ),
     );
@@ -135,6 +164,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 },
                 events: heapless::Vec::new(),
                 pending: 0,
+                boot: BOOT,
             },
         ),
     );
@@ -156,9 +186,88 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 }])
                 .unwrap(),
                 pending: 0,
+                boot: BOOT,
             },
         ),
     );
+    // Restoring after a restart ("Boots and restoring"): back to step 57, one flight of UAS 7
+    // in slot 2 on 12 -> 13 -> 140 -> 300 (allocated at 50, one segment done, none released),
+    // one request of UAS 9 waiting since 55.
+    add(
+        "restore-begin",
+        host(10, 11, Command::Restore(Restore::Begin { k: 57 })),
+    );
+    let request = RestoredRequest {
+        uas: 7,
+        start: 12,
+        goal: 300,
+        submitted: 50,
+        speed_cm_s: 0,
+        fixed_wing: false,
+    };
+    add(
+        "restore-flight",
+        host(
+            11,
+            12,
+            Command::Restore(Restore::Flight(RestoredFlight {
+                slot: 2,
+                request,
+                t_alloc: 50,
+                t_max: 4,
+                t_check: 54,
+                completed: 1,
+                released: 0,
+                path: heapless::Vec::from_slice(&[12, 13, 140, 300]).unwrap(),
+                reported_m: 0.0,
+                done: false,
+                overdue: true,
+                conformance: WireConformance::Conforming,
+            })),
+        ),
+    );
+    add(
+        "restore-waiting",
+        host(
+            12,
+            13,
+            Command::Restore(Restore::Waiting(RestoredRequest {
+                uas: 9,
+                start: 5,
+                goal: 80,
+                submitted: 55,
+                ..request
+            })),
+        ),
+    );
+    add("restore-end", host(13, 14, Command::Restore(Restore::End)));
+    add(
+        "restore-held",
+        dev(
+            5,
+            DeviceMsg::Reply {
+                req_id: 12,
+                reply: Reply::Refused(Refusal::Restore(RestoreError::Held {
+                    segment: 140,
+                    by: 3,
+                })),
+                events: heapless::Vec::new(),
+                pending: 0,
+                boot: BOOT,
+            },
+        ),
+    );
+    // The journal's last record after a close was accepted, as the host wrote it to disk
+    // ("The journal"): `frame` is length, CRC and the record, `payload` the record alone.
+    {
+        let rec = journal_tail(&host_tools::link::journal::Record::Accepted {
+            cmd: Command::Close(Area::Segments(heapless::Vec::from_slice(&[3, 4]).unwrap())),
+            reply: Reply::Area { changed: 2 },
+            events: Vec::new(),
+            flights: Vec::new(),
+        });
+        add("journal-close", (rec[8..].to_vec(), rec));
+    }
     add(
         "error",
         dev(
@@ -394,18 +503,8 @@ fn the_graph_crc_is_where_the_document_says() {
     assert!(
         doc.contains("the CRC is the `u32` at byte\n   offset 16 of `graph.bin`, little-endian")
     );
-    let city = host_tools::city::City::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/tiny-city.json"),
-    )
-    .unwrap();
-    let built = host_tools::generate::build(
-        &city,
-        [1; 32],
-        &host_tools::generate::laplace::SolveOptions::default(),
-    )
-    .unwrap();
-    let bytes = skyroad_shared::graph::encode::encode(&built.data).unwrap();
-    let g = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let bytes = common::tiny_graph();
+    let g = skyroad_shared::GraphView::from_bytes(bytes).unwrap();
     assert_eq!(
         u32::from_le_bytes(bytes[16..20].try_into().unwrap()),
         g.header().crc

@@ -419,3 +419,117 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
         }
     ));
 }
+
+/// The firmware in QEMU killed (the process, as a power cut) and started again at chosen
+/// sends of the host: before the bytes reach it (`before`), or after it answered them and
+/// before the host reads the answer (`after`: executed, the reply lost).
+struct Restarting {
+    elf: PathBuf,
+    q: Qemu,
+    before: std::collections::BTreeSet<u64>,
+    after: std::collections::BTreeSet<u64>,
+    sends: u64,
+    restarts: u32,
+}
+
+impl Restarting {
+    fn restart(&mut self) {
+        // Dropping the old QEMU kills it; the new one is a new boot with a new seed.
+        self.q = Qemu::start(&self.elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+        self.restarts += 1;
+    }
+}
+
+impl Transport for Restarting {
+    fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.sends += 1;
+        if self.before.contains(&self.sends) {
+            self.restart();
+            return Ok(());
+        }
+        self.q.send(bytes)?;
+        if self.after.contains(&self.sends) {
+            // Wait until the device has answered (a whole frame back), then cut it off.
+            let mut buf = [0u8; 4096];
+            let deadline = std::time::Instant::now() + Duration::from_secs(5);
+            while std::time::Instant::now() < deadline {
+                let n = self.q.recv(&mut buf, Duration::from_millis(50))?;
+                if buf[..n].contains(&0) {
+                    break;
+                }
+            }
+            self.restart();
+        }
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8], timeout: Duration) -> std::io::Result<usize> {
+        self.q.recv(buf, timeout)
+    }
+}
+
+/// Resets lose nothing: the firmware is killed and restarted at many points of the paper
+/// scenario, between a request and its reply too; the host restores it from its journal
+/// each time, and the decisions and the log equal those of an uninterrupted run.
+#[test]
+#[ignore = "needs qemu-system-arm and the firmware ELF (scripts/test-all runs it)"]
+fn killed_and_restarted_at_many_points_the_firmware_decides_as_an_uninterrupted_run() {
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 30,
+        steps: 240,
+        seed: 5,
+        late_rate: 0.1,
+        closures: vec!["30:120:150,150,0,450,450,60".parse().unwrap()],
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    // Every start is a new boot, and the hello says so (the seed QEMU's loader leaves).
+    let boots: Vec<u32> = (0..2)
+        .map(|_| {
+            let h = Client::new(start()).hello().unwrap();
+            assert!(h.fresh);
+            h.boot
+        })
+        .collect();
+    assert!(
+        boots[0] != 0 && boots[1] != 0 && boots[0] != boots[1],
+        "{boots:x?}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    // The uninterrupted run, journaled as the restarted one will be (same frames).
+    let (hosted, sends) = {
+        let j = host_tools::link::Journal::open(&dir.path().join("sim.journal"), &bytes).unwrap();
+        let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+        let mut c = Client::new(sim).with_journal(j);
+        let log = run(&mut c, &g, &cfg, &reqs).unwrap();
+        (log, c.stats().frames_sent)
+    };
+    // Restarts spread over the run: 8 lost sends, 8 lost replies.
+    let at = |i: u64, off: u64| 5 + (i * sends / 8 + off * 97) % (sends - 5);
+    let t = Restarting {
+        elf: default_elf(),
+        q: start(),
+        before: (0..8).map(|i| at(i, 0)).collect(),
+        after: (0..8).map(|i| at(i, 1) + sends / 16).collect(),
+        sends: 0,
+        restarts: 0,
+    };
+    let j = host_tools::link::Journal::open(&dir.path().join("qemu.journal"), &bytes).unwrap();
+    let mut c = Client::new(t).with_journal(j);
+    let emulated = run(&mut c, &g, &cfg, &reqs).unwrap_or_else(|e| panic!("{e:#}"));
+    let restarts = c.transport().restarts;
+    eprintln!(
+        "{restarts} restarts, {} restores, {} served, {} journal records",
+        c.restores(),
+        emulated.served(),
+        c.journal().unwrap().records()
+    );
+    assert!(restarts >= 14, "only {restarts} restarts");
+    assert!(c.restores() >= 10, "only {} restores", c.restores());
+    assert!(emulated.served() > 20, "served {}", emulated.served());
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(emulated.events, hosted.events);
+    assert_eq!(emulated.reserved, hosted.reserved);
+}

@@ -768,6 +768,7 @@ pub fn simulate(graph: &Path, uas: u32, steps: u32, seed: u64) -> anyhow::Result
                 },
                 events: heapless::Vec::new(),
                 pending: 0,
+                boot: u32::MAX,
             },
         };
         let a = encode(&cmd, &mut buf)?;

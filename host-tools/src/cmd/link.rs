@@ -29,6 +29,11 @@ pub struct Args {
     /// signed with it; `--link sim` runs a ground station provisioned with the same key.
     #[arg(long)]
     pub key_file: Option<PathBuf>,
+    /// Journal what the ground station accepts to this file (created if absent; the same
+    /// file for every invocation against one ground station; needs --graph), and restore the device from it when
+    /// it restarts (docs/protocol.md, "Boots and restoring").
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
     /// One command.
     #[command(subcommand)]
     pub command: Option<LinkCommand>,
@@ -52,6 +57,7 @@ impl Args {
             self.graph.as_deref(),
             &cmds,
             self.key_file.as_deref(),
+            self.journal.as_deref(),
         )?;
         Ok(super::Report::text(
             lines.iter().map(|l| format!("{l}\n")).collect::<String>(),
@@ -217,6 +223,7 @@ pub fn run(
     graph: Option<&Path>,
     commands: &[Command],
     key_file: Option<&Path>,
+    journal: Option<&Path>,
 ) -> anyhow::Result<Vec<String>> {
     let bytes = match graph {
         Some(p) => Some(super::inspect::load(p)?),
@@ -227,6 +234,9 @@ pub fn run(
         (Some(b), Some(p)) => Some(super::inspect::view(p, b)?),
         _ => None,
     };
+    if journal.is_some() && bytes.is_none() {
+        bail!("--journal needs --graph GRAPH.bin (the journal folds the device's state on it)");
+    }
     let mut client = match g {
         Some(g) => link::client_for(spec, g, Config::DEFAULT, None, key_file)?,
         None => {
@@ -237,6 +247,10 @@ pub fn run(
             }
         }
     };
+    if let (Some(path), Some(b), Some(gp)) = (journal, &bytes, graph) {
+        crate::output::refuse_same(path, &[("the graph file", gp)])?;
+        client = client.with_journal(link::Journal::open(path, b)?);
+    }
     let mut out = Vec::new();
     let mut all = commands.to_vec();
     if !matches!(all.first(), Some(Command::Hello)) {

@@ -91,6 +91,11 @@ pub struct Args {
     /// signed with it; `--link sim` runs a ground station provisioned with the same key.
     #[arg(long)]
     pub key_file: Option<PathBuf>,
+    /// Journal what the ground station accepts to this file (created if absent; the same
+    /// file for every run against one ground station), and restore the device from it when
+    /// it restarts (docs/protocol.md, "Boots and restoring").
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
 }
 
 /// `--reservation`.
@@ -124,6 +129,7 @@ impl Args {
             link: self.link,
             log: self.log,
             key_file: self.key_file,
+            journal: self.journal,
         })?;
         Ok(super::Report::text(o.report))
     }
@@ -147,6 +153,11 @@ impl Args {
         }
         if !(0.0..1.0).contains(&self.late_rate) {
             anyhow::bail!("--late-rate must be in [0, 1)");
+        }
+        if self.journal.is_some() {
+            anyhow::bail!(
+                "--journal: a ground station reserving in time cannot be journaled and restored yet (its windows); use it with --reservation whole-path"
+            );
         }
         if !(1..=600).contains(&self.headway_steps) {
             anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
@@ -214,6 +225,8 @@ pub struct Options {
     pub log: Option<PathBuf>,
     /// Sign frames with this key file's key.
     pub key_file: Option<PathBuf>,
+    /// Journal to this file and restore the device from it after a restart.
+    pub journal: Option<PathBuf>,
 }
 
 /// What a run produced.
@@ -264,6 +277,10 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         faults,
         opts.key_file.as_deref(),
     )?;
+    if let Some(path) = &opts.journal {
+        crate::output::refuse_same(path, &[("the graph file", opts.graph.as_path())])?;
+        client = client.with_journal(link::Journal::open(path, &bytes)?);
+    }
     let start = Instant::now();
     let log = run_scenario(&mut client, &g, cfg, &requests)
         .with_context(|| format!("simulation over --link {}", opts.link))?;

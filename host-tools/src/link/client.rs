@@ -11,6 +11,7 @@ use skyroad_shared::protocol::{
 };
 use skyroad_shared::sign::{verify, Key, Replay};
 
+use super::journal::{Journal, JournalError, Record};
 use super::Transport;
 
 /// After a damaged frame, how long the line must stay quiet before the retransmission.
@@ -55,6 +56,34 @@ pub enum ClientError {
     VersionSkew {
         /// The device's protocol version.
         device: u8,
+    },
+    /// The device restarted and lost its state, and this client keeps no journal to restore
+    /// it from ([`Client::with_journal`]).
+    #[error("the ground station restarted (boot {boot:#010x}) and lost its state: run with a journal (--journal FILE) to restore it")]
+    Restarted {
+        /// Its new boot identifier.
+        boot: u32,
+    },
+    /// The journal could not be read or written.
+    #[error("journal: {0}")]
+    Journal(#[from] JournalError),
+    /// The device refused to take back the journal's state.
+    #[error("restoring the ground station (boot {boot:#010x}): {step} refused: {refusal}")]
+    RestoreRefused {
+        /// Its boot identifier.
+        boot: u32,
+        /// The restore step.
+        step: String,
+        /// Why.
+        refusal: skyroad_shared::protocol::Refusal,
+    },
+    /// The device holds state the journal does not know (another boot, not fresh).
+    #[error("the ground station (boot {boot:#010x}) holds state this journal does not know (it was written with boot {journal:#010x}): use the journal of this ground station")]
+    ForeignState {
+        /// The device's boot.
+        boot: u32,
+        /// The journal's last boot.
+        journal: u32,
     },
     /// The device answered with a reply the command cannot get ([`Command::replies`]).
     #[error("the device answered {command} with {got:?}, expected one of {expected:?}")]
@@ -116,6 +145,13 @@ pub struct Client<T> {
     stats: ClientStats,
     /// Signing: the key, this host's link id, and the device's last reply timestamp.
     signing: Option<Signing>,
+    /// What the device accepted, to restore it after a restart.
+    journal: Option<Journal>,
+    /// The boot of the open session, and of the last frame read.
+    session_boot: Option<u32>,
+    last_boot: Option<u32>,
+    /// Restarts seen and restored.
+    restores: u32,
 }
 
 /// A client's signing state.
@@ -152,7 +188,34 @@ impl<T: Transport> Client<T> {
             max_attempts,
             stats: ClientStats::default(),
             signing: None,
+            journal: None,
+            session_boot: None,
+            last_boot: None,
+            restores: 0,
         }
+    }
+
+    /// Journals every command the device accepts that changes its state
+    /// ([`super::journal`]), and when the device restarts (a new boot), restores its state
+    /// from the journal before anything else, then sends the command again.
+    pub fn with_journal(mut self, journal: Journal) -> Self {
+        self.journal = Some(journal);
+        self
+    }
+
+    /// The journal, if any.
+    pub fn journal(&self) -> Option<&Journal> {
+        self.journal.as_ref()
+    }
+
+    /// Restarts of the device restored from the journal.
+    pub fn restores(&self) -> u32 {
+        self.restores
+    }
+
+    /// The boot identifier of the device's last frame.
+    pub fn device_boot(&self) -> Option<u32> {
+        self.last_boot
     }
 
     /// Signs every frame with `key` as host link `link` (1 and up: 0 is the device's) and
@@ -180,10 +243,92 @@ impl<T: Transport> Client<T> {
 
     /// Opens a session; returns the device's identity and capacities. Waits at least 2 s
     /// per attempt: a device just out of reset checks its graph's CRC first.
+    /// With a journal, a device that restarted since the journal's last session gets the
+    /// journal's state back first.
     pub fn hello(&mut self) -> Result<HelloInfo, ClientError> {
+        loop {
+            match self.open_session() {
+                Err(ClientError::Device(LinkError::NoSession)) if self.journal.is_some() => {}
+                r => return r,
+            }
+        }
+    }
+
+    /// Hello, then the journal's state back on a device that lost it.
+    fn open_session(&mut self) -> Result<HelloInfo, ClientError> {
+        let h = self.plain_hello()?;
+        self.session_boot = Some(h.boot);
+        let Some(j) = self.journal.as_ref() else {
+            return Ok(h);
+        };
+        if h.time.reservation != skyroad_shared::protocol::WireReservation::WholePath {
+            return Err(JournalError::TimeWindows.into());
+        }
+        let st = j.state();
+        let known = st.session.map(|(boot, _)| boot);
+        // A fresh device lost whatever the journal holds (its boot tells a restart, its
+        // freshness that nothing is left: a board without a source of boot ids still says
+        // that); a device with state of its own under another boot is not the journal's.
+        if !st.is_empty() && h.fresh {
+            self.restore(h.boot)?;
+        } else if !st.is_empty() && known != Some(h.boot) {
+            return Err(ClientError::ForeignState {
+                boot: h.boot,
+                journal: known.unwrap_or(0),
+            });
+        }
+        if known != Some(h.boot) {
+            let rec = Record::Session {
+                boot: h.boot,
+                graph_crc: h.graph_crc,
+            };
+            self.journal_append(&rec)?;
+        }
+        Ok(h)
+    }
+
+    fn journal_append(&mut self, r: &Record) -> Result<(), ClientError> {
+        if let Some(j) = self.journal.as_mut() {
+            j.append(r)?;
+        }
+        Ok(())
+    }
+
+    /// Puts the journal's state back on a fresh device of boot `boot`.
+    fn restore(&mut self, boot: u32) -> Result<(), ClientError> {
+        let cmds = self
+            .journal
+            .as_ref()
+            .map(|j| j.state().restore_commands())
+            .unwrap_or_default();
+        for cmd in cmds {
+            let (reply, _, _) = self.exchange(&cmd)?;
+            match reply {
+                Reply::Ack | Reply::Area { .. } => {}
+                Reply::Refused(refusal) => {
+                    return Err(ClientError::RestoreRefused {
+                        boot,
+                        step: format!("{cmd:?}").chars().take(120).collect(),
+                        refusal,
+                    })
+                }
+                r => {
+                    return Err(ClientError::UnexpectedReply {
+                        command: cmd.name(),
+                        got: r.kind(),
+                        expected: cmd.replies(),
+                    })
+                }
+            }
+        }
+        self.restores += 1;
+        self.journal_append(&Record::Restored { boot })
+    }
+
+    fn plain_hello(&mut self) -> Result<HelloInfo, ClientError> {
         let t = self.timeout;
         self.timeout = t.max(Duration::from_secs(2));
-        let r = self.call(Command::Hello);
+        let r = self.call_once(Command::Hello);
         self.timeout = t;
         match r?.reply {
             Reply::Hello(h) if h.protocol != PROTOCOL_VERSION => {
@@ -203,8 +348,36 @@ impl<T: Transport> Client<T> {
         &self.costs
     }
 
-    /// Sends a command and waits for its reply; then polls until no event is pending.
+    /// Sends a command and waits for its reply; then polls until no event is pending. With
+    /// a journal, the command is journaled (durably) before this returns, and a device that
+    /// restarted meanwhile gets its state back from the journal and the command again.
     pub fn call(&mut self, cmd: Command) -> Result<Answer, ClientError> {
+        if matches!(cmd, Command::Hello) {
+            return self.hello().map(|h| Answer {
+                reply: Reply::Hello(h),
+                events: Vec::new(),
+            });
+        }
+        let mut restarts = 0;
+        loop {
+            match self.call_once(cmd.clone()) {
+                Err(ClientError::Device(LinkError::NoSession)) if self.session_boot.is_some() => {
+                    let boot = self.last_boot.unwrap_or(0);
+                    if self.journal.is_none() {
+                        return Err(ClientError::Restarted { boot });
+                    }
+                    restarts += 1;
+                    if restarts > 8 {
+                        return Err(ClientError::Restarted { boot });
+                    }
+                    self.hello()?;
+                }
+                r => return r,
+            }
+        }
+    }
+
+    fn call_once(&mut self, cmd: Command) -> Result<Answer, ClientError> {
         let (reply, mut events, mut pending) = self.exchange(&cmd)?;
         if !cmd.replies().contains(&reply.kind()) {
             return Err(ClientError::UnexpectedReply {
@@ -230,6 +403,42 @@ impl<T: Transport> Client<T> {
             let (_, more, p) = self.exchange(&Command::Poll)?;
             events.extend(more);
             pending = p;
+        }
+        if self.journal.is_some() && cmd.changes_state() && !matches!(reply, Reply::Refused(_)) {
+            // The device's account of each flight allocated: its path and slot.
+            let mut allocated: Vec<u32> = events
+                .iter()
+                .filter_map(|e| match e {
+                    WireEvent::Allocated { uas, .. } => Some(*uas),
+                    _ => None,
+                })
+                .collect();
+            if let (Command::Submit { uas, .. }, Reply::Allocated { .. }) = (&cmd, &reply) {
+                allocated.insert(0, *uas);
+            }
+            let mut flights = Vec::with_capacity(allocated.len());
+            for uas in allocated {
+                let (r, more, _) = self.exchange(&Command::GetFlight { uas })?;
+                // A flight allocated by this command has no events of its own yet.
+                events.extend(more);
+                match r {
+                    Reply::Flight(f) => flights.push(f),
+                    r => {
+                        return Err(ClientError::UnexpectedReply {
+                            command: "get_flight",
+                            got: r.kind(),
+                            expected: Command::GetFlight { uas }.replies(),
+                        })
+                    }
+                }
+            }
+            let rec = Record::Accepted {
+                cmd: cmd.clone(),
+                reply: reply.clone(),
+                events: events.clone(),
+                flights,
+            };
+            self.journal_append(&rec)?;
         }
         self.stats.commands += 1;
         Ok(Answer { reply, events })
@@ -289,6 +498,7 @@ impl<T: Transport> Client<T> {
                 }
                 self.stats.bytes_received += got as u64;
                 let (mut reply, mut error, mut bad, mut skew) = (None, None, 0, None);
+                let mut boot = None;
                 let signing = &mut self.signing;
                 self.rx.feed(&buf[..got], |f| {
                     let payload = match f {
@@ -326,7 +536,9 @@ impl<T: Transport> Client<T> {
                             reply: r,
                             events,
                             pending,
+                            boot: b,
                         } if id == req_id && reply.is_none() => {
+                            boot = Some(b);
                             reply = Some((r, events.into_iter().collect(), pending));
                         }
                         DeviceMsg::Error {
@@ -340,6 +552,9 @@ impl<T: Transport> Client<T> {
                     }
                 });
                 self.stats.bad_frames += bad;
+                if boot.is_some() {
+                    self.last_boot = boot;
+                }
                 if let Some(device) = skew {
                     self.rx.reset();
                     return Err(ClientError::VersionSkew { device });

@@ -7,6 +7,7 @@
 //!   the same request id, so the device executes it once whatever the link loses.
 
 pub mod client;
+pub mod journal;
 pub mod qemu;
 pub mod sim;
 
@@ -17,8 +18,9 @@ use anyhow::{bail, Context};
 use skyroad_shared::GraphView;
 
 pub use client::{Answer, Client, ClientError, ClientStats, CostSample};
+pub use journal::Journal;
 pub use qemu::Qemu;
-pub use sim::{Faults, SimLink};
+pub use sim::{Faults, Restarts, SimLink};
 
 /// A byte link to a ground station.
 pub trait Transport {

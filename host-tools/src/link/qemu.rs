@@ -62,7 +62,14 @@ impl Qemu {
             socket.display()
         ))
         .args(["-serial", "chardev:uart0", "-kernel"])
-        .arg(elf);
+        .arg(elf)
+        // This boot's random seed, where the board reads it (its memory.x, BOOTSEED): every
+        // start of QEMU is a new boot of the ground station.
+        .args(["-device"])
+        .arg(format!(
+            "loader,addr=0x203ffff0,data={:#x},data-len=4",
+            rand::random::<u32>() | 1
+        ));
         if icount {
             cmd.args(["-icount", "shift=0"]);
         }

@@ -87,6 +87,22 @@ pub struct SimLink<
     faults: Option<Faults>,
     to_host: VecDeque<u8>,
     scratch: Vec<u8>,
+    key: Option<skyroad_shared::sign::Key>,
+    restarts: Restarts,
+    frames_in: u64,
+}
+
+/// When the simulated device restarts (losing its RAM, as a watchdog reset or a power cut
+/// does): at the host's `n`th send (from 1), before the bytes reach it (`before`), or after it
+/// executed them and before its reply leaves (`after`: the reply is lost).
+#[derive(Clone, Debug, Default)]
+pub struct Restarts {
+    /// Sends lost with the device.
+    pub before: std::collections::BTreeSet<u64>,
+    /// Sends executed, their reply lost.
+    pub after: std::collections::BTreeSet<u64>,
+    /// Restarts so far.
+    pub done: u32,
 }
 
 impl<'g> SimLink<'g> {
@@ -108,21 +124,51 @@ impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink
         let mut sup = Box::new(SimSupervisor::<F, W, S>::new(cfg));
         sup.attach(&graph)
             .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
+        let mut link = Box::new(Link::new());
+        link.set_boot(rand::random());
         Ok(Self {
             graph,
             sup,
-            link: Box::new(Link::new()),
+            link,
             faults,
             to_host: VecDeque::new(),
             scratch: Vec::new(),
+            key: None,
+            restarts: Restarts::default(),
+            frames_in: 0,
         })
     }
 
     /// The same device provisioned with `key`: it accepts only frames signed with it and
     /// signs its replies (a fresh link, before any session).
     pub fn with_key(mut self, key: skyroad_shared::sign::Key) -> Self {
-        *self.link = Link::with_key(Some(key));
+        let boot = self.link.boot();
+        *self.link = Link::with_key(Some(key.clone()));
+        self.link.set_boot(boot);
+        self.key = Some(key);
         self
+    }
+
+    /// The same device, restarting as `plan` says.
+    pub fn with_restarts(mut self, plan: Restarts) -> Self {
+        self.restarts = plan;
+        self
+    }
+
+    /// Restarts so far.
+    pub fn restarts(&self) -> u32 {
+        self.restarts.done
+    }
+
+    /// Restarts the device now: its supervisor back to its initial state, a new link (no
+    /// session, no timestamps seen) with a new boot identifier, nothing in flight.
+    pub fn restart(&mut self) {
+        // The graph was attached at creation: attaching it again cannot fail.
+        let _ = self.sup.attach(&self.graph);
+        *self.link = Link::with_key(self.key.clone());
+        self.link.set_boot(rand::random());
+        self.to_host.clear();
+        self.restarts.done += 1;
     }
 
     /// The supervisor behind the link (for tests that check its state directly).
@@ -145,6 +191,11 @@ impl<const F: usize, const W: usize, const E: usize, const S: usize> Transport
     for SimLink<'_, F, W, E, S>
 {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.frames_in += 1;
+        if self.restarts.before.contains(&self.frames_in) {
+            self.restart();
+            return Ok(());
+        }
         let mut inbound = Vec::with_capacity(bytes.len());
         match &mut self.faults {
             Some(f) => f.apply(bytes, &mut inbound),
@@ -154,6 +205,11 @@ impl<const F: usize, const W: usize, const E: usize, const S: usize> Transport
         out.clear();
         self.link
             .receive(&mut self.sup, &self.graph, &inbound, &mut Bytes(&mut out));
+        if self.restarts.after.contains(&self.frames_in) {
+            self.restart();
+            self.scratch = out;
+            return Ok(());
+        }
         match &mut self.faults {
             Some(f) => {
                 let mut hit = Vec::with_capacity(out.len());

@@ -158,6 +158,18 @@ impl Clock {
     }
 }
 
+/// Where the machine leaves this boot's random seed (`memory.x`, `BOOTSEED`).
+const BOOT_SEED: usize = 0x203f_fff0;
+
+/// This boot's identifier: the seed the machine wrote before reset (QEMU's loader device,
+/// from the host's random numbers). An emulator started without one leaves the RAM zeroed:
+/// then the hosts still see the restart (the device answers `NoSession` and says `fresh`).
+fn boot_id() -> u32 {
+    // SAFETY: a word-aligned address inside the RAM region `memory.x` reserves for it,
+    // outside every section and the stack; reading it has no side effect.
+    unsafe { core::ptr::read_volatile(BOOT_SEED as *const u32) }
+}
+
 #[entry]
 fn main() -> ! {
     let mut cp = cortex_m::Peripherals::take().unwrap_or_else(|| fail("peripherals taken"));
@@ -196,6 +208,9 @@ fn main() -> ! {
     // Set at run time, so the link stays in .bss (a key in the static would put all of it
     // in flash).
     link.set_key(key::KEY.map(skyroad_shared::sign::Key::new));
+    let boot = boot_id();
+    link.set_boot(boot);
+    defmt::info!("boot {=u32:#010x}", boot);
     let tx = TX_RING.take();
     defmt::info!(
         "skyroad ground station: graph crc {=u32:#010x}, {=u32} segments, {=u32} edges; RAM: supervisor {=usize} B, link {=usize} B; flash: graph {=usize} B",

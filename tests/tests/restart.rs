@@ -1,0 +1,454 @@
+//! Resets lose nothing: the simulated ground station restarts at many points of a scenario
+//! (before a command reaches it, and after it executed one whose reply is then lost), the
+//! host restores it from its journal, and the run decides exactly as an uninterrupted one.
+//! Restores that would conflict are refused with the reason; the journal survives a torn
+//! write and names a corrupt record's byte.
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use common::{paper_graph, tiny_graph};
+use host_tools::link::journal::{Journal, JournalError};
+use host_tools::link::{Client, ClientError, Restarts, SimLink};
+use host_tools::simulate::{
+    random_requests, run, Closure, MotionMode, RequestSpec, ScenarioConfig, SimLog,
+};
+use skyroad_shared::protocol::{
+    Command, Endpoint, Refusal, Reply, Restore, RestoreError, RestoredFlight, RestoredRequest,
+    WireConformance,
+};
+use skyroad_shared::GraphView;
+
+/// What the device holds at the end: per flight (by slot) its UAS, path, progress and
+/// checks, the waiting UAS, the closures, the step.
+fn device_state(link: &SimLink<'_>) -> String {
+    let sup = link.supervisor();
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let flights: Vec<String> = sup
+        .flights()
+        .map(|f| {
+            format!(
+                "slot {:?} uas {} path {:?} done {} completed {} released {} t {} {} {} {:?} {}",
+                sup.slot_of_uas(f.request.uas),
+                f.request.uas,
+                f.path,
+                f.done(),
+                f.completed,
+                f.released,
+                f.t_alloc,
+                f.t_max,
+                f.t_check,
+                f.conformance(),
+                f.overdue(),
+            )
+        })
+        .collect();
+    let waiting: Vec<u32> = sup.waiting().map(|r| r.uas).collect();
+    let closed: Vec<(u32, u8)> = (0..g.segment_count())
+        .map(|s| (s, sup.closures_of(s as u16)))
+        .filter(|&(_, c)| c > 0)
+        .collect();
+    format!(
+        "k {}\n{}\nwaiting {waiting:?}\nclosed {closed:?}",
+        sup.now(),
+        flights.join("\n")
+    )
+}
+
+fn scenarios() -> Vec<ScenarioConfig> {
+    vec![
+        // The paper's motion, late UAS (overdue flights), a closure over part of the city.
+        ScenarioConfig {
+            uas: 40,
+            steps: 260,
+            late_rate: 0.2,
+            closures: vec!["40:140:100,100,0,500,500,60".parse::<Closure>().unwrap()],
+            ..ScenarioConfig::default()
+        },
+        // Physical motion at jittered speeds: progress in metres, conformance events.
+        ScenarioConfig {
+            uas: 30,
+            steps: 200,
+            late_rate: 0.1,
+            motion: MotionMode::Physical,
+            speed_jitter: 0.5,
+            seed: 11,
+            ..ScenarioConfig::default()
+        },
+    ]
+}
+
+#[test]
+fn restarts_at_many_points_decide_as_an_uninterrupted_run() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    for cfg in scenarios() {
+        let reqs = random_requests(&g, &cfg).unwrap();
+        let (plain, sends, plain_state) = {
+            let mut c = Client::new(SimLink::new(g, cfg.ground_station(), None).unwrap());
+            let log = run(&mut c, &g, &cfg, &reqs).unwrap();
+            let st = device_state(c.transport());
+            (log, c.stats().frames_sent, st)
+        };
+        assert!(plain.served() > 10, "a scenario worth restarting");
+        for seed in 0..3u64 {
+            // About 40 restarts a run, lost sends and lost replies alike, at points drawn
+            // from the run's own frames (the restores add frames, so later points shift).
+            let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0xdead_beef;
+            let mut next = || {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                1 + x % sends
+            };
+            let plan = Restarts {
+                before: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
+                after: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
+                done: 0,
+            };
+            let dir = tempfile::tempdir().unwrap();
+            let journal =
+                Journal::open(&dir.path().join("station.journal"), paper_graph()).unwrap();
+            let link = SimLink::new(g, cfg.ground_station(), None)
+                .unwrap()
+                .with_restarts(plan);
+            let mut c = Client::new(link).with_journal(journal);
+            let log: SimLog = run(&mut c, &g, &cfg, &reqs).unwrap();
+            let restarts = c.transport().restarts();
+            eprintln!(
+                "seed {seed}: {restarts} restarts, {} restores, {} served, {} journal records",
+                c.restores(),
+                log.served(),
+                c.journal().unwrap().records()
+            );
+            assert!(restarts >= 20, "seed {seed}: only {restarts} restarts");
+            assert!(c.restores() >= 1, "seed {seed}: never restored");
+            assert_eq!(
+                serde_json::to_value(&log).unwrap(),
+                serde_json::to_value(&plain).unwrap(),
+                "seed {seed}: a run with {restarts} restarts decided otherwise"
+            );
+            assert_eq!(device_state(c.transport()), plain_state, "seed {seed}");
+            // The journal on disk alone gives the device's state back.
+            let path = c.journal().unwrap().path().to_path_buf();
+            let reread = Journal::open(&path, paper_graph()).unwrap();
+            assert_eq!(reread.state(), c.journal().unwrap().state());
+        }
+    }
+}
+
+#[test]
+fn without_a_journal_a_restart_is_an_error_that_says_so() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 10,
+        steps: 60,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let plan = Restarts {
+        before: [40].into(),
+        ..Restarts::default()
+    };
+    let link = SimLink::new(g, cfg.ground_station(), None)
+        .unwrap()
+        .with_restarts(plan);
+    let mut c = Client::new(link);
+    let e = format!("{:#}", run(&mut c, &g, &cfg, &reqs).unwrap_err());
+    assert!(e.contains("restarted") && e.contains("--journal"), "{e}");
+}
+
+fn restored(slot: u16, uas: u32, path: &[u16]) -> RestoredFlight {
+    RestoredFlight {
+        slot,
+        request: RestoredRequest {
+            uas,
+            start: u32::from(path[0]),
+            goal: u32::from(*path.last().unwrap()),
+            submitted: 0,
+            speed_cm_s: 0,
+            fixed_wing: false,
+        },
+        t_alloc: 0,
+        t_max: path.len() as u32,
+        t_check: path.len() as u32,
+        completed: 0,
+        released: 0,
+        path: path.iter().copied().collect(),
+        reported_m: 0.0,
+        done: false,
+        overdue: false,
+        conformance: WireConformance::Conforming,
+    }
+}
+
+fn refusal(c: &mut Client<SimLink<'_>>, cmd: Command) -> Option<Refusal> {
+    match c.call(cmd).unwrap().reply {
+        Reply::Refused(r) => Some(r),
+        _ => None,
+    }
+}
+
+#[test]
+fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let link = SimLink::new(g, skyroad_firmware::Config::DEFAULT, None).unwrap();
+    let mut c = Client::new(link);
+    assert!(c.hello().unwrap().fresh);
+    // A real path from the device itself, then a fresh device to restore into.
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    let path: Vec<u16> = match c
+        .call(Command::Submit {
+            uas: 1,
+            start: Endpoint::Segment(main[0]),
+            goal: Endpoint::Segment(main[60]),
+            submitted: 0,
+            speed_cm_s: 0,
+            fixed_wing: false,
+        })
+        .unwrap()
+        .reply
+    {
+        Reply::Allocated { path, .. } => path.to_vec(),
+        r => panic!("{r:?}"),
+    };
+    assert!(
+        !c.hello().unwrap().fresh,
+        "a device with a flight is not fresh"
+    );
+    use RestoreError as E;
+    let not = |e| Some(Refusal::Restore(e));
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Begin { k: 5 })),
+        not(E::NotFresh)
+    );
+    let mut c = Client::new(SimLink::new(g, skyroad_firmware::Config::DEFAULT, None).unwrap());
+    c.hello().unwrap();
+    let flight = |slot, uas, p: &[u16]| Command::Restore(Restore::Flight(restored(slot, uas, p)));
+    assert_eq!(refusal(&mut c, flight(0, 1, &path)), not(E::NotRestoring));
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Begin { k: 5 })),
+        None
+    );
+    assert_eq!(refusal(&mut c, flight(0, 1, &path)), None);
+    let before = device_state(c.transport());
+    // Another flight over one of its segments: refused, naming the segment and its holder.
+    let mut overlap = path[3..].to_vec();
+    overlap.truncate(4);
+    assert_eq!(
+        refusal(&mut c, flight(1, 2, &overlap)),
+        not(E::Held {
+            segment: u32::from(overlap[0]),
+            by: 1
+        })
+    );
+    assert_eq!(
+        refusal(&mut c, flight(0, 3, &path[8..])),
+        not(E::SlotTaken { slot: 0 })
+    );
+    assert_eq!(refusal(&mut c, flight(2, 1, &path[8..])), not(E::Duplicate));
+    // A path that jumps (not along the graph's edges), or ends elsewhere.
+    let jump = [path[8], path[10]];
+    assert_eq!(refusal(&mut c, flight(2, 4, &jump)), not(E::BadPath));
+    let mut bad = restored(2, 5, &path[8..]);
+    bad.request.goal = u32::from(path[9]);
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Flight(bad))),
+        not(E::BadPath)
+    );
+    let mut bad = restored(2, 5, &path[8..]);
+    bad.released = 2;
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Flight(bad))),
+        not(E::BadField),
+        "released beyond completed"
+    );
+    let mut bad = restored(200, 5, &path[8..]);
+    bad.slot = 200;
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Flight(bad))),
+        not(E::SlotTaken { slot: 200 })
+    );
+    // Nothing that changes state but closures until the restore ends.
+    assert_eq!(refusal(&mut c, Command::Tick { k: 6 }), not(E::Restoring));
+    assert_eq!(
+        refusal(
+            &mut c,
+            Command::Submit {
+                uas: 9,
+                start: Endpoint::Segment(main[100]),
+                goal: Endpoint::Segment(main[120]),
+                submitted: 5,
+                speed_cm_s: 0,
+                fixed_wing: false,
+            }
+        ),
+        not(E::Restoring)
+    );
+    assert_eq!(
+        device_state(c.transport()),
+        before,
+        "refusals changed the device"
+    );
+    assert_eq!(refusal(&mut c, Command::Restore(Restore::End)), None);
+    assert_eq!(refusal(&mut c, Command::Tick { k: 6 }), None);
+    assert_eq!(
+        c.transport().supervisor().owner_of(path[5]),
+        Some(1),
+        "the restored flight holds its path"
+    );
+}
+
+/// 12 UAS over 80 steps of the paper's city.
+fn small_scenario() -> (GraphView<'static>, ScenarioConfig, Vec<RequestSpec>) {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let cfg = ScenarioConfig {
+        uas: 12,
+        steps: 80,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    (g, cfg, reqs)
+}
+
+#[test]
+fn the_journal_survives_a_torn_write_and_names_a_corrupt_record() {
+    let (g, cfg, reqs) = small_scenario();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let link = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let mut c = Client::new(link).with_journal(Journal::open(&path, paper_graph()).unwrap());
+    run(&mut c, &g, &cfg, &reqs).unwrap();
+    let full = c.journal().unwrap().state().clone();
+    let records = c.journal().unwrap().records();
+    let bytes = std::fs::read(&path).unwrap();
+    // A crash in the middle of the last record's write: that record is dropped, the rest
+    // read, and the file cut back so the next append follows the last whole record.
+    std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+    let j = Journal::open(&path, paper_graph()).unwrap();
+    assert_eq!(j.records(), records - 1);
+    assert!(std::fs::metadata(&path).unwrap().len() < bytes.len() as u64 - 3);
+    drop(j);
+    std::fs::write(&path, &bytes).unwrap();
+    assert_eq!(Journal::open(&path, paper_graph()).unwrap().state(), &full);
+    // A flipped byte inside an earlier record: an error naming the record's offset.
+    let mut bad = bytes.clone();
+    bad[40] ^= 0xff;
+    std::fs::write(&path, &bad).unwrap();
+    let e = Journal::open(&path, paper_graph()).unwrap_err();
+    assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
+    assert!(e.to_string().contains("byte "), "{e}");
+    std::fs::write(&path, b"not a journal at all").unwrap();
+    let e = Journal::open(&path, paper_graph()).unwrap_err().to_string();
+    assert!(e.contains("byte 0") && e.contains("SKYJOURN"), "{e}");
+}
+
+#[test]
+fn a_host_restart_resumes_and_a_foreign_device_is_refused() {
+    let (g, cfg, reqs) = small_scenario();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let open = || Journal::open(&path, paper_graph()).unwrap();
+    let mut link = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    {
+        let mut c = Client::new(&mut link).with_journal(open());
+        run(&mut c, &g, &cfg, &reqs).unwrap();
+        assert!(!c.journal().unwrap().state().is_empty());
+    }
+    let held = device_state(&link);
+    // The host restarts, the device did not: same boot, nothing restored, the journal goes
+    // on from where it was.
+    {
+        let mut c = Client::new(&mut link).with_journal(open());
+        let h = c.hello().unwrap();
+        assert!(!h.fresh);
+        assert_eq!(c.restores(), 0);
+        c.call(Command::Tick { k: cfg.steps }).unwrap();
+    }
+    let held_after = device_state(&link);
+    // Both restart: a fresh device gets the journal's state at hello.
+    let mut fresh = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    {
+        let mut c = Client::new(&mut fresh).with_journal(open());
+        c.hello().unwrap();
+        assert_eq!(c.restores(), 1);
+    }
+    assert_ne!(
+        held, held_after,
+        "the tick after the host restart was journaled"
+    );
+    assert_eq!(device_state(&fresh), held_after);
+    // Another device (another boot) with state of its own: refused, not overwritten.
+    let mut other = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    {
+        let mut plain = Client::new(&mut other);
+        plain.hello().unwrap();
+        plain.call(Command::Tick { k: 1 }).unwrap();
+    }
+    let mut c = Client::new(&mut other).with_journal(open());
+    let e = c.hello().unwrap_err();
+    assert!(matches!(e, ClientError::ForeignState { .. }), "{e}");
+}
+
+/// `host-tools link --journal`: every `--link sim` invocation is a new device, fresh from its
+/// boot; the journal gives each the state the ones before it accepted.
+#[test]
+fn link_commands_with_a_journal_find_the_flights_of_earlier_invocations() {
+    let dir = tempfile::tempdir().unwrap();
+    let graph = dir.path().join("g.bin");
+    std::fs::write(&graph, paper_graph()).unwrap();
+    let journal = dir.path().join("station.journal");
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    let link = |cmds: &[Command]| {
+        host_tools::cmd::link::run("sim", Some(&graph), cmds, None, Some(&journal)).unwrap()
+    };
+    let submit = link(&[Command::Submit {
+        uas: 4,
+        start: Endpoint::Segment(main[1]),
+        goal: Endpoint::Segment(main[90]),
+        submitted: 0,
+        speed_cm_s: 0,
+        fixed_wing: false,
+    }]);
+    assert!(submit[1].contains("Allocated"), "{submit:?}");
+    link(&[
+        Command::Tick { k: 1 },
+        Command::Progress {
+            uas: 4,
+            completed: 1,
+        },
+    ]);
+    let shown = link(&[Command::GetFlight { uas: 4 }]);
+    let v: serde_json::Value = serde_json::from_str(&shown[1]).unwrap();
+    let f = &v["reply"]["Flight"];
+    assert_eq!(f["completed"], 1, "{shown:?}");
+    assert_eq!(f["start"], main[1]);
+    // The same journal against another graph: refused, naming the file.
+    let other = dir.path().join("other.bin");
+    std::fs::write(&other, tiny_graph()).unwrap();
+    let e = host_tools::cmd::link::run(
+        "sim",
+        Some(&other),
+        &[Command::Status],
+        None,
+        Some(&journal),
+    )
+    .unwrap_err();
+    let e = format!("{e:#}");
+    assert!(e.contains("station.journal") && e.contains("graph"), "{e}");
+    // Without --graph there is nothing to fold the journal on.
+    let e = host_tools::cmd::link::run(
+        "tcp:127.0.0.1:1",
+        None,
+        &[Command::Status],
+        None,
+        Some(&journal),
+    )
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("--graph"), "{e:#}");
+}
