@@ -435,9 +435,13 @@ impl<const E: usize> Session<E> {
                     },
                 };
                 let req = request_of(&f.request);
-                sup.restore_flight(g, usize::from(f.slot), req, &f.path, st)
+                sup.restore_flight(g, usize::from(f.slot), req, (&f.path, f.len), st)
             }
+            Restore::Path { uas, segments } => sup.restore_path(g, uas, &segments),
             Restore::Waiting(r) => sup.restore_waiting(request_of(&r)),
+            Restore::End if !sup.restore_complete() => {
+                Err(crate::supervisor::RestoreError::Incomplete)
+            }
             Restore::End => {
                 self.restoring = false;
                 Ok(())
@@ -723,6 +727,7 @@ fn restore_error(e: crate::supervisor::RestoreError) -> RestoreError {
         },
         E::QueueFull => RestoreError::QueueFull,
         E::Unsupported => RestoreError::Unsupported,
+        E::Incomplete => RestoreError::Incomplete,
     }
 }
 
@@ -904,6 +909,6 @@ mod tests {
                     + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(<Link>::BYTES, 17_224);
+        assert_eq!(<Link>::BYTES, 17_256);
     }
 }

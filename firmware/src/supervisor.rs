@@ -484,6 +484,9 @@ pub enum RestoreError {
     QueueFull,
     /// Reservations in time: windows are not restored.
     Unsupported,
+    /// The flight restored last has not its whole path yet ([`Supervisor::restore_path`]),
+    /// or there is no such flight to continue.
+    Incomplete,
 }
 
 /// Where a restored flight stood ([`Supervisor::restore_flight`]).
@@ -847,6 +850,9 @@ pub struct Supervisor<
     arrivals: u32,
     /// Ticks of the windows a step (reservations in time; 0 otherwise).
     ticks_per_step: u32,
+    /// Restoring: the slot + 1 of the flight whose path is still arriving (0: none), and the
+    /// length it will have.
+    restoring: (u16, u16),
     work: Work<SEGS, WINDOWS, STATES>,
 }
 
@@ -888,6 +894,7 @@ impl<
             queue: Vec::new(),
             arrivals: 0,
             ticks_per_step: 0,
+            restoring: (0, 0),
             work: Work::Path(SearchScratch::new()),
         }
     }
@@ -965,6 +972,7 @@ impl<
         self.flights = [Self::NO_FLIGHT; FLIGHTS];
         self.queue.clear();
         self.arrivals = 0;
+        self.restoring = (0, 0);
         self.graph_crc = Some(g.header().crc);
         self.segments = g.segment_count();
         Ok(())
@@ -1457,23 +1465,28 @@ impl<
         Ok(())
     }
 
-    /// Puts a flight back in `slot` as it stood: the segments it had not released
-    /// (`path[released..]`) are held again (a closed one stays closed). Checked first, so a
-    /// refusal changes nothing: the slot free, the UAS new, the path a walk along the graph's
-    /// edges from the request's start to its goal within the capacity, `released <=
-    /// completed <= len`, `t_check = t_alloc + t_max`, allocation and submission not after
-    /// the clock, the speed within the maximum, and no segment to hold held by another.
+    /// Puts a flight back in `slot` as it stood, with the first part of its path of `len`
+    /// segments (the rest follows in [`Supervisor::restore_path`] calls, nothing else until
+    /// it is whole): the segments it had not released (`path[released..]`) are held again (a
+    /// closed one stays closed). Checked first, so a refusal changes nothing: the slot free,
+    /// the UAS new, the path a walk along the graph's edges from the request's start (to its
+    /// goal, once whole) within the capacity, `released <= completed <= len`, `t_check =
+    /// t_alloc + t_max`, allocation and submission not after the clock, the speed within the
+    /// maximum, and no segment to hold held by another flight.
     pub fn restore_flight(
         &mut self,
         g: &GraphView<'_>,
         slot: usize,
         req: Request,
-        path: &[Seg],
+        (path, len): (&[Seg], u16),
         st: Standing,
     ) -> Result<(), RestoreError> {
         self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
         if matches!(self.work, Work::Time(_)) {
             return Err(RestoreError::Unsupported);
+        }
+        if self.restoring.0 != 0 {
+            return Err(RestoreError::Incomplete);
         }
         if !matches!(self.flights.get(slot), Some(None)) {
             return Err(RestoreError::SlotTaken(slot));
@@ -1481,16 +1494,9 @@ impl<
         if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
             return Err(RestoreError::Duplicate);
         }
-        let path: Vec<Seg, PATH> = Vec::from_slice(path).map_err(|_| RestoreError::BadPath)?;
-        let follows = path.windows(2).all(
-            |w| matches!(w, [a, b] if g.successors(u32::from(*a)).any(|t| t == u32::from(*b))),
-        );
-        let ends = path.first().map(|&s| u32::from(s)) == Some(req.start)
-            && path.last().map(|&s| u32::from(s)) == Some(req.goal);
-        if !follows || !ends || path.iter().any(|&s| u32::from(s) >= self.segments) {
+        if usize::from(len) > PATH || path.is_empty() || path.len() > usize::from(len) {
             return Err(RestoreError::BadPath);
         }
-        let len = path.len() as u16;
         let physical = self.cfg.motion == Motion::Physical;
         let fields_ok = st.released <= st.completed
             && st.completed <= len
@@ -1504,43 +1510,23 @@ impl<
         if !fields_ok {
             return Err(RestoreError::BadField);
         }
-        let held = path.get(usize::from(st.released)..).unwrap_or(&[]);
-        for &s in held {
-            let tag = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
-            if tag != 0 {
-                let by = self
-                    .flights
-                    .get(usize::from(tag - 1))
-                    .and_then(Option::as_ref)
-                    .map_or(0, |f| f.request.uas);
-                return Err(RestoreError::Held { segment: s, by });
-            }
+        if path.first().map(|&s| u32::from(s)) != Some(req.start) {
+            return Err(RestoreError::BadPath);
         }
-        for &s in held {
-            if let Some(o) = self.owner.get_mut(usize::from(s)) {
-                *o = (*o & CLOSED_BIT) | (slot as u8 + 1);
-            }
-        }
-        let (speed_cm_s, length_m) = match self.cfg.motion {
-            Motion::Paper => (0, 0.0),
-            Motion::Physical => (
-                match req.speed_cm_s {
-                    0 => self.cfg.max_speed_cm_s,
-                    v => v,
-                },
-                motion::length_m(g, &path),
-            ),
-        };
         let mut f = Flight {
             request: req,
-            path,
+            path: Vec::new(),
             completed: st.completed,
             released: st.released,
             t_alloc: st.t_alloc,
             t_max: st.t_max,
             t_check: st.t_check,
-            speed_cm_s,
-            length_m,
+            speed_cm_s: match (self.cfg.motion, req.speed_cm_s) {
+                (Motion::Paper, _) => 0,
+                (Motion::Physical, 0) => self.cfg.max_speed_cm_s,
+                (Motion::Physical, v) => v,
+            },
+            length_m: 0.0,
             reported_m: st.reported_m,
             flags: 0,
         };
@@ -1551,6 +1537,92 @@ impl<
         if st.overdue {
             f.flags |= Flight::<PATH>::OVERDUE;
         }
+        self.extend_restored(g, slot, f, path, len)
+    }
+
+    /// More of the path of the flight restored last ([`Supervisor::restore_flight`]), checked
+    /// as its first part was.
+    pub fn restore_path(
+        &mut self,
+        g: &GraphView<'_>,
+        uas: UasId,
+        more: &[Seg],
+    ) -> Result<(), RestoreError> {
+        self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
+        let (tag, len) = self.restoring;
+        let slot = usize::from(tag).wrapping_sub(1);
+        let Some(Some(f)) = self.flights.get(slot).filter(|_| tag != 0) else {
+            return Err(RestoreError::Incomplete);
+        };
+        if f.request.uas != uas {
+            return Err(RestoreError::Incomplete);
+        }
+        let f = f.clone();
+        self.extend_restored(g, slot, f, more, len)
+    }
+
+    /// Whether no restored flight waits for the rest of its path.
+    pub fn restore_complete(&self) -> bool {
+        self.restoring.0 == 0
+    }
+
+    /// Flight `f` (in `slot` or about to be) with `more` appended to its path of `len` when
+    /// whole: checked, then its new segments held and `f` stored.
+    fn extend_restored(
+        &mut self,
+        g: &GraphView<'_>,
+        slot: usize,
+        mut f: Flight<PATH>,
+        more: &[Seg],
+        len: u16,
+    ) -> Result<(), RestoreError> {
+        let at = f.path.len();
+        if at + more.len() > usize::from(len) || more.is_empty() {
+            return Err(RestoreError::Incomplete);
+        }
+        let edge = |a: Seg, b: Seg| g.successors(u32::from(a)).any(|t| t == u32::from(b));
+        let mut prev = f.path.last().copied();
+        let follows = more.iter().all(|&b| {
+            let ok = prev.is_none_or(|a| edge(a, b));
+            prev = Some(b);
+            ok
+        });
+        let whole = at + more.len() == usize::from(len);
+        if !follows
+            || more.iter().any(|&s| u32::from(s) >= self.segments)
+            || (whole && more.last().map(|&s| u32::from(s)) != Some(f.request.goal))
+        {
+            return Err(RestoreError::BadPath);
+        }
+        let own = slot as u8 + 1;
+        let held = more
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| at + i >= usize::from(f.released))
+            .map(|(_, &s)| s);
+        for s in held.clone() {
+            let tag = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
+            if tag != 0 && tag != own {
+                let by = self
+                    .flights
+                    .get(usize::from(tag - 1))
+                    .and_then(Option::as_ref)
+                    .map_or(0, |f| f.request.uas);
+                return Err(RestoreError::Held { segment: s, by });
+            }
+        }
+        if f.path.extend_from_slice(more).is_err() {
+            return Err(RestoreError::BadPath);
+        }
+        for s in held {
+            if let Some(o) = self.owner.get_mut(usize::from(s)) {
+                *o = (*o & CLOSED_BIT) | own;
+            }
+        }
+        if whole && self.cfg.motion == Motion::Physical {
+            f.length_m = motion::length_m(g, &f.path);
+        }
+        self.restoring = if whole { (0, 0) } else { (u16::from(own), len) };
         if let Some(s) = self.flights.get_mut(slot) {
             *s = Some(f);
         }
@@ -1563,6 +1635,9 @@ impl<
     pub fn restore_waiting(&mut self, req: Request) -> Result<(), RestoreError> {
         if matches!(self.work, Work::Time(_)) {
             return Err(RestoreError::Unsupported);
+        }
+        if self.restoring.0 != 0 {
+            return Err(RestoreError::Incomplete);
         }
         if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
             return Err(RestoreError::Duplicate);
@@ -2765,11 +2840,11 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 317_808);
+        assert_eq!(Big::BYTES, 317_816);
         // Reserving in time in the reference configuration costs 8 216 bytes more: the window
         // table (4 096 windows) and the planner (2 816 states) share the A* scratch's bytes
         // and go 8 KiB past them.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_024);
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_032);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));

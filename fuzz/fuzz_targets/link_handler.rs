@@ -142,6 +142,8 @@ fuzz_target!(|data: &[u8]| {
                     t_check: t_alloc + u32::from(len) + u32::from(b(3) % 2),
                     completed,
                     released: completed.saturating_sub(u16::from(b(1) % 3)),
+                    // Now and then longer than the part sent: the rest comes as a `Path`.
+                    len: len + u16::from(b(0) % 4 == 0) * 2,
                     path,
                     reported_m: f32::from(b(2)),
                     done: b(6) & 0x40 != 0,
@@ -150,6 +152,21 @@ fuzz_target!(|data: &[u8]| {
                 })
             };
             send(Command::Restore(cmd), &mut link, &mut sup, &mut out);
+            if b(0) % 4 == 0 {
+                // Two more segments along the walk (or not, to be refused).
+                let n = g.successors(at).count().max(1);
+                let next = g.successors(at).nth(usize::from(b(7)) % n).unwrap_or(at);
+                let segments = [at as u16, next as u16].into_iter().collect();
+                send(
+                    Command::Restore(Restore::Path {
+                        uas: u32::from(b(5) % 6),
+                        segments,
+                    }),
+                    &mut link,
+                    &mut sup,
+                    &mut out,
+                );
+            }
         }
         send(
             Command::Restore(Restore::End),

@@ -175,9 +175,15 @@ pub enum Command {
     Restore(Restore),
 }
 
+/// Most path segments in one restore step ([`RestoredFlight::path`], [`Restore::Path`]): a
+/// longer path follows its flight in `Path` steps, so that no command is larger than a
+/// [`Command::Close`] (every frame's decoding moves a whole `Command`).
+pub const RESTORE_CHUNK: usize = 64;
+
 /// A step of restoring a device's state ([`Command::Restore`]), in this order: `Begin`, the
 /// closures (plain [`Command::Close`]s, as many times as each segment was closed), every
-/// `Flight`, every `Waiting` request in the order they wait, `End`.
+/// `Flight` (each followed by the `Path` steps of a path longer than [`RESTORE_CHUNK`]),
+/// every `Waiting` request in the order they wait, `End`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Restore {
     /// Starts restoring: sets the clock to step `k` (its release, if it is one, counts as
@@ -188,6 +194,14 @@ pub enum Restore {
     },
     /// A flight as the device held it.
     Flight(RestoredFlight),
+    /// More of the path of the flight restored last, until it has [`RestoredFlight::len`]
+    /// segments; nothing else is accepted until then.
+    Path {
+        /// The flight's UAS.
+        uas: u32,
+        /// The next segments of its path.
+        segments: Vec<WireSeg, RESTORE_CHUNK>,
+    },
     /// A request waiting for a path, after those already restored.
     Waiting(RestoredRequest),
     /// Restoring is over: commands are accepted again.
@@ -213,8 +227,11 @@ pub struct RestoredFlight {
     pub completed: u16,
     /// Segments released (`<= completed`).
     pub released: u16,
-    /// The path, start and goal included: each segment a successor of the one before.
-    pub path: Vec<WireSeg, MAX_PATH>,
+    /// Segments in the whole path, start and goal included.
+    pub len: u16,
+    /// Its first segments (at most [`RESTORE_CHUNK`]; the rest in [`Restore::Path`] steps),
+    /// each a successor of the one before.
+    pub path: Vec<WireSeg, RESTORE_CHUNK>,
     /// The last reported distance along the path, metres (physical motion; 0 otherwise).
     pub reported_m: f32,
     /// Arrived.
@@ -277,6 +294,9 @@ pub enum RestoreError {
     QueueFull,
     /// This device reserves in time: its windows cannot be restored yet.
     Unsupported,
+    /// A flight's path is not complete: its `Path` steps come first (or a `Path` step that
+    /// continues no flight, or goes beyond its length).
+    Incomplete,
 }
 
 /// The kind of a [`Reply`] (its variant, without the fields).
@@ -1006,6 +1026,7 @@ impl core::fmt::Display for RestoreError {
             }
             Self::QueueFull => write!(f, "the waiting queue is full"),
             Self::Unsupported => write!(f, "restoring windows in time is not supported"),
+            Self::Incomplete => write!(f, "a restored flight's path is not complete"),
         }
     }
 }

@@ -5,15 +5,22 @@
 //! link         = u8: which sender (the host 1.., the device 0)
 //! timestamp    = u48 little-endian: 10 us units since 2015-01-01 UTC, or any counter, strictly
 //!                increasing per link
-//! tag          = the first 6 bytes of SHA-256(key | version | payload | link | timestamp)
+//! tag          = the first 6 bytes of SHA-256(key | 32 zero bytes | version | payload | link |
+//!                timestamp)
 //! ```
+//!
+//! The key is padded with zeros to one SHA-256 block (64 bytes), as HMAC pads its key: that
+//! block depends on the key alone, so its compression is done once, when the key is
+//! provisioned ([`Key::new`] keeps the hash state after it), and a frame costs only the
+//! compressions of its own bytes: two for a frame of 100 bytes instead of three. The zeros
+//! are public and fixed; the secret in front of every message is the same 256-bit key.
 //!
 //! Why this and not an HMAC: the same security argument MAVLink 2 rests on (a 256-bit secret
 //! key in front of the message; SHA-256's length extension needs the whole digest, of which
 //! only 48 bits are sent, and the CRC and COBS framing end the message anyway), at half the
-//! cost: HMAC-SHA256 hashes two extra blocks (the padded key, inner and outer) for every
-//! frame, which on a Cortex-M4 is the difference between meeting the 5 000-instruction budget
-//! for a 100-byte frame and not. 48 bits make a forgery a 2^-48 guess per frame, and each
+//! cost: HMAC-SHA256 hashes two extra blocks (the outer hash's) for every frame, which on a
+//! Cortex-M4 is the difference between meeting the 5 000-instruction budget for a 100-byte
+//! frame and not. 48 bits make a forgery a 2^-48 guess per frame, and each
 //! guess costs the forger a frame on a 115 200 baud link.
 //!
 //! Replays: a receiver keeps, per link, the last timestamp it accepted ([`Replay`]) and
@@ -21,7 +28,7 @@
 //! stays a CRC error and never looks like an attack.
 //!
 //! The key is never printed: [`Key`]'s `Debug` hides it.
-use sha2::{Digest, Sha256};
+use sha2::digest::generic_array::GenericArray;
 
 /// Bytes of a key.
 pub const KEY_LEN: usize = 32;
@@ -32,9 +39,88 @@ pub const SIGNED: u8 = 0x80;
 /// Largest timestamp (48 bits).
 pub const MAX_TIMESTAMP: u64 = (1 << 48) - 1;
 
-/// A signing key (32 secret bytes).
-#[derive(Clone, PartialEq, Eq)]
-pub struct Key([u8; KEY_LEN]);
+/// A signing key (32 secret bytes), with the SHA-256 state after its padded block.
+#[derive(Clone)]
+pub struct Key {
+    bytes: [u8; KEY_LEN],
+    /// SHA-256's state after `bytes` and the zeros to the end of the block.
+    prefix: [u32; 8],
+}
+
+/// SHA-256's initial state (FIPS 180-4, 5.3.3).
+const IV: [u32; 8] = [
+    0x6a09_e667,
+    0xbb67_ae85,
+    0x3c6e_f372,
+    0xa54f_f53a,
+    0x510e_527f,
+    0x9b05_688c,
+    0x1f83_d9ab,
+    0x5be0_cd19,
+];
+
+/// One SHA-256 block into `state` (the crate's compression function).
+fn compress(state: &mut [u32; 8], block: &[u8; 64]) {
+    sha2::compress256(
+        state,
+        core::slice::from_ref(GenericArray::from_slice(block)),
+    );
+}
+
+/// The rest of a SHA-256 whose first block is compressed in `state`: `parts`, then `tail`,
+/// hashed as their concatenation and padded (FIPS 180-4, 5.1.1). The crate's `Sha256` does the same with a
+/// state it cannot start from; this keeps the key's block out of every frame's hashing.
+fn finish<'a>(
+    mut state: [u32; 8],
+    parts: impl IntoIterator<Item = &'a [u8]>,
+    tail: &[u8],
+) -> [u32; 8] {
+    let mut block = [0u8; 64];
+    let (mut fill, mut total) = (0usize, 64u64);
+    let mut absorb = |mut part: &[u8], state: &mut [u32; 8]| {
+        total += part.len() as u64;
+        while !part.is_empty() {
+            let n = part.len().min(64 - fill);
+            let (now, rest) = part.split_at(n);
+            if let Some(dst) = block.get_mut(fill..fill + n) {
+                dst.copy_from_slice(now);
+            }
+            fill += n;
+            part = rest;
+            if fill == 64 {
+                compress(state, &block);
+                fill = 0;
+            }
+        }
+    };
+    for part in parts {
+        absorb(part, &mut state);
+    }
+    absorb(tail, &mut state);
+    if let Some(b) = block.get_mut(fill) {
+        *b = 0x80;
+    }
+    if let Some(rest) = block.get_mut(fill + 1..) {
+        rest.fill(0);
+    }
+    if fill + 1 > 56 {
+        compress(&mut state, &block);
+        block = [0; 64];
+    }
+    if let Some(len) = block.get_mut(56..) {
+        len.copy_from_slice(&(total * 8).to_be_bytes());
+    }
+    compress(&mut state, &block);
+    state
+}
+
+impl PartialEq for Key {
+    fn eq(&self, other: &Self) -> bool {
+        self.bytes == other.bytes
+    }
+}
+
+impl Eq for Key {}
 
 impl core::fmt::Debug for Key {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
@@ -63,9 +149,15 @@ impl core::fmt::Display for KeyError {
 impl core::error::Error for KeyError {}
 
 impl Key {
-    /// A key from its bytes.
-    pub const fn new(bytes: [u8; KEY_LEN]) -> Self {
-        Self(bytes)
+    /// A key from its bytes (compresses its block once: about one frame's signing).
+    pub fn new(bytes: [u8; KEY_LEN]) -> Self {
+        let mut block = [0u8; 64];
+        if let Some(k) = block.get_mut(..KEY_LEN) {
+            k.copy_from_slice(&bytes);
+        }
+        let mut prefix = IV;
+        compress(&mut prefix, &block);
+        Self { bytes, prefix }
     }
 
     /// A key from 64 hexadecimal digits (a key file's text; surrounding whitespace allowed).
@@ -95,7 +187,7 @@ impl Key {
         for (i, b) in out.iter_mut().enumerate() {
             *b = (hex(2 * i)? << 4) | hex(2 * i + 1)?;
         }
-        Ok(Self(out))
+        Ok(Self::new(out))
     }
 
     /// The tag of `body` (version byte and payload, in pieces hashed as their
@@ -106,16 +198,11 @@ impl Key {
         link: u8,
         timestamp: u64,
     ) -> [u8; 6] {
-        let mut h = Sha256::new();
-        h.update(self.0);
-        for part in body {
-            h.update(part);
-        }
-        h.update([link]);
         let [t0, t1, t2, t3, t4, t5, _, _] = timestamp.to_le_bytes();
-        h.update([t0, t1, t2, t3, t4, t5]);
-        let d: [u8; 32] = h.finalize().into();
-        let [a, b, c, e, f, g, ..] = d;
+        let tail = [link, t0, t1, t2, t3, t4, t5];
+        let state = finish(self.prefix, body, &tail);
+        let [a, b, c, e] = state[0].to_be_bytes();
+        let [f, g, ..] = state[1].to_be_bytes();
         [a, b, c, e, f, g]
     }
 }
@@ -258,6 +345,33 @@ mod tests {
         let mut bad = text.to_vec();
         bad[5] = b'g';
         assert_eq!(Key::from_hex(&bad), Err(KeyError::NotHex(5)));
+    }
+
+    #[test]
+    fn the_tag_is_sha256_of_the_padded_key_the_body_link_and_timestamp() {
+        let key: [u8; KEY_LEN] = core::array::from_fn(|i| i as u8 * 3);
+        let body: &[u8] =
+            b"\x86 a frame of some length, longer than one block would hold once padded: 64+";
+        let mut plain = std::vec::Vec::new();
+        plain.extend_from_slice(&key);
+        plain.extend_from_slice(&[0; 32]);
+        plain.extend_from_slice(body);
+        plain.push(3);
+        plain.extend_from_slice(&0x0102_0304_0506u64.to_le_bytes()[..6]);
+        use sha2::Digest;
+        let d: [u8; 32] = sha2::Sha256::digest(&plain).into();
+        assert_eq!(Key::new(key).tag([body], 3, 0x0102_0304_0506), d[..6]);
+        // Every length across the block boundaries, in pieces of every split.
+        for n in 0..200usize {
+            let body: std::vec::Vec<u8> = (0..n).map(|i| i as u8 ^ 0x5a).collect();
+            let mut plain = std::vec::Vec::from(&key[..]);
+            plain.extend_from_slice(&[0; 32]);
+            plain.extend_from_slice(&body);
+            plain.extend_from_slice(&[9, 1, 0, 0, 0, 0, 0]);
+            let d: [u8; 32] = sha2::Sha256::digest(&plain).into();
+            let (a, b) = body.split_at(n / 3);
+            assert_eq!(Key::new(key).tag([a, b], 9, 1), d[..6], "{n} bytes");
+        }
     }
 
     #[test]

@@ -611,12 +611,21 @@ fn every_command() -> Vec<Command> {
             t_check: u32::MAX,
             completed: u16::MAX,
             released: u16::MAX,
-            path: max_path(),
+            len: u16::MAX,
+            path: (0..skyroad_shared::protocol::RESTORE_CHUNK)
+                .map(|_| u16::MAX)
+                .collect(),
             reported_m: f32::MAX,
             done: true,
             overdue: true,
             conformance: skyroad_shared::protocol::WireConformance::Contingent,
         })),
+        Command::Restore(Restore::Path {
+            uas: u32::MAX,
+            segments: (0..skyroad_shared::protocol::RESTORE_CHUNK)
+                .map(|_| u16::MAX)
+                .collect(),
+        }),
         Command::Restore(Restore::Waiting(max_restored_request())),
         Command::Restore(Restore::End),
     ]

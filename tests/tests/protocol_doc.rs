@@ -218,7 +218,8 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 t_check: 54,
                 completed: 1,
                 released: 0,
-                path: heapless::Vec::from_slice(&[12, 13, 140, 300]).unwrap(),
+                len: 4,
+                path: heapless::Vec::from_slice(&[12, 13]).unwrap(),
                 reported_m: 0.0,
                 done: false,
                 overdue: true,
@@ -227,10 +228,21 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
         ),
     );
     add(
-        "restore-waiting",
+        "restore-path",
         host(
             12,
             13,
+            Command::Restore(Restore::Path {
+                uas: 7,
+                segments: heapless::Vec::from_slice(&[140, 300]).unwrap(),
+            }),
+        ),
+    );
+    add(
+        "restore-waiting",
+        host(
+            13,
+            14,
             Command::Restore(Restore::Waiting(RestoredRequest {
                 uas: 9,
                 start: 5,
@@ -240,7 +252,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
             })),
         ),
     );
-    add("restore-end", host(13, 14, Command::Restore(Restore::End)));
+    add("restore-end", host(14, 15, Command::Restore(Restore::End)));
     add(
         "restore-held",
         dev(

@@ -174,6 +174,7 @@ fn restored(slot: u16, uas: u32, path: &[u16]) -> RestoredFlight {
         t_check: path.len() as u32,
         completed: 0,
         released: 0,
+        len: path.len() as u16,
         path: path.iter().copied().collect(),
         reported_m: 0.0,
         done: false,
@@ -199,11 +200,11 @@ fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
     let main: Vec<u32> = (0..g.segment_count())
         .filter(|&i| g.component(i) == Some(0))
         .collect();
-    let path: Vec<u16> = match c
+    let mut allocate = |uas, a: u32, b: u32| match c
         .call(Command::Submit {
-            uas: 1,
-            start: Endpoint::Segment(main[0]),
-            goal: Endpoint::Segment(main[60]),
+            uas,
+            start: Endpoint::Segment(a),
+            goal: Endpoint::Segment(b),
             submitted: 0,
             speed_cm_s: 0,
             fixed_wing: false,
@@ -214,6 +215,10 @@ fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
         Reply::Allocated { path, .. } => path.to_vec(),
         r => panic!("{r:?}"),
     };
+    let path = allocate(1, main[0], main[60]);
+    // Another, apart from it (the device held the first when it planned this one).
+    let other = allocate(2, main[400], main[700]);
+    assert!(other.len() > 7, "{other:?}");
     assert!(
         !c.hello().unwrap().fresh,
         "a device with a flight is not fresh"
@@ -292,6 +297,42 @@ fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
         before,
         "refusals changed the device"
     );
+    // A path in parts: nothing else until it is whole; a part that does not follow on, or
+    // that continues another flight, is refused.
+    let mut part = restored(3, 6, &other[..4]);
+    part.len = other.len() as u16;
+    part.request.goal = u32::from(*other.last().unwrap());
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Flight(part))),
+        None
+    );
+    let more = |uas, p: &[u16]| {
+        Command::Restore(Restore::Path {
+            uas,
+            segments: p.iter().copied().collect(),
+        })
+    };
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::End)),
+        not(E::Incomplete)
+    );
+    assert_eq!(
+        refusal(&mut c, flight(4, 7, &path[8..])),
+        not(E::Incomplete)
+    );
+    assert_eq!(refusal(&mut c, more(1, &other[4..])), not(E::Incomplete));
+    assert_eq!(
+        refusal(&mut c, more(6, &other[5..])),
+        not(E::BadPath),
+        "a gap"
+    );
+    assert_eq!(refusal(&mut c, more(6, &other[4..6])), None);
+    assert_eq!(refusal(&mut c, more(6, &other[6..])), None);
+    assert_eq!(
+        refusal(&mut c, more(6, &other[6..])),
+        not(E::Incomplete),
+        "past its end"
+    );
     assert_eq!(refusal(&mut c, Command::Restore(Restore::End)), None);
     assert_eq!(refusal(&mut c, Command::Tick { k: 6 }), None);
     assert_eq!(
@@ -299,6 +340,18 @@ fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
         Some(1),
         "the restored flight holds its path"
     );
+    let sup = c.transport().supervisor();
+    assert_eq!(&sup.flight(6).unwrap().path[..], &other[..]);
+}
+
+/// Every frame's decoding moves a whole `Command`: the restore steps are no larger than a
+/// close of 64 segments (a flight's path goes in parts of `RESTORE_CHUNK`).
+#[test]
+fn no_restore_step_makes_a_command_larger_than_a_close() {
+    use skyroad_shared::protocol::Area;
+    let cmd = std::mem::size_of::<Command>();
+    let close = std::mem::size_of::<Area>();
+    assert!(cmd <= close + 8, "Command {cmd} B, Area {close} B");
 }
 
 /// 12 UAS over 80 steps of the paper's city.

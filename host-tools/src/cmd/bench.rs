@@ -280,6 +280,18 @@ impl Args {
                         b.frame.worst,
                         p.frame.worst
                     )?;
+                    // A small exchange signs two small frames; a large one checks a large
+                    // frame and signs a small reply.
+                    let small = b.small_frame.median.saturating_sub(p.small_frame.median);
+                    let large = b.large_frame.median.saturating_sub(p.large_frame.median);
+                    let per_large = large.saturating_sub(small / 2);
+                    writeln!(
+                        out,
+                        "signing a {LARGE_FRAME}-byte frame: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; the {LARGE_FRAME}-byte frame's signature about {per_large} instructions: {} (budget {SIGNATURE_BUDGET})",
+                        b.large_frame.median,
+                        p.large_frame.median,
+                        if per_large <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
+                    )?;
                 }
                 if json {
                     writeln!(out, "{}", serde_json::to_string(&b)?)?;
@@ -831,6 +843,12 @@ pub struct FirmwareBench {
     pub release_step: CostFigures,
     /// Handling one received frame end to end (decode, execute, encode, queue), any command.
     pub frame: CostFigures,
+    /// Handling a frame of [`LARGE_FRAME`] bytes (a close or reopen of many segments, whose
+    /// reply is small), end to end: what a signature of a frame that size adds is this,
+    /// signed minus unsigned, less the small reply's signing.
+    pub large_frame: CostFigures,
+    /// Handling a progress report (a small frame with a small reply), end to end.
+    pub small_frame: CostFigures,
     /// The budget per allocation, instructions.
     pub allocation_budget: u32,
     /// Whether the worst allocation is within it.
@@ -838,6 +856,12 @@ pub struct FirmwareBench {
     /// The reservation policy run.
     pub policy: FirmwarePolicy,
 }
+
+/// Bytes of the large frames `bench firmware` sends (version byte and payload: what a
+/// signature covers), the size the signing budget is set for.
+pub const LARGE_FRAME: usize = 100;
+/// Instructions a signature may add to a frame of up to [`LARGE_FRAME`] bytes.
+pub const SIGNATURE_BUDGET: u32 = 5_000;
 
 /// Instructions an allocation may cost on the example city (about 6 ms at 168 MHz).
 pub const ALLOCATION_BUDGET: u32 = 1_000_000;
@@ -875,6 +899,7 @@ pub fn firmware(
         client = client.with_key(k, 1);
     }
     client.profile = true;
+    large_frames(&mut client, &g)?;
     let budget = match policy {
         FirmwarePolicy::WholePath => {
             crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
@@ -892,7 +917,25 @@ pub fn firmware(
     };
     let allocation = pick(&|c| c.allocated);
     let release_step = pick(&|c| c.released);
-    let frame = CostFigures::of(costs.iter().map(|c| c.frame).collect());
+    // The scenario's frames: not the large ones sent before it.
+    let frame = CostFigures::of(
+        costs
+            .iter()
+            .filter(|c| !matches!(c.command, "close" | "reopen"))
+            .map(|c| c.frame)
+            .collect(),
+    );
+    let by_name = |names: &[&str]| {
+        CostFigures::of(
+            costs
+                .iter()
+                .filter(|c| names.contains(&c.command))
+                .map(|c| c.frame)
+                .collect(),
+        )
+    };
+    let large_frame = by_name(&["close", "reopen"]);
+    let small_frame = by_name(&["progress", "progress_m"]);
     if allocation.count == 0 || allocation.median == 0 {
         bail!("no allocation was measured: is this firmware built with a clock?");
     }
@@ -902,9 +945,50 @@ pub fn firmware(
         allocation,
         release_step,
         frame,
+        large_frame,
+        small_frame,
         allocation_budget: budget,
         policy,
     })
+}
+
+/// Before the scenario, on the fresh device: 32 closes and reopens of segments chosen so that
+/// each frame's version byte and payload are [`LARGE_FRAME`] bytes. Every close is undone by
+/// its reopen, so the device is fresh again for the scenario.
+fn large_frames<T: crate::link::Transport>(
+    client: &mut crate::link::Client<T>,
+    g: &skyroad_shared::GraphView<'_>,
+) -> anyhow::Result<()> {
+    use skyroad_shared::protocol::{Area, Command, HostFrame, Reply};
+    client.hello()?;
+    // Ids of two varint bytes; enough of them to reach the size.
+    let ids: Vec<u32> = (128..g.segment_count().min(16_384)).step_by(7).collect();
+    let size = |n: usize| {
+        let cmd = Command::Close(Area::Segments(ids.iter().copied().take(n).collect()));
+        let mut buf = [0u8; skyroad_shared::frame::MAX_PAYLOAD];
+        skyroad_shared::frame::to_payload(
+            &HostFrame {
+                seq: 300,
+                req_id: 300,
+                cmd,
+            },
+            &mut buf,
+        )
+        .map_or(0, |b| b + 1)
+    };
+    let n = (1..=ids.len().min(skyroad_shared::protocol::MAX_AREA_IDS))
+        .take_while(|&n| size(n) <= LARGE_FRAME)
+        .last()
+        .context("the graph has too few segments for a large frame")?;
+    let area = Area::Segments(ids.iter().copied().take(n).collect());
+    for _ in 0..32 {
+        for cmd in [Command::Close(area.clone()), Command::Reopen(area.clone())] {
+            if let Reply::Refused(r) = client.call(cmd)?.reply {
+                bail!("large frames: refused: {r}");
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The default scenario with `uas` random requests over `steps` steps.

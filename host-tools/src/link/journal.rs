@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use skyroad_shared::graph::CRC32;
 use skyroad_shared::protocol::{
     Area, Command, FlightInfo, FlightState, Reply, Restore, RestoredFlight, RestoredRequest,
-    WireConformance, WireEvent, MAX_AREA_IDS,
+    WireConformance, WireEvent, MAX_AREA_IDS, RESTORE_CHUNK,
 };
 use skyroad_shared::GraphView;
 
@@ -122,8 +122,8 @@ pub struct DeviceState {
     pub k: u32,
     /// Closures covering each segment (those above 0).
     pub closures: BTreeMap<u32, u32>,
-    /// Flights by UAS.
-    pub flights: BTreeMap<u32, RestoredFlight>,
+    /// Flights by UAS, as the device would tell them (`GetFlight`).
+    pub flights: BTreeMap<u32, FlightInfo>,
     /// Waiting requests in the order the device retries them.
     pub waiting: Vec<RestoredRequest>,
 }
@@ -155,13 +155,19 @@ impl DeviceState {
                 out.push(Command::Close(Area::Segments(ids)));
             }
         }
-        let mut flights: Vec<&RestoredFlight> = self.flights.values().collect();
+        let mut flights: Vec<&FlightInfo> = self.flights.values().collect();
         flights.sort_by_key(|f| f.slot);
-        out.extend(
-            flights
-                .into_iter()
-                .map(|f| Command::Restore(Restore::Flight(f.clone()))),
-        );
+        for f in flights {
+            let mut parts = f.path.chunks(RESTORE_CHUNK);
+            let first = parts.next().unwrap_or(&[]);
+            out.push(Command::Restore(Restore::Flight(restored_of(f, first))));
+            out.extend(parts.map(|p| {
+                Command::Restore(Restore::Path {
+                    uas: f.uas,
+                    segments: p.iter().copied().collect(),
+                })
+            }));
+        }
         out.extend(
             self.waiting
                 .iter()
@@ -195,7 +201,7 @@ impl DeviceState {
                     flights
                         .iter()
                         .find(|f| f.uas == uas)
-                        .map(restored_of)
+                        .cloned()
                         .ok_or_else(|| format!("UAS {uas} allocated, and no account of its flight"))
                 };
                 self.command(g, cmd, reply, &info)?;
@@ -212,7 +218,9 @@ impl DeviceState {
                 if release_step {
                     let k = self.k;
                     self.flights.retain(|_, f| {
-                        !(f.done && usize::from(f.released) == f.path.len() && k >= f.t_check)
+                        !(f.state == FlightState::Done
+                            && usize::from(f.released) == f.path.len()
+                            && k >= f.t_check)
                     });
                 }
                 Ok(())
@@ -220,7 +228,7 @@ impl DeviceState {
         }
     }
 
-    fn flight(&mut self, uas: u32) -> Result<&mut RestoredFlight, String> {
+    fn flight(&mut self, uas: u32) -> Result<&mut FlightInfo, String> {
         self.flights
             .get_mut(&uas)
             .ok_or_else(|| format!("UAS {uas} has no flight"))
@@ -231,7 +239,7 @@ impl DeviceState {
         g: &GraphView<'_>,
         cmd: &Command,
         reply: &Reply,
-        info: &dyn Fn(u32) -> Result<RestoredFlight, String>,
+        info: &dyn Fn(u32) -> Result<FlightInfo, String>,
     ) -> Result<(), String> {
         match (cmd, reply) {
             (Command::Submit { uas, .. }, Reply::Allocated { .. }) => {
@@ -289,7 +297,7 @@ impl DeviceState {
             (Command::Arrived { uas }, Reply::Ack) => {
                 let f = self.flight(*uas)?;
                 f.completed = f.path.len() as u16;
-                f.done = true;
+                f.state = FlightState::Done;
             }
             (Command::Cancel { uas }, Reply::Ack) => {
                 self.waiting.retain(|w| w.uas != *uas);
@@ -325,7 +333,7 @@ impl DeviceState {
     fn event(
         &mut self,
         e: &WireEvent,
-        info: &dyn Fn(u32) -> Result<RestoredFlight, String>,
+        info: &dyn Fn(u32) -> Result<FlightInfo, String>,
     ) -> Result<(), String> {
         match *e {
             WireEvent::Allocated { uas, .. } => {
@@ -381,8 +389,9 @@ fn area_segments(g: &GraphView<'_>, a: &Area) -> Vec<u32> {
     }
 }
 
-/// What restores the flight a [`FlightInfo`] tells of.
-pub fn restored_of(f: &FlightInfo) -> RestoredFlight {
+/// What restores the flight a [`FlightInfo`] tells of, with `first`, the first part of its
+/// path (the rest follows in [`Restore::Path`] steps).
+pub fn restored_of(f: &FlightInfo, first: &[u16]) -> RestoredFlight {
     RestoredFlight {
         slot: f.slot,
         request: RestoredRequest {
@@ -398,7 +407,8 @@ pub fn restored_of(f: &FlightInfo) -> RestoredFlight {
         t_check: f.t_check,
         completed: f.completed,
         released: f.released,
-        path: f.path.clone(),
+        len: f.path.len() as u16,
+        path: first.iter().copied().collect(),
         reported_m: f.reported_m,
         done: f.state == FlightState::Done,
         overdue: f.overdue,
