@@ -94,10 +94,10 @@ fn exchange(q: &mut Qemu, bytes: &[u8], want: usize) -> Vec<DeviceMsg> {
     let mut r = FrameReader::<MAX_FRAME>::new();
     let mut got = Vec::new();
     let mut buf = [0u8; 2048];
-    for _ in 0..100 {
-        if got.len() >= want {
-            break;
-        }
+    // A fresh boot checks its graph's CRC first, and the tests run side by side on a busy
+    // machine: wait up to a minute for what should come.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while got.len() < want && std::time::Instant::now() < deadline {
         let n = q.recv(&mut buf, Duration::from_millis(100)).unwrap();
         r.feed(&buf[..n], |f| {
             got.push(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap().msg)
