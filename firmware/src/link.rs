@@ -129,6 +129,8 @@ struct Session<const E: usize> {
     boot: u32,
     /// Between a restore's begin and end.
     restoring: bool,
+    /// With a key: the session has attested this boot ([`Command::Attest`]).
+    attested: bool,
 }
 
 /// Host links (signers) whose timestamps the device keeps.
@@ -186,6 +188,7 @@ impl<const E: usize> Link<E> {
                 sent_ts: 0,
                 boot: 0,
                 restoring: false,
+                attested: false,
             },
         }
     }
@@ -302,6 +305,7 @@ impl<const E: usize> Session<E> {
             // Always executed (it only opens a session), never answered from the cache: a
             // new host may reuse request ids of the previous one.
             self.open = true;
+            self.attested = false;
             self.cache.clear();
             self.last_req = None;
         } else if !self.open {
@@ -316,6 +320,14 @@ impl<const E: usize> Session<E> {
             return self.send(&msg, tx);
         } else if self.last_req.is_some_and(|last| req_id <= last) {
             return self.refuse(Some(req_id), LinkError::StaleRequest, tx);
+        } else if self.key.is_some() && !self.attested {
+            // A signed session proves it is this boot's before anything else: the device
+            // forgot the timestamps it had seen when it restarted, so frames recorded before
+            // would pass the replay check.
+            match hf.cmd {
+                Command::Attest { boot } if boot == self.boot => self.attested = true,
+                _ => return self.refuse(Some(req_id), LinkError::Unattested, tx),
+            }
         }
         self.stats.frames_ok = self.stats.frames_ok.wrapping_add(1);
         let measured = !matches!(hf.cmd, Command::Cost);
@@ -477,6 +489,7 @@ impl<const E: usize> Session<E> {
         let out = &mut self.events;
         match cmd {
             Command::Restore(step) => self.restore(step, sup, g),
+            Command::Attest { .. } => Reply::Ack,
             Command::Hello => Reply::Hello(HelloInfo {
                 protocol: PROTOCOL_VERSION,
                 firmware: FIRMWARE_VERSION,

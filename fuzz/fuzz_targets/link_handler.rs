@@ -72,10 +72,19 @@ fuzz_target!(|data: &[u8]| {
     let n =
         encode_signed(&hello_msg, key.as_ref().map(|k| (k, 1, 1)), &mut hello).expect("hello fits");
     link.receive(&mut sup, &g, &hello[..n], &mut out);
+    // A signed session attests this boot before anything else.
+    let attest = HostFrame {
+        seq: 1,
+        req_id: 1,
+        cmd: Command::Attest { boot: link.boot() },
+    };
+    let n =
+        encode_signed(&attest, key.as_ref().map(|k| (k, 1, 2)), &mut hello).expect("attest fits");
+    link.receive(&mut sup, &g, &hello[..n], &mut out);
     let Some((&mode, rest)) = data.split_first() else {
         return;
     };
-    let mut req_id = 1;
+    let mut req_id = 2;
     let mut send =
         |cmd: Command, link: &mut Link, sup: &mut _, out: &mut heapless::Vec<u8, 65536>| {
             let mut f = [0u8; MAX_FRAME];

@@ -173,6 +173,15 @@ pub enum Command {
     /// [`Command::Close`] is refused ([`RestoreError::Restoring`]). Answered
     /// [`Reply::Ack`], or [`Reply::Refused`] with [`Refusal::Restore`] (nothing changed).
     Restore(Restore),
+    /// On a signed link, proves the session is this boot's: `boot` is the hello's
+    /// ([`HelloInfo::boot`]). A device with a key answers every other command of a session
+    /// before it with [`LinkError::Unattested`], so a signed hello and commands recorded
+    /// before the device restarted (which forgot the timestamps it had seen) cannot be
+    /// replayed to it. Answered [`Reply::Ack`]; a device without a key acks it as well.
+    Attest {
+        /// The device's boot identifier, from its hello.
+        boot: u32,
+    },
 }
 
 /// Most path segments in one restore step ([`RestoredFlight::path`], [`Restore::Path`]): a
@@ -351,6 +360,7 @@ impl Command {
             Self::ProgressM { .. } => "progress_m",
             Self::Schedule { .. } => "schedule",
             Self::Restore(_) => "restore",
+            Self::Attest { .. } => "attest",
         }
     }
 
@@ -375,7 +385,8 @@ impl Command {
             | Self::Cost
             | Self::Version
             | Self::Schedule { .. }
-            | Self::Restore(_) => false,
+            | Self::Restore(_)
+            | Self::Attest { .. } => false,
         }
     }
 
@@ -399,6 +410,7 @@ impl Command {
             Self::ProgressM { .. } => &[R::Ack, R::Refused],
             Self::Schedule { .. } => &[R::Schedule, R::Refused],
             Self::Restore(_) => &[R::Ack, R::Refused],
+            Self::Attest { .. } => &[R::Ack],
         }
     }
 }
@@ -925,6 +937,9 @@ pub enum LinkError {
     NoKey,
     /// More signing links than the device keeps timestamps for.
     TooManyLinks,
+    /// A signed session that has not attested this boot ([`Command::Attest`]), or an
+    /// attestation of another boot.
+    Unattested,
 }
 
 impl From<crate::sign::SignError> for LinkError {
@@ -963,6 +978,10 @@ impl core::fmt::Display for LinkError {
             Self::Replay => write!(f, "replayed frame (timestamp not newer than its link's last)"),
             Self::NoKey => write!(f, "signed frame, and the device has no key"),
             Self::TooManyLinks => write!(f, "more signing links than the device keeps"),
+            Self::Unattested => write!(
+                f,
+                "signed session not attested: send attest with the boot of the hello first"
+            ),
         }
     }
 }

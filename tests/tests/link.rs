@@ -1872,27 +1872,58 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
     });
     assert_eq!((sigs[0].link, sigs[0].timestamp > 100), (0, true));
     let (a, b) = pair(&s);
-    let sub = signed_frame(1, 2, submit(5, a, b), &key, 1, 200);
+    // Nothing but the attestation of this boot until the session has made it.
+    let early = signed_frame(1, 2, submit(5, a, b), &key, 1, 150);
+    assert_eq!(
+        error(s.raw(&early).remove(0).msg),
+        (Some(2), LinkError::Unattested)
+    );
+    let other_boot = signed_frame(
+        1,
+        2,
+        Command::Attest {
+            boot: s.link.boot() ^ 1,
+        },
+        &key,
+        1,
+        160,
+    );
+    assert_eq!(
+        error(s.raw(&other_boot).remove(0).msg),
+        (Some(2), LinkError::Unattested)
+    );
+    let attest = signed_frame(
+        1,
+        2,
+        Command::Attest {
+            boot: s.link.boot(),
+        },
+        &key,
+        1,
+        170,
+    );
+    assert!(matches!(reply(s.raw(&attest).remove(0).msg), Reply::Ack));
+    let sub = signed_frame(1, 3, submit(5, a, b), &key, 1, 200);
     assert!(matches!(
         reply(s.raw(&sub).remove(0).msg),
         Reply::Allocated { .. }
     ));
     let before = s.state();
-    let tick = |ts| signed_frame(9, 3, Command::Tick { k: 1 }, &key, 1, ts);
+    let tick = |ts| signed_frame(9, 4, Command::Tick { k: 1 }, &key, 1, ts);
     let refused = |s: &mut Station, f: &[u8]| error(s.raw(f).remove(0).msg);
 
-    let wrong = signed_frame(2, 3, Command::Tick { k: 1 }, &Key::new([0x43; 32]), 1, 300);
-    assert_eq!(refused(&mut s, &wrong), (Some(3), LinkError::BadSignature));
+    let wrong = signed_frame(2, 4, Command::Tick { k: 1 }, &Key::new([0x43; 32]), 1, 300);
+    assert_eq!(refused(&mut s, &wrong), (Some(4), LinkError::BadSignature));
     // The same frame again, and an older timestamp on the same link.
-    assert_eq!(refused(&mut s, &sub), (Some(2), LinkError::Replay));
-    assert_eq!(refused(&mut s, &tick(150)), (Some(3), LinkError::Replay));
+    assert_eq!(refused(&mut s, &sub), (Some(3), LinkError::Replay));
+    assert_eq!(refused(&mut s, &tick(150)), (Some(4), LinkError::Replay));
     // A bit flipped in the tag, the CRC made to match.
     let mut body = decoded(&tick(300));
     let tag = body.len() - 4 - 1;
     body[tag] ^= 0x10;
     assert_eq!(
         refused(&mut s, &reframed(body)),
-        (Some(3), LinkError::BadSignature)
+        (Some(4), LinkError::BadSignature)
     );
     // The signature cut short (three bytes of the tag gone), the CRC made to match.
     let mut body = decoded(&tick(301));
@@ -1907,8 +1938,8 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
         (None, LinkError::Truncated)
     );
     // Unsigned, with signing on.
-    let plain = s.frame(3, Command::Tick { k: 1 });
-    assert_eq!(refused(&mut s, &plain), (Some(3), LinkError::Unsigned));
+    let plain = s.frame(4, Command::Tick { k: 1 });
+    assert_eq!(refused(&mut s, &plain), (Some(4), LinkError::Unsigned));
     assert_eq!(s.state(), before, "nothing changed");
     // And the genuine frame still works, newer than everything before it.
     assert!(matches!(
@@ -1916,6 +1947,35 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
         Reply::Stepped { .. }
     ));
     assert_eq!(s.sup.now(), 1);
+
+    // The device restarts (a new boot, the timestamps it had seen forgotten): the session's
+    // frames replayed in order get it to obey nothing. The old hello opens a session, but
+    // the old attestation names the old boot.
+    let mut rebooted = Station::new();
+    *rebooted.link = Link::with_key(Some(key.clone()));
+    rebooted.link.set_boot(s.link.boot().wrapping_add(1));
+    let fresh = rebooted.state();
+    assert!(matches!(
+        reply(rebooted.raw(&hello).remove(0).msg),
+        Reply::Hello(_)
+    ));
+    assert_eq!(
+        error(rebooted.raw(&attest).remove(0).msg),
+        (Some(2), LinkError::Unattested)
+    );
+    assert_eq!(
+        error(rebooted.raw(&sub).remove(0).msg),
+        (Some(3), LinkError::Unattested)
+    );
+    assert_eq!(
+        error(rebooted.raw(&tick(400)).remove(0).msg),
+        (Some(4), LinkError::Unattested)
+    );
+    assert_eq!(
+        rebooted.state(),
+        fresh,
+        "a replay after a restart changed nothing"
+    );
 
     // Without a key, a signed frame is refused.
     let mut bare = Station::new();

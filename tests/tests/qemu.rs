@@ -381,10 +381,22 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
         LinkError::Unsigned
     );
     let hello = signed(2, Command::Hello, &key, 10);
-    assert!(matches!(
-        exchange(&mut q, &hello, 1)[0],
+    let boot = match &exchange(&mut q, &hello, 1)[0] {
         DeviceMsg::Reply {
-            reply: Reply::Hello(_),
+            reply: Reply::Hello(h),
+            ..
+        } => h.boot,
+        other => panic!("{other:?}"),
+    };
+    // Nothing before the session attests this boot; then the attestation.
+    assert_eq!(
+        err(&exchange(&mut q, &signed(3, Command::Status, &key, 11), 1)[0]),
+        LinkError::Unattested
+    );
+    assert!(matches!(
+        exchange(&mut q, &signed(3, Command::Attest { boot }, &key, 12), 1)[0],
+        DeviceMsg::Reply {
+            reply: Reply::Ack,
             ..
         }
     ));

@@ -505,3 +505,36 @@ fn link_commands_with_a_journal_find_the_flights_of_earlier_invocations() {
     .unwrap_err();
     assert!(format!("{e:#}").contains("--graph"), "{e:#}");
 }
+
+/// Over a signed link too: after each restart the client opens a session, attests the new
+/// boot, restores and goes on; the run decides as an uninterrupted one.
+#[test]
+fn a_signed_link_restores_after_restarts_as_well() {
+    let (g, cfg, reqs) = small_scenario();
+    let key = skyroad_shared::sign::Key::new([9; 32]);
+    let plain = {
+        let mut c = Client::new(SimLink::new(g, cfg.ground_station(), None).unwrap());
+        run(&mut c, &g, &cfg, &reqs).unwrap()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let plan = Restarts {
+        before: [20, 120, 250].into(),
+        after: [60, 180, 330].into(),
+        done: 0,
+    };
+    let link = SimLink::new(g, cfg.ground_station(), None)
+        .unwrap()
+        .with_key(key.clone())
+        .with_restarts(plan);
+    let mut c = Client::new(link)
+        .with_key(key, 1)
+        .with_journal(Journal::open(&dir.path().join("j"), paper_graph()).unwrap());
+    let log = run(&mut c, &g, &cfg, &reqs).unwrap();
+    let restarts = c.transport().restarts();
+    assert!(restarts >= 4, "{restarts} restarts");
+    assert!(c.restores() >= 3, "{} restores", c.restores());
+    assert_eq!(
+        serde_json::to_value(&log).unwrap(),
+        serde_json::to_value(&plain).unwrap()
+    );
+}

@@ -330,7 +330,20 @@ impl<T: Transport> Client<T> {
         self.timeout = t.max(Duration::from_secs(2));
         let r = self.call_once(Command::Hello);
         self.timeout = t;
-        match r?.reply {
+        let r = r?;
+        // A signed session attests the boot before anything else (protocol.md, "Signing").
+        if let (Some(_), Reply::Hello(h)) = (&self.signing, &r.reply) {
+            let attest = Command::Attest { boot: h.boot };
+            let a = self.call_once(attest.clone())?;
+            if a.reply != Reply::Ack {
+                return Err(ClientError::UnexpectedReply {
+                    command: attest.name(),
+                    got: a.reply.kind(),
+                    expected: attest.replies(),
+                });
+            }
+        }
+        match r.reply {
             Reply::Hello(h) if h.protocol != PROTOCOL_VERSION => {
                 Err(ClientError::VersionSkew { device: h.protocol })
             }
@@ -370,6 +383,14 @@ impl<T: Transport> Client<T> {
                     if restarts > 8 {
                         return Err(ClientError::Restarted { boot });
                     }
+                    self.hello()?;
+                }
+                // Another hello (a replayed one, or another host's) opened a new session that
+                // has not attested this boot: attest again, as a host does after its hello.
+                Err(ClientError::Device(LinkError::Unattested))
+                    if self.session_boot.is_some() && restarts < 8 =>
+                {
+                    restarts += 1;
                     self.hello()?;
                 }
                 r => return r,
