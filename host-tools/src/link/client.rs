@@ -407,7 +407,8 @@ impl<T: Transport> Client<T> {
                 expected: cmd.replies(),
             });
         }
-        if self.profile && !matches!(cmd, Command::Cost) {
+        // Not after a hello: a signed session attests first, and nothing else is answered.
+        if self.profile && !matches!(cmd, Command::Cost | Command::Hello) {
             if let (Reply::Cost { execute, frame }, more, p) = self.exchange(&Command::Cost)? {
                 events.extend(more);
                 pending = p;
