@@ -29,10 +29,10 @@ use skyroad_shared::frame::{
 };
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
-    Area, Capacity, Command, DeviceMsg, Endpoint, FlightInfo, FlightState, HelloInfo, HostFrame,
-    LinkError, Refusal, RejectReason, Reply, Restore, RestoreError, RestoredRequest, ScheduleInfo,
-    StatusInfo, TimeInfo, VersionInfo, WireConformance, WireEvent, WireMotion, WireReservation,
-    WireWindow, MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
+    Area, Capacity, Command, DeviceMsg, FlightInfo, FlightState, HelloInfo, HostFrame, LinkError,
+    Refusal, RejectReason, Reply, Restore, RestoreError, RestoredRequest, ScheduleInfo, StatusInfo,
+    TimeInfo, VersionInfo, WireConformance, WireEvent, WireMotion, WireReservation, WireWindow,
+    MAX_EVENTS, MAX_PATH, PROTOCOL_VERSION,
 };
 use skyroad_shared::sign::{verify, Key, Replay, SignError};
 use skyroad_shared::GraphView;
@@ -519,21 +519,17 @@ impl<const E: usize> Session<E> {
                 speed_cm_s,
                 fixed_wing,
             } => {
-                let (Some(start), Some(goal)) = (endpoint(g, start), endpoint(g, goal)) else {
+                let (Some(start), Some(goal)) = (start.segment(g), goal.segment(g)) else {
                     return Reply::Rejected(RejectReason::NoSuchSegment);
                 };
-                let req = Request {
+                let req = request_of(&RestoredRequest {
                     uas,
                     start,
                     goal,
                     submitted,
                     speed_cm_s,
-                    airframe: if fixed_wing {
-                        Airframe::FIXED_WING
-                    } else {
-                        Airframe::MULTIROTOR
-                    },
-                };
+                    fixed_wing,
+                });
                 match sup.submit(g, req) {
                     Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
                         path: sup.flight(uas).map(wire_path).unwrap_or_default(),
@@ -629,13 +625,6 @@ fn area(r: Result<crate::supervisor::AreaReport, CommandError>) -> Reply {
     }
 }
 
-fn endpoint(g: &GraphView<'_>, e: Endpoint) -> Option<u32> {
-    match e {
-        Endpoint::Segment(s) => (s < g.segment_count()).then_some(s),
-        Endpoint::Point([x, y, z]) => g.locate(x, y, z),
-    }
-}
-
 fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
     f.path.iter().copied().take(MAX_PATH).collect()
 }
@@ -709,6 +698,8 @@ fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo
     }
 }
 
+/// The supervisor's request for the wire's (a submit's fields, once its endpoints are
+/// segments, or a restored one).
 fn request_of(r: &RestoredRequest) -> Request {
     Request {
         uas: r.uas,

@@ -1024,12 +1024,14 @@ impl<
                     .map_or(0, |w| w.owner)
             }
         };
-        if o == 0 {
-            return None;
-        }
+        self.uas_of_tag(o)
+    }
+
+    /// The UAS of the flight an owner tag names (slot + 1; 0 names none).
+    fn uas_of_tag(&self, tag: u8) -> Option<UasId> {
         self.flights
-            .get(usize::from(o - 1))
-            .and_then(|f| f.as_ref())
+            .get(usize::from(tag).checked_sub(1)?)
+            .and_then(Option::as_ref)
             .map(|f| f.request.uas)
     }
 
@@ -1603,11 +1605,7 @@ impl<
         for s in held.clone() {
             let tag = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
             if tag != 0 && tag != own {
-                let by = self
-                    .flights
-                    .get(usize::from(tag - 1))
-                    .and_then(Option::as_ref)
-                    .map_or(0, |f| f.request.uas);
+                let by = self.uas_of_tag(tag).unwrap_or(0);
                 return Err(RestoreError::Held { segment: s, by });
             }
         }
@@ -2056,11 +2054,7 @@ impl<
                         }
                     }
                     Err(crate::reservations::ReserveError::Conflict { segment, held }) => {
-                        let with = self
-                            .flights
-                            .get(usize::from(held.owner).wrapping_sub(1))
-                            .and_then(|f| f.as_ref())
-                            .map_or(0, |f| f.request.uas);
+                        let with = self.uas_of_tag(held.owner).unwrap_or(0);
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
                             if f.flags & Flight::<PATH>::CONFLICT == 0 {
                                 f.flags |= Flight::<PATH>::CONFLICT;

@@ -70,6 +70,17 @@ pub enum Endpoint {
     Point([f32; 3]),
 }
 
+impl Endpoint {
+    /// The segment it names on `g`: the id if it is one, or the segment at the point
+    /// ([`crate::GraphView::locate`]); `None` if there is none.
+    pub fn segment(&self, g: &crate::GraphView<'_>) -> Option<u32> {
+        match *self {
+            Self::Segment(s) => (s < g.segment_count()).then_some(s),
+            Self::Point([x, y, z]) => g.locate(x, y, z),
+        }
+    }
+}
+
 /// Part of the airspace.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Area {

@@ -139,13 +139,7 @@ fn restarts_at_many_points_decide_as_an_uninterrupted_run() {
 
 #[test]
 fn without_a_journal_a_restart_is_an_error_that_says_so() {
-    let g = GraphView::from_bytes(paper_graph()).unwrap();
-    let cfg = ScenarioConfig {
-        uas: 10,
-        steps: 60,
-        ..ScenarioConfig::default()
-    };
-    let reqs = random_requests(&g, &cfg).unwrap();
+    let (g, cfg, reqs) = small_scenario();
     let plan = Restarts {
         before: [40].into(),
         ..Restarts::default()

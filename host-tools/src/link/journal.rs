@@ -256,7 +256,7 @@ impl DeviceState {
                 },
                 Reply::Queued,
             ) => {
-                let (Some(start), Some(goal)) = (endpoint(g, start), endpoint(g, goal)) else {
+                let (Some(start), Some(goal)) = (start.segment(g), goal.segment(g)) else {
                     return Err(format!("UAS {uas} queued with an endpoint off the graph"));
                 };
                 let r = RestoredRequest {
@@ -363,14 +363,6 @@ impl DeviceState {
             }
         }
         Ok(())
-    }
-}
-
-fn endpoint(g: &GraphView<'_>, e: &skyroad_shared::protocol::Endpoint) -> Option<u32> {
-    use skyroad_shared::protocol::Endpoint as E;
-    match *e {
-        E::Segment(s) => (s < g.segment_count()).then_some(s),
-        E::Point([x, y, z]) => g.locate(x, y, z),
     }
 }
 
