@@ -47,6 +47,11 @@ pub struct Key {
     prefix: [u32; 8],
 }
 
+/// Bytes the tag hashes after the frame's: its link and timestamp.
+const TAIL: usize = 1 + 6;
+/// Parts this short are copied into the block byte by byte.
+const SHORT: usize = 8;
+
 /// SHA-256's initial state (FIPS 180-4, 5.3.3).
 const IV: [u32; 8] = [
     0x6a09_e667,
@@ -68,52 +73,122 @@ fn compress(state: &mut [u32; 8], block: &[u8; 64]) {
 }
 
 /// The rest of a SHA-256 whose first block is compressed in `state`: `parts`, then `tail`,
-/// hashed as their concatenation and padded (FIPS 180-4, 5.1.1). A clone of the crate's
-/// `Sha256` after the key's block does the same at the same cost (measured on the board:
-/// 5 200 instructions a 100-byte frame either way), and its buffering and finalisation take
-/// 296 B more flash, which the signing's 10 KB budget has not to spare.
+/// hashed as their concatenation and padded (FIPS 180-4, 5.1.1).
+///
+/// Measured on the board (a 100-byte frame's check, besides its two compressions): about
+/// 570 instructions with every byte through a block buffer, 380 with whole blocks compressed
+/// where they lie (only the bytes around them pass through the buffer, and the padding's
+/// zeros written only over bytes an earlier block left there), less again with the tail and
+/// the short parts stored without a `memcpy` call. A clone of the crate's `Sha256` after
+/// the key's block buffers every byte, and its finalisation takes 296 B more flash, which
+/// the signing's 10 KB budget has not to spare.
 fn finish<'a>(
-    mut state: [u32; 8],
+    state: [u32; 8],
     parts: impl IntoIterator<Item = &'a [u8]>,
-    tail: &[u8],
+    tail: &[u8; TAIL],
 ) -> [u32; 8] {
-    let mut block = [0u8; 64];
-    let (mut fill, mut total) = (0usize, 64u64);
-    let mut absorb = |mut part: &[u8], state: &mut [u32; 8]| {
-        total += part.len() as u64;
-        while !part.is_empty() {
-            let n = part.len().min(64 - fill);
-            let (now, rest) = part.split_at(n);
-            if let Some(dst) = block.get_mut(fill..fill + n) {
-                dst.copy_from_slice(now);
-            }
-            fill += n;
-            part = rest;
-            if fill == 64 {
-                compress(state, &block);
-                fill = 0;
-            }
-        }
+    let mut h = Tail {
+        state,
+        block: [0; 64],
+        fill: 0,
+        stale: false,
+        total: 64,
     };
     for part in parts {
-        absorb(part, &mut state);
+        h.absorb(part);
     }
-    absorb(tail, &mut state);
-    if let Some(b) = block.get_mut(fill) {
-        *b = 0x80;
+    // The tail as one fixed-size store where it fits (it almost always does).
+    // (The block must keep a byte for the padding's first: a full block is compressed.)
+    let fill = h.fill;
+    match h
+        .block
+        .get_mut(fill..fill + TAIL)
+        .filter(|_| fill + TAIL < 64)
+        .and_then(|d| <&mut [u8; TAIL]>::try_from(d).ok())
+    {
+        Some(d) => {
+            *d = *tail;
+            h.fill += TAIL;
+            h.total += TAIL as u64;
+        }
+        None => h.absorb(tail),
     }
-    if let Some(rest) = block.get_mut(fill + 1..) {
-        rest.fill(0);
+    h.pad()
+}
+
+/// A SHA-256 after its first block, absorbing the rest ([`finish`]).
+struct Tail {
+    state: [u32; 8],
+    block: [u8; 64],
+    /// Bytes of `block` in use.
+    fill: usize,
+    /// Whether bytes of `block` past `fill` may be non-zero (a block was compressed from it).
+    stale: bool,
+    /// Bytes hashed, the first block's included.
+    total: u64,
+}
+
+impl Tail {
+    fn absorb(&mut self, mut part: &[u8]) {
+        self.total += part.len() as u64;
+        if part.len() <= SHORT && self.fill + part.len() < 64 {
+            // A version byte or a sequence number: byte by byte, cheaper than a memcpy call.
+            for (i, &b) in part.iter().enumerate() {
+                if let Some(d) = self.block.get_mut(self.fill + i) {
+                    *d = b;
+                }
+            }
+            self.fill += part.len();
+            return;
+        }
+        if self.fill > 0 {
+            let n = part.len().min(64 - self.fill);
+            let (now, rest) = part.split_at(n);
+            if let Some(dst) = self.block.get_mut(self.fill..self.fill + n) {
+                dst.copy_from_slice(now);
+            }
+            self.fill += n;
+            part = rest;
+            if self.fill < 64 {
+                return;
+            }
+            compress(&mut self.state, &self.block);
+            (self.fill, self.stale) = (0, true);
+        }
+        let whole = part.chunks_exact(64);
+        let rest = whole.remainder();
+        for b in whole {
+            if let Ok(b) = b.try_into() {
+                compress(&mut self.state, b);
+            }
+        }
+        if let Some(dst) = self.block.get_mut(..rest.len()) {
+            dst.copy_from_slice(rest);
+        }
+        self.fill = rest.len();
     }
-    if fill + 1 > 56 {
-        compress(&mut state, &block);
-        block = [0; 64];
+
+    /// Pads (FIPS 180-4, 5.1.1) and compresses the last block or two.
+    fn pad(mut self) -> [u32; 8] {
+        let fill = self.fill;
+        if let Some(b) = self.block.get_mut(fill) {
+            *b = 0x80;
+        }
+        if self.stale {
+            if let Some(rest) = self.block.get_mut(fill + 1..) {
+                rest.fill(0);
+            }
+        }
+        if fill + 1 > 56 {
+            compress(&mut self.state, &self.block);
+            self.block = [0; 64];
+        }
+        if let Some(len) = self.block.get_mut(56..) {
+            len.copy_from_slice(&(self.total * 8).to_be_bytes());
+        }
+        compress(&mut self.state, &self.block);
+        self.state
     }
-    if let Some(len) = block.get_mut(56..) {
-        len.copy_from_slice(&(total * 8).to_be_bytes());
-    }
-    compress(&mut state, &block);
-    state
 }
 
 impl PartialEq for Key {
@@ -373,6 +448,18 @@ mod tests {
             let d: [u8; 32] = sha2::Sha256::digest(&plain).into();
             let (a, b) = body.split_at(n / 3);
             assert_eq!(Key::new(key).tag([a, b], 9, 1), d[..6], "{n} bytes");
+            // Three pieces cut anywhere: whole blocks inside a piece, across two, or none.
+            for i in (0..=n).step_by(5) {
+                for j in (i..=n).step_by(7) {
+                    let (a, rest) = body.split_at(i);
+                    let (b, c) = rest.split_at(j - i);
+                    assert_eq!(
+                        Key::new(key).tag([a, b, c], 9, 1),
+                        d[..6],
+                        "{n} at {i}, {j}"
+                    );
+                }
+            }
         }
     }
 

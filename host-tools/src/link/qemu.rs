@@ -73,6 +73,11 @@ impl Qemu {
         if icount {
             cmd.args(["-icount", "shift=0"]);
         }
+        // More QEMU arguments, for profiling: `SKYROAD_QEMU_ARGS="-singlestep -d exec,nochain
+        // -D trace.log"` logs every instruction executed (README, "Profiling the firmware").
+        if let Ok(extra) = std::env::var("SKYROAD_QEMU_ARGS") {
+            cmd.args(extra.split_whitespace());
+        }
         let child = cmd
             .stdin(Stdio::null())
             .stdout(log)
