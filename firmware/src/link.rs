@@ -24,8 +24,8 @@
 
 use heapless::{Deque, Vec};
 use skyroad_shared::frame::{
-    after_seq, frame_parts_signed, from_payload, request_id_of, to_payload, Frame, FrameError,
-    FrameReader, MAX_FRAME, MAX_PAYLOAD,
+    after_seq, frame_parts_with, from_payload, request_id_of, signature, to_payload, Frame,
+    FrameError, FrameReader, MAX_FRAME, MAX_PAYLOAD,
 };
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
@@ -111,8 +111,9 @@ pub struct LinkStats {
 /// Session state, apart from the receive buffer so both can be borrowed at once.
 #[derive(Clone, Debug)]
 struct Session<const E: usize> {
-    /// Cost of the last command other than `Cost`: (execute, whole frame).
-    cost: (u32, u32),
+    /// Cost of the last command other than `Cost`: (execute, whole frame, checking its
+    /// signature, signing the reply).
+    cost: (u32, u32, u32, u32),
     seq: u32,
     open: bool,
     last_req: Option<u32>,
@@ -168,7 +169,7 @@ impl<const E: usize> Link<E> {
         Self {
             rx: FrameReader::new(),
             session: Session {
-                cost: (0, 0),
+                cost: (0, 0, 0, 0),
                 seq: 0,
                 open: false,
                 last_req: None,
@@ -292,6 +293,7 @@ impl<const E: usize> Session<E> {
             (Some(_), None) => Err(SignError::Unsigned),
             (Some(k), Some(sig)) => verify(k, frame.body, sig, &mut self.replay),
         };
+        let checked = clock().wrapping_sub(t0);
         let payload = frame.payload;
         if let Err(e) = signed {
             return self.refuse(request_id_of(payload), e.into(), tx);
@@ -367,9 +369,14 @@ impl<const E: usize> Session<E> {
             msg: cached,
         });
         self.last_req = Some(req_id);
-        self.send(bytes, tx);
+        let signing = self.send_timed(bytes, tx, clock);
         if measured {
-            self.cost = (t2.wrapping_sub(t1), clock().wrapping_sub(t0));
+            let (check, sign) = if self.key.is_some() {
+                (checked, signing)
+            } else {
+                (0, 0)
+            };
+            self.cost = (t2.wrapping_sub(t1), clock().wrapping_sub(t0), check, sign);
         }
     }
 
@@ -383,25 +390,34 @@ impl<const E: usize> Session<E> {
 
     /// Sends a message after a fresh sequence number.
     fn send(&mut self, msg: &[u8], tx: &mut impl Tx) {
+        self.send_timed(msg, tx, &mut || 0);
+    }
+
+    /// [`Session::send`]; returns what signing it took by `clock`.
+    fn send_timed(&mut self, msg: &[u8], tx: &mut impl Tx, clock: &mut dyn FnMut() -> u32) -> u32 {
         let mut head = [0u8; 5];
         let Ok(n) = to_payload(&self.seq, &mut head) else {
-            return;
+            return 0;
         };
         self.seq = self.seq.wrapping_add(1);
         let mut out = [0u8; MAX_FRAME];
+        let parts = [head.get(..n).unwrap_or(&[]), msg];
         // A reply's timestamp is newer than its last and than any the host sent (the
         // device has no clock of its own: MAVLink's rule for such a system).
-        let sign = self.key.as_ref().map(|k| {
+        let t = clock();
+        let sig = self.key.as_ref().map(|k| {
             self.sent_ts = (self.sent_ts + 1).max(self.replay.newest() + 1);
-            (k, DEVICE_LINK, self.sent_ts)
+            signature(k, &parts, DEVICE_LINK, self.sent_ts)
         });
-        let sent = frame_parts_signed(&[head.get(..n).unwrap_or(&[]), msg], sign, &mut out)
+        let signing = clock().wrapping_sub(t);
+        let sent = frame_parts_with(&parts, sig.as_ref(), &mut out)
             .ok()
             .and_then(|len| out.get(..len))
             .map(|frame| tx.send(frame));
         if sent != Some(Ok(())) {
             self.stats.tx_dropped = self.stats.tx_dropped.wrapping_add(1);
         }
+        signing
     }
 
     /// A restore step ([`Command::Restore`]).
@@ -445,11 +461,18 @@ impl<const E: usize> Session<E> {
                         WireConformance::Nonconforming => Conformance::Nonconforming,
                         WireConformance::Contingent => Conformance::Contingent,
                     },
+                    conflict: f.conflict,
                 };
                 let req = request_of(&f.request);
                 sup.restore_flight(g, usize::from(f.slot), req, (&f.path, f.len), st)
             }
             Restore::Path { uas, segments } => sup.restore_path(g, uas, &segments),
+            Restore::Windows { uas, windows } => sup.restore_windows(
+                uas,
+                windows
+                    .iter()
+                    .map(|w| (u32::from(w.after), u32::from(w.ticks))),
+            ),
             Restore::Waiting(r) => sup.restore_waiting(request_of(&r)),
             Restore::End if !sup.restore_complete() => {
                 Err(crate::supervisor::RestoreError::Incomplete)
@@ -594,6 +617,7 @@ impl<const E: usize> Session<E> {
                         slot: u16::MAX,
                         fixed_wing: !r.airframe.hovers(),
                         overdue: false,
+                        conflict: false,
                     })
                 } else {
                     Reply::Refused(Refusal::UnknownFlight)
@@ -603,6 +627,8 @@ impl<const E: usize> Session<E> {
             Command::Cost => Reply::Cost {
                 execute: self.cost.0,
                 frame: self.cost.1,
+                check: self.cost.2,
+                sign: self.cost.3,
             },
             Command::Version => Reply::Version(VersionInfo {
                 protocol: PROTOCOL_VERSION,
@@ -695,6 +721,7 @@ fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo
         slot,
         fixed_wing: !f.request.airframe.hovers(),
         overdue: f.overdue(),
+        conflict: f.conflict(),
     }
 }
 
@@ -730,7 +757,10 @@ fn restore_error(e: crate::supervisor::RestoreError) -> RestoreError {
             by,
         },
         E::QueueFull => RestoreError::QueueFull,
-        E::Unsupported => RestoreError::Unsupported,
+        E::PoolFull { needed, free } => RestoreError::PoolFull {
+            needed: u16::try_from(needed).unwrap_or(u16::MAX),
+            free: u16::try_from(free).unwrap_or(u16::MAX),
+        },
         E::Incomplete => RestoreError::Incomplete,
     }
 }
@@ -913,6 +943,6 @@ mod tests {
                     + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(<Link>::BYTES, 17_256);
+        assert_eq!(<Link>::BYTES, 17_264);
     }
 }

@@ -37,7 +37,7 @@ use skyroad_shared::GraphView;
 
 use crate::astar::{metric, End, SearchError, SearchScratch, Seg};
 use crate::motion::{self, Conformance, Motion};
-use crate::reservations::ReservationTable;
+use crate::reservations::{ReservationTable, ReserveError};
 use crate::sipp::{Ask, SippError, SippScratch};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
@@ -482,10 +482,16 @@ pub enum RestoreError {
     },
     /// The waiting queue is full.
     QueueFull,
-    /// Reservations in time: windows are not restored.
-    Unsupported,
-    /// The flight restored last has not its whole path yet ([`Supervisor::restore_path`]),
-    /// or there is no such flight to continue.
+    /// Reservations in time: the pool has fewer windows free than a step holds.
+    PoolFull {
+        /// Windows in the step.
+        needed: usize,
+        /// Free in the pool.
+        free: usize,
+    },
+    /// The flight restored last has not its whole path ([`Supervisor::restore_path`]) or,
+    /// reserving in time, its windows yet ([`Supervisor::restore_windows`]), or there is no
+    /// such flight to continue.
     Incomplete,
 }
 
@@ -511,6 +517,8 @@ pub struct Standing {
     pub overdue: bool,
     /// Its standing against its plan.
     pub conformance: Conformance,
+    /// Reserving in time: told it could not be re-timed, and not re-timed since.
+    pub conflict: bool,
 }
 
 impl core::fmt::Display for Rejected {
@@ -650,6 +658,12 @@ impl<const PATH: usize> Flight<PATH> {
     /// Still flying at or after its T_check.
     pub fn overdue(&self) -> bool {
         self.flags & Self::OVERDUE != 0
+    }
+
+    /// Reserving in time: told it could not be re-timed ([`Event::Conflict`]), and not
+    /// re-timed since.
+    pub fn conflict(&self) -> bool {
+        self.flags & Self::CONFLICT != 0
     }
 }
 
@@ -853,6 +867,10 @@ pub struct Supervisor<
     /// Restoring: the slot + 1 of the flight whose path is still arriving (0: none), and the
     /// length it will have.
     restoring: (u16, u16),
+    /// Restoring in time: the slot + 1 of the flight whose windows are still arriving (0:
+    /// none), the next path position, and the start of the last window (the first's is
+    /// relative to the allocation step's tick).
+    restoring_windows: (u16, u16, Tick),
     work: Work<SEGS, WINDOWS, STATES>,
 }
 
@@ -895,6 +913,7 @@ impl<
             arrivals: 0,
             ticks_per_step: 0,
             restoring: (0, 0),
+            restoring_windows: (0, 0, 0),
             work: Work::Path(SearchScratch::new()),
         }
     }
@@ -973,6 +992,7 @@ impl<
         self.queue.clear();
         self.arrivals = 0;
         self.restoring = (0, 0);
+        self.restoring_windows = (0, 0, 0);
         self.graph_crc = Some(g.header().crc);
         self.segments = g.segment_count();
         Ok(())
@@ -1460,9 +1480,6 @@ impl<
         if !self.is_fresh() {
             return Err(RestoreError::NotFresh);
         }
-        if matches!(self.work, Work::Time(_)) {
-            return Err(RestoreError::Unsupported);
-        }
         self.k = k;
         Ok(())
     }
@@ -1484,10 +1501,7 @@ impl<
         st: Standing,
     ) -> Result<(), RestoreError> {
         self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
-        if matches!(self.work, Work::Time(_)) {
-            return Err(RestoreError::Unsupported);
-        }
-        if self.restoring.0 != 0 {
+        if !self.restore_complete() {
             return Err(RestoreError::Incomplete);
         }
         if !matches!(self.flights.get(slot), Some(None)) {
@@ -1539,6 +1553,9 @@ impl<
         if st.overdue {
             f.flags |= Flight::<PATH>::OVERDUE;
         }
+        if st.conflict {
+            f.flags |= Flight::<PATH>::CONFLICT;
+        }
         self.extend_restored(g, slot, f, path, len)
     }
 
@@ -1563,9 +1580,80 @@ impl<
         self.extend_restored(g, slot, f, more, len)
     }
 
-    /// Whether no restored flight waits for the rest of its path.
+    /// Whether no restored flight waits for the rest of its path or of its windows.
     pub fn restore_complete(&self) -> bool {
-        self.restoring.0 == 0
+        self.restoring.0 == 0 && self.restoring_windows.0 == 0
+    }
+
+    /// Reserving in time: the windows of the flight restored last (its path whole) for its
+    /// next path positions, from position 0 on, as the wire gives them: `(after, ticks)`,
+    /// the start `after` ticks after the previous window's start (the first: after the
+    /// allocation step's tick) and `ticks` long, or `(0, 0)` for a window that had left the
+    /// pool. Checked first, so a refusal changes nothing: positions within the path, no
+    /// window overlapping another flight's ([`RestoreError::Held`]) or one of its own, room
+    /// in the pool. Until every position has its window nothing else is restored.
+    pub fn restore_windows(
+        &mut self,
+        uas: UasId,
+        windows: impl Iterator<Item = (Tick, Tick)> + Clone,
+    ) -> Result<(), RestoreError> {
+        let (tag, next, prev) = self.restoring_windows;
+        let slot = usize::from(tag).wrapping_sub(1);
+        let Some(Some(f)) = self.flights.get(slot).filter(|_| tag != 0) else {
+            return Err(RestoreError::Incomplete);
+        };
+        let n = windows.clone().count();
+        let at = usize::from(next);
+        if f.request.uas != uas || n == 0 || at + n > f.path.len() {
+            return Err(RestoreError::Incomplete);
+        }
+        // Decoded first: a gap that overflows, or an empty window with a gap, is refused.
+        let mut last = prev;
+        for (after, ticks) in windows.clone() {
+            match (after, ticks) {
+                (0, 0) => {}
+                (_, 0) => return Err(RestoreError::BadField),
+                _ => {
+                    last = last.checked_add(after).ok_or(RestoreError::BadField)?;
+                    last.checked_add(ticks).ok_or(RestoreError::BadField)?;
+                }
+            }
+        }
+        let path = f.path.get(at..at + n).unwrap_or(&[]);
+        let wanted = path
+            .iter()
+            .zip(windows)
+            .scan(prev, |p, (&s, (after, ticks))| {
+                if ticks == 0 {
+                    return Some(None);
+                }
+                *p = p.saturating_add(after);
+                Some(Some((s, *p, p.saturating_add(ticks))))
+            })
+            .flatten();
+        let own = tag as u8;
+        let Work::Time(t) = &mut self.work else {
+            return Err(RestoreError::Incomplete);
+        };
+        match t.table.reserve(own, wanted) {
+            Ok(()) => {}
+            Err(ReserveError::Conflict { segment, held }) if held.owner != own => {
+                let by = self.uas_of_tag(held.owner).unwrap_or(0);
+                return Err(RestoreError::Held { segment, by });
+            }
+            Err(ReserveError::PoolFull { needed, free }) => {
+                return Err(RestoreError::PoolFull { needed, free })
+            }
+            Err(ReserveError::NotASegment(_)) => return Err(RestoreError::BadPath),
+            Err(_) => return Err(RestoreError::BadField),
+        }
+        let next = at + n;
+        self.restoring_windows = if next == f.path.len() {
+            (0, 0, 0)
+        } else {
+            (tag, next as u16, last)
+        };
+        Ok(())
     }
 
     /// Flight `f` (in `slot` or about to be) with `more` appended to its path of `len` when
@@ -1597,10 +1685,12 @@ impl<
             return Err(RestoreError::BadPath);
         }
         let own = slot as u8 + 1;
+        // Reserving in time a flight holds windows, restored next, not segments.
+        let in_time = matches!(self.work, Work::Time(_));
         let held = more
             .iter()
             .enumerate()
-            .filter(|&(i, _)| at + i >= usize::from(f.released))
+            .filter(|&(i, _)| !in_time && at + i >= usize::from(f.released))
             .map(|(_, &s)| s);
         for s in held.clone() {
             let tag = self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK;
@@ -1621,6 +1711,9 @@ impl<
             f.length_m = motion::length_m(g, &f.path);
         }
         self.restoring = if whole { (0, 0) } else { (u16::from(own), len) };
+        if whole && in_time {
+            self.restoring_windows = (u16::from(own), 0, self.ticks(f.t_alloc));
+        }
         if let Some(s) = self.flights.get_mut(slot) {
             *s = Some(f);
         }
@@ -1631,10 +1724,7 @@ impl<
     /// order they waited). Refused for a UAS already known, a submission after the clock or
     /// a full queue.
     pub fn restore_waiting(&mut self, req: Request) -> Result<(), RestoreError> {
-        if matches!(self.work, Work::Time(_)) {
-            return Err(RestoreError::Unsupported);
-        }
-        if self.restoring.0 != 0 {
+        if !self.restore_complete() {
             return Err(RestoreError::Incomplete);
         }
         if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
@@ -2834,11 +2924,11 @@ mod tests {
             SearchScratch::<16_384>::BYTES,
             core::mem::size_of::<Flight<256>>()
         );
-        assert_eq!(Big::BYTES, 317_816);
+        assert_eq!(Big::BYTES, 317_824);
         // Reserving in time in the reference configuration costs 8 216 bytes more: the window
         // table (4 096 windows) and the planner (2 816 states) share the A* scratch's bytes
         // and go 8 KiB past them.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_032);
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_040);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
             let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));

@@ -21,7 +21,7 @@ use skyroad_firmware::{Config, Supervisor};
 use skyroad_shared::frame::{encode_signed, frame_parts_signed, MAX_FRAME};
 use skyroad_shared::graph::encode::encode as encode_graph;
 use skyroad_shared::protocol::{
-    Command, HostFrame, Restore, RestoredFlight, RestoredRequest, WireConformance,
+    Command, HostFrame, Restore, RestoredFlight, RestoredRequest, WireConformance, WireWindow,
 };
 use skyroad_shared::sign::Key;
 use skyroad_shared::GraphView;
@@ -158,6 +158,7 @@ fuzz_target!(|data: &[u8]| {
                     done: b(6) & 0x40 != 0,
                     overdue: b(6) & 0x20 != 0,
                     conformance: WireConformance::Conforming,
+                    conflict: b(6) & 0x10 != 0,
                 })
             };
             send(Command::Restore(cmd), &mut link, &mut sup, &mut out);
@@ -175,6 +176,32 @@ fuzz_target!(|data: &[u8]| {
                     &mut sup,
                     &mut out,
                 );
+            }
+            if first & 8 != 0 {
+                // Reserving in time: windows for its positions (some empty, now and then
+                // more than it has), in one step or two.
+                let n = usize::from(len) + usize::from(b(0) % 4 == 0) * 2;
+                let w: heapless::Vec<WireWindow, 16> = (0..n)
+                    .map(|j| WireWindow {
+                        after: u16::from(b(j % 8) % 16),
+                        ticks: u16::from(b((j + 3) % 8) % 6),
+                    })
+                    .collect();
+                let cut = if b(1) % 2 == 0 { w.len() } else { w.len() / 2 };
+                for part in [&w[..cut], &w[cut..]] {
+                    if part.is_empty() {
+                        continue;
+                    }
+                    send(
+                        Command::Restore(Restore::Windows {
+                            uas: u32::from(b(5) % 6),
+                            windows: part.iter().copied().collect(),
+                        }),
+                        &mut link,
+                        &mut sup,
+                        &mut out,
+                    );
+                }
             }
         }
         send(
@@ -210,6 +237,23 @@ fuzz_target!(|data: &[u8]| {
     assert!(reserved <= g.segment_count() && closed <= g.segment_count());
     let held: usize = sup.flights().map(|f| f.path.len()).sum();
     assert!(reserved as usize <= held);
+    // No two flights' windows share a step of a segment.
+    let mut windows = std::vec::Vec::new();
+    for f in sup.flights() {
+        for i in 0..f.path.len() {
+            if let Some(w) = sup.window_of(f.request.uas, i) {
+                windows.push((w, f.request.uas));
+            }
+        }
+    }
+    for (i, &((s, a, b), u)) in windows.iter().enumerate() {
+        for &((t, c, d), v) in &windows[i + 1..] {
+            assert!(
+                s != t || u == v || b <= c || d <= a,
+                "segment {s}: {u} holds {a}..{b}, {v} holds {c}..{d}"
+            );
+        }
+    }
     for s in 0..g.segment_count() as u16 {
         if let Some(uas) = sup.owner_of(s) {
             let f = sup.flight(uas).expect("a holder is a flight");

@@ -113,30 +113,46 @@ pub fn frame_parts_signed(
     sign: Option<(&Key, u8, u64)>,
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
+    let sig = sign.map(|(key, link, timestamp)| signature(key, parts, link, timestamp));
+    frame_parts_with(parts, sig.as_ref(), out)
+}
+
+/// The signature of a frame of payload `parts` (concatenated), sent by `link` at
+/// `timestamp` (cut to 48 bits): the tag hashes the version byte of a signed frame, then the
+/// parts in order.
+pub fn signature(key: &Key, parts: &[&[u8]], link: u8, timestamp: u64) -> Signature {
+    let timestamp = timestamp & crate::sign::MAX_TIMESTAMP;
+    let version = [PROTOCOL_VERSION | SIGNED];
+    let body = core::iter::once(&version[..]).chain(parts.iter().copied());
+    Signature {
+        link,
+        timestamp,
+        tag: key.tag(body, link, timestamp),
+    }
+}
+
+/// [`frame_parts`] carrying `sig` when given (made by [`signature`] over the same parts).
+pub fn frame_parts_with(
+    parts: &[&[u8]],
+    sig: Option<&Signature>,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let len: usize = parts.iter().map(|p| p.len()).sum();
-    let extra = if sign.is_some() { SIG_LEN } else { 0 };
+    let extra = if sig.is_some() { SIG_LEN } else { 0 };
     if len > MAX_PAYLOAD || out.len() < cobs::max_encoding_length(len + extra + 5) + 1 {
         return Err(EncodeError::TooLarge);
     }
     let mut digest = CRC32.digest();
     let mut enc = cobs::CobsEncoder::new(out);
-    let version = [PROTOCOL_VERSION | if sign.is_some() { SIGNED } else { 0 }];
+    let version = [PROTOCOL_VERSION | if sig.is_some() { SIGNED } else { 0 }];
     digest.update(&version);
     enc.push(&version).map_err(|_| EncodeError::TooLarge)?;
     for p in parts {
         digest.update(p);
         enc.push(p).map_err(|_| EncodeError::TooLarge)?;
     }
-    if let Some((key, link, timestamp)) = sign {
-        // The tag hashes the same bytes: version, then the parts in order.
-        let timestamp = timestamp & crate::sign::MAX_TIMESTAMP;
-        let body = core::iter::once(&version[..]).chain(parts.iter().copied());
-        let sig = Signature {
-            link,
-            timestamp,
-            tag: key.tag(body, link, timestamp),
-        }
-        .to_bytes();
+    if let Some(sig) = sig {
+        let sig = sig.to_bytes();
         digest.update(&sig);
         enc.push(&sig).map_err(|_| EncodeError::TooLarge)?;
     }

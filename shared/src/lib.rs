@@ -40,7 +40,7 @@
 /// hello ([`protocol::HelloInfo`]). Bumped on any change to the encoding of an existing
 /// message; appending a variant to a table does not bump it (an older peer answers the new
 /// variant with [`protocol::LinkError::BadMessage`], as for any unknown one).
-pub const PROTOCOL_VERSION: u8 = 6;
+pub const PROTOCOL_VERSION: u8 = 7;
 
 pub mod frame;
 pub mod graph;

@@ -202,8 +202,9 @@ pub const RESTORE_CHUNK: usize = 64;
 
 /// A step of restoring a device's state ([`Command::Restore`]), in this order: `Begin`, the
 /// closures (plain [`Command::Close`]s, as many times as each segment was closed), every
-/// `Flight` (each followed by the `Path` steps of a path longer than [`RESTORE_CHUNK`]),
-/// every `Waiting` request in the order they wait, `End`.
+/// `Flight` (each followed by the `Path` steps of a path longer than [`RESTORE_CHUNK`] and,
+/// on a device reserving in time, by the `Windows` steps of its whole path), every
+/// `Waiting` request in the order they wait, `End`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Restore {
     /// Starts restoring: sets the clock to step `k` (its release, if it is one, counts as
@@ -221,6 +222,19 @@ pub enum Restore {
         uas: u32,
         /// The next segments of its path.
         segments: Vec<WireSeg, RESTORE_CHUNK>,
+    },
+    /// Reserving in time: the windows of the flight restored last, for the next positions
+    /// of its path (from position 0, in steps of at most [`RESTORE_CHUNK`], until every
+    /// position of its path has one), as [`ScheduleInfo::windows`] gives them: relative to
+    /// the previous window's start (the first to the tick of its allocation step), and a
+    /// window that has left the pool empty (`ticks` 0). A window within the headway of
+    /// another flight's refuses it ([`RestoreError::Held`]); nothing else is accepted until
+    /// the flight has them all.
+    Windows {
+        /// The flight's UAS.
+        uas: u32,
+        /// The windows of the next positions of its path.
+        windows: Vec<WireWindow, RESTORE_CHUNK>,
     },
     /// A request waiting for a path, after those already restored.
     Waiting(RestoredRequest),
@@ -260,6 +274,9 @@ pub struct RestoredFlight {
     pub overdue: bool,
     /// Its standing ([`WireEvent::Nonconforming`], [`WireEvent::Contingent`]).
     pub conformance: WireConformance,
+    /// Reserving in time: told that it could not be re-timed ([`WireEvent::Conflict`], not
+    /// told again until a re-timing succeeds).
+    pub conflict: bool,
 }
 
 /// A request to put back ([`Restore::Waiting`], and the request of a [`RestoredFlight`]).
@@ -312,10 +329,16 @@ pub enum RestoreError {
     },
     /// The waiting queue is full.
     QueueFull,
-    /// This device reserves in time: its windows cannot be restored yet.
-    Unsupported,
-    /// A flight's path is not complete: its `Path` steps come first (or a `Path` step that
-    /// continues no flight, or goes beyond its length).
+    /// Reserving in time: the device's pool of windows has fewer free than the step holds.
+    PoolFull {
+        /// Windows in the step.
+        needed: u16,
+        /// Free in the pool.
+        free: u16,
+    },
+    /// A flight's path or windows are not complete: its `Path` and `Windows` steps come
+    /// first (or a `Path` or `Windows` step that continues no flight, or goes beyond its
+    /// length).
     Incomplete,
 }
 
@@ -503,6 +526,10 @@ pub enum Reply {
         execute: u32,
         /// The whole frame: decoding, executing, encoding and queueing the reply.
         frame: u32,
+        /// Of `frame`, checking the request's signature (0 unsigned).
+        check: u32,
+        /// Of `frame`, signing the reply (0 unsigned).
+        sign: u32,
     },
     /// Versions.
     Version(VersionInfo),
@@ -744,6 +771,9 @@ pub struct FlightInfo {
     pub fixed_wing: bool,
     /// Told overdue at a release step.
     pub overdue: bool,
+    /// Reserving in time: told that it could not be re-timed ([`WireEvent::Conflict`]; until
+    /// a re-timing succeeds).
+    pub conflict: bool,
 }
 
 /// Something that happened on the device.
@@ -1055,8 +1085,11 @@ impl core::fmt::Display for RestoreError {
                 write!(f, "segment {segment} is held by UAS {by} already")
             }
             Self::QueueFull => write!(f, "the waiting queue is full"),
-            Self::Unsupported => write!(f, "restoring windows in time is not supported"),
-            Self::Incomplete => write!(f, "a restored flight's path is not complete"),
+            Self::PoolFull { needed, free } => write!(
+                f,
+                "{needed} windows to restore, {free} free in the device's pool"
+            ),
+            Self::Incomplete => write!(f, "a restored flight's path or windows are not complete"),
         }
     }
 }

@@ -619,7 +619,17 @@ fn every_command() -> Vec<Command> {
             done: true,
             overdue: true,
             conformance: skyroad_shared::protocol::WireConformance::Contingent,
+            conflict: true,
         })),
+        Command::Restore(Restore::Windows {
+            uas: u32::MAX,
+            windows: (0..skyroad_shared::protocol::RESTORE_CHUNK)
+                .map(|_| skyroad_shared::protocol::WireWindow {
+                    after: u16::MAX,
+                    ticks: u16::MAX,
+                })
+                .collect(),
+        }),
         Command::Restore(Restore::Path {
             uas: u32::MAX,
             segments: (0..skyroad_shared::protocol::RESTORE_CHUNK)
@@ -718,6 +728,7 @@ fn every_reply() -> Vec<Reply> {
             slot: u16::MAX,
             fixed_wing: true,
             overdue: true,
+            conflict: true,
         }),
         Reply::Schedule(skyroad_shared::protocol::ScheduleInfo {
             uas: u32::MAX,
@@ -730,6 +741,8 @@ fn every_reply() -> Vec<Reply> {
         Reply::Cost {
             execute: u32::MAX,
             frame: u32::MAX,
+            check: u32::MAX,
+            sign: u32::MAX,
         },
     ]
 }

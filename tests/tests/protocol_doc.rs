@@ -32,12 +32,13 @@ fn journal_tail(r: &host_tools::link::journal::Record) -> Vec<u8> {
     j.append(&Record::Session {
         boot: BOOT,
         graph_crc: crc,
+        time_windows: false,
     })
     .unwrap();
     let before = std::fs::metadata(&path).unwrap().len() as usize;
     j.append(r).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(&bytes[..10], b"SKYJOURN\x01\x00", "the header");
+    assert_eq!(&bytes[..10], b"SKYJOURN\x02\x00", "the header");
     bytes[before..].to_vec()
 }
 
@@ -224,6 +225,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
                 done: false,
                 overdue: true,
                 conformance: WireConformance::Conforming,
+                conflict: false,
             })),
         ),
     );
@@ -235,6 +237,21 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
             Command::Restore(Restore::Path {
                 uas: 7,
                 segments: heapless::Vec::from_slice(&[140, 300]).unwrap(),
+            }),
+        ),
+    );
+    // Reserving in time, the same flight's windows: 12 from tick 500 (its allocation step's)
+    // was passed and left the pool, 13 from 512 to 530, 140 from 522 to 540, 300 from 532.
+    let w = |after, ticks| WireWindow { after, ticks };
+    add(
+        "restore-windows",
+        host(
+            12,
+            13,
+            Command::Restore(Restore::Windows {
+                uas: 7,
+                windows: heapless::Vec::from_slice(&[w(0, 0), w(12, 18), w(10, 18), w(10, 40)])
+                    .unwrap(),
             }),
         ),
     );
@@ -277,6 +294,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
             reply: Reply::Area { changed: 2 },
             events: Vec::new(),
             flights: Vec::new(),
+            schedules: Vec::new(),
         });
         add("journal-close", (rec[8..].to_vec(), rec));
     }

@@ -293,16 +293,21 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
 }
 
 /// The board built reserving in time (`--features time-windows`; `scripts/test-all` builds
-/// it and passes its path in `SKYROAD_TIME_WINDOWS_ELF`) decides as the in-process
+/// it and passes its path in `SKYROAD_TIME_WINDOWS_ELF`).
+fn time_windows_elf() -> PathBuf {
+    std::env::var_os("SKYROAD_TIME_WINDOWS_ELF")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("SKYROAD_TIME_WINDOWS_ELF not set ({NEEDS})"))
+}
+
+/// The board built reserving in time decides as the in-process
 /// supervisor with `bench policy`'s settings: the same plans, windows and re-timings, with
 /// UAS held back at random; both runs pass the replay from the wire.
 #[test]
 #[ignore = "needs qemu-system-arm and the time-windows firmware ELF (scripts/test-all runs it)"]
 fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
     use host_tools::policy::{fly_in_time, poisson_requests, time_windows_config};
-    let elf = std::env::var_os("SKYROAD_TIME_WINDOWS_ELF")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| panic!("SKYROAD_TIME_WINDOWS_ELF not set ({NEEDS})"));
+    let elf = time_windows_elf();
     let bytes = graph_bytes();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = poisson_requests(&g, 3000.0, 0.1, 4).unwrap();
@@ -544,4 +549,62 @@ fn killed_and_restarted_at_many_points_the_firmware_decides_as_an_uninterrupted_
     assert_eq!(emulated.flights, hosted.flights);
     assert_eq!(emulated.events, hosted.events);
     assert_eq!(emulated.reserved, hosted.reserved);
+}
+
+/// Resets lose nothing when reserving in time either: the time-windows firmware is killed
+/// and restarted at many points (between a request and its reply too), its flights come back
+/// with their windows from the journal, and it decides as an uninterrupted in-process run:
+/// the same plans, windows, re-timings and conflicts.
+#[test]
+#[ignore = "needs qemu-system-arm and the time-windows firmware ELF (scripts/test-all runs it)"]
+fn reserving_in_time_killed_and_restarted_the_firmware_decides_as_an_uninterrupted_run() {
+    use host_tools::policy::{fly_in_time, poisson_requests, time_windows_config};
+    let elf = time_windows_elf();
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let reqs = poisson_requests(&g, 1500.0, 0.1, 7).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let steps = 240;
+    let (hosted, sends) = {
+        let j = host_tools::link::Journal::open(&dir.path().join("sim.journal"), &bytes).unwrap();
+        let sim = SimLink::new(g, time_windows_config(1), None).unwrap();
+        let mut c = Client::new(sim).with_journal(j);
+        let run = fly_in_time(&mut c, &g, &reqs, steps, 0.1, 2, true).unwrap();
+        (run, c.stats().frames_sent)
+    };
+    let at = |i: u64, off: u64| 5 + (i * sends / 8 + off * 97) % (sends - 5);
+    let t = Restarting {
+        q: Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})")),
+        elf,
+        before: (0..8).map(|i| at(i, 0)).collect(),
+        after: (0..8).map(|i| at(i, 1) + sends / 16).collect(),
+        sends: 0,
+        restarts: 0,
+    };
+    let j = host_tools::link::Journal::open(&dir.path().join("qemu.journal"), &bytes).unwrap();
+    let mut c = Client::new(t).with_journal(j);
+    let emulated =
+        fly_in_time(&mut c, &g, &reqs, steps, 0.1, 2, true).unwrap_or_else(|e| panic!("{e:#}"));
+    let restarts = c.transport().restarts;
+    eprintln!(
+        "in time: {restarts} restarts, {} restores, {} served, {} re-timed, {} journal records",
+        c.restores(),
+        emulated.flights.len(),
+        emulated.retimed,
+        c.journal().unwrap().records()
+    );
+    emulated.replay().unwrap();
+    assert!(restarts >= 14, "only {restarts} restarts");
+    assert!(c.restores() >= 10, "only {} restores", c.restores());
+    assert!(
+        emulated.flights.len() > 20,
+        "served {}",
+        emulated.flights.len()
+    );
+    assert!(emulated.retimed > 0, "no re-timing to restore");
+    assert_eq!(emulated.flights, hosted.flights);
+    assert_eq!(
+        (emulated.rejected(), emulated.retimed, &emulated.conflicted),
+        (hosted.rejected(), hosted.retimed, &hosted.conflicted)
+    );
 }

@@ -16,7 +16,7 @@ use host_tools::simulate::{
 };
 use skyroad_shared::protocol::{
     Command, Endpoint, Refusal, Reply, Restore, RestoreError, RestoredFlight, RestoredRequest,
-    WireConformance,
+    WireConformance, WireWindow,
 };
 use skyroad_shared::GraphView;
 
@@ -56,6 +56,23 @@ fn device_state(link: &SimLink<'_>) -> String {
     )
 }
 
+/// About 40 restarts a run of `sends` frames, lost sends and lost replies alike, at points
+/// drawn from the run's own frames (the restores add frames, so later points shift).
+fn restart_plan(seed: u64, sends: u64) -> Restarts {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        1 + x % sends
+    };
+    Restarts {
+        before: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
+        after: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
+        done: 0,
+    }
+}
+
 fn scenarios() -> Vec<ScenarioConfig> {
     vec![
         // The paper's motion, late UAS (overdue flights), a closure over part of the city.
@@ -92,20 +109,7 @@ fn restarts_at_many_points_decide_as_an_uninterrupted_run() {
         };
         assert!(plain.served() > 10, "a scenario worth restarting");
         for seed in 0..3u64 {
-            // About 40 restarts a run, lost sends and lost replies alike, at points drawn
-            // from the run's own frames (the restores add frames, so later points shift).
-            let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0xdead_beef;
-            let mut next = || {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                1 + x % sends
-            };
-            let plan = Restarts {
-                before: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
-                after: (0..20).map(|_| next()).collect::<BTreeSet<_>>(),
-                done: 0,
-            };
+            let plan = restart_plan(seed ^ 0xdead_beef, sends);
             let dir = tempfile::tempdir().unwrap();
             let journal =
                 Journal::open(&dir.path().join("station.journal"), paper_graph()).unwrap();
@@ -174,6 +178,7 @@ fn restored(slot: u16, uas: u32, path: &[u16]) -> RestoredFlight {
         done: false,
         overdue: false,
         conformance: WireConformance::Conforming,
+        conflict: false,
     }
 }
 
@@ -531,4 +536,226 @@ fn a_signed_link_restores_after_restarts_as_well() {
         serde_json::to_value(&log).unwrap(),
         serde_json::to_value(&plain).unwrap()
     );
+}
+
+/// Reserving in time, what the device holds beyond [`device_state`]: per flight (by slot)
+/// its windows by path position (`None`: left the pool) and whether it was told it is in
+/// conflict.
+fn windows_state(link: &SimLink<'_>) -> String {
+    let sup = link.supervisor();
+    let flights: Vec<String> = sup
+        .flights()
+        .map(|f| {
+            let uas = f.request.uas;
+            let w: Vec<_> = (0..f.path.len())
+                .map(|i| sup.window_of(uas, i).map(|(_, a, b)| (a, b)))
+                .collect();
+            format!("uas {uas} conflict {} windows {w:?}", f.conflict())
+        })
+        .collect();
+    format!("{}\n{}", device_state(link), flights.join("\n"))
+}
+
+#[test]
+fn reserving_in_time_restarts_decide_as_an_uninterrupted_run() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    // Physical motion, a fifth of the UAS slow (re-timed, some in conflict), releases every
+    // 5 steps: windows allocated, re-timed, expired and handed back between restarts.
+    let cfg = ScenarioConfig {
+        uas: 30,
+        steps: 240,
+        motion: MotionMode::Physical,
+        seed: 5,
+        ..ScenarioConfig::default()
+    };
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let gs = skyroad_firmware::Config {
+        n_t: 5,
+        ..host_tools::policy::time_windows_config(2)
+    };
+    let fly = |c: &mut Client<SimLink<'_>>| {
+        host_tools::policy::fly_in_time(c, &g, &reqs, cfg.steps, 0.2, 3, true).unwrap()
+    };
+    let (plain, sends, plain_state) = {
+        let mut c = Client::new(SimLink::new(g, gs, None).unwrap());
+        let run = fly(&mut c);
+        let st = windows_state(c.transport());
+        (
+            run.log(g.header().crc, cfg.steps),
+            c.stats().frames_sent,
+            st,
+        )
+    };
+    let plain_json = serde_json::to_value(&plain).unwrap();
+    assert!(plain.flights.len() > 10, "a scenario worth restarting");
+    // The journal's windows are the device's after every kind of step (a release step, a
+    // step between, one with landed flights): runs cut at those steps, without restarts.
+    for steps in [40, 63, 91, 137] {
+        let dir = tempfile::tempdir().unwrap();
+        let journal = Journal::open(&dir.path().join("j"), paper_graph()).unwrap();
+        let mut c = Client::new(SimLink::new(g, gs, None).unwrap()).with_journal(journal);
+        host_tools::policy::fly_in_time(&mut c, &g, &reqs, steps, 0.2, 3, true).unwrap();
+        let st = c.journal().unwrap().state().clone();
+        assert!(!st.flights.is_empty(), "{steps} steps: flights in the air");
+        assert_eq!(
+            st.windows.keys().collect::<Vec<_>>(),
+            st.flights.keys().collect::<Vec<_>>(),
+            "{steps} steps"
+        );
+        for (uas, journaled) in &st.windows {
+            let Reply::Schedule(s) = c.call(Command::Schedule { uas: *uas }).unwrap().reply else {
+                panic!("{steps} steps: no schedule of UAS {uas}");
+            };
+            assert_eq!(&s.windows[..], &journaled[..], "{steps} steps: UAS {uas}");
+        }
+    }
+    for seed in 0..3u64 {
+        let plan = restart_plan(seed ^ 0x5eed, sends);
+        let dir = tempfile::tempdir().unwrap();
+        let journal = Journal::open(&dir.path().join("station.journal"), paper_graph()).unwrap();
+        let link = SimLink::new(g, gs, None).unwrap().with_restarts(plan);
+        let mut c = Client::new(link).with_journal(journal);
+        let run = fly(&mut c);
+        let restarts = c.transport().restarts();
+        let windows: usize = c
+            .journal()
+            .unwrap()
+            .state()
+            .windows
+            .values()
+            .map(Vec::len)
+            .sum();
+        eprintln!(
+            "in time, seed {seed}: {restarts} restarts, {} restores, {} served, {} re-timings, {} journal records, {windows} windows journaled at the end",
+            c.restores(),
+            run.flights.len(),
+            run.retimed,
+            c.journal().unwrap().records()
+        );
+        assert!(restarts >= 20, "seed {seed}: only {restarts} restarts");
+        assert!(c.restores() >= 1, "seed {seed}: never restored");
+        assert_eq!(
+            serde_json::to_value(run.log(g.header().crc, cfg.steps)).unwrap(),
+            plain_json,
+            "seed {seed}: a run with {restarts} restarts decided otherwise"
+        );
+        assert_eq!(windows_state(c.transport()), plain_state, "seed {seed}");
+        let path = c.journal().unwrap().path().to_path_buf();
+        let reread = Journal::open(&path, paper_graph()).unwrap();
+        assert_eq!(reread.state(), c.journal().unwrap().state());
+    }
+}
+
+#[test]
+fn windows_restored_in_time_are_checked_and_a_refusal_changes_nothing() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let gs = host_tools::policy::time_windows_config(2);
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    // A real plan and its windows, from the device itself.
+    let mut c = Client::new(SimLink::new(g, gs, None).unwrap());
+    c.hello().unwrap();
+    let path = match c
+        .call(Command::Submit {
+            uas: 1,
+            start: Endpoint::Segment(main[0]),
+            goal: Endpoint::Segment(main[60]),
+            submitted: 0,
+            speed_cm_s: 0,
+            fixed_wing: false,
+        })
+        .unwrap()
+        .reply
+    {
+        Reply::Allocated { path, .. } => path.to_vec(),
+        r => panic!("{r:?}"),
+    };
+    let Reply::Schedule(s) = c.call(Command::Schedule { uas: 1 }).unwrap().reply else {
+        panic!("no schedule");
+    };
+    let windows = s.windows.to_vec();
+    assert_eq!(windows.len(), path.len());
+    assert!(windows.iter().all(|w| w.ticks > 0), "{windows:?}");
+
+    use RestoreError as E;
+    let not = |e| Some(Refusal::Restore(e));
+    let win = |uas, w: &[WireWindow]| {
+        Command::Restore(Restore::Windows {
+            uas,
+            windows: w.iter().copied().collect(),
+        })
+    };
+    let mut c = Client::new(SimLink::new(g, gs, None).unwrap());
+    c.hello().unwrap();
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::Begin { k: 0 })),
+        None
+    );
+    let flight = |slot, uas, p: &[u16]| Command::Restore(Restore::Flight(restored(slot, uas, p)));
+    assert_eq!(refusal(&mut c, flight(0, 1, &path)), None);
+    let before = windows_state(c.transport());
+    // Until its windows are whole nothing else is restored, and only its own are taken.
+    let waiting = Command::Restore(Restore::Waiting(RestoredRequest {
+        uas: 9,
+        start: main[5],
+        goal: main[9],
+        submitted: 0,
+        speed_cm_s: 0,
+        fixed_wing: false,
+    }));
+    assert_eq!(refusal(&mut c, waiting.clone()), not(E::Incomplete));
+    assert_eq!(refusal(&mut c, flight(1, 2, &path)), not(E::Incomplete));
+    assert_eq!(
+        refusal(&mut c, Command::Restore(Restore::End)),
+        not(E::Incomplete)
+    );
+    assert_eq!(refusal(&mut c, win(2, &windows)), not(E::Incomplete));
+    // An empty window with a gap; more windows than positions.
+    let mut bad = windows.clone();
+    bad[1] = WireWindow { after: 5, ticks: 0 };
+    assert_eq!(refusal(&mut c, win(1, &bad)), not(E::BadField));
+    let mut long = windows.clone();
+    long.push(windows[0]);
+    assert_eq!(refusal(&mut c, win(1, &long)), not(E::Incomplete));
+    assert_eq!(
+        windows_state(c.transport()),
+        before,
+        "refusals changed nothing"
+    );
+    // In two steps, as a long path's would come.
+    let (a, b) = windows.split_at(3);
+    assert_eq!(refusal(&mut c, win(1, a)), None);
+    assert_eq!(refusal(&mut c, win(1, b)), None);
+    assert_eq!(
+        refusal(&mut c, win(1, b)),
+        not(E::Incomplete),
+        "whole already"
+    );
+    // A second flight on the same path at the same times: the first held segment named.
+    assert_eq!(refusal(&mut c, flight(1, 2, &path)), None);
+    let before = windows_state(c.transport());
+    assert_eq!(
+        refusal(&mut c, win(2, &windows)),
+        not(E::Held {
+            segment: u32::from(path[0]),
+            by: 1
+        })
+    );
+    assert_eq!(
+        windows_state(c.transport()),
+        before,
+        "a refusal changed nothing"
+    );
+    // Later by far, it fits; then the waiting request and the end.
+    let mut later = windows.clone();
+    later[0].after += 3000;
+    assert_eq!(refusal(&mut c, win(2, &later)), None);
+    assert_eq!(refusal(&mut c, waiting), None);
+    assert_eq!(refusal(&mut c, Command::Restore(Restore::End)), None);
+    let sup = c.transport().supervisor();
+    assert_eq!(sup.window_of(1, 0).map(|(s, ..)| s), Some(path[0]));
+    let (_, a1, _) = sup.window_of(1, 0).unwrap();
+    let (_, a2, _) = sup.window_of(2, 0).unwrap();
+    assert_eq!(a2, a1 + 3000);
 }

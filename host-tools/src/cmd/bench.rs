@@ -287,10 +287,20 @@ impl Args {
                     let per_large = large.saturating_sub(small / 2);
                     writeln!(
                         out,
-                        "signing a {LARGE_FRAME}-byte frame: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; the {LARGE_FRAME}-byte frame's signature about {per_large} instructions: {} (budget {SIGNATURE_BUDGET})",
+                        "signing a {LARGE_FRAME}-byte frame, against the unsigned firmware: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; less a small signature: about {per_large} instructions (this differs by the reply's 13 more bytes on the wire and by the two builds' code layout)",
                         b.large_frame.median,
                         p.large_frame.median,
-                        if per_large <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
+                    )?;
+                }
+                if key.is_some() {
+                    let check = b.large_check.median;
+                    writeln!(
+                        out,
+                        "signing, as the device measures it: checking a {LARGE_FRAME}-byte frame's signature median {check} (worst {}), a progress report's {}, signing a reply {}; the {LARGE_FRAME}-byte frame's: {} (budget {SIGNATURE_BUDGET})",
+                        b.large_check.worst,
+                        b.small_check.median,
+                        b.reply_sign.median,
+                        if check <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
                     )?;
                 }
                 if json {
@@ -849,6 +859,14 @@ pub struct FirmwareBench {
     pub large_frame: CostFigures,
     /// Handling a progress report (a small frame with a small reply), end to end.
     pub small_frame: CostFigures,
+    /// Signed: checking the signature of a frame of [`LARGE_FRAME`] bytes, as the device
+    /// measures it (its `Cost` reply's `check`).
+    pub large_check: CostFigures,
+    /// Signed: checking the signature of a progress report, and signing any reply (the
+    /// device's `check` and `sign`).
+    pub small_check: CostFigures,
+    /// Signed: signing a reply.
+    pub reply_sign: CostFigures,
     /// The budget per allocation, instructions.
     pub allocation_budget: u32,
     /// Whether the worst allocation is within it.
@@ -936,6 +954,18 @@ pub fn firmware(
     };
     let large_frame = by_name(&["close", "reopen"]);
     let small_frame = by_name(&["progress", "progress_m"]);
+    let signing = |names: &[&str], f: &dyn Fn(&crate::link::CostSample) -> u32| {
+        CostFigures::of(
+            costs
+                .iter()
+                .filter(|c| names.is_empty() || names.contains(&c.command))
+                .map(f)
+                .collect(),
+        )
+    };
+    let large_check = signing(&["close", "reopen"], &|c| c.check);
+    let small_check = signing(&["progress", "progress_m"], &|c| c.check);
+    let reply_sign = signing(&[], &|c| c.sign);
     if allocation.count == 0 || allocation.median == 0 {
         bail!("no allocation was measured: is this firmware built with a clock?");
     }
@@ -947,6 +977,9 @@ pub fn firmware(
         frame,
         large_frame,
         small_frame,
+        large_check,
+        small_check,
+        reply_sign,
         allocation_budget: budget,
         policy,
     })

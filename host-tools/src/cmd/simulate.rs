@@ -154,11 +154,6 @@ impl Args {
         if !(0.0..1.0).contains(&self.late_rate) {
             anyhow::bail!("--late-rate must be in [0, 1)");
         }
-        if self.journal.is_some() {
-            anyhow::bail!(
-                "--journal: a ground station reserving in time cannot be journaled and restored yet (its windows); use it with --reservation whole-path"
-            );
-        }
         if !(1..=600).contains(&self.headway_steps) {
             anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
         }
@@ -178,6 +173,10 @@ impl Args {
             ..crate::policy::time_windows_config(self.headway_steps)
         };
         let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
+        if let Some(path) = &self.journal {
+            crate::output::refuse_same(path, &[("the graph file", self.graph.as_path())])?;
+            client = client.with_journal(link::Journal::open(path, &bytes)?);
+        }
         let run = crate::policy::fly_in_time(
             &mut client,
             &g,

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use skyroad_shared::frame::{encode_signed, from_payload, FrameError, FrameReader, MAX_FRAME};
 use skyroad_shared::protocol::{
-    Command, DeviceFrame, DeviceMsg, HelloInfo, HostFrame, LinkError, Reply, ReplyKind, WireEvent,
-    PROTOCOL_VERSION,
+    Command, DeviceFrame, DeviceMsg, FlightState, HelloInfo, HostFrame, LinkError, Refusal, Reply,
+    ReplyKind, ScheduleInfo, WireEvent, PROTOCOL_VERSION,
 };
 use skyroad_shared::sign::{verify, Key, Replay};
 
@@ -127,6 +127,10 @@ pub struct CostSample {
     pub execute: u32,
     /// The whole frame, device clock units.
     pub frame: u32,
+    /// Of `frame`, checking the request's signature (0 unsigned).
+    pub check: u32,
+    /// Of `frame`, signing the reply (0 unsigned).
+    pub sign: u32,
 }
 
 /// The client over a transport.
@@ -261,9 +265,8 @@ impl<T: Transport> Client<T> {
         let Some(j) = self.journal.as_ref() else {
             return Ok(h);
         };
-        if h.time.reservation != skyroad_shared::protocol::WireReservation::WholePath {
-            return Err(JournalError::TimeWindows.into());
-        }
+        let time_windows =
+            h.time.reservation != skyroad_shared::protocol::WireReservation::WholePath;
         let st = j.state();
         let known = st.session.map(|(boot, _)| boot);
         // A fresh device lost whatever the journal holds (its boot tells a restart, its
@@ -281,6 +284,7 @@ impl<T: Transport> Client<T> {
             let rec = Record::Session {
                 boot: h.boot,
                 graph_crc: h.graph_crc,
+                time_windows,
             };
             self.journal_append(&rec)?;
         }
@@ -409,7 +413,17 @@ impl<T: Transport> Client<T> {
         }
         // Not after a hello: a signed session attests first, and nothing else is answered.
         if self.profile && !matches!(cmd, Command::Cost | Command::Hello) {
-            if let (Reply::Cost { execute, frame }, more, p) = self.exchange(&Command::Cost)? {
+            if let (
+                Reply::Cost {
+                    execute,
+                    frame,
+                    check,
+                    sign,
+                },
+                more,
+                p,
+            ) = self.exchange(&Command::Cost)?
+            {
                 events.extend(more);
                 pending = p;
                 self.costs.push(CostSample {
@@ -418,6 +432,8 @@ impl<T: Transport> Client<T> {
                     released: matches!(reply, Reply::Stepped { released: true, .. }),
                     execute,
                     frame,
+                    check,
+                    sign,
                 });
             }
         }
@@ -439,6 +455,7 @@ impl<T: Transport> Client<T> {
                 allocated.insert(0, *uas);
             }
             let mut flights = Vec::with_capacity(allocated.len());
+            let schedules = self.schedules_changed(&reply, &events, &allocated)?;
             for uas in allocated {
                 let (r, more, _) = self.exchange(&Command::GetFlight { uas })?;
                 // A flight allocated by this command has no events of its own yet.
@@ -459,11 +476,58 @@ impl<T: Transport> Client<T> {
                 reply: reply.clone(),
                 events: events.clone(),
                 flights,
+                schedules,
             };
             self.journal_append(&rec)?;
         }
         self.stats.commands += 1;
         Ok(Answer { reply, events })
+    }
+
+    /// Reserving in time: the device's windows of every flight `cmd` may have changed them
+    /// of (those it allocated or re-timed; at a step every landed flight, whose windows go,
+    /// and at a release step every flight, whose ended windows leave the pool). A flight
+    /// gone by then is left out.
+    fn schedules_changed(
+        &mut self,
+        reply: &Reply,
+        events: &[WireEvent],
+        allocated: &[u32],
+    ) -> Result<Vec<ScheduleInfo>, ClientError> {
+        let Some(st) = self.journal.as_ref().map(|j| j.state()) else {
+            return Ok(Vec::new());
+        };
+        if !st.time_windows {
+            return Ok(Vec::new());
+        }
+        let mut want: std::collections::BTreeSet<u32> = allocated.iter().copied().collect();
+        want.extend(events.iter().filter_map(|e| match e {
+            WireEvent::Retimed { uas, .. } => Some(*uas),
+            _ => None,
+        }));
+        if let Reply::Stepped { released, .. } = reply {
+            want.extend(
+                st.flights
+                    .values()
+                    .filter(|f| *released || f.state == FlightState::Done)
+                    .map(|f| f.uas),
+            );
+        }
+        let mut out = Vec::with_capacity(want.len());
+        for uas in want {
+            match self.exchange(&Command::Schedule { uas })? {
+                (Reply::Schedule(s), _, _) => out.push(s),
+                (Reply::Refused(Refusal::UnknownFlight), _, _) => {}
+                (r, _, _) => {
+                    return Err(ClientError::UnexpectedReply {
+                        command: "schedule",
+                        got: r.kind(),
+                        expected: Command::Schedule { uas }.replies(),
+                    })
+                }
+            }
+        }
+        Ok(out)
     }
 
     fn exchange(&mut self, cmd: &Command) -> Result<(Reply, Vec<WireEvent>, u16), ClientError> {

@@ -20,8 +20,17 @@
 //! graph's and the frames' CRC) of its bytes (u32 LE), and the bytes, a postcard-encoded
 //! [`Record`] (the wire protocol's types inside). A record cut short at the end (a crash
 //! during the write) is dropped and the file truncated before the next append; a bad record
-//! anywhere else is an error naming its byte offset. Reservations in time are not journaled
-//! yet: a device that reserves in time is refused ([`JournalError::TimeWindows`]).
+//! anywhere else is an error naming its byte offset.
+//!
+//! # Reservations in time
+//!
+//! A device that reserves in time holds windows, and they change without a command naming
+//! them: a late flight is re-timed ([`WireEvent::Retimed`]), windows that have ended leave
+//! the pool at a release step, a landed flight's windows go at the next steps. The journal
+//! does not model those rules: with each record it keeps the device's own account
+//! ([`Command::Schedule`]) of every flight whose windows the command may have changed (the
+//! flights it allocated, those it re-timed, and at a step every landed flight, at a release
+//! step every flight), so the windows restored are the device's exactly.
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
@@ -32,14 +41,14 @@ use serde::{Deserialize, Serialize};
 use skyroad_shared::graph::CRC32;
 use skyroad_shared::protocol::{
     Area, Command, FlightInfo, FlightState, Reply, Restore, RestoredFlight, RestoredRequest,
-    WireConformance, WireEvent, MAX_AREA_IDS, RESTORE_CHUNK,
+    ScheduleInfo, WireConformance, WireEvent, WireWindow, MAX_AREA_IDS, RESTORE_CHUNK,
 };
 use skyroad_shared::GraphView;
 
 /// The file's first bytes.
 pub const MAGIC: &[u8; 8] = b"SKYJOURN";
 /// The format version after the magic.
-pub const FORMAT: u16 = 1;
+pub const FORMAT: u16 = 2;
 const HEADER: usize = 10;
 
 /// One entry of the journal.
@@ -53,6 +62,8 @@ pub enum Record {
         boot: u32,
         /// Its graph's CRC.
         graph_crc: u32,
+        /// It reserves in time (its hello says `WireReservation::TimeWindows`).
+        time_windows: bool,
     },
     /// A command the device accepted (its reply not a refusal), the events that came with
     /// it, and for each flight it allocated (the reply, or an `Allocated` event) the
@@ -66,6 +77,9 @@ pub enum Record {
         events: Vec<WireEvent>,
         /// The flights it allocated, as the device tells them.
         flights: Vec<FlightInfo>,
+        /// Reserving in time: the windows of each flight the command may have changed, as
+        /// the device tells them after it (a flight no longer there is left out).
+        schedules: Vec<ScheduleInfo>,
     },
     /// The device of this boot got the state of the records before this one back.
     Restored {
@@ -106,11 +120,6 @@ pub enum JournalError {
         /// What does not fit.
         what: String,
     },
-    /// The device reserves in time: its windows are not journaled.
-    #[error(
-        "the ground station reserves in time; its windows cannot be journaled and restored yet"
-    )]
-    TimeWindows,
 }
 
 /// The device's state as the journal tells it.
@@ -126,6 +135,10 @@ pub struct DeviceState {
     pub flights: BTreeMap<u32, FlightInfo>,
     /// Waiting requests in the order the device retries them.
     pub waiting: Vec<RestoredRequest>,
+    /// The device reserves in time.
+    pub time_windows: bool,
+    /// Reserving in time: each flight's windows, as [`ScheduleInfo::windows`] last told them.
+    pub windows: BTreeMap<u32, Vec<WireWindow>>,
 }
 
 impl DeviceState {
@@ -138,8 +151,8 @@ impl DeviceState {
     }
 
     /// The commands that put this state back on a fresh device, in order: the clock, the
-    /// closures (a segment closed twice is in two closes), the flights by slot, the waiting
-    /// requests in their order, the end.
+    /// closures (a segment closed twice is in two closes), the flights by slot (reserving
+    /// in time, each with its windows), the waiting requests in their order, the end.
     pub fn restore_commands(&self) -> Vec<Command> {
         let mut out = vec![Command::Restore(Restore::Begin { k: self.k })];
         let most = self.closures.values().copied().max().unwrap_or(0);
@@ -167,6 +180,15 @@ impl DeviceState {
                     segments: p.iter().copied().collect(),
                 })
             }));
+            if self.time_windows {
+                let windows = self.windows.get(&f.uas).map_or(&[][..], |w| &w[..]);
+                out.extend(windows.chunks(RESTORE_CHUNK).map(|w| {
+                    Command::Restore(Restore::Windows {
+                        uas: f.uas,
+                        windows: w.iter().copied().collect(),
+                    })
+                }));
+            }
         }
         out.extend(
             self.waiting
@@ -180,14 +202,22 @@ impl DeviceState {
     /// Applies one record; `Err` says what does not fit.
     fn apply(&mut self, g: &GraphView<'_>, r: &Record) -> Result<(), String> {
         match r {
-            Record::Session { boot, graph_crc } => {
+            Record::Session {
+                boot,
+                graph_crc,
+                time_windows,
+            } => {
                 if *graph_crc != g.header().crc {
                     return Err(format!(
                         "a session on graph {graph_crc:#010x}, this graph is {:#010x}",
                         g.header().crc
                     ));
                 }
+                if !self.is_empty() && *time_windows != self.time_windows {
+                    return Err("a session reserving otherwise than the state before it".into());
+                }
                 self.session = Some((*boot, *graph_crc));
+                self.time_windows = *time_windows;
                 Ok(())
             }
             Record::Restored { .. } => Ok(()),
@@ -196,6 +226,7 @@ impl DeviceState {
                 reply,
                 events,
                 flights,
+                schedules,
             } => {
                 let info = |uas: u32| {
                     flights
@@ -205,7 +236,9 @@ impl DeviceState {
                         .ok_or_else(|| format!("UAS {uas} allocated, and no account of its flight"))
                 };
                 self.command(g, cmd, reply, &info)?;
-                let release_step = matches!(reply, Reply::Stepped { released: true, .. });
+                // Reserving in time flights keep no released count: their windows go.
+                let release_step =
+                    !self.time_windows && matches!(reply, Reply::Stepped { released: true, .. });
                 if release_step {
                     // Rule 2: every flight's travelled segments leave W-bar.
                     for f in self.flights.values_mut() {
@@ -223,6 +256,20 @@ impl DeviceState {
                             && k >= f.t_check)
                     });
                 }
+                for sch in schedules {
+                    let f = self.flight(sch.uas)?;
+                    if sch.windows.len() != f.path.len() {
+                        return Err(format!(
+                            "UAS {}: {} windows for a path of {}",
+                            sch.uas,
+                            sch.windows.len(),
+                            f.path.len()
+                        ));
+                    }
+                    self.windows.insert(sch.uas, sch.windows.to_vec());
+                }
+                let flights = &self.flights;
+                self.windows.retain(|uas, _| flights.contains_key(uas));
                 Ok(())
             }
         }
@@ -343,8 +390,12 @@ impl DeviceState {
             WireEvent::Rejected { uas, .. } => self.waiting.retain(|w| w.uas != uas),
             WireEvent::Released { uas, from, count } => {
                 let f = self.flight(uas)?;
-                if from + count > f.completed {
+                if from + count > f.completed && !self.time_windows {
                     return Err(format!("UAS {uas}: released past its progress"));
+                }
+                // Reserving in time a flight's release is its last window's: it is gone.
+                if self.time_windows {
+                    self.flights.remove(&uas);
                 }
             }
             WireEvent::Overdue { uas, .. } => self.flight(uas)?.overdue = true,
@@ -358,9 +409,9 @@ impl DeviceState {
             WireEvent::Conforming { uas } => {
                 self.flight(uas)?.conformance = WireConformance::Conforming
             }
-            WireEvent::Retimed { .. } | WireEvent::Conflict { .. } => {
-                return Err("a re-timing event: reservations in time are not journaled".into())
-            }
+            // The windows come with the record ([`Record::Accepted::schedules`]).
+            WireEvent::Retimed { uas, .. } => self.flight(uas)?.conflict = false,
+            WireEvent::Conflict { uas, .. } => self.flight(uas)?.conflict = true,
         }
         Ok(())
     }
@@ -405,6 +456,7 @@ pub fn restored_of(f: &FlightInfo, first: &[u16]) -> RestoredFlight {
         done: f.state == FlightState::Done,
         overdue: f.overdue,
         conformance: f.conformance,
+        conflict: f.conflict,
     }
 }
 
