@@ -652,7 +652,17 @@ fn area(r: Result<crate::supervisor::AreaReport, CommandError>) -> Reply {
 }
 
 fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
-    f.path.iter().copied().take(MAX_PATH).collect()
+    collect_at_most(f.path.iter().copied())
+}
+
+/// The first `N` items into a `Vec` (heapless's `collect` panics past its capacity).
+fn collect_at_most<T, const N: usize>(items: impl Iterator<Item = T>) -> Vec<T, N> {
+    let mut v = Vec::new();
+    for x in items.take(N) {
+        // Cannot fail: at most `N` pushed.
+        let _ = v.push(x);
+    }
+    v
 }
 
 /// The windows of `uas`'s flight as the wire carries them (the supervisor refuses a plan
@@ -676,19 +686,17 @@ fn wire_windows<
     }
     let mut prev = sup.ticks(f.t_alloc);
     // A window that has left the pool (passed) is sent empty, at the previous start.
-    (0..f.path.len().min(MAX_PATH))
-        .map(|i| match sup.window_of(uas, i) {
-            Some((_, start, end)) => {
-                let w = WireWindow {
-                    after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
-                    ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
-                };
-                prev = start;
-                w
-            }
-            None => WireWindow { after: 0, ticks: 0 },
-        })
-        .collect()
+    collect_at_most((0..f.path.len()).map(|i| match sup.window_of(uas, i) {
+        Some((_, start, end)) => {
+            let w = WireWindow {
+                after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
+                ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
+            };
+            prev = start;
+            w
+        }
+        None => WireWindow { after: 0, ticks: 0 },
+    }))
 }
 
 fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo {
@@ -807,23 +815,22 @@ fn schedule<
         // Reserving in time: the step each window starts in (rounded down).
         (_, Reservation::TimeWindows { .. }) => {
             let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).max(1));
-            (0..path.len())
-                .map(|i| {
-                    let start = sup.window_of(f.request.uas, i).map_or(0, |w| w.1);
-                    u16::try_from(start.saturating_sub(from) / per_step).unwrap_or(u16::MAX)
-                })
-                .collect()
+            collect_at_most((0..path.len()).map(|i| {
+                let start = sup.window_of(f.request.uas, i).map_or(0, |w| w.1);
+                u16::try_from(start.saturating_sub(from) / per_step).unwrap_or(u16::MAX)
+            }))
         }
         // One segment a step.
-        (Motion::Paper, _) => (0..path.len()).map(|i| i as u16).collect(),
-        (Motion::Physical, _) => motion::entry_steps(
-            g,
-            path,
-            f.speed_cm_s as f32 / 100.0,
-            c.dt_ms as f32 / 1000.0,
-        )
-        .map(|t| u16::try_from(t).unwrap_or(u16::MAX))
-        .collect(),
+        (Motion::Paper, _) => collect_at_most((0..path.len()).map(|i| i as u16)),
+        (Motion::Physical, _) => collect_at_most(
+            motion::entry_steps(
+                g,
+                path,
+                f.speed_cm_s as f32 / 100.0,
+                c.dt_ms as f32 / 1000.0,
+            )
+            .map(|t| u16::try_from(t).unwrap_or(u16::MAX)),
+        ),
     };
     ScheduleInfo {
         uas: f.request.uas,

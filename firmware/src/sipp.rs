@@ -281,7 +281,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             if self.heap.get(up).is_some_and(|u| u.0 <= f) {
                 break;
             }
-            self.heap.swap(at, up);
+            swap(&mut self.heap, at, up);
             at = up;
         }
         Ok(())
@@ -293,7 +293,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         }
         let top = self.heap.first().copied()?;
         self.heap_len -= 1;
-        self.heap.swap(0, self.heap_len);
+        swap(&mut self.heap, 0, self.heap_len);
         let key = |h: &[(Tick, u16)], i: usize| h.get(i).map_or(Tick::MAX, |e| e.0);
         let mut at = 0;
         loop {
@@ -306,7 +306,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             if best == at {
                 break;
             }
-            self.heap.swap(at, best);
+            swap(&mut self.heap, at, best);
             at = best;
         }
         Some(top)
@@ -533,6 +533,14 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             at = st.parent;
         }
         Ok(plan)
+    }
+}
+
+/// Swaps two elements of `h` when both are there (the slice's own `swap` panics otherwise,
+/// and the heap's indices are below its length by an invariant the compiler cannot see).
+fn swap<T>(h: &mut [T], a: usize, b: usize) {
+    if a < h.len() && b < h.len() {
+        h.swap(a, b);
     }
 }
 

@@ -495,6 +495,14 @@ pub enum RestoreError {
     Incomplete,
 }
 
+/// Removes element `i` of `v`, keeping the order; nothing when there is none. (heapless's
+/// `remove` panics past the end: behind the check the compiler drops that path.)
+fn remove_at<T, const N: usize>(v: &mut Vec<T, N>, i: usize) {
+    if i < v.len() {
+        v.remove(i);
+    }
+}
+
 /// Where a restored flight stood ([`Supervisor::restore_flight`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -1441,7 +1449,7 @@ impl<
     /// A flight or a waiting request is withdrawn: its segments return to W at once.
     pub fn cancel(&mut self, uas: UasId) -> Result<(), CommandError> {
         if let Some(i) = self.queue.iter().position(|w| w.request.uas == uas) {
-            self.queue.remove(i);
+            remove_at(&mut self.queue, i);
             return Ok(());
         }
         let slot = self.slot_of(uas).ok_or(CommandError::UnknownFlight)?;
@@ -2298,7 +2306,7 @@ impl<
         while let Some(w) = self.queue.get(i).copied() {
             match self.try_allocate(g, w.request) {
                 Ok((t_max, t_check, _)) => {
-                    self.queue.remove(i);
+                    remove_at(&mut self.queue, i);
                     report.served += 1;
                     lost += emit(
                         out,
@@ -2315,7 +2323,7 @@ impl<
                         k.saturating_sub(w.request.submitted) >= self.cfg.no_path.max_wait();
                     let hopeless = !matches!(r, Rejected::NoPath | Rejected::FlightsFull);
                     if expired || hopeless {
-                        self.queue.remove(i);
+                        remove_at(&mut self.queue, i);
                         let reason = if hopeless { r } else { Rejected::NoPath };
                         lost += emit(
                             out,

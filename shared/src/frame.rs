@@ -266,9 +266,32 @@ pub struct Frame<'a> {
     pub signature: Option<Signature>,
 }
 
+/// COBS-decodes `buf` (a frame without its delimiter) in place; the decoded length. The
+/// `cobs` crate's state machine, byte by byte: its `decode_in_place` indexes the buffer in
+/// ways the compiler cannot prove in bounds, which leaves panic paths in the firmware. The
+/// output never overtakes the input (each byte after the first yields at most one).
+fn cobs_decode_in_place(buf: &mut [u8]) -> Option<usize> {
+    let mut state = cobs::DecoderState::Idle;
+    let mut out = 0;
+    for i in 0..=buf.len() {
+        // The delimiter the reader cut off ends the frame.
+        let b = buf.get(i).copied().unwrap_or(0);
+        match state.feed(b) {
+            Ok(cobs::DecodeResult::DataContinue(x)) => {
+                *buf.get_mut(out)? = x;
+                out += 1;
+            }
+            Ok(cobs::DecodeResult::DataComplete) => return Some(out),
+            Ok(_) => {}
+            Err(_) => return None,
+        }
+    }
+    None
+}
+
 /// COBS-decodes a frame in place and checks its length, CRC and version.
 fn check(buf: &mut [u8]) -> Result<Frame<'_>, FrameError> {
-    let n = cobs::decode_in_place(buf).map_err(|_| FrameError::BadCobs)?;
+    let n = cobs_decode_in_place(buf).ok_or(FrameError::BadCobs)?;
     let decoded = buf.get(..n).ok_or(FrameError::BadCobs)?;
     if n < 5 {
         return Err(FrameError::Truncated);
@@ -425,6 +448,29 @@ mod tests {
         assert_eq!(request_id_of(&[1, 2, 99]), Some(2));
         assert_eq!(after_seq(&[0x81, 0x01, 2, 99]), Some(&[2u8, 99][..]));
         assert_eq!(after_seq(&[0x81, 0x81, 0x81, 0x81, 0x81, 2]), None);
+    }
+
+    proptest::proptest! {
+        /// The byte-wise decoder decodes as the crate's `decode_in_place`, on frames and on
+        /// garbage alike.
+        #[test]
+        fn cobs_decoding_agrees_with_the_crate(
+            data in proptest::collection::vec(proptest::num::u8::ANY, 0..700),
+            garbage in proptest::collection::vec(1u8..=255, 0..300),
+        ) {
+            let mut enc = std::vec![0u8; cobs::max_encoding_length(data.len())];
+            let n = cobs::encode(&data, &mut enc);
+            enc.truncate(n);
+            for input in [enc, garbage] {
+                let (mut a, mut b) = (input.clone(), input.clone());
+                let ours = cobs_decode_in_place(&mut a);
+                let theirs = cobs::decode_in_place(&mut b).ok();
+                proptest::prop_assert_eq!(ours, theirs, "{:?}", input);
+                if let Some(n) = ours {
+                    proptest::prop_assert_eq!(&a[..n], &b[..n]);
+                }
+            }
+        }
     }
 
     #[test]

@@ -61,6 +61,8 @@ const RX_RING_BYTES: usize = 2048;
 static RX_RING: Mutex<RefCell<Deque<u8, RX_RING_BYTES>>> = Mutex::new(RefCell::new(Deque::new()));
 /// Bytes lost because the RX ring was full.
 static RX_OVERRUNS: AtomicU32 = AtomicU32::new(0);
+/// Interrupts other than UART0 RX taken (none are enabled).
+static UNEXPECTED_IRQS: AtomicU32 = AtomicU32::new(0);
 
 /// UART0's receive interrupt on mps2-an386 (QEMU `hw/arm/mps2.c`: RX 0, TX 1).
 #[derive(Clone, Copy)]
@@ -182,7 +184,9 @@ fn main() -> ! {
         Ok(g) => g,
         Err(e) => fail_with("graph in flash is invalid", e),
     };
-    let sup = SUPERVISOR.take();
+    let sup = SUPERVISOR
+        .try_take()
+        .unwrap_or_else(|| fail("supervisor taken twice"));
     // The time model and the reservation policy are build choices (features `physical` and
     // `time-windows`); the hello tells the host. The windows' settings are `bench policy`'s.
     let config = Config {
@@ -204,14 +208,16 @@ fn main() -> ! {
     if let Err(e) = sup.attach_with(&g, config) {
         fail_with("graph does not fit the supervisor", e);
     }
-    let link = LINK.take();
+    let link = LINK.try_take().unwrap_or_else(|| fail("link taken twice"));
     // Set at run time, so the link stays in .bss (a key in the static would put all of it
     // in flash).
     link.set_key(key::KEY.map(skyroad_shared::sign::Key::new));
     let boot = boot_id();
     link.set_boot(boot);
     defmt::info!("boot {=u32:#010x}", boot);
-    let tx = TX_RING.take();
+    let tx = TX_RING
+        .try_take()
+        .unwrap_or_else(|| fail("transmit ring taken twice"));
     defmt::info!(
         "skyroad ground station: graph crc {=u32:#010x}, {=u32} segments, {=u32} edges; RAM: supervisor {=usize} B, link {=usize} B; flash: graph {=usize} B",
         g.header().crc,
@@ -231,29 +237,34 @@ fn main() -> ! {
         ticks: 0,
     };
     let mut chunk = [0u8; 64];
-    let mut overruns = 0;
+    let (mut overruns, mut unexpected) = (0, 0);
     loop {
         let lost = RX_OVERRUNS.load(Ordering::Relaxed);
         if lost != overruns {
             defmt::warn!("RX ring full: {=u32} bytes lost so far", lost);
             overruns = lost;
         }
+        let odd = UNEXPECTED_IRQS.load(Ordering::Relaxed);
+        if odd != unexpected {
+            defmt::warn!("{=u32} unexpected interrupts so far", odd);
+            unexpected = odd;
+        }
+        // No panic path after start-up (scripts/check-no-panic): the ring's `RefCell` is
+        // only ever borrowed inside a critical section on this one core, so `try_` borrows
+        // cannot fail, and the chunk is filled through iterators.
         let n = critical_section::with(|cs| {
-            let mut rx = RX_RING.borrow_ref_mut(cs);
+            let Ok(mut rx) = RX_RING.borrow(cs).try_borrow_mut() else {
+                return 0;
+            };
             let mut n = 0;
-            while n < chunk.len() {
-                match rx.pop_front() {
-                    Some(b) => {
-                        chunk[n] = b;
-                        n += 1;
-                    }
-                    None => break,
-                }
+            for (slot, b) in chunk.iter_mut().zip(core::iter::from_fn(|| rx.pop_front())) {
+                *slot = b;
+                n += 1;
             }
             n
         });
-        if n > 0 {
-            link.receive_timed(sup, &g, &chunk[..n], tx, &mut || clock.now());
+        if let Some(bytes) = chunk.get(..n).filter(|b| !b.is_empty()) {
+            link.receive_timed(sup, &g, bytes, tx, &mut || clock.now());
         }
         while uart.tx_ready() {
             match tx.0.pop_front() {
@@ -264,8 +275,13 @@ fn main() -> ! {
         // Sleep until the next byte, unless there is work: with interrupts masked, so a byte
         // that arrives between the check and the WFI still wakes it.
         cortex_m::interrupt::disable();
-        let idle =
-            tx.0.is_empty() && critical_section::with(|cs| RX_RING.borrow_ref(cs).is_empty());
+        let idle = tx.0.is_empty()
+            && critical_section::with(|cs| {
+                RX_RING
+                    .borrow(cs)
+                    .try_borrow()
+                    .is_ok_and(|rx| rx.is_empty())
+            });
         if idle {
             cortex_m::asm::wfi();
         }
@@ -278,13 +294,17 @@ fn main() -> ! {
 #[exception]
 unsafe fn DefaultHandler(irqn: i16) {
     if irqn != 0 {
-        defmt::warn!("unexpected interrupt {=i16}", irqn);
+        // Counted, and logged by the main loop: only one context logs, so the logger's own
+        // re-entrancy panic cannot be reached (scripts/check-no-panic).
+        UNEXPECTED_IRQS.fetch_add(1, Ordering::Relaxed);
         return;
     }
     let uart = Uart::uart0();
     uart.write(Uart::INTCLEAR, Uart::INT_RX);
     critical_section::with(|cs| {
-        let mut rx = RX_RING.borrow_ref_mut(cs);
+        let Ok(mut rx) = RX_RING.borrow(cs).try_borrow_mut() else {
+            return;
+        };
         while let Some(b) = uart.rx_byte() {
             if rx.push_back(b).is_err() {
                 RX_OVERRUNS.fetch_add(1, Ordering::Relaxed);
