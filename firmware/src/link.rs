@@ -127,6 +127,8 @@ struct Session<const E: usize> {
     /// The timestamp of the last signed reply.
     sent_ts: u64,
     /// This boot's identifier, in every frame sent.
+    /// The board's measure of its stack peak (`Status`).
+    stack_probe: Option<fn() -> u32>,
     boot: u32,
     /// Between a restore's begin and end.
     restoring: bool,
@@ -190,6 +192,7 @@ impl<const E: usize> Link<E> {
                 boot: 0,
                 restoring: false,
                 attested: false,
+                stack_probe: None,
             },
         }
     }
@@ -208,6 +211,12 @@ impl<const E: usize> Link<E> {
     /// that a host sees the restart and restores what the device lost.
     pub fn set_boot(&mut self, boot: u32) {
         self.session.boot = boot;
+    }
+
+    /// Gives the board's measure of its stack, the bytes used at most since the boot, which
+    /// [`Command::Status`] reports ([`StatusInfo::stack_peak`]; 0 without it).
+    pub fn set_stack_probe(&mut self, probe: fn() -> u32) {
+        self.session.stack_probe = Some(probe);
     }
 
     /// This boot's identifier.
@@ -592,6 +601,7 @@ impl<const E: usize> Session<E> {
                     lost_events: self.events.lost,
                     frames_ok: self.stats.frames_ok,
                     frames_bad: self.stats.frames_bad,
+                    stack_peak: self.stack_probe.map_or(0, |f| f()),
                 })
             }
             Command::GetFlight { uas } => {
@@ -932,7 +942,8 @@ mod tests {
     #[test]
     fn memory_is_as_documented() {
         // Receive buffer + 4 cached replies of up to MAX_PAYLOAD + 128 queued events + the
-        // signing state (key, last timestamps of the host links, its own).
+        // signing state (key, last timestamps of the host links, its own) + the board's
+        // stack probe.
         let event = core::mem::size_of::<Event>();
         let signing = core::mem::size_of::<Option<Key>>()
             + core::mem::size_of::<Replay<SIGN_LINKS>>()
@@ -947,9 +958,10 @@ mod tests {
                     + REPLY_CACHE * (MAX_PAYLOAD + 16)
                     + EVENT_QUEUE * event
                     + signing
+                    + core::mem::size_of::<Option<fn() -> u32>>()
                     + 128
         );
         // The host figure, pinned so a change shows up here and in the README.
-        assert_eq!(<Link>::BYTES, 17_264);
+        assert_eq!(<Link>::BYTES, 17_272);
     }
 }

@@ -718,6 +718,9 @@ pub struct StatusInfo {
     pub frames_ok: u32,
     /// Frames rejected (COBS, CRC, version, decoding, oversized).
     pub frames_bad: u32,
+    /// Bytes of stack used at most since the boot (the board paints its stack at reset and
+    /// finds the deepest word overwritten); 0 where it is not measured.
+    pub stack_peak: u32,
 }
 
 /// State of a flight.

@@ -709,6 +709,7 @@ fn every_reply() -> Vec<Reply> {
             lost_events: u32::MAX,
             frames_ok: u32::MAX,
             frames_bad: u32::MAX,
+            stack_peak: u32::MAX,
         }),
         Reply::Flight(FlightInfo {
             uas: u32::MAX,

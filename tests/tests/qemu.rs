@@ -30,6 +30,31 @@ fn start() -> Qemu {
     Qemu::start(&default_elf(), false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"))
 }
 
+/// The stack the firmware may use at most, bytes (the board paints 64 KiB below its reset
+/// stack pointer and reports the deepest word overwritten, `Status.stack_peak`).
+const STACK_BUDGET: u32 = 32 * 1024;
+
+/// After a scenario: the firmware's stack peak was measured and is within [`STACK_BUDGET`].
+fn stack_within_budget<T: Transport>(c: &mut Client<T>, what: &str) {
+    let Reply::Status(st) = c.call(Command::Status).unwrap().reply else {
+        panic!("{what}: no status");
+    };
+    eprintln!(
+        "{what}: stack peak {} B (budget {STACK_BUDGET})",
+        st.stack_peak
+    );
+    assert!(
+        st.stack_peak > 1024,
+        "{what}: stack not measured ({})",
+        st.stack_peak
+    );
+    assert!(
+        st.stack_peak <= STACK_BUDGET,
+        "{what}: stack peak {} B over the budget of {STACK_BUDGET}",
+        st.stack_peak
+    );
+}
+
 /// Runs `cfg` against the firmware `elf` in QEMU and against the in-process supervisor with
 /// the scenario's settings; both logs must be equal. Returns the emulated one.
 fn decides_as_the_sim_link(elf: &std::path::Path, cfg: &ScenarioConfig) -> SimLog {
@@ -37,7 +62,9 @@ fn decides_as_the_sim_link(elf: &std::path::Path, cfg: &ScenarioConfig) -> SimLo
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = random_requests(&g, cfg).unwrap();
     let q = Qemu::start(elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
-    let emulated = run(&mut Client::new(q), &g, cfg, &reqs).unwrap();
+    let mut qc = Client::new(q);
+    let emulated = run(&mut qc, &g, cfg, &reqs).unwrap();
+    stack_within_budget(&mut qc, &elf.display().to_string());
     let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
     let hosted = run(&mut Client::new(sim), &g, cfg, &reqs).unwrap();
     assert!(emulated.served() > 30, "served {}", emulated.served());
@@ -312,7 +339,9 @@ fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = poisson_requests(&g, 3000.0, 0.1, 4).unwrap();
     let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
-    let emulated = fly_in_time(&mut Client::new(q), &g, &reqs, 500, 0.05, 2, true).unwrap();
+    let mut qc = Client::new(q);
+    let emulated = fly_in_time(&mut qc, &g, &reqs, 500, 0.05, 2, true).unwrap();
+    stack_within_budget(&mut qc, "reserving in time");
     let sim = SimLink::new(g, time_windows_config(1), None).unwrap();
     let hosted = fly_in_time(&mut Client::new(sim), &g, &reqs, 500, 0.05, 2, true).unwrap();
     emulated.replay().unwrap();

@@ -172,6 +172,56 @@ fn boot_id() -> u32 {
     unsafe { core::ptr::read_volatile(BOOT_SEED as *const u32) }
 }
 
+/// Bytes below the stack pointer after start-up painted with [`PAINT`]: more than the stack's
+/// budget (the QEMU tests hold the peak under 32 KiB), so a peak below it is measured exactly;
+/// a deeper one reads as all of it.
+const STACK_PAINT: u32 = 64 * 1024;
+/// The word the unused stack holds.
+const PAINT: u32 = 0x5ca1_ab1e;
+/// The lowest painted address (0: nothing painted).
+static PAINT_BOTTOM: AtomicU32 = AtomicU32::new(0);
+
+extern "C" {
+    /// The top of the stack (cortex-m-rt's linker script: the end of RAM).
+    static _stack_start: u32;
+    /// Its lowest possible address: the end of `.bss` and `.uninit`.
+    static _stack_end: u32;
+}
+
+/// Paints the stack below this function's own frame, down to [`STACK_PAINT`] under it or
+/// the end of the static RAM, whichever is higher.
+#[inline(never)]
+fn paint_stack() {
+    let sp = cortex_m::register::msp::read();
+    let floor = core::ptr::addr_of!(_stack_end) as u32;
+    let bottom = (sp.saturating_sub(STACK_PAINT).max(floor) + 3) & !3;
+    let end = sp.saturating_sub(64) & !3;
+    let mut a = bottom;
+    while a < end {
+        // SAFETY: a word between the end of the statics and 64 bytes below this function's
+        // stack pointer: stack no frame uses yet, and nothing else owns it.
+        unsafe { write_volatile(a as *mut u32, PAINT) };
+        a += 4;
+    }
+    PAINT_BOTTOM.store(bottom, Ordering::Relaxed);
+}
+
+/// Bytes of stack used at most since start-up: from the top down to the lowest word no
+/// longer [`PAINT`] (`Status`'s `stack_peak`).
+fn stack_peak() -> u32 {
+    let bottom = PAINT_BOTTOM.load(Ordering::Relaxed);
+    if bottom == 0 {
+        return 0;
+    }
+    let top = core::ptr::addr_of!(_stack_start) as u32;
+    let mut a = bottom;
+    // SAFETY: reads of words of the painted range, RAM below the stack's top.
+    while a < top && unsafe { read_volatile(a as *const u32) } == PAINT {
+        a += 4;
+    }
+    top - a
+}
+
 #[entry]
 fn main() -> ! {
     let mut cp = cortex_m::Peripherals::take().unwrap_or_else(|| fail("peripherals taken"));
@@ -214,6 +264,7 @@ fn main() -> ! {
     link.set_key(key::KEY.map(skyroad_shared::sign::Key::new));
     let boot = boot_id();
     link.set_boot(boot);
+    link.set_stack_probe(stack_peak);
     defmt::info!("boot {=u32:#010x}", boot);
     let tx = TX_RING
         .try_take()
@@ -227,6 +278,11 @@ fn main() -> ! {
         <Link>::BYTES,
         GRAPH.len()
     );
+    // Painted once start-up is over: the peak is the main loop's, the stack a command can
+    // take. (Start-up has a frame of its own that this does not see: `attach_with`
+    // switching the supervisor's work area to reservations in time builds it on the stack,
+    // about 250 KB; README, "No panic path, and the stack".)
+    paint_stack();
     let uart = Uart::uart0();
     uart.enable();
     // SAFETY: the handler (`DefaultHandler` below) only touches the RX ring under a critical
