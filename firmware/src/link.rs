@@ -24,8 +24,8 @@
 
 use heapless::{Deque, Vec};
 use skyroad_shared::frame::{
-    after_seq, frame_parts_with, from_payload, request_id_of, signature, to_payload, Frame,
-    FrameError, FrameReader, MAX_FRAME, MAX_PAYLOAD,
+    after_seq, frame_len_max, frame_parts_with, from_payload, request_id_of, signature, to_payload,
+    to_payload_vec, Frame, FrameError, FrameReader, MAX_FRAME, MAX_PAYLOAD,
 };
 use skyroad_shared::graph::{CRC32, FORMAT_VERSION};
 use skyroad_shared::protocol::{
@@ -360,11 +360,13 @@ impl<const E: usize> Session<E> {
             pending: self.events.q.len() as u16,
             boot: self.boot,
         };
-        let mut buf = [0u8; MAX_PAYLOAD];
-        let Ok(n) = to_payload(&msg, &mut buf) else {
+        // Into a vector, not a zeroed buffer of the largest payload (about 1 000
+        // instructions a frame); borrowed by the encoder, never moved (a move copies it whole).
+        let mut payload: Vec<u8, MAX_PAYLOAD> = Vec::new();
+        if to_payload_vec(&msg, &mut payload).is_err() {
             return self.refuse(Some(req_id), LinkError::Capacity, tx);
-        };
-        let bytes = buf.get(..n).unwrap_or(&[]);
+        }
+        let bytes = &payload[..];
         let Ok(cached) = Vec::from_slice(bytes) else {
             return self.refuse(Some(req_id), LinkError::Capacity, tx);
         };
@@ -409,8 +411,15 @@ impl<const E: usize> Session<E> {
             return 0;
         };
         self.seq = self.seq.wrapping_add(1);
-        let mut out = [0u8; MAX_FRAME];
         let parts = [head.get(..n).unwrap_or(&[]), msg];
+        // Only the bytes this frame can take are zeroed, not a whole largest frame.
+        let mut out: Vec<u8, MAX_FRAME> = Vec::new();
+        let len = parts.iter().map(|p| p.len()).sum();
+        let need = frame_len_max(len, self.key.is_some()).min(MAX_FRAME);
+        if out.resize(need, 0).is_err() {
+            self.stats.tx_dropped = self.stats.tx_dropped.wrapping_add(1);
+            return 0;
+        }
         // A reply's timestamp is newer than its last and than any the host sent (the
         // device has no clock of its own: MAVLink's rule for such a system).
         let t = clock();

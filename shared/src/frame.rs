@@ -91,6 +91,48 @@ impl core::fmt::Display for EncodeError {
 
 impl core::error::Error for EncodeError {}
 
+/// postcard's output appended to a heapless `Vec` it borrows: no buffer of the largest
+/// payload to zero first, and no `Vec` moved (a move copies all `N` bytes of it).
+struct VecFlavor<'a, const N: usize>(&'a mut heapless::Vec<u8, N>);
+
+impl<const N: usize> postcard::ser_flavors::Flavor for VecFlavor<'_, N> {
+    type Output = ();
+
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        self.0
+            .extend_from_slice(data)
+            .map_err(|_| postcard::Error::SerializeBufferFull)
+    }
+
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        self.0
+            .push(data)
+            .map_err(|_| postcard::Error::SerializeBufferFull)
+    }
+
+    fn finalize(self) -> postcard::Result<Self::Output> {
+        Ok(())
+    }
+}
+
+/// Serialises `msg` with postcard into `out`, emptied first, of at most [`MAX_PAYLOAD`]
+/// bytes: the same bytes as [`to_payload`], without a zeroed buffer of the largest payload.
+/// Too large: `out` is left with part of it.
+pub fn to_payload_vec<T: Serialize>(
+    msg: &T,
+    out: &mut heapless::Vec<u8, MAX_PAYLOAD>,
+) -> Result<(), EncodeError> {
+    out.clear();
+    postcard::serialize_with_flavor(msg, VecFlavor(out)).map_err(|_| EncodeError::TooLarge)
+}
+
+/// Bytes a frame of `payload` bytes takes at most, delimiter included, signed or not: what
+/// [`frame_parts_with`] needs of its output.
+pub const fn frame_len_max(payload: usize, signed: bool) -> usize {
+    let extra = if signed { SIG_LEN } else { 0 };
+    cobs::max_encoding_length(payload + extra + 5) + 1
+}
+
 /// Serialises `msg` with postcard into `out`; returns the payload length.
 pub fn to_payload<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
     let cap = out.len().min(MAX_PAYLOAD);
@@ -138,8 +180,7 @@ pub fn frame_parts_with(
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
     let len: usize = parts.iter().map(|p| p.len()).sum();
-    let extra = if sig.is_some() { SIG_LEN } else { 0 };
-    if len > MAX_PAYLOAD || out.len() < cobs::max_encoding_length(len + extra + 5) + 1 {
+    if len > MAX_PAYLOAD || out.len() < frame_len_max(len, sig.is_some()) {
         return Err(EncodeError::TooLarge);
     }
     let mut digest = CRC32.digest();
@@ -469,6 +510,41 @@ mod tests {
                 if let Some(n) = ours {
                     proptest::prop_assert_eq!(&a[..n], &b[..n]);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn payloads_into_a_vec_are_the_slice_bytes_and_refused_past_the_largest() {
+        let msg = HostFrame {
+            seq: 7,
+            req_id: 300,
+            cmd: Command::Tick { k: 70_000 },
+        };
+        let mut buf = [0u8; MAX_PAYLOAD];
+        let n = to_payload(&msg, &mut buf).unwrap();
+        let mut v = heapless::Vec::new();
+        v.extend_from_slice(b"old").unwrap();
+        to_payload_vec(&msg, &mut v).unwrap();
+        assert_eq!(&v[..], &buf[..n]);
+        let big: heapless::Vec<u8, 4096> = (0..MAX_PAYLOAD).map(|_| 0xaa).collect();
+        assert_eq!(to_payload_vec(&big, &mut v), Err(EncodeError::TooLarge));
+        let fits: heapless::Vec<u8, 4096> = (0..MAX_PAYLOAD - 2).map(|_| 0xaa).collect();
+        to_payload_vec(&fits, &mut v).unwrap();
+        assert_eq!(v.len(), MAX_PAYLOAD);
+        // The frame bound is what framing needs: a frame of every length fits it exactly.
+        for len in [0, 1, 253, 254, 255, 1000, MAX_PAYLOAD] {
+            let p = std::vec![1u8; len];
+            for key in [None, Some(crate::sign::Key::new([3; 32]))] {
+                let need = frame_len_max(len, key.is_some());
+                let mut out = std::vec![0u8; need];
+                let sign = key.as_ref().map(|k| (k, 1, 5));
+                assert!(frame_parts_signed(&[&p], sign, &mut out).is_ok(), "{len}");
+                let mut short = std::vec![0u8; need - 1];
+                assert!(
+                    frame_parts_signed(&[&p], sign, &mut short).is_err(),
+                    "{len}"
+                );
             }
         }
     }
