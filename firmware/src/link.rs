@@ -126,9 +126,9 @@ struct Session<const E: usize> {
     replay: Replay<SIGN_LINKS>,
     /// The timestamp of the last signed reply.
     sent_ts: u64,
-    /// This boot's identifier, in every frame sent.
     /// The board's measure of its stack peak (`Status`).
     stack_probe: Option<fn() -> u32>,
+    /// This boot's identifier, in every frame sent.
     boot: u32,
     /// Between a restore's begin and end.
     restoring: bool,
@@ -366,10 +366,8 @@ impl<const E: usize> Session<E> {
         if to_payload_vec(&msg, &mut payload).is_err() {
             return self.refuse(Some(req_id), LinkError::Capacity, tx);
         }
-        let bytes = &payload[..];
-        let Ok(cached) = Vec::from_slice(bytes) else {
-            return self.refuse(Some(req_id), LinkError::Capacity, tx);
-        };
+        self.last_req = Some(req_id);
+        let signing = self.send_timed(&payload, tx, clock);
         if self.cache.is_full() {
             self.cache.pop_front();
         }
@@ -377,10 +375,8 @@ impl<const E: usize> Session<E> {
         let _ = self.cache.push_back(Cached {
             req_id,
             cmd_crc,
-            msg: cached,
+            msg: payload,
         });
-        self.last_req = Some(req_id);
-        let signing = self.send_timed(bytes, tx, clock);
         if measured {
             let (check, sign) = if self.key.is_some() {
                 (checked, signing)
@@ -393,9 +389,10 @@ impl<const E: usize> Session<E> {
 
     fn refuse(&mut self, req_id: Option<u32>, error: LinkError, tx: &mut impl Tx) {
         self.stats.frames_bad = self.stats.frames_bad.wrapping_add(1);
-        let mut buf = [0u8; 16];
-        if let Ok(n) = to_payload(&DeviceMsg::Error { req_id, error }, &mut buf) {
-            self.send(buf.get(..n).unwrap_or(&[]), tx);
+        // Encoded as replies are (one serialiser of `DeviceMsg` in the binary, not two).
+        let mut buf: Vec<u8, MAX_PAYLOAD> = Vec::new();
+        if to_payload_vec(&DeviceMsg::Error { req_id, error }, &mut buf).is_ok() {
+            self.send(&buf, tx);
         }
     }
 
@@ -404,7 +401,9 @@ impl<const E: usize> Session<E> {
         self.send_timed(msg, tx, &mut || 0);
     }
 
-    /// [`Session::send`]; returns what signing it took by `clock`.
+    /// [`Session::send`]; returns what signing it took by `clock`. Not inlined: one copy
+    /// of the framing and signing for every caller (the signing's flash, measured).
+    #[inline(never)]
     fn send_timed(&mut self, msg: &[u8], tx: &mut impl Tx, clock: &mut dyn FnMut() -> u32) -> u32 {
         let mut head = [0u8; 5];
         let Ok(n) = to_payload(&self.seq, &mut head) else {

@@ -49,8 +49,6 @@ pub struct Key {
 
 /// Bytes the tag hashes after the frame's: its link and timestamp.
 const TAIL: usize = 1 + 6;
-/// Parts this short are copied into the block byte by byte.
-const SHORT: usize = 8;
 
 /// SHA-256's initial state (FIPS 180-4, 5.3.3).
 const IV: [u32; 8] = [
@@ -78,8 +76,8 @@ fn compress(state: &mut [u32; 8], block: &[u8; 64]) {
 /// Measured on the board (a 100-byte frame's check, besides its two compressions): about
 /// 570 instructions with every byte through a block buffer, 380 with whole blocks compressed
 /// where they lie (only the bytes around them pass through the buffer, and the padding's
-/// zeros written only over bytes an earlier block left there), less again with the tail and
-/// the short parts stored without a `memcpy` call. A clone of the crate's `Sha256` after
+/// zeros written only over bytes an earlier block left there), and the tail one fixed-size
+/// store: 4 840 for the whole check (`Cost.check`). A clone of the crate's `Sha256` after
 /// the key's block buffers every byte, and its finalisation takes 296 B more flash, which
 /// the signing's 10 KB budget has not to spare.
 fn finish<'a>(
@@ -131,16 +129,6 @@ struct Tail {
 impl Tail {
     fn absorb(&mut self, mut part: &[u8]) {
         self.total += part.len() as u64;
-        if part.len() <= SHORT && self.fill + part.len() < 64 {
-            // A version byte or a sequence number: byte by byte, cheaper than a memcpy call.
-            for (i, &b) in part.iter().enumerate() {
-                if let Some(d) = self.block.get_mut(self.fill + i) {
-                    *d = b;
-                }
-            }
-            self.fill += part.len();
-            return;
-        }
         if self.fill > 0 {
             let n = part.len().min(64 - self.fill);
             let (now, rest) = part.split_at(n);

@@ -73,6 +73,14 @@ fn restart_plan(seed: u64, sends: u64) -> Restarts {
     }
 }
 
+/// The journal on disk alone gives the device's state back: read again, it folds to the
+/// state the client kept.
+fn journal_reads_back(c: &Client<SimLink<'_>>) {
+    let j = c.journal().unwrap();
+    let reread = Journal::open(j.path(), paper_graph()).unwrap();
+    assert_eq!(reread.state(), j.state());
+}
+
 fn scenarios() -> Vec<ScenarioConfig> {
     vec![
         // The paper's motion, late UAS (overdue flights), a closure over part of the city.
@@ -133,10 +141,7 @@ fn restarts_at_many_points_decide_as_an_uninterrupted_run() {
                 "seed {seed}: a run with {restarts} restarts decided otherwise"
             );
             assert_eq!(device_state(c.transport()), plain_state, "seed {seed}");
-            // The journal on disk alone gives the device's state back.
-            let path = c.journal().unwrap().path().to_path_buf();
-            let reread = Journal::open(&path, paper_graph()).unwrap();
-            assert_eq!(reread.state(), c.journal().unwrap().state());
+            journal_reads_back(&c);
         }
     }
 }
@@ -640,9 +645,7 @@ fn reserving_in_time_restarts_decide_as_an_uninterrupted_run() {
             "seed {seed}: a run with {restarts} restarts decided otherwise"
         );
         assert_eq!(windows_state(c.transport()), plain_state, "seed {seed}");
-        let path = c.journal().unwrap().path().to_path_buf();
-        let reread = Journal::open(&path, paper_graph()).unwrap();
-        assert_eq!(reread.state(), c.journal().unwrap().state());
+        journal_reads_back(&c);
     }
 }
 

@@ -455,7 +455,7 @@ impl<T: Transport> Client<T> {
                 allocated.insert(0, *uas);
             }
             let mut flights = Vec::with_capacity(allocated.len());
-            let schedules = self.schedules_changed(&reply, &events, &allocated)?;
+            let schedules = self.schedules_changed(&reply, &mut events, &allocated)?;
             for uas in allocated {
                 let (r, more, _) = self.exchange(&Command::GetFlight { uas })?;
                 // A flight allocated by this command has no events of its own yet.
@@ -484,14 +484,15 @@ impl<T: Transport> Client<T> {
         Ok(Answer { reply, events })
     }
 
-    /// Reserving in time: the device's windows of every flight `cmd` may have changed them
-    /// of (those it allocated or re-timed; at a step every landed flight, whose windows go,
-    /// and at a release step every flight, whose ended windows leave the pool). A flight
-    /// gone by then is left out.
+    /// Reserving in time: the device's `Schedule` of every flight whose windows the command
+    /// answered `reply` may have changed (those it allocated or re-timed; at a step every
+    /// landed flight, whose windows go, and at a release step every flight, whose ended
+    /// windows leave the pool). A flight gone by then is left out. Events that come with
+    /// the answers join `events`, as with `GetFlight`.
     fn schedules_changed(
         &mut self,
         reply: &Reply,
-        events: &[WireEvent],
+        events: &mut Vec<WireEvent>,
         allocated: &[u32],
     ) -> Result<Vec<ScheduleInfo>, ClientError> {
         let Some(st) = self.journal.as_ref().map(|j| j.state()) else {
@@ -515,10 +516,12 @@ impl<T: Transport> Client<T> {
         }
         let mut out = Vec::with_capacity(want.len());
         for uas in want {
-            match self.exchange(&Command::Schedule { uas })? {
-                (Reply::Schedule(s), _, _) => out.push(s),
-                (Reply::Refused(Refusal::UnknownFlight), _, _) => {}
-                (r, _, _) => {
+            let (r, more, _) = self.exchange(&Command::Schedule { uas })?;
+            events.extend(more);
+            match r {
+                Reply::Schedule(s) => out.push(s),
+                Reply::Refused(Refusal::UnknownFlight) => {}
+                r => {
                     return Err(ClientError::UnexpectedReply {
                         command: "schedule",
                         got: r.kind(),

@@ -389,13 +389,12 @@ impl DeviceState {
             }
             WireEvent::Rejected { uas, .. } => self.waiting.retain(|w| w.uas != uas),
             WireEvent::Released { uas, from, count } => {
-                let f = self.flight(uas)?;
-                if from + count > f.completed && !self.time_windows {
-                    return Err(format!("UAS {uas}: released past its progress"));
-                }
-                // Reserving in time a flight's release is its last window's: it is gone.
+                let completed = self.flight(uas)?.completed;
                 if self.time_windows {
+                    // Reserving in time a flight's release is its last window's: it is gone.
                     self.flights.remove(&uas);
+                } else if from + count > completed {
+                    return Err(format!("UAS {uas}: released past its progress"));
                 }
             }
             WireEvent::Overdue { uas, .. } => self.flight(uas)?.overdue = true,
