@@ -104,15 +104,21 @@ pub struct Found {
 }
 
 /// Working memory of the A*, 15 bytes per segment. Lives in a static on the MCU.
+///
+/// The open list is a 4-ary min-heap of node ids keyed by `f`, with each node's position in
+/// it for decrease-key. Four children a level halve its depth against a binary heap: a pop,
+/// the search's costliest step, moves a node down half as many levels, for three compares a
+/// level instead of one; measured with `bench firmware` on Lower Manhattan (README, "A* on
+/// a city"). Keys are the bits of the non-negative `f32` f-scores, which order as the floats
+/// do: an integer compare where a float one costs a status-register transfer.
 #[derive(Clone)]
 pub struct SearchScratch<const N: usize> {
-    /// f = g + h of each visited node.
-    f: [f32; N],
-    /// h of each visited node, computed once when the search first reaches it (the landmark
-    /// bound reads a row of flash; a segment is reached from several neighbours).
-    h: [f32; N],
+    /// f = g + h of each visited node, as `f32::to_bits` (the heap's key).
+    f: [u32; N],
+    /// g of each visited node: the cost of the best path to it found so far, metres.
+    g: [f32; N],
     parent: [u16; N],
-    /// Binary heap of node ids ordered by `f`.
+    /// 4-ary heap of node ids ordered by `f`.
     heap: [u16; N],
     /// Position of each node in `heap`, or [`CLOSED`].
     pos: [u16; N],
@@ -122,6 +128,15 @@ pub struct SearchScratch<const N: usize> {
     stamp: [u8; N],
     generation: u8,
     len: usize,
+}
+
+/// Children per heap node.
+const ARITY: usize = 4;
+
+/// The heap key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
+/// the floats, +inf included).
+fn key_of(f: f32) -> u32 {
+    f.to_bits()
 }
 
 impl<const N: usize> Default for SearchScratch<N> {
@@ -189,8 +204,8 @@ impl<const N: usize> SearchScratch<N> {
     /// Fresh scratch (`const`, so it can initialise a static).
     pub const fn new() -> Self {
         Self {
-            f: [0.0; N],
-            h: [0.0; N],
+            f: [0; N],
+            g: [0.0; N],
             // Read only where `stamp` says this search wrote it; zero keeps a static of the
             // scratch in `.bss`.
             parent: [0; N],
@@ -209,103 +224,108 @@ impl<const N: usize> SearchScratch<N> {
         self.stamp.get(usize::from(n)) == Some(&self.generation)
     }
 
-    fn key(&self, n: u16) -> f32 {
-        self.f.get(usize::from(n)).copied().unwrap_or(f32::INFINITY)
+    fn key(&self, n: u16) -> u32 {
+        self.f.get(usize::from(n)).copied().unwrap_or(u32::MAX)
     }
 
-    /// h of a visited node.
-    fn cached_h(&self, n: u16) -> f32 {
-        self.h.get(usize::from(n)).copied().unwrap_or(0.0)
-    }
-
-    fn heap_at(&self, i: usize) -> u16 {
-        self.heap.get(i).copied().unwrap_or(NONE)
-    }
-
-    fn place(&mut self, i: usize, n: u16) {
-        if let Some(h) = self.heap.get_mut(i) {
-            *h = n;
+    /// Moves node `n` with key `k` up from heap slot `i` to its place.
+    fn sift_up(&mut self, mut i: usize, n: u16, k: u32) {
+        let (heap, pos, f) = (&mut self.heap, &mut self.pos, &self.f);
+        while i > 0 {
+            let up = (i - 1) / ARITY;
+            let Some(&pn) = heap.get(up) else { break };
+            if f.get(usize::from(pn)).is_none_or(|&pk| pk <= k) {
+                break;
+            }
+            if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(pn))) {
+                *h = pn;
+                *p = i as u16;
+            }
+            i = up;
         }
-        if let Some(p) = self.pos.get_mut(usize::from(n)) {
+        if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
+            *h = n;
             *p = i as u16;
         }
     }
 
-    fn sift_up(&mut self, mut i: usize) {
-        let n = self.heap_at(i);
-        let k = self.key(n);
-        while i > 0 {
-            let parent = (i - 1) / 2;
-            let pn = self.heap_at(parent);
-            if self.key(pn) <= k {
-                break;
-            }
-            self.place(i, pn);
-            i = parent;
-        }
-        self.place(i, n);
-    }
-
-    fn sift_down(&mut self, mut i: usize) {
-        let n = self.heap_at(i);
-        let k = self.key(n);
+    /// Moves node `n` with key `k` down from heap slot `i` (a hole) to its place.
+    fn sift_down(&mut self, mut i: usize, n: u16, k: u32) {
+        let len = self.len;
+        let (heap, pos, f) = (&mut self.heap, &mut self.pos, &self.f);
         loop {
-            let l = 2 * i + 1;
-            if l >= self.len {
+            let first = ARITY * i + 1;
+            let Some(children) = heap.get(first..len.min(first + ARITY)) else {
                 break;
-            }
-            let r = l + 1;
-            let c = if r < self.len && self.key(self.heap_at(r)) < self.key(self.heap_at(l)) {
-                r
-            } else {
-                l
             };
-            let cn = self.heap_at(c);
-            if self.key(cn) >= k {
+            // The smallest child: the first of equal keys, as a binary heap's order.
+            let mut best = (u32::MAX, 0usize, 0u16);
+            for (j, &c) in children.iter().enumerate() {
+                let ck = f.get(usize::from(c)).copied().unwrap_or(u32::MAX);
+                if ck < best.0 {
+                    best = (ck, j, c);
+                }
+            }
+            let (bk, j, c) = best;
+            if children.is_empty() || bk >= k {
                 break;
             }
-            self.place(i, cn);
-            i = c;
+            if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(c))) {
+                *h = c;
+                *p = i as u16;
+            }
+            i = first + j;
         }
-        self.place(i, n);
+        if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
+            *h = n;
+            *p = i as u16;
+        }
     }
 
-    /// Records `n` with f = `g + h` and its parent; `h` is stored when `n` is new.
-    fn push_or_decrease(&mut self, n: u16, g: f32, h: f32, parent: u16) {
+    /// Records a newly reached node `n` with cost `g`, key `k` and its parent.
+    fn push(&mut self, n: u16, g: f32, k: u32, parent: u16) {
         let idx = usize::from(n);
-        let fresh = !self.visited(n);
-        if let (Some(fs), Some(hs), Some(ps), Some(st)) = (
+        if let (Some(fs), Some(gs), Some(ps), Some(st)) = (
             self.f.get_mut(idx),
-            self.h.get_mut(idx),
+            self.g.get_mut(idx),
             self.parent.get_mut(idx),
             self.stamp.get_mut(idx),
         ) {
-            *fs = g + h;
-            *hs = h;
+            *fs = k;
+            *gs = g;
             *ps = parent;
             *st = self.generation;
         }
-        if fresh {
-            let i = self.len;
-            self.len += 1;
-            self.place(i, n);
-            self.sift_up(i);
-        } else {
-            let i = usize::from(self.pos.get(idx).copied().unwrap_or(0));
-            self.sift_up(i);
+        let i = self.len;
+        self.len += 1;
+        self.sift_up(i, n, k);
+    }
+
+    /// Lowers open node `n` to cost `g` and key `k` with a new parent.
+    fn decrease(&mut self, n: u16, g: f32, k: u32, parent: u16) {
+        let idx = usize::from(n);
+        if let (Some(fs), Some(gs), Some(ps)) = (
+            self.f.get_mut(idx),
+            self.g.get_mut(idx),
+            self.parent.get_mut(idx),
+        ) {
+            *fs = k;
+            *gs = g;
+            *ps = parent;
         }
+        let i = usize::from(self.pos.get(idx).copied().unwrap_or(0));
+        self.sift_up(i, n, k);
     }
 
     fn pop(&mut self) -> Option<u16> {
         if self.len == 0 {
             return None;
         }
-        let top = self.heap_at(0);
+        let top = self.heap.first().copied().unwrap_or(NONE);
         self.len -= 1;
         if self.len > 0 {
-            let last = self.heap_at(self.len);
-            self.place(0, last);
-            self.sift_down(0);
+            let last = self.heap.get(self.len).copied().unwrap_or(NONE);
+            self.sift_down(0, last, self.key(last));
         }
         if let Some(p) = self.pos.get_mut(usize::from(top)) {
             *p = CLOSED;
@@ -371,11 +391,19 @@ impl<const N: usize> SearchScratch<N> {
         let h = |n: u16, c: [f32; 3]| {
             let e = metric(c, goal_c);
             match &landmarks {
-                Some((l, gd)) => e.max(l.bound(u32::from(n), gd)),
+                // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
+                Some((l, gd)) => {
+                    let b = l.bound(u32::from(n), gd);
+                    if b > e {
+                        b
+                    } else {
+                        e
+                    }
+                }
                 None => e,
             }
         };
-        self.push_or_decrease(s, 0.0, h(s, center(g, s)), NONE);
+        self.push(s, 0.0, key_of(h(s, center(g, s))), NONE);
         let mut expansions = 0u32;
         while let Some(cur) = self.pop() {
             if cur == t {
@@ -386,24 +414,30 @@ impl<const N: usize> SearchScratch<N> {
             }
             expansions += 1;
             let cc = center(g, cur);
-            let g_cur = self.key(cur) - self.cached_h(cur);
+            let g_cur = self.g.get(usize::from(cur)).copied().unwrap_or(0.0);
             for nb in g.successors(u32::from(cur)) {
                 let Ok(nb) = u16::try_from(nb) else { continue };
                 if !accessible(nb) {
                     continue;
                 }
-                let closed = self.visited(nb) && self.pos.get(usize::from(nb)) == Some(&CLOSED);
-                if closed {
+                let idx = usize::from(nb);
+                let seen = self.visited(nb);
+                if seen && self.pos.get(idx) == Some(&CLOSED) {
                     continue;
                 }
                 let nc = center(g, nb);
                 let g_new = g_cur + metric(cc, nc);
-                if !self.visited(nb) {
-                    self.push_or_decrease(nb, g_new, h(nb, nc), cur);
+                if !seen {
+                    self.push(nb, g_new, key_of(g_new + h(nb, nc)), cur);
                 } else {
-                    let h_nb = self.cached_h(nb);
-                    if g_new + h_nb < self.key(nb) {
-                        self.push_or_decrease(nb, g_new, h_nb, cur);
+                    let (Some(&g_old), Some(&f_old)) = (self.g.get(idx), self.f.get(idx)) else {
+                        continue;
+                    };
+                    if g_new < g_old {
+                        // h is f - g of the stored pair, computed once when the node was
+                        // first reached (the landmark bound reads a row of flash).
+                        let h_nb = f32::from_bits(f_old) - g_old;
+                        self.decrease(nb, g_new, key_of(g_new + h_nb), cur);
                     }
                 }
             }
@@ -446,7 +480,7 @@ impl<const N: usize> SearchScratch<N> {
             x = self.parent.get(usize::from(x)).copied().unwrap_or(s);
         }
         Ok(Found {
-            cost: self.key(t),
+            cost: self.g.get(usize::from(t)).copied().unwrap_or(f32::INFINITY),
             expansions,
         })
     }
