@@ -345,6 +345,7 @@ impl<const N: usize> SearchScratch<N> {
 
     /// Finds an optimal path from `start` to `goal` through segments for which `accessible`
     /// is true (the paper's G(W, X)); writes it, start and goal included, into `path`.
+    #[inline(never)]
     pub fn search<const P: usize>(
         &mut self,
         g: &GraphView<'_>,

@@ -78,6 +78,13 @@ pub enum Bench {
         /// With --key-file: the same firmware built without a key (the peer of the run).
         #[arg(long, requires = "key_file")]
         unsigned_elf: Option<std::path::PathBuf>,
+        /// The most instructions the worst allocation may cost [default: the policy's
+        /// budget for the paper's city, above].
+        #[arg(long)]
+        budget_worst: Option<u32>,
+        /// The most instructions the median allocation may cost [default: none].
+        #[arg(long)]
+        budget_median: Option<u32>,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -259,17 +266,26 @@ impl Args {
             Bench::Firmware {
                 graph,
                 elf,
-                scenario: super::simulate::ScenarioArgs { uas, steps, seed },
+                scenario,
                 policy,
                 key_file,
                 unsigned_elf,
+                budget_worst,
+                budget_median,
                 json,
             } => {
                 let elf = elf.unwrap_or_else(crate::link::qemu::default_elf);
                 let key = key_file.as_deref().map(crate::link::read_key).transpose()?;
-                let b = firmware(&graph, &elf, uas, steps, seed, policy, key.clone())?;
+                let budget = Budget {
+                    worst: budget_worst.unwrap_or(match policy {
+                        FirmwarePolicy::WholePath => ALLOCATION_BUDGET,
+                        FirmwarePolicy::TimeWindows => TIME_WINDOWS_BUDGET,
+                    }),
+                    median: budget_median,
+                };
+                let b = firmware(&graph, &elf, scenario, policy, key.clone(), budget)?;
                 if let Some(plain) = &unsigned_elf {
-                    let p = firmware(&graph, plain, uas, steps, seed, policy, None)?;
+                    let p = firmware(&graph, plain, scenario, policy, None, budget)?;
                     writeln!(
                         out,
                         "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
@@ -317,9 +333,13 @@ impl Args {
                             f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
                         )?;
                     }
+                    let median = b
+                        .median_budget
+                        .map(|m| format!(", median {m}"))
+                        .unwrap_or_default();
                     writeln!(
                         out,
-                        "budget per allocation {} instructions: {}",
+                        "budget per allocation: worst {}{median} instructions: {}",
                         b.allocation_budget,
                         if b.within_budget { "met" } else { "EXCEEDED" }
                     )?;
@@ -867,9 +887,11 @@ pub struct FirmwareBench {
     pub small_check: CostFigures,
     /// Signed: signing a reply.
     pub reply_sign: CostFigures,
-    /// The budget per allocation, instructions.
+    /// The budget per allocation (the worst), instructions.
     pub allocation_budget: u32,
-    /// Whether the worst allocation is within it.
+    /// The budget of the median allocation, instructions, when one is set.
+    pub median_budget: Option<u32>,
+    /// Whether the worst allocation, and the median, are within them.
     pub within_budget: bool,
     /// The reservation policy run.
     pub policy: FirmwarePolicy,
@@ -885,6 +907,15 @@ pub const SIGNATURE_BUDGET: u32 = 5_000;
 pub const ALLOCATION_BUDGET: u32 = 1_000_000;
 /// Instructions an allocation may cost reserving in time (SIPP; about 12 ms at 168 MHz).
 pub const TIME_WINDOWS_BUDGET: u32 = 2_000_000;
+
+/// What `bench firmware` holds the allocations to, instructions.
+#[derive(Clone, Copy, Debug)]
+pub struct Budget {
+    /// The worst allocation's.
+    pub worst: u32,
+    /// The median allocation's, when set.
+    pub median: Option<u32>,
+}
 
 /// The reservation policy of the firmware `bench firmware` runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -902,14 +933,14 @@ pub enum FirmwarePolicy {
 pub fn firmware(
     graph: &Path,
     elf: &Path,
-    uas: u32,
-    steps: u32,
-    seed: u64,
+    scenario_args: super::simulate::ScenarioArgs,
     policy: FirmwarePolicy,
     key: Option<skyroad_shared::sign::Key>,
+    budget: Budget,
 ) -> anyhow::Result<FirmwareBench> {
     let bytes = super::inspect::load(graph)?;
     let g = super::inspect::view(graph, &bytes)?;
+    let super::simulate::ScenarioArgs { uas, steps, seed } = scenario_args;
     let (cfg, reqs) = scenario(&g, uas, steps, seed)?;
     let q = crate::link::Qemu::start(elf, true)?;
     let mut client = crate::link::Client::new(q);
@@ -918,17 +949,15 @@ pub fn firmware(
     }
     client.profile = true;
     large_frames(&mut client, &g)?;
-    let budget = match policy {
+    match policy {
         FirmwarePolicy::WholePath => {
             crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
-            ALLOCATION_BUDGET
         }
         FirmwarePolicy::TimeWindows => {
             let run = crate::policy::fly_in_time(&mut client, &g, &reqs, steps, 0.0, seed, false)?;
             run.replay()?;
-            TIME_WINDOWS_BUDGET
         }
-    };
+    }
     let costs = client.costs();
     let pick = |f: &dyn Fn(&crate::link::CostSample) -> bool| {
         CostFigures::of(costs.iter().filter(|c| f(c)).map(|c| c.execute).collect())
@@ -971,7 +1000,8 @@ pub fn firmware(
     }
     Ok(FirmwareBench {
         elf: elf.display().to_string(),
-        within_budget: allocation.worst <= budget,
+        within_budget: allocation.worst <= budget.worst
+            && budget.median.is_none_or(|m| allocation.median <= m),
         allocation,
         release_step,
         frame,
@@ -980,7 +1010,8 @@ pub fn firmware(
         large_check,
         small_check,
         reply_sign,
-        allocation_budget: budget,
+        allocation_budget: budget.worst,
+        median_budget: budget.median,
         policy,
     })
 }
