@@ -117,6 +117,16 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
         }
     }
 
+    /// Empties the table in place, as [`ReservationTable::new`] makes it (without building
+    /// a new one on the stack: a table is tens of KiB). The nodes' bytes stay; every node is
+    /// fresh again, and a fresh node is written whole before it is read.
+    pub fn clear(&mut self) {
+        self.head.fill(NIL);
+        self.free = NIL;
+        self.fresh = 0;
+        self.used = 0;
+    }
+
     /// Windows held.
     pub fn used(&self) -> usize {
         self.used
@@ -499,6 +509,32 @@ mod tests {
         t.reserve(2, (0..12u32).map(|i| (0, 10 * i, 10 * i + 1)))
             .unwrap();
         assert_eq!(t.free(), 0);
+    }
+
+    #[test]
+    fn a_cleared_table_behaves_as_a_new_one() {
+        let fill = |t: &mut Table| {
+            t.reserve(1, (0..6u32).map(|i| (i as Seg, 10 * i, 10 * i + 5)))
+                .unwrap();
+            t.reserve(2, (0..6u32).map(|i| (i as Seg, 10 * i + 5, 10 * i + 9)))
+                .unwrap();
+        };
+        let mut used = Table::new();
+        fill(&mut used);
+        assert_eq!(used.free(), 0);
+        assert_eq!(used.release(1, &[0, 1]), 2);
+        used.clear();
+        assert_eq!((used.used(), used.free()), (0, 12));
+        assert!((0..8).all(|s| used.windows(s).next().is_none()));
+        // The same reservations then give the same lists and refusals as on a new table.
+        let mut fresh = Table::new();
+        fill(&mut used);
+        fill(&mut fresh);
+        assert_eq!(lists(&used), lists(&fresh));
+        assert_eq!(
+            used.reserve(3, [(7, 0, 1)].into_iter()),
+            fresh.reserve(3, [(7, 0, 1)].into_iter())
+        );
     }
 
     #[test]

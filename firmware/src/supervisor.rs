@@ -840,6 +840,28 @@ enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
     Time(TimeWork<SEGS, WINDOWS, STATES>),
 }
 
+impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WINDOWS, STATES> {
+    /// Switches to the whole-path lock's scratch. Safe Rust cannot change an enum's variant
+    /// in place, so LLVM may build the new variant on the stack and copy it (it did for a
+    /// graph-sized SearchScratch, 104 KiB); kept out of line, that frame is this call's
+    /// alone, taken only when an attach changes the policy, instead of a standing part of
+    /// every caller's frame (the link's command handler's among them).
+    #[inline(never)]
+    fn become_path(&mut self) {
+        *self = Work::Path(SearchScratch::new());
+    }
+
+    /// Switches to reservations in time (as [`Work::become_path`], out of line for the same
+    /// reason).
+    #[inline(never)]
+    fn become_time(&mut self) {
+        *self = Work::Time(TimeWork {
+            table: ReservationTable::new(),
+            sipp: SippScratch::new(),
+        });
+    }
+}
+
 #[derive(Clone)]
 struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
     table: ReservationTable<SEGS, WINDOWS>,
@@ -977,21 +999,14 @@ impl<
                 c.dt_ms / tick_ms
             }
         };
-        // Built in place: the variants are all zero bytes when fresh, so this is a memset
-        // of the union, not a copy through the stack.
         match (&mut self.work, c.reservation) {
             (Work::Path(_), Reservation::WholePath)
             | (Work::Time(_), Reservation::TimeWindows { .. }) => {}
-            (w, Reservation::WholePath) => *w = Work::Path(SearchScratch::new()),
-            (w, Reservation::TimeWindows { .. }) => {
-                *w = Work::Time(TimeWork {
-                    table: ReservationTable::new(),
-                    sipp: SippScratch::new(),
-                })
-            }
+            (w, Reservation::WholePath) => w.become_path(),
+            (w, Reservation::TimeWindows { .. }) => w.become_time(),
         }
         if let Work::Time(t) = &mut self.work {
-            t.table = ReservationTable::new();
+            t.table.clear();
         }
         self.k = 0;
         self.owner = [0; SEGS];
