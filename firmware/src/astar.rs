@@ -9,7 +9,7 @@
 //! optimal.
 //!
 //! Working memory is [`SearchScratch`], fixed in advance by the const generic `N` (the most
-//! segments the graph may have, at most 65 535): 15 bytes per segment (f-score, heuristic,
+//! segments the graph may have, at most 65 535): 15 bytes per segment (f-score, path cost,
 //! parent, heap slot, heap position, a one-byte search stamp). Nothing is allocated; a search
 //! never panics; the time is bounded by an expansion budget.
 
