@@ -744,4 +744,15 @@ pub(crate) mod tests {
     fn scratch_is_fifteen_bytes_per_segment() {
         const { assert!(SearchScratch::<16_384>::BYTES <= 15 * 16_384 + 16) };
     }
+
+    #[test]
+    fn a_new_scratch_is_all_zero_bytes() {
+        // The supervisor switches its work area by zeroing it in place
+        // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
+        let s = SearchScratch::<8>::new();
+        assert!(s.f.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
+        assert!(s.parent.iter().chain(&s.heap).chain(&s.pos).all(|&v| v == 0));
+        assert!(s.stamp.iter().all(|&v| v == 0));
+        assert_eq!((s.generation, s.len), (0, 0));
+    }
 }

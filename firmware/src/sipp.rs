@@ -750,4 +750,23 @@ pub(crate) mod tests {
             }
         }
     }
+
+    #[test]
+    fn a_new_scratch_is_all_zero_bytes() {
+        // The supervisor switches its work area by zeroing it in place
+        // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
+        let s = SippScratch::<8, 4>::new();
+        assert!(s.states.iter().all(|st| st.seg == 0
+            && st.from == 0
+            && st.until == 0
+            && st.arrive == 0
+            && st.entered == 0
+            && st.parent == 0
+            && st.next == 0
+            && !st.closed));
+        assert!(s.first.iter().chain(&s.h).all(|&v| v == 0));
+        assert!(s.stamp.iter().all(|&v| v == 0) && s.generation == 0);
+        assert!(s.heap.iter().all(|&(t, i)| t == 0 && i == 0));
+        assert_eq!((s.len, s.heap_len), (0, 0));
+    }
 }

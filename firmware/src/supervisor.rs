@@ -837,28 +837,48 @@ enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
     /// The paper's whole-path lock: A* over the accessible segments.
     Path(SearchScratch<SEGS>),
     /// Reservations in time.
+    #[allow(dead_code, reason = "built in place, by zeroing: Work::zeroed_as")]
     Time(TimeWork<SEGS, WINDOWS, STATES>),
 }
 
 impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WINDOWS, STATES> {
-    /// Switches to the whole-path lock's scratch. Safe Rust cannot change an enum's variant
-    /// in place, so LLVM may build the new variant on the stack and copy it (it did for a
-    /// graph-sized SearchScratch, 104 KiB); kept out of line, that frame is this call's
-    /// alone, taken only when an attach changes the policy, instead of a standing part of
-    /// every caller's frame (the link's command handler's among them).
-    #[inline(never)]
+    /// Switches to the whole-path lock's scratch, in place: [`Work::zeroed_as`] with tag 0.
     fn become_path(&mut self) {
-        *self = Work::Path(SearchScratch::new());
+        self.zeroed_as(0);
     }
 
-    /// Switches to reservations in time (as [`Work::become_path`], out of line for the same
-    /// reason).
-    #[inline(never)]
+    /// Switches to reservations in time, in place: [`Work::zeroed_as`] with tag 1.
     fn become_time(&mut self) {
-        *self = Work::Time(TimeWork {
-            table: ReservationTable::new(),
-            sipp: SippScratch::new(),
-        });
+        self.zeroed_as(1);
+    }
+
+    /// Makes this `Work` the fresh value of the variant with tag `tag` (0 `Path`, 1 `Time`),
+    /// in place.
+    ///
+    /// Safe Rust cannot change an enum's variant in place: `*self = Work::Time(..)` builds the
+    /// new value and copies it, and LLVM built it on the stack: a 385 KB start-up frame for
+    /// the reference configuration switching to reservations in time, 104 KiB for a
+    /// graph-sized A* scratch, inside the link's command handler. A real board's stack (a
+    /// NUCLEO-F429ZI's is 64 KiB) does not survive that. Zeroing in place costs no stack.
+    #[allow(unsafe_code)]
+    fn zeroed_as(&mut self, tag: u8) {
+        let p: *mut Self = self;
+        // SAFETY: `Work` is `repr(u8)`: its layout is a `repr(C)` union of `repr(C)` structs,
+        // each a `u8` tag (0 for `Path`, 1 for `Time`: the order of declaration) followed by
+        // the variant's field (RFC 2195, "primitive representations"). All zero bytes after
+        // the tag are each variant's `new()` value: a new `SearchScratch`, `ReservationTable`
+        // and `SippScratch` are all zero bytes (so a supervisor static is in `.bss`; the
+        // tests `a_new_scratch_is_all_zero_bytes` of `astar` and `sipp` and
+        // `two_bytes_a_segment_and_twelve_a_window` of `reservations` check their `new()`s
+        // field by field, and `build-firmware` fails when the supervisor's static needs a
+        // `.data` image).
+        // `tag` is one of the two. No field owns memory or has drop glue, so overwriting the
+        // old value leaks nothing. `p` comes from a `&mut`, valid for `size_of::<Self>()`
+        // bytes, and nothing else refers to them meanwhile.
+        unsafe {
+            core::ptr::write_bytes(p.cast::<u8>(), 0, core::mem::size_of::<Self>());
+            p.cast::<u8>().write(tag.min(1));
+        }
     }
 }
 
@@ -2932,6 +2952,44 @@ mod tests {
         assert_eq!(*s.config(), Config::DEFAULT);
         assert!(s.submit(&g, req(1, 0, 1, 0)).is_ok());
         assert!(s.step(&g, 1, &mut ev).is_ok());
+    }
+
+    #[test]
+    fn switching_policies_in_place_leaves_a_fresh_work_area() {
+        // The work area's variant is switched by zeroing it in place (`Work::zeroed_as`):
+        // after a used A* scratch and a used windows table, each policy decides as on a
+        // supervisor that never held the other.
+        type Both = Supervisor<64, 4, 32, 4, 64, 128>;
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let in_time = Config {
+            motion: Motion::Physical,
+            reservation: Reservation::TimeWindows {
+                tick_ms: 500,
+                headway_ticks: 2,
+            },
+            ..Config::DEFAULT
+        };
+        let run = |s: &mut Both, cfg: Config| {
+            s.attach_with(&g, cfg).unwrap();
+            let mut ev = Events::new();
+            for (uas, start, goal) in [(1, 0, 3), (2, 4, 1), (3, 6, 2)] {
+                s.submit(&g, req(uas, start, goal, 0)).unwrap();
+            }
+            s.step(&g, 1, &mut ev).unwrap();
+            let paths: StdVec<StdVec<Seg>> = s.flights().map(|f| f.path.to_vec()).collect();
+            let windows: StdVec<StdVec<(Seg, Tick, Tick)>> =
+                (1..=3).map(|u| s.windows_of(u).collect()).collect();
+            (paths, windows)
+        };
+        let fresh = |cfg: Config| run(&mut Box::new(Both::new(Config::UNSET)), cfg);
+        let (path_alone, time_alone) = (fresh(Config::DEFAULT), fresh(in_time));
+        assert!(!path_alone.0.is_empty() && time_alone.1.iter().all(|w| !w.is_empty()));
+        let mut s = Box::new(Both::new(Config::UNSET));
+        for _ in 0..2 {
+            assert_eq!(run(&mut s, Config::DEFAULT), path_alone);
+            assert_eq!(run(&mut s, in_time), time_alone);
+        }
     }
 
     #[test]

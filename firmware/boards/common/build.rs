@@ -12,7 +12,9 @@
 //! `SKYROAD_SEGMENTS` sets more segments than the graph's (room for a larger graph later),
 //! and `SKYROAD_CAPACITY=reference` builds the reference configuration
 //! (`skyroad_firmware::ReferenceSupervisor`, 16 384 segments) instead. A graph that does not
-//! fit the capacities chosen fails the build with the figures.
+//! fit the capacities chosen fails the build with the figures, and so does a file that is not
+//! a valid graph (`SKYROAD_GRAPH_UNCHECKED=1` embeds it anyway, sized as the reference: only
+//! for testing the firmware's own check of its flash).
 use std::path::PathBuf;
 
 fn main() {
@@ -33,8 +35,18 @@ fn main() {
         )
     });
     std::fs::write(out.join("graph.bin"), &bytes).expect("OUT_DIR is writable"); // allow-panic: build host
+    println!("cargo:rerun-if-env-changed=SKYROAD_GRAPH_UNCHECKED");
     let segments = match skyroad_shared::GraphView::from_bytes(&bytes) {
         Ok(g) => g.segment_count() as usize,
+        // Only for the test of the firmware's own check at start-up (scripts/test-all embeds
+        // a corrupted graph and expects the firmware to refuse it): sized as the reference.
+        Err(e) if std::env::var_os("SKYROAD_GRAPH_UNCHECKED").is_some() => {
+            println!(
+                "cargo:warning={}: {e}; embedded anyway (SKYROAD_GRAPH_UNCHECKED)",
+                graph.display()
+            );
+            16_384
+        }
         Err(e) => fail(format!(
             "{}: not a graph this firmware reads: {e}",
             graph.display()

@@ -150,9 +150,7 @@ fn main() -> ! {
 
     let (sup, g, link, tx) = start_up(boot_id());
     // Painted once start-up is over: the peak is the main loop's, the stack a command can
-    // take. (Start-up has a frame of its own that this does not see: `attach_with`
-    // switching the supervisor's work area to reservations in time builds it on the stack,
-    // about 250 KB; README, "No panic path, and the stack".)
+    // take.
     skyroad_board::paint_stack(core::ptr::addr_of!(_stack_end) as u32);
     let uart = Uart::uart0();
     uart.enable();
