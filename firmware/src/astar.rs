@@ -751,7 +751,12 @@ pub(crate) mod tests {
         // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
         let s = SearchScratch::<8>::new();
         assert!(s.f.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
-        assert!(s.parent.iter().chain(&s.heap).chain(&s.pos).all(|&v| v == 0));
+        assert!(s
+            .parent
+            .iter()
+            .chain(&s.heap)
+            .chain(&s.pos)
+            .all(|&v| v == 0));
         assert!(s.stamp.iter().all(|&v| v == 0));
         assert_eq!((s.generation, s.len), (0, 0));
     }
