@@ -133,6 +133,14 @@ pub struct SearchScratch<const N: usize> {
 /// Children per heap node.
 const ARITY: usize = 4;
 
+/// Puts node `n` in heap slot `i` and records the slot as its position.
+fn place(heap: &mut [u16], pos: &mut [u16], i: usize, n: u16) {
+    if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
+        *h = n;
+        *p = i as u16;
+    }
+}
+
 /// The heap key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
 /// the floats, +inf included).
 fn key_of(f: f32) -> u32 {
@@ -237,16 +245,10 @@ impl<const N: usize> SearchScratch<N> {
             if f.get(usize::from(pn)).is_none_or(|&pk| pk <= k) {
                 break;
             }
-            if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(pn))) {
-                *h = pn;
-                *p = i as u16;
-            }
+            place(heap, pos, i, pn);
             i = up;
         }
-        if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
-            *h = n;
-            *p = i as u16;
-        }
+        place(heap, pos, i, n);
     }
 
     /// Moves node `n` with key `k` down from heap slot `i` (a hole) to its place.
@@ -266,20 +268,15 @@ impl<const N: usize> SearchScratch<N> {
                     best = (ck, j, c);
                 }
             }
+            // No child (the loop above kept `u32::MAX`) or none smaller: `n` goes here.
             let (bk, j, c) = best;
-            if children.is_empty() || bk >= k {
+            if bk >= k {
                 break;
             }
-            if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(c))) {
-                *h = c;
-                *p = i as u16;
-            }
+            place(heap, pos, i, c);
             i = first + j;
         }
-        if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
-            *h = n;
-            *p = i as u16;
-        }
+        place(heap, pos, i, n);
     }
 
     /// Records a newly reached node `n` with cost `g`, key `k` and its parent.

@@ -842,18 +842,17 @@ enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
 }
 
 impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WINDOWS, STATES> {
-    /// Switches to the whole-path lock's scratch, in place: [`Work::zeroed_as`] with tag 0.
+    /// Switches to the whole-path lock's scratch, in place ([`Work::zeroed_as`]).
     fn become_path(&mut self) {
-        self.zeroed_as(0);
+        self.zeroed_as(false);
     }
 
-    /// Switches to reservations in time, in place: [`Work::zeroed_as`] with tag 1.
+    /// Switches to reservations in time, in place ([`Work::zeroed_as`]).
     fn become_time(&mut self) {
-        self.zeroed_as(1);
+        self.zeroed_as(true);
     }
 
-    /// Makes this `Work` the fresh value of the variant with tag `tag` (0 `Path`, 1 `Time`),
-    /// in place.
+    /// Makes this `Work` the fresh value of `Time` (`time`) or `Path`, in place.
     ///
     /// Safe Rust cannot change an enum's variant in place: `*self = Work::Time(..)` builds the
     /// new value and copies it, and LLVM built it on the stack: a 385 KB start-up frame for
@@ -861,7 +860,7 @@ impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WI
     /// graph-sized A* scratch, inside the link's command handler. A real board's stack (a
     /// NUCLEO-F429ZI's is 64 KiB) does not survive that. Zeroing in place costs no stack.
     #[allow(unsafe_code)]
-    fn zeroed_as(&mut self, tag: u8) {
+    fn zeroed_as(&mut self, time: bool) {
         let p: *mut Self = self;
         // SAFETY: `Work` is `repr(u8)`: its layout is a `repr(C)` union of `repr(C)` structs,
         // each a `u8` tag (0 for `Path`, 1 for `Time`: the order of declaration) followed by
@@ -872,12 +871,12 @@ impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WI
         // `two_bytes_a_segment_and_twelve_a_window` of `reservations` check their `new()`s
         // field by field, and `build-firmware` fails when the supervisor's static needs a
         // `.data` image).
-        // `tag` is one of the two. No field owns memory or has drop glue, so overwriting the
+        // The tag written is one of the two. No field owns memory or has drop glue, so overwriting the
         // old value leaks nothing. `p` comes from a `&mut`, valid for `size_of::<Self>()`
         // bytes, and nothing else refers to them meanwhile.
         unsafe {
             core::ptr::write_bytes(p.cast::<u8>(), 0, core::mem::size_of::<Self>());
-            p.cast::<u8>().write(tag.min(1));
+            p.cast::<u8>().write(u8::from(time));
         }
     }
 }

@@ -45,7 +45,7 @@ fn main() {
                 "cargo:warning={}: {e}; embedded anyway (SKYROAD_GRAPH_UNCHECKED)",
                 graph.display()
             );
-            16_384
+            skyroad_firmware::REFERENCE_SEGMENTS
         }
         Err(e) => fail(format!(
             "{}: not a graph this firmware reads: {e}",
@@ -116,37 +116,40 @@ fn capacity(graph: &std::path::Path, segments: usize) -> String {
             "SKYROAD_CAPACITY={other}: expected graph (the default: sized to the graph) or reference"
         )),
     };
-    // The firmware's limits: segment ids are u16 (65 535 at most, the A*'s `Seg`), flight
-    // tags a byte (127 whole-path, 254 reserving in time).
+    use skyroad_firmware as fw;
+    // The firmware's limits: segment ids are `Seg` (u16), flight tags a byte (`MAX_FLIGHTS`
+    // whole-path, `MAX_FLIGHTS_IN_TIME` reserving in time). The defaults are the reference
+    // configuration's.
     let (segs, flights, path, queue, windows, states, what) = if reference {
         (
-            16_384,
-            64,
-            256,
-            64,
-            4_096,
-            2_816,
+            fw::REFERENCE_SEGMENTS,
+            fw::REFERENCE_FLIGHTS,
+            fw::REFERENCE_PATH,
+            fw::REFERENCE_QUEUE,
+            fw::REFERENCE_WINDOWS,
+            fw::REFERENCE_STATES,
             "the reference configuration",
         )
     } else {
-        let max_flights = if in_time { 254 } else { 127 };
-        let segs = setting("SKYROAD_SEGMENTS", segments, 1..=65_535);
-        let flights = setting("SKYROAD_FLIGHTS", 64, 1..=max_flights);
-        let path = setting("SKYROAD_PATH", 256, 2..=65_535);
-        let queue = setting("SKYROAD_QUEUE", 64, 0..=65_535);
+        let most = usize::from(fw::Seg::MAX);
+        let max_flights = if in_time {
+            fw::supervisor::MAX_FLIGHTS_IN_TIME
+        } else {
+            fw::supervisor::MAX_FLIGHTS
+        };
         let (windows, states) = if in_time {
             (
-                setting("SKYROAD_WINDOWS", 4_096, 1..=1 << 20),
-                setting("SKYROAD_STATES", 2_816, 1..=1 << 20),
+                setting("SKYROAD_WINDOWS", fw::REFERENCE_WINDOWS, 1..=1 << 20),
+                setting("SKYROAD_STATES", fw::REFERENCE_STATES, 1..=1 << 20),
             )
         } else {
             (0, 0)
         };
         (
-            segs,
-            flights,
-            path,
-            queue,
+            setting("SKYROAD_SEGMENTS", segments, 1..=most),
+            setting("SKYROAD_FLIGHTS", fw::REFERENCE_FLIGHTS, 1..=max_flights),
+            setting("SKYROAD_PATH", fw::REFERENCE_PATH, 2..=most),
+            setting("SKYROAD_QUEUE", fw::REFERENCE_QUEUE, 0..=most),
             windows,
             states,
             "sized to the graph",

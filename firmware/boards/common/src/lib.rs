@@ -212,7 +212,6 @@ pub fn fail_with(what: &str, e: impl defmt::Format, stop: fn() -> !) -> ! {
 /// validated and attached to the supervisor with [`config`]'s settings, the link given the
 /// signing key, this boot's id and the stack probe, and what the build holds logged. Stops
 /// the board with `stop` when the graph is invalid or does not fit.
-#[allow(clippy::too_many_arguments)]
 pub fn start<
     'g,
     const S: usize,
