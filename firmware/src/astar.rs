@@ -8,10 +8,11 @@
 //! remaining cost (so is their maximum), so the first time the goal is popped its cost is
 //! optimal.
 //!
-//! Working memory is [`SearchScratch`], fixed in advance by the const generic `N` (the most
-//! segments the graph may have, at most 65 535): 15 bytes per segment (f-score, path cost,
-//! parent, heap slot, heap position, a one-byte search stamp). Nothing is allocated; a search
-//! never panics; the time is bounded by an expansion budget.
+//! Working memory is [`SearchScratch`], fixed in advance by two const generics: `N`, the
+//! most segments the graph may have (at most 65 535), at 2 bytes each, and `C`, the most
+//! segments one search may reach, at 16 bytes each (cost, parent, heap position and entry).
+//! Nothing is allocated; a search never panics; its time is bounded by an expansion budget
+//! and its memory by `C` (a typed error past either).
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -59,6 +60,12 @@ pub enum SearchError {
         /// Expansions made.
         expansions: u32,
     },
+    /// The search reached more segments than the scratch has slots for
+    /// ([`SearchScratch::SLOTS`]).
+    ScratchFull {
+        /// Slots of the scratch.
+        slots: usize,
+    },
     /// The graph has more segments than the scratch was sized for.
     GraphTooLarge {
         /// Segments in the graph.
@@ -80,6 +87,9 @@ impl core::fmt::Display for SearchError {
             }
             Self::BudgetExhausted { expansions } => {
                 write!(f, "search budget exhausted after {expansions} expansions")
+            }
+            Self::ScratchFull { slots } => {
+                write!(f, "search reached more than its {slots} slots")
             }
             Self::GraphTooLarge { segments, capacity } => {
                 write!(
@@ -103,43 +113,49 @@ pub struct Found {
     pub expansions: u32,
 }
 
-/// Working memory of the A*, 15 bytes per segment. Lives in a static on the MCU.
+/// Working memory of the A*: 2 bytes per segment of the graph (`N`) and 16 per search slot
+/// (`C`, the most segments one search may reach). Lives in a static on the MCU.
 ///
-/// The open list is a 4-ary min-heap of node ids keyed by `f`, with each node's position in
-/// it for decrease-key. Four children a level halve its depth against a binary heap: a pop,
-/// the search's costliest step, moves a node down half as many levels, for three compares a
-/// level instead of one; measured with `bench firmware` on Lower Manhattan (README, "A* on
-/// a city"). Keys are the bits of the non-negative `f32` f-scores, which order as the floats
-/// do: an integer compare where a float one costs a status-register transfer.
+/// Its size does not grow with the graph but by two bytes a segment: a search touches a few
+/// hundred segments of thousands, so the per-node state lives in `C` slots, handed out in
+/// the order the search reaches segments, and `slot` maps a segment to its slot as a sparse
+/// set (Briggs and Torczon, 1993): an entry counts only if it is below `used` and its slot
+/// names the segment back. Nothing is cleared between searches, and stale entries cannot be
+/// mistaken for this search's. A search that would reach more than `C` segments stops with
+/// [`SearchError::ScratchFull`] (the supervisor refuses that request and keeps its state).
+///
+/// The open list is a 4-ary min-heap of slots keyed by `f`, the keys held beside the slots
+/// in the heap's own order, with each slot's heap position for decrease-key. Four children a
+/// level halve its depth against a binary heap: a pop, the search's costliest step, moves a
+/// node down half as many levels, for three compares a level instead of one; measured with
+/// `bench firmware` on Lower Manhattan (README, "A* on a city"). Keys are the bits of the
+/// non-negative `f32` f-scores, which order as the floats do: an integer compare where a
+/// float one costs a status-register transfer.
 #[derive(Clone)]
-pub struct SearchScratch<const N: usize> {
-    /// f = g + h of each visited node, as `f32::to_bits` (the heap's key).
-    f: [u32; N],
-    /// g of each visited node: the cost of the best path to it found so far, metres.
-    g: [f32; N],
-    parent: [u16; N],
-    /// 4-ary heap of node ids ordered by `f`.
-    heap: [u16; N],
-    /// Position of each node in `heap`, or [`CLOSED`].
-    pos: [u16; N],
-    /// Search in which the node was last touched; other values mean unvisited.
-    /// One byte (not two) so the supervisor's closure counts fit beside it in the same RAM:
-    /// the stamps are cleared once every 255 searches, a few thousand stores amortised.
-    stamp: [u8; N],
-    generation: u8,
+pub struct SearchScratch<const N: usize, const C: usize = N> {
+    /// The slot of each segment this search reached, where [`SearchScratch::slot_of`] says
+    /// it is this search's; anything elsewhere.
+    slot: [u16; N],
+    /// Per slot: its segment.
+    seg: [u16; C],
+    /// Per slot: the cost of the best path to it found so far, metres.
+    g: [f32; C],
+    /// Per slot: the slot it was reached from ([`NONE`] for the start).
+    parent: [u16; C],
+    /// Per slot: its position in the heap, or [`CLOSED`] once popped.
+    pos: [u16; C],
+    /// The heap: keys (`f = g + h` as `f32::to_bits`) ...
+    key: [u32; C],
+    /// ... and the slots they belong to, position by position.
+    node: [u16; C],
+    /// Slots handed out in this search.
+    used: usize,
+    /// Slots in the heap.
     len: usize,
 }
 
 /// Children per heap node.
 const ARITY: usize = 4;
-
-/// Puts node `n` in heap slot `i` and records the slot as its position.
-fn place(heap: &mut [u16], pos: &mut [u16], i: usize, n: u16) {
-    if let (Some(h), Some(p)) = (heap.get_mut(i), pos.get_mut(usize::from(n))) {
-        *h = n;
-        *p = i as u16;
-    }
-}
 
 /// The heap key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
 /// the floats, +inf included).
@@ -147,7 +163,7 @@ fn key_of(f: f32) -> u32 {
     f.to_bits()
 }
 
-impl<const N: usize> Default for SearchScratch<N> {
+impl<const N: usize, const C: usize> Default for SearchScratch<N, C> {
     fn default() -> Self {
         Self::new()
     }
@@ -208,19 +224,25 @@ fn sqrt(x: f32) -> f32 {
     libm::sqrtf(x)
 }
 
-impl<const N: usize> SearchScratch<N> {
-    /// Fresh scratch (`const`, so it can initialise a static).
+impl<const N: usize, const C: usize> SearchScratch<N, C> {
+    /// Slots and heap positions are `u16` below `C`, [`NONE`] and [`CLOSED`] above them.
+    const C_FITS: () = assert!(C <= u16::MAX as usize, "C above 65 535");
+
+    /// Fresh scratch (`const`, so it can initialise a static): all zero bytes, so a static
+    /// of it is in `.bss`. Slot state is written before it is read, and `slot` is read only
+    /// through [`SearchScratch::slot_of`].
     pub const fn new() -> Self {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::C_FITS;
         Self {
-            f: [0; N],
-            g: [0.0; N],
-            // Read only where `stamp` says this search wrote it; zero keeps a static of the
-            // scratch in `.bss`.
-            parent: [0; N],
-            heap: [0; N],
-            pos: [0; N],
-            stamp: [0; N],
-            generation: 0,
+            slot: [0; N],
+            seg: [0; C],
+            g: [0.0; C],
+            parent: [0; C],
+            pos: [0; C],
+            key: [0; C],
+            node: [0; C],
+            used: 0,
             len: 0,
         }
     }
@@ -228,116 +250,125 @@ impl<const N: usize> SearchScratch<N> {
     /// Bytes of RAM this scratch occupies.
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
-    fn visited(&self, n: u16) -> bool {
-        self.stamp.get(usize::from(n)) == Some(&self.generation)
+    /// The most segments one search may reach.
+    pub const SLOTS: usize = C;
+
+    /// Segment `s`'s slot, if this search reached it.
+    #[inline]
+    fn slot_of(&self, s: u16) -> Option<usize> {
+        let i = usize::from(*self.slot.get(usize::from(s))?);
+        (i < self.used && self.seg.get(i) == Some(&s)).then_some(i)
     }
 
-    fn key(&self, n: u16) -> u32 {
-        self.f.get(usize::from(n)).copied().unwrap_or(u32::MAX)
+    /// Puts slot `n` with key `k` at heap position `i`.
+    #[inline]
+    fn place(&mut self, i: usize, k: u32, n: u16) {
+        if let (Some(kk), Some(nn), Some(p)) = (
+            self.key.get_mut(i),
+            self.node.get_mut(i),
+            self.pos.get_mut(usize::from(n)),
+        ) {
+            *kk = k;
+            *nn = n;
+            *p = i as u16;
+        }
     }
 
-    /// Moves node `n` with key `k` up from heap slot `i` to its place.
+    /// Moves slot `n` with key `k` up from heap position `i` to its place.
     fn sift_up(&mut self, mut i: usize, n: u16, k: u32) {
-        let (heap, pos, f) = (&mut self.heap, &mut self.pos, &self.f);
         while i > 0 {
             let up = (i - 1) / ARITY;
-            let Some(&pn) = heap.get(up) else { break };
-            if f.get(usize::from(pn)).is_none_or(|&pk| pk <= k) {
+            let (Some(&pk), Some(&pn)) = (self.key.get(up), self.node.get(up)) else {
+                break;
+            };
+            if pk <= k {
                 break;
             }
-            place(heap, pos, i, pn);
+            self.place(i, pk, pn);
             i = up;
         }
-        place(heap, pos, i, n);
+        self.place(i, k, n);
     }
 
-    /// Moves node `n` with key `k` down from heap slot `i` (a hole) to its place.
+    /// Moves slot `n` with key `k` down from heap position `i` (a hole) to its place.
     fn sift_down(&mut self, mut i: usize, n: u16, k: u32) {
         let len = self.len;
-        let (heap, pos, f) = (&mut self.heap, &mut self.pos, &self.f);
         loop {
             let first = ARITY * i + 1;
-            let Some(children) = heap.get(first..len.min(first + ARITY)) else {
+            let Some(children) = self.key.get(first..len.min(first + ARITY)) else {
                 break;
             };
             // The smallest child: the first of equal keys, as a binary heap's order.
-            let mut best = (u32::MAX, 0usize, 0u16);
-            for (j, &c) in children.iter().enumerate() {
-                let ck = f.get(usize::from(c)).copied().unwrap_or(u32::MAX);
+            let mut best = (u32::MAX, 0usize);
+            for (j, &ck) in children.iter().enumerate() {
                 if ck < best.0 {
-                    best = (ck, j, c);
+                    best = (ck, j);
                 }
             }
             // No child (the loop above kept `u32::MAX`) or none smaller: `n` goes here.
-            let (bk, j, c) = best;
+            let (bk, j) = best;
             if bk >= k {
                 break;
             }
-            place(heap, pos, i, c);
+            let c = self.node.get(first + j).copied().unwrap_or(NONE);
+            self.place(i, bk, c);
             i = first + j;
         }
-        place(heap, pos, i, n);
+        self.place(i, k, n);
     }
 
-    /// Records a newly reached node `n` with cost `g`, key `k` and its parent.
-    fn push(&mut self, n: u16, g: f32, k: u32, parent: u16) {
-        let idx = usize::from(n);
-        if let (Some(fs), Some(gs), Some(ps), Some(st)) = (
-            self.f.get_mut(idx),
-            self.g.get_mut(idx),
-            self.parent.get_mut(idx),
-            self.stamp.get_mut(idx),
+    /// Gives newly reached segment `s` a slot with cost `g`, key `k` and parent slot
+    /// `parent`, and opens it; `false` if every slot is taken.
+    fn push(&mut self, s: u16, g: f32, k: u32, parent: u16) -> bool {
+        let n = self.used;
+        if let (Some(ss), Some(sg), Some(gs), Some(ps)) = (
+            self.slot.get_mut(usize::from(s)),
+            self.seg.get_mut(n),
+            self.g.get_mut(n),
+            self.parent.get_mut(n),
         ) {
-            *fs = k;
+            *ss = n as u16;
+            *sg = s;
             *gs = g;
             *ps = parent;
-            *st = self.generation;
+        } else {
+            return false;
         }
+        self.used += 1;
         let i = self.len;
         self.len += 1;
-        self.sift_up(i, n, k);
+        self.sift_up(i, n as u16, k);
+        true
     }
 
-    /// Lowers open node `n` to cost `g` and key `k` with a new parent.
-    fn decrease(&mut self, n: u16, g: f32, k: u32, parent: u16) {
-        let idx = usize::from(n);
-        if let (Some(fs), Some(gs), Some(ps)) = (
-            self.f.get_mut(idx),
-            self.g.get_mut(idx),
-            self.parent.get_mut(idx),
-        ) {
-            *fs = k;
+    /// Lowers open slot `n` to cost `g` and key `k` with a new parent.
+    fn decrease(&mut self, n: usize, g: f32, k: u32, parent: u16) {
+        if let (Some(gs), Some(ps)) = (self.g.get_mut(n), self.parent.get_mut(n)) {
             *gs = g;
             *ps = parent;
         }
-        let i = usize::from(self.pos.get(idx).copied().unwrap_or(0));
-        self.sift_up(i, n, k);
+        let i = usize::from(self.pos.get(n).copied().unwrap_or(0));
+        self.sift_up(i, n as u16, k);
     }
 
-    fn pop(&mut self) -> Option<u16> {
+    /// Closes and returns the open slot of least key.
+    fn pop(&mut self) -> Option<usize> {
         if self.len == 0 {
             return None;
         }
-        let top = self.heap.first().copied().unwrap_or(NONE);
+        let top = self.node.first().copied().unwrap_or(NONE);
         self.len -= 1;
         if self.len > 0 {
-            let last = self.heap.get(self.len).copied().unwrap_or(NONE);
-            self.sift_down(0, last, self.key(last));
+            let (k, n) = (
+                self.key.get(self.len).copied().unwrap_or(u32::MAX),
+                self.node.get(self.len).copied().unwrap_or(NONE),
+            );
+            self.sift_down(0, n, k);
         }
         if let Some(p) = self.pos.get_mut(usize::from(top)) {
             *p = CLOSED;
         }
-        Some(top)
-    }
-
-    fn begin(&mut self) {
-        self.len = 0;
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            // Stamps wrapped: clear them once every 255 searches.
-            self.stamp = [0; N];
-            self.generation = 1;
-        }
+        Some(usize::from(top))
     }
 
     /// Finds an optimal path from `start` to `goal` through segments for which `accessible`
@@ -383,7 +414,8 @@ impl<const N: usize> SearchScratch<N> {
             return Err(SearchError::DifferentComponents);
         }
         path.clear();
-        self.begin();
+        self.used = 0;
+        self.len = 0;
         let goal_c = center(g, t);
         let landmarks = g.landmarks().map(|l| (l, l.goal(goal)));
         let h = |n: u16, c: [f32; 3]| {
@@ -401,61 +433,74 @@ impl<const N: usize> SearchScratch<N> {
                 None => e,
             }
         };
-        self.push(s, 0.0, key_of(h(s, center(g, s))), NONE);
+        let full = SearchError::ScratchFull { slots: C };
+        if !self.push(s, 0.0, key_of(h(s, center(g, s))), NONE) {
+            return Err(full);
+        }
         let mut expansions = 0u32;
         while let Some(cur) = self.pop() {
-            if cur == t {
-                return self.finish(s, t, expansions, path);
+            let cur_seg = self.seg.get(cur).copied().unwrap_or(NONE);
+            if cur_seg == t {
+                return self.finish(cur, expansions, path);
             }
             if expansions >= budget {
                 return Err(SearchError::BudgetExhausted { expansions });
             }
             expansions += 1;
-            let cc = center(g, cur);
-            let g_cur = self.g.get(usize::from(cur)).copied().unwrap_or(0.0);
-            for nb in g.successors(u32::from(cur)) {
+            let cc = center(g, cur_seg);
+            let g_cur = self.g.get(cur).copied().unwrap_or(0.0);
+            for nb in g.successors(u32::from(cur_seg)) {
                 let Ok(nb) = u16::try_from(nb) else { continue };
                 if !accessible(nb) {
                     continue;
                 }
-                let idx = usize::from(nb);
-                let seen = self.visited(nb);
-                if seen && self.pos.get(idx) == Some(&CLOSED) {
-                    continue;
-                }
+                // Reached before: its slot, cost and key, unless closed (`CLOSED` is past
+                // every heap position).
+                let seen = match self.slot_of(nb) {
+                    None => None,
+                    Some(i) => {
+                        let p = usize::from(self.pos.get(i).copied().unwrap_or(CLOSED));
+                        let (Some(&g_old), Some(&f_old)) = (self.g.get(i), self.key.get(p)) else {
+                            continue;
+                        };
+                        Some((i, g_old, f_old))
+                    }
+                };
                 let nc = center(g, nb);
                 let g_new = g_cur + metric(cc, nc);
-                if !seen {
-                    self.push(nb, g_new, key_of(g_new + h(nb, nc)), cur);
-                } else {
-                    let (Some(&g_old), Some(&f_old)) = (self.g.get(idx), self.f.get(idx)) else {
-                        continue;
-                    };
-                    if g_new < g_old {
+                match seen {
+                    None => {
+                        if !self.push(nb, g_new, key_of(g_new + h(nb, nc)), cur as u16) {
+                            return Err(full);
+                        }
+                    }
+                    Some((i, g_old, f_old)) if g_new < g_old => {
                         // h is f - g of the stored pair, computed once when the node was
                         // first reached (the landmark bound reads a row of flash).
                         let h_nb = f32::from_bits(f_old) - g_old;
-                        self.decrease(nb, g_new, key_of(g_new + h_nb), cur);
+                        self.decrease(i, g_new, key_of(g_new + h_nb), cur as u16);
                     }
+                    Some(_) => {}
                 }
             }
         }
         Err(SearchError::NoPath)
     }
 
+    /// Writes the path that ends at slot `goal` into `path`, start first.
     fn finish<const P: usize>(
         &self,
-        s: u16,
-        t: u16,
+        goal: usize,
         expansions: u32,
         path: &mut Vec<Seg, P>,
     ) -> Result<Found, SearchError> {
+        let parent = |x: usize| usize::from(self.parent.get(x).copied().unwrap_or(NONE));
         let mut len = 1usize;
-        let mut x = t;
-        while x != s {
-            x = self.parent.get(usize::from(x)).copied().unwrap_or(s);
+        let mut x = goal;
+        while parent(x) < self.used {
+            x = parent(x);
             len += 1;
-            if len > N {
+            if len > self.used {
                 break;
             }
         }
@@ -470,15 +515,15 @@ impl<const N: usize> SearchScratch<N> {
         for _ in 0..len {
             let _ = path.push(0);
         }
-        let mut x = t;
+        let mut x = goal;
         for i in (0..len).rev() {
             if let Some(p) = path.get_mut(i) {
-                *p = x;
+                *p = self.seg.get(x).copied().unwrap_or(0);
             }
-            x = self.parent.get(usize::from(x)).copied().unwrap_or(s);
+            x = parent(x);
         }
         Ok(Found {
-            cost: self.g.get(usize::from(t)).copied().unwrap_or(f32::INFINITY),
+            cost: self.g.get(goal).copied().unwrap_or(f32::INFINITY),
             expansions,
         })
     }
@@ -672,6 +717,36 @@ pub(crate) mod tests {
         }
     }
 
+    proptest! {
+        /// With fewer slots than segments a search is exact or refused with `ScratchFull`,
+        /// never wrong: a path found is optimal, and "no path" is never claimed for a pair
+        /// that has one.
+        #[test]
+        fn few_slots_are_exact_or_refused(
+            n in 2usize..60,
+            edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 0..300),
+            centres in proptest::collection::vec((0f32..500.0, 0f32..500.0), 1..60),
+            s in any::<u16>(), t in any::<u16>(),
+            landmarks in 0usize..3,
+        ) {
+            let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+            let bytes = random_graph_with_landmarks(n, &edges, &centres, landmarks);
+            let g = GraphView::from_bytes(&bytes).unwrap();
+            let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
+            let mut scratch = SearchScratch::<64, 12>::new();
+            let mut path: Vec<Seg, 64> = Vec::new();
+            match (scratch.search(&g, s, t, |_| true, 10_000, &mut path), dijkstra(&g, s, t, &|_| true)) {
+                (Ok(found), Some(best)) => {
+                    prop_assert!((found.cost - best).abs() <= 1e-3 * (1.0 + best));
+                    prop_assert_eq!(u32::from(*path.last().unwrap()), t);
+                }
+                (Err(SearchError::ScratchFull { slots: 12 }), _) => {}
+                (Err(SearchError::NoPath), None) => {}
+                (o, d) => prop_assert!(false, "ours {:?} reference {:?}", o, d),
+            }
+        }
+    }
+
     #[test]
     fn typed_outcomes() {
         let centres = [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]];
@@ -727,7 +802,7 @@ pub(crate) mod tests {
                 capacity: 2
             })
         );
-        // Stamps wrap without stale state.
+        // Many searches leave no stale state behind (the sparse set is never cleared).
         for _ in 0..600u32 {
             sc.search(&g, 0, 1, all, 100, &mut path).unwrap();
         }
@@ -738,23 +813,44 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn scratch_is_fifteen_bytes_per_segment() {
-        const { assert!(SearchScratch::<16_384>::BYTES <= 15 * 16_384 + 16) };
+    fn scratch_is_two_bytes_a_segment_and_sixteen_a_slot() {
+        const { assert!(SearchScratch::<16_384, 2_048>::BYTES <= 2 * 16_384 + 16 * 2_048 + 16) };
+        const { assert!(SearchScratch::<7_434, 1_792>::BYTES <= 2 * 7_434 + 16 * 1_792 + 24) };
+    }
+
+    #[test]
+    fn a_search_past_its_slots_is_refused_and_the_next_one_is_whole() {
+        // A chain 0 -> 1 -> ... -> 9: reaching 9 from 0 takes all ten slots.
+        let centres: StdVec<[f32; 2]> = (0..10).map(|i| [10.0 * i as f32, 0.0]).collect();
+        let edges: StdVec<(u16, u16)> = (0..9).map(|i| (i, i + 1)).collect();
+        let bytes = random_graph(10, &edges, &centres);
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut sc = SearchScratch::<10, 6>::new();
+        let mut path: Vec<Seg, 16> = Vec::new();
+        assert_eq!(
+            sc.search(&g, 0, 9, |_| true, 100, &mut path),
+            Err(SearchError::ScratchFull { slots: 6 })
+        );
+        // Within the slots, after the refusal: exact, nothing stale.
+        let f = sc.search(&g, 3, 8, |_| true, 100, &mut path).unwrap();
+        assert_eq!(path.as_slice(), &[3, 4, 5, 6, 7, 8]);
+        assert!((f.cost - 50.0).abs() < 1e-4);
     }
 
     #[test]
     fn a_new_scratch_is_all_zero_bytes() {
         // The supervisor switches its work area by zeroing it in place
         // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
-        let s = SearchScratch::<8>::new();
-        assert!(s.f.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
+        let s = SearchScratch::<8, 4>::new();
+        assert!(s.key.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
         assert!(s
-            .parent
+            .slot
             .iter()
-            .chain(&s.heap)
+            .chain(&s.seg)
+            .chain(&s.parent)
+            .chain(&s.node)
             .chain(&s.pos)
             .all(|&v| v == 0));
-        assert!(s.stamp.iter().all(|&v| v == 0));
-        assert_eq!((s.generation, s.len), (0, 0));
+        assert_eq!((s.used, s.len), (0, 0));
     }
 }

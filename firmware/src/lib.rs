@@ -52,6 +52,22 @@ pub const REFERENCE_PATH: usize = 256;
 /// Waiting requests in the reference configuration.
 pub const REFERENCE_QUEUE: usize = 64;
 
+/// Segments one search may reach in the reference configuration (its A* slots): half the
+/// segments. A search that would reach more is refused ([`astar::SearchError::ScratchFull`]).
+pub const REFERENCE_SEARCH: usize = 8_192;
+/// Path segments held by all flights at once in the reference configuration: every flight's
+/// longest path, so its path store is never full.
+pub const REFERENCE_POOL: usize = REFERENCE_FLIGHTS * REFERENCE_PATH;
+
+/// Search slots of a graph-sized board build by default (`SKYROAD_SEARCH`; fewer for a graph
+/// with fewer segments): the most segments one A* search may reach. The example city's
+/// searches reach a few hundred; each slot costs 16 bytes.
+pub const BOARD_SEARCH: usize = 1_792;
+/// Path store of a graph-sized board build by default (`SKYROAD_POOL`): the segments all
+/// flights' paths hold at once, 2 bytes each. 64 segments a flight at the reference
+/// configuration's 64 flights.
+pub const BOARD_POOL: usize = 4_096;
+
 /// Time windows held at once in the reference configuration (reservations in time).
 pub const REFERENCE_WINDOWS: usize = 4_096;
 /// Planner states per search in the reference configuration (reservations in time).
@@ -70,5 +86,7 @@ pub type ReferenceSupervisor = Supervisor<
     REFERENCE_QUEUE,
     REFERENCE_WINDOWS,
     REFERENCE_STATES,
+    REFERENCE_SEARCH,
+    REFERENCE_POOL,
 >;
 const _: () = assert!(ReferenceSupervisor::BYTES <= 320 * 1024);

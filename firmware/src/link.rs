@@ -37,7 +37,7 @@ use skyroad_shared::protocol::{
 use skyroad_shared::sign::{verify, Key, Replay, SignError};
 use skyroad_shared::GraphView;
 
-use crate::astar::SearchError;
+use crate::astar::{SearchError, Seg};
 use crate::motion::{self, Conformance, Motion};
 use crate::sipp::SippError;
 use crate::supervisor::{
@@ -242,9 +242,11 @@ impl<const E: usize> Link<E> {
         const Q: usize,
         const W: usize,
         const T: usize,
+        const C: usize,
+        const L: usize,
     >(
         &mut self,
-        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
         g: &GraphView<'_>,
         bytes: &[u8],
         tx: &mut impl Tx,
@@ -261,9 +263,11 @@ impl<const E: usize> Link<E> {
         const Q: usize,
         const W: usize,
         const T: usize,
+        const C: usize,
+        const L: usize,
     >(
         &mut self,
-        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
         g: &GraphView<'_>,
         bytes: &[u8],
         tx: &mut impl Tx,
@@ -283,10 +287,12 @@ impl<const E: usize> Session<E> {
         const Q: usize,
         const W: usize,
         const T: usize,
+        const C: usize,
+        const L: usize,
     >(
         &mut self,
         frame: Result<Frame<'_>, FrameError>,
-        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
         g: &GraphView<'_>,
         tx: &mut impl Tx,
         clock: &mut dyn FnMut() -> u32,
@@ -445,10 +451,12 @@ impl<const E: usize> Session<E> {
         const Q: usize,
         const W: usize,
         const T: usize,
+        const C: usize,
+        const L: usize,
     >(
         &mut self,
         step: Restore,
-        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
         g: &GraphView<'_>,
     ) -> Reply {
         let r = match step {
@@ -512,10 +520,12 @@ impl<const E: usize> Session<E> {
         const Q: usize,
         const W: usize,
         const T: usize,
+        const C: usize,
+        const L: usize,
     >(
         &mut self,
         cmd: Command,
-        sup: &mut Supervisor<S, F, P, Q, W, T>,
+        sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
         g: &GraphView<'_>,
     ) -> Reply {
         let ack = |r: Result<(), CommandError>| match r {
@@ -572,7 +582,10 @@ impl<const E: usize> Session<E> {
                 });
                 match sup.submit(g, req) {
                     Ok(RequestReply::Allocated { t_max, t_check, .. }) => Reply::Allocated {
-                        path: sup.flight(uas).map(wire_path).unwrap_or_default(),
+                        path: sup
+                            .flight(uas)
+                            .map(|f| wire_path(sup.path(f)))
+                            .unwrap_or_default(),
                         t_max,
                         t_check,
                         windows: wire_windows(sup, uas),
@@ -615,7 +628,7 @@ impl<const E: usize> Session<E> {
             Command::GetFlight { uas } => {
                 if let Some(f) = sup.flight(uas) {
                     let slot = sup.slot_of_uas(uas).map_or(u16::MAX, |s| s as u16);
-                    Reply::Flight(flight_info(f, sup.now(), slot))
+                    Reply::Flight(flight_info(f, sup.path(f), sup.now(), slot))
                 } else if let Some(r) = sup.waiting().find(|r| r.uas == uas) {
                     Reply::Flight(FlightInfo {
                         uas,
@@ -669,8 +682,8 @@ fn area(r: Result<crate::supervisor::AreaReport, CommandError>) -> Reply {
     }
 }
 
-fn wire_path<const P: usize>(f: &Flight<P>) -> Vec<u16, MAX_PATH> {
-    collect_at_most(f.path.iter().copied())
+fn wire_path(path: &[Seg]) -> Vec<u16, MAX_PATH> {
+    collect_at_most(path.iter().copied())
 }
 
 /// The first `N` items into a `Vec` (heapless's `collect` panics past its capacity).
@@ -692,8 +705,10 @@ fn wire_windows<
     const Q: usize,
     const W: usize,
     const T: usize,
+    const C: usize,
+    const L: usize,
 >(
-    sup: &Supervisor<S, F, P, Q, W, T>,
+    sup: &Supervisor<S, F, P, Q, W, T, C, L>,
     uas: u32,
 ) -> Vec<WireWindow, MAX_PATH> {
     let Some(f) = sup.flight(uas) else {
@@ -704,20 +719,22 @@ fn wire_windows<
     }
     let mut prev = sup.ticks(f.t_alloc);
     // A window that has left the pool (passed) is sent empty, at the previous start.
-    collect_at_most((0..f.path.len()).map(|i| match sup.window_of(uas, i) {
-        Some((_, start, end)) => {
-            let w = WireWindow {
-                after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
-                ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
-            };
-            prev = start;
-            w
-        }
-        None => WireWindow { after: 0, ticks: 0 },
-    }))
+    collect_at_most(
+        (0..usize::from(f.path_len())).map(|i| match sup.window_of(uas, i) {
+            Some((_, start, end)) => {
+                let w = WireWindow {
+                    after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
+                    ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
+                };
+                prev = start;
+                w
+            }
+            None => WireWindow { after: 0, ticks: 0 },
+        }),
+    )
 }
 
-fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo {
+fn flight_info(f: &Flight, path: &[Seg], now: u32, slot: u16) -> FlightInfo {
     let state = if f.done() {
         FlightState::Done
     } else if f.overdue() || now >= f.t_check {
@@ -736,7 +753,7 @@ fn flight_info<const P: usize>(f: &Flight<P>, now: u32, slot: u16) -> FlightInfo
         t_check: f.t_check,
         completed: f.completed,
         released: f.released,
-        path: wire_path(f),
+        path: wire_path(path),
         speed_cm_s: f.speed_cm_s,
         reported_m: f.reported_m,
         conformance: match f.conformance() {
@@ -788,6 +805,7 @@ fn restore_error(e: crate::supervisor::RestoreError) -> RestoreError {
             free: u16::try_from(free).unwrap_or(u16::MAX),
         },
         E::Incomplete => RestoreError::Incomplete,
+        E::PathsFull => RestoreError::PathsFull,
     }
 }
 
@@ -822,13 +840,16 @@ fn schedule<
     const Q: usize,
     const W: usize,
     const T: usize,
+    const C: usize,
+    const L: usize,
 >(
     g: &GraphView<'_>,
-    f: &Flight<P>,
-    sup: &Supervisor<S, F, P, Q, W, T>,
+    f: &Flight,
+    sup: &Supervisor<S, F, P, Q, W, T, C, L>,
 ) -> ScheduleInfo {
     let c = sup.config();
-    let path = f.path.get(..MAX_PATH.min(f.path.len())).unwrap_or(&[]);
+    let path = sup.path(f);
+    let path = path.get(..MAX_PATH.min(path.len())).unwrap_or(&[]);
     let entry = match (c.motion, c.reservation) {
         // Reserving in time: the step each window starts in (rounded down).
         (_, Reservation::TimeWindows { .. }) => {
@@ -910,6 +931,8 @@ fn reject_reason(r: Rejected) -> RejectReason {
             SearchError::PathTooLong { .. } => RejectReason::PathTooLong,
             SearchError::BudgetExhausted { .. } => RejectReason::BudgetExhausted,
             SearchError::GraphTooLarge { .. } => RejectReason::GraphTooLarge,
+            // The search's memory, as the planner's states are reserving in time.
+            SearchError::ScratchFull { .. } => RejectReason::PlannerFull,
         },
         Rejected::Plan(e) => match e {
             SippError::NotASegment => RejectReason::NoSuchSegment,
@@ -922,6 +945,7 @@ fn reject_reason(r: Rejected) -> RejectReason {
             SippError::BadSpeed => RejectReason::SpeedAboveMax,
         },
         Rejected::WindowsFull => RejectReason::WindowsFull,
+        Rejected::PathsFull => RejectReason::PathsFull,
     }
 }
 

@@ -41,11 +41,20 @@ use crate::reservations::{ReservationTable, ReserveError};
 use crate::sipp::{Ask, SippError, SippScratch};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
-/// prints it for a graph): 17 per segment (15 of A* scratch, the owner/closed byte, the
-/// closure count), `2 * path + 68` per flight, 28 per waiting request. Within 512 bytes and
-/// 8 per flight of [`Supervisor::BYTES`] (a test checks it on several configurations).
-pub const fn ram_bytes(segments: usize, flights: usize, path: usize, queue: usize) -> usize {
-    17 * segments + flights * (2 * path + 68) + queue * 28
+/// prints it for a graph): 4 per segment (the A* scratch's slot index, the owner/closed
+/// byte, the closure count), 16 per search slot, 2 per segment of the path store, 64 per
+/// flight, 28 per waiting request (the longest path, `PATH`, costs no RAM: paths share the
+/// store). Without the `time-windows` feature (a board's default build): with it the work
+/// area is at least 7 bytes a segment. Within 512 bytes and 8 per flight of
+/// [`Supervisor::BYTES`] (a test checks it on several configurations).
+pub const fn ram_bytes(
+    segments: usize,
+    flights: usize,
+    queue: usize,
+    search: usize,
+    pool: usize,
+) -> usize {
+    4 * segments + 16 * search + 2 * pool + flights * 64 + queue * 28
 }
 
 /// Discrete time step k.
@@ -65,6 +74,45 @@ const OWNER_MASK: u8 = 0x7f;
 // them: `reserve` at allocation ([`Supervisor::try_allocate`]), `release` at each release
 // step (the travelled part) and at a cancel (all of it), and `accessible` as the search's
 // filter. A policy that reserves in time replaces them, not the phases around them.
+
+/// Flight `f`'s path in the path store `paths`.
+fn path_in<'a>(paths: &'a [Seg], f: &Flight) -> &'a [Seg] {
+    let at = usize::from(f.at);
+    paths.get(at..at + usize::from(f.len)).unwrap_or(&[])
+}
+
+/// Path segments the flights hold in the store: their runs, the one being restored at the
+/// length it will have (`restoring`, as [`Supervisor`]'s field).
+fn paths_held(flights: &[Option<Flight>], restoring: (u16, u16)) -> usize {
+    flights
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| Some(usize::from(extent(f.as_ref()?, i, restoring))))
+        .sum()
+}
+
+/// The run flight `f` in slot `slot` takes in the path store: its path, or the whole length
+/// its path will have while it is being restored.
+fn extent(f: &Flight, slot: usize, restoring: (u16, u16)) -> u16 {
+    if usize::from(restoring.0) == slot + 1 {
+        restoring.1.max(f.len)
+    } else {
+        f.len
+    }
+}
+
+/// `uas`'s flight, if it is still flying.
+fn flying_mut(flights: &mut [Option<Flight>], uas: UasId) -> Result<&mut Flight, CommandError> {
+    let f = flights
+        .iter_mut()
+        .flatten()
+        .find(|f| f.request.uas == uas)
+        .ok_or(CommandError::UnknownFlight)?;
+    if f.done() {
+        return Err(CommandError::NotFlying);
+    }
+    Ok(f)
+}
 
 /// Whether segment `s` is in W (neither closed nor held): what the search may use.
 fn accessible(owner: &[u8], s: Seg) -> bool {
@@ -384,6 +432,9 @@ pub enum Rejected {
     Plan(SippError),
     /// The pool of time windows has too few free for the plan (reservations in time).
     WindowsFull,
+    /// The path store (`POOL` segments shared by every flight's path) has too little room
+    /// left for the path found.
+    PathsFull,
 }
 
 /// Why a command other than a request was refused. Nothing changed.
@@ -450,8 +501,9 @@ pub enum CapacityError {
         /// The most the policy can name.
         most: usize,
     },
-    /// Reservations in time asked of a supervisor built without a window pool or planner
-    /// states (`WINDOWS` or `STATES` 0), or without physical motion, or with a tick that
+    /// Reservations in time asked of a supervisor built without the `time-windows` feature,
+    /// without a window pool or planner states (`WINDOWS` or `STATES` 0), or without
+    /// physical motion, or with a tick that
     /// does not divide the step.
     TimeWindows,
 }
@@ -466,6 +518,8 @@ pub enum RestoreError {
     NotFresh,
     /// The slot is outside the table or holds a flight.
     SlotTaken(usize),
+    /// The path store has too little room left for the flight's path.
+    PathsFull,
     /// The UAS has a flight or a waiting request already.
     Duplicate,
     /// The path is empty, over the capacity, leaves the graph, does not follow its edges,
@@ -541,6 +595,7 @@ impl core::fmt::Display for Rejected {
             Self::SpeedAboveMax => write!(f, "faster than the configured maximum speed"),
             Self::Plan(e) => write!(f, "planning in time: {e:?}"),
             Self::WindowsFull => write!(f, "the pool of time windows is full"),
+            Self::PathsFull => write!(f, "the path store is full"),
         }
     }
 }
@@ -602,11 +657,14 @@ impl core::error::Error for CapacityError {}
 /// A flight.
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Flight<const PATH: usize> {
+pub struct Flight {
     /// The request it serves.
     pub request: Request,
-    /// Its allocated path, start and goal included.
-    pub path: Vec<Seg, PATH>,
+    /// Where its path (start and goal included) lies in the supervisor's path store:
+    /// [`Supervisor::path`].
+    at: u16,
+    /// Segments on its path.
+    len: u16,
     /// Segments completed (reported progress).
     pub completed: u16,
     /// Segments already released (`<= completed`).
@@ -630,7 +688,12 @@ pub struct Flight<const PATH: usize> {
     flags: u8,
 }
 
-impl<const PATH: usize> Flight<PATH> {
+impl Flight {
+    /// Segments on its path, start and goal included ([`Supervisor::path`] has them).
+    pub fn path_len(&self) -> u16 {
+        self.len
+    }
+
     const DONE: u8 = 1;
     const OVERDUE: u8 = 2;
     const NONCONFORMING: u8 = 4;
@@ -833,15 +896,17 @@ struct Waiting {
 #[derive(Clone)]
 #[repr(u8)]
 #[allow(clippy::large_enum_variant)]
-enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize> {
     /// The paper's whole-path lock: A* over the accessible segments.
-    Path(SearchScratch<SEGS>),
+    Path(SearchScratch<SEGS, SEARCH>),
     /// Reservations in time.
     #[allow(dead_code, reason = "built in place, by zeroing: Work::zeroed_as")]
     Time(TimeWork<SEGS, WINDOWS, STATES>),
 }
 
-impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WINDOWS, STATES> {
+impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize>
+    Work<SEGS, WINDOWS, STATES, SEARCH>
+{
     /// Switches to the whole-path lock's scratch, in place ([`Work::zeroed_as`]).
     fn become_path(&mut self) {
         self.zeroed_as(false);
@@ -882,9 +947,19 @@ impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Work<SEGS, WI
 }
 
 #[derive(Clone)]
+#[cfg(feature = "time-windows")]
 struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
     table: ReservationTable<SEGS, WINDOWS>,
     sipp: SippScratch<SEGS, STATES>,
+}
+
+/// Without the `time-windows` feature the same fields, sized for no segment: never used, as
+/// attach refuses [`Reservation::TimeWindows`] ([`CapacityError::TimeWindows`]).
+#[derive(Clone)]
+#[cfg(not(feature = "time-windows"))]
+struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    table: ReservationTable<0, WINDOWS>,
+    sipp: SippScratch<0, STATES>,
 }
 
 /// The supervisor, with its capacities in the type: `SEGS` segments, `FLIGHTS` flights (at
@@ -899,6 +974,8 @@ pub struct Supervisor<
     const QUEUE: usize,
     const WINDOWS: usize = 0,
     const STATES: usize = 0,
+    const SEARCH: usize = SEGS,
+    const POOL: usize = { crate::REFERENCE_POOL },
 > {
     cfg: Config,
     k: Tick,
@@ -908,7 +985,14 @@ pub struct Supervisor<
     owner: [u8; SEGS],
     /// Closures covering each segment; `owner`'s closed bit is set exactly where this is > 0.
     closures: [u8; SEGS],
-    flights: [Option<Flight<PATH>>; FLIGHTS],
+    flights: [Option<Flight>; FLIGHTS],
+    /// The path store: every flight's path is a run of it ([`Flight`]'s `at` and `len`),
+    /// handed out at `paths_end` and packed down when the end lacks room
+    /// ([`Supervisor::room_for`]): one store for all instead of `PATH` segments a flight, as
+    /// paths are mostly far shorter than the longest one allowed.
+    paths: [Seg; POOL],
+    /// Runs end below this (with gaps where finished flights were).
+    paths_end: u16,
     queue: Vec<Waiting, QUEUE>,
     arrivals: u32,
     /// Ticks of the windows a step (reservations in time; 0 otherwise).
@@ -920,7 +1004,7 @@ pub struct Supervisor<
     /// none), the next path position, and the start of the last window (the first's is
     /// relative to the allocation step's tick).
     restoring_windows: (u16, u16, Tick),
-    work: Work<SEGS, WINDOWS, STATES>,
+    work: Work<SEGS, WINDOWS, STATES, SEARCH>,
 }
 
 impl<
@@ -930,12 +1014,14 @@ impl<
         const QUEUE: usize,
         const WINDOWS: usize,
         const STATES: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES>
+        const SEARCH: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
 {
     /// RAM taken by this configuration, bytes.
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
-    const NO_FLIGHT: Option<Flight<PATH>> = None;
+    const NO_FLIGHT: Option<Flight> = None;
 
     /// `FLIGHTS` at most [`MAX_FLIGHTS_IN_TIME`], checked when the type is built (a
     /// configuration above it does not compile); [`MAX_FLIGHTS`] for the whole-path lock,
@@ -944,12 +1030,16 @@ impl<
         FLIGHTS <= MAX_FLIGHTS_IN_TIME,
         "FLIGHTS above MAX_FLIGHTS_IN_TIME (254)"
     );
+    /// The path store is indexed by `u16`.
+    const POOL_FITS: () = assert!(POOL <= u16::MAX as usize, "POOL above 65 535");
 
     /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
     /// Call [`Supervisor::attach`] before use.
     pub const fn new(cfg: Config) -> Self {
         #[allow(clippy::let_unit_value)]
         let () = Self::FLIGHTS_FIT;
+        #[allow(clippy::let_unit_value)]
+        let () = Self::POOL_FITS;
         Self {
             cfg,
             k: 0,
@@ -958,6 +1048,8 @@ impl<
             owner: [0; SEGS],
             closures: [0; SEGS],
             flights: [Self::NO_FLIGHT; FLIGHTS],
+            paths: [0; POOL],
+            paths_end: 0,
             queue: Vec::new(),
             arrivals: 0,
             ticks_per_step: 0,
@@ -1007,7 +1099,8 @@ impl<
             }
             Reservation::WholePath => 0,
             Reservation::TimeWindows { tick_ms, .. } => {
-                if WINDOWS == 0
+                if !cfg!(feature = "time-windows")
+                    || WINDOWS == 0
                     || STATES == 0
                     || c.motion != Motion::Physical
                     || tick_ms == 0
@@ -1031,6 +1124,7 @@ impl<
         self.owner = [0; SEGS];
         self.closures = [0; SEGS];
         self.flights = [Self::NO_FLIGHT; FLIGHTS];
+        self.paths_end = 0;
         self.queue.clear();
         self.arrivals = 0;
         self.restoring = (0, 0);
@@ -1059,13 +1153,75 @@ impl<
     }
 
     /// The flights in the airspace (or arrived and not yet fully released).
-    pub fn flights(&self) -> impl Iterator<Item = &Flight<PATH>> {
+    pub fn flights(&self) -> impl Iterator<Item = &Flight> {
         self.flights.iter().flatten()
     }
 
     /// The flight of a UAS.
-    pub fn flight(&self, uas: UasId) -> Option<&Flight<PATH>> {
+    pub fn flight(&self, uas: UasId) -> Option<&Flight> {
         self.flights().find(|f| f.request.uas == uas)
+    }
+
+    /// Flight `f`'s path, start and goal included (empty for a flight of another
+    /// supervisor).
+    pub fn path(&self, f: &Flight) -> &[Seg] {
+        path_in(&self.paths, f)
+    }
+
+    /// Path segments the flights hold in the store, of `POOL`.
+    pub fn paths_held(&self) -> usize {
+        paths_held(&self.flights, self.restoring)
+    }
+
+    /// Room for a path of `len` segments at the store's end, after packing the flights' paths
+    /// down if the end lacks it; `None` (nothing changed but the packing) if the store
+    /// cannot hold it.
+    fn room_for(&mut self, len: usize) -> Option<u16> {
+        if usize::from(self.paths_end) + len > POOL {
+            self.pack_paths();
+        }
+        let at = usize::from(self.paths_end);
+        if at + len > POOL {
+            return None;
+        }
+        self.paths_end = (at + len) as u16;
+        Some(at as u16)
+    }
+
+    /// Moves every flight's run down to the start of the store, in store order, closing the
+    /// gaps finished flights left: O(FLIGHTS^2 + POOL), once in a while (the store's end
+    /// moves only up between packings).
+    fn pack_paths(&mut self) {
+        let restoring = self.restoring;
+        // Runs are disjoint; each moves down to `end`, lowest first, so a forward copy
+        // never overwrites a run not yet moved. `floor`: runs that started below it moved.
+        let (mut floor, mut end) = (0usize, 0usize);
+        loop {
+            let mut lowest: Option<(usize, usize)> = None;
+            for (i, f) in self.flights.iter().enumerate() {
+                if let Some(f) = f {
+                    let a = usize::from(f.at);
+                    if a >= floor && lowest.is_none_or(|(b, _)| a < b) {
+                        lowest = Some((a, i));
+                    }
+                }
+            }
+            let Some((a, i)) = lowest else { break };
+            let Some(Some(f)) = self.flights.get_mut(i) else {
+                break;
+            };
+            let n = usize::from(extent(f, i, restoring));
+            for j in 0..n {
+                let v = self.paths.get(a + j).copied().unwrap_or(0);
+                if let Some(d) = self.paths.get_mut(end + j) {
+                    *d = v;
+                }
+            }
+            f.at = end as u16;
+            floor = a + 1;
+            end += n;
+        }
+        self.paths_end = end as u16;
     }
 
     /// Requests waiting for a path, in the order they will be retried.
@@ -1231,6 +1387,9 @@ impl<
                 self.cfg.search_budget,
                 &mut path,
             ) {
+                Ok(_) if paths_held(&self.flights, self.restoring) + path.len() > POOL => {
+                    return Err(Rejected::PathsFull)
+                }
                 Ok(_) => {}
                 Err(SearchError::NoPath) => return Err(Rejected::NoPath),
                 // A held start or goal may free up later: treat like no path now.
@@ -1276,6 +1435,9 @@ impl<
                     }
                     prev = a;
                 }
+                if paths_held(&self.flights, self.restoring) + plan.path.len() > POOL {
+                    return Err(Rejected::PathsFull);
+                }
                 let tag = slot as u8 + 1;
                 match t.table.reserve(tag, plan.windows(0)) {
                     Ok(()) => {}
@@ -1313,13 +1475,24 @@ impl<
             }
         };
         let t_check = self.k.saturating_add(t_max);
+        // Checked above, before anything was held: the flights' runs and this path fit the
+        // store, so once packed it has the room.
+        let Some(at) = self.room_for(path.len()) else {
+            return Err(Rejected::PathsFull);
+        };
+        for (i, &s) in path.iter().enumerate() {
+            if let Some(d) = self.paths.get_mut(usize::from(at) + i) {
+                *d = s;
+            }
+        }
         if matches!(self.work, Work::Path(_)) {
             reserve(&mut self.owner, slot, &path);
         }
         if let Some(f) = self.flights.get_mut(slot) {
             *f = Some(Flight {
                 request: req,
-                path,
+                at,
+                len,
                 completed: 0,
                 released: 0,
                 t_alloc: self.k,
@@ -1339,7 +1512,7 @@ impl<
     /// path is held from allocation until its release). A window that has left the pool (its
     /// headway passed) is skipped; [`Supervisor::window_of`] tells them by position.
     pub fn windows_of(&self, uas: UasId) -> impl Iterator<Item = (Seg, Tick, Tick)> + '_ {
-        let n = self.flight(uas).map_or(0, |f| f.path.len());
+        let n = self.flight(uas).map_or(0, |f| usize::from(f.len));
         (0..n).filter_map(move |i| self.window_of(uas, i))
     }
 
@@ -1348,7 +1521,7 @@ impl<
     pub fn window_of(&self, uas: UasId, i: usize) -> Option<(Seg, Tick, Tick)> {
         let slot = self.slot_of(uas)?;
         let f = self.flights.get(slot)?.as_ref()?;
-        self.window_at(slot as u8 + 1, &f.path, i)
+        self.window_at(slot as u8 + 1, path_in(&self.paths, f), i)
     }
 
     /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
@@ -1391,23 +1564,14 @@ impl<
     }
 
     /// The flight of `uas`, if it is still flying.
-    fn flying_mut(&mut self, uas: UasId) -> Result<&mut Flight<PATH>, CommandError> {
-        let f = self
-            .flights
-            .iter_mut()
-            .flatten()
-            .find(|f| f.request.uas == uas)
-            .ok_or(CommandError::UnknownFlight)?;
-        if f.done() {
-            return Err(CommandError::NotFlying);
-        }
-        Ok(f)
+    fn flying_mut(&mut self, uas: UasId) -> Result<&mut Flight, CommandError> {
+        flying_mut(&mut self.flights, uas)
     }
 
     /// A flight reports the number of its path segments completed.
     pub fn progress(&mut self, uas: UasId, completed: u16) -> Result<(), CommandError> {
         let f = self.flying_mut(uas)?;
-        let len = f.path.len() as u16;
+        let len = f.len;
         if completed < f.completed {
             return Err(CommandError::Backwards {
                 completed: f.completed,
@@ -1433,8 +1597,8 @@ impl<
         if !(metres.is_finite() && metres >= 0.0) {
             return Err(CommandError::BadDistance);
         }
-        let f = self.flying_mut(uas)?;
-        let completed = motion::completed_at(g, &f.path, metres);
+        let f = flying_mut(&mut self.flights, uas)?;
+        let completed = motion::completed_at(g, path_in(&self.paths, f), metres);
         if metres < f.reported_m || completed < f.completed {
             return Err(CommandError::Backwards {
                 completed: f.completed,
@@ -1456,10 +1620,13 @@ impl<
             return Err(CommandError::NotASegment(segment));
         }
         let from = usize::from(f.completed);
-        let ahead = f.path.get(from..).unwrap_or(&[]);
+        let ahead = path_in(&self.paths, f).get(from..).unwrap_or(&[]);
         let Some(i) = ahead.iter().position(|&s| u32::from(s) == segment) else {
             // On the path but behind: backwards; elsewhere: not on the path.
-            let behind = f.path.iter().take(from).any(|&s| u32::from(s) == segment);
+            let behind = path_in(&self.paths, f)
+                .iter()
+                .take(from)
+                .any(|&s| u32::from(s) == segment);
             return Err(if behind {
                 CommandError::Backwards {
                     completed: f.completed,
@@ -1475,8 +1642,8 @@ impl<
     /// next release.
     pub fn arrived(&mut self, uas: UasId) -> Result<(), CommandError> {
         let f = self.flying_mut(uas)?;
-        f.completed = f.path.len() as u16;
-        f.flags |= Flight::<PATH>::DONE;
+        f.completed = f.len;
+        f.flags |= Flight::DONE;
         Ok(())
     }
 
@@ -1495,8 +1662,10 @@ impl<
         let mut freed = 0;
         if let Some(Some(f)) = self.flights.get(slot) {
             freed = match &mut self.work {
-                Work::Path(_) => usize::from(release(&mut self.owner, slot, &f.path)),
-                Work::Time(t) => t.table.release(slot as u8 + 1, &f.path),
+                Work::Path(_) => {
+                    usize::from(release(&mut self.owner, slot, path_in(&self.paths, f)))
+                }
+                Work::Time(t) => t.table.release(slot as u8 + 1, path_in(&self.paths, f)),
             };
         }
         if let Some(f) = self.flights.get_mut(slot) {
@@ -1571,9 +1740,14 @@ impl<
         if path.first().map(|&s| u32::from(s)) != Some(req.start) {
             return Err(RestoreError::BadPath);
         }
+        if paths_held(&self.flights, self.restoring) + usize::from(len) > POOL {
+            return Err(RestoreError::PathsFull);
+        }
         let mut f = Flight {
             request: req,
-            path: Vec::new(),
+            // Placed when its first part is stored (`extend_restored`).
+            at: 0,
+            len: 0,
             completed: st.completed,
             released: st.released,
             t_alloc: st.t_alloc,
@@ -1590,13 +1764,13 @@ impl<
         };
         f.set_conformance(st.conformance);
         if st.done {
-            f.flags |= Flight::<PATH>::DONE;
+            f.flags |= Flight::DONE;
         }
         if st.overdue {
-            f.flags |= Flight::<PATH>::OVERDUE;
+            f.flags |= Flight::OVERDUE;
         }
         if st.conflict {
-            f.flags |= Flight::<PATH>::CONFLICT;
+            f.flags |= Flight::CONFLICT;
         }
         self.extend_restored(g, slot, f, path, len)
     }
@@ -1646,7 +1820,7 @@ impl<
         };
         let n = windows.clone().count();
         let at = usize::from(next);
-        if f.request.uas != uas || n == 0 || at + n > f.path.len() {
+        if f.request.uas != uas || n == 0 || at + n > usize::from(f.len) {
             return Err(RestoreError::Incomplete);
         }
         // Decoded first: a gap that overflows, or an empty window with a gap, is refused.
@@ -1661,7 +1835,7 @@ impl<
                 }
             }
         }
-        let path = f.path.get(at..at + n).unwrap_or(&[]);
+        let path = path_in(&self.paths, f).get(at..at + n).unwrap_or(&[]);
         let wanted = path
             .iter()
             .zip(windows)
@@ -1690,7 +1864,7 @@ impl<
             Err(_) => return Err(RestoreError::BadField),
         }
         let next = at + n;
-        self.restoring_windows = if next == f.path.len() {
+        self.restoring_windows = if next == usize::from(f.len) {
             (0, 0, 0)
         } else {
             (tag, next as u16, last)
@@ -1704,16 +1878,16 @@ impl<
         &mut self,
         g: &GraphView<'_>,
         slot: usize,
-        mut f: Flight<PATH>,
+        mut f: Flight,
         more: &[Seg],
         len: u16,
     ) -> Result<(), RestoreError> {
-        let at = f.path.len();
+        let at = usize::from(f.len);
         if at + more.len() > usize::from(len) || more.is_empty() {
             return Err(RestoreError::Incomplete);
         }
         let edge = |a: Seg, b: Seg| g.successors(u32::from(a)).any(|t| t == u32::from(b));
-        let mut prev = f.path.last().copied();
+        let mut prev = path_in(&self.paths, &f).last().copied();
         let follows = more.iter().all(|&b| {
             let ok = prev.is_none_or(|a| edge(a, b));
             prev = Some(b);
@@ -1727,6 +1901,13 @@ impl<
             return Err(RestoreError::BadPath);
         }
         let own = slot as u8 + 1;
+        if at == 0 {
+            // The flight's first part: its whole run is taken now, so the packing the
+            // later parts may not need leaves it in place.
+            f.at = self
+                .room_for(usize::from(len))
+                .ok_or(RestoreError::PathsFull)?;
+        }
         // Reserving in time a flight holds windows, restored next, not segments.
         let in_time = matches!(self.work, Work::Time(_));
         let held = more
@@ -1741,16 +1922,19 @@ impl<
                 return Err(RestoreError::Held { segment: s, by });
             }
         }
-        if f.path.extend_from_slice(more).is_err() {
-            return Err(RestoreError::BadPath);
+        for (i, &s) in more.iter().enumerate() {
+            if let Some(d) = self.paths.get_mut(usize::from(f.at) + at + i) {
+                *d = s;
+            }
         }
+        f.len += more.len() as u16;
         for s in held {
             if let Some(o) = self.owner.get_mut(usize::from(s)) {
                 *o = (*o & CLOSED_BIT) | own;
             }
         }
         if whole && self.cfg.motion == Motion::Physical {
-            f.length_m = motion::length_m(g, &f.path);
+            f.length_m = motion::length_m(g, path_in(&self.paths, &f));
         }
         self.restoring = if whole { (0, 0) } else { (u16::from(own), len) };
         if whole && in_time {
@@ -1860,7 +2044,9 @@ impl<
             // Newly closed: in this closure and covered by nothing else.
             let newly = |s: Seg| member(u32::from(s)) && self.closures_of(s) == 1;
             for f in self.flights.iter().flatten().filter(|f| !f.done()) {
-                let ahead = f.path.get(usize::from(f.completed)..).unwrap_or(&[]);
+                let ahead = path_in(&self.paths, f)
+                    .get(usize::from(f.completed)..)
+                    .unwrap_or(&[]);
                 if !ahead.iter().any(|&s| newly(s)) {
                     continue;
                 }
@@ -2016,7 +2202,7 @@ impl<
             let Some(Some(f)) = self.flights.get(slot) else {
                 continue;
             };
-            let (uas, from, len) = (f.request.uas, f.released, f.path.len() as u16);
+            let (uas, from, len) = (f.request.uas, f.released, f.len);
             if f.done() {
                 // Landed (or at its goal): the windows it will not enter go now; the others
                 // stay until their headway has passed, and then the slot is free (its tag
@@ -2027,11 +2213,11 @@ impl<
                 else {
                     continue;
                 };
-                let mut freed = t.table.release_after(tag, now, &f.path);
-                freed += t.table.expire_of(tag, ended, &f.path);
+                let mut freed = t.table.release_after(tag, now, path_in(&self.paths, f));
+                freed += t.table.expire_of(tag, ended, path_in(&self.paths, f));
                 freed_any |= freed > 0;
                 report.segments_released += freed as u32;
-                if !t.table.holds_any(tag, &f.path) {
+                if !t.table.holds_any(tag, path_in(&self.paths, f)) {
                     let _ = self.free_slot(slot);
                     freed_any = true;
                     report.lost_events += emit(
@@ -2051,9 +2237,9 @@ impl<
                 // not: a flight late there (and not re-timed) is still there.
                 let ended = now.saturating_sub(self.headway_ticks());
                 if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
-                    let here = usize::from(f.completed).min(f.path.len().saturating_sub(1));
-                    let current = f.path.get(here).copied();
-                    for s in f.path.get(..here).unwrap_or(&[]) {
+                    let here = usize::from(f.completed).min(usize::from(f.len).saturating_sub(1));
+                    let current = path_in(&self.paths, f).get(here).copied();
+                    for s in path_in(&self.paths, f).get(..here).unwrap_or(&[]) {
                         if Some(*s) != current {
                             let _ =
                                 t.table
@@ -2081,7 +2267,7 @@ impl<
     /// `None` without windows.
     fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<(usize, Tick)> {
         let f = self.flights.get(slot)?.as_ref()?;
-        let (tag, path, m) = (slot as u8 + 1, &f.path[..], f.reported_m);
+        let (tag, path, m) = (slot as u8 + 1, path_in(&self.paths, f), f.reported_m);
         let centre = |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
         // A report at a centre, give or take the rounding of the host's sums.
         const AT_CENTRE_M: f32 = 0.05;
@@ -2157,10 +2343,10 @@ impl<
             let mut late = now.saturating_sub(planned);
             // Its window there is gone only for a flight that left the pool's bookkeeping
             // behind (it is past the position); nothing to move then.
-            if late > 0 && self.window_at(tag, &f.path, i).is_some() {
+            if late > 0 && self.window_at(tag, path_in(&self.paths, f), i).is_some() {
                 let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
-                for j in i..f.path.len() {
-                    if let Some((s, a, b)) = self.window_at(tag, &f.path, j) {
+                for j in i..usize::from(f.len) {
+                    if let Some((s, a, b)) = self.window_at(tag, path_in(&self.paths, f), j) {
                         // The flight is in segment `i` or, on the leg from centre `i` past
                         // its middle, in segment `i + 1`, whose window began when the plan
                         // had it leave `i`: those windows keep their start (the next one
@@ -2182,14 +2368,14 @@ impl<
                         late = 0;
                         lost += emit(out, Event::Retimed { uas, from, ticks });
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
-                            f.flags &= !Flight::<PATH>::CONFLICT;
+                            f.flags &= !Flight::CONFLICT;
                         }
                     }
                     Err(crate::reservations::ReserveError::Conflict { segment, held }) => {
                         let with = self.uas_of_tag(held.owner).unwrap_or(0);
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
-                            if f.flags & Flight::<PATH>::CONFLICT == 0 {
-                                f.flags |= Flight::<PATH>::CONFLICT;
+                            if f.flags & Flight::CONFLICT == 0 {
+                                f.flags |= Flight::CONFLICT;
                                 lost += emit(out, Event::Conflict { uas, segment, with });
                             }
                         }
@@ -2279,7 +2465,11 @@ impl<
         let (from, to) = (usize::from(f.released), usize::from(f.completed));
         let uas = f.request.uas;
         f.released = f.completed;
-        let freed = release(&mut self.owner, slot, f.path.get(from..to).unwrap_or(&[]));
+        let freed = release(
+            &mut self.owner,
+            slot,
+            path_in(&self.paths, f).get(from..to).unwrap_or(&[]),
+        );
         if freed == 0 {
             return 0;
         }
@@ -2304,7 +2494,7 @@ impl<
         if f.done() || k < f.t_check {
             return 0;
         }
-        f.flags |= Flight::<PATH>::OVERDUE;
+        f.flags |= Flight::OVERDUE;
         emit(
             out,
             Event::Overdue {
@@ -2320,7 +2510,7 @@ impl<
         let k = self.k;
         if let Some(f) = self.flights.get_mut(slot) {
             let finished = f.as_ref().is_some_and(|f| {
-                f.done() && usize::from(f.released) == f.path.len() && k >= f.t_check
+                f.done() && usize::from(f.released) == usize::from(f.len) && k >= f.t_check
             });
             if finished {
                 *f = None;
@@ -2662,7 +2852,7 @@ mod tests {
             t_max: 3,
             t_check: 8
         }));
-        assert_eq!(s.flight(2).unwrap().path.as_slice(), &[2, 3, 4]);
+        assert_eq!(s.path(s.flight(2).unwrap()), &[2, 3, 4]);
         s.progress(2, 1).unwrap();
         s.arrived(1).unwrap();
         assert_eq!(s.arrived(1), Err(CommandError::NotFlying));
@@ -2722,7 +2912,7 @@ mod tests {
         assert_eq!(s.owner_of(0), None);
         let r = s.step(&g, 50, &mut ev).unwrap();
         assert_eq!(r.served, 1);
-        assert_eq!(s.flight(3).unwrap().path.as_slice(), &[4, 5, 6, 7]);
+        assert_eq!(s.path(s.flight(3).unwrap()), &[4, 5, 6, 7]);
     }
 
     #[test]
@@ -2976,7 +3166,7 @@ mod tests {
                 s.submit(&g, req(uas, start, goal, 0)).unwrap();
             }
             s.step(&g, 1, &mut ev).unwrap();
-            let paths: StdVec<StdVec<Seg>> = s.flights().map(|f| f.path.to_vec()).collect();
+            let paths: StdVec<StdVec<Seg>> = s.flights().map(|f| s.path(f).to_vec()).collect();
             let windows: StdVec<StdVec<(Seg, Tick, Tick)>> =
                 (1..=3).map(|u| s.windows_of(u).collect()).collect();
             (paths, windows)
@@ -2993,34 +3183,40 @@ mod tests {
 
     #[test]
     fn sizes_are_pinned() {
-        // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256.
-        type Big = Supervisor<16_384, 64, 256, 64>;
+        // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256,
+        // with the reference's search slots and path store.
+        type Big = Supervisor<16_384, 64, 256, 64, 0, 0, 8_192, 16_384>;
         const { assert!(Big::BYTES <= 320 * 1024) };
         // Pinned (on a 64-bit host) so growth is noticed; update the README's memory table
         // with them.
         std::println!(
             "Big {} scratch {} flight {}",
             Big::BYTES,
-            SearchScratch::<16_384>::BYTES,
-            core::mem::size_of::<Flight<256>>()
+            SearchScratch::<16_384, 8_192>::BYTES,
+            core::mem::size_of::<Flight>()
         );
-        assert_eq!(Big::BYTES, 317_824);
-        // Reserving in time in the reference configuration costs 8 216 bytes more: the window
-        // table (4 096 windows) and the planner (2 816 states) share the A* scratch's bytes
-        // and go 8 KiB past them.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, 326_040);
+        assert_eq!(Big::BYTES, 235_392);
+        // Reserving in time the reference configuration's work area is the window table
+        // (4 096 windows) and the planner (2 816 states), with 7 bytes a segment: 90 136
+        // bytes more than the A*'s slots it replaces.
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 325_528);
         // The formula others size with stays close to the type.
-        fn close<const S: usize, const F: usize, const P: usize, const Q: usize>() {
-            let (real, formula) = (Supervisor::<S, F, P, Q>::BYTES, ram_bytes(S, F, P, Q));
+        fn close<const S: usize, const F: usize, const Q: usize, const C: usize, const P: usize>() {
+            let real = Supervisor::<S, F, 256, Q, 0, 0, C, P>::BYTES;
+            let formula = ram_bytes(S, F, Q, C, P);
             assert!(
                 real.abs_diff(formula) <= 512 + 8 * F,
-                "{S} {F} {P} {Q}: {real} vs {formula}"
+                "{S} {F} {Q} {C} {P}: {real} vs {formula}"
             );
         }
-        close::<16_384, 64, 256, 64>();
-        close::<4096, 32, 512, 32>();
-        close::<1024, 8, 64, 8>();
-        close::<65_535, 127, 1024, 128>();
+        close::<16_384, 64, 64, 8_192, 16_384>();
+        // (Configurations whose A* slots outweigh the time work area's 7 bytes a segment,
+        // which the `time-windows` feature adds and `ram_bytes`, for boards without it,
+        // leaves out.)
+        close::<4096, 32, 32, 2_048, 2_048>();
+        close::<1024, 8, 8, 1_024, 512>();
+        close::<7_434, 64, 64, 4_096, 4_096>();
+        close::<65_535, 127, 128, 32_768, 65_535>();
     }
 
     #[derive(Clone, Debug)]
@@ -3053,16 +3249,18 @@ mod tests {
         let mut held = [None::<u32>; 40];
         for f in s.flights() {
             prop_assert_eq!(f.t_check, f.t_alloc + f.t_max);
-            prop_assert!(f.released <= f.completed && usize::from(f.completed) <= f.path.len());
-            for w in f.path.windows(2) {
+            prop_assert!(
+                f.released <= f.completed && usize::from(f.completed) <= usize::from(f.len)
+            );
+            for w in s.path(f).windows(2) {
                 prop_assert!(
                     g.successors(u32::from(w[0])).any(|x| x == u32::from(w[1])),
                     "path leaves the edges"
                 );
             }
-            prop_assert_eq!(u32::from(f.path[0]), f.request.start);
-            prop_assert_eq!(u32::from(*f.path.last().unwrap()), f.request.goal);
-            for &seg in &f.path[usize::from(f.released)..] {
+            prop_assert_eq!(u32::from(s.path(f)[0]), f.request.start);
+            prop_assert_eq!(u32::from(*s.path(f).last().unwrap()), f.request.goal);
+            for &seg in &s.path(f)[usize::from(f.released)..] {
                 prop_assert!(
                     held[usize::from(seg)].is_none(),
                     "segment {} held twice",
@@ -3261,10 +3459,10 @@ mod tests {
                         match s.submit(&g, r).unwrap() {
                             RequestReply::Allocated { len, t_max, t_check } => {
                                 let f = s.flight(r.uas).unwrap();
-                                prop_assert_eq!(usize::from(len), f.path.len());
+                                prop_assert_eq!(usize::from(len), usize::from(f.len));
                                 prop_assert_eq!(t_check, k + t_max);
                                 // Allocated through segments that were accessible.
-                                prop_assert!(f.path.iter().all(|&x| accessible_before[usize::from(x)]));
+                                prop_assert!(s.path(f).iter().all(|&x| accessible_before[usize::from(x)]));
                                 // Strict: nobody submitted before it was waiting.
                                 if strict {
                                     prop_assert!(before.waiting().all(|w| w.submitted > r.submitted));
@@ -3315,7 +3513,7 @@ mod tests {
                             }
                             // Only completed segments are released.
                             for f in snapshot.flights() {
-                                for &seg in &f.path[usize::from(f.completed)..] {
+                                for &seg in &snapshot.path(f)[usize::from(f.completed)..] {
                                     if let Some(now) = s.flight(f.request.uas) {
                                         prop_assert_eq!(s.owner_of(seg), Some(now.request.uas));
                                     }

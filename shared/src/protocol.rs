@@ -340,6 +340,8 @@ pub enum RestoreError {
     /// first (or a `Path` or `Windows` step that continues no flight, or goes beyond its
     /// length).
     Incomplete,
+    /// The device's path store has too little room left for the flight's path.
+    PathsFull,
 }
 
 /// The kind of a [`Reply`] (its variant, without the fields).
@@ -894,10 +896,14 @@ pub enum RejectReason {
     GraphTooLarge,
     /// Faster than the device's maximum speed (physical motion only).
     SpeedAboveMax,
-    /// Reserving in time: the planner ran out of states.
+    /// The search ran out of working memory: the planner's states reserving in time, the
+    /// A*'s slots (the most segments one search may reach) under the whole-path lock.
     PlannerFull,
     /// Reserving in time: too few free windows in the device's pool.
     WindowsFull,
+    /// The device's path store (shared by every flight's path) has too little room left
+    /// for the path found: retry when flights have finished.
+    PathsFull,
 }
 
 /// Why a command was refused.
@@ -1063,8 +1069,9 @@ impl core::fmt::Display for RejectReason {
             Self::BudgetExhausted => "search budget exhausted",
             Self::GraphTooLarge => "graph larger than the device's capacity",
             Self::SpeedAboveMax => "faster than the device's maximum speed",
-            Self::PlannerFull => "the planner in time ran out of states",
+            Self::PlannerFull => "the search ran out of working memory",
             Self::WindowsFull => "the device's pool of time windows is full",
+            Self::PathsFull => "the device's path store is full",
         })
     }
 }
@@ -1093,6 +1100,7 @@ impl core::fmt::Display for RestoreError {
                 "{needed} windows to restore, {free} free in the device's pool"
             ),
             Self::Incomplete => write!(f, "a restored flight's path or windows are not complete"),
+            Self::PathsFull => write!(f, "the device's path store has no room for the path"),
         }
     }
 }

@@ -43,7 +43,7 @@ fn table_1_request_times_on_the_example_city() {
             if f.done() {
                 continue;
             }
-            let len = f.path.len() as u16;
+            let len = f.path_len();
             let done = ((k - t_alloc) as u16).min(len);
             if done == len {
                 sup.arrived(uas).unwrap();

@@ -32,7 +32,7 @@ fn device_state(link: &SimLink<'_>) -> String {
                 "slot {:?} uas {} path {:?} done {} completed {} released {} t {} {} {} {:?} {}",
                 sup.slot_of_uas(f.request.uas),
                 f.request.uas,
-                f.path,
+                sup.path(f),
                 f.done(),
                 f.completed,
                 f.released,
@@ -345,7 +345,7 @@ fn restores_that_conflict_are_refused_with_the_reason_and_change_nothing() {
         "the restored flight holds its path"
     );
     let sup = c.transport().supervisor();
-    assert_eq!(&sup.flight(6).unwrap().path[..], &other[..]);
+    assert_eq!(sup.path(sup.flight(6).unwrap()), &other[..]);
 }
 
 /// Every frame's decoding moves a whole `Command`: the restore steps are no larger than a
@@ -552,7 +552,7 @@ fn windows_state(link: &SimLink<'_>) -> String {
         .flights()
         .map(|f| {
             let uas = f.request.uas;
-            let w: Vec<_> = (0..f.path.len())
+            let w: Vec<_> = (0..usize::from(f.path_len()))
                 .map(|i| sup.window_of(uas, i).map(|(_, a, b)| (a, b)))
                 .collect();
             format!("uas {uas} conflict {} windows {w:?}", f.conflict())

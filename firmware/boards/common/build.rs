@@ -7,8 +7,11 @@
 //!
 //! The supervisor's capacities come from the graph too (`capacity.rs` in `OUT_DIR`): as many
 //! segments as the graph has, and flights, path length and waiting requests from
-//! `SKYROAD_FLIGHTS`, `SKYROAD_PATH` and `SKYROAD_QUEUE` (64, 256, 64 by default; with the
-//! feature `time-windows` also `SKYROAD_WINDOWS` and `SKYROAD_STATES`, 4 096 and 2 816).
+//! `SKYROAD_FLIGHTS`, `SKYROAD_PATH` and `SKYROAD_QUEUE` (64, 256, 64 by default), the A*'s
+//! slots (the most segments one search may reach) from `SKYROAD_SEARCH` (1 792, or the
+//! graph's segments if fewer), the path store all flights share from `SKYROAD_POOL` (4 096
+//! segments, at least `SKYROAD_PATH`); with the feature `time-windows` also
+//! `SKYROAD_WINDOWS` and `SKYROAD_STATES` (4 096 and 2 816).
 //! `SKYROAD_SEGMENTS` sets more segments than the graph's (room for a larger graph later),
 //! and `SKYROAD_CAPACITY=reference` builds the reference configuration
 //! (`skyroad_firmware::ReferenceSupervisor`, 16 384 segments) instead. A graph that does not
@@ -120,7 +123,7 @@ fn capacity(graph: &std::path::Path, segments: usize) -> String {
     // The firmware's limits: segment ids are `Seg` (u16), flight tags a byte (`MAX_FLIGHTS`
     // whole-path, `MAX_FLIGHTS_IN_TIME` reserving in time). The defaults are the reference
     // configuration's.
-    let (segs, flights, path, queue, windows, states, what) = if reference {
+    let (segs, flights, path, queue, windows, states, search, pool, what) = if reference {
         (
             fw::REFERENCE_SEGMENTS,
             fw::REFERENCE_FLIGHTS,
@@ -128,6 +131,8 @@ fn capacity(graph: &std::path::Path, segments: usize) -> String {
             fw::REFERENCE_QUEUE,
             fw::REFERENCE_WINDOWS,
             fw::REFERENCE_STATES,
+            fw::REFERENCE_SEARCH,
+            fw::REFERENCE_POOL,
             "the reference configuration",
         )
     } else {
@@ -145,13 +150,18 @@ fn capacity(graph: &std::path::Path, segments: usize) -> String {
         } else {
             (0, 0)
         };
+        let segs = setting("SKYROAD_SEGMENTS", segments, 1..=most);
+        let path = setting("SKYROAD_PATH", fw::REFERENCE_PATH, 2..=most);
         (
-            setting("SKYROAD_SEGMENTS", segments, 1..=most),
+            segs,
             setting("SKYROAD_FLIGHTS", fw::REFERENCE_FLIGHTS, 1..=max_flights),
-            setting("SKYROAD_PATH", fw::REFERENCE_PATH, 2..=most),
+            path,
             setting("SKYROAD_QUEUE", fw::REFERENCE_QUEUE, 0..=most),
             windows,
             states,
+            setting("SKYROAD_SEARCH", fw::BOARD_SEARCH.min(segs), 1..=most),
+            // The store holds at least one longest path.
+            setting("SKYROAD_POOL", fw::BOARD_POOL.max(path), path..=most),
             "sized to the graph",
         )
     };
@@ -174,8 +184,12 @@ pub const QUEUE: usize = {queue};
 pub const WINDOWS: usize = {windows};
 /// Planner states per search (reservations in time; 0: whole-path only).
 pub const STATES: usize = {states};
+/// A* slots: the most segments one search may reach.
+pub const SEARCH: usize = {search};
+/// Path store: the segments all flights' paths hold at once.
+pub const POOL: usize = {pool};
 /// This build's supervisor.
-pub type BoardSupervisor = skyroad_firmware::Supervisor<SEGMENTS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES>;
+pub type BoardSupervisor = skyroad_firmware::Supervisor<SEGMENTS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>;
 "
     )
 }

@@ -345,7 +345,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         s.worst_residual, s.max_iterations, s.floor_seconds, s.route_seconds, s.total_seconds
     );
     // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it, with
-    // the reference configuration's flights, path length and queue.
+    // a board build's defaults (the reference configuration's flights and queue, the
+    // boards' search slots and path store).
     let _ = writeln!(
         report,
         "firmware: {n} segments of {} (SEGS), {} edges; flash {} bytes of {} ({} B of segment and edge records, {} B of cell map, {} B for {} landmarks); supervisor RAM for exactly this graph about {} KiB",
@@ -360,8 +361,9 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         skyroad_firmware::supervisor::ram_bytes(
             n,
             skyroad_firmware::REFERENCE_FLIGHTS,
-            skyroad_firmware::REFERENCE_PATH,
-            skyroad_firmware::REFERENCE_QUEUE
+            skyroad_firmware::REFERENCE_QUEUE,
+            skyroad_firmware::BOARD_SEARCH.min(n),
+            skyroad_firmware::BOARD_POOL,
         ) / 1024
     );
     let _ = writeln!(
