@@ -9,8 +9,9 @@
 //! optimal.
 //!
 //! Working memory is [`SearchScratch`], fixed in advance by two const generics: `N`, the
-//! most segments the graph may have (at most 65 535), at 2 bytes each, and `C`, the most
-//! segments one search may reach, at 16 bytes each (cost, parent, heap position and entry).
+//! most segments the graph may have (at most 65 535), which costs nothing, and `C`, the most
+//! segments one search may reach, at 20 bytes each (cost, parent, heap position and entry,
+//! two hash table entries).
 //! Nothing is allocated; a search never panics; its time is bounded by an expansion budget
 //! and its memory by `C` (a typed error past either).
 
@@ -113,16 +114,18 @@ pub struct Found {
     pub expansions: u32,
 }
 
-/// Working memory of the A*: 2 bytes per segment of the graph (`N`) and 16 per search slot
-/// (`C`, the most segments one search may reach). Lives in a static on the MCU.
+/// Working memory of the A*: 20 bytes per search slot (`C`, the most segments one search
+/// may reach), whatever the graph's size (`N`, the most segments it may have, only bounds the
+/// ids). Lives in a static on the MCU.
 ///
-/// Its size does not grow with the graph but by two bytes a segment: a search touches a few
-/// hundred segments of thousands, so the per-node state lives in `C` slots, handed out in
-/// the order the search reaches segments, and `slot` maps a segment to its slot as a sparse
-/// set (Briggs and Torczon, 1993): an entry counts only if it is below `used` and its slot
-/// names the segment back. Nothing is cleared between searches, and stale entries cannot be
-/// mistaken for this search's. A search that would reach more than `C` segments stops with
-/// [`SearchError::ScratchFull`] (the supervisor refuses that request and keeps its state).
+/// A search touches a few hundred segments of thousands, so the per-node state lives in `C`
+/// slots, handed out in the order the search reaches segments, and an open-addressing hash
+/// table of `2 C` entries (linear probing, at most half full) maps a segment to its slot.
+/// The next search empties it by removing the last search's entries in the reverse order of
+/// their insertion, which leaves linear probing's table exactly as before each insertion: a
+/// few stores per slot used, not a sweep of the table. A search that would reach more than
+/// `C` segments stops with [`SearchError::ScratchFull`] (the supervisor keeps its state and
+/// lets the request wait, as for no path).
 ///
 /// The open list is a 4-ary min-heap of slots keyed by `f`, the keys held beside the slots
 /// in the heap's own order, with each slot's heap position for decrease-key. Four children a
@@ -133,9 +136,9 @@ pub struct Found {
 /// float one costs a status-register transfer.
 #[derive(Clone)]
 pub struct SearchScratch<const N: usize, const C: usize = N> {
-    /// The slot of each segment this search reached, where [`SearchScratch::slot_of`] says
-    /// it is this search's; anything elsewhere.
-    slot: [u16; N],
+    /// The hash table, `2 C` entries in pairs: slot + 1 of a segment this search reached,
+    /// 0 for none ([`SearchScratch::find`]).
+    table: [[u16; 2]; C],
     /// Per slot: its segment.
     seg: [u16; C],
     /// Per slot: the cost of the best path to it found so far, metres.
@@ -235,7 +238,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         #[allow(clippy::let_unit_value)]
         let () = Self::C_FITS;
         Self {
-            slot: [0; N],
+            table: [[0; 2]; C],
             seg: [0; C],
             g: [0.0; C],
             parent: [0; C],
@@ -253,11 +256,67 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// The most segments one search may reach.
     pub const SLOTS: usize = C;
 
-    /// Segment `s`'s slot, if this search reached it.
+    /// Segment `s`'s home in the table: a Fibonacci hash mapped onto the `2 C` entries by a
+    /// multiply (Lemire's reduction), no division and any `C`.
     #[inline]
-    fn slot_of(&self, s: u16) -> Option<usize> {
-        let i = usize::from(*self.slot.get(usize::from(s))?);
-        (i < self.used && self.seg.get(i) == Some(&s)).then_some(i)
+    fn home(s: u16) -> usize {
+        let h = u32::from(s).wrapping_mul(0x9E37_79B1);
+        ((u64::from(h) * (2 * C) as u64) >> 32) as usize
+    }
+
+    /// Segment `s`'s slot if this search reached it (`Ok`), else the empty entry where it
+    /// would go (`Err`). The table is at most half full, so a probe ends at an empty entry;
+    /// the loop is bounded all the same.
+    #[inline]
+    fn find(&self, s: u16) -> Result<usize, usize> {
+        let table = self.table.as_flattened();
+        let mut i = Self::home(s);
+        for _ in 0..table.len() {
+            match table.get(i).copied() {
+                Some(0) | None => return Err(i),
+                Some(e) => {
+                    let slot = usize::from(e - 1);
+                    if self.seg.get(slot) == Some(&s) {
+                        return Ok(slot);
+                    }
+                }
+            }
+            i += 1;
+            if i == table.len() {
+                i = 0;
+            }
+        }
+        Err(usize::MAX)
+    }
+
+    /// Empties the table and the slots for a new search: the last search's entries go in
+    /// the reverse order they came, each found by the probe that placed it.
+    fn begin(&mut self) {
+        for n in (0..self.used).rev() {
+            let s = self.seg.get(n).copied().unwrap_or(0);
+            let i = self.entry_of(s, n);
+            if let Some(e) = self.table.as_flattened_mut().get_mut(i) {
+                *e = 0;
+            }
+        }
+        self.used = 0;
+        self.len = 0;
+    }
+
+    /// The table position holding slot `n` of segment `s` (probing from its home).
+    fn entry_of(&self, s: u16, n: usize) -> usize {
+        let table = self.table.as_flattened();
+        let mut i = Self::home(s);
+        for _ in 0..table.len() {
+            if table.get(i).is_some_and(|&e| usize::from(e) == n + 1) {
+                return i;
+            }
+            i += 1;
+            if i == table.len() {
+                i = 0;
+            }
+        }
+        usize::MAX
     }
 
     /// Puts slot `n` with key `k` at heap position `i`.
@@ -317,17 +376,18 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         self.place(i, k, n);
     }
 
-    /// Gives newly reached segment `s` a slot with cost `g`, key `k` and parent slot
-    /// `parent`, and opens it; `false` if every slot is taken.
-    fn push(&mut self, s: u16, g: f32, k: u32, parent: u16) -> bool {
+    /// Gives newly reached segment `s` (whose empty table entry is `at`) a slot with cost
+    /// `g`, key `k` and parent slot `parent`, and opens it; `false` if every slot is taken.
+    fn push(&mut self, s: u16, at: usize, g: f32, k: u32, parent: u16) -> bool {
         let n = self.used;
         if let (Some(ss), Some(sg), Some(gs), Some(ps)) = (
-            self.slot.get_mut(usize::from(s)),
+            self.table.as_flattened_mut().get_mut(at),
             self.seg.get_mut(n),
             self.g.get_mut(n),
             self.parent.get_mut(n),
         ) {
-            *ss = n as u16;
+            // `n < C <= u16::MAX`: slot + 1 fits.
+            *ss = n as u16 + 1;
             *sg = s;
             *gs = g;
             *ps = parent;
@@ -414,8 +474,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             return Err(SearchError::DifferentComponents);
         }
         path.clear();
-        self.used = 0;
-        self.len = 0;
+        self.begin();
         let goal_c = center(g, t);
         let landmarks = g.landmarks().map(|l| (l, l.goal(goal)));
         let h = |n: u16, c: [f32; 3]| {
@@ -434,7 +493,8 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             }
         };
         let full = SearchError::ScratchFull { slots: C };
-        if !self.push(s, 0.0, key_of(h(s, center(g, s))), NONE) {
+        let at = self.find(s).err().unwrap_or(usize::MAX);
+        if !self.push(s, at, 0.0, key_of(h(s, center(g, s))), NONE) {
             return Err(full);
         }
         let mut expansions = 0u32;
@@ -456,31 +516,31 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                 }
                 // Reached before: its slot, cost and key, unless closed (`CLOSED` is past
                 // every heap position).
-                let seen = match self.slot_of(nb) {
-                    None => None,
-                    Some(i) => {
+                let seen = match self.find(nb) {
+                    Err(at) => Err(at),
+                    Ok(i) => {
                         let p = usize::from(self.pos.get(i).copied().unwrap_or(CLOSED));
                         let (Some(&g_old), Some(&f_old)) = (self.g.get(i), self.key.get(p)) else {
                             continue;
                         };
-                        Some((i, g_old, f_old))
+                        Ok((i, g_old, f_old))
                     }
                 };
                 let nc = center(g, nb);
                 let g_new = g_cur + metric(cc, nc);
                 match seen {
-                    None => {
-                        if !self.push(nb, g_new, key_of(g_new + h(nb, nc)), cur as u16) {
+                    Err(at) => {
+                        if !self.push(nb, at, g_new, key_of(g_new + h(nb, nc)), cur as u16) {
                             return Err(full);
                         }
                     }
-                    Some((i, g_old, f_old)) if g_new < g_old => {
+                    Ok((i, g_old, f_old)) if g_new < g_old => {
                         // h is f - g of the stored pair, computed once when the node was
                         // first reached (the landmark bound reads a row of flash).
                         let h_nb = f32::from_bits(f_old) - g_old;
                         self.decrease(i, g_new, key_of(g_new + h_nb), cur as u16);
                     }
-                    Some(_) => {}
+                    Ok(_) => {}
                 }
             }
         }
@@ -726,24 +786,30 @@ pub(crate) mod tests {
             n in 2usize..60,
             edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 0..300),
             centres in proptest::collection::vec((0f32..500.0, 0f32..500.0), 1..60),
-            s in any::<u16>(), t in any::<u16>(),
+            pairs in proptest::collection::vec((any::<u16>(), any::<u16>()), 1..12),
             landmarks in 0usize..3,
         ) {
             let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
             let bytes = random_graph_with_landmarks(n, &edges, &centres, landmarks);
             let g = GraphView::from_bytes(&bytes).unwrap();
-            let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
+            // One scratch for every search: each starts from what the last one left (its
+            // table emptied entry by entry), full or not.
             let mut scratch = SearchScratch::<64, 12>::new();
             let mut path: Vec<Seg, 64> = Vec::new();
-            match (scratch.search(&g, s, t, |_| true, 10_000, &mut path), dijkstra(&g, s, t, &|_| true)) {
-                (Ok(found), Some(best)) => {
-                    prop_assert!((found.cost - best).abs() <= 1e-3 * (1.0 + best));
-                    prop_assert_eq!(u32::from(*path.last().unwrap()), t);
+            for (s, t) in pairs {
+                let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
+                match (scratch.search(&g, s, t, |_| true, 10_000, &mut path), dijkstra(&g, s, t, &|_| true)) {
+                    (Ok(found), Some(best)) => {
+                        prop_assert!((found.cost - best).abs() <= 1e-3 * (1.0 + best));
+                        prop_assert_eq!(u32::from(path[0]), s);
+                        prop_assert_eq!(u32::from(*path.last().unwrap()), t);
+                    }
+                    (Err(SearchError::ScratchFull { slots: 12 }), _) => {}
+                    (Err(SearchError::NoPath), None) => {}
+                    (o, d) => prop_assert!(false, "ours {:?} reference {:?}", o, d),
                 }
-                (Err(SearchError::ScratchFull { slots: 12 }), _) => {}
-                (Err(SearchError::NoPath), None) => {}
-                (o, d) => prop_assert!(false, "ours {:?} reference {:?}", o, d),
             }
+            prop_assert!(scratch.table.as_flattened().iter().filter(|&&e| e != 0).count() <= 12);
         }
     }
 
@@ -813,9 +879,9 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn scratch_is_two_bytes_a_segment_and_sixteen_a_slot() {
-        const { assert!(SearchScratch::<16_384, 2_048>::BYTES <= 2 * 16_384 + 16 * 2_048 + 16) };
-        const { assert!(SearchScratch::<7_434, 1_792>::BYTES <= 2 * 7_434 + 16 * 1_792 + 24) };
+    fn scratch_is_twenty_bytes_a_slot_whatever_the_graph() {
+        const { assert!(SearchScratch::<16_384, 2_048>::BYTES <= 20 * 2_048 + 16) };
+        const { assert!(SearchScratch::<65_535, 2_304>::BYTES <= 20 * 2_304 + 16) };
     }
 
     #[test]
@@ -844,7 +910,8 @@ pub(crate) mod tests {
         let s = SearchScratch::<8, 4>::new();
         assert!(s.key.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
         assert!(s
-            .slot
+            .table
+            .as_flattened()
             .iter()
             .chain(&s.seg)
             .chain(&s.parent)

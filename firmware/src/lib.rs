@@ -60,9 +60,10 @@ pub const REFERENCE_SEARCH: usize = 8_192;
 pub const REFERENCE_POOL: usize = REFERENCE_FLIGHTS * REFERENCE_PATH;
 
 /// Search slots of a graph-sized board build by default (`SKYROAD_SEARCH`; fewer for a graph
-/// with fewer segments): the most segments one A* search may reach. The example city's
-/// searches reach a few hundred; each slot costs 16 bytes.
-pub const BOARD_SEARCH: usize = 1_792;
+/// with fewer segments): the most segments one A* search may reach, 20 bytes each. On the
+/// example city 100 UAS over 1 000 steps fare as with unbounded memory (`bench firmware`
+/// compares); with 1 792, 3 of them did not.
+pub const BOARD_SEARCH: usize = 2_304;
 /// Path store of a graph-sized board build by default (`SKYROAD_POOL`): the segments all
 /// flights' paths hold at once, 2 bytes each. 64 segments a flight at the reference
 /// configuration's 64 flights.

@@ -41,8 +41,8 @@ use crate::reservations::{ReservationTable, ReserveError};
 use crate::sipp::{Ask, SippError, SippScratch};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
-/// prints it for a graph): 4 per segment (the A* scratch's slot index, the owner/closed
-/// byte, the closure count), 16 per search slot, 2 per segment of the path store, 64 per
+/// prints it for a graph): 2 per segment (the owner/closed byte, the closure count), 20 per
+/// search slot, 2 per segment of the path store, 64 per
 /// flight, 28 per waiting request (the longest path, `PATH`, costs no RAM: paths share the
 /// store). Without the `time-windows` feature (a board's default build): with it the work
 /// area is at least 7 bytes a segment. Within 512 bytes and 8 per flight of
@@ -54,7 +54,7 @@ pub const fn ram_bytes(
     search: usize,
     pool: usize,
 ) -> usize {
-    4 * segments + 16 * search + 2 * pool + flights * 64 + queue * 28
+    2 * segments + 20 * search + 2 * pool + flights * 64 + queue * 28
 }
 
 /// Discrete time step k.
@@ -99,6 +99,17 @@ fn extent(f: &Flight, slot: usize, restoring: (u16, u16)) -> u16 {
     } else {
         f.len
     }
+}
+
+/// Whether a request refused with `r` waits (as the policy allows) for a path to appear:
+/// none was found now, or the search ran out of slots before it could tell (a search that
+/// finds no path reaches every segment it can, and the slots are fewer than the segments;
+/// as reservations are released the way opens up and the search ends sooner).
+fn waits_for_a_path(r: Rejected) -> bool {
+    matches!(
+        r,
+        Rejected::NoPath | Rejected::Search(SearchError::ScratchFull { .. })
+    )
 }
 
 /// `uas`'s flight, if it is still flying.
@@ -1341,10 +1352,10 @@ impl<
             // request that lacks a path waits for one.
             // A wait of 0 steps is no wait: refused at once, as the hello's `max_wait: 0`
             // tells the host.
-            Err(r @ Rejected::NoPath) if self.cfg.no_path.max_wait() == 0 => {
+            Err(r) if waits_for_a_path(r) && self.cfg.no_path.max_wait() == 0 => {
                 Ok(RequestReply::Rejected(r))
             }
-            Err(Rejected::NoPath) => Ok(self.enqueue(w)),
+            Err(r) if waits_for_a_path(r) => Ok(self.enqueue(w)),
             Err(r) => Ok(RequestReply::Rejected(r)),
         }
     }
@@ -2545,7 +2556,8 @@ impl<
                 Err(r) => {
                     let expired =
                         k.saturating_sub(w.request.submitted) >= self.cfg.no_path.max_wait();
-                    let hopeless = !matches!(r, Rejected::NoPath | Rejected::FlightsFull);
+                    let hopeless = !(waits_for_a_path(r)
+                        || matches!(r, Rejected::FlightsFull | Rejected::PathsFull));
                     if expired || hopeless {
                         remove_at(&mut self.queue, i);
                         let reason = if hopeless { r } else { Rejected::NoPath };

@@ -8,7 +8,7 @@
 //! The supervisor's capacities come from the graph too (`capacity.rs` in `OUT_DIR`): as many
 //! segments as the graph has, and flights, path length and waiting requests from
 //! `SKYROAD_FLIGHTS`, `SKYROAD_PATH` and `SKYROAD_QUEUE` (64, 256, 64 by default), the A*'s
-//! slots (the most segments one search may reach) from `SKYROAD_SEARCH` (1 792, or the
+//! slots (the most segments one search may reach) from `SKYROAD_SEARCH` (2 304, or the
 //! graph's segments if fewer), the path store all flights share from `SKYROAD_POOL` (4 096
 //! segments, at least `SKYROAD_PATH`); with the feature `time-windows` also
 //! `SKYROAD_WINDOWS` and `SKYROAD_STATES` (4 096 and 2 816).

@@ -333,6 +333,17 @@ impl Args {
                             f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
                         )?;
                     }
+                    if let Some(o) = b.outcomes {
+                        writeln!(
+                            out,
+                            "requests {}: served {} (the host's reference supervisor, whose searches never run out of memory: {}); flights whose outcome differs: {}{}",
+                            o.requests,
+                            o.served,
+                            o.reference_served,
+                            o.differing,
+                            if o.differing > 0 { " (the device's search slots or path store cut searches short: the figures do not count)" } else { "" }
+                        )?;
+                    }
                     let median = b
                         .median_budget
                         .map(|m| format!(", median {m}"))
@@ -895,6 +906,24 @@ pub struct FirmwareBench {
     pub within_budget: bool,
     /// The reservation policy run.
     pub policy: FirmwarePolicy,
+    /// Whole-path runs: what became of the requests, on the device and on the host's
+    /// reference supervisor (no search of which runs out of memory). A search the device's
+    /// capacities (its A* slots, its path store) cut short is not measured, so the figures
+    /// count only where the two agree on every flight.
+    pub outcomes: Option<Outcomes>,
+}
+
+/// What became of a whole-path run's requests.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Outcomes {
+    /// Requests made.
+    pub requests: usize,
+    /// Allocated a path on the device.
+    pub served: usize,
+    /// Allocated a path by the host's reference supervisor.
+    pub reference_served: usize,
+    /// Flights whose outcome (allocation step, path, status) differs between the two.
+    pub differing: usize,
 }
 
 /// Bytes of the large frames `bench firmware` sends (version byte and payload: what a
@@ -949,15 +978,34 @@ pub fn firmware(
     }
     client.profile = true;
     large_frames(&mut client, &g)?;
-    match policy {
+    let outcomes = match policy {
         FirmwarePolicy::WholePath => {
-            crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+            let log = crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
+            let sim = crate::link::SimLink::new(g, skyroad_firmware::Config::DEFAULT, None)?;
+            let reference =
+                crate::simulate::run(&mut crate::link::Client::new(sim), &g, &cfg, &reqs)?;
+            let outcome =
+                |f: &crate::simulate::FlightLog| (f.uas, f.status, f.t_alloc, f.path.clone());
+            let differing = log
+                .flights
+                .iter()
+                .zip(&reference.flights)
+                .filter(|(a, b)| outcome(a) != outcome(b))
+                .count()
+                + log.flights.len().abs_diff(reference.flights.len());
+            Some(Outcomes {
+                requests: log.flights.len(),
+                served: log.served(),
+                reference_served: reference.served(),
+                differing,
+            })
         }
         FirmwarePolicy::TimeWindows => {
             let run = crate::policy::fly_in_time(&mut client, &g, &reqs, steps, 0.0, seed, false)?;
             run.replay()?;
+            None
         }
-    }
+    };
     let costs = client.costs();
     let pick = |f: &dyn Fn(&crate::link::CostSample) -> bool| {
         CostFigures::of(costs.iter().filter(|c| f(c)).map(|c| c.execute).collect())
@@ -1001,7 +1049,9 @@ pub fn firmware(
     Ok(FirmwareBench {
         elf: elf.display().to_string(),
         within_budget: allocation.worst <= budget.worst
-            && budget.median.is_none_or(|m| allocation.median <= m),
+            && budget.median.is_none_or(|m| allocation.median <= m)
+            && outcomes.is_none_or(|o| o.differing == 0),
+        outcomes,
         allocation,
         release_step,
         frame,

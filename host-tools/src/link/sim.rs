@@ -67,9 +67,19 @@ impl Tx for Bytes<'_> {
 }
 
 /// The supervisor behind a [`SimLink`]: the reference configuration with `F` flight slots,
-/// `W` time windows and `S` planner states (the reference's by default).
-pub type SimSupervisor<const F: usize, const W: usize, const S: usize> =
-    Supervisor<REFERENCE_SEGMENTS, F, REFERENCE_PATH, REFERENCE_QUEUE, W, S>;
+/// `W` time windows and `S` planner states (the reference's by default), and memory no
+/// search or path store of it runs out of: an A* slot for every segment and the largest
+/// path store (the host has the RAM; `bench firmware` compares a device's outcomes with it).
+pub type SimSupervisor<const F: usize, const W: usize, const S: usize> = Supervisor<
+    REFERENCE_SEGMENTS,
+    F,
+    REFERENCE_PATH,
+    REFERENCE_QUEUE,
+    W,
+    S,
+    REFERENCE_SEGMENTS,
+    { u16::MAX as usize },
+>;
 
 /// The in-process ground station: the reference firmware configuration over `graph`, or
 /// with more flight slots, windows, queued events and planner states (`F`, `W`, `E`, `S`:
