@@ -16,6 +16,7 @@
 //! and its memory by `C` (a typed error past either).
 
 use heapless::Vec;
+use skyroad_shared::graph::{Landmarks, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
 /// A segment index as the firmware stores it (graphs of up to 65 535 segments).
@@ -227,6 +228,137 @@ fn sqrt(x: f32) -> f32 {
     libm::sqrtf(x)
 }
 
+/// The landmark (ALT) bound of a search's goal, two landmarks at a time.
+///
+/// The same bound as [`Landmarks::bound`], `max(0, D(L, t) - D(L, v), D(v, L) - D(t, L))`
+/// over the landmarks, in whole units, bit for bit (a test checks it against that): the
+/// search evaluates it for every segment it reaches, and on a Cortex-M4 the SIMD
+/// instructions ([`pair_max`]) take two landmarks' four terms in 8 instructions where the
+/// portable loop takes 22.
+#[derive(Clone, Copy)]
+pub(crate) struct Alt<'a> {
+    landmarks: Landmarks<'a>,
+    /// Per pair of landmarks, the goal's `[D(L, t)]` and `[D(t, L)]` as two `u16` lanes
+    /// each (low lane the pair's first). A term that must not count has the value that
+    /// saturates it to 0: `D(L, t)` unknown is 0, and the second of an odd count's last pair
+    /// is 0 and [`NO_DISTANCE`].
+    goal: [[u32; 2]; MAX_LANDMARKS / 2],
+}
+
+impl<'a> Alt<'a> {
+    pub(crate) fn new(landmarks: Landmarks<'a>, t: u32) -> Self {
+        let mut goal = [[0, u32::MAX]; MAX_LANDMARKS / 2];
+        for k in 0..landmarks.count().min(MAX_LANDMARKS) {
+            let (from_t, to_t) = landmarks
+                .distances(k, t)
+                .unwrap_or((NO_DISTANCE, NO_DISTANCE));
+            let from_t = if from_t == NO_DISTANCE { 0 } else { from_t };
+            if let Some(w) = goal.get_mut(k / 2) {
+                let shift = 16 * (k % 2);
+                w[0] = (w[0] & !(0xFFFF << shift)) | (u32::from(from_t) << shift);
+                w[1] = (w[1] & !(0xFFFF << shift)) | (u32::from(to_t) << shift);
+            }
+        }
+        Self { landmarks, goal }
+    }
+
+    /// The bound for segment `v`, metres.
+    #[inline]
+    pub(crate) fn bound(&self, v: u32) -> f32 {
+        let row = self.landmarks.row(v);
+        if let Ok(r) = <&[u8; 8 * (MAX_LANDMARKS / 2)]>::try_from(row) {
+            // The most landmarks (the writer's default): eight pairs of a fixed array,
+            // unrolled, no checks (`j < 8`, so every index is below 64: LLVM drops the
+            // checks, and `scripts/check-no-panic` would see one it kept). Indexing: the
+            // iterator forms of this kept a compare and branch a pair (+3% a search).
+            let mut acc = 0u32;
+            #[allow(clippy::indexing_slicing)]
+            for (j, g) in self.goal.iter().enumerate() {
+                let w = |i: usize| {
+                    let o = 8 * j + 4 * i;
+                    u32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]])
+                };
+                acc = pair_max(w(0), w(1), g[0], g[1], acc);
+            }
+            let best = (acc & 0xFFFF).max(acc >> 16);
+            return best as f32 * self.landmarks.unit();
+        }
+        let mut acc = 0u32;
+        let mut pairs = row.chunks_exact(8);
+        let mut goal = self.goal.iter();
+        for (p, g) in (&mut pairs).zip(&mut goal) {
+            if let Ok(&[a0, a1, a2, a3, b0, b1, b2, b3]) = <&[u8; 8]>::try_from(p) {
+                let (w0, w1) = (
+                    u32::from_le_bytes([a0, a1, a2, a3]),
+                    u32::from_le_bytes([b0, b1, b2, b3]),
+                );
+                acc = pair_max(w0, w1, g[0], g[1], acc);
+            }
+        }
+        // An odd count's last landmark: its pair's second terms are off.
+        if let (Ok(a), Some(g)) = (<[u8; 4]>::try_from(pairs.remainder()), goal.next()) {
+            acc = pair_max(u32::from_le_bytes(a), 0, g[0], g[1], acc);
+        }
+        let best = (acc & 0xFFFF).max(acc >> 16);
+        // Exact in f32 with the writer's units (powers of two; distances below 2^16).
+        best as f32 * self.landmarks.unit()
+    }
+}
+
+/// `max` lane by lane of `acc` and two landmarks' terms: `w0` and `w1` are their row words
+/// (`D(L, v)` low, `D(v, L)` high), `gf` and `gt` the goal's pair words ([`Alt`]'s `goal`).
+/// The lanes are `u16`, each term saturated at 0 (UQSUB16), so no term can go negative.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline(always)]
+#[allow(unsafe_code)]
+fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
+    let mut acc = acc;
+    // SAFETY: register-only DSP instructions (the eabihf Cortex-M targets, M4F and M7F,
+    // have the DSP extension): no memory, no stack; they write the APSR's GE bits, which
+    // the compiler does not keep values in (no `preserves_flags`). `f`, `t` and `x` are
+    // outputs apart from every input (`out`, not `lateout`), so the inputs are intact
+    // when read.
+    unsafe {
+        core::arch::asm!(
+            // [D(L0, v), D(L1, v)] and [D(v, L0), D(v, L1)].
+            "pkhbt {f}, {w0}, {w1}, lsl #16",
+            "pkhtb {t}, {w1}, {w0}, asr #16",
+            // D(L, t) - D(L, v) and D(v, L) - D(t, L), saturated at 0.
+            "uqsub16 {f}, {gf}, {f}",
+            "uqsub16 {t}, {t}, {gt}",
+            // The larger of the two, then of it and acc (USUB16 sets GE where the first
+            // is not below the second; SEL picks by GE).
+            "usub16 {x}, {f}, {t}",
+            "sel {f}, {f}, {t}",
+            "usub16 {x}, {f}, {acc}",
+            "sel {acc}, {f}, {acc}",
+            w0 = in(reg) w0,
+            w1 = in(reg) w1,
+            gf = in(reg) gf,
+            gt = in(reg) gt,
+            f = out(reg) _,
+            t = out(reg) _,
+            x = out(reg) _,
+            acc = inout(reg) acc,
+            options(pure, nomem, nostack),
+        );
+    }
+    acc
+}
+
+/// [`pair_max`] lane by lane in portable Rust (the host's, and the tests').
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
+    let lane = |w: u32, i: u32| (w >> (16 * i)) & 0xFFFF;
+    let mut out = 0;
+    for (i, w) in [(0, w0), (1, w1)] {
+        let from = lane(gf, i).saturating_sub(lane(w, 0));
+        let to = lane(w, 1).saturating_sub(lane(gt, i));
+        out |= from.max(to).max(lane(acc, i)) << (16 * i);
+    }
+    out
+}
+
 impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// Slots and heap positions are `u16` below `C`, [`NONE`] and [`CLOSED`] above them.
     const C_FITS: () = assert!(C <= u16::MAX as usize, "C above 65 535");
@@ -354,6 +486,27 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         let len = self.len;
         loop {
             let first = ARITY * i + 1;
+            if first + ARITY <= len {
+                // Four children, the common case: a tournament of three compares on a
+                // fixed array (ties to the first, as below).
+                let Some(&[c0, c1, c2, c3]) = self
+                    .key
+                    .get(first..first + ARITY)
+                    .and_then(|c| <&[u32; ARITY]>::try_from(c).ok())
+                else {
+                    break;
+                };
+                let (a, ia) = if c1 < c0 { (c1, 1) } else { (c0, 0) };
+                let (b, ib) = if c3 < c2 { (c3, 3) } else { (c2, 2) };
+                let (bk, j) = if b < a { (b, ib) } else { (a, ia) };
+                if bk >= k {
+                    break;
+                }
+                let c = self.node.get(first + j).copied().unwrap_or(NONE);
+                self.place(i, bk, c);
+                i = first + j;
+                continue;
+            }
             let Some(children) = self.key.get(first..len.min(first + ARITY)) else {
                 break;
             };
@@ -476,13 +629,13 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         path.clear();
         self.begin();
         let goal_c = center(g, t);
-        let landmarks = g.landmarks().map(|l| (l, l.goal(goal)));
+        let landmarks = g.landmarks().map(|l| Alt::new(l, goal));
         let h = |n: u16, c: [f32; 3]| {
             let e = metric(c, goal_c);
             match &landmarks {
                 // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
-                Some((l, gd)) => {
-                    let b = l.bound(u32::from(n), gd);
+                Some(alt) => {
+                    let b = alt.bound(u32::from(n));
                     if b > e {
                         b
                     } else {
@@ -810,6 +963,30 @@ pub(crate) mod tests {
                 }
             }
             prop_assert!(scratch.table.as_flattened().iter().filter(|&&e| e != 0).count() <= 12);
+        }
+    }
+
+    proptest! {
+        /// The firmware's two-at-a-time landmark bound is the graph's own, bit for bit, for
+        /// every count of landmarks (odd ones included) and every segment, unknown distances
+        /// included (a random graph leaves many segments unreachable).
+        #[test]
+        fn the_paired_bound_is_the_landmarks_bound(
+            n in 2usize..40,
+            edges in proptest::collection::vec((any::<u16>(), any::<u16>()), 0..200),
+            centres in proptest::collection::vec((0f32..500.0, 0f32..500.0), 1..40),
+            k in 1usize..=16,
+        ) {
+            let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+            let bytes = random_graph_with_landmarks(n, &edges, &centres, k);
+            let g = GraphView::from_bytes(&bytes).unwrap();
+            let l = g.landmarks().unwrap();
+            for t in 0..n as u32 {
+                let (ours, theirs) = (Alt::new(l, t), l.goal(t));
+                for v in 0..n as u32 {
+                    prop_assert_eq!(ours.bound(v).to_bits(), l.bound(v, &theirs).to_bits(), "t {} v {}", t, v);
+                }
+            }
         }
     }
 

@@ -572,8 +572,10 @@ impl<'a> Landmarks<'a> {
         (k < self.k).then(|| u32_at(self.ids, 4 * k))
     }
 
-    /// Segment `v`'s row of `2 K` distances (empty out of range).
-    fn row(&self, v: SegmentId) -> &'a [u8] {
+    /// Segment `v`'s row as stored: per landmark `D(L, v)` then `D(v, L)`, little-endian
+    /// `u16`s, `4 K` bytes (empty out of range). For a bound computed otherwise than by
+    /// [`Landmarks::bound`] (the firmware's, with the Cortex-M4's SIMD instructions).
+    pub fn row(&self, v: SegmentId) -> &'a [u8] {
         let len = 4 * self.k;
         let start = (v as usize).saturating_mul(len);
         self.rows
@@ -1081,7 +1083,12 @@ impl<'a> GraphView<'a> {
         // The segment section holds exactly `segments` records, so this one bounds check
         // also rejects an id out of range. The A* calls this once per edge it relaxes.
         let off = (id as usize).checked_mul(SEGMENT_RECORD_LEN)? + 16;
-        let (c, _) = self.segments.get(off..)?.split_first_chunk::<12>()?;
+        // One range check: the 12 bytes as an array, whose indices below need none.
+        let c: &[u8; 12] = self
+            .segments
+            .get(off..off.checked_add(12)?)?
+            .try_into()
+            .ok()?;
         Some([
             f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
             f32::from_le_bytes([c[4], c[5], c[6], c[7]]),

@@ -977,6 +977,10 @@ pub fn firmware(
         client = client.with_key(k, 1);
     }
     client.profile = true;
+    if std::env::var_os("SKYROAD_QEMU_ARGS").is_some() {
+        // Profiling (qemu.rs): QEMU logging every instruction runs a search in seconds.
+        client.timeout = std::time::Duration::from_secs(60);
+    }
     large_frames(&mut client, &g)?;
     let outcomes = match policy {
         FirmwarePolicy::WholePath => {
