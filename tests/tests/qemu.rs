@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use host_tools::link::{qemu::default_elf, Client, Qemu, SimLink, Transport};
+use host_tools::link::{qemu::default_elf, BoardSimLink, Client, Qemu, SimLink, Transport};
 use host_tools::simulate::{random_requests, run, ScenarioConfig, SimLog};
 use skyroad_shared::frame::{encode, from_payload, FrameReader, MAX_FRAME};
 use skyroad_shared::protocol::{
@@ -65,7 +65,7 @@ fn decides_as_the_sim_link(elf: &std::path::Path, cfg: &ScenarioConfig) -> SimLo
     let mut qc = Client::new(q);
     let emulated = run(&mut qc, &g, cfg, &reqs).unwrap();
     stack_within_budget(&mut qc, &elf.display().to_string());
-    let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let sim = BoardSimLink::with_capacity(g, cfg.ground_station(), None).unwrap();
     let hosted = run(&mut Client::new(sim), &g, cfg, &reqs).unwrap();
     assert!(emulated.served() > 30, "served {}", emulated.served());
     assert_eq!(emulated.flights, hosted.flights);
@@ -384,7 +384,7 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
     let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
     let mut c = Client::new(q).with_key(key.clone(), 1);
     let emulated = run(&mut c, &g, &cfg, &reqs).unwrap();
-    let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let sim = BoardSimLink::with_capacity(g, cfg.ground_station(), None).unwrap();
     let hosted = run(&mut Client::new(sim), &g, &cfg, &reqs).unwrap();
     assert_eq!(emulated.flights, hosted.flights);
     assert!(emulated.served() > 20);
@@ -547,7 +547,7 @@ fn killed_and_restarted_at_many_points_the_firmware_decides_as_an_uninterrupted_
     // The uninterrupted run, journaled as the restarted one will be (same frames).
     let (hosted, sends) = {
         let j = host_tools::link::Journal::open(&dir.path().join("sim.journal"), &bytes).unwrap();
-        let sim = SimLink::new(g, cfg.ground_station(), None).unwrap();
+        let sim = BoardSimLink::with_capacity(g, cfg.ground_station(), None).unwrap();
         let mut c = Client::new(sim).with_journal(j);
         let log = run(&mut c, &g, &cfg, &reqs).unwrap();
         (log, c.stats().frames_sent)

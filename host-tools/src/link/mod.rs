@@ -20,7 +20,7 @@ use skyroad_shared::GraphView;
 pub use client::{Answer, Client, ClientError, ClientStats, CostSample};
 pub use journal::Journal;
 pub use qemu::Qemu;
-pub use sim::{Faults, Restarts, SimLink};
+pub use sim::{BoardSimLink, Faults, Restarts, SimLink};
 
 /// A byte link to a ground station.
 pub trait Transport {

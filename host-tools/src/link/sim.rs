@@ -70,15 +70,26 @@ impl Tx for Bytes<'_> {
 /// `W` time windows and `S` planner states (the reference's by default), and memory no
 /// search or path store of it runs out of: an A* slot for every segment and the largest
 /// path store (the host has the RAM; `bench firmware` compares a device's outcomes with it).
-pub type SimSupervisor<const F: usize, const W: usize, const S: usize> = Supervisor<
-    REFERENCE_SEGMENTS,
-    F,
-    REFERENCE_PATH,
-    REFERENCE_QUEUE,
-    W,
-    S,
-    REFERENCE_SEGMENTS,
-    { u16::MAX as usize },
+pub type SimSupervisor<
+    const F: usize,
+    const W: usize,
+    const S: usize,
+    const C: usize = REFERENCE_SEGMENTS,
+    const P: usize = { u16::MAX as usize },
+> = Supervisor<REFERENCE_SEGMENTS, F, REFERENCE_PATH, REFERENCE_QUEUE, W, S, C, P>;
+
+/// A [`SimLink`] with a graph-sized board build's default search slots and path store
+/// (`skyroad_firmware::BOARD_SEARCH`, `BOARD_POOL`; a graph of at least `BOARD_SEARCH`
+/// segments): the host model of what that firmware decides, which the QEMU tests hold it
+/// to. The plain [`SimLink`]'s searches never run out of memory.
+pub type BoardSimLink<'g> = SimLink<
+    'g,
+    REFERENCE_FLIGHTS,
+    REFERENCE_WINDOWS,
+    EVENT_QUEUE,
+    REFERENCE_STATES,
+    { skyroad_firmware::BOARD_SEARCH },
+    { skyroad_firmware::BOARD_POOL },
 >;
 
 /// The in-process ground station: the reference firmware configuration over `graph`, or
@@ -90,9 +101,11 @@ pub struct SimLink<
     const W: usize = REFERENCE_WINDOWS,
     const E: usize = EVENT_QUEUE,
     const S: usize = REFERENCE_STATES,
+    const C: usize = REFERENCE_SEGMENTS,
+    const P: usize = { u16::MAX as usize },
 > {
     graph: GraphView<'g>,
-    sup: Box<SimSupervisor<F, W, S>>,
+    sup: Box<SimSupervisor<F, W, S, C, P>>,
     link: Box<Link<E>>,
     faults: Option<Faults>,
     to_host: VecDeque<u8>,
@@ -123,7 +136,16 @@ impl<'g> SimLink<'g> {
     }
 }
 
-impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink<'g, F, W, E, S> {
+impl<
+        'g,
+        const F: usize,
+        const W: usize,
+        const E: usize,
+        const S: usize,
+        const C: usize,
+        const P: usize,
+    > SimLink<'g, F, W, E, S, C, P>
+{
     /// [`SimLink::new`] with `F` flight slots, `W` time windows, `E` queued events and `S`
     /// planner states.
     pub fn with_capacity(
@@ -131,7 +153,7 @@ impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink
         cfg: Config,
         faults: Option<Faults>,
     ) -> anyhow::Result<Self> {
-        let mut sup = Box::new(SimSupervisor::<F, W, S>::new(cfg));
+        let mut sup = Box::new(SimSupervisor::<F, W, S, C, P>::new(cfg));
         sup.attach(&graph)
             .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
         let mut link = Box::new(Link::new());
@@ -182,7 +204,7 @@ impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink
     }
 
     /// The supervisor behind the link (for tests that check its state directly).
-    pub fn supervisor(&self) -> &SimSupervisor<F, W, S> {
+    pub fn supervisor(&self) -> &SimSupervisor<F, W, S, C, P> {
         &self.sup
     }
 
@@ -197,8 +219,14 @@ impl<'g, const F: usize, const W: usize, const E: usize, const S: usize> SimLink
     }
 }
 
-impl<const F: usize, const W: usize, const E: usize, const S: usize> Transport
-    for SimLink<'_, F, W, E, S>
+impl<
+        const F: usize,
+        const W: usize,
+        const E: usize,
+        const S: usize,
+        const C: usize,
+        const P: usize,
+    > Transport for SimLink<'_, F, W, E, S, C, P>
 {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
         self.frames_in += 1;
