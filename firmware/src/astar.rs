@@ -365,8 +365,8 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     const C_FITS: () = assert!(C <= u16::MAX as usize, "C above 65 535");
 
     /// Fresh scratch (`const`, so it can initialise a static): all zero bytes, so a static
-    /// of it is in `.bss`. Slot state is written before it is read, and `slot` is read only
-    /// through [`SearchScratch::slot_of`].
+    /// of it is in `.bss`: an empty hash table (0 is no entry), no slot used. Slot state is
+    /// written before it is read.
     pub const fn new() -> Self {
         #[allow(clippy::let_unit_value)]
         let () = Self::C_FITS;

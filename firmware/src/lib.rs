@@ -2,8 +2,9 @@
 //! bounded A* it allocates paths with, over a precomputed segment graph read in place
 //! through [`skyroad_shared::GraphView`].
 //!
-//! `no_std`, no `alloc`, no panic reachable from input, and no `unsafe` but in two places:
-//! the FPU square root of the A* on hard-float ARM targets (`astar::sqrt`), and the
+//! `no_std`, no `alloc`, no panic reachable from input, and no `unsafe` but in three places:
+//! the FPU square root of the A* on hard-float ARM targets (`astar::sqrt`), the Cortex-M4's
+//! SIMD instructions of its landmark bound there (`astar::pair_max`, register-only), and the
 //! supervisor's switch of its work area between the two policies, zeroed in place instead of
 //! built on the stack (`supervisor::Work::zeroed_as`). Every capacity is a
 //! const generic or a named constant, and exceeding one is a typed error. The same code runs
