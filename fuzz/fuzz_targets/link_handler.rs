@@ -36,6 +36,9 @@ fn graph() -> &'static [u8] {
     })
 }
 
+/// The fuzzed supervisor's path store, segments.
+const POOL: usize = 128;
+
 fuzz_target!(|data: &[u8]| {
     let g = GraphView::from_bytes(graph()).expect("seed graph is valid");
     // Bit 2 of the first byte picks physical motion (speeds, metres, conformance), bit 3
@@ -54,11 +57,15 @@ fuzz_target!(|data: &[u8]| {
     } else {
         skyroad_firmware::Reservation::WholePath
     };
-    let mut sup = Box::new(Supervisor::<256, 8, 64, 8, 64, 256>::new(Config {
-        motion,
-        reservation,
-        ..Config::DEFAULT
-    }));
+    // Few A* slots and a small path store, so that searches run out of slots, paths out of
+    // room, and the store is packed.
+    let mut sup = Box::new(Supervisor::<256, 8, 64, 8, 64, 256, 64, POOL>::new(
+        Config {
+            motion,
+            reservation,
+            ..Config::DEFAULT
+        },
+    ));
     sup.attach(&g).expect("seed graph fits");
     let key = (first & 16 != 0).then(|| Key::new([0x5a; 32]));
     let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
@@ -235,12 +242,14 @@ fuzz_target!(|data: &[u8]| {
     }
     let (reserved, closed) = sup.occupancy();
     assert!(reserved <= g.segment_count() && closed <= g.segment_count());
-    let held: usize = sup.flights().map(|f| f.path.len()).sum();
+    let held: usize = sup.flights().map(|f| sup.path(f).len()).sum();
+    assert!(held <= sup.paths_held() && sup.paths_held() <= POOL);
     assert!(reserved as usize <= held);
     // No two flights' windows share a step of a segment.
     let mut windows = std::vec::Vec::new();
     for f in sup.flights() {
-        for i in 0..f.path.len() {
+        assert_eq!(sup.path(f).len(), usize::from(f.path_len()));
+        for i in 0..sup.path(f).len() {
             if let Some(w) = sup.window_of(f.request.uas, i) {
                 windows.push((w, f.request.uas));
             }
@@ -258,7 +267,7 @@ fuzz_target!(|data: &[u8]| {
         if let Some(uas) = sup.owner_of(s) {
             let f = sup.flight(uas).expect("a holder is a flight");
             assert!(
-                f.path.contains(&s),
+                sup.path(f).contains(&s),
                 "segment {s} held by {uas} off its path"
             );
         }
