@@ -28,9 +28,11 @@
 //!   current step again does nothing, and a jump past a release step is refused with the step
 //!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
 //!
-//! Memory: see [`Supervisor::BYTES`]; it is `15 * SEGS` for the A* scratch, `2 * SEGS` for the
-//! owner/closed byte and the closure count per segment, and about `2 * PATH + 68` per flight
-//! ([`ram_bytes`], the one place the formula is written, for sizing before the type exists).
+//! Memory: see [`Supervisor::BYTES`]; it is `20 * SEARCH` for the A*'s slots, `2 * SEGS` for
+//! the owner/closed byte and the closure count per segment, `2 * POOL` for the path store
+//! all flights share, and about 60 bytes per flight ([`ram_bytes`], the one place the formula
+//! is written, for sizing before the type exists); with the `time-windows` feature the time
+//! work area, 7 bytes per segment and more, shares its bytes with the A*'s.
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -902,7 +904,8 @@ struct Waiting {
 
 /// The search's working memory and, for reservations in time, the table of windows: one or
 /// the other, so a supervisor able to reserve in time costs no more RAM than the A* scratch
-/// when `7 * SEGS + 12 * WINDOWS + 32 * STATES <= 15 * SEGS`. `repr(u8)`: the first variant
+/// when `7 * SEGS + 12 * WINDOWS + 32 * STATES <= 20 * SEARCH` (without the `time-windows`
+/// feature the time work area is sized for no segment). `repr(u8)`: the first variant
 /// has tag 0, so a fresh supervisor is all zero bytes (`.bss`).
 #[derive(Clone)]
 #[repr(u8)]
