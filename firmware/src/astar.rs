@@ -281,8 +281,7 @@ impl<'a> Alt<'a> {
                 };
                 acc = pair_max(w(0), w(1), g[0], g[1], acc);
             }
-            let best = (acc & 0xFFFF).max(acc >> 16);
-            return best as f32 * self.landmarks.unit();
+            return self.metres(acc);
         }
         let mut acc = 0u32;
         let mut pairs = row.chunks_exact(8);
@@ -300,6 +299,11 @@ impl<'a> Alt<'a> {
         if let (Ok(a), Some(g)) = (<[u8; 4]>::try_from(pairs.remainder()), goal.next()) {
             acc = pair_max(u32::from_le_bytes(a), 0, g[0], g[1], acc);
         }
+        self.metres(acc)
+    }
+
+    /// The larger lane of an accumulator of [`pair_max`], metres.
+    fn metres(&self, acc: u32) -> f32 {
         let best = (acc & 0xFFFF).max(acc >> 16);
         // Exact in f32 with the writer's units (powers of two; distances below 2^16).
         best as f32 * self.landmarks.unit()
@@ -403,29 +407,35 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         ((u64::from(h) * (2 * C) as u64) >> 32) as usize
     }
 
-    /// Segment `s`'s slot if this search reached it (`Ok`), else the empty entry where it
-    /// would go (`Err`). The table is at most half full, so a probe ends at an empty entry;
-    /// the loop is bounded all the same.
+    /// Linear probing from segment `s`'s home: the first table position whose entry `stop`
+    /// accepts, and that entry (`usize::MAX` and 0 if none does, after every position; a
+    /// position past the table reads as empty).
     #[inline]
-    fn find(&self, s: u16) -> Result<usize, usize> {
+    fn probe(&self, s: u16, stop: impl Fn(u16) -> bool) -> (usize, u16) {
         let table = self.table.as_flattened();
         let mut i = Self::home(s);
         for _ in 0..table.len() {
-            match table.get(i).copied() {
-                Some(0) | None => return Err(i),
-                Some(e) => {
-                    let slot = usize::from(e - 1);
-                    if self.seg.get(slot) == Some(&s) {
-                        return Ok(slot);
-                    }
-                }
+            let e = table.get(i).copied().unwrap_or(0);
+            if stop(e) {
+                return (i, e);
             }
             i += 1;
             if i == table.len() {
                 i = 0;
             }
         }
-        Err(usize::MAX)
+        (usize::MAX, 0)
+    }
+
+    /// Segment `s`'s slot if this search reached it (`Ok`), else the empty entry where it
+    /// would go (`Err`). The table is at most half full, so a probe ends at an empty entry.
+    #[inline]
+    fn find(&self, s: u16) -> Result<usize, usize> {
+        let slot_of = |e: u16| usize::from(e.wrapping_sub(1));
+        match self.probe(s, |e| e == 0 || self.seg.get(slot_of(e)) == Some(&s)) {
+            (i, 0) => Err(i),
+            (_, e) => Ok(slot_of(e)),
+        }
     }
 
     /// Empties the table and the slots for a new search: the last search's entries go in
@@ -433,29 +443,13 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     fn begin(&mut self) {
         for n in (0..self.used).rev() {
             let s = self.seg.get(n).copied().unwrap_or(0);
-            let i = self.entry_of(s, n);
+            let (i, _) = self.probe(s, |e| usize::from(e) == n + 1);
             if let Some(e) = self.table.as_flattened_mut().get_mut(i) {
                 *e = 0;
             }
         }
         self.used = 0;
         self.len = 0;
-    }
-
-    /// The table position holding slot `n` of segment `s` (probing from its home).
-    fn entry_of(&self, s: u16, n: usize) -> usize {
-        let table = self.table.as_flattened();
-        let mut i = Self::home(s);
-        for _ in 0..table.len() {
-            if table.get(i).is_some_and(|&e| usize::from(e) == n + 1) {
-                return i;
-            }
-            i += 1;
-            if i == table.len() {
-                i = 0;
-            }
-        }
-        usize::MAX
     }
 
     /// Puts slot `n` with key `k` at heap position `i`.
@@ -815,6 +809,13 @@ pub(crate) mod tests {
         }
     }
 
+    /// A one-way line `0 -> 1 -> ... -> n - 1`, segments 10 m apart.
+    pub fn line_graph(n: u16) -> StdVec<u8> {
+        let centres: StdVec<[f32; 2]> = (0..n).map(|i| [10.0 * f32::from(i), 0.0]).collect();
+        let edges: StdVec<(u16, u16)> = (1..n).map(|i| (i - 1, i)).collect();
+        random_graph(usize::from(n), &edges, &centres)
+    }
+
     /// [`random_graph`] with `k` landmarks (the first `k` segments), their distances computed
     /// here from the format's definition, independently of the host's builder: shortest
     /// paths with each edge's cost rounded down to 1/16 m units, O(n^2) Dijkstra.
@@ -1070,10 +1071,8 @@ pub(crate) mod tests {
 
     #[test]
     fn a_search_past_its_slots_is_refused_and_the_next_one_is_whole() {
-        // A chain 0 -> 1 -> ... -> 9: reaching 9 from 0 takes all ten slots.
-        let centres: StdVec<[f32; 2]> = (0..10).map(|i| [10.0 * i as f32, 0.0]).collect();
-        let edges: StdVec<(u16, u16)> = (0..9).map(|i| (i, i + 1)).collect();
-        let bytes = random_graph(10, &edges, &centres);
+        // A line 0 -> 1 -> ... -> 9: reaching 9 from 0 takes all ten slots.
+        let bytes = line_graph(10);
         let g = GraphView::from_bytes(&bytes).unwrap();
         let mut sc = SearchScratch::<10, 6>::new();
         let mut path: Vec<Seg, 16> = Vec::new();

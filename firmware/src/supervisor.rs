@@ -83,6 +83,13 @@ fn path_in<'a>(paths: &'a [Seg], f: &Flight) -> &'a [Seg] {
     paths.get(at..at + usize::from(f.len)).unwrap_or(&[])
 }
 
+/// Writes `segs` into the path store `paths` from position `at`.
+fn write_run(paths: &mut [Seg], at: usize, segs: &[Seg]) {
+    for (d, &s) in paths.iter_mut().skip(at).zip(segs) {
+        *d = s;
+    }
+}
+
 /// Path segments the flights hold in the store: their runs, the one being restored at the
 /// length it will have (`restoring`, as [`Supervisor`]'s field).
 fn paths_held(flights: &[Option<Flight>], restoring: (u16, u16)) -> usize {
@@ -1401,9 +1408,6 @@ impl<
                 self.cfg.search_budget,
                 &mut path,
             ) {
-                Ok(_) if paths_held(&self.flights, self.restoring) + path.len() > POOL => {
-                    return Err(Rejected::PathsFull)
-                }
                 Ok(_) => {}
                 Err(SearchError::NoPath) => return Err(Rejected::NoPath),
                 // A held start or goal may free up later: treat like no path now.
@@ -1449,6 +1453,7 @@ impl<
                     }
                     prev = a;
                 }
+                // Checked before the windows are held: `room_for` below then finds the room.
                 if paths_held(&self.flights, self.restoring) + plan.path.len() > POOL {
                     return Err(Rejected::PathsFull);
                 }
@@ -1489,16 +1494,12 @@ impl<
             }
         };
         let t_check = self.k.saturating_add(t_max);
-        // Checked above, before anything was held: the flights' runs and this path fit the
-        // store, so once packed it has the room.
+        // Nothing is held yet under the whole-path lock; reserving in time, the room was
+        // checked before the windows were.
         let Some(at) = self.room_for(path.len()) else {
             return Err(Rejected::PathsFull);
         };
-        for (i, &s) in path.iter().enumerate() {
-            if let Some(d) = self.paths.get_mut(usize::from(at) + i) {
-                *d = s;
-            }
-        }
+        write_run(&mut self.paths, usize::from(at), &path);
         if matches!(self.work, Work::Path(_)) {
             reserve(&mut self.owner, slot, &path);
         }
@@ -1754,9 +1755,6 @@ impl<
         if path.first().map(|&s| u32::from(s)) != Some(req.start) {
             return Err(RestoreError::BadPath);
         }
-        if paths_held(&self.flights, self.restoring) + usize::from(len) > POOL {
-            return Err(RestoreError::PathsFull);
-        }
         let mut f = Flight {
             request: req,
             // Placed when its first part is stored (`extend_restored`).
@@ -1915,13 +1913,6 @@ impl<
             return Err(RestoreError::BadPath);
         }
         let own = slot as u8 + 1;
-        if at == 0 {
-            // The flight's first part: its whole run is taken now, so the packing the
-            // later parts may not need leaves it in place.
-            f.at = self
-                .room_for(usize::from(len))
-                .ok_or(RestoreError::PathsFull)?;
-        }
         // Reserving in time a flight holds windows, restored next, not segments.
         let in_time = matches!(self.work, Work::Time(_));
         let held = more
@@ -1936,11 +1927,14 @@ impl<
                 return Err(RestoreError::Held { segment: s, by });
             }
         }
-        for (i, &s) in more.iter().enumerate() {
-            if let Some(d) = self.paths.get_mut(usize::from(f.at) + at + i) {
-                *d = s;
-            }
+        if at == 0 {
+            // The flight's first part: its whole run is taken now (the last refusal, so a
+            // refused part changes nothing), and later packings keep it whole.
+            f.at = self
+                .room_for(usize::from(len))
+                .ok_or(RestoreError::PathsFull)?;
         }
+        write_run(&mut self.paths, usize::from(f.at) + at, more);
         f.len += more.len() as u16;
         for s in held {
             if let Some(o) = self.owner.get_mut(usize::from(s)) {
@@ -2658,9 +2652,7 @@ mod tests {
     #[test]
     fn the_path_store_packs_finished_paths_away_and_refuses_what_cannot_fit() {
         // A line 0 -> 1 -> ... -> 11, and a store of 10 path segments.
-        let c: StdVec<[f32; 2]> = (0..12).map(|i| [10.0 * i as f32, 0.0]).collect();
-        let edges: StdVec<(u16, u16)> = (0..11).map(|i| (i, i + 1)).collect();
-        let bytes = random_graph(12, &edges, &c);
+        let bytes = crate::astar::tests::line_graph(12);
         let g = GraphView::from_bytes(&bytes).unwrap();
         let mut s = Box::new(Supervisor::<16, 4, 32, 4, 0, 0, 16, 10>::new(
             Config::DEFAULT,

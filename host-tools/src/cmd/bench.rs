@@ -985,16 +985,18 @@ pub fn firmware(
     let outcomes = match policy {
         FirmwarePolicy::WholePath => {
             let log = crate::simulate::run(&mut client, &g, &cfg, &reqs)?;
-            let sim = crate::link::SimLink::new(g, skyroad_firmware::Config::DEFAULT, None)?;
+            let sim = crate::link::SimLink::new(g, cfg.ground_station(), None)?;
             let reference =
                 crate::simulate::run(&mut crate::link::Client::new(sim), &g, &cfg, &reqs)?;
-            let outcome =
-                |f: &crate::simulate::FlightLog| (f.uas, f.status, f.t_alloc, f.path.clone());
+            let outcome = |f: &crate::simulate::FlightLog| (f.uas, f.status, f.t_alloc);
+            let same = |a: &crate::simulate::FlightLog, b: &crate::simulate::FlightLog| {
+                outcome(a) == outcome(b) && a.path == b.path
+            };
             let differing = log
                 .flights
                 .iter()
                 .zip(&reference.flights)
-                .filter(|(a, b)| outcome(a) != outcome(b))
+                .filter(|(a, b)| !same(a, b))
                 .count()
                 + log.flights.len().abs_diff(reference.flights.len());
             Some(Outcomes {
