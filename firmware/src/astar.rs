@@ -233,71 +233,133 @@ fn sqrt(x: f32) -> f32 {
 /// The same bound as [`Landmarks::bound`], `max(0, D(L, t) - D(L, v), D(v, L) - D(t, L))`
 /// over the landmarks, in whole units, bit for bit (a test checks it against that): the
 /// search evaluates it for every segment it reaches, and on a Cortex-M4 the SIMD
-/// instructions ([`pair_max`]) take two landmarks' four terms in 8 instructions where the
-/// portable loop takes 22.
+/// instructions ([`pair_max`]) take two landmarks' four terms in 6 instructions where the
+/// portable loop takes 22. Format 5's rows hold a pair's two `D(L, v)` as one word and its
+/// two `D(v, L)` as the next ([`Landmarks::pairs`]); an older file's rows are paired here.
 #[derive(Clone, Copy)]
 pub(crate) struct Alt<'a> {
     landmarks: Landmarks<'a>,
     /// Per pair of landmarks, the goal's `[D(L, t)]` and `[D(t, L)]` as two `u16` lanes
     /// each (low lane the pair's first). A term that must not count has the value that
     /// saturates it to 0: `D(L, t)` unknown is 0, and the second of an odd count's last pair
-    /// is 0 and [`NO_DISTANCE`].
+    /// is 0 and [`NO_DISTANCE`]; so are both lanes of a pair past the count.
     goal: [[u32; 2]; MAX_LANDMARKS / 2],
+    /// Bytes a row, when the bound reads rows through a window of eight pairs (rows in
+    /// pairs and at least [`WINDOW_LANDMARKS`] landmarks); 0 otherwise.
+    window: usize,
+    /// [`Alt::goal`] for the window: an odd count's last landmark is alone in its row, so
+    /// the word after its `[D(L, v), D(v, L)]` is not its `D(v, L)`; that term is off here
+    /// and taken from `lone`.
+    window_goal: [[u32; 2]; MAX_LANDMARKS / 2],
+    /// An odd count's last landmark: its word's offset in the row and `D(t, L)`, or `None`.
+    lone: Option<(usize, u32)>,
 }
+
+/// The fewest landmarks for which the bound reads eight pairs at once, those past the count
+/// turned off by the goal's words, rather than pair by pair: the loop costs about as much
+/// as the unrolled eight pairs at 12 (measured on the example city: 158 instructions a
+/// bound for 15 landmarks pair by pair, 110 for 16 unrolled).
+const WINDOW_LANDMARKS: usize = 12;
 
 impl<'a> Alt<'a> {
     pub(crate) fn new(landmarks: Landmarks<'a>, t: u32) -> Self {
+        let k = landmarks.count().min(MAX_LANDMARKS);
         let mut goal = [[0, u32::MAX]; MAX_LANDMARKS / 2];
-        for k in 0..landmarks.count().min(MAX_LANDMARKS) {
+        for j in 0..k {
             let (from_t, to_t) = landmarks
-                .distances(k, t)
+                .distances(j, t)
                 .unwrap_or((NO_DISTANCE, NO_DISTANCE));
             let from_t = if from_t == NO_DISTANCE { 0 } else { from_t };
-            if let Some(w) = goal.get_mut(k / 2) {
-                let shift = 16 * (k % 2);
+            if let Some(w) = goal.get_mut(j / 2) {
+                let shift = 16 * (j % 2);
                 w[0] = (w[0] & !(0xFFFF << shift)) | (u32::from(from_t) << shift);
                 w[1] = (w[1] & !(0xFFFF << shift)) | (u32::from(to_t) << shift);
             }
         }
-        Self { landmarks, goal }
+        let window = if landmarks.pairs() && k >= WINDOW_LANDMARKS {
+            4 * k
+        } else {
+            0
+        };
+        let mut window_goal = goal;
+        let mut lone = None;
+        if k % 2 == 1 {
+            if let Some(w) = window_goal.get_mut(k / 2) {
+                lone = Some((8 * (k / 2), w[1] & 0xFFFF));
+                w[1] |= 0xFFFF;
+            }
+        }
+        Self {
+            landmarks,
+            goal,
+            window,
+            window_goal,
+            lone,
+        }
     }
 
     /// The bound for segment `v`, metres (not `inline(always)`: inlined into the search it
     /// cost 3% more, measured).
     #[inline]
-    pub(crate) fn bound(&self, v: u32) -> f32 {
-        let row = self.landmarks.row(v);
-        if let Ok(r) = <&[u8; 8 * (MAX_LANDMARKS / 2)]>::try_from(row) {
-            // The most landmarks (the writer's default): eight pairs of a fixed array,
-            // unrolled, no checks (`j < 8`, so every index is below 64: LLVM drops the
-            // checks, and `scripts/check-no-panic` would see one it kept). Indexing: the
-            // iterator forms of this kept a compare and branch a pair (+3% a search).
+    pub(crate) fn bound(&self, v: Seg) -> f32 {
+        const ROW: usize = 8 * (MAX_LANDMARKS / 2);
+        // A `u16` id times at most 64 cannot overflow: one range check finds the window (the
+        // last rows of the section, whose window would run past it, go pair by pair).
+        let at = usize::from(v) * self.window;
+        let fixed = self
+            .landmarks
+            .rows()
+            .get(at..at + ROW)
+            .filter(|_| self.window > 0);
+        if let Some(Ok(r)) = fixed.map(<&[u8; ROW]>::try_from) {
+            // Eight pairs of a fixed array, unrolled, no checks (`j < 8`, so every index is
+            // below 64: LLVM drops the checks, and `scripts/check-no-panic` would see one it
+            // kept). Indexing: the iterator forms of this kept a compare and branch a pair
+            // (+3% a search). With fewer than 16 landmarks the window runs into the next
+            // row, whose words meet goal words that turn their terms off.
             let mut acc = 0u32;
             #[allow(clippy::indexing_slicing)]
-            for (j, g) in self.goal.iter().enumerate() {
+            for (j, g) in self.window_goal.iter().enumerate() {
                 let w = |i: usize| {
                     let o = 8 * j + 4 * i;
                     u32::from_le_bytes([r[o], r[o + 1], r[o + 2], r[o + 3]])
                 };
                 acc = pair_max(w(0), w(1), g[0], g[1], acc);
             }
+            if let Some((o, to_t)) = self.lone {
+                if let Some(&[a0, a1, a2, a3]) = r.get(o..o + 4) {
+                    // D(v, L) - D(t, L) alone in the low lane.
+                    let w = u32::from_le_bytes([a0, a1, a2, a3]);
+                    acc = pair_max(0, w >> 16, 0, to_t | 0xFFFF_0000, acc);
+                }
+            }
             return self.metres(acc);
         }
+        let row = self.landmarks.row(u32::from(v));
+        let pairs = self.landmarks.pairs();
         let mut acc = 0u32;
-        let mut pairs = row.chunks_exact(8);
+        let mut words = row.chunks_exact(8);
         let mut goal = self.goal.iter();
-        for (p, g) in (&mut pairs).zip(&mut goal) {
+        for (p, g) in (&mut words).zip(&mut goal) {
             if let Ok(&[a0, a1, a2, a3, b0, b1, b2, b3]) = <&[u8; 8]>::try_from(p) {
                 let (w0, w1) = (
                     u32::from_le_bytes([a0, a1, a2, a3]),
                     u32::from_le_bytes([b0, b1, b2, b3]),
                 );
-                acc = pair_max(w0, w1, g[0], g[1], acc);
+                let (from, to) = if pairs {
+                    (w0, w1)
+                } else {
+                    // Formats 3 and 4: `[D(L0, v), D(v, L0)]`, `[D(L1, v), D(v, L1)]`.
+                    ((w0 & 0xFFFF) | (w1 << 16), (w0 >> 16) | (w1 & 0xFFFF_0000))
+                };
+                acc = pair_max(from, to, g[0], g[1], acc);
             }
         }
-        // An odd count's last landmark: its pair's second terms are off.
-        if let (Ok(a), Some(g)) = (<[u8; 4]>::try_from(pairs.remainder()), goal.next()) {
-            acc = pair_max(u32::from_le_bytes(a), 0, g[0], g[1], acc);
+        // An odd count's last landmark, alone in either layout: its pair's second terms
+        // are off.
+        if let (Ok(a), Some(g)) = (<[u8; 4]>::try_from(words.remainder()), goal.next()) {
+            let w = u32::from_le_bytes(a);
+            acc = pair_max(w & 0xFFFF, w >> 16, g[0], g[1], acc);
         }
         self.metres(acc)
     }
@@ -310,13 +372,14 @@ impl<'a> Alt<'a> {
     }
 }
 
-/// `max` lane by lane of `acc` and two landmarks' terms: `w0` and `w1` are their row words
-/// (`D(L, v)` low, `D(v, L)` high), `gf` and `gt` the goal's pair words ([`Alt`]'s `goal`).
-/// The lanes are `u16`, each term saturated at 0 (UQSUB16), so no term can go negative.
+/// `max` lane by lane of `acc` and two landmarks' terms: `from` holds their `D(L, v)` and
+/// `to` their `D(v, L)` (low lane the first landmark's), `gf` and `gt` the goal's pair words
+/// ([`Alt`]'s `goal`). The lanes are `u16`, each term saturated at 0 (UQSUB16), so no term
+/// can go negative.
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 #[inline(always)]
 #[allow(unsafe_code)]
-fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
+fn pair_max(from: u32, to: u32, gf: u32, gt: u32, acc: u32) -> u32 {
     let mut acc = acc;
     // SAFETY: register-only DSP instructions (the eabihf Cortex-M targets, M4F and M7F,
     // have the DSP extension): no memory, no stack; they write the APSR's GE bits, which
@@ -325,20 +388,17 @@ fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
     // when read.
     unsafe {
         core::arch::asm!(
-            // [D(L0, v), D(L1, v)] and [D(v, L0), D(v, L1)].
-            "pkhbt {f}, {w0}, {w1}, lsl #16",
-            "pkhtb {t}, {w1}, {w0}, asr #16",
             // D(L, t) - D(L, v) and D(v, L) - D(t, L), saturated at 0.
-            "uqsub16 {f}, {gf}, {f}",
-            "uqsub16 {t}, {t}, {gt}",
+            "uqsub16 {f}, {gf}, {from}",
+            "uqsub16 {t}, {to}, {gt}",
             // The larger of the two, then of it and acc (USUB16 sets GE where the first
             // is not below the second; SEL picks by GE).
             "usub16 {x}, {f}, {t}",
             "sel {f}, {f}, {t}",
             "usub16 {x}, {f}, {acc}",
             "sel {acc}, {f}, {acc}",
-            w0 = in(reg) w0,
-            w1 = in(reg) w1,
+            from = in(reg) from,
+            to = in(reg) to,
             gf = in(reg) gf,
             gt = in(reg) gt,
             f = out(reg) _,
@@ -353,13 +413,13 @@ fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
 
 /// [`pair_max`] lane by lane in portable Rust (the host's, and the tests').
 #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
-fn pair_max(w0: u32, w1: u32, gf: u32, gt: u32, acc: u32) -> u32 {
+fn pair_max(from: u32, to: u32, gf: u32, gt: u32, acc: u32) -> u32 {
     let lane = |w: u32, i: u32| (w >> (16 * i)) & 0xFFFF;
     let mut out = 0;
-    for (i, w) in [(0, w0), (1, w1)] {
-        let from = lane(gf, i).saturating_sub(lane(w, 0));
-        let to = lane(w, 1).saturating_sub(lane(gt, i));
-        out |= from.max(to).max(lane(acc, i)) << (16 * i);
+    for i in 0..2 {
+        let f = lane(gf, i).saturating_sub(lane(from, i));
+        let t = lane(to, i).saturating_sub(lane(gt, i));
+        out |= f.max(t).max(lane(acc, i)) << (16 * i);
     }
     out
 }
@@ -387,6 +447,10 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         }
     }
 
+    /// Whether the table has an entry per segment the graph may have (`2 C >= N`): then a
+    /// segment is its own home, never collides, and its entry is read and cleared in place.
+    const DIRECT: bool = 2 * C >= N;
+
     /// Bytes of RAM this scratch occupies.
     pub const BYTES: usize = core::mem::size_of::<Self>();
 
@@ -400,7 +464,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// segment is its own home: a direct index, never a collision.
     #[inline]
     fn home(s: u16) -> usize {
-        if 2 * C >= N {
+        if Self::DIRECT {
             return usize::from(s);
         }
         let h = u32::from(s).wrapping_mul(0x9E37_79B1);
@@ -432,6 +496,15 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     #[inline]
     fn find(&self, s: u16) -> Result<usize, usize> {
         let slot_of = |e: u16| usize::from(e.wrapping_sub(1));
+        if Self::DIRECT {
+            // A direct index: segment `s`'s entry is its own or empty, so its probe ends
+            // at its home without reading the slot's segment back.
+            let i = usize::from(s);
+            return match self.table.as_flattened().get(i).copied().unwrap_or(0) {
+                0 => Err(i),
+                e => Ok(slot_of(e)),
+            };
+        }
         match self.probe(s, |e| e == 0 || self.seg.get(slot_of(e)) == Some(&s)) {
             (i, 0) => Err(i),
             (_, e) => Ok(slot_of(e)),
@@ -441,6 +514,18 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// Empties the table and the slots for a new search: the last search's entries go in
     /// the reverse order they came, each found by the probe that placed it.
     fn begin(&mut self) {
+        if Self::DIRECT {
+            // A direct index: each entry is at its segment.
+            let table = self.table.as_flattened_mut();
+            for &s in self.seg.get(..self.used).unwrap_or(&[]) {
+                if let Some(e) = table.get_mut(usize::from(s)) {
+                    *e = 0;
+                }
+            }
+            self.used = 0;
+            self.len = 0;
+            return;
+        }
         for n in (0..self.used).rev() {
             let s = self.seg.get(n).copied().unwrap_or(0);
             let (i, _) = self.probe(s, |e| usize::from(e) == n + 1);
@@ -484,48 +569,51 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
 
     /// Moves slot `n` with key `k` down from heap position `i` (a hole) to its place.
     fn sift_down(&mut self, mut i: usize, n: u16, k: u32) {
-        let len = self.len;
+        let len = self.len.min(C);
+        // The heap's part of the arrays, so that a child inside it needs no other check.
+        let (Some(keys), Some(nodes)) = (self.key.get_mut(..len), self.node.get_mut(..len)) else {
+            return;
+        };
         loop {
             let first = ARITY * i + 1;
-            if first + ARITY <= len {
+            let (bk, c) = if let Some(&[c0, c1, c2, c3]) = keys
+                .get(first..first + ARITY)
+                .and_then(|c| <&[u32; ARITY]>::try_from(c).ok())
+            {
                 // Four children, the common case: a tournament of three compares on a
-                // fixed array (ties to the first, as below).
-                let Some(&[c0, c1, c2, c3]) = self
-                    .key
-                    .get(first..first + ARITY)
-                    .and_then(|c| <&[u32; ARITY]>::try_from(c).ok())
-                else {
-                    break;
-                };
-                let (a, ia) = if c1 < c0 { (c1, 1) } else { (c0, 0) };
-                let (b, ib) = if c3 < c2 { (c3, 3) } else { (c2, 2) };
-                let (bk, j) = if b < a { (b, ib) } else { (a, ia) };
-                if bk >= k {
-                    break;
+                // fixed array (ties to the first, as below), the winner's index chosen
+                // with its key.
+                let (a, ja) = if c1 < c0 { (c1, 1) } else { (c0, 0) };
+                let (b, jb) = if c3 < c2 { (c3, 3) } else { (c2, 2) };
+                let (bk, j) = if b < a { (b, jb) } else { (a, ja) };
+                (bk, first + j)
+            } else {
+                // The smallest child: the first of equal keys, as a binary heap's order.
+                let children = keys.get(first..).unwrap_or(&[]);
+                let mut best = (u32::MAX, 0usize);
+                for (j, &ck) in children.iter().enumerate() {
+                    if ck < best.0 {
+                        best = (ck, first + j);
+                    }
                 }
-                let c = self.node.get(first + j).copied().unwrap_or(NONE);
-                self.place(i, bk, c);
-                i = first + j;
-                continue;
-            }
-            let Some(children) = self.key.get(first..len.min(first + ARITY)) else {
-                break;
+                best
             };
-            // The smallest child: the first of equal keys, as a binary heap's order.
-            let mut best = (u32::MAX, 0usize);
-            for (j, &ck) in children.iter().enumerate() {
-                if ck < best.0 {
-                    best = (ck, j);
-                }
-            }
-            // No child (the loop above kept `u32::MAX`) or none smaller: `n` goes here.
-            let (bk, j) = best;
+            // No child (`u32::MAX` kept) or none smaller: `n` goes here.
             if bk >= k {
                 break;
             }
-            let c = self.node.get(first + j).copied().unwrap_or(NONE);
-            self.place(i, bk, c);
-            i = first + j;
+            let Some(&cn) = nodes.get(c) else {
+                break;
+            };
+            let (Some(ki), Some(ni)) = (keys.get_mut(i), nodes.get_mut(i)) else {
+                break;
+            };
+            *ki = bk;
+            *ni = cn;
+            if let Some(p) = self.pos.get_mut(usize::from(cn)) {
+                *p = i as u16;
+            }
+            i = c;
         }
         self.place(i, k, n);
     }
@@ -636,7 +724,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             match &landmarks {
                 // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
                 Some(alt) => {
-                    let b = alt.bound(u32::from(n));
+                    let b = alt.bound(n);
                     if b > e {
                         b
                     } else {
@@ -680,7 +768,9 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                         Ok((i, g_old, f_old))
                     }
                 };
-                let nc = center(g, nb);
+                let Some(nc) = g.center(u32::from(nb)) else {
+                    continue;
+                };
                 let g_new = g_cur + metric(cc, nc);
                 match seen {
                     Err(at) => {
@@ -989,13 +1079,56 @@ pub(crate) mod tests {
             let bytes = random_graph_with_landmarks(n, &edges, &centres, k);
             let g = GraphView::from_bytes(&bytes).unwrap();
             let l = g.landmarks().unwrap();
+            prop_assert!(l.pairs());
+            // The same distances in formats 3 and 4's layout: read alike, bounded alike.
+            let k = l.count();
+            let old_bytes = as_format_4(&bytes, n, k);
+            let old_g = GraphView::from_bytes(&old_bytes).map_err(|e| TestCaseError::fail(std::format!("{e}")))?;
+            let old = old_g.landmarks().unwrap();
+            prop_assert!(!old.pairs());
+            for v in 0..n as u32 {
+                for j in 0..k {
+                    prop_assert_eq!(l.distances(j, v), old.distances(j, v), "landmark {} v {}", j, v);
+                }
+            }
             for t in 0..n as u32 {
                 let (ours, theirs) = (Alt::new(l, t), l.goal(t));
+                let ours_old = Alt::new(old, t);
                 for v in 0..n as u32 {
-                    prop_assert_eq!(ours.bound(v).to_bits(), l.bound(v, &theirs).to_bits(), "t {} v {}", t, v);
+                    let want = l.bound(v, &theirs).to_bits();
+                    prop_assert_eq!(ours.bound(v as u16).to_bits(), want, "t {} v {}", t, v);
+                    prop_assert_eq!(ours_old.bound(v as u16).to_bits(), want, "format 4: t {} v {}", t, v);
                 }
             }
         }
+    }
+
+    /// A format-5 graph of `n` segments and `k` landmarks (no georeference) rewritten as
+    /// format 4 would have stored it: each landmark's `D(L, v)` and `D(v, L)` side by side,
+    /// byte 67 zero, the CRC resealed. Written from the format's description, not from
+    /// the reader, so that the reader of either layout is checked against it.
+    fn as_format_4(bytes: &[u8], n: usize, k: usize) -> StdVec<u8> {
+        let mut b = bytes.to_vec();
+        let rows = b.len() - n * 4 * k;
+        for v in 0..n {
+            let row = &mut b[rows + 4 * k * v..rows + 4 * k * (v + 1)];
+            let mut old = StdVec::new();
+            for (p, pair) in row.chunks(8).enumerate() {
+                let u = |i: usize| [pair[2 * i], pair[2 * i + 1]];
+                if 2 * p + 1 < k {
+                    // D(L0, v), D(L1, v), D(v, L0), D(v, L1).
+                    old.extend([u(0), u(2), u(1), u(3)].concat());
+                } else {
+                    old.extend([u(0), u(1)].concat());
+                }
+            }
+            row.copy_from_slice(&old);
+        }
+        b[8..10].copy_from_slice(&4u16.to_le_bytes());
+        b[67] = 0;
+        let crc = skyroad_shared::graph::CRC32.checksum(&b[20..]);
+        b[16..20].copy_from_slice(&crc.to_le_bytes());
+        b
     }
 
     #[test]

@@ -41,7 +41,7 @@
 use heapless::Vec;
 use skyroad_shared::GraphView;
 
-use crate::astar::{metric, Seg};
+use crate::astar::{metric, Alt, Seg};
 use crate::reservations::ReservationTable;
 use crate::supervisor::Tick;
 
@@ -399,12 +399,12 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             self.generation = 1;
         }
         let goal_c = g.center(u32::from(ask.goal)).unwrap_or([0.0; 3]);
-        let landmarks = g.landmarks().map(|l| (l, l.goal(u32::from(ask.goal))));
+        let landmarks = g.landmarks().map(|l| Alt::new(l, u32::from(ask.goal)));
         let h_steps = |s: Seg| -> Tick {
             let c = g.center(u32::from(s)).unwrap_or([0.0; 3]);
             let mut m = metric(c, goal_c);
-            if let Some((l, gd)) = &landmarks {
-                m = m.max(l.bound(u32::from(s), gd));
+            if let Some(alt) = &landmarks {
+                m = m.max(alt.bound(s));
             }
             // Rounded down: a lower bound on the steps left, and consistent with `d`, which
             // rounds up.

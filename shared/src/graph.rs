@@ -15,7 +15,8 @@
 //! | 56 | 4 | grid `ny` |
 //! | 60 | 4 | `cell_m` (f32) |
 //! | 64 | 2 | floor count |
-//! | 66 | 2 | landmark count `K` (0 to [`MAX_LANDMARKS`]; format 2: reserved, zero) |
+//! | 66 | 1 | landmark count `K` (0 to [`MAX_LANDMARKS`]; format 2: reserved, zero) |
+//! | 67 | 1 | landmark layout: 1 in format 5 ([`LANDMARK_PAIRS`]: rows in pairs, section 7), 0 before |
 //! | 68 | 4 | skyroad count |
 //! | 72 | 4 | segment count `S` |
 //! | 76 | 4 | edge count `E` |
@@ -44,11 +45,16 @@
 //!    instead of 4 per cell is 10 to 20 times smaller (Lower Manhattan at 2 m: 20 MB in
 //!    format 1, 1.2 MB here).
 //! 7. landmarks, only when `K > 0` (format 3): the distance unit in metres (f32), the `K`
-//!    landmark segment ids (u32), then per segment `v` one row of `2 K` u16: for each landmark
-//!    `L`, `D(L, v)` and `D(v, L)`, shortest path costs in whole units over the whole graph
-//!    with each edge's cost (the A*'s metric) rounded down to whole units ([`Landmarks`]);
-//!    [`NO_DISTANCE`] where there is no path. A landmark's own row holds zeros for itself.
-//! 8. georeference, only in format 4 and only when the file holds [`GEO_LEN`] bytes after the
+//!    landmark segment ids (u32), then per segment `v` one row of `2 K` u16, `D(L, v)` and
+//!    `D(v, L)` for each landmark `L`: shortest path costs in whole units over the whole
+//!    graph with each edge's cost (the A*'s metric) rounded down to whole units
+//!    ([`Landmarks`]); [`NO_DISTANCE`] where there is no path. A landmark's own row holds
+//!    zeros for itself. Format 5 orders a row by pairs of landmarks, `D(L0, v)`, `D(L1, v)`,
+//!    `D(v, L0)`, `D(v, L1)`, then the next pair, an odd `K`'s last landmark alone as
+//!    `D(L, v)`, `D(v, L)`: a pair's two terms of a kind are one 32-bit word, as the
+//!    firmware's SIMD bound takes them. Formats 3 and 4 stored each landmark's two distances
+//!    side by side (still read).
+//! 8. georeference, from format 4 on and only when the file holds [`GEO_LEN`] bytes after the
 //!    sections above: projection code (u32, 1: a transverse Mercator on WGS84 with scale 1 at
 //!    its centre), 4 reserved bytes (zero), then the projection's centre longitude and
 //!    latitude, the grid origin's longitude and latitude (degrees) and the city frame's
@@ -63,8 +69,12 @@ use core::fmt;
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
 /// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks; 3 no
-/// georeference).
-pub const FORMAT_VERSION: u16 = 4;
+/// georeference; 4 a landmark's two distances side by side).
+pub const FORMAT_VERSION: u16 = 5;
+/// Header byte 67 in format 5: the landmark rows are in pairs (section 7). It is under the
+/// CRC, unlike the version: a format-5 file whose version a bit flip made 4 reads a landmark
+/// field above 16 and is refused, and a format-4 file made 5 lacks it and is refused too.
+pub const LANDMARK_PAIRS: u8 = 1;
 /// Length of the georeference section (section 8).
 pub const GEO_LEN: usize = 48;
 /// Projection code of a transverse Mercator on WGS84 (the only one so far).
@@ -275,6 +285,8 @@ pub struct Header {
     pub runs: u32,
     /// Number of landmarks (section 7; 0 without).
     pub landmarks: u16,
+    /// Whether the landmark rows are in pairs (format 5 on; section 7).
+    pub landmark_pairs: bool,
 }
 
 /// Why a blob is not a valid graph.
@@ -542,6 +554,7 @@ pub struct Landmarks<'a> {
     k: usize,
     ids: &'a [u8],
     rows: &'a [u8],
+    pairs: bool,
 }
 
 /// The landmark distances of a search's goal, copied once per search ([`Landmarks::goal`]).
@@ -572,9 +585,10 @@ impl<'a> Landmarks<'a> {
         (k < self.k).then(|| u32_at(self.ids, 4 * k))
     }
 
-    /// Segment `v`'s row as stored: per landmark `D(L, v)` then `D(v, L)`, little-endian
-    /// `u16`s, `4 K` bytes (empty out of range). For a bound computed otherwise than by
-    /// [`Landmarks::bound`] (the firmware's, with the Cortex-M4's SIMD instructions).
+    /// Segment `v`'s row as stored, little-endian `u16`s, `4 K` bytes (empty out of range):
+    /// in pairs of landmarks when [`Landmarks::pairs`] (format 5), else per landmark
+    /// `D(L, v)` then `D(v, L)` (the module's section 7). For a bound computed otherwise
+    /// than by [`Landmarks::bound`] (the firmware's, with the Cortex-M4's SIMD instructions).
     pub fn row(&self, v: SegmentId) -> &'a [u8] {
         let len = 4 * self.k;
         let start = (v as usize).saturating_mul(len);
@@ -583,23 +597,53 @@ impl<'a> Landmarks<'a> {
             .unwrap_or(&[])
     }
 
+    /// Every segment's row ([`Landmarks::row`]), `4 K` bytes each in segment order: for a
+    /// reader that finds a row itself, with one range check.
+    pub fn rows(&self) -> &'a [u8] {
+        self.rows
+    }
+
+    /// Whether the rows are in pairs of landmarks (format 5 on), `D(L0, v)`, `D(L1, v)`,
+    /// `D(v, L0)`, `D(v, L1)`, ..., an odd count's last landmark alone; else (formats 3
+    /// and 4) `D(L, v)`, `D(v, L)` landmark by landmark.
+    pub fn pairs(&self) -> bool {
+        self.pairs
+    }
+
+    /// Where landmark `k`'s `D(L, v)` and `D(v, L)` lie in a row, bytes.
+    fn offsets(&self, k: usize) -> (usize, usize) {
+        let (pair, second) = (8 * (k / 2), 2 * (k % 2));
+        if !self.pairs {
+            (4 * k, 4 * k + 2)
+        } else if second == 0 && k + 1 == self.k {
+            // An odd count's last landmark, alone.
+            (pair, pair + 2)
+        } else {
+            (pair + second, pair + 4 + second)
+        }
+    }
+
     /// `(d(L_k, v), d(v, L_k))` in units for landmark `k` ([`NO_DISTANCE`] unknown), or
     /// `None` out of range.
     pub fn distances(&self, k: usize, v: SegmentId) -> Option<(u16, u16)> {
         let row = self.row(v);
-        (k < self.k && !row.is_empty()).then(|| (u16_at(row, 4 * k), u16_at(row, 4 * k + 2)))
+        let (from, to) = self.offsets(k);
+        (k < self.k && !row.is_empty()).then(|| (u16_at(row, from), u16_at(row, to)))
     }
 
     /// The goal's distances, for [`Landmarks::bound`].
     pub fn goal(&self, t: SegmentId) -> GoalDistances {
         let mut row = [0; 2 * MAX_LANDMARKS];
-        let bytes = self.row(t);
-        for (i, r) in row.iter_mut().enumerate().take(2 * self.k) {
-            *r = match (u16_at(bytes, 2 * i), i % 2) {
+        for (k, r) in row.chunks_exact_mut(2).enumerate().take(self.k) {
+            if let (Some((from, to)), [rf, rt]) = (self.distances(k, t), r) {
                 // Off: D(L, t) - D(L, v) <= 0, and D(v, L) - 65535 <= 0.
-                (NO_DISTANCE, 0) => 0,
-                (d, _) => i32::from(d),
-            };
+                *rf = if from == NO_DISTANCE {
+                    0
+                } else {
+                    i32::from(from)
+                };
+                *rt = i32::from(to);
+            }
         }
         GoalDistances { row }
     }
@@ -609,17 +653,15 @@ impl<'a> Landmarks<'a> {
     ///
     /// `v`'s own unknown distances need no test: `D(L, t) - NO_DISTANCE` is negative, and
     /// `D(v, L)` unknown with `D(t, L)` known means that `v` cannot reach `L`, so it cannot
-    /// reach the goal either, and any bound is a lower bound for it. The search evaluates
-    /// this once for every segment it reaches, so it is a plain loop over the row.
-    #[inline]
+    /// reach the goal either, and any bound is a lower bound for it. The reference form,
+    /// landmark by landmark (the firmware's searches take it two at a time in SIMD lanes).
     pub fn bound(&self, v: SegmentId, goal: &GoalDistances) -> f32 {
-        let row = self.row(v);
         let mut best = 0i32;
-        for (pair, g) in row.chunks_exact(4).zip(goal.row.chunks_exact(2)) {
-            if let (&[f0, f1, t0, t1], &[from_t, to_t]) = (pair, g) {
-                let from_v = i32::from(u16::from_le_bytes([f0, f1]));
-                let to_v = i32::from(u16::from_le_bytes([t0, t1]));
-                best = best.max(from_t - from_v).max(to_v - to_t);
+        for (k, g) in goal.row.chunks_exact(2).enumerate().take(self.k) {
+            if let (Some((from_v, to_v)), &[from_t, to_t]) = (self.distances(k, v), g) {
+                best = best
+                    .max(from_t - i32::from(from_v))
+                    .max(i32::from(to_v) - to_t);
             }
         }
         // Exact in f32 with the writer's units (powers of two; distances below 2^16).
@@ -710,8 +752,14 @@ impl<'a> GraphView<'a> {
             runs: u32_at(bytes, 88),
             landmarks: match version {
                 2 => 0,
-                _ => u16_at(bytes, 66),
+                3 | 4 => u16_at(bytes, 66),
+                // Format 5's layout byte must say pairs (see `LANDMARK_PAIRS`).
+                _ => match bytes_at::<2>(bytes, 66) {
+                    [k, LANDMARK_PAIRS] => u16::from(k),
+                    _ => u16::MAX,
+                },
             },
+            landmark_pairs: version >= 5,
         };
         if usize::from(header.landmarks) > MAX_LANDMARKS {
             return Err(GraphError::BadHeader { field: "landmarks" });
@@ -920,7 +968,7 @@ impl<'a> GraphView<'a> {
                     return bad("segment");
                 }
                 // Its distances to and from itself are zero.
-                if u16_at(lm.row(id), 4 * k) != 0 || u16_at(lm.row(id), 4 * k + 2) != 0 {
+                if lm.distances(k, id) != Some((0, 0)) {
                     return bad("distances");
                 }
             }
@@ -957,6 +1005,7 @@ impl<'a> GraphView<'a> {
             k,
             ids,
             rows,
+            pairs: self.header.landmark_pairs,
         })
     }
 
@@ -1374,7 +1423,8 @@ pub mod encode {
         out.extend_from_slice(&data.ny.to_le_bytes());
         out.extend_from_slice(&data.cell_m.to_le_bytes());
         out.extend_from_slice(&floors.to_le_bytes());
-        out.extend_from_slice(&k.to_le_bytes());
+        // K and the layout byte (the rows in pairs, below).
+        out.extend_from_slice(&[k as u8, LANDMARK_PAIRS]);
         out.extend_from_slice(&data.skyroads.to_le_bytes());
         out.extend_from_slice(&segments.to_le_bytes());
         out.extend_from_slice(&edges.to_le_bytes());
@@ -1419,9 +1469,17 @@ pub mod encode {
             for id in &l.segments {
                 out.extend_from_slice(&id.to_le_bytes());
             }
-            for (from, to) in &l.distances {
-                out.extend_from_slice(&from.to_le_bytes());
-                out.extend_from_slice(&to.to_le_bytes());
+            // Each row in pairs of landmarks: the pair's two D(L, v), then its two D(v, L);
+            // an odd count's last landmark alone (section 7).
+            for row in l.distances.chunks_exact(l.segments.len()) {
+                for pair in row.chunks(2) {
+                    for (from, _) in pair {
+                        out.extend_from_slice(&from.to_le_bytes());
+                    }
+                    for (_, to) in pair {
+                        out.extend_from_slice(&to.to_le_bytes());
+                    }
+                }
             }
         }
         if let Some(g) = &data.georef {
@@ -1518,23 +1576,35 @@ mod tests {
         let bytes = encode(&data).unwrap();
         assert_eq!(bytes.len(), plain.len() + GEO_LEN);
         assert_eq!(GraphView::from_bytes(&bytes).unwrap().georef(), Some(geo));
-        // Format 3 had no section 8: the same bytes under version 3 are refused, and a
-        // version-3 file without it reads (the version is not under the CRC).
-        let mut old = bytes.clone();
-        old[8..10].copy_from_slice(&3u16.to_le_bytes());
-        assert!(matches!(
-            GraphView::from_bytes(&old),
-            Err(GraphError::LengthMismatch { .. })
-        ));
-        let mut old_plain = plain.clone();
-        old_plain[8..10].copy_from_slice(&3u16.to_le_bytes());
-        assert_eq!(GraphView::from_bytes(&old_plain).unwrap().georef(), None);
         // A bad section is refused by name (the CRC recomputed so that it is what is read).
         let reseal = |mut b: Vec<u8>| {
             let crc = CRC32.checksum(&b[CRC_START..]);
             b[16..20].copy_from_slice(&crc.to_le_bytes());
             b
         };
+        // Format 3 had no section 8 (nor format 5's layout byte 67): the same bytes as
+        // version 3 are refused, and a version-3 file without it reads.
+        let as_v3 = |b: &[u8]| {
+            let mut b = b.to_vec();
+            b[8..10].copy_from_slice(&3u16.to_le_bytes());
+            b[67] = 0;
+            reseal(b)
+        };
+        assert!(matches!(
+            GraphView::from_bytes(&as_v3(&bytes)),
+            Err(GraphError::LengthMismatch { .. })
+        ));
+        assert_eq!(
+            GraphView::from_bytes(&as_v3(&plain)).unwrap().georef(),
+            None
+        );
+        // Without its layout byte a format-5 file read as format 3 is refused.
+        let mut no_byte = plain.clone();
+        no_byte[8..10].copy_from_slice(&3u16.to_le_bytes());
+        assert_eq!(
+            GraphView::from_bytes(&no_byte).err(),
+            Some(GraphError::BadHeader { field: "landmarks" })
+        );
         let at = bytes.len() - GEO_LEN;
         let mut bad_code = bytes.clone();
         bad_code[at] = 2;
@@ -1806,8 +1876,9 @@ mod tests {
             let mut bytes = sample();
             let bit = bit % (bytes.len() * 8);
             bytes[bit / 8] ^= 1 << (bit % 8);
-            // The version is outside the CRC, but no single flip turns 4 into another
-            // version this build reads (5, 6, 0, 12, ...): every flip is refused.
+            // The version is outside the CRC, but no single flip turns 5 into another
+            // version this build reads as the same bytes: 4 reads byte 67 (1, under the
+            // CRC) into a landmark count above 16; 7, 1, 13, ... are not read at all.
             prop_assert!(GraphView::from_bytes(&bytes).is_err());
         }
 
