@@ -177,3 +177,73 @@ fn a_bad_landmark_section_is_a_typed_error() {
         Some(GraphError::BadHeader { field: "landmarks" })
     );
 }
+
+/// Expansions of the firmware's A* over `pairs` on the graph `data` with `lm`'s landmarks:
+/// the total, the most in one search, and every search's cost.
+fn expansions(
+    data: &GraphData,
+    lm: skyroad_shared::graph::encode::LandmarkData,
+    pairs: &[(u32, u32)],
+) -> (u64, u32, Vec<f32>) {
+    use skyroad_firmware::astar::{SearchScratch, Seg};
+    let bytes = encode(&GraphData {
+        landmarks: Some(lm),
+        ..data.clone()
+    })
+    .unwrap();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let mut scratch: Box<SearchScratch<16_384>> = Box::new(SearchScratch::new());
+    let mut path: heapless::Vec<Seg, 4096> = heapless::Vec::new();
+    let (mut total, mut worst, mut costs) = (0u64, 0u32, Vec::new());
+    for &(s, t) in pairs {
+        let found = scratch
+            .search(&g, s, t, |_| true, u32::MAX, &mut path)
+            .unwrap();
+        total += u64::from(found.expansions);
+        worst = worst.max(found.expansions);
+        costs.push(found.cost);
+    }
+    (total, worst, costs)
+}
+
+/// The build's greedy choice of landmarks is there to make searches cheaper than the
+/// planar rule's landmarks do: on the example city, over queries drawn apart from the
+/// pairs the choice scores (another generator), it expands fewer segments in all, and
+/// every path costs the same (both are exact).
+#[test]
+fn the_chosen_landmarks_expand_fewer_segments_than_the_planar_ones() {
+    let data = example_data();
+    let n = data.segments.len() as u64;
+    // A plain LCG (Knuth's MMIX constants), not the build's ChaCha stream.
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        x = x
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((x >> 33) % n) as u32
+    };
+    let pairs: Vec<(u32, u32)> = (0..300)
+        .map(|_| (next(), next()))
+        .filter(|&(s, t)| s != t)
+        .collect();
+    let greedy = landmarks::compute(&data, DEFAULT_LANDMARKS).unwrap();
+    let planar = landmarks::compute_planar(&data, DEFAULT_LANDMARKS).unwrap();
+    assert_eq!(greedy.segments.len(), DEFAULT_LANDMARKS);
+    let (ours, ours_worst, ours_costs) = expansions(&data, greedy, &pairs);
+    let (theirs, theirs_worst, theirs_costs) = expansions(&data, planar, &pairs);
+    for (i, (a, b)) in ours_costs.iter().zip(&theirs_costs).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-3 * (1.0 + b),
+            "query {i} {:?}: {a} against {b}",
+            pairs[i]
+        );
+    }
+    println!(
+        "expansions over {} queries: greedy {ours} (worst {ours_worst}), planar {theirs} (worst {theirs_worst})",
+        pairs.len()
+    );
+    assert!(
+        ours < theirs,
+        "greedy landmarks expand {ours}, planar {theirs}"
+    );
+}

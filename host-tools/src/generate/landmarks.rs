@@ -8,15 +8,28 @@
 //! trip from below much more tightly (see [`skyroad_shared::graph::Landmarks`]); the search
 //! takes the larger of the two bounds, so its paths stay optimal.
 //!
-//! Choice: the planar rule of the paper above. The landmarks lie on the middle floor, one per
-//! sector of `360 / K` degrees around the centre of the city's segments, each the segment of
-//! its sector farthest from the centre: the corners and the middles of the sides of a square
-//! city. Distances are Dijkstra's over the whole graph, forward and backward from each
-//! landmark, with the A*'s own cost (the `f32` metric between centres) rounded down to the
-//! unit, 1/16 m unless the city is wider than about 4 km.
+//! Choice: a greedy cover of sampled bounds. The candidates are the planar rule of the paper
+//! above (on the middle floor, one per sector of `360 / K` degrees around the centre of the
+//! city's segments, each the segment of its sector farthest from the centre: the corners and
+//! the middles of the sides of a square city) and [`POOL`] segments drawn at random. Over
+//! [`SAMPLES`] random pairs `(v, t)` of one component, the choice takes, `K` times, the
+//! candidate that raises the sum of the bounds `max(Euclidean, ALT so far)` the most (the
+//! search's heuristic, so a landmark counts for what it adds to what the search has). On
+//! Lower Manhattan the worst allocation of six scenarios goes from 2 212 040 to 1 870 400
+//! Cortex-M4 instructions against the planar landmarks alone (README, "A* on a city"): the
+//! planar ones bound trips across the city well and trips along the one-way skyroads
+//! between them badly. Everything is drawn from a fixed seed, so
+//! a build is reproducible. Distances are Dijkstra's over the whole graph, forward and
+//! backward from each landmark, with the A*'s own cost (the `f32` metric between centres)
+//! rounded down to the unit, 1/16 m unless the city is wider than about 4 km.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use skyroad_firmware::astar::metric;
 use skyroad_shared::graph::encode::{GraphData, LandmarkData};
@@ -27,15 +40,35 @@ use skyroad_shared::GraphView;
 /// with `host-tools bench firmware` on the example city: see the README's figures.
 pub const DEFAULT_LANDMARKS: usize = 16;
 
+/// Random candidates besides the planar ones. Measured on Lower Manhattan: 64 and 640 choose
+/// landmarks within a few per cent of each other in expansions (a candidate costs two
+/// Dijkstra searches of the graph).
+pub const POOL: usize = 64;
+
+/// Pairs `(v, t)` the choice sums the bounds of.
+pub const SAMPLES: usize = 20_000;
+
+/// The seed of the candidates and the pairs.
+const SEED: u64 = 0x51a4_d0ad_2026_0020;
+
 /// The landmark section for `data` with `k` landmarks (at most [`MAX_LANDMARKS`]); `None` for
 /// `k == 0` or an empty graph.
 pub fn compute(data: &GraphData, k: usize) -> Option<LandmarkData> {
+    with_choice(data, k, false)
+}
+
+/// The landmark section with the planar rule's landmarks alone (module documentation): the
+/// peer the greedy choice is measured against (`tests/landmarks.rs`).
+pub fn compute_planar(data: &GraphData, k: usize) -> Option<LandmarkData> {
+    with_choice(data, k, true)
+}
+
+fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<LandmarkData> {
     let n = data.segments.len();
     let k = k.min(MAX_LANDMARKS);
     if k == 0 || n == 0 {
         return None;
     }
-    let chosen = choose(data, k);
     let (succ, pred) = adjacency(data.segments.len(), |a| {
         let (lo, hi) = (
             data.edge_offsets[a] as usize,
@@ -44,20 +77,26 @@ pub fn compute(data: &GraphData, k: usize) -> Option<LandmarkData> {
         data.edge_targets[lo..hi].to_vec()
     });
     let centers: Vec<[f32; 3]> = data.segments.iter().map(|s| s.center).collect();
+    let mut unit = f64::from(Landmarks::MIN_UNIT);
+    let w = weigh(&succ, &pred, &centers, unit);
+    let (chosen, mut tables) = if planar_only {
+        let chosen = planar(data, k);
+        let tables = chosen.par_iter().map(|&l| both_ways(&w, l)).collect();
+        (chosen, tables)
+    } else {
+        choose(data, k, &w, &centers)
+    };
     // The smallest power-of-two unit whose distances all fit below NO_DISTANCE: usually the
     // first; a city wider than about 4 km doubles it.
-    let mut unit = f64::from(Landmarks::MIN_UNIT);
     loop {
-        let tables: Vec<(Vec<u64>, Vec<u64>)> = chosen
-            .iter()
-            .map(|&l| both_ways(&succ, &pred, &centers, l, unit))
-            .collect();
         let fits = tables
             .iter()
             .flat_map(|(f, t)| f.iter().chain(t))
             .all(|&d| d == UNREACHED || d < u64::from(NO_DISTANCE));
         if !fits {
             unit *= 2.0;
+            let w = weigh(&succ, &pred, &centers, unit);
+            tables = chosen.par_iter().map(|&l| both_ways(&w, l)).collect();
             continue;
         }
         let mut distances = Vec::with_capacity(n * chosen.len());
@@ -74,8 +113,97 @@ pub fn compute(data: &GraphData, k: usize) -> Option<LandmarkData> {
     }
 }
 
-/// The planar choice (module documentation); fewer than `k` where sectors are empty.
-fn choose(data: &GraphData, k: usize) -> Vec<u32> {
+/// The greedy choice of `k` landmarks (module documentation): fewer only when the graph has
+/// fewer segments.
+/// Returns them with their distance tables in `w`'s unit.
+fn choose(
+    data: &GraphData,
+    k: usize,
+    w: &Weighted,
+    centers: &[[f32; 3]],
+) -> (Vec<u32>, Vec<Tables>) {
+    let n = data.segments.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(SEED);
+    let mut pool = planar(data, k);
+    let mut rest: Vec<u32> = (0..n as u32).filter(|s| !pool.contains(s)).collect();
+    rest.shuffle(&mut rng);
+    pool.extend(rest.into_iter().take(POOL));
+    let unit = w.unit;
+    // Pairs of one component (a bound between components is never asked for), each with
+    // the Euclidean bound in units: what a landmark must beat to count.
+    let component = |s: usize| data.segments[s].component;
+    let mut pairs = Vec::with_capacity(SAMPLES);
+    for _ in 0..4 * SAMPLES {
+        if pairs.len() == SAMPLES {
+            break;
+        }
+        let (v, t) = (rng.random_range(0..n), rng.random_range(0..n));
+        if v != t && component(v) == component(t) {
+            pairs.push((v, t));
+        }
+    }
+    let term = |(from, to): &Tables, v: usize, t: usize| {
+        let gap = |a: u64, b: u64| {
+            if a == UNREACHED || b == UNREACHED {
+                0.0
+            } else {
+                a.saturating_sub(b) as f64
+            }
+        };
+        // D(L, t) - D(L, v) and D(v, L) - D(t, L).
+        gap(from[t], from[v]).max(gap(to[v], to[t]))
+    };
+    // Per candidate its tables and its bound on every pair, computed once.
+    let mut candidates: Vec<Option<(Tables, Vec<f64>)>> = pool
+        .par_iter()
+        .map(|&l| {
+            let tables = both_ways(w, l);
+            let terms = pairs.iter().map(|&(v, t)| term(&tables, v, t)).collect();
+            Some((tables, terms))
+        })
+        .collect();
+    let mut best: Vec<f64> = pairs
+        .iter()
+        .map(|&(v, t)| f64::from(metric(centers[v], centers[t])) / unit)
+        .collect();
+    let mut chosen: Vec<(u32, Tables)> = Vec::with_capacity(k);
+    while chosen.len() < k.min(pool.len()) {
+        let gain = |terms: &[f64]| -> f64 {
+            terms
+                .iter()
+                .zip(&best)
+                .map(|(&x, &b)| (x - b).max(0.0))
+                .sum()
+        };
+        // The largest gain, the first candidate among equals (planar ones come first).
+        let Some((_, pick)) = candidates
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, c)| c.as_ref().map(|(_, terms)| (gain(terms), i)))
+            .reduce_with(|a, b| {
+                if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                    b
+                } else {
+                    a
+                }
+            })
+        else {
+            break;
+        };
+        let Some((tables, terms)) = candidates[pick].take() else {
+            break;
+        };
+        for (b, x) in best.iter_mut().zip(terms) {
+            *b = b.max(x);
+        }
+        chosen.push((pool[pick], tables));
+    }
+    chosen.into_iter().unzip()
+}
+
+/// The planar rule (module documentation): the first candidates; fewer than `k` where
+/// sectors are empty.
+fn planar(data: &GraphData, k: usize) -> Vec<u32> {
     let floor = (data.floors.len() / 2) as u16;
     let on_floor: Vec<u32> = (0..data.segments.len() as u32)
         .filter(|&s| data.segments[s as usize].floor == floor)
@@ -120,9 +248,10 @@ pub fn verify(g: &GraphView<'_>) -> Result<Option<usize>, String> {
     let centers: Vec<[f32; 3]> = (0..n as u32)
         .map(|s| g.center(s).unwrap_or([0.0; 3]))
         .collect();
+    let w = weigh(&succ, &pred, &centers, f64::from(lm.unit()));
     for k in 0..lm.count() {
         let l = lm.segment(k).unwrap_or(0);
-        let (from, to) = both_ways(&succ, &pred, &centers, l, f64::from(lm.unit()));
+        let (from, to) = both_ways(&w, l);
         for v in 0..n {
             let want = (quantize(from[v]), quantize(to[v]));
             let got = lm
@@ -146,21 +275,39 @@ fn quantize(d: u64) -> u16 {
     }
 }
 
-/// `D(L, v)` and `D(v, L)` for every `v`, in whole units of `unit` metres.
-fn both_ways(
-    succ: &[Vec<u32>],
-    pred: &[Vec<u32>],
-    centers: &[[f32; 3]],
-    l: u32,
+/// A landmark's `D(L, v)` and `D(v, L)` for every `v`, in whole units.
+type Tables = (Vec<u64>, Vec<u64>);
+
+/// Successor and predecessor lists with each edge's cost in whole units of `unit` metres.
+struct Weighted {
+    succ: Vec<Vec<(u32, u64)>>,
+    pred: Vec<Vec<(u32, u64)>>,
     unit: f64,
-) -> (Vec<u64>, Vec<u64>) {
-    let cost = |a: u32, b: u32| {
-        let c = |s: u32| centers[s as usize];
-        // Rounded down: D is then a shortest-path distance for costs no higher than the
-        // search's own, hence a consistent lower bound (see `Landmarks`).
-        (f64::from(metric(c(a), c(b))) / unit).floor() as u64
+}
+
+/// The edges of `succ` and `pred` costed once: the metric between centres, rounded down to
+/// the unit (D is then a shortest-path distance for costs no higher than the search's own,
+/// hence a consistent lower bound: see `Landmarks`).
+fn weigh(succ: &[Vec<u32>], pred: &[Vec<u32>], centers: &[[f32; 3]], unit: f64) -> Weighted {
+    let cost = |a: usize, b: u32| {
+        (f64::from(metric(centers[a], centers[b as usize])) / unit).floor() as u64
     };
-    (dijkstra(succ, l, cost), dijkstra(pred, l, cost))
+    let costed = |adj: &[Vec<u32>]| {
+        adj.iter()
+            .enumerate()
+            .map(|(a, list)| list.iter().map(|&b| (b, cost(a, b))).collect())
+            .collect()
+    };
+    Weighted {
+        succ: costed(succ),
+        pred: costed(pred),
+        unit,
+    }
+}
+
+/// `D(L, v)` and `D(v, L)` for every `v`, in whole units of `w`'s unit.
+fn both_ways(w: &Weighted, l: u32) -> Tables {
+    (dijkstra(&w.succ, l), dijkstra(&w.pred, l))
 }
 
 /// Successor and predecessor lists of `0..n` from each segment's successors.
@@ -178,9 +325,9 @@ fn adjacency(n: usize, successors: impl Fn(usize) -> Vec<u32>) -> (Vec<Vec<u32>>
 /// Distance of a segment no path reaches.
 const UNREACHED: u64 = u64::MAX;
 
-/// Shortest path costs from `source` over `adj` (`cost(a, b)` for the edge from `a` to `b`,
-/// whichever way `adj` runs; the metric is symmetric); [`UNREACHED`] where there is none.
-fn dijkstra(adj: &[Vec<u32>], source: u32, cost: impl Fn(u32, u32) -> u64) -> Vec<u64> {
+/// Shortest path costs from `source` over `adj` (each edge with its cost, whichever way
+/// `adj` runs; the metric is symmetric); [`UNREACHED`] where there is none.
+fn dijkstra(adj: &[Vec<(u32, u64)>], source: u32) -> Vec<u64> {
     let mut dist = vec![UNREACHED; adj.len()];
     let mut heap = BinaryHeap::new();
     dist[source as usize] = 0;
@@ -189,8 +336,8 @@ fn dijkstra(adj: &[Vec<u32>], source: u32, cost: impl Fn(u32, u32) -> u64) -> Ve
         if d > dist[v as usize] {
             continue;
         }
-        for &w in &adj[v as usize] {
-            let nd = d + cost(v, w);
+        for &(w, c) in &adj[v as usize] {
+            let nd = d + c;
             if nd < dist[w as usize] {
                 dist[w as usize] = nd;
                 heap.push(Reverse((nd, w)));
