@@ -81,7 +81,7 @@ fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<Landmark
     let w = weigh(&succ, &pred, &centers, unit);
     let (chosen, mut tables) = if planar_only {
         let chosen = planar(data, k);
-        let tables = chosen.par_iter().map(|&l| both_ways(&w, l)).collect();
+        let tables = tables_of(&w, &chosen);
         (chosen, tables)
     } else {
         choose(data, k, &w, &centers)
@@ -95,8 +95,7 @@ fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<Landmark
             .all(|&d| d == UNREACHED || d < u64::from(NO_DISTANCE));
         if !fits {
             unit *= 2.0;
-            let w = weigh(&succ, &pred, &centers, unit);
-            tables = chosen.par_iter().map(|&l| both_ways(&w, l)).collect();
+            tables = tables_of(&weigh(&succ, &pred, &centers, unit), &chosen);
             continue;
         }
         let mut distances = Vec::with_capacity(n * chosen.len());
@@ -308,6 +307,11 @@ fn weigh(succ: &[Vec<u32>], pred: &[Vec<u32>], centers: &[[f32; 3]], unit: f64) 
 /// `D(L, v)` and `D(v, L)` for every `v`, in whole units of `w`'s unit.
 fn both_ways(w: &Weighted, l: u32) -> Tables {
     (dijkstra(&w.succ, l), dijkstra(&w.pred, l))
+}
+
+/// [`both_ways`] for each of `landmarks`, on every core.
+fn tables_of(w: &Weighted, landmarks: &[u32]) -> Vec<Tables> {
+    landmarks.par_iter().map(|&l| both_ways(w, l)).collect()
 }
 
 /// Successor and predecessor lists of `0..n` from each segment's successors.
