@@ -15,7 +15,8 @@
 //! quality     the layout and route figures of a floor and a graph
 //! cmd/        one module per CLI command (arguments, checks, work, report)
 //! link/       the host end of the serial link: transports and the client
-//! simulate    the paper's scenario through a link; render: pictures; output: atomic writes
+//! simulate    the paper's scenario through a link; render: pictures; output: atomic writes;
+//!             input: bounded reads of every input file
 //! outline     a set of grid cells as polygons (the GeoJSON export's segments and skyroads)
 //! ```
 #![deny(clippy::unwrap_used, clippy::expect_used)]
@@ -25,6 +26,7 @@
 pub mod city;
 pub mod cmd;
 pub mod generate;
+pub mod input;
 pub mod link;
 pub mod outline;
 pub mod output;
