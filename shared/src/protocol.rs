@@ -990,6 +990,10 @@ pub enum LinkError {
     /// A signed session that has not attested this boot ([`Command::Attest`]), or an
     /// attestation of another boot.
     Unattested,
+    /// The device has a key and no boot identifier it can vouch for (no entropy source or
+    /// seed at boot): a recorded session could be replayed after its next boot, so it obeys
+    /// no signed command, `Hello` included.
+    NoBootId,
 }
 
 impl From<crate::sign::SignError> for LinkError {
@@ -1031,6 +1035,10 @@ impl core::fmt::Display for LinkError {
             Self::Unattested => write!(
                 f,
                 "signed session not attested: send attest with the boot of the hello first"
+            ),
+            Self::NoBootId => write!(
+                f,
+                "the device has no boot identifier (no entropy source or seed at boot), so it refuses signed commands"
             ),
         }
     }
