@@ -30,6 +30,7 @@
 )]
 
 pub mod astar;
+pub mod boot;
 
 pub use astar::{SearchError, SearchScratch, Seg};
 pub mod link;

@@ -130,6 +130,9 @@ struct Session<const E: usize> {
     stack_probe: Option<fn() -> u32>,
     /// This boot's identifier, in every frame sent.
     boot: u32,
+    /// The board vouched for `boot` ([`Link::set_boot`]): without, a link with a key
+    /// refuses every signed frame ([`LinkError::NoBootId`]).
+    boot_known: bool,
     /// Between a restore's begin and end.
     restoring: bool,
     /// With a key: the session has attested this boot ([`Command::Attest`]).
@@ -190,6 +193,7 @@ impl<const E: usize> Link<E> {
                 replay: Replay::new(),
                 sent_ts: 0,
                 boot: 0,
+                boot_known: false,
                 restoring: false,
                 attested: false,
                 stack_probe: None,
@@ -208,9 +212,22 @@ impl<const E: usize> Link<E> {
 
     /// Sets this boot's identifier, sent in every frame and the hello: call it at start-up
     /// with a value no earlier boot had (a random number, or a counter kept in flash), so
-    /// that a host sees the restart and restores what the device lost.
+    /// that a host sees the restart and restores what the device lost. A signed session
+    /// attests it ([`Command::Attest`]): it is what keeps frames recorded on one boot from
+    /// being obeyed on the next.
     pub fn set_boot(&mut self, boot: u32) {
         self.session.boot = boot;
+        self.session.boot_known = true;
+    }
+
+    /// Says this boot has no identifier the board can vouch for (no entropy source, no
+    /// seed): the boot reported is 0, and with a key every signed frame that passes the
+    /// signature checks is refused [`LinkError::NoBootId`], since a session recorded now
+    /// could be replayed after the next boot. A link that was never given a boot is in this
+    /// state too.
+    pub fn set_no_boot_id(&mut self) {
+        self.session.boot = 0;
+        self.session.boot_known = false;
     }
 
     /// Gives the board's measure of its stack, the bytes used at most since the boot, which
@@ -312,6 +329,9 @@ impl<const E: usize> Session<E> {
         let payload = frame.payload;
         if let Err(e) = signed {
             return self.refuse(request_id_of(payload), e.into(), tx);
+        }
+        if self.key.is_some() && !self.boot_known {
+            return self.refuse(request_id_of(payload), LinkError::NoBootId, tx);
         }
         let Some(hf) = from_payload::<HostFrame>(payload) else {
             return self.refuse(request_id_of(payload), LinkError::BadMessage, tx);

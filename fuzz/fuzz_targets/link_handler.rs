@@ -69,6 +69,11 @@ fuzz_target!(|data: &[u8]| {
     sup.attach(&g).expect("seed graph fits");
     let key = (first & 16 != 0).then(|| Key::new([0x5a; 32]));
     let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
+    // A quarter of the runs are a board that started without a boot id (no seed): signed,
+    // it refuses everything.
+    if first & 96 != 96 {
+        link.set_boot(0x5eed_b007);
+    }
     let mut out = heapless::Vec::<u8, 65536>::new();
     let mut hello = [0u8; MAX_FRAME];
     let hello_msg = HostFrame {

@@ -200,6 +200,8 @@ pub enum KeyError {
     Length(usize),
     /// A character that is not a hexadecimal digit, at this position.
     NotHex(usize),
+    /// All 32 bytes zero: the value of an unprovisioned or erased key, never a secret.
+    Zero,
 }
 
 impl core::fmt::Display for KeyError {
@@ -207,6 +209,10 @@ impl core::fmt::Display for KeyError {
         match self {
             Self::Length(n) => write!(f, "expected 64 hexadecimal digits (32 bytes), found {n}"),
             Self::NotHex(i) => write!(f, "character {i} is not a hexadecimal digit"),
+            Self::Zero => write!(
+                f,
+                "all 32 bytes are zero: not a secret (generate one, e.g. `openssl rand -hex 32`)"
+            ),
         }
     }
 }
@@ -226,6 +232,7 @@ impl Key {
     }
 
     /// A key from 64 hexadecimal digits (a key file's text; surrounding whitespace allowed).
+    /// All zeros is refused ([`KeyError::Zero`]): it is what an unprovisioned key looks like.
     pub fn from_hex(text: &[u8]) -> Result<Self, KeyError> {
         let start = text
             .iter()
@@ -251,6 +258,9 @@ impl Key {
         let mut out = [0u8; KEY_LEN];
         for (i, b) in out.iter_mut().enumerate() {
             *b = (hex(2 * i)? << 4) | hex(2 * i + 1)?;
+        }
+        if out == [0; KEY_LEN] {
+            return Err(KeyError::Zero);
         }
         Ok(Self::new(out))
     }
@@ -407,6 +417,7 @@ mod tests {
         assert_eq!(k, Key::new(core::array::from_fn(|i| i as u8)));
         assert_eq!(std::format!("{k:?}"), "Key(<secret>)");
         assert_eq!(Key::from_hex(b"00"), Err(KeyError::Length(2)));
+        assert_eq!(Key::from_hex(&[b'0'; 64]), Err(KeyError::Zero));
         let mut bad = text.to_vec();
         bad[5] = b'g';
         assert_eq!(Key::from_hex(&bad), Err(KeyError::NotHex(5)));

@@ -1871,6 +1871,7 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
     let key = Key::new([0x42; 32]);
     let mut s = Station::new();
     *s.link = Link::with_key(Some(key.clone()));
+    s.link.set_boot(0x5eed_b007);
     let hello = signed_frame(0, 1, Command::Hello, &key, 1, 100);
     let mut out = heapless::Vec::<u8, 8192>::new();
     s.link.receive(&mut s.sup, &s.g, &hello, &mut out);
@@ -2005,6 +2006,94 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
 
 /// The paper scenario through a client and a device that share a key decides exactly as
 /// without signing; a client with another key gets no reply it accepts.
+/// A device with a key and no boot identifier it can vouch for (a board started without its
+/// seed) obeys no signed frame, hello included: a session recorded now could be replayed
+/// after its next boot, which would report the same identifier. The checks of the signature
+/// come first, and the refusal names the request.
+#[test]
+fn a_signed_device_without_a_boot_id_refuses_every_signed_frame_and_changes_nothing() {
+    let key = Key::new([0x42; 32]);
+    let mut s = Station::new();
+    *s.link = Link::with_key(Some(key.clone()));
+    let fresh = s.state();
+    assert_eq!(
+        error(
+            s.raw(&signed_frame(0, 1, Command::Hello, &key, 1, 100))
+                .remove(0)
+                .msg
+        ),
+        (Some(1), LinkError::NoBootId)
+    );
+    assert_eq!(
+        error(
+            s.raw(&signed_frame(
+                1,
+                2,
+                Command::Attest { boot: 0 },
+                &key,
+                1,
+                101
+            ))
+            .remove(0)
+            .msg
+        ),
+        (Some(2), LinkError::NoBootId)
+    );
+    let (a, b) = pair(&s);
+    assert_eq!(
+        error(
+            s.raw(&signed_frame(2, 3, submit(5, a, b), &key, 1, 102))
+                .remove(0)
+                .msg
+        ),
+        (Some(3), LinkError::NoBootId)
+    );
+    // A forged frame is still a bad signature, an unsigned one unsigned.
+    assert_eq!(
+        error(
+            s.raw(&signed_frame(
+                3,
+                4,
+                Command::Hello,
+                &Key::new([7; 32]),
+                1,
+                103
+            ))
+            .remove(0)
+            .msg
+        ),
+        (Some(4), LinkError::BadSignature)
+    );
+    assert_eq!(
+        error({
+            let f = s.frame(5, Command::Hello);
+            s.raw(&f).remove(0).msg
+        }),
+        (Some(5), LinkError::Unsigned)
+    );
+    assert_eq!(s.state(), fresh, "nothing changed");
+    // The board's start-up gives the boot, and the same key's frames are obeyed.
+    s.link.set_boot(0x1234_5678);
+    assert!(matches!(
+        reply(
+            s.raw(&signed_frame(5, 6, Command::Hello, &key, 1, 200))
+                .remove(0)
+                .msg
+        ),
+        Reply::Hello(_)
+    ));
+    // And a board whose entropy failed after all says so again.
+    s.link.set_no_boot_id();
+    assert_eq!(
+        error(
+            s.raw(&signed_frame(6, 7, Command::Status, &key, 1, 300))
+                .remove(0)
+                .msg
+        ),
+        (Some(7), LinkError::NoBootId)
+    );
+}
+
 #[test]
 fn a_signed_scenario_decides_as_an_unsigned_one() {
     let g = GraphView::from_bytes(paper_graph()).unwrap();

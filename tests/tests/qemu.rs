@@ -466,6 +466,118 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
     ));
 }
 
+/// A signed session recorded on one boot and replayed byte for byte on the next is obeyed in
+/// nothing, whatever the launcher does: a QEMU started without a boot seed (the RAM word
+/// left zero, as a command line typed by hand leaves it) gives the firmware no boot id it can
+/// vouch for, and the signed build refuses every signed command by name; a new seed is a new
+/// boot, which the old session's attestation does not name.
+#[test]
+#[ignore = "needs qemu-system-arm and the signed firmware ELF (scripts/test-all runs it)"]
+fn a_signed_session_replayed_after_a_reboot_is_refused_with_or_without_a_seed() {
+    use skyroad_shared::sign::Key;
+    let elf = std::env::var_os("SKYROAD_SIGNED_ELF")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("SKYROAD_SIGNED_ELF not set ({NEEDS})"));
+    let key_path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/keys/test-only.hex");
+    let key: Key = host_tools::link::read_key(&key_path).unwrap();
+    let bytes = graph_bytes();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    let main: Vec<u32> = (0..g.segment_count())
+        .filter(|&i| g.component(i) == Some(0))
+        .collect();
+    let (a, b) = (main[0], main[main.len() / 2]);
+    let signed = |req_id: u32, cmd: Command, ts: u64| {
+        let mut f = [0u8; MAX_FRAME];
+        let m = skyroad_shared::frame::encode_signed(
+            &HostFrame {
+                seq: req_id,
+                req_id,
+                cmd,
+            },
+            Some((&key, 1, ts)),
+            &mut f,
+        )
+        .unwrap();
+        f[..m].to_vec()
+    };
+    let submit = Command::Submit {
+        uas: 5,
+        start: Endpoint::Segment(a),
+        goal: Endpoint::Segment(b),
+        submitted: 0,
+        speed_cm_s: 0,
+        fixed_wing: false,
+    };
+    // Recorded on a boot with its seed.
+    let mut q = Qemu::start_seeded(&elf, false, Some(0x0bad_5eed))
+        .unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let hello = signed(1, Command::Hello, 10);
+    let boot = match &exchange(&mut q, &hello, 1)[0] {
+        DeviceMsg::Reply {
+            reply: Reply::Hello(h),
+            ..
+        } => h.boot,
+        other => panic!("{other:?}"),
+    };
+    let attest = signed(2, Command::Attest { boot }, 11);
+    let sub = signed(3, submit, 12);
+    let session = [hello, attest, sub];
+    let replies: Vec<DeviceMsg> = session[1..]
+        .iter()
+        .map(|f| exchange(&mut q, f, 1).remove(0))
+        .collect();
+    assert!(
+        matches!(
+            replies[1],
+            DeviceMsg::Reply {
+                reply: Reply::Allocated { .. },
+                ..
+            }
+        ),
+        "the genuine session is obeyed: {:?}",
+        replies[1]
+    );
+    drop(q);
+
+    // Replayed to a board started without a seed: nothing is obeyed, hello included.
+    let mut q = Qemu::start_seeded(&elf, false, None).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    for (i, f) in session.iter().enumerate() {
+        match exchange(&mut q, f, 1).remove(0) {
+            DeviceMsg::Error { req_id, error } => {
+                assert_eq!((req_id, error), (Some(i as u32 + 1), LinkError::NoBootId))
+            }
+            other => panic!("frame {i} replayed to an unseeded board: {other:?}"),
+        }
+    }
+    drop(q);
+
+    // Replayed to a board with a new seed: its hello is answered (which changes nothing),
+    // and the old attestation names another boot.
+    let mut q = Qemu::start_seeded(&elf, false, Some(0x0bad_5eef))
+        .unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
+    let DeviceMsg::Reply {
+        reply: Reply::Hello(h),
+        ..
+    } = exchange(&mut q, &session[0], 1).remove(0)
+    else {
+        panic!("hello");
+    };
+    assert_ne!(h.boot, boot, "a new seed is a new boot id");
+    for f in &session[1..] {
+        let m = exchange(&mut q, f, 1).remove(0);
+        assert!(
+            matches!(
+                m,
+                DeviceMsg::Error {
+                    error: LinkError::Unattested,
+                    ..
+                }
+            ),
+            "{m:?}"
+        );
+    }
+}
+
 /// The firmware in QEMU killed (the process, as a power cut) and started again at chosen
 /// sends of the host: before the bytes reach it (`before`), or after it answered them and
 /// before the host reads the answer (`after`: executed, the reply lost).

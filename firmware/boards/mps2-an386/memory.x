@@ -6,7 +6,8 @@ MEMORY
   RAM   : ORIGIN = 0x20000000, LENGTH = 4M - 16
   /* The last 16 bytes of RAM, outside anything the start-up code zeroes or the stack uses:
      the word at 0x203ffff0 is this boot's random seed, written there by the machine before
-     reset (QEMU: host-tools passes -device loader,addr=0x203ffff0,data=N,data-len=4; a real
-     board reads its TRNG instead). */
+     reset (QEMU: -device loader,addr=0x203ffff0,data=N,data-len=4, N random and non-zero;
+     host-tools' QEMU link does it), and the three words after it count warm resets
+     (src/main.rs, boot_id). Without a seed the board has no boot id. */
   BOOTSEED : ORIGIN = 0x203ffff0, LENGTH = 16
 }

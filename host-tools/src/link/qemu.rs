@@ -31,8 +31,16 @@ pub struct Qemu {
 
 impl Qemu {
     /// Starts QEMU with `elf`; with `icount`, under `-icount shift=0` (one virtual nanosecond
-    /// per instruction: deterministic instruction counts). Connects to the UART.
+    /// per instruction: deterministic instruction counts). Connects to the UART. Every start
+    /// is a new boot of the ground station, with a new random boot seed.
     pub fn start(elf: &Path, icount: bool) -> anyhow::Result<Self> {
+        Self::start_seeded(elf, icount, Some(rand::random::<u32>() | 1))
+    }
+
+    /// [`Qemu::start`] with this boot seed, or none (`None`: the RAM the board reads it from
+    /// left zero, as a QEMU started by hand without the loader device leaves it; a firmware
+    /// with a key then refuses signed commands).
+    pub fn start_seeded(elf: &Path, icount: bool, seed: Option<u32>) -> anyhow::Result<Self> {
         if !elf.is_file() {
             bail!(
                 "{}: no firmware ELF; build it with scripts/build-firmware (or give --link qemu:PATH)",
@@ -62,14 +70,12 @@ impl Qemu {
             socket.display()
         ))
         .args(["-serial", "chardev:uart0", "-kernel"])
-        .arg(elf)
-        // This boot's random seed, where the board reads it (its memory.x, BOOTSEED): every
-        // start of QEMU is a new boot of the ground station.
-        .args(["-device"])
-        .arg(format!(
-            "loader,addr=0x203ffff0,data={:#x},data-len=4",
-            rand::random::<u32>() | 1
-        ));
+        .arg(elf);
+        // This boot's seed, where the board reads it (its memory.x, BOOTSEED).
+        if let Some(seed) = seed {
+            cmd.args(["-device"])
+                .arg(format!("loader,addr=0x203ffff0,data={seed:#x},data-len=4"));
+        }
         if icount {
             cmd.args(["-icount", "shift=0"]);
         }

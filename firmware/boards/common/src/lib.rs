@@ -30,7 +30,8 @@ pub use static_cell;
 /// sized at build time), `key::KEY` (the signing key, when provisioned), the statics handed
 /// out once (`SUPERVISOR`, all zero bytes, in `.bss`; `LINK`; `TX_RING`), and the panic and
 /// HardFault handlers, which log and call the board's `stop`; and `start_up(boot)`, which
-/// takes the statics and runs [`start`] on them.
+/// takes the statics and runs [`start`] on them (`boot`: this boot's identifier, `None`
+/// when the board has none it can vouch for).
 #[macro_export]
 macro_rules! board {
     ($stop:ident) => {
@@ -63,7 +64,7 @@ macro_rules! board {
         /// ([`skyroad_board::start`](crate::start)): the graph attached, the link given the
         /// key, `boot` and the stack probe.
         fn start_up(
-            boot: u32,
+            boot: Option<u32>,
         ) -> (
             &'static mut capacity::BoardSupervisor,
             $crate::skyroad_shared::GraphView<'static>,
@@ -210,7 +211,8 @@ pub fn fail_with(what: &str, e: impl defmt::Format, stop: fn() -> !) -> ! {
 
 /// The start-up every board shares, once its clocks and pins are set: the graph in flash
 /// validated and attached to the supervisor with [`config`]'s settings, the link given the
-/// signing key, this boot's id and the stack probe, and what the build holds logged. Stops
+/// signing key, this boot's id (`None`: the board has none it can vouch for, and a signed
+/// build then refuses signed commands) and the stack probe, and what the build holds logged. Stops
 /// the board with `stop` when the graph is invalid or does not fit.
 pub fn start<
     'g,
@@ -227,7 +229,7 @@ pub fn start<
     sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
     link: &mut Link,
     key: Option<[u8; 32]>,
-    boot: u32,
+    boot: Option<u32>,
     stop: fn() -> !,
 ) -> GraphView<'g> {
     let g = match GraphView::from_bytes(graph) {
@@ -239,10 +241,26 @@ pub fn start<
     }
     // Set at run time, so the link stays in .bss (a key in the static would put all of it
     // in flash).
+    let signed = key.is_some();
     link.set_key(key.map(skyroad_shared::sign::Key::new));
-    link.set_boot(boot);
+    match boot {
+        Some(boot) => {
+            link.set_boot(boot);
+            defmt::info!("boot {=u32:#010x}", boot);
+        }
+        None => {
+            link.set_no_boot_id();
+            if signed {
+                // Running signed with a boot id that could repeat would let a session
+                // recorded now be replayed after the next boot: every signed command is
+                // refused, by name, instead.
+                defmt::error!("no boot id (no entropy source or seed at boot): signed commands are refused (NoBootId) until the board boots with one");
+            } else {
+                defmt::warn!("no boot id (no entropy source or seed at boot): boot 0");
+            }
+        }
+    }
     link.set_stack_probe(stack_peak);
-    defmt::info!("boot {=u32:#010x}", boot);
     defmt::info!(
         "skyroad ground station: graph crc {=u32:#010x}, {=u32} segments, {=u32} edges; RAM: supervisor {=usize} B ({=usize} segments, {=usize} flights, paths of {=usize}), link {=usize} B; flash: graph {=usize} B",
         g.header().crc,

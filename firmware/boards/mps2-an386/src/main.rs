@@ -122,16 +122,32 @@ impl Board for Mps2 {
     }
 }
 
-/// Where the machine leaves this boot's random seed (`memory.x`, `BOOTSEED`).
+/// Where the machine leaves this boot's random seed (`memory.x`, `BOOTSEED`), then the three
+/// words of the warm-reset counter ([`skyroad_firmware::boot::next_reset_count`]).
 const BOOT_SEED: usize = 0x203f_fff0;
 
-/// This boot's identifier: the seed the machine wrote before reset (QEMU's loader device,
-/// from the host's random numbers). An emulator started without one leaves the RAM zeroed:
-/// then the hosts still see the restart (the device answers `NoSession` and says `fresh`).
-fn boot_id() -> u32 {
-    // SAFETY: a word-aligned address inside the RAM region `memory.x` reserves for it,
-    // outside every section and the stack; reading it has no side effect.
-    unsafe { core::ptr::read_volatile(BOOT_SEED as *const u32) }
+/// This boot's identifier: a hash of the seed the machine wrote before reset (QEMU's loader
+/// device, from the host's random numbers: `-device loader,addr=0x203ffff0,data=N,data-len=4`)
+/// and the count of warm resets since (the loader writes the same seed again at each system
+/// reset; the count, in RAM nothing zeroes, makes each reset's identifier new). `None` when
+/// the RAM holds no seed (an emulator started without one): a signed build then refuses
+/// signed commands.
+fn boot_id() -> Option<u32> {
+    let word = |i: usize| (BOOT_SEED + 4 * i) as *mut u32;
+    // SAFETY: word-aligned addresses inside the RAM region `memory.x` reserves for them,
+    // outside every section and the stack; nothing else reads or writes them.
+    let (seed, kept) = unsafe {
+        (
+            core::ptr::read_volatile(word(0)),
+            [1, 2, 3].map(|i| core::ptr::read_volatile(word(i))),
+        )
+    };
+    let (resets, keep) = skyroad_firmware::boot::next_reset_count(kept);
+    for (i, w) in keep.into_iter().enumerate() {
+        // SAFETY: as above.
+        unsafe { core::ptr::write_volatile(word(i + 1), w) };
+    }
+    skyroad_firmware::boot::from_seed(seed, resets)
 }
 
 extern "C" {

@@ -10,7 +10,11 @@
 //!   kept; replies drain from the transmit ring as the USART takes them.
 //! - **Clocks**: the ST-LINK's 8 MHz clock output (HSE bypass) to a 168 MHz core, with the
 //!   48 MHz clock the TRNG needs.
-//! - **Boot id**: a word from the TRNG at every reset, so the host sees a restart.
+//! - **Boot id**: a word from the TRNG at every reset, so the host sees a restart and a
+//!   signed session recorded on one boot is refused on the next. The words are checked as
+//!   the reference manual asks (no error flag, the first word only compared with the next,
+//!   consecutive words different); a generator that keeps failing leaves the board without
+//!   a boot id, and a signed build then refuses signed commands (`NoBootId`).
 //! - **Watchdog**: the independent watchdog (its own 32 kHz oscillator), started once the
 //!   start-up is over with a 1 s period and fed once a pass of the main loop: a command that
 //!   hangs the loop resets the board, and the host restores it (`docs/protocol.md`,
@@ -30,7 +34,6 @@ use cortex_m_rt::{entry, exception};
 use critical_section::Mutex;
 use defmt_rtt as _;
 use skyroad_board::{fail, Board};
-use stm32f4xx_hal::hal_02::blocking::rng::Read as _;
 use stm32f4xx_hal::{
     interrupt, nb, pac,
     prelude::*,
@@ -78,7 +81,7 @@ struct Peripherals {
     tx: serial::Tx<LinkUsart>,
     rx: serial::Rx<LinkUsart>,
     watchdog: IndependentWatchdog,
-    boot: u32,
+    boot: Option<u32>,
 }
 
 /// The clocks, the cycle counter, the boot id, USART3 and the watchdog (started). Runs once,
@@ -101,15 +104,10 @@ fn init() -> Peripherals {
     );
     cp.DCB.enable_trace();
     cp.DWT.enable_cycle_counter();
-    let mut word = [0u8; 4];
-    let boot = match dp.RNG.constrain(&mut rcc).read(&mut word) {
-        Ok(()) => u32::from_le_bytes(word),
-        Err(_) => {
-            // The host still sees the restart: the device answers `NoSession`, and `fresh`.
-            defmt::warn!("the TRNG failed: boot id 0");
-            0
-        }
-    };
+    // The HAL enables the generator's clock; the words are read here, with the reference
+    // manual's checks (`skyroad_firmware::boot::from_trng`).
+    let rng = dp.RNG.constrain(&mut rcc).release();
+    let boot = skyroad_firmware::boot::from_trng(|| trng_word(&rng), || trng_restart(&rng));
     let gpiod = dp.GPIOD.split(&mut rcc);
     let Ok(mut usart) = Serial::new(
         dp.USART3,
@@ -133,6 +131,37 @@ fn init() -> Peripherals {
         watchdog,
         boot,
     }
+}
+
+/// Status reads [`trng_word`] waits for a word: one comes every 40 periods of the 48 MHz
+/// clock, under 200 core cycles; a generator whose clock is not running must not hang the
+/// boot (the watchdog is not started yet).
+const TRNG_POLLS: u32 = 100_000;
+
+/// The TRNG's next word, or `None` when it is not to be used: a seed or clock error flagged
+/// before or after the read (RM0090, 24.3.1: a word read while SECS or CECS is set is not
+/// random), or no word within [`TRNG_POLLS`].
+fn trng_word(rng: &pac::RNG) -> Option<u32> {
+    let bad = |sr: &pac::rng::sr::R| sr.secs().bit() || sr.cecs().bit() || sr.seis().bit();
+    for _ in 0..TRNG_POLLS {
+        let sr = rng.sr().read();
+        if bad(&sr) {
+            return None;
+        }
+        if sr.drdy().bit() {
+            let word = rng.dr().read().rndata().bits();
+            return (!bad(&rng.sr().read())).then_some(word);
+        }
+    }
+    None
+}
+
+/// Restarts the TRNG after an error (RM0090, 24.3.2: clear SEIS, then disable and enable the
+/// generator); the words after it are checked again.
+fn trng_restart(rng: &pac::RNG) {
+    rng.sr().modify(|_, w| w.seis().clear().ceis().clear());
+    rng.cr().modify(|_, w| w.rngen().clear_bit());
+    rng.cr().modify(|_, w| w.rngen().set_bit());
 }
 
 #[entry]
