@@ -77,8 +77,8 @@ fn restart_plan(seed: u64, sends: u64) -> Restarts {
 /// state the client kept.
 fn journal_reads_back(c: &Client<SimLink<'_>>) {
     let j = c.journal().unwrap();
-    let reread = Journal::open(j.path(), paper_graph()).unwrap();
-    assert_eq!(reread.state(), j.state());
+    let reread = host_tools::link::journal::read(j.path(), paper_graph()).unwrap();
+    assert_eq!(&reread, j.state());
 }
 
 fn scenarios() -> Vec<ScenarioConfig> {
@@ -380,6 +380,7 @@ fn the_journal_survives_a_torn_write_and_names_a_corrupt_record() {
     run(&mut c, &g, &cfg, &reqs).unwrap();
     let full = c.journal().unwrap().state().clone();
     let records = c.journal().unwrap().records();
+    drop(c);
     let bytes = std::fs::read(&path).unwrap();
     // A crash in the middle of the last record's write: that record is dropped, the rest
     // read, and the file cut back so the next append follows the last whole record.
@@ -400,6 +401,153 @@ fn the_journal_survives_a_torn_write_and_names_a_corrupt_record() {
     std::fs::write(&path, b"not a journal at all").unwrap();
     let e = Journal::open(&path, paper_graph()).unwrap_err().to_string();
     assert!(e.contains("byte 0") && e.contains("SKYJOURN"), "{e}");
+}
+
+/// A journal of the small scenario, as bytes, with its records' offsets and final state.
+fn small_journal() -> (Vec<u8>, Vec<usize>, host_tools::link::journal::DeviceState) {
+    let (g, cfg, reqs) = small_scenario();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let link = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let mut c = Client::new(link).with_journal(Journal::open(&path, paper_graph()).unwrap());
+    run(&mut c, &g, &cfg, &reqs).unwrap();
+    let full = c.journal().unwrap().state().clone();
+    drop(c);
+    let bytes = std::fs::read(&path).unwrap();
+    let offsets = host_tools::link::journal::parse(&bytes)
+        .unwrap()
+        .records
+        .iter()
+        .map(|(at, _)| *at)
+        .collect();
+    (bytes, offsets, full)
+}
+
+/// One flipped bit in any record's length (or its CRC) anywhere but in a torn tail is an
+/// error naming that record's byte, and the file is left exactly as it was: nothing is cut,
+/// so no record the device acted on is forgotten.
+#[test]
+fn a_flipped_bit_in_a_record_header_is_an_error_and_the_file_is_untouched() {
+    let (bytes, offsets, _) = small_journal();
+    assert!(offsets.len() > 20, "{} records", offsets.len());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    // Every bit of the length and the body's CRC of a first, a middle and the last record.
+    for &at in [
+        offsets[0],
+        offsets[offsets.len() / 2],
+        *offsets.last().unwrap(),
+    ]
+    .iter()
+    {
+        for bit in 0..64 {
+            let mut bad = bytes.clone();
+            bad[at + bit / 8] ^= 1 << (bit % 8);
+            std::fs::write(&path, &bad).unwrap();
+            let e = Journal::open(&path, paper_graph()).unwrap_err();
+            assert!(
+                matches!(e, JournalError::Corrupt { offset, .. } if offset == at as u64),
+                "bit {bit} of the record at {at}: {e}"
+            );
+            assert_eq!(std::fs::read(&path).unwrap(), bad, "the file is untouched");
+        }
+    }
+}
+
+/// What a crash during the last append leaves (the record cut at any byte, or the space
+/// the file system gave left zeros) is cut off, with every record before it kept.
+#[test]
+fn only_a_torn_last_record_is_cut_off() {
+    let (bytes, offsets, _) = small_journal();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let last = *offsets.last().unwrap();
+    for cut in last + 1..bytes.len() {
+        std::fs::write(&path, &bytes[..cut]).unwrap();
+        let j = Journal::open(&path, paper_graph()).unwrap();
+        assert_eq!(j.records(), offsets.len() - 1, "cut at {cut}");
+        drop(j);
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            &bytes[..last],
+            "cut at {cut}"
+        );
+    }
+    // Zeros where the last record's bytes should be, and zeros after the whole file.
+    let mut zeroed = bytes.clone();
+    zeroed[last..].fill(0);
+    let mut grown = bytes.clone();
+    grown.extend_from_slice(&[0; 4096]);
+    for (what, b, keep) in [("zeroed", &zeroed, last), ("grown", &grown, bytes.len())] {
+        std::fs::write(&path, b).unwrap();
+        drop(Journal::open(&path, paper_graph()).unwrap());
+        assert_eq!(std::fs::read(&path).unwrap(), &bytes[..keep], "{what}");
+    }
+    // A middle record cut short is not a torn tail.
+    let mid = offsets[offsets.len() / 2];
+    let mut holed = bytes[..mid + 5].to_vec();
+    holed.extend_from_slice(&bytes[offsets[offsets.len() / 2 + 1]..]);
+    std::fs::write(&path, &holed).unwrap();
+    let e = Journal::open(&path, paper_graph()).unwrap_err();
+    assert!(matches!(e, JournalError::Corrupt { .. }), "{e}");
+    assert_eq!(std::fs::read(&path).unwrap(), holed);
+}
+
+/// A journal of the format before the length's check is read strictly (there a torn tail
+/// and a damaged length look the same: both are errors) and, once read whole, rewritten in
+/// the current format with the same state.
+#[test]
+fn a_format_2_journal_is_read_strictly_and_upgraded() {
+    use host_tools::link::journal::{read, FORMAT, FORMAT_2, RECORD_HEADER};
+    let (bytes, offsets, full) = small_journal();
+    // The same records as format 2 wrote them: length, CRC, body.
+    let mut old = bytes[..8].to_vec();
+    old.extend_from_slice(&FORMAT_2.to_le_bytes());
+    let mut ends = offsets[1..].to_vec();
+    ends.push(bytes.len());
+    for (&at, &end) in offsets.iter().zip(&ends) {
+        old.extend_from_slice(&bytes[at..at + 8]);
+        old.extend_from_slice(&bytes[at + RECORD_HEADER..end]);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    std::fs::write(&path, &old[..old.len() - 3]).unwrap();
+    let e = Journal::open(&path, paper_graph()).unwrap_err().to_string();
+    assert!(e.contains("truncate -s"), "{e}");
+    assert_eq!(std::fs::read(&path).unwrap(), &old[..old.len() - 3]);
+    std::fs::write(&path, &old).unwrap();
+    let j = Journal::open(&path, paper_graph()).unwrap();
+    assert_eq!(j.state(), &full);
+    drop(j);
+    let now = std::fs::read(&path).unwrap();
+    assert_eq!(&now[8..10], &FORMAT.to_le_bytes());
+    assert_eq!(
+        now, bytes,
+        "rewritten byte for byte as the current format writes it"
+    );
+    assert_eq!(read(&path, paper_graph()).unwrap(), full);
+}
+
+/// One process a journal: a second opener is refused naming the holder's process id, and
+/// gets it once the first is gone. A device file is refused before anything reads it.
+#[test]
+fn a_journal_in_use_is_refused_naming_its_process_and_special_files_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("j");
+    let first = Journal::open(&path, paper_graph()).unwrap();
+    let e = Journal::open(&path, paper_graph()).unwrap_err();
+    let pid = std::process::id();
+    assert!(
+        e.to_string()
+            .contains(&format!("journal in use by pid {pid}")),
+        "{e}"
+    );
+    drop(first);
+    drop(Journal::open(&path, paper_graph()).unwrap());
+    for dev in ["/dev/full", "/dev/zero", "/dev/null"] {
+        let e = Journal::open(std::path::Path::new(dev), paper_graph()).unwrap_err();
+        assert!(e.to_string().contains("regular file"), "{dev}: {e}");
+    }
 }
 
 #[test]

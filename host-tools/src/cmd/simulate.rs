@@ -175,7 +175,7 @@ impl Args {
         let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
         if let Some(path) = &self.journal {
             crate::output::refuse_same(path, &[("the graph file", self.graph.as_path())])?;
-            client = client.with_journal(link::Journal::open(path, &bytes)?);
+            client = client.with_journal(link::Journal::open_for_new_run(path, &bytes)?);
         }
         let run = crate::policy::fly_in_time(
             &mut client,
@@ -278,7 +278,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     )?;
     if let Some(path) = &opts.journal {
         crate::output::refuse_same(path, &[("the graph file", opts.graph.as_path())])?;
-        client = client.with_journal(link::Journal::open(path, &bytes)?);
+        client = client.with_journal(link::Journal::open_for_new_run(path, &bytes)?);
     }
     let start = Instant::now();
     let log = run_scenario(&mut client, &g, cfg, &requests)

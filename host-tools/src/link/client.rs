@@ -77,6 +77,14 @@ pub enum ClientError {
         /// Why.
         refusal: skyroad_shared::protocol::Refusal,
     },
+    /// The journal is of a ground station reserving otherwise than this one.
+    #[error("the journal holds a ground station that reserves {journal}, and this one reserves {device}: use the journal of this ground station (or run it with the journal's policy)")]
+    PolicyMismatch {
+        /// The journal's policy.
+        journal: &'static str,
+        /// The device's.
+        device: &'static str,
+    },
     /// The device holds state the journal does not know (another boot, not fresh).
     #[error("the ground station (boot {boot:#010x}) holds state this journal does not know (it was written with boot {journal:#010x}): use the journal of this ground station")]
     ForeignState {
@@ -272,6 +280,12 @@ impl<T: Transport> Client<T> {
         // A fresh device lost whatever the journal holds (its boot tells a restart, its
         // freshness that nothing is left: a board without a source of boot ids still says
         // that); a device with state of its own under another boot is not the journal's.
+        if !st.is_empty() && st.time_windows != time_windows {
+            return Err(ClientError::PolicyMismatch {
+                journal: policy_name(st.time_windows),
+                device: policy_name(time_windows),
+            });
+        }
         if !st.is_empty() && h.fresh {
             self.restore(h.boot)?;
         } else if !st.is_empty() && known != Some(h.boot) {
@@ -312,7 +326,13 @@ impl<T: Transport> Client<T> {
                 Reply::Refused(refusal) => {
                     return Err(ClientError::RestoreRefused {
                         boot,
-                        step: format!("{cmd:?}").chars().take(120).collect(),
+                        step: {
+                            let full = format!("{cmd:?}");
+                            match full.char_indices().nth(120) {
+                                Some((i, _)) => format!("{}...", &full[..i]),
+                                None => full,
+                            }
+                        },
                         refusal,
                     })
                 }
@@ -676,5 +696,14 @@ impl<T: Transport> Client<T> {
             waited: started.elapsed(),
             received: self.stats.bytes_received - received_before,
         })
+    }
+}
+
+/// A reservation policy as errors name it.
+fn policy_name(time_windows: bool) -> &'static str {
+    if time_windows {
+        "in time (time windows)"
+    } else {
+        "whole paths"
     }
 }

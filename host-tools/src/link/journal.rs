@@ -17,10 +17,27 @@
 //!
 //! A header, `SKYJOURN` and the format version (u16 little endian, [`FORMAT`]), then records
 //! appended one after the other: a record's length (u32 LE), the CRC-32 (ISO-HDLC, the
-//! graph's and the frames' CRC) of its bytes (u32 LE), and the bytes, a postcard-encoded
-//! [`Record`] (the wire protocol's types inside). A record cut short at the end (a crash
-//! during the write) is dropped and the file truncated before the next append; a bad record
-//! anywhere else is an error naming its byte offset.
+//! graph's and the frames' CRC) of its bytes (u32 LE), the CRC-32 of those eight bytes (u32
+//! LE), and the bytes, a postcard-encoded [`Record`] (the wire protocol's types inside).
+//!
+//! The length has a check of its own: a damaged length is told from a record cut short. Only
+//! the end of the file may be cut off, and only what a crash during an append leaves there: a
+//! record header or body that stops at the end of the file, a last record whose bytes do not
+//! match their CRC, or zeros (space the file system gave and the write never filled). Anything
+//! else, anywhere, is an error naming its byte offset, and the file is left as it is.
+//!
+//! Format 2 (before the length's check) is read, strictly: a record that would run past the
+//! end is an error, since there a torn write and a damaged length look the same. Once read
+//! whole, the file is rewritten in this format (a new file renamed over it).
+//!
+//! # One process a journal
+//!
+//! A journal is the record of one host driving one ground station: two processes appending
+//! to it would each fold a state the other's records contradict. [`Journal::open`] takes an
+//! exclusive advisory lock (`flock`) on `FILE.lock` beside it, which holds the owner's
+//! process id, and a second opener is refused naming it ([`JournalError::InUse`]). The lock
+//! goes with the process, however it ends; the lock file stays (removing it would let two
+//! processes lock two different files of the same name).
 //!
 //! # Reservations in time
 //!
@@ -48,8 +65,15 @@ use skyroad_shared::GraphView;
 /// The file's first bytes.
 pub const MAGIC: &[u8; 8] = b"SKYJOURN";
 /// The format version after the magic.
-pub const FORMAT: u16 = 2;
+pub const FORMAT: u16 = 3;
+/// The format before the length's check, still read ([`Journal::open`] upgrades it).
+pub const FORMAT_2: u16 = 2;
 const HEADER: usize = 10;
+/// A record's header: length, the body's CRC, the CRC of those two.
+pub const RECORD_HEADER: usize = 12;
+/// The largest record body, bytes: far above any record the host writes (a command, its
+/// reply and events, a few flights' paths and windows), so a length above it is damage.
+pub const MAX_RECORD: usize = 1 << 24;
 
 /// One entry of the journal.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -92,12 +116,13 @@ pub enum Record {
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
     /// Reading or writing the file.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// What failed.
-        source: std::io::Error,
+        /// What failed (not the error's `source`: the message says it already, and a chain
+        /// printed whole would say it twice).
+        error: std::io::Error,
     },
     /// Not a journal, or a record that does not read.
     #[error("{path}: byte {offset}: {what}")]
@@ -107,6 +132,22 @@ pub enum JournalError {
         /// Where.
         offset: u64,
         /// What was expected.
+        what: String,
+    },
+    /// Another process has the journal open.
+    #[error("{path}: journal in use by {holder} (one process a journal: wait for it to finish, or stop it)")]
+    InUse {
+        /// The file.
+        path: PathBuf,
+        /// Who: `pid N`, or `another process` when it has not written its id yet.
+        holder: String,
+    },
+    /// A journal that already holds a run, given to a command that starts one.
+    #[error("{path}: {what}")]
+    InUseByRun {
+        /// The file.
+        path: PathBuf,
+        /// What it holds.
         what: String,
     },
     /// A record that does not fit the state before it (another device's journal, or a
@@ -459,10 +500,142 @@ pub fn restored_of(f: &FlightInfo, first: &[u16]) -> RestoredFlight {
     }
 }
 
-/// An open journal: its file, for appending, and the state its records fold into.
+/// The records a journal's bytes hold, each with its byte offset, and where the whole
+/// records end (`end` short of the length: a torn tail to cut off).
+#[derive(Debug)]
+pub struct Contents {
+    /// The file's format ([`FORMAT`] or [`FORMAT_2`]).
+    pub format: u16,
+    /// The records, oldest first, each with the offset of its header.
+    pub records: Vec<(usize, Record)>,
+    /// Where the last whole record ends.
+    pub end: usize,
+}
+
+/// Reads a journal's bytes (the whole file): its records, or the offset of what is wrong and
+/// what was expected there. Never panics, whatever the bytes ([`Journal::open`] folds the
+/// records; the journal fuzz target feeds this arbitrary files).
+pub fn parse(bytes: &[u8]) -> Result<Contents, (usize, String)> {
+    let (Some(magic), Some(&[f0, f1])) = (bytes.get(..8), bytes.get(8..HEADER)) else {
+        return Err((0, "not a skyroad journal (expected SKYJOURN)".into()));
+    };
+    if magic != MAGIC {
+        return Err((0, "not a skyroad journal (expected SKYJOURN)".into()));
+    }
+    let format = u16::from_le_bytes([f0, f1]);
+    let header = match format {
+        FORMAT => RECORD_HEADER,
+        FORMAT_2 => 8,
+        _ => {
+            return Err((
+                8,
+                format!("format {format}, this host reads {FORMAT_2} and {FORMAT}"),
+            ))
+        }
+    };
+    let word = |b: &[u8], i: usize| -> u32 {
+        let mut w = [0u8; 4];
+        if let Some(src) = b.get(i..i + 4) {
+            w.copy_from_slice(src);
+        }
+        u32::from_le_bytes(w)
+    };
+    let (mut at, mut records) = (HEADER, Vec::new());
+    while at < bytes.len() {
+        let rest = bytes.get(at..).unwrap_or(&[]);
+        let index = records.len();
+        // What a crash during the last append may leave: the tail is cut off.
+        let torn_tail = |why: &str| -> Result<(), (usize, String)> {
+            if format == FORMAT {
+                Ok(())
+            } else {
+                Err((
+                    at,
+                    format!(
+                        "record {index} {why}: in format {FORMAT_2} a write cut short and a damaged length look the same; if the host stopped while writing, cut the file to {at} bytes (truncate -s {at})"
+                    ),
+                ))
+            }
+        };
+        if rest.iter().all(|&b| b == 0) {
+            torn_tail("is zeros to the end of the file")?;
+            break;
+        }
+        if rest.len() < header {
+            torn_tail("has its header cut short")?;
+            break;
+        }
+        let len = word(rest, 0) as usize;
+        let crc = word(rest, 4);
+        if format == FORMAT && CRC32.checksum(rest.get(..8).unwrap_or(&[])) != word(rest, 8) {
+            return Err((
+                at,
+                format!("record {index}: its header (length and CRC) does not match its check"),
+            ));
+        }
+        if len > MAX_RECORD {
+            return Err((
+                at,
+                format!(
+                    "record {index}: a length of {len} bytes, more than a record's {MAX_RECORD}"
+                ),
+            ));
+        }
+        let Some(body) = rest.get(header..header + len) else {
+            torn_tail("runs past the end of the file")?;
+            break;
+        };
+        let last = at + header + len == bytes.len();
+        if CRC32.checksum(body) != crc {
+            if last {
+                torn_tail("does not match its CRC")?;
+                break;
+            }
+            return Err((at, format!("record {index}: CRC mismatch")));
+        }
+        let r: Record = postcard::from_bytes(body)
+            .map_err(|e| (at, format!("record {index} does not decode: {e}")))?;
+        records.push((at, r));
+        at += header + len;
+    }
+    Ok(Contents {
+        format,
+        records,
+        end: at.min(bytes.len()),
+    })
+}
+
+/// The bytes [`Journal::append`] writes for a record's `body` (this format's header first).
+pub fn framed(body: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(body.len() + RECORD_HEADER);
+    out.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    out.extend_from_slice(&CRC32.checksum(body).to_le_bytes());
+    let check = CRC32.checksum(&out);
+    out.extend_from_slice(&check.to_le_bytes());
+    out.extend_from_slice(body);
+    out
+}
+
+/// Folds `records` into the state they tell, on graph `g`: the index of the first record
+/// that does not fit, and why.
+pub fn fold<'a>(
+    g: &GraphView<'_>,
+    records: impl IntoIterator<Item = &'a Record>,
+) -> Result<DeviceState, (usize, String)> {
+    let mut state = DeviceState::default();
+    for (i, r) in records.into_iter().enumerate() {
+        state.apply(g, r).map_err(|what| (i, what))?;
+    }
+    Ok(state)
+}
+
+/// An open journal: its file, for appending, the lock that makes it this process's, and the
+/// state its records fold into.
 pub struct Journal {
     path: PathBuf,
     file: File,
+    /// `FILE.lock`, locked (`flock`) while this lives.
+    _lock: File,
     /// The graph, checked once: a journal lives as long as the process that opened it, so
     /// its copy of the graph is leaked rather than parsed (and its CRC checked) again at
     /// every append.
@@ -480,20 +653,112 @@ impl std::fmt::Debug for Journal {
     }
 }
 
+/// `path` with `.lock` after its name.
+fn lock_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".lock");
+    path.with_file_name(name)
+}
+
+/// Takes the journal's lock, `FILE.lock`, for this process: refused [`JournalError::InUse`]
+/// naming the holder's process id when another has it.
+fn lock(path: &Path) -> Result<File, JournalError> {
+    use rustix::fs::{flock, FlockOperation};
+    let lp = lock_path(path);
+    let io = |error| JournalError::Io {
+        path: lp.clone(),
+        error,
+    };
+    let mut f = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&lp)
+        .map_err(io)?;
+    match flock(&f, FlockOperation::NonBlockingLockExclusive) {
+        Ok(()) => {}
+        Err(e) if e == rustix::io::Errno::WOULDBLOCK => {
+            let mut text = String::new();
+            let _ = (&f).take(64).read_to_string(&mut text);
+            let holder = match text.trim().parse::<u32>() {
+                Ok(pid) => format!("pid {pid}"),
+                Err(_) => "another process".to_string(),
+            };
+            return Err(JournalError::InUse {
+                path: path.to_path_buf(),
+                holder,
+            });
+        }
+        Err(e) => return Err(io(e.into())),
+    }
+    f.set_len(0).map_err(io)?;
+    f.seek(SeekFrom::Start(0)).map_err(io)?;
+    writeln!(f, "{}", std::process::id()).map_err(io)?;
+    Ok(f)
+}
+
+/// Reads the journal at `path` and folds it on `graph`, without taking it or changing it:
+/// for looking at a journal another process has open. A torn tail is left out (and left in
+/// the file).
+pub fn read(path: &Path, graph: &[u8]) -> Result<DeviceState, JournalError> {
+    let g = GraphView::from_bytes(graph).map_err(|e| JournalError::Inconsistent {
+        path: path.to_path_buf(),
+        index: 0,
+        what: format!("the graph given does not read: {e}"),
+    })?;
+    let bytes =
+        crate::input::read(path, crate::input::limits::JOURNAL, "journal").map_err(|e| {
+            JournalError::Io {
+                path: path.to_path_buf(),
+                error: std::io::Error::other(
+                    format!("{e:#}")
+                        .trim_start_matches(&format!("{}: ", path.display()))
+                        .to_string(),
+                ),
+            }
+        })?;
+    let contents = parse(&bytes).map_err(|(offset, what)| JournalError::Corrupt {
+        path: path.to_path_buf(),
+        offset: offset as u64,
+        what,
+    })?;
+    fold(&g, contents.records.iter().map(|(_, r)| r)).map_err(|(index, what)| {
+        JournalError::Inconsistent {
+            path: path.to_path_buf(),
+            index,
+            what,
+        }
+    })
+}
+
 impl Journal {
     /// Opens the journal at `path` for the ground station running `graph` (a `graph.bin`),
-    /// creating it if absent; reads and folds every record (a torn last one is cut off).
+    /// creating it if absent, and makes it this process's (its lock, `FILE.lock`); reads and
+    /// folds every record. A torn tail (what a crash during an append leaves) is cut off, with
+    /// a warning on stderr; anything else that does not read is an error naming its byte, and
+    /// the file is left as it was. A format-2 journal is rewritten in this format.
     pub fn open(path: &Path, graph: &[u8]) -> Result<Self, JournalError> {
-        let io = |source| JournalError::Io {
+        let io = |error| JournalError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         };
+        // Read and then appended to: a device or a FIFO would be read forever or not at all.
+        crate::input::regular(path, "journal").map_err(|e| {
+            io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("{e:#}")
+                    .trim_start_matches(&format!("{}: ", path.display()))
+                    .to_string(),
+            ))
+        })?;
         let graph: &'static [u8] = Box::leak(graph.to_vec().into_boxed_slice());
         let g = GraphView::from_bytes(graph).map_err(|e| JournalError::Inconsistent {
             path: path.to_path_buf(),
             index: 0,
             what: format!("the graph given does not read: {e}"),
         })?;
+        let lock = lock(path)?;
         let mut file = OpenOptions::new()
             .read(true)
             .write(true)
@@ -502,75 +767,84 @@ impl Journal {
             .open(path)
             .map_err(io)?;
         let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes).map_err(io)?;
+        (&mut file)
+            .take(crate::input::limits::JOURNAL + 1)
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
         let corrupt = |offset: usize, what: String| JournalError::Corrupt {
             path: path.to_path_buf(),
             offset: offset as u64,
             what,
         };
+        if bytes.len() as u64 > crate::input::limits::JOURNAL {
+            return Err(corrupt(
+                0,
+                format!(
+                    "larger than {} bytes, the most this host reads of a journal",
+                    crate::input::limits::JOURNAL
+                ),
+            ));
+        }
         if bytes.is_empty() {
             let mut h = MAGIC.to_vec();
             h.extend_from_slice(&FORMAT.to_le_bytes());
             file.write_all(&h).map_err(io)?;
             file.sync_all().map_err(io)?;
+            sync_dir(path).map_err(io)?;
             bytes = h;
         }
-        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
-            return Err(corrupt(
-                0,
-                "not a skyroad journal (expected SKYJOURN)".into(),
-            ));
-        }
-        let format = u16::from_le_bytes([bytes[8], bytes[9]]);
-        if format != FORMAT {
-            return Err(corrupt(
-                8,
-                format!("format {format}, this host reads {FORMAT}"),
-            ));
-        }
-        let (mut state, mut at, mut records) = (DeviceState::default(), HEADER, 0);
-        while at < bytes.len() {
-            let rest = &bytes[at..];
-            let torn = || rest.len() < 8;
-            if torn() {
-                break;
-            }
-            let len = u32::from_le_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
-            let crc = u32::from_le_bytes([rest[4], rest[5], rest[6], rest[7]]);
-            let Some(body) = rest.get(8..8 + len) else {
-                // Cut short by a crash during its write: the last record only.
-                break;
-            };
-            if CRC32.checksum(body) != crc {
-                if at + 8 + len == bytes.len() {
-                    break;
-                }
-                return Err(corrupt(at, format!("record {records}: CRC mismatch")));
-            }
-            let r: Record = postcard::from_bytes(body)
-                .map_err(|e| corrupt(at, format!("record {records} does not decode: {e}")))?;
-            state
-                .apply(&g, &r)
-                .map_err(|what| JournalError::Inconsistent {
+        let contents = parse(&bytes).map_err(|(at, what)| corrupt(at, what))?;
+        let state =
+            fold(&g, contents.records.iter().map(|(_, r)| r)).map_err(|(index, what)| {
+                JournalError::Inconsistent {
                     path: path.to_path_buf(),
-                    index: records,
+                    index,
                     what,
-                })?;
-            records += 1;
-            at += 8 + len;
-        }
-        if at < bytes.len() {
-            file.set_len(at as u64).map_err(io)?;
+                }
+            })?;
+        let records = contents.records.len();
+        if contents.format == FORMAT_2 {
+            file = upgrade(path, &contents.records).map_err(io)?;
+        } else if contents.end < bytes.len() {
+            eprintln!(
+                "warning: {}: the last record was cut short by a crash during its write: {} bytes at byte {} cut off",
+                path.display(),
+                bytes.len() - contents.end,
+                contents.end
+            );
+            file.set_len(contents.end as u64).map_err(io)?;
             file.sync_all().map_err(io)?;
         }
         file.seek(SeekFrom::End(0)).map_err(io)?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
+            _lock: lock,
             graph: g,
             state,
             records,
         })
+    }
+
+    /// [`Journal::open`], for a run that starts at step 0 on a fresh device (`simulate`): a
+    /// journal that already holds a run is refused (restored, its clock would be ahead of
+    /// the new run's first step).
+    pub fn open_for_new_run(path: &Path, graph: &[u8]) -> Result<Self, JournalError> {
+        let j = Self::open(path, graph)?;
+        let st = j.state();
+        if !st.is_empty() {
+            return Err(JournalError::InUseByRun {
+                path: path.to_path_buf(),
+                what: format!(
+                    "it holds a run up to step {} ({} flights, {} waiting, {} records), and this run starts at step 0: give a new journal file, or remove this one",
+                    st.k,
+                    st.flights.len(),
+                    st.waiting.len(),
+                    j.records
+                ),
+            });
+        }
+        Ok(j)
     }
 
     /// The device's state the records fold into.
@@ -603,18 +877,52 @@ impl Journal {
             index: self.records,
             what: format!("does not encode: {e}"),
         })?;
-        let mut out = Vec::with_capacity(body.len() + 8);
-        out.extend_from_slice(&(body.len() as u32).to_le_bytes());
-        out.extend_from_slice(&CRC32.checksum(&body).to_le_bytes());
-        out.extend_from_slice(&body);
-        let io = |source| JournalError::Io {
+        if body.len() > MAX_RECORD {
+            return Err(JournalError::Inconsistent {
+                path: self.path.clone(),
+                index: self.records,
+                what: format!("{} bytes, more than a record's {MAX_RECORD}", body.len()),
+            });
+        }
+        let io = |error| JournalError::Io {
             path: self.path.clone(),
-            source,
+            error,
         };
-        self.file.write_all(&out).map_err(io)?;
+        self.file.write_all(&framed(&body)).map_err(io)?;
         self.file.sync_data().map_err(io)?;
         self.state = next;
         self.records += 1;
         Ok(())
     }
+}
+
+/// Rewrites a format-2 journal's `records` in this format: a new file beside it, synced,
+/// renamed over it. Returns the new file, open for appending.
+fn upgrade(path: &Path, records: &[(usize, Record)]) -> std::io::Result<File> {
+    let mut out = MAGIC.to_vec();
+    out.extend_from_slice(&FORMAT.to_le_bytes());
+    for (_, r) in records {
+        let body = postcard::to_stdvec(r).map_err(std::io::Error::other)?;
+        out.extend_from_slice(&framed(&body));
+    }
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+    let mut tmp = tempfile::NamedTempFile::new_in(dir.unwrap_or(Path::new(".")))?;
+    tmp.write_all(&out)?;
+    tmp.as_file().sync_all()?;
+    let file = tmp.persist(path).map_err(|e| e.error)?;
+    sync_dir(path)?;
+    let mut file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)
+        .or(Ok::<_, std::io::Error>(file))?;
+    file.seek(SeekFrom::End(0))?;
+    Ok(file)
+}
+
+/// Syncs the directory holding `path`, so that a file created or renamed there is there
+/// after a crash too.
+fn sync_dir(path: &Path) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+    File::open(dir.unwrap_or(Path::new(".")))?.sync_all()
 }

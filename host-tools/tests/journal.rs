@@ -1,0 +1,126 @@
+//! The host journal as users run it: one process a journal, whatever a shell starts at once.
+
+use std::process::Command;
+
+fn host_tools() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-tools"))
+}
+
+/// The example city's graph, built into `dir`.
+fn example_graph(dir: &std::path::Path) -> std::path::PathBuf {
+    let g = dir.join("paper-91.graph.bin");
+    let city = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/paper-91.json");
+    let out = host_tools()
+        .arg("build-graph")
+        .arg(&city)
+        .arg("-o")
+        .arg(&g)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    g
+}
+
+/// Eight `link --journal J submit` started at once: each is either told its flight is
+/// allocated and journaled, or refused `journal in use by pid N` before it sends anything;
+/// the journal afterwards reads whole and holds exactly the flights of those told yes.
+#[test]
+fn submits_started_at_once_share_a_journal_one_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = example_graph(dir.path());
+    let bytes = std::fs::read(&g).unwrap();
+    let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
+    let main: Vec<u32> = (0..view.segment_count())
+        .filter(|&i| view.component(i) == Some(0))
+        .collect();
+    let j = dir.path().join("station.journal");
+    let children: Vec<_> = (0..8u32)
+        .map(|i| {
+            host_tools()
+                .args(["link", "--link", "sim", "--graph"])
+                .arg(&g)
+                .arg("--journal")
+                .arg(&j)
+                .args(["submit", "--uas"])
+                .arg((i + 1).to_string())
+                .arg("--start")
+                .arg(main[i as usize * 7].to_string())
+                .arg("--goal")
+                .arg(main[main.len() - 1 - i as usize * 11].to_string())
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut allocated = 0;
+    let mut refused = 0;
+    for c in children {
+        let out = c.wait_with_output().unwrap();
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr),
+        );
+        if out.status.success() {
+            assert!(stdout.contains("Allocated"), "{stdout}");
+            allocated += 1;
+        } else {
+            assert!(
+                stderr.contains("journal in use by pid "),
+                "a failure other than the lock: {stderr}"
+            );
+            refused += 1;
+        }
+    }
+    assert_eq!(allocated + refused, 8);
+    assert!(allocated >= 1);
+    let state = host_tools::link::journal::read(&j, &bytes).unwrap();
+    assert_eq!(
+        state.flights.len(),
+        allocated,
+        "every flight told yes is in the journal"
+    );
+    // And the journal is whole for the next user.
+    let out = host_tools()
+        .args(["link", "--link", "sim", "--graph"])
+        .arg(&g)
+        .arg("--journal")
+        .arg(&j)
+        .arg("status")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A journal another process holds is refused naming it, and nothing is sent.
+#[test]
+fn a_journal_held_by_another_process_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = example_graph(dir.path());
+    let bytes = std::fs::read(&g).unwrap();
+    let j = dir.path().join("station.journal");
+    let held = host_tools::link::Journal::open(&j, &bytes).unwrap();
+    let out = host_tools()
+        .args(["link", "--link", "sim", "--graph"])
+        .arg(&g)
+        .arg("--journal")
+        .arg(&j)
+        .arg("status")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains(&format!("journal in use by pid {}", std::process::id())),
+        "{stderr}"
+    );
+    assert_eq!(held.records(), 0);
+}
