@@ -990,7 +990,7 @@ pub(crate) mod tests {
         }
     }
 
-    proptest! {
+    skyroad_shared::seeded_proptest! {
         #[test]
         fn cost_equals_dijkstra(
             n in 2usize..60,
@@ -1028,7 +1028,7 @@ pub(crate) mod tests {
         }
     }
 
-    proptest! {
+    skyroad_shared::seeded_proptest! {
         /// With fewer slots than segments a search is exact or refused with `ScratchFull`,
         /// never wrong: a path found is optimal, and "no path" is never claimed for a pair
         /// that has one.
@@ -1064,7 +1064,7 @@ pub(crate) mod tests {
         }
     }
 
-    proptest! {
+    skyroad_shared::seeded_proptest! {
         /// The firmware's two-at-a-time landmark bound is the graph's own, bit for bit, for
         /// every count of landmarks (odd ones included) and every segment, unknown distances
         /// included (a random graph leaves many segments unreachable).

@@ -573,7 +573,7 @@ mod tests {
         ]
     }
 
-    proptest! {
+    skyroad_shared::seeded_proptest! {
         /// Against a model (a plain list per segment): the same windows after every
         /// operation, sorted and disjoint, the pool's count exact, and a refusal exactly when
         /// the model says so.

@@ -686,7 +686,7 @@ pub(crate) mod tests {
         const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 32 * 8_192 + 5 * 16_384 + 32) };
     }
 
-    proptest! {
+    skyroad_shared::seeded_proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
         /// On small random graphs with random held windows, SIPP's arrival equals the brute
         /// force's earliest, and its plan's windows are free (the table takes them).

@@ -491,7 +491,7 @@ mod tests {
         assert_eq!(after_seq(&[0x81, 0x81, 0x81, 0x81, 0x81, 2]), None);
     }
 
-    proptest::proptest! {
+    crate::seeded_proptest! {
         /// The byte-wise decoder decodes as the crate's `decode_in_place`, on frames and on
         /// garbage alike.
         #[test]

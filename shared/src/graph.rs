@@ -1792,7 +1792,7 @@ mod tests {
         );
     }
 
-    proptest! {
+    crate::seeded_proptest! {
         #[test]
         fn run_length_cell_map_round_trips(
             nx in 1u32..40,

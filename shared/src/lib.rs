@@ -45,6 +45,7 @@ pub const PROTOCOL_VERSION: u8 = 7;
 pub mod frame;
 pub mod graph;
 pub mod protocol;
+mod seeded_proptest;
 pub mod sign;
 
 pub use graph::{Direction, GraphError, GraphView, Segment, SegmentId};

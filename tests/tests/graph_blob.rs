@@ -33,8 +33,14 @@ fn every_truncation_is_rejected() {
     }
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+skyroad_shared::seeded_proptest! {
+    // A test's source outside `src/` has no parallel regressions folder: the file is named.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(proptest::test_runner::FileFailurePersistence::Direct(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/proptest-regressions/graph_blob.txt"),
+        ))),
+        ..ProptestConfig::with_cases(2000)
+    })]
     #[test]
     fn single_bit_flips_are_rejected(bit in any::<usize>()) {
         let mut bytes = small_graph();

@@ -687,7 +687,7 @@ pub(crate) mod tests {
       "skyroads": { "psi_min": 0.0, "psi_max": 1.0, "min_width_m": 10.0, "segment_length_m": 25.0, "clearance_m": 2.5 },
       "buildings": [ { "footprint": [[20, 20], [40, 20], [40, 40], [20, 40]], "height_m": 30.0 } ] }"#;
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
         /// The sweep agrees with `geo`'s pairwise validation on small rings over a coarse
         /// lattice, where crossings, touches and overlaps are common.

@@ -350,7 +350,7 @@ mod tests {
         out
     }
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(100))]
         /// Tallest first, each cell set once: the same heights as the max over every
         /// building's own raster.
@@ -382,7 +382,7 @@ mod tests {
         }
     }
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
         #[test]
         fn the_scanline_raster_is_the_definition(

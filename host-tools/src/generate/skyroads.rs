@@ -1661,7 +1661,7 @@ mod tests {
         }
     }
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #[test]
         fn peeling_incrementally_equals_full_passes(
             nx in 1usize..40,
@@ -1682,7 +1682,7 @@ mod tests {
         }
     }
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #[test]
         fn incremental_checks_equal_band_check(
             nx in 2usize..30,
@@ -1856,7 +1856,7 @@ mod tests {
             .all(|i| *after_of.entry(before[i]).or_insert(after[i]) == after[i])
     }
 
-    proptest::proptest! {
+    skyroad_shared::seeded_proptest! {
         #[test]
         fn thin_branches_equal_full_passes(
             nx in 2usize..28,
