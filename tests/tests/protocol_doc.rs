@@ -511,9 +511,34 @@ fn refusal_and_link_error_indices_match_the_doc() {
         LinkError::StaleRequest,
         LinkError::Capacity,
         LinkError::RequestIdReused,
+        LinkError::Unsigned,
+        LinkError::BadSignature,
+        LinkError::Replay,
+        LinkError::NoKey,
+        LinkError::TooManyLinks,
+        LinkError::Unattested,
+        LinkError::NoBootId,
+    ];
+    let restore = [
+        RestoreError::NotFresh,
+        RestoreError::NotRestoring,
+        RestoreError::Restoring,
+        RestoreError::SlotTaken { slot: 0 },
+        RestoreError::Duplicate,
+        RestoreError::BadPath,
+        RestoreError::BadField,
+        RestoreError::Held { segment: 0, by: 0 },
+        RestoreError::QueueFull,
+        RestoreError::PoolFull { needed: 0, free: 0 },
+        RestoreError::Incomplete,
+        RestoreError::PathsFull,
     ];
     let mut entries: Vec<(u8, String)> = refusals.iter().map(|r| (index(r), name(r))).collect();
     entries.extend(errors.iter().map(|e| (index(e), name(e))));
+    entries.extend(restore.iter().map(|e| (index(e), name(e))));
+    // The last of each table is the last the document lists: a new one needs its line.
+    assert_eq!(index(errors.last().unwrap()), 16);
+    assert_eq!(index(restore.last().unwrap()), 11);
     for (i, n) in entries {
         let want = format!("{i} `{n}");
         assert!(
@@ -521,6 +546,24 @@ fn refusal_and_link_error_indices_match_the_doc() {
             "docs/protocol.md does not list `{want}`"
         );
     }
+}
+
+/// The title and the version history name this build's protocol version.
+#[test]
+fn the_version_history_ends_at_this_version() {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/protocol.md"))
+            .unwrap();
+    let v = skyroad_shared::PROTOCOL_VERSION;
+    assert!(doc.starts_with(&format!("# Serial-link protocol, version {v}\n")));
+    let history = section(&doc, "## Versions");
+    assert!(
+        history
+            .trim_start()
+            .starts_with(&format!("- **{v}** (this page)")),
+        "docs/protocol.md: the version history does not start at {v}"
+    );
+    assert!(history.contains(&format!("`VersionMismatch {{ device: {v} }}`")));
 }
 
 /// Where the document says a client finds the graph CRC to compare with `HelloInfo`: the
