@@ -612,7 +612,7 @@ fn a_restored_path_need_not_be_the_shortest() {
     f.len = walk.len() as u16;
     f.t_max = walk.len() as u32;
     f.t_check = walk.len() as u32;
-    f.request.goal = u32::from(b);
+    f.request.goal = b;
     assert_eq!(refusal(&mut c, Command::Restore(Restore::Flight(f))), None);
     for part in walk[64.min(walk.len())..].chunks(64) {
         let step = Restore::Path {
