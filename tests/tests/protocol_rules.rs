@@ -756,6 +756,11 @@ fn attesting_follows_its_table() {
         error(call(&mut s, 8, Command::Status)),
         (Some(8), LinkError::Unattested)
     );
+    // A frame refused after its signature checked keeps its timestamp: the same bytes again
+    // are a replay.
+    let early = signed(9, Command::Status, &key, 1, 1000);
+    assert_eq!(error(s.one(&early)), (Some(9), LinkError::Unattested));
+    assert_eq!(error(s.one(&early)), (Some(9), LinkError::Replay));
     let mut bare = Station::new(None);
     reply(bare.call(1, Command::Hello));
     assert_eq!(
