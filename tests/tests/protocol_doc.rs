@@ -38,7 +38,7 @@ fn journal_tail(r: &host_tools::link::journal::Record) -> Vec<u8> {
     let before = std::fs::metadata(&path).unwrap().len() as usize;
     j.append(r).unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(&bytes[..10], b"SKYJOURN\x02\x00", "the header");
+    assert_eq!(&bytes[..10], b"SKYJOURN\x03\x00", "the header");
     bytes[before..].to_vec()
 }
 
@@ -287,7 +287,8 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
         ),
     );
     // The journal's last record after a close was accepted, as the host wrote it to disk
-    // ("The journal"): `frame` is length, CRC and the record, `payload` the record alone.
+    // ("The journal"): `frame` is length, CRC, check and the record, `payload` the record
+    // alone.
     {
         let rec = journal_tail(&host_tools::link::journal::Record::Accepted {
             cmd: Command::Close(Area::Segments(heapless::Vec::from_slice(&[3, 4]).unwrap())),
@@ -296,7 +297,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>, Vec<u8>)> {
             flights: Vec::new(),
             schedules: Vec::new(),
         });
-        add("journal-close", (rec[8..].to_vec(), rec));
+        add("journal-close", (rec[12..].to_vec(), rec));
     }
     add(
         "error",
