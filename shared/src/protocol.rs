@@ -227,9 +227,10 @@ pub enum Restore {
     /// of its path (from position 0, in steps of at most [`RESTORE_CHUNK`], until every
     /// position of its path has one), as [`ScheduleInfo::windows`] gives them: relative to
     /// the previous window's start (the first to the tick of its allocation step), and a
-    /// window that has left the pool empty (`ticks` 0). A window within the headway of
-    /// another flight's refuses it ([`RestoreError::Held`]); nothing else is accepted until
-    /// the flight has them all.
+    /// window that has left the pool empty (`ticks` 0). The windows are held as given,
+    /// headway included (as the device computed them): one that shares a tick with another
+    /// flight's window on the same segment refuses it ([`RestoreError::Held`]); nothing else
+    /// is accepted until the flight has them all.
     Windows {
         /// The flight's UAS.
         uas: u32,
