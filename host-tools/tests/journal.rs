@@ -69,8 +69,9 @@ fn submits_started_at_once_share_a_journal_one_at_a_time() {
             assert!(stdout.contains("Allocated"), "{stdout}");
             allocated += 1;
         } else {
+            // `pid N`, or `another process` when it had not yet written its id.
             assert!(
-                stderr.contains("journal in use by pid "),
+                stderr.contains("journal in use by "),
                 "a failure other than the lock: {stderr}"
             );
             refused += 1;
@@ -123,4 +124,75 @@ fn a_journal_held_by_another_process_is_refused_naming_it() {
         "{stderr}"
     );
     assert_eq!(held.records(), 0);
+}
+
+/// A journal of a run that ended, given to a new `simulate` run, is refused up front with
+/// what it holds (restored, its clock would be ahead of the run's first step), instead of
+/// failing in the middle as `time went backwards`; and a journal of a ground station that
+/// reserves in time, given to a `link` whose ground station reserves whole paths, is
+/// refused naming both policies, before anything is restored.
+#[test]
+fn a_used_journal_is_refused_by_a_new_run_and_a_policy_mismatch_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = example_graph(dir.path());
+    let j = dir.path().join("run.journal");
+    let sim = |extra: &[&str]| {
+        host_tools()
+            .arg("simulate")
+            .arg(&g)
+            .args(["--uas", "5", "--steps", "60", "--journal"])
+            .arg(&j)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let first = sim(&[]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let before = std::fs::read(&j).unwrap();
+    let again = sim(&[]);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success());
+    assert!(
+        stderr.contains("holds a run up to step 59") && stderr.contains("new journal"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("went backwards"), "{stderr}");
+    assert_eq!(
+        std::fs::read(&j).unwrap(),
+        before,
+        "the journal is untouched"
+    );
+
+    let tw = dir.path().join("tw.journal");
+    let out = host_tools()
+        .arg("simulate")
+        .arg(&g)
+        .args(["--uas", "5", "--steps", "60", "--motion", "physical"])
+        .args(["--reservation", "time-windows", "--journal"])
+        .arg(&tw)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = host_tools()
+        .args(["link", "--link", "sim", "--graph"])
+        .arg(&g)
+        .arg("--journal")
+        .arg(&tw)
+        .arg("status")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("reserves in time (time windows), and this one reserves whole paths"),
+        "{stderr}"
+    );
 }

@@ -679,12 +679,18 @@ fn lock(path: &Path) -> Result<File, JournalError> {
     match flock(&f, FlockOperation::NonBlockingLockExclusive) {
         Ok(()) => {}
         Err(e) if e == rustix::io::Errno::WOULDBLOCK => {
-            let mut text = String::new();
-            let _ = (&f).take(64).read_to_string(&mut text);
-            let holder = match text.trim().parse::<u32>() {
-                Ok(pid) => format!("pid {pid}"),
-                Err(_) => "another process".to_string(),
-            };
+            // The holder writes its id just after it takes the lock: give it a moment.
+            let mut holder = "another process".to_string();
+            for _ in 0..20 {
+                let mut text = String::new();
+                let _ = f.seek(SeekFrom::Start(0));
+                let _ = (&f).take(64).read_to_string(&mut text);
+                if let Ok(pid) = text.trim().parse::<u32>() {
+                    holder = format!("pid {pid}");
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
             return Err(JournalError::InUse {
                 path: path.to_path_buf(),
                 holder,
@@ -909,13 +915,8 @@ fn upgrade(path: &Path, records: &[(usize, Record)]) -> std::io::Result<File> {
     let mut tmp = tempfile::NamedTempFile::new_in(dir.unwrap_or(Path::new(".")))?;
     tmp.write_all(&out)?;
     tmp.as_file().sync_all()?;
-    let file = tmp.persist(path).map_err(|e| e.error)?;
+    let mut file = tmp.persist(path).map_err(|e| e.error)?;
     sync_dir(path)?;
-    let mut file = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(path)
-        .or(Ok::<_, std::io::Error>(file))?;
     file.seek(SeekFrom::End(0))?;
     Ok(file)
 }
