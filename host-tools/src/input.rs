@@ -33,6 +33,8 @@ pub mod limits {
     pub const PLAN: u64 = 256 << 20;
     /// A requests CSV (`simulate --requests`).
     pub const REQUESTS: u64 = 1 << 30;
+    /// A `link --commands` file of JSON lines, one command each.
+    pub const COMMANDS: u64 = 256 << 20;
     /// A host journal of what a ground station accepted.
     pub const JOURNAL: u64 = 4 << 30;
 }
@@ -42,7 +44,20 @@ pub mod limits {
 pub fn read(path: &Path, limit: u64, what: &str) -> anyhow::Result<Vec<u8>> {
     let file =
         File::open(path).with_context(|| format!("{}: cannot read the {what}", path.display()))?;
+    // A regular file says its size: one too large fails before a byte is read.
+    if let Ok(m) = file.metadata() {
+        if m.is_file() && m.len() > limit {
+            return Err(too_large(path, limit, what));
+        }
+    }
     read_from(file, path, limit, what)
+}
+
+fn too_large(path: &Path, limit: u64, what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: the {what} is larger than {limit} bytes, the most this host reads of one (is it the right file?)",
+        path.display()
+    )
 }
 
 /// [`read`], as UTF-8 text.
@@ -64,11 +79,7 @@ pub fn read_from(file: impl Read, path: &Path, limit: u64, what: &str) -> anyhow
         .read_to_end(&mut bytes)
         .with_context(|| format!("{}: cannot read the {what}", path.display()))?;
     if bytes.len() as u64 > limit {
-        bail!(
-            "{}: the {what} is larger than {} bytes, the most this host reads of one (is it the right file?)",
-            path.display(),
-            limit
-        );
+        return Err(too_large(path, limit, what));
     }
     Ok(bytes)
 }

@@ -279,8 +279,7 @@ pub fn random_requests(
 
 /// Reads requests from CSV: a header `uas,t_request,start,goal`, then one request per line.
 pub fn read_requests(path: &std::path::Path) -> anyhow::Result<Vec<RequestSpec>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = crate::input::read_to_string(path, crate::input::limits::REQUESTS, "requests file")?;
     let mut lines = text
         .lines()
         .enumerate()

@@ -951,3 +951,49 @@ fn a_signing_key_file_signs_the_run_and_a_bad_one_is_named_not_printed() {
     );
     assert!(!err.contains(secret), "{err}");
 }
+
+/// Every file a command reads is bounded by what its format allows: a file that never ends
+/// (`/dev/zero`) fails at the limit, naming the file, what it should be and the limit,
+/// instead of growing until the machine runs out of memory (`plan /dev/zero` reached 11 GB).
+#[test]
+fn an_endless_input_fails_at_its_formats_limit_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let z = "/dev/zero";
+    let limit = |what: &str, n: u64| format!("{z}: the {what} is larger than {n} bytes");
+    use host_tools::input::limits;
+    fails(
+        &["plan", z, "--graph", &g, "--uas", "1", "-o", o],
+        &limit("log", limits::LOG),
+    );
+    fails(
+        &["build-graph", z, "-o", o],
+        &limit("city file", limits::CITY),
+    );
+    fails(&["inspect", z], &limit("graph", limits::GRAPH));
+    fails(
+        &["simulate", &g, "--key-file", z],
+        &limit("key file", limits::KEY),
+    );
+    fails(
+        &["link", "--graph", &g, "--file", z],
+        &limit("command file", limits::COMMANDS),
+    );
+    fails(
+        &["simulate", &g, "--requests", z],
+        &limit("requests file", limits::REQUESTS),
+    );
+    // A regular file's size is known: one over the limit is refused before it is read.
+    let big = dir.path().join("big.hex");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(limits::KEY + 1)
+        .unwrap();
+    fails(
+        &["simulate", &g, "--key-file", big.to_str().unwrap()],
+        "big.hex: the key file is larger than 4096 bytes",
+    );
+    assert!(!out.exists());
+}

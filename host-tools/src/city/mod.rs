@@ -227,12 +227,20 @@ impl City {
     /// Reads and validates a city file.
     pub fn load(path: &Path) -> Result<Self, CityError> {
         let file = path.display().to_string();
-        let text = std::fs::read(path).map_err(|e| CityError {
-            file: file.clone(),
-            path: String::new(),
-            position: None,
-            message: format!("cannot read: {e}"),
-        })?;
+        let text =
+            crate::input::read(path, crate::input::limits::CITY, "city file").map_err(|e| {
+                // The message names the file already; the error shows it once.
+                let message = format!("{e:#}");
+                CityError {
+                    message: message
+                        .strip_prefix(&format!("{file}: "))
+                        .unwrap_or(&message)
+                        .to_string(),
+                    file: file.clone(),
+                    path: String::new(),
+                    position: None,
+                }
+            })?;
         Self::parse(&text, &file)
     }
 

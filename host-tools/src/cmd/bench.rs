@@ -573,8 +573,7 @@ pub struct BuildBench {
 pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<BuildBench> {
     use crate::city::City;
     use crate::generate::{build_with, Keep};
-    let text = std::fs::read(city_path)
-        .with_context(|| format!("{}: cannot read", city_path.display()))?;
+    let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
     let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));

@@ -140,8 +140,7 @@ pub struct Outcome {
 /// Runs the command.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     crate::output::refuse_same(&opts.out, &[("the city file", &opts.city)])?;
-    let text = std::fs::read(&opts.city)
-        .with_context(|| format!("{}: cannot read", opts.city.display()))?;
+    let text = crate::input::read(&opts.city, crate::input::limits::CITY, "city file")?;
     let city = City::parse(&text, &opts.city.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
     // Floors are solved in parallel, one per thread: that many floors' fields at once.

@@ -84,12 +84,8 @@ pub fn run(
     );
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     bar.set_message("building the skyroad graph");
-    let text = std::fs::read(city_path).with_context(|| {
-        format!(
-            "{}: cannot read (give another with --city)",
-            city_path.display()
-        )
-    })?;
+    let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")
+        .context("give another with --city")?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
     let built = crate::generate::build(&city, hash, &SolveOptions::default())?;

@@ -163,11 +163,10 @@ pub fn run(
         ),
         size.saturating_mul(8),
     )?;
-    let text = std::fs::read_to_string(buildings)
-        .with_context(|| format!("{}: cannot read", buildings.display()))?;
+    let text = crate::input::read_to_string(buildings, crate::input::limits::GEOJSON, "GeoJSON")?;
     let nf = match no_fly {
         Some(p) => Some((
-            std::fs::read_to_string(p).with_context(|| format!("{}: cannot read", p.display()))?,
+            crate::input::read_to_string(p, crate::input::limits::GEOJSON, "GeoJSON")?,
             p.display().to_string(),
         )),
         None => None,

@@ -2,7 +2,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
 use serde::Serialize;
 use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN, MIN_FORMAT_VERSION};
 use skyroad_shared::GraphView;
@@ -90,7 +89,7 @@ pub struct Inspection {
 /// `city_hash` was built from (the SHA-256 of its bytes).
 pub fn city_of(path: &Path, city_hash: [u8; 32]) -> anyhow::Result<crate::city::City> {
     use sha2::Digest;
-    let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = crate::input::read(path, crate::input::limits::CITY, "city file")?;
     let hash: [u8; 32] = sha2::Sha256::digest(&text).into();
     if hash != city_hash {
         anyhow::bail!(
@@ -106,7 +105,7 @@ pub fn city_of(path: &Path, city_hash: [u8; 32]) -> anyhow::Result<crate::city::
 
 /// Reads a graph file (validate it with [`view`]).
 pub fn load(path: &Path) -> anyhow::Result<Vec<u8>> {
-    std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))
+    crate::input::read(path, crate::input::limits::GRAPH, "graph")
 }
 
 /// Validates a graph read from `path`, once; errors name the file. Beyond what the no_std

@@ -86,8 +86,7 @@ impl Args {
         }
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
-        let text = std::fs::read(&self.log)
-            .with_context(|| format!("{}: cannot read", self.log.display()))?;
+        let text = crate::input::read(&self.log, crate::input::limits::LOG, "log")?;
         let timed = serde_json::from_slice::<Value>(&text)
             .ok()
             .is_some_and(|v| v["reservation"] == crate::policy::TIME_WINDOWS_LOG);

@@ -1,6 +1,5 @@
 //! `host-tools link --link L COMMAND`: one-off commands to a ground station, or a JSON-lines
 //! file of them, for driving a real one by hand. Each reply is printed as one JSON line.
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
@@ -200,11 +199,9 @@ impl LinkCommand {
 /// `"Status"`, `{"Tick":{"k":5}}`, `{"Close":{"Segments":[3,4]}}`. Blank lines and lines
 /// starting with `#` are skipped.
 pub fn read_commands(path: &Path) -> anyhow::Result<Vec<Command>> {
-    let f =
-        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let text = crate::input::read_to_string(path, crate::input::limits::COMMANDS, "command file")?;
     let mut out = Vec::new();
-    for (i, line) in std::io::BufReader::new(f).lines().enumerate() {
-        let line = line.with_context(|| format!("{}: cannot read", path.display()))?;
+    for (i, line) in text.lines().enumerate() {
         let t = line.trim();
         if t.is_empty() || t.starts_with('#') {
             continue;

@@ -103,8 +103,7 @@ pub fn psi_of(
     city: &City,
     graph_hash: [u8; 32],
 ) -> anyhow::Result<Vec<Vec<f64>>> {
-    let text = std::fs::read(city_path)
-        .with_context(|| format!("{}: cannot read", city_path.display()))?;
+    let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
     if hash != graph_hash {
         bail!(
@@ -118,8 +117,7 @@ pub fn psi_of(
 
 /// Reads a `simulate --log` file.
 pub fn read_log(path: &Path) -> anyhow::Result<SimLog> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = crate::input::read_to_string(path, crate::input::limits::LOG, "log")?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a simulate log", path.display()))
 }
 

@@ -98,7 +98,7 @@ pub const DEFAULT_BAUD: u32 = 115_200;
 /// Reads a signing key: a file of 64 hexadecimal digits (`--key-file`). The error names the
 /// file and what is wrong, never the key.
 pub fn read_key(path: &std::path::Path) -> anyhow::Result<skyroad_shared::sign::Key> {
-    let text = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = crate::input::read(path, crate::input::limits::KEY, "key file")?;
     skyroad_shared::sign::Key::from_hex(&text)
         .map_err(|e| anyhow::anyhow!("{}: not a signing key: {e}", path.display()))
 }
