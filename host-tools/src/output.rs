@@ -241,3 +241,75 @@ pub fn refuse_same(output: &Path, inputs: &[(&str, &Path)]) -> anyhow::Result<()
     }
     Ok(())
 }
+
+/// What names one output file, whatever path a user gave for it: an existing regular file's
+/// device and inode, or a file yet to be made by its directory's real path and its name.
+#[derive(PartialEq, Eq)]
+enum FileId {
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+/// The file `path` names, `None` for a device or FIFO (written through, so two outputs may
+/// share `/dev/null`) or what cannot be resolved (writing it fails with its own message).
+fn file_id(path: &Path) -> Option<FileId> {
+    match fs::metadata(path) {
+        Ok(m) if m.file_type().is_file() => Some(FileId::Inode(m.dev(), m.ino())),
+        Ok(_) => None,
+        Err(_) => {
+            let name = path.file_name()?;
+            let dir = match path.parent() {
+                Some(p) if !p.as_os_str().is_empty() => p,
+                _ => Path::new("."),
+            };
+            Some(FileId::Path(fs::canonicalize(dir).ok()?.join(name)))
+        }
+    }
+}
+
+/// Refuses two outputs of one command on one file (`outputs`: the option naming each and
+/// its path), whatever paths name it (links, `./`, `..`): the second would replace the
+/// first.
+pub fn refuse_shared(outputs: &[(&str, &Path)]) -> anyhow::Result<()> {
+    let ids: Vec<_> = outputs.iter().map(|(_, p)| file_id(p)).collect();
+    for (j, b) in ids.iter().enumerate() {
+        let Some(b) = b else { continue };
+        if let Some(i) = ids[..j].iter().position(|a| a.as_ref() == Some(b)) {
+            let ((wa, pa), (wb, pb)) = (outputs[i], outputs[j]);
+            bail!(
+                "{}: {wb} is the same file as {wa} ({}); one would replace the other: give each output its own path",
+                pb.display(),
+                pa.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_outputs_on_one_file_are_refused_whatever_path_names_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let a = d.join("a.json");
+        let dotted = d.join(".").join("a.json");
+        // Not there yet: the same directory and name.
+        let e = refuse_shared(&[("--json", &a), ("--geojson", &dotted)]).unwrap_err();
+        assert!(
+            format!("{e}").contains("--geojson is the same file as --json"),
+            "{e}"
+        );
+        // There, and named through a link.
+        fs::write(&a, b"x").unwrap();
+        let link = d.join("l.json");
+        std::os::unix::fs::symlink(&a, &link).unwrap();
+        assert!(refuse_shared(&[("--log", &a), ("--journal", &link)]).is_err());
+        assert!(refuse_shared(&[("--log", &a), ("--journal", &d.join("b"))]).is_ok());
+        // Devices are written through: two outputs may both go to /dev/null.
+        let null = Path::new("/dev/null");
+        assert!(refuse_shared(&[("--json", null), ("--geojson", null)]).is_ok());
+    }
+}

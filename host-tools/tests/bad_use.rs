@@ -997,3 +997,80 @@ fn an_endless_input_fails_at_its_formats_limit_naming_the_file() {
     );
     assert!(!out.exists());
 }
+
+/// Two outputs of one command on one file are refused, whatever path names it, before
+/// anything is written: `export --json X --geojson X` wrote the GeoJSON over the JSON and
+/// exited 0. So are outputs over inputs the command reads (a journal over the key file).
+#[test]
+fn two_outputs_of_one_command_on_one_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let x = dir.path().join("x.json");
+    let xs = x.to_str().unwrap();
+    let dotted = dir.path().join(".").join("x.json");
+    let ds = dotted.to_str().unwrap();
+    let want = "--geojson is the same file as --json";
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            xs,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            ds,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    assert!(!x.exists());
+    // An existing file, named once through a link.
+    std::fs::write(&x, b"mine").unwrap();
+    let link = dir.path().join("link.json");
+    std::os::unix::fs::symlink(&x, &link).unwrap();
+    let ls = link.to_str().unwrap();
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            ls,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    fails(
+        &["simulate", &g, "--log", ls, "--journal", xs],
+        "--log is the same file as --journal",
+    );
+    assert_eq!(std::fs::read(&x).unwrap(), b"mine");
+    let key = write(
+        dir.path(),
+        "k.hex",
+        "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n",
+    );
+    fails(
+        &["simulate", &g, "--key-file", &key, "--journal", &key],
+        "is the key file",
+    );
+    fails(
+        &["simulate", &g, "--key-file", &key, "--log", &key],
+        "is the key file",
+    );
+}

@@ -83,6 +83,9 @@ pub fn run(
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    for name in ["graph.bin", "log.json", "summary.md"] {
+        crate::output::refuse_same(&out.join(name), &[("the city file", city_path)])?;
+    }
     bar.set_message("building the skyroad graph");
     let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")
         .context("give another with --city")?;

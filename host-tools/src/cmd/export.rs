@@ -150,6 +150,9 @@ impl Args {
         if self.out.is_none() && self.geojson.is_none() {
             bail!("give --json OUT.json, --geojson OUT.geojson, or both");
         }
+        if let (Some(json), Some(geo)) = (&self.out, &self.geojson) {
+            crate::output::refuse_shared(&[("--json", json), ("--geojson", geo)])?;
+        }
         if let Some(out) = &self.out {
             run(&self.graph, out)?;
         }

@@ -41,6 +41,9 @@ pub struct Args {
 impl Args {
     /// Sends the commands; one JSON line per reply.
     pub fn run(self) -> anyhow::Result<super::Report> {
+        if let (Some(j), Some(f)) = (&self.journal, &self.file) {
+            crate::output::refuse_same(j, &[("the command file", f)])?;
+        }
         let mut cmds = match &self.file {
             Some(f) => read_commands(f)?,
             None => Vec::new(),
@@ -245,7 +248,9 @@ pub fn run(
         }
     };
     if let (Some(path), Some(b), Some(gp)) = (journal, &bytes, graph) {
-        crate::output::refuse_same(path, &[("the graph file", gp)])?;
+        let mut inputs = vec![("the graph file", gp)];
+        inputs.extend(key_file.map(|k| ("the key file", k)));
+        crate::output::refuse_same(path, &inputs)?;
         client = client.with_journal(link::Journal::open(path, b)?);
     }
     let mut out = Vec::new();

@@ -157,7 +157,13 @@ impl Args {
         if !(1..=600).contains(&self.headway_steps) {
             anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
         }
-        refuse_log_over_inputs(self.log.as_deref(), &self.graph, self.requests.as_deref())?;
+        refuse_outputs_over_inputs(
+            self.log.as_deref(),
+            self.journal.as_deref(),
+            &self.graph,
+            self.requests.as_deref(),
+            self.key_file.as_deref(),
+        )?;
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
         let cfg = ScenarioConfig {
@@ -174,7 +180,6 @@ impl Args {
         };
         let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
         if let Some(path) = &self.journal {
-            crate::output::refuse_same(path, &[("the graph file", self.graph.as_path())])?;
             client = client.with_journal(link::Journal::open(path, &bytes)?);
         }
         let run = crate::policy::fly_in_time(
@@ -237,21 +242,36 @@ pub struct Outcome {
     pub report: String,
 }
 
-/// Refuses a `--log` that names the graph or the requests file (it would overwrite them).
-fn refuse_log_over_inputs(
+/// Refuses a `--log` or `--journal` that names an input (the graph, the requests or the
+/// key file: it would overwrite it), and the two on one file.
+fn refuse_outputs_over_inputs(
     log: Option<&Path>,
+    journal: Option<&Path>,
     graph: &Path,
     requests: Option<&Path>,
+    key_file: Option<&Path>,
 ) -> anyhow::Result<()> {
-    let Some(log) = log else { return Ok(()) };
     let mut inputs = vec![("the graph file", graph)];
     inputs.extend(requests.map(|p| ("the requests file", p)));
-    crate::output::refuse_same(log, &inputs)
+    inputs.extend(key_file.map(|p| ("the key file", p)));
+    for out in log.iter().chain(journal.iter()) {
+        crate::output::refuse_same(out, &inputs)?;
+    }
+    if let (Some(log), Some(journal)) = (log, journal) {
+        crate::output::refuse_shared(&[("--journal", journal), ("--log", log)])?;
+    }
+    Ok(())
 }
 
 /// Runs the scenario.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
-    refuse_log_over_inputs(opts.log.as_deref(), &opts.graph, opts.requests.as_deref())?;
+    refuse_outputs_over_inputs(
+        opts.log.as_deref(),
+        opts.journal.as_deref(),
+        &opts.graph,
+        opts.requests.as_deref(),
+        opts.key_file.as_deref(),
+    )?;
     let bytes = super::inspect::load(&opts.graph)?;
     let g = super::inspect::view(&opts.graph, &bytes)?;
     let cfg = &opts.scenario;
@@ -277,7 +297,6 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         opts.key_file.as_deref(),
     )?;
     if let Some(path) = &opts.journal {
-        crate::output::refuse_same(path, &[("the graph file", opts.graph.as_path())])?;
         client = client.with_journal(link::Journal::open(path, &bytes)?);
     }
     let start = Instant::now();
