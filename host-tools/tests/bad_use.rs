@@ -1074,3 +1074,65 @@ fn two_outputs_of_one_command_on_one_file_are_refused() {
         "is the key file",
     );
 }
+
+/// `intents`' times must be writable and every volume last: an epoch so late that the run
+/// ends past year 9999 panicked inside the RFC 3339 formatter, and a step of a microsecond
+/// gave every volume `time_end == time_start`. Both are refused naming the option.
+#[test]
+fn intents_refuse_an_epoch_the_run_outlasts_and_a_step_below_the_resolution() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, _) = simulated(dir.path(), 6, 200);
+    let out = dir.path().join("intents.json");
+    let run = |epoch: &str, dt: &str| {
+        vec![
+            "intents".to_string(),
+            log.to_str().unwrap().to_string(),
+            "--graph".into(),
+            g.clone(),
+            "-o".into(),
+            out.to_str().unwrap().to_string(),
+            "--ground-w84-m".into(),
+            "-28".into(),
+            "--origin".into(),
+            ORIGIN.into(),
+            "--epoch".into(),
+            epoch.into(),
+            "--dt-s".into(),
+            dt.into(),
+        ]
+    };
+    fn args(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
+    let late = run("9999-12-31T23:59:00Z", "2");
+    fails(
+        &args(&late),
+        "--epoch 9999-12-31T23:59:00Z: the run lasts 400.000 s after it, past 9999-12-31T23:59:59.999Z",
+    );
+    for dt in ["0.000001", "0.0015", "0", "-2", "nan", "1e9"] {
+        fails(
+            &args(&run("2026-12-16T12:00:00Z", dt)),
+            &format!(
+                "'--dt-s <DT_S>': {dt}: expected seconds a step, a whole number of milliseconds"
+            ),
+        );
+    }
+    assert!(!out.exists());
+    // At the resolution itself every volume still ends after it starts.
+    succeeds(&args(&run("2026-12-16T12:00:00Z", "0.001")));
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let mut volumes = 0;
+    for i in doc["intents"].as_array().unwrap() {
+        for v in i["operational_intent"]["details"]["volumes"]
+            .as_array()
+            .unwrap()
+        {
+            volumes += 1;
+            assert!(
+                v["time_start"]["value"].as_str() < v["time_end"]["value"].as_str(),
+                "{v}"
+            );
+        }
+    }
+    assert!(volumes > 0);
+}

@@ -48,8 +48,9 @@ pub struct Args {
     /// The moment of the log's step 0, RFC 3339 in UTC (e.g. 2026-12-16T12:00:00Z).
     #[arg(long, value_parser = parse_epoch)]
     pub epoch: SystemTime,
-    /// Seconds a step, for a log of the paper's motion (a physical-motion log has its own).
-    #[arg(long)]
+    /// Seconds a step, for a log of the paper's motion (a physical-motion log has its own):
+    /// a whole number of milliseconds, the resolution of the times written.
+    #[arg(long, value_parser = parse_dt_s, allow_hyphen_values = true)]
     pub dt_s: Option<f64>,
     /// The ground's height above the WGS84 ellipsoid, metres: floors are altitudes above
     /// the ground, F3548 altitudes are W84 (in Lower Manhattan about -28: 5 m above the
@@ -124,10 +125,7 @@ impl Args {
                     "{}: the log has its own step ({ms} ms, physical motion); drop --dt-s",
                     self.log.display()
                 ),
-                (None, Some(s)) if s.is_finite() && s > 0.0 && s <= 86_400.0 => s,
-                (None, Some(s)) => {
-                    bail!("--dt-s {s}: expected seconds a step, above 0 and at most a day")
-                }
+                (None, Some(s)) => s,
                 (None, None) => bail!(
                     "{}: a log of the paper's motion counts steps, not seconds: give --dt-s, the seconds a step",
                     self.log.display()
@@ -160,6 +158,54 @@ impl Args {
             self.out.display()
         )))
     }
+}
+
+/// The output's resolution: F3548 times are written to the millisecond.
+const RESOLUTION_S: f64 = 0.001;
+
+/// Parses `--dt-s`: a whole number of milliseconds (so every volume, at least a step long,
+/// lasts at least one of the output's milliseconds), from one to a day.
+fn parse_dt_s(text: &str) -> Result<f64, String> {
+    let bad = || {
+        format!(
+            "{text}: expected seconds a step, a whole number of milliseconds (the resolution of the intents' times) from 0.001 to 86400"
+        )
+    };
+    let s: f64 = text.trim().parse().map_err(|_| bad())?;
+    let ms = s / RESOLUTION_S;
+    if !(s.is_finite() && (1.0..=86_400_000.0).contains(&ms.round()))
+        || (ms - ms.round()).abs() > 1e-6
+    {
+        return Err(bad());
+    }
+    Ok(s)
+}
+
+/// The latest time RFC 3339 can write: 9999-12-31T23:59:59.999Z.
+fn latest_time() -> SystemTime {
+    SystemTime::UNIX_EPOCH + Duration::from_millis(253_402_300_799_999)
+}
+
+/// Checks that every time of `flights`, `--epoch` plus its seconds, can be written.
+fn check_epoch(epoch: SystemTime, flights: &[Flight4D]) -> anyhow::Result<()> {
+    let last = flights
+        .iter()
+        .flat_map(|f| {
+            let legs = f.legs.iter().map(|l| l.2);
+            let states = f.states.iter().map(|s| s.0);
+            legs.chain(states).chain([f.end_s])
+        })
+        .fold(0.0, f64::max);
+    let room = latest_time()
+        .duration_since(epoch)
+        .map_or(0.0, |d| d.as_secs_f64());
+    if !(last <= room) {
+        bail!(
+            "--epoch {}: the run lasts {last:.3} s after it, past 9999-12-31T23:59:59.999Z, the latest time RFC 3339 writes: give an earlier epoch",
+            humantime::format_rfc3339(epoch)
+        );
+    }
+    Ok(())
 }
 
 /// A UUID (version 4's layout) drawn from `what`'s SHA-256: the same flight of the same
@@ -362,9 +408,12 @@ fn outline_of(
         .collect()
 }
 
-/// An F3548 `Time`, `t` seconds after `epoch`.
+/// An F3548 `Time`, `t` seconds after `epoch` (to the nearest millisecond: the steps are
+/// whole milliseconds, so two times a step apart never print the same; [`check_epoch`] has
+/// kept it within what RFC 3339 writes).
 fn time(epoch: SystemTime, t: f64) -> Value {
-    let t = epoch + Duration::from_secs_f64(t.max(0.0));
+    let ms = (t.max(0.0) / RESOLUTION_S).round() as u64;
+    let t = epoch + Duration::from_millis(ms);
     json!({"value": humantime::format_rfc3339_millis(t).to_string(), "format": "RFC3339"})
 }
 
@@ -378,6 +427,7 @@ pub fn intents(
     uss_base_url: &str,
     origin: Option<(f64, f64)>,
 ) -> anyhow::Result<Value> {
+    check_epoch(epoch, flights)?;
     let (frame, _) = super::export::frame_of(g, origin)?;
     let cell_m = f64::from(g.header().cell_m);
     let floors: Vec<f64> = (0..g.header().floors)
