@@ -240,6 +240,15 @@ pub fn time_windows(
     Ok(run.figures(reqs.len(), steps))
 }
 
+/// The most steps of headway (`--headway-steps`, `bench policy --headway`): ten minutes of
+/// 1 s steps.
+pub const MAX_HEADWAY_STEPS: u32 = 600;
+
+/// The value parser of a headway option: 1 to [`MAX_HEADWAY_STEPS`] steps.
+pub fn headway_steps_parser() -> clap::builder::RangedI64ValueParser<u32> {
+    clap::value_parser!(u32).range(1..=i64::from(MAX_HEADWAY_STEPS))
+}
+
 /// The ground station `bench policy` runs reserving in time: physical motion in 1 s steps,
 /// windows in tenths of a second, `headway` seconds between flights of a segment, waits of
 /// up to [`MAX_WAIT`] steps.
@@ -248,7 +257,9 @@ pub fn time_windows_config(headway: u32) -> skyroad_firmware::Config {
         motion: skyroad_firmware::motion::Motion::Physical,
         reservation: Reservation::TimeWindows {
             tick_ms: 1000 / TICKS_PER_STEP,
-            headway_ticks: headway * TICKS_PER_STEP,
+            // Past u32 the headway only grows (a segment held for ever), never wraps to a
+            // short one; the options keep it to MAX_HEADWAY_STEPS.
+            headway_ticks: headway.saturating_mul(TICKS_PER_STEP),
         },
         ..skyroad_firmware::Config::DEFAULT
     }

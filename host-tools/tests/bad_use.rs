@@ -1136,3 +1136,70 @@ fn intents_refuse_an_epoch_the_run_outlasts_and_a_step_below_the_resolution() {
     }
     assert!(volumes > 0);
 }
+
+/// A number a user types is checked by its option, whatever else the command does: `bench
+/// policy --headway 429496730` wrapped to 4 ticks and still reported no flights closer than
+/// the headway; `simulate --reservation time-windows` took a NaN or negative
+/// `--speed-jitter` and a NaN `--fault-rate` that whole-path runs refuse.
+#[test]
+fn numbers_are_checked_by_their_options_not_by_one_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    for h in ["429496730", "0", "601"] {
+        fails(
+            &["bench", "policy", &g, "--headway", h, "--hours", "0.01"],
+            &format!("invalid value '{h}' for '--headway <HEADWAY>': {h} is not in 1..=600"),
+        );
+    }
+    fails(
+        &["bench", "policy", &g, "--hours", "1e9", "--demand", "1e-6"],
+        "--hours 1000000000: 3600000000000 steps of a second, more than the 10000000",
+    );
+    for (opt, v) in [
+        ("--hours", "nan"),
+        ("--demand", "600,-1"),
+        ("--demand", "inf"),
+    ] {
+        fails(
+            &["bench", "policy", &g, opt, v],
+            "expected a finite number above 0",
+        );
+    }
+    let tw = ["--reservation", "time-windows", "--motion", "physical"];
+    for (opt, v) in [
+        ("--speed-jitter", "nan"),
+        ("--speed-jitter", "-1"),
+        ("--fault-rate", "nan"),
+        ("--late-rate", "nan"),
+        ("--late-rate", "1"),
+    ] {
+        let mut args = vec!["simulate", &g, opt, v];
+        fails(&args, "expected a number p with 0 <= p < 1");
+        args.extend(tw);
+        fails(&args, "expected a number p with 0 <= p < 1");
+    }
+    fails(
+        &["simulate", &g, "--headway-steps", "601"],
+        "601 is not in 1..=600",
+    );
+    // Heights of a storey or of a building without one: positive.
+    let geo = write(
+        dir.path(),
+        "b.geojson",
+        &format!(
+            r#"{{"type":"FeatureCollection","features":[{}]}}"#,
+            feature(-74.0, 40.70, r#"{"levels":3}"#)
+        ),
+    );
+    let out = dir.path().join("c.json");
+    let o = out.to_str().unwrap();
+    fails(
+        &["import-geojson", &geo, "-o", o, "--level-height-m=-1"],
+        "--level-height-m: expected a positive number of metres, got -1",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--default-height-m=0"],
+        "--default-height-m: expected a positive number of metres, got 0",
+    );
+    assert!(!out.exists());
+}

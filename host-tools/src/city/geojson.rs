@@ -397,6 +397,15 @@ pub fn import(
             bail!("{name}: expected a finite number of metres, got {v}");
         }
     }
+    // A storey or a building of no height (or below ground) is no building.
+    for (name, v) in [
+        ("--level-height-m", Some(hr.level_height_m)),
+        ("--default-height-m", hr.default_height_m),
+    ] {
+        if let Some(v) = v.filter(|&v| v <= 0.0) {
+            bail!("{name}: expected a positive number of metres, got {v}");
+        }
+    }
     if let Some(v) = sk.zone_lattice.filter(|v| !v.is_finite()) {
         bail!("--zone-lattice: expected a finite number of minimum widths, got {v}");
     }

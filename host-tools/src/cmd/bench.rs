@@ -110,16 +110,16 @@ pub enum Bench {
         /// The graph file.
         graph: std::path::PathBuf,
         /// Requests an hour; several (comma-separated) sweep the demand.
-        #[arg(long, value_delimiter = ',', default_value = "600")]
+        #[arg(long, value_delimiter = ',', default_value = "600", value_parser = super::numbers::positive)]
         demand: Vec<f64>,
         /// Hours simulated (1 s steps).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = super::numbers::positive)]
         hours: f64,
         /// Seed of the arrivals.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Steps kept clear between two flights of one segment (time windows).
-        #[arg(long, default_value_t = 1)]
+        /// Steps kept clear between two flights of one segment (time windows), 1 to 600.
+        #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
         headway: u32,
         /// Flights at once: the reference firmware's 64 under both policies, or each
         /// policy's most (127 whole path, 254 in time), so that the airspace binds.
@@ -172,7 +172,14 @@ impl Args {
             } => {
                 let bytes = crate::cmd::inspect::load(&graph)?;
                 let g = crate::cmd::inspect::view(&graph, &bytes)?;
-                let steps = (hours * 3600.0).ceil() as u32;
+                let steps = (hours * 3600.0).ceil();
+                if steps > f64::from(crate::simulate::MAX_STEPS) {
+                    anyhow::bail!(
+                        "--hours {hours}: {steps} steps of a second, more than the {} one run holds",
+                        crate::simulate::MAX_STEPS
+                    );
+                }
+                let steps = steps as u32;
                 let mut runs = Vec::new();
                 for &d in &demand {
                     let reqs = crate::policy::poisson_requests(&g, d, hours, seed)?;

@@ -11,6 +11,7 @@ pub mod inspect;
 pub mod intents;
 pub mod link;
 pub mod mission;
+pub mod numbers;
 pub mod plan;
 pub mod render;
 pub mod simulate;

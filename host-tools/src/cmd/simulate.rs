@@ -56,11 +56,12 @@ pub struct Args {
         help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
     )]
     pub link: String,
-    /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay).
-    #[arg(long, default_value_t = 0.0)]
+    /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay), 0 <= p < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub fault_rate: f64,
-    /// Probability per step that a flying UAS is held back (exercises overdue handling).
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability per step that a flying UAS is held back (exercises overdue handling),
+    /// 0 <= p < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub late_rate: f64,
     /// Close the segments in a box from step FROM until step UNTIL
     /// (`FROM:UNTIL:x0,y0,z0,x1,y1,z1`, metres; repeatable).
@@ -77,15 +78,17 @@ pub struct Args {
     /// station must run the same: --link sim is set up so).
     #[arg(long, value_enum, default_value_t = crate::simulate::MotionMode::Paper)]
     pub motion: crate::simulate::MotionMode,
-    /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u).
-    #[arg(long, default_value_t = 0.0)]
+    /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u),
+    /// 0 <= J < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub speed_jitter: f64,
     /// What a flight holds: the paper's whole path until released, or a window in time on
     /// each segment (physical motion; --link sim is set up so, a device must run it).
     #[arg(long, value_enum, default_value_t = ReservationArg::WholePath)]
     pub reservation: ReservationArg,
-    /// With --reservation time-windows: the headway between two flights on a segment, steps.
-    #[arg(long, default_value_t = 1)]
+    /// With --reservation time-windows: the headway between two flights on a segment, steps
+    /// (1 to 600).
+    #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
     pub headway_steps: u32,
     /// Sign every frame with the key in this file (64 hex digits) and accept only replies
     /// signed with it; `--link sim` runs a ground station provisioned with the same key.
@@ -153,9 +156,6 @@ impl Args {
         }
         if !(0.0..1.0).contains(&self.late_rate) {
             anyhow::bail!("--late-rate must be in [0, 1)");
-        }
-        if !(1..=600).contains(&self.headway_steps) {
-            anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
         }
         refuse_outputs_over_inputs(
             self.log.as_deref(),
