@@ -1203,3 +1203,82 @@ fn numbers_are_checked_by_their_options_not_by_one_policy() {
     );
     assert!(!out.exists());
 }
+
+/// A grid placed across the antimeridian is refused naming the option: `export
+/// --origin=179.999,0` wrote rings from +179.99 to -179.99, drawn round the globe. `plan`
+/// and `intents` place the grid the same way.
+#[test]
+fn a_grid_across_the_antimeridian_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, log_doc) = simulated(dir.path(), 6, 200);
+    let out = dir.path().join("t.geojson");
+    let o = out.to_str().unwrap();
+    let want = "--origin 179.999,0: the grid (200 x 180 m) reaches across the antimeridian";
+    fails(&["export", &g, "--geojson", o, "--origin=179.999,0"], want);
+    let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
+    let uas = f.uas.to_string();
+    let l = log.to_str().unwrap();
+    fails(
+        &[
+            "plan",
+            l,
+            "--graph",
+            &g,
+            "--uas",
+            &uas,
+            "-o",
+            o,
+            "--origin=179.999,0",
+        ],
+        want,
+    );
+    assert!(!out.exists());
+    // West of it, all in the western hemisphere, is fine.
+    succeeds(&["export", &g, "--geojson", o, "--origin=-179.999,0"]);
+}
+
+/// The city's georeference and rotation are checked when it is read, naming the field: a
+/// `grid.rotation_deg` of 1e300 failed only after the whole build, and a projection centre
+/// 60 degrees from the grid origin was accepted (the projection is a local one).
+#[test]
+fn a_citys_georeference_and_rotation_are_checked_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let geo = |clon: f64, clat: f64| {
+        CITY.replace(
+            "\"name\": \"t\",",
+            &format!(
+                r#""name": "t", "geo": {{"projection": "tmerc", "centre_lon": {clon}, "centre_lat": {clat}, "origin_lon": -74.01, "origin_lat": 40.70}},"#
+            ),
+        )
+    };
+    let cases = [
+        (
+            CITY.replace("\"cell_m\": 5.0 }", "\"cell_m\": 5.0, \"rotation_deg\": 1e300 }"),
+            "grid.rotation_deg: expected degrees within +-360, got 1000000000000000000",
+        ),
+        (
+            geo(-14.01, 40.70),
+            "geo.centre_lon: the projection's centre (-14.01, 40.7) is 44.6 degrees from the grid origin",
+        ),
+        (
+            geo(-74.01, -19.3),
+            "geo.centre_lat: the projection's centre (-74.01, -19.3) is 60.0 degrees from the grid origin (-74.01, 40.7): expected at most 10 degrees",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        assert_ne!(text, CITY);
+        let city = write(dir.path(), &format!("g{i}.json"), text);
+        let out = dir.path().join(format!("g{i}.bin"));
+        let o = run_bounded(
+            &["build-graph", &city, "-o", out.to_str().unwrap()],
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+        assert!(!out.exists());
+    }
+    // A centre beside the origin, as import-geojson writes it, builds.
+    let city = write(dir.path(), "near.json", &geo(-74.009, 40.701));
+    let out = dir.path().join("near.bin");
+    succeeds(&["build-graph", &city, "-o", out.to_str().unwrap()]);
+}

@@ -14,6 +14,23 @@ use serde::{Deserialize, Serialize};
 /// The only projection the city format knows so far.
 pub const TRANSVERSE_MERCATOR: &str = "tmerc";
 
+/// The farthest the projection's centre may lie from the grid origin, degrees of arc: the
+/// transverse Mercator is a local one (`import-geojson` centres it on the area, so the
+/// origin is half the city away: at most 6.4 degrees for the largest city, 1 000 km a side).
+pub const MAX_CENTRE_ARC_DEG: f64 = 10.0;
+
+/// The largest `grid.rotation_deg` magnitude, degrees: a turn, either way.
+pub const MAX_ROTATION_DEG: f64 = 360.0;
+
+/// The great-circle angle between two points, degrees (on a sphere: the bound it is
+/// checked against is coarse).
+fn arc_deg((lon0, lat0): (f64, f64), (lon1, lat1): (f64, f64)) -> f64 {
+    let (p0, p1) = (lat0.to_radians(), lat1.to_radians());
+    let (dp, dl) = (p1 - p0, (lon1 - lon0).to_radians());
+    let h = (dp / 2.0).sin().powi(2) + p0.cos() * p1.cos() * (dl / 2.0).sin().powi(2);
+    (2.0 * h.sqrt().min(1.0).asin()).to_degrees()
+}
+
 /// The georeference of a city.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -115,6 +132,28 @@ impl Geo {
                 return Some((field, format!("{v}: expected degrees within +-{lim}")));
             }
         }
+        let (centre, origin) = (
+            (self.centre_lon, self.centre_lat),
+            (self.origin_lon, self.origin_lat),
+        );
+        let arc = arc_deg(centre, origin);
+        if arc > MAX_CENTRE_ARC_DEG {
+            // Name the coordinate that is farther off.
+            let along_lon = arc_deg(centre, (self.origin_lon, self.centre_lat));
+            let along_lat = (self.centre_lat - self.origin_lat).abs();
+            let field = if along_lon >= along_lat {
+                "centre_lon"
+            } else {
+                "centre_lat"
+            };
+            return Some((
+                field,
+                format!(
+                    "the projection's centre ({}, {}) is {arc:.1} degrees from the grid origin ({}, {}): expected at most {MAX_CENTRE_ARC_DEG} degrees (the projection is a local one, centred on the city)",
+                    self.centre_lon, self.centre_lat, self.origin_lon, self.origin_lat
+                ),
+            ));
+        }
         None
     }
 
@@ -148,6 +187,24 @@ impl Frame {
     pub fn to_wgs84(&self, x: f64, y: f64) -> anyhow::Result<(f64, f64)> {
         let p = turn(-self.rotation_deg, (self.origin.0 + x, self.origin.1 + y));
         self.proj.inverse(p.0, p.1)
+    }
+
+    /// The westmost and eastmost longitudes of the domain `[0, w] x [0, h]` metres, when its
+    /// outline crosses the antimeridian (its longitudes then span more than 180 degrees, the
+    /// rule `import-geojson` refuses data by); `None` when it does not.
+    pub fn across_antimeridian(&self, w: f64, h: f64) -> anyhow::Result<Option<(f64, f64)>> {
+        // The outline's sides are curves on the globe: sample each, not only the corners.
+        const PER_SIDE: u32 = 64;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..=PER_SIDE {
+            let t = f64::from(i) / f64::from(PER_SIDE);
+            for (x, y) in [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)] {
+                let (lon, _) = self.to_wgs84(x, y)?;
+                lo = lo.min(lon);
+                hi = hi.max(lon);
+            }
+        }
+        Ok((hi - lo > 180.0).then_some((lo, hi)))
     }
 
     /// WGS84 `(lon, lat)` degrees to city metres `(x, y)`.

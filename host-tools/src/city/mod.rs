@@ -330,6 +330,17 @@ impl City {
             }
         }
         positive("grid.cell_m", g.cell_m)?;
+        if let Some(r) = g.rotation_deg {
+            if !(r.is_finite() && r.abs() <= georef::MAX_ROTATION_DEG) {
+                return err(
+                    "grid.rotation_deg",
+                    format!(
+                        "expected degrees within +-{}, got {r}",
+                        georef::MAX_ROTATION_DEG
+                    ),
+                );
+            }
+        }
         let f = &self.floors;
         if !(1..=MAX_FLOORS).contains(&f.count) {
             return err(

@@ -204,7 +204,20 @@ pub fn frame_of(
             "the graph has no georeference (its city had no `geo` block: a synthetic or hand-written city, or a graph format before 4); give --origin LON,LAT for its grid origin"
         ),
     };
-    Ok((geo.frame(rotation)?, rotation))
+    let frame = geo.frame(rotation)?;
+    let h = g.header();
+    let cell_m = f64::from(h.cell_m);
+    let (w, ht) = (f64::from(h.nx) * cell_m, f64::from(h.ny) * cell_m);
+    if let Some((lo, hi)) = frame.across_antimeridian(w, ht)? {
+        let whose = match origin {
+            Some((lon, lat)) => format!("--origin {lon},{lat}"),
+            None => "the graph's georeference".to_string(),
+        };
+        bail!(
+            "{whose}: the grid ({w} x {ht} m) reaches across the antimeridian (its outline spans longitudes {lo:.4} to {hi:.4}): not supported (a map would draw its rings round the globe), as import-geojson refuses such data"
+        );
+    }
+    Ok((frame, rotation))
 }
 
 /// The graph's segments and skyroads as a GeoJSON FeatureCollection in WGS84: each
