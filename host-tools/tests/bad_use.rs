@@ -1282,3 +1282,93 @@ fn a_citys_georeference_and_rotation_are_checked_up_front() {
     let out = dir.path().join("near.bin");
     succeeds(&["build-graph", &city, "-o", out.to_str().unwrap()]);
 }
+
+/// A time-windows log given to `plan` said ``missing field `start` at ... column 971``: the
+/// plan of a flight reserving in time is its path as well, so `plan` reads it; `render`,
+/// which draws whole-path runs, says what the file is.
+#[test]
+fn a_time_windows_log_is_planned_or_named_as_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let log = dir.path().join("tw.json");
+    let l = log.to_str().unwrap();
+    succeeds(&[
+        "simulate",
+        &g,
+        "--uas",
+        "6",
+        "--steps",
+        "200",
+        "--reservation",
+        "time-windows",
+        "--motion",
+        "physical",
+        "--log",
+        l,
+    ]);
+    let doc: host_tools::policy::TimedLog =
+        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let f = doc.flights.first().expect("a flight allocated");
+    let out = dir.path().join("tw.plan");
+    let o = out.to_str().unwrap();
+    fails(
+        &[
+            "plan", l, "--graph", &g, "--uas", "77", "-o", o, "--origin", ORIGIN,
+        ],
+        "no UAS 77 among the log's",
+    );
+    let uas = f.uas.to_string();
+    succeeds(&[
+        "plan", l, "--graph", &g, "--uas", &uas, "-o", o, "--origin", ORIGIN,
+    ]);
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    assert_waypoints_in_path(&plan, &path, &g);
+    assert_eq!(plan["mission"]["cruiseSpeed"], 10.0);
+    let png = dir.path().join("p.png");
+    fails(
+        &["render", &g, "--log", l, "--at", "5", "-o", png.to_str().unwrap()],
+        "tw.json: a time-windows log (simulate --reservation time-windows): this reads the logs of whole-path runs",
+    );
+}
+
+/// `plan LOG --submit A,B` ignored `--submit` (it needs `--link`): refused by clap.
+#[test]
+fn plan_refuses_submit_without_a_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, _) = simulated(dir.path(), 3, 50);
+    let out = dir.path().join("x.plan");
+    fails(
+        &[
+            "plan",
+            log.to_str().unwrap(),
+            "--submit",
+            "1,2",
+            "--graph",
+            &g,
+            "--uas",
+            "1",
+            "-o",
+            out.to_str().unwrap(),
+            "--origin",
+            ORIGIN,
+        ],
+        "the argument '[LOG]' cannot be used with '--submit <SUBMIT>'",
+    );
+    assert!(!out.exists());
+}
+
+/// With no route pairs to measure, `inspect` printed "detour median 0.00": it says there
+/// were none.
+#[test]
+fn inspect_says_when_there_are_no_route_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = graph_of(
+        dir.path(),
+        &CITY.replace("\"count\": 2", "\"count\": 1"),
+        "one",
+    );
+    let s = succeeds(&["inspect", &one]);
+    assert!(s.contains("routes: no pairs at least 100 m apart"), "{s}");
+    assert!(!s.contains("median 0.00"), "{s}");
+}

@@ -87,39 +87,29 @@ impl Args {
         }
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
-        let text = crate::input::read(&self.log, crate::input::limits::LOG, "log")?;
-        let timed = serde_json::from_slice::<Value>(&text)
-            .ok()
-            .is_some_and(|v| v["reservation"] == crate::policy::TIME_WINDOWS_LOG);
+        use super::render::AnyLog;
         let mut refused = None;
-        let flights = if timed {
-            let log: crate::policy::TimedLog = serde_json::from_slice(&text)
-                .with_context(|| format!("{}: not a time-windows log", self.log.display()))?;
-            if log.graph_crc != g.header().crc {
-                bail!(
-                    "{}: the log is of the graph with CRC {:#010x}, not of this graph ({:#010x})",
-                    self.log.display(),
-                    log.graph_crc,
-                    g.header().crc
+        let flights = match super::render::read_any_log(&self.log)? {
+            AnyLog::TimeWindows(log) => {
+                super::render::check_timed_log_for(&self.log, &log, &g)?;
+                if self.dt_s.is_some() {
+                    bail!(
+                        "{}: the log has its own step ({} ms); drop --dt-s",
+                        self.log.display(),
+                        log.dt_ms
+                    );
+                }
+                refused = Some(
+                    log.rejected
+                        .iter()
+                        .map(|(r, n)| json!({"reason": r, "requests": n}))
+                        .collect::<Vec<_>>(),
                 );
+                in_time(&log)
             }
-            if self.dt_s.is_some() {
-                bail!(
-                    "{}: the log has its own step ({} ms); drop --dt-s",
-                    self.log.display(),
-                    log.dt_ms
-                );
-            }
-            refused = Some(
-                log.rejected
-                    .iter()
-                    .map(|(r, n)| json!({"reason": r, "requests": n}))
-                    .collect::<Vec<_>>(),
-            );
-            in_time(&log)
-        } else {
-            let log = super::render::read_log_for(&self.log, &g)?;
-            let dt_s = match (log.dt_ms, self.dt_s) {
+            AnyLog::WholePath(log) => {
+                super::render::check_log_for(&self.log, &log, &g)?;
+                let dt_s = match (log.dt_ms, self.dt_s) {
                 (Some(ms), None) => f64::from(ms) / 1000.0,
                 (Some(ms), Some(_)) => bail!(
                     "{}: the log has its own step ({ms} ms, physical motion); drop --dt-s",
@@ -131,7 +121,8 @@ impl Args {
                     self.log.display()
                 ),
             };
-            whole_path(&log, dt_s)
+                whole_path(&log, dt_s)
+            }
         };
         let doc = intents(
             &g,

@@ -32,7 +32,7 @@ pub struct Args {
     pub link: Option<String>,
     /// With --link: submit `START,GOAL` (segment ids) for `--uas` first, and plan the path
     /// the ground station allocates.
-    #[arg(long, requires = "link", value_parser = parse_pair)]
+    #[arg(long, requires = "link", conflicts_with = "log", value_parser = parse_pair)]
     pub submit: Option<(u32, u32)>,
     /// The graph the simulation ran on (or the ground station runs: checked by its CRC).
     #[arg(long)]
@@ -68,10 +68,18 @@ impl Args {
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
         let doc = match (&self.log, &self.link) {
-            (Some(l), _) => {
-                let log = super::render::read_log_for(l, &g)?;
-                plan(&g, &log, self.uas, self.origin).with_context(|| format!("{}", l.display()))?
-            }
+            (Some(l), _) => match super::render::read_any_log(l)? {
+                super::render::AnyLog::WholePath(log) => {
+                    super::render::check_log_for(l, &log, &g)?;
+                    plan(&g, &log, self.uas, self.origin)
+                        .with_context(|| format!("{}", l.display()))?
+                }
+                super::render::AnyLog::TimeWindows(log) => {
+                    super::render::check_timed_log_for(l, &log, &g)?;
+                    plan_in_time(&g, &log, self.uas, self.origin)
+                        .with_context(|| format!("{}", l.display()))?
+                }
+            },
             (None, Some(spec)) => {
                 let (path, speed) = live_path(spec, &g, self.uas, self.submit)
                     .with_context(|| format!("--link {spec}"))?;
@@ -213,6 +221,25 @@ pub fn plan(
     }
     let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
     plan_of_path(g, &path, f.speed_cm_s.map(|v| f64::from(v) / 100.0), origin)
+}
+
+/// The plan of UAS `uas`'s flight in the time-windows log `log` over `g` (its path; the
+/// windows' timing is not part of a QGroundControl plan), at the speed such runs fly.
+pub fn plan_in_time(
+    g: &GraphView<'_>,
+    log: &crate::policy::TimedLog,
+    uas: u32,
+    origin: Option<(f64, f64)>,
+) -> anyhow::Result<Value> {
+    let Some(f) = log.flights.iter().find(|f| f.uas == uas) else {
+        bail!(
+            "flights: no UAS {uas} among the log's {} allocated flights (a time-windows log keeps only those)",
+            log.flights.len()
+        );
+    };
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    let speed = f64::from(crate::policy::SPEED_M_S);
+    plan_of_path(g, &path, Some(speed), origin)
 }
 
 /// The plan of a flight along `path` at `speed` m/s (`None`: 10 m/s in the plan's cruise

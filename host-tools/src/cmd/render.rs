@@ -115,16 +115,60 @@ pub fn psi_of(
     Ok(built.floors.into_iter().map(|f| f.field.psi).collect())
 }
 
-/// Reads a `simulate --log` file.
-pub fn read_log(path: &Path) -> anyhow::Result<SimLog> {
-    let text = crate::input::read_to_string(path, crate::input::limits::LOG, "log")?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a simulate log", path.display()))
+/// A `simulate --log` file of either policy: they are told apart by the time-windows log's
+/// `reservation` key (a whole-path log has none).
+#[derive(Debug)]
+pub enum AnyLog {
+    /// The paper's whole-path lock (`simulate --log`).
+    WholePath(Box<SimLog>),
+    /// Reserving in time (`simulate --reservation time-windows --log`).
+    TimeWindows(Box<crate::policy::TimedLog>),
 }
 
-/// Reads a log and checks that it belongs to `g` and is whole: its graph CRC is the graph's,
-/// and it records as many steps as its settings say.
+/// Reads a `simulate --log` file of either policy.
+pub fn read_any_log(path: &Path) -> anyhow::Result<AnyLog> {
+    let text = crate::input::read(path, crate::input::limits::LOG, "log")?;
+    let timed = serde_json::from_slice::<serde_json::Value>(&text)
+        .ok()
+        .is_some_and(|v| v["reservation"] == crate::policy::TIME_WINDOWS_LOG);
+    Ok(if timed {
+        AnyLog::TimeWindows(
+            serde_json::from_slice(&text)
+                .with_context(|| format!("{}: not a time-windows log", path.display()))?,
+        )
+    } else {
+        AnyLog::WholePath(
+            serde_json::from_slice(&text)
+                .with_context(|| format!("{}: not a simulate log", path.display()))?,
+        )
+    })
+}
+
+/// Reads a whole-path `simulate --log` file; a time-windows log is refused as such.
+pub fn read_log(path: &Path) -> anyhow::Result<SimLog> {
+    match read_any_log(path)? {
+        AnyLog::WholePath(log) => Ok(*log),
+        AnyLog::TimeWindows(_) => anyhow::bail!(
+            "{}: a time-windows log (simulate --reservation time-windows): this reads the logs of whole-path runs",
+            path.display()
+        ),
+    }
+}
+
+/// Reads a whole-path log and checks it with [`check_log_for`].
 pub fn read_log_for(path: &Path, g: &skyroad_shared::GraphView<'_>) -> anyhow::Result<SimLog> {
     let log = read_log(path)?;
+    check_log_for(path, &log, g)?;
+    Ok(log)
+}
+
+/// Checks that the whole-path log read from `path` belongs to `g` and is whole: its graph
+/// CRC is the graph's, and it records as many steps as its settings say.
+pub fn check_log_for(
+    path: &Path,
+    log: &SimLog,
+    g: &skyroad_shared::GraphView<'_>,
+) -> anyhow::Result<()> {
     let crc = g.header().crc;
     match log.graph_crc {
         Some(c) if c == crc => {}
@@ -145,7 +189,24 @@ pub fn read_log_for(path: &Path, g: &skyroad_shared::GraphView<'_>) -> anyhow::R
             log.reserved.len()
         );
     }
-    Ok(log)
+    Ok(())
+}
+
+/// Checks that the time-windows log read from `path` is of `g`.
+pub fn check_timed_log_for(
+    path: &Path,
+    log: &crate::policy::TimedLog,
+    g: &skyroad_shared::GraphView<'_>,
+) -> anyhow::Result<()> {
+    let crc = g.header().crc;
+    if log.graph_crc != crc {
+        anyhow::bail!(
+            "{}: the log is of the graph with CRC {:#010x}, not of this graph ({crc:#010x}): give the graph the simulation ran on",
+            path.display(),
+            log.graph_crc
+        );
+    }
+    Ok(())
 }
 
 /// Runs `render`; returns what was written.
