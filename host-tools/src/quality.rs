@@ -570,14 +570,22 @@ pub fn report(
             HopCost::Climb => ", hops costed as the horizontal offset plus the climb",
             HopCost::Axes => ", hops costed along the floors' axes plus the climb",
         };
+        // With no pair there is no detour to give: a median of 0 would read as a figure.
+        let paths = if r.pairs == 0 {
+            format!("no pairs at least {MIN_PAIR_M} m apart with a path between them (seed {ROUTE_SEED}): no detour to measure")
+        } else {
+            format!(
+                "{} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}{model}): detour median {:.2}, p90 {:.2}; {} of the moves change floor",
+                r.pairs,
+                r.median_detour,
+                r.p90_detour,
+                pc(r.floor_change_share),
+            )
+        };
+        let open = if r.pairs == 0 { "routes: " } else { "routes (" };
         out += &format!(
-            "routes ({} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}{model}): detour median {:.2}, p90 {:.2}; {} of the moves change floor; {} hops, the most backwards {:.1} m{back}\n",
-            r.pairs,
-            r.median_detour,
-            r.p90_detour,
-            pc(r.floor_change_share),
-            r.hops,
-            r.max_backward_hop_m,
+            "{open}{paths}; {} hops, the most backwards {:.1} m{back}\n",
+            r.hops, r.max_backward_hop_m,
         );
     }
     out
