@@ -322,6 +322,13 @@ pub fn read_requests(path: &std::path::Path) -> anyhow::Result<Vec<RequestSpec>>
             goal: num(3, "goal")?,
         });
     }
+    if out.len() > MAX_UAS as usize {
+        bail!(
+            "{}: {} requests, at most {MAX_UAS} in one scenario",
+            path.display(),
+            out.len()
+        );
+    }
     let mut seen = std::collections::BTreeSet::new();
     for r in &out {
         if !seen.insert(r.uas) {

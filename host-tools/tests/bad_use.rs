@@ -1372,3 +1372,17 @@ fn inspect_says_when_there_are_no_route_pairs() {
     assert!(s.contains("routes: no pairs at least 100 m apart"), "{s}");
     assert!(!s.contains("median 0.00"), "{s}");
 }
+
+/// A solver tolerance of NaN ran `bench laplace` to its iteration cap and failed `bench
+/// build` after the solve: refused by the option, like build-graph's.
+#[test]
+fn a_tolerance_is_checked_by_its_option() {
+    for words in [
+        &["bench", "laplace", "--size", "64", "--tol", "nan"][..],
+        &["bench", "build", "city.json", "--tol", "nan"],
+        &["build-graph", "city.json", "--tol", "nan"],
+        &["build-graph", "city.json", "--tol", "-1"],
+    ] {
+        fails(words, "expected a relative residual r with 0 < r < 1");
+    }
+}

@@ -65,9 +65,20 @@ fn build_graph_inspect_and_link_run_in_process() {
 
 #[test]
 fn argument_checks_live_with_their_command() {
-    let e = parse::<cmd::build_graph::Args>(&[&example(), "--tol", "2"])
-        .run()
-        .unwrap_err();
+    // A number's range is its option's: clap refuses it, and run() again for Args built
+    // without clap.
+    let words = ["host-tools", &example(), "--tol", "2"];
+    let e = One::<cmd::build_graph::Args>::try_parse_from(words)
+        .err()
+        .expect("--tol 2 refused");
+    assert!(
+        e.to_string()
+            .contains("2: expected a relative residual r with 0 < r < 1"),
+        "{e}"
+    );
+    let mut a = parse::<cmd::build_graph::Args>(&[&example()]);
+    a.tol = 2.0;
+    let e = a.run().unwrap_err();
     assert_eq!(e.to_string(), "--tol must be in (0, 1), got 2");
     let e = parse::<cmd::render::Args>(&["g.bin", "--floor", "1", "--width", "10"])
         .run()

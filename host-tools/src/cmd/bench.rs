@@ -95,7 +95,7 @@ pub enum Bench {
         /// The city file.
         city: std::path::PathBuf,
         /// Relative residual.
-        #[arg(long, default_value_t = 1e-8)]
+        #[arg(long, default_value_t = 1e-8, value_parser = super::numbers::tolerance)]
         tol: f64,
         /// Also solve every floor's Laplace system with a Python peer: pyamg or spsolve.
         #[arg(long)]
@@ -142,7 +142,7 @@ pub enum Bench {
         #[arg(long, default_value_t = 8)]
         floors: usize,
         /// Relative residual.
-        #[arg(long, default_value_t = 1e-8)]
+        #[arg(long, default_value_t = 1e-8, value_parser = super::numbers::tolerance)]
         tol: f64,
         /// Also solve the first floor with a Python peer: pyamg or spsolve.
         #[arg(long)]

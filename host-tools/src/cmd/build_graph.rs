@@ -27,7 +27,7 @@ pub struct Args {
     )]
     pub psi_dir: Option<PathBuf>,
     /// Relative residual the Laplace solve must reach.
-    #[arg(long, default_value_t = 1e-8)]
+    #[arg(long, default_value_t = 1e-8, value_parser = super::numbers::tolerance, allow_hyphen_values = true)]
     pub tol: f64,
     /// Most CG iterations per floor.
     #[arg(long, default_value_t = 200)]
@@ -50,6 +50,7 @@ impl Args {
     /// Checks the arguments, builds and writes the graph; the summary.
     pub fn run(self) -> anyhow::Result<super::Report> {
         let tol = self.tol;
+        // The option's parser checks it too; this is for Args built without clap.
         if !(tol > 0.0 && tol < 1.0) {
             anyhow::bail!("--tol must be in (0, 1), got {tol}");
         }

@@ -18,6 +18,16 @@ pub fn positive(s: &str) -> Result<f64, String> {
     }
 }
 
+/// A relative residual a solve must reach, in `(0, 1)` (`--tol`).
+pub fn tolerance(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v < 1.0 => Ok(v),
+        _ => Err(format!(
+            "{s}: expected a relative residual r with 0 < r < 1"
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -33,5 +43,9 @@ mod tests {
             assert!(positive(bad).is_err(), "{bad}");
         }
         assert_eq!(positive("1e-3"), Ok(1e-3));
+        for bad in ["nan", "0", "1", "-1e-8", "inf"] {
+            assert!(tolerance(bad).is_err(), "{bad}");
+        }
+        assert_eq!(tolerance("1e-8"), Ok(1e-8));
     }
 }
