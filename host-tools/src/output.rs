@@ -257,12 +257,19 @@ fn file_id(path: &Path) -> Option<FileId> {
         Ok(m) if m.file_type().is_file() => Some(FileId::Inode(m.dev(), m.ino())),
         Ok(_) => None,
         Err(_) => {
-            let name = path.file_name()?;
-            let dir = match path.parent() {
-                Some(p) if !p.as_os_str().is_empty() => p,
-                _ => Path::new("."),
-            };
-            Some(FileId::Path(fs::canonicalize(dir).ok()?.join(name)))
+            // The nearest ancestor that exists, resolved, and the rest of the path (its
+            // folders may be made by the command, as `--psi-dir` is).
+            let abs = std::path::absolute(path).ok()?;
+            let mut rest = Vec::new();
+            let mut at = abs.as_path();
+            loop {
+                if let Ok(real) = fs::canonicalize(at) {
+                    let id = rest.iter().rev().fold(real, |p: PathBuf, c| p.join(c));
+                    return Some(FileId::Path(id));
+                }
+                rest.push(at.file_name()?.to_os_string());
+                at = at.parent()?;
+            }
         }
     }
 }
@@ -308,6 +315,9 @@ mod tests {
         std::os::unix::fs::symlink(&a, &link).unwrap();
         assert!(refuse_shared(&[("--log", &a), ("--journal", &link)]).is_err());
         assert!(refuse_shared(&[("--log", &a), ("--journal", &d.join("b"))]).is_ok());
+        // In a folder yet to be made.
+        let (n, m) = (d.join("new/x.npy"), d.join("new/./x.npy"));
+        assert!(refuse_shared(&[("-o", &n), ("--psi-dir", &m)]).is_err());
         // Devices are written through: two outputs may both go to /dev/null.
         let null = Path::new("/dev/null");
         assert!(refuse_shared(&[("--json", null), ("--geojson", null)]).is_ok());

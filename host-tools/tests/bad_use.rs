@@ -1386,3 +1386,32 @@ fn a_tolerance_is_checked_by_its_option() {
         fails(words, "expected a relative residual r with 0 < r < 1");
     }
 }
+
+/// build-graph's graph and its `--psi-dir` fields must not land on one file, checked before
+/// the build; `bench policy --plot` must not overwrite the graph it reads.
+#[test]
+fn build_graph_and_bench_outputs_do_not_overwrite_each_other_or_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let city = write(dir.path(), "c.json", CITY);
+    let psi = dir.path().join("psi");
+    let out = psi.join("floor-1-psi.npy");
+    fails(
+        &[
+            "build-graph",
+            &city,
+            "-o",
+            out.to_str().unwrap(),
+            "--psi-dir",
+            psi.to_str().unwrap(),
+        ],
+        "floor-1-psi.npy: --psi-dir is the same file as -o",
+    );
+    assert!(!out.exists());
+    let g = graph_of(dir.path(), CITY, "t");
+    let before = std::fs::read(&g).unwrap();
+    fails(
+        &["bench", "policy", &g, "--hours", "0.01", "--plot", &g],
+        "is the graph file",
+    );
+    assert_eq!(std::fs::read(&g).unwrap(), before);
+}

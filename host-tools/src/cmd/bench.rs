@@ -170,6 +170,9 @@ impl Args {
                 plot,
                 json,
             } => {
+                if let Some(p) = &plot {
+                    crate::output::refuse_same(p, &[("the graph file", &graph)])?;
+                }
                 let bytes = crate::cmd::inspect::load(&graph)?;
                 let g = crate::cmd::inspect::view(&graph, &bytes)?;
                 let steps = (hours * 3600.0).ceil();

@@ -138,12 +138,38 @@ pub struct Outcome {
     pub warnings: Vec<String>,
 }
 
+/// The `--psi-dir` files of floor index `h`: its psi field and its keep-out zones.
+fn psi_file_pair(dir: &Path, h: usize) -> (PathBuf, PathBuf) {
+    (
+        dir.join(format!("floor-{}-psi.npy", h + 1)),
+        dir.join(format!("floor-{}-keepout.npy", h + 1)),
+    )
+}
+
+/// Every `--psi-dir` file of `floors` floors.
+fn psi_files(dir: &Path, floors: u32) -> impl Iterator<Item = PathBuf> + '_ {
+    (0..floors as usize).flat_map(move |h| {
+        let (a, b) = psi_file_pair(dir, h);
+        [a, b]
+    })
+}
+
 /// Runs the command.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     crate::output::refuse_same(&opts.out, &[("the city file", &opts.city)])?;
     let text = crate::input::read(&opts.city, crate::input::limits::CITY, "city file")?;
     let city = City::parse(&text, &opts.city.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
+    if let Some(dir) = &opts.psi_dir {
+        // Before the build: the graph and the fields must not land on one file, nor on the city.
+        let fields: Vec<PathBuf> = psi_files(dir, city.floors.count).collect();
+        let mut outputs = vec![("-o", opts.out.as_path())];
+        outputs.extend(fields.iter().map(|p| ("--psi-dir", p.as_path())));
+        crate::output::refuse_shared(&outputs)?;
+        for f in &fields {
+            crate::output::refuse_same(f, &[("the city file", &opts.city)])?;
+        }
+    }
     // Floors are solved in parallel, one per thread: that many floors' fields at once.
     let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
     let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));
@@ -243,8 +269,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             .with_context(|| format!("{}: cannot create", dir.display()))?;
         let shape = [u64::from(city.grid.ny), u64::from(city.grid.nx)];
         for (h, f) in built.floors.iter().enumerate() {
-            let psi = dir.join(format!("floor-{}-psi.npy", h + 1));
-            let ko = dir.join(format!("floor-{}-keepout.npy", h + 1));
+            let (psi, ko) = psi_file_pair(dir, h);
             let zone: Vec<i32> = f.keepout.zone.iter().map(|&z| z as i32).collect();
             staged.push((
                 crate::output::stage(&psi, &super::npy_bytes(shape, &f.field.psi)?)?,
