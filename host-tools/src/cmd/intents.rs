@@ -190,7 +190,7 @@ fn check_epoch(epoch: SystemTime, flights: &[Flight4D]) -> anyhow::Result<()> {
     let room = latest_time()
         .duration_since(epoch)
         .map_or(0.0, |d| d.as_secs_f64());
-    if !(last <= room) {
+    if last.is_nan() || last > room {
         bail!(
             "--epoch {}: the run lasts {last:.3} s after it, past 9999-12-31T23:59:59.999Z, the latest time RFC 3339 writes: give an earlier epoch",
             humantime::format_rfc3339(epoch)
