@@ -88,7 +88,7 @@ pub fn run(
     }
     bar.set_message("building the skyroad graph");
     let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")
-        .context("give another with --city")?;
+        .map_err(|e| anyhow::anyhow!("{e:#} (give another with --city)"))?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let hash: [u8; 32] = Sha256::digest(&text).into();
     let built = crate::generate::build(&city, hash, &SolveOptions::default())?;
