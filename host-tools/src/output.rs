@@ -241,3 +241,85 @@ pub fn refuse_same(output: &Path, inputs: &[(&str, &Path)]) -> anyhow::Result<()
     }
     Ok(())
 }
+
+/// What names one output file, whatever path a user gave for it: an existing regular file's
+/// device and inode, or a file yet to be made by its directory's real path and its name.
+#[derive(PartialEq, Eq)]
+enum FileId {
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+/// The file `path` names, `None` for a device or FIFO (written through, so two outputs may
+/// share `/dev/null`) or what cannot be resolved (writing it fails with its own message).
+fn file_id(path: &Path) -> Option<FileId> {
+    match fs::metadata(path) {
+        Ok(m) if m.file_type().is_file() => Some(FileId::Inode(m.dev(), m.ino())),
+        Ok(_) => None,
+        Err(_) => {
+            // The nearest ancestor that exists, resolved, and the rest of the path (its
+            // folders may be made by the command, as `--psi-dir` is).
+            let abs = std::path::absolute(path).ok()?;
+            let mut rest = Vec::new();
+            let mut at = abs.as_path();
+            loop {
+                if let Ok(real) = fs::canonicalize(at) {
+                    let id = rest.iter().rev().fold(real, |p: PathBuf, c| p.join(c));
+                    return Some(FileId::Path(id));
+                }
+                rest.push(at.file_name()?.to_os_string());
+                at = at.parent()?;
+            }
+        }
+    }
+}
+
+/// Refuses two outputs of one command on one file (`outputs`: the option naming each and
+/// its path), whatever paths name it (links, `./`, `..`): the second would replace the
+/// first.
+pub fn refuse_shared(outputs: &[(&str, &Path)]) -> anyhow::Result<()> {
+    let ids: Vec<_> = outputs.iter().map(|(_, p)| file_id(p)).collect();
+    for (j, b) in ids.iter().enumerate() {
+        let Some(b) = b else { continue };
+        if let Some(i) = ids[..j].iter().position(|a| a.as_ref() == Some(b)) {
+            let ((wa, pa), (wb, pb)) = (outputs[i], outputs[j]);
+            bail!(
+                "{}: {wb} is the same file as {wa} ({}); one would replace the other: give each output its own path",
+                pb.display(),
+                pa.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_outputs_on_one_file_are_refused_whatever_path_names_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let a = d.join("a.json");
+        let dotted = d.join(".").join("a.json");
+        // Not there yet: the same directory and name.
+        let e = refuse_shared(&[("--json", &a), ("--geojson", &dotted)]).unwrap_err();
+        assert!(
+            format!("{e}").contains("--geojson is the same file as --json"),
+            "{e}"
+        );
+        // There, and named through a link.
+        fs::write(&a, b"x").unwrap();
+        let link = d.join("l.json");
+        std::os::unix::fs::symlink(&a, &link).unwrap();
+        assert!(refuse_shared(&[("--log", &a), ("--journal", &link)]).is_err());
+        assert!(refuse_shared(&[("--log", &a), ("--journal", &d.join("b"))]).is_ok());
+        // In a folder yet to be made.
+        let (n, m) = (d.join("new/x.npy"), d.join("new/./x.npy"));
+        assert!(refuse_shared(&[("-o", &n), ("--psi-dir", &m)]).is_err());
+        // Devices are written through: two outputs may both go to /dev/null.
+        let null = Path::new("/dev/null");
+        assert!(refuse_shared(&[("--json", null), ("--geojson", null)]).is_ok());
+    }
+}

@@ -951,3 +951,467 @@ fn a_signing_key_file_signs_the_run_and_a_bad_one_is_named_not_printed() {
     );
     assert!(!err.contains(secret), "{err}");
 }
+
+/// Every file a command reads is bounded by what its format allows: a file that never ends
+/// (`/dev/zero`) fails at the limit, naming the file, what it should be and the limit,
+/// instead of growing until the machine runs out of memory (`plan /dev/zero` reached 11 GB).
+#[test]
+fn an_endless_input_fails_at_its_formats_limit_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let z = "/dev/zero";
+    let limit = |what: &str, n: u64| format!("{z}: the {what} is larger than {n} bytes");
+    use host_tools::input::limits;
+    fails(
+        &["plan", z, "--graph", &g, "--uas", "1", "-o", o],
+        &limit("log", limits::LOG),
+    );
+    fails(
+        &["build-graph", z, "-o", o],
+        &limit("city file", limits::CITY),
+    );
+    fails(&["inspect", z], &limit("graph", limits::GRAPH));
+    fails(
+        &["simulate", &g, "--key-file", z],
+        &limit("key file", limits::KEY),
+    );
+    fails(
+        &["link", "--graph", &g, "--file", z],
+        &limit("command file", limits::COMMANDS),
+    );
+    fails(
+        &["simulate", &g, "--requests", z],
+        &limit("requests file", limits::REQUESTS),
+    );
+    // A regular file's size is known: one over the limit is refused before it is read.
+    let big = dir.path().join("big.hex");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(limits::KEY + 1)
+        .unwrap();
+    fails(
+        &["simulate", &g, "--key-file", big.to_str().unwrap()],
+        "big.hex: the key file is larger than 4096 bytes",
+    );
+    assert!(!out.exists());
+}
+
+/// Two outputs of one command on one file are refused, whatever path names it, before
+/// anything is written: `export --json X --geojson X` wrote the GeoJSON over the JSON and
+/// exited 0. So are outputs over inputs the command reads (a journal over the key file).
+#[test]
+fn two_outputs_of_one_command_on_one_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let x = dir.path().join("x.json");
+    let xs = x.to_str().unwrap();
+    let dotted = dir.path().join(".").join("x.json");
+    let ds = dotted.to_str().unwrap();
+    let want = "--geojson is the same file as --json";
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            xs,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            ds,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    assert!(!x.exists());
+    // An existing file, named once through a link.
+    std::fs::write(&x, b"mine").unwrap();
+    let link = dir.path().join("link.json");
+    std::os::unix::fs::symlink(&x, &link).unwrap();
+    let ls = link.to_str().unwrap();
+    fails(
+        &[
+            "export",
+            &g,
+            "--json",
+            xs,
+            "--geojson",
+            ls,
+            "--origin",
+            ORIGIN,
+        ],
+        want,
+    );
+    fails(
+        &["simulate", &g, "--log", ls, "--journal", xs],
+        "--log is the same file as --journal",
+    );
+    assert_eq!(std::fs::read(&x).unwrap(), b"mine");
+    let key = write(
+        dir.path(),
+        "k.hex",
+        "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff\n",
+    );
+    fails(
+        &["simulate", &g, "--key-file", &key, "--journal", &key],
+        "is the key file",
+    );
+    fails(
+        &["simulate", &g, "--key-file", &key, "--log", &key],
+        "is the key file",
+    );
+}
+
+/// `intents`' times must be writable and every volume last: an epoch so late that the run
+/// ends past year 9999 panicked inside the RFC 3339 formatter, and a step of a microsecond
+/// gave every volume `time_end == time_start`. Both are refused naming the option.
+#[test]
+fn intents_refuse_an_epoch_the_run_outlasts_and_a_step_below_the_resolution() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, _) = simulated(dir.path(), 6, 200);
+    let out = dir.path().join("intents.json");
+    let run = |epoch: &str, dt: &str| {
+        vec![
+            "intents".to_string(),
+            log.to_str().unwrap().to_string(),
+            "--graph".into(),
+            g.clone(),
+            "-o".into(),
+            out.to_str().unwrap().to_string(),
+            "--ground-w84-m".into(),
+            "-28".into(),
+            "--origin".into(),
+            ORIGIN.into(),
+            "--epoch".into(),
+            epoch.into(),
+            "--dt-s".into(),
+            dt.into(),
+        ]
+    };
+    fn args(v: &[String]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
+    let late = run("9999-12-31T23:59:00Z", "2");
+    fails(
+        &args(&late),
+        "--epoch 9999-12-31T23:59:00Z: the run lasts 400.000 s after it, past 9999-12-31T23:59:59.999Z",
+    );
+    for dt in ["0.000001", "0.0015", "0", "-2", "nan", "1e9"] {
+        fails(
+            &args(&run("2026-12-16T12:00:00Z", dt)),
+            &format!(
+                "'--dt-s <DT_S>': {dt}: expected seconds a step, a whole number of milliseconds"
+            ),
+        );
+    }
+    assert!(!out.exists());
+    // At the resolution itself every volume still ends after it starts.
+    succeeds(&args(&run("2026-12-16T12:00:00Z", "0.001")));
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let mut volumes = 0;
+    for i in doc["intents"].as_array().unwrap() {
+        for v in i["operational_intent"]["details"]["volumes"]
+            .as_array()
+            .unwrap()
+        {
+            volumes += 1;
+            assert!(
+                v["time_start"]["value"].as_str() < v["time_end"]["value"].as_str(),
+                "{v}"
+            );
+        }
+    }
+    assert!(volumes > 0);
+}
+
+/// A number a user types is checked by its option, whatever else the command does: `bench
+/// policy --headway 429496730` wrapped to 4 ticks and still reported no flights closer than
+/// the headway; `simulate --reservation time-windows` took a NaN or negative
+/// `--speed-jitter` and a NaN `--fault-rate` that whole-path runs refuse.
+#[test]
+fn numbers_are_checked_by_their_options_not_by_one_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    for h in ["429496730", "0", "601"] {
+        fails(
+            &["bench", "policy", &g, "--headway", h, "--hours", "0.01"],
+            &format!("invalid value '{h}' for '--headway <HEADWAY>': {h} is not in 1..=600"),
+        );
+    }
+    fails(
+        &["bench", "policy", &g, "--hours", "1e9", "--demand", "1e-6"],
+        "--hours 1000000000: 3600000000000 steps of a second, more than the 10000000",
+    );
+    for (opt, v) in [
+        ("--hours", "nan"),
+        ("--demand", "600,-1"),
+        ("--demand", "inf"),
+    ] {
+        fails(
+            &["bench", "policy", &g, opt, v],
+            "expected a finite number above 0",
+        );
+    }
+    let tw = ["--reservation", "time-windows", "--motion", "physical"];
+    for (opt, v) in [
+        ("--speed-jitter", "nan"),
+        ("--speed-jitter", "-1"),
+        ("--fault-rate", "nan"),
+        ("--late-rate", "nan"),
+        ("--late-rate", "1"),
+    ] {
+        let mut args = vec!["simulate", &g, opt, v];
+        fails(&args, "expected a number p with 0 <= p < 1");
+        args.extend(tw);
+        fails(&args, "expected a number p with 0 <= p < 1");
+    }
+    fails(
+        &["simulate", &g, "--headway-steps", "601"],
+        "601 is not in 1..=600",
+    );
+    // Heights of a storey or of a building without one: positive.
+    let geo = write(
+        dir.path(),
+        "b.geojson",
+        &format!(
+            r#"{{"type":"FeatureCollection","features":[{}]}}"#,
+            feature(-74.0, 40.70, r#"{"levels":3}"#)
+        ),
+    );
+    let out = dir.path().join("c.json");
+    let o = out.to_str().unwrap();
+    fails(
+        &["import-geojson", &geo, "-o", o, "--level-height-m=-1"],
+        "--level-height-m: expected a positive number of metres, got -1",
+    );
+    fails(
+        &["import-geojson", &geo, "-o", o, "--default-height-m=0"],
+        "--default-height-m: expected a positive number of metres, got 0",
+    );
+    assert!(!out.exists());
+}
+
+/// A grid placed across the antimeridian is refused naming the option: `export
+/// --origin=179.999,0` wrote rings from +179.99 to -179.99, drawn round the globe. `plan`
+/// and `intents` place the grid the same way.
+#[test]
+fn a_grid_across_the_antimeridian_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, log_doc) = simulated(dir.path(), 6, 200);
+    let out = dir.path().join("t.geojson");
+    let o = out.to_str().unwrap();
+    let want = "--origin 179.999,0: the grid (200 x 180 m) reaches across the antimeridian";
+    fails(&["export", &g, "--geojson", o, "--origin=179.999,0"], want);
+    let f = log_doc.flights.iter().find(|f| !f.path.is_empty()).unwrap();
+    let uas = f.uas.to_string();
+    let l = log.to_str().unwrap();
+    fails(
+        &[
+            "plan",
+            l,
+            "--graph",
+            &g,
+            "--uas",
+            &uas,
+            "-o",
+            o,
+            "--origin=179.999,0",
+        ],
+        want,
+    );
+    assert!(!out.exists());
+    // West of it, all in the western hemisphere, is fine.
+    succeeds(&["export", &g, "--geojson", o, "--origin=-179.999,0"]);
+}
+
+/// The city's georeference and rotation are checked when it is read, naming the field: a
+/// `grid.rotation_deg` of 1e300 failed only after the whole build, and a projection centre
+/// 60 degrees from the grid origin was accepted (the projection is a local one).
+#[test]
+fn a_citys_georeference_and_rotation_are_checked_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let geo = |clon: f64, clat: f64| {
+        CITY.replace(
+            "\"name\": \"t\",",
+            &format!(
+                r#""name": "t", "geo": {{"projection": "tmerc", "centre_lon": {clon}, "centre_lat": {clat}, "origin_lon": -74.01, "origin_lat": 40.70}},"#
+            ),
+        )
+    };
+    let cases = [
+        (
+            CITY.replace("\"cell_m\": 5.0 }", "\"cell_m\": 5.0, \"rotation_deg\": 1e300 }"),
+            "grid.rotation_deg: expected degrees within +-360, got 1000000000000000000",
+        ),
+        (
+            geo(-14.01, 40.70),
+            "geo.centre_lon: the projection's centre (-14.01, 40.7) is 44.6 degrees from the grid origin",
+        ),
+        (
+            geo(-74.01, -19.3),
+            "geo.centre_lat: the projection's centre (-74.01, -19.3) is 60.0 degrees from the grid origin (-74.01, 40.7): expected at most 10 degrees",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        assert_ne!(text, CITY);
+        let city = write(dir.path(), &format!("g{i}.json"), text);
+        let out = dir.path().join(format!("g{i}.bin"));
+        let o = run_bounded(
+            &["build-graph", &city, "-o", out.to_str().unwrap()],
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+        assert!(!out.exists());
+    }
+    // A centre beside the origin, as import-geojson writes it, builds.
+    let city = write(dir.path(), "near.json", &geo(-74.009, 40.701));
+    let out = dir.path().join("near.bin");
+    succeeds(&["build-graph", &city, "-o", out.to_str().unwrap()]);
+}
+
+/// A time-windows log given to `plan` said ``missing field `start` at ... column 971``: the
+/// plan of a flight reserving in time is its path as well, so `plan` reads it; `render`,
+/// which draws whole-path runs, says what the file is.
+#[test]
+fn a_time_windows_log_is_planned_or_named_as_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = graph_of(dir.path(), CITY, "t");
+    let log = dir.path().join("tw.json");
+    let l = log.to_str().unwrap();
+    succeeds(&[
+        "simulate",
+        &g,
+        "--uas",
+        "6",
+        "--steps",
+        "200",
+        "--reservation",
+        "time-windows",
+        "--motion",
+        "physical",
+        "--log",
+        l,
+    ]);
+    let doc: host_tools::policy::TimedLog =
+        serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
+    let f = doc.flights.first().expect("a flight allocated");
+    let out = dir.path().join("tw.plan");
+    let o = out.to_str().unwrap();
+    fails(
+        &[
+            "plan", l, "--graph", &g, "--uas", "77", "-o", o, "--origin", ORIGIN,
+        ],
+        "no UAS 77 among the log's",
+    );
+    let uas = f.uas.to_string();
+    succeeds(&[
+        "plan", l, "--graph", &g, "--uas", &uas, "-o", o, "--origin", ORIGIN,
+    ]);
+    let plan: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
+    assert_waypoints_in_path(&plan, &path, &g);
+    assert_eq!(plan["mission"]["cruiseSpeed"], 10.0);
+    let png = dir.path().join("p.png");
+    fails(
+        &["render", &g, "--log", l, "--at", "5", "-o", png.to_str().unwrap()],
+        "tw.json: a time-windows log (simulate --reservation time-windows): this reads the logs of whole-path runs",
+    );
+}
+
+/// `plan LOG --submit A,B` ignored `--submit` (it needs `--link`): refused by clap.
+#[test]
+fn plan_refuses_submit_without_a_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let (g, log, _) = simulated(dir.path(), 3, 50);
+    let out = dir.path().join("x.plan");
+    fails(
+        &[
+            "plan",
+            log.to_str().unwrap(),
+            "--submit",
+            "1,2",
+            "--graph",
+            &g,
+            "--uas",
+            "1",
+            "-o",
+            out.to_str().unwrap(),
+            "--origin",
+            ORIGIN,
+        ],
+        "the argument '[LOG]' cannot be used with '--submit <SUBMIT>'",
+    );
+    assert!(!out.exists());
+}
+
+/// With no route pairs to measure, `inspect` printed "detour median 0.00": it says there
+/// were none.
+#[test]
+fn inspect_says_when_there_are_no_route_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = graph_of(
+        dir.path(),
+        &CITY.replace("\"count\": 2", "\"count\": 1"),
+        "one",
+    );
+    let s = succeeds(&["inspect", &one]);
+    assert!(s.contains("routes: no pairs at least 100 m apart"), "{s}");
+    assert!(!s.contains("median 0.00"), "{s}");
+}
+
+/// A solver tolerance of NaN ran `bench laplace` to its iteration cap and failed `bench
+/// build` after the solve: refused by the option, like build-graph's.
+#[test]
+fn a_tolerance_is_checked_by_its_option() {
+    for words in [
+        &["bench", "laplace", "--size", "64", "--tol", "nan"][..],
+        &["bench", "build", "city.json", "--tol", "nan"],
+        &["build-graph", "city.json", "--tol", "nan"],
+        &["build-graph", "city.json", "--tol", "-1"],
+    ] {
+        fails(words, "expected a relative residual r with 0 < r < 1");
+    }
+}
+
+/// build-graph's graph and its `--psi-dir` fields must not land on one file, checked before
+/// the build; `bench policy --plot` must not overwrite the graph it reads.
+#[test]
+fn build_graph_and_bench_outputs_do_not_overwrite_each_other_or_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let city = write(dir.path(), "c.json", CITY);
+    let psi = dir.path().join("psi");
+    let out = psi.join("floor-1-psi.npy");
+    fails(
+        &[
+            "build-graph",
+            &city,
+            "-o",
+            out.to_str().unwrap(),
+            "--psi-dir",
+            psi.to_str().unwrap(),
+        ],
+        "floor-1-psi.npy: --psi-dir is the same file as -o",
+    );
+    assert!(!out.exists());
+    let g = graph_of(dir.path(), CITY, "t");
+    let before = std::fs::read(&g).unwrap();
+    fails(
+        &["bench", "policy", &g, "--hours", "0.01", "--plot", &g],
+        "is the graph file",
+    );
+    assert_eq!(std::fs::read(&g).unwrap(), before);
+}

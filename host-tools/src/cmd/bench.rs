@@ -95,7 +95,7 @@ pub enum Bench {
         /// The city file.
         city: std::path::PathBuf,
         /// Relative residual.
-        #[arg(long, default_value_t = 1e-8)]
+        #[arg(long, default_value_t = 1e-8, value_parser = super::numbers::tolerance)]
         tol: f64,
         /// Also solve every floor's Laplace system with a Python peer: pyamg or spsolve.
         #[arg(long)]
@@ -110,16 +110,16 @@ pub enum Bench {
         /// The graph file.
         graph: std::path::PathBuf,
         /// Requests an hour; several (comma-separated) sweep the demand.
-        #[arg(long, value_delimiter = ',', default_value = "600")]
+        #[arg(long, value_delimiter = ',', default_value = "600", value_parser = super::numbers::positive)]
         demand: Vec<f64>,
         /// Hours simulated (1 s steps).
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, value_parser = super::numbers::positive)]
         hours: f64,
         /// Seed of the arrivals.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Steps kept clear between two flights of one segment (time windows).
-        #[arg(long, default_value_t = 1)]
+        /// Steps kept clear between two flights of one segment (time windows), 1 to 600.
+        #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
         headway: u32,
         /// Flights at once: the reference firmware's 64 under both policies, or each
         /// policy's most (127 whole path, 254 in time), so that the airspace binds.
@@ -142,7 +142,7 @@ pub enum Bench {
         #[arg(long, default_value_t = 8)]
         floors: usize,
         /// Relative residual.
-        #[arg(long, default_value_t = 1e-8)]
+        #[arg(long, default_value_t = 1e-8, value_parser = super::numbers::tolerance)]
         tol: f64,
         /// Also solve the first floor with a Python peer: pyamg or spsolve.
         #[arg(long)]
@@ -170,9 +170,19 @@ impl Args {
                 plot,
                 json,
             } => {
+                if let Some(p) = &plot {
+                    crate::output::refuse_same(p, &[("the graph file", &graph)])?;
+                }
                 let bytes = crate::cmd::inspect::load(&graph)?;
                 let g = crate::cmd::inspect::view(&graph, &bytes)?;
-                let steps = (hours * 3600.0).ceil() as u32;
+                let steps = (hours * 3600.0).ceil();
+                if steps > f64::from(crate::simulate::MAX_STEPS) {
+                    anyhow::bail!(
+                        "--hours {hours}: {steps} steps of a second, more than the {} one run holds",
+                        crate::simulate::MAX_STEPS
+                    );
+                }
+                let steps = steps as u32;
                 let mut runs = Vec::new();
                 for &d in &demand {
                     let reqs = crate::policy::poisson_requests(&g, d, hours, seed)?;
@@ -573,8 +583,7 @@ pub struct BuildBench {
 pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<BuildBench> {
     use crate::city::City;
     use crate::generate::{build_with, Keep};
-    let text = std::fs::read(city_path)
-        .with_context(|| format!("{}: cannot read", city_path.display()))?;
+    let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
     let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));

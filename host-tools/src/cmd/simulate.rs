@@ -56,11 +56,12 @@ pub struct Args {
         help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
     )]
     pub link: String,
-    /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay).
-    #[arg(long, default_value_t = 0.0)]
+    /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay), 0 <= p < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub fault_rate: f64,
-    /// Probability per step that a flying UAS is held back (exercises overdue handling).
-    #[arg(long, default_value_t = 0.0)]
+    /// Probability per step that a flying UAS is held back (exercises overdue handling),
+    /// 0 <= p < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub late_rate: f64,
     /// Close the segments in a box from step FROM until step UNTIL
     /// (`FROM:UNTIL:x0,y0,z0,x1,y1,z1`, metres; repeatable).
@@ -77,15 +78,17 @@ pub struct Args {
     /// station must run the same: --link sim is set up so).
     #[arg(long, value_enum, default_value_t = crate::simulate::MotionMode::Paper)]
     pub motion: crate::simulate::MotionMode,
-    /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u).
-    #[arg(long, default_value_t = 0.0)]
+    /// Physical motion: speeds spread below the maximum, each UAS at max * (1 - J * u),
+    /// 0 <= J < 1.
+    #[arg(long, default_value_t = 0.0, value_parser = super::numbers::fraction, allow_hyphen_values = true)]
     pub speed_jitter: f64,
     /// What a flight holds: the paper's whole path until released, or a window in time on
     /// each segment (physical motion; --link sim is set up so, a device must run it).
     #[arg(long, value_enum, default_value_t = ReservationArg::WholePath)]
     pub reservation: ReservationArg,
-    /// With --reservation time-windows: the headway between two flights on a segment, steps.
-    #[arg(long, default_value_t = 1)]
+    /// With --reservation time-windows: the headway between two flights on a segment, steps
+    /// (1 to 600).
+    #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
     pub headway_steps: u32,
     /// Sign every frame with the key in this file (64 hex digits) and accept only replies
     /// signed with it; `--link sim` runs a ground station provisioned with the same key.
@@ -154,10 +157,13 @@ impl Args {
         if !(0.0..1.0).contains(&self.late_rate) {
             anyhow::bail!("--late-rate must be in [0, 1)");
         }
-        if !(1..=600).contains(&self.headway_steps) {
-            anyhow::bail!("--headway-steps {}: expected 1 to 600", self.headway_steps);
-        }
-        refuse_log_over_inputs(self.log.as_deref(), &self.graph, self.requests.as_deref())?;
+        refuse_outputs_over_inputs(
+            self.log.as_deref(),
+            self.journal.as_deref(),
+            &self.graph,
+            self.requests.as_deref(),
+            self.key_file.as_deref(),
+        )?;
         let bytes = super::inspect::load(&self.graph)?;
         let g = super::inspect::view(&self.graph, &bytes)?;
         let cfg = ScenarioConfig {
@@ -174,7 +180,6 @@ impl Args {
         };
         let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
         if let Some(path) = &self.journal {
-            crate::output::refuse_same(path, &[("the graph file", self.graph.as_path())])?;
             client = client.with_journal(link::Journal::open_for_new_run(path, &bytes)?);
         }
         let run = crate::policy::fly_in_time(
@@ -237,21 +242,36 @@ pub struct Outcome {
     pub report: String,
 }
 
-/// Refuses a `--log` that names the graph or the requests file (it would overwrite them).
-fn refuse_log_over_inputs(
+/// Refuses a `--log` or `--journal` that names an input (the graph, the requests or the
+/// key file: it would overwrite it), and the two on one file.
+fn refuse_outputs_over_inputs(
     log: Option<&Path>,
+    journal: Option<&Path>,
     graph: &Path,
     requests: Option<&Path>,
+    key_file: Option<&Path>,
 ) -> anyhow::Result<()> {
-    let Some(log) = log else { return Ok(()) };
     let mut inputs = vec![("the graph file", graph)];
     inputs.extend(requests.map(|p| ("the requests file", p)));
-    crate::output::refuse_same(log, &inputs)
+    inputs.extend(key_file.map(|p| ("the key file", p)));
+    for out in log.iter().chain(journal.iter()) {
+        crate::output::refuse_same(out, &inputs)?;
+    }
+    if let (Some(log), Some(journal)) = (log, journal) {
+        crate::output::refuse_shared(&[("--journal", journal), ("--log", log)])?;
+    }
+    Ok(())
 }
 
 /// Runs the scenario.
 pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
-    refuse_log_over_inputs(opts.log.as_deref(), &opts.graph, opts.requests.as_deref())?;
+    refuse_outputs_over_inputs(
+        opts.log.as_deref(),
+        opts.journal.as_deref(),
+        &opts.graph,
+        opts.requests.as_deref(),
+        opts.key_file.as_deref(),
+    )?;
     let bytes = super::inspect::load(&opts.graph)?;
     let g = super::inspect::view(&opts.graph, &bytes)?;
     let cfg = &opts.scenario;
@@ -277,7 +297,6 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         opts.key_file.as_deref(),
     )?;
     if let Some(path) = &opts.journal {
-        crate::output::refuse_same(path, &[("the graph file", opts.graph.as_path())])?;
         client = client.with_journal(link::Journal::open_for_new_run(path, &bytes)?);
     }
     let start = Instant::now();
