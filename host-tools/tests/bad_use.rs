@@ -857,6 +857,18 @@ fn mission_upload_names_bad_plans_and_a_missing_vehicle() {
         ],
         "expected udpout:HOST:PORT",
     );
+    // Not a raw `Os { code: 22 ... }` from the socket: the address is checked up front.
+    fails(
+        &[
+            "mission",
+            "upload",
+            "--mavlink",
+            "udpout:127.0.0.1:0",
+            "--plan",
+            &p,
+        ],
+        "--mavlink \"udpout:127.0.0.1:0\": port 0: expected 1 to 65535",
+    );
     fails(
         &[
             "mission",
