@@ -821,11 +821,32 @@ fn mission_upload_names_bad_plans_and_a_missing_vehicle() {
     let dir = tempfile::tempdir().unwrap();
     let item = r#"{"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": true,
         "params": [0, 0, 0, null, 40.7, -74.0, 25]}"#;
-    let plan =
-        |items: &str| format!(r#"{{"fileType": "Plan", "mission": {{"items": [{items}]}}}}"#);
+    let plan = |items: &str| {
+        format!(
+            r#"{{"fileType": "Plan", "version": 1, "mission": {{"version": 2, "items": [{items}]}}}}"#
+        )
+    };
     let addr = "udpout:127.0.0.1:9";
     for (text, want) in [
         ("{}".to_string(), "fileType: expected \"Plan\""),
+        (
+            plan(item).replace("\"version\": 1,", "\"version\": 99,"),
+            "x.plan: version: 99: expected 1",
+        ),
+        (
+            plan(item).replace("\"version\": 2,", "\"version\": 1,"),
+            "x.plan: mission.version: 1: expected 2",
+        ),
+        // A MISSION_COUNT of 0 would erase the vehicle's mission, and report success.
+        (plan(""), "x.plan: mission.items: no items"),
+        (
+            plan(&format!("{item}, {}", item.replace(", 25]", ", 1e30]"))),
+            "x.plan: mission.items[1].params[6]: 1e+30: altitude outside -500 to 10000 m",
+        ),
+        (
+            plan(&item.replace(", 25]", ", -1e6]")),
+            "x.plan: mission.items[0].params[6]: -1000000.0: altitude outside -500 to 10000 m",
+        ),
         (
             plan(&format!(r#"{item}, {{"type": "ComplexItem"}}"#)),
             "mission.items[1].type",
