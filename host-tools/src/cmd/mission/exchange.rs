@@ -299,7 +299,7 @@ impl<'a> Exchange<'a> {
                 if (header.system_id, header.component_id) != (vehicle.system, vehicle.component) {
                     return;
                 }
-                self.from_vehicle(now, msg);
+                self.vehicle_said(now, msg);
             }
             Phase::Ended(_) => {}
         }
@@ -369,7 +369,7 @@ impl<'a> Exchange<'a> {
         }
     }
 
-    fn from_vehicle(&mut self, now: Duration, msg: &MavMessage) {
+    fn vehicle_said(&mut self, now: Duration, msg: &MavMessage) {
         let Phase::Sending { vehicle, .. } = self.phase else {
             return;
         };
@@ -655,7 +655,7 @@ mod tests {
             ..LIMITS
         };
         let mut ex = Exchange::new(&items, limits).unwrap();
-        let mut got = vec![None; 20];
+        let mut got = [None; 20];
         let mut x = 12345_u32;
         let mut lost = move || {
             x = x.wrapping_mul(1_103_515_245).wrapping_add(12_345);
