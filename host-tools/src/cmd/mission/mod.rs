@@ -20,6 +20,10 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use serde_json::Value;
 
+/// The `mavlink` crate these speak (common dialect, MAVLink 2 extensions), for callers that
+/// build messages for an [`Exchange`]: the fuzz target, tests.
+pub use mavlink;
+
 pub use exchange::{Exchange, Failure, Limits, Poll, Uploaded};
 pub use items::{items_of_plan, Item};
 pub use transport::{Address, Link};
