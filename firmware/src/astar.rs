@@ -1,8 +1,10 @@
 //! Bounded A* over the accessible segments (paper Eq. 4-6).
 //!
-//! The transition cost is the Euclidean distance between segment centres (Eq. 6). The
-//! heuristic is the larger of that distance to the goal (Eq. 4) and, when the graph carries
-//! landmarks, the ALT bound from their stored distances
+//! The transition cost is the move as flown ([`metric`]): the distance between segment
+//! centres along a floor (Eq. 6), and between floors the climb plus the offset flown along
+//! each floor's axis. The heuristic is the larger of the straight line to the goal (Eq. 4,
+//! [`straight`]) and, when the graph carries landmarks computed under the same metric, the
+//! ALT bound from their stored distances
 //! ([`skyroad_shared::graph::Landmarks`]): a few times fewer expansions on a city's skyroads,
 //! where a trip costs about the sum of its sides. Both are consistent lower bounds on the
 //! remaining cost (so is their maximum), so the first time the goal is popped its cost is
@@ -16,7 +18,7 @@
 //! and its memory by `C` (a typed error past either).
 
 use heapless::Vec;
-use skyroad_shared::graph::{Landmarks, MAX_LANDMARKS, NO_DISTANCE};
+use skyroad_shared::graph::{Landmarks, RouteMetric, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
 /// A segment index as the firmware stores it (graphs of up to 65 535 segments).
@@ -177,12 +179,53 @@ fn center(g: &GraphView<'_>, s: Seg) -> [f32; 3] {
     g.center(u32::from(s)).unwrap_or([0.0; 3])
 }
 
-/// The paper's metric between two segment centres: the heuristic H (Eq. 4) and the
-/// transition cost c (Eq. 6) are both this. The one place it is written; the host's
-/// benchmark peer and the tests cost paths with it too.
+/// The cost of the move from segment centre `a` to segment centre `b`, as it is flown: along
+/// a floor, the straight line between the two centres (the paper's Eq. 6); between floors (a
+/// hop: the centres' altitudes differ), along the floor left's axis to where the two segments
+/// overlap, the climb or descent, then along the next floor's axis to its centre, which on a
+/// grid's axis-aligned floors is `|dx| + |dy| + |dz|` ([`legs`] splits it). The one place the
+/// route metric is written: the A*, the time-window search, the motion model, the landmarks
+/// and every host peer price moves with it.
+///
+/// Never below [`straight`], so the straight line to the goal stays an admissible and
+/// consistent heuristic (the triangle inequality holds for it edge by edge).
+#[inline]
 pub fn metric(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    if dz == 0.0 {
+        sqrt(dx * dx + dy * dy)
+    } else {
+        dx.abs() + dy.abs() + dz.abs()
+    }
+}
+
+/// The straight line between two centres: the heuristic H (paper Eq. 4), a lower bound on
+/// [`metric`] summed along any path.
+#[inline]
+pub fn straight(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     sqrt(dx * dx + dy * dy + dz * dz)
+}
+
+/// How the move from centre `a` to centre `b` is flown, metres: `(on a's floor, climb, on
+/// b's floor)`, adding up to [`metric`]. Along a floor the move is cut halfway (each segment
+/// holds half of it, the motion model's rule); a hop flies along `a`'s axis (`a_along_x`: its
+/// direction is +-x) to the climb point, then climbs, then flies along the other axis to
+/// `b`'s centre.
+pub fn legs(a: [f32; 3], a_along_x: bool, b: [f32; 3]) -> (f32, f32, f32) {
+    let (dx, dy, dz) = (
+        (a[0] - b[0]).abs(),
+        (a[1] - b[1]).abs(),
+        (a[2] - b[2]).abs(),
+    );
+    if dz == 0.0 {
+        let half = 0.5 * sqrt(dx * dx + dy * dy);
+        (half, 0.0, half)
+    } else if a_along_x {
+        (dx, dz, dy)
+    } else {
+        (dy, dz, dx)
+    }
 }
 
 /// The FPU's square root: libm's portable one costs a few hundred instructions on a
@@ -718,9 +761,12 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         path.clear();
         self.begin();
         let goal_c = center(g, t);
-        let landmarks = g.landmarks().map(|l| Alt::new(l, goal));
+        let landmarks = g
+            .landmarks()
+            .filter(|l| l.metric() == RouteMetric::Flown)
+            .map(|l| Alt::new(l, goal));
         let h = |n: u16, c: [f32; 3]| {
-            let e = metric(c, goal_c);
+            let e = straight(c, goal_c);
             match &landmarks {
                 // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
                 Some(alt) => {
@@ -849,7 +895,29 @@ pub(crate) mod tests {
         encode(&random_data(n, edges, centres)).unwrap()
     }
 
-    fn random_data(n: usize, edges: &[(u16, u16)], centres: &[[f32; 2]]) -> GraphData {
+    pub fn random_data(n: usize, edges: &[(u16, u16)], centres: &[[f32; 2]]) -> GraphData {
+        random_data_on(n, edges, centres, 1)
+    }
+
+    /// [`random_data`] on `floors` floors (1 to `n`), 12.5 m apart with alternating
+    /// directions, the segments shared out among them in order: edges between segments of
+    /// two floors are hops, priced as flown.
+    pub fn random_data_on(
+        n: usize,
+        edges: &[(u16, u16)],
+        centres: &[[f32; 2]],
+        floors: usize,
+    ) -> GraphData {
+        let floors = floors.clamp(1, n.max(1));
+        let floor_of = |i: usize| i * floors / n.max(1);
+        let dir = |f: usize| {
+            if f % 2 == 0 {
+                Direction::PlusX
+            } else {
+                Direction::PlusY
+            }
+        };
+        let alt = |f: usize| 10.0 + 12.5 * f as f32;
         let mut adj: StdVec<StdVec<u32>> = std::vec![StdVec::new(); n];
         for &(a, b) in edges {
             let (a, b) = (usize::from(a) % n, usize::from(b) % n);
@@ -869,15 +937,17 @@ pub(crate) mod tests {
             nx: 1,
             ny: 1,
             cell_m: 1.0,
-            floors: std::vec![Floor {
-                altitude_m: 10.0,
-                direction: Direction::PlusX
-            }],
+            floors: (0..floors)
+                .map(|f| Floor {
+                    altitude_m: alt(f),
+                    direction: dir(f),
+                })
+                .collect(),
             skyroads: n as u32,
             segments: (0..n)
                 .map(|i| Segment {
-                    floor: 0,
-                    direction: Direction::PlusX,
+                    floor: floor_of(i) as u16,
+                    direction: dir(floor_of(i)),
                     flags: 0,
                     skyroad: i as u32,
                     component: 0,
@@ -885,7 +955,7 @@ pub(crate) mod tests {
                     center: [
                         centres[i % centres.len()][0],
                         centres[i % centres.len()][1],
-                        10.0,
+                        alt(floor_of(i)),
                     ],
                 })
                 .collect(),
@@ -893,7 +963,7 @@ pub(crate) mod tests {
             edge_targets: targets,
             components: 1,
             min_width_m: 1.0,
-            cell_map: std::vec![skyroad_shared::graph::NO_SEGMENT],
+            cell_map: std::vec![skyroad_shared::graph::NO_SEGMENT; floors],
             landmarks: None,
             georef: None,
         }
@@ -915,7 +985,18 @@ pub(crate) mod tests {
         centres: &[[f32; 2]],
         k: usize,
     ) -> StdVec<u8> {
-        let mut data = random_data(n, edges, centres);
+        random_floors_with_landmarks(n, edges, centres, k, 1)
+    }
+
+    /// [`random_graph_with_landmarks`] on `floors` floors ([`random_data_on`]).
+    pub fn random_floors_with_landmarks(
+        n: usize,
+        edges: &[(u16, u16)],
+        centres: &[[f32; 2]],
+        k: usize,
+        floors: usize,
+    ) -> StdVec<u8> {
+        let mut data = random_data_on(n, edges, centres, floors);
         let plain = encode(&data).unwrap();
         let g = GraphView::from_bytes(&plain).unwrap();
         let k = k.min(n);
@@ -961,6 +1042,7 @@ pub(crate) mod tests {
             unit: unit as f32,
             segments: (0..k as u32).collect(),
             distances,
+            metric: skyroad_shared::graph::RouteMetric::Flown,
         });
         encode(&data).unwrap()
     }
@@ -999,9 +1081,10 @@ pub(crate) mod tests {
             blocked in proptest::collection::vec(any::<bool>(), 60),
             s in any::<u16>(), t in any::<u16>(),
             landmarks in 0usize..5,
+            floors in 1usize..4,
         ) {
             let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
-            let bytes = random_graph_with_landmarks(n, &edges, &centres, landmarks);
+            let bytes = random_floors_with_landmarks(n, &edges, &centres, landmarks, floors);
             let g = GraphView::from_bytes(&bytes).unwrap();
             let (s, t) = (u32::from(s) % n as u32, u32::from(t) % n as u32);
             let ok = |v: u32| v == s || v == t || !blocked[v as usize];
@@ -1124,11 +1207,71 @@ pub(crate) mod tests {
             }
             row.copy_from_slice(&old);
         }
-        b[8..10].copy_from_slice(&4u16.to_le_bytes());
-        b[67] = 0;
-        let crc = skyroad_shared::graph::CRC32.checksum(&b[20..]);
-        b[16..20].copy_from_slice(&crc.to_le_bytes());
-        b
+        skyroad_shared::graph::encode::as_format(&b, 4)
+    }
+
+    skyroad_shared::seeded_proptest! {
+        /// The route metric is the straight line along a floor and `|dx| + |dy| + |dz|` for
+        /// a hop, never below the straight line (the heuristic stays admissible), symmetric,
+        /// and cut by `legs` into parts that add up to it.
+        #[test]
+        fn the_metric_prices_a_hop_as_flown(
+            a in (-500f32..500.0, -500f32..500.0), b in (-500f32..500.0, -500f32..500.0),
+            dz in prop_oneof![Just(0f32), Just(12.5f32), Just(-25f32)],
+            along_x in any::<bool>(),
+        ) {
+            let (p, q) = ([a.0, a.1, 10.0], [b.0, b.1, 10.0 + dz]);
+            let (dx, dy) = ((a.0 - b.0).abs(), (a.1 - b.1).abs());
+            let m = metric(p, q);
+            prop_assert!(m >= straight(p, q) * (1.0 - 1e-6));
+            prop_assert_eq!(m, metric(q, p));
+            if dz == 0.0 {
+                prop_assert!((m - dx.hypot(dy)).abs() <= 1e-3);
+            } else {
+                prop_assert_eq!(m, dx + dy + dz.abs());
+            }
+            let (before, climb, after) = legs(p, along_x, q);
+            prop_assert!((before + climb + after - m).abs() <= 1e-3 * (1.0 + m));
+            prop_assert_eq!(climb, dz.abs());
+            if dz != 0.0 {
+                prop_assert_eq!(before, if along_x { dx } else { dy });
+            }
+        }
+    }
+
+    /// A hop is priced as flown: from 0 to 3, 100 m east and 100 m north on floor 0, along
+    /// the floor by 1 costs 200 m; the staircase up to 2 (floor 1, halfway) and down again
+    /// costs 2 x (50 + 50 + 12.5) = 225 m as flown, though only 144 m centre to centre. A*
+    /// takes the floor.
+    #[test]
+    fn a_hop_is_priced_as_flown() {
+        // Segments 0 to 2 on floor 0, 3 and 4 (unused) on floor 1.
+        let centres = [
+            [0.0, 0.0],
+            [100.0, 0.0],
+            [100.0, 100.0],
+            [50.0, 50.0],
+            [0.0, 0.0],
+        ];
+        let bytes =
+            random_floors_with_landmarks(5, &[(0, 1), (1, 2), (0, 3), (3, 2)], &centres, 0, 2);
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        assert_eq!(g.segment(3).unwrap().floor, 1);
+        assert_eq!(g.segment(2).unwrap().floor, 0);
+        let c = |s: u32| g.center(s).unwrap();
+        assert_eq!(metric(c(0), c(3)), 112.5);
+        assert!((straight(c(0), c(3)) - 71.8).abs() < 0.05);
+        let mut scratch = SearchScratch::<8>::new();
+        let mut path: Vec<Seg, 8> = Vec::new();
+        let f = scratch.search(&g, 0, 2, |_| true, 100, &mut path).unwrap();
+        assert_eq!(path.as_slice(), &[0, 1, 2]);
+        assert_eq!(f.cost, 200.0);
+        // With the floor closed at 1 the staircase is the way, at its flown price.
+        let f = scratch
+            .search(&g, 0, 2, |s| s != 1, 100, &mut path)
+            .unwrap();
+        assert_eq!(path.as_slice(), &[0, 3, 2]);
+        assert_eq!(f.cost, 225.0);
     }
 
     #[test]

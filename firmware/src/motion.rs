@@ -2,11 +2,13 @@
 //! which of its segments it has completed, from the path's geometry alone (the segment centres
 //! in `graph.bin`; no cell map at run time).
 //!
-//! A path is flown along the polyline of its segments' centres. Segment `i` of a path is
-//! entered halfway between the centres of segments `i - 1` and `i` and left halfway between
-//! those of `i` and `i + 1`; the start segment is entered at its centre (distance 0) and the
-//! goal is reached at its centre (the path's length). A flight has completed segment `i` once
-//! it is past the point where it leaves it.
+//! A path is flown from centre to centre, each move as [`crate::astar::metric`] prices it:
+//! along a floor the straight line, and a hop between floors along the floor left's axis to
+//! the climb point, the climb, then along the next floor's axis ([`crate::astar::legs`]). A
+//! move along a floor leaves its segment halfway between the two centres; a hop leaves it
+//! halfway up the climb (the two floors' layers meet there). The start segment is entered at
+//! its centre (distance 0) and the goal is reached at its centre (the path's length). A
+//! flight has completed segment `i` once it is past the point where it leaves it.
 //!
 //! The paper's model, one segment a step, is [`Motion::Paper`]; [`Motion::Physical`] flies at
 //! a speed in steps of `dt` seconds: Rule 1 becomes `T_max = ceil(alpha * (length / speed) /
@@ -14,7 +16,14 @@
 
 use skyroad_shared::GraphView;
 
-use crate::astar::{metric, Seg};
+use crate::astar::{legs, metric, Seg};
+
+/// Whether segment `s` runs along x (its direction is +-x); a segment that is not one is
+/// taken as along x, which only moves where a hop out of it is cut.
+pub fn along_x(g: &GraphView<'_>, s: Seg) -> bool {
+    g.segment(u32::from(s))
+        .is_none_or(|seg| seg.direction.is_parallel(skyroad_shared::Direction::PlusX))
+}
 
 /// How flights move.
 ///
@@ -32,9 +41,9 @@ pub enum Motion {
     Physical,
 }
 
-/// Per segment of `path`, where the flight enters and leaves it, metres from the start along
-/// the centre polyline: the start is entered at 0, each segment left (and the next entered)
-/// halfway between the two centres, the goal left at its centre.
+/// Per segment of `path`, where the flight enters and leaves it, metres from the start as
+/// flown: the start is entered at 0, each segment left (and the next entered) halfway between
+/// the two centres along a floor and halfway up a climb, the goal left at its centre.
 fn spans<'p>(g: &'p GraphView<'_>, path: &'p [Seg]) -> impl Iterator<Item = (f32, f32)> + 'p {
     let centre = move |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
     // The distance to the current segment's centre, and where it was entered.
@@ -42,9 +51,10 @@ fn spans<'p>(g: &'p GraphView<'_>, path: &'p [Seg]) -> impl Iterator<Item = (f32
     path.iter().enumerate().map(move |(i, &s)| {
         let exit = match path.get(i + 1) {
             Some(&next) => {
-                let hop = metric(centre(s), centre(next));
-                let exit = along + 0.5 * hop;
-                along += hop;
+                let (a, b) = (centre(s), centre(next));
+                let (before, climb, _) = legs(a, along_x(g, s), b);
+                let exit = along + before + 0.5 * climb;
+                along += metric(a, b);
                 exit
             }
             None => along,
@@ -172,6 +182,33 @@ mod tests {
         // A one-segment path is complete once at its centre.
         assert_eq!(length_m(&g, &path[2..3]), 0.0);
         assert_eq!(completed_at(&g, &path[2..3], 0.0), 1);
+    }
+
+    /// A hop is flown along the floor left's axis to the climb point, up, then along the
+    /// next floor's axis: it is left halfway up the climb, and the path is as long as flown.
+    #[test]
+    fn a_hop_is_left_halfway_up_the_climb() {
+        // Floor 0 (along x): 0 at (0, 0), 1 at (40, 0); floor 1 (along y, 12.5 m up): 2 at
+        // (70, 40), 3 at (70, 100).
+        let centres = [[0.0, 0.0], [40.0, 0.0], [70.0, 40.0], [70.0, 100.0]];
+        let bytes = crate::astar::tests::random_floors_with_landmarks(
+            4,
+            &[(0, 1), (1, 2), (2, 3)],
+            &centres,
+            0,
+            2,
+        );
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let path: [Seg; 4] = [0, 1, 2, 3];
+        // 40 along floor 0; the hop 30 east, 12.5 up, 40 north; 60 along floor 1.
+        assert_eq!(length_m(&g, &path), 40.0 + 82.5 + 60.0);
+        let spans: std::vec::Vec<(f32, f32)> = spans(&g, &path).collect();
+        assert_eq!(spans[0], (0.0, 20.0));
+        // Segment 1 is left 30 m east of its centre and halfway up: 40 + 30 + 6.25.
+        assert_eq!(spans[1], (20.0, 76.25));
+        assert_eq!(spans[2], (76.25, 122.5 + 30.0));
+        assert_eq!(completed_at(&g, &path, 76.0), 1);
+        assert_eq!(completed_at(&g, &path, 76.25), 2);
     }
 
     #[test]

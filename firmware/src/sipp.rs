@@ -39,9 +39,10 @@
 //! this.
 
 use heapless::Vec;
+use skyroad_shared::graph::RouteMetric;
 use skyroad_shared::GraphView;
 
-use crate::astar::{metric, Alt, Seg};
+use crate::astar::{metric, straight, Alt, Seg};
 use crate::reservations::ReservationTable;
 use crate::supervisor::Tick;
 
@@ -399,10 +400,13 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             self.generation = 1;
         }
         let goal_c = g.center(u32::from(ask.goal)).unwrap_or([0.0; 3]);
-        let landmarks = g.landmarks().map(|l| Alt::new(l, u32::from(ask.goal)));
+        let landmarks = g
+            .landmarks()
+            .filter(|l| l.metric() == RouteMetric::Flown)
+            .map(|l| Alt::new(l, u32::from(ask.goal)));
         let h_steps = |s: Seg| -> Tick {
             let c = g.center(u32::from(s)).unwrap_or([0.0; 3]);
-            let mut m = metric(c, goal_c);
+            let mut m = straight(c, goal_c);
             if let Some(alt) = &landmarks {
                 m = m.max(alt.bound(s));
             }

@@ -35,6 +35,7 @@
 //! work area, 7 bytes per segment and more, shares its bytes with the A*'s.
 
 use heapless::Vec;
+use skyroad_shared::graph::RouteMetric;
 use skyroad_shared::GraphView;
 
 use crate::astar::{metric, End, SearchError, SearchScratch, Seg};
@@ -526,6 +527,10 @@ pub enum CapacityError {
     /// physical motion, or with a tick that
     /// does not divide the step.
     TimeWindows,
+    /// The graph's landmarks were computed under another route metric than the one the
+    /// supervisor prices routes with (a format-5 or older file: centre to centre); their bound
+    /// would not hold, so the graph is refused rather than searched wrong. Rebuild it.
+    LandmarkMetric,
 }
 
 /// Why a restore step was refused ([`Supervisor::restore_clock`],
@@ -667,6 +672,10 @@ impl core::fmt::Display for CapacityError {
             Self::TimeWindows => write!(
                 f,
                 "reservations in time need physical motion, a tick dividing the step, and a supervisor built with WINDOWS and STATES"
+            ),
+            Self::LandmarkMetric => write!(
+                f,
+                "the graph's landmarks were computed centre to centre (graph format 5 or older), not as routes are flown; rebuild the graph with build-graph"
             ),
         }
     }
@@ -1099,6 +1108,11 @@ impl<
                 graph: g.segment_count(),
                 capacity: SEGS,
             });
+        }
+        if g.landmarks()
+            .is_some_and(|l| l.metric() != RouteMetric::Flown)
+        {
+            return Err(CapacityError::LandmarkMetric);
         }
         if self.cfg.n_t == 0 || !(self.cfg.alpha >= 1.0 && self.cfg.alpha.is_finite()) {
             return Err(CapacityError::Config);
@@ -3199,6 +3213,23 @@ mod tests {
         assert_eq!(*s.config(), Config::DEFAULT);
         assert!(s.submit(&g, req(1, 0, 1, 0)).is_ok());
         assert!(s.step(&g, 1, &mut ev).is_ok());
+    }
+
+    /// Landmarks computed centre to centre (graph format 5 or older) are not lower bounds on
+    /// routes priced as flown: such a graph is refused, and the same graph without landmarks,
+    /// or rebuilt, is taken.
+    #[test]
+    fn a_graph_whose_landmarks_were_priced_otherwise_is_refused() {
+        let centres = [[0.0, 0.0], [50.0, 0.0], [50.0, 50.0], [0.0, 50.0]];
+        let edges = [(0, 1), (1, 2), (2, 3), (3, 0)];
+        let new = crate::astar::tests::random_floors_with_landmarks(4, &edges, &centres, 2, 2);
+        let old = skyroad_shared::graph::encode::as_format(&new, 5);
+        let mut s = Box::new(Sup::new(Config::DEFAULT));
+        let g = GraphView::from_bytes(&old).unwrap();
+        assert_eq!(s.attach(&g), Err(CapacityError::LandmarkMetric));
+        let bare = skyroad_shared::graph::encode::as_format(&random_graph(4, &edges, &centres), 5);
+        assert_eq!(s.attach(&GraphView::from_bytes(&bare).unwrap()), Ok(()));
+        assert_eq!(s.attach(&GraphView::from_bytes(&new).unwrap()), Ok(()));
     }
 
     #[test]

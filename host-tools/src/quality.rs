@@ -195,18 +195,19 @@ pub struct RouteGraph {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum HopCost {
-    /// The distance between the two centres: the paper's Eq. 6, as the firmware's A* costs
-    /// it. A hop between overlapping segments then carries the UAS sideways too, and the
-    /// climb hides inside the hypotenuse.
-    #[default]
+    /// The distance between the two centres: the paper's Eq. 6 taken literally, what graph
+    /// formats up to 5 priced routes with. A what-if: a hop between overlapping segments then
+    /// carries the UAS sideways for free, the climb hidden inside the hypotenuse.
     Centre,
     /// The horizontal distance between the centres plus the climb: sideways motion as in
     /// `centre`, the climb paid in full.
     Climb,
-    /// Along the segment left (the floor's x or y), the climb, along the segment entered:
-    /// a hop is a climb or a descent where the two segments overlap, the motion inside each
-    /// segment along its direction (the floors' axes). Never less than `centre`, so A* with
-    /// the paper's heuristic stays optimal under it.
+    /// As flown, the firmware's route metric (`skyroad_firmware::astar::metric`): along the
+    /// segment left (the floor's x or y), the climb, along the segment entered; a hop is a
+    /// climb or a descent where the two segments overlap, the motion inside each segment
+    /// along its direction (the floors' axes). Never less than `centre`, so A* with the
+    /// paper's heuristic stays optimal under it.
+    #[default]
     Axes,
 }
 
@@ -220,7 +221,7 @@ impl RouteGraph {
             component: segments.iter().map(|s| s.component).collect(),
             offsets,
             targets,
-            hop_cost: HopCost::Centre,
+            hop_cost: HopCost::Axes,
         }
     }
 
@@ -373,6 +374,11 @@ pub struct Routes {
     pub median_detour: f64,
     /// 90th percentile of the same.
     pub p90_detour: f64,
+    /// Median over the pairs of the shortest path's length over the L1 bound, `|dx| + |dy| +
+    /// |dz|` between the two centres (what a route along the grid's axes cannot beat).
+    pub median_over_l1: f64,
+    /// 90th percentile of the same.
+    pub p90_over_l1: f64,
     /// Share of the moves on those paths that change floor.
     pub floor_change_share: f64,
     /// Vertical edges (passing zones).
@@ -399,6 +405,12 @@ impl RouteGraph {
     fn dist(&self, a: usize, b: usize) -> f64 {
         let (p, q) = (self.center[a], self.center[b]);
         ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    }
+
+    /// The L1 bound between the two centres, `|dx| + |dy| + |dz|`.
+    fn l1(&self, a: usize, b: usize) -> f64 {
+        let (p, q) = (self.center[a], self.center[b]);
+        (p[0] - q[0]).abs() + (p[1] - q[1]).abs() + (p[2] - q[2]).abs()
     }
 
     /// The cost of the edge `a -> b` under [`RouteGraph::hop_cost`].
@@ -477,7 +489,7 @@ impl RouteGraph {
         }
         use rayon::prelude::*;
         let search = Search::new(self);
-        let per_source: Vec<(Vec<f64>, usize, usize)> = draws
+        let per_source: Vec<(Vec<(f64, f64)>, usize, usize)> = draws
             .par_iter()
             .map(|(s, goals)| {
                 let s = *s;
@@ -489,7 +501,7 @@ impl RouteGraph {
                     if !dist[at].is_finite() {
                         continue;
                     }
-                    detours.push(dist[at] / self.dist(s, g));
+                    detours.push((dist[at] / self.dist(s, g), dist[at] / self.l1(s, g)));
                     let mut v = at;
                     while v != s_at {
                         let u = pred[v] as usize;
@@ -501,22 +513,29 @@ impl RouteGraph {
                 (detours, moves, changes)
             })
             .collect();
-        let mut detours: Vec<f64> = per_source.iter().flat_map(|p| p.0.clone()).collect();
+        let both: Vec<(f64, f64)> = per_source.iter().flat_map(|p| p.0.clone()).collect();
         let moves: usize = per_source.iter().map(|p| p.1).sum();
         let changes: usize = per_source.iter().map(|p| p.2).sum();
-        detours.sort_by(f64::total_cmp);
-        let pick = |q: f64| {
-            if detours.is_empty() {
+        let sorted = |f: fn(&(f64, f64)) -> f64| {
+            let mut v: Vec<f64> = both.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let (detours, over_l1) = (sorted(|p| p.0), sorted(|p| p.1));
+        let pick = |v: &[f64], q: f64| {
+            if v.is_empty() {
                 0.0
             } else {
-                detours[((detours.len() - 1) as f64 * q).round() as usize]
+                v[((v.len() - 1) as f64 * q).round() as usize]
             }
         };
         Routes {
             pairs: detours.len(),
             hop_cost: self.hop_cost,
-            median_detour: pick(0.5),
-            p90_detour: pick(0.9),
+            median_detour: pick(&detours, 0.5),
+            p90_detour: pick(&detours, 0.9),
+            median_over_l1: pick(&over_l1, 0.5),
+            p90_over_l1: pick(&over_l1, 0.9),
             floor_change_share: ratio(changes, moves),
             hops,
             max_backward_hop_m: max_back,
@@ -566,19 +585,21 @@ pub fn report(
             _ => String::new(),
         };
         let model = match r.hop_cost {
-            HopCost::Centre => "",
-            HopCost::Climb => ", hops costed as the horizontal offset plus the climb",
-            HopCost::Axes => ", hops costed along the floors' axes plus the climb",
+            HopCost::Axes => ", as flown",
+            HopCost::Climb => ", what-if: hops costed as the horizontal offset plus the climb",
+            HopCost::Centre => ", what-if: hops costed centre to centre",
         };
         // With no pair there is no detour to give: a median of 0 would read as a figure.
         let paths = if r.pairs == 0 {
             format!("no pairs at least {MIN_PAIR_M} m apart with a path between them (seed {ROUTE_SEED}): no detour to measure")
         } else {
             format!(
-                "{} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}{model}): detour median {:.2}, p90 {:.2}; {} of the moves change floor",
+                "{} pairs at least {MIN_PAIR_M} m apart, seed {ROUTE_SEED}{model}): length over the straight line median {:.2}, p90 {:.2}; over the L1 bound median {:.2}, p90 {:.2}; {} of the moves change floor",
                 r.pairs,
                 r.median_detour,
                 r.p90_detour,
+                r.median_over_l1,
+                r.p90_over_l1,
                 pc(r.floor_change_share),
             )
         };

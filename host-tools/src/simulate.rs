@@ -552,7 +552,7 @@ impl SimLog {
             .filter_map(|f| {
                 let (a, t, v) = (f.t_alloc?, f.t_arrive?, f64::from(f.speed_cm_s?) / 100.0);
                 let (p, q) = (g.center(f.start)?, g.center(f.goal)?);
-                let d = f64::from(skyroad_firmware::astar::metric(p, q));
+                let d = f64::from(skyroad_firmware::astar::straight(p, q));
                 (d > 0.0 && v > 0.0).then(|| f64::from(t - a) * dt_s / (d / v))
             })
             .collect();

@@ -23,6 +23,11 @@
 //! | 80 | 4 | strongly connected component count (component 0 is the largest) |
 //! | 84 | 4 | narrowest skyroad width measured on the grid, metres (f32) |
 //! | 88 | 4 | cell-map run count `R` |
+//! | 92 | 1 | route metric of the landmarks ([`RouteMetric`]; format 6 on, 1 when written) |
+//! | 93 | 3 | reserved, zero |
+//!
+//! Formats 2 to 5 end the header at byte 92 ([`HEADER_LEN_V5`]); their landmarks were
+//! computed under [`RouteMetric::Centres`].
 //!
 //! Sections, in order:
 //! 1. floors, [`FLOOR_RECORD_LEN`] bytes each: altitude (f32), nominal direction code (u8,
@@ -69,8 +74,9 @@ use core::fmt;
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
 /// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks; 3 no
-/// georeference; 4 a landmark's two distances side by side).
-pub const FORMAT_VERSION: u16 = 5;
+/// georeference; 4 a landmark's two distances side by side; 5 no route metric, its landmarks
+/// priced centre to centre).
+pub const FORMAT_VERSION: u16 = 6;
 /// Header byte 67 in format 5: the landmark rows are in pairs (section 7). It is under the
 /// CRC, unlike the version: a format-5 file whose version a bit flip made 4 reads a landmark
 /// field above 16 and is refused, and a format-4 file made 5 lacks it and is refused too.
@@ -116,8 +122,43 @@ pub const MIN_FORMAT_VERSION: u16 = 2;
 pub const MAX_LANDMARKS: usize = 16;
 /// A landmark distance that is unknown (no path, or beyond `u16::MAX - 1` units).
 pub const NO_DISTANCE: u16 = u16::MAX;
-/// Header length in bytes.
-pub const HEADER_LEN: usize = 92;
+/// Header length in bytes (format 6 on).
+pub const HEADER_LEN: usize = 96;
+/// Header length of formats 2 to 5, which had no route metric field.
+pub const HEADER_LEN_V5: usize = 92;
+
+/// How a route's moves are priced (header byte 92): the metric the landmark distances were
+/// computed under, which a search must price with for their bound to hold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum RouteMetric {
+    /// Every edge the straight line between the two centres (the paper's Eq. 6 taken
+    /// literally; formats 2 to 5, and the what-if of `inspect --hop-cost centre`).
+    Centres = 0,
+    /// As flown: along a floor the straight line between the centres, a hop between floors
+    /// the climb plus the offset along each floor's axis (`|dx| + |dy| + |dz|`). What the
+    /// firmware prices routes with.
+    #[default]
+    Flown = 1,
+}
+
+impl RouteMetric {
+    /// Decodes header byte 92; `None` for an unknown code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Self::Centres),
+            1 => Some(Self::Flown),
+            _ => None,
+        }
+    }
+
+    /// The header code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+}
+
 /// Bytes per floor record.
 pub const FLOOR_RECORD_LEN: usize = 16;
 /// Bytes per cell-map run.
@@ -287,6 +328,11 @@ pub struct Header {
     pub landmarks: u16,
     /// Whether the landmark rows are in pairs (format 5 on; section 7).
     pub landmark_pairs: bool,
+    /// The route metric the landmarks were computed under (byte 92 from format 6 on;
+    /// [`RouteMetric::Centres`] before).
+    pub route_metric: RouteMetric,
+    /// The header's length in bytes: [`HEADER_LEN`], or [`HEADER_LEN_V5`] up to format 5.
+    pub header_len: u16,
 }
 
 /// Why a blob is not a valid graph.
@@ -383,7 +429,8 @@ pub enum GraphError {
     HeaderLength {
         /// The field's value.
         stored: usize,
-        /// This format's header length, [`HEADER_LEN`].
+        /// The header length of the file's format version: [`HEADER_LEN`], or
+        /// [`HEADER_LEN_V5`] up to format 5.
         expected: usize,
     },
 }
@@ -428,7 +475,7 @@ impl fmt::Display for GraphError {
             }
             Self::HeaderLength { stored, expected } => write!(
                 f,
-                "graph header-length field (bytes 10..12) says {stored} bytes; format {FORMAT_VERSION} headers are {expected} bytes"
+                "graph header-length field (bytes 10..12) says {stored} bytes; the format version's headers are {expected} bytes"
             ),
             Self::FloorTooLarge { floor, segments } => write!(
                 f,
@@ -480,6 +527,8 @@ pub struct Layout {
     pub landmarks: usize,
     /// Georeference section length (0 without; [`Layout::new`] leaves it 0).
     pub geo: usize,
+    /// Header length ([`Layout::new`]: this format's, [`HEADER_LEN`]).
+    pub header: usize,
 }
 
 impl Layout {
@@ -505,6 +554,7 @@ impl Layout {
             runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
             landmarks: Self::landmarks_len(s, k)?,
             geo: 0,
+            header: HEADER_LEN,
         })
     }
 
@@ -519,7 +569,7 @@ impl Layout {
 
     /// Total file length including the header.
     pub fn total(&self) -> Option<usize> {
-        HEADER_LEN
+        self.header
             .checked_add(self.floors)?
             .checked_add(self.segments)?
             .checked_add(self.offsets)?
@@ -555,6 +605,7 @@ pub struct Landmarks<'a> {
     ids: &'a [u8],
     rows: &'a [u8],
     pairs: bool,
+    metric: RouteMetric,
 }
 
 /// The landmark distances of a search's goal, copied once per search ([`Landmarks::goal`]).
@@ -578,6 +629,12 @@ impl<'a> Landmarks<'a> {
     /// The distance unit, metres.
     pub fn unit(&self) -> f32 {
         self.unit
+    }
+
+    /// The route metric the distances were computed under: their bound holds for a search
+    /// that prices moves the same way, and for no other.
+    pub fn metric(&self) -> RouteMetric {
+        self.metric
     }
 
     /// Landmark `k`'s segment, or `None` past the count.
@@ -695,9 +752,10 @@ impl<'a> GraphView<'a> {
     /// CRC, header ranges, then every floor, segment, edge offset, edge target and cell entry.
     /// Cost: one pass over the blob (CRC) plus one pass over the sections; no allocation.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, GraphError> {
-        if bytes.len() < HEADER_LEN {
+        // The shortest header any readable format has; the version's own is checked below.
+        if bytes.len() < HEADER_LEN_V5 {
             return Err(GraphError::Truncated {
-                needed: HEADER_LEN,
+                needed: HEADER_LEN_V5,
                 got: bytes.len(),
             });
         }
@@ -712,10 +770,21 @@ impl<'a> GraphView<'a> {
             });
         }
         let header_len = usize::from(u16_at(bytes, 10));
-        if header_len != HEADER_LEN {
+        let expected_header = if version >= 6 {
+            HEADER_LEN
+        } else {
+            HEADER_LEN_V5
+        };
+        if header_len != expected_header {
             return Err(GraphError::HeaderLength {
                 stored: header_len,
-                expected: HEADER_LEN,
+                expected: expected_header,
+            });
+        }
+        if bytes.len() < header_len {
+            return Err(GraphError::Truncated {
+                needed: header_len,
+                got: bytes.len(),
             });
         }
         let total = usize::try_from(u32_at(bytes, 12)).unwrap_or(usize::MAX);
@@ -760,7 +829,22 @@ impl<'a> GraphView<'a> {
                 },
             },
             landmark_pairs: version >= 5,
+            route_metric: if version >= 6 {
+                // An unknown code or a reserved byte set is refused below.
+                RouteMetric::from_code(u8_at(bytes, 92)).unwrap_or(RouteMetric::Centres)
+            } else {
+                RouteMetric::Centres
+            },
+            header_len: header_len as u16,
         };
+        if version >= 6
+            && (RouteMetric::from_code(u8_at(bytes, 92)).is_none()
+                || bytes_at::<3>(bytes, 93) != [0; 3])
+        {
+            return Err(GraphError::BadHeader {
+                field: "route_metric",
+            });
+        }
         if usize::from(header.landmarks) > MAX_LANDMARKS {
             return Err(GraphError::BadHeader { field: "landmarks" });
         }
@@ -800,7 +884,7 @@ impl<'a> GraphView<'a> {
                 field: "min_width_m",
             });
         }
-        let layout = Layout::new(
+        let mut layout = Layout::new(
             header.floors,
             header.segments,
             header.edges,
@@ -809,6 +893,7 @@ impl<'a> GraphView<'a> {
             header.landmarks,
         )
         .ok_or(GraphError::BadHeader { field: "counts" })?;
+        layout.header = header_len;
         let expected = layout
             .total()
             .ok_or(GraphError::BadHeader { field: "counts" })?;
@@ -820,7 +905,7 @@ impl<'a> GraphView<'a> {
                 got: total,
             });
         }
-        let (_, rest) = split(bytes, HEADER_LEN);
+        let (_, rest) = split(bytes, header_len);
         let (floors, rest) = split(rest, layout.floors);
         let (segments, rest) = split(rest, layout.segments);
         let (offsets, rest) = split(rest, layout.offsets);
@@ -856,11 +941,17 @@ impl<'a> GraphView<'a> {
     fn validate_sections(&self) -> Result<(), GraphError> {
         let h = &self.header;
         let mut next_first = 0u32;
+        let mut below = f32::NEG_INFINITY;
         for f in 0..u32::from(h.floors) {
             let off = f as usize * FLOOR_RECORD_LEN;
             let alt = f32_at(self.floors, off);
             let (first, count) = (u32_at(self.floors, off + 8), u32_at(self.floors, off + 12));
+            // Floors go up (a move between two centres is a hop exactly when their
+            // altitudes differ: the route metric relies on it).
+            let above = alt > below;
+            below = alt;
             if !alt.is_finite()
+                || !above
                 || Direction::from_code(u8_at(self.floors, off + 4)).is_none()
                 || first != next_first
                 || count >= u32::from(NO_LOCAL)
@@ -901,6 +992,11 @@ impl<'a> GraphView<'a> {
                 if !f32_at(self.segments, off + 16 + 4 * k).is_finite() {
                     return bad("center");
                 }
+            }
+            // z is its floor's altitude, to the bit.
+            let floor_alt = f32_at(self.floors, usize::from(floor) * FLOOR_RECORD_LEN);
+            if f32_at(self.segments, off + 24).to_bits() != floor_alt.to_bits() {
+                return bad("center");
             }
         }
         let mut prev = 0u32;
@@ -1006,6 +1102,7 @@ impl<'a> GraphView<'a> {
             ids,
             rows,
             pairs: self.header.landmark_pairs,
+            metric: self.header.route_metric,
         })
     }
 
@@ -1310,6 +1407,31 @@ pub mod encode {
         /// Per segment, per landmark, `(d(L, v), d(v, L))` in units rounded down, or
         /// [`NO_DISTANCE`]: `segments.len()` pairs per graph segment.
         pub distances: Vec<(u16, u16)>,
+        /// The route metric the distances were computed under (header byte 92).
+        pub metric: super::RouteMetric,
+    }
+
+    /// A format-6 file's bytes as format `version` (2 to 5) wrote them: the 92-byte header
+    /// without the route metric field, the landmark layout byte 0 below format 5, the
+    /// lengths and the CRC made right. The sections are left as they are: below format 5 a
+    /// caller with landmarks reorders their rows, and formats 2 and 3 have no landmarks and no
+    /// georeference. For the tests of the older formats' reading, and nothing else.
+    pub fn as_format(bytes: &[u8], version: u16) -> Vec<u8> {
+        let mut b = bytes.to_vec();
+        if b.len() < HEADER_LEN || u16_at(&b, 8) < 6 {
+            return b;
+        }
+        b.drain(HEADER_LEN_V5..HEADER_LEN);
+        let total = b.len() as u32;
+        b[8..10].copy_from_slice(&version.to_le_bytes());
+        b[10..12].copy_from_slice(&(HEADER_LEN_V5 as u16).to_le_bytes());
+        b[12..16].copy_from_slice(&total.to_le_bytes());
+        if version < 5 {
+            b[67] = 0;
+        }
+        let crc = CRC32.checksum(&b[CRC_START..]);
+        b[16..20].copy_from_slice(&crc.to_le_bytes());
+        b
     }
 
     /// Serialises `data`, then checks the result with [`GraphView::from_bytes`] so that an
@@ -1431,6 +1553,12 @@ pub mod encode {
         out.extend_from_slice(&data.components.to_le_bytes());
         out.extend_from_slice(&data.min_width_m.to_le_bytes());
         out.extend_from_slice(&n_runs.to_le_bytes());
+        // The landmarks' metric; a graph without landmarks is written for the flown one.
+        let metric = data
+            .landmarks
+            .as_ref()
+            .map_or(RouteMetric::Flown, |l| l.metric);
+        out.extend_from_slice(&[metric.code(), 0, 0, 0]);
         debug_assert_eq!(out.len(), HEADER_LEN);
         for ((f, &first), &n) in data.floors.iter().zip(&first).zip(&per_floor) {
             out.extend_from_slice(&f.altitude_m.to_le_bytes());
@@ -1584,12 +1712,7 @@ mod tests {
         };
         // Format 3 had no section 8 (nor format 5's layout byte 67): the same bytes as
         // version 3 are refused, and a version-3 file without it reads.
-        let as_v3 = |b: &[u8]| {
-            let mut b = b.to_vec();
-            b[8..10].copy_from_slice(&3u16.to_le_bytes());
-            b[67] = 0;
-            reseal(b)
-        };
+        let as_v3 = |b: &[u8]| as_format(b, 3);
         assert!(matches!(
             GraphView::from_bytes(&as_v3(&bytes)),
             Err(GraphError::LengthMismatch { .. })
@@ -1599,12 +1722,34 @@ mod tests {
             None
         );
         // Without its layout byte a format-5 file read as format 3 is refused.
-        let mut no_byte = plain.clone();
+        let mut no_byte = as_format(&plain, 5);
         no_byte[8..10].copy_from_slice(&3u16.to_le_bytes());
         assert_eq!(
             GraphView::from_bytes(&no_byte).err(),
             Some(GraphError::BadHeader { field: "landmarks" })
         );
+        // A format-6 file whose version a bit flip turned into 5 or 4 is refused by its
+        // header length, and a format-5 file made 6 by its own.
+        for v in [4u16, 5] {
+            let mut b = plain.clone();
+            b[8..10].copy_from_slice(&v.to_le_bytes());
+            assert!(matches!(
+                GraphView::from_bytes(&b),
+                Err(GraphError::HeaderLength {
+                    stored: 96,
+                    expected: 92
+                })
+            ));
+        }
+        let mut b = as_format(&plain, 5);
+        b[8..10].copy_from_slice(&6u16.to_le_bytes());
+        assert!(matches!(
+            GraphView::from_bytes(&b),
+            Err(GraphError::HeaderLength {
+                stored: 92,
+                expected: 96
+            })
+        ));
         let at = bytes.len() - GEO_LEN;
         let mut bad_code = bytes.clone();
         bad_code[at] = 2;
@@ -1618,6 +1763,60 @@ mod tests {
                 })
             );
         }
+    }
+
+    /// Format 6 says which metric the landmarks were computed under; a format-5 file reads
+    /// as centre to centre; an unknown code, a reserved byte set, floors that do not go up or
+    /// a centre off its floor's altitude are refused.
+    #[test]
+    fn the_route_metric_is_in_the_header() {
+        let mut data = sample_data();
+        data.landmarks = Some(LandmarkData {
+            unit: 1.0 / 16.0,
+            segments: vec![0],
+            distances: vec![(0, 0), (32, 64), (64, 32)],
+            metric: RouteMetric::Flown,
+        });
+        let bytes = encode(&data).unwrap();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        assert_eq!(g.header().route_metric, RouteMetric::Flown);
+        assert_eq!(g.header().header_len as usize, HEADER_LEN);
+        assert_eq!(g.landmarks().unwrap().metric(), RouteMetric::Flown);
+        assert_eq!(bytes[92..96], [1, 0, 0, 0]);
+        let old = as_format(&bytes, 5);
+        assert_eq!(old.len(), bytes.len() - 4);
+        let g = GraphView::from_bytes(&old).unwrap();
+        assert_eq!(g.landmarks().unwrap().metric(), RouteMetric::Centres);
+        assert_eq!(g.landmarks().unwrap().distances(0, 1), Some((32, 64)));
+        let reseal = |mut b: Vec<u8>| {
+            let crc = CRC32.checksum(&b[CRC_START..]);
+            b[16..20].copy_from_slice(&crc.to_le_bytes());
+            b
+        };
+        for (at, v) in [(92, 2u8), (93, 1), (95, 0x80)] {
+            let mut b = bytes.clone();
+            b[at] = v;
+            assert_eq!(
+                GraphView::from_bytes(&reseal(b)).err(),
+                Some(GraphError::BadHeader {
+                    field: "route_metric"
+                }),
+                "byte {at} = {v}"
+            );
+        }
+        let mut flat = sample_data();
+        flat.floors[1].altitude_m = 10.0;
+        flat.segments[2].center[2] = 10.0;
+        assert_eq!(encode(&flat).err(), Some(GraphError::BadFloor { floor: 1 }));
+        let mut off = sample_data();
+        off.segments[1].center[2] = 10.5;
+        assert_eq!(
+            encode(&off).err(),
+            Some(GraphError::BadSegment {
+                segment: 1,
+                field: "center"
+            })
+        );
     }
 
     #[test]
@@ -1830,7 +2029,7 @@ mod tests {
                         skyroad: 0,
                         component: 0,
                         cells: 1,
-                        center: [0.0; 3],
+                        center: [0.0, 0.0, f32::from((i / per_floor) as u16)],
                     })
                     .collect(),
                 edge_offsets: vec![0; s as usize + 1],

@@ -126,7 +126,7 @@ fn a_tampered_distance_is_caught_and_a_format_2_file_still_reads() {
     };
     let mut v2 = encode(&bare).unwrap();
     assert_eq!(v2.len() + lm_bytes, encode(&example_data()).unwrap().len());
-    v2[8..10].copy_from_slice(&2u16.to_le_bytes());
+    let mut v2 = skyroad_shared::graph::encode::as_format(&v2, 2);
     let g = GraphView::from_bytes(&v2).expect("format 2 reads");
     assert_eq!(g.header().format_version, 2);
     assert!(g.landmarks().is_none());

@@ -63,8 +63,16 @@ pub enum Bench {
         /// The firmware ELF [default: the board's release build].
         #[arg(long)]
         elf: Option<std::path::PathBuf>,
-        #[command(flatten)]
-        scenario: super::simulate::ScenarioArgs,
+        /// UAS, one random request each.
+        #[arg(long, default_value_t = 20)]
+        uas: u32,
+        /// Steps to simulate.
+        #[arg(long, default_value_t = 500)]
+        steps: u32,
+        /// Seeds of the random requests, comma-separated: the scenario is run once a seed
+        /// (each on a fresh device), each reported, and the budget holds for the worst.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_value = "1")]
+        seed: Vec<u64>,
         /// The reservation policy the firmware was built with (`time-windows`: the board's
         /// `--features time-windows`; the hello must agree). Budgets per allocation: 1 000 000
         /// instructions whole-path, 2 000 000 time-windows.
@@ -276,7 +284,9 @@ impl Args {
             Bench::Firmware {
                 graph,
                 elf,
-                scenario,
+                uas,
+                steps,
+                seed,
                 policy,
                 key_file,
                 unsigned_elf,
@@ -285,6 +295,7 @@ impl Args {
                 json,
             } => {
                 let elf = elf.unwrap_or_else(crate::link::qemu::default_elf);
+                let seed_count = seed.len();
                 let key = key_file.as_deref().map(crate::link::read_key).transpose()?;
                 let budget = Budget {
                     worst: budget_worst.unwrap_or(match policy {
@@ -293,80 +304,122 @@ impl Args {
                     }),
                     median: budget_median,
                 };
-                let b = firmware(&graph, &elf, scenario, policy, key.clone(), budget)?;
-                if let Some(plain) = &unsigned_elf {
-                    let p = firmware(&graph, plain, scenario, policy, None, budget)?;
-                    writeln!(
-                        out,
-                        "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
-                        b.frame.median,
-                        p.frame.median,
-                        b.frame.median.saturating_sub(p.frame.median),
-                        b.frame.median.saturating_sub(p.frame.median) / 2,
-                        b.frame.worst,
-                        p.frame.worst
-                    )?;
-                    // A small exchange signs two small frames; a large one checks a large
-                    // frame and signs a small reply.
-                    let small = b.small_frame.median.saturating_sub(p.small_frame.median);
-                    let large = b.large_frame.median.saturating_sub(p.large_frame.median);
-                    let per_large = large.saturating_sub(small / 2);
-                    writeln!(
-                        out,
-                        "signing a {LARGE_FRAME}-byte frame, against the unsigned firmware: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; less a small signature: about {per_large} instructions (this differs by the reply's 13 more bytes on the wire and by the two builds' code layout)",
-                        b.large_frame.median,
-                        p.large_frame.median,
-                    )?;
-                }
-                if key.is_some() {
-                    let check = b.large_check.median;
-                    writeln!(
-                        out,
-                        "signing, as the device measures it: checking a {LARGE_FRAME}-byte frame's signature median {check} (worst {}), a progress report's {}, signing a reply {}; the {LARGE_FRAME}-byte frame's: {} (budget {SIGNATURE_BUDGET})",
-                        b.large_check.worst,
-                        b.small_check.median,
-                        b.reply_sign.median,
-                        if check <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
-                    )?;
-                }
-                if json {
-                    writeln!(out, "{}", serde_json::to_string(&b)?)?;
-                } else {
-                    for (name, f) in [
-                        ("allocation", &b.allocation),
-                        ("release step", &b.release_step),
-                        ("frame", &b.frame),
-                    ] {
+                let mut per_seed = Vec::new();
+                for &seed in &seed {
+                    let scenario = super::simulate::ScenarioArgs { uas, steps, seed };
+                    let b = firmware(&graph, &elf, scenario, policy, key.clone(), budget)?;
+                    if seed_count > 1 && !json {
+                        writeln!(out, "seed {seed}:")?;
+                    }
+                    if let Some(plain) = &unsigned_elf {
+                        let p = firmware(&graph, plain, scenario, policy, None, budget)?;
                         writeln!(
                             out,
-                            "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
-                            f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
+                            "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
+                            b.frame.median,
+                            p.frame.median,
+                            b.frame.median.saturating_sub(p.frame.median),
+                            b.frame.median.saturating_sub(p.frame.median) / 2,
+                            b.frame.worst,
+                            p.frame.worst
                         )?;
-                    }
-                    if let Some(o) = b.outcomes {
+                        // A small exchange signs two small frames; a large one checks a large
+                        // frame and signs a small reply.
+                        let small = b.small_frame.median.saturating_sub(p.small_frame.median);
+                        let large = b.large_frame.median.saturating_sub(p.large_frame.median);
+                        let per_large = large.saturating_sub(small / 2);
                         writeln!(
                             out,
-                            "requests {}: served {} (the host's reference supervisor, whose searches never run out of memory: {}); flights whose outcome differs: {}{}",
-                            o.requests,
-                            o.served,
-                            o.reference_served,
-                            o.differing,
-                            if o.differing > 0 { " (the device's search slots or path store cut searches short: the figures do not count)" } else { "" }
+                            "signing a {LARGE_FRAME}-byte frame, against the unsigned firmware: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; less a small signature: about {per_large} instructions (this differs by the reply's 13 more bytes on the wire and by the two builds' code layout)",
+                            b.large_frame.median,
+                            p.large_frame.median,
                         )?;
                     }
-                    let median = b
-                        .median_budget
-                        .map(|m| format!(", median {m}"))
-                        .unwrap_or_default();
-                    writeln!(
-                        out,
-                        "budget per allocation: worst {}{median} instructions: {}",
-                        b.allocation_budget,
-                        if b.within_budget { "met" } else { "EXCEEDED" }
-                    )?;
+                    if key.is_some() {
+                        let check = b.large_check.median;
+                        writeln!(
+                            out,
+                            "signing, as the device measures it: checking a {LARGE_FRAME}-byte frame's signature median {check} (worst {}), a progress report's {}, signing a reply {}; the {LARGE_FRAME}-byte frame's: {} (budget {SIGNATURE_BUDGET})",
+                            b.large_check.worst,
+                            b.small_check.median,
+                            b.reply_sign.median,
+                            if check <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
+                        )?;
+                    }
+                    if json {
+                        let mut v = serde_json::to_value(&b)?;
+                        v["seed"] = seed.into();
+                        writeln!(out, "{v}")?;
+                    } else {
+                        for (name, f) in [
+                            ("allocation", &b.allocation),
+                            ("release step", &b.release_step),
+                            ("frame", &b.frame),
+                        ] {
+                            writeln!(
+                                out,
+                                "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
+                                f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
+                            )?;
+                        }
+                        if let Some(o) = b.outcomes {
+                            writeln!(
+                                out,
+                                "requests {}: served {} (the host's reference supervisor, whose searches never run out of memory: {}); flights whose outcome differs: {}{}",
+                                o.requests,
+                                o.served,
+                                o.reference_served,
+                                o.differing,
+                                if o.differing > 0 { " (the device's search slots or path store cut searches short: the figures do not count)" } else { "" }
+                            )?;
+                        }
+                        let median = b
+                            .median_budget
+                            .map(|m| format!(", median {m}"))
+                            .unwrap_or_default();
+                        writeln!(
+                            out,
+                            "budget per allocation: worst {}{median} instructions: {}",
+                            b.allocation_budget,
+                            if b.within_budget { "met" } else { "EXCEEDED" }
+                        )?;
+                    }
+                    per_seed.push((seed, b));
                 }
-                if !b.within_budget {
-                    then_fail = Some("an allocation exceeded the budget".to_string());
+                let worst = per_seed.iter().max_by_key(|(_, b)| b.allocation.worst);
+                let broken: Vec<u64> = per_seed
+                    .iter()
+                    .filter(|(_, b)| !b.within_budget)
+                    .map(|&(s, _)| s)
+                    .collect();
+                if let (Some((at, w)), true) = (worst, seed_count > 1) {
+                    let medians: Vec<String> = per_seed
+                        .iter()
+                        .map(|(s, b)| format!("{s}: {}", b.allocation.median))
+                        .collect();
+                    let line = format!(
+                        "over seeds {:?}: worst allocation {} instructions (seed {at}), medians {}; budget worst {}{}: {}",
+                        seed,
+                        w.allocation.worst,
+                        medians.join(", "),
+                        budget.worst,
+                        budget.median.map(|m| format!(", median {m}")).unwrap_or_default(),
+                        if broken.is_empty() { "met on every seed".to_string() } else { format!("EXCEEDED on seeds {broken:?}") }
+                    );
+                    if json {
+                        let v = serde_json::json!({
+                            "seeds": seed, "worst": w.allocation.worst, "worst_seed": at,
+                            "within_budget": broken.is_empty(),
+                        });
+                        writeln!(out, "{v}")?;
+                    } else {
+                        writeln!(out, "{line}")?;
+                    }
+                }
+                if !broken.is_empty() {
+                    then_fail = Some(format!(
+                        "an allocation exceeded the budget (seeds {broken:?})"
+                    ));
                 }
             }
             Bench::Build {
@@ -735,7 +788,7 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
                 g.successors(x)
                     .map(move |y| (y, OrderedFloat(d(cx, centre(y)))))
             },
-            |&x| OrderedFloat(d(centre(x), goal)),
+            |&x| OrderedFloat(skyroad_firmware::astar::straight(centre(x), goal)),
             |&x| x == t,
         );
         theirs.push(t0.elapsed().as_secs_f64() * 1e6);

@@ -3,7 +3,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use serde::Serialize;
-use skyroad_shared::graph::{Segment, FORMAT_VERSION, HEADER_LEN, MIN_FORMAT_VERSION};
+use skyroad_shared::graph::{RouteMetric, Segment, FORMAT_VERSION, MIN_FORMAT_VERSION};
 use skyroad_shared::GraphView;
 
 use crate::quality::HopCost;
@@ -19,9 +19,9 @@ pub struct Args {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// How the route figures cost a hop between floors (a what-if; the firmware's A*
-    /// costs hops as `centre`, the paper's Eq. 6).
-    #[arg(long, value_enum, default_value_t = HopCost::Centre)]
+    /// How the route figures cost a hop between floors: `axes`, as flown, is the firmware's
+    /// route metric; the others are what-ifs.
+    #[arg(long, value_enum, default_value_t = HopCost::Axes)]
     pub hop_cost: HopCost,
 }
 
@@ -73,6 +73,11 @@ pub struct Inspection {
     pub landmarks: Vec<u32>,
     /// Their distance unit, metres.
     pub landmark_unit_m: Option<f32>,
+    /// The route metric they were computed under: `flown` (format 6 on) or `centres` (older
+    /// formats, refused by the firmware); `null` without landmarks.
+    pub landmark_metric: Option<&'static str>,
+    /// Header length, bytes (96 from format 6 on, 92 before).
+    pub header_bytes: u16,
     /// Bytes of the landmark section.
     pub landmark_bytes: usize,
     /// Where the city is: `[centre_lon, centre_lat, origin_lon, origin_lat, rotation_deg]`
@@ -174,6 +179,11 @@ pub fn inspect(g: &GraphView<'_>, bytes: usize) -> Inspection {
             .map(|l| (0..l.count()).filter_map(|k| l.segment(k)).collect())
             .unwrap_or_default(),
         landmark_unit_m: g.landmarks().map(|l| l.unit()),
+        landmark_metric: g.landmarks().map(|l| match l.metric() {
+            RouteMetric::Flown => "flown",
+            RouteMetric::Centres => "centres",
+        }),
+        header_bytes: h.header_len,
         landmark_bytes: g.landmark_bytes(),
         georef: g.georef().map(|r| {
             [
@@ -222,7 +232,7 @@ pub fn layout(g: &GraphView<'_>, city: &crate::city::City) -> Vec<crate::quality
 /// Runs the command; returns the text to print. With `city`, the city the graph was built
 /// from (checked by its SHA-256), the layout figures too.
 ///
-/// `hop_cost` other than the firmware's ([`HopCost::Centre`]) recomputes the route figures
+/// `hop_cost` other than the firmware's ([`HopCost::Axes`]) recomputes the route figures
 /// with hops costed that way (a what-if: the graph and the firmware's A* stay as they are).
 pub fn run(
     path: &Path,
@@ -245,7 +255,7 @@ pub fn run(
         i.layout = Some(layout(&g, &city));
         segment_length = Some(city.skyroads.segment_length_m);
     }
-    if city.is_some() || hop_cost != HopCost::Centre {
+    if city.is_some() || hop_cost != HopCost::Axes {
         i.routes = crate::quality::RouteGraph::of_view(&g)
             .with_hop_cost(hop_cost)
             .routes(crate::quality::ROUTE_SEED, segment_length.map(|l| 0.5 * l));
@@ -260,17 +270,21 @@ pub fn run(
         path.display(),
         i.format_version,
         i.bytes,
-        HEADER_LEN,
+        i.header_bytes,
         i.cell_map_bytes,
         i.crc
     );
     let _ = match i.landmark_unit_m {
         Some(unit) => writeln!(
             out,
-            "landmarks: {} (segments {:?}), unit {unit} m, {} bytes; every distance checked against the edges",
+            "landmarks: {} (segments {:?}), unit {unit} m, {} bytes, {}; every distance checked against the edges",
             i.landmarks.len(),
             i.landmarks,
-            i.landmark_bytes
+            i.landmark_bytes,
+            match i.landmark_metric {
+                Some("flown") => "priced as flown",
+                _ => "priced centre to centre (format 5 or older): the firmware refuses them, rebuild the graph",
+            }
         ),
         None => writeln!(
             out,

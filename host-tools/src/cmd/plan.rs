@@ -1,8 +1,11 @@
 //! `host-tools plan LOG.json --graph GRAPH.bin --uas N -o N.plan`: one flight of a simulation
 //! log (or `--link SPEC`: of a live ground station) as a QGroundControl plan (`fileType` Plan, version 1): take-off, a waypoint inside
-//! each segment of its path at the segment's floor altitude, land; the corridor (the path
-//! segments' cells seen from above) as the geofence's inclusion polygons, its holes as
-//! exclusion polygons.
+//! each segment of its path at the segment's floor altitude, and at each change of floor two
+//! more, the end of the leg on the old floor and the top (or bottom) of the climb, at the
+//! climb point (where the route metric has the UAS change floor: along the old floor's axis
+//! from its segment's centre to the next centre's line, in a cell the two segments share),
+//! then land; the corridor (the path segments' cells seen from above) as the geofence's
+//! inclusion polygons, its holes as exclusion polygons.
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -196,6 +199,59 @@ fn inside_cells(g: &GraphView<'_>, runs: &[(u32, u32, u32, u32)]) -> BTreeMap<u3
     best.into_iter().map(|(s, (c, _))| (s, c)).collect()
 }
 
+/// Where the hop from segment `a` to segment `b` (on another floor) climbs: the cell the two
+/// share nearest the point the route metric climbs at (from `a`'s centre along `a`'s axis to
+/// `b`'s centre's line, [`skyroad_firmware::astar::legs`]), from the cell-map runs of both
+/// (`runs`, as [`runs_of`] gives them). `None` when they share no cell.
+pub(crate) fn climb_cell(
+    g: &GraphView<'_>,
+    runs: &[(u32, u32, u32, u32)],
+    a: u32,
+    b: u32,
+) -> Option<(u32, u32)> {
+    let (ra, rb) = (g.segment(a)?, g.segment(b)?);
+    let cell_m = f64::from(g.header().cell_m);
+    let along_x = ra.direction.is_parallel(skyroad_shared::Direction::PlusX);
+    let (px, py) = if along_x {
+        (f64::from(rb.center[0]), f64::from(ra.center[1]))
+    } else {
+        (f64::from(ra.center[0]), f64::from(rb.center[1]))
+    };
+    let rows = |s: u32| -> BTreeMap<u32, Vec<(u32, u32)>> {
+        let mut m: BTreeMap<u32, Vec<(u32, u32)>> = BTreeMap::new();
+        for &(seg, iy, lo, hi) in runs {
+            if seg == s {
+                m.entry(iy).or_default().push((lo, hi));
+            }
+        }
+        m
+    };
+    let (of_a, of_b) = (rows(a), rows(b));
+    let mut best: Option<((u32, u32), f64)> = None;
+    for (iy, spans_a) in &of_a {
+        let Some(spans_b) = of_b.get(iy) else {
+            continue;
+        };
+        let y = (f64::from(*iy) + 0.5) * cell_m;
+        for &(a0, a1) in spans_a {
+            for &(b0, b1) in spans_b {
+                let (lo, hi) = (a0.max(b0), a1.min(b1));
+                if lo >= hi {
+                    continue;
+                }
+                let ix =
+                    ((px / cell_m).floor() as i64).clamp(i64::from(lo), i64::from(hi) - 1) as u32;
+                let x = (f64::from(ix) + 0.5) * cell_m;
+                let d = (x - px).hypot(y - py);
+                if best.is_none_or(|(_, b)| d < b) {
+                    best = Some(((ix, *iy), d));
+                }
+            }
+        }
+    }
+    best.map(|(c, _)| c)
+}
+
 /// The plan of UAS `uas`'s flight in `log` over `g`.
 pub fn plan(
     g: &GraphView<'_>,
@@ -257,13 +313,10 @@ pub fn plan_of_path(
     let cell_m = f64::from(g.header().cell_m);
     let runs = runs_of(g, path);
     let cells = inside_cells(g, &runs);
-    let at = |s: u32| -> anyhow::Result<(f64, f64, f64)> {
+    let at_cell = |s: u32, (ix, iy): (u32, u32)| -> anyhow::Result<(f64, f64, f64)> {
         let rec = g
             .segment(s)
             .with_context(|| format!("segment {s} of the path"))?;
-        let &(ix, iy) = cells
-            .get(&s)
-            .with_context(|| format!("segment {s} has no cells"))?;
         let (lon, lat) = frame.to_wgs84(
             (f64::from(ix) + 0.5) * cell_m,
             (f64::from(iy) + 0.5) * cell_m,
@@ -273,6 +326,13 @@ pub fn plan_of_path(
             .map_or(0.0, |fl| f64::from(fl.altitude_m));
         Ok((lat, lon, alt))
     };
+    let at = |s: u32| -> anyhow::Result<(f64, f64, f64)> {
+        let &c = cells
+            .get(&s)
+            .with_context(|| format!("segment {s} has no cells"))?;
+        at_cell(s, c)
+    };
+    let floor_of = |s: u32| g.segment(s).map(|r| r.floor);
     let item = |n: usize, command: u16, (lat, lon, alt): (f64, f64, f64)| {
         json!({
             "type": "SimpleItem", "autoContinue": true, "command": command,
@@ -285,10 +345,24 @@ pub fn plan_of_path(
     let last = at(*path.last().context("empty path")?)?;
     let mut items = vec![item(1, MAV_CMD_NAV_TAKEOFF, first)];
     for (i, &s) in path.iter().enumerate() {
-        items.push(item(i + 2, MAV_CMD_NAV_WAYPOINT, at(s)?));
+        items.push(item(items.len() + 1, MAV_CMD_NAV_WAYPOINT, at(s)?));
+        let Some(&next) = path.get(i + 1) else { break };
+        if floor_of(next) != floor_of(s) {
+            // The climb: the end of the leg on this floor, then the top of the climb, both
+            // over a cell the two segments share.
+            let c = climb_cell(g, &runs, s, next).with_context(|| {
+                format!("segments {s} and {next} of the path change floor but share no cell")
+            })?;
+            items.push(item(items.len() + 1, MAV_CMD_NAV_WAYPOINT, at_cell(s, c)?));
+            items.push(item(
+                items.len() + 1,
+                MAV_CMD_NAV_WAYPOINT,
+                at_cell(next, c)?,
+            ));
+        }
     }
     items.push(item(
-        path.len() + 2,
+        items.len() + 1,
         MAV_CMD_NAV_LAND,
         (last.0, last.1, 0.0),
     ));

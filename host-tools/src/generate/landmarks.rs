@@ -20,8 +20,9 @@
 //! planar ones bound trips across the city well and trips along the one-way skyroads
 //! between them badly. Everything is drawn from a fixed seed, so
 //! a build is reproducible. Distances are Dijkstra's over the whole graph, forward and
-//! backward from each landmark, with the A*'s own cost (the `f32` metric between centres)
-//! rounded down to the unit, 1/16 m unless the city is wider than about 4 km.
+//! backward from each landmark, with the A*'s own cost (the `f32` route metric as flown,
+//! `skyroad_firmware::astar::metric`) rounded down to the unit, 1/16 m unless the city is wider
+//! than about 4 km. The file says so (header byte 92, `RouteMetric::Flown`).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -31,9 +32,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use skyroad_firmware::astar::metric;
+use skyroad_firmware::astar::{metric, straight};
 use skyroad_shared::graph::encode::{GraphData, LandmarkData};
-use skyroad_shared::graph::{Landmarks, MAX_LANDMARKS, NO_DISTANCE};
+use skyroad_shared::graph::{Landmarks, RouteMetric, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
 /// Landmarks a build computes unless told otherwise (`build-graph --landmarks K`). Measured
@@ -78,7 +79,7 @@ fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<Landmark
     });
     let centers: Vec<[f32; 3]> = data.segments.iter().map(|s| s.center).collect();
     let mut unit = f64::from(Landmarks::MIN_UNIT);
-    let w = weigh(&succ, &pred, &centers, unit);
+    let w = weigh(&succ, &pred, &centers, unit, metric);
     let (chosen, mut tables) = if planar_only {
         let chosen = planar(data, k);
         let tables = tables_of(&w, &chosen);
@@ -95,7 +96,7 @@ fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<Landmark
             .all(|&d| d == UNREACHED || d < u64::from(NO_DISTANCE));
         if !fits {
             unit *= 2.0;
-            tables = tables_of(&weigh(&succ, &pred, &centers, unit), &chosen);
+            tables = tables_of(&weigh(&succ, &pred, &centers, unit, metric), &chosen);
             continue;
         }
         let mut distances = Vec::with_capacity(n * chosen.len());
@@ -108,6 +109,7 @@ fn with_choice(data: &GraphData, k: usize, planar_only: bool) -> Option<Landmark
             unit: unit as f32,
             segments: chosen,
             distances,
+            metric: RouteMetric::Flown,
         });
     }
 }
@@ -163,7 +165,7 @@ fn choose(
         .collect();
     let mut best: Vec<f64> = pairs
         .iter()
-        .map(|&(v, t)| f64::from(metric(centers[v], centers[t])) / unit)
+        .map(|&(v, t)| f64::from(straight(centers[v], centers[t])) / unit)
         .collect();
     let mut chosen: Vec<(u32, Tables)> = Vec::with_capacity(k);
     while chosen.len() < k.min(pool.len()) {
@@ -247,7 +249,13 @@ pub fn verify(g: &GraphView<'_>) -> Result<Option<usize>, String> {
     let centers: Vec<[f32; 3]> = (0..n as u32)
         .map(|s| g.center(s).unwrap_or([0.0; 3]))
         .collect();
-    let w = weigh(&succ, &pred, &centers, f64::from(lm.unit()));
+    // Under the metric the file says its distances were computed with (centre to centre in
+    // formats up to 5).
+    let price = match lm.metric() {
+        RouteMetric::Flown => metric,
+        RouteMetric::Centres => straight,
+    };
+    let w = weigh(&succ, &pred, &centers, f64::from(lm.unit()), price);
     for k in 0..lm.count() {
         let l = lm.segment(k).unwrap_or(0);
         let (from, to) = both_ways(&w, l);
@@ -284,12 +292,18 @@ struct Weighted {
     unit: f64,
 }
 
-/// The edges of `succ` and `pred` costed once: the metric between centres, rounded down to
+/// The edges of `succ` and `pred` costed once by `price` (the route metric), rounded down to
 /// the unit (D is then a shortest-path distance for costs no higher than the search's own,
 /// hence a consistent lower bound: see `Landmarks`).
-fn weigh(succ: &[Vec<u32>], pred: &[Vec<u32>], centers: &[[f32; 3]], unit: f64) -> Weighted {
+fn weigh(
+    succ: &[Vec<u32>],
+    pred: &[Vec<u32>],
+    centers: &[[f32; 3]],
+    unit: f64,
+    price: fn([f32; 3], [f32; 3]) -> f32,
+) -> Weighted {
     let cost = |a: usize, b: u32| {
-        (f64::from(metric(centers[a], centers[b as usize])) / unit).floor() as u64
+        (f64::from(price(centers[a], centers[b as usize])) / unit).floor() as u64
     };
     let costed = |adj: &[Vec<u32>]| {
         adj.iter()
