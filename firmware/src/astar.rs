@@ -2,9 +2,10 @@
 //!
 //! The transition cost is the move as flown ([`metric`]): the distance between segment
 //! centres along a floor (Eq. 6), and between floors the climb plus the offset flown along
-//! each floor's axis. The heuristic is the larger of the straight line to the goal (Eq. 4,
-//! [`straight`]) and, when the graph carries landmarks computed under the same metric, the
-//! ALT bound from their stored distances
+//! each floor's axis. The heuristic is the larger of the horizontal distance to the goal plus
+//! the climb ([`heuristic`]: the paper's Eq. 4 with the climb paid in full, as the metric pays
+//! it) and, when the graph carries landmarks computed under the same metric, the ALT bound
+//! from their stored distances
 //! ([`skyroad_shared::graph::Landmarks`]): a few times fewer expansions on a city's skyroads,
 //! where a trip costs about the sum of its sides. Both are consistent lower bounds on the
 //! remaining cost (so is their maximum), so the first time the goal is popped its cost is
@@ -199,12 +200,24 @@ pub fn metric(a: [f32; 3], b: [f32; 3]) -> f32 {
     }
 }
 
-/// The straight line between two centres: the heuristic H (paper Eq. 4), a lower bound on
-/// [`metric`] summed along any path.
+/// The straight line between two centres (the paper's heuristic H, Eq. 4, and the measure
+/// route figures are given against).
 #[inline]
 pub fn straight(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     sqrt(dx * dx + dy * dy + dz * dz)
+}
+
+/// The search's heuristic: the horizontal distance between the two centres plus the climb,
+/// a lower bound on [`metric`] summed along any path between them (every move's horizontal
+/// part is at least its horizontal chord, its vertical part is its climb, and chords and
+/// climbs add up by the triangle inequality), and consistent for the same reason, edge by
+/// edge. Never below [`straight`]: across floors it is the tighter bound (by up to 30% for a
+/// trip as long as it climbs), which is where the metric prices what the straight line hides.
+#[inline]
+pub fn heuristic(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    sqrt(dx * dx + dy * dy) + dz.abs()
 }
 
 /// How the move from centre `a` to centre `b` is flown, metres: `(on a's floor, climb, on
@@ -766,7 +779,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             .filter(|l| l.metric() == RouteMetric::Flown)
             .map(|l| Alt::new(l, goal));
         let h = |n: u16, c: [f32; 3]| {
-            let e = straight(c, goal_c);
+            let e = heuristic(c, goal_c);
             match &landmarks {
                 // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
                 Some(alt) => {
@@ -1224,6 +1237,9 @@ pub(crate) mod tests {
             let (dx, dy) = ((a.0 - b.0).abs(), (a.1 - b.1).abs());
             let m = metric(p, q);
             prop_assert!(m >= straight(p, q) * (1.0 - 1e-6));
+            // The heuristic lies between the straight line and the move's price.
+            prop_assert!(heuristic(p, q) <= m * (1.0 + 1e-6) + 1e-4);
+            prop_assert!(heuristic(p, q) >= straight(p, q) * (1.0 - 1e-6));
             prop_assert_eq!(m, metric(q, p));
             if dz == 0.0 {
                 prop_assert!((m - dx.hypot(dy)).abs() <= 1e-3);

@@ -42,7 +42,7 @@ use heapless::Vec;
 use skyroad_shared::graph::RouteMetric;
 use skyroad_shared::GraphView;
 
-use crate::astar::{metric, straight, Alt, Seg};
+use crate::astar::{heuristic, metric, Alt, Seg};
 use crate::reservations::ReservationTable;
 use crate::supervisor::Tick;
 
@@ -54,12 +54,30 @@ pub fn steps_between(g: &GraphView<'_>, a: Seg, b: Seg, speed_m_s: f32, dt_s: f3
         g.center(u32::from(a)).unwrap_or([0.0; 3]),
         g.center(u32::from(b)).unwrap_or([0.0; 3]),
     );
-    let per_step = speed_m_s * dt_s;
+    crossing_steps(ca, cb, speed_m_s * dt_s)
+}
+
+/// [`steps_between`] from the two centres and the metres flown a step.
+#[inline]
+fn crossing_steps(ca: [f32; 3], cb: [f32; 3], per_step: f32) -> Tick {
     if per_step.is_nan() || per_step <= 0.0 {
         return Tick::MAX;
     }
     // `as` saturates: a crossing longer than u32::MAX steps is u32::MAX.
-    (libm::ceilf(metric(ca, cb) / per_step) as Tick).max(1)
+    ceil_steps(metric(ca, cb) / per_step).max(1)
+}
+
+/// `ceil(x)` as a tick for `x >= 0` (`as` saturates: NaN is 0, past `u32::MAX` is it): a
+/// conversion and a compare (VCVT on the FPU), where libm's `ceilf` takes its bits apart in
+/// about twenty instructions, on every successor a search looks at.
+#[inline]
+fn ceil_steps(x: f32) -> Tick {
+    let t = x as Tick;
+    if (t as f32) < x {
+        t.saturating_add(1)
+    } else {
+        t
+    }
 }
 
 /// What a flight asks for.
@@ -191,7 +209,8 @@ pub struct SippScratch<const SEGS: usize, const STATES: usize> {
     h: [u16; SEGS],
     stamp: [u8; SEGS],
     generation: u8,
-    /// Open list: `(f, state)`, a binary heap by f. An improved state is pushed again and
+    /// Open list: `(f, state)`, a four-ary heap by f (half a binary heap's depth: a pop, the
+    /// search's costliest step, moves a level at a time). An improved state is pushed again and
     /// its older entry skipped when popped (its f no longer the state's: `arrive + h`).
     heap: [(Tick, u16); STATES],
     heap_len: usize,
@@ -272,18 +291,26 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
 
     fn heap_push(&mut self, f: Tick, i: u16) -> Result<(), SippError> {
         let mut at = self.heap_len;
-        match self.heap.get_mut(at) {
-            Some(h) => *h = (f, i),
-            None => return Err(SippError::StatesFull),
+        if at >= self.heap.len() {
+            return Err(SippError::StatesFull);
         }
         self.heap_len += 1;
+        // Parents greater than `f` move down into the hole; the entry is written once.
         while at > 0 {
-            let up = (at - 1) / 2;
-            if self.heap.get(up).is_some_and(|u| u.0 <= f) {
+            let up = (at - 1) / 4;
+            let Some(&parent) = self.heap.get(up) else {
+                break;
+            };
+            if parent.0 <= f {
                 break;
             }
-            swap(&mut self.heap, at, up);
+            if let Some(h) = self.heap.get_mut(at) {
+                *h = parent;
+            }
             at = up;
+        }
+        if let Some(h) = self.heap.get_mut(at) {
+            *h = (f, i);
         }
         Ok(())
     }
@@ -294,21 +321,37 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         }
         let top = self.heap.first().copied()?;
         self.heap_len -= 1;
-        swap(&mut self.heap, 0, self.heap_len);
-        let key = |h: &[(Tick, u16)], i: usize| h.get(i).map_or(Tick::MAX, |e| e.0);
+        let n = self.heap_len;
+        let last = self.heap.get(n).copied()?;
+        // The last entry sinks from the root: smaller children move up into the hole.
         let mut at = 0;
         loop {
-            let mut best = at;
-            for c in [2 * at + 1, 2 * at + 2] {
-                if c < self.heap_len && key(&self.heap, c) < key(&self.heap, best) {
-                    best = c;
-                }
-            }
-            if best == at {
+            let first = 4 * at + 1;
+            if first >= n {
                 break;
             }
-            swap(&mut self.heap, at, best);
-            at = best;
+            // The smallest of up to four children.
+            let mut c = first;
+            let Some(mut child) = self.heap.get(first).copied() else {
+                break;
+            };
+            for k in first + 1..(first + 4).min(n) {
+                if let Some(&e) = self.heap.get(k) {
+                    if e.0 < child.0 {
+                        (c, child) = (k, e);
+                    }
+                }
+            }
+            if child.0 >= last.0 {
+                break;
+            }
+            if let Some(h) = self.heap.get_mut(at) {
+                *h = child;
+            }
+            at = c;
+        }
+        if let Some(h) = self.heap.get_mut(at) {
+            *h = last;
         }
         Some(top)
     }
@@ -404,15 +447,15 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             .landmarks()
             .filter(|l| l.metric() == RouteMetric::Flown)
             .map(|l| Alt::new(l, u32::from(ask.goal)));
-        let h_steps = |s: Seg| -> Tick {
-            let c = g.center(u32::from(s)).unwrap_or([0.0; 3]);
-            let mut m = straight(c, goal_c);
+        let h_steps = |s: Seg, c: [f32; 3]| -> Tick {
+            let mut m = heuristic(c, goal_c);
             if let Some(alt) = &landmarks {
                 m = m.max(alt.bound(s));
             }
             // Rounded down: a lower bound on the steps left, and consistent with `d`, which
             // rounds up.
-            libm::floorf(m / per_step) as Tick
+            // `as` truncates, which is the floor of a bound that is never negative.
+            (m / per_step) as Tick
         };
         let hw = ask.headway;
         // The first step a window may start in the gap from `from`: `hw` after the held
@@ -425,7 +468,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             }
         };
         let latest = ask.latest_takeoff.min(ask.horizon);
-        let h_start = self.touch(ask.start, || h_steps(ask.start));
+        let start_c = g.center(u32::from(ask.start)).unwrap_or([0.0; 3]);
+        let h_start = self.touch(ask.start, || h_steps(ask.start, start_c));
         for (from, until) in table.safe_intervals(ask.start) {
             let t0 = ask.now.max(opens(from));
             if t0 >= until || t0 > latest {
@@ -461,14 +505,17 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 return Err(SippError::BudgetExhausted);
             }
             expansions += 1;
+            // Each centre read once an expansion and once a successor.
+            let ca = g.center(u32::from(st.seg)).unwrap_or([0.0; 3]);
             for b in g.successors(u32::from(st.seg)) {
                 let Ok(b) = Seg::try_from(b) else { continue };
                 if !ok(b) {
                     continue;
                 }
-                let d = steps_between(g, st.seg, b, ask.speed_m_s, ask.dt_s);
+                let cb = g.center(u32::from(b)).unwrap_or([0.0; 3]);
+                let d = crossing_steps(ca, cb, per_step);
                 // Once per segment and search: the bound reads a landmark row.
-                let h_b = self.touch(b, || h_steps(b));
+                let h_b = self.touch(b, || h_steps(b, cb));
                 for (j0, j1) in table.safe_intervals(b) {
                     let dep = st.arrive.max(opens(j0));
                     // Without hovering the flight leaves on arrival: only the gap it enters
@@ -537,14 +584,6 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             at = st.parent;
         }
         Ok(plan)
-    }
-}
-
-/// Swaps two elements of `h` when both are there (the slice's own `swap` panics otherwise,
-/// and the heap's indices are below its length by an invariant the compiler cannot see).
-fn swap<T>(h: &mut [T], a: usize, b: usize) {
-    if a < h.len() && b < h.len() {
-        h.swap(a, b);
     }
 }
 

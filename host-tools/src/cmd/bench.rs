@@ -788,7 +788,7 @@ pub fn astar(graph: &Path, queries: usize, seed: u64) -> anyhow::Result<AstarBen
                 g.successors(x)
                     .map(move |y| (y, OrderedFloat(d(cx, centre(y)))))
             },
-            |&x| OrderedFloat(skyroad_firmware::astar::straight(centre(x), goal)),
+            |&x| OrderedFloat(skyroad_firmware::astar::heuristic(centre(x), goal)),
             |&x| x == t,
         );
         theirs.push(t0.elapsed().as_secs_f64() * 1e6);

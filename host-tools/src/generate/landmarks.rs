@@ -13,7 +13,7 @@
 //! city's segments, each the segment of its sector farthest from the centre: the corners and
 //! the middles of the sides of a square city) and [`POOL`] segments drawn at random. Over
 //! [`SAMPLES`] random pairs `(v, t)` of one component, the choice takes, `K` times, the
-//! candidate that raises the sum of the bounds `max(Euclidean, ALT so far)` the most (the
+//! candidate that raises the sum of the bounds `max(heuristic, ALT so far)` (the horizontal distance plus the climb) the most (the
 //! search's heuristic, so a landmark counts for what it adds to what the search has). On
 //! Lower Manhattan the worst allocation of six scenarios goes from 2 212 040 to 1 870 400
 //! Cortex-M4 instructions against the planar landmarks alone (README, "A* on a city"): the
@@ -32,7 +32,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use skyroad_firmware::astar::{metric, straight};
+use skyroad_firmware::astar::{heuristic, metric, straight};
 use skyroad_shared::graph::encode::{GraphData, LandmarkData};
 use skyroad_shared::graph::{Landmarks, RouteMetric, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
@@ -131,7 +131,7 @@ fn choose(
     pool.extend(rest.into_iter().take(POOL));
     let unit = w.unit;
     // Pairs of one component (a bound between components is never asked for), each with
-    // the Euclidean bound in units: what a landmark must beat to count.
+    // the geometric bound in units: what a landmark must beat to count.
     let component = |s: usize| data.segments[s].component;
     let mut pairs = Vec::with_capacity(SAMPLES);
     for _ in 0..4 * SAMPLES {
@@ -165,7 +165,7 @@ fn choose(
         .collect();
     let mut best: Vec<f64> = pairs
         .iter()
-        .map(|&(v, t)| f64::from(straight(centers[v], centers[t])) / unit)
+        .map(|&(v, t)| f64::from(heuristic(centers[v], centers[t])) / unit)
         .collect();
     let mut chosen: Vec<(u32, Tables)> = Vec::with_capacity(k);
     while chosen.len() < k.min(pool.len()) {
