@@ -640,10 +640,12 @@ fn simulated(dir: &Path, uas: u32, steps: u32) -> (String, PathBuf, host_tools::
 const ORIGIN: &str = "-74.01,40.70";
 
 /// Asserts that the waypoints of `plan` (after its take-off) lie in the segments of `path`,
-/// in order, at their floor's altitude, mapped back through the frame of [`ORIGIN`].
+/// in order, at their floor's altitude, mapped back through the frame of [`ORIGIN`]; and that
+/// each change of floor has its climb: a waypoint at the end of the leg on the old floor,
+/// inside the segment left, then one straight above (or below) it inside the segment
+/// entered.
 fn assert_waypoints_in_path(plan: &serde_json::Value, path: &[u32], graph: &str) {
     let items = plan["mission"]["items"].as_array().unwrap();
-    assert_eq!(items.len(), path.len() + 2);
     let bytes = std::fs::read(graph).unwrap();
     let view = skyroad_shared::GraphView::from_bytes(&bytes).unwrap();
     let frame = host_tools::city::georef::Geo {
@@ -656,7 +658,20 @@ fn assert_waypoints_in_path(plan: &serde_json::Value, path: &[u32], graph: &str)
     .frame(0.0)
     .unwrap();
     let cell_m = f64::from(view.header().cell_m);
+    let floor = |s: u32| view.segment(s).unwrap().floor;
+    // Per waypoint, the segment it must lie in.
+    let mut want = Vec::new();
     for (i, &s) in path.iter().enumerate() {
+        want.push(s);
+        if let Some(&next) = path.get(i + 1) {
+            if floor(next) != floor(s) {
+                want.extend([s, next]);
+            }
+        }
+    }
+    assert_eq!(items.len(), want.len() + 2);
+    let mut at = Vec::new();
+    for (i, &s) in want.iter().enumerate() {
         let it = &items[i + 1];
         assert_eq!(it["command"], 16);
         let p = it["params"].as_array().unwrap();
@@ -670,7 +685,22 @@ fn assert_waypoints_in_path(plan: &serde_json::Value, path: &[u32], graph: &str)
         let here = view.cell_segment(rec.floor, (x / cell_m) as u32, (y / cell_m) as u32);
         assert_eq!(here, Some(s), "waypoint {i} ({x:.1}, {y:.1}) m");
         assert_eq!(alt, f64::from(view.floor(rec.floor).unwrap().altitude_m));
+        at.push((lat, lon, s));
     }
+    // A climb is vertical: its two waypoints share their position.
+    let mut climbs = 0;
+    for w in at.windows(2) {
+        if floor(w[0].2) != floor(w[1].2) {
+            assert!((w[0].0 - w[1].0).abs() < 1e-12 && (w[0].1 - w[1].1).abs() < 1e-12);
+            climbs += 1;
+        }
+    }
+    assert_eq!(
+        climbs,
+        path.windows(2)
+            .filter(|p| floor(p[0]) != floor(p[1]))
+            .count()
+    );
 }
 
 /// `plan`: a flight of a simulation log as a QGroundControl plan: take-off, one waypoint per
@@ -788,6 +818,7 @@ fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
         .collect();
     let intents = doc["intents"].as_array().unwrap();
     assert_eq!(intents.len(), served.len());
+    let mut climbs = 0;
     for (f, i) in served.iter().zip(intents) {
         assert_eq!(i["uas"], f.uas);
         let oi = &i["operational_intent"];
@@ -811,7 +842,98 @@ fn flights_become_f3548_operational_intents_with_one_volume_per_segment() {
             .collect();
         assert_eq!(states[0], "Accepted");
         assert_eq!(f.t_arrive.is_some(), states.last() == Some(&"Ended"));
+        // The track the plan flies lies in the intent's volumes: every waypoint, and every
+        // point of each climb between floors.
+        let plan_out = dir.path().join(format!("{}.plan", f.uas));
+        let uas = f.uas.to_string();
+        succeeds(&[
+            "plan",
+            log_s,
+            "--graph",
+            &g,
+            "--uas",
+            &uas,
+            "-o",
+            plan_out.to_str().unwrap(),
+            "--origin",
+            ORIGIN,
+        ]);
+        let plan: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&plan_out).unwrap()).unwrap();
+        climbs += assert_track_in_volumes(&plan, vols, -28.0);
     }
+    assert!(
+        climbs > 0,
+        "no flight changed floor: the climbs went unchecked"
+    );
+}
+
+/// Whether (`lng`, `lat`) is inside the F3548 polygon `vertices` (even-odd rule).
+fn in_polygon(vertices: &[serde_json::Value], lng: f64, lat: f64) -> bool {
+    let v: Vec<(f64, f64)> = vertices
+        .iter()
+        .map(|p| (p["lng"].as_f64().unwrap(), p["lat"].as_f64().unwrap()))
+        .collect();
+    let mut inside = false;
+    for i in 0..v.len() {
+        let (a, b) = (v[i], v[(i + 1) % v.len()]);
+        if (a.1 > lat) != (b.1 > lat) && lng < a.0 + (lat - a.1) / (b.1 - a.1) * (b.0 - a.0) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// Asserts that the waypoints of `plan` between its take-off and its landing, and the climbs
+/// between them (points a quarter of the way apart), lie in one of `volumes` (altitudes
+/// above the ground, `ground_w84_m` below the ellipsoid's zero).
+fn assert_track_in_volumes(
+    plan: &serde_json::Value,
+    volumes: &[serde_json::Value],
+    ground: f64,
+) -> usize {
+    let items = plan["mission"]["items"].as_array().unwrap();
+    let at = |it: &serde_json::Value| {
+        let p = it["params"].as_array().unwrap();
+        (
+            p[4].as_f64().unwrap(),
+            p[5].as_f64().unwrap(),
+            p[6].as_f64().unwrap(),
+        )
+    };
+    let inside = |(lat, lng, alt): (f64, f64, f64)| {
+        volumes.iter().any(|v| {
+            let vol = &v["volume"];
+            let (lo, hi) = (
+                vol["altitude_lower"]["value"].as_f64().unwrap() - ground,
+                vol["altitude_upper"]["value"].as_f64().unwrap() - ground,
+            );
+            (lo..=hi).contains(&alt)
+                && in_polygon(
+                    vol["outline_polygon"]["vertices"].as_array().unwrap(),
+                    lng,
+                    lat,
+                )
+        })
+    };
+    let track: Vec<_> = items[1..items.len() - 1].iter().map(at).collect();
+    let mut climbs = 0;
+    for (i, &p) in track.iter().enumerate() {
+        assert!(inside(p), "waypoint {i} {p:?} lies in no volume");
+        if let Some(&q) = track.get(i + 1) {
+            if (p.0, p.1) == (q.0, q.1) && p.2 != q.2 {
+                climbs += 1;
+                for k in 1..4 {
+                    let alt = p.2 + (q.2 - p.2) * f64::from(k) / 4.0;
+                    assert!(
+                        inside((p.0, p.1, alt)),
+                        "the climb after waypoint {i} at {alt} m"
+                    );
+                }
+            }
+        }
+    }
+    climbs
 }
 
 /// `mission upload`: a plan that is not one, or holds an item it cannot send, is named by

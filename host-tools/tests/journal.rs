@@ -26,8 +26,9 @@ fn example_graph(dir: &std::path::Path) -> std::path::PathBuf {
 }
 
 /// Eight `link --journal J submit` started at once: each is either told its flight is
-/// allocated and journaled, or refused `journal in use by pid N` before it sends anything;
-/// the journal afterwards reads whole and holds exactly the flights of those told yes.
+/// allocated (or queued) and journaled, or refused `journal in use by pid N` before it sends
+/// anything; the journal afterwards reads whole and holds exactly the requests of those told
+/// yes.
 #[test]
 fn submits_started_at_once_share_a_journal_one_at_a_time() {
     let dir = tempfile::tempdir().unwrap();
@@ -66,7 +67,12 @@ fn submits_started_at_once_share_a_journal_one_at_a_time() {
             String::from_utf8_lossy(&out.stderr),
         );
         if out.status.success() {
-            assert!(stdout.contains("Allocated"), "{stdout}");
+            // One that waited for the lock runs after the others' flights: its path may be
+            // held, and its request waits in the queue (journaled all the same).
+            assert!(
+                stdout.contains("Allocated") || stdout.contains("Queued"),
+                "{stdout}"
+            );
             allocated += 1;
         } else {
             // `pid N`, or `another process` when it had not yet written its id.
@@ -81,9 +87,9 @@ fn submits_started_at_once_share_a_journal_one_at_a_time() {
     assert!(allocated >= 1);
     let state = host_tools::link::journal::read(&j, &bytes).unwrap();
     assert_eq!(
-        state.flights.len(),
+        state.flights.len() + state.waiting.len(),
         allocated,
-        "every flight told yes is in the journal"
+        "every request told yes is in the journal"
     );
     // And the journal is whole for the next user.
     let out = host_tools()

@@ -6,9 +6,11 @@ MAVSDK (the mavsdk-grpc package and the mavsdk_server it ships) imports the plan
 `mission_raw.import_qgroundcontrol_mission`, with a pymavlink heartbeat standing in for the
 vehicle that mavsdk_server waits for. The items it reads equal the ones we wrote (command,
 frame, params 1 to 4, latitude and longitude in 1e-7 degrees, altitude); the first is a
-take-off, the last a landing, and the waypoint between them for each segment of the
-flight's path (in the log) lies inside that segment's polygon in the GeoJSON export, at
-its floor's altitude. The geofence it reads has the plan's polygon vertices.
+take-off, the last a landing, and between them a waypoint for each segment of the flight's
+path (in the log), and at each change of floor two more (the end of the leg on the old floor
+and the top of the climb, straight above it), each inside its segment's polygon in the
+GeoJSON export, at its floor's altitude. The geofence it reads has the plan's polygon
+vertices.
 """
 import asyncio
 import json
@@ -72,19 +74,30 @@ def main(plan_path, log_path, geojson_path, uas):
         if f["properties"]["kind"] == "segment"
     }
     path = flight["path"]
-    assert len(got) == len(path) + 2, (len(got), len(path))
+    floor = {s: f["properties"]["floor"] for s, f in segs.items()}
+    # The segment each waypoint must lie in: the path's, and a climb's two at a change of floor.
+    want_segs = []
     for i, s in enumerate(path):
+        want_segs.append(s)
+        if i + 1 < len(path) and floor[path[i + 1]] != floor[s]:
+            want_segs += [s, path[i + 1]]
+    climbs = len(want_segs) - len(path)
+    assert len(got) == len(want_segs) + 2, (len(got), len(want_segs))
+    for i, s in enumerate(want_segs):
         g = got[i + 1]
         f = segs[s]
         pt = Point(g.y / 1e7, g.x / 1e7)
         assert shape(f["geometry"]).contains(pt), (i, s, g.x, g.y)
         assert abs(g.z - f["properties"]["altitude_m"]) < 1e-3, (i, s, g.z, f["properties"]["altitude_m"])
+        if i > 0 and floor[want_segs[i - 1]] != floor[s]:
+            prev = got[i]
+            assert (prev.x, prev.y) == (g.x, g.y), ("a climb is vertical", i, prev.x, g.x)
     fence = [(round(v[0] * 1e7), round(v[1] * 1e7)) for p in plan["geoFence"]["polygons"] for v in p["polygon"]]
     got_fence = [(g.x, g.y) for g in data.geofence_items]
     assert got_fence == fence, (len(got_fence), len(fence))
     print(
         f"MAVSDK imported the plan of UAS {uas}: {len(got)} items as written (take-off, "
-        f"{len(path)} waypoints each inside its path segment at its floor's altitude, land), "
+        f"{len(path)} waypoints and {climbs // 2} climbs of two, each inside its path segment at its floor's altitude, land), "
         f"{len(got_fence)} geofence vertices as written"
     )
 

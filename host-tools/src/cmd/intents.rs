@@ -9,7 +9,9 @@
 //! reference's `version` counts the re-timings). Either way each segment is a `Volume4D` of
 //! its own:
 //! its cells' outline (one volume per part of a segment in several parts) from
-//! `altitude_lower` to `altitude_upper` around its floor (half the floor spacing either way,
+//! `altitude_lower` to `altitude_upper` around its floor (halfway to the floor below and to
+//! the one above, so that a climb between floors, over a cell the two segments share, lies in
+//! their volumes,
 //! W84 metres above the ellipsoid: the floor's altitude above the ground plus
 //! `--ground-w84-m`), over the time it is held: whole path, from the allocation step to the
 //! end of the step the segment was released (or the end of the log); in time, its window.
@@ -425,12 +427,25 @@ pub fn intents(
         .filter_map(|f| g.floor(f))
         .map(|f| f64::from(f.altitude_m))
         .collect();
-    // Half the smallest floor spacing either side of a floor (5 m for a single floor).
-    let half = floors
-        .windows(2)
-        .map(|w| (w[1] - w[0]).abs())
-        .fold(f64::INFINITY, f64::min);
-    let half = if half.is_finite() { 0.5 * half } else { 5.0 };
+    // Per floor, how far its volumes reach down and up: halfway to the floor below and to the
+    // one above (the bottom floor as far down as up, the top as far up as down; 5 m for a
+    // single floor), so that a climb between two floors, which leaves the segment below
+    // halfway up, lies in the two segments' volumes without a gap, however the floors are
+    // spaced.
+    let reach: Vec<(f64, f64)> = (0..floors.len())
+        .map(|i| {
+            let below = i
+                .checked_sub(1)
+                .map(|j| 0.5 * (floors[i] - floors[j]).abs());
+            let above = floors.get(i + 1).map(|a| 0.5 * (a - floors[i]).abs());
+            match (below, above) {
+                (Some(b), Some(a)) => (b, a),
+                (Some(b), None) => (b, b),
+                (None, Some(a)) => (a, a),
+                (None, None) => (5.0, 5.0),
+            }
+        })
+        .collect();
     let crc = g.header().crc;
     let w84 = |m: f64| json!({"value": m, "reference": "W84", "units": "M"});
     // Each segment's outline, once: the outer rings of its parts, in WGS84.
@@ -456,14 +471,18 @@ pub fn intents(
                 }
             };
             let alt = floors.get(usize::from(rec.floor)).copied().unwrap_or(0.0);
+            let (down, up) = reach
+                .get(usize::from(rec.floor))
+                .copied()
+                .unwrap_or((5.0, 5.0));
             for vertices in parts.iter() {
                 volumes.push((
                     until,
                     json!({
                         "volume": {
                             "outline_polygon": {"vertices": vertices},
-                            "altitude_lower": w84(ground_w84_m + alt - half),
-                            "altitude_upper": w84(ground_w84_m + alt + half),
+                            "altitude_lower": w84(ground_w84_m + alt - down),
+                            "altitude_upper": w84(ground_w84_m + alt + up),
                         },
                         "time_start": time(epoch, from),
                         "time_end": time(epoch, until),
