@@ -489,7 +489,10 @@ impl RouteGraph {
         }
         use rayon::prelude::*;
         let search = Search::new(self);
-        let per_source: Vec<(Vec<(f64, f64)>, usize, usize)> = draws
+        // Per source: (length over the straight line, over the L1 bound) per goal, moves and
+        // floor changes.
+        type PerSource = (Vec<(f64, f64)>, usize, usize);
+        let per_source: Vec<PerSource> = draws
             .par_iter()
             .map(|(s, goals)| {
                 let s = *s;

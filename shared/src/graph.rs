@@ -1423,14 +1423,19 @@ pub mod encode {
         }
         b.drain(HEADER_LEN_V5..HEADER_LEN);
         let total = b.len() as u32;
-        b[8..10].copy_from_slice(&version.to_le_bytes());
-        b[10..12].copy_from_slice(&(HEADER_LEN_V5 as u16).to_le_bytes());
-        b[12..16].copy_from_slice(&total.to_le_bytes());
+        let put = |b: &mut Vec<u8>, at: usize, v: &[u8]| {
+            if let Some(slot) = b.get_mut(at..at + v.len()) {
+                slot.copy_from_slice(v);
+            }
+        };
+        put(&mut b, 8, &version.to_le_bytes());
+        put(&mut b, 10, &(HEADER_LEN_V5 as u16).to_le_bytes());
+        put(&mut b, 12, &total.to_le_bytes());
         if version < 5 {
-            b[67] = 0;
+            put(&mut b, 67, &[0]);
         }
-        let crc = CRC32.checksum(&b[CRC_START..]);
-        b[16..20].copy_from_slice(&crc.to_le_bytes());
+        let crc = CRC32.checksum(b.get(CRC_START..).unwrap_or(&[]));
+        put(&mut b, 16, &crc.to_le_bytes());
         b
     }
 

@@ -124,7 +124,7 @@ fn a_tampered_distance_is_caught_and_a_format_2_file_still_reads() {
         landmarks: None,
         ..data
     };
-    let mut v2 = encode(&bare).unwrap();
+    let v2 = encode(&bare).unwrap();
     assert_eq!(v2.len() + lm_bytes, encode(&example_data()).unwrap().len());
     let mut v2 = skyroad_shared::graph::encode::as_format(&v2, 2);
     let g = GraphView::from_bytes(&v2).expect("format 2 reads");
