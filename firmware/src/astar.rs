@@ -19,7 +19,7 @@
 //! and its memory by `C` (a typed error past either).
 
 use heapless::Vec;
-use skyroad_shared::graph::{Landmarks, RouteMetric, MAX_LANDMARKS, NO_DISTANCE};
+use skyroad_shared::graph::{Landmarks, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
 /// A segment index as the firmware stores it (graphs of up to 65 535 segments).
@@ -774,10 +774,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         path.clear();
         self.begin();
         let goal_c = center(g, t);
-        let landmarks = g
-            .landmarks()
-            .filter(|l| l.metric() == RouteMetric::Flown)
-            .map(|l| Alt::new(l, goal));
+        let landmarks = g.landmarks().map(|l| Alt::new(l, goal));
         let h = |n: u16, c: [f32; 3]| {
             let e = heuristic(c, goal_c);
             match &landmarks {

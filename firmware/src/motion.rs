@@ -65,7 +65,8 @@ fn spans<'p>(g: &'p GraphView<'_>, path: &'p [Seg]) -> impl Iterator<Item = (f32
     })
 }
 
-/// The path's length, metres: the centre polyline from the start's centre to the goal's.
+/// The path's length, metres, as flown ([`crate::astar::metric`]) from the start's centre to
+/// the goal's.
 pub fn length_m(g: &GraphView<'_>, path: &[Seg]) -> f32 {
     spans(g, path).last().map_or(0.0, |(_, exit)| exit)
 }

@@ -23,7 +23,7 @@
 //! a later arrival can fit a gap an earlier one misses, so its states are (segment, arrival
 //! step) instead, every take-off step up to [`Ask::latest_takeoff`] one of them: exact, and
 //! bounded by the scratch and the budget. A* over
-//! these states with `f = T + floor(bound / (v dt))` (the Euclidean and landmark bounds in
+//! these states with `f = T + floor(bound / (v dt))` (the horizontal-plus-climb and landmark bounds in
 //! steps: consistent, as `d` rounds up) finds the earliest arrival at the goal. From a state
 //! `(a, [i0, i1), T_a)` to a safe interval `[j0, j1)` of a successor `b`, the earliest
 //! departure is `D = max(T_a, j0 + h)` (so `b`'s window starts inside the gap; `j0 = 0` has no
@@ -39,7 +39,6 @@
 //! this.
 
 use heapless::Vec;
-use skyroad_shared::graph::RouteMetric;
 use skyroad_shared::GraphView;
 
 use crate::astar::{heuristic, metric, Alt, Seg};
@@ -443,10 +442,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             self.generation = 1;
         }
         let goal_c = g.center(u32::from(ask.goal)).unwrap_or([0.0; 3]);
-        let landmarks = g
-            .landmarks()
-            .filter(|l| l.metric() == RouteMetric::Flown)
-            .map(|l| Alt::new(l, u32::from(ask.goal)));
+        let landmarks = g.landmarks().map(|l| Alt::new(l, u32::from(ask.goal)));
         let h_steps = |s: Seg, c: [f32; 3]| -> Tick {
             let mut m = heuristic(c, goal_c);
             if let Some(alt) = &landmarks {
@@ -742,9 +738,12 @@ pub(crate) mod tests {
             s in any::<u16>(), goal in any::<u16>(),
             now in 0u32..5, headway in 0u32..2,
             hover in any::<bool>(), delay in 0u32..40,
+            floors in 1usize..3,
         ) {
             let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
-            let bytes = random_graph(n, &edges, &centres);
+            // On one floor or two (hops priced as flown, the heuristic with the climb).
+            let bytes =
+                crate::astar::tests::random_floors_with_landmarks(n, &edges, &centres, 0, floors);
             let g = GraphView::from_bytes(&bytes).unwrap();
             let mut t = Table::new();
             for (i, &(seg, a, d)) in held.iter().enumerate() {

@@ -528,8 +528,10 @@ pub enum CapacityError {
     /// does not divide the step.
     TimeWindows,
     /// The graph's landmarks were computed under another route metric than the one the
-    /// supervisor prices routes with (a format-5 or older file: centre to centre); their bound
-    /// would not hold, so the graph is refused rather than searched wrong. Rebuild it.
+    /// supervisor prices routes with (a format-5 or older file: centre to centre). Their bound
+    /// still holds (a centre-to-centre distance is never more than the flown one) but is
+    /// looser, and the graph's figures and the search budgets were measured on flown ones: a
+    /// stale graph is refused where it would be silently slower. Rebuild it.
     LandmarkMetric,
 }
 
@@ -675,7 +677,7 @@ impl core::fmt::Display for CapacityError {
             ),
             Self::LandmarkMetric => write!(
                 f,
-                "the graph's landmarks were computed centre to centre (graph format 5 or older), not as routes are flown; rebuild the graph with build-graph"
+                "the graph's landmarks were computed centre to centre (graph format 5 or older), not as routes are flown: their bound is looser than the searches were measured with; rebuild the graph with build-graph"
             ),
         }
     }

@@ -16,7 +16,7 @@
 //! | 60 | 4 | `cell_m` (f32) |
 //! | 64 | 2 | floor count |
 //! | 66 | 1 | landmark count `K` (0 to [`MAX_LANDMARKS`]; format 2: reserved, zero) |
-//! | 67 | 1 | landmark layout: 1 in format 5 ([`LANDMARK_PAIRS`]: rows in pairs, section 7), 0 before |
+//! | 67 | 1 | landmark layout: 1 from format 5 on ([`LANDMARK_PAIRS`]: rows in pairs, section 7), 0 before |
 //! | 68 | 4 | skyroad count |
 //! | 72 | 4 | segment count `S` |
 //! | 76 | 4 | edge count `E` |
@@ -1418,7 +1418,8 @@ pub mod encode {
     /// georeference. For the tests of the older formats' reading, and nothing else.
     pub fn as_format(bytes: &[u8], version: u16) -> Vec<u8> {
         let mut b = bytes.to_vec();
-        if b.len() < HEADER_LEN || u16_at(&b, 8) < 6 {
+        // Only a format-6 file becomes an older one (anything else comes back as it was).
+        if b.len() < HEADER_LEN || u16_at(&b, 8) < 6 || !(2..=5).contains(&version) {
             return b;
         }
         b.drain(HEADER_LEN_V5..HEADER_LEN);

@@ -250,7 +250,7 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
                 fixed_wing: false,
             })
             .unwrap();
-        let Reply::Allocated { path, .. } = r.reply else {
+        let Reply::Allocated { path, t_check, .. } = r.reply else {
             panic!("{:?}", r.reply)
         };
         c.call(Command::Tick { k: 1 }).unwrap();
@@ -259,8 +259,9 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
             completed: 1,
         })
         .unwrap();
-        path
+        (path, t_check)
     };
+    let (path, t_check) = path;
     // The host goes away and comes back (a new process would do the same).
     q.disconnect();
     std::thread::sleep(Duration::from_millis(100));
@@ -284,11 +285,14 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
         })
         .unwrap();
     assert!(matches!(r.reply, Reply::Rejected(_)), "{:?}", r.reply);
-    // And it completes: arrival, then release at its T_check. A jump to 50 past that release
-    // step is refused with the step to run first; following the refusals gets there.
+    // And it completes: arrival, then release at its T_check. A jump to the first multiple
+    // of 50 past it is refused with the step to run first, the release steps on the way (its
+    // T_check and any multiple of 50 before it) one by one; following the refusals gets there.
     c.call(Command::Arrived { uas: 77 }).unwrap();
+    let jump = (t_check / 50 + 1) * 50;
+    let on_the_way = (1..jump / 50).count() + usize::from(t_check % 50 != 0);
     let mut events = Vec::new();
-    let mut k = 50;
+    let mut k = jump;
     let mut refusals = 0;
     loop {
         let a = c.call(Command::Tick { k }).unwrap();
@@ -296,19 +300,22 @@ fn a_reconnect_mid_flight_keeps_the_allocation() {
         match a.reply {
             Reply::Refused(skyroad_shared::protocol::Refusal::SkipsReleaseStep { next }) => {
                 refusals += 1;
-                assert!(next < 50 && refusals < 10);
+                assert!(next < jump && refusals < 10);
                 c.call(Command::Tick { k: next })
                     .unwrap()
                     .events
                     .into_iter()
                     .for_each(|e| events.push(e));
             }
-            Reply::Stepped { released: true, .. } if k == 50 => break,
+            Reply::Stepped { released: true, .. } if k == jump => break,
             other => panic!("{other:?}"),
         }
-        k = 50;
+        k = jump;
     }
-    assert_eq!(refusals, 1, "one release step, the T_check, before 50");
+    assert_eq!(
+        refusals, on_the_way,
+        "the release steps before {jump}: T_check {t_check} and the multiples of 50 before it"
+    );
     let released: u16 = events
         .iter()
         .filter_map(|e| match e {

@@ -39,7 +39,8 @@ pub struct Args {
     #[arg(long, default_value_t = Fit::REFERENCE.flash_bytes)]
     pub firmware_flash: u64,
     /// Landmarks for the A* heuristic, 0 to 16 (each costs 4 bytes per segment of flash and
-    /// makes a long search cheaper; 0 leaves the paper's Euclidean heuristic alone)
+    /// makes a long search cheaper; 0 leaves the geometric heuristic alone: the horizontal
+    /// distance plus the climb)
     /// [default: 16, fewer if the graph would not fit --firmware-flash].
     #[arg(long,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_LANDMARKS as u64))]

@@ -283,12 +283,12 @@ pub fn run(
             i.landmark_bytes,
             match i.landmark_metric {
                 Some("flown") => "priced as flown",
-                _ => "priced centre to centre (format 5 or older): the firmware refuses them, rebuild the graph",
+                _ => "priced centre to centre (format 5 or older): a looser bound, and the firmware refuses the graph; rebuild it",
             }
         ),
         None => writeln!(
             out,
-            "landmarks: none (format 2, or --landmarks 0): the A* uses the Euclidean heuristic alone"
+            "landmarks: none (format 2, or --landmarks 0): the A* uses the geometric heuristic alone (the horizontal distance plus the climb)"
         ),
     };
     let _ = match i.georef {
