@@ -4,7 +4,7 @@
 use std::process::ExitCode;
 
 use anyhow::Context as _;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory as _, Parser, Subcommand};
 use host_tools::cmd::{self, Report};
 
 #[derive(Parser)]
@@ -46,6 +46,42 @@ enum Command {
     Render(cmd::render::Args),
     /// Benchmarks against named peers.
     Bench(cmd::bench::Args),
+    /// Shell completions for host-tools, on stdout: `host-tools completions bash >
+    /// ~/.local/share/bash-completion/completions/host-tools` (zsh: a `_host-tools` file on
+    /// `$fpath`; fish: `~/.config/fish/completions/host-tools.fish`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Man pages of host-tools and of each of its commands, from the same definitions as
+    /// `--help`: `host-tools man --out-dir ~/.local/share/man/man1`, then `man host-tools-build-graph`.
+    Man {
+        /// The directory the pages go in (created if missing).
+        #[arg(long, default_value = ".")]
+        out_dir: std::path::PathBuf,
+    },
+}
+
+/// Writes the man page of `cmd` (a built command: its subcommands have their display names,
+/// `host-tools-mission-upload`) and of each of its subcommands, recursively, into `dir`;
+/// returns the files written.
+fn man_pages(
+    cmd: &clap::Command,
+    dir: &std::path::Path,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let name = cmd.get_display_name().unwrap_or(cmd.get_name()).to_string();
+    let mut buf = Vec::new();
+    clap_mangen::Man::new(cmd.clone())
+        .render(&mut buf)
+        .with_context(|| format!("rendering the man page of {name}"))?;
+    let path = dir.join(format!("{name}.1"));
+    host_tools::output::write(&path, &buf)?;
+    let mut written = vec![path];
+    for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+        written.extend(man_pages(sub, dir)?);
+    }
+    Ok(written)
 }
 
 impl Command {
@@ -64,6 +100,25 @@ impl Command {
             Self::Demo(a) => a.run(),
             Self::Render(a) => a.run(),
             Self::Bench(a) => a.run(),
+            Self::Completions { shell } => {
+                let mut buf = Vec::new();
+                clap_complete::generate(shell, &mut Cli::command(), "host-tools", &mut buf);
+                Ok(Report::text(
+                    String::from_utf8(buf).context("the completion script is not UTF-8")?,
+                ))
+            }
+            Self::Man { out_dir } => {
+                std::fs::create_dir_all(&out_dir)
+                    .with_context(|| format!("cannot create {}", out_dir.display()))?;
+                let mut cli = Cli::command();
+                cli.build();
+                let pages = man_pages(&cli, &out_dir)?;
+                Ok(Report::text(format!(
+                    "wrote {} man pages into {}\n",
+                    pages.len(),
+                    out_dir.display()
+                )))
+            }
         }
     }
 }

@@ -157,3 +157,57 @@ fn a_closed_stdout_is_not_a_panic() {
     let bytes = std::fs::read(&graph).unwrap();
     assert!(skyroad_shared::GraphView::from_bytes(&bytes).is_ok());
 }
+
+/// `host-tools man` writes a page for the tool and each command, from the same definitions
+/// as `--help` (every long option `build-graph --help` lists is in its page); `completions`
+/// gives each shell a script that knows the commands and their options.
+#[test]
+fn man_pages_and_completions_follow_the_command_definitions() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = host_tools()
+        .args(["man", "--out-dir"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let help = host_tools()
+        .args(["build-graph", "--help"])
+        .output()
+        .unwrap();
+    let help = String::from_utf8(help.stdout).unwrap();
+    let page = std::fs::read_to_string(dir.path().join("host-tools-build-graph.1")).unwrap();
+    assert!(page.starts_with(".ie") || page.contains(".TH"), "{page}");
+    let longs: Vec<&str> = help
+        .split_whitespace()
+        .filter(|w| w.starts_with("--"))
+        .map(|w| w.trim_end_matches(|c: char| !c.is_ascii_alphanumeric()))
+        .collect();
+    assert!(longs.contains(&"--firmware-segments"), "{help}");
+    for l in &longs {
+        // roff escapes the dashes: `\-\-firmware\-segments`.
+        assert!(
+            page.contains(&l.replace('-', "\\-")),
+            "{l} missing from the page"
+        );
+    }
+    // A page for every command, and for the commands under `link`, `mission` and `bench`.
+    for name in [
+        "host-tools",
+        "host-tools-inspect",
+        "host-tools-link-submit",
+        "host-tools-mission-upload",
+        "host-tools-bench-firmware",
+    ] {
+        assert!(dir.path().join(format!("{name}.1")).is_file(), "{name}");
+    }
+    for shell in ["bash", "zsh", "fish", "elvish", "powershell"] {
+        let o = host_tools().args(["completions", shell]).output().unwrap();
+        assert!(o.status.success(), "{shell}");
+        let script = String::from_utf8(o.stdout).unwrap();
+        for w in ["build-graph", "firmware-segments", "hop-cost"] {
+            assert!(script.contains(w), "{shell}: {w}");
+        }
+    }
+    let o = host_tools().args(["completions", "tcsh"]).output().unwrap();
+    assert!(!o.status.success());
+}
