@@ -241,6 +241,16 @@ pub fn legs(a: [f32; 3], a_along_x: bool, b: [f32; 3]) -> (f32, f32, f32) {
     }
 }
 
+/// Where a hop from centre `a` to centre `b` climbs, `[x, y]`: along `a`'s axis
+/// (`a_along_x`: its direction is +-x) to the line of `b`'s centre ([`legs`]' first part).
+pub fn climb_point(a: [f32; 3], a_along_x: bool, b: [f32; 3]) -> [f32; 2] {
+    if a_along_x {
+        [b[0], a[1]]
+    } else {
+        [a[0], b[1]]
+    }
+}
+
 /// The FPU's square root: libm's portable one costs a few hundred instructions on a
 /// Cortex-M4, which made it most of an A* search (measured with `bench firmware`). Both are
 /// correctly rounded IEEE square roots, so the results are bit-identical on every target.

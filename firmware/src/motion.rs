@@ -52,9 +52,17 @@ fn spans<'p>(g: &'p GraphView<'_>, path: &'p [Seg]) -> impl Iterator<Item = (f32
         let exit = match path.get(i + 1) {
             Some(&next) => {
                 let (a, b) = (centre(s), centre(next));
-                let (before, climb, _) = legs(a, along_x(g, s), b);
-                let exit = along + before + 0.5 * climb;
-                along += metric(a, b);
+                let hop = metric(a, b);
+                // Only a hop needs the segment's axis (a record read on every move of every
+                // flight's path, each progress report, otherwise).
+                let left = if a[2] == b[2] {
+                    0.5 * hop
+                } else {
+                    let (before, climb, _) = legs(a, along_x(g, s), b);
+                    before + 0.5 * climb
+                };
+                let exit = along + left;
+                along += hop;
                 exit
             }
             None => along,

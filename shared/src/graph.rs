@@ -128,7 +128,8 @@ pub const HEADER_LEN: usize = 96;
 pub const HEADER_LEN_V5: usize = 92;
 
 /// How a route's moves are priced (header byte 92): the metric the landmark distances were
-/// computed under, which a search must price with for their bound to hold.
+/// computed under. Their bound is tightest for a search that prices moves the same way, and
+/// stays a lower bound for one that never prices a move lower (as flown over centres).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[repr(u8)]
@@ -631,8 +632,8 @@ impl<'a> Landmarks<'a> {
         self.unit
     }
 
-    /// The route metric the distances were computed under: their bound holds for a search
-    /// that prices moves the same way, and for no other.
+    /// The route metric the distances were computed under: their bound is tightest for a
+    /// search that prices moves the same way (see [`RouteMetric`]).
     pub fn metric(&self) -> RouteMetric {
         self.metric
     }
@@ -805,6 +806,16 @@ impl<'a> GraphView<'a> {
         if stored != computed {
             return Err(GraphError::BadCrc { stored, computed });
         }
+        // Format 6's metric byte, then three reserved zero bytes; before it, centre to centre.
+        let route_metric = match (version, RouteMetric::from_code(u8_at(bytes, 92))) {
+            (..=5, _) => RouteMetric::Centres,
+            (_, Some(m)) if bytes_at::<3>(bytes, 93) == [0; 3] => m,
+            _ => {
+                return Err(GraphError::BadHeader {
+                    field: "route_metric",
+                })
+            }
+        };
         let header = Header {
             format_version: version,
             city_hash: bytes_at(bytes, 20),
@@ -829,22 +840,9 @@ impl<'a> GraphView<'a> {
                 },
             },
             landmark_pairs: version >= 5,
-            route_metric: if version >= 6 {
-                // An unknown code or a reserved byte set is refused below.
-                RouteMetric::from_code(u8_at(bytes, 92)).unwrap_or(RouteMetric::Centres)
-            } else {
-                RouteMetric::Centres
-            },
+            route_metric,
             header_len: header_len as u16,
         };
-        if version >= 6
-            && (RouteMetric::from_code(u8_at(bytes, 92)).is_none()
-                || bytes_at::<3>(bytes, 93) != [0; 3])
-        {
-            return Err(GraphError::BadHeader {
-                field: "route_metric",
-            });
-        }
         if usize::from(header.landmarks) > MAX_LANDMARKS {
             return Err(GraphError::BadHeader { field: "landmarks" });
         }

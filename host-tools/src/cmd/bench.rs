@@ -311,79 +311,11 @@ impl Args {
                     if seed_count > 1 && !json {
                         writeln!(out, "seed {seed}:")?;
                     }
-                    if let Some(plain) = &unsigned_elf {
-                        let p = firmware(&graph, plain, scenario, policy, None, budget)?;
-                        writeln!(
-                            out,
-                            "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
-                            b.frame.median,
-                            p.frame.median,
-                            b.frame.median.saturating_sub(p.frame.median),
-                            b.frame.median.saturating_sub(p.frame.median) / 2,
-                            b.frame.worst,
-                            p.frame.worst
-                        )?;
-                        // A small exchange signs two small frames; a large one checks a large
-                        // frame and signs a small reply.
-                        let small = b.small_frame.median.saturating_sub(p.small_frame.median);
-                        let large = b.large_frame.median.saturating_sub(p.large_frame.median);
-                        let per_large = large.saturating_sub(small / 2);
-                        writeln!(
-                            out,
-                            "signing a {LARGE_FRAME}-byte frame, against the unsigned firmware: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; less a small signature: about {per_large} instructions (this differs by the reply's 13 more bytes on the wire and by the two builds' code layout)",
-                            b.large_frame.median,
-                            p.large_frame.median,
-                        )?;
-                    }
-                    if key.is_some() {
-                        let check = b.large_check.median;
-                        writeln!(
-                            out,
-                            "signing, as the device measures it: checking a {LARGE_FRAME}-byte frame's signature median {check} (worst {}), a progress report's {}, signing a reply {}; the {LARGE_FRAME}-byte frame's: {} (budget {SIGNATURE_BUDGET})",
-                            b.large_check.worst,
-                            b.small_check.median,
-                            b.reply_sign.median,
-                            if check <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
-                        )?;
-                    }
-                    if json {
-                        let mut v = serde_json::to_value(&b)?;
-                        v["seed"] = seed.into();
-                        writeln!(out, "{v}")?;
-                    } else {
-                        for (name, f) in [
-                            ("allocation", &b.allocation),
-                            ("release step", &b.release_step),
-                            ("frame", &b.frame),
-                        ] {
-                            writeln!(
-                                out,
-                                "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
-                                f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
-                            )?;
-                        }
-                        if let Some(o) = b.outcomes {
-                            writeln!(
-                                out,
-                                "requests {}: served {} (the host's reference supervisor, whose searches never run out of memory: {}); flights whose outcome differs: {}{}",
-                                o.requests,
-                                o.served,
-                                o.reference_served,
-                                o.differing,
-                                if o.differing > 0 { " (the device's search slots or path store cut searches short: the figures do not count)" } else { "" }
-                            )?;
-                        }
-                        let median = b
-                            .median_budget
-                            .map(|m| format!(", median {m}"))
-                            .unwrap_or_default();
-                        writeln!(
-                            out,
-                            "budget per allocation: worst {}{median} instructions: {}",
-                            b.allocation_budget,
-                            if b.within_budget { "met" } else { "EXCEEDED" }
-                        )?;
-                    }
+                    let plain = match &unsigned_elf {
+                        Some(e) => Some(firmware(&graph, e, scenario, policy, None, budget)?),
+                        None => None,
+                    };
+                    firmware_report(&mut out, seed, &b, plain.as_ref(), key.is_some(), json)?;
                     per_seed.push((seed, b));
                 }
                 let worst = per_seed.iter().max_by_key(|(_, b)| b.allocation.worst);
@@ -710,6 +642,92 @@ pub struct AstarBench {
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// The lines of one seed's `bench firmware` run `b` (and, with `--unsigned-elf`, of the same
+/// scenario on the unsigned firmware, `plain`): as text, or one JSON object with its seed.
+fn firmware_report(
+    out: &mut String,
+    seed: u64,
+    b: &FirmwareBench,
+    plain: Option<&FirmwareBench>,
+    signed: bool,
+    json: bool,
+) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    if let Some(p) = plain {
+        writeln!(
+            out,
+            "signing: frame median {} instructions signed, {} unsigned ({} more: checking the request's signature and signing the reply, about {} each); worst {} and {}",
+            b.frame.median,
+            p.frame.median,
+            b.frame.median.saturating_sub(p.frame.median),
+            b.frame.median.saturating_sub(p.frame.median) / 2,
+            b.frame.worst,
+            p.frame.worst
+        )?;
+        // A small exchange signs two small frames; a large one checks a large
+        // frame and signs a small reply.
+        let small = b.small_frame.median.saturating_sub(p.small_frame.median);
+        let large = b.large_frame.median.saturating_sub(p.large_frame.median);
+        let per_large = large.saturating_sub(small / 2);
+        writeln!(
+            out,
+            "signing a {LARGE_FRAME}-byte frame, against the unsigned firmware: exchange median {} signed, {} unsigned ({large} more), a small exchange {small} more; less a small signature: about {per_large} instructions (this differs by the reply's 13 more bytes on the wire and by the two builds' code layout)",
+            b.large_frame.median,
+            p.large_frame.median,
+        )?;
+    }
+    if signed {
+        let check = b.large_check.median;
+        writeln!(
+            out,
+            "signing, as the device measures it: checking a {LARGE_FRAME}-byte frame's signature median {check} (worst {}), a progress report's {}, signing a reply {}; the {LARGE_FRAME}-byte frame's: {} (budget {SIGNATURE_BUDGET})",
+            b.large_check.worst,
+            b.small_check.median,
+            b.reply_sign.median,
+            if check <= SIGNATURE_BUDGET { "within budget" } else { "OVER BUDGET" },
+        )?;
+    }
+    if json {
+        let mut v = serde_json::to_value(b)?;
+        v["seed"] = seed.into();
+        writeln!(out, "{v}")?;
+    } else {
+        for (name, f) in [
+            ("allocation", &b.allocation),
+            ("release step", &b.release_step),
+            ("frame", &b.frame),
+        ] {
+            writeln!(
+                out,
+                "{name:<14} {:>5} samples: median {:>8} instructions ({:>7.1} us at 168 MHz), worst {:>8} ({:>7.1} us)",
+                f.count, f.median, f.median_us_168mhz, f.worst, f.worst_us_168mhz
+            )?;
+        }
+        if let Some(o) = b.outcomes {
+            writeln!(
+                out,
+                "requests {}: served {} (the host's reference supervisor, whose searches never run out of memory: {}); flights whose outcome differs: {}{}",
+                o.requests,
+                o.served,
+                o.reference_served,
+                o.differing,
+                if o.differing > 0 { " (the device's search slots or path store cut searches short: the figures do not count)" } else { "" }
+            )?;
+        }
+        let median = b
+            .median_budget
+            .map(|m| format!(", median {m}"))
+            .unwrap_or_default();
+        writeln!(
+            out,
+            "budget per allocation: worst {}{median} instructions: {}",
+            b.allocation_budget,
+            if b.within_budget { "met" } else { "EXCEEDED" }
+        )?;
+    }
+    Ok(())
 }
 
 /// Random reachable start/goal pairs (seeded), each solved by the firmware's bounded A* and by

@@ -212,11 +212,8 @@ pub(crate) fn climb_cell(
     let (ra, rb) = (g.segment(a)?, g.segment(b)?);
     let cell_m = f64::from(g.header().cell_m);
     let along_x = ra.direction.is_parallel(skyroad_shared::Direction::PlusX);
-    let (px, py) = if along_x {
-        (f64::from(rb.center[0]), f64::from(ra.center[1]))
-    } else {
-        (f64::from(ra.center[0]), f64::from(rb.center[1]))
-    };
+    let [px, py] =
+        skyroad_firmware::astar::climb_point(ra.center, along_x, rb.center).map(f64::from);
     let rows = |s: u32| -> BTreeMap<u32, Vec<(u32, u32)>> {
         let mut m: BTreeMap<u32, Vec<(u32, u32)>> = BTreeMap::new();
         for &(seg, iy, lo, hi) in runs {
