@@ -13,7 +13,7 @@
 //!
 //! Working memory is [`SearchScratch`], fixed in advance by two const generics: `N`, the
 //! most segments the graph may have (at most 65 535), which costs nothing, and `C`, the most
-//! segments one search may reach, at 20 bytes each (cost, parent, heap position and entry,
+//! segments one search may reach, at 20 bytes each (segment, cost, parent, key, two bucket links,
 //! two hash table entries).
 //! Nothing is allocated; a search never panics; its time is bounded by an expansion budget
 //! and its memory by `C` (a typed error past either).
@@ -22,12 +22,13 @@ use heapless::Vec;
 use skyroad_shared::graph::{Landmarks, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
+use crate::radix::{RadixHeap, CLOSED};
+
 /// A segment index as the firmware stores it (graphs of up to 65 535 segments).
 pub type Seg = u16;
 
+/// No slot: the start's parent.
 const NONE: u16 = u16::MAX;
-/// `pos` value of a node that was popped (closed).
-const CLOSED: u16 = u16::MAX;
 
 /// Which end of a request.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -131,13 +132,9 @@ pub struct Found {
 /// `C` segments stops with [`SearchError::ScratchFull`] (the supervisor keeps its state and
 /// lets the request wait, as for no path).
 ///
-/// The open list is a 4-ary min-heap of slots keyed by `f`, the keys held beside the slots
-/// in the heap's own order, with each slot's heap position for decrease-key. Four children a
-/// level halve its depth against a binary heap: a pop, the search's costliest step, moves a
-/// node down half as many levels, for three compares a level instead of one; measured with
-/// `bench firmware` on Lower Manhattan (README, "A* on a city"). Keys are the bits of the
-/// non-negative `f32` f-scores, which order as the floats do: an integer compare where a
-/// float one costs a status-register transfer.
+/// The open list is a [`RadixHeap`] of slots keyed by the bits of their non-negative `f32`
+/// f-scores, which order as the floats do; it pops a least key, of equal keys the slot
+/// reached last.
 #[derive(Clone)]
 pub struct SearchScratch<const N: usize, const C: usize = N> {
     /// The hash table, `2 C` entries in pairs: slot + 1 of a segment this search reached,
@@ -149,22 +146,13 @@ pub struct SearchScratch<const N: usize, const C: usize = N> {
     g: [f32; C],
     /// Per slot: the slot it was reached from ([`NONE`] for the start).
     parent: [u16; C],
-    /// Per slot: its position in the heap, or [`CLOSED`] once popped.
-    pos: [u16; C],
-    /// The heap: keys (`f = g + h` as `f32::to_bits`) ...
-    key: [u32; C],
-    /// ... and the slots they belong to, position by position.
-    node: [u16; C],
+    /// The open slots by key (`f = g + h` as `f32::to_bits`; [`CLOSED`] once expanded).
+    open: RadixHeap<C>,
     /// Slots handed out in this search.
     used: usize,
-    /// Slots in the heap.
-    len: usize,
 }
 
-/// Children per heap node.
-const ARITY: usize = 4;
-
-/// The heap key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
+/// The open list's key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
 /// the floats, +inf included).
 fn key_of(f: f32) -> u32 {
     f.to_bits()
@@ -491,7 +479,7 @@ fn pair_max(from: u32, to: u32, gf: u32, gt: u32, acc: u32) -> u32 {
 }
 
 impl<const N: usize, const C: usize> SearchScratch<N, C> {
-    /// Slots and heap positions are `u16` below `C`, [`NONE`] and [`CLOSED`] above them.
+    /// Slots are `u16` below `C`, [`NONE`] above them.
     const C_FITS: () = assert!(C <= u16::MAX as usize, "C above 65 535");
 
     /// Fresh scratch (`const`, so it can initialise a static): all zero bytes, so a static
@@ -505,11 +493,8 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             seg: [0; C],
             g: [0.0; C],
             parent: [0; C],
-            pos: [0; C],
-            key: [0; C],
-            node: [0; C],
+            open: RadixHeap::new(),
             used: 0,
-            len: 0,
         }
     }
 
@@ -589,7 +574,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                 }
             }
             self.used = 0;
-            self.len = 0;
+            self.open.clear();
             return;
         }
         for n in (0..self.used).rev() {
@@ -600,88 +585,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             }
         }
         self.used = 0;
-        self.len = 0;
-    }
-
-    /// Puts slot `n` with key `k` at heap position `i`.
-    #[inline]
-    fn place(&mut self, i: usize, k: u32, n: u16) {
-        if let (Some(kk), Some(nn), Some(p)) = (
-            self.key.get_mut(i),
-            self.node.get_mut(i),
-            self.pos.get_mut(usize::from(n)),
-        ) {
-            *kk = k;
-            *nn = n;
-            *p = i as u16;
-        }
-    }
-
-    /// Moves slot `n` with key `k` up from heap position `i` to its place.
-    fn sift_up(&mut self, mut i: usize, n: u16, k: u32) {
-        while i > 0 {
-            let up = (i - 1) / ARITY;
-            let (Some(&pk), Some(&pn)) = (self.key.get(up), self.node.get(up)) else {
-                break;
-            };
-            if pk <= k {
-                break;
-            }
-            self.place(i, pk, pn);
-            i = up;
-        }
-        self.place(i, k, n);
-    }
-
-    /// Moves slot `n` with key `k` down from heap position `i` (a hole) to its place.
-    fn sift_down(&mut self, mut i: usize, n: u16, k: u32) {
-        let len = self.len.min(C);
-        // The heap's part of the arrays, so that a child inside it needs no other check.
-        let (Some(keys), Some(nodes)) = (self.key.get_mut(..len), self.node.get_mut(..len)) else {
-            return;
-        };
-        loop {
-            let first = ARITY * i + 1;
-            let (bk, c) = if let Some(&[c0, c1, c2, c3]) = keys
-                .get(first..first + ARITY)
-                .and_then(|c| <&[u32; ARITY]>::try_from(c).ok())
-            {
-                // Four children, the common case: a tournament of three compares on a
-                // fixed array (ties to the first, as below), the winner's index chosen
-                // with its key.
-                let (a, ja) = if c1 < c0 { (c1, 1) } else { (c0, 0) };
-                let (b, jb) = if c3 < c2 { (c3, 3) } else { (c2, 2) };
-                let (bk, j) = if b < a { (b, jb) } else { (a, ja) };
-                (bk, first + j)
-            } else {
-                // The smallest child: the first of equal keys, as a binary heap's order.
-                let children = keys.get(first..).unwrap_or(&[]);
-                let mut best = (u32::MAX, 0usize);
-                for (j, &ck) in children.iter().enumerate() {
-                    if ck < best.0 {
-                        best = (ck, first + j);
-                    }
-                }
-                best
-            };
-            // No child (`u32::MAX` kept) or none smaller: `n` goes here.
-            if bk >= k {
-                break;
-            }
-            let Some(&cn) = nodes.get(c) else {
-                break;
-            };
-            let (Some(ki), Some(ni)) = (keys.get_mut(i), nodes.get_mut(i)) else {
-                break;
-            };
-            *ki = bk;
-            *ni = cn;
-            if let Some(p) = self.pos.get_mut(usize::from(cn)) {
-                *p = i as u16;
-            }
-            i = c;
-        }
-        self.place(i, k, n);
+        self.open.clear();
     }
 
     /// Gives newly reached segment `s` (whose empty table entry is `at`) a slot with cost
@@ -703,9 +607,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             return false;
         }
         self.used += 1;
-        let i = self.len;
-        self.len += 1;
-        self.sift_up(i, n as u16, k);
+        self.open.push(n as u16, k);
         true
     }
 
@@ -715,28 +617,13 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             *gs = g;
             *ps = parent;
         }
-        let i = usize::from(self.pos.get(n).copied().unwrap_or(0));
-        self.sift_up(i, n as u16, k);
+        self.open.decrease(n as u16, k);
     }
 
     /// Closes and returns the open slot of least key.
+    #[inline(always)]
     fn pop(&mut self) -> Option<usize> {
-        if self.len == 0 {
-            return None;
-        }
-        let top = self.node.first().copied().unwrap_or(NONE);
-        self.len -= 1;
-        if self.len > 0 {
-            let (k, n) = (
-                self.key.get(self.len).copied().unwrap_or(u32::MAX),
-                self.node.get(self.len).copied().unwrap_or(NONE),
-            );
-            self.sift_down(0, n, k);
-        }
-        if let Some(p) = self.pos.get_mut(usize::from(top)) {
-            *p = CLOSED;
-        }
-        Some(usize::from(top))
+        self.open.pop().map(|(n, _)| usize::from(n))
     }
 
     /// Finds an optimal path from `start` to `goal` through segments for which `accessible`
@@ -822,15 +709,16 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                 if !accessible(nb) {
                     continue;
                 }
-                // Reached before: its slot, cost and key, unless closed (`CLOSED` is past
-                // every heap position).
+                // Reached before: its slot, cost and key, unless closed.
                 let seen = match self.find(nb) {
                     Err(at) => Err(at),
                     Ok(i) => {
-                        let p = usize::from(self.pos.get(i).copied().unwrap_or(CLOSED));
-                        let (Some(&g_old), Some(&f_old)) = (self.g.get(i), self.key.get(p)) else {
+                        let (Some(&g_old), f_old) = (self.g.get(i), self.open.key(i)) else {
                             continue;
                         };
+                        if f_old == CLOSED {
+                            continue;
+                        }
                         Ok((i, g_old, f_old))
                     }
                 };
@@ -1364,8 +1252,8 @@ pub(crate) mod tests {
 
     #[test]
     fn scratch_is_twenty_bytes_a_slot_whatever_the_graph() {
-        const { assert!(SearchScratch::<16_384, 2_048>::BYTES <= 20 * 2_048 + 16) };
-        const { assert!(SearchScratch::<65_535, 2_304>::BYTES <= 20 * 2_304 + 16) };
+        const { assert!(SearchScratch::<16_384, 2_048>::BYTES <= 20 * 2_048 + 96) };
+        const { assert!(SearchScratch::<65_535, 2_304>::BYTES <= 20 * 2_304 + 96) };
     }
 
     #[test]
@@ -1390,16 +1278,14 @@ pub(crate) mod tests {
         // The supervisor switches its work area by zeroing it in place
         // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
         let s = SearchScratch::<8, 4>::new();
-        assert!(s.key.iter().all(|&k| k == 0) && s.g.iter().all(|g| g.to_bits() == 0));
+        assert!(s.g.iter().all(|g| g.to_bits() == 0));
         assert!(s
             .table
             .as_flattened()
             .iter()
             .chain(&s.seg)
             .chain(&s.parent)
-            .chain(&s.node)
-            .chain(&s.pos)
             .all(|&v| v == 0));
-        assert_eq!((s.used, s.len), (0, 0));
+        assert_eq!((s.used, s.open.len()), (0, 0));
     }
 }

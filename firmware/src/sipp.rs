@@ -42,6 +42,7 @@ use heapless::Vec;
 use skyroad_shared::GraphView;
 
 use crate::astar::{heuristic, metric, Alt, Seg};
+use crate::radix::RadixHeap;
 use crate::reservations::ReservationTable;
 use crate::supervisor::Tick;
 
@@ -208,11 +209,10 @@ pub struct SippScratch<const SEGS: usize, const STATES: usize> {
     h: [u16; SEGS],
     stamp: [u8; SEGS],
     generation: u8,
-    /// Open list: `(f, state)`, a four-ary heap by f (half a binary heap's depth: a pop, the
-    /// search's costliest step, moves a level at a time). An improved state is pushed again and
-    /// its older entry skipped when popped (its f no longer the state's: `arrive + h`).
-    heap: [(Tick, u16); STATES],
-    heap_len: usize,
+    /// Open list: the states not yet expanded by f (`arrive + h`, steps), a [`RadixHeap`]: of
+    /// equal f the state reached last is expanded first. An improved state's f is lowered in
+    /// place.
+    open: RadixHeap<STATES>,
 }
 
 impl<const SEGS: usize, const STATES: usize> Default for SippScratch<SEGS, STATES> {
@@ -237,8 +237,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             h: [0; SEGS],
             stamp: [0; SEGS],
             generation: 0,
-            heap: [(0, 0); STATES],
-            heap_len: 0,
+            open: RadixHeap::new(),
         }
     }
 
@@ -262,12 +261,6 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         Tick::from(v)
     }
 
-    /// The f value a state has now: its arrival plus its segment's heuristic.
-    fn f_of(&self, st: &State) -> Tick {
-        let h = self.h.get(usize::from(st.seg)).copied().unwrap_or(0);
-        st.arrive.saturating_add(Tick::from(h))
-    }
-
     fn first_of(&self, s: Seg) -> u16 {
         let i = usize::from(s);
         match self.stamp.get(i) {
@@ -288,76 +281,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         None
     }
 
-    fn heap_push(&mut self, f: Tick, i: u16) -> Result<(), SippError> {
-        let mut at = self.heap_len;
-        if at >= self.heap.len() {
-            return Err(SippError::StatesFull);
-        }
-        self.heap_len += 1;
-        // Parents greater than `f` move down into the hole; the entry is written once.
-        while at > 0 {
-            let up = (at - 1) / 4;
-            let Some(&parent) = self.heap.get(up) else {
-                break;
-            };
-            if parent.0 <= f {
-                break;
-            }
-            if let Some(h) = self.heap.get_mut(at) {
-                *h = parent;
-            }
-            at = up;
-        }
-        if let Some(h) = self.heap.get_mut(at) {
-            *h = (f, i);
-        }
-        Ok(())
-    }
-
-    fn heap_pop(&mut self) -> Option<(Tick, u16)> {
-        if self.heap_len == 0 {
-            return None;
-        }
-        let top = self.heap.first().copied()?;
-        self.heap_len -= 1;
-        let n = self.heap_len;
-        let last = self.heap.get(n).copied()?;
-        // The last entry sinks from the root: smaller children move up into the hole.
-        let mut at = 0;
-        loop {
-            let first = 4 * at + 1;
-            if first >= n {
-                break;
-            }
-            // The smallest of up to four children.
-            let mut c = first;
-            let Some(mut child) = self.heap.get(first).copied() else {
-                break;
-            };
-            for k in first + 1..(first + 4).min(n) {
-                if let Some(&e) = self.heap.get(k) {
-                    if e.0 < child.0 {
-                        (c, child) = (k, e);
-                    }
-                }
-            }
-            if child.0 >= last.0 {
-                break;
-            }
-            if let Some(h) = self.heap.get_mut(at) {
-                *h = child;
-            }
-            at = c;
-        }
-        if let Some(h) = self.heap.get_mut(at) {
-            *h = last;
-        }
-        Some(top)
-    }
-
     /// Records reaching `s`'s safe interval `[from, until)` at `arrive`, having left the
-    /// parent at `entered`; keeps the earlier of two arrivals (a stale heap entry of the
-    /// later one is skipped when popped).
+    /// parent at `entered`; keeps the earlier of two arrivals.
     #[allow(clippy::too_many_arguments)]
     fn reach(
         &mut self,
@@ -368,13 +293,13 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         parent: u16,
         f: Tick,
     ) -> Result<(), SippError> {
-        let i = match self.find(s, from) {
+        let (i, queued) = match self.find(s, from) {
             Some(i) => {
                 let st = self.states.get(usize::from(i)).copied().unwrap_or(BLANK);
                 if st.arrive <= arrive || st.closed {
                     return Ok(());
                 }
-                i
+                (i, true)
             }
             None => {
                 if self.len >= STATES || self.len >= usize::from(NONE) {
@@ -390,7 +315,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 if let Some(st) = self.states.get_mut(usize::from(i)) {
                     st.next = next;
                 }
-                i
+                (i, false)
             }
         };
         if let Some(st) = self.states.get_mut(usize::from(i)) {
@@ -406,7 +331,12 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 closed: false,
             };
         }
-        self.heap_push(f, i)
+        if queued {
+            self.open.decrease(i, f);
+        } else {
+            self.open.push(i, f);
+        }
+        Ok(())
     }
 
     /// The earliest-arrival plan for `ask` around the windows of `table` (see the module
@@ -435,7 +365,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             return Err(SippError::BadSpeed);
         }
         self.len = 0;
-        self.heap_len = 0;
+        self.open.clear();
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             self.stamp = [0; SEGS];
@@ -446,7 +376,11 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         let h_steps = |s: Seg, c: [f32; 3]| -> Tick {
             let mut m = heuristic(c, goal_c);
             if let Some(alt) = &landmarks {
-                m = m.max(alt.bound(s));
+                // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
+                let b = alt.bound(s);
+                if b > m {
+                    m = b;
+                }
             }
             // Rounded down: a lower bound on the steps left, and consistent with `d`, which
             // rounds up.
@@ -484,13 +418,10 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             }
         }
         let mut expansions = 0u32;
-        while let Some((f, i)) = self.heap_pop() {
+        while let Some((i, _)) = self.open.pop() {
             let Some(st) = self.states.get(usize::from(i)).copied() else {
                 break;
             };
-            if st.closed || self.f_of(&st) != f {
-                continue;
-            }
             if let Some(c) = self.states.get_mut(usize::from(i)) {
                 c.closed = true;
             }
@@ -722,7 +653,7 @@ pub(crate) mod tests {
 
     #[test]
     fn thirty_seven_bytes_a_state_and_three_a_segment() {
-        const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 32 * 8_192 + 5 * 16_384 + 32) };
+        const { assert!(SippScratch::<16_384, 8_192>::BYTES <= 32 * 8_192 + 5 * 16_384 + 120) };
     }
 
     skyroad_shared::seeded_proptest! {
@@ -808,7 +739,6 @@ pub(crate) mod tests {
             && !st.closed));
         assert!(s.first.iter().chain(&s.h).all(|&v| v == 0));
         assert!(s.stamp.iter().all(|&v| v == 0) && s.generation == 0);
-        assert!(s.heap.iter().all(|&(t, i)| t == 0 && i == 0));
-        assert_eq!((s.len, s.heap_len), (0, 0));
+        assert_eq!((s.len, s.open.len()), (0, 0));
     }
 }

@@ -3286,11 +3286,11 @@ mod tests {
             SearchScratch::<16_384, 8_192>::BYTES,
             core::mem::size_of::<Flight>()
         );
-        assert_eq!(Big::BYTES, 235_392);
+        assert_eq!(Big::BYTES, 235_472);
         // Reserving in time the reference configuration's work area is the window table
         // (4 096 windows) and the planner (2 816 states), with 7 bytes a segment: 90 136
         // bytes more than the A*'s slots it replaces.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, 325_528);
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 325_608);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const Q: usize, const C: usize, const P: usize>() {
             let real = Supervisor::<S, F, 256, Q, 0, 0, C, P>::BYTES;
