@@ -1013,7 +1013,7 @@ mod tests {
                     + core::mem::size_of::<Option<fn() -> u32>>()
                     + 128
         );
-        // The host figure, pinned so a change shows up here and in the README.
+        // The host figure, pinned so a change shows up here and in docs/trust.md.
         assert_eq!(<Link>::BYTES, 17_272);
     }
 }

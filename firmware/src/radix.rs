@@ -15,7 +15,7 @@
 //! from the deepest, the classic tie-break towards larger g.
 //!
 //! It replaced four-ary heaps in both searches, whose pops (a sift down their levels) were
-//! each search's costliest step: README, "Search budgets", has the measurements.
+//! each search's costliest step: docs/real-cities.md, "Search budgets", has the measurements.
 //!
 //! A key below the last popped one, which only rounding can make in A* (`f = g + h` in
 //! `f32`), is queued as if equal to it.

@@ -3278,7 +3278,7 @@ mod tests {
         // with the reference's search slots and path store.
         type Big = Supervisor<16_384, 64, 256, 64, 0, 0, 8_192, 16_384>;
         const { assert!(Big::BYTES <= 320 * 1024) };
-        // Pinned (on a 64-bit host) so growth is noticed; update the README's memory table
+        // Pinned (on a 64-bit host) so growth is noticed; update the memory table of docs/firmware.md
         // with them.
         std::println!(
             "Big {} scratch {} flight {}",

@@ -16,7 +16,7 @@
 //! candidate that raises the sum of the bounds `max(heuristic, ALT so far)` (the horizontal distance plus the climb) the most (the
 //! search's heuristic, so a landmark counts for what it adds to what the search has). On
 //! Lower Manhattan the worst allocation of six scenarios goes from 2 212 040 to 1 870 400
-//! Cortex-M4 instructions against the planar landmarks alone (README, "A* on a city"): the
+//! Cortex-M4 instructions against the planar landmarks alone (docs/firmware.md, "A* on a city"): the
 //! planar ones bound trips across the city well and trips along the one-way skyroads
 //! between them badly. Everything is drawn from a fixed seed, so
 //! a build is reproducible. Distances are Dijkstra's over the whole graph, forward and
@@ -38,7 +38,7 @@ use skyroad_shared::graph::{Landmarks, RouteMetric, MAX_LANDMARKS, NO_DISTANCE};
 use skyroad_shared::GraphView;
 
 /// Landmarks a build computes unless told otherwise (`build-graph --landmarks K`). Measured
-/// with `host-tools bench firmware` on the example city: see the README's figures.
+/// with `host-tools bench firmware` on the example city: see docs/firmware.md's figures.
 pub const DEFAULT_LANDMARKS: usize = 16;
 
 /// Random candidates besides the planar ones. Measured on Lower Manhattan: 64 and 640 choose

@@ -80,7 +80,7 @@ impl Qemu {
             cmd.args(["-icount", "shift=0"]);
         }
         // More QEMU arguments, for profiling: `SKYROAD_QEMU_ARGS="-singlestep -d exec,nochain
-        // -D trace.log"` logs every instruction executed (README, "Profiling the firmware").
+        // -D trace.log"` logs every instruction executed (docs/firmware.md, "Profiling the firmware").
         if let Ok(extra) = std::env::var("SKYROAD_QEMU_ARGS") {
             cmd.args(extra.split_whitespace());
         }
