@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(
         long,
         default_value = "sim",
-        help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
+        help = "sim, tcp:HOST:PORT, unix:PATH, serial:/dev/ttyX[@BAUD] or qemu[:ELF] (the firmware in QEMU)"
     )]
     pub link: String,
     /// The graph (required by --link sim; checked against the device otherwise).

@@ -53,7 +53,7 @@ pub struct Args {
     #[arg(
         long,
         default_value = "sim",
-        help = "sim, tcp:HOST:PORT, unix:PATH or serial:/dev/ttyX[@BAUD]"
+        help = "sim, tcp:HOST:PORT, unix:PATH, serial:/dev/ttyX[@BAUD] or qemu[:ELF] (the firmware in QEMU)"
     )]
     pub link: String,
     /// Per-byte fault rate of the simulated link (drop, flip, duplicate, delay), 0 <= p < 1.
