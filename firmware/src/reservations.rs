@@ -176,13 +176,54 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
 
     /// Reserves every `(segment, start, end)` for flight `owner`, or none: a window that is
     /// empty, names no segment, overlaps a held one or another of `wanted`, or more windows
-    /// than the pool has free, is refused before anything changes.
+    /// than the pool has free, is refused and the table left as it was.
+    ///
+    /// Each window is checked against the table and linked in at once, so that the later
+    /// ones are checked against it too (one pass, where checking each against all before it
+    /// took a pass each); a refusal unlinks those already in.
     pub fn reserve(
         &mut self,
         owner: u8,
         wanted: impl Iterator<Item = (Seg, Tick, Tick)> + Clone,
     ) -> Result<(), ReserveError> {
-        let mut needed = 0usize;
+        let needed = wanted.clone().count();
+        if needed > self.free() {
+            // Refused either way: a window's own fault first, as below, else the pool.
+            self.check(owner, wanted)?;
+            return Err(ReserveError::PoolFull {
+                needed,
+                free: self.free(),
+            });
+        }
+        for (i, (s, start, end)) in wanted.clone().enumerate() {
+            let refused = if usize::from(s) >= SEGS {
+                Some(ReserveError::NotASegment(s))
+            } else if end <= start {
+                Some(ReserveError::Empty { segment: s })
+            } else {
+                self.conflict(s, start, end)
+                    .map(|held| ReserveError::Conflict { segment: s, held })
+            };
+            if let Some(e) = refused {
+                // Nothing of this owner overlapped these windows before (each was checked),
+                // so the window of this owner starting there is the one linked above.
+                for (t, a, _) in wanted.take(i) {
+                    self.remove_where(t, |n| n.owner == owner && n.start == a);
+                }
+                return Err(e);
+            }
+            self.insert(s, start, end, owner);
+        }
+        Ok(())
+    }
+
+    /// The refusal [`ReservationTable::reserve`] gives `wanted` before the pool's, if any,
+    /// without changing the table.
+    fn check(
+        &self,
+        owner: u8,
+        wanted: impl Iterator<Item = (Seg, Tick, Tick)> + Clone,
+    ) -> Result<(), ReserveError> {
         for (i, (s, start, end)) in wanted.clone().enumerate() {
             if usize::from(s) >= SEGS {
                 return Err(ReserveError::NotASegment(s));
@@ -209,16 +250,6 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
                     },
                 });
             }
-            needed += 1;
-        }
-        if needed > self.free() {
-            return Err(ReserveError::PoolFull {
-                needed,
-                free: self.free(),
-            });
-        }
-        for (s, start, end) in wanted {
-            self.insert(s, start, end, owner);
         }
         Ok(())
     }

@@ -261,12 +261,13 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         Tick::from(v)
     }
 
+    /// The first state of `s`, which this search has touched ([`SippScratch::touch`]: both
+    /// callers of [`SippScratch::reach`] touch the segment first, so its `first` is this
+    /// search's and the stamp need not be read again).
     fn first_of(&self, s: Seg) -> u16 {
         let i = usize::from(s);
-        match self.stamp.get(i) {
-            Some(&g) if g == self.generation => self.first.get(i).copied().unwrap_or(NONE),
-            _ => NONE,
-        }
+        debug_assert_eq!(self.stamp.get(i), Some(&self.generation));
+        self.first.get(i).copied().unwrap_or(NONE)
     }
 
     /// The state of `s` in the safe interval starting at `from`, if reached.
