@@ -60,6 +60,10 @@ enum Command {
         /// The directory the pages go in (created if missing).
         #[arg(long, default_value = ".")]
         out_dir: std::path::PathBuf,
+        /// Instead, the whole command reference as one Markdown page on stdout (the
+        /// manual's `docs/cli-reference.md`).
+        #[arg(long, conflicts_with = "out_dir")]
+        markdown: bool,
     },
 }
 
@@ -107,7 +111,16 @@ impl Command {
                     String::from_utf8(buf).context("the completion script is not UTF-8")?,
                 ))
             }
-            Self::Man { out_dir } => {
+            Self::Man { markdown: true, .. } => {
+                let options = clap_markdown::MarkdownOptions::new()
+                    .title("Command reference".to_string())
+                    .show_footer(false);
+                Ok(Report::text(clap_markdown::help_markdown_command_custom(
+                    &Cli::command(),
+                    &options,
+                )))
+            }
+            Self::Man { out_dir, .. } => {
                 std::fs::create_dir_all(&out_dir)
                     .with_context(|| format!("cannot create {}", out_dir.display()))?;
                 let mut cli = Cli::command();

@@ -211,3 +211,26 @@ fn man_pages_and_completions_follow_the_command_definitions() {
     let o = host_tools().args(["completions", "tcsh"]).output().unwrap();
     assert!(!o.status.success());
 }
+
+/// The manual's command reference is the output of `host-tools man --markdown`, so it cannot
+/// drift from `--help`: after a change to a command's definition, regenerate it with
+/// `UPDATE_SNAPSHOTS=1 cargo test --release -p host-tools --test cli`.
+#[test]
+fn the_manuals_command_reference_is_generated_from_the_definitions() {
+    let o = host_tools().args(["man", "--markdown"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let got = String::from_utf8(o.stdout).unwrap();
+    // Every command and every long option of one of them, as `--help` prints them.
+    assert!(got.contains("## `host-tools build-graph`"), "{got}");
+    assert!(got.contains("`--firmware-segments"), "{got}");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/cli-reference.md");
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
+        std::fs::write(&path, &got).unwrap();
+    }
+    let want = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        got == want,
+        "{} differs from `host-tools man --markdown` (UPDATE_SNAPSHOTS=1 to regenerate it)",
+        path.display()
+    );
+}
