@@ -14,8 +14,9 @@ use skyroad_shared::frame::{
 };
 use skyroad_shared::graph::CRC32;
 use skyroad_shared::protocol::{
-    Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Refusal, Reply, Restore,
-    RestoreError, RestoredFlight, RestoredRequest, WireConformance, WireWindow, PROTOCOL_VERSION,
+    Area, Command, DeviceFrame, DeviceMsg, Endpoint, HostFrame, LinkError, Refusal, RejectReason,
+    Reply, Restore, RestoreError, RestoredFlight, RestoredRequest, WireConformance, WireWindow,
+    PROTOCOL_VERSION,
 };
 use skyroad_shared::sign::{Key, KeyError, SIGNED};
 use skyroad_shared::GraphView;
@@ -766,5 +767,79 @@ fn attesting_follows_its_table() {
     assert_eq!(
         reply(bare.call(2, Command::Attest { boot: 12345 })),
         Reply::Ack
+    );
+}
+
+/// When a `Submit` breaks several rules, the answer is the first of the protocol document's
+/// "`Submit`, as a table": no such segment, then a submission in the future, then a duplicate
+/// UAS, then a closed end; and a refused `Submit` changes nothing.
+#[test]
+fn submit_refusals_come_in_the_documented_order() {
+    let g = GraphView::from_bytes(paper_graph()).unwrap();
+    let main = main_component(&g);
+    let (a, b, c) = (main[0], main[main.len() / 2], main[main.len() - 1]);
+    let mut st = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
+    st.hello().unwrap();
+    fn call_submit(
+        st: &mut Client<SimLink<'_>>,
+        uas: u32,
+        start: Endpoint,
+        goal: u32,
+        submitted: u32,
+    ) -> Reply {
+        st.call(Command::Submit {
+            uas,
+            start,
+            goal: Endpoint::Segment(goal),
+            submitted,
+            speed_cm_s: 0,
+            fixed_wing: false,
+        })
+        .unwrap()
+        .reply
+    }
+    let submit = |st: &mut Client<SimLink<'_>>, uas, start, goal, submitted| {
+        call_submit(st, uas, start, goal, submitted)
+    };
+    assert!(matches!(
+        submit(&mut st, 1, Endpoint::Segment(a), b, 0),
+        Reply::Allocated { .. }
+    ));
+    let rejected = |r: Reply| match r {
+        Reply::Rejected(why) => why,
+        r => panic!("{r:?}"),
+    };
+    // 1 before 2 and 3: no such segment, in the future, a duplicate UAS.
+    assert_eq!(
+        rejected(submit(&mut st, 1, Endpoint::Segment(u32::MAX), b, 1_000)),
+        RejectReason::NoSuchSegment
+    );
+    // 2 before 3.
+    assert_eq!(
+        rejected(submit(&mut st, 1, Endpoint::Segment(c), b, 1_000)),
+        RejectReason::SubmittedInFuture
+    );
+    // 3 before 8: UAS 1 flies, and the start is closed.
+    let ids = heapless::Vec::from_slice(&[c]).unwrap();
+    let closed = st.call(Command::Close(Area::Segments(ids))).unwrap().reply;
+    assert!(!matches!(closed, Reply::Refused(_)), "{closed:?}");
+    assert_eq!(
+        rejected(submit(&mut st, 1, Endpoint::Segment(c), b, 0)),
+        RejectReason::DuplicateUas
+    );
+    // 8 alone: another UAS from the closed segment.
+    assert_eq!(
+        rejected(submit(&mut st, 2, Endpoint::Segment(c), b, 0)),
+        RejectReason::Closed
+    );
+    // None of the refusals left anything behind: UAS 2, refused, is no flight and no
+    // waiting request, and may ask again once the segment reopens.
+    let ids = heapless::Vec::from_slice(&[c]).unwrap();
+    let reopened = st.call(Command::Reopen(Area::Segments(ids))).unwrap().reply;
+    assert!(!matches!(reopened, Reply::Refused(_)), "{reopened:?}");
+    let again = submit(&mut st, 2, Endpoint::Segment(c), main[main.len() / 4], 0);
+    assert!(
+        matches!(again, Reply::Allocated { .. } | Reply::Queued),
+        "{again:?}"
     );
 }
