@@ -25,7 +25,7 @@ const NONE: u16 = u16::MAX;
 
 /// The key [`RadixHeap::pop`] leaves on a slot it returns: closed. No key a search queues
 /// has it (A*'s keys are the bits of non-negative finite or infinite `f32`s, SIPP's are
-/// steps, saturated below it).
+/// steps, which it caps below it).
 pub const CLOSED: u32 = u32::MAX;
 
 /// Buckets: keys equal to the last popped, then one per highest differing bit.

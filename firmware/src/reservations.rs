@@ -196,15 +196,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
             });
         }
         for (i, (s, start, end)) in wanted.clone().enumerate() {
-            let refused = if usize::from(s) >= SEGS {
-                Some(ReserveError::NotASegment(s))
-            } else if end <= start {
-                Some(ReserveError::Empty { segment: s })
-            } else {
-                self.conflict(s, start, end)
-                    .map(|held| ReserveError::Conflict { segment: s, held })
-            };
-            if let Some(e) = refused {
+            if let Err(e) = self.check_one(s, start, end) {
                 // Nothing of this owner overlapped these windows before (each was checked),
                 // so the window of this owner starting there is the one linked above.
                 for (t, a, _) in wanted.take(i) {
@@ -217,6 +209,20 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
         Ok(())
     }
 
+    /// Window `start..end` of `s` on its own: a segment, not empty, overlapping no window held.
+    fn check_one(&self, s: Seg, start: Tick, end: Tick) -> Result<(), ReserveError> {
+        if usize::from(s) >= SEGS {
+            return Err(ReserveError::NotASegment(s));
+        }
+        if end <= start {
+            return Err(ReserveError::Empty { segment: s });
+        }
+        match self.conflict(s, start, end) {
+            Some(held) => Err(ReserveError::Conflict { segment: s, held }),
+            None => Ok(()),
+        }
+    }
+
     /// The refusal [`ReservationTable::reserve`] gives `wanted` before the pool's, if any,
     /// without changing the table.
     fn check(
@@ -225,15 +231,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
         wanted: impl Iterator<Item = (Seg, Tick, Tick)> + Clone,
     ) -> Result<(), ReserveError> {
         for (i, (s, start, end)) in wanted.clone().enumerate() {
-            if usize::from(s) >= SEGS {
-                return Err(ReserveError::NotASegment(s));
-            }
-            if end <= start {
-                return Err(ReserveError::Empty { segment: s });
-            }
-            if let Some(held) = self.conflict(s, start, end) {
-                return Err(ReserveError::Conflict { segment: s, held });
-            }
+            self.check_one(s, start, end)?;
             // Two of this request on one segment (a path visits a segment once, but the
             // table does not rely on it).
             if let Some((_, a, b)) = wanted

@@ -42,7 +42,7 @@ use heapless::Vec;
 use skyroad_shared::GraphView;
 
 use crate::astar::{heuristic, metric, Alt, Seg};
-use crate::radix::RadixHeap;
+use crate::radix::{RadixHeap, CLOSED};
 use crate::reservations::ReservationTable;
 use crate::supervisor::Tick;
 
@@ -169,10 +169,9 @@ struct State {
     /// Departure from the parent (the start of this segment's window, before headway).
     entered: Tick,
     parent: u16,
-    /// Next state of the same segment in this search.
+    /// Next state of the same segment in this search. (Whether it was expanded is its key in
+    /// the open list: [`CLOSED`].)
     next: u16,
-    /// Expanded.
-    closed: bool,
 }
 
 const ZERO: State = State {
@@ -183,7 +182,6 @@ const ZERO: State = State {
     entered: 0,
     parent: 0,
     next: 0,
-    closed: false,
 };
 
 const BLANK: State = State {
@@ -194,7 +192,6 @@ const BLANK: State = State {
     entered: 0,
     parent: NONE,
     next: NONE,
-    closed: false,
 };
 
 /// Working memory of a SIPP search: `STATES` states, `SEGS` segments.
@@ -297,7 +294,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         let (i, queued) = match self.find(s, from) {
             Some(i) => {
                 let st = self.states.get(usize::from(i)).copied().unwrap_or(BLANK);
-                if st.arrive <= arrive || st.closed {
+                if st.arrive <= arrive || self.open.key(usize::from(i)) == CLOSED {
                     return Ok(());
                 }
                 (i, true)
@@ -329,9 +326,10 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 entered,
                 parent,
                 next,
-                closed: false,
             };
         }
+        // A key of `CLOSED` would read as expanded: a saturated f stays just below it.
+        let f = f.min(CLOSED - 1);
         if queued {
             self.open.decrease(i, f);
         } else {
@@ -423,9 +421,6 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             let Some(st) = self.states.get(usize::from(i)).copied() else {
                 break;
             };
-            if let Some(c) = self.states.get_mut(usize::from(i)) {
-                c.closed = true;
-            }
             if st.seg == ask.goal && st.arrive.saturating_add(1 + hw) <= st.until {
                 return self.plan(i);
             }
@@ -736,8 +731,7 @@ pub(crate) mod tests {
             && st.arrive == 0
             && st.entered == 0
             && st.parent == 0
-            && st.next == 0
-            && !st.closed));
+            && st.next == 0));
         assert!(s.first.iter().chain(&s.h).all(|&v| v == 0));
         assert!(s.stamp.iter().all(|&v| v == 0) && s.generation == 0);
         assert_eq!((s.len, s.open.len()), (0, 0));

@@ -780,7 +780,7 @@ fn submit_refusals_come_in_the_documented_order() {
     let (a, b, c) = (main[0], main[main.len() / 2], main[main.len() - 1]);
     let mut st = Client::new(SimLink::new(g, Config::DEFAULT, None).unwrap());
     st.hello().unwrap();
-    fn call_submit(
+    fn submit(
         st: &mut Client<SimLink<'_>>,
         uas: u32,
         start: Endpoint,
@@ -798,9 +798,6 @@ fn submit_refusals_come_in_the_documented_order() {
         .unwrap()
         .reply
     }
-    let submit = |st: &mut Client<SimLink<'_>>, uas, start, goal, submitted| {
-        call_submit(st, uas, start, goal, submitted)
-    };
     assert!(matches!(
         submit(&mut st, 1, Endpoint::Segment(a), b, 0),
         Reply::Allocated { .. }
@@ -819,10 +816,19 @@ fn submit_refusals_come_in_the_documented_order() {
         rejected(submit(&mut st, 1, Endpoint::Segment(c), b, 1_000)),
         RejectReason::SubmittedInFuture
     );
+    // Closes or reopens segment `c`.
+    let area = |st: &mut Client<SimLink<'_>>, close: bool| {
+        let ids = Area::Segments(heapless::Vec::from_slice(&[c]).unwrap());
+        let cmd = if close {
+            Command::Close(ids)
+        } else {
+            Command::Reopen(ids)
+        };
+        let r = st.call(cmd).unwrap().reply;
+        assert!(!matches!(r, Reply::Refused(_)), "{r:?}");
+    };
     // 3 before 8: UAS 1 flies, and the start is closed.
-    let ids = heapless::Vec::from_slice(&[c]).unwrap();
-    let closed = st.call(Command::Close(Area::Segments(ids))).unwrap().reply;
-    assert!(!matches!(closed, Reply::Refused(_)), "{closed:?}");
+    area(&mut st, true);
     assert_eq!(
         rejected(submit(&mut st, 1, Endpoint::Segment(c), b, 0)),
         RejectReason::DuplicateUas
@@ -834,9 +840,7 @@ fn submit_refusals_come_in_the_documented_order() {
     );
     // None of the refusals left anything behind: UAS 2, refused, is no flight and no
     // waiting request, and may ask again once the segment reopens.
-    let ids = heapless::Vec::from_slice(&[c]).unwrap();
-    let reopened = st.call(Command::Reopen(Area::Segments(ids))).unwrap().reply;
-    assert!(!matches!(reopened, Reply::Refused(_)), "{reopened:?}");
+    area(&mut st, false);
     let again = submit(&mut st, 2, Endpoint::Segment(c), main[main.len() / 4], 0);
     assert!(
         matches!(again, Reply::Allocated { .. } | Reply::Queued),
