@@ -140,16 +140,32 @@ pub struct SearchScratch<const N: usize, const C: usize = N> {
     /// The hash table, `2 C` entries in pairs: slot + 1 of a segment this search reached,
     /// 0 for none ([`SearchScratch::find`]).
     table: [[u16; 2]; C],
-    /// Per slot: its segment.
-    seg: [u16; C],
-    /// Per slot: the cost of the best path to it found so far, metres.
-    g: [f32; C],
-    /// Per slot: the slot it was reached from ([`NONE`] for the start).
-    parent: [u16; C],
+    /// Per slot: its segment, cost and parent, side by side so that one range check reaches
+    /// all three (three arrays took three).
+    node: [Node; C],
     /// The open slots by key (`f = g + h` as `f32::to_bits`; [`CLOSED`] once expanded).
     open: RadixHeap<C>,
     /// Slots handed out in this search.
     used: usize,
+}
+
+/// A search slot's state.
+#[derive(Clone, Copy)]
+struct Node {
+    /// The cost of the best path to it found so far, metres.
+    g: f32,
+    /// Its segment.
+    seg: u16,
+    /// The slot it was reached from ([`NONE`] for the start).
+    parent: u16,
+}
+
+impl Node {
+    const ZERO: Self = Self {
+        g: 0.0,
+        seg: 0,
+        parent: 0,
+    };
 }
 
 /// The open list's key of a non-negative f-score (IEEE-754 bits of non-negative floats order as
@@ -490,9 +506,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         let () = Self::C_FITS;
         Self {
             table: [[0; 2]; C],
-            seg: [0; C],
-            g: [0.0; C],
-            parent: [0; C],
+            node: [Node::ZERO; C],
             open: RadixHeap::new(),
             used: 0,
         }
@@ -556,7 +570,9 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                 e => Ok(slot_of(e)),
             };
         }
-        match self.probe(s, |e| e == 0 || self.seg.get(slot_of(e)) == Some(&s)) {
+        match self.probe(s, |e| {
+            e == 0 || self.node.get(slot_of(e)).map(|x| x.seg) == Some(s)
+        }) {
             (i, 0) => Err(i),
             (_, e) => Ok(slot_of(e)),
         }
@@ -568,8 +584,8 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         if Self::DIRECT {
             // A direct index: each entry is at its segment.
             let table = self.table.as_flattened_mut();
-            for &s in self.seg.get(..self.used).unwrap_or(&[]) {
-                if let Some(e) = table.get_mut(usize::from(s)) {
+            for x in self.node.get(..self.used).unwrap_or(&[]) {
+                if let Some(e) = table.get_mut(usize::from(x.seg)) {
                     *e = 0;
                 }
             }
@@ -578,7 +594,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             return;
         }
         for n in (0..self.used).rev() {
-            let s = self.seg.get(n).copied().unwrap_or(0);
+            let s = self.node.get(n).map_or(0, |x| x.seg);
             let (i, _) = self.probe(s, |e| usize::from(e) == n + 1);
             if let Some(e) = self.table.as_flattened_mut().get_mut(i) {
                 *e = 0;
@@ -592,17 +608,13 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// `g`, key `k` and parent slot `parent`, and opens it; `false` if every slot is taken.
     fn push(&mut self, s: u16, at: usize, g: f32, k: u32, parent: u16) -> bool {
         let n = self.used;
-        if let (Some(ss), Some(sg), Some(gs), Some(ps)) = (
+        if let (Some(ss), Some(x)) = (
             self.table.as_flattened_mut().get_mut(at),
-            self.seg.get_mut(n),
-            self.g.get_mut(n),
-            self.parent.get_mut(n),
+            self.node.get_mut(n),
         ) {
             // `n < C <= u16::MAX`: slot + 1 fits.
             *ss = n as u16 + 1;
-            *sg = s;
-            *gs = g;
-            *ps = parent;
+            *x = Node { g, seg: s, parent };
         } else {
             return false;
         }
@@ -613,9 +625,9 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
 
     /// Lowers open slot `n` to cost `g` and key `k` with a new parent.
     fn decrease(&mut self, n: usize, g: f32, k: u32, parent: u16) {
-        if let (Some(gs), Some(ps)) = (self.g.get_mut(n), self.parent.get_mut(n)) {
-            *gs = g;
-            *ps = parent;
+        if let Some(x) = self.node.get_mut(n) {
+            x.g = g;
+            x.parent = parent;
         }
         self.open.decrease(n as u16, k);
     }
@@ -694,7 +706,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         }
         let mut expansions = 0u32;
         while let Some(cur) = self.pop() {
-            let cur_seg = self.seg.get(cur).copied().unwrap_or(NONE);
+            let (cur_seg, g_cur) = self.node.get(cur).map_or((NONE, 0.0), |x| (x.seg, x.g));
             if cur_seg == t {
                 return self.finish(cur, expansions, path);
             }
@@ -703,7 +715,6 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
             }
             expansions += 1;
             let cc = center(g, cur_seg);
-            let g_cur = self.g.get(cur).copied().unwrap_or(0.0);
             for nb in g.successors(u32::from(cur_seg)) {
                 let Ok(nb) = u16::try_from(nb) else { continue };
                 if !accessible(nb) {
@@ -713,7 +724,9 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
                 let seen = match self.find(nb) {
                     Err(at) => Err(at),
                     Ok(i) => {
-                        let (Some(&g_old), f_old) = (self.g.get(i), self.open.key(i)) else {
+                        let (Some(g_old), f_old) =
+                            (self.node.get(i).map(|x| x.g), self.open.key(i))
+                        else {
                             continue;
                         };
                         if f_old == CLOSED {
@@ -752,7 +765,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         expansions: u32,
         path: &mut Vec<Seg, P>,
     ) -> Result<Found, SearchError> {
-        let parent = |x: usize| usize::from(self.parent.get(x).copied().unwrap_or(NONE));
+        let parent = |x: usize| usize::from(self.node.get(x).map_or(NONE, |n| n.parent));
         let mut len = 1usize;
         let mut x = goal;
         while parent(x) < self.used {
@@ -776,12 +789,12 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         let mut x = goal;
         for i in (0..len).rev() {
             if let Some(p) = path.get_mut(i) {
-                *p = self.seg.get(x).copied().unwrap_or(0);
+                *p = self.node.get(x).map_or(0, |n| n.seg);
             }
             x = parent(x);
         }
         Ok(Found {
-            cost: self.g.get(goal).copied().unwrap_or(f32::INFINITY),
+            cost: self.node.get(goal).map_or(f32::INFINITY, |n| n.g),
             expansions,
         })
     }
@@ -1278,14 +1291,11 @@ pub(crate) mod tests {
         // The supervisor switches its work area by zeroing it in place
         // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
         let s = SearchScratch::<8, 4>::new();
-        assert!(s.g.iter().all(|g| g.to_bits() == 0));
         assert!(s
-            .table
-            .as_flattened()
+            .node
             .iter()
-            .chain(&s.seg)
-            .chain(&s.parent)
-            .all(|&v| v == 0));
+            .all(|n| (n.g.to_bits(), n.seg, n.parent) == (0, 0, 0)));
+        assert!(s.table.as_flattened().iter().all(|&v| v == 0));
         assert_eq!((s.used, s.open.len()), (0, 0));
     }
 }

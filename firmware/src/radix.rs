@@ -38,12 +38,9 @@ const BUCKETS: usize = 33;
 /// [`RadixHeap::clear`] makes it an empty queue before a search.
 #[derive(Clone)]
 pub struct RadixHeap<const C: usize> {
-    /// Per slot: its key while queued, [`CLOSED`] once popped.
-    key: [u32; C],
-    /// Per slot: the next slot in its bucket ([`NONE`] for the last).
-    next: [u16; C],
-    /// Per slot: the previous slot in its bucket ([`NONE`] for the first).
-    prev: [u16; C],
+    /// Per slot: its key and its bucket's links, side by side so that one range check
+    /// reaches all three (three arrays took three, measured: 4% of a search).
+    slot: [Slot; C],
     /// Per bucket: its first slot, [`NONE`] if empty.
     head: [u16; BUCKETS],
     /// Bit `b - 1` set when bucket `b` (1 to 32) holds a slot.
@@ -52,6 +49,25 @@ pub struct RadixHeap<const C: usize> {
     last: u32,
     /// Slots queued.
     len: usize,
+}
+
+/// A slot's entry in the heap.
+#[derive(Clone, Copy)]
+struct Slot {
+    /// Its key while queued, [`CLOSED`] once popped.
+    key: u32,
+    /// The next slot in its bucket ([`NONE`] for the last).
+    next: u16,
+    /// The previous slot in its bucket ([`NONE`] for the first).
+    prev: u16,
+}
+
+impl Slot {
+    const ZERO: Self = Self {
+        key: 0,
+        next: 0,
+        prev: 0,
+    };
 }
 
 impl<const C: usize> Default for RadixHeap<C> {
@@ -69,9 +85,7 @@ impl<const C: usize> RadixHeap<C> {
         #[allow(clippy::let_unit_value)]
         let () = Self::C_FITS;
         Self {
-            key: [0; C],
-            next: [0; C],
-            prev: [0; C],
+            slot: [Slot::ZERO; C],
             head: [0; BUCKETS],
             full: 0,
             last: 0,
@@ -101,7 +115,7 @@ impl<const C: usize> RadixHeap<C> {
     /// before this search (the caller knows which slots it queued).
     #[inline(always)]
     pub fn key(&self, n: usize) -> u32 {
-        self.key.get(n).copied().unwrap_or(CLOSED)
+        self.slot.get(n).map_or(CLOSED, |s| s.key)
     }
 
     /// The bucket of key `k`: 0 when at most the last popped key, else the highest bit in
@@ -120,17 +134,15 @@ impl<const C: usize> RadixHeap<C> {
         };
         let first = *h;
         *h = n;
-        if let (Some(kk), Some(nx), Some(pv)) = (
-            self.key.get_mut(usize::from(n)),
-            self.next.get_mut(usize::from(n)),
-            self.prev.get_mut(usize::from(n)),
-        ) {
-            *kk = k;
-            *nx = first;
-            *pv = NONE;
+        if let Some(s) = self.slot.get_mut(usize::from(n)) {
+            *s = Slot {
+                key: k,
+                next: first,
+                prev: NONE,
+            };
         }
-        if let Some(p) = self.prev.get_mut(usize::from(first)) {
-            *p = n;
+        if let Some(s) = self.slot.get_mut(usize::from(first)) {
+            s.prev = n;
         }
         if b > 0 {
             self.full |= 1 << (b - 1);
@@ -140,9 +152,11 @@ impl<const C: usize> RadixHeap<C> {
     /// Takes queued slot `n` out of its bucket.
     #[inline(always)]
     fn unlink(&mut self, n: u16) {
-        let i = usize::from(n);
-        let (Some(&k), Some(&nx), Some(&pv)) =
-            (self.key.get(i), self.next.get(i), self.prev.get(i))
+        let Some(&Slot {
+            key: k,
+            next: nx,
+            prev: pv,
+        }) = self.slot.get(usize::from(n))
         else {
             return;
         };
@@ -154,11 +168,11 @@ impl<const C: usize> RadixHeap<C> {
             if nx == NONE && b > 0 {
                 self.full &= !(1 << (b - 1));
             }
-        } else if let Some(p) = self.next.get_mut(usize::from(pv)) {
-            *p = nx;
+        } else if let Some(s) = self.slot.get_mut(usize::from(pv)) {
+            s.next = nx;
         }
-        if let Some(p) = self.prev.get_mut(usize::from(nx)) {
-            *p = pv;
+        if let Some(s) = self.slot.get_mut(usize::from(nx)) {
+            s.prev = pv;
         }
     }
 
@@ -195,8 +209,10 @@ impl<const C: usize> RadixHeap<C> {
             let (mut least, mut tail) = (u32::MAX, NONE);
             let mut x = first;
             for _ in 0..C {
-                let i = usize::from(x);
-                let (Some(&k), Some(&nx)) = (self.key.get(i), self.next.get(i)) else {
+                let Some(&Slot {
+                    key: k, next: nx, ..
+                }) = self.slot.get(usize::from(x))
+                else {
                     break;
                 };
                 least = least.min(k);
@@ -212,8 +228,10 @@ impl<const C: usize> RadixHeap<C> {
             // below were empty, so each keeps the order of queueing, latest first.
             let mut x = tail;
             for _ in 0..C {
-                let i = usize::from(x);
-                let (Some(&k), Some(&pv)) = (self.key.get(i), self.prev.get(i)) else {
+                let Some(&Slot {
+                    key: k, prev: pv, ..
+                }) = self.slot.get(usize::from(x))
+                else {
                     break;
                 };
                 self.link(x, k);
@@ -221,17 +239,14 @@ impl<const C: usize> RadixHeap<C> {
             }
         }
         let top = self.head.first().copied().unwrap_or(NONE);
-        let i = usize::from(top);
-        let (Some(&nx), Some(k)) = (self.next.get(i), self.key.get_mut(i)) else {
-            return None;
-        };
-        let popped = *k;
-        *k = CLOSED;
+        let s = self.slot.get_mut(usize::from(top))?;
+        let (popped, nx) = (s.key, s.next);
+        s.key = CLOSED;
         if let Some(h) = self.head.first_mut() {
             *h = nx;
         }
-        if let Some(p) = self.prev.get_mut(usize::from(nx)) {
-            *p = NONE;
+        if let Some(s) = self.slot.get_mut(usize::from(nx)) {
+            s.prev = NONE;
         }
         self.len -= 1;
         Some((top, popped))
@@ -336,8 +351,8 @@ mod tests {
     #[test]
     fn a_new_heap_is_all_zero_bytes_and_eight_a_slot() {
         let h = RadixHeap::<8>::new();
-        assert!(h.key.iter().all(|&k| k == 0));
-        assert!(h.next.iter().chain(&h.prev).chain(&h.head).all(|&v| v == 0));
+        assert!(h.slot.iter().all(|s| (s.key, s.next, s.prev) == (0, 0, 0)));
+        assert!(h.head.iter().all(|&v| v == 0));
         assert_eq!((h.full, h.last, h.len), (0, 0, 0));
         const { assert!(core::mem::size_of::<RadixHeap<1024>>() <= 8 * 1024 + 88) };
     }
