@@ -369,11 +369,11 @@ fn import_geojson_skips_bad_features_with_the_reason_and_names_bad_options() {
     );
     fails(
         &["import-geojson", &geo, "-o", o, "--rotate", "nan"],
-        "expected `auto` or a finite number of degrees, got `nan`",
+        "expected `auto`, `none` or a finite number of degrees, got `nan`",
     );
     fails(
         &["import-geojson", &geo, "-o", o, "--rotate", "streets"],
-        "expected `auto` or a finite number of degrees, got `streets`",
+        "expected `auto`, `none` or a finite number of degrees, got `streets`",
     );
     fails(
         &["import-geojson", &geo, "-o", o, "--bbox=-179,0,179,1"],

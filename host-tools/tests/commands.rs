@@ -105,6 +105,26 @@ fn argument_checks_live_with_their_command() {
     );
     let both = [&words[..], &["--default-height-m", "10"]].concat();
     assert!(One::<cmd::import_geojson::Args>::try_parse_from(both).is_err());
+    // The frame turns to a street grid unless told not to.
+    use host_tools::city::geojson::Rotation;
+    let rotate = |extra: &[&str]| {
+        let words = [&["host-tools", "b.geojson", "-o", "c.json"][..], extra].concat();
+        One::<cmd::import_geojson::Args>::try_parse_from(words)
+            .unwrap()
+            .args
+            .rotation()
+    };
+    assert_eq!(rotate(&[]), Rotation::Auto);
+    assert_eq!(
+        rotate(&["--bbox=-74.02,40.70,-73.99,40.72"]),
+        Rotation::None
+    );
+    assert_eq!(
+        rotate(&["--bbox=-74.02,40.70,-73.99,40.72", "--rotate", "auto"]),
+        Rotation::Auto
+    );
+    assert_eq!(rotate(&["--rotate", "none"]), Rotation::None);
+    assert_eq!(rotate(&["--rotate", "0"]), Rotation::Degrees(0.0));
     let r = parse::<cmd::gen_city::Args>(&["--seed", "3", "--buildings", "5"])
         .run()
         .unwrap();

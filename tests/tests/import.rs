@@ -274,40 +274,49 @@ fn lower_manhattan_imports_and_builds_a_reachable_graph() {
     assert!(s.worst_residual <= 1e-8);
 }
 
-/// A street grid at 30 degrees: `--rotate auto` finds the angle, turns the frame so that the
-/// footprints' edges lie along the city's axes, keeps their areas, records the turn; without
-/// it the frame stays east-north.
+/// A street grid at 30 degrees: `--rotate auto` (the command's default) finds the angle, turns the frame
+/// so that the footprints' edges lie along the city's axes, keeps their areas, records the
+/// turn; with `--rotate none` the frame stays east-north and the report suggests the turn; and
+/// the same blocks scattered at random angles are no street grid, so `auto` leaves them
+/// east-north.
 #[test]
 fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
     let (lon0, lat0): (f64, f64) = (-74.0, 40.7);
     let (m_lon, m_lat) = (1.0 / (111_320.0 * lat0.to_radians().cos()), 1.0 / 110_950.0);
     let (s, c) = 30f64.to_radians().sin_cos();
-    // 5 x 5 blocks of 40 m squares, 20 m streets, turned 30 degrees about the origin.
+    // A 40 m square block at 30 m high, each corner (dx, dy) placed by `at` in metres east and
+    // north of (lon0, lat0).
+    let block = |at: &dyn Fn(f64, f64) -> (f64, f64)| {
+        let ring: Vec<String> = [
+            (0.0, 0.0),
+            (40.0, 0.0),
+            (40.0, 40.0),
+            (0.0, 40.0),
+            (0.0, 0.0),
+        ]
+        .iter()
+        .map(|&(dx, dy)| {
+            let (u, v) = at(dx, dy);
+            format!("[{},{}]", lon0 + u * m_lon, lat0 + v * m_lat)
+        })
+        .collect();
+        (
+            format!(
+                r#"{{"type":"Polygon","coordinates":[[{}]]}}"#,
+                ring.join(",")
+            ),
+            r#"{"height": 30}"#.to_string(),
+        )
+    };
+    // 5 x 5 blocks, 20 m streets, turned 30 degrees about the origin.
     let mut feats = Vec::new();
     for i in 0..5 {
         for j in 0..5 {
             let (x0, y0) = (f64::from(i) * 60.0, f64::from(j) * 60.0);
-            let ring: Vec<String> = [
-                (0.0, 0.0),
-                (40.0, 0.0),
-                (40.0, 40.0),
-                (0.0, 40.0),
-                (0.0, 0.0),
-            ]
-            .iter()
-            .map(|&(dx, dy)| {
+            feats.push(block(&|dx, dy| {
                 let (x, y) = (x0 + dx, y0 + dy);
-                let (u, v) = (x * c - y * s, x * s + y * c);
-                format!("[{},{}]", lon0 + u * m_lon, lat0 + v * m_lat)
-            })
-            .collect();
-            feats.push((
-                format!(
-                    r#"{{"type":"Polygon","coordinates":[[{}]]}}"#,
-                    ring.join(",")
-                ),
-                r#"{"height": 30}"#.to_string(),
-            ));
+                (x * c - y * s, x * s + y * c)
+            }));
         }
     }
     let refs: Vec<(&str, &str)> = feats
@@ -315,9 +324,11 @@ fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
         .map(|(g, p)| (g.as_str(), p.as_str()))
         .collect();
     let text = fc(&refs);
-    let mut o = opts(1.0);
-    o.rotation = host_tools::city::geojson::Rotation::Auto;
-    let (city, report) = import(&text, "grid.geojson", None, &o).unwrap();
+    let auto = ImportOptions {
+        rotation: host_tools::city::geojson::Rotation::Auto,
+        ..opts(1.0)
+    };
+    let (city, report) = import(&text, "grid.geojson", None, &auto).unwrap();
     let (angle, share) = report.dominant_edge.unwrap();
     assert!((angle - 30.0).abs() < 0.5, "angle {angle}");
     assert!(share > 0.95, "share {share}");
@@ -339,10 +350,75 @@ fn a_street_grid_off_the_axes_is_turned_to_its_streets() {
                 .abs();
         assert!((area - 1600.0).abs() < 5.0, "area {area}");
     }
-    // Not asked: the frame stays east-north, and the report suggests the turn.
-    let (plain, report) = import(&text, "grid.geojson", None, &opts(1.0)).unwrap();
+    // A --bbox over the middle blocks, turned: the grid covers the box's corners turned, and
+    // takes every building that reaches into it, so more than the box holds.
+    let (u_min, u_max, v_min, v_max) = (60.0, 200.0, 80.0, 220.0);
+    let bbox = [
+        lon0 + u_min * m_lon,
+        lat0 + v_min * m_lat,
+        lon0 + u_max * m_lon,
+        lat0 + v_max * m_lat,
+    ];
+    let in_box = feats
+        .iter()
+        .filter(|(g, _)| {
+            let v: serde_json::Value = serde_json::from_str(g).unwrap();
+            v["coordinates"][0].as_array().unwrap().iter().any(|p| {
+                let (lon, lat) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+                (bbox[0]..=bbox[2]).contains(&lon) && (bbox[1]..=bbox[3]).contains(&lat)
+            })
+        })
+        .count();
+    let boxed = ImportOptions {
+        bbox: Some(bbox),
+        ..auto.clone()
+    };
+    let (city, report) = import(&text, "grid.geojson", None, &boxed).unwrap();
+    assert!(city.grid.rotation_deg.is_some());
+    assert!(
+        report.imported > in_box && in_box > 0,
+        "{} imported, {in_box} in the box: {report}",
+        report.imported
+    );
+    let (cw, ch) = (
+        f64::from(city.grid.nx) * city.grid.cell_m,
+        f64::from(city.grid.ny) * city.grid.cell_m,
+    );
+    for b in &city.buildings {
+        assert!(
+            b.footprint
+                .iter()
+                .any(|p| (0.0..=cw).contains(&p[0]) && (0.0..=ch).contains(&p[1])),
+            "a building outside the grid was imported"
+        );
+    }
+    // Asked not to: the frame stays east-north, and the report suggests the turn.
+    let mut o = opts(1.0);
+    o.rotation = host_tools::city::geojson::Rotation::None;
+    let (plain, report) = import(&text, "grid.geojson", None, &o).unwrap();
     assert_eq!(plain.grid.rotation_deg, None);
     assert!(report.to_string().contains("--rotate auto"), "{report}");
+    // Each block turned its own way (golden-angle steps, so no two alike): no direction
+    // holds 30% of the edge length, and the default does not turn.
+    let scattered: Vec<(String, String)> = (0..25)
+        .map(|k| {
+            let (s, c) = (f64::from(k) * 137.507_764).to_radians().sin_cos();
+            let (x0, y0) = (f64::from(k % 5) * 60.0, f64::from(k / 5) * 60.0);
+            block(&|dx, dy| (x0 + dx * c - dy * s, y0 + dx * s + dy * c))
+        })
+        .collect();
+    let refs: Vec<(&str, &str)> = scattered
+        .iter()
+        .map(|(g, p)| (g.as_str(), p.as_str()))
+        .collect();
+    let (city, report) = import(&fc(&refs), "scattered.geojson", None, &auto).unwrap();
+    let (_, share) = report.dominant_edge.unwrap();
+    assert!(
+        share < host_tools::city::geojson::STREET_GRID_SHARE,
+        "share {share}"
+    );
+    assert_eq!(city.grid.rotation_deg, None);
+    assert!(report.to_string().contains("no street grid"), "{report}");
 }
 
 /// The city records where it is (`geo`): every footprint vertex imported from GeoJSON, taken

@@ -70,7 +70,8 @@ pub const STREET_GRID_SHARE: f64 = 0.3;
 
 impl ImportOptions {
     /// `import-geojson`'s defaults at `cell_m` metres a cell: no name, the data's own area,
-    /// the default height rules, floors and skyroad settings, the frame not turned.
+    /// the default height rules, floors and skyroad settings; the frame not turned (the
+    /// command's own default is [`Rotation::Auto`]; a library caller says which it wants).
     pub fn with_cell(cell_m: f64) -> Self {
         Self {
             name: None,
@@ -92,7 +93,9 @@ pub enum Rotation {
     None,
     /// x this many degrees counter-clockwise from east.
     Degrees(f64),
-    /// x along the dominant direction of the buildings' edges ([`dominant_edge_angle`]).
+    /// x along the dominant direction of the buildings' edges ([`dominant_edge_angle`]) when
+    /// they form a street grid (at least [`STREET_GRID_SHARE`] of their length within 5
+    /// degrees of it); east when they do not. `import-geojson`'s default.
     Auto,
 }
 
@@ -196,6 +199,12 @@ impl std::fmt::Display for ImportReport {
                 )?;
             } else if share >= STREET_GRID_SHARE && angle.min(90.0 - angle) > 5.0 {
                 write!(f, "a street grid off the axes: --rotate auto turns the city frame (and the skyroads) to it")?;
+            } else if share < STREET_GRID_SHARE {
+                write!(
+                    f,
+                    "no street grid (under {:.0}%), so the city frame is not turned",
+                    100.0 * STREET_GRID_SHARE
+                )?;
             } else {
                 write!(f, "the city frame is not turned")?;
             }
@@ -515,7 +524,10 @@ pub fn import(
         Rotation::None => 0.0,
         Rotation::Degrees(d) if d.is_finite() => d.rem_euclid(360.0),
         Rotation::Degrees(d) => bail!("--rotate: expected a finite number of degrees, got {d}"),
-        Rotation::Auto => report.dominant_edge.map_or(0.0, |(a, _)| a),
+        Rotation::Auto => report
+            .dominant_edge
+            .filter(|&(_, share)| share >= STREET_GRID_SHARE)
+            .map_or(0.0, |(a, _)| a),
     };
     report.rotation_deg = theta_deg;
     let (sin, cos) = theta_deg.to_radians().sin_cos();
@@ -563,7 +575,18 @@ pub fn import(
             })
             .collect()
     };
+    // A turned grid covering a --bbox reaches past it at the corners, so there a building
+    // belongs to the grid if it reaches into the grid: dropping those outside the lon/lat
+    // box would leave airspace over buildings the data has but the city lacked.
+    let turned_box = theta_deg != 0.0 && opts.bbox.is_some();
     let inside_area = |ring: &[Vec<f64>]| {
+        if turned_box {
+            return ring.iter().any(|p| {
+                proj.forward(p[0], p[1])
+                    .map(turn)
+                    .is_ok_and(|(x, y)| (x0..=x1).contains(&x) && (y0..=y1).contains(&y))
+            });
+        }
         ring.iter()
             .any(|p| p[0] >= area[0] && p[0] <= area[2] && p[1] >= area[1] && p[1] <= area[3])
     };

@@ -67,7 +67,11 @@ pub struct Args {
     #[arg(long)]
     pub lane_width_m: Option<f64>,
     /// Turn the city frame (and so the skyroads) to the streets: `auto` (the buildings'
-    /// dominant edge direction) or degrees counter-clockwise from east; default: none.
+    /// dominant edge direction, when at least 30% of their edge length is within 5 degrees
+    /// of it: a street grid; else east), `none` (east and north, as `0`) or degrees
+    /// counter-clockwise from east. Skyroads along the streets are straighter and their
+    /// routes shorter. Default: `auto`, or `none` with --bbox (a turned grid covering a
+    /// longitude and latitude box is larger than it).
     #[arg(long, value_parser = parse_rotation)]
     pub rotate: Option<Rotation>,
     /// Zone-value lattice in minimum widths (0: the paper's exact values; default 1.5).
@@ -86,6 +90,7 @@ impl Args {
                 );
             }
         }
+        let rotation = self.rotation();
         let mut floors = crate::city::Floors::PAPER;
         floors.count = self.floors;
         floors.first_altitude_m = self.first_altitude_m;
@@ -114,7 +119,7 @@ impl Args {
                 },
                 floors,
                 skyroads,
-                rotation: self.rotate.unwrap_or_default(),
+                rotation,
             },
         )?;
         Ok(super::Report {
@@ -125,15 +130,29 @@ impl Args {
     }
 }
 
+impl Args {
+    /// The frame's turn: `--rotate`, else `auto` without --bbox and none with it.
+    pub fn rotation(&self) -> Rotation {
+        match (self.rotate, &self.bbox) {
+            (Some(r), _) => r,
+            (None, None) => Rotation::Auto,
+            (None, Some(_)) => Rotation::None,
+        }
+    }
+}
+
 /// `--rotate auto` or a number of degrees.
 fn parse_rotation(s: &str) -> Result<Rotation, String> {
     if s.eq_ignore_ascii_case("auto") {
         return Ok(Rotation::Auto);
     }
+    if s.eq_ignore_ascii_case("none") {
+        return Ok(Rotation::None);
+    }
     match s.parse::<f64>() {
         Ok(d) if d.is_finite() => Ok(Rotation::Degrees(d)),
         _ => Err(format!(
-            "expected `auto` or a finite number of degrees, got `{s}`"
+            "expected `auto`, `none` or a finite number of degrees, got `{s}`"
         )),
     }
 }
