@@ -1,0 +1,200 @@
+//! Anomalies: segments closed and reopened, by id or by box.
+
+use super::*;
+
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+        const SEARCH: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+{
+    /// Closes segments (an anomaly): they leave V until reopened as often as they were
+    /// closed. An id listed twice counts once. Every flight whose remaining path crosses a
+    /// newly closed segment gets a [`Event::PathBlocked`] naming the first closed segment
+    /// ahead. On any error (an id outside the graph, [`MAX_CLOSURES`]) nothing changed.
+    pub fn close(
+        &mut self,
+        segments: &[u32],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.set_closed(unique(segments), |s| segments.contains(&s), true, out)
+    }
+
+    /// Ends one closure of each segment (an id listed twice counts once); a segment is open
+    /// again when no closure covers it. Reopening an open segment does nothing.
+    pub fn reopen(
+        &mut self,
+        segments: &[u32],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.set_closed(unique(segments), |s| segments.contains(&s), false, out)
+    }
+
+    /// `ids` without repeats; `member` tells whether an id is among them.
+    pub(super) fn set_closed(
+        &mut self,
+        ids: impl Iterator<Item = u32> + Clone,
+        member: impl Fn(u32) -> bool,
+        close: bool,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        // Check every id first so a bad one changes nothing.
+        for s in ids.clone() {
+            let Some(&count) = self.closures.get(s as usize).filter(|_| s < self.segments) else {
+                return Err(CommandError::NotASegment(s));
+            };
+            if close && count == MAX_CLOSURES {
+                return Err(CommandError::ClosureLimit(s));
+            }
+        }
+        let mut changed = 0;
+        for s in ids {
+            let i = s as usize;
+            let (Some(c), Some(o)) = (self.closures.get_mut(i), self.owner.get_mut(i)) else {
+                continue;
+            };
+            let was = *c > 0;
+            *c = if close {
+                c.saturating_add(1)
+            } else {
+                c.saturating_sub(1)
+            };
+            if *c > 0 {
+                *o |= CLOSED_BIT;
+            } else {
+                *o &= OWNER_MASK;
+            }
+            changed += u32::from(was != (*c > 0));
+        }
+        let mut lost_events = 0;
+        if close && changed > 0 {
+            // Newly closed: in this closure and covered by nothing else.
+            let newly = |s: Seg| member(u32::from(s)) && self.closures_of(s) == 1;
+            for f in self.flights.iter().flatten().filter(|f| !f.done()) {
+                let ahead = path_in(&self.paths, f)
+                    .get(usize::from(f.completed)..)
+                    .unwrap_or(&[]);
+                if !ahead.iter().any(|&s| newly(s)) {
+                    continue;
+                }
+                if let Some(&segment) = ahead.iter().find(|&&s| self.is_closed(s)) {
+                    let e = Event::PathBlocked {
+                        uas: f.request.uas,
+                        segment,
+                    };
+                    lost_events += u32::from(out.push(e).is_err());
+                }
+            }
+        }
+        Ok(AreaReport {
+            changed,
+            lost_events,
+        })
+    }
+
+    /// Closes every segment whose centre lies in the box `[min, max]` (metres, bounds
+    /// inclusive), as [`Supervisor::close`] does. A NaN bound or a minimum above its maximum
+    /// is refused ([`CommandError::BadBox`]).
+    pub fn close_box(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.box_closure(g, min, max, true, out)
+    }
+
+    /// Ends one closure of every segment whose centre lies in the box `[min, max]`, as
+    /// [`Supervisor::reopen`] does.
+    pub fn reopen_box(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.box_closure(g, min, max, false, out)
+    }
+
+    pub(super) fn box_closure(
+        &mut self,
+        g: &GraphView<'_>,
+        min: [f32; 3],
+        max: [f32; 3],
+        close: bool,
+        out: &mut impl Outbox,
+    ) -> Result<AreaReport, CommandError> {
+        self.check_graph(g)?;
+        // A NaN bound compares as neither less nor equal.
+        let ordered = |(lo, hi): (&f32, &f32)| {
+            matches!(
+                lo.partial_cmp(hi),
+                Some(core::cmp::Ordering::Less | core::cmp::Ordering::Equal)
+            )
+        };
+        if !min.iter().zip(&max).all(ordered) {
+            return Err(CommandError::BadBox);
+        }
+        let inside = in_box(g, min, max);
+        let ids = (0..self.segments).filter(inside.clone());
+        self.set_closed(ids, |s| inside(&s), close, out)
+    }
+
+    /// Segments reserved (W-bar; reserving in time: held at the current step) and closed,
+    /// over the attached graph.
+    pub fn occupancy(&self) -> (u32, u32) {
+        let n = self.segments as usize;
+        if let Work::Time(_) = &self.work {
+            return (0..self.segments).fold((0, 0), |(r, c), s| {
+                let s = s as Seg;
+                (
+                    r + u32::from(self.owner_of(s).is_some()),
+                    c + u32::from(self.is_closed(s)),
+                )
+            });
+        }
+        self.owner
+            .get(..n)
+            .unwrap_or(&[])
+            .iter()
+            .fold((0, 0), |(r, c), &o| {
+                (
+                    r + u32::from(o & OWNER_MASK != 0),
+                    c + u32::from(o & CLOSED_BIT != 0),
+                )
+            })
+    }
+}
+
+/// The ids of a list without repeats, in order (quadratic: lists are short, 64 on the wire).
+fn unique(ids: &[u32]) -> impl Iterator<Item = u32> + Clone + '_ {
+    ids.iter()
+        .enumerate()
+        .filter(|&(i, s)| !ids.get(..i).unwrap_or(&[]).contains(s))
+        .map(|(_, &s)| s)
+}
+
+/// Whether a segment's centre lies in the box `[min, max]` (bounds inclusive): the test
+/// [`Supervisor::close_box`] applies, for hosts that must agree with it.
+pub fn in_box<'a>(
+    g: &'a GraphView<'_>,
+    min: [f32; 3],
+    max: [f32; 3],
+) -> impl Fn(&u32) -> bool + Clone + 'a {
+    move |s: &u32| {
+        g.center(*s).is_some_and(|c| {
+            (0..3).all(|i| {
+                c.get(i)
+                    .zip(min.get(i))
+                    .zip(max.get(i))
+                    .is_some_and(|((c, lo), hi)| lo <= c && c <= hi)
+            })
+        })
+    }
+}

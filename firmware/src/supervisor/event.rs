@@ -1,0 +1,148 @@
+//! What the supervisor tells: events, the outbox they go into, and its replies.
+
+use super::*;
+
+/// What the supervisor tells the world outside replies.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Event {
+    /// A waiting request got its path.
+    Allocated {
+        /// The UAS.
+        uas: UasId,
+        /// Step of allocation.
+        t_alloc: Tick,
+        /// Rule 1.
+        t_max: Tick,
+        /// Eq. 3.
+        t_check: Tick,
+    },
+    /// A waiting request gave up.
+    Rejected {
+        /// The UAS.
+        uas: UasId,
+        /// Why.
+        reason: Rejected,
+    },
+    /// Completed segments of a flight left W-bar: path positions `from .. from + segments`.
+    Released {
+        /// The UAS.
+        uas: UasId,
+        /// Position on the path of the first segment released.
+        from: u16,
+        /// How many.
+        segments: u16,
+    },
+    /// A flight is still flying at or after its T_check.
+    Overdue {
+        /// The UAS.
+        uas: UasId,
+        /// Its T_check.
+        t_check: Tick,
+    },
+    /// A closed segment lies on the remaining path of a flight.
+    PathBlocked {
+        /// The UAS.
+        uas: UasId,
+        /// The first closed segment ahead.
+        segment: Seg,
+    },
+    /// A flight fell behind its plan by more than the tolerance (physical motion). It keeps
+    /// its reservations.
+    Nonconforming {
+        /// The UAS.
+        uas: UasId,
+        /// Seconds behind, rounded down.
+        late_s: u32,
+    },
+    /// A flight fell behind by more than the second limit: for the operator to act.
+    Contingent {
+        /// The UAS.
+        uas: UasId,
+        /// Seconds behind, rounded down.
+        late_s: u32,
+    },
+    /// A Nonconforming flight is back within the tolerance.
+    Conforming {
+        /// The UAS.
+        uas: UasId,
+    },
+    /// Reservations in time: a late flight was re-timed `ticks` later from path position
+    /// `from` (the centre it is at, or the first segment of the leg it is on): the end of
+    /// that window and every later window (start and end) moved, the segments being free
+    /// then.
+    Retimed {
+        /// The UAS.
+        uas: UasId,
+        /// First path position moved.
+        from: u16,
+        /// Ticks later.
+        ticks: u32,
+    },
+    /// Reservations in time: a late flight could not be re-timed, another flight holds a
+    /// segment ahead then. It keeps the windows it has and is Nonconforming.
+    Conflict {
+        /// The UAS.
+        uas: UasId,
+        /// The segment in the way.
+        segment: Seg,
+        /// The flight holding it.
+        with: UasId,
+    },
+}
+
+/// Where events go. A full outbox hands the event back; the supervisor counts it as lost in
+/// its [`StepReport`] rather than dropping it silently.
+pub trait Outbox {
+    /// Queues an event.
+    fn push(&mut self, e: Event) -> Result<(), Event>;
+}
+
+impl<const N: usize> Outbox for Vec<Event, N> {
+    fn push(&mut self, e: Event) -> Result<(), Event> {
+        Vec::push(self, e)
+    }
+}
+
+/// The reply to a request.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum RequestReply {
+    /// A path was reserved.
+    Allocated {
+        /// Rule 1.
+        t_max: Tick,
+        /// Eq. 3.
+        t_check: Tick,
+        /// Segments on the path.
+        len: u16,
+    },
+    /// No path now; waiting in the queue.
+    Queued,
+    /// Refused.
+    Rejected(Rejected),
+}
+
+/// What one call to [`Supervisor::step`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StepReport {
+    /// Whether this step was a release step.
+    pub released: bool,
+    /// Segments returned to W.
+    pub segments_released: u32,
+    /// Waiting requests served.
+    pub served: u32,
+    /// Events the outbox could not take.
+    pub lost_events: u32,
+}
+
+/// What closing or reopening did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AreaReport {
+    /// Segments whose state changed.
+    pub changed: u32,
+    /// Events the outbox could not take.
+    pub lost_events: u32,
+}

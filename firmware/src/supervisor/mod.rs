@@ -1,0 +1,663 @@
+//! The C-UTM supervisor: the paper's Algorithm 1 with Rules 1 and 2 and Eq. 3.
+//!
+//! State: the step `k`; per segment its owner (the allocated set W-bar) and whether it is
+//! closed (anomalies, removed from V); the flights; the queue of requests waiting for a path.
+//! The accessible set W is every segment neither owned nor closed, and the A* searches the
+//! edges between accessible segments (the paper's X).
+//!
+//! The supervisor does no I/O: commands and the current step come in as arguments, replies
+//! come back as values and events go into a caller-provided [`Outbox`].
+//!
+//! - **Requests** are tried the moment they arrive. One that finds no path now either waits in
+//!   the queue (ordered by submission step, ties by arrival) and is retried at every release,
+//!   in that order, until `max_wait` steps have passed since its submission, or is rejected at
+//!   once ([`NoPathPolicy`]; the default waits [`DEFAULT_MAX_WAIT`] steps). A waiting request
+//!   never blocks a later one that can be served: the waiting ones lack a path, not a turn.
+//! - **Allocation** reserves every segment of the optimal path; `T_max = ceil(alpha * L)` for a
+//!   path of `L` segments (Rule 1; `alpha = 1` is the paper's one step per segment) and the
+//!   flight's `T_check = k + T_max` joins the set T_check (Eq. 3).
+//! - **Release** (Rule 2): at `k mod N_T == 0` and at every `k` in T_check, the completed
+//!   segments of every flight leave W-bar. A flight still flying at or after its T_check is
+//!   overdue: its remaining segments stay reserved and an overdue event goes out at that
+//!   release and every later one until it arrives or is cancelled.
+//! - **Anomalies** close segments (ids or a 3D box); every flight whose remaining path crosses
+//!   a newly closed one is told. Closures nest: each segment counts the closures covering it
+//!   (at most [`MAX_CLOSURES`]) and is open again only when the last of them is reopened, so
+//!   two overlapping anomalies never reopen each other's airspace.
+//! - **Time** only moves forward, one release step at a time: [`Supervisor::step`] to the
+//!   current step again does nothing, and a jump past a release step is refused with the step
+//!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
+//!
+//! Memory: see [`Supervisor::BYTES`]; it is `20 * SEARCH` for the A*'s slots, `2 * SEGS` for
+//! the owner/closed byte and the closure count per segment, `2 * POOL` for the path store
+//! all flights share, and about 60 bytes per flight ([`ram_bytes`], the one place the formula
+//! is written, for sizing before the type exists); with the `time-windows` feature the time
+//! work area, 7 bytes per segment and more, shares its bytes with the A*'s.
+//!
+//! The files, one concern each: this one holds the type, attach, the accessors and [`step`]
+//! (the list of its phases); [`config`](Config) the capacities, policies and requests;
+//! `error` the refusals; `event` the events, the [`Outbox`] and the replies; `flight` a
+//! flight and where it stood; `path_store` the path store all flights share; `queue` the
+//! requests and the waiting queue; `clock` the release steps, conformance and overdue flights;
+//! `flight_reports` progress, arrival and cancellation; `closures` the anomalies; `windows`
+//! reserving in time; `restore` a restarted station; `tests` the tests.
+//!
+//! [`step`]: Supervisor::step
+
+use heapless::Vec;
+use skyroad_shared::graph::RouteMetric;
+use skyroad_shared::GraphView;
+
+use crate::astar::{metric, End, SearchError, SearchScratch, Seg};
+use crate::motion::{self, Conformance, Motion};
+use crate::reservations::{ReservationTable, ReserveError};
+use crate::sipp::{Ask, SippError, SippScratch};
+
+mod clock;
+mod closures;
+mod config;
+mod error;
+mod event;
+mod flight;
+mod flight_reports;
+mod path_store;
+mod queue;
+mod restore;
+#[cfg(test)]
+mod tests;
+mod windows;
+
+pub use closures::in_box;
+pub use config::*;
+pub use error::*;
+pub use event::*;
+pub use flight::*;
+
+/// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
+/// prints it for a graph): 2 per segment (the owner/closed byte, the closure count), 20 per
+/// search slot, 2 per segment of the path store, 64 per
+/// flight, 28 per waiting request (the longest path, `PATH`, costs no RAM: paths share the
+/// store). Without the `time-windows` feature (a board's default build): with it the work
+/// area is at least 7 bytes a segment. Within 512 bytes and 8 per flight of
+/// [`Supervisor::BYTES`] (a test checks it on several configurations).
+pub const fn ram_bytes(
+    segments: usize,
+    flights: usize,
+    queue: usize,
+    search: usize,
+    pool: usize,
+) -> usize {
+    2 * segments + 20 * search + 2 * pool + flights * 64 + queue * 28
+}
+
+/// Discrete time step k.
+pub type Tick = u32;
+/// Identifier of a UAS (unique among flights in the airspace).
+pub type UasId = u32;
+
+/// Default N_T: release every 50 steps, as in the paper's simulation.
+pub const DEFAULT_N_T: Tick = 50;
+/// Default longest wait of a request that found no path.
+pub const DEFAULT_MAX_WAIT: Tick = 50;
+/// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
+const CLOSED_BIT: u8 = 0x80;
+const OWNER_MASK: u8 = 0x7f;
+// The reservation policy's seams. The paper's policy (whole path, from allocation to the
+// release step after the flight passed) lives in these three functions and in what calls
+// them: `reserve` at allocation ([`Supervisor::try_allocate`]), `release` at each release
+// step (the travelled part) and at a cancel (all of it), and `accessible` as the search's
+// filter. A policy that reserves in time replaces them, not the phases around them.
+
+/// Flight `f`'s path in the path store `paths`.
+fn path_in<'a>(paths: &'a [Seg], f: &Flight) -> &'a [Seg] {
+    let at = usize::from(f.at);
+    paths.get(at..at + usize::from(f.len)).unwrap_or(&[])
+}
+
+/// Writes `segs` into the path store `paths` from position `at`.
+fn write_run(paths: &mut [Seg], at: usize, segs: &[Seg]) {
+    for (d, &s) in paths.iter_mut().skip(at).zip(segs) {
+        *d = s;
+    }
+}
+
+/// Path segments the flights hold in the store: their runs, the one being restored at the
+/// length it will have (`restoring`, as [`Supervisor`]'s field).
+fn paths_held(flights: &[Option<Flight>], restoring: (u16, u16)) -> usize {
+    flights
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| Some(usize::from(extent(f.as_ref()?, i, restoring))))
+        .sum()
+}
+
+/// The run flight `f` in slot `slot` takes in the path store: its path, or the whole length
+/// its path will have while it is being restored.
+fn extent(f: &Flight, slot: usize, restoring: (u16, u16)) -> u16 {
+    if usize::from(restoring.0) == slot + 1 {
+        restoring.1.max(f.len)
+    } else {
+        f.len
+    }
+}
+
+/// Whether a request refused with `r` waits (as the policy allows) for a path to appear:
+/// none was found now, or the search ran out of slots before it could tell (a search that
+/// finds no path reaches every segment it can, and the slots are fewer than the segments;
+/// as reservations are released the way opens up and the search ends sooner).
+fn waits_for_a_path(r: Rejected) -> bool {
+    matches!(
+        r,
+        Rejected::NoPath | Rejected::Search(SearchError::ScratchFull { .. })
+    )
+}
+
+/// `uas`'s flight, if it is still flying.
+fn flying_mut(flights: &mut [Option<Flight>], uas: UasId) -> Result<&mut Flight, CommandError> {
+    let f = flights
+        .iter_mut()
+        .flatten()
+        .find(|f| f.request.uas == uas)
+        .ok_or(CommandError::UnknownFlight)?;
+    if f.done() {
+        return Err(CommandError::NotFlying);
+    }
+    Ok(f)
+}
+
+/// Whether segment `s` is in W (neither closed nor held): what the search may use.
+fn accessible(owner: &[u8], s: Seg) -> bool {
+    owner.get(usize::from(s)) == Some(&0)
+}
+
+/// Flight `slot` holds `path` (W-bar gains it).
+fn reserve(owner: &mut [u8], slot: usize, path: &[Seg]) {
+    for &s in path {
+        if let Some(o) = owner.get_mut(usize::from(s)) {
+            *o = slot as u8 + 1;
+        }
+    }
+}
+
+/// The segments of `segments` that flight `slot` holds leave W-bar (a closed one stays
+/// closed); how many.
+fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
+    let tag = slot as u8 + 1;
+    let mut freed = 0;
+    for &s in segments {
+        if let Some(o) = owner.get_mut(usize::from(s)) {
+            if *o & OWNER_MASK == tag {
+                *o &= CLOSED_BIT;
+                freed += 1;
+            }
+        }
+    }
+    freed
+}
+
+/// What SIPP is asked for `req` at step `k`: take-off from now until the request's wait runs
+/// out (`submitted + max_wait`), at the request's speed, in ticks.
+fn time_ask(cfg: &Config, k: Tick, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
+    let Reservation::TimeWindows {
+        tick_ms,
+        headway_ticks,
+    } = cfg.reservation
+    else {
+        return Err(Rejected::NoPath);
+    };
+    let tick = |k: Tick| k.saturating_mul(ticks_per_step);
+    let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
+        let end = if Seg::try_from(req.start).is_err() {
+            End::Start
+        } else {
+            End::Goal
+        };
+        return Err(Rejected::Search(SearchError::NotASegment(end)));
+    };
+    let v = match req.speed_cm_s {
+        0 => cfg.max_speed_cm_s,
+        v => v,
+    };
+    let now = tick(k);
+    let latest_takeoff = tick(req.submitted.saturating_add(cfg.no_path.max_wait())).max(now);
+    Ok(Ask {
+        start,
+        goal,
+        now,
+        speed_m_s: cm_s(v),
+        dt_s: tick_ms as f32 / 1000.0,
+        headway: headway_ticks,
+        // The search ends sooner on its states and budget; this only keeps sums finite.
+        horizon: latest_takeoff.saturating_add(1 << 24),
+        latest_takeoff,
+        hover: req.airframe.hovers(),
+    })
+}
+
+/// The event telling that flight `uas`, `late_s` seconds behind, now stands `standing`.
+fn standing_event(uas: UasId, standing: Conformance, late_s: f32) -> Event {
+    // `as` saturates: the lateness in whole seconds.
+    let late_s = late_s as u32;
+    match standing {
+        Conformance::Nonconforming => Event::Nonconforming { uas, late_s },
+        Conformance::Contingent => Event::Contingent { uas, late_s },
+        Conformance::Conforming => Event::Conforming { uas },
+    }
+}
+
+/// cm/s as m/s.
+fn cm_s(v: u32) -> f32 {
+    v as f32 / 100.0
+}
+
+/// Pushes an event; 1 if the outbox was full (the event is lost and counted), else 0.
+fn emit(out: &mut dyn Outbox, e: Event) -> u32 {
+    u32::from(out.push(e).is_err())
+}
+
+/// Removes element `i` of `v`, keeping the order; nothing when there is none. (heapless's
+/// `remove` panics past the end: behind the check the compiler drops that path.)
+fn remove_at<T, const N: usize>(v: &mut Vec<T, N>, i: usize) {
+    if i < v.len() {
+        v.remove(i);
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Waiting {
+    request: Request,
+    seq: u32,
+}
+
+/// The search's working memory and, for reservations in time, the table of windows: one or
+/// the other, so a supervisor able to reserve in time costs no more RAM than the A* scratch
+/// when `7 * SEGS + 12 * WINDOWS + 32 * STATES <= 20 * SEARCH` (without the `time-windows`
+/// feature the time work area is sized for no segment). `repr(u8)`: the first variant
+/// has tag 0, so a fresh supervisor is all zero bytes (`.bss`).
+#[derive(Clone)]
+#[repr(u8)]
+#[allow(clippy::large_enum_variant)]
+enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize> {
+    /// The paper's whole-path lock: A* over the accessible segments.
+    Path(SearchScratch<SEGS, SEARCH>),
+    /// Reservations in time.
+    #[allow(dead_code, reason = "built in place, by zeroing: Work::zeroed_as")]
+    Time(TimeWork<SEGS, WINDOWS, STATES>),
+}
+
+impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize>
+    Work<SEGS, WINDOWS, STATES, SEARCH>
+{
+    /// Switches to the whole-path lock's scratch, in place ([`Work::zeroed_as`]).
+    fn become_path(&mut self) {
+        self.zeroed_as(false);
+    }
+
+    /// Switches to reservations in time, in place ([`Work::zeroed_as`]).
+    fn become_time(&mut self) {
+        self.zeroed_as(true);
+    }
+
+    /// Makes this `Work` the fresh value of `Time` (`time`) or `Path`, in place.
+    ///
+    /// Safe Rust cannot change an enum's variant in place: `*self = Work::Time(..)` builds the
+    /// new value and copies it, and LLVM built it on the stack: a 385 KB start-up frame for
+    /// the reference configuration switching to reservations in time, 104 KiB for a
+    /// graph-sized A* scratch, inside the link's command handler. A real board's stack (a
+    /// NUCLEO-F429ZI's is 64 KiB) does not survive that. Zeroing in place costs no stack.
+    #[allow(unsafe_code)]
+    fn zeroed_as(&mut self, time: bool) {
+        let p: *mut Self = self;
+        // SAFETY: `Work` is `repr(u8)`: its layout is a `repr(C)` union of `repr(C)` structs,
+        // each a `u8` tag (0 for `Path`, 1 for `Time`: the order of declaration) followed by
+        // the variant's field (RFC 2195, "primitive representations"). All zero bytes after
+        // the tag are each variant's `new()` value: a new `SearchScratch`, `ReservationTable`
+        // and `SippScratch` are all zero bytes (so a supervisor static is in `.bss`; the
+        // tests `a_new_scratch_is_all_zero_bytes` of `astar` and `sipp` and
+        // `two_bytes_a_segment_and_twelve_a_window` of `reservations` check their `new()`s
+        // field by field, and `build-firmware` fails when the supervisor's static needs a
+        // `.data` image).
+        // The tag written is one of the two. No field owns memory or has drop glue, so overwriting the
+        // old value leaks nothing. `p` comes from a `&mut`, valid for `size_of::<Self>()`
+        // bytes, and nothing else refers to them meanwhile.
+        unsafe {
+            core::ptr::write_bytes(p.cast::<u8>(), 0, core::mem::size_of::<Self>());
+            p.cast::<u8>().write(u8::from(time));
+        }
+    }
+}
+
+#[derive(Clone)]
+#[cfg(feature = "time-windows")]
+struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    table: ReservationTable<SEGS, WINDOWS>,
+    sipp: SippScratch<SEGS, STATES>,
+}
+
+/// Without the `time-windows` feature the same fields, sized for no segment: never used, as
+/// attach refuses [`Reservation::TimeWindows`] ([`CapacityError::TimeWindows`]).
+#[derive(Clone)]
+#[cfg(not(feature = "time-windows"))]
+struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    table: ReservationTable<0, WINDOWS>,
+    sipp: SippScratch<0, STATES>,
+}
+
+/// The supervisor, with its capacities in the type: `SEGS` segments, `FLIGHTS` flights (at
+/// most [`MAX_FLIGHTS`]), `PATH` segments per path, `QUEUE` waiting requests, and for
+/// reservations in time ([`Reservation::TimeWindows`]) `WINDOWS` windows held at once and
+/// `STATES` planner states per search (both 0 by default: whole-path only).
+#[derive(Clone)]
+pub struct Supervisor<
+    const SEGS: usize,
+    const FLIGHTS: usize,
+    const PATH: usize,
+    const QUEUE: usize,
+    const WINDOWS: usize = 0,
+    const STATES: usize = 0,
+    const SEARCH: usize = SEGS,
+    const POOL: usize = { crate::REFERENCE_POOL },
+> {
+    cfg: Config,
+    k: Tick,
+    graph_crc: Option<u32>,
+    /// Segments of the attached graph (`<= SEGS`).
+    segments: u32,
+    owner: [u8; SEGS],
+    /// Closures covering each segment; `owner`'s closed bit is set exactly where this is > 0.
+    closures: [u8; SEGS],
+    flights: [Option<Flight>; FLIGHTS],
+    /// The path store: every flight's path is a run of it ([`Flight`]'s `at` and `len`),
+    /// handed out at `paths_end` and packed down when the end lacks room
+    /// ([`Supervisor::room_for`]): one store for all instead of `PATH` segments a flight, as
+    /// paths are mostly far shorter than the longest one allowed.
+    paths: [Seg; POOL],
+    /// Runs end below this (with gaps where finished flights were).
+    paths_end: u16,
+    queue: Vec<Waiting, QUEUE>,
+    arrivals: u32,
+    /// Ticks of the windows a step (reservations in time; 0 otherwise).
+    ticks_per_step: u32,
+    /// Restoring: the slot + 1 of the flight whose path is still arriving (0: none), and the
+    /// length it will have.
+    restoring: (u16, u16),
+    /// Restoring in time: the slot + 1 of the flight whose windows are still arriving (0:
+    /// none), the next path position, and the start of the last window (the first's is
+    /// relative to the allocation step's tick).
+    restoring_windows: (u16, u16, Tick),
+    work: Work<SEGS, WINDOWS, STATES, SEARCH>,
+}
+
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+        const SEARCH: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+{
+    /// RAM taken by this configuration, bytes.
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
+    const NO_FLIGHT: Option<Flight> = None;
+
+    /// `FLIGHTS` at most [`MAX_FLIGHTS_IN_TIME`], checked when the type is built (a
+    /// configuration above it does not compile); [`MAX_FLIGHTS`] for the whole-path lock,
+    /// checked at attach.
+    const FLIGHTS_FIT: () = assert!(
+        FLIGHTS <= MAX_FLIGHTS_IN_TIME,
+        "FLIGHTS above MAX_FLIGHTS_IN_TIME (254)"
+    );
+    /// The path store is indexed by `u16`.
+    const POOL_FITS: () = assert!(POOL <= u16::MAX as usize, "POOL above 65 535");
+
+    /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
+    /// Call [`Supervisor::attach`] before use.
+    pub const fn new(cfg: Config) -> Self {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::FLIGHTS_FIT;
+        #[allow(clippy::let_unit_value)]
+        let () = Self::POOL_FITS;
+        Self {
+            cfg,
+            k: 0,
+            graph_crc: None,
+            segments: 0,
+            owner: [0; SEGS],
+            closures: [0; SEGS],
+            flights: [Self::NO_FLIGHT; FLIGHTS],
+            paths: [0; POOL],
+            paths_end: 0,
+            queue: Vec::new(),
+            arrivals: 0,
+            ticks_per_step: 0,
+            restoring: (0, 0),
+            restoring_windows: (0, 0, 0),
+            work: Work::Path(SearchScratch::new()),
+        }
+    }
+
+    /// [`Supervisor::attach`] with new settings (which replace the old ones only if the
+    /// graph and they are accepted).
+    pub fn attach_with(&mut self, g: &GraphView<'_>, cfg: Config) -> Result<(), CapacityError> {
+        let old = core::mem::replace(&mut self.cfg, cfg);
+        let r = self.attach(g);
+        if r.is_err() {
+            self.cfg = old;
+        }
+        r
+    }
+
+    /// Checks that the graph fits the capacities and the settings are sane, and resets the
+    /// state to Algorithm 1's initial conditions (k = 0, W-bar empty, W = V, T_check empty).
+    pub fn attach(&mut self, g: &GraphView<'_>) -> Result<(), CapacityError> {
+        if g.segment_count() as usize > SEGS || g.segment_count() > u32::from(u16::MAX) {
+            return Err(CapacityError::Segments {
+                graph: g.segment_count(),
+                capacity: SEGS,
+            });
+        }
+        if g.landmarks()
+            .is_some_and(|l| l.metric() != RouteMetric::Flown)
+        {
+            return Err(CapacityError::LandmarkMetric);
+        }
+        if self.cfg.n_t == 0 || !(self.cfg.alpha >= 1.0 && self.cfg.alpha.is_finite()) {
+            return Err(CapacityError::Config);
+        }
+        let c = &self.cfg;
+        if c.motion == Motion::Physical
+            && (c.dt_ms == 0
+                || c.max_speed_cm_s == 0
+                || c.contingent_after_s < c.nonconforming_after_s)
+        {
+            return Err(CapacityError::Config);
+        }
+        self.ticks_per_step = match c.reservation {
+            Reservation::WholePath if FLIGHTS > MAX_FLIGHTS => {
+                return Err(CapacityError::Flights {
+                    capacity: FLIGHTS,
+                    most: MAX_FLIGHTS,
+                })
+            }
+            Reservation::WholePath => 0,
+            Reservation::TimeWindows { tick_ms, .. } => {
+                if !cfg!(feature = "time-windows")
+                    || WINDOWS == 0
+                    || STATES == 0
+                    || c.motion != Motion::Physical
+                    || tick_ms == 0
+                    || c.dt_ms % tick_ms != 0
+                {
+                    return Err(CapacityError::TimeWindows);
+                }
+                c.dt_ms / tick_ms
+            }
+        };
+        match (&mut self.work, c.reservation) {
+            (Work::Path(_), Reservation::WholePath)
+            | (Work::Time(_), Reservation::TimeWindows { .. }) => {}
+            (w, Reservation::WholePath) => w.become_path(),
+            (w, Reservation::TimeWindows { .. }) => w.become_time(),
+        }
+        if let Work::Time(t) = &mut self.work {
+            t.table.clear();
+        }
+        self.k = 0;
+        self.owner = [0; SEGS];
+        self.closures = [0; SEGS];
+        self.flights = [Self::NO_FLIGHT; FLIGHTS];
+        self.paths_end = 0;
+        self.queue.clear();
+        self.arrivals = 0;
+        self.restoring = (0, 0);
+        self.restoring_windows = (0, 0, 0);
+        self.graph_crc = Some(g.header().crc);
+        self.segments = g.segment_count();
+        Ok(())
+    }
+
+    fn check_graph(&self, g: &GraphView<'_>) -> Result<(), CommandError> {
+        if self.graph_crc == Some(g.header().crc) {
+            Ok(())
+        } else {
+            Err(CommandError::WrongGraph)
+        }
+    }
+
+    /// The current step.
+    pub fn now(&self) -> Tick {
+        self.k
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The flights in the airspace (or arrived and not yet fully released).
+    pub fn flights(&self) -> impl Iterator<Item = &Flight> {
+        self.flights.iter().flatten()
+    }
+
+    /// The flight of a UAS.
+    pub fn flight(&self, uas: UasId) -> Option<&Flight> {
+        self.flights().find(|f| f.request.uas == uas)
+    }
+
+    /// The flight holding a segment, if any (W-bar; reserving in time: the flight whose
+    /// window covers the current step's tick).
+    pub fn owner_of(&self, s: Seg) -> Option<UasId> {
+        let o = match &self.work {
+            Work::Path(_) => self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK,
+            Work::Time(t) => {
+                let now = self.ticks(self.k);
+                t.table
+                    .windows(s)
+                    .find(|w| w.start <= now && now < w.end)
+                    .map_or(0, |w| w.owner)
+            }
+        };
+        self.uas_of_tag(o)
+    }
+
+    /// The UAS of the flight an owner tag names (slot + 1; 0 names none).
+    fn uas_of_tag(&self, tag: u8) -> Option<UasId> {
+        self.flights
+            .get(usize::from(tag).checked_sub(1)?)
+            .and_then(Option::as_ref)
+            .map(|f| f.request.uas)
+    }
+
+    /// Whether a segment is closed (removed from V).
+    pub fn is_closed(&self, s: Seg) -> bool {
+        self.owner
+            .get(usize::from(s))
+            .is_some_and(|o| o & CLOSED_BIT != 0)
+    }
+
+    /// How many closures cover a segment (0: open).
+    pub fn closures_of(&self, s: Seg) -> u8 {
+        self.closures.get(usize::from(s)).copied().unwrap_or(0)
+    }
+
+    /// Whether a segment is accessible (in W): neither held (reserving in time: at the
+    /// current step) nor closed.
+    pub fn is_accessible(&self, s: Seg) -> bool {
+        match &self.work {
+            Work::Path(_) => accessible(&self.owner, s),
+            Work::Time(_) => !self.is_closed(s) && self.owner_of(s).is_none(),
+        }
+    }
+
+    /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
+    pub fn is_release_step(&self, k: Tick) -> bool {
+        k.checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
+    }
+
+    /// The first release step after the current one: the next multiple of N_T or the
+    /// nearest later T_check, whichever comes first (`None` past the end of time).
+    pub fn next_release_step(&self) -> Option<Tick> {
+        let n_t = self.cfg.n_t.max(1);
+        let periodic = (self.k / n_t)
+            .checked_add(1)
+            .and_then(|m| m.checked_mul(n_t));
+        let check = self
+            .flights()
+            .map(|f| f.t_check)
+            .filter(|&t| t > self.k)
+            .min();
+        match (periodic, check) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
+    fn slot_of(&self, uas: UasId) -> Option<usize> {
+        self.flights
+            .iter()
+            .position(|f| f.as_ref().is_some_and(|f| f.request.uas == uas))
+    }
+
+    /// Advances to step `k` and runs Algorithm 1 for it: release (Rule 2) if `k` is a release
+    /// step, overdue alerts, then the waiting requests in order.
+    ///
+    /// The current step has already run (step 0 at [`Supervisor::attach`], which has nothing
+    /// to do then): stepping to it again does nothing. A `k` beyond the next release step is
+    /// refused with that step ([`CommandError::SkipsReleaseStep`]): releases, overdue alerts
+    /// and retries happen at their steps or not at all, never skipped by a jump.
+    pub fn step(
+        &mut self,
+        g: &GraphView<'_>,
+        k: Tick,
+        out: &mut impl Outbox,
+    ) -> Result<StepReport, CommandError> {
+        self.check_graph(g)?;
+        let mut report = StepReport::default();
+        let before = self.k;
+        let release = self.advance_to(k)?;
+        if matches!(self.work, Work::Time(_)) {
+            return Ok(self.step_in_time(g, self.k != before, release, report, out));
+        }
+        if self.k != before {
+            report.lost_events += self.watch_conformance(out);
+        }
+        if !release {
+            return Ok(report);
+        }
+        // A release step, in phases: per flight, its travelled segments leave W-bar, an
+        // overdue flight is told, a finished one frees its slot; then the waiting requests
+        // are retried in submission order.
+        report.released = true;
+        for slot in 0..FLIGHTS {
+            report.lost_events += self.release_travelled(slot, &mut report, out);
+            report.lost_events += self.flag_overdue(slot, out);
+            self.free_if_finished(slot);
+        }
+        report.lost_events += self.retry_waiting(g, &mut report, out);
+        Ok(report)
+    }
+}

@@ -1,0 +1,274 @@
+//! Requests: submitted, tried, queued and retried (Algorithm 1's first come, first served).
+
+use super::*;
+
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+        const SEARCH: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+{
+    /// Requests waiting for a path, in the order they will be retried.
+    pub fn waiting(&self) -> impl Iterator<Item = &Request> {
+        self.queue.iter().map(|w| &w.request)
+    }
+
+    /// A request arrives (at the current step). Tried at once; see the module docs.
+    pub fn submit(
+        &mut self,
+        g: &GraphView<'_>,
+        req: Request,
+    ) -> Result<RequestReply, CommandError> {
+        self.check_graph(g)?;
+        if req.submitted > self.k {
+            return Ok(RequestReply::Rejected(Rejected::SubmittedInFuture));
+        }
+        if self.slot_of(req.uas).is_some() || self.queue.iter().any(|w| w.request.uas == req.uas) {
+            return Ok(RequestReply::Rejected(Rejected::DuplicateUas));
+        }
+        if self.cfg.motion == Motion::Physical && req.speed_cm_s > self.cfg.max_speed_cm_s {
+            return Ok(RequestReply::Rejected(Rejected::SpeedAboveMax));
+        }
+        let w = Waiting {
+            request: req,
+            seq: self.arrivals,
+        };
+        // Waiting requests are sorted by (submission step, arrival): the first is the earliest.
+        let key = |w: &Waiting| (w.request.submitted, w.seq);
+        if self.cfg.queue == QueuePolicy::Strict
+            && self.queue.first().is_some_and(|q| key(q) < key(&w))
+        {
+            // An earlier request still waits: this one waits behind it.
+            return Ok(self.enqueue(w));
+        }
+        match self.try_allocate(g, req) {
+            Ok((t_max, t_check, len)) => Ok(RequestReply::Allocated {
+                t_max,
+                t_check,
+                len,
+            }),
+            // A full flight table is refused at once (FlightsFull: retry later); only a
+            // request that lacks a path waits for one.
+            // A wait of 0 steps is no wait: refused at once, as the hello's `max_wait: 0`
+            // tells the host.
+            Err(r) if waits_for_a_path(r) && self.cfg.no_path.max_wait() == 0 => {
+                Ok(RequestReply::Rejected(r))
+            }
+            Err(r) if waits_for_a_path(r) => Ok(self.enqueue(w)),
+            Err(r) => Ok(RequestReply::Rejected(r)),
+        }
+    }
+
+    /// Queues `w` after every earlier request; refused when the queue is full.
+    pub(super) fn enqueue(&mut self, w: Waiting) -> RequestReply {
+        let key = |w: &Waiting| (w.request.submitted, w.seq);
+        let at = self
+            .queue
+            .iter()
+            .position(|q| key(q) > key(&w))
+            .unwrap_or(self.queue.len());
+        if self.queue.insert(at, w).is_err() {
+            return RequestReply::Rejected(Rejected::QueueFull);
+        }
+        self.arrivals = self.arrivals.wrapping_add(1);
+        RequestReply::Queued
+    }
+
+    /// A* and reservation; on any error nothing changed.
+    pub(super) fn try_allocate(
+        &mut self,
+        g: &GraphView<'_>,
+        req: Request,
+    ) -> Result<(Tick, Tick, u16), Rejected> {
+        let slot = self
+            .flights
+            .iter()
+            .position(Option::is_none)
+            .ok_or(Rejected::FlightsFull)?;
+        let mut path: Vec<Seg, PATH> = Vec::new();
+        let owner = &self.owner;
+        let mut planned_ticks = 0;
+        match &mut self.work {
+            Work::Path(scratch) => match scratch.search(
+                g,
+                req.start,
+                req.goal,
+                |s| accessible(owner, s),
+                self.cfg.search_budget,
+                &mut path,
+            ) {
+                Ok(_) => {}
+                Err(SearchError::NoPath) => return Err(Rejected::NoPath),
+                // A held start or goal may free up later: treat like no path now.
+                Err(SearchError::Inaccessible(End::Start | End::Goal)) if !self.closed_end(req) => {
+                    return Err(Rejected::NoPath)
+                }
+                Err(e) => return Err(Rejected::Search(e)),
+            },
+            Work::Time(t) => {
+                let ask = time_ask(&self.cfg, self.k, self.ticks_per_step, req)?;
+                let open = |s: Seg| {
+                    owner
+                        .get(usize::from(s))
+                        .is_some_and(|o| o & CLOSED_BIT == 0)
+                };
+                let plan = match t.sipp.search::<WINDOWS, PATH>(
+                    g,
+                    &t.table,
+                    &ask,
+                    open,
+                    self.cfg.search_budget,
+                ) {
+                    Ok(p) => p,
+                    Err(SippError::NoPlan) => return Err(Rejected::NoPath),
+                    Err(SippError::NotASegment) => {
+                        let end = if u32::from(ask.start) >= self.segments {
+                            End::Start
+                        } else {
+                            End::Goal
+                        };
+                        return Err(Rejected::Search(SearchError::NotASegment(end)));
+                    }
+                    Err(e) => return Err(Rejected::Plan(e)),
+                };
+                // A plan the wire cannot tell (a gap or a window over 65 535 ticks) is no
+                // plan.
+                let mut prev = ask.now;
+                for (_, a, b) in plan.windows(0) {
+                    if a.saturating_sub(prev) > u32::from(u16::MAX)
+                        || b.saturating_sub(a) > u32::from(u16::MAX)
+                    {
+                        return Err(Rejected::NoPath);
+                    }
+                    prev = a;
+                }
+                // Checked before the windows are held: `room_for` below then finds the room.
+                if paths_held(&self.flights, self.restoring) + plan.path.len() > POOL {
+                    return Err(Rejected::PathsFull);
+                }
+                let tag = slot as u8 + 1;
+                match t.table.reserve(tag, plan.windows(0)) {
+                    Ok(()) => {}
+                    Err(crate::reservations::ReserveError::PoolFull { .. }) => {
+                        return Err(Rejected::WindowsFull)
+                    }
+                    // SIPP plans around every held window: a conflict cannot happen.
+                    Err(_) => return Err(Rejected::NoPath),
+                }
+                let arrival = plan.arrive.last().copied().unwrap_or(ask.now);
+                planned_ticks = arrival.saturating_add(1).saturating_sub(ask.now);
+                path = plan.path;
+            }
+        }
+        let len = path.len() as u16;
+        let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
+            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick),
+            Motion::Physical => {
+                let v = match req.speed_cm_s {
+                    0 => self.cfg.max_speed_cm_s,
+                    v => v,
+                };
+                let length = motion::length_m(g, &path);
+                let t = match &self.work {
+                    Work::Path(_) => {
+                        motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha)
+                    }
+                    // Rule 1 on the plan: alpha times the steps to the planned arrival,
+                    // ground delay and hovering included.
+                    Work::Time(_) => libm::ceilf(
+                        self.cfg.alpha * planned_ticks as f32 / self.ticks_per_step.max(1) as f32,
+                    ) as Tick,
+                };
+                (v, length, t.max(1))
+            }
+        };
+        let t_check = self.k.saturating_add(t_max);
+        // Nothing is held yet under the whole-path lock; reserving in time, the room was
+        // checked before the windows were.
+        let Some(at) = self.room_for(path.len()) else {
+            return Err(Rejected::PathsFull);
+        };
+        write_run(&mut self.paths, usize::from(at), &path);
+        if matches!(self.work, Work::Path(_)) {
+            reserve(&mut self.owner, slot, &path);
+        }
+        if let Some(f) = self.flights.get_mut(slot) {
+            *f = Some(Flight {
+                request: req,
+                at,
+                len,
+                completed: 0,
+                released: 0,
+                t_alloc: self.k,
+                t_max,
+                t_check,
+                speed_cm_s,
+                length_m,
+                reported_m: 0.0,
+                flags: 0,
+            });
+        }
+        Ok((t_max, t_check, len))
+    }
+
+    pub(super) fn closed_end(&self, req: Request) -> bool {
+        let closed = |s: u32| u16::try_from(s).is_ok_and(|s| self.is_closed(s));
+        closed(req.start) || closed(req.goal)
+    }
+
+    /// Retry phase: each waiting request, in submission order, gets a path, waits on, or
+    /// gives up (its wait ran out, or it can never be served). Returns the events lost.
+    pub(super) fn retry_waiting(
+        &mut self,
+        g: &GraphView<'_>,
+        report: &mut StepReport,
+        out: &mut impl Outbox,
+    ) -> u32 {
+        let (k, mut lost, mut i) = (self.k, 0, 0);
+        while let Some(w) = self.queue.get(i).copied() {
+            match self.try_allocate(g, w.request) {
+                Ok((t_max, t_check, _)) => {
+                    remove_at(&mut self.queue, i);
+                    report.served += 1;
+                    lost += emit(
+                        out,
+                        Event::Allocated {
+                            uas: w.request.uas,
+                            t_alloc: k,
+                            t_max,
+                            t_check,
+                        },
+                    );
+                }
+                Err(r) => {
+                    let expired =
+                        k.saturating_sub(w.request.submitted) >= self.cfg.no_path.max_wait();
+                    let hopeless = !(waits_for_a_path(r)
+                        || matches!(r, Rejected::FlightsFull | Rejected::PathsFull));
+                    if expired || hopeless {
+                        remove_at(&mut self.queue, i);
+                        let reason = if hopeless { r } else { Rejected::NoPath };
+                        lost += emit(
+                            out,
+                            Event::Rejected {
+                                uas: w.request.uas,
+                                reason,
+                            },
+                        );
+                    } else if self.cfg.queue == QueuePolicy::Strict {
+                        // It still waits: so does everything submitted after it.
+                        break;
+                    } else {
+                        i += 1;
+                    }
+                }
+            }
+        }
+        lost
+    }
+}

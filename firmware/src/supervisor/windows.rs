@@ -1,0 +1,284 @@
+//! Reserving in time: windows, re-timing late flights.
+
+use super::*;
+
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+        const SEARCH: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+{
+    /// The windows a flight holds, in path order: `(segment, start, end)` in ticks of
+    /// [`Reservation::TimeWindows`]'s `tick_ms` (empty under the whole-path lock, where the
+    /// path is held from allocation until its release). A window that has left the pool (its
+    /// headway passed) is skipped; [`Supervisor::window_of`] tells them by position.
+    pub fn windows_of(&self, uas: UasId) -> impl Iterator<Item = (Seg, Tick, Tick)> + '_ {
+        let n = self.flight(uas).map_or(0, |f| usize::from(f.len));
+        (0..n).filter_map(move |i| self.window_of(uas, i))
+    }
+
+    /// The window a flight holds on path position `i`, `None` once it has left the pool
+    /// (or with no such flight or position, or under the whole-path lock).
+    pub fn window_of(&self, uas: UasId, i: usize) -> Option<(Seg, Tick, Tick)> {
+        let slot = self.slot_of(uas)?;
+        let f = self.flights.get(slot)?.as_ref()?;
+        self.window_at(slot as u8 + 1, path_in(&self.paths, f), i)
+    }
+
+    /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
+    /// visit (a plan may pass a segment twice).
+    pub(super) fn window_at(&self, tag: u8, path: &[Seg], i: usize) -> Option<(Seg, Tick, Tick)> {
+        let Work::Time(t) = &self.work else {
+            return None;
+        };
+        let s = *path.get(i)?;
+        let visit = path.get(..i)?.iter().filter(|&&x| x == s).count();
+        // Windows leave the pool in time order (the passed ones first), so the visits
+        // whose windows are gone are the first ones.
+        let visits = path.iter().filter(|&&x| x == s).count();
+        let held = t.table.windows(s).filter(|w| w.owner == tag).count();
+        let gone = visits.saturating_sub(held);
+        t.table
+            .windows(s)
+            .filter(|w| w.owner == tag)
+            .nth(visit.checked_sub(gone)?)
+            .map(|w| (s, w.start, w.end))
+    }
+
+    /// Ticks kept between two flights' windows (reservations in time; 0 otherwise).
+    pub(super) fn headway_ticks(&self) -> Tick {
+        match self.cfg.reservation {
+            Reservation::WholePath => 0,
+            Reservation::TimeWindows { headway_ticks, .. } => headway_ticks,
+        }
+    }
+
+    /// Step `k` in ticks of the windows (reservations in time; 0 under the whole-path
+    /// lock).
+    pub fn ticks(&self, k: Tick) -> Tick {
+        k.saturating_mul(self.ticks_per_step)
+    }
+
+    /// [`Supervisor::step`] under reservations in time, after the clock moved (`moved`): at
+    /// every step, late flights are re-timed or told ([`Supervisor::retime_late`]) and a
+    /// finished flight returns what is left of its windows and its slot at once; at a
+    /// release step, every flight's windows that have ended leave the pool and overdue
+    /// flights are told; waiting requests are retried at a release step and at any step
+    /// that freed windows or a slot (nothing else can give them a plan).
+    pub(super) fn step_in_time(
+        &mut self,
+        g: &GraphView<'_>,
+        moved: bool,
+        release: bool,
+        mut report: StepReport,
+        out: &mut impl Outbox,
+    ) -> StepReport {
+        if !moved {
+            return report;
+        }
+        report.lost_events += self.retime_late(g, out);
+        let now = self.ticks(self.k);
+        let mut freed_any = false;
+        for slot in 0..FLIGHTS {
+            let Some(Some(f)) = self.flights.get(slot) else {
+                continue;
+            };
+            let (uas, from, len) = (f.request.uas, f.released, f.len);
+            if f.done() {
+                // Landed (or at its goal): the windows it will not enter go now; the others
+                // stay until their headway has passed, and then the slot is free (its tag
+                // must not meet a window of its last flight).
+                let ended = now.saturating_sub(self.headway_ticks());
+                let tag = slot as u8 + 1;
+                let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot))
+                else {
+                    continue;
+                };
+                let mut freed = t.table.release_after(tag, now, path_in(&self.paths, f));
+                freed += t.table.expire_of(tag, ended, path_in(&self.paths, f));
+                freed_any |= freed > 0;
+                report.segments_released += freed as u32;
+                if !t.table.holds_any(tag, path_in(&self.paths, f)) {
+                    let _ = self.free_slot(slot);
+                    freed_any = true;
+                    report.lost_events += emit(
+                        out,
+                        Event::Released {
+                            uas,
+                            from,
+                            segments: len.saturating_sub(from),
+                        },
+                    );
+                }
+                continue;
+            }
+            if release {
+                // A window stays until its headway has passed too: a plan made now must keep
+                // clear of it. The window of the segment the flight is in stays, ended or
+                // not: a flight late there (and not re-timed) is still there.
+                let ended = now.saturating_sub(self.headway_ticks());
+                if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
+                    let here = usize::from(f.completed).min(usize::from(f.len).saturating_sub(1));
+                    let current = path_in(&self.paths, f).get(here).copied();
+                    for s in path_in(&self.paths, f).get(..here).unwrap_or(&[]) {
+                        if Some(*s) != current {
+                            let _ =
+                                t.table
+                                    .expire_of(slot as u8 + 1, ended, core::slice::from_ref(s));
+                        }
+                    }
+                }
+                report.lost_events += self.flag_overdue(slot, out);
+            }
+        }
+        if release {
+            report.released = true;
+        }
+        if release || freed_any {
+            report.lost_events += self.retry_waiting(g, &mut report, out);
+        }
+        report
+    }
+
+    /// Reservations in time: the latest tick at which flight `slot`'s windows have it where
+    /// it last reported (`reported_m` along the centre polyline): on a leg from centre `j`
+    /// to `j + 1` the plan leaves `j` at the start of window `j + 1` and reaches `j + 1` at
+    /// the end of window `j`, at a steady speed between; at a centre it hovers until it
+    /// leaves. With it, the path position of that centre or of the leg's first segment.
+    /// `None` without windows.
+    pub(super) fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<(usize, Tick)> {
+        let f = self.flights.get(slot)?.as_ref()?;
+        let (tag, path, m) = (slot as u8 + 1, path_in(&self.paths, f), f.reported_m);
+        let centre = |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
+        // A report at a centre, give or take the rounding of the host's sums.
+        const AT_CENTRE_M: f32 = 0.05;
+        let mut along = 0.0f32;
+        // Only the leg it is on is looked up: windows of segments passed may have left the
+        // pool already.
+        for (j, pair) in path.windows(2).enumerate() {
+            let (&a, &b) = (pair.first()?, pair.get(1)?);
+            let hop = metric(centre(a), centre(b));
+            if m <= along + AT_CENTRE_M {
+                return self
+                    .window_at(tag, path, j + 1)
+                    .map(|(_, leave, _)| (j, leave));
+            }
+            if m < along + hop {
+                let (_, leave, _) = self.window_at(tag, path, j + 1)?;
+                // The window it is leaving, gone when the flight is far behind: then the
+                // plan had it leave `j` at the latest.
+                let Some((_, _, reach)) = self.window_at(tag, path, j) else {
+                    return Some((j, leave));
+                };
+                let part = (m - along) / hop;
+                // Rounded up: a report on plan is never taken for one a tick late.
+                let t = leave + libm::ceilf(part * reach.saturating_sub(leave) as f32) as Tick;
+                return Some((j, t));
+            }
+            along += hop;
+        }
+        // At the goal: the plan has it there from the end of the window before it.
+        let last = path.len().checked_sub(1)?;
+        self.window_at(tag, path, last)
+            .map(|(_, _, end)| (last, end.saturating_sub(1)))
+    }
+
+    /// Reservations in time, every step: a flight behind its plan (now later than the
+    /// latest tick its windows have it where it last reported, [`Supervisor::planned_tick`])
+    /// is re-timed: from the path position `j` of the centre it is at or of the leg it is on,
+    /// the end of window `j` and of every later window moves as many ticks later, and the
+    /// start of every window after `j`, but the start of window `j + 1` when it has begun
+    /// (the flight, on the leg, may be in that segment already): the departure from centre
+    /// `j` and every time after it, so the plan then has it where it is, when no
+    /// other flight holds those segments then (headway included): [`Event::Retimed`]. When
+    /// another does, the flight keeps its windows and is told which flight is in the way
+    /// ([`Event::Conflict`], once until a re-timing succeeds), and its lateness is judged as
+    /// under the whole-path lock (Nonconforming past `nonconforming_after_s`, Contingent past
+    /// `contingent_after_s`). Returns the events lost.
+    pub(super) fn retime_late(&mut self, g: &GraphView<'_>, out: &mut impl Outbox) -> u32 {
+        let now = self.ticks(self.k);
+        let Reservation::TimeWindows {
+            tick_ms,
+            headway_ticks,
+        } = self.cfg.reservation
+        else {
+            return 0;
+        };
+        let (tol, cont) = (
+            self.cfg.nonconforming_after_s as f32,
+            self.cfg.contingent_after_s as f32,
+        );
+        let mut lost = 0;
+        for slot in 0..FLIGHTS {
+            let Some(Some(f)) = self.flights.get(slot) else {
+                continue;
+            };
+            if f.done() {
+                continue;
+            }
+            let Some((i, planned)) = self.planned_tick(g, slot) else {
+                continue;
+            };
+            let tag = slot as u8 + 1;
+            let (uas, was) = (f.request.uas, f.conformance());
+            let mut late = now.saturating_sub(planned);
+            // Its window there is gone only for a flight that left the pool's bookkeeping
+            // behind (it is past the position); nothing to move then.
+            if late > 0 && self.window_at(tag, path_in(&self.paths, f), i).is_some() {
+                let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
+                for j in i..usize::from(f.len) {
+                    if let Some((s, a, b)) = self.window_at(tag, path_in(&self.paths, f), j) {
+                        // The flight is in segment `i` or, on the leg from centre `i` past
+                        // its middle, in segment `i + 1`, whose window began when the plan
+                        // had it leave `i`: those windows keep their start (the next one
+                        // only if begun). Moving it later would leave the flight in a
+                        // segment before its window, where another flight's may be held.
+                        // Later windows it cannot be in yet: they move whole (and stay
+                        // apart from its earlier windows of the same segment).
+                        let keep = j == i || (j == i + 1 && a <= now);
+                        let start = if keep { a } else { a.saturating_add(late) };
+                        let _ = moves.push((s, a, start, b.saturating_add(late)));
+                    }
+                }
+                let Work::Time(t) = &mut self.work else {
+                    return lost;
+                };
+                match t.table.retime(tag, &moves, headway_ticks) {
+                    Ok(()) => {
+                        let (from, ticks) = (i as u16, late);
+                        late = 0;
+                        lost += emit(out, Event::Retimed { uas, from, ticks });
+                        if let Some(Some(f)) = self.flights.get_mut(slot) {
+                            f.flags &= !Flight::CONFLICT;
+                        }
+                    }
+                    Err(crate::reservations::ReserveError::Conflict { segment, held }) => {
+                        let with = self.uas_of_tag(held.owner).unwrap_or(0);
+                        if let Some(Some(f)) = self.flights.get_mut(slot) {
+                            if f.flags & Flight::CONFLICT == 0 {
+                                f.flags |= Flight::CONFLICT;
+                                lost += emit(out, Event::Conflict { uas, segment, with });
+                            }
+                        }
+                    }
+                    Err(_) => {}
+                }
+            }
+            let late_s = late as f32 * tick_ms as f32 / 1000.0;
+            let standing = motion::judge(was, late_s, tol, cont);
+            if standing == was {
+                continue;
+            }
+            if let Some(Some(f)) = self.flights.get_mut(slot) {
+                f.set_conformance(standing);
+            }
+            lost += emit(out, standing_event(uas, standing, late_s));
+        }
+        lost
+    }
+}
