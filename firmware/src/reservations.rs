@@ -1,4 +1,4 @@
-//! Reservations in time (issue 17's `TimeWindows` policy, first part): per segment, the
+//! Reservations in time (the `TimeWindows` policy's table): per segment, the
 //! windows of time flights hold it, sorted and never overlapping, in one fixed-capacity pool.
 //!
 //! A window is the half-open step range `[start, end)` during which one flight (its slot) may

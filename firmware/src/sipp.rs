@@ -1,8 +1,7 @@
 //! Safe interval path planning (SIPP; Phillips and Likhachev 2011) over the segment graph and
 //! a [`ReservationTable`]: the earliest-arrival plan of a flight that may wait on the ground
 //! before take-off and hover in a segment (a multirotor), without sharing a step of any
-//! segment with a window already held (issue 17, second part; not yet used by the
-//! supervisor).
+//! segment with a window already held (the `TimeWindows` policy's search).
 //!
 //! # The plan and the windows it holds
 //! Time is in steps. Crossing from segment `a`'s centre to `b`'s takes

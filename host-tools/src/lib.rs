@@ -30,7 +30,7 @@ pub mod input;
 pub mod link;
 pub mod outline;
 pub mod output;
-pub mod policy;
+pub mod policy_comparison;
 pub mod quality;
 pub mod render;
 pub mod simulate;

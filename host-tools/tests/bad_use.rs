@@ -1461,7 +1461,7 @@ fn a_time_windows_log_is_planned_or_named_as_what_it_is() {
         "--log",
         l,
     ]);
-    let doc: host_tools::policy::TimedLog =
+    let doc: host_tools::policy_comparison::TimedLog =
         serde_json::from_slice(&std::fs::read(&log).unwrap()).unwrap();
     let f = doc.flights.first().expect("a flight allocated");
     let out = dir.path().join("tw.plan");

@@ -7,7 +7,7 @@ use std::path::Path;
 use host_tools::city::City;
 use host_tools::generate::build;
 use host_tools::generate::laplace::SolveOptions;
-use host_tools::policy::{poisson_requests, time_windows, whole_path, Slots};
+use host_tools::policy_comparison::{poisson_requests, time_windows, whole_path, Slots};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
@@ -46,7 +46,7 @@ fn time_windows_serve_as_many_holding_a_fraction_of_the_airspace() {
 #[test]
 fn late_flights_are_re_timed_and_never_share_a_segment() {
     use host_tools::link::{Client, SimLink};
-    use host_tools::policy::{fly_in_time, time_windows_config};
+    use host_tools::policy_comparison::{fly_in_time, time_windows_config};
     let bytes = example_graph();
     let g = GraphView::from_bytes(&bytes).unwrap();
     let reqs = poisson_requests(&g, 4000.0, 0.15, 11).unwrap();

@@ -635,7 +635,7 @@ fn a_restored_path_need_not_be_the_shortest() {
 fn restored_windows_are_held_only_where_they_share_a_tick_with_another_flights() {
     use RestoreError as E;
     let g = GraphView::from_bytes(paper_graph()).unwrap();
-    let cfg = host_tools::policy::time_windows_config(2);
+    let cfg = host_tools::policy_comparison::time_windows_config(2);
     let skyroad_firmware::supervisor::Reservation::TimeWindows { headway_ticks, .. } =
         cfg.reservation
     else {

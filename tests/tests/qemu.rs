@@ -340,7 +340,7 @@ fn time_windows_elf() -> PathBuf {
 #[test]
 #[ignore = "needs qemu-system-arm and the time-windows firmware ELF (scripts/test-all runs it)"]
 fn reservations_in_time_in_qemu_decide_exactly_as_the_sim_link() {
-    use host_tools::policy::{fly_in_time, poisson_requests, time_windows_config};
+    use host_tools::policy_comparison::{fly_in_time, poisson_requests, time_windows_config};
     let elf = time_windows_elf();
     let bytes = graph_bytes();
     let g = GraphView::from_bytes(&bytes).unwrap();
@@ -706,7 +706,7 @@ fn killed_and_restarted_at_many_points_the_firmware_decides_as_an_uninterrupted_
 #[test]
 #[ignore = "needs qemu-system-arm and the time-windows firmware ELF (scripts/test-all runs it)"]
 fn reserving_in_time_killed_and_restarted_the_firmware_decides_as_an_uninterrupted_run() {
-    use host_tools::policy::{fly_in_time, poisson_requests, time_windows_config};
+    use host_tools::policy_comparison::{fly_in_time, poisson_requests, time_windows_config};
     let elf = time_windows_elf();
     let bytes = graph_bytes();
     let g = GraphView::from_bytes(&bytes).unwrap();

@@ -724,10 +724,10 @@ fn reserving_in_time_restarts_decide_as_an_uninterrupted_run() {
     let reqs = random_requests(&g, &cfg).unwrap();
     let gs = skyroad_firmware::Config {
         n_t: 5,
-        ..host_tools::policy::time_windows_config(2)
+        ..host_tools::policy_comparison::time_windows_config(2)
     };
     let fly = |c: &mut Client<SimLink<'_>>| {
-        host_tools::policy::fly_in_time(c, &g, &reqs, cfg.steps, 0.2, 3, true).unwrap()
+        host_tools::policy_comparison::fly_in_time(c, &g, &reqs, cfg.steps, 0.2, 3, true).unwrap()
     };
     let (plain, sends, plain_state) = {
         let mut c = Client::new(SimLink::new(g, gs, None).unwrap());
@@ -747,7 +747,7 @@ fn reserving_in_time_restarts_decide_as_an_uninterrupted_run() {
         let dir = tempfile::tempdir().unwrap();
         let journal = Journal::open(&dir.path().join("j"), paper_graph()).unwrap();
         let mut c = Client::new(SimLink::new(g, gs, None).unwrap()).with_journal(journal);
-        host_tools::policy::fly_in_time(&mut c, &g, &reqs, steps, 0.2, 3, true).unwrap();
+        host_tools::policy_comparison::fly_in_time(&mut c, &g, &reqs, steps, 0.2, 3, true).unwrap();
         let st = c.journal().unwrap().state().clone();
         assert!(!st.flights.is_empty(), "{steps} steps: flights in the air");
         assert_eq!(
@@ -800,7 +800,7 @@ fn reserving_in_time_restarts_decide_as_an_uninterrupted_run() {
 #[test]
 fn windows_restored_in_time_are_checked_and_a_refusal_changes_nothing() {
     let g = GraphView::from_bytes(paper_graph()).unwrap();
-    let gs = host_tools::policy::time_windows_config(2);
+    let gs = host_tools::policy_comparison::time_windows_config(2);
     let main: Vec<u32> = (0..g.segment_count())
         .filter(|&i| g.component(i) == Some(0))
         .collect();

@@ -127,12 +127,12 @@ pub enum Bench {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Steps kept clear between two flights of one segment (time windows), 1 to 600.
-        #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
+        #[arg(long, default_value_t = 1, value_parser = crate::policy_comparison::headway_steps_parser())]
         headway: u32,
         /// Flights at once: the reference firmware's 64 under both policies, or each
         /// policy's most (127 whole path, 254 in time), so that the airspace binds.
-        #[arg(long, value_enum, default_value_t = crate::policy::Slots::Reference)]
-        slots: crate::policy::Slots,
+        #[arg(long, value_enum, default_value_t = crate::policy_comparison::Slots::Reference)]
+        slots: crate::policy_comparison::Slots,
         /// Also draw flights served and completed an hour against demand, a line per
         /// policy (PNG or SVG).
         #[arg(long)]
@@ -193,9 +193,10 @@ impl Args {
                 let steps = steps as u32;
                 let mut runs = Vec::new();
                 for &d in &demand {
-                    let reqs = crate::policy::poisson_requests(&g, d, hours, seed)?;
-                    let whole = crate::policy::whole_path(g, &reqs, steps, slots)?;
-                    let timed = crate::policy::time_windows(&g, &reqs, steps, headway, slots)?;
+                    let reqs = crate::policy_comparison::poisson_requests(&g, d, hours, seed)?;
+                    let whole = crate::policy_comparison::whole_path(g, &reqs, steps, slots)?;
+                    let timed =
+                        crate::policy_comparison::time_windows(&g, &reqs, steps, headway, slots)?;
                     if json {
                         let v = serde_json::json!({
                             "demand_per_hour": d, "hours": hours, "seed": seed,
@@ -220,16 +221,17 @@ impl Args {
                 }
                 if let Some(path) = plot {
                     let per_hour = |n: usize| n as f64 / hours;
-                    let line =
-                        |name, f: &dyn Fn(&crate::policy::PolicyFigures) -> f64, timed: bool| {
-                            crate::render::PolicyLine {
-                                name,
-                                points: runs
-                                    .iter()
-                                    .map(|(d, w, t)| (*d, f(if timed { t } else { w })))
-                                    .collect(),
-                            }
-                        };
+                    let line = |name,
+                                f: &dyn Fn(&crate::policy_comparison::PolicyFigures) -> f64,
+                                timed: bool| {
+                        crate::render::PolicyLine {
+                            name,
+                            points: runs
+                                .iter()
+                                .map(|(d, w, t)| (*d, f(if timed { t } else { w })))
+                                .collect(),
+                        }
+                    };
                     let lines = [
                         line("WholePath, served", &|p| per_hour(p.served), false),
                         line("TimeWindows, served", &|p| per_hour(p.served), true),
@@ -1033,7 +1035,7 @@ pub enum FirmwarePolicy {
     /// The paper's whole-path lock: the paper scenario (`simulate`).
     WholePath,
     /// Reservations in time: the same requests, the UAS flying their windows
-    /// ([`crate::policy::fly_in_time`]).
+    /// ([`crate::policy_comparison::fly_in_time`]).
     TimeWindows,
 }
 
@@ -1087,7 +1089,15 @@ pub fn firmware(
             })
         }
         FirmwarePolicy::TimeWindows => {
-            let run = crate::policy::fly_in_time(&mut client, &g, &reqs, steps, 0.0, seed, false)?;
+            let run = crate::policy_comparison::fly_in_time(
+                &mut client,
+                &g,
+                &reqs,
+                steps,
+                0.0,
+                seed,
+                false,
+            )?;
             run.replay()?;
             None
         }
@@ -1220,9 +1230,9 @@ fn policy_text(
     seed: u64,
     headway: u32,
     requests: usize,
-    slots: crate::policy::Slots,
-    whole: &crate::policy::PolicyFigures,
-    timed: &crate::policy::PolicyFigures,
+    slots: crate::policy_comparison::Slots,
+    whole: &crate::policy_comparison::PolicyFigures,
+    timed: &crate::policy_comparison::PolicyFigures,
 ) -> anyhow::Result<()> {
     use std::fmt::Write as _;
     let (a, b) = slots.flights();
@@ -1234,7 +1244,7 @@ fn policy_text(
     writeln!(
         out,
         "{requests} requests ({demand} an hour for {hours} h, seed {seed}), {at_once}, waits up to {} s, headway {headway} s",
-        crate::policy::MAX_WAIT
+        crate::policy_comparison::MAX_WAIT
     )?;
     for p in [whole, timed] {
         writeln!(

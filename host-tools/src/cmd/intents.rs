@@ -324,8 +324,8 @@ pub fn whole_path(log: &SimLog, dt_s: f64) -> Vec<Flight4D> {
 }
 
 /// The flights of a time-windows log: a leg per window not given back (empty).
-pub fn in_time(log: &crate::policy::TimedLog) -> Vec<Flight4D> {
-    use crate::policy::FlightChange;
+pub fn in_time(log: &crate::policy_comparison::TimedLog) -> Vec<Flight4D> {
+    use crate::policy_comparison::FlightChange;
     let tick_s = f64::from(log.tick_ms) / 1000.0;
     let step_s = f64::from(log.dt_ms) / 1000.0;
     let mut out: Vec<Flight4D> = log

@@ -280,7 +280,7 @@ pub fn plan(
 /// windows' timing is not part of a QGroundControl plan), at the speed such runs fly.
 pub fn plan_in_time(
     g: &GraphView<'_>,
-    log: &crate::policy::TimedLog,
+    log: &crate::policy_comparison::TimedLog,
     uas: u32,
     origin: Option<(f64, f64)>,
 ) -> anyhow::Result<Value> {
@@ -291,7 +291,7 @@ pub fn plan_in_time(
         );
     };
     let path: Vec<u32> = f.path.iter().map(|&s| u32::from(s)).collect();
-    let speed = f64::from(crate::policy::SPEED_M_S);
+    let speed = f64::from(crate::policy_comparison::SPEED_M_S);
     plan_of_path(g, &path, Some(speed), origin)
 }
 

@@ -122,7 +122,7 @@ pub enum AnyLog {
     /// The paper's whole-path lock (`simulate --log`).
     WholePath(Box<SimLog>),
     /// Reserving in time (`simulate --reservation time-windows --log`).
-    TimeWindows(Box<crate::policy::TimedLog>),
+    TimeWindows(Box<crate::policy_comparison::TimedLog>),
 }
 
 /// Reads a `simulate --log` file of either policy.
@@ -130,7 +130,7 @@ pub fn read_any_log(path: &Path) -> anyhow::Result<AnyLog> {
     let text = crate::input::read(path, crate::input::limits::LOG, "log")?;
     let timed = serde_json::from_slice::<serde_json::Value>(&text)
         .ok()
-        .is_some_and(|v| v["reservation"] == crate::policy::TIME_WINDOWS_LOG);
+        .is_some_and(|v| v["reservation"] == crate::policy_comparison::TIME_WINDOWS_LOG);
     Ok(if timed {
         AnyLog::TimeWindows(
             serde_json::from_slice(&text)
@@ -195,7 +195,7 @@ pub fn check_log_for(
 /// Checks that the time-windows log read from `path` is of `g`.
 pub fn check_timed_log_for(
     path: &Path,
-    log: &crate::policy::TimedLog,
+    log: &crate::policy_comparison::TimedLog,
     g: &skyroad_shared::GraphView<'_>,
 ) -> anyhow::Result<()> {
     let crc = g.header().crc;

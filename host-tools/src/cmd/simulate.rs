@@ -88,7 +88,7 @@ pub struct Args {
     pub reservation: ReservationArg,
     /// With --reservation time-windows: the headway between two flights on a segment, steps
     /// (1 to 600).
-    #[arg(long, default_value_t = 1, value_parser = crate::policy::headway_steps_parser())]
+    #[arg(long, default_value_t = 1, value_parser = crate::policy_comparison::headway_steps_parser())]
     pub headway_steps: u32,
     /// Sign every frame with the key in this file (64 hex digits) and accept only replies
     /// signed with it; `--link sim` runs a ground station provisioned with the same key.
@@ -140,7 +140,7 @@ impl Args {
 
 impl Args {
     /// `--reservation time-windows`: the requests flown in their windows
-    /// ([`crate::policy::fly_in_time`], late flights held back with --late-rate and
+    /// ([`crate::policy_comparison::fly_in_time`], late flights held back with --late-rate and
     /// re-timed), every step's windows checked against the device's, and the run replayed
     /// (no two flights within the headway on a segment, every flight inside its windows
     /// unless reported in conflict).
@@ -176,13 +176,13 @@ impl Args {
         };
         let gs = skyroad_firmware::Config {
             n_t: self.clear_every,
-            ..crate::policy::time_windows_config(self.headway_steps)
+            ..crate::policy_comparison::time_windows_config(self.headway_steps)
         };
         let mut client = link::client_for(&self.link, g, gs, None, self.key_file.as_deref())?;
         if let Some(path) = &self.journal {
             client = client.with_journal(link::Journal::open_for_new_run(path, &bytes)?);
         }
-        let run = crate::policy::fly_in_time(
+        let run = crate::policy_comparison::fly_in_time(
             &mut client,
             &g,
             &requests,

@@ -1,5 +1,5 @@
-//! The paper's whole-path lock against reservations in time, on the same demand (issue 17's
-//! `bench policy`).
+//! The paper's whole-path lock against reservations in time, on the same demand (the
+//! `bench policy` comparison), and flying the windows a station gives.
 //!
 //! Both run the same Poisson arrivals (random start and goal in the largest component), every
 //! UAS at the same speed with 1 s steps, the reference firmware's 64 flights at once and waits
