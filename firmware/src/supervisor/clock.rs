@@ -33,17 +33,16 @@ impl<
 
     /// Conformance phase (physical motion, every step the clock moves): each flight still
     /// flying is judged by how far behind its plan it is ([`motion::judge`]), and a change of
-    /// standing is an event. Returns the events lost.
-    pub(super) fn watch_conformance(&mut self, out: &mut impl Outbox) -> u32 {
+    /// standing is an event.
+    pub(super) fn watch_conformance(&mut self, ev: &mut Events<'_>) {
         if self.cfg.motion != Motion::Physical {
-            return 0;
+            return;
         }
         let (k, dt) = (self.k, self.dt_s());
         let (tol, cont) = (
             self.cfg.nonconforming_after_s as f32,
             self.cfg.contingent_after_s as f32,
         );
-        let mut lost = 0;
         for f in self.flights.iter_mut().flatten() {
             if f.done() || f.speed_cm_s == 0 {
                 continue;
@@ -58,9 +57,8 @@ impl<
                 continue;
             }
             f.set_conformance(now);
-            lost += emit(out, standing_event(f.request.uas, now, late_s));
+            ev.emit(standing_event(f.request.uas, now, late_s));
         }
-        lost
     }
 
     /// A step, seconds.
@@ -69,15 +67,15 @@ impl<
     }
 
     /// Release phase: the segments flight `slot` travelled since the last release leave
-    /// W-bar. Returns the events lost.
+    /// W-bar.
     pub(super) fn release_travelled(
         &mut self,
         slot: usize,
         report: &mut StepReport,
-        out: &mut impl Outbox,
-    ) -> u32 {
+        ev: &mut Events<'_>,
+    ) {
         let Some(Some(f)) = self.flights.get_mut(slot) else {
-            return 0;
+            return;
         };
         let (from, to) = (usize::from(f.released), usize::from(f.completed));
         let uas = f.request.uas;
@@ -88,37 +86,31 @@ impl<
             path_in(&self.paths, f).get(from..to).unwrap_or(&[]),
         );
         if freed == 0 {
-            return 0;
+            return;
         }
         report.segments_released += u32::from(freed);
-        emit(
-            out,
-            Event::Released {
-                uas,
-                from: from as u16,
-                segments: freed,
-            },
-        )
+        ev.emit(Event::Released {
+            uas,
+            from: from as u16,
+            segments: freed,
+        });
     }
 
     /// Overdue phase: a flight still flying at or after its T_check is marked and told (at
-    /// this release and every later one). Returns the events lost.
-    pub(super) fn flag_overdue(&mut self, slot: usize, out: &mut impl Outbox) -> u32 {
+    /// this release and every later one).
+    pub(super) fn flag_overdue(&mut self, slot: usize, ev: &mut Events<'_>) {
         let k = self.k;
         let Some(Some(f)) = self.flights.get_mut(slot) else {
-            return 0;
+            return;
         };
         if f.done() || k < f.t_check {
-            return 0;
+            return;
         }
         f.flags |= Flight::OVERDUE;
-        emit(
-            out,
-            Event::Overdue {
-                uas: f.request.uas,
-                t_check: f.t_check,
-            },
-        )
+        ev.emit(Event::Overdue {
+            uas: f.request.uas,
+            t_check: f.t_check,
+        });
     }
 
     /// A finished flight keeps its slot until its T_check, which stays a release step; then

@@ -71,7 +71,7 @@ impl<
             }
             changed += u32::from(was != (*c > 0));
         }
-        let mut lost_events = 0;
+        let mut ev = Events::new(out);
         if close && changed > 0 {
             // Newly closed: in this closure and covered by nothing else.
             let newly = |s: Seg| member(u32::from(s)) && self.closures_of(s) == 1;
@@ -87,13 +87,13 @@ impl<
                         uas: f.request.uas,
                         segment,
                     };
-                    lost_events += u32::from(out.push(e).is_err());
+                    ev.emit(e);
                 }
             }
         }
         Ok(AreaReport {
             changed,
-            lost_events,
+            lost_events: ev.lost(),
         })
     }
 

@@ -104,6 +104,31 @@ impl<const N: usize> Outbox for Vec<Event, N> {
     }
 }
 
+/// The outbox as the supervisor's phases see it: it counts the events the outbox could not
+/// take, so that no phase returns a count of its own; a command's report reads it once.
+pub(super) struct Events<'a> {
+    out: &'a mut dyn Outbox,
+    lost: u32,
+}
+
+impl<'a> Events<'a> {
+    pub(super) fn new(out: &'a mut dyn Outbox) -> Self {
+        Self { out, lost: 0 }
+    }
+
+    /// Queues an event, or counts it lost when the outbox is full.
+    pub(super) fn emit(&mut self, e: Event) {
+        if self.out.push(e).is_err() {
+            self.lost += 1;
+        }
+    }
+
+    /// Events the outbox could not take so far.
+    pub(super) fn lost(&self) -> u32 {
+        self.lost
+    }
+}
+
 /// The reply to a request.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

@@ -250,11 +250,6 @@ fn cm_s(v: u32) -> f32 {
     v as f32 / 100.0
 }
 
-/// Pushes an event; 1 if the outbox was full (the event is lost and counted), else 0.
-fn emit(out: &mut dyn Outbox, e: Event) -> u32 {
-    u32::from(out.push(e).is_err())
-}
-
 /// Removes element `i` of `v`, keeping the order; nothing when there is none. (heapless's
 /// `remove` panics past the end: behind the check the compiler drops that path.)
 fn remove_at<T, const N: usize>(v: &mut Vec<T, N>, i: usize) {
@@ -639,25 +634,28 @@ impl<
         let mut report = StepReport::default();
         let before = self.k;
         let release = self.advance_to(k)?;
+        let mut ev = Events::new(out);
         if matches!(self.work, Work::Time(_)) {
-            return Ok(self.step_in_time(g, self.k != before, release, report, out));
-        }
-        if self.k != before {
-            report.lost_events += self.watch_conformance(out);
-        }
-        if !release {
+            self.step_in_time(g, self.k != before, release, &mut report, &mut ev);
+            report.lost_events = ev.lost();
             return Ok(report);
         }
-        // A release step, in phases: per flight, its travelled segments leave W-bar, an
-        // overdue flight is told, a finished one frees its slot; then the waiting requests
-        // are retried in submission order.
-        report.released = true;
-        for slot in 0..FLIGHTS {
-            report.lost_events += self.release_travelled(slot, &mut report, out);
-            report.lost_events += self.flag_overdue(slot, out);
-            self.free_if_finished(slot);
+        if self.k != before {
+            self.watch_conformance(&mut ev);
         }
-        report.lost_events += self.retry_waiting(g, &mut report, out);
+        if release {
+            // A release step, in phases: per flight, its travelled segments leave W-bar, an
+            // overdue flight is told, a finished one frees its slot; then the waiting
+            // requests are retried in submission order.
+            report.released = true;
+            for slot in 0..FLIGHTS {
+                self.release_travelled(slot, &mut report, &mut ev);
+                self.flag_overdue(slot, &mut ev);
+                self.free_if_finished(slot);
+            }
+            self.retry_waiting(g, &mut report, &mut ev);
+        }
+        report.lost_events = ev.lost();
         Ok(report)
     }
 }

@@ -222,28 +222,25 @@ impl<
     }
 
     /// Retry phase: each waiting request, in submission order, gets a path, waits on, or
-    /// gives up (its wait ran out, or it can never be served). Returns the events lost.
+    /// gives up (its wait ran out, or it can never be served).
     pub(super) fn retry_waiting(
         &mut self,
         g: &GraphView<'_>,
         report: &mut StepReport,
-        out: &mut impl Outbox,
-    ) -> u32 {
-        let (k, mut lost, mut i) = (self.k, 0, 0);
+        ev: &mut Events<'_>,
+    ) {
+        let (k, mut i) = (self.k, 0);
         while let Some(w) = self.queue.get(i).copied() {
             match self.try_allocate(g, w.request) {
                 Ok((t_max, t_check, _)) => {
                     remove_at(&mut self.queue, i);
                     report.served += 1;
-                    lost += emit(
-                        out,
-                        Event::Allocated {
-                            uas: w.request.uas,
-                            t_alloc: k,
-                            t_max,
-                            t_check,
-                        },
-                    );
+                    ev.emit(Event::Allocated {
+                        uas: w.request.uas,
+                        t_alloc: k,
+                        t_max,
+                        t_check,
+                    });
                 }
                 Err(r) => {
                     let expired =
@@ -253,13 +250,10 @@ impl<
                     if expired || hopeless {
                         remove_at(&mut self.queue, i);
                         let reason = if hopeless { r } else { Rejected::NoPath };
-                        lost += emit(
-                            out,
-                            Event::Rejected {
-                                uas: w.request.uas,
-                                reason,
-                            },
-                        );
+                        ev.emit(Event::Rejected {
+                            uas: w.request.uas,
+                            reason,
+                        });
                     } else if self.cfg.queue == QueuePolicy::Strict {
                         // It still waits: so does everything submitted after it.
                         break;
@@ -269,6 +263,5 @@ impl<
                 }
             }
         }
-        lost
     }
 }

@@ -75,13 +75,13 @@ impl<
         g: &GraphView<'_>,
         moved: bool,
         release: bool,
-        mut report: StepReport,
-        out: &mut impl Outbox,
-    ) -> StepReport {
+        report: &mut StepReport,
+        ev: &mut Events<'_>,
+    ) {
         if !moved {
-            return report;
+            return;
         }
-        report.lost_events += self.retime_late(g, out);
+        self.retime_late(g, ev);
         let now = self.ticks(self.k);
         let mut freed_any = false;
         for slot in 0..FLIGHTS {
@@ -106,14 +106,11 @@ impl<
                 if !t.table.holds_any(tag, path_in(&self.paths, f)) {
                     let _ = self.free_slot(slot);
                     freed_any = true;
-                    report.lost_events += emit(
-                        out,
-                        Event::Released {
-                            uas,
-                            from,
-                            segments: len.saturating_sub(from),
-                        },
-                    );
+                    ev.emit(Event::Released {
+                        uas,
+                        from,
+                        segments: len.saturating_sub(from),
+                    });
                 }
                 continue;
             }
@@ -133,16 +130,15 @@ impl<
                         }
                     }
                 }
-                report.lost_events += self.flag_overdue(slot, out);
+                self.flag_overdue(slot, ev);
             }
         }
         if release {
             report.released = true;
         }
         if release || freed_any {
-            report.lost_events += self.retry_waiting(g, &mut report, out);
+            self.retry_waiting(g, report, ev);
         }
-        report
     }
 
     /// Reservations in time: the latest tick at which flight `slot`'s windows have it where
@@ -199,21 +195,20 @@ impl<
     /// another does, the flight keeps its windows and is told which flight is in the way
     /// ([`Event::Conflict`], once until a re-timing succeeds), and its lateness is judged as
     /// under the whole-path lock (Nonconforming past `nonconforming_after_s`, Contingent past
-    /// `contingent_after_s`). Returns the events lost.
-    pub(super) fn retime_late(&mut self, g: &GraphView<'_>, out: &mut impl Outbox) -> u32 {
+    /// `contingent_after_s`).
+    pub(super) fn retime_late(&mut self, g: &GraphView<'_>, ev: &mut Events<'_>) {
         let now = self.ticks(self.k);
         let Reservation::TimeWindows {
             tick_ms,
             headway_ticks,
         } = self.cfg.reservation
         else {
-            return 0;
+            return;
         };
         let (tol, cont) = (
             self.cfg.nonconforming_after_s as f32,
             self.cfg.contingent_after_s as f32,
         );
-        let mut lost = 0;
         for slot in 0..FLIGHTS {
             let Some(Some(f)) = self.flights.get(slot) else {
                 continue;
@@ -246,13 +241,13 @@ impl<
                     }
                 }
                 let Work::Time(t) = &mut self.work else {
-                    return lost;
+                    return;
                 };
                 match t.table.retime(tag, &moves, headway_ticks) {
                     Ok(()) => {
                         let (from, ticks) = (i as u16, late);
                         late = 0;
-                        lost += emit(out, Event::Retimed { uas, from, ticks });
+                        ev.emit(Event::Retimed { uas, from, ticks });
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
                             f.flags &= !Flight::CONFLICT;
                         }
@@ -262,7 +257,7 @@ impl<
                         if let Some(Some(f)) = self.flights.get_mut(slot) {
                             if f.flags & Flight::CONFLICT == 0 {
                                 f.flags |= Flight::CONFLICT;
-                                lost += emit(out, Event::Conflict { uas, segment, with });
+                                ev.emit(Event::Conflict { uas, segment, with });
                             }
                         }
                     }
@@ -277,8 +272,7 @@ impl<
             if let Some(Some(f)) = self.flights.get_mut(slot) {
                 f.set_conformance(standing);
             }
-            lost += emit(out, standing_event(uas, standing, late_s));
+            ev.emit(standing_event(uas, standing, late_s));
         }
-        lost
     }
 }

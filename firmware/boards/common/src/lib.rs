@@ -266,7 +266,9 @@ pub fn start<
         g.header().crc,
         g.segment_count(),
         g.edge_count(),
-        Supervisor::<S, F, P, Q, W, T>::BYTES,
+        // The value's own size: the type's BYTES named with fewer than its eight
+        // capacities gave the default search and pool sizes, not the board's.
+        core::mem::size_of_val(sup),
         S,
         F,
         P,
