@@ -83,7 +83,7 @@ impl<
         let freed = release(
             &mut self.owner,
             slot,
-            path_in(&self.paths, f).get(from..to).unwrap_or(&[]),
+            self.paths.run(f).get(from..to).unwrap_or(&[]),
         );
         if freed == 0 {
             return;

@@ -76,7 +76,9 @@ impl<
             // Newly closed: in this closure and covered by nothing else.
             let newly = |s: Seg| member(u32::from(s)) && self.closures_of(s) == 1;
             for f in self.flights.iter().flatten().filter(|f| !f.done()) {
-                let ahead = path_in(&self.paths, f)
+                let ahead = self
+                    .paths
+                    .run(f)
                     .get(usize::from(f.completed)..)
                     .unwrap_or(&[]);
                 if !ahead.iter().any(|&s| newly(s)) {

@@ -48,7 +48,7 @@ impl<
             return Err(CommandError::BadDistance);
         }
         let f = flying_mut(&mut self.flights, uas)?;
-        let completed = motion::completed_at(g, path_in(&self.paths, f), metres);
+        let completed = motion::completed_at(g, self.paths.run(f), metres);
         if metres < f.reported_m || completed < f.completed {
             return Err(CommandError::Backwards {
                 completed: f.completed,
@@ -70,10 +70,12 @@ impl<
             return Err(CommandError::NotASegment(segment));
         }
         let from = usize::from(f.completed);
-        let ahead = path_in(&self.paths, f).get(from..).unwrap_or(&[]);
+        let ahead = self.paths.run(f).get(from..).unwrap_or(&[]);
         let Some(i) = ahead.iter().position(|&s| u32::from(s) == segment) else {
             // On the path but behind: backwards; elsewhere: not on the path.
-            let behind = path_in(&self.paths, f)
+            let behind = self
+                .paths
+                .run(f)
                 .iter()
                 .take(from)
                 .any(|&s| u32::from(s) == segment);
@@ -112,10 +114,8 @@ impl<
         let mut freed = 0;
         if let Some(Some(f)) = self.flights.get(slot) {
             freed = match &mut self.work {
-                Work::Path(_) => {
-                    usize::from(release(&mut self.owner, slot, path_in(&self.paths, f)))
-                }
-                Work::Time(t) => t.table.release(slot as u8 + 1, path_in(&self.paths, f)),
+                Work::Path(_) => usize::from(release(&mut self.owner, slot, self.paths.run(f))),
+                Work::Time(t) => t.table.release(slot as u8 + 1, self.paths.run(f)),
             };
         }
         if let Some(f) = self.flights.get_mut(slot) {

@@ -72,6 +72,7 @@ pub use config::*;
 pub use error::*;
 pub use event::*;
 pub use flight::*;
+use path_store::{PathStore, Restoring, RestoringWindows, SlotRef};
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
 /// prints it for a graph): 2 per segment (the owner/closed byte, the closure count), 20 per
@@ -107,39 +108,6 @@ const OWNER_MASK: u8 = 0x7f;
 // them: `reserve` at allocation ([`Supervisor::try_allocate`]), `release` at each release
 // step (the travelled part) and at a cancel (all of it), and `accessible` as the search's
 // filter. A policy that reserves in time replaces them, not the phases around them.
-
-/// Flight `f`'s path in the path store `paths`.
-fn path_in<'a>(paths: &'a [Seg], f: &Flight) -> &'a [Seg] {
-    let at = usize::from(f.at);
-    paths.get(at..at + usize::from(f.len)).unwrap_or(&[])
-}
-
-/// Writes `segs` into the path store `paths` from position `at`.
-fn write_run(paths: &mut [Seg], at: usize, segs: &[Seg]) {
-    for (d, &s) in paths.iter_mut().skip(at).zip(segs) {
-        *d = s;
-    }
-}
-
-/// Path segments the flights hold in the store: their runs, the one being restored at the
-/// length it will have (`restoring`, as [`Supervisor`]'s field).
-fn paths_held(flights: &[Option<Flight>], restoring: (u16, u16)) -> usize {
-    flights
-        .iter()
-        .enumerate()
-        .filter_map(|(i, f)| Some(usize::from(extent(f.as_ref()?, i, restoring))))
-        .sum()
-}
-
-/// The run flight `f` in slot `slot` takes in the path store: its path, or the whole length
-/// its path will have while it is being restored.
-fn extent(f: &Flight, slot: usize, restoring: (u16, u16)) -> u16 {
-    if usize::from(restoring.0) == slot + 1 {
-        restoring.1.max(f.len)
-    } else {
-        f.len
-    }
-}
 
 /// Whether a request refused with `r` waits (as the policy allows) for a path to appear:
 /// none was found now, or the search ran out of slots before it could tell (a search that
@@ -362,24 +330,16 @@ pub struct Supervisor<
     /// Closures covering each segment; `owner`'s closed bit is set exactly where this is > 0.
     closures: [u8; SEGS],
     flights: [Option<Flight>; FLIGHTS],
-    /// The path store: every flight's path is a run of it ([`Flight`]'s `at` and `len`),
-    /// handed out at `paths_end` and packed down when the end lacks room
-    /// ([`Supervisor::room_for`]): one store for all instead of `PATH` segments a flight, as
-    /// paths are mostly far shorter than the longest one allowed.
-    paths: [Seg; POOL],
-    /// Runs end below this (with gaps where finished flights were).
-    paths_end: u16,
+    /// The path store all flights share.
+    paths: PathStore<POOL>,
     queue: Vec<Waiting, QUEUE>,
     arrivals: u32,
     /// Ticks of the windows a step (reservations in time; 0 otherwise).
     ticks_per_step: u32,
-    /// Restoring: the slot + 1 of the flight whose path is still arriving (0: none), and the
-    /// length it will have.
-    restoring: (u16, u16),
-    /// Restoring in time: the slot + 1 of the flight whose windows are still arriving (0:
-    /// none), the next path position, and the start of the last window (the first's is
-    /// relative to the allocation step's tick).
-    restoring_windows: (u16, u16, Tick),
+    /// Restoring: the flight whose path is still arriving.
+    restoring: Restoring,
+    /// Restoring in time: the flight whose windows are still arriving.
+    restoring_windows: RestoringWindows,
     work: Work<SEGS, WINDOWS, STATES, SEARCH>,
 }
 
@@ -424,13 +384,12 @@ impl<
             owner: [0; SEGS],
             closures: [0; SEGS],
             flights: [Self::NO_FLIGHT; FLIGHTS],
-            paths: [0; POOL],
-            paths_end: 0,
+            paths: PathStore::new(),
             queue: Vec::new(),
             arrivals: 0,
             ticks_per_step: 0,
-            restoring: (0, 0),
-            restoring_windows: (0, 0, 0),
+            restoring: Restoring::NONE,
+            restoring_windows: RestoringWindows::NONE,
             work: Work::Path(SearchScratch::new()),
         }
     }
@@ -505,11 +464,11 @@ impl<
         self.owner = [0; SEGS];
         self.closures = [0; SEGS];
         self.flights = [Self::NO_FLIGHT; FLIGHTS];
-        self.paths_end = 0;
+        self.paths.clear();
         self.queue.clear();
         self.arrivals = 0;
-        self.restoring = (0, 0);
-        self.restoring_windows = (0, 0, 0);
+        self.restoring = Restoring::NONE;
+        self.restoring_windows = RestoringWindows::NONE;
         self.graph_crc = Some(g.header().crc);
         self.segments = g.segment_count();
         Ok(())

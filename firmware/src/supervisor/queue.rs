@@ -148,7 +148,7 @@ impl<
                     prev = a;
                 }
                 // Checked before the windows are held: `room_for` below then finds the room.
-                if paths_held(&self.flights, self.restoring) + plan.path.len() > POOL {
+                if self.paths.held(&self.flights, self.restoring) + plan.path.len() > POOL {
                     return Err(Rejected::PathsFull);
                 }
                 let tag = slot as u8 + 1;
@@ -190,10 +190,13 @@ impl<
         let t_check = self.k.saturating_add(t_max);
         // Nothing is held yet under the whole-path lock; reserving in time, the room was
         // checked before the windows were.
-        let Some(at) = self.room_for(path.len()) else {
+        let Some(at) = self
+            .paths
+            .room_for(path.len(), &mut self.flights, self.restoring)
+        else {
             return Err(Rejected::PathsFull);
         };
-        write_run(&mut self.paths, usize::from(at), &path);
+        self.paths.write(usize::from(at), &path);
         if matches!(self.work, Work::Path(_)) {
             reserve(&mut self.owner, slot, &path);
         }

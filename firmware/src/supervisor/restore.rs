@@ -120,11 +120,11 @@ impl<
         more: &[Seg],
     ) -> Result<(), RestoreError> {
         self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
-        let (tag, len) = self.restoring;
-        let slot = usize::from(tag).wrapping_sub(1);
-        let Some(Some(f)) = self.flights.get(slot).filter(|_| tag != 0) else {
+        let Restoring { slot, len } = self.restoring;
+        let Some(Some(f)) = slot.get().and_then(|slot| self.flights.get(slot)) else {
             return Err(RestoreError::Incomplete);
         };
+        let slot = slot.get().unwrap_or(usize::MAX);
         if f.request.uas != uas {
             return Err(RestoreError::Incomplete);
         }
@@ -134,7 +134,7 @@ impl<
 
     /// Whether no restored flight waits for the rest of its path or of its windows.
     pub fn restore_complete(&self) -> bool {
-        self.restoring.0 == 0 && self.restoring_windows.0 == 0
+        self.restoring.slot == SlotRef::NONE && self.restoring_windows.slot == SlotRef::NONE
     }
 
     /// Reserving in time: the windows of the flight restored last (its path whole) for its
@@ -149,9 +149,12 @@ impl<
         uas: UasId,
         windows: impl Iterator<Item = (Tick, Tick)> + Clone,
     ) -> Result<(), RestoreError> {
-        let (tag, next, prev) = self.restoring_windows;
-        let slot = usize::from(tag).wrapping_sub(1);
-        let Some(Some(f)) = self.flights.get(slot).filter(|_| tag != 0) else {
+        let RestoringWindows {
+            slot: which,
+            next,
+            last: prev,
+        } = self.restoring_windows;
+        let Some(Some(f)) = which.get().and_then(|slot| self.flights.get(slot)) else {
             return Err(RestoreError::Incomplete);
         };
         let n = windows.clone().count();
@@ -171,7 +174,7 @@ impl<
                 }
             }
         }
-        let path = path_in(&self.paths, f).get(at..at + n).unwrap_or(&[]);
+        let path = self.paths.run(f).get(at..at + n).unwrap_or(&[]);
         let wanted = path
             .iter()
             .zip(windows)
@@ -183,7 +186,7 @@ impl<
                 Some(Some((s, *p, p.saturating_add(ticks))))
             })
             .flatten();
-        let own = tag as u8;
+        let own = which.tag();
         let Work::Time(t) = &mut self.work else {
             return Err(RestoreError::Incomplete);
         };
@@ -201,9 +204,13 @@ impl<
         }
         let next = at + n;
         self.restoring_windows = if next == usize::from(f.len) {
-            (0, 0, 0)
+            RestoringWindows::NONE
         } else {
-            (tag, next as u16, last)
+            RestoringWindows {
+                slot: which,
+                next: next as u16,
+                last,
+            }
         };
         Ok(())
     }
@@ -223,7 +230,7 @@ impl<
             return Err(RestoreError::Incomplete);
         }
         let edge = |a: Seg, b: Seg| g.successors(u32::from(a)).any(|t| t == u32::from(b));
-        let mut prev = path_in(&self.paths, &f).last().copied();
+        let mut prev = self.paths.run(&f).last().copied();
         let follows = more.iter().all(|&b| {
             let ok = prev.is_none_or(|a| edge(a, b));
             prev = Some(b);
@@ -236,7 +243,7 @@ impl<
         {
             return Err(RestoreError::BadPath);
         }
-        let own = slot as u8 + 1;
+        let own = SlotRef::of(slot).tag();
         // Reserving in time a flight holds windows, restored next, not segments.
         let in_time = matches!(self.work, Work::Time(_));
         let held = more
@@ -255,10 +262,11 @@ impl<
             // The flight's first part: its whole run is taken now (the last refusal, so a
             // refused part changes nothing), and later packings keep it whole.
             f.at = self
-                .room_for(usize::from(len))
+                .paths
+                .room_for(usize::from(len), &mut self.flights, self.restoring)
                 .ok_or(RestoreError::PathsFull)?;
         }
-        write_run(&mut self.paths, usize::from(f.at) + at, more);
+        self.paths.write(usize::from(f.at) + at, more);
         f.len += more.len() as u16;
         for s in held {
             if let Some(o) = self.owner.get_mut(usize::from(s)) {
@@ -266,11 +274,22 @@ impl<
             }
         }
         if whole && self.cfg.motion == Motion::Physical {
-            f.length_m = motion::length_m(g, path_in(&self.paths, &f));
+            f.length_m = motion::length_m(g, self.paths.run(&f));
         }
-        self.restoring = if whole { (0, 0) } else { (u16::from(own), len) };
+        self.restoring = if whole {
+            Restoring::NONE
+        } else {
+            Restoring {
+                slot: SlotRef::of(slot),
+                len,
+            }
+        };
         if whole && in_time {
-            self.restoring_windows = (u16::from(own), 0, self.ticks(f.t_alloc));
+            self.restoring_windows = RestoringWindows {
+                slot: SlotRef::of(slot),
+                next: 0,
+                last: self.ticks(f.t_alloc),
+            };
         }
         if let Some(s) = self.flights.get_mut(slot) {
             *s = Some(f);

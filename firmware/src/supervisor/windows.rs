@@ -27,7 +27,7 @@ impl<
     pub fn window_of(&self, uas: UasId, i: usize) -> Option<(Seg, Tick, Tick)> {
         let slot = self.slot_of(uas)?;
         let f = self.flights.get(slot)?.as_ref()?;
-        self.window_at(slot as u8 + 1, path_in(&self.paths, f), i)
+        self.window_at(slot as u8 + 1, self.paths.run(f), i)
     }
 
     /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
@@ -99,11 +99,11 @@ impl<
                 else {
                     continue;
                 };
-                let mut freed = t.table.release_after(tag, now, path_in(&self.paths, f));
-                freed += t.table.expire_of(tag, ended, path_in(&self.paths, f));
+                let mut freed = t.table.release_after(tag, now, self.paths.run(f));
+                freed += t.table.expire_of(tag, ended, self.paths.run(f));
                 freed_any |= freed > 0;
                 report.segments_released += freed as u32;
-                if !t.table.holds_any(tag, path_in(&self.paths, f)) {
+                if !t.table.holds_any(tag, self.paths.run(f)) {
                     let _ = self.free_slot(slot);
                     freed_any = true;
                     ev.emit(Event::Released {
@@ -121,8 +121,8 @@ impl<
                 let ended = now.saturating_sub(self.headway_ticks());
                 if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
                     let here = usize::from(f.completed).min(usize::from(f.len).saturating_sub(1));
-                    let current = path_in(&self.paths, f).get(here).copied();
-                    for s in path_in(&self.paths, f).get(..here).unwrap_or(&[]) {
+                    let current = self.paths.run(f).get(here).copied();
+                    for s in self.paths.run(f).get(..here).unwrap_or(&[]) {
                         if Some(*s) != current {
                             let _ =
                                 t.table
@@ -149,7 +149,7 @@ impl<
     /// `None` without windows.
     pub(super) fn planned_tick(&self, g: &GraphView<'_>, slot: usize) -> Option<(usize, Tick)> {
         let f = self.flights.get(slot)?.as_ref()?;
-        let (tag, path, m) = (slot as u8 + 1, path_in(&self.paths, f), f.reported_m);
+        let (tag, path, m) = (slot as u8 + 1, self.paths.run(f), f.reported_m);
         let centre = |s: Seg| g.center(u32::from(s)).unwrap_or([0.0; 3]);
         // A report at a centre, give or take the rounding of the host's sums.
         const AT_CENTRE_M: f32 = 0.05;
@@ -224,10 +224,10 @@ impl<
             let mut late = now.saturating_sub(planned);
             // Its window there is gone only for a flight that left the pool's bookkeeping
             // behind (it is past the position); nothing to move then.
-            if late > 0 && self.window_at(tag, path_in(&self.paths, f), i).is_some() {
+            if late > 0 && self.window_at(tag, self.paths.run(f), i).is_some() {
                 let mut moves: Vec<(Seg, Tick, Tick, Tick), PATH> = Vec::new();
                 for j in i..usize::from(f.len) {
-                    if let Some((s, a, b)) = self.window_at(tag, path_in(&self.paths, f), j) {
+                    if let Some((s, a, b)) = self.window_at(tag, self.paths.run(f), j) {
                         // The flight is in segment `i` or, on the leg from centre `i` past
                         // its middle, in segment `i + 1`, whose window began when the plan
                         // had it leave `i`: those windows keep their start (the next one
