@@ -46,7 +46,7 @@ impl Restoring {
     /// The run flight `f` in slot `slot` takes in the path store: its path, or the whole
     /// length its path will have while it is being restored.
     fn extent(self, f: &Flight, slot: usize) -> u16 {
-        if self.slot.get() == Some(slot) {
+        if usize::from(self.slot.0) == slot + 1 {
             self.len.max(f.len)
         } else {
             f.len
