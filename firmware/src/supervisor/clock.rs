@@ -127,3 +127,153 @@ impl<
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    #[test]
+    fn physical_motion_times_flights_by_length_and_speed_and_watches_conformance() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let physical = Config {
+            n_t: 1000,
+            motion: Motion::Physical,
+            ..Config::DEFAULT
+        };
+        assert_eq!(
+            Sup::new(Config {
+                dt_ms: 0,
+                ..physical
+            })
+            .attach(&g),
+            Err(CapacityError::Config)
+        );
+        let mut s = Box::new(Sup::new(physical));
+        s.attach(&g).unwrap();
+        let mut ev = TestOutbox::new();
+        s.step(&g, 1, &mut ev).unwrap();
+        let at = |uas, speed_cm_s| Request {
+            speed_cm_s,
+            ..req(uas, 0, 3, 1)
+        };
+        // 0 -> 1 -> 2 -> 3: 30 m of centres. At 10 m/s (the default maximum, speed 0): 3 s,
+        // 3 steps of 1 s; faster than the maximum is refused.
+        assert_eq!(
+            s.submit(&g, at(9, 1001)).unwrap(),
+            RequestReply::Rejected(Rejected::SpeedAboveMax)
+        );
+        assert_eq!(
+            s.submit(&g, at(1, 0)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 3,
+                t_check: 4,
+                len: 4
+            }
+        );
+        s.cancel(1).unwrap();
+        // At 0.1 m/s the same path takes 300 s.
+        assert_eq!(
+            s.submit(&g, at(2, 10)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 300,
+                t_check: 301,
+                len: 4
+            }
+        );
+        // Progress in metres: segment 0 is left at 5 m, 1 at 15 m.
+        s.progress_m(&g, 2, 4.0).unwrap();
+        assert_eq!(s.flight(2).unwrap().completed, 0);
+        s.progress_m(&g, 2, 15.0).unwrap();
+        assert_eq!(s.flight(2).unwrap().completed, 2);
+        assert_eq!(
+            s.progress_m(&g, 2, 14.0),
+            Err(CommandError::Backwards { completed: 2 })
+        );
+        assert_eq!(
+            s.progress_m(&g, 2, f32::NAN),
+            Err(CommandError::BadDistance)
+        );
+        // 15 m along at step 1 is where the plan has it at step 151: from then on it is
+        // `k - 151` s late. More than 10 s late at step 162: Nonconforming.
+        let mut seen = StdVec::new();
+        for k in 2..=400 {
+            ev.clear();
+            s.step(&g, k, &mut ev).unwrap();
+            for e in &ev {
+                match *e {
+                    Event::Nonconforming { .. }
+                    | Event::Contingent { .. }
+                    | Event::Conforming { .. } => seen.push((k, *e)),
+                    _ => {}
+                }
+            }
+            if k == 170 {
+                // 26 m is where the plan has it at step 261: ahead again, Conforming at the
+                // next step; then late from step 261 on, Nonconforming past 10 s (step 272),
+                // Contingent past 60 s (step 322).
+                s.progress_m(&g, 2, 26.0).unwrap();
+            }
+        }
+        assert_eq!(
+            seen,
+            [
+                (162, Event::Nonconforming { uas: 2, late_s: 11 }),
+                (171, Event::Conforming { uas: 2 }),
+                (272, Event::Nonconforming { uas: 2, late_s: 11 }),
+                (322, Event::Contingent { uas: 2, late_s: 61 }),
+            ]
+        );
+        assert_eq!(s.flight(2).unwrap().conformance(), Conformance::Contingent);
+        // A contingent flight keeps its reservations.
+        assert_eq!(s.owner_of(3), Some(2));
+    }
+
+    #[test]
+    fn time_runs_each_release_step_once_and_never_skips_one() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 10,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = TestOutbox::new();
+        // Step 0 ran at attach: again is nothing.
+        assert_eq!(s.step(&g, 0, &mut ev).unwrap(), StepReport::default());
+        assert_eq!(s.next_release_step(), Some(10));
+        // T_check 4.
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        assert_eq!(s.next_release_step(), Some(4));
+        assert_eq!(
+            s.step(&g, 5, &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: 4 })
+        );
+        assert_eq!(s.now(), 0, "a refused jump changes nothing");
+        s.step(&g, 2, &mut ev).unwrap();
+        let r = s.step(&g, 4, &mut ev).unwrap();
+        assert!(r.released);
+        assert_eq!(ev.as_slice(), &[Event::Overdue { uas: 1, t_check: 4 }]);
+        // The same step again: no second release, no repeated alert.
+        ev.clear();
+        assert_eq!(s.step(&g, 4, &mut ev).unwrap(), StepReport::default());
+        assert!(ev.is_empty());
+        assert_eq!(
+            s.step(&g, 11, &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: 10 })
+        );
+        assert_eq!(s.step(&g, 10, &mut ev).map(|r| r.released), Ok(true));
+        assert_eq!(
+            s.step(&g, 9, &mut ev),
+            Err(CommandError::TimeWentBackwards { now: 10 })
+        );
+        // Up to the next release step in one jump is fine.
+        assert_eq!(s.step(&g, 20, &mut ev).map(|r| r.released), Ok(true));
+        // Progress to a segment outside the graph names it.
+        assert_eq!(s.progress_at(1, 99), Err(CommandError::NotASegment(99)));
+    }
+}

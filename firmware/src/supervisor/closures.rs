@@ -200,3 +200,132 @@ pub fn in_box<'a>(
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use std::boxed::Box;
+
+    #[test]
+    fn close_reopen_and_blocked_paths() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config::DEFAULT));
+        s.attach(&g).unwrap();
+        let mut ev = TestOutbox::new();
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        let r = s.close(&[2u32, 6], &mut ev).unwrap();
+        assert_eq!(r.changed, 2);
+        assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 1, segment: 2 }]);
+        assert!(s.is_closed(2) && s.owner_of(2) == Some(1));
+        assert_eq!(
+            s.close(&[99u32], &mut ev),
+            Err(CommandError::NotASegment(99))
+        );
+        assert!(!s.is_closed(99 % 8), "a bad id changes nothing");
+        // 4 -> 7 needs 6, closed: a closed end is final, a closed middle is no path.
+        assert_eq!(
+            s.submit(&g, req(2, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::Search(SearchError::Inaccessible(End::Start)))
+        );
+        assert_eq!(s.submit(&g, req(3, 4, 7, 0)).unwrap(), RequestReply::Queued);
+        s.reopen(&[6u32], &mut ev).unwrap();
+        // Progress by position: in segment 2 means 0 and 1 are done.
+        s.progress_at(1, 2).unwrap();
+        assert_eq!(s.flight(1).unwrap().completed, 2);
+        assert_eq!(
+            s.progress_at(1, 1),
+            Err(CommandError::Backwards { completed: 2 })
+        );
+        assert_eq!(s.progress_at(1, 6), Err(CommandError::NotOnPath(6)));
+        // A box around segments 5 and 6 (centres (10, 10) and (20, 10), z = 10).
+        let r = s
+            .close_box(&g, [5.0, 5.0, 0.0], [25.0, 15.0, 20.0], &mut ev)
+            .unwrap();
+        assert_eq!(r.changed, 2);
+        assert!(s.is_closed(5) && s.is_closed(6) && !s.is_closed(4));
+        s.reopen(&[5u32, 6], &mut ev).unwrap();
+        s.cancel(1).unwrap();
+        assert_eq!(s.owner_of(0), None);
+        let r = s.step(&g, 50, &mut ev).unwrap();
+        assert_eq!(r.served, 1);
+        assert_eq!(s.path(s.flight(3).unwrap()), &[4, 5, 6, 7]);
+    }
+
+    #[test]
+    fn closures_nest_and_only_new_ones_block_paths() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            no_path: NoPathPolicy::RejectNow,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = TestOutbox::new();
+        // Two overlapping closures of the box around segments 5 and 6.
+        let (lo, hi) = ([5.0, 5.0, 0.0], [25.0, 15.0, 20.0]);
+        assert_eq!(s.close_box(&g, lo, hi, &mut ev).unwrap().changed, 2);
+        assert_eq!(s.close_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert_eq!(s.closures_of(5), 2);
+        // The first reopening ends one closure: still closed, no path through it.
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert!(s.is_closed(5) && s.is_closed(6));
+        assert_eq!(
+            s.submit(&g, req(1, 4, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::NoPath)
+        );
+        // The last one reopens; a third reopening changes nothing.
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 2);
+        assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
+        assert!(!s.is_closed(5) && s.closures_of(5) == 0);
+        // An id listed twice is one closure; ids and boxes count together.
+        assert_eq!(s.close(&[6, 6], &mut ev).unwrap().changed, 1);
+        assert_eq!(s.closures_of(6), 1);
+        s.close_box(&g, lo, hi, &mut ev).unwrap();
+        assert_eq!(s.reopen(&[6, 6], &mut ev).unwrap().changed, 0);
+        assert!(s.is_closed(6));
+        s.reopen_box(&g, lo, hi, &mut ev).unwrap();
+        assert!(!s.is_closed(6));
+        // A flight is told once, when airspace ahead of it is newly closed.
+        assert!(matches!(
+            s.submit(&g, req(2, 4, 7, 0)).unwrap(),
+            RequestReply::Allocated { .. }
+        ));
+        ev.clear();
+        s.close(&[6], &mut ev).unwrap();
+        assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 2, segment: 6 }]);
+        ev.clear();
+        s.close(&[6], &mut ev).unwrap();
+        assert!(ev.is_empty(), "already closed: no news");
+        s.close(&[1], &mut ev).unwrap();
+        assert!(ev.is_empty(), "not on the path");
+        s.close(&[5, 1], &mut ev).unwrap();
+        assert_eq!(
+            ev.as_slice(),
+            &[Event::PathBlocked { uas: 2, segment: 5 }],
+            "names the first closed segment ahead"
+        );
+        // Inverted and NaN boxes are refused.
+        for (lo, hi) in [
+            ([30.0, 0.0, 0.0], [0.0, 20.0, 20.0]),
+            ([f32::NAN, 0.0, 0.0], [30.0, 20.0, 20.0]),
+            ([0.0, 0.0, 0.0], [30.0, f32::NAN, 20.0]),
+        ] {
+            assert_eq!(s.close_box(&g, lo, hi, &mut ev), Err(CommandError::BadBox));
+            assert_eq!(s.reopen_box(&g, lo, hi, &mut ev), Err(CommandError::BadBox));
+        }
+        // At MAX_CLOSURES a further closure is refused and changes nothing.
+        for _ in 0..MAX_CLOSURES {
+            s.close(&[3], &mut ev).unwrap();
+        }
+        assert_eq!(s.closures_of(3), MAX_CLOSURES);
+        let before = s.closures;
+        assert_eq!(
+            s.close(&[0, 3], &mut ev),
+            Err(CommandError::ClosureLimit(3))
+        );
+        assert_eq!(s.closures, before);
+    }
+}

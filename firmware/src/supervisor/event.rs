@@ -171,3 +171,67 @@ pub struct AreaReport {
     /// Events the outbox could not take.
     pub lost_events: u32,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use std::boxed::Box;
+
+    /// Every event a phase could not hand over is counted in the report, once: two supervisors
+    /// run the same commands, one into an outbox that takes everything and one into an outbox
+    /// that takes nothing, and at every step (release, overdue, a queued request served) and
+    /// every closure the second's count is what the first received.
+    #[test]
+    fn a_full_outbox_counts_every_event_it_could_not_take() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let cfg = Config {
+            n_t: 4,
+            ..Config::DEFAULT
+        };
+        let (mut a, mut b) = (Box::new(Sup::new(cfg)), Box::new(Sup::new(cfg)));
+        a.attach(&g).unwrap();
+        b.attach(&g).unwrap();
+        let mut none: Vec<Event, 0> = Vec::new();
+        let mut seen = 0;
+        for s in [&mut a, &mut b] {
+            // Flight 1 holds 0..3, so flight 2's request for 1..2 waits; flight 3 never reports
+            // and goes overdue.
+            assert!(matches!(
+                s.submit(&g, req(1, 0, 3, 0)).unwrap(),
+                RequestReply::Allocated { .. }
+            ));
+            assert_eq!(s.submit(&g, req(2, 1, 2, 0)).unwrap(), RequestReply::Queued);
+            assert!(matches!(
+                s.submit(&g, req(3, 5, 6, 0)).unwrap(),
+                RequestReply::Allocated { .. }
+            ));
+        }
+        for k in 1..=12 {
+            if k == 2 {
+                for s in [&mut a, &mut b] {
+                    s.progress(1, 4).unwrap();
+                }
+            }
+            let mut all = TestOutbox::new();
+            let ra = a.step(&g, k, &mut all).unwrap();
+            let rb = b.step(&g, k, &mut none).unwrap();
+            assert_eq!(ra.lost_events, 0);
+            assert_eq!(rb.lost_events as usize, all.len(), "step {k}: {all:?}");
+            assert_eq!((ra.released, ra.served), (rb.released, rb.served));
+            seen += all.len();
+        }
+        // Flight 3's path is ahead of it: closing its segment blocks it.
+        let mut all = TestOutbox::new();
+        let ra = a.close(&[6], &mut all).unwrap();
+        let rb = b.close(&[6], &mut none).unwrap();
+        assert_eq!((ra.lost_events, rb.lost_events as usize), (0, all.len()));
+        assert!(all
+            .iter()
+            .any(|e| matches!(e, Event::PathBlocked { uas: 3, .. })));
+        // The steps told of a release, an overdue flight and the queued request served.
+        assert!(seen >= 3, "{seen}");
+    }
+}

@@ -618,3 +618,198 @@ impl<
         Ok(report)
     }
 }
+
+#[cfg(test)]
+mod attach_tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use crate::astar::tests::random_graph;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    #[test]
+    fn capacity_errors_change_nothing() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Supervisor::<64, 3, 32, 1>::new(Config::DEFAULT));
+        s.attach(&g).unwrap();
+        s.submit(&g, req(1, 0, 1, 0)).unwrap();
+        s.submit(&g, req(2, 4, 5, 0)).unwrap();
+        // No path (segment 1 is held): queued; then the queue is full.
+        assert_eq!(s.submit(&g, req(3, 1, 2, 0)).unwrap(), RequestReply::Queued);
+        assert_eq!(
+            s.submit(&g, req(4, 5, 6, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::QueueFull)
+        );
+        // The last flight slot, then a full flight table: refused at once, not queued.
+        assert!(matches!(
+            s.submit(&g, req(6, 2, 3, 0)).unwrap(),
+            RequestReply::Allocated { .. }
+        ));
+        let before = s.clone();
+        assert_eq!(
+            s.submit(&g, req(4, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::FlightsFull)
+        );
+        assert_eq!(
+            s.submit(&g, req(1, 6, 7, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::DuplicateUas)
+        );
+        assert_eq!(
+            s.submit(&g, req(5, 6, 7, 3)).unwrap(),
+            RequestReply::Rejected(Rejected::SubmittedInFuture)
+        );
+        assert!(s.owner == before.owner && s.flights == before.flights && s.queue == before.queue);
+        // A path longer than PATH is refused with its length.
+        let mut small = Box::new(Supervisor::<64, 2, 3, 1>::new(Config::DEFAULT));
+        small.attach(&g).unwrap();
+        assert_eq!(
+            small.submit(&g, req(1, 0, 5, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::Search(SearchError::PathTooLong {
+                needed: 6,
+                capacity: 3
+            }))
+        );
+        assert!((0..8).all(|x| small.is_accessible(x)));
+        let mut tiny = Box::new(Supervisor::<4, 2, 3, 1>::new(Config::DEFAULT));
+        assert_eq!(
+            tiny.attach(&g),
+            Err(CapacityError::Segments {
+                graph: 8,
+                capacity: 4
+            })
+        );
+    }
+
+    #[test]
+    fn an_unattached_supervisor_refuses_without_panicking() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 0,
+            alpha: f32::NAN,
+            ..Config::DEFAULT
+        }));
+        assert!(!s.is_release_step(7));
+        let mut ev = TestOutbox::new();
+        assert_eq!(s.step(&g, 1, &mut ev), Err(CommandError::WrongGraph));
+        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        assert_eq!(s.attach(&g), Err(CapacityError::Config));
+        assert_eq!(s.close(&[1u32], &mut ev), Err(CommandError::NotASegment(1)));
+    }
+
+    #[test]
+    fn an_unset_supervisor_is_configured_by_attach_with() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config::UNSET));
+        assert_eq!(s.attach(&g), Err(CapacityError::Config));
+        let mut ev = TestOutbox::new();
+        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        // Refused settings leave the old ones.
+        let bad = Config {
+            alpha: 0.5,
+            ..Config::DEFAULT
+        };
+        assert_eq!(s.attach_with(&g, bad), Err(CapacityError::Config));
+        assert_eq!(*s.config(), Config::UNSET);
+        assert_eq!(s.attach_with(&g, Config::DEFAULT), Ok(()));
+        assert_eq!(*s.config(), Config::DEFAULT);
+        assert!(s.submit(&g, req(1, 0, 1, 0)).is_ok());
+        assert!(s.step(&g, 1, &mut ev).is_ok());
+    }
+
+    /// Landmarks computed centre to centre (graph format 5 or older) are not lower bounds on
+    /// routes priced as flown: such a graph is refused, and the same graph without landmarks,
+    /// or rebuilt, is taken.
+    #[test]
+    fn a_graph_whose_landmarks_were_priced_otherwise_is_refused() {
+        let centres = [[0.0, 0.0], [50.0, 0.0], [50.0, 50.0], [0.0, 50.0]];
+        let edges = [(0, 1), (1, 2), (2, 3), (3, 0)];
+        let new = crate::astar::tests::random_floors_with_landmarks(4, &edges, &centres, 2, 2);
+        let old = skyroad_shared::graph::encode::as_format(&new, 5);
+        let mut s = Box::new(Sup::new(Config::DEFAULT));
+        let g = GraphView::from_bytes(&old).unwrap();
+        assert_eq!(s.attach(&g), Err(CapacityError::LandmarkMetric));
+        let bare = skyroad_shared::graph::encode::as_format(&random_graph(4, &edges, &centres), 5);
+        assert_eq!(s.attach(&GraphView::from_bytes(&bare).unwrap()), Ok(()));
+        assert_eq!(s.attach(&GraphView::from_bytes(&new).unwrap()), Ok(()));
+    }
+
+    #[test]
+    fn switching_policies_in_place_leaves_a_fresh_work_area() {
+        // The work area's variant is switched by zeroing it in place (`Work::zeroed_as`):
+        // after a used A* scratch and a used windows table, each policy decides as on a
+        // supervisor that never held the other.
+        type Both = Supervisor<64, 4, 32, 4, 64, 128>;
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let in_time = Config {
+            motion: Motion::Physical,
+            reservation: Reservation::TimeWindows {
+                tick_ms: 500,
+                headway_ticks: 2,
+            },
+            ..Config::DEFAULT
+        };
+        let run = |s: &mut Both, cfg: Config| {
+            s.attach_with(&g, cfg).unwrap();
+            let mut ev = TestOutbox::new();
+            for (uas, start, goal) in [(1, 0, 3), (2, 4, 1), (3, 6, 2)] {
+                s.submit(&g, req(uas, start, goal, 0)).unwrap();
+            }
+            s.step(&g, 1, &mut ev).unwrap();
+            let paths: StdVec<StdVec<Seg>> = s.flights().map(|f| s.path(f).to_vec()).collect();
+            let windows: StdVec<StdVec<(Seg, Tick, Tick)>> =
+                (1..=3).map(|u| s.windows_of(u).collect()).collect();
+            (paths, windows)
+        };
+        let fresh = |cfg: Config| run(&mut Box::new(Both::new(Config::UNSET)), cfg);
+        let (path_alone, time_alone) = (fresh(Config::DEFAULT), fresh(in_time));
+        assert!(!path_alone.0.is_empty() && time_alone.1.iter().all(|w| !w.is_empty()));
+        let mut s = Box::new(Both::new(Config::UNSET));
+        for _ in 0..2 {
+            assert_eq!(run(&mut s, Config::DEFAULT), path_alone);
+            assert_eq!(run(&mut s, in_time), time_alone);
+        }
+    }
+
+    #[test]
+    fn sizes_are_pinned() {
+        // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256,
+        // with the reference's search slots and path store.
+        type Big = Supervisor<16_384, 64, 256, 64, 0, 0, 8_192, 16_384>;
+        const { assert!(Big::BYTES <= 320 * 1024) };
+        // Pinned (on a 64-bit host) so growth is noticed; update the memory table of docs/firmware.md
+        // with them.
+        std::println!(
+            "Big {} scratch {} flight {}",
+            Big::BYTES,
+            SearchScratch::<16_384, 8_192>::BYTES,
+            core::mem::size_of::<Flight>()
+        );
+        assert_eq!(Big::BYTES, 235_472);
+        // Reserving in time the reference configuration's work area is the window table
+        // (4 096 windows) and the planner (2 816 states), with 7 bytes a segment: 90 136
+        // bytes more than the A*'s slots it replaces.
+        assert_eq!(crate::ReferenceSupervisor::BYTES, 325_608);
+        // The formula others size with stays close to the type.
+        fn close<const S: usize, const F: usize, const Q: usize, const C: usize, const P: usize>() {
+            let real = Supervisor::<S, F, 256, Q, 0, 0, C, P>::BYTES;
+            let formula = ram_bytes(S, F, Q, C, P);
+            assert!(
+                real.abs_diff(formula) <= 512 + 8 * F,
+                "{S} {F} {Q} {C} {P}: {real} vs {formula}"
+            );
+        }
+        close::<16_384, 64, 64, 8_192, 16_384>();
+        // (Configurations whose A* slots outweigh the time work area's 7 bytes a segment,
+        // which the `time-windows` feature adds and `ram_bytes`, for boards without it,
+        // leaves out.)
+        close::<4096, 32, 32, 2_048, 2_048>();
+        close::<1024, 8, 8, 1_024, 512>();
+        close::<7_434, 64, 64, 4_096, 4_096>();
+        close::<65_535, 127, 128, 32_768, 65_535>();
+    }
+}

@@ -198,3 +198,60 @@ impl<
         self.paths.held(&self.flights, self.restoring)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use std::boxed::Box;
+
+    #[test]
+    fn the_path_store_packs_finished_paths_away_and_refuses_what_cannot_fit() {
+        // A line 0 -> 1 -> ... -> 11, and a store of 10 path segments.
+        let bytes = crate::astar::tests::line_graph(12);
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Supervisor::<16, 4, 32, 4, 0, 0, 16, 10>::new(
+            Config::DEFAULT,
+        ));
+        s.attach(&g).unwrap();
+        let ok = |len| RequestReply::Allocated {
+            t_max: len,
+            t_check: len,
+            len: len as u16,
+        };
+        assert_eq!(s.submit(&g, req(1, 0, 3, 0)).unwrap(), ok(4));
+        assert_eq!(s.submit(&g, req(2, 4, 7, 0)).unwrap(), ok(4));
+        // 8 held and 3 more: refused at once, nothing held, nothing queued.
+        assert_eq!(
+            s.submit(&g, req(3, 8, 10, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::PathsFull)
+        );
+        assert_eq!(
+            (s.owner_of(8), s.waiting().count(), s.paths_held()),
+            (None, 0, 8)
+        );
+        // Once flight 1 is gone its run is a gap at the store's start: flight 3 fits only
+        // after the store is packed, and every path reads as it was allocated.
+        s.cancel(1).unwrap();
+        assert_eq!(s.submit(&g, req(3, 8, 10, 0)).unwrap(), ok(3));
+        assert_eq!(s.path(s.flight(2).unwrap()), &[4, 5, 6, 7]);
+        assert_eq!(s.path(s.flight(3).unwrap()), &[8, 9, 10]);
+        assert_eq!(s.paths_held(), 7);
+        assert_eq!(s.submit(&g, req(4, 0, 2, 0)).unwrap(), ok(3));
+        assert_eq!(s.path(s.flight(4).unwrap()), &[0, 1, 2]);
+        assert_eq!(
+            s.submit(&g, req(5, 11, 11, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::PathsFull)
+        );
+        for (uas, path) in [
+            (2, [4, 5, 6, 7].as_slice()),
+            (3, &[8, 9, 10]),
+            (4, &[0, 1, 2]),
+        ] {
+            let f = s.flight(uas).unwrap();
+            assert_eq!(s.path(f), path);
+            assert!(path.iter().all(|&x| s.owner_of(x) == Some(uas)));
+        }
+    }
+}

@@ -268,3 +268,161 @@ impl<
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    #[test]
+    fn strict_order_never_lets_a_later_request_overtake_a_waiting_one() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        for policy in [QueuePolicy::Overtaking, QueuePolicy::Strict] {
+            let mut s = Box::new(Sup::new(Config {
+                n_t: 10,
+                queue: policy,
+                ..Config::DEFAULT
+            }));
+            s.attach(&g).unwrap();
+            let mut ev = TestOutbox::new();
+            s.step(&g, 1, &mut ev).unwrap();
+            assert!(matches!(
+                s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+                RequestReply::Allocated { .. }
+            ));
+            // UAS 2 needs segment 2, held by UAS 1: it waits.
+            assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+            // UAS 3's path 5 -> 6 is free: served at once only when it may overtake.
+            let third = s.submit(&g, req(3, 5, 6, 1)).unwrap();
+            // A hopeless request behind a waiting one is judged in its turn under Strict.
+            let fourth = s.submit(&g, req(4, 1, 99, 1)).unwrap();
+            match policy {
+                QueuePolicy::Overtaking => {
+                    assert!(matches!(third, RequestReply::Allocated { .. }));
+                    assert!(matches!(fourth, RequestReply::Rejected(_)));
+                }
+                QueuePolicy::Strict => {
+                    assert_eq!(third, RequestReply::Queued);
+                    assert_eq!(fourth, RequestReply::Queued);
+                }
+            }
+            // Step 5 (UAS 1's T_check) releases nothing (no progress): UAS 2 still waits,
+            // so under Strict nothing behind it is tried.
+            ev.clear();
+            let served: u32 = (2..=5)
+                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .sum();
+            assert_eq!(served, 0);
+            assert_eq!(
+                s.waiting().count(),
+                if policy == QueuePolicy::Strict { 3 } else { 1 }
+            );
+            // UAS 1 arrives; at step 10 its path is released and the queue drains in order.
+            s.arrived(1).unwrap();
+            ev.clear();
+            let served: u32 = (6..=10)
+                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .sum();
+            let order: StdVec<u32> = ev
+                .iter()
+                .filter_map(|e| match *e {
+                    Event::Allocated { uas, .. } => Some(uas),
+                    Event::Rejected { uas, .. } => Some(uas),
+                    _ => None,
+                })
+                .collect();
+            match policy {
+                QueuePolicy::Overtaking => assert_eq!((served, order), (1, vec![2])),
+                QueuePolicy::Strict => assert_eq!((served, order), (2, vec![2, 3, 4])),
+            }
+            assert_eq!(s.waiting().count(), 0);
+        }
+    }
+
+    #[test]
+    fn allocate_release_and_retry() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            n_t: 10,
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        let mut ev = TestOutbox::new();
+        s.step(&g, 1, &mut ev).unwrap();
+        assert_eq!(
+            s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+            RequestReply::Allocated {
+                t_max: 4,
+                t_check: 5,
+                len: 4
+            }
+        );
+        for seg in 0..4 {
+            assert_eq!(s.owner_of(seg), Some(1));
+        }
+        // Segment 2 is held: a second flight through it must wait.
+        assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+        s.progress(1, 3).unwrap();
+        assert_eq!(
+            s.progress(1, 2),
+            Err(CommandError::Backwards { completed: 3 })
+        );
+        s.progress(1, 4).unwrap();
+        assert_eq!(s.progress(1, 5), Err(CommandError::BeyondPath { len: 4 }));
+        assert_eq!(s.progress(9, 1), Err(CommandError::UnknownFlight));
+        // Step 4 is no release step: nothing moves.
+        let r = s.step(&g, 4, &mut ev).unwrap();
+        assert!(!r.released);
+        assert_eq!(s.owner_of(2), Some(1));
+        // Step 5 is UAS 1's T_check: its 4 completed segments are released, it has not
+        // reported arrival so it is overdue, and the waiting UAS 2 is served.
+        let r = s.step(&g, 5, &mut ev).unwrap();
+        assert!(r.released);
+        assert_eq!(r.segments_released, 4);
+        assert_eq!(r.served, 1);
+        assert!(ev.contains(&Event::Overdue { uas: 1, t_check: 5 }));
+        assert!(ev.contains(&Event::Allocated {
+            uas: 2,
+            t_alloc: 5,
+            t_max: 3,
+            t_check: 8
+        }));
+        assert_eq!(s.path(s.flight(2).unwrap()), &[2, 3, 4]);
+        s.progress(2, 1).unwrap();
+        s.arrived(1).unwrap();
+        assert_eq!(s.arrived(1), Err(CommandError::NotFlying));
+        assert_eq!(s.progress(1, 4), Err(CommandError::NotFlying));
+        ev.clear();
+        s.step(&g, 8, &mut ev).unwrap();
+        assert!(s.flight(1).is_none(), "finished and released flights leave");
+        assert_eq!(
+            s.owner_of(2),
+            None,
+            "completed segment of UAS 2 released at its T_check"
+        );
+        assert_eq!(s.owner_of(3), Some(2), "the rest stays reserved");
+        assert!(ev.contains(&Event::Overdue { uas: 2, t_check: 8 }));
+    }
+
+    #[test]
+    fn a_wait_of_zero_steps_is_no_wait() {
+        let bytes = ring();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        let mut s = Box::new(Sup::new(Config {
+            no_path: NoPathPolicy::Wait { max_wait: 0 },
+            ..Config::DEFAULT
+        }));
+        s.attach(&g).unwrap();
+        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        assert_eq!(
+            s.submit(&g, req(2, 2, 4, 0)).unwrap(),
+            RequestReply::Rejected(Rejected::NoPath)
+        );
+        assert_eq!(s.waiting().count(), 0);
+    }
+}

@@ -276,3 +276,171 @@ impl<
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::tests::*;
+    extern crate std;
+    use crate::astar::tests::random_graph;
+    use proptest::prelude::*;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    /// Reserving in time, on small random graphs: every allocation arrives as early as a
+    /// brute-force time-expanded search over the windows held before it allows (take-off
+    /// within the wait, hovering only for a multirotor), a request that waits or is refused
+    /// for want of a plan has none, and after every command, late flights re-timed or not,
+    /// no two flights' windows of a segment come within the headway of each other.
+    #[test]
+    fn time_windows_allocate_the_earliest_arrival_and_keep_flights_apart() {
+        type Tw = Supervisor<12, 6, 12, 4, 96, 512>;
+        let strategy = (
+            3usize..8,
+            proptest::collection::vec((any::<u16>(), any::<u16>()), 4..30),
+            proptest::collection::vec((0f32..40.0, 0f32..40.0), 8),
+            proptest::collection::vec((0u8..6, any::<u16>(), any::<u16>(), any::<bool>()), 1..40),
+            0u32..3,
+        );
+        // How often the interesting things happened, over all cases.
+        let (checked, retimed) = (core::cell::Cell::new(0), core::cell::Cell::new(0));
+        // A fixed seed and a random one, half the cases each (`seeded_proptest!`).
+        let config = || ProptestConfig::with_cases(150);
+        for config in [
+            skyroad_shared::seeded_proptest_config!(fixed, config()),
+            skyroad_shared::seeded_proptest_config!(random, config()),
+        ] {
+            proptest::test_runner::TestRunner::new(config)
+                .run(&strategy, |(n, edges, centres, ops, headway)| {
+                    let centres: StdVec<[f32; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+                    let bytes = random_graph(n, &edges, &centres);
+                    let g = GraphView::from_bytes(&bytes).unwrap();
+                    let cfg = Config {
+                        n_t: 5,
+                        motion: Motion::Physical,
+                        no_path: NoPathPolicy::Wait { max_wait: 6 },
+                        reservation: Reservation::TimeWindows {
+                            tick_ms: 500,
+                            headway_ticks: headway,
+                        },
+                        ..Config::DEFAULT
+                    };
+                    let mut s = Box::new(Tw::new(cfg));
+                    s.attach(&g).unwrap();
+                    let mut ev = TestOutbox::new();
+                    let mut next_uas = 1;
+                    for (op, a, b, fixed) in ops {
+                        ev.clear();
+                        let uas: StdVec<UasId> = s.flights().map(|f| f.request.uas).collect();
+                        match op {
+                            0..=2 => {
+                                let req = Request {
+                                    uas: next_uas,
+                                    start: u32::from(a) % n as u32,
+                                    goal: u32::from(b) % n as u32,
+                                    submitted: s.now(),
+                                    speed_cm_s: 0,
+                                    airframe: if fixed {
+                                        Airframe::FIXED_WING
+                                    } else {
+                                        Airframe::MULTIROTOR
+                                    },
+                                };
+                                next_uas += 1;
+                                // The windows held before, in a table of their own.
+                                let mut t = ReservationTable::<12, 96>::new();
+                                for (i, &u) in uas.iter().enumerate() {
+                                    for w in s.windows_of(u) {
+                                        prop_assert_eq!(
+                                            t.reserve(i as u8 + 1, [w].into_iter()),
+                                            Ok(())
+                                        );
+                                    }
+                                }
+                                let mut ask = time_ask(&cfg, s.now(), 2, req).unwrap();
+                                ask.horizon = ask.latest_takeoff + 80;
+                                let want = crate::sipp::tests::brute_force(&g, &t, &ask);
+                                match s.submit(&g, req).unwrap() {
+                                    RequestReply::Allocated { .. } => {
+                                        let last = s.windows_of(req.uas).last().unwrap();
+                                        let arrival = last.2 - 1;
+                                        checked.set(checked.get() + 1);
+                                        match want {
+                                            Some(w) => prop_assert_eq!(arrival, w),
+                                            None => prop_assert!(arrival > ask.horizon),
+                                        }
+                                        let first = s.windows_of(req.uas).next().unwrap();
+                                        prop_assert!(
+                                            first.1 >= ask.now && first.1 <= ask.latest_takeoff
+                                        );
+                                    }
+                                    RequestReply::Queued
+                                    | RequestReply::Rejected(Rejected::NoPath) => {
+                                        prop_assert_eq!(want, None)
+                                    }
+                                    RequestReply::Rejected(_) => {}
+                                }
+                            }
+                            3 => {
+                                let k = s.now() + 1;
+                                match s.step(&g, k, &mut ev) {
+                                    Ok(_) | Err(CommandError::SkipsReleaseStep { .. }) => {}
+                                    Err(e) => prop_assert!(false, "step: {:?}", e),
+                                }
+                                let n = ev
+                                    .iter()
+                                    .filter(|e| matches!(e, Event::Retimed { .. }))
+                                    .count();
+                                retimed.set(retimed.get() + n);
+                            }
+                            4 => {
+                                if let Some(&u) = uas.get(usize::from(a) % uas.len().max(1)) {
+                                    let _ = s.arrived(u);
+                                }
+                            }
+                            _ => {
+                                // A flight reports a little progress (late, mostly: re-timed).
+                                if let Some(&u) = uas.get(usize::from(a) % uas.len().max(1)) {
+                                    let m = s.flight(u).map_or(0.0, |f| f.reported_m)
+                                        + f32::from(b % 8);
+                                    let _ = s.progress_m(&g, u, m);
+                                }
+                            }
+                        }
+                        // Exclusive windows, with the headway, across flights.
+                        let all: StdVec<(UasId, (Seg, Tick, Tick))> = s
+                            .flights()
+                            .flat_map(|f| {
+                                s.windows_of(f.request.uas).map(move |w| (f.request.uas, w))
+                            })
+                            .collect();
+                        for (i, &(u, (seg, a0, a1))) in all.iter().enumerate() {
+                            for &(v, (t, b0, b1)) in &all[i + 1..] {
+                                if u != v && seg == t {
+                                    prop_assert!(
+                                        a1 + headway <= b0 || b1 + headway <= a0,
+                                        "segment {}: UAS {} [{}, {}) and UAS {} [{}, {})",
+                                        seg,
+                                        u,
+                                        a0,
+                                        a1,
+                                        v,
+                                        b0,
+                                        b1
+                                    );
+                                }
+                            }
+                        }
+                    }
+                    Ok(())
+                })
+                .unwrap();
+        }
+        std::println!(
+            "allocations checked {}, re-timings {}",
+            checked.get(),
+            retimed.get()
+        );
+        assert!(checked.get() > 300 && retimed.get() > 100);
+    }
+}
