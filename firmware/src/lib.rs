@@ -39,6 +39,7 @@ pub mod radix;
 pub mod reservations;
 pub mod sipp;
 pub mod supervisor;
+pub mod time;
 
 pub use link::Link;
 pub use supervisor::{

@@ -14,7 +14,7 @@
 //! 2011).
 
 use crate::astar::Seg;
-use crate::supervisor::Tick;
+use crate::time::Tick;
 
 /// No node (list end); node `i` is stored as `i + 1`.
 const NIL: u16 = 0;

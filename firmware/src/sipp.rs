@@ -43,7 +43,7 @@ use skyroad_shared::GraphView;
 use crate::astar::{heuristic, metric, Alt, Seg};
 use crate::radix::{RadixHeap, CLOSED};
 use crate::reservations::ReservationTable;
-use crate::supervisor::Tick;
+use crate::time::Tick;
 
 const NONE: u16 = u16::MAX;
 

@@ -15,7 +15,7 @@ impl<
 {
     /// Moves the clock to `k`; whether `k` is a release step. `k` equal to the clock is not
     /// one (it ran already); a `k` past the next release step is refused.
-    pub(super) fn advance_to(&mut self, k: Tick) -> Result<bool, CommandError> {
+    pub(super) fn advance_to(&mut self, k: Step) -> Result<bool, CommandError> {
         if k < self.k {
             return Err(CommandError::TimeWentBackwards { now: self.k });
         }

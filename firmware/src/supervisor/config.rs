@@ -37,14 +37,14 @@ pub enum NoPathPolicy {
     /// (`max_wait` 0 is the same as [`NoPathPolicy::RejectNow`]).
     Wait {
         /// Longest wait, steps.
-        max_wait: Tick,
+        max_wait: Step,
     },
 }
 
 impl NoPathPolicy {
     /// Steps a request without a path may wait after its submission (0: none, refused at
     /// once).
-    pub const fn max_wait(self) -> Tick {
+    pub const fn max_wait(self) -> Step {
         match self {
             Self::RejectNow => 0,
             Self::Wait { max_wait } => max_wait,
@@ -76,7 +76,7 @@ pub enum QueuePolicy {
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Config {
     /// N_T, the release period (>= 1).
-    pub n_t: Tick,
+    pub n_t: Step,
     /// alpha >= 1: steps allowed per path segment.
     pub alpha: f32,
     /// Requests without a path now.
@@ -179,7 +179,7 @@ pub struct Request {
     /// Goal segment.
     pub goal: u32,
     /// Step at which it was submitted.
-    pub submitted: Tick,
+    pub submitted: Step,
     /// Speed, cm/s (physical motion; 0: the configured maximum).
     pub speed_cm_s: u32,
     /// Whether it can hover (reservations in time plan waits in the air only for one that

@@ -56,7 +56,7 @@ pub enum CommandError {
     /// Time went backwards.
     TimeWentBackwards {
         /// The supervisor's step.
-        now: Tick,
+        now: Step,
     },
     /// The graph given is not the one attached.
     WrongGraph,
@@ -69,7 +69,7 @@ pub enum CommandError {
     /// The step asked for lies past a release step that has not run yet: step to it first.
     SkipsReleaseStep {
         /// The release step that must run first.
-        next: Tick,
+        next: Step,
     },
 }
 

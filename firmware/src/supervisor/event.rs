@@ -11,11 +11,11 @@ pub enum Event {
         /// The UAS.
         uas: UasId,
         /// Step of allocation.
-        t_alloc: Tick,
+        t_alloc: Step,
         /// Rule 1.
-        t_max: Tick,
+        t_max: Step,
         /// Eq. 3.
-        t_check: Tick,
+        t_check: Step,
     },
     /// A waiting request gave up.
     Rejected {
@@ -38,7 +38,7 @@ pub enum Event {
         /// The UAS.
         uas: UasId,
         /// Its T_check.
-        t_check: Tick,
+        t_check: Step,
     },
     /// A closed segment lies on the remaining path of a flight.
     PathBlocked {
@@ -136,9 +136,9 @@ pub enum RequestReply {
     /// A path was reserved.
     Allocated {
         /// Rule 1.
-        t_max: Tick,
+        t_max: Step,
         /// Eq. 3.
-        t_check: Tick,
+        t_check: Step,
         /// Segments on the path.
         len: u16,
     },

@@ -18,11 +18,11 @@ pub struct Flight {
     /// Segments already released (`<= completed`).
     pub released: u16,
     /// Step of allocation.
-    pub t_alloc: Tick,
+    pub t_alloc: Step,
     /// Rule 1.
-    pub t_max: Tick,
+    pub t_max: Step,
     /// `t_alloc + t_max` (Eq. 3).
-    pub t_check: Tick,
+    pub t_check: Step,
     /// Speed, cm/s (physical motion; 0 in the paper's).
     pub speed_cm_s: u32,
     /// The path's length, metres (physical motion).
@@ -91,11 +91,11 @@ impl Flight {
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Standing {
     /// Step of allocation.
-    pub t_alloc: Tick,
+    pub t_alloc: Step,
     /// Rule 1.
-    pub t_max: Tick,
+    pub t_max: Step,
     /// Eq. 3.
-    pub t_check: Tick,
+    pub t_check: Step,
     /// Segments completed.
     pub completed: u16,
     /// Segments released.

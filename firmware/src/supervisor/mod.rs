@@ -91,15 +91,14 @@ pub const fn ram_bytes(
     2 * segments + 20 * search + 2 * pool + flights * 64 + queue * 28
 }
 
-/// Discrete time step k.
-pub type Tick = u32;
+pub use crate::time::{Step, Tick};
 /// Identifier of a UAS (unique among flights in the airspace).
 pub type UasId = u32;
 
 /// Default N_T: release every 50 steps, as in the paper's simulation.
-pub const DEFAULT_N_T: Tick = 50;
+pub const DEFAULT_N_T: Step = 50;
 /// Default longest wait of a request that found no path.
-pub const DEFAULT_MAX_WAIT: Tick = 50;
+pub const DEFAULT_MAX_WAIT: Step = 50;
 /// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
 const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
@@ -165,7 +164,7 @@ fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
 
 /// What SIPP is asked for `req` at step `k`: take-off from now until the request's wait runs
 /// out (`submitted + max_wait`), at the request's speed, in ticks.
-fn time_ask(cfg: &Config, k: Tick, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
+fn time_ask(cfg: &Config, k: Step, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
     let Reservation::TimeWindows {
         tick_ms,
         headway_ticks,
@@ -173,7 +172,7 @@ fn time_ask(cfg: &Config, k: Tick, ticks_per_step: u32, req: Request) -> Result<
     else {
         return Err(Rejected::NoPath);
     };
-    let tick = |k: Tick| k.saturating_mul(ticks_per_step);
+    let tick = |k: Step| k.saturating_mul(ticks_per_step);
     let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
         let end = if Seg::try_from(req.start).is_err() {
             End::Start
@@ -322,7 +321,7 @@ pub struct Supervisor<
     const POOL: usize = { crate::REFERENCE_POOL },
 > {
     cfg: Config,
-    k: Tick,
+    k: Step,
     graph_crc: Option<u32>,
     /// Segments of the attached graph (`<= SEGS`).
     segments: u32,
@@ -483,7 +482,7 @@ impl<
     }
 
     /// The current step.
-    pub fn now(&self) -> Tick {
+    pub fn now(&self) -> Step {
         self.k
     }
 
@@ -548,13 +547,13 @@ impl<
     }
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
-    pub fn is_release_step(&self, k: Tick) -> bool {
+    pub fn is_release_step(&self, k: Step) -> bool {
         k.checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
     }
 
     /// The first release step after the current one: the next multiple of N_T or the
     /// nearest later T_check, whichever comes first (`None` past the end of time).
-    pub fn next_release_step(&self) -> Option<Tick> {
+    pub fn next_release_step(&self) -> Option<Step> {
         let n_t = self.cfg.n_t.max(1);
         let periodic = (self.k / n_t)
             .checked_add(1)
@@ -586,7 +585,7 @@ impl<
     pub fn step(
         &mut self,
         g: &GraphView<'_>,
-        k: Tick,
+        k: Step,
         out: &mut impl Outbox,
     ) -> Result<StepReport, CommandError> {
         self.check_graph(g)?;

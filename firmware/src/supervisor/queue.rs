@@ -84,7 +84,7 @@ impl<
         &mut self,
         g: &GraphView<'_>,
         req: Request,
-    ) -> Result<(Tick, Tick, u16), Rejected> {
+    ) -> Result<(Step, Step, u16), Rejected> {
         let slot = self
             .flights
             .iter()
@@ -167,7 +167,7 @@ impl<
         }
         let len = path.len() as u16;
         let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
-            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Tick),
+            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Step),
             Motion::Physical => {
                 let v = match req.speed_cm_s {
                     0 => self.cfg.max_speed_cm_s,
@@ -182,7 +182,7 @@ impl<
                     // ground delay and hovering included.
                     Work::Time(_) => libm::ceilf(
                         self.cfg.alpha * planned_ticks as f32 / self.ticks_per_step.max(1) as f32,
-                    ) as Tick,
+                    ) as Step,
                 };
                 (v, length, t.max(1))
             }

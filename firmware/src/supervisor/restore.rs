@@ -26,7 +26,7 @@ impl<
     /// it is one, counts as run). Refused unless [`Supervisor::is_fresh`]. Then closures
     /// ([`Supervisor::close`]), flights ([`Supervisor::restore_flight`]) and waiting requests
     /// ([`Supervisor::restore_waiting`]) go back in.
-    pub fn restore_clock(&mut self, k: Tick) -> Result<(), RestoreError> {
+    pub fn restore_clock(&mut self, k: Step) -> Result<(), RestoreError> {
         if !self.is_fresh() {
             return Err(RestoreError::NotFresh);
         }

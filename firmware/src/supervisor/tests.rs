@@ -32,7 +32,7 @@ pub(super) fn ring() -> StdVec<u8> {
     )
 }
 
-pub(super) fn req(uas: u32, start: u32, goal: u32, submitted: Tick) -> Request {
+pub(super) fn req(uas: u32, start: u32, goal: u32, submitted: Step) -> Request {
     Request {
         uas,
         start,

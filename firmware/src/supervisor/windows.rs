@@ -60,7 +60,7 @@ impl<
 
     /// Step `k` in ticks of the windows (reservations in time; 0 under the whole-path
     /// lock).
-    pub fn ticks(&self, k: Tick) -> Tick {
+    pub fn ticks(&self, k: Step) -> Tick {
         k.saturating_mul(self.ticks_per_step)
     }
 
