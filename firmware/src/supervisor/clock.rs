@@ -132,9 +132,6 @@ impl<
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use std::boxed::Box;
-    use std::vec::Vec as StdVec;
 
     #[test]
     fn physical_motion_times_flights_by_length_and_speed_and_watches_conformance() {

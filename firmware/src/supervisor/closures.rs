@@ -205,8 +205,6 @@ pub fn in_box<'a>(
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use std::boxed::Box;
 
     #[test]
     fn close_reopen_and_blocked_paths() {

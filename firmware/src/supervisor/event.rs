@@ -176,8 +176,6 @@ pub struct AreaReport {
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use std::boxed::Box;
 
     /// Every event a phase could not hand over is counted in the report, once: two supervisors
     /// run the same commands, one into an outbox that takes everything and one into an outbox

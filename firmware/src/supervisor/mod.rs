@@ -622,10 +622,6 @@ impl<
 mod attach_tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use crate::astar::tests::random_graph;
-    use std::boxed::Box;
-    use std::vec::Vec as StdVec;
 
     #[test]
     fn capacity_errors_change_nothing() {

@@ -203,8 +203,6 @@ impl<
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use std::boxed::Box;
 
     #[test]
     fn the_path_store_packs_finished_paths_away_and_refuses_what_cannot_fit() {

@@ -273,9 +273,6 @@ impl<
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use std::boxed::Box;
-    use std::vec::Vec as StdVec;
 
     #[test]
     fn strict_order_never_lets_a_later_request_overtake_a_waiting_one() {

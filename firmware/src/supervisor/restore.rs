@@ -121,10 +121,12 @@ impl<
     ) -> Result<(), RestoreError> {
         self.check_graph(g).map_err(|_| RestoreError::BadPath)?;
         let Restoring { slot, len } = self.restoring;
-        let Some(Some(f)) = slot.get().and_then(|slot| self.flights.get(slot)) else {
+        let Some(slot) = slot.get() else {
             return Err(RestoreError::Incomplete);
         };
-        let slot = slot.get().unwrap_or(usize::MAX);
+        let Some(Some(f)) = self.flights.get(slot) else {
+            return Err(RestoreError::Incomplete);
+        };
         if f.request.uas != uas {
             return Err(RestoreError::Incomplete);
         }

@@ -2,11 +2,12 @@
 //! random traffic; each concern's own tests are beside it, in its file.
 
 use super::*;
-use crate::astar::tests::random_graph;
 use proptest::prelude::*;
 extern crate std;
-use std::boxed::Box;
-use std::vec::Vec as StdVec;
+// What every concern's tests use, so that `use crate::supervisor::tests::*` brings it.
+pub(super) use crate::astar::tests::random_graph;
+pub(super) use std::boxed::Box;
+pub(super) use std::vec::Vec as StdVec;
 
 pub(super) type Sup = Supervisor<64, 4, 32, 4>;
 pub(super) type TestOutbox = Vec<Event, 64>;

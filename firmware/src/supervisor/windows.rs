@@ -281,11 +281,7 @@ impl<
 mod tests {
     use super::*;
     use crate::supervisor::tests::*;
-    extern crate std;
-    use crate::astar::tests::random_graph;
     use proptest::prelude::*;
-    use std::boxed::Box;
-    use std::vec::Vec as StdVec;
 
     /// Reserving in time, on small random graphs: every allocation arrives as early as a
     /// brute-force time-expanded search over the windows held before it allows (take-off

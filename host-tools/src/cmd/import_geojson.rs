@@ -128,9 +128,7 @@ impl Args {
             ..Default::default()
         })
     }
-}
 
-impl Args {
     /// The frame's turn: `--rotate`, else `auto` without --bbox and none with it.
     pub fn rotation(&self) -> Rotation {
         match (self.rotate, &self.bbox) {
