@@ -194,7 +194,7 @@ fn center(g: &GraphView<'_>, s: Seg) -> [f32; 3] {
 ///
 /// Never below [`straight`], so the straight line to the goal stays an admissible and
 /// consistent heuristic (the triangle inequality holds for it edge by edge).
-#[inline]
+#[inline(always)]
 pub fn metric(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     if dz == 0.0 {
@@ -218,7 +218,7 @@ pub fn straight(a: [f32; 3], b: [f32; 3]) -> f32 {
 /// climbs add up by the triangle inequality), and consistent for the same reason, edge by
 /// edge. Never below [`straight`]: across floors it is the tighter bound (by up to 30% for a
 /// trip as long as it climbs), which is where the metric prices what the straight line hides.
-#[inline]
+#[inline(always)]
 pub fn heuristic(a: [f32; 3], b: [f32; 3]) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     sqrt(dx * dx + dy * dy) + dz.abs()
@@ -368,9 +368,10 @@ impl<'a> Alt<'a> {
         }
     }
 
-    /// The bound for segment `v`, metres (not `inline(always)`: inlined into the search it
-    /// cost 3% more, measured).
-    #[inline]
+    /// The bound for segment `v`, metres. A call of its own (`inline(never)`): inlined into
+    /// the search, its registers spill around the whole loop, which cost 3% more on Lower
+    /// Manhattan's worst allocation (measured with `bench firmware`).
+    #[inline(never)]
     pub(crate) fn bound(&self, v: Seg) -> f32 {
         const ROW: usize = 8 * (MAX_LANDMARKS / 2);
         // A `u16` id times at most 64 cannot overflow: one range check finds the window (the
@@ -494,6 +495,27 @@ fn pair_max(from: u32, to: u32, gf: u32, gt: u32, acc: u32) -> u32 {
     out
 }
 
+/// The search's estimate of the cost from segment `n` (centre `c`) to the goal (centre
+/// `goal_c`): the larger of [`heuristic`] and, when the graph has landmarks, their bound.
+/// Inlined into the loop, where the centre is already in registers; the landmark bound is a
+/// call of its own (inlined, its registers spilled around the loop: measured).
+#[inline(always)]
+fn estimate(landmarks: Option<&Alt<'_>>, goal_c: [f32; 3], n: Seg, c: [f32; 3]) -> f32 {
+    let e = heuristic(c, goal_c);
+    match landmarks {
+        // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
+        Some(alt) => {
+            let b = alt.bound(n);
+            if b > e {
+                b
+            } else {
+                e
+            }
+        }
+        None => e,
+    }
+}
+
 impl<const N: usize, const C: usize> SearchScratch<N, C> {
     /// Slots are `u16` below `C`, [`NONE`] above them.
     const C_FITS: () = assert!(C <= u16::MAX as usize, "C above 65 535");
@@ -606,6 +628,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
 
     /// Gives newly reached segment `s` (whose empty table entry is `at`) a slot with cost
     /// `g`, key `k` and parent slot `parent`, and opens it; `false` if every slot is taken.
+    #[inline(always)]
     fn push(&mut self, s: u16, at: usize, g: f32, k: u32, parent: u16) -> bool {
         let n = self.used;
         if let (Some(ss), Some(x)) = (
@@ -624,6 +647,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
     }
 
     /// Lowers open slot `n` to cost `g` and key `k` with a new parent.
+    #[inline(always)]
     fn decrease(&mut self, n: usize, g: f32, k: u32, parent: u16) {
         if let Some(x) = self.node.get_mut(n) {
             x.g = g;
@@ -684,21 +708,7 @@ impl<const N: usize, const C: usize> SearchScratch<N, C> {
         self.begin();
         let goal_c = center(g, t);
         let landmarks = g.landmarks().map(|l| Alt::new(l, goal));
-        let h = |n: u16, c: [f32; 3]| {
-            let e = heuristic(c, goal_c);
-            match &landmarks {
-                // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
-                Some(alt) => {
-                    let b = alt.bound(n);
-                    if b > e {
-                        b
-                    } else {
-                        e
-                    }
-                }
-                None => e,
-            }
-        };
+        let h = |n: u16, c: [f32; 3]| estimate(landmarks.as_ref(), goal_c, n, c);
         let full = SearchError::ScratchFull { slots: C };
         let at = self.find(s).err().unwrap_or(usize::MAX);
         if !self.push(s, at, 0.0, key_of(h(s, center(g, s))), NONE) {
@@ -1288,8 +1298,8 @@ pub(crate) mod tests {
 
     #[test]
     fn a_new_scratch_is_all_zero_bytes() {
-        // The supervisor switches its work area by zeroing it in place
-        // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
+        // A board's supervisor is a static of all zero bytes (in `.bss`, no image in
+        // flash): its policy's `NEW` is built from this `new()`, which must stay all zeros.
         let s = SearchScratch::<8, 4>::new();
         assert!(s
             .node

@@ -2,11 +2,12 @@
 //! bounded A* it allocates paths with, over a precomputed segment graph read in place
 //! through [`skyroad_shared::GraphView`].
 //!
-//! `no_std`, no `alloc`, no panic reachable from input, and no `unsafe` but in three places:
-//! the FPU square root of the A* on hard-float ARM targets (`astar::sqrt`), the Cortex-M4's
-//! SIMD instructions of its landmark bound there (`astar::pair_max`, register-only), and the
-//! supervisor's switch of its work area between the two policies, zeroed in place instead of
-//! built on the stack (`supervisor::Work::zeroed_as`). Every capacity is a
+//! `no_std`, no `alloc`, no panic reachable from input, and no `unsafe` but in two places:
+//! the FPU square root of the A* on hard-float ARM targets (`astar::sqrt`) and the
+//! Cortex-M4's SIMD instructions of its landmark bound there (`astar::pair_max`, both
+//! register-only inline assembly). The reservation policy is a type parameter of the
+//! supervisor ([`Policy`]: [`WholePath`] or [`TimeWindows`]), so a build carries only its
+//! own policy's scratch. Every capacity is a
 //! const generic or a named constant, and exceeding one is a typed error. The same code runs
 //! on the ground-station MCU, in `host-tools`, and in the tests.
 #![cfg_attr(not(test), no_std)]
@@ -43,7 +44,8 @@ pub mod time;
 
 pub use link::Link;
 pub use supervisor::{
-    Airframe, Config, Event, Outbox, Request, RequestReply, Reservation, Supervisor,
+    Airframe, Config, Event, Outbox, Policy, Request, RequestReply, Reservation, Supervisor,
+    TimeWindows, WholePath,
 };
 
 /// Segments of the reference configuration (the host's `build-graph --firmware-segments`
@@ -80,18 +82,27 @@ pub const REFERENCE_STATES: usize = 2_816;
 
 /// The reference configuration: [`REFERENCE_SEGMENTS`] segments, [`REFERENCE_FLIGHTS`]
 /// flights, paths of up to [`REFERENCE_PATH`] segments, [`REFERENCE_QUEUE`] waiting
-/// requests, and for reservations in time [`REFERENCE_WINDOWS`] windows and
-/// [`REFERENCE_STATES`] planner states, which share their RAM with the A* scratch (one
-/// policy runs at a time). Checked at compile time, on every target, to fit 320 KiB with
-/// the search's memory included.
+/// requests, the whole-path lock with [`REFERENCE_SEARCH`] A* slots and a path store of
+/// [`REFERENCE_POOL`]. Checked at compile time, on every target, to fit 320 KiB with the
+/// search's memory included.
 pub type ReferenceSupervisor = Supervisor<
     REFERENCE_SEGMENTS,
     REFERENCE_FLIGHTS,
     REFERENCE_PATH,
     REFERENCE_QUEUE,
-    REFERENCE_WINDOWS,
-    REFERENCE_STATES,
-    REFERENCE_SEARCH,
+    WholePath<REFERENCE_SEGMENTS, REFERENCE_SEARCH>,
     REFERENCE_POOL,
 >;
 const _: () = assert!(ReferenceSupervisor::BYTES <= 320 * 1024);
+
+/// The reference configuration reserving in time: [`REFERENCE_WINDOWS`] windows and
+/// [`REFERENCE_STATES`] planner states in place of the A* slots. Also checked to fit 320 KiB.
+pub type ReferenceTimeSupervisor = Supervisor<
+    REFERENCE_SEGMENTS,
+    REFERENCE_FLIGHTS,
+    REFERENCE_PATH,
+    REFERENCE_QUEUE,
+    TimeWindows<REFERENCE_SEGMENTS, REFERENCE_WINDOWS, REFERENCE_STATES>,
+    REFERENCE_POOL,
+>;
+const _: () = assert!(ReferenceTimeSupervisor::BYTES <= 320 * 1024);

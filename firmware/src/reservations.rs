@@ -181,6 +181,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
     /// Each window is checked against the table and linked in at once, so that the later
     /// ones are checked against it too (one pass, where checking each against all before it
     /// took a pass each); a refusal unlinks those already in.
+    #[inline(never)]
     pub fn reserve(
         &mut self,
         owner: u8,

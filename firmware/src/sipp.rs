@@ -721,8 +721,8 @@ pub(crate) mod tests {
 
     #[test]
     fn a_new_scratch_is_all_zero_bytes() {
-        // The supervisor switches its work area by zeroing it in place
-        // (`supervisor::Work::zeroed_as`): that is `new()` only while `new()` is all zeros.
+        // A board's supervisor is a static of all zero bytes (in `.bss`, no image in
+        // flash): its policy's `NEW` is built from this `new()`, which must stay all zeros.
         let s = SippScratch::<8, 4>::new();
         assert!(s.states.iter().all(|st| st.seg == 0
             && st.from == 0

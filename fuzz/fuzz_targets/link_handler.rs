@@ -17,7 +17,7 @@ use host_tools::generate::build;
 use host_tools::generate::laplace::SolveOptions;
 use libfuzzer_sys::fuzz_target;
 use skyroad_firmware::link::Link;
-use skyroad_firmware::{Config, Supervisor};
+use skyroad_firmware::{Config, Policy, Supervisor, TimeWindows, WholePath};
 use skyroad_shared::frame::{encode_signed, frame_parts_signed, MAX_FRAME};
 use skyroad_shared::graph::encode::encode as encode_graph;
 use skyroad_shared::protocol::{
@@ -57,15 +57,40 @@ fuzz_target!(|data: &[u8]| {
     } else {
         skyroad_firmware::Reservation::WholePath
     };
-    // Few A* slots and a small path store, so that searches run out of slots, paths out of
-    // room, and the store is packed.
-    let mut sup = Box::new(Supervisor::<256, 8, 64, 8, 64, 256, 64, POOL>::new(
-        Config {
-            motion,
-            reservation,
-            ..Config::DEFAULT
-        },
-    ));
+    let cfg = Config {
+        motion,
+        reservation,
+        ..Config::DEFAULT
+    };
+    // Few A* slots (or planner states) and a small path store, so that searches run out of
+    // slots, paths out of room, and the store is packed. The policy is the supervisor's type,
+    // as on a board.
+    if first & 8 != 0 {
+        run(
+            Box::new(Supervisor::<256, 8, 64, 8, TimeWindows<256, 64, 256>, POOL>::new(cfg)),
+            g,
+            data,
+            first,
+        );
+    } else {
+        run(
+            Box::new(Supervisor::<256, 8, 64, 8, WholePath<256, 64>, POOL>::new(
+                cfg,
+            )),
+            g,
+            data,
+            first,
+        );
+    }
+});
+
+/// The run on `data` against `sup`, whose first byte is `first`.
+fn run<P: Policy>(
+    mut sup: Box<Supervisor<256, 8, 64, 8, P, POOL>>,
+    g: GraphView<'_>,
+    data: &[u8],
+    first: u8,
+) {
     sup.attach(&g).expect("seed graph fits");
     let key = (first & 16 != 0).then(|| Key::new([0x5a; 32]));
     let mut link: Box<Link> = Box::new(Link::with_key(key.clone()));
@@ -83,7 +108,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let n =
         encode_signed(&hello_msg, key.as_ref().map(|k| (k, 1, 1)), &mut hello).expect("hello fits");
-    link.receive(&mut sup, &g, &hello[..n], &mut out);
+    link.receive(&mut *sup, &g, &hello[..n], &mut out);
     // A signed session attests this boot before anything else.
     let attest = HostFrame {
         seq: 1,
@@ -92,29 +117,31 @@ fuzz_target!(|data: &[u8]| {
     };
     let n =
         encode_signed(&attest, key.as_ref().map(|k| (k, 1, 2)), &mut hello).expect("attest fits");
-    link.receive(&mut sup, &g, &hello[..n], &mut out);
+    link.receive(&mut *sup, &g, &hello[..n], &mut out);
     let Some((&mode, rest)) = data.split_first() else {
         return;
     };
     let mut req_id = 2;
-    let mut send =
-        |cmd: Command, link: &mut Link, sup: &mut _, out: &mut heapless::Vec<u8, 65536>| {
-            let mut f = [0u8; MAX_FRAME];
-            let msg = HostFrame {
-                seq: req_id,
-                req_id,
-                cmd,
-            };
-            if let Ok(n) = encode_signed(
-                &msg,
-                key.as_ref().map(|k| (k, 1, 1 + u64::from(req_id))),
-                &mut f,
-            ) {
-                out.clear();
-                link.receive(sup, &g, &f[..n], out);
-            }
-            req_id += 1;
+    let mut send = |cmd: Command,
+                    link: &mut Link,
+                    sup: &mut Supervisor<256, 8, 64, 8, P, POOL>,
+                    out: &mut heapless::Vec<u8, 65536>| {
+        let mut f = [0u8; MAX_FRAME];
+        let msg = HostFrame {
+            seq: req_id,
+            req_id,
+            cmd,
         };
+        if let Ok(n) = encode_signed(
+            &msg,
+            key.as_ref().map(|k| (k, 1, 1 + u64::from(req_id))),
+            &mut f,
+        ) {
+            out.clear();
+            link.receive(sup, &g, &f[..n], out);
+        }
+        req_id += 1;
+    };
     let rest = if first & 32 != 0 {
         let (restore, rest) = rest.split_at(rest.len().min(80));
         let k = u32::from(restore.first().copied().unwrap_or(0));
@@ -232,7 +259,7 @@ fuzz_target!(|data: &[u8]| {
         let chunk = usize::from(mode / 2).max(1);
         for c in rest.chunks(chunk) {
             out.clear();
-            link.receive(&mut sup, &g, c, &mut out);
+            link.receive(&mut *sup, &g, c, &mut out);
         }
     } else {
         for (i, payload) in rest.split(|&b| b == 0xff).enumerate() {
@@ -241,7 +268,7 @@ fuzz_target!(|data: &[u8]| {
             if let Ok(n) = frame_parts_signed(&[payload], key.as_ref().map(|k| (k, 1, ts)), &mut f)
             {
                 out.clear();
-                link.receive(&mut sup, &g, &f[..n], &mut out);
+                link.receive(&mut *sup, &g, &f[..n], &mut out);
             }
         }
     }
@@ -277,4 +304,4 @@ fuzz_target!(|data: &[u8]| {
             );
         }
     }
-});
+}

@@ -248,7 +248,7 @@ impl Station {
 
     fn raw(&mut self, bytes: &[u8]) -> Vec<DeviceFrame> {
         let mut out = heapless::Vec::<u8, 8192>::new();
-        self.link.receive(&mut self.sup, &self.g, bytes, &mut out);
+        self.link.receive(&mut *self.sup, &self.g, bytes, &mut out);
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut frames = Vec::new();
         r.feed(&out, |f| {
@@ -532,7 +532,7 @@ fn arbitrary_chunking_and_interleaved_garbage_are_survived() {
     let mut replies = Vec::new();
     let mut out = heapless::Vec::<u8, 65536>::new();
     for chunk in stream.chunks(1 + (stream.len() % 13)) {
-        s.link.receive(&mut s.sup, &s.g, chunk, &mut out);
+        s.link.receive(&mut *s.sup, &s.g, chunk, &mut out);
     }
     let mut r = FrameReader::<MAX_FRAME>::new();
     r.feed(&out, |f| {
@@ -852,7 +852,7 @@ fn serve(mut sock: impl std::io::Read + std::io::Write) {
             Ok(n) => n,
         };
         let mut out = heapless::Vec::<u8, 8192>::new();
-        st.link.receive(&mut st.sup, &st.g, &buf[..n], &mut out);
+        st.link.receive(&mut *st.sup, &st.g, &buf[..n], &mut out);
         if sock.write_all(&out).is_err() {
             return;
         }
@@ -1174,7 +1174,7 @@ fn a_full_flight_table_is_refused_at_once() {
         let n = encode(&HostFrame { seq, req_id, cmd }, &mut buf).unwrap();
         seq += 1;
         let mut out = heapless::Vec::<u8, 4096>::new();
-        link.receive(&mut sup, &g, &buf[..n], &mut out);
+        link.receive(&mut *sup, &g, &buf[..n], &mut out);
         let mut got = None;
         FrameReader::<MAX_FRAME>::new().feed(&out, |f| {
             got = Some(from_payload::<DeviceFrame>(f.unwrap().payload).unwrap().msg)
@@ -1874,7 +1874,7 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
     s.link.set_boot(0x5eed_b007);
     let hello = signed_frame(0, 1, Command::Hello, &key, 1, 100);
     let mut out = heapless::Vec::<u8, 8192>::new();
-    s.link.receive(&mut s.sup, &s.g, &hello, &mut out);
+    s.link.receive(&mut *s.sup, &s.g, &hello, &mut out);
     // The reply is signed with the key, by the device's link, after the host's timestamp.
     let mut r = FrameReader::<MAX_FRAME>::new();
     let mut sigs = Vec::new();

@@ -50,7 +50,7 @@ impl Station {
     /// The device's frames for `bytes`, with whether each was signed.
     fn raw_signed(&mut self, bytes: &[u8]) -> Vec<(DeviceFrame, bool)> {
         let mut out = heapless::Vec::<u8, 8192>::new();
-        self.link.receive(&mut self.sup, &self.g, bytes, &mut out);
+        self.link.receive(&mut *self.sup, &self.g, bytes, &mut out);
         let mut r = FrameReader::<MAX_FRAME>::new();
         let mut frames = Vec::new();
         r.feed(&out, |f| {
@@ -265,7 +265,7 @@ fn a_host_frame_signed_as_link_0_is_one_more_host_link() {
     // A reply reflected back: signed by the device as link 0, newer than link 0's last.
     let mut out = heapless::Vec::<u8, 8192>::new();
     let poll = signed(21, Command::Poll, &key, 0, 40);
-    s.link.receive(&mut s.sup, &s.g, &poll, &mut out);
+    s.link.receive(&mut *s.sup, &s.g, &poll, &mut out);
     let before = (s.sup.now(), s.sup.flights().count());
     let back = s.one(&out);
     assert!(

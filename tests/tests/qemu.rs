@@ -34,7 +34,8 @@ fn start() -> Qemu {
 /// stack pointer and reports the deepest word overwritten, `Status.stack_peak`).
 const STACK_BUDGET: u32 = 32 * 1024;
 
-/// After a scenario: the firmware's stack peak was measured and is within [`STACK_BUDGET`].
+/// After a scenario: the firmware's stack peak (start-up and the main loop: the board paints
+/// the stack before it attaches the graph) was measured and is within [`STACK_BUDGET`].
 fn stack_within_budget<T: Transport>(c: &mut Client<T>, what: &str) {
     let Reply::Status(st) = c.call(Command::Status).unwrap().reply else {
         panic!("{what}: no status");
@@ -391,6 +392,8 @@ fn signed_frames_in_qemu_are_obeyed_and_forged_or_replayed_ones_refused() {
     let q = Qemu::start(&elf, false).unwrap_or_else(|e| panic!("{e:#} ({NEEDS})"));
     let mut c = Client::new(q).with_key(key.clone(), 1);
     let emulated = run(&mut c, &g, &cfg, &reqs).unwrap();
+    // Start-up and the main loop of the signed build (the signature checks' buffers too).
+    stack_within_budget(&mut c, "signed");
     let sim = BoardSimLink::with_capacity(g, cfg.ground_station(), None).unwrap();
     let hosted = run(&mut Client::new(sim), &g, &cfg, &reqs).unwrap();
     assert_eq!(emulated.flights, hosted.flights);

@@ -10,8 +10,9 @@
 //! `SKYROAD_FLIGHTS`, `SKYROAD_PATH` and `SKYROAD_QUEUE` (64, 256, 64 by default), the A*'s
 //! slots (the most segments one search may reach) from `SKYROAD_SEARCH` (2 304, or the
 //! graph's segments if fewer), the path store all flights share from `SKYROAD_POOL` (4 096
-//! segments, at least `SKYROAD_PATH`); with the feature `time-windows` also
-//! `SKYROAD_WINDOWS` and `SKYROAD_STATES` (4 096 and 2 816).
+//! segments, at least `SKYROAD_PATH`); with the feature `time-windows` the supervisor
+//! reserves in time (`capacity::BoardPolicy`), its window table and planner sized by
+//! `SKYROAD_WINDOWS` and `SKYROAD_STATES` (4 096 and 2 816) in place of the A*'s slots.
 //! `SKYROAD_SEGMENTS` sets more segments than the graph's (room for a larger graph later),
 //! and `SKYROAD_CAPACITY=reference` builds the reference configuration
 //! (`skyroad_firmware::ReferenceSupervisor`, 16 384 segments) instead. A graph that does not
@@ -171,6 +172,31 @@ fn capacity(graph: &std::path::Path, segments: usize) -> String {
             graph.display()
         ));
     }
+    // The policy is the supervisor's type: a whole-path build carries the A*'s slots and no
+    // window table, one reserving in time the table and SIPP's states and no A* slots.
+    let (policy, policy_what, policy_capacities) = if in_time {
+        (
+            "skyroad_firmware::TimeWindows<SEGMENTS, WINDOWS, STATES>",
+            "reserving in time",
+            format!(
+                "/// Time windows held at once.
+pub const WINDOWS: usize = {windows};
+/// Planner states per search.
+pub const STATES: usize = {states};
+"
+            ),
+        )
+    } else {
+        (
+            "skyroad_firmware::WholePath<SEGMENTS, SEARCH>",
+            "the whole-path lock",
+            format!(
+                "/// A* slots: the most segments one search may reach.
+pub const SEARCH: usize = {search};
+"
+            ),
+        )
+    };
     format!(
         "/// Capacities of this build ({what}; `build.rs`).
 pub const SEGMENTS: usize = {segs};
@@ -180,16 +206,12 @@ pub const FLIGHTS: usize = {flights};
 pub const PATH: usize = {path};
 /// Waiting requests.
 pub const QUEUE: usize = {queue};
-/// Time windows held at once (reservations in time; 0: whole-path only).
-pub const WINDOWS: usize = {windows};
-/// Planner states per search (reservations in time; 0: whole-path only).
-pub const STATES: usize = {states};
-/// A* slots: the most segments one search may reach.
-pub const SEARCH: usize = {search};
-/// Path store: the segments all flights' paths hold at once.
+{policy_capacities}/// Path store: the segments all flights' paths hold at once.
 pub const POOL: usize = {pool};
+/// This build's reservation policy ({policy_what}).
+pub type BoardPolicy = {policy};
 /// This build's supervisor.
-pub type BoardSupervisor = skyroad_firmware::Supervisor<SEGMENTS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>;
+pub type BoardSupervisor = skyroad_firmware::Supervisor<SEGMENTS, FLIGHTS, PATH, QUEUE, BoardPolicy, POOL>;
 "
     )
 }

@@ -7,11 +7,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// Moves the clock to `k`; whether `k` is a release step. `k` equal to the clock is not
     /// one (it ran already); a `k` past the next release step is refused.
@@ -80,7 +78,7 @@ impl<
         let (from, to) = (usize::from(f.released), usize::from(f.completed));
         let uas = f.request.uas;
         f.released = f.completed;
-        let freed = release(
+        let freed = whole_path::release(
             &mut self.owner,
             slot,
             self.paths.run(f).get(from..to).unwrap_or(&[]),

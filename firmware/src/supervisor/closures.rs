@@ -7,11 +7,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// Closes segments (an anomaly): they leave V until reopened as often as they were
     /// closed. An id listed twice counts once. Every flight whose remaining path crosses a
@@ -152,7 +150,7 @@ impl<
     /// over the attached graph.
     pub fn occupancy(&self) -> (u32, u32) {
         let n = self.segments as usize;
-        if let Work::Time(_) = &self.work {
+        if P::IN_TIME {
             return (0..self.segments).fold((0, 0), |(r, c), s| {
                 let s = s as Seg;
                 (

@@ -94,10 +94,9 @@ pub enum CapacityError {
         /// The most the policy can name.
         most: usize,
     },
-    /// Reservations in time asked of a supervisor built without the `time-windows` feature,
-    /// without a window pool or planner states (`WINDOWS` or `STATES` 0), or without
-    /// physical motion, or with a tick that
-    /// does not divide the step.
+    /// Reservations in time asked of a supervisor built with the whole-path lock, or of one
+    /// reserving in time without a window pool or planner states (`WINDOWS` or `STATES` 0),
+    /// without physical motion, or with a tick that does not divide the step.
     TimeWindows,
     /// The graph's landmarks were computed under another route metric than the one the
     /// supervisor prices routes with (a format-5 or older file: centre to centre). Their bound
@@ -105,6 +104,9 @@ pub enum CapacityError {
     /// looser, and the graph's figures and the search budgets were measured on flown ones: a
     /// stale graph is refused where it would be silently slower. Rebuild it.
     LandmarkMetric,
+    /// The whole-path lock asked of a supervisor built to reserve in time
+    /// ([`super::TimeWindows`]).
+    WholePath,
 }
 
 /// Why a restore step was refused ([`Supervisor::restore_clock`],
@@ -216,6 +218,10 @@ impl core::fmt::Display for CapacityError {
             Self::LandmarkMetric => write!(
                 f,
                 "the graph's landmarks were computed centre to centre (graph format 5 or older), not as routes are flown: their bound is looser than the searches were measured with; rebuild the graph with build-graph"
+            ),
+            Self::WholePath => write!(
+                f,
+                "the whole-path lock asked of a supervisor built to reserve in time"
             ),
         }
     }

@@ -7,11 +7,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// The flight of `uas`, if it is still flying.
     pub(super) fn flying_mut(&mut self, uas: UasId) -> Result<&mut Flight, CommandError> {
@@ -113,10 +111,9 @@ impl<
     pub(super) fn free_slot(&mut self, slot: usize) -> usize {
         let mut freed = 0;
         if let Some(Some(f)) = self.flights.get(slot) {
-            freed = match &mut self.work {
-                Work::Path(_) => usize::from(release(&mut self.owner, slot, self.paths.run(f))),
-                Work::Time(t) => t.table.release(slot as u8 + 1, self.paths.run(f)),
-            };
+            freed = self
+                .policy
+                .release(&mut self.owner, slot, self.paths.run(f));
         }
         if let Some(f) = self.flights.get_mut(slot) {
             *f = None;

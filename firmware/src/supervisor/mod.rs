@@ -28,14 +28,20 @@
 //!   current step again does nothing, and a jump past a release step is refused with the step
 //!   that must come first ([`CommandError::SkipsReleaseStep`]), so no release is ever skipped.
 //!
-//! Memory: see [`Supervisor::BYTES`]; it is `20 * SEARCH` for the A*'s slots, `2 * SEGS` for
-//! the owner/closed byte and the closure count per segment, `2 * POOL` for the path store
-//! all flights share, and about 60 bytes per flight ([`ram_bytes`], the one place the formula
-//! is written, for sizing before the type exists); with the `time-windows` feature the time
-//! work area, 7 bytes per segment and more, shares its bytes with the A*'s.
+//! The reservation policy is the type parameter `P` ([`Policy`]): [`WholePath`], the paper's
+//! lock, or [`TimeWindows`], reserving in time. It is fixed when the supervisor is built,
+//! and its scratch is part of its type.
+//!
+//! Memory: see [`Supervisor::BYTES`]; under the whole-path lock it is `20 * SEARCH` for the
+//! A*'s slots, `2 * SEGS` for the owner/closed byte and the closure count per segment,
+//! `2 * POOL` for the path store all flights share, and about 60 bytes per flight
+//! ([`ram_bytes`], the one place the formula is written, for sizing before the type exists);
+//! reserving in time the window table and SIPP's states (7 bytes per segment, 12 per
+//! window, 32 per state) take the A* slots' place.
 //!
 //! The files, one concern each: this one holds the type, attach, the accessors and [`step`]
-//! (the list of its phases); [`config`](Config) the capacities, policies and requests;
+//! (the list of its phases); `policy` the reservation policy's trait, `whole_path` and
+//! `windows` its two implementations; [`config`](Config) the capacities, policies and requests;
 //! `error` the refusals; `event` the events, the [`Outbox`] and the replies; `flight` a
 //! flight and where it stood; `path_store` the path store all flights share; `queue` the
 //! requests and the waiting queue; `clock` the release steps, conformance and overdue flights;
@@ -52,6 +58,7 @@ use crate::astar::{metric, End, SearchError, SearchScratch, Seg};
 use crate::motion::{self, Conformance, Motion};
 use crate::reservations::{ReservationTable, ReserveError};
 use crate::sipp::{Ask, SippError, SippScratch};
+use policy::{sealed, Airspace, Plan};
 
 mod clock;
 mod closures;
@@ -61,10 +68,12 @@ mod event;
 mod flight;
 mod flight_reports;
 mod path_store;
+mod policy;
 mod queue;
 mod restore;
 #[cfg(test)]
 mod tests;
+mod whole_path;
 mod windows;
 
 pub use closures::in_box;
@@ -73,13 +82,15 @@ pub use error::*;
 pub use event::*;
 pub use flight::*;
 use path_store::{PathStore, Restoring, RestoringWindows, SlotRef};
+pub use policy::Policy;
+pub use whole_path::WholePath;
+pub use windows::TimeWindows;
 
 /// RAM of a supervisor with these capacities, bytes, before the type exists (`build-graph`
 /// prints it for a graph): 2 per segment (the owner/closed byte, the closure count), 20 per
 /// search slot, 2 per segment of the path store, 64 per
 /// flight, 28 per waiting request (the longest path, `PATH`, costs no RAM: paths share the
-/// store). Without the `time-windows` feature (a board's default build): with it the work
-/// area is at least 7 bytes a segment. Within 512 bytes and 8 per flight of
+/// store). Under the whole-path lock (a board's default build). Within 512 bytes and 8 per flight of
 /// [`Supervisor::BYTES`] (a test checks it on several configurations).
 pub const fn ram_bytes(
     segments: usize,
@@ -102,12 +113,22 @@ pub const DEFAULT_MAX_WAIT: Step = 50;
 /// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
 const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
-// The reservation policy's seams. The paper's policy (whole path, from allocation to the
-// release step after the flight passed) lives in these three functions and in what calls
-// them: `reserve` at allocation ([`Supervisor::try_allocate`]), `release` at each release
-// step (the travelled part) and at a cancel (all of it), and `accessible` as the search's
-// filter. A policy that reserves in time replaces them, not the phases around them.
 
+/// Whether segment `s` is in the owner table and closed.
+#[inline]
+fn closed(owner: &[u8], s: Seg) -> bool {
+    owner
+        .get(usize::from(s))
+        .is_some_and(|o| o & CLOSED_BIT != 0)
+}
+
+/// Whether segment `s` is in the owner table and not closed (held or not).
+#[inline]
+fn open(owner: &[u8], s: Seg) -> bool {
+    owner
+        .get(usize::from(s))
+        .is_some_and(|o| o & CLOSED_BIT == 0)
+}
 /// Whether a request refused with `r` waits (as the policy allows) for a path to appear:
 /// none was found now, or the search ran out of slots before it could tell (a search that
 /// finds no path reaches every segment it can, and the slots are fewer than the segments;
@@ -130,75 +151,6 @@ fn flying_mut(flights: &mut [Option<Flight>], uas: UasId) -> Result<&mut Flight,
         return Err(CommandError::NotFlying);
     }
     Ok(f)
-}
-
-/// Whether segment `s` is in W (neither closed nor held): what the search may use.
-fn accessible(owner: &[u8], s: Seg) -> bool {
-    owner.get(usize::from(s)) == Some(&0)
-}
-
-/// Flight `slot` holds `path` (W-bar gains it).
-fn reserve(owner: &mut [u8], slot: usize, path: &[Seg]) {
-    for &s in path {
-        if let Some(o) = owner.get_mut(usize::from(s)) {
-            *o = slot as u8 + 1;
-        }
-    }
-}
-
-/// The segments of `segments` that flight `slot` holds leave W-bar (a closed one stays
-/// closed); how many.
-fn release(owner: &mut [u8], slot: usize, segments: &[Seg]) -> u16 {
-    let tag = slot as u8 + 1;
-    let mut freed = 0;
-    for &s in segments {
-        if let Some(o) = owner.get_mut(usize::from(s)) {
-            if *o & OWNER_MASK == tag {
-                *o &= CLOSED_BIT;
-                freed += 1;
-            }
-        }
-    }
-    freed
-}
-
-/// What SIPP is asked for `req` at step `k`: take-off from now until the request's wait runs
-/// out (`submitted + max_wait`), at the request's speed, in ticks.
-fn time_ask(cfg: &Config, k: Step, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
-    let Reservation::TimeWindows {
-        tick_ms,
-        headway_ticks,
-    } = cfg.reservation
-    else {
-        return Err(Rejected::NoPath);
-    };
-    let tick = |k: Step| k.saturating_mul(ticks_per_step);
-    let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
-        let end = if Seg::try_from(req.start).is_err() {
-            End::Start
-        } else {
-            End::Goal
-        };
-        return Err(Rejected::Search(SearchError::NotASegment(end)));
-    };
-    let v = match req.speed_cm_s {
-        0 => cfg.max_speed_cm_s,
-        v => v,
-    };
-    let now = tick(k);
-    let latest_takeoff = tick(req.submitted.saturating_add(cfg.no_path.max_wait())).max(now);
-    Ok(Ask {
-        start,
-        goal,
-        now,
-        speed_m_s: cm_s(v),
-        dt_s: tick_ms as f32 / 1000.0,
-        headway: headway_ticks,
-        // The search ends sooner on its states and budget; this only keeps sums finite.
-        horizon: latest_takeoff.saturating_add(1 << 24),
-        latest_takeoff,
-        hover: req.airframe.hovers(),
-    })
 }
 
 /// The event telling that flight `uas`, `late_s` seconds behind, now stands `standing`.
@@ -231,93 +183,18 @@ struct Waiting {
     seq: u32,
 }
 
-/// The search's working memory and, for reservations in time, the table of windows: one or
-/// the other, so a supervisor able to reserve in time costs no more RAM than the A* scratch
-/// when `7 * SEGS + 12 * WINDOWS + 32 * STATES <= 20 * SEARCH` (without the `time-windows`
-/// feature the time work area is sized for no segment). `repr(u8)`: the first variant
-/// has tag 0, so a fresh supervisor is all zero bytes (`.bss`).
-#[derive(Clone)]
-#[repr(u8)]
-#[allow(clippy::large_enum_variant)]
-enum Work<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize> {
-    /// The paper's whole-path lock: A* over the accessible segments.
-    Path(SearchScratch<SEGS, SEARCH>),
-    /// Reservations in time.
-    #[allow(dead_code, reason = "built in place, by zeroing: Work::zeroed_as")]
-    Time(TimeWork<SEGS, WINDOWS, STATES>),
-}
-
-impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize, const SEARCH: usize>
-    Work<SEGS, WINDOWS, STATES, SEARCH>
-{
-    /// Switches to the whole-path lock's scratch, in place ([`Work::zeroed_as`]).
-    fn become_path(&mut self) {
-        self.zeroed_as(false);
-    }
-
-    /// Switches to reservations in time, in place ([`Work::zeroed_as`]).
-    fn become_time(&mut self) {
-        self.zeroed_as(true);
-    }
-
-    /// Makes this `Work` the fresh value of `Time` (`time`) or `Path`, in place.
-    ///
-    /// Safe Rust cannot change an enum's variant in place: `*self = Work::Time(..)` builds the
-    /// new value and copies it, and LLVM built it on the stack: a 385 KB start-up frame for
-    /// the reference configuration switching to reservations in time, 104 KiB for a
-    /// graph-sized A* scratch, inside the link's command handler. A real board's stack (a
-    /// NUCLEO-F429ZI's is 64 KiB) does not survive that. Zeroing in place costs no stack.
-    #[allow(unsafe_code)]
-    fn zeroed_as(&mut self, time: bool) {
-        let p: *mut Self = self;
-        // SAFETY: `Work` is `repr(u8)`: its layout is a `repr(C)` union of `repr(C)` structs,
-        // each a `u8` tag (0 for `Path`, 1 for `Time`: the order of declaration) followed by
-        // the variant's field (RFC 2195, "primitive representations"). All zero bytes after
-        // the tag are each variant's `new()` value: a new `SearchScratch`, `ReservationTable`
-        // and `SippScratch` are all zero bytes (so a supervisor static is in `.bss`; the
-        // tests `a_new_scratch_is_all_zero_bytes` of `astar` and `sipp` and
-        // `two_bytes_a_segment_and_twelve_a_window` of `reservations` check their `new()`s
-        // field by field, and `build-firmware` fails when the supervisor's static needs a
-        // `.data` image).
-        // The tag written is one of the two. No field owns memory or has drop glue, so overwriting the
-        // old value leaks nothing. `p` comes from a `&mut`, valid for `size_of::<Self>()`
-        // bytes, and nothing else refers to them meanwhile.
-        unsafe {
-            core::ptr::write_bytes(p.cast::<u8>(), 0, core::mem::size_of::<Self>());
-            p.cast::<u8>().write(u8::from(time));
-        }
-    }
-}
-
-#[derive(Clone)]
-#[cfg(feature = "time-windows")]
-struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
-    table: ReservationTable<SEGS, WINDOWS>,
-    sipp: SippScratch<SEGS, STATES>,
-}
-
-/// Without the `time-windows` feature the same fields, sized for no segment: never used, as
-/// attach refuses [`Reservation::TimeWindows`] ([`CapacityError::TimeWindows`]).
-#[derive(Clone)]
-#[cfg(not(feature = "time-windows"))]
-struct TimeWork<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
-    table: ReservationTable<0, WINDOWS>,
-    sipp: SippScratch<0, STATES>,
-}
-
 /// The supervisor, with its capacities in the type: `SEGS` segments, `FLIGHTS` flights (at
-/// most [`MAX_FLIGHTS`]), `PATH` segments per path, `QUEUE` waiting requests, and for
-/// reservations in time ([`Reservation::TimeWindows`]) `WINDOWS` windows held at once and
-/// `STATES` planner states per search (both 0 by default: whole-path only).
+/// most [`MAX_FLIGHTS`] under the whole-path lock), `PATH` segments per path, `QUEUE`
+/// waiting requests, the reservation policy `P` with its own capacities (by default the
+/// whole-path lock with an A* slot for every segment; [`TimeWindows`] reserves in time) and
+/// `POOL` segments of the path store all flights share.
 #[derive(Clone)]
 pub struct Supervisor<
     const SEGS: usize,
     const FLIGHTS: usize,
     const PATH: usize,
     const QUEUE: usize,
-    const WINDOWS: usize = 0,
-    const STATES: usize = 0,
-    const SEARCH: usize = SEGS,
+    P: Policy = WholePath<SEGS>,
     const POOL: usize = { crate::REFERENCE_POOL },
 > {
     cfg: Config,
@@ -339,7 +216,8 @@ pub struct Supervisor<
     restoring: Restoring,
     /// Restoring in time: the flight whose windows are still arriving.
     restoring_windows: RestoringWindows,
-    work: Work<SEGS, WINDOWS, STATES, SEARCH>,
+    /// The reservation policy and its scratch.
+    policy: P,
 }
 
 impl<
@@ -347,11 +225,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// RAM taken by this configuration, bytes.
     pub const BYTES: usize = core::mem::size_of::<Self>();
@@ -367,6 +243,8 @@ impl<
     );
     /// The path store is indexed by `u16`.
     const POOL_FITS: () = assert!(POOL <= u16::MAX as usize, "POOL above 65 535");
+    /// The policy's scratch is sized for the supervisor's segments.
+    const POLICY_FITS: () = assert!(P::SEGMENTS == SEGS, "the policy's SEGS differ");
 
     /// A supervisor at k = 0 with everything accessible (`const`: it can live in a static).
     /// Call [`Supervisor::attach`] before use.
@@ -375,6 +253,8 @@ impl<
         let () = Self::FLIGHTS_FIT;
         #[allow(clippy::let_unit_value)]
         let () = Self::POOL_FITS;
+        #[allow(clippy::let_unit_value)]
+        let () = Self::POLICY_FITS;
         Self {
             cfg,
             k: 0,
@@ -389,7 +269,7 @@ impl<
             ticks_per_step: 0,
             restoring: Restoring::NONE,
             restoring_windows: RestoringWindows::NONE,
-            work: Work::Path(SearchScratch::new()),
+            policy: P::NEW,
         }
     }
 
@@ -429,36 +309,7 @@ impl<
         {
             return Err(CapacityError::Config);
         }
-        self.ticks_per_step = match c.reservation {
-            Reservation::WholePath if FLIGHTS > MAX_FLIGHTS => {
-                return Err(CapacityError::Flights {
-                    capacity: FLIGHTS,
-                    most: MAX_FLIGHTS,
-                })
-            }
-            Reservation::WholePath => 0,
-            Reservation::TimeWindows { tick_ms, .. } => {
-                if !cfg!(feature = "time-windows")
-                    || WINDOWS == 0
-                    || STATES == 0
-                    || c.motion != Motion::Physical
-                    || tick_ms == 0
-                    || c.dt_ms % tick_ms != 0
-                {
-                    return Err(CapacityError::TimeWindows);
-                }
-                c.dt_ms / tick_ms
-            }
-        };
-        match (&mut self.work, c.reservation) {
-            (Work::Path(_), Reservation::WholePath)
-            | (Work::Time(_), Reservation::TimeWindows { .. }) => {}
-            (w, Reservation::WholePath) => w.become_path(),
-            (w, Reservation::TimeWindows { .. }) => w.become_time(),
-        }
-        if let Work::Time(t) = &mut self.work {
-            t.table.clear();
-        }
+        self.ticks_per_step = self.policy.attach(&self.cfg, FLIGHTS)?;
         self.k = 0;
         self.owner = [0; SEGS];
         self.closures = [0; SEGS];
@@ -504,17 +355,7 @@ impl<
     /// The flight holding a segment, if any (W-bar; reserving in time: the flight whose
     /// window covers the current step's tick).
     pub fn owner_of(&self, s: Seg) -> Option<UasId> {
-        let o = match &self.work {
-            Work::Path(_) => self.owner.get(usize::from(s)).copied().unwrap_or(0) & OWNER_MASK,
-            Work::Time(t) => {
-                let now = self.ticks(self.k);
-                t.table
-                    .windows(s)
-                    .find(|w| w.start <= now && now < w.end)
-                    .map_or(0, |w| w.owner)
-            }
-        };
-        self.uas_of_tag(o)
+        self.uas_of_tag(self.policy.holder(&self.owner, s, self.ticks(self.k)))
     }
 
     /// The UAS of the flight an owner tag names (slot + 1; 0 names none).
@@ -527,9 +368,7 @@ impl<
 
     /// Whether a segment is closed (removed from V).
     pub fn is_closed(&self, s: Seg) -> bool {
-        self.owner
-            .get(usize::from(s))
-            .is_some_and(|o| o & CLOSED_BIT != 0)
+        closed(&self.owner, s)
     }
 
     /// How many closures cover a segment (0: open).
@@ -537,13 +376,10 @@ impl<
         self.closures.get(usize::from(s)).copied().unwrap_or(0)
     }
 
-    /// Whether a segment is accessible (in W): neither held (reserving in time: at the
-    /// current step) nor closed.
+    /// Whether a segment is accessible (in W): in the supervisor's table, neither held
+    /// (reserving in time: at the current step) nor closed.
     pub fn is_accessible(&self, s: Seg) -> bool {
-        match &self.work {
-            Work::Path(_) => accessible(&self.owner, s),
-            Work::Time(_) => !self.is_closed(s) && self.owner_of(s).is_none(),
-        }
+        open(&self.owner, s) && self.owner_of(s).is_none()
     }
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
@@ -593,26 +429,9 @@ impl<
         let before = self.k;
         let release = self.advance_to(k)?;
         let mut ev = Events::new(out);
-        if matches!(self.work, Work::Time(_)) {
-            self.step_in_time(g, self.k != before, release, &mut report, &mut ev);
-            report.lost_events = ev.lost();
-            return Ok(report);
-        }
-        if self.k != before {
-            self.watch_conformance(&mut ev);
-        }
-        if release {
-            // A release step, in phases: per flight, its travelled segments leave W-bar, an
-            // overdue flight is told, a finished one frees its slot; then the waiting
-            // requests are retried in submission order.
-            report.released = true;
-            for slot in 0..FLIGHTS {
-                self.release_travelled(slot, &mut report, &mut ev);
-                self.flag_overdue(slot, &mut ev);
-                self.free_if_finished(slot);
-            }
-            self.retry_waiting(g, &mut report, &mut ev);
-        }
+        // The policy's phases: whole path, conformance and the release step's (`whole_path`);
+        // in time, re-timing and the windows' (`windows`).
+        P::step(self, g, self.k != before, release, &mut report, &mut ev);
         report.lost_events = ev.lost();
         Ok(report)
     }
@@ -733,11 +552,7 @@ mod attach_tests {
     }
 
     #[test]
-    fn switching_policies_in_place_leaves_a_fresh_work_area() {
-        // The work area's variant is switched by zeroing it in place (`Work::zeroed_as`):
-        // after a used A* scratch and a used windows table, each policy decides as on a
-        // supervisor that never held the other.
-        type Both = Supervisor<64, 4, 32, 4, 64, 128>;
+    fn each_policy_refuses_the_other_s_settings_and_ids_outside_its_table() {
         let bytes = ring();
         let g = GraphView::from_bytes(&bytes).unwrap();
         let in_time = Config {
@@ -748,33 +563,24 @@ mod attach_tests {
             },
             ..Config::DEFAULT
         };
-        let run = |s: &mut Both, cfg: Config| {
-            s.attach_with(&g, cfg).unwrap();
-            let mut ev = TestOutbox::new();
-            for (uas, start, goal) in [(1, 0, 3), (2, 4, 1), (3, 6, 2)] {
-                s.submit(&g, req(uas, start, goal, 0)).unwrap();
-            }
-            s.step(&g, 1, &mut ev).unwrap();
-            let paths: StdVec<StdVec<Seg>> = s.flights().map(|f| s.path(f).to_vec()).collect();
-            let windows: StdVec<StdVec<(Seg, Tick, Tick)>> =
-                (1..=3).map(|u| s.windows_of(u).collect()).collect();
-            (paths, windows)
-        };
-        let fresh = |cfg: Config| run(&mut Box::new(Both::new(Config::UNSET)), cfg);
-        let (path_alone, time_alone) = (fresh(Config::DEFAULT), fresh(in_time));
-        assert!(!path_alone.0.is_empty() && time_alone.1.iter().all(|w| !w.is_empty()));
-        let mut s = Box::new(Both::new(Config::UNSET));
-        for _ in 0..2 {
-            assert_eq!(run(&mut s, Config::DEFAULT), path_alone);
-            assert_eq!(run(&mut s, in_time), time_alone);
-        }
+        type Tw = Supervisor<8, 2, 8, 1, TimeWindows<8, 16, 64>>;
+        let mut wp = Box::new(Supervisor::<8, 2, 8, 1>::new(in_time));
+        assert_eq!(wp.attach(&g), Err(CapacityError::TimeWindows));
+        let mut tw = Box::new(Tw::new(Config::DEFAULT));
+        assert_eq!(tw.attach(&g), Err(CapacityError::WholePath));
+        // Refused settings leave the old ones; each takes its own.
+        assert_eq!(wp.attach_with(&g, Config::DEFAULT), Ok(()));
+        assert_eq!(tw.attach_with(&g, in_time), Ok(()));
+        assert!((0..8).all(|s| wp.is_accessible(s) && tw.is_accessible(s)));
+        assert!(!wp.is_accessible(8) && !tw.is_accessible(8));
+        assert_eq!(wp.windows_of(1).count(), 0);
     }
 
     #[test]
     fn sizes_are_pinned() {
         // The configuration the issue asks for: 16 384 segments, 64 flights, paths of 256,
         // with the reference's search slots and path store.
-        type Big = Supervisor<16_384, 64, 256, 64, 0, 0, 8_192, 16_384>;
+        type Big = Supervisor<16_384, 64, 256, 64, WholePath<16_384, 8_192>, 16_384>;
         const { assert!(Big::BYTES <= 320 * 1024) };
         // Pinned (on a 64-bit host) so growth is noticed; update the memory table of docs/firmware.md
         // with them.
@@ -784,14 +590,15 @@ mod attach_tests {
             SearchScratch::<16_384, 8_192>::BYTES,
             core::mem::size_of::<Flight>()
         );
-        assert_eq!(Big::BYTES, 235_472);
-        // Reserving in time the reference configuration's work area is the window table
-        // (4 096 windows) and the planner (2 816 states), with 7 bytes a segment: 90 136
-        // bytes more than the A*'s slots it replaces.
-        assert_eq!(crate::ReferenceSupervisor::BYTES, 325_608);
+        assert_eq!(Big::BYTES, 235_464);
+        assert_eq!(crate::ReferenceSupervisor::BYTES, Big::BYTES);
+        // Reserving in time the reference configuration holds the window table (4 096
+        // windows) and the planner (2 816 states), with 7 bytes a segment, in place of the
+        // A*'s slots.
+        assert_eq!(crate::ReferenceTimeSupervisor::BYTES, 325_600);
         // The formula others size with stays close to the type.
         fn close<const S: usize, const F: usize, const Q: usize, const C: usize, const P: usize>() {
-            let real = Supervisor::<S, F, 256, Q, 0, 0, C, P>::BYTES;
+            let real = Supervisor::<S, F, 256, Q, WholePath<S, C>, P>::BYTES;
             let formula = ram_bytes(S, F, Q, C, P);
             assert!(
                 real.abs_diff(formula) <= 512 + 8 * F,
@@ -799,9 +606,6 @@ mod attach_tests {
             );
         }
         close::<16_384, 64, 64, 8_192, 16_384>();
-        // (Configurations whose A* slots outweigh the time work area's 7 bytes a segment,
-        // which the `time-windows` feature adds and `ram_bytes`, for boards without it,
-        // leaves out.)
         close::<4096, 32, 32, 2_048, 2_048>();
         close::<1024, 8, 8, 1_024, 512>();
         close::<7_434, 64, 64, 4_096, 4_096>();

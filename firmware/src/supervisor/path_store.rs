@@ -181,11 +181,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// Flight `f`'s path, start and goal included (empty for a flight of another
     /// supervisor).
@@ -209,7 +207,7 @@ mod tests {
         // A line 0 -> 1 -> ... -> 11, and a store of 10 path segments.
         let bytes = crate::astar::tests::line_graph(12);
         let g = GraphView::from_bytes(&bytes).unwrap();
-        let mut s = Box::new(Supervisor::<16, 4, 32, 4, 0, 0, 16, 10>::new(
+        let mut s = Box::new(Supervisor::<16, 4, 32, 4, WholePath<16>, 10>::new(
             Config::DEFAULT,
         ));
         s.attach(&g).unwrap();

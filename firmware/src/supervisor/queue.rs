@@ -7,11 +7,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// Requests waiting for a path, in the order they will be retried.
     pub fn waiting(&self) -> impl Iterator<Item = &Request> {
@@ -90,81 +88,22 @@ impl<
             .iter()
             .position(Option::is_none)
             .ok_or(Rejected::FlightsFull)?;
-        let mut path: Vec<Seg, PATH> = Vec::new();
-        let owner = &self.owner;
-        let mut planned_ticks = 0;
-        match &mut self.work {
-            Work::Path(scratch) => match scratch.search(
-                g,
-                req.start,
-                req.goal,
-                |s| accessible(owner, s),
-                self.cfg.search_budget,
-                &mut path,
-            ) {
-                Ok(_) => {}
-                Err(SearchError::NoPath) => return Err(Rejected::NoPath),
-                // A held start or goal may free up later: treat like no path now.
-                Err(SearchError::Inaccessible(End::Start | End::Goal)) if !self.closed_end(req) => {
-                    return Err(Rejected::NoPath)
-                }
-                Err(e) => return Err(Rejected::Search(e)),
-            },
-            Work::Time(t) => {
-                let ask = time_ask(&self.cfg, self.k, self.ticks_per_step, req)?;
-                let open = |s: Seg| {
-                    owner
-                        .get(usize::from(s))
-                        .is_some_and(|o| o & CLOSED_BIT == 0)
-                };
-                let plan = match t.sipp.search::<WINDOWS, PATH>(
-                    g,
-                    &t.table,
-                    &ask,
-                    open,
-                    self.cfg.search_budget,
-                ) {
-                    Ok(p) => p,
-                    Err(SippError::NoPlan) => return Err(Rejected::NoPath),
-                    Err(SippError::NotASegment) => {
-                        let end = if u32::from(ask.start) >= self.segments {
-                            End::Start
-                        } else {
-                            End::Goal
-                        };
-                        return Err(Rejected::Search(SearchError::NotASegment(end)));
-                    }
-                    Err(e) => return Err(Rejected::Plan(e)),
-                };
-                // A plan the wire cannot tell (a gap or a window over 65 535 ticks) is no
-                // plan.
-                let mut prev = ask.now;
-                for (_, a, b) in plan.windows(0) {
-                    if a.saturating_sub(prev) > u32::from(u16::MAX)
-                        || b.saturating_sub(a) > u32::from(u16::MAX)
-                    {
-                        return Err(Rejected::NoPath);
-                    }
-                    prev = a;
-                }
-                // Checked before the windows are held: `room_for` below then finds the room.
-                if self.paths.held(&self.flights, self.restoring) + plan.path.len() > POOL {
-                    return Err(Rejected::PathsFull);
-                }
-                let tag = slot as u8 + 1;
-                match t.table.reserve(tag, plan.windows(0)) {
-                    Ok(()) => {}
-                    Err(crate::reservations::ReserveError::PoolFull { .. }) => {
-                        return Err(Rejected::WindowsFull)
-                    }
-                    // SIPP plans around every held window: a conflict cannot happen.
-                    Err(_) => return Err(Rejected::NoPath),
-                }
-                let arrival = plan.arrive.last().copied().unwrap_or(ask.now);
-                planned_ticks = arrival.saturating_add(1).saturating_sub(ask.now);
-                path = plan.path;
-            }
-        }
+        let air = Airspace {
+            cfg: &self.cfg,
+            k: self.k,
+            ticks_per_step: self.ticks_per_step,
+            owner: &self.owner,
+            segments: self.segments,
+        };
+        let (paths, flights, restoring) = (&self.paths, &self.flights, self.restoring);
+        let Plan {
+            path,
+            planned_ticks,
+        } = self
+            .policy
+            .plan::<PATH>(g, &air, req, slot as u8 + 1, |n| {
+                paths.held(flights, restoring) + n <= POOL
+            })?;
         let len = path.len() as u16;
         let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
             Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Step),
@@ -174,14 +113,12 @@ impl<
                     v => v,
                 };
                 let length = motion::length_m(g, &path);
-                let t = match &self.work {
-                    Work::Path(_) => {
-                        motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha)
-                    }
+                let t = match planned_ticks {
+                    None => motion::t_max_steps(length, cm_s(v), self.dt_s(), self.cfg.alpha),
                     // Rule 1 on the plan: alpha times the steps to the planned arrival,
                     // ground delay and hovering included.
-                    Work::Time(_) => libm::ceilf(
-                        self.cfg.alpha * planned_ticks as f32 / self.ticks_per_step.max(1) as f32,
+                    Some(planned) => libm::ceilf(
+                        self.cfg.alpha * planned as f32 / self.ticks_per_step.max(1) as f32,
                     ) as Step,
                 };
                 (v, length, t.max(1))
@@ -197,9 +134,7 @@ impl<
             return Err(Rejected::PathsFull);
         };
         self.paths.write(usize::from(at), &path);
-        if matches!(self.work, Work::Path(_)) {
-            reserve(&mut self.owner, slot, &path);
-        }
+        self.policy.hold(&mut self.owner, slot, &path);
         if let Some(f) = self.flights.get_mut(slot) {
             *f = Some(Flight {
                 request: req,
@@ -217,11 +152,6 @@ impl<
             });
         }
         Ok((t_max, t_check, len))
-    }
-
-    pub(super) fn closed_end(&self, req: Request) -> bool {
-        let closed = |s: u32| u16::try_from(s).is_ok_and(|s| self.is_closed(s));
-        closed(req.start) || closed(req.goal)
     }
 
     /// Retry phase: each waiting request, in submission order, gets a path, waits on, or

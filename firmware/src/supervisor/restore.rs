@@ -7,11 +7,9 @@ impl<
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// Whether nothing happened since attach: step 0, no flight, no waiting request, no
     /// closure. Only then is a restore started ([`Supervisor::restore_clock`]).
@@ -189,10 +187,10 @@ impl<
             })
             .flatten();
         let own = which.tag();
-        let Work::Time(t) = &mut self.work else {
+        let Some(held) = self.policy.restore_windows(own, wanted) else {
             return Err(RestoreError::Incomplete);
         };
-        match t.table.reserve(own, wanted) {
+        match held {
             Ok(()) => {}
             Err(ReserveError::Conflict { segment, held }) if held.owner != own => {
                 let by = self.uas_of_tag(held.owner).unwrap_or(0);
@@ -247,7 +245,7 @@ impl<
         }
         let own = SlotRef::of(slot).tag();
         // Reserving in time a flight holds windows, restored next, not segments.
-        let in_time = matches!(self.work, Work::Time(_));
+        let in_time = P::IN_TIME;
         let held = more
             .iter()
             .enumerate()

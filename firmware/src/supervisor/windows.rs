@@ -1,17 +1,204 @@
-//! Reserving in time: windows, re-timing late flights.
+//! Reserving in time: SIPP plans each request's windows (a window of ticks a segment,
+//! hovering and ground delay where the airframe allows), the reservation table holds them,
+//! and late flights are re-timed every step.
 
 use super::*;
+
+/// Reserving in time: the window table (`WINDOWS` windows held at once) and SIPP's scratch
+/// (`STATES` planner states a search), for `SEGS` segments; 7 bytes a segment, 12 a window
+/// and 32 a state. No A* slots: this policy plans with SIPP alone.
+#[derive(Clone)]
+pub struct TimeWindows<const SEGS: usize, const WINDOWS: usize, const STATES: usize> {
+    table: ReservationTable<SEGS, WINDOWS>,
+    sipp: SippScratch<SEGS, STATES>,
+}
+
+impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> Policy
+    for TimeWindows<SEGS, WINDOWS, STATES>
+{
+    const SEGMENTS: usize = SEGS;
+    const IN_TIME: bool = true;
+    const NEW: Self = Self {
+        table: ReservationTable::new(),
+        sipp: SippScratch::new(),
+    };
+}
+
+#[allow(private_interfaces)]
+impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> sealed::Reserve
+    for TimeWindows<SEGS, WINDOWS, STATES>
+{
+    fn attach(&mut self, cfg: &Config, _flights: usize) -> Result<u32, CapacityError> {
+        let Reservation::TimeWindows { tick_ms, .. } = cfg.reservation else {
+            return Err(CapacityError::WholePath);
+        };
+        if WINDOWS == 0
+            || STATES == 0
+            || cfg.motion != Motion::Physical
+            || tick_ms == 0
+            || cfg.dt_ms % tick_ms != 0
+        {
+            return Err(CapacityError::TimeWindows);
+        }
+        self.table.clear();
+        Ok(cfg.dt_ms / tick_ms)
+    }
+
+    fn plan<const PATH: usize>(
+        &mut self,
+        g: &GraphView<'_>,
+        air: &Airspace<'_>,
+        req: Request,
+        tag: u8,
+        room: impl FnOnce(usize) -> bool,
+    ) -> Result<Plan<PATH>, Rejected> {
+        let ask = time_ask(air.cfg, air.k, air.ticks_per_step, req)?;
+        let owner = air.owner;
+        let plan = match self.sipp.search::<WINDOWS, PATH>(
+            g,
+            &self.table,
+            &ask,
+            |s: Seg| open(owner, s),
+            air.cfg.search_budget,
+        ) {
+            Ok(p) => p,
+            Err(SippError::NoPlan) => return Err(Rejected::NoPath),
+            Err(SippError::NotASegment) => {
+                let end = if u32::from(ask.start) >= air.segments {
+                    End::Start
+                } else {
+                    End::Goal
+                };
+                return Err(Rejected::Search(SearchError::NotASegment(end)));
+            }
+            Err(e) => return Err(Rejected::Plan(e)),
+        };
+        // A plan the wire cannot tell (a gap or a window over 65 535 ticks) is no plan.
+        let mut prev = ask.now;
+        for (_, a, b) in plan.windows(0) {
+            if a.saturating_sub(prev) > u32::from(u16::MAX)
+                || b.saturating_sub(a) > u32::from(u16::MAX)
+            {
+                return Err(Rejected::NoPath);
+            }
+            prev = a;
+        }
+        // Checked before the windows are held: the path store then finds the room.
+        if !room(plan.path.len()) {
+            return Err(Rejected::PathsFull);
+        }
+        match self.table.reserve(tag, plan.windows(0)) {
+            Ok(()) => {}
+            Err(ReserveError::PoolFull { .. }) => return Err(Rejected::WindowsFull),
+            // SIPP plans around every held window: a conflict cannot happen.
+            Err(_) => return Err(Rejected::NoPath),
+        }
+        let arrival = plan.arrive.last().copied().unwrap_or(ask.now);
+        Ok(Plan {
+            planned_ticks: Some(arrival.saturating_add(1).saturating_sub(ask.now)),
+            path: plan.path,
+        })
+    }
+
+    fn hold(&mut self, _owner: &mut [u8], _slot: usize, _path: &[Seg]) {}
+
+    fn release(&mut self, _owner: &mut [u8], slot: usize, path: &[Seg]) -> usize {
+        self.table.release(slot as u8 + 1, path)
+    }
+
+    fn holder(&self, _owner: &[u8], s: Seg, now: Tick) -> u8 {
+        self.table
+            .windows(s)
+            .find(|w| w.start <= now && now < w.end)
+            .map_or(0, |w| w.owner)
+    }
+
+    /// The `n`-th of the flight's windows on `path[i]` for its `n`-th visit there (a plan
+    /// may pass a segment twice).
+    fn window(&self, tag: u8, path: &[Seg], i: usize) -> Option<(Seg, Tick, Tick)> {
+        let s = *path.get(i)?;
+        let visit = path.get(..i)?.iter().filter(|&&x| x == s).count();
+        // Windows leave the pool in time order (the passed ones first), so the visits
+        // whose windows are gone are the first ones.
+        let visits = path.iter().filter(|&&x| x == s).count();
+        let held = self.table.windows(s).filter(|w| w.owner == tag).count();
+        let gone = visits.saturating_sub(held);
+        self.table
+            .windows(s)
+            .filter(|w| w.owner == tag)
+            .nth(visit.checked_sub(gone)?)
+            .map(|w| (s, w.start, w.end))
+    }
+
+    fn restore_windows(
+        &mut self,
+        tag: u8,
+        wanted: impl Iterator<Item = (Seg, Tick, Tick)> + Clone,
+    ) -> Option<Result<(), ReserveError>> {
+        Some(self.table.reserve(tag, wanted))
+    }
+
+    fn step<const S: usize, const F: usize, const PA: usize, const Q: usize, const PO: usize>(
+        sup: &mut Supervisor<S, F, PA, Q, Self, PO>,
+        g: &GraphView<'_>,
+        moved: bool,
+        release: bool,
+        report: &mut StepReport,
+        ev: &mut Events<'_>,
+    ) where
+        Self: Policy,
+    {
+        sup.step_in_time(g, moved, release, report, ev);
+    }
+}
+
+/// What SIPP is asked for `req` at step `k`: take-off from now until the request's wait runs
+/// out (`submitted + max_wait`), at the request's speed, in ticks.
+fn time_ask(cfg: &Config, k: Step, ticks_per_step: u32, req: Request) -> Result<Ask, Rejected> {
+    let Reservation::TimeWindows {
+        tick_ms,
+        headway_ticks,
+    } = cfg.reservation
+    else {
+        return Err(Rejected::NoPath);
+    };
+    let tick = |k: Step| k.saturating_mul(ticks_per_step);
+    let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
+        let end = if Seg::try_from(req.start).is_err() {
+            End::Start
+        } else {
+            End::Goal
+        };
+        return Err(Rejected::Search(SearchError::NotASegment(end)));
+    };
+    let v = match req.speed_cm_s {
+        0 => cfg.max_speed_cm_s,
+        v => v,
+    };
+    let now = tick(k);
+    let latest_takeoff = tick(req.submitted.saturating_add(cfg.no_path.max_wait())).max(now);
+    Ok(Ask {
+        start,
+        goal,
+        now,
+        speed_m_s: cm_s(v),
+        dt_s: tick_ms as f32 / 1000.0,
+        headway: headway_ticks,
+        // The search ends sooner on its states and budget; this only keeps sums finite.
+        horizon: latest_takeoff.saturating_add(1 << 24),
+        latest_takeoff,
+        hover: req.airframe.hovers(),
+    })
+}
 
 impl<
         const SEGS: usize,
         const FLIGHTS: usize,
         const PATH: usize,
         const QUEUE: usize,
-        const WINDOWS: usize,
-        const STATES: usize,
-        const SEARCH: usize,
+        P: Policy,
         const POOL: usize,
-    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, WINDOWS, STATES, SEARCH, POOL>
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, P, POOL>
 {
     /// The windows a flight holds, in path order: `(segment, start, end)` in ticks of
     /// [`Reservation::TimeWindows`]'s `tick_ms` (empty under the whole-path lock, where the
@@ -30,24 +217,9 @@ impl<
         self.window_at(slot as u8 + 1, self.paths.run(f), i)
     }
 
-    /// Flight `tag`'s window on `path[i]`: the `n`-th of its windows there for the `n`-th
-    /// visit (a plan may pass a segment twice).
+    /// Flight `tag`'s window on `path[i]` (see `Reserve::window`).
     pub(super) fn window_at(&self, tag: u8, path: &[Seg], i: usize) -> Option<(Seg, Tick, Tick)> {
-        let Work::Time(t) = &self.work else {
-            return None;
-        };
-        let s = *path.get(i)?;
-        let visit = path.get(..i)?.iter().filter(|&&x| x == s).count();
-        // Windows leave the pool in time order (the passed ones first), so the visits
-        // whose windows are gone are the first ones.
-        let visits = path.iter().filter(|&&x| x == s).count();
-        let held = t.table.windows(s).filter(|w| w.owner == tag).count();
-        let gone = visits.saturating_sub(held);
-        t.table
-            .windows(s)
-            .filter(|w| w.owner == tag)
-            .nth(visit.checked_sub(gone)?)
-            .map(|w| (s, w.start, w.end))
+        self.policy.window(tag, path, i)
     }
 
     /// Ticks kept between two flights' windows (reservations in time; 0 otherwise).
@@ -63,7 +235,19 @@ impl<
     pub fn ticks(&self, k: Step) -> Tick {
         k.saturating_mul(self.ticks_per_step)
     }
+}
 
+impl<
+        const SEGS: usize,
+        const FLIGHTS: usize,
+        const PATH: usize,
+        const QUEUE: usize,
+        const TS: usize,
+        const WINDOWS: usize,
+        const STATES: usize,
+        const POOL: usize,
+    > Supervisor<SEGS, FLIGHTS, PATH, QUEUE, TimeWindows<TS, WINDOWS, STATES>, POOL>
+{
     /// [`Supervisor::step`] under reservations in time, after the clock moved (`moved`): at
     /// every step, late flights are re-timed or told ([`Supervisor::retime_late`]) and a
     /// finished flight returns what is left of its windows and its slot at once; at a
@@ -95,8 +279,7 @@ impl<
                 // must not meet a window of its last flight).
                 let ended = now.saturating_sub(self.headway_ticks());
                 let tag = slot as u8 + 1;
-                let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot))
-                else {
+                let (t, Some(Some(f))) = (&mut self.policy, self.flights.get(slot)) else {
                     continue;
                 };
                 let mut freed = t.table.release_after(tag, now, self.paths.run(f));
@@ -119,7 +302,7 @@ impl<
                 // clear of it. The window of the segment the flight is in stays, ended or
                 // not: a flight late there (and not re-timed) is still there.
                 let ended = now.saturating_sub(self.headway_ticks());
-                if let (Work::Time(t), Some(Some(f))) = (&mut self.work, self.flights.get(slot)) {
+                if let (t, Some(Some(f))) = (&mut self.policy, self.flights.get(slot)) {
                     let here = usize::from(f.completed).min(usize::from(f.len).saturating_sub(1));
                     let current = self.paths.run(f).get(here).copied();
                     for s in self.paths.run(f).get(..here).unwrap_or(&[]) {
@@ -240,10 +423,7 @@ impl<
                         let _ = moves.push((s, a, start, b.saturating_add(late)));
                     }
                 }
-                let Work::Time(t) = &mut self.work else {
-                    return;
-                };
-                match t.table.retime(tag, &moves, headway_ticks) {
+                match self.policy.table.retime(tag, &moves, headway_ticks) {
                     Ok(()) => {
                         let (from, ticks) = (i as u16, late);
                         late = 0;
@@ -283,19 +463,172 @@ mod tests {
     use crate::supervisor::tests::*;
     use proptest::prelude::*;
 
+    type Tw = Supervisor<12, 6, 12, 4, TimeWindows<12, 96, 512>>;
+
+    /// What the model test does to a supervisor reserving in time.
+    #[derive(Clone, Debug)]
+    enum Op {
+        /// A new UAS asks from segment `start` to `goal` (each modulo the segments).
+        Submit {
+            start: u16,
+            goal: u16,
+            fixed_wing: bool,
+        },
+        /// The clock moves one step (refused past a release step, as it should be).
+        Step,
+        /// Flight `which` (modulo the flights) lands.
+        Arrive { which: u16 },
+        /// Flight `which` reports `by` metres more (late, mostly: re-timed).
+        Progress { which: u16, by: u16 },
+    }
+
+    fn op() -> impl Strategy<Value = Op> {
+        prop_oneof![
+            3 => (any::<u16>(), any::<u16>(), any::<bool>())
+                .prop_map(|(start, goal, fixed_wing)| Op::Submit { start, goal, fixed_wing }),
+            1 => Just(Op::Step),
+            1 => any::<u16>().prop_map(|which| Op::Arrive { which }),
+            1 => (any::<u16>(), any::<u16>()).prop_map(|(which, by)| Op::Progress { which, by }),
+        ]
+    }
+
+    /// One case: the supervisor, its graph and settings, and what happened.
+    struct Run<'g> {
+        s: Box<Tw>,
+        g: GraphView<'g>,
+        cfg: Config,
+        headway: Tick,
+        next_uas: UasId,
+        /// Allocations checked against the brute force, re-timings seen.
+        checked: usize,
+        retimed: usize,
+    }
+
+    impl Run<'_> {
+        fn flight_of(&self, which: u16) -> Option<UasId> {
+            let uas: StdVec<UasId> = self.s.flights().map(|f| f.request.uas).collect();
+            uas.get(usize::from(which) % uas.len().max(1)).copied()
+        }
+
+        /// Applies `op`; a submit's outcome is checked against a brute-force time-expanded
+        /// search over the windows held before it (take-off within the wait, hovering only
+        /// for a multirotor).
+        fn apply(&mut self, op: Op) -> Result<(), TestCaseError> {
+            let (g, n) = (self.g, self.g.segment_count());
+            let mut ev = TestOutbox::new();
+            match op {
+                Op::Submit {
+                    start,
+                    goal,
+                    fixed_wing,
+                } => {
+                    let req = Request {
+                        uas: self.next_uas,
+                        start: u32::from(start) % n,
+                        goal: u32::from(goal) % n,
+                        submitted: self.s.now(),
+                        speed_cm_s: 0,
+                        airframe: if fixed_wing {
+                            Airframe::FIXED_WING
+                        } else {
+                            Airframe::MULTIROTOR
+                        },
+                    };
+                    self.next_uas += 1;
+                    // The windows held before, in a table of their own.
+                    let mut t = ReservationTable::<12, 96>::new();
+                    let uas: StdVec<UasId> = self.s.flights().map(|f| f.request.uas).collect();
+                    for (i, &u) in uas.iter().enumerate() {
+                        for w in self.s.windows_of(u) {
+                            prop_assert_eq!(t.reserve(i as u8 + 1, [w].into_iter()), Ok(()));
+                        }
+                    }
+                    let mut ask = time_ask(&self.cfg, self.s.now(), 2, req).unwrap();
+                    ask.horizon = ask.latest_takeoff + 80;
+                    let want = crate::sipp::tests::brute_force(&g, &t, &ask);
+                    match self.s.submit(&g, req).unwrap() {
+                        RequestReply::Allocated { .. } => {
+                            let last = self.s.windows_of(req.uas).last().unwrap();
+                            let arrival = last.2 - 1;
+                            self.checked += 1;
+                            match want {
+                                Some(w) => prop_assert_eq!(arrival, w),
+                                None => prop_assert!(arrival > ask.horizon),
+                            }
+                            let first = self.s.windows_of(req.uas).next().unwrap();
+                            prop_assert!(first.1 >= ask.now && first.1 <= ask.latest_takeoff);
+                        }
+                        RequestReply::Queued | RequestReply::Rejected(Rejected::NoPath) => {
+                            prop_assert_eq!(want, None)
+                        }
+                        RequestReply::Rejected(_) => {}
+                    }
+                }
+                Op::Step => {
+                    let k = self.s.now() + 1;
+                    match self.s.step(&g, k, &mut ev) {
+                        Ok(_) | Err(CommandError::SkipsReleaseStep { .. }) => {}
+                        Err(e) => prop_assert!(false, "step: {:?}", e),
+                    }
+                    self.retimed += ev
+                        .iter()
+                        .filter(|e| matches!(e, Event::Retimed { .. }))
+                        .count();
+                }
+                Op::Arrive { which } => {
+                    if let Some(u) = self.flight_of(which) {
+                        let _ = self.s.arrived(u);
+                    }
+                }
+                Op::Progress { which, by } => {
+                    if let Some(u) = self.flight_of(which) {
+                        let m = self.s.flight(u).map_or(0.0, |f| f.reported_m) + f32::from(by % 8);
+                        let _ = self.s.progress_m(&g, u, m);
+                    }
+                }
+            }
+            Ok(())
+        }
+
+        /// After every operation, late flights re-timed or not: no two flights' windows of
+        /// a segment come within the headway of each other.
+        fn check(&self) -> Result<(), TestCaseError> {
+            let s = &self.s;
+            let all: StdVec<(UasId, (Seg, Tick, Tick))> = s
+                .flights()
+                .flat_map(|f| s.windows_of(f.request.uas).map(move |w| (f.request.uas, w)))
+                .collect();
+            for (i, &(u, (seg, a0, a1))) in all.iter().enumerate() {
+                for &(v, (t, b0, b1)) in &all[i + 1..] {
+                    if u != v && seg == t {
+                        prop_assert!(
+                            a1 + self.headway <= b0 || b1 + self.headway <= a0,
+                            "segment {}: UAS {} [{}, {}) and UAS {} [{}, {})",
+                            seg,
+                            u,
+                            a0,
+                            a1,
+                            v,
+                            b0,
+                            b1
+                        );
+                    }
+                }
+            }
+            Ok(())
+        }
+    }
+
     /// Reserving in time, on small random graphs: every allocation arrives as early as a
-    /// brute-force time-expanded search over the windows held before it allows (take-off
-    /// within the wait, hovering only for a multirotor), a request that waits or is refused
-    /// for want of a plan has none, and after every command, late flights re-timed or not,
-    /// no two flights' windows of a segment come within the headway of each other.
+    /// brute-force time-expanded search allows, a request that waits or is refused for want
+    /// of a plan has none ([`Run::apply`]), and windows stay apart ([`Run::check`]).
     #[test]
     fn time_windows_allocate_the_earliest_arrival_and_keep_flights_apart() {
-        type Tw = Supervisor<12, 6, 12, 4, 96, 512>;
         let strategy = (
             3usize..8,
             proptest::collection::vec((any::<u16>(), any::<u16>()), 4..30),
             proptest::collection::vec((0f32..40.0, 0f32..40.0), 8),
-            proptest::collection::vec((0u8..6, any::<u16>(), any::<u16>(), any::<bool>()), 1..40),
+            proptest::collection::vec(op(), 1..40),
             0u32..3,
         );
         // How often the interesting things happened, over all cases.
@@ -321,113 +654,22 @@ mod tests {
                         },
                         ..Config::DEFAULT
                     };
-                    let mut s = Box::new(Tw::new(cfg));
-                    s.attach(&g).unwrap();
-                    let mut ev = TestOutbox::new();
-                    let mut next_uas = 1;
-                    for (op, a, b, fixed) in ops {
-                        ev.clear();
-                        let uas: StdVec<UasId> = s.flights().map(|f| f.request.uas).collect();
-                        match op {
-                            0..=2 => {
-                                let req = Request {
-                                    uas: next_uas,
-                                    start: u32::from(a) % n as u32,
-                                    goal: u32::from(b) % n as u32,
-                                    submitted: s.now(),
-                                    speed_cm_s: 0,
-                                    airframe: if fixed {
-                                        Airframe::FIXED_WING
-                                    } else {
-                                        Airframe::MULTIROTOR
-                                    },
-                                };
-                                next_uas += 1;
-                                // The windows held before, in a table of their own.
-                                let mut t = ReservationTable::<12, 96>::new();
-                                for (i, &u) in uas.iter().enumerate() {
-                                    for w in s.windows_of(u) {
-                                        prop_assert_eq!(
-                                            t.reserve(i as u8 + 1, [w].into_iter()),
-                                            Ok(())
-                                        );
-                                    }
-                                }
-                                let mut ask = time_ask(&cfg, s.now(), 2, req).unwrap();
-                                ask.horizon = ask.latest_takeoff + 80;
-                                let want = crate::sipp::tests::brute_force(&g, &t, &ask);
-                                match s.submit(&g, req).unwrap() {
-                                    RequestReply::Allocated { .. } => {
-                                        let last = s.windows_of(req.uas).last().unwrap();
-                                        let arrival = last.2 - 1;
-                                        checked.set(checked.get() + 1);
-                                        match want {
-                                            Some(w) => prop_assert_eq!(arrival, w),
-                                            None => prop_assert!(arrival > ask.horizon),
-                                        }
-                                        let first = s.windows_of(req.uas).next().unwrap();
-                                        prop_assert!(
-                                            first.1 >= ask.now && first.1 <= ask.latest_takeoff
-                                        );
-                                    }
-                                    RequestReply::Queued
-                                    | RequestReply::Rejected(Rejected::NoPath) => {
-                                        prop_assert_eq!(want, None)
-                                    }
-                                    RequestReply::Rejected(_) => {}
-                                }
-                            }
-                            3 => {
-                                let k = s.now() + 1;
-                                match s.step(&g, k, &mut ev) {
-                                    Ok(_) | Err(CommandError::SkipsReleaseStep { .. }) => {}
-                                    Err(e) => prop_assert!(false, "step: {:?}", e),
-                                }
-                                let n = ev
-                                    .iter()
-                                    .filter(|e| matches!(e, Event::Retimed { .. }))
-                                    .count();
-                                retimed.set(retimed.get() + n);
-                            }
-                            4 => {
-                                if let Some(&u) = uas.get(usize::from(a) % uas.len().max(1)) {
-                                    let _ = s.arrived(u);
-                                }
-                            }
-                            _ => {
-                                // A flight reports a little progress (late, mostly: re-timed).
-                                if let Some(&u) = uas.get(usize::from(a) % uas.len().max(1)) {
-                                    let m = s.flight(u).map_or(0.0, |f| f.reported_m)
-                                        + f32::from(b % 8);
-                                    let _ = s.progress_m(&g, u, m);
-                                }
-                            }
-                        }
-                        // Exclusive windows, with the headway, across flights.
-                        let all: StdVec<(UasId, (Seg, Tick, Tick))> = s
-                            .flights()
-                            .flat_map(|f| {
-                                s.windows_of(f.request.uas).map(move |w| (f.request.uas, w))
-                            })
-                            .collect();
-                        for (i, &(u, (seg, a0, a1))) in all.iter().enumerate() {
-                            for &(v, (t, b0, b1)) in &all[i + 1..] {
-                                if u != v && seg == t {
-                                    prop_assert!(
-                                        a1 + headway <= b0 || b1 + headway <= a0,
-                                        "segment {}: UAS {} [{}, {}) and UAS {} [{}, {})",
-                                        seg,
-                                        u,
-                                        a0,
-                                        a1,
-                                        v,
-                                        b0,
-                                        b1
-                                    );
-                                }
-                            }
-                        }
+                    let mut run = Run {
+                        s: Box::new(Tw::new(cfg)),
+                        g,
+                        cfg,
+                        headway,
+                        next_uas: 1,
+                        checked: 0,
+                        retimed: 0,
+                    };
+                    run.s.attach(&g).unwrap();
+                    for op in ops {
+                        run.apply(op)?;
+                        run.check()?;
                     }
+                    checked.set(checked.get() + run.checked);
+                    retimed.set(retimed.get() + run.retimed);
                     Ok(())
                 })
                 .unwrap();

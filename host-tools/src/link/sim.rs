@@ -8,9 +8,10 @@ use std::time::Duration;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skyroad_firmware::link::{Tx, TxFull, EVENT_QUEUE};
+use skyroad_firmware::supervisor::Flight;
 use skyroad_firmware::{
-    Config, Link, Supervisor, REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE,
-    REFERENCE_SEGMENTS, REFERENCE_STATES, REFERENCE_WINDOWS,
+    Config, Link, Request, Reservation, Seg, Supervisor, TimeWindows, WholePath, REFERENCE_FLIGHTS,
+    REFERENCE_PATH, REFERENCE_QUEUE, REFERENCE_SEGMENTS, REFERENCE_STATES, REFERENCE_WINDOWS,
 };
 use skyroad_shared::GraphView;
 
@@ -67,16 +68,118 @@ impl Tx for Bytes<'_> {
 }
 
 /// The supervisor behind a [`SimLink`]: the reference configuration with `F` flight slots,
-/// `W` time windows and `S` planner states (the reference's by default), and memory no
-/// search or path store of it runs out of: an A* slot for every segment and the largest
-/// path store (the host has the RAM; `bench firmware` compares a device's outcomes with it).
-pub type SimSupervisor<
+/// built for the reservation policy its settings name (the boards choose theirs by feature):
+/// the whole-path lock with memory no search of it runs out of (an A* slot for every
+/// segment: `C`), or reserving in time with `W` windows and `S` planner states; and the
+/// largest path store (`P`). The host has the RAM; `bench firmware` compares a device's
+/// outcomes with it.
+pub enum SimSupervisor<
     const F: usize,
     const W: usize,
     const S: usize,
     const C: usize = REFERENCE_SEGMENTS,
     const P: usize = { u16::MAX as usize },
-> = Supervisor<REFERENCE_SEGMENTS, F, REFERENCE_PATH, REFERENCE_QUEUE, W, S, C, P>;
+> {
+    /// The paper's whole-path lock.
+    WholePath(Box<SimWholePath<F, C, P>>),
+    /// Reserving in time.
+    TimeWindows(Box<SimTimeWindows<F, W, S, P>>),
+}
+
+/// [`SimSupervisor`]'s whole-path build.
+pub type SimWholePath<const F: usize, const C: usize, const P: usize> = Supervisor<
+    REFERENCE_SEGMENTS,
+    F,
+    REFERENCE_PATH,
+    REFERENCE_QUEUE,
+    WholePath<REFERENCE_SEGMENTS, C>,
+    P,
+>;
+
+/// [`SimSupervisor`]'s build reserving in time.
+pub type SimTimeWindows<const F: usize, const W: usize, const S: usize, const P: usize> =
+    Supervisor<
+        REFERENCE_SEGMENTS,
+        F,
+        REFERENCE_PATH,
+        REFERENCE_QUEUE,
+        TimeWindows<REFERENCE_SEGMENTS, W, S>,
+        P,
+    >;
+
+/// `$body` with `$s` bound to whichever supervisor `$sup` holds.
+macro_rules! either {
+    ($sup:expr, $s:ident => $body:expr) => {
+        match $sup {
+            SimSupervisor::WholePath($s) => $body,
+            SimSupervisor::TimeWindows($s) => $body,
+        }
+    };
+}
+
+impl<const F: usize, const W: usize, const S: usize, const C: usize, const P: usize>
+    SimSupervisor<F, W, S, C, P>
+{
+    /// A fresh supervisor of the policy `cfg.reservation` names.
+    fn new(cfg: Config) -> Self {
+        match cfg.reservation {
+            Reservation::WholePath => Self::WholePath(Box::new(Supervisor::new(cfg))),
+            Reservation::TimeWindows { .. } => Self::TimeWindows(Box::new(Supervisor::new(cfg))),
+        }
+    }
+
+    fn attach(
+        &mut self,
+        g: &GraphView<'_>,
+    ) -> Result<(), skyroad_firmware::supervisor::CapacityError> {
+        either!(self, s => s.attach(g))
+    }
+
+    /// The flights in the airspace (or arrived and not yet fully released).
+    pub fn flights(&self) -> Box<dyn Iterator<Item = &Flight> + '_> {
+        either!(self, s => Box::new(s.flights()))
+    }
+
+    /// The flight of a UAS.
+    pub fn flight(&self, uas: u32) -> Option<&Flight> {
+        either!(self, s => s.flight(uas))
+    }
+
+    /// A flight's path.
+    pub fn path(&self, f: &Flight) -> &[Seg] {
+        either!(self, s => s.path(f))
+    }
+
+    /// The flight slot of a UAS.
+    pub fn slot_of_uas(&self, uas: u32) -> Option<usize> {
+        either!(self, s => s.slot_of_uas(uas))
+    }
+
+    /// Requests waiting for a path, in the order they will be retried.
+    pub fn waiting(&self) -> Box<dyn Iterator<Item = &Request> + '_> {
+        either!(self, s => Box::new(s.waiting()))
+    }
+
+    /// How many closures cover a segment.
+    pub fn closures_of(&self, seg: Seg) -> u8 {
+        either!(self, s => s.closures_of(seg))
+    }
+
+    /// The current step.
+    pub fn now(&self) -> u32 {
+        either!(self, s => s.now())
+    }
+
+    /// The window a flight holds on path position `i` (reserving in time).
+    pub fn window_of(&self, uas: u32, i: usize) -> Option<(Seg, u32, u32)> {
+        either!(self, s => s.window_of(uas, i))
+    }
+
+    /// The flight holding a segment now.
+    pub fn owner_of(&self, seg: Seg) -> Option<u32> {
+        either!(self, s => s.owner_of(seg))
+    }
+}
 
 /// A [`SimLink`] with a graph-sized board build's default search slots and path store
 /// (`skyroad_firmware::BOARD_SEARCH`, `BOARD_POOL`; a graph of at least `BOARD_SEARCH`
@@ -105,7 +208,7 @@ pub struct SimLink<
     const P: usize = { u16::MAX as usize },
 > {
     graph: GraphView<'g>,
-    sup: Box<SimSupervisor<F, W, S, C, P>>,
+    sup: SimSupervisor<F, W, S, C, P>,
     link: Box<Link<E>>,
     faults: Option<Faults>,
     to_host: VecDeque<u8>,
@@ -153,7 +256,7 @@ impl<
         cfg: Config,
         faults: Option<Faults>,
     ) -> anyhow::Result<Self> {
-        let mut sup = Box::new(SimSupervisor::<F, W, S, C, P>::new(cfg));
+        let mut sup = SimSupervisor::<F, W, S, C, P>::new(cfg);
         sup.attach(&graph)
             .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
         let mut link = Box::new(Link::new());
@@ -241,8 +344,8 @@ impl<
         }
         let mut out = std::mem::take(&mut self.scratch);
         out.clear();
-        self.link
-            .receive(&mut self.sup, &self.graph, &inbound, &mut Bytes(&mut out));
+        let (link, graph) = (&mut self.link, &self.graph);
+        either!(&mut self.sup, s => link.receive(&mut **s, graph, &inbound, &mut Bytes(&mut out)));
         if self.restarts.after.contains(&self.frames_in) {
             self.restart();
             self.scratch = out;

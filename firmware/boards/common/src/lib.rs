@@ -17,8 +17,9 @@ use core::sync::atomic::{AtomicU32, Ordering};
 
 use critical_section::Mutex;
 use heapless::Deque;
+use skyroad_firmware::link::Station;
 use skyroad_firmware::link::{Tx, TxFull};
-use skyroad_firmware::{Config, Link, Supervisor};
+use skyroad_firmware::{Config, Link};
 use skyroad_shared::GraphView;
 
 pub use skyroad_firmware;
@@ -214,19 +215,9 @@ pub fn fail_with(what: &str, e: impl defmt::Format, stop: fn() -> !) -> ! {
 /// signing key, this boot's id (`None`: the board has none it can vouch for, and a signed
 /// build then refuses signed commands) and the stack probe, and what the build holds logged. Stops
 /// the board with `stop` when the graph is invalid or does not fit.
-pub fn start<
-    'g,
-    const S: usize,
-    const F: usize,
-    const P: usize,
-    const Q: usize,
-    const W: usize,
-    const T: usize,
-    const C: usize,
-    const L: usize,
->(
+pub fn start<'g, Sup: Station>(
     graph: &'g [u8],
-    sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
+    sup: &mut Sup,
     link: &mut Link,
     key: Option<[u8; 32]>,
     boot: Option<u32>,
@@ -269,9 +260,9 @@ pub fn start<
         // The value's own size: the type's BYTES named with fewer than its eight
         // capacities gave the default search and pool sizes, not the board's.
         core::mem::size_of_val(sup),
-        S,
-        F,
-        P,
+        Sup::SEGMENTS,
+        Sup::FLIGHTS,
+        Sup::PATH,
         <Link>::BYTES,
         graph.len()
     );
@@ -282,19 +273,9 @@ pub fn start<
 /// in chunks, replies out of `tx` whenever the UART can take a byte, the watchdog fed, and
 /// the core asleep (WFI) when there is nothing to do. Never returns, and has no panic path
 /// (`scripts/check-no-panic`).
-pub fn run<
-    B: Board,
-    const S: usize,
-    const F: usize,
-    const P: usize,
-    const Q: usize,
-    const W: usize,
-    const T: usize,
-    const C: usize,
-    const L: usize,
->(
+pub fn run<B: Board, Sup: Station>(
     board: &mut B,
-    sup: &mut Supervisor<S, F, P, Q, W, T, C, L>,
+    sup: &mut Sup,
     g: &GraphView<'_>,
     link: &mut Link,
     tx: &mut TxRing,
@@ -369,8 +350,9 @@ extern "C" {
 }
 
 /// Paints the stack below this function's own frame, down to [`STACK_PAINT`] under it or
-/// `floor` (the lowest address the stack may use), whichever is higher. Called once the
-/// start-up is over, so [`stack_peak`] is the main loop's: the stack a command can take.
+/// `floor` (the lowest address the stack may use), whichever is higher. Called before the
+/// start-up, so [`stack_peak`] covers it (the graph's check, attach) and the main loop (the
+/// stack a command can take).
 #[inline(never)]
 pub fn paint_stack(floor: u32) {
     let sp = cortex_m::register::msp::read();

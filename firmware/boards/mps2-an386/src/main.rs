@@ -164,10 +164,11 @@ fn main() -> ! {
     cp.SYST.clear_current();
     cp.SYST.enable_counter();
 
-    let (sup, g, link, tx) = start_up(boot_id());
-    // Painted once start-up is over: the peak is the main loop's, the stack a command can
-    // take.
+    // Painted before start-up: the peak covers the graph's check and attach as well as the
+    // main loop (a command's stack), and start-up's own is logged.
     skyroad_board::paint_stack(core::ptr::addr_of!(_stack_end) as u32);
+    let (sup, g, link, tx) = start_up(boot_id());
+    defmt::info!("start-up stack: {=u32} B", skyroad_board::stack_peak());
     let uart = Uart::uart0();
     uart.enable();
     // SAFETY: the handler (`DefaultHandler` below) only touches the RX ring under a critical

@@ -167,10 +167,11 @@ fn trng_restart(rng: &pac::RNG) {
 #[entry]
 fn main() -> ! {
     let p = init();
-    let (sup, g, link, tx_ring) = start_up(p.boot);
-    // Painted once start-up is over: the peak is the main loop's, the stack a command can
-    // take.
+    // Painted before start-up: the peak covers the graph's check and attach as well as the
+    // main loop (a command's stack), and start-up's own is logged.
     skyroad_board::paint_stack(CCM_START);
+    let (sup, g, link, tx_ring) = start_up(p.boot);
+    defmt::info!("start-up stack: {=u32} B", skyroad_board::stack_peak());
     critical_section::with(|cs| {
         if let Ok(mut slot) = RX.borrow(cs).try_borrow_mut() {
             *slot = Some(p.rx);
