@@ -47,6 +47,7 @@ pub use supervisor::{
     Airframe, Config, Event, Outbox, Policy, Request, RequestReply, Reservation, Supervisor,
     TimeWindows, WholePath,
 };
+pub use time::{Step, Tick};
 
 /// Segments of the reference configuration (the host's `build-graph --firmware-segments`
 /// default checks a graph against it).

@@ -74,8 +74,8 @@ struct Node {
 }
 
 const EMPTY: Node = Node {
-    start: 0,
-    end: 0,
+    start: Tick::ZERO,
+    end: Tick::ZERO,
     next: NIL,
     owner: 0,
 };
@@ -169,7 +169,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
     pub fn safe_intervals(&self, s: Seg) -> SafeIntervals<'_, SEGS, CAP> {
         SafeIntervals {
             windows: self.windows(s),
-            from: 0,
+            from: Tick::ZERO,
             done: false,
         }
     }
@@ -381,7 +381,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
         &mut self,
         owner: u8,
         moves: &[(Seg, Tick, Tick, Tick)],
-        headway: Tick,
+        headway: u32,
     ) -> Result<(), ReserveError> {
         for &(s, old, start, end) in moves {
             if usize::from(s) >= SEGS {
@@ -466,6 +466,23 @@ mod tests {
 
     type Table = ReservationTable<8, 12>;
 
+    /// `(segment, start, end)` in ticks.
+    fn tk((s, a, b): (Seg, u32, u32)) -> (Seg, Tick, Tick) {
+        (s, Tick(a), Tick(b))
+    }
+
+    /// Windows `(segment, start, end)` to reserve, in ticks.
+    fn ticks<const N: usize>(
+        w: [(Seg, u32, u32); N],
+    ) -> impl Iterator<Item = (Seg, Tick, Tick)> + Clone {
+        w.into_iter().map(tk)
+    }
+
+    /// Safe intervals as plain numbers.
+    fn gaps(t: &Table, s: Seg) -> StdVec<(u32, u32)> {
+        t.safe_intervals(s).map(|(a, b)| (a.0, b.0)).collect()
+    }
+
     /// The table's windows of every segment, as plain lists.
     fn lists(t: &Table) -> StdVec<StdVec<Window>> {
         (0..8).map(|s| t.windows(s).collect()).collect()
@@ -474,59 +491,57 @@ mod tests {
     #[test]
     fn windows_stay_sorted_and_gaps_are_the_complement() {
         let mut t = Table::new();
-        t.reserve(1, [(3, 10, 20), (4, 20, 30)].into_iter())
-            .unwrap();
-        t.reserve(2, [(3, 30, 35), (3, 0, 5)].into_iter()).unwrap();
-        let w: StdVec<(Tick, Tick, u8)> = t.windows(3).map(|w| (w.start, w.end, w.owner)).collect();
+        t.reserve(1, ticks([(3, 10, 20), (4, 20, 30)])).unwrap();
+        t.reserve(2, ticks([(3, 30, 35), (3, 0, 5)])).unwrap();
+        let w: StdVec<(u32, u32, u8)> = t
+            .windows(3)
+            .map(|w| (w.start.0, w.end.0, w.owner))
+            .collect();
         assert_eq!(w, [(0, 5, 2), (10, 20, 1), (30, 35, 2)]);
-        let gaps: StdVec<_> = t.safe_intervals(3).collect();
-        assert_eq!(gaps, [(5, 10), (20, 30), (35, Tick::MAX)]);
-        assert_eq!(t.safe_intervals(0).collect::<StdVec<_>>(), [(0, Tick::MAX)]);
+        assert_eq!(gaps(&t, 3), [(5, 10), (20, 30), (35, u32::MAX)]);
+        assert_eq!(gaps(&t, 0), [(0, u32::MAX)]);
         // Touching windows leave no gap between them.
-        t.reserve(3, [(3, 5, 10)].into_iter()).unwrap();
-        assert_eq!(
-            t.safe_intervals(3).collect::<StdVec<_>>(),
-            [(20, 30), (35, Tick::MAX)]
-        );
+        t.reserve(3, ticks([(3, 5, 10)])).unwrap();
+        assert_eq!(gaps(&t, 3), [(20, 30), (35, u32::MAX)]);
         assert_eq!(t.used(), 5);
     }
 
     #[test]
     fn refusals_change_nothing() {
         let mut t = Table::new();
-        t.reserve(1, [(3, 10, 20)].into_iter()).unwrap();
+        t.reserve(1, ticks([(3, 10, 20)])).unwrap();
         let before = lists(&t);
         let held = Window {
-            start: 10,
-            end: 20,
+            start: Tick(10),
+            end: Tick(20),
             owner: 1,
         };
         // The first window is fine, the second overlaps: neither is kept.
         assert_eq!(
-            t.reserve(2, [(0, 0, 5), (3, 19, 25)].into_iter()),
+            t.reserve(2, ticks([(0, 0, 5), (3, 19, 25)])),
             Err(ReserveError::Conflict { segment: 3, held })
         );
         assert_eq!(
-            t.reserve(2, [(0, 0, 5), (0, 4, 6)].into_iter()),
+            t.reserve(2, ticks([(0, 0, 5), (0, 4, 6)])),
             Err(ReserveError::Conflict {
                 segment: 0,
                 held: Window {
-                    start: 0,
-                    end: 5,
+                    start: Tick(0),
+                    end: Tick(5),
                     owner: 2
                 }
             })
         );
         assert_eq!(
-            t.reserve(2, [(0, 5, 5)].into_iter()),
+            t.reserve(2, ticks([(0, 5, 5)])),
             Err(ReserveError::Empty { segment: 0 })
         );
         assert_eq!(
-            t.reserve(2, [(8, 0, 1)].into_iter()),
+            t.reserve(2, ticks([(8, 0, 1)])),
             Err(ReserveError::NotASegment(8))
         );
         assert_eq!(
-            t.reserve(2, (0..12u32).map(|i| (0, 10 * i, 10 * i + 1))),
+            t.reserve(2, (0..12u32).map(|i| tk((0, 10 * i, 10 * i + 1)))),
             Err(ReserveError::PoolFull {
                 needed: 12,
                 free: 11
@@ -536,7 +551,7 @@ mod tests {
         assert_eq!(t.used(), 1);
         // And it all fits once the first is released.
         assert_eq!(t.release(1, &[3]), 1);
-        t.reserve(2, (0..12u32).map(|i| (0, 10 * i, 10 * i + 1)))
+        t.reserve(2, (0..12u32).map(|i| tk((0, 10 * i, 10 * i + 1))))
             .unwrap();
         assert_eq!(t.free(), 0);
     }
@@ -544,9 +559,9 @@ mod tests {
     #[test]
     fn a_cleared_table_behaves_as_a_new_one() {
         let fill = |t: &mut Table| {
-            t.reserve(1, (0..6u32).map(|i| (i as Seg, 10 * i, 10 * i + 5)))
+            t.reserve(1, (0..6u32).map(|i| tk((i as Seg, 10 * i, 10 * i + 5))))
                 .unwrap();
-            t.reserve(2, (0..6u32).map(|i| (i as Seg, 10 * i + 5, 10 * i + 9)))
+            t.reserve(2, (0..6u32).map(|i| tk((i as Seg, 10 * i + 5, 10 * i + 9))))
                 .unwrap();
         };
         let mut used = Table::new();
@@ -562,8 +577,8 @@ mod tests {
         fill(&mut fresh);
         assert_eq!(lists(&used), lists(&fresh));
         assert_eq!(
-            used.reserve(3, [(7, 0, 1)].into_iter()),
-            fresh.reserve(3, [(7, 0, 1)].into_iter())
+            used.reserve(3, ticks([(7, 0, 1)])),
+            fresh.reserve(3, ticks([(7, 0, 1)]))
         );
     }
 
@@ -578,8 +593,8 @@ mod tests {
         assert_eq!(
             EMPTY,
             Node {
-                start: 0,
-                end: 0,
+                start: Tick(0),
+                end: Tick(0),
                 next: 0,
                 owner: 0
             }
@@ -594,12 +609,12 @@ mod tests {
     }
 
     fn op() -> impl Strategy<Value = Op> {
-        let window = (0u16..8, 0u32..60, 1u32..12).prop_map(|(s, a, d)| (s, a, a + d));
+        let window = (0u16..8, 0u32..60, 1u32..12).prop_map(|(s, a, d)| tk((s, a, a + d)));
         prop_oneof![
             (1u8..5, proptest::collection::vec(window, 1..5)).prop_map(|(o, w)| Op::Reserve(o, w)),
             (1u8..5, proptest::collection::vec(0u16..8, 1..8)).prop_map(|(o, s)| Op::Release(o, s)),
             (0u32..70, proptest::collection::vec(0u16..8, 1..8))
-                .prop_map(|(k, s)| Op::Expire(k, s)),
+                .prop_map(|(k, s)| Op::Expire(Tick(k), s)),
         ]
     }
 
@@ -658,10 +673,10 @@ mod tests {
                     prop_assert!(got.windows(2).all(|p| p[0].end <= p[1].start));
                     // The safe intervals are exactly the steps no window holds (to 80).
                     let gaps: StdVec<(Tick, Tick)> = t.safe_intervals(s as Seg).collect();
-                    for k in 0..80 {
+                    for k in (0..80).map(Tick) {
                         let held = got.iter().any(|w| w.start <= k && k < w.end);
                         let free = gaps.iter().any(|&(a, b)| a <= k && k < b);
-                        prop_assert_eq!(held, !free, "segment {} step {}", s, k);
+                        prop_assert_eq!(held, !free, "segment {} step {}", s, k.0);
                     }
                 }
                 prop_assert_eq!(t.used(), model.iter().map(StdVec::len).sum::<usize>());

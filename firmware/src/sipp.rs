@@ -48,7 +48,7 @@ use crate::time::Tick;
 const NONE: u16 = u16::MAX;
 
 /// Steps from `a`'s centre to `b`'s at `speed_m_s`, steps of `dt_s` seconds: at least 1.
-pub fn steps_between(g: &GraphView<'_>, a: Seg, b: Seg, speed_m_s: f32, dt_s: f32) -> Tick {
+pub fn steps_between(g: &GraphView<'_>, a: Seg, b: Seg, speed_m_s: f32, dt_s: f32) -> u32 {
     let (ca, cb) = (
         g.center(u32::from(a)).unwrap_or([0.0; 3]),
         g.center(u32::from(b)).unwrap_or([0.0; 3]),
@@ -58,9 +58,9 @@ pub fn steps_between(g: &GraphView<'_>, a: Seg, b: Seg, speed_m_s: f32, dt_s: f3
 
 /// [`steps_between`] from the two centres and the metres flown a step.
 #[inline]
-fn crossing_steps(ca: [f32; 3], cb: [f32; 3], per_step: f32) -> Tick {
+fn crossing_steps(ca: [f32; 3], cb: [f32; 3], per_step: f32) -> u32 {
     if per_step.is_nan() || per_step <= 0.0 {
-        return Tick::MAX;
+        return u32::MAX;
     }
     // `as` saturates: a crossing longer than u32::MAX steps is u32::MAX.
     ceil_steps(metric(ca, cb) / per_step).max(1)
@@ -70,8 +70,8 @@ fn crossing_steps(ca: [f32; 3], cb: [f32; 3], per_step: f32) -> Tick {
 /// conversion and a compare (VCVT on the FPU), where libm's `ceilf` takes its bits apart in
 /// about twenty instructions, on every successor a search looks at.
 #[inline]
-fn ceil_steps(x: f32) -> Tick {
-    let t = x as Tick;
+fn ceil_steps(x: f32) -> u32 {
+    let t = x as u32;
     if (t as f32) < x {
         t.saturating_add(1)
     } else {
@@ -93,7 +93,7 @@ pub struct Ask {
     /// A step, seconds (> 0).
     pub dt_s: f32,
     /// Steps kept clear before and after each window.
-    pub headway: Tick,
+    pub headway: u32,
     /// Latest arrival at the goal considered (the search gives up past it).
     pub horizon: Tick,
     /// Latest take-off (the most ground delay the flight accepts is `latest_takeoff - now`).
@@ -134,10 +134,10 @@ pub struct Plan<const P: usize> {
 impl<const P: usize> Plan<P> {
     /// The windows the plan holds, `(segment, start, end)`, headway included (see the
     /// module documentation).
-    pub fn windows(&self, headway: Tick) -> impl Iterator<Item = (Seg, Tick, Tick)> + Clone + '_ {
+    pub fn windows(&self, headway: u32) -> impl Iterator<Item = (Seg, Tick, Tick)> + Clone + '_ {
         let n = self.path.len();
         (0..n).map(move |i| {
-            let at = |v: &Vec<Tick, P>, j: usize| v.get(j).copied().unwrap_or(0);
+            let at = |v: &Vec<Tick, P>, j: usize| v.get(j).copied().unwrap_or(Tick::ZERO);
             let start = if i == 0 {
                 at(&self.arrive, 0)
             } else {
@@ -175,20 +175,20 @@ struct State {
 
 const ZERO: State = State {
     seg: 0,
-    from: 0,
-    until: 0,
-    arrive: 0,
-    entered: 0,
+    from: Tick::ZERO,
+    until: Tick::ZERO,
+    arrive: Tick::ZERO,
+    entered: Tick::ZERO,
     parent: 0,
     next: 0,
 };
 
 const BLANK: State = State {
     seg: 0,
-    from: 0,
-    until: 0,
-    arrive: 0,
-    entered: 0,
+    from: Tick::ZERO,
+    until: Tick::ZERO,
+    arrive: Tick::ZERO,
+    entered: Tick::ZERO,
     parent: NONE,
     next: NONE,
 };
@@ -239,12 +239,12 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
 
     /// Marks `s` touched by this search (no state yet) and returns its heuristic, computing
     /// it with `h` the first time.
-    fn touch(&mut self, s: Seg, h: impl FnOnce() -> Tick) -> Tick {
+    fn touch(&mut self, s: Seg, h: impl FnOnce() -> u32) -> u32 {
         let i = usize::from(s);
         if self.stamp.get(i) == Some(&self.generation) {
-            return self.h.get(i).copied().map_or(0, Tick::from);
+            return self.h.get(i).copied().map_or(0, u32::from);
         }
-        let v = h().min(Tick::from(u16::MAX)) as u16;
+        let v = h().min(u32::from(u16::MAX)) as u16;
         if let (Some(st), Some(fi), Some(hv)) = (
             self.stamp.get_mut(i),
             self.first.get_mut(i),
@@ -254,7 +254,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             *fi = NONE;
             *hv = v;
         }
-        Tick::from(v)
+        u32::from(v)
     }
 
     /// The first state of `s`, which this search has touched ([`SippScratch::touch`]: both
@@ -328,7 +328,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             };
         }
         // A key of `CLOSED` would read as expanded: a saturated f stays just below it.
-        let f = f.min(CLOSED - 1);
+        let f = f.get().min(CLOSED - 1);
         if queued {
             self.open.decrease(i, f);
         } else {
@@ -371,7 +371,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
         }
         let goal_c = g.center(u32::from(ask.goal)).unwrap_or([0.0; 3]);
         let landmarks = g.landmarks().map(|l| Alt::new(l, u32::from(ask.goal)));
-        let h_steps = |s: Seg, c: [f32; 3]| -> Tick {
+        let h_steps = |s: Seg, c: [f32; 3]| -> u32 {
             let mut m = heuristic(c, goal_c);
             if let Some(alt) = &landmarks {
                 // Not `f32::max`: its NaN rule makes it a libm call on the MCU.
@@ -383,14 +383,14 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             // Rounded down: a lower bound on the steps left, and consistent with `d`, which
             // rounds up.
             // `as` truncates, which is the floor of a bound that is never negative.
-            (m / per_step) as Tick
+            (m / per_step) as u32
         };
         let hw = ask.headway;
         // The first step a window may start in the gap from `from`: `hw` after the held
         // window before it (none before step 0, where the headway is cut off).
         let opens = |from: Tick| {
-            if from == 0 {
-                0
+            if from == Tick::ZERO {
+                Tick::ZERO
             } else {
                 from.saturating_add(hw)
             }
@@ -409,7 +409,8 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                 self.reach(ask.start, (from, until), t0, t0, NONE, f)?;
             } else {
                 // Without hovering each take-off step is its own state (keyed by it).
-                for t in t0..until.min(latest.saturating_add(1)) {
+                for t in t0.get()..until.min(latest.saturating_add(1)).get() {
+                    let t = Tick(t);
                     let f = t.saturating_add(h_start);
                     self.reach(ask.start, (t, until), t, t, NONE, f)?;
                 }
@@ -485,7 +486,11 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             depart: Vec::new(),
         };
         for _ in 0..len {
-            let _ = (plan.path.push(0), plan.arrive.push(0), plan.depart.push(0));
+            let _ = (
+                plan.path.push(0),
+                plan.arrive.push(Tick::ZERO),
+                plan.depart.push(Tick::ZERO),
+            );
         }
         let mut at = last;
         let mut depart_here = None;
@@ -535,24 +540,24 @@ pub(crate) mod tests {
         };
         // (segment, arrival, window start before headway) -> reached.
         let mut seen: BTreeMap<(Seg, Tick, Tick), ()> = BTreeMap::new();
-        let mut frontier: StdVec<(Seg, Tick, Tick)> = (ask.now
-            ..=ask.latest_takeoff.min(ask.horizon))
-            .map(|t0| (ask.start, t0, t0))
+        let mut frontier: StdVec<(Seg, Tick, Tick)> = (ask.now.0
+            ..=ask.latest_takeoff.min(ask.horizon).0)
+            .map(|t0| (ask.start, Tick(t0), Tick(t0)))
             .collect();
         let mut best: Option<Tick> = None;
         while let Some((a, ta, ea)) = frontier.pop() {
             if seen.insert((a, ta, ea), ()).is_some() {
                 continue;
             }
-            if a == ask.goal && free(a, ea, ta + 1) {
+            if a == ask.goal && free(a, ea, ta.saturating_add(1)) {
                 best = Some(best.map_or(ta, |b: Tick| b.min(ta)));
             }
             for b in g.successors(u32::from(a)) {
                 let b = b as Seg;
                 let d = steps_between(g, a, b, ask.speed_m_s, ask.dt_s);
                 let last = if ask.hover { ask.horizon } else { ta };
-                for dep in ta..=last {
-                    let tb = dep + d;
+                for dep in (ta.0..=last.0).map(Tick) {
+                    let tb = dep.saturating_add(d);
                     if tb > ask.horizon {
                         break;
                     }
@@ -579,25 +584,25 @@ pub(crate) mod tests {
         let ask = Ask {
             start: 0,
             goal: 2,
-            now: 0,
+            now: Tick(0),
             speed_m_s: 10.0,
             dt_s: 1.0,
             headway: 0,
-            horizon: 100,
-            latest_takeoff: 100,
+            horizon: Tick(100),
+            latest_takeoff: Tick(100),
             hover: true,
         };
         let mut scratch = SippScratch::<12, 64>::new();
         let free = scratch
             .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
             .unwrap();
-        assert_eq!(free.arrive.as_slice(), [0, 1, 2]);
-        t.reserve(7, [(1, 1, 10)].into_iter()).unwrap();
+        assert_eq!(free.arrive.as_slice(), [Tick(0), Tick(1), Tick(2)]);
+        t.reserve(7, [(1, Tick(1), Tick(10))].into_iter()).unwrap();
         let plan = scratch
             .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
             .unwrap();
-        assert_eq!(plan.arrive.last(), Some(&12));
-        assert_eq!(plan.depart[0], 10);
+        assert_eq!(plan.arrive.last(), Some(&Tick(12)));
+        assert_eq!(plan.depart[0], Tick(10));
         assert!(plan
             .windows(0)
             .all(|(s, a, b)| t.conflict(s, a, b).is_none()));
@@ -612,17 +617,17 @@ pub(crate) mod tests {
             Err(SippError::StatesFull)
         );
         let fixed = Ask {
-            latest_takeoff: 20,
+            latest_takeoff: Tick(20),
             ..fixed
         };
         let plan = scratch
             .search::<64, 8>(&g, &t, &fixed, |_| true, 1000)
             .unwrap();
-        assert_eq!(plan.arrive.as_slice(), [10, 11, 12]);
+        assert_eq!(plan.arrive.as_slice(), [Tick(10), Tick(11), Tick(12)]);
         assert_eq!(plan.depart, plan.arrive);
         // Unless it may not wait that long on the ground.
         let fixed = Ask {
-            latest_takeoff: 5,
+            latest_takeoff: Tick(5),
             ..fixed
         };
         assert_eq!(
@@ -634,12 +639,13 @@ pub(crate) mod tests {
         let plan = scratch
             .search::<64, 8>(&g, &t, &ask, |_| true, 1000)
             .unwrap();
-        assert_eq!(plan.arrive.last(), Some(&14));
+        assert_eq!(plan.arrive.last(), Some(&Tick(14)));
         assert!(plan
             .windows(2)
             .all(|(s, a, b)| t.conflict(s, a, b).is_none()));
         // Held for good from step 1: no plan by the horizon.
-        t.reserve(8, [(1, 10, 200)].into_iter()).unwrap();
+        t.reserve(8, [(1, Tick(10), Tick(200))].into_iter())
+            .unwrap();
         assert_eq!(
             scratch.search::<64, 8>(&g, &t, &ask, |_| true, 1000),
             Err(SippError::NoPlan)
@@ -673,17 +679,17 @@ pub(crate) mod tests {
             let g = GraphView::from_bytes(&bytes).unwrap();
             let mut t = Table::new();
             for (i, &(seg, a, d)) in held.iter().enumerate() {
-                let _ = t.reserve(i as u8 + 100, [(seg % n as u16, a, a + d)].into_iter());
+                let _ = t.reserve(i as u8 + 100, [(seg % n as u16, Tick(a), Tick(a + d))].into_iter());
             }
             let ask = Ask {
                 start: s % n as u16,
                 goal: goal % n as u16,
-                now,
+                now: Tick(now),
                 speed_m_s: 10.0,
                 dt_s: 1.0,
                 headway,
-                horizon: 40,
-                latest_takeoff: now + delay,
+                horizon: Tick(40),
+                latest_takeoff: Tick(now + delay),
                 hover,
             };
             let mut scratch = SippScratch::<12, 256>::new();
@@ -694,8 +700,8 @@ pub(crate) mod tests {
                     prop_assert_eq!(*plan.arrive.last().unwrap(), best);
                     prop_assert_eq!(plan.path[0], ask.start);
                     prop_assert_eq!(*plan.path.last().unwrap(), ask.goal);
-                    prop_assert!(plan.arrive[0] >= now);
-                    prop_assert!(plan.arrive[0] <= now + delay);
+                    prop_assert!(plan.arrive[0] >= Tick(now));
+                    prop_assert!(plan.arrive[0] <= Tick(now + delay));
                     for i in 0..plan.path.len() {
                         prop_assert!(plan.depart[i] >= plan.arrive[i]);
                         if !hover {
@@ -704,7 +710,7 @@ pub(crate) mod tests {
                         if i + 1 < plan.path.len() {
                             let (a, b) = (plan.path[i], plan.path[i + 1]);
                             prop_assert!(g.successors(u32::from(a)).any(|x| x == u32::from(b)));
-                            prop_assert_eq!(plan.arrive[i + 1], plan.depart[i] + steps_between(&g, a, b, 10.0, 1.0));
+                            prop_assert_eq!(plan.arrive[i + 1], plan.depart[i].saturating_add(steps_between(&g, a, b, 10.0, 1.0)));
                         }
                     }
                     // Its windows are free of every held one (merged per segment where the
@@ -725,10 +731,10 @@ pub(crate) mod tests {
         // flash): its policy's `NEW` is built from this `new()`, which must stay all zeros.
         let s = SippScratch::<8, 4>::new();
         assert!(s.states.iter().all(|st| st.seg == 0
-            && st.from == 0
-            && st.until == 0
-            && st.arrive == 0
-            && st.entered == 0
+            && st.from == Tick::ZERO
+            && st.until == Tick::ZERO
+            && st.arrive == Tick::ZERO
+            && st.entered == Tick::ZERO
             && st.parent == 0
             && st.next == 0));
         assert!(s.first.iter().chain(&s.h).all(|&v| v == 0));

@@ -9,7 +9,7 @@ use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashSet};
 
 use skyroad_firmware::astar::{metric, straight, Seg};
-use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Supervisor, Tick, UasId};
+use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Step, Supervisor, UasId};
 use skyroad_shared::GraphView;
 
 /// Shortest cost from `s` to `t` through the segments `ok` admits (f64 sums of the f32 edge
@@ -92,7 +92,7 @@ fn every_allocation_is_shortest_as_flown_among_the_accessible_segments() {
     };
     let (mut checked, mut with_hops, mut queued_then_served) = (0, 0, 0);
     let mut uas: UasId = 0;
-    let mut flying: Vec<(UasId, Tick)> = Vec::new();
+    let mut flying: Vec<(UasId, Step)> = Vec::new();
     let mut closed: Vec<u32> = Vec::new();
     for k in 0..400 {
         // Progress one segment a step since allocation (the paper's motion).

@@ -8,11 +8,11 @@ use std::path::Path;
 use host_tools::city::City;
 use host_tools::generate::build;
 use host_tools::generate::laplace::SolveOptions;
-use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Supervisor, Tick};
+use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Step, Supervisor};
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
-const T_REQUEST: [Tick; 20] = [
+const T_REQUEST: [Step; 20] = [
     8, 26, 31, 52, 82, 97, 145, 165, 182, 200, 208, 213, 238, 263, 311, 326, 355, 445, 461, 484,
 ];
 
@@ -33,7 +33,7 @@ fn table_1_request_times_on_the_example_city() {
         seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
         seed % n
     };
-    let mut served: Vec<(u32, Tick, Tick, Tick)> = Vec::new();
+    let mut served: Vec<(u32, Step, Step, Step)> = Vec::new();
     let mut release_steps = BTreeSet::new();
     let mut expected = BTreeSet::new();
     for k in 0..=600 {
@@ -88,7 +88,7 @@ fn table_1_request_times_on_the_example_city() {
                         t_check,
                         len,
                     } => {
-                        assert_eq!(t_max, Tick::from(len), "one step per segment (alpha = 1)");
+                        assert_eq!(t_max, Step::from(len), "one step per segment (alpha = 1)");
                         break (t_max, t_check);
                     }
                     // A pair with no path now: the paper draws again.

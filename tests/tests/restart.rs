@@ -908,5 +908,5 @@ fn windows_restored_in_time_are_checked_and_a_refusal_changes_nothing() {
     assert_eq!(sup.window_of(1, 0).map(|(s, ..)| s), Some(path[0]));
     let (_, a1, _) = sup.window_of(1, 0).unwrap();
     let (_, a2, _) = sup.window_of(2, 0).unwrap();
-    assert_eq!(a2, a1 + 3000);
+    assert_eq!(a2.since(a1), 3000);
 }

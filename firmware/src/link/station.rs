@@ -123,7 +123,7 @@ pub trait Station {
     fn restore_windows(
         &mut self,
         uas: UasId,
-        windows: impl Iterator<Item = (Tick, Tick)> + Clone,
+        windows: impl Iterator<Item = (u32, u32)> + Clone,
     ) -> Result<(), RestoreError>;
     /// [`Supervisor::restore_waiting`].
     fn restore_waiting(&mut self, req: Request) -> Result<(), RestoreError>;
@@ -270,7 +270,7 @@ impl<
     fn restore_windows(
         &mut self,
         uas: UasId,
-        windows: impl Iterator<Item = (Tick, Tick)> + Clone,
+        windows: impl Iterator<Item = (u32, u32)> + Clone,
     ) -> Result<(), RestoreError> {
         Supervisor::restore_windows(self, uas, windows)
     }

@@ -38,8 +38,8 @@ pub(super) fn wire_windows<Sup: Station>(sup: &Sup, uas: u32) -> Vec<WireWindow,
         (0..usize::from(f.path_len())).map(|i| match sup.window_of(uas, i) {
             Some((_, start, end)) => {
                 let w = WireWindow {
-                    after: u16::try_from(start.saturating_sub(prev)).unwrap_or(u16::MAX),
-                    ticks: u16::try_from(end.saturating_sub(start)).unwrap_or(u16::MAX),
+                    after: u16::try_from(start.since(prev)).unwrap_or(u16::MAX),
+                    ticks: u16::try_from(end.since(start)).unwrap_or(u16::MAX),
                 };
                 prev = start;
                 w
@@ -155,10 +155,10 @@ pub(super) fn schedule<Sup: Station>(g: &GraphView<'_>, f: &Flight, sup: &Sup) -
     let entry = match (c.motion, c.reservation) {
         // Reserving in time: the step each window starts in (rounded down).
         (_, Reservation::TimeWindows { .. }) => {
-            let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).max(1));
+            let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).get().max(1));
             collect_at_most((0..path.len()).map(|i| {
-                let start = sup.window_of(f.request.uas, i).map_or(0, |w| w.1);
-                u16::try_from(start.saturating_sub(from) / per_step).unwrap_or(u16::MAX)
+                let start = sup.window_of(f.request.uas, i).map_or(Tick::ZERO, |w| w.1);
+                u16::try_from(start.since(from) / per_step).unwrap_or(u16::MAX)
             }))
         }
         // One segment a step.

@@ -68,7 +68,7 @@ impl RestoringWindows {
     pub(super) const NONE: Self = Self {
         slot: SlotRef::NONE,
         next: 0,
-        last: 0,
+        last: Tick::ZERO,
     };
 }
 

@@ -17,7 +17,7 @@ use super::*;
 /// to the planned arrival (ground delay and hovering included).
 pub(super) struct Plan<const PATH: usize> {
     pub path: Vec<Seg, PATH>,
-    pub planned_ticks: Option<Tick>,
+    pub planned_ticks: Option<u32>,
 }
 
 /// What a policy may read of the supervisor while it plans.

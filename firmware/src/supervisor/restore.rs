@@ -147,7 +147,7 @@ impl<
     pub fn restore_windows(
         &mut self,
         uas: UasId,
-        windows: impl Iterator<Item = (Tick, Tick)> + Clone,
+        windows: impl Iterator<Item = (u32, u32)> + Clone,
     ) -> Result<(), RestoreError> {
         let RestoringWindows {
             slot: which,

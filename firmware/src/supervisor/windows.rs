@@ -76,9 +76,7 @@ impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> sealed::Reser
         // A plan the wire cannot tell (a gap or a window over 65 535 ticks) is no plan.
         let mut prev = ask.now;
         for (_, a, b) in plan.windows(0) {
-            if a.saturating_sub(prev) > u32::from(u16::MAX)
-                || b.saturating_sub(a) > u32::from(u16::MAX)
-            {
+            if a.since(prev) > u32::from(u16::MAX) || b.since(a) > u32::from(u16::MAX) {
                 return Err(Rejected::NoPath);
             }
             prev = a;
@@ -95,7 +93,7 @@ impl<const SEGS: usize, const WINDOWS: usize, const STATES: usize> sealed::Reser
         }
         let arrival = plan.arrive.last().copied().unwrap_or(ask.now);
         Ok(Plan {
-            planned_ticks: Some(arrival.saturating_add(1).saturating_sub(ask.now)),
+            planned_ticks: Some(arrival.saturating_add(1).since(ask.now)),
             path: plan.path,
         })
     }
@@ -162,7 +160,7 @@ fn time_ask(cfg: &Config, k: Step, ticks_per_step: u32, req: Request) -> Result<
     else {
         return Err(Rejected::NoPath);
     };
-    let tick = |k: Step| k.saturating_mul(ticks_per_step);
+    let tick = |k: Step| Tick::of_step(k, ticks_per_step);
     let (Ok(start), Ok(goal)) = (Seg::try_from(req.start), Seg::try_from(req.goal)) else {
         let end = if Seg::try_from(req.start).is_err() {
             End::Start
@@ -223,7 +221,7 @@ impl<
     }
 
     /// Ticks kept between two flights' windows (reservations in time; 0 otherwise).
-    pub(super) fn headway_ticks(&self) -> Tick {
+    pub(super) fn headway_ticks(&self) -> u32 {
         match self.cfg.reservation {
             Reservation::WholePath => 0,
             Reservation::TimeWindows { headway_ticks, .. } => headway_ticks,
@@ -233,7 +231,7 @@ impl<
     /// Step `k` in ticks of the windows (reservations in time; 0 under the whole-path
     /// lock).
     pub fn ticks(&self, k: Step) -> Tick {
-        k.saturating_mul(self.ticks_per_step)
+        Tick::of_step(k, self.ticks_per_step)
     }
 }
 
@@ -356,7 +354,7 @@ impl<
                 };
                 let part = (m - along) / hop;
                 // Rounded up: a report on plan is never taken for one a tick late.
-                let t = leave + libm::ceilf(part * reach.saturating_sub(leave) as f32) as Tick;
+                let t = Tick(leave.get() + libm::ceilf(part * reach.since(leave) as f32) as u32);
                 return Some((j, t));
             }
             along += hop;
@@ -404,7 +402,7 @@ impl<
             };
             let tag = slot as u8 + 1;
             let (uas, was) = (f.request.uas, f.conformance());
-            let mut late = now.saturating_sub(planned);
+            let mut late = now.since(planned);
             // Its window there is gone only for a flight that left the pool's bookkeeping
             // behind (it is past the position); nothing to move then.
             if late > 0 && self.window_at(tag, self.paths.run(f), i).is_some() {
@@ -497,7 +495,7 @@ mod tests {
         s: Box<Tw>,
         g: GraphView<'g>,
         cfg: Config,
-        headway: Tick,
+        headway: u32,
         next_uas: UasId,
         /// Allocations checked against the brute force, re-timings seen.
         checked: usize,
@@ -544,12 +542,12 @@ mod tests {
                         }
                     }
                     let mut ask = time_ask(&self.cfg, self.s.now(), 2, req).unwrap();
-                    ask.horizon = ask.latest_takeoff + 80;
+                    ask.horizon = ask.latest_takeoff.saturating_add(80);
                     let want = crate::sipp::tests::brute_force(&g, &t, &ask);
                     match self.s.submit(&g, req).unwrap() {
                         RequestReply::Allocated { .. } => {
                             let last = self.s.windows_of(req.uas).last().unwrap();
-                            let arrival = last.2 - 1;
+                            let arrival = last.2.saturating_sub(1);
                             self.checked += 1;
                             match want {
                                 Some(w) => prop_assert_eq!(arrival, w),
@@ -602,7 +600,8 @@ mod tests {
                 for &(v, (t, b0, b1)) in &all[i + 1..] {
                     if u != v && seg == t {
                         prop_assert!(
-                            a1 + self.headway <= b0 || b1 + self.headway <= a0,
+                            a1.saturating_add(self.headway) <= b0
+                                || b1.saturating_add(self.headway) <= a0,
                             "segment {}: UAS {} [{}, {}) and UAS {} [{}, {})",
                             seg,
                             u,

@@ -10,8 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use skyroad_firmware::link::{Tx, TxFull, EVENT_QUEUE};
 use skyroad_firmware::supervisor::Flight;
 use skyroad_firmware::{
-    Config, Link, Request, Reservation, Seg, Supervisor, TimeWindows, WholePath, REFERENCE_FLIGHTS,
-    REFERENCE_PATH, REFERENCE_QUEUE, REFERENCE_SEGMENTS, REFERENCE_STATES, REFERENCE_WINDOWS,
+    Config, Link, Request, Reservation, Seg, Supervisor, Tick, TimeWindows, WholePath,
+    REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE, REFERENCE_SEGMENTS, REFERENCE_STATES,
+    REFERENCE_WINDOWS,
 };
 use skyroad_shared::GraphView;
 
@@ -171,7 +172,7 @@ impl<const F: usize, const W: usize, const S: usize, const C: usize, const P: us
     }
 
     /// The window a flight holds on path position `i` (reserving in time).
-    pub fn window_of(&self, uas: u32, i: usize) -> Option<(Seg, u32, u32)> {
+    pub fn window_of(&self, uas: u32, i: usize) -> Option<(Seg, Tick, Tick)> {
         either!(self, s => s.window_of(uas, i))
     }
 
