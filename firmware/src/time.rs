@@ -1,15 +1,20 @@
 //! Time, a leaf module that every other one may use: the supervisor's steps and the ticks
 //! that reserving in time counts in.
 //!
-//! [`Tick`] is a type of its own, so that a step can no longer be passed where a tick is
-//! meant (a step is several ticks: `Config::dt_ms / tick_ms`): [`Tick::of_step`] is the one
-//! way from one to the other. A tick is an instant; a length of time in ticks (a crossing, a
-//! headway, a bound on the time left) is a plain `u32`, added with [`Tick::saturating_add`]
-//! and measured with [`Tick::since`]. `#[repr(transparent)]`: the code built is the `u32`'s.
+//! [`Step`] and [`Tick`] are types of their own, so that one cannot be passed where the other
+//! is meant (a step is several ticks: `Config::dt_ms / tick_ms`): [`Tick::of_step`] is the
+//! one way from one to the other. Both are instants; a length of time (`N_T`, a wait,
+//! `T_max`, a crossing, a headway, SIPP's bound on the time left) is a plain `u32` of the
+//! unit, added with `saturating_add` and measured with `since`. `#[repr(transparent)]`: the
+//! code built is the `u32`'s.
 
-/// A step of Algorithm 1, the paper's `k`: what `Tick` commands advance, what `T_max`,
-/// `T_check`, `N_T` and waits are counted in (`Config::dt_ms` long under physical motion).
-pub type Step = u32;
+/// An instant of Algorithm 1, the paper's `k`, in steps from the start: what `Tick`
+/// commands advance to, what allocation, `T_check` and submission happen at
+/// (`Config::dt_ms` long under physical motion).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(transparent)]
+pub struct Step(pub u32);
 
 /// An instant of reserving in time (`Reservation::TimeWindows { tick_ms }`), in ticks from
 /// step 0: what SIPP's plans and the windows of the reservation table are counted in,
@@ -20,112 +25,122 @@ pub type Step = u32;
 pub struct Tick(pub u32);
 
 impl Tick {
-    /// Step 0's first tick.
-    pub const ZERO: Self = Self(0);
-    /// The end of time: an open-ended gap ends here, and a crossing that never ends too.
-    pub const MAX: Self = Self(u32::MAX);
-
-    /// The ticks from step 0.
-    #[inline(always)]
-    pub const fn get(self) -> u32 {
-        self.0
-    }
-
     /// The first tick of step `k`, `ticks_per_step` ticks a step (saturating at
     /// [`Tick::MAX`]).
     #[inline(always)]
     pub const fn of_step(k: Step, ticks_per_step: u32) -> Self {
-        Self(k.saturating_mul(ticks_per_step))
+        Self(k.0.saturating_mul(ticks_per_step))
     }
+}
 
-    /// `n` ticks later, saturating at [`Tick::MAX`].
-    #[inline(always)]
-    pub const fn saturating_add(self, n: u32) -> Self {
-        Self(self.0.saturating_add(n))
-    }
+/// What both instants have: their arithmetic with lengths (`u32`), their order (the
+/// `u32`'s, each comparison written out: the derived one goes through `partial_cmp`, which
+/// the search's loops inline less readily, measured as a larger `.text`), and conversions.
+macro_rules! instant {
+    ($t:ident, $unit:literal, $zero:literal) => {
+        impl $t {
+            #[doc = $zero]
+            pub const ZERO: Self = Self(0);
+            /// The end of time (an open-ended gap ends here, a saturated sum too).
+            pub const MAX: Self = Self(u32::MAX);
 
-    /// `n` ticks earlier, saturating at [`Tick::ZERO`].
-    #[inline(always)]
-    pub const fn saturating_sub(self, n: u32) -> Self {
-        Self(self.0.saturating_sub(n))
-    }
+            #[doc = concat!("The ", $unit, " from the start.")]
+            #[inline(always)]
+            pub const fn get(self) -> u32 {
+                self.0
+            }
 
-    /// `n` ticks later, `None` past [`Tick::MAX`].
-    #[inline(always)]
-    pub const fn checked_add(self, n: u32) -> Option<Self> {
-        match self.0.checked_add(n) {
-            Some(t) => Some(Self(t)),
-            None => None,
+            #[doc = concat!("`n` ", $unit, " later, saturating at `MAX`.")]
+            #[inline(always)]
+            pub const fn saturating_add(self, n: u32) -> Self {
+                Self(self.0.saturating_add(n))
+            }
+
+            #[doc = concat!("`n` ", $unit, " earlier, saturating at `ZERO`.")]
+            #[inline(always)]
+            pub const fn saturating_sub(self, n: u32) -> Self {
+                Self(self.0.saturating_sub(n))
+            }
+
+            #[doc = concat!("`n` ", $unit, " later, `None` past `MAX`.")]
+            #[inline(always)]
+            pub const fn checked_add(self, n: u32) -> Option<Self> {
+                match self.0.checked_add(n) {
+                    Some(t) => Some(Self(t)),
+                    None => None,
+                }
+            }
+
+            #[doc = concat!("The ", $unit, " from `earlier` to `self` (0 when `earlier` is later).")]
+            #[inline(always)]
+            pub const fn since(self, earlier: Self) -> u32 {
+                self.0.saturating_sub(earlier.0)
+            }
         }
-    }
 
-    /// The ticks from `earlier` to `self` (0 when `earlier` is later).
-    #[inline(always)]
-    pub const fn since(self, earlier: Self) -> u32 {
-        self.0.saturating_sub(earlier.0)
-    }
+        impl PartialOrd for $t {
+            #[inline(always)]
+            fn partial_cmp(&self, other: &Self) -> Option<core::cmp::Ordering> {
+                Some(self.cmp(other))
+            }
+            #[inline(always)]
+            fn lt(&self, other: &Self) -> bool {
+                self.0 < other.0
+            }
+            #[inline(always)]
+            fn le(&self, other: &Self) -> bool {
+                self.0 <= other.0
+            }
+            #[inline(always)]
+            fn gt(&self, other: &Self) -> bool {
+                self.0 > other.0
+            }
+            #[inline(always)]
+            fn ge(&self, other: &Self) -> bool {
+                self.0 >= other.0
+            }
+        }
+
+        impl Ord for $t {
+            #[inline(always)]
+            fn cmp(&self, other: &Self) -> core::cmp::Ordering {
+                self.0.cmp(&other.0)
+            }
+            #[inline(always)]
+            fn max(self, other: Self) -> Self {
+                Self(self.0.max(other.0))
+            }
+            #[inline(always)]
+            fn min(self, other: Self) -> Self {
+                Self(self.0.min(other.0))
+            }
+            #[inline(always)]
+            fn clamp(self, min: Self, max: Self) -> Self {
+                Self(self.0.clamp(min.0, max.0))
+            }
+        }
+
+        impl From<u32> for $t {
+            #[inline(always)]
+            fn from(t: u32) -> Self {
+                Self(t)
+            }
+        }
+
+        impl From<$t> for u32 {
+            #[inline(always)]
+            fn from(t: $t) -> Self {
+                t.0
+            }
+        }
+
+        impl core::fmt::Display for $t {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                self.0.fmt(f)
+            }
+        }
+    };
 }
 
-// The order is the `u32`'s, each comparison written out: the derived one goes through
-// `partial_cmp`, which the search's loops inline less readily (measured: a larger `.text`).
-impl PartialOrd for Tick {
-    #[inline(always)]
-    fn partial_cmp(&self, other: &Self) -> Option<core::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-    #[inline(always)]
-    fn lt(&self, other: &Self) -> bool {
-        self.0 < other.0
-    }
-    #[inline(always)]
-    fn le(&self, other: &Self) -> bool {
-        self.0 <= other.0
-    }
-    #[inline(always)]
-    fn gt(&self, other: &Self) -> bool {
-        self.0 > other.0
-    }
-    #[inline(always)]
-    fn ge(&self, other: &Self) -> bool {
-        self.0 >= other.0
-    }
-}
-
-impl Ord for Tick {
-    #[inline(always)]
-    fn cmp(&self, other: &Self) -> core::cmp::Ordering {
-        self.0.cmp(&other.0)
-    }
-    #[inline(always)]
-    fn max(self, other: Self) -> Self {
-        Self(self.0.max(other.0))
-    }
-    #[inline(always)]
-    fn min(self, other: Self) -> Self {
-        Self(self.0.min(other.0))
-    }
-    #[inline(always)]
-    fn clamp(self, min: Self, max: Self) -> Self {
-        Self(self.0.clamp(min.0, max.0))
-    }
-}
-
-impl From<u32> for Tick {
-    #[inline(always)]
-    fn from(t: u32) -> Self {
-        Self(t)
-    }
-}
-
-impl From<Tick> for u32 {
-    #[inline(always)]
-    fn from(t: Tick) -> Self {
-        t.0
-    }
-}
-
-impl core::fmt::Display for Tick {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        self.0.fmt(f)
-    }
-}
+instant!(Step, "steps", "Step 0, when the supervisor starts.");
+instant!(Tick, "ticks", "Step 0's first tick.");

@@ -9,7 +9,7 @@ use common::paper_graph;
 use host_tools::link::{Client, Faults, SimLink};
 use host_tools::simulate::{random_requests, run, EventKind, ScenarioConfig, SimLog, Status};
 use skyroad_firmware::link::Link;
-use skyroad_firmware::{Config, ReferenceSupervisor};
+use skyroad_firmware::{Config, ReferenceSupervisor, Step};
 use skyroad_shared::frame::{
     encode, frame_parts, from_payload, to_payload, FrameReader, MAX_FRAME, MAX_PAYLOAD,
 };
@@ -288,7 +288,7 @@ impl Station {
             .map(|i| (self.sup.owner_of(i), self.sup.is_closed(i)))
             .collect();
         (
-            self.sup.now(),
+            self.sup.now().get(),
             format!("{owners:?} {flights:?} {waiting:?}"),
         )
     }
@@ -483,7 +483,11 @@ fn every_malformed_frame_kind_gets_its_error_and_changes_nothing() {
     let got = s.raw(&junk);
     assert_eq!(got.len(), 2);
     assert!(matches!(got[0].msg, DeviceMsg::Error { req_id: None, .. }));
-    assert_eq!(s.sup.now(), 1, "the good frame after garbage is served");
+    assert_eq!(
+        s.sup.now(),
+        Step(1),
+        "the good frame after garbage is served"
+    );
     // Apart from the tick, nothing changed.
     assert_eq!(s.state().1, before.1);
     match reply(s.call(46, Command::Status)) {
@@ -548,7 +552,7 @@ fn arbitrary_chunking_and_interleaved_garbage_are_survived() {
     // Garbage spoils at most the frame it lands in: exactly the frames after it are lost.
     let lost = (0..50u32).filter(|k| k % 7 == 4).count();
     assert_eq!(served.len(), 50 - lost);
-    assert_eq!(s.sup.now(), 49);
+    assert_eq!(s.sup.now(), Step(49));
 }
 
 // ---- messages ----
@@ -1097,7 +1101,7 @@ fn the_wire_rules_of_the_protocol_document_hold() {
         (Some(5), LinkError::StaleRequest)
     );
     // Tick to the current step: nothing runs again; past a release step: refused.
-    let t_check = s.sup.flight(9).unwrap().t_check;
+    let t_check = s.sup.flight(9).unwrap().t_check.get();
     assert_eq!(
         reply(s.call(11, Command::Tick { k: 0 })),
         Reply::Stepped {
@@ -1112,7 +1116,7 @@ fn the_wire_rules_of_the_protocol_document_hold() {
             next: t_check.min(50)
         })
     );
-    assert_eq!(s.sup.now(), 0);
+    assert_eq!(s.sup.now(), Step(0));
     // Boxes: inverted and NaN refused; inclusive bounds; nested closures.
     for (min, max) in [
         ([10.0, 0.0, 0.0], [0.0, 10.0, 10.0]),
@@ -1961,7 +1965,7 @@ fn signed_frames_are_obeyed_and_forged_replayed_or_unsigned_ones_change_nothing(
         reply(s.raw(&tick(400)).remove(0).msg),
         Reply::Stepped { .. }
     ));
-    assert_eq!(s.sup.now(), 1);
+    assert_eq!(s.sup.now(), Step(1));
 
     // The device restarts (a new boot, the timestamps it had seen forgotten): the session's
     // frames replayed in order get it to obey nothing. The old hello opens a session, but

@@ -94,12 +94,12 @@ fn every_allocation_is_shortest_as_flown_among_the_accessible_segments() {
     let mut uas: UasId = 0;
     let mut flying: Vec<(UasId, Step)> = Vec::new();
     let mut closed: Vec<u32> = Vec::new();
-    for k in 0..400 {
+    for k in (0..400).map(Step) {
         // Progress one segment a step since allocation (the paper's motion).
         flying.retain(|&(u, t_alloc)| {
             let Some(f) = sup.flight(u) else { return false };
             let len = f.path_len();
-            let done = ((k - t_alloc) as u16).min(len);
+            let done = (k.since(t_alloc) as u16).min(len);
             if done == len {
                 sup.arrived(u).unwrap();
                 false
@@ -110,11 +110,11 @@ fn every_allocation_is_shortest_as_flown_among_the_accessible_segments() {
         });
         let mut events = heapless::Vec::<Event, 64>::new();
         // A few segments close for a while now and then.
-        if k % 97 == 40 {
+        if k.get() % 97 == 40 {
             closed = (0..8).map(|_| next()).collect();
             sup.close(&closed, &mut events).unwrap();
         }
-        if k % 97 == 90 {
+        if k.get() % 97 == 90 {
             sup.reopen(&closed, &mut events).unwrap();
         }
         events.clear();

@@ -12,7 +12,8 @@ use skyroad_firmware::supervisor::{Config, Event, Request, RequestReply, Step, S
 use skyroad_shared::graph::encode::encode;
 use skyroad_shared::GraphView;
 
-const T_REQUEST: [Step; 20] = [
+/// Steps.
+const T_REQUEST: [u32; 20] = [
     8, 26, 31, 52, 82, 97, 145, 165, 182, 200, 208, 213, 238, 263, 311, 326, 355, 445, 461, 484,
 ];
 
@@ -36,7 +37,7 @@ fn table_1_request_times_on_the_example_city() {
     let mut served: Vec<(u32, Step, Step, Step)> = Vec::new();
     let mut release_steps = BTreeSet::new();
     let mut expected = BTreeSet::new();
-    for k in 0..=600 {
+    for k in (0..=600).map(Step) {
         // Progress at time k: one segment per step since allocation.
         for &(uas, _, t_alloc, _) in &served {
             let Some(f) = sup.flight(uas) else { continue };
@@ -44,7 +45,7 @@ fn table_1_request_times_on_the_example_city() {
                 continue;
             }
             let len = f.path_len();
-            let done = ((k - t_alloc) as u16).min(len);
+            let done = (k.since(t_alloc) as u16).min(len);
             if done == len {
                 sup.arrived(uas).unwrap();
             } else {
@@ -53,7 +54,7 @@ fn table_1_request_times_on_the_example_city() {
         }
         // Step 0 ran when the graph was attached (Algorithm 1's initial conditions, nothing
         // to release); ticking it again does nothing.
-        if k > 0 && (k % 50 == 0 || sup.flights().any(|f| f.t_check == k)) {
+        if k > Step::ZERO && (k.get() % 50 == 0 || sup.flights().any(|f| f.t_check == k)) {
             expected.insert(k);
         }
         let mut events = heapless::Vec::<Event, 64>::new();
@@ -62,7 +63,7 @@ fn table_1_request_times_on_the_example_city() {
         if report.released {
             release_steps.insert(k);
         }
-        if let Some(i) = T_REQUEST.iter().position(|&t| t == k) {
+        if let Some(i) = T_REQUEST.iter().position(|&t| Step(t) == k) {
             let uas = i as u32 + 1;
             let reply = loop {
                 let (start, goal) = (next(), next());
@@ -88,7 +89,7 @@ fn table_1_request_times_on_the_example_city() {
                         t_check,
                         len,
                     } => {
-                        assert_eq!(t_max, Step::from(len), "one step per segment (alpha = 1)");
+                        assert_eq!(t_max, u32::from(len), "one step per segment (alpha = 1)");
                         break (t_max, t_check);
                     }
                     // A pair with no path now: the paper draws again.
@@ -99,7 +100,11 @@ fn table_1_request_times_on_the_example_city() {
                     }
                 }
             };
-            assert_eq!(reply.1, k + reply.0, "Eq. 3: T_check = T_request + T_max");
+            assert_eq!(
+                reply.1,
+                k.saturating_add(reply.0),
+                "Eq. 3: T_check = T_request + T_max"
+            );
             served.push((uas, k, k, reply.1));
         }
     }
@@ -112,7 +117,7 @@ fn table_1_request_times_on_the_example_city() {
         assert!(release_steps.contains(&t_check));
     }
     for m in (50..=600).step_by(50) {
-        assert!(release_steps.contains(&m));
+        assert!(release_steps.contains(&Step(m)));
     }
     assert_eq!(
         sup.flights().count(),
@@ -121,6 +126,9 @@ fn table_1_request_times_on_the_example_city() {
     );
     println!("UAS  T_request  T_max  T_check");
     for (uas, t_req, _, t_check) in &served {
-        println!("{uas:3}  {t_req:9}  {:5}  {t_check:7}", t_check - t_req);
+        println!(
+            "{uas:3}  {t_req:9}  {:5}  {t_check:7}",
+            t_check.since(*t_req)
+        );
     }
 }

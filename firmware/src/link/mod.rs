@@ -49,7 +49,7 @@ use crate::supervisor::{
     Airframe, CommandError, Event, Flight, Outbox, Rejected, Request, RequestReply, Reservation,
     Standing,
 };
-use crate::time::Tick;
+use crate::time::{Step, Tick};
 
 mod session;
 mod station;

@@ -185,16 +185,16 @@ impl<const E: usize> Session<E> {
                 if self.restoring && sup.attach(g).is_err() {
                     return Reply::Refused(Refusal::Internal);
                 }
-                sup.restore_clock(k).map(|()| self.restoring = true)
+                sup.restore_clock(Step(k)).map(|()| self.restoring = true)
             }
             _ if !self.restoring => {
                 return Reply::Refused(Refusal::Restore(RestoreError::NotRestoring))
             }
             Restore::Flight(f) => {
                 let st = Standing {
-                    t_alloc: f.t_alloc,
+                    t_alloc: Step(f.t_alloc),
                     t_max: f.t_max,
-                    t_check: f.t_check,
+                    t_check: Step(f.t_check),
                     completed: f.completed,
                     released: f.released,
                     reported_m: f.reported_m,
@@ -297,7 +297,7 @@ impl<const E: usize> Session<E> {
                             .map(|f| wire_path(sup.path(f)))
                             .unwrap_or_default(),
                         t_max,
-                        t_check,
+                        t_check: t_check.get(),
                         windows: wire_windows(sup, uas),
                     },
                     Ok(RequestReply::Queued) => Reply::Queued,
@@ -313,7 +313,7 @@ impl<const E: usize> Session<E> {
             Command::Reopen(Area::Segments(ids)) => area(sup.reopen(&ids, out)),
             Command::Close(Area::Box { min, max }) => area(sup.close_box(g, min, max, out)),
             Command::Reopen(Area::Box { min, max }) => area(sup.reopen_box(g, min, max, out)),
-            Command::Tick { k } => match sup.step(g, k, out) {
+            Command::Tick { k } => match sup.step(g, Step(k), out) {
                 Ok(r) => Reply::Stepped {
                     released: r.released,
                     segments_released: r.segments_released,
@@ -324,7 +324,7 @@ impl<const E: usize> Session<E> {
             Command::Status => {
                 let (reserved, closed) = sup.occupancy();
                 Reply::Status(StatusInfo {
-                    k: sup.now(),
+                    k: sup.now().get(),
                     flights: sup.flights().count() as u16,
                     waiting: sup.waiting().count() as u16,
                     reserved,
@@ -345,7 +345,7 @@ impl<const E: usize> Session<E> {
                         state: FlightState::Waiting,
                         start: r.start,
                         goal: r.goal,
-                        submitted: r.submitted,
+                        submitted: r.submitted.get(),
                         t_alloc: 0,
                         t_max: 0,
                         t_check: 0,

@@ -49,7 +49,7 @@ pub(super) fn wire_windows<Sup: Station>(sup: &Sup, uas: u32) -> Vec<WireWindow,
     )
 }
 
-pub(super) fn flight_info(f: &Flight, path: &[Seg], now: u32, slot: u16) -> FlightInfo {
+pub(super) fn flight_info(f: &Flight, path: &[Seg], now: Step, slot: u16) -> FlightInfo {
     let state = if f.done() {
         FlightState::Done
     } else if f.overdue() || now >= f.t_check {
@@ -62,10 +62,10 @@ pub(super) fn flight_info(f: &Flight, path: &[Seg], now: u32, slot: u16) -> Flig
         state,
         start: f.request.start,
         goal: f.request.goal,
-        submitted: f.request.submitted,
-        t_alloc: f.t_alloc,
+        submitted: f.request.submitted.get(),
+        t_alloc: f.t_alloc.get(),
         t_max: f.t_max,
-        t_check: f.t_check,
+        t_check: f.t_check.get(),
         completed: f.completed,
         released: f.released,
         path: wire_path(path),
@@ -90,7 +90,7 @@ pub(super) fn request_of(r: &RestoredRequest) -> Request {
         uas: r.uas,
         start: r.start,
         goal: r.goal,
-        submitted: r.submitted,
+        submitted: Step(r.submitted),
         speed_cm_s: r.speed_cm_s,
         airframe: if r.fixed_wing {
             Airframe::FIXED_WING
@@ -155,7 +155,7 @@ pub(super) fn schedule<Sup: Station>(g: &GraphView<'_>, f: &Flight, sup: &Sup) -
     let entry = match (c.motion, c.reservation) {
         // Reserving in time: the step each window starts in (rounded down).
         (_, Reservation::TimeWindows { .. }) => {
-            let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(1).get().max(1));
+            let (from, per_step) = (sup.ticks(f.t_alloc), sup.ticks(Step(1)).get().max(1));
             collect_at_most((0..path.len()).map(|i| {
                 let start = sup.window_of(f.request.uas, i).map_or(Tick::ZERO, |w| w.1);
                 u16::try_from(start.since(from) / per_step).unwrap_or(u16::MAX)
@@ -175,7 +175,7 @@ pub(super) fn schedule<Sup: Station>(g: &GraphView<'_>, f: &Flight, sup: &Sup) -
     };
     ScheduleInfo {
         uas: f.request.uas,
-        t_alloc: f.t_alloc,
+        t_alloc: f.t_alloc.get(),
         entry,
         windows: wire_windows(sup, f.request.uas),
     }
@@ -190,9 +190,9 @@ pub(super) fn wire_event(e: Event) -> WireEvent {
             t_check,
         } => WireEvent::Allocated {
             uas,
-            t_alloc,
+            t_alloc: t_alloc.get(),
             t_max,
-            t_check,
+            t_check: t_check.get(),
         },
         Event::Rejected { uas, reason } => WireEvent::Rejected {
             uas,
@@ -207,7 +207,10 @@ pub(super) fn wire_event(e: Event) -> WireEvent {
             from,
             count: segments,
         },
-        Event::Overdue { uas, t_check } => WireEvent::Overdue { uas, t_check },
+        Event::Overdue { uas, t_check } => WireEvent::Overdue {
+            uas,
+            t_check: t_check.get(),
+        },
         Event::PathBlocked { uas, segment } => WireEvent::PathBlocked { uas, segment },
         Event::Nonconforming { uas, late_s } => WireEvent::Nonconforming { uas, late_s },
         Event::Contingent { uas, late_s } => WireEvent::Contingent { uas, late_s },
@@ -259,10 +262,10 @@ pub(super) fn refusal(e: CommandError) -> Refusal {
         CommandError::BeyondPath { len } => Refusal::BeyondPath { len },
         CommandError::NotASegment(s) => Refusal::NotASegment(s),
         CommandError::NotOnPath(s) => Refusal::NotOnPath(s),
-        CommandError::TimeWentBackwards { now } => Refusal::TimeWentBackwards { now },
+        CommandError::TimeWentBackwards { now } => Refusal::TimeWentBackwards { now: now.get() },
         CommandError::BadBox => Refusal::BadBox,
         CommandError::ClosureLimit(s) => Refusal::ClosureLimit(s),
-        CommandError::SkipsReleaseStep { next } => Refusal::SkipsReleaseStep { next },
+        CommandError::SkipsReleaseStep { next } => Refusal::SkipsReleaseStep { next: next.get() },
         CommandError::BadDistance => Refusal::BadDistance,
         // The link always passes the graph it attached: another one is a firmware bug.
         CommandError::WrongGraph => Refusal::Internal,

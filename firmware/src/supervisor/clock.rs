@@ -45,7 +45,7 @@ impl<
             if f.done() || f.speed_cm_s == 0 {
                 continue;
             }
-            let elapsed = k.saturating_sub(f.t_alloc) as f32 * dt;
+            let elapsed = k.since(f.t_alloc) as f32 * dt;
             let late_s = motion::late_s(elapsed, f.reported_m, cm_s(f.speed_cm_s));
             let (was, now) = (
                 f.conformance(),
@@ -151,10 +151,10 @@ mod tests {
         let mut s = Box::new(Sup::new(physical));
         s.attach(&g).unwrap();
         let mut ev = TestOutbox::new();
-        s.step(&g, 1, &mut ev).unwrap();
+        s.step(&g, Step(1), &mut ev).unwrap();
         let at = |uas, speed_cm_s| Request {
             speed_cm_s,
-            ..req(uas, 0, 3, 1)
+            ..req(uas, 0, 3, Step(1))
         };
         // 0 -> 1 -> 2 -> 3: 30 m of centres. At 10 m/s (the default maximum, speed 0): 3 s,
         // 3 steps of 1 s; faster than the maximum is refused.
@@ -166,7 +166,7 @@ mod tests {
             s.submit(&g, at(1, 0)).unwrap(),
             RequestReply::Allocated {
                 t_max: 3,
-                t_check: 4,
+                t_check: Step(4),
                 len: 4
             }
         );
@@ -176,7 +176,7 @@ mod tests {
             s.submit(&g, at(2, 10)).unwrap(),
             RequestReply::Allocated {
                 t_max: 300,
-                t_check: 301,
+                t_check: Step(301),
                 len: 4
             }
         );
@@ -198,7 +198,7 @@ mod tests {
         let mut seen = StdVec::new();
         for k in 2..=400 {
             ev.clear();
-            s.step(&g, k, &mut ev).unwrap();
+            s.step(&g, Step(k), &mut ev).unwrap();
             for e in &ev {
                 match *e {
                     Event::Nonconforming { .. }
@@ -239,35 +239,41 @@ mod tests {
         s.attach(&g).unwrap();
         let mut ev = TestOutbox::new();
         // Step 0 ran at attach: again is nothing.
-        assert_eq!(s.step(&g, 0, &mut ev).unwrap(), StepReport::default());
-        assert_eq!(s.next_release_step(), Some(10));
+        assert_eq!(s.step(&g, Step(0), &mut ev).unwrap(), StepReport::default());
+        assert_eq!(s.next_release_step(), Some(Step(10)));
         // T_check 4.
-        s.submit(&g, req(1, 0, 3, 0)).unwrap();
-        assert_eq!(s.next_release_step(), Some(4));
+        s.submit(&g, req(1, 0, 3, Step(0))).unwrap();
+        assert_eq!(s.next_release_step(), Some(Step(4)));
         assert_eq!(
-            s.step(&g, 5, &mut ev),
-            Err(CommandError::SkipsReleaseStep { next: 4 })
+            s.step(&g, Step(5), &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: Step(4) })
         );
-        assert_eq!(s.now(), 0, "a refused jump changes nothing");
-        s.step(&g, 2, &mut ev).unwrap();
-        let r = s.step(&g, 4, &mut ev).unwrap();
+        assert_eq!(s.now(), Step(0), "a refused jump changes nothing");
+        s.step(&g, Step(2), &mut ev).unwrap();
+        let r = s.step(&g, Step(4), &mut ev).unwrap();
         assert!(r.released);
-        assert_eq!(ev.as_slice(), &[Event::Overdue { uas: 1, t_check: 4 }]);
+        assert_eq!(
+            ev.as_slice(),
+            &[Event::Overdue {
+                uas: 1,
+                t_check: Step(4)
+            }]
+        );
         // The same step again: no second release, no repeated alert.
         ev.clear();
-        assert_eq!(s.step(&g, 4, &mut ev).unwrap(), StepReport::default());
+        assert_eq!(s.step(&g, Step(4), &mut ev).unwrap(), StepReport::default());
         assert!(ev.is_empty());
         assert_eq!(
-            s.step(&g, 11, &mut ev),
-            Err(CommandError::SkipsReleaseStep { next: 10 })
+            s.step(&g, Step(11), &mut ev),
+            Err(CommandError::SkipsReleaseStep { next: Step(10) })
         );
-        assert_eq!(s.step(&g, 10, &mut ev).map(|r| r.released), Ok(true));
+        assert_eq!(s.step(&g, Step(10), &mut ev).map(|r| r.released), Ok(true));
         assert_eq!(
-            s.step(&g, 9, &mut ev),
-            Err(CommandError::TimeWentBackwards { now: 10 })
+            s.step(&g, Step(9), &mut ev),
+            Err(CommandError::TimeWentBackwards { now: Step(10) })
         );
         // Up to the next release step in one jump is fine.
-        assert_eq!(s.step(&g, 20, &mut ev).map(|r| r.released), Ok(true));
+        assert_eq!(s.step(&g, Step(20), &mut ev).map(|r| r.released), Ok(true));
         // Progress to a segment outside the graph names it.
         assert_eq!(s.progress_at(1, 99), Err(CommandError::NotASegment(99)));
     }

@@ -211,7 +211,7 @@ mod tests {
         let mut s = Box::new(Sup::new(Config::DEFAULT));
         s.attach(&g).unwrap();
         let mut ev = TestOutbox::new();
-        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        s.submit(&g, req(1, 0, 3, Step(0))).unwrap();
         let r = s.close(&[2u32, 6], &mut ev).unwrap();
         assert_eq!(r.changed, 2);
         assert_eq!(ev.as_slice(), &[Event::PathBlocked { uas: 1, segment: 2 }]);
@@ -223,10 +223,13 @@ mod tests {
         assert!(!s.is_closed(99 % 8), "a bad id changes nothing");
         // 4 -> 7 needs 6, closed: a closed end is final, a closed middle is no path.
         assert_eq!(
-            s.submit(&g, req(2, 6, 7, 0)).unwrap(),
+            s.submit(&g, req(2, 6, 7, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::Search(SearchError::Inaccessible(End::Start)))
         );
-        assert_eq!(s.submit(&g, req(3, 4, 7, 0)).unwrap(), RequestReply::Queued);
+        assert_eq!(
+            s.submit(&g, req(3, 4, 7, Step(0))).unwrap(),
+            RequestReply::Queued
+        );
         s.reopen(&[6u32], &mut ev).unwrap();
         // Progress by position: in segment 2 means 0 and 1 are done.
         s.progress_at(1, 2).unwrap();
@@ -245,7 +248,7 @@ mod tests {
         s.reopen(&[5u32, 6], &mut ev).unwrap();
         s.cancel(1).unwrap();
         assert_eq!(s.owner_of(0), None);
-        let r = s.step(&g, 50, &mut ev).unwrap();
+        let r = s.step(&g, Step(50), &mut ev).unwrap();
         assert_eq!(r.served, 1);
         assert_eq!(s.path(s.flight(3).unwrap()), &[4, 5, 6, 7]);
     }
@@ -269,7 +272,7 @@ mod tests {
         assert_eq!(s.reopen_box(&g, lo, hi, &mut ev).unwrap().changed, 0);
         assert!(s.is_closed(5) && s.is_closed(6));
         assert_eq!(
-            s.submit(&g, req(1, 4, 7, 0)).unwrap(),
+            s.submit(&g, req(1, 4, 7, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::NoPath)
         );
         // The last one reopens; a third reopening changes nothing.
@@ -286,7 +289,7 @@ mod tests {
         assert!(!s.is_closed(6));
         // A flight is told once, when airspace ahead of it is newly closed.
         assert!(matches!(
-            s.submit(&g, req(2, 4, 7, 0)).unwrap(),
+            s.submit(&g, req(2, 4, 7, Step(0))).unwrap(),
             RequestReply::Allocated { .. }
         ));
         ev.clear();

@@ -37,14 +37,14 @@ pub enum NoPathPolicy {
     /// (`max_wait` 0 is the same as [`NoPathPolicy::RejectNow`]).
     Wait {
         /// Longest wait, steps.
-        max_wait: Step,
+        max_wait: u32,
     },
 }
 
 impl NoPathPolicy {
     /// Steps a request without a path may wait after its submission (0: none, refused at
     /// once).
-    pub const fn max_wait(self) -> Step {
+    pub const fn max_wait(self) -> u32 {
         match self {
             Self::RejectNow => 0,
             Self::Wait { max_wait } => max_wait,
@@ -75,8 +75,8 @@ pub enum QueuePolicy {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Config {
-    /// N_T, the release period (>= 1).
-    pub n_t: Step,
+    /// N_T, the release period (>= 1), steps.
+    pub n_t: u32,
     /// alpha >= 1: steps allowed per path segment.
     pub alpha: f32,
     /// Requests without a path now.

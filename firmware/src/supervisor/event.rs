@@ -12,8 +12,8 @@ pub enum Event {
         uas: UasId,
         /// Step of allocation.
         t_alloc: Step,
-        /// Rule 1.
-        t_max: Step,
+        /// Rule 1: steps allowed for the path.
+        t_max: u32,
         /// Eq. 3.
         t_check: Step,
     },
@@ -135,8 +135,8 @@ impl<'a> Events<'a> {
 pub enum RequestReply {
     /// A path was reserved.
     Allocated {
-        /// Rule 1.
-        t_max: Step,
+        /// Rule 1: steps allowed for the path.
+        t_max: u32,
         /// Eq. 3.
         t_check: Step,
         /// Segments on the path.
@@ -198,12 +198,15 @@ mod tests {
             // Flight 1 holds 0..3, so flight 2's request for 1..2 waits; flight 3 never reports
             // and goes overdue.
             assert!(matches!(
-                s.submit(&g, req(1, 0, 3, 0)).unwrap(),
+                s.submit(&g, req(1, 0, 3, Step(0))).unwrap(),
                 RequestReply::Allocated { .. }
             ));
-            assert_eq!(s.submit(&g, req(2, 1, 2, 0)).unwrap(), RequestReply::Queued);
+            assert_eq!(
+                s.submit(&g, req(2, 1, 2, Step(0))).unwrap(),
+                RequestReply::Queued
+            );
             assert!(matches!(
-                s.submit(&g, req(3, 5, 6, 0)).unwrap(),
+                s.submit(&g, req(3, 5, 6, Step(0))).unwrap(),
                 RequestReply::Allocated { .. }
             ));
         }
@@ -214,8 +217,8 @@ mod tests {
                 }
             }
             let mut all = TestOutbox::new();
-            let ra = a.step(&g, k, &mut all).unwrap();
-            let rb = b.step(&g, k, &mut none).unwrap();
+            let ra = a.step(&g, Step(k), &mut all).unwrap();
+            let rb = b.step(&g, Step(k), &mut none).unwrap();
             assert_eq!(ra.lost_events, 0);
             assert_eq!(rb.lost_events as usize, all.len(), "step {k}: {all:?}");
             assert_eq!((ra.released, ra.served), (rb.released, rb.served));

@@ -19,8 +19,8 @@ pub struct Flight {
     pub released: u16,
     /// Step of allocation.
     pub t_alloc: Step,
-    /// Rule 1.
-    pub t_max: Step,
+    /// Rule 1: steps allowed for the path.
+    pub t_max: u32,
     /// `t_alloc + t_max` (Eq. 3).
     pub t_check: Step,
     /// Speed, cm/s (physical motion; 0 in the paper's).
@@ -92,8 +92,8 @@ impl Flight {
 pub struct Standing {
     /// Step of allocation.
     pub t_alloc: Step,
-    /// Rule 1.
-    pub t_max: Step,
+    /// Rule 1: steps allowed for the path.
+    pub t_max: u32,
     /// Eq. 3.
     pub t_check: Step,
     /// Segments completed.

@@ -107,9 +107,9 @@ pub use crate::time::{Step, Tick};
 pub type UasId = u32;
 
 /// Default N_T: release every 50 steps, as in the paper's simulation.
-pub const DEFAULT_N_T: Step = 50;
+pub const DEFAULT_N_T: u32 = 50;
 /// Default longest wait of a request that found no path.
-pub const DEFAULT_MAX_WAIT: Step = 50;
+pub const DEFAULT_MAX_WAIT: u32 = 50;
 /// Owner byte: this bit marks a closed segment; the low 7 bits are the flight slot + 1.
 const CLOSED_BIT: u8 = 0x80;
 const OWNER_MASK: u8 = 0x7f;
@@ -257,7 +257,7 @@ impl<
         let () = Self::POLICY_FITS;
         Self {
             cfg,
-            k: 0,
+            k: Step::ZERO,
             graph_crc: None,
             segments: 0,
             owner: [0; SEGS],
@@ -310,7 +310,7 @@ impl<
             return Err(CapacityError::Config);
         }
         self.ticks_per_step = self.policy.attach(&self.cfg, FLIGHTS)?;
-        self.k = 0;
+        self.k = Step::ZERO;
         self.owner = [0; SEGS];
         self.closures = [0; SEGS];
         self.flights = [Self::NO_FLIGHT; FLIGHTS];
@@ -384,16 +384,17 @@ impl<
 
     /// Whether `k` is a release step: `k mod N_T == 0` or `k` in T_check.
     pub fn is_release_step(&self, k: Step) -> bool {
-        k.checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
+        k.get().checked_rem(self.cfg.n_t) == Some(0) || self.flights().any(|f| f.t_check == k)
     }
 
     /// The first release step after the current one: the next multiple of N_T or the
     /// nearest later T_check, whichever comes first (`None` past the end of time).
     pub fn next_release_step(&self) -> Option<Step> {
         let n_t = self.cfg.n_t.max(1);
-        let periodic = (self.k / n_t)
+        let periodic = (self.k.get() / n_t)
             .checked_add(1)
-            .and_then(|m| m.checked_mul(n_t));
+            .and_then(|m| m.checked_mul(n_t))
+            .map(Step);
         let check = self
             .flights()
             .map(|f| f.t_check)
@@ -448,30 +449,33 @@ mod attach_tests {
         let g = GraphView::from_bytes(&bytes).unwrap();
         let mut s = Box::new(Supervisor::<64, 3, 32, 1>::new(Config::DEFAULT));
         s.attach(&g).unwrap();
-        s.submit(&g, req(1, 0, 1, 0)).unwrap();
-        s.submit(&g, req(2, 4, 5, 0)).unwrap();
+        s.submit(&g, req(1, 0, 1, Step(0))).unwrap();
+        s.submit(&g, req(2, 4, 5, Step(0))).unwrap();
         // No path (segment 1 is held): queued; then the queue is full.
-        assert_eq!(s.submit(&g, req(3, 1, 2, 0)).unwrap(), RequestReply::Queued);
         assert_eq!(
-            s.submit(&g, req(4, 5, 6, 0)).unwrap(),
+            s.submit(&g, req(3, 1, 2, Step(0))).unwrap(),
+            RequestReply::Queued
+        );
+        assert_eq!(
+            s.submit(&g, req(4, 5, 6, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::QueueFull)
         );
         // The last flight slot, then a full flight table: refused at once, not queued.
         assert!(matches!(
-            s.submit(&g, req(6, 2, 3, 0)).unwrap(),
+            s.submit(&g, req(6, 2, 3, Step(0))).unwrap(),
             RequestReply::Allocated { .. }
         ));
         let before = s.clone();
         assert_eq!(
-            s.submit(&g, req(4, 6, 7, 0)).unwrap(),
+            s.submit(&g, req(4, 6, 7, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::FlightsFull)
         );
         assert_eq!(
-            s.submit(&g, req(1, 6, 7, 0)).unwrap(),
+            s.submit(&g, req(1, 6, 7, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::DuplicateUas)
         );
         assert_eq!(
-            s.submit(&g, req(5, 6, 7, 3)).unwrap(),
+            s.submit(&g, req(5, 6, 7, Step(3))).unwrap(),
             RequestReply::Rejected(Rejected::SubmittedInFuture)
         );
         assert!(s.owner == before.owner && s.flights == before.flights && s.queue == before.queue);
@@ -479,7 +483,7 @@ mod attach_tests {
         let mut small = Box::new(Supervisor::<64, 2, 3, 1>::new(Config::DEFAULT));
         small.attach(&g).unwrap();
         assert_eq!(
-            small.submit(&g, req(1, 0, 5, 0)).unwrap(),
+            small.submit(&g, req(1, 0, 5, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::Search(SearchError::PathTooLong {
                 needed: 6,
                 capacity: 3
@@ -505,10 +509,13 @@ mod attach_tests {
             alpha: f32::NAN,
             ..Config::DEFAULT
         }));
-        assert!(!s.is_release_step(7));
+        assert!(!s.is_release_step(Step(7)));
         let mut ev = TestOutbox::new();
-        assert_eq!(s.step(&g, 1, &mut ev), Err(CommandError::WrongGraph));
-        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        assert_eq!(s.step(&g, Step(1), &mut ev), Err(CommandError::WrongGraph));
+        assert_eq!(
+            s.submit(&g, req(1, 0, 1, Step(0))),
+            Err(CommandError::WrongGraph)
+        );
         assert_eq!(s.attach(&g), Err(CapacityError::Config));
         assert_eq!(s.close(&[1u32], &mut ev), Err(CommandError::NotASegment(1)));
     }
@@ -520,7 +527,10 @@ mod attach_tests {
         let mut s = Box::new(Sup::new(Config::UNSET));
         assert_eq!(s.attach(&g), Err(CapacityError::Config));
         let mut ev = TestOutbox::new();
-        assert_eq!(s.submit(&g, req(1, 0, 1, 0)), Err(CommandError::WrongGraph));
+        assert_eq!(
+            s.submit(&g, req(1, 0, 1, Step(0))),
+            Err(CommandError::WrongGraph)
+        );
         // Refused settings leave the old ones.
         let bad = Config {
             alpha: 0.5,
@@ -530,8 +540,8 @@ mod attach_tests {
         assert_eq!(*s.config(), Config::UNSET);
         assert_eq!(s.attach_with(&g, Config::DEFAULT), Ok(()));
         assert_eq!(*s.config(), Config::DEFAULT);
-        assert!(s.submit(&g, req(1, 0, 1, 0)).is_ok());
-        assert!(s.step(&g, 1, &mut ev).is_ok());
+        assert!(s.submit(&g, req(1, 0, 1, Step(0))).is_ok());
+        assert!(s.step(&g, Step(1), &mut ev).is_ok());
     }
 
     /// Landmarks computed centre to centre (graph format 5 or older) are not lower bounds on

@@ -213,14 +213,14 @@ mod tests {
         s.attach(&g).unwrap();
         let ok = |len| RequestReply::Allocated {
             t_max: len,
-            t_check: len,
+            t_check: Step(len),
             len: len as u16,
         };
-        assert_eq!(s.submit(&g, req(1, 0, 3, 0)).unwrap(), ok(4));
-        assert_eq!(s.submit(&g, req(2, 4, 7, 0)).unwrap(), ok(4));
+        assert_eq!(s.submit(&g, req(1, 0, 3, Step(0))).unwrap(), ok(4));
+        assert_eq!(s.submit(&g, req(2, 4, 7, Step(0))).unwrap(), ok(4));
         // 8 held and 3 more: refused at once, nothing held, nothing queued.
         assert_eq!(
-            s.submit(&g, req(3, 8, 10, 0)).unwrap(),
+            s.submit(&g, req(3, 8, 10, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::PathsFull)
         );
         assert_eq!(
@@ -230,14 +230,14 @@ mod tests {
         // Once flight 1 is gone its run is a gap at the store's start: flight 3 fits only
         // after the store is packed, and every path reads as it was allocated.
         s.cancel(1).unwrap();
-        assert_eq!(s.submit(&g, req(3, 8, 10, 0)).unwrap(), ok(3));
+        assert_eq!(s.submit(&g, req(3, 8, 10, Step(0))).unwrap(), ok(3));
         assert_eq!(s.path(s.flight(2).unwrap()), &[4, 5, 6, 7]);
         assert_eq!(s.path(s.flight(3).unwrap()), &[8, 9, 10]);
         assert_eq!(s.paths_held(), 7);
-        assert_eq!(s.submit(&g, req(4, 0, 2, 0)).unwrap(), ok(3));
+        assert_eq!(s.submit(&g, req(4, 0, 2, Step(0))).unwrap(), ok(3));
         assert_eq!(s.path(s.flight(4).unwrap()), &[0, 1, 2]);
         assert_eq!(
-            s.submit(&g, req(5, 11, 11, 0)).unwrap(),
+            s.submit(&g, req(5, 11, 11, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::PathsFull)
         );
         for (uas, path) in [

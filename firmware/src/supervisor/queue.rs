@@ -82,7 +82,7 @@ impl<
         &mut self,
         g: &GraphView<'_>,
         req: Request,
-    ) -> Result<(Step, Step, u16), Rejected> {
+    ) -> Result<(u32, Step, u16), Rejected> {
         let slot = self
             .flights
             .iter()
@@ -106,7 +106,7 @@ impl<
             })?;
         let len = path.len() as u16;
         let (speed_cm_s, length_m, t_max) = match self.cfg.motion {
-            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as Step),
+            Motion::Paper => (0, 0.0, libm::ceilf(self.cfg.alpha * f32::from(len)) as u32),
             Motion::Physical => {
                 let v = match req.speed_cm_s {
                     0 => self.cfg.max_speed_cm_s,
@@ -119,7 +119,7 @@ impl<
                     // ground delay and hovering included.
                     Some(planned) => libm::ceilf(
                         self.cfg.alpha * planned as f32 / self.ticks_per_step.max(1) as f32,
-                    ) as Step,
+                    ) as u32,
                 };
                 (v, length, t.max(1))
             }
@@ -176,8 +176,7 @@ impl<
                     });
                 }
                 Err(r) => {
-                    let expired =
-                        k.saturating_sub(w.request.submitted) >= self.cfg.no_path.max_wait();
+                    let expired = k.since(w.request.submitted) >= self.cfg.no_path.max_wait();
                     let hopeless = !(waits_for_a_path(r)
                         || matches!(r, Rejected::FlightsFull | Rejected::PathsFull));
                     if expired || hopeless {
@@ -216,17 +215,20 @@ mod tests {
             }));
             s.attach(&g).unwrap();
             let mut ev = TestOutbox::new();
-            s.step(&g, 1, &mut ev).unwrap();
+            s.step(&g, Step(1), &mut ev).unwrap();
             assert!(matches!(
-                s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+                s.submit(&g, req(1, 0, 3, Step(1))).unwrap(),
                 RequestReply::Allocated { .. }
             ));
             // UAS 2 needs segment 2, held by UAS 1: it waits.
-            assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+            assert_eq!(
+                s.submit(&g, req(2, 2, 4, Step(1))).unwrap(),
+                RequestReply::Queued
+            );
             // UAS 3's path 5 -> 6 is free: served at once only when it may overtake.
-            let third = s.submit(&g, req(3, 5, 6, 1)).unwrap();
+            let third = s.submit(&g, req(3, 5, 6, Step(1))).unwrap();
             // A hopeless request behind a waiting one is judged in its turn under Strict.
-            let fourth = s.submit(&g, req(4, 1, 99, 1)).unwrap();
+            let fourth = s.submit(&g, req(4, 1, 99, Step(1))).unwrap();
             match policy {
                 QueuePolicy::Overtaking => {
                     assert!(matches!(third, RequestReply::Allocated { .. }));
@@ -241,7 +243,7 @@ mod tests {
             // so under Strict nothing behind it is tried.
             ev.clear();
             let served: u32 = (2..=5)
-                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .map(|k| s.step(&g, Step(k), &mut ev).unwrap().served)
                 .sum();
             assert_eq!(served, 0);
             assert_eq!(
@@ -252,7 +254,7 @@ mod tests {
             s.arrived(1).unwrap();
             ev.clear();
             let served: u32 = (6..=10)
-                .map(|k| s.step(&g, k, &mut ev).unwrap().served)
+                .map(|k| s.step(&g, Step(k), &mut ev).unwrap().served)
                 .sum();
             let order: StdVec<u32> = ev
                 .iter()
@@ -280,12 +282,12 @@ mod tests {
         }));
         s.attach(&g).unwrap();
         let mut ev = TestOutbox::new();
-        s.step(&g, 1, &mut ev).unwrap();
+        s.step(&g, Step(1), &mut ev).unwrap();
         assert_eq!(
-            s.submit(&g, req(1, 0, 3, 1)).unwrap(),
+            s.submit(&g, req(1, 0, 3, Step(1))).unwrap(),
             RequestReply::Allocated {
                 t_max: 4,
-                t_check: 5,
+                t_check: Step(5),
                 len: 4
             }
         );
@@ -293,7 +295,10 @@ mod tests {
             assert_eq!(s.owner_of(seg), Some(1));
         }
         // Segment 2 is held: a second flight through it must wait.
-        assert_eq!(s.submit(&g, req(2, 2, 4, 1)).unwrap(), RequestReply::Queued);
+        assert_eq!(
+            s.submit(&g, req(2, 2, 4, Step(1))).unwrap(),
+            RequestReply::Queued
+        );
         s.progress(1, 3).unwrap();
         assert_eq!(
             s.progress(1, 2),
@@ -303,21 +308,24 @@ mod tests {
         assert_eq!(s.progress(1, 5), Err(CommandError::BeyondPath { len: 4 }));
         assert_eq!(s.progress(9, 1), Err(CommandError::UnknownFlight));
         // Step 4 is no release step: nothing moves.
-        let r = s.step(&g, 4, &mut ev).unwrap();
+        let r = s.step(&g, Step(4), &mut ev).unwrap();
         assert!(!r.released);
         assert_eq!(s.owner_of(2), Some(1));
         // Step 5 is UAS 1's T_check: its 4 completed segments are released, it has not
         // reported arrival so it is overdue, and the waiting UAS 2 is served.
-        let r = s.step(&g, 5, &mut ev).unwrap();
+        let r = s.step(&g, Step(5), &mut ev).unwrap();
         assert!(r.released);
         assert_eq!(r.segments_released, 4);
         assert_eq!(r.served, 1);
-        assert!(ev.contains(&Event::Overdue { uas: 1, t_check: 5 }));
+        assert!(ev.contains(&Event::Overdue {
+            uas: 1,
+            t_check: Step(5)
+        }));
         assert!(ev.contains(&Event::Allocated {
             uas: 2,
-            t_alloc: 5,
+            t_alloc: Step(5),
             t_max: 3,
-            t_check: 8
+            t_check: Step(8)
         }));
         assert_eq!(s.path(s.flight(2).unwrap()), &[2, 3, 4]);
         s.progress(2, 1).unwrap();
@@ -325,7 +333,7 @@ mod tests {
         assert_eq!(s.arrived(1), Err(CommandError::NotFlying));
         assert_eq!(s.progress(1, 4), Err(CommandError::NotFlying));
         ev.clear();
-        s.step(&g, 8, &mut ev).unwrap();
+        s.step(&g, Step(8), &mut ev).unwrap();
         assert!(s.flight(1).is_none(), "finished and released flights leave");
         assert_eq!(
             s.owner_of(2),
@@ -333,7 +341,10 @@ mod tests {
             "completed segment of UAS 2 released at its T_check"
         );
         assert_eq!(s.owner_of(3), Some(2), "the rest stays reserved");
-        assert!(ev.contains(&Event::Overdue { uas: 2, t_check: 8 }));
+        assert!(ev.contains(&Event::Overdue {
+            uas: 2,
+            t_check: Step(8)
+        }));
     }
 
     #[test]
@@ -345,9 +356,9 @@ mod tests {
             ..Config::DEFAULT
         }));
         s.attach(&g).unwrap();
-        s.submit(&g, req(1, 0, 3, 0)).unwrap();
+        s.submit(&g, req(1, 0, 3, Step(0))).unwrap();
         assert_eq!(
-            s.submit(&g, req(2, 2, 4, 0)).unwrap(),
+            s.submit(&g, req(2, 2, 4, Step(0))).unwrap(),
             RequestReply::Rejected(Rejected::NoPath)
         );
         assert_eq!(s.waiting().count(), 0);

@@ -14,7 +14,7 @@ impl<
     /// Whether nothing happened since attach: step 0, no flight, no waiting request, no
     /// closure. Only then is a restore started ([`Supervisor::restore_clock`]).
     pub fn is_fresh(&self) -> bool {
-        self.k == 0
+        self.k == Step::ZERO
             && self.flights.iter().all(Option::is_none)
             && self.queue.is_empty()
             && self.closures.iter().all(|&c| c == 0)

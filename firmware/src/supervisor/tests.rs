@@ -73,7 +73,7 @@ fn check(s: &Supervisor<40, 6, 40, 4>, g: &GraphView<'_>) -> Result<(), TestCase
     // unreleased part of its path, and vice versa.
     let mut held = [None::<u32>; 40];
     for f in s.flights() {
-        prop_assert_eq!(f.t_check, f.t_alloc + f.t_max);
+        prop_assert_eq!(f.t_check, f.t_alloc.saturating_add(f.t_max));
         prop_assert!(f.released <= f.completed && usize::from(f.completed) <= usize::from(f.len));
         for w in s.path(f).windows(2) {
             prop_assert!(
@@ -126,13 +126,13 @@ skyroad_shared::seeded_proptest! {
             let before = s.clone();
             match op {
                 Op::Submit { uas, start, goal } => {
-                    let r = req(u32::from(uas), u32::from(start) % n as u32, u32::from(goal) % n as u32, k);
+                    let r = req(u32::from(uas), u32::from(start) % n as u32, u32::from(goal) % n as u32, Step(k));
                     let accessible_before: StdVec<bool> = (0..n as u16).map(|x| before.is_accessible(x)).collect();
                     match s.submit(&g, r).unwrap() {
                         RequestReply::Allocated { len, t_max, t_check } => {
                             let f = s.flight(r.uas).unwrap();
                             prop_assert_eq!(usize::from(len), usize::from(f.len));
-                            prop_assert_eq!(t_check, k + t_max);
+                            prop_assert_eq!(t_check, Step(k).saturating_add(t_max));
                             // Allocated through segments that were accessible.
                             prop_assert!(s.path(f).iter().all(|&x| accessible_before[usize::from(x)]));
                             // Strict: nobody submitted before it was waiting.
@@ -166,16 +166,16 @@ skyroad_shared::seeded_proptest! {
                 Op::Advance { steps } => {
                     for _ in 0..steps {
                         k += 1;
-                        let was_release = before.is_release_step(k) || s.is_release_step(k);
+                        let was_release = before.is_release_step(Step(k)) || s.is_release_step(Step(k));
                         let snapshot = s.clone();
-                        let r = s.step(&g, k, &mut ev).unwrap();
+                        let r = s.step(&g, Step(k), &mut ev).unwrap();
                         prop_assert_eq!(r.released, was_release);
                         // Strict: whoever was served at this release was submitted no
                         // later than anyone still waiting.
                         if strict {
                             for e in &ev {
                                 if let Event::Allocated { uas, .. } = *e {
-                                    let t = s.flight(uas).map_or(0, |f| f.request.submitted);
+                                    let t = s.flight(uas).map_or(Step::ZERO, |f| f.request.submitted);
                                     prop_assert!(s.waiting().all(|w| w.submitted >= t));
                                 }
                             }

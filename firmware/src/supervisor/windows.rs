@@ -563,7 +563,7 @@ mod tests {
                     }
                 }
                 Op::Step => {
-                    let k = self.s.now() + 1;
+                    let k = self.s.now().saturating_add(1);
                     match self.s.step(&g, k, &mut ev) {
                         Ok(_) | Err(CommandError::SkipsReleaseStep { .. }) => {}
                         Err(e) => prop_assert!(false, "step: {:?}", e),

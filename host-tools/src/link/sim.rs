@@ -168,7 +168,7 @@ impl<const F: usize, const W: usize, const S: usize, const C: usize, const P: us
 
     /// The current step.
     pub fn now(&self) -> u32 {
-        either!(self, s => s.now())
+        either!(self, s => s.now().get())
     }
 
     /// The window a flight holds on path position `i` (reserving in time).
