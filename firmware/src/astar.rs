@@ -24,8 +24,7 @@ use skyroad_shared::GraphView;
 
 use crate::radix::{RadixHeap, CLOSED};
 
-/// A segment index as the firmware stores it (graphs of up to 65 535 segments).
-pub type Seg = u16;
+pub use skyroad_shared::Seg;
 
 /// No slot: the start's parent.
 const NONE: u16 = u16::MAX;

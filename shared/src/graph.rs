@@ -188,8 +188,14 @@ pub type CrcTable = crc::Table<1>;
 /// CRC used by the graph format (and by the wire protocol): CRC-32/ISO-HDLC, the zlib one.
 pub const CRC32: crc::Crc<u32, CrcTable> = crc::Crc::<u32, CrcTable>::new(&crc::CRC_32_ISO_HDLC);
 
-/// Index of a segment in the graph, `0..segment_count`.
+/// Index of a segment in the graph, `0..segment_count`, as the graph's reader takes and
+/// gives it (a format may hold more segments than a [`Seg`] counts).
 pub type SegmentId = u32;
+
+/// A segment as the device stores it and the wire carries it: the same index as
+/// [`SegmentId`], in two bytes (graphs of up to 65 535 segments). The firmware's paths,
+/// searches and tables and every segment in a message are this one type.
+pub type Seg = u16;
 
 /// A horizontal direction of motion: a floor's nominal direction or a skyroad's.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

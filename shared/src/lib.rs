@@ -48,4 +48,4 @@ pub mod protocol;
 mod seeded_proptest;
 pub mod sign;
 
-pub use graph::{Direction, GraphError, GraphView, Segment, SegmentId};
+pub use graph::{Direction, GraphError, GraphView, Seg, Segment, SegmentId};

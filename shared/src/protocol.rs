@@ -37,8 +37,7 @@ pub const MAX_AREA_IDS: usize = 64;
 /// Most events carried by one reply; the rest wait for the next reply (see `pending`).
 pub const MAX_EVENTS: usize = 8;
 
-/// Segment id as carried on the wire.
-pub type WireSeg = u16;
+pub use crate::graph::Seg;
 
 /// A host-to-device frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -221,7 +220,7 @@ pub enum Restore {
         /// The flight's UAS.
         uas: u32,
         /// The next segments of its path.
-        segments: Vec<WireSeg, RESTORE_CHUNK>,
+        segments: Vec<Seg, RESTORE_CHUNK>,
     },
     /// Reserving in time: the windows of the flight restored last, for the next positions
     /// of its path (from position 0, in steps of at most [`RESTORE_CHUNK`], until every
@@ -266,7 +265,7 @@ pub struct RestoredFlight {
     pub len: u16,
     /// Its first segments (at most [`RESTORE_CHUNK`]; the rest in [`Restore::Path`] steps),
     /// each a successor of the one before.
-    pub path: Vec<WireSeg, RESTORE_CHUNK>,
+    pub path: Vec<Seg, RESTORE_CHUNK>,
     /// The last reported distance along the path, metres (physical motion; 0 otherwise).
     pub reported_m: f32,
     /// Arrived.
@@ -487,7 +486,7 @@ pub enum Reply {
     /// A path was reserved.
     Allocated {
         /// The path, start and goal included.
-        path: Vec<WireSeg, MAX_PATH>,
+        path: Vec<Seg, MAX_PATH>,
         /// Rule 1.
         t_max: u32,
         /// Eq. 3.
@@ -763,7 +762,7 @@ pub struct FlightInfo {
     /// Segments released.
     pub released: u16,
     /// The path (empty while waiting).
-    pub path: Vec<WireSeg, MAX_PATH>,
+    pub path: Vec<Seg, MAX_PATH>,
     /// Speed, cm/s (0 in the paper's motion).
     pub speed_cm_s: u32,
     /// The last reported distance along the path, metres (physical motion).
@@ -824,7 +823,7 @@ pub enum WireEvent {
         /// The UAS.
         uas: u32,
         /// The first closed segment ahead.
-        segment: WireSeg,
+        segment: Seg,
     },
     /// A flight fell behind its plan by more than the tolerance (physical motion only).
     Nonconforming {
@@ -864,7 +863,7 @@ pub enum WireEvent {
         /// The UAS.
         uas: u32,
         /// The segment in the way.
-        segment: WireSeg,
+        segment: Seg,
         /// The flight holding it.
         with: u32,
     },
