@@ -35,6 +35,7 @@ pub mod boot;
 
 pub use astar::{SearchError, SearchScratch, Seg};
 pub mod link;
+pub mod metric;
 pub mod motion;
 pub mod radix;
 pub mod reservations;
