@@ -5,7 +5,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::paper_graph;
+use common::{paper_cell_graph, paper_graph};
 use host_tools::link::{Client, Faults, SimLink};
 use host_tools::simulate::{random_requests, run, EventKind, ScenarioConfig, SimLog, Status};
 use skyroad_firmware::link::Link;
@@ -189,6 +189,51 @@ fn the_paper_scenario_over_the_link_obeys_algorithm_1() {
     }
     // Same seed, same log.
     assert_eq!(simulate(&cfg).0, log);
+}
+
+/// The paper's own discretisation (one cell a segment, as its MATLAB run moves) has more
+/// segments than the reference firmware holds; the host's supervisor runs it, and Algorithm
+/// 1's rules hold on it as on the usual graph: T_max is the path's length in cells (Rule 1,
+/// alpha 1), T_check = t_alloc + T_max (Eq. 3), releases only at N_T and T_check, no segment
+/// held twice.
+#[test]
+fn the_papers_one_cell_segments_run_on_the_host() {
+    let g = GraphView::from_bytes(paper_cell_graph()).unwrap();
+    let n = g.segment_count() as usize;
+    assert!(
+        n > skyroad_firmware::REFERENCE_SEGMENTS,
+        "{n} segments: no more than the reference firmware holds"
+    );
+    let cfg = ScenarioConfig {
+        uas: 200,
+        steps: 2000,
+        seed: 3,
+        ..ScenarioConfig::default()
+    };
+    let link = SimLink::new(g, cfg.ground_station(), None).unwrap();
+    let mut client = Client::new(link);
+    let reqs = random_requests(&g, &cfg).unwrap();
+    let log = run(&mut client, &g, &cfg, &reqs).unwrap();
+    check_exclusive(&log);
+    assert!(log.served() > 150, "served {}", log.served());
+    let mut t_max = Vec::new();
+    for f in &log.flights {
+        if let (Some(a), Some(m), Some(c)) = (f.t_alloc, f.t_max, f.t_check) {
+            assert_eq!(c, a + m, "Eq. 3 for UAS {}", f.uas);
+            assert_eq!(m as usize, f.path.len(), "Rule 1 with alpha = 1");
+            assert!(f.path.iter().all(|&s| usize::from(s) < n));
+            t_max.push(m);
+        }
+    }
+    let checks: Vec<u32> = log.flights.iter().filter_map(|f| f.t_check).collect();
+    for e in log.events.iter().filter(|e| e.kind == EventKind::Release) {
+        assert!(e.k % 50 == 0 || checks.contains(&e.k), "release at {}", e.k);
+    }
+    let (lo, hi) = (t_max.iter().min().unwrap(), t_max.iter().max().unwrap());
+    println!(
+        "one-cell segments: {n}; T_max from {lo} to {hi} steps over {} flights",
+        t_max.len()
+    );
 }
 
 #[test]

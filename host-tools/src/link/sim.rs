@@ -11,8 +11,7 @@ use skyroad_firmware::link::{Tx, TxFull, EVENT_QUEUE};
 use skyroad_firmware::supervisor::Flight;
 use skyroad_firmware::{
     Config, Link, Request, Reservation, Seg, Supervisor, Tick, TimeWindows, WholePath,
-    REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE, REFERENCE_SEGMENTS, REFERENCE_STATES,
-    REFERENCE_WINDOWS,
+    REFERENCE_FLIGHTS, REFERENCE_PATH, REFERENCE_QUEUE, REFERENCE_STATES, REFERENCE_WINDOWS,
 };
 use skyroad_shared::GraphView;
 
@@ -68,6 +67,13 @@ impl Tx for Bytes<'_> {
     }
 }
 
+/// Segments the host's supervisor holds: as many as a segment id ([`Seg`]) can name, so the
+/// host runs any graph the firmware's ids can address (the paper's own discretisation of the
+/// example city, one cell a segment, is 17 575), where a board holds what its graph has and
+/// the reference configuration 16 384. The segment capacity only sizes per-segment tables:
+/// what a supervisor decides does not depend on it.
+pub const HOST_SEGMENTS: usize = Seg::MAX as usize;
+
 /// The supervisor behind a [`SimLink`]: the reference configuration with `F` flight slots,
 /// built for the reservation policy its settings name (the boards choose theirs by feature):
 /// the whole-path lock with memory no search of it runs out of (an A* slot for every
@@ -78,7 +84,7 @@ pub enum SimSupervisor<
     const F: usize,
     const W: usize,
     const S: usize,
-    const C: usize = REFERENCE_SEGMENTS,
+    const C: usize = HOST_SEGMENTS,
     const P: usize = { u16::MAX as usize },
 > {
     /// The paper's whole-path lock.
@@ -88,23 +94,17 @@ pub enum SimSupervisor<
 }
 
 /// [`SimSupervisor`]'s whole-path build.
-pub type SimWholePath<const F: usize, const C: usize, const P: usize> = Supervisor<
-    REFERENCE_SEGMENTS,
-    F,
-    REFERENCE_PATH,
-    REFERENCE_QUEUE,
-    WholePath<REFERENCE_SEGMENTS, C>,
-    P,
->;
+pub type SimWholePath<const F: usize, const C: usize, const P: usize> =
+    Supervisor<HOST_SEGMENTS, F, REFERENCE_PATH, REFERENCE_QUEUE, WholePath<HOST_SEGMENTS, C>, P>;
 
 /// [`SimSupervisor`]'s build reserving in time.
 pub type SimTimeWindows<const F: usize, const W: usize, const S: usize, const P: usize> =
     Supervisor<
-        REFERENCE_SEGMENTS,
+        HOST_SEGMENTS,
         F,
         REFERENCE_PATH,
         REFERENCE_QUEUE,
-        TimeWindows<REFERENCE_SEGMENTS, W, S>,
+        TimeWindows<HOST_SEGMENTS, W, S>,
         P,
     >;
 
@@ -121,12 +121,25 @@ macro_rules! either {
 impl<const F: usize, const W: usize, const S: usize, const C: usize, const P: usize>
     SimSupervisor<F, W, S, C, P>
 {
-    /// A fresh supervisor of the policy `cfg.reservation` names.
-    fn new(cfg: Config) -> Self {
-        match cfg.reservation {
-            Reservation::WholePath => Self::WholePath(Box::new(Supervisor::new(cfg))),
-            Reservation::TimeWindows { .. } => Self::TimeWindows(Box::new(Supervisor::new(cfg))),
-        }
+    /// A fresh supervisor of the policy `cfg.reservation` names, in its box.
+    ///
+    /// Made on a thread of its own with room for it: an unoptimised build makes the value
+    /// on the stack before moving it into the box, and at [`HOST_SEGMENTS`] it is larger
+    /// than a test thread's 2 MiB stack (an optimised build writes it in place).
+    fn new(cfg: Config) -> io::Result<Self> {
+        let bytes = std::mem::size_of::<SimWholePath<F, C, P>>()
+            .max(std::mem::size_of::<SimTimeWindows<F, W, S, P>>());
+        std::thread::Builder::new()
+            .name("sim-supervisor".into())
+            .stack_size(4 * bytes + (1 << 20))
+            .spawn(move || match cfg.reservation {
+                Reservation::WholePath => Self::WholePath(Box::new(Supervisor::new(cfg))),
+                Reservation::TimeWindows { .. } => {
+                    Self::TimeWindows(Box::new(Supervisor::new(cfg)))
+                }
+            })?
+            .join()
+            .map_err(|_| io::Error::other("making the simulated supervisor failed"))
     }
 
     fn attach(
@@ -205,7 +218,7 @@ pub struct SimLink<
     const W: usize = REFERENCE_WINDOWS,
     const E: usize = EVENT_QUEUE,
     const S: usize = REFERENCE_STATES,
-    const C: usize = REFERENCE_SEGMENTS,
+    const C: usize = HOST_SEGMENTS,
     const P: usize = { u16::MAX as usize },
 > {
     graph: GraphView<'g>,
@@ -257,7 +270,7 @@ impl<
         cfg: Config,
         faults: Option<Faults>,
     ) -> anyhow::Result<Self> {
-        let mut sup = SimSupervisor::<F, W, S, C, P>::new(cfg);
+        let mut sup = SimSupervisor::<F, W, S, C, P>::new(cfg)?;
         sup.attach(&graph)
             .map_err(|e| anyhow::anyhow!("the graph does not fit the firmware: {e}"))?;
         let mut link = Box::new(Link::new());
