@@ -1,7 +1,7 @@
 //! Reservations in time (the `TimeWindows` policy's table): per segment, the
 //! windows of time flights hold it, sorted and never overlapping, in one fixed-capacity pool.
 //!
-//! A window is the half-open step range `[start, end)` during which one flight (its slot) may
+//! A window is the half-open range of ticks ([`Tick`]) `[start, end)` during which one flight (its slot) may
 //! be in the segment, headway included by whoever computes it. Each segment has a singly
 //! linked list of windows sorted by start, threaded through [`ReservationTable`]'s pool of
 //! `CAP` nodes; free nodes form a second list. Memory: 2 bytes a segment (list head) and 12
@@ -9,7 +9,7 @@
 //! typed refusal ([`ReserveError::PoolFull`]) that changes nothing.
 //!
 //! What the search needs is the gaps: [`ReservationTable::safe_intervals`] yields a segment's
-//! safe intervals (the maximal free step ranges, the last one open-ended), the states of SIPP
+//! safe intervals (the maximal free tick ranges, the last one open-ended), the states of SIPP
 //! (Phillips and Likhachev, "SIPP: Safe Interval Path Planning for Dynamic Environments",
 //! 2011).
 
@@ -19,20 +19,20 @@ use crate::time::Tick;
 /// No node (list end); node `i` is stored as `i + 1`.
 const NIL: u16 = 0;
 
-/// A flight's hold on a segment: steps `start..end`, by flight slot `owner`.
+/// A flight's hold on a segment: ticks `start..end`, by flight slot `owner`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Window {
-    /// First step held.
+    /// First tick held.
     pub start: Tick,
-    /// First step no longer held (`end > start`).
+    /// First tick no longer held (`end > start`).
     pub end: Tick,
     /// The flight's slot.
     pub owner: u8,
 }
 
 impl Window {
-    /// Whether the two share a step.
+    /// Whether the two share a tick.
     pub fn overlaps(&self, start: Tick, end: Tick) -> bool {
         self.start < end && start < self.end
     }
@@ -157,14 +157,14 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
         }
     }
 
-    /// The first window of `s` that shares a step with `start..end`.
+    /// The first window of `s` that shares a tick with `start..end`.
     pub fn conflict(&self, s: Seg, start: Tick, end: Tick) -> Option<Window> {
         self.windows(s)
             .take_while(|w| w.start < end)
             .find(|w| w.overlaps(start, end))
     }
 
-    /// Segment `s`'s safe intervals: the maximal step ranges `[from, until)` no window holds,
+    /// Segment `s`'s safe intervals: the maximal tick ranges `[from, until)` no window holds,
     /// in order, the last with `until == Tick::MAX` (open-ended).
     pub fn safe_intervals(&self, s: Seg) -> SafeIntervals<'_, SEGS, CAP> {
         SafeIntervals {
@@ -366,7 +366,7 @@ impl<const SEGS: usize, const CAP: usize> ReservationTable<SEGS, CAP> {
             .sum()
     }
 
-    /// The first window of `s` held by a flight other than `owner` that shares a step with
+    /// The first window of `s` held by a flight other than `owner` that shares a tick with
     /// `start..end`.
     pub fn conflict_except(&self, owner: u8, s: Seg, start: Tick, end: Tick) -> Option<Window> {
         self.windows(s)
@@ -671,12 +671,12 @@ mod tests {
                     let got: StdVec<Window> = t.windows(s as Seg).collect();
                     prop_assert_eq!(&got, l);
                     prop_assert!(got.windows(2).all(|p| p[0].end <= p[1].start));
-                    // The safe intervals are exactly the steps no window holds (to 80).
+                    // The safe intervals are exactly the ticks no window holds (to 80).
                     let gaps: StdVec<(Tick, Tick)> = t.safe_intervals(s as Seg).collect();
                     for k in (0..80).map(Tick) {
                         let held = got.iter().any(|w| w.start <= k && k < w.end);
                         let free = gaps.iter().any(|&(a, b)| a <= k && k < b);
-                        prop_assert_eq!(held, !free, "segment {} step {}", s, k.0);
+                        prop_assert_eq!(held, !free, "segment {} tick {}", s, k.0);
                     }
                 }
                 prop_assert_eq!(t.used(), model.iter().map(StdVec::len).sum::<usize>());

@@ -1,11 +1,13 @@
 //! Safe interval path planning (SIPP; Phillips and Likhachev 2011) over the segment graph and
 //! a [`ReservationTable`]: the earliest-arrival plan of a flight that may wait on the ground
-//! before take-off and hover in a segment (a multirotor), without sharing a step of any
+//! before take-off and hover in a segment (a multirotor), without sharing a tick of any
 //! segment with a window already held (the `TimeWindows` policy's search).
 //!
 //! # The plan and the windows it holds
-//! Time is in steps. Crossing from segment `a`'s centre to `b`'s takes
-//! `d(a, b) = max(1, ceil(|c_a - c_b| / (v dt)))` steps ([`steps_between`]). A plan is a path
+//! Time is in ticks of reserving in time ([`Tick`], `dt` seconds each: several to a
+//! supervisor step; the names below say "step" for one of them, as the search knows no
+//! other). Crossing from segment `a`'s centre to `b`'s takes
+//! `d(a, b) = max(1, ceil(metric(c_a, c_b) / (v dt)))` ticks ([`steps_between`]). A plan is a path
 //! `s_0 .. s_n` with arrival times `T_i` at the centres and departures `D_i >= T_i` (hovering
 //! when later), `T_{i+1} = D_i + d(s_i, s_{i+1})`; `T_0 >= now` (a later take-off is ground
 //! delay). The flight holds `s_0` over `[T_0, T_1)`, each `s_i` over `[D_{i-1}, T_{i+1})` (from
@@ -34,8 +36,8 @@
 //! first state and its heuristic, computed once per search; [`SippScratch::BYTES`]); more
 //! states than that is the typed [`SippError::StatesFull`].
 //!
-//! Not yet: re-timing late flights, and the supervisor's `TimeWindows` policy that will call
-//! this.
+//! The supervisor's `TimeWindows` policy calls it (`supervisor/windows.rs`), and re-times
+//! late flights there.
 
 use heapless::Vec;
 use skyroad_shared::GraphView;
@@ -86,13 +88,13 @@ pub struct Ask {
     pub start: Seg,
     /// Goal segment.
     pub goal: Seg,
-    /// Earliest take-off step.
+    /// Earliest take-off tick.
     pub now: Tick,
     /// Speed, m/s (> 0).
     pub speed_m_s: f32,
-    /// A step, seconds (> 0).
+    /// A tick, seconds (> 0).
     pub dt_s: f32,
-    /// Steps kept clear before and after each window.
+    /// Ticks kept clear before and after each window.
     pub headway: u32,
     /// Latest arrival at the goal considered (the search gives up past it).
     pub horizon: Tick,
@@ -120,7 +122,7 @@ pub enum SippError {
     PathTooLong,
 }
 
-/// A plan: segments with their arrival and departure steps.
+/// A plan: segments with their arrival and departure ticks.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Plan<const P: usize> {
     /// The path, start first.
@@ -386,6 +388,9 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             (m / per_step) as u32
         };
         let hw = ask.headway;
+        // A window's last tick and the headway after it (saturating: a headway of u32::MAX
+        // ticks is nonsense, not a panic).
+        let hw1 = hw.saturating_add(1);
         // The first step a window may start in the gap from `from`: `hw` after the held
         // window before it (none before step 0, where the headway is cut off).
         let opens = |from: Tick| {
@@ -421,7 +426,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
             let Some(st) = self.states.get(usize::from(i)).copied() else {
                 break;
             };
-            if st.seg == ask.goal && st.arrive.saturating_add(1 + hw) <= st.until {
+            if st.seg == ask.goal && st.arrive.saturating_add(hw1) <= st.until {
                 return self.plan(i);
             }
             if expansions >= budget {
@@ -452,7 +457,7 @@ impl<const SEGS: usize, const STATES: usize> SippScratch<SEGS, STATES> {
                     if arrive.saturating_add(hw) > st.until {
                         break;
                     }
-                    if arrive.saturating_add(1 + hw) > j1 || arrive > ask.horizon {
+                    if arrive.saturating_add(hw1) > j1 || arrive > ask.horizon {
                         continue;
                     }
                     let f = arrive.saturating_add(h_b);

@@ -5,8 +5,10 @@
 //! is meant (a step is several ticks: `Config::dt_ms / tick_ms`): [`Tick::of_step`] is the
 //! one way from one to the other. Both are instants; a length of time (`N_T`, a wait,
 //! `T_max`, a crossing, a headway, SIPP's bound on the time left) is a plain `u32` of the
-//! unit, added with `saturating_add` and measured with `since`. `#[repr(transparent)]`: the
-//! code built is the `u32`'s.
+//! unit, added with `saturating_add` and measured with `since`. `#[repr(transparent)]` gives
+//! them the `u32`'s layout and ABI; the code built is the `u32`'s but where the optimiser
+//! inlines differently (measured with `bench firmware`: the time-windows search +0.6%
+//! instructions, the whole-path search byte for byte the same).
 
 /// An instant of Algorithm 1, the paper's `k`, in steps from the start: what `Tick`
 /// commands advance to, what allocation, `T_check` and submission happen at

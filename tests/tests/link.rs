@@ -227,7 +227,11 @@ fn the_papers_one_cell_segments_run_on_the_host() {
     }
     let checks: Vec<u32> = log.flights.iter().filter_map(|f| f.t_check).collect();
     for e in log.events.iter().filter(|e| e.kind == EventKind::Release) {
-        assert!(e.k % 50 == 0 || checks.contains(&e.k), "release at {}", e.k);
+        assert!(
+            e.k % cfg.clear_every == 0 || checks.contains(&e.k),
+            "release at {}",
+            e.k
+        );
     }
     let (lo, hi) = (t_max.iter().min().unwrap(), t_max.iter().max().unwrap());
     println!(

@@ -9,7 +9,7 @@ pub(super) fn area(r: Result<crate::supervisor::AreaReport, CommandError>) -> Re
     }
 }
 
-pub(super) fn wire_path(path: &[Seg]) -> Vec<u16, MAX_PATH> {
+pub(super) fn wire_path(path: &[Seg]) -> Vec<Seg, MAX_PATH> {
     collect_at_most(path.iter().copied())
 }
 

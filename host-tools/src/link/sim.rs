@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use std::io;
 use std::time::Duration;
 
+use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skyroad_firmware::link::{Tx, TxFull, EVENT_QUEUE};
@@ -67,14 +68,15 @@ impl Tx for Bytes<'_> {
     }
 }
 
-/// Segments the host's supervisor holds: as many as a segment id ([`Seg`]) can name, so the
-/// host runs any graph the firmware's ids can address (the paper's own discretisation of the
+/// Segments the host's supervisor holds: 65 535, the most a graph the firmware reads may have
+/// (a segment is a [`Seg`], and `u16::MAX` is no segment), so the host runs any such graph (the paper's own discretisation of the
 /// example city, one cell a segment, is 17 575), where a board holds what its graph has and
 /// the reference configuration 16 384. The segment capacity only sizes per-segment tables:
 /// what a supervisor decides does not depend on it.
 pub const HOST_SEGMENTS: usize = Seg::MAX as usize;
 
-/// The supervisor behind a [`SimLink`]: the reference configuration with `F` flight slots,
+/// The supervisor behind a [`SimLink`]: the reference configuration's path and queue sizes,
+/// [`HOST_SEGMENTS`] segments and `F` flight slots,
 /// built for the reservation policy its settings name (the boards choose theirs by feature):
 /// the whole-path lock with memory no search of it runs out of (an A* slot for every
 /// segment: `C`), or reserving in time with `W` windows and `S` planner states; and the
@@ -126,20 +128,27 @@ impl<const F: usize, const W: usize, const S: usize, const C: usize, const P: us
     /// Made on a thread of its own with room for it: an unoptimised build makes the value
     /// on the stack before moving it into the box, and at [`HOST_SEGMENTS`] it is larger
     /// than a test thread's 2 MiB stack (an optimised build writes it in place).
-    fn new(cfg: Config) -> io::Result<Self> {
+    fn new(cfg: Config) -> anyhow::Result<Self> {
+        // Both arms' temporaries may share the closure's frame: room for the two at once,
+        // twice over (the value and its move into the box), and a margin.
         let bytes = std::mem::size_of::<SimWholePath<F, C, P>>()
-            .max(std::mem::size_of::<SimTimeWindows<F, W, S, P>>());
-        std::thread::Builder::new()
+            + std::mem::size_of::<SimTimeWindows<F, W, S, P>>();
+        let stack = 2 * bytes + (1 << 20);
+        let made = std::thread::Builder::new()
             .name("sim-supervisor".into())
-            .stack_size(4 * bytes + (1 << 20))
+            .stack_size(stack)
             .spawn(move || match cfg.reservation {
                 Reservation::WholePath => Self::WholePath(Box::new(Supervisor::new(cfg))),
                 Reservation::TimeWindows { .. } => {
                     Self::TimeWindows(Box::new(Supervisor::new(cfg)))
                 }
-            })?
+            })
+            .with_context(|| {
+                format!("starting a thread with a {stack}-byte stack to make the simulated supervisor in")
+            })?;
+        Ok(made
             .join()
-            .map_err(|_| io::Error::other("making the simulated supervisor failed"))
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
     }
 
     fn attach(
@@ -209,8 +218,9 @@ pub type BoardSimLink<'g> = SimLink<
     { skyroad_firmware::BOARD_POOL },
 >;
 
-/// The in-process ground station: the reference firmware configuration over `graph`, or
-/// with more flight slots, windows, queued events and planner states (`F`, `W`, `E`, `S`:
+/// The in-process ground station: the reference firmware configuration over `graph` (with
+/// room for [`HOST_SEGMENTS`] segments, where the reference holds 16 384), or with more flight
+/// slots, windows, queued events and planner states (`F`, `W`, `E`, `S`:
 /// `bench policy --slots most`).
 pub struct SimLink<
     'g,
@@ -247,7 +257,7 @@ pub struct Restarts {
 
 impl<'g> SimLink<'g> {
     /// A ground station running `graph` with settings `cfg`, fresh from reset: the
-    /// reference firmware's configuration.
+    /// reference firmware's configuration, [`HOST_SEGMENTS`] segments.
     pub fn new(graph: GraphView<'g>, cfg: Config, faults: Option<Faults>) -> anyhow::Result<Self> {
         Self::with_capacity(graph, cfg, faults)
     }
