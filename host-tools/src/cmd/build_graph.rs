@@ -10,7 +10,7 @@ use skyroad_shared::graph::{GraphError, GraphView, Layout, MAX_LANDMARKS};
 use crate::city::City;
 use crate::generate::landmarks::{self, DEFAULT_LANDMARKS};
 use crate::generate::laplace::SolveOptions;
-use crate::generate::{build_with, Built, Keep};
+use crate::generate::{build_showing, Built, Keep};
 
 /// `build-graph`'s arguments.
 #[derive(clap::Args, Debug)]
@@ -194,8 +194,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         ),
         cells * at_once * super::BYTES_PER_FLOOR_CELL + keep_all,
     )?;
-    let mut built = build_with(&city, hash, &opts.solve, keep)?;
+    // The stages on a terminal (cleared when the command ends, before its summary).
+    let bar = super::stage_bar();
+    let mut built = build_showing(&city, hash, &opts.solve, keep, &bar)?;
     if let Some(k) = opts.landmarks.filter(|&k| k != DEFAULT_LANDMARKS) {
+        bar.set_message(format!("choosing {k} landmarks (--landmarks)"));
         built.data.landmarks = landmarks::compute(&built.data, k);
     }
     if built.summary.segments == 0 {
@@ -233,6 +236,9 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             .rev()
             .find(|&k| bare.saturating_add(len(k)) <= flash)
             .unwrap_or(0);
+        bar.set_message(format!(
+            "choosing {k} landmarks, as many as the flash holds"
+        ));
         built.data.landmarks = landmarks::compute(&built.data, k);
         bytes = encoded(&built.data)?;
         reduced = Some((with, k));
@@ -369,8 +375,15 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     );
     let _ = writeln!(
         report,
-        "laplace: worst relative residual {:.2e}, at most {} CG iterations; floors {:.3} s, route figures {:.3} s, total {:.3} s",
-        s.worst_residual, s.max_iterations, s.floor_seconds, s.route_seconds, s.total_seconds
+        "laplace: worst relative residual {:.2e}, at most {} CG iterations; stages: floors {:.3} s, reachability {:.3} s, graph {:.3} s, landmarks {:.3} s, route figures {:.3} s, total {:.3} s",
+        s.worst_residual,
+        s.max_iterations,
+        s.floor_seconds,
+        s.reach_seconds,
+        s.graph_seconds,
+        s.landmark_seconds,
+        s.route_seconds,
+        s.total_seconds
     );
     // What it costs the firmware: flash for the blob; RAM for a supervisor sized to it, with
     // a board build's defaults (the reference configuration's flights and queue, the

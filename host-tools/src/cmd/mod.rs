@@ -53,6 +53,21 @@ fn proc_kb(file: &str, key: &str) -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// A bar for a long command's stages on standard error: drawn when standard error is a
+/// terminal, hidden otherwise (a log or a pipe gets the summary lines alone), cleared when
+/// dropped, so the summary that follows stands alone.
+pub fn stage_bar() -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let style = indicatif::ProgressStyle::with_template("{elapsed:>4} {bar:20} {pos}/{len} {msg}")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    indicatif::ProgressBar::new(0)
+        .with_style(style)
+        .with_finish(indicatif::ProgressFinish::AndClear)
+}
+
 /// Memory this machine can give the process now (`MemAvailable` of `/proc/meminfo`), where
 /// the system reports it.
 pub fn available_memory_bytes() -> Option<u64> {

@@ -27,6 +27,7 @@ pub mod summary;
 
 use std::time::Instant;
 
+use indicatif::ProgressBar;
 use rayon::prelude::*;
 use skyroad_shared::graph::encode::GraphData;
 
@@ -101,7 +102,23 @@ pub fn build_with(
     opts: &SolveOptions,
     keep: Keep,
 ) -> Result<Built, BuildError> {
+    build_showing(city, city_hash, opts, keep, &ProgressBar::hidden())
+}
+
+/// [`build_with`], showing on `bar` the stage it is in (its message) and, while the floors
+/// are built, how many are done (its position, of as many as the city has floors). The
+/// summary's timings name each stage's seconds.
+pub fn build_showing(
+    city: &City,
+    city_hash: [u8; 32],
+    opts: &SolveOptions,
+    keep: Keep,
+    bar: &ProgressBar,
+) -> Result<Built, BuildError> {
     let start = Instant::now();
+    bar.set_length(u64::from(city.floors.count));
+    bar.set_position(0);
+    bar.set_message("floors: Laplace, skyroads, segments");
     let keepout = KeepOut::new(city);
     // psi is solved on [0, 1] whatever psi_min and psi_max are: the skyroads depend only on
     // the field's shape, and a range like 1e6..1e6+1 or 0..1e-20 would otherwise lose the
@@ -112,10 +129,16 @@ pub fn build_with(
     normal.skyroads.psi_max = 1.0;
     let per_floor: Vec<Result<FloorResult, BuildError>> = (0..city.floors.count)
         .into_par_iter()
-        .map(|h| floor::run(city, &normal, &keepout, h, opts, keep))
+        .map(|h| {
+            let done = floor::run(city, &normal, &keepout, h, opts, keep);
+            bar.inc(1);
+            done
+        })
         .collect();
     let mut floors = per_floor.into_iter().collect::<Result<Vec<_>, _>>()?;
     let floor_seconds = start.elapsed().as_secs_f64();
+    let stage = Instant::now();
+    bar.set_message("reachability");
 
     let grid = grid::Geometry::of(city);
     // Reachability, then the stranded ends of skyroads merged into their neighbours until
@@ -135,9 +158,20 @@ pub fn build_with(
         merged_for_reachability += merged;
     };
     connected.merged_stranded = merged_for_reachability;
+    let reach_seconds = stage.elapsed().as_secs_f64();
+    let stage = Instant::now();
+    bar.set_message("the graph");
     let mut assembled = graph::assemble(city, city_hash, &floors, n_seg, next_road, &connected)?;
+    let graph_seconds = stage.elapsed().as_secs_f64();
+    let stage = Instant::now();
+    bar.set_message(format!(
+        "choosing {} landmarks",
+        landmarks::DEFAULT_LANDMARKS
+    ));
     assembled.data.landmarks = landmarks::compute(&assembled.data, landmarks::DEFAULT_LANDMARKS);
+    let landmark_seconds = stage.elapsed().as_secs_f64();
 
+    bar.set_message("route figures");
     let route_start = Instant::now();
     let d = &assembled.data;
     let routes = RouteGraph::new(&d.segments, d.edge_offsets.clone(), d.edge_targets.clone())
@@ -153,6 +187,9 @@ pub fn build_with(
         routes,
         summary::Timings {
             floor_seconds,
+            reach_seconds,
+            graph_seconds,
+            landmark_seconds,
             route_seconds,
             total_seconds: start.elapsed().as_secs_f64(),
         },

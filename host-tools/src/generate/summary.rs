@@ -59,6 +59,12 @@ pub struct Summary {
     pub routes: Routes,
     /// Seconds in the floor pipelines (solve, skyroads, segments).
     pub floor_seconds: f64,
+    /// Seconds for reachability (passing zones, stranded ends merged).
+    pub reach_seconds: f64,
+    /// Seconds assembling the graph (segments, edges, cell map).
+    pub graph_seconds: f64,
+    /// Seconds choosing the landmarks and computing their distances.
+    pub landmark_seconds: f64,
     /// Seconds for the route figures (part of the whole build).
     pub route_seconds: f64,
     /// Seconds for the whole build.
@@ -70,6 +76,12 @@ pub struct Summary {
 pub struct Timings {
     /// The floor pipelines.
     pub floor_seconds: f64,
+    /// Reachability.
+    pub reach_seconds: f64,
+    /// Assembling the graph.
+    pub graph_seconds: f64,
+    /// The landmarks.
+    pub landmark_seconds: f64,
     /// The route figures.
     pub route_seconds: f64,
     /// The whole build.
@@ -93,6 +105,9 @@ impl Summary {
             (a.min_width_m, a.keep_in, a.covered, a.cul_de_sacs);
         let Timings {
             floor_seconds,
+            reach_seconds,
+            graph_seconds,
+            landmark_seconds,
             route_seconds,
             total_seconds,
         } = t;
@@ -154,6 +169,9 @@ impl Summary {
             layout: floors.iter().map(|f| f.layout.clone()).collect(),
             routes,
             floor_seconds,
+            reach_seconds,
+            graph_seconds,
+            landmark_seconds,
             route_seconds,
             total_seconds,
         }
