@@ -79,10 +79,16 @@ impl<S: Read + Write> Transport for Stream<S> {
                 "the ground station closed the link",
             )),
             Ok(n) => Ok(n),
+            // A signal that arrived during the read (EINTR) is no link error: nothing came
+            // yet. Ctrl-C and SIGTERM are handled on the handler's thread, which exits with
+            // 130; turned into an error here, the main thread's exit with 1 could win the
+            // race (seen under load: "hello: link: Interrupted system call").
             Err(e)
                 if matches!(
                     e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                    io::ErrorKind::WouldBlock
+                        | io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
                 ) =>
             {
                 Ok(0)
