@@ -253,12 +253,11 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
         let suggest =
             (city.skyroads.segment_length_m * n as f64 / opts.fit.segments as f64 * 1.1).ceil();
         anyhow::bail!(
-            "{}: the graph has {n} segments, the firmware's supervisor holds {} (SEGS): raise SEGS in the firmware's Supervisor type and pass --firmware-segments, or use longer segments (skyroads.segment_length_m, now {} m; about {suggest} m should fit; import-geojson --segment-length-m); for the host alone (simulate, demo and the benches hold up to {} segments) pass --firmware-segments {}",
+            "{}: the graph has {n} segments, the firmware's supervisor holds {} (SEGS): raise SEGS in the firmware's Supervisor type and pass --firmware-segments, or use longer segments (skyroads.segment_length_m, now {} m; about {suggest} m should fit; import-geojson --segment-length-m); for the host alone (simulate, demo and the benches hold up to {host} segments) pass --firmware-segments {host}",
             opts.city.display(),
             opts.fit.segments,
             city.skyroads.segment_length_m,
-            crate::link::sim::HOST_SEGMENTS,
-            crate::link::sim::HOST_SEGMENTS
+            host = crate::link::sim::HOST_SEGMENTS,
         );
     }
     if opts.fit.flash_bytes > 0 && bytes.len() as u64 > opts.fit.flash_bytes {

@@ -171,12 +171,12 @@ pub fn build_showing(
     assembled.data.landmarks = landmarks::compute(&assembled.data, landmarks::DEFAULT_LANDMARKS);
     let landmark_seconds = stage.elapsed().as_secs_f64();
 
+    let stage = Instant::now();
     bar.set_message("route figures");
-    let route_start = Instant::now();
     let d = &assembled.data;
     let routes = RouteGraph::new(&d.segments, d.edge_offsets.clone(), d.edge_targets.clone())
         .routes(ROUTE_SEED, Some(0.5 * city.skyroads.segment_length_m));
-    let route_seconds = route_start.elapsed().as_secs_f64();
+    let route_seconds = stage.elapsed().as_secs_f64();
 
     let summary = Summary::new(
         city,

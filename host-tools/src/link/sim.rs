@@ -69,9 +69,9 @@ impl Tx for Bytes<'_> {
 }
 
 /// Segments the host's supervisor holds: 65 535, the most a graph the firmware reads may have
-/// (a segment is a [`Seg`], and `u16::MAX` is no segment), so the host runs any such graph (the paper's own discretisation of the
-/// example city, one cell a segment, is 17 575), where a board holds what its graph has and
-/// the reference configuration 16 384. The segment capacity only sizes per-segment tables:
+/// (a segment is a [`Seg`], and `u16::MAX` is no segment), so the host runs any such graph
+/// (the paper's own discretisation of the example city, one cell a segment, is 17 575),
+/// where a board holds what its graph has and the reference configuration 16 384. The segment capacity only sizes per-segment tables:
 /// what a supervisor decides does not depend on it.
 pub const HOST_SEGMENTS: usize = Seg::MAX as usize;
 
