@@ -25,7 +25,7 @@ pub mod limits {
     pub const CITY: u64 = 1 << 30;
     /// A GeoJSON of building footprints.
     pub const GEOJSON: u64 = 4 << 30;
-    /// A `graph.bin`: the format's own limits (65 534 segments a floor) keep it far below.
+    /// A `graph.bin`: a 10 x 10 km district at 2 m cells is a few hundred MB.
     pub const GRAPH: u64 = 2 << 30;
     /// A `simulate --log` file.
     pub const LOG: u64 = 2 << 30;

@@ -24,7 +24,8 @@
 //! | 84 | 4 | narrowest skyroad width measured on the grid, metres (f32) |
 //! | 88 | 4 | cell-map run count `R` |
 //! | 92 | 1 | route metric of the landmarks ([`RouteMetric`]; format 6 on, 1 when written) |
-//! | 93 | 3 | reserved, zero |
+//! | 93 | 1 | cell-map run width ([`RunWidth`]: 0 narrow, 1 wide; format 7 on, 0 in format 6) |
+//! | 94 | 2 | reserved, zero |
 //!
 //! Formats 2 to 5 end the header at byte 92 ([`HEADER_LEN_V5`]); their landmarks were
 //! computed under [`RouteMetric::Centres`].
@@ -34,7 +35,7 @@
 //!    see [`Direction`]), 3 reserved bytes, first segment id (u32), segment count (u32).
 //!    Segments are numbered floor by floor: floor 0's first is 0, each next floor's first is
 //!    the previous first plus count, and the counts add up to `S`; a floor holds fewer than
-//!    [`NO_LOCAL`] segments.
+//!    [`NO_LOCAL`] segments in a narrow cell map, fewer than [`NO_LOCAL_WIDE`] in a wide one.
 //! 2. segments, [`SEGMENT_RECORD_LEN`] bytes each: floor index (u16, 0-based), direction code
 //!    (u8), flags (u8, [`Segment::FLAG_CUL_DE_SAC`]), skyroad id (u32), component id (u32),
 //!    cell count (u32), centre x, y, z in metres (3 x f32).
@@ -42,9 +43,13 @@
 //! 4. edge targets: `E` u32 segment ids, each row sorted ascending.
 //! 5. cell-map rows: `floors * ny + 1` u32, CSR starts into the runs of row `floor * ny + iy`;
 //!    the first is 0, the last `R`, and every row has at least one run.
-//! 6. cell-map runs, [`RUN_RECORD_LEN`] bytes each: first cell `ix` (u16) and the segment
+//! 6. cell-map runs, [`RunWidth::record_len`] bytes each: first cell `ix` and the segment
 //!    holding cells `ix..` up to the next run's first cell (or `nx`), as an id local to the
-//!    floor (u16, floor's first segment + local) or [`NO_LOCAL`]. A row's first run starts at
+//!    floor (floor's first segment + local) or none. [`RunWidth::Narrow`] (the only width
+//!    before format 7) stores both as u16, none as [`NO_LOCAL`]; [`RunWidth::Wide`] as u32,
+//!    none as [`NO_LOCAL_WIDE`], for a grid wider than [`MAX_NX`] cells or a floor of
+//!    [`NO_LOCAL`] segments or more (a district). A writer takes the narrow width whenever it
+//!    can. A row's first run starts at
 //!    0, starts increase, and neighbouring runs name different segments, so each row has one
 //!    encoding. A real city's rows change segment every few dozen cells: 4 bytes per run
 //!    instead of 4 per cell is 10 to 20 times smaller (Lower Manhattan at 2 m: 20 MB in
@@ -75,8 +80,8 @@ use core::fmt;
 pub const MAGIC: [u8; 8] = *b"SKYGRAPH";
 /// The format version this crate writes (1 stored a `u32` per cell; 2 had no landmarks; 3 no
 /// georeference; 4 a landmark's two distances side by side; 5 no route metric, its landmarks
-/// priced centre to centre).
-pub const FORMAT_VERSION: u16 = 6;
+/// priced centre to centre; 6 only 16-bit cell-map runs).
+pub const FORMAT_VERSION: u16 = 7;
 /// Header byte 67 in format 5: the landmark rows are in pairs (section 7). It is under the
 /// CRC, unlike the version: a format-5 file whose version a bit flip made 4 reads a landmark
 /// field above 16 and is refused, and a format-4 file made 5 lacks it and is refused too.
@@ -162,19 +167,87 @@ impl RouteMetric {
 
 /// Bytes per floor record.
 pub const FLOOR_RECORD_LEN: usize = 16;
-/// Bytes per cell-map run.
+/// Bytes per narrow cell-map run ([`RunWidth::Narrow`]).
 pub const RUN_RECORD_LEN: usize = 4;
-/// A cell-map run's local segment id for cells that belong to no segment; also one more than
-/// the most segments a floor holds.
+/// Bytes per wide cell-map run ([`RunWidth::Wide`]).
+pub const WIDE_RUN_RECORD_LEN: usize = 8;
+/// A narrow cell-map run's local segment id for cells that belong to no segment; also one
+/// more than the most segments a floor of a narrow cell map holds.
 pub const NO_LOCAL: u16 = u16::MAX;
-/// The most cells along x (a run's first cell is a `u16`).
+/// A wide cell-map run's local segment id for cells that belong to no segment.
+pub const NO_LOCAL_WIDE: u32 = u32::MAX;
+/// The most cells along x of a narrow cell map (a run's first cell is a `u16`).
 pub const MAX_NX: u32 = u16::MAX as u32;
+
+/// How wide a cell-map run's two fields are (header byte 93, format 7 on).
+///
+/// Narrow is 0, what format 6 holds in the byte, so that a graph that fits format 6 keeps its
+/// bytes and its CRC (its identity) in format 7: only the version differs, and it is not under
+/// the CRC. A narrow format-7 file whose version a bit flip made 6 therefore reads as the
+/// same graph; a wide one made 6 is refused (format 6's byte 93 is zero).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum RunWidth {
+    /// `ix` and the local segment as u16 ([`RUN_RECORD_LEN`] bytes): grids of at most
+    /// [`MAX_NX`] cells along x, floors of fewer than [`NO_LOCAL`] segments. Every format
+    /// before 7.
+    #[default]
+    Narrow = 0,
+    /// Both as u32 ([`WIDE_RUN_RECORD_LEN`] bytes): any grid and floor the header's counts
+    /// allow.
+    Wide = 1,
+}
+
+impl RunWidth {
+    /// Decodes header byte 93 of a format-7 file; `None` for an unknown code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Self::Narrow),
+            1 => Some(Self::Wide),
+            _ => None,
+        }
+    }
+
+    /// The header code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// Bytes per run.
+    pub const fn record_len(self) -> usize {
+        match self {
+            Self::Narrow => RUN_RECORD_LEN,
+            Self::Wide => WIDE_RUN_RECORD_LEN,
+        }
+    }
+
+    /// The narrowest width that holds a grid `nx` cells wide whose largest floor has
+    /// `max_floor` segments.
+    pub const fn for_grid(nx: u32, max_floor: usize) -> Self {
+        if nx <= MAX_NX && max_floor < NO_LOCAL as usize {
+            Self::Narrow
+        } else {
+            Self::Wide
+        }
+    }
+
+    /// Whether a grid `nx` cells wide with a floor of `count` segments fits this width.
+    pub const fn holds(self, nx: u32, count: u32) -> bool {
+        match self {
+            Self::Narrow => nx <= MAX_NX && count < NO_LOCAL as u32,
+            Self::Wide => count < NO_LOCAL_WIDE,
+        }
+    }
+}
 /// Bytes per segment record.
 pub const SEGMENT_RECORD_LEN: usize = 28;
 /// Cell-map value of a cell that belongs to no segment (keep-out or too narrow).
 pub const NO_SEGMENT: u32 = u32::MAX;
 /// Offset of the first byte covered by the CRC.
 const CRC_START: usize = 20;
+/// A run's local segment for none, as [`GraphView`]'s run reader gives it at either width.
+const NO_RUN_SEGMENT: u32 = NO_LOCAL_WIDE;
 
 /// The CRC's lookup table: slice-by-16 (16 KiB, about 8x faster) with the `std` feature,
 /// where graphs are encoded and checked by the megabyte; the 1 KiB byte-wise table on the
@@ -338,6 +411,8 @@ pub struct Header {
     /// The route metric the landmarks were computed under (byte 92 from format 6 on;
     /// [`RouteMetric::Centres`] before).
     pub route_metric: RouteMetric,
+    /// The cell-map runs' width (byte 93 from format 7 on; [`RunWidth::Narrow`] before).
+    pub run_width: RunWidth,
     /// The header's length in bytes: [`HEADER_LEN`], or [`HEADER_LEN_V5`] up to format 5.
     pub header_len: u16,
 }
@@ -417,13 +492,6 @@ pub enum GraphError {
         /// What is wrong: `start` or `segment`.
         field: &'static str,
     },
-    /// A floor holds more segments than the cell map can name (writer side).
-    FloorTooLarge {
-        /// Floor, 0-based.
-        floor: u32,
-        /// Its segments.
-        segments: usize,
-    },
     /// The landmark section is inconsistent: its unit, a landmark's id, or its zero distance
     /// to itself.
     BadLandmark {
@@ -484,11 +552,6 @@ impl fmt::Display for GraphError {
                 f,
                 "graph header-length field (bytes 10..12) says {stored} bytes; the format version's headers are {expected} bytes"
             ),
-            Self::FloorTooLarge { floor, segments } => write!(
-                f,
-                "floor {floor} has {segments} segments, more than the {} a graph.bin floor holds",
-                NO_LOCAL - 1
-            ),
         }
     }
 }
@@ -546,6 +609,7 @@ impl Layout {
         edges: u32,
         ny: u32,
         runs: u32,
+        run_width: RunWidth,
         landmarks: u16,
     ) -> Option<Self> {
         let s = usize::try_from(segments).ok()?;
@@ -558,7 +622,9 @@ impl Layout {
             offsets: s.checked_add(1)?.checked_mul(4)?,
             targets: e.checked_mul(4)?,
             rows: rows.checked_add(1)?.checked_mul(4)?,
-            runs: usize::try_from(runs).ok()?.checked_mul(RUN_RECORD_LEN)?,
+            runs: usize::try_from(runs)
+                .ok()?
+                .checked_mul(run_width.record_len())?,
             landmarks: Self::landmarks_len(s, k)?,
             geo: 0,
             header: HEADER_LEN,
@@ -815,11 +881,23 @@ impl<'a> GraphView<'a> {
         // Format 6's metric byte, then three reserved zero bytes; before it, centre to centre.
         let route_metric = match (version, RouteMetric::from_code(u8_at(bytes, 92))) {
             (..=5, _) => RouteMetric::Centres,
-            (_, Some(m)) if bytes_at::<3>(bytes, 93) == [0; 3] => m,
+            (_, Some(m)) if bytes_at::<2>(bytes, 94) == [0; 2] => m,
             _ => {
                 return Err(GraphError::BadHeader {
                     field: "route_metric",
                 })
+            }
+        };
+        // Format 7's run width; format 6 keeps byte 93 reserved (zero), its runs narrow.
+        let run_width = match (version, u8_at(bytes, 93)) {
+            (..=5, _) | (6, 0) => RunWidth::Narrow,
+            (6, _) => {
+                return Err(GraphError::BadHeader {
+                    field: "route_metric",
+                })
+            }
+            (_, code) => {
+                RunWidth::from_code(code).ok_or(GraphError::BadHeader { field: "run_width" })?
             }
         };
         let header = Header {
@@ -847,6 +925,7 @@ impl<'a> GraphView<'a> {
             },
             landmark_pairs: version >= 5,
             route_metric,
+            run_width,
             header_len: header_len as u16,
         };
         if usize::from(header.landmarks) > MAX_LANDMARKS {
@@ -855,7 +934,7 @@ impl<'a> GraphView<'a> {
         if header.nx == 0 {
             return Err(GraphError::BadHeader { field: "nx" });
         }
-        if header.nx > MAX_NX {
+        if header.run_width == RunWidth::Narrow && header.nx > MAX_NX {
             return Err(GraphError::BadHeader { field: "nx" });
         }
         if header.ny == 0 {
@@ -894,6 +973,7 @@ impl<'a> GraphView<'a> {
             header.edges,
             header.ny,
             header.runs,
+            header.run_width,
             header.landmarks,
         )
         .ok_or(GraphError::BadHeader { field: "counts" })?;
@@ -958,7 +1038,7 @@ impl<'a> GraphView<'a> {
                 || !above
                 || Direction::from_code(u8_at(self.floors, off + 4)).is_none()
                 || first != next_first
-                || count >= u32::from(NO_LOCAL)
+                || !h.run_width.holds(h.nx, count)
             {
                 return Err(GraphError::BadFloor { floor: f });
             }
@@ -1039,10 +1119,10 @@ impl<'a> GraphView<'a> {
                 } else {
                     start > self.run(k - 1).0
                 };
-                if !start_ok || u32::from(start) >= h.nx {
+                if !start_ok || start >= h.nx {
                     return bad("start");
                 }
-                if (local != NO_LOCAL && u32::from(local) >= count)
+                if (local != NO_RUN_SEGMENT && local >= count)
                     || (k > a && self.run(k - 1).1 == local)
                 {
                     return bad("segment");
@@ -1125,10 +1205,24 @@ impl<'a> GraphView<'a> {
         (u32_at(self.rows, at), u32_at(self.rows, at + 4))
     }
 
-    /// Run `k`: first cell and local segment.
-    fn run(&self, k: u32) -> (u16, u16) {
-        let at = k as usize * RUN_RECORD_LEN;
-        (u16_at(self.runs, at), u16_at(self.runs, at + 2))
+    /// Run `k`: first cell and local segment ([`NO_RUN_SEGMENT`] for none), whatever the
+    /// width.
+    #[inline]
+    fn run(&self, k: u32) -> (u32, u32) {
+        match self.header.run_width {
+            RunWidth::Narrow => {
+                let at = k as usize * RUN_RECORD_LEN;
+                let local = match u16_at(self.runs, at + 2) {
+                    NO_LOCAL => NO_RUN_SEGMENT,
+                    l => u32::from(l),
+                };
+                (u32::from(u16_at(self.runs, at)), local)
+            }
+            RunWidth::Wide => {
+                let at = k as usize * WIDE_RUN_RECORD_LEN;
+                (u32_at(self.runs, at), u32_at(self.runs, at + 4))
+            }
+        }
     }
 
     /// The segments of floor `floor` (0-based): `first..first + count`.
@@ -1272,15 +1366,15 @@ impl<'a> GraphView<'a> {
         // `hi` on start after it.
         while hi - lo > 1 {
             let mid = lo + (hi - lo) / 2;
-            if u32::from(self.run(mid).0) <= ix {
+            if self.run(mid).0 <= ix {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
         match self.run(lo).1 {
-            NO_LOCAL => None,
-            local => Some(first + u32::from(local)),
+            NO_RUN_SEGMENT => None,
+            local => Some(first + local),
         }
     }
 
@@ -1327,12 +1421,12 @@ impl Iterator for RowRuns<'_, '_> {
         let (start, local) = self.graph.run(self.k);
         self.k += 1;
         let stop = if self.k < self.end {
-            u32::from(self.graph.run(self.k).0)
+            self.graph.run(self.k).0
         } else {
             self.graph.header.nx
         };
-        let seg = (local != NO_LOCAL).then(|| self.first + u32::from(local));
-        Some((u32::from(start), stop, seg))
+        let seg = (local != NO_RUN_SEGMENT).then(|| self.first + local);
+        Some((start, stop, seg))
     }
 }
 
@@ -1415,25 +1509,35 @@ pub mod encode {
         pub metric: super::RouteMetric,
     }
 
-    /// A format-6 file's bytes as format `version` (2 to 5) wrote them: the 92-byte header
+    /// A format-7 file's bytes (with a narrow cell map) as format `version` (2 to 6) wrote
+    /// them: format 6 is the same bytes under its version; formats 2 to 5 the 92-byte header
     /// without the route metric field, the landmark layout byte 0 below format 5, the
     /// lengths and the CRC made right. The sections are left as they are: below format 5 a
     /// caller with landmarks reorders their rows, and formats 2 and 3 have no landmarks and no
     /// georeference. For the tests of the older formats' reading, and nothing else.
     pub fn as_format(bytes: &[u8], version: u16) -> Vec<u8> {
         let mut b = bytes.to_vec();
-        // Only a format-6 file becomes an older one (anything else comes back as it was).
-        if b.len() < HEADER_LEN || u16_at(&b, 8) < 6 || !(2..=5).contains(&version) {
+        // Only a narrow format-7 file becomes an older one (anything else comes back as it
+        // was).
+        if b.len() < HEADER_LEN
+            || u16_at(&b, 8) < 7
+            || u8_at(&b, 93) != RunWidth::Narrow.code()
+            || !(2..=6).contains(&version)
+        {
             return b;
         }
-        b.drain(HEADER_LEN_V5..HEADER_LEN);
-        let total = b.len() as u32;
         let put = |b: &mut Vec<u8>, at: usize, v: &[u8]| {
             if let Some(slot) = b.get_mut(at..at + v.len()) {
                 slot.copy_from_slice(v);
             }
         };
         put(&mut b, 8, &version.to_le_bytes());
+        if version == 6 {
+            // The same bytes: format 6's byte 93, reserved, is narrow's 0.
+            return b;
+        }
+        b.drain(HEADER_LEN_V5..HEADER_LEN);
+        let total = b.len() as u32;
         put(&mut b, 10, &(HEADER_LEN_V5 as u16).to_le_bytes());
         put(&mut b, 12, &total.to_le_bytes());
         if version < 5 {
@@ -1452,7 +1556,7 @@ pub mod encode {
             .map_err(|_| GraphError::BadHeader { field: "floors" })?;
         let segments = count(data.segments.len(), "segments")?;
         let edges = count(data.edge_targets.len(), "edges")?;
-        if data.nx == 0 || data.nx > MAX_NX {
+        if data.nx == 0 {
             return Err(GraphError::BadHeader { field: "nx" });
         }
         if data.ny == 0 {
@@ -1475,16 +1579,12 @@ pub mod encode {
         }
         let mut first = Vec::with_capacity(per_floor.len());
         let mut next = 0u32;
-        for (f, &n) in per_floor.iter().enumerate() {
-            if n >= usize::from(NO_LOCAL) {
-                return Err(GraphError::FloorTooLarge {
-                    floor: count(f, "floors")?,
-                    segments: n,
-                });
-            }
+        for &n in &per_floor {
             first.push(next);
             next += n as u32;
         }
+        // The counts fit a u32 (the segments did), so a wide cell map names every floor's.
+        let run_width = RunWidth::for_grid(data.nx, per_floor.iter().copied().max().unwrap_or(0));
         // The cell map, run-length encoded row by row.
         let (nx, ny) = (data.nx as usize, data.ny as usize);
         let cells = nx * ny * data.floors.len();
@@ -1495,7 +1595,7 @@ pub mod encode {
             });
         }
         let mut rows: Vec<u32> = Vec::with_capacity(ny * data.floors.len() + 1);
-        let mut runs: Vec<(u16, u16)> = Vec::new();
+        let mut runs: Vec<(u32, u32)> = Vec::new();
         rows.push(0);
         for (r, row) in data.cell_map.chunks_exact(nx).enumerate() {
             // r / ny < floors, as the map has floors * ny rows.
@@ -1504,10 +1604,10 @@ pub mod encode {
             let held = per_floor.get(f).copied().unwrap_or(0);
             for (ix, &v) in row.iter().enumerate() {
                 let local = if v == NO_SEGMENT {
-                    NO_LOCAL
+                    NO_RUN_SEGMENT
                 } else {
                     match v.checked_sub(base) {
-                        Some(l) if (l as usize) < held => l as u16,
+                        Some(l) if (l as usize) < held => l,
                         _ => {
                             return Err(GraphError::BadRun {
                                 run: count(runs.len(), "runs")?,
@@ -1517,7 +1617,7 @@ pub mod encode {
                     }
                 };
                 if ix == 0 || runs.last().is_some_and(|&(_, l)| l != local) {
-                    runs.push((ix as u16, local));
+                    runs.push((ix as u32, local));
                 }
             }
             rows.push(count(runs.len(), "runs")?);
@@ -1535,7 +1635,7 @@ pub mod encode {
                 l.segments.len() as u16
             }
         };
-        let mut layout = Layout::new(floors, segments, edges, data.ny, n_runs, k)
+        let mut layout = Layout::new(floors, segments, edges, data.ny, n_runs, run_width, k)
             .ok_or(GraphError::BadHeader { field: "counts" })?;
         if data.georef.is_some() {
             layout.geo = GEO_LEN;
@@ -1568,7 +1668,7 @@ pub mod encode {
             .landmarks
             .as_ref()
             .map_or(RouteMetric::Flown, |l| l.metric);
-        out.extend_from_slice(&[metric.code(), 0, 0, 0]);
+        out.extend_from_slice(&[metric.code(), run_width.code(), 0, 0]);
         debug_assert_eq!(out.len(), HEADER_LEN);
         for ((f, &first), &n) in data.floors.iter().zip(&first).zip(&per_floor) {
             out.extend_from_slice(&f.altitude_m.to_le_bytes());
@@ -1598,9 +1698,23 @@ pub mod encode {
         for r in &rows {
             out.extend_from_slice(&r.to_le_bytes());
         }
-        for (start, local) in &runs {
-            out.extend_from_slice(&start.to_le_bytes());
-            out.extend_from_slice(&local.to_le_bytes());
+        for &(start, local) in &runs {
+            match run_width {
+                // Narrow: `for_grid` saw every start below MAX_NX and local below NO_LOCAL.
+                RunWidth::Narrow => {
+                    let local = if local == NO_RUN_SEGMENT {
+                        NO_LOCAL
+                    } else {
+                        local as u16
+                    };
+                    out.extend_from_slice(&(start as u16).to_le_bytes());
+                    out.extend_from_slice(&local.to_le_bytes());
+                }
+                RunWidth::Wide => {
+                    out.extend_from_slice(&start.to_le_bytes());
+                    out.extend_from_slice(&local.to_le_bytes());
+                }
+            }
         }
         if let Some(l) = &data.landmarks {
             out.extend_from_slice(&l.unit.to_le_bytes());
@@ -1651,6 +1765,36 @@ mod tests {
 
     fn sample() -> Vec<u8> {
         encode(&sample_data()).expect("sample graph is valid")
+    }
+
+    /// A graph whose cell map needs wide runs: 70 000 cells along x (more than a u16 counts),
+    /// one floor of three segments, one row with a run starting past 65 535.
+    fn wide_data() -> GraphData {
+        let base = sample_data();
+        let nx = 70_000u32;
+        let mut cell_map = vec![NO_SEGMENT; nx as usize];
+        cell_map[..10].fill(0);
+        cell_map[10..20].fill(1);
+        cell_map[66_000..66_010].fill(2);
+        let on_floor_0 = |mut s: Segment| {
+            s.floor = 0;
+            s.skyroad = 0;
+            s.center[2] = 10.0;
+            s
+        };
+        GraphData {
+            nx,
+            ny: 1,
+            floors: vec![base.floors[0]],
+            skyroads: 1,
+            segments: base.segments.iter().copied().map(on_floor_0).collect(),
+            cell_map,
+            ..base
+        }
+    }
+
+    fn wide_sample() -> Vec<u8> {
+        encode(&wide_data()).expect("wide sample graph is valid")
     }
 
     fn sample_data() -> GraphData {
@@ -1803,7 +1947,7 @@ mod tests {
             b[16..20].copy_from_slice(&crc.to_le_bytes());
             b
         };
-        for (at, v) in [(92, 2u8), (93, 1), (95, 0x80)] {
+        for (at, v) in [(92, 2u8), (94, 1), (95, 0x80)] {
             let mut b = bytes.clone();
             b[at] = v;
             assert_eq!(
@@ -1844,6 +1988,72 @@ mod tests {
         assert_eq!(g.floor(1).map(|f| f.direction), Some(Direction::PlusY));
         assert_eq!(g.segment(2).map(|s| s.center), Some([2.0, 1.0, 20.0]));
         assert_eq!(g.header().city_hash, [7; 32]);
+    }
+
+    /// A grid wider than a u16 counts is written with wide runs (header byte 93) and reads
+    /// back cell for cell; the same file read as format 6, which has no wide runs, is refused
+    /// by name, as is an unknown width code.
+    #[test]
+    fn wide_cell_maps_round_trip() {
+        let data = wide_data();
+        let bytes = wide_sample();
+        let g = GraphView::from_bytes(&bytes).unwrap();
+        assert_eq!(g.header().run_width, RunWidth::Wide);
+        assert_eq!(bytes[93], RunWidth::Wide.code());
+        assert_eq!(g.header().runs, 5);
+        assert_eq!(g.cell_map_bytes(), 2 * 4 + 5 * WIDE_RUN_RECORD_LEN);
+        for ix in [
+            0, 9, 10, 19, 20, 65_535, 65_999, 66_000, 66_009, 66_010, 69_999,
+        ] {
+            let want = Some(data.cell_map[ix as usize]).filter(|&v| v != NO_SEGMENT);
+            assert_eq!(g.cell_segment(0, ix, 0), want, "cell {ix}");
+        }
+        let runs: Vec<_> = g.row_runs(0, 0).collect();
+        assert_eq!(
+            runs,
+            [
+                (0, 10, Some(0)),
+                (10, 20, Some(1)),
+                (20, 66_000, None),
+                (66_000, 66_010, Some(2)),
+                (66_010, 70_000, None)
+            ]
+        );
+        let reseal = |mut b: Vec<u8>| {
+            let crc = CRC32.checksum(&b[CRC_START..]);
+            b[16..20].copy_from_slice(&crc.to_le_bytes());
+            b
+        };
+        let mut as_6 = bytes.clone();
+        as_6[8..10].copy_from_slice(&6u16.to_le_bytes());
+        assert_eq!(
+            GraphView::from_bytes(&as_6).err(),
+            Some(GraphError::BadHeader {
+                field: "route_metric"
+            })
+        );
+        let mut unknown = bytes.clone();
+        unknown[93] = 2;
+        assert_eq!(
+            GraphView::from_bytes(&reseal(unknown)).err(),
+            Some(GraphError::BadHeader { field: "run_width" })
+        );
+        // A narrow graph is written narrow, and as format 6 it is the same bytes.
+        let narrow = sample();
+        assert_eq!(narrow[93], RunWidth::Narrow.code());
+        let v6 = as_format(&narrow, 6);
+        assert_eq!(v6[10..], narrow[10..]);
+        assert_eq!(
+            GraphView::from_bytes(&v6).unwrap().header().format_version,
+            6
+        );
+        // A narrow cell map is refused a grid wider than a u16 counts.
+        let mut too_wide = narrow.clone();
+        too_wide[52..56].copy_from_slice(&70_000u32.to_le_bytes());
+        assert_eq!(
+            GraphView::from_bytes(&reseal(too_wide)).err(),
+            Some(GraphError::BadHeader { field: "nx" })
+        );
     }
 
     #[test]
@@ -1977,19 +2187,21 @@ mod tests {
             landmarks: None,
             ..data.clone()
         };
-        assert_eq!(
-            encode(&crowded).err(),
-            Some(GraphError::FloorTooLarge {
-                floor: 0,
-                segments: usize::from(NO_LOCAL)
-            })
-        );
+        // It is written with wide runs; one segment fewer, narrow ones.
+        let wide = encode(&crowded).unwrap();
+        let g = GraphView::from_bytes(&wide).unwrap();
+        assert_eq!(g.header().run_width, RunWidth::Wide);
+        assert_eq!(g.cell_map_bytes(), 2 * 4 + WIDE_RUN_RECORD_LEN);
+        assert_eq!(g.cell_segment(0, 0, 0), None);
         let fits = GraphData {
             segments: vec![data.segments[0]; usize::from(NO_LOCAL) - 1],
             edge_offsets: vec![0; usize::from(NO_LOCAL)],
             ..crowded
         };
-        assert!(encode(&fits).is_ok());
+        let narrow = encode(&fits).unwrap();
+        let g = GraphView::from_bytes(&narrow).unwrap();
+        assert_eq!(g.header().run_width, RunWidth::Narrow);
+        assert_eq!(g.cell_map_bytes(), 2 * 4 + RUN_RECORD_LEN);
         data.cell_map = vec![NO_SEGMENT; 16];
         data.segments.swap(0, 2); // not floor by floor
         assert_eq!(
@@ -2082,13 +2294,32 @@ mod tests {
 
         #[test]
         fn single_bit_flips_are_rejected(bit in 0usize..(8 * 300)) {
-            let mut bytes = sample();
-            let bit = bit % (bytes.len() * 8);
-            bytes[bit / 8] ^= 1 << (bit % 8);
-            // The version is outside the CRC, but no single flip turns 5 into another
-            // version this build reads as the same bytes: 4 reads byte 67 (1, under the
-            // CRC) into a landmark count above 16; 7, 1, 13, ... are not read at all.
-            prop_assert!(GraphView::from_bytes(&bytes).is_err());
+            for wide in [false, true] {
+                let mut bytes = if wide { wide_sample() } else { sample() };
+                let bit = bit % (bytes.len() * 8);
+                bytes[bit / 8] ^= 1 << (bit % 8);
+                // The version is outside the CRC. One flip turns 7 into 6, and a narrow file
+                // then reads as the same graph (format 6 is format 7 with narrow runs only);
+                // a wide one is refused (format 6's byte 93 is zero). 5 and 3 have a shorter
+                // header; 15, 39, 135, ... are not read at all.
+                let read = GraphView::from_bytes(&bytes);
+                if bit == 64 && !wide {
+                    let (flipped, original) = (read.unwrap(), sample());
+                    let original = GraphView::from_bytes(&original).unwrap();
+                    prop_assert_eq!(flipped.header().format_version, 6);
+                    prop_assert_eq!(
+                        Header { format_version: 7, ..*flipped.header() },
+                        *original.header()
+                    );
+                    for f in 0..2 {
+                        for iy in 0..2 {
+                            prop_assert!(flipped.row_runs(f, iy).eq(original.row_runs(f, iy)));
+                        }
+                    }
+                } else {
+                    prop_assert!(read.is_err(), "flip {} wide {}", bit, wide);
+                }
+            }
         }
 
         #[test]

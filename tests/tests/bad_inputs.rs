@@ -146,10 +146,10 @@ fn inspect_rejects_bad_blobs_with_named_errors() {
         (
             {
                 let mut b = good.clone();
-                b[8] = 7;
+                b[8] = 8;
                 b
             },
-            "graph format version 7 is not supported",
+            "graph format version 8 is not supported",
         ),
         (
             {

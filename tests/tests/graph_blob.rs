@@ -49,3 +49,44 @@ skyroad_shared::seeded_proptest! {
         prop_assert!(GraphView::from_bytes(&bytes).is_err(), "flip of bit {} accepted", bit);
     }
 }
+
+/// A floor of more segments than a 16-bit local id names (an open floor of 420 x 420 cells,
+/// segments one cell long: 70 560) is built, not refused: graph.bin format 7 writes its cell map
+/// with wide runs, and every cell reads back as the segment the build put there. The graph
+/// holds more segments than a ground station, so the build chose no landmarks for it.
+#[test]
+fn a_floor_of_more_segments_than_a_u16_names_is_written_wide() {
+    use skyroad_shared::graph::{RunWidth, NO_LOCAL, NO_SEGMENT};
+    let mut city = generate(&GenOptions {
+        seed: 4,
+        nx: 420,
+        ny: 420,
+        buildings: 0,
+    });
+    city.floors.count = 1;
+    city.skyroads.segment_length_m = city.grid.cell_m;
+    let b = build(&city, [1; 32], &SolveOptions::default()).unwrap();
+    let n = b.data.segments.len();
+    assert!(n >= usize::from(NO_LOCAL), "{n} segments");
+    assert!(b.data.landmarks.is_none());
+    let bytes = encode(&b.data).unwrap();
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    assert_eq!(g.header().run_width, RunWidth::Wide);
+    assert_eq!(g.floor_segments(0), Some(0..n as u32));
+    let nx = city.grid.nx;
+    for (i, &want) in b.data.cell_map.iter().enumerate() {
+        let (ix, iy) = (i as u32 % nx, i as u32 / nx);
+        let want = (want != NO_SEGMENT).then_some(want);
+        assert_eq!(g.cell_segment(0, ix, iy), want, "cell ({ix}, {iy})");
+    }
+    // Every segment is named by some cell, the last ones above 65 535 too.
+    let mut named = vec![false; n];
+    for iy in 0..city.grid.ny {
+        for (_, _, s) in g.row_runs(0, iy) {
+            if let Some(s) = s {
+                named[s as usize] = true;
+            }
+        }
+    }
+    assert!(named.iter().all(|&x| x));
+}

@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
 use skyroad_shared::graph::encode::encode;
-use skyroad_shared::graph::{GraphError, GraphView, Layout, MAX_LANDMARKS};
+use skyroad_shared::graph::{GraphView, Layout, MAX_LANDMARKS};
 
 use crate::city::City;
-use crate::generate::landmarks::{self, DEFAULT_LANDMARKS};
+use crate::generate::landmarks;
 use crate::generate::laplace::SolveOptions;
 use crate::generate::{build_showing, Built, Keep};
 
@@ -41,7 +41,7 @@ pub struct Args {
     /// Landmarks for the A* heuristic, 0 to 16 (each costs 4 bytes per segment of flash and
     /// makes a long search cheaper; 0 leaves the geometric heuristic alone: the horizontal
     /// distance plus the climb)
-    /// [default: 16, fewer if the graph would not fit --firmware-flash].
+    /// [default: 16, fewer if the graph would not fit --firmware-flash, none for a graph of more than 65535 segments, which no ground station holds].
     #[arg(long,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_LANDMARKS as u64))]
     pub landmarks: Option<usize>,
@@ -94,7 +94,8 @@ pub struct Options {
     /// The firmware the graph must fit.
     pub fit: Fit,
     /// Landmarks for the A* ([`crate::generate::landmarks`]); `None`: as many as fit the
-    /// firmware's flash, at most [`DEFAULT_LANDMARKS`].
+    /// firmware's flash, at most [`landmarks::default_count`] (none for a graph no ground
+    /// station holds).
     pub landmarks: Option<usize>,
 }
 
@@ -197,7 +198,12 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     // The stages on a terminal (cleared when the command ends, before its summary).
     let bar = super::stage_bar();
     let mut built = build_showing(&city, hash, &opts.solve, keep, &bar)?;
-    if let Some(k) = opts.landmarks.filter(|&k| k != DEFAULT_LANDMARKS) {
+    let by_default = built
+        .data
+        .landmarks
+        .as_ref()
+        .map_or(0, |l| l.segments.len());
+    if let Some(k) = opts.landmarks.filter(|&k| k != by_default) {
         bar.set_message(format!("choosing {k} landmarks (--landmarks)"));
         built.data.landmarks = landmarks::compute(&built.data, k);
     }
@@ -208,16 +214,8 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             city.skyroads.clearance_m
         );
     }
-    let encoded = |data: &_| {
-        encode(data).map_err(|e| match e {
-            GraphError::FloorTooLarge { .. } => anyhow::anyhow!(
-                "{}: {e}: use longer segments (skyroads.segment_length_m, now {} m) or a smaller area",
-                opts.city.display(),
-                city.skyroads.segment_length_m
-            ),
-            e => anyhow::Error::new(e).context("encoding graph.bin"),
-        })
-    };
+    let encoded =
+        |data: &_| encode(data).map_err(|e| anyhow::Error::new(e).context("encoding graph.bin"));
     let mut bytes = encoded(&built.data)?;
     // Landmarks left to the build give way to the flash: as many as fit (4 bytes per segment
     // each, plus 4 for its id and 4 for the unit).
@@ -299,6 +297,12 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
     if let Some((from, to)) = reduced {
         warnings.push(format!(
             "{to} landmarks instead of {from}, so that graph.bin fits the firmware's {flash} bytes of flash (--firmware-flash): the A* expands more segments on long trips (--landmarks K to choose)"
+        ));
+    }
+    if opts.landmarks.is_none() && landmark_count == 0 && n > landmarks::STATION_SEGMENTS {
+        warnings.push(format!(
+            "no landmarks: {n} segments are more than a ground station holds ({}, a segment id's range), so no device's search would use them (--landmarks K computes them anyway)",
+            landmarks::STATION_SEGMENTS
         ));
     }
     if !s.strongly_connected {

@@ -41,6 +41,23 @@ use skyroad_shared::GraphView;
 /// with `host-tools bench firmware` on the example city: see docs/firmware.md's figures.
 pub const DEFAULT_LANDMARKS: usize = 16;
 
+/// The most segments a graph a ground station can hold has: a device names a segment by a
+/// [`Seg`](skyroad_shared::Seg), and so does the wire.
+pub const STATION_SEGMENTS: usize = skyroad_shared::Seg::MAX as usize;
+
+/// The landmarks a build computes unless told otherwise: [`DEFAULT_LANDMARKS`], or none for a
+/// graph of more than [`STATION_SEGMENTS`] segments. No ground station can hold such a graph,
+/// so no device's search would use its landmarks (a sector cut from it, small enough for one,
+/// gets its own); on a district they are most of the build (418 516 segments: 12.2 s of
+/// 21.2 s, `build-graph`'s stage times), and a quarter of its graph.bin.
+pub fn default_count(segments: usize) -> usize {
+    if segments > STATION_SEGMENTS {
+        0
+    } else {
+        DEFAULT_LANDMARKS
+    }
+}
+
 /// Random candidates besides the planar ones. Measured on Lower Manhattan: 64 and 640 choose
 /// landmarks within a few per cent of each other in expansions (a candidate costs two
 /// Dijkstra searches of the graph).

@@ -164,11 +164,9 @@ pub fn build_showing(
     let mut assembled = graph::assemble(city, city_hash, &floors, n_seg, next_road, &connected)?;
     let graph_seconds = stage.elapsed().as_secs_f64();
     let stage = Instant::now();
-    bar.set_message(format!(
-        "choosing {} landmarks",
-        landmarks::DEFAULT_LANDMARKS
-    ));
-    assembled.data.landmarks = landmarks::compute(&assembled.data, landmarks::DEFAULT_LANDMARKS);
+    let k = landmarks::default_count(assembled.data.segments.len());
+    bar.set_message(format!("choosing {k} landmarks"));
+    assembled.data.landmarks = landmarks::compute(&assembled.data, k);
     let landmark_seconds = stage.elapsed().as_secs_f64();
 
     let stage = Instant::now();
