@@ -192,11 +192,18 @@ impl Args {
                 }
                 let steps = steps as u32;
                 let mut runs = Vec::new();
+                // Two runs a demand (whole path, then in time), on a terminal.
+                let bar = super::stage_bar();
+                bar.set_length(2 * demand.len() as u64);
                 for &d in &demand {
                     let reqs = crate::policy_comparison::poisson_requests(&g, d, hours, seed)?;
+                    bar.set_message(format!("{d} flights an hour: the whole-path lock"));
                     let whole = crate::policy_comparison::whole_path(g, &reqs, steps, slots)?;
+                    bar.inc(1);
+                    bar.set_message(format!("{d} flights an hour: reserving in time"));
                     let timed =
                         crate::policy_comparison::time_windows(&g, &reqs, steps, headway, slots)?;
+                    bar.inc(1);
                     if json {
                         let v = serde_json::json!({
                             "demand_per_hour": d, "hours": hours, "seed": seed,
@@ -307,14 +314,25 @@ impl Args {
                     median: budget_median,
                 };
                 let mut per_seed = Vec::new();
+                // One QEMU run a seed (two with --unsigned-elf), on a terminal.
+                let bar = super::stage_bar();
+                let runs_per_seed = 1 + u64::from(unsigned_elf.is_some());
+                bar.set_length(seed_count as u64 * runs_per_seed);
                 for &seed in &seed {
                     let scenario = super::simulate::ScenarioArgs { uas, steps, seed };
+                    bar.set_message(format!("seed {seed}: {uas} UAS x {steps} steps in QEMU"));
                     let b = firmware(&graph, &elf, scenario, policy, key.clone(), budget)?;
+                    bar.inc(1);
                     if seed_count > 1 && !json {
                         writeln!(out, "seed {seed}:")?;
                     }
                     let plain = match &unsigned_elf {
-                        Some(e) => Some(firmware(&graph, e, scenario, policy, None, budget)?),
+                        Some(e) => {
+                            bar.set_message(format!("seed {seed}: the unsigned build in QEMU"));
+                            let p = firmware(&graph, e, scenario, policy, None, budget)?;
+                            bar.inc(1);
+                            Some(p)
+                        }
                         None => None,
                     };
                     firmware_report(&mut out, seed, &b, plain.as_ref(), key.is_some(), json)?;
@@ -569,7 +587,7 @@ pub struct BuildBench {
 /// systems with the Python peer in the same run.
 pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<BuildBench> {
     use crate::city::City;
-    use crate::generate::{build_with, Keep};
+    use crate::generate::{build_showing, Keep};
     let text = crate::input::read(city_path, crate::input::limits::CITY, "city file")?;
     let city = City::parse(&text, &city_path.display().to_string())?;
     let cells = u64::from(city.grid.nx) * u64::from(city.grid.ny);
@@ -582,8 +600,10 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
         rel_tol: tol,
         ..Default::default()
     };
+    // The build's stages on a terminal, then the peer's floors (cleared at the end).
+    let bar = super::stage_bar();
     let start = Instant::now();
-    let built = build_with(&city, [0; 32], &opts, Keep::Graph)?;
+    let built = build_showing(&city, [0; 32], &opts, Keep::Graph, &bar)?;
     let ours_build_s = start.elapsed().as_secs_f64();
     let mut out = BuildBench {
         grid: [city.grid.nx, city.grid.ny],
@@ -607,6 +627,9 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
     normal.skyroads.psi_max = 1.0;
     let keepout = crate::generate::keepout::KeepOut::new(&city);
     let mut total = 0.0;
+    bar.set_length(u64::from(city.floors.count));
+    bar.set_position(0);
+    bar.set_message(format!("{peer}: the same floors' Laplace solves"));
     for h in 0..city.floors.count {
         let n1 = crate::generate::stream::floor_direction(&city, h);
         let ko = keepout.floor(&city, city.altitude(h));
@@ -614,6 +637,7 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
         total += run_peer(peer, tol, &problem)
             .with_context(|| format!("floor {}", h + 1))?
             .0;
+        bar.inc(1);
     }
     out.peer = Some(peer.to_string());
     out.peer_solve_s = Some(total);

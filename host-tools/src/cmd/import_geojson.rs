@@ -180,6 +180,10 @@ pub fn run(
         ),
         size.saturating_mul(8),
     )?;
+    // The stages on a terminal (cleared at the end): reading, importing, writing.
+    let bar = super::stage_bar();
+    bar.set_length(3);
+    bar.set_message(format!("reading {}", buildings.display()));
     let text = crate::input::read_to_string(buildings, crate::input::limits::GEOJSON, "GeoJSON")?;
     let nf = match no_fly {
         Some(p) => Some((
@@ -188,13 +192,21 @@ pub fn run(
         )),
         None => None,
     };
+    bar.inc(1);
+    bar.set_message(format!(
+        "importing {:.0} MB of features (projected, checked, made a city)",
+        size as f64 / 1e6
+    ));
     let (city, report) = import(
         &text,
         &buildings.display().to_string(),
         nf.as_ref().map(|(t, f)| (t.as_str(), f.as_str())),
         opts,
     )?;
+    bar.inc(1);
+    bar.set_message(format!("writing {}", out.display()));
     let json = serde_json::to_string_pretty(&city).context("encoding the city")?;
     crate::output::write(out, json.as_bytes())?;
+    bar.inc(1);
     Ok(report)
 }

@@ -165,7 +165,10 @@ pub fn build_showing(
     let graph_seconds = stage.elapsed().as_secs_f64();
     let stage = Instant::now();
     let k = landmarks::default_count(assembled.data.segments.len());
-    bar.set_message(format!("choosing {k} landmarks"));
+    bar.set_message(match k {
+        0 => "no landmarks (more segments than a ground station holds)".to_string(),
+        k => format!("choosing {k} landmarks"),
+    });
     assembled.data.landmarks = landmarks::compute(&assembled.data, k);
     let landmark_seconds = stage.elapsed().as_secs_f64();
 
