@@ -366,45 +366,52 @@ fn check_min_width(city: &City, g: &GraphView<'_>) {
         "header min width {}",
         h.min_width_m
     );
-    let road = |f: u16, x: i64, y: i64| {
-        if x < 0 || y < 0 || x >= i64::from(h.nx) || y >= i64::from(h.ny) {
-            return None;
-        }
-        g.cell_segment(f, x as u32, y as u32)
-            .map(|s| g.segment(s).unwrap().skyroad)
-    };
+    let (nx, ny) = (h.nx as usize, h.ny as usize);
     for f in 0..h.floors {
         let along_x = g
             .floor(f)
             .unwrap()
             .direction
             .is_parallel(skyroad_shared::Direction::PlusX);
-        for iy in 0..i64::from(h.ny) {
-            for ix in 0..i64::from(h.nx) {
-                let Some(r) = road(f, ix, iy) else { continue };
-                for (dx, dy, open) in [(1i64, 0i64, along_x), (0, 1, !along_x)] {
-                    let (mut len, mut escaped) = (1i64, false);
-                    for sgn in [1i64, -1] {
-                        let mut k = 1;
-                        loop {
-                            let (x, y) = (ix + sgn * k * dx, iy + sgn * k * dy);
-                            if x < 0 || y < 0 || x >= i64::from(h.nx) || y >= i64::from(h.ny) {
-                                escaped |= open;
-                                break;
-                            }
-                            if road(f, x, y) != Some(r) {
-                                break;
-                            }
-                            len += 1;
-                            k += 1;
-                        }
+        // Each cell's skyroad, from the cell map's rows.
+        let mut road = vec![None; nx * ny];
+        for iy in 0..ny {
+            for (a, b, s) in g.row_runs(f, iy as u32) {
+                let r = s.map(|s| g.segment(s).unwrap().skyroad);
+                road[iy * nx + a as usize..iy * nx + b as usize].fill(r);
+            }
+        }
+        // A cell's chord along an axis is the run of cells of its skyroad through it: every
+        // run of one skyroad along each row and column is at least the minimum width, or
+        // leaves the grid through an open side (the flow's inflow and outflow).
+        for (lines, len, at, open, what) in [
+            (
+                ny,
+                nx,
+                &(|l: usize, k: usize| l * nx + k) as &dyn Fn(usize, usize) -> usize,
+                along_x,
+                "(1, 0)",
+            ),
+            (nx, ny, &|l: usize, k: usize| k * nx + l, !along_x, "(0, 1)"),
+        ] {
+            for l in 0..lines {
+                let mut k = 0;
+                while k < len {
+                    let r = road[at(l, k)];
+                    let mut e = k + 1;
+                    while e < len && road[at(l, e)] == r {
+                        e += 1;
                     }
-                    let width = len as f64 * city.grid.cell_m;
-                    assert!(
-                        escaped || width >= need - 1e-9,
-                        "floor {} cell ({ix}, {iy}) skyroad {r}: {width} m along ({dx}, {dy})",
-                        f + 1
-                    );
+                    if let Some(r) = r {
+                        let escaped = open && (k == 0 || e == len);
+                        let width = (e - k) as f64 * city.grid.cell_m;
+                        assert!(
+                            escaped || width >= need - 1e-9,
+                            "floor {} line {l} cells {k}..{e} skyroad {r}: {width} m along {what}",
+                            f + 1
+                        );
+                    }
+                    k = e;
                 }
             }
         }
@@ -624,6 +631,36 @@ fn lanes_obey_every_rule_and_bound_the_largest_segment() {
         );
         check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
     }
+}
+
+/// A district: the 5 m-cell, 5 x 5 km generated city of the build benchmark
+/// (`gen-city --seed 1 --nx 1024 --ny 1024 --buildings 299`, docs/performance.md): 418 516
+/// segments, a floor of more than 65 535 (so its graph.bin has wide cell-map runs), no
+/// landmarks (more segments than a ground station holds). Every check of this file, on every
+/// cell and edge, none sampled: 13 s after the build's 9 s (release), the minimum width
+/// measured by runs along each row and column, linear in the cells.
+#[test]
+fn a_district_obeys_every_rule() {
+    let city = generate(&GenOptions {
+        seed: 1,
+        nx: 1024,
+        ny: 1024,
+        buildings: 299,
+    });
+    let (b, bytes) = built(&city);
+    let g = GraphView::from_bytes(&bytes).unwrap();
+    assert!(g.segment_count() > 400_000, "{}", g.segment_count());
+    assert_eq!(g.header().run_width, skyroad_shared::graph::RunWidth::Wide);
+    assert!(g.landmarks().is_none());
+    check_laplace(&city, &b);
+    check_edges(&city, &g);
+    check_flow(&city, &b, &g);
+    check_touching_skyroads_opposite(&g);
+    check_min_width(&city, &g);
+    check_no_keepout(&b, &g);
+    check_segments_connected(&g);
+    check_reachability(&g);
+    check_segment_lengths(&city, &g);
 }
 
 #[test]
