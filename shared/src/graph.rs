@@ -1025,6 +1025,7 @@ impl<'a> GraphView<'a> {
     fn validate_sections(&self) -> Result<(), GraphError> {
         let h = &self.header;
         let mut next_first = 0u32;
+        let mut largest_floor = 0u32;
         let mut below = f32::NEG_INFINITY;
         for f in 0..u32::from(h.floors) {
             let off = f as usize * FLOOR_RECORD_LEN;
@@ -1043,11 +1044,17 @@ impl<'a> GraphView<'a> {
                 return Err(GraphError::BadFloor { floor: f });
             }
             next_first = first.saturating_add(count);
+            largest_floor = largest_floor.max(count);
         }
         if next_first != h.segments {
             return Err(GraphError::BadFloor {
                 floor: u32::from(h.floors) - 1,
             });
+        }
+        // One graph, one encoding: wide runs only where narrow ones cannot hold it, so that
+        // the CRC stays the graph's identity.
+        if h.run_width != RunWidth::for_grid(h.nx, largest_floor as usize) {
+            return Err(GraphError::BadHeader { field: "run_width" });
         }
         // Segment s lies on the floor whose range holds it.
         let mut floor = 0u16;
@@ -1587,7 +1594,10 @@ pub mod encode {
         let run_width = RunWidth::for_grid(data.nx, per_floor.iter().copied().max().unwrap_or(0));
         // The cell map, run-length encoded row by row.
         let (nx, ny) = (data.nx as usize, data.ny as usize);
-        let cells = nx * ny * data.floors.len();
+        let cells = nx
+            .checked_mul(ny)
+            .and_then(|c| c.checked_mul(data.floors.len()))
+            .ok_or(GraphError::BadHeader { field: "counts" })?;
         if data.cell_map.len() != cells {
             return Err(GraphError::LengthMismatch {
                 expected: cells,
@@ -1882,8 +1892,8 @@ mod tests {
             GraphView::from_bytes(&no_byte).err(),
             Some(GraphError::BadHeader { field: "landmarks" })
         );
-        // A format-6 file whose version a bit flip turned into 5 or 4 is refused by its
-        // header length, and a format-5 file made 6 by its own.
+        // A format-7 (or 6) file whose version a bit flip turned into 5 or 4 is refused by
+        // its header length, and a format-5 file made 6 by its own.
         for v in [4u16, 5] {
             let mut b = plain.clone();
             b[8..10].copy_from_slice(&v.to_le_bytes());
@@ -2038,6 +2048,26 @@ mod tests {
             GraphView::from_bytes(&reseal(unknown)).err(),
             Some(GraphError::BadHeader { field: "run_width" })
         );
+        // One graph, one encoding: wide runs where narrow ones would do are refused (here the
+        // grid made narrower than a u16 counts).
+        let mut narrowable = bytes.clone();
+        narrowable[52..56].copy_from_slice(&60_000u32.to_le_bytes());
+        assert_eq!(
+            GraphView::from_bytes(&reseal(narrowable)).err(),
+            Some(GraphError::BadHeader { field: "run_width" })
+        );
+        // The width at its boundaries: 65 535 cells along x are narrow, one more wide.
+        for (nx, want) in [(65_535u32, RunWidth::Narrow), (65_536, RunWidth::Wide)] {
+            let mut d = wide_data();
+            d.nx = nx;
+            d.cell_map.truncate(nx as usize);
+            let g = encode(&d).unwrap();
+            assert_eq!(
+                GraphView::from_bytes(&g).unwrap().header().run_width,
+                want,
+                "nx {nx}"
+            );
+        }
         // A narrow graph is written narrow, and as format 6 it is the same bytes.
         let narrow = sample();
         assert_eq!(narrow[93], RunWidth::Narrow.code());

@@ -164,3 +164,17 @@ fn a_graph_beyond_the_firmware_fails_naming_the_capacity() {
     assert!(o.report.contains(&want), "{}", o.report);
     assert!(out.exists());
 }
+
+/// The example city's graph.bin is the graph format 6 wrote, byte for byte but for the version
+/// (not under the CRC): format 7 keeps narrow cell-map runs wherever they hold the graph, so
+/// its identity, the CRC every log, board and hello carries, is what it was.
+#[test]
+fn the_example_graph_keeps_its_identity_in_format_7() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("g.bin");
+    let o = build_with(Fit::default(), &out, None).unwrap();
+    assert_eq!(o.crc, 0x4b56_8fc8);
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(bytes[8..10], 7u16.to_le_bytes());
+    assert_eq!(bytes[93], 0, "narrow runs");
+}

@@ -24,8 +24,8 @@ pub const MAX_SIDE: u32 = 16_384;
 /// Largest total number of cells over all floors: a 10 x 10 km district at 2 m cells over 8
 /// floors (200 M), even turned 45 degrees to its streets (400 M). What a build needs beyond
 /// that is checked against the machine's memory before the solve
-/// ([`crate::cmd::check_memory`]: about 110 bytes per cell of the floors in flight and 8 per
-/// cell of every floor).
+/// ([`crate::cmd::check_memory`]: [`crate::cmd::BYTES_PER_FLOOR_CELL`] per cell of the floors
+/// in flight and [`crate::cmd::BYTES_PER_CELL_KEPT`] per cell of every floor).
 pub const MAX_TOTAL_CELLS: u64 = 400_000_000;
 /// Most floors.
 pub const MAX_FLOORS: u32 = 64;

@@ -594,7 +594,8 @@ pub fn build(city_path: &Path, tol: f64, peer: Option<&str>) -> anyhow::Result<B
     let at_once = (rayon::current_num_threads() as u64).min(u64::from(city.floors.count));
     super::check_memory(
         &format!("bench build {}", city_path.display()),
-        cells * at_once * super::BYTES_PER_FLOOR_CELL,
+        cells * at_once * super::BYTES_PER_FLOOR_CELL
+            + cells * u64::from(city.floors.count) * super::BYTES_PER_CELL_KEPT,
     )?;
     let opts = SolveOptions {
         rel_tol: tol,

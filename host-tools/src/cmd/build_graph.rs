@@ -193,16 +193,15 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             city.grid.nx,
             city.grid.ny
         ),
-        cells * at_once * super::BYTES_PER_FLOOR_CELL + keep_all,
+        cells * at_once * super::BYTES_PER_FLOOR_CELL
+            + cells * u64::from(city.floors.count) * super::BYTES_PER_CELL_KEPT
+            + keep_all,
     )?;
     // The stages on a terminal (cleared when the command ends, before its summary).
     let bar = super::stage_bar();
     let mut built = build_showing(&city, hash, &opts.solve, keep, &bar)?;
-    let by_default = built
-        .data
-        .landmarks
-        .as_ref()
-        .map_or(0, |l| l.segments.len());
+    // What the build computed unasked (an explicit --landmarks of the same count keeps it).
+    let by_default = landmarks::default_count(built.data.segments.len());
     if let Some(k) = opts.landmarks.filter(|&k| k != by_default) {
         bar.set_message(format!("choosing {k} landmarks (--landmarks)"));
         built.data.landmarks = landmarks::compute(&built.data, k);

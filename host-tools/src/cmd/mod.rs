@@ -93,6 +93,12 @@ pub fn check_memory(what: &str, needed: u64) -> anyhow::Result<()> {
 /// 8192 x 8192 floor peaked at 7.3 GB, 109 B a cell).
 pub const BYTES_PER_FLOOR_CELL: u64 = 110;
 
+/// Bytes per grid cell of every floor that a build keeps until the graph is written (the
+/// cell map, a `u32` a cell, and its runs). On the 5 x 5 km district (86 M cells over 8
+/// floors, 2 floors in flight at 10.8 M cells each) the two give 3.05 GB against 2.84 GB
+/// measured.
+pub const BYTES_PER_CELL_KEPT: u64 = 8;
+
 /// The process's peak resident memory in bytes (`VmHWM` of `/proc/self/status`), where the
 /// system reports it (Linux).
 pub fn peak_memory_bytes() -> Option<u64> {

@@ -381,3 +381,17 @@ fn dijkstra(adj: &[Vec<(u32, u64)>], source: u32) -> Vec<u64> {
     }
     dist
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Landmarks by default up to the most segments a ground station holds, none beyond.
+    #[test]
+    fn a_graph_no_station_holds_gets_no_landmarks_by_default() {
+        assert_eq!(default_count(0), DEFAULT_LANDMARKS);
+        assert_eq!(default_count(STATION_SEGMENTS), DEFAULT_LANDMARKS);
+        assert_eq!(default_count(STATION_SEGMENTS + 1), 0);
+        assert_eq!(STATION_SEGMENTS, 65_535);
+    }
+}
