@@ -231,14 +231,6 @@ impl RunWidth {
             Self::Wide
         }
     }
-
-    /// Whether a grid `nx` cells wide with a floor of `count` segments fits this width.
-    pub const fn holds(self, nx: u32, count: u32) -> bool {
-        match self {
-            Self::Narrow => nx <= MAX_NX && count < NO_LOCAL as u32,
-            Self::Wide => count < NO_LOCAL_WIDE,
-        }
-    }
 }
 /// Bytes per segment record.
 pub const SEGMENT_RECORD_LEN: usize = 28;
@@ -1039,7 +1031,7 @@ impl<'a> GraphView<'a> {
                 || !above
                 || Direction::from_code(u8_at(self.floors, off + 4)).is_none()
                 || first != next_first
-                || !h.run_width.holds(h.nx, count)
+                || (h.run_width == RunWidth::Narrow && count >= u32::from(NO_LOCAL))
             {
                 return Err(GraphError::BadFloor { floor: f });
             }
@@ -1777,6 +1769,13 @@ mod tests {
         encode(&sample_data()).expect("sample graph is valid")
     }
 
+    /// `b` with its CRC made right again, so that what a test edited is what gets read.
+    fn reseal(mut b: Vec<u8>) -> Vec<u8> {
+        let crc = CRC32.checksum(&b[CRC_START..]);
+        b[16..20].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
     /// A graph whose cell map needs wide runs: 70 000 cells along x (more than a u16 counts),
     /// one floor of three segments, one row with a run starting past 65 535.
     fn wide_data() -> GraphData {
@@ -1869,11 +1868,6 @@ mod tests {
         assert_eq!(bytes.len(), plain.len() + GEO_LEN);
         assert_eq!(GraphView::from_bytes(&bytes).unwrap().georef(), Some(geo));
         // A bad section is refused by name (the CRC recomputed so that it is what is read).
-        let reseal = |mut b: Vec<u8>| {
-            let crc = CRC32.checksum(&b[CRC_START..]);
-            b[16..20].copy_from_slice(&crc.to_le_bytes());
-            b
-        };
         // Format 3 had no section 8 (nor format 5's layout byte 67): the same bytes as
         // version 3 are refused, and a version-3 file without it reads.
         let as_v3 = |b: &[u8]| as_format(b, 3);
@@ -1952,11 +1946,6 @@ mod tests {
         let g = GraphView::from_bytes(&old).unwrap();
         assert_eq!(g.landmarks().unwrap().metric(), RouteMetric::Centres);
         assert_eq!(g.landmarks().unwrap().distances(0, 1), Some((32, 64)));
-        let reseal = |mut b: Vec<u8>| {
-            let crc = CRC32.checksum(&b[CRC_START..]);
-            b[16..20].copy_from_slice(&crc.to_le_bytes());
-            b
-        };
         for (at, v) in [(92, 2u8), (94, 1), (95, 0x80)] {
             let mut b = bytes.clone();
             b[at] = v;
@@ -2029,11 +2018,6 @@ mod tests {
                 (66_010, 70_000, None)
             ]
         );
-        let reseal = |mut b: Vec<u8>| {
-            let crc = CRC32.checksum(&b[CRC_START..]);
-            b[16..20].copy_from_slice(&crc.to_le_bytes());
-            b
-        };
         let mut as_6 = bytes.clone();
         as_6[8..10].copy_from_slice(&6u16.to_le_bytes());
         assert_eq!(

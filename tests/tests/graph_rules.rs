@@ -23,18 +23,24 @@ fn built(city: &City) -> (Built, Vec<u8>) {
     (b, bytes)
 }
 
-/// Every check of this file on one city.
-fn check_all(city: &City) {
+/// Every check of this file on one city; the build, for more.
+fn check_all(city: &City) -> (Built, Vec<u8>) {
     let (b, bytes) = built(city);
     let g = GraphView::from_bytes(&bytes).expect("valid blob");
-    check_laplace(city, &b);
-    check_edges(city, &g);
-    check_flow(city, &b, &g);
-    check_touching_skyroads_opposite(&g);
-    check_min_width(city, &g);
-    check_no_keepout(&b, &g);
-    check_segments_connected(&g);
-    check_reachability(&g);
+    check_built(city, &b, &g);
+    (b, bytes)
+}
+
+/// Every check of this file on a city's build `b` and its graph `g`.
+fn check_built(city: &City, b: &Built, g: &GraphView<'_>) {
+    check_laplace(city, b);
+    check_edges(city, g);
+    check_flow(city, b, g);
+    check_touching_skyroads_opposite(g);
+    check_min_width(city, g);
+    check_no_keepout(b, g);
+    check_segments_connected(g);
+    check_reachability(g);
 }
 
 /// psi satisfies the discrete Laplace equation on free cells, Eq. 2 on the outer ring, and
@@ -597,8 +603,7 @@ fn lower_manhattan() -> City {
 #[test]
 fn lower_manhattan_obeys_every_rule() {
     let city = lower_manhattan();
-    check_all(&city);
-    let (b, bytes) = built(&city);
+    let (b, bytes) = check_all(&city);
     assert!(b.summary.segments > 2000, "{:?}", b.summary);
     check_segment_lengths(&city, &GraphView::from_bytes(&bytes).unwrap());
 }
@@ -652,14 +657,7 @@ fn a_district_obeys_every_rule() {
     assert!(g.segment_count() > 400_000, "{}", g.segment_count());
     assert_eq!(g.header().run_width, skyroad_shared::graph::RunWidth::Wide);
     assert!(g.landmarks().is_none());
-    check_laplace(&city, &b);
-    check_edges(&city, &g);
-    check_flow(&city, &b, &g);
-    check_touching_skyroads_opposite(&g);
-    check_min_width(&city, &g);
-    check_no_keepout(&b, &g);
-    check_segments_connected(&g);
-    check_reachability(&g);
+    check_built(&city, &b, &g);
     check_segment_lengths(&city, &g);
 }
 

@@ -298,7 +298,7 @@ pub fn run(opts: &Options) -> anyhow::Result<Outcome> {
             "{to} landmarks instead of {from}, so that graph.bin fits the firmware's {flash} bytes of flash (--firmware-flash): the A* expands more segments on long trips (--landmarks K to choose)"
         ));
     }
-    if opts.landmarks.is_none() && landmark_count == 0 && n > landmarks::STATION_SEGMENTS {
+    if opts.landmarks.is_none() && by_default == 0 {
         warnings.push(format!(
             "no landmarks: {n} segments are more than a ground station holds ({}, a segment id's range), so no device's search would use them (--landmarks K computes them anyway)",
             landmarks::STATION_SEGMENTS
